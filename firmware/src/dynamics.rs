@@ -10,6 +10,8 @@
 //!   joint `j` with mass `m`, COM `c` and inertia `I_c`, a unit acceleration of joint `j` needs the
 //!   force `F = m zⱼ × (c − pⱼ)` and moment about `pᵢ`, `n = I_c zⱼ + (c − pᵢ) × F`; `Mᵢⱼ = zᵢ · n`
 //!   for `i ≤ j`.
+//! * [`nonlinear_effects`] (`C q̇ + g` in one pass), [`friction`], [`forward_dynamics`] (Cholesky
+//!   solve of M) and the task-space inertia [`TaskInertia`] (`Λ⁻¹ = J M⁻¹ Jᵀ`, `Λ`).
 
 // Every index below is a loop counter `0..N` into a `[T; N]` array or an `N`-vector of the same N:
 // in range by construction, never derived from bus data.
@@ -18,6 +20,7 @@
 use nalgebra::{Matrix3, RealField, SMatrix, SVector, Vector3};
 
 use crate::kinematics::{forward_kinematics, Data};
+use crate::linalg::{Cholesky, NotPositiveDefinite};
 use crate::model::Model;
 
 /// `τ = M q̈ + C q̇ + g` for gravity `gravity_m_s2` (after [`forward_kinematics`] at `q`).
@@ -119,4 +122,59 @@ pub fn all_terms<S: RealField + Copy, const N: usize>(
 ) -> (SMatrix<S, N, N>, SVector<S, N>, SVector<S, N>) {
     forward_kinematics(model, data, q);
     (crba(model, data), coriolis(model, data, qd), gravity(model, data))
+}
+
+/// `η₀ = C(q, q̇) q̇ + g(q)` in one RNEA pass (after [`forward_kinematics`]); friction not included.
+pub fn nonlinear_effects<S: RealField + Copy, const N: usize>(
+    model: &Model<S, N>,
+    data: &Data<S, N>,
+    qd: &SVector<S, N>,
+) -> SVector<S, N> {
+    rnea(model, data, qd, &SVector::zeros(), &model.gravity_m_s2)
+}
+
+/// Joint friction torques of the model's [`Friction`](crate::model::Friction) at speed `qd`.
+pub fn friction<S: RealField + Copy, const N: usize>(model: &Model<S, N>, qd: &SVector<S, N>) -> SVector<S, N> {
+    SVector::<S, N>::from_fn(|i, _| model.joints[i].friction.torque_nm(qd[i]))
+}
+
+/// Forward dynamics `q̈ = M⁻¹ (τ_a + τ_ext − C q̇ − g − τ_f)` by a Cholesky solve of M
+/// (after [`forward_kinematics`] at `q`). `tau_nm` is the sum of actuator and external joint torques.
+///
+/// Fails, rather than returning NaN, when M is not positive definite (e.g. the co-located shoulder
+/// at J2 = 0).
+pub fn forward_dynamics<S: RealField + Copy, const N: usize>(
+    model: &Model<S, N>,
+    data: &Data<S, N>,
+    qd: &SVector<S, N>,
+    tau_nm: &SVector<S, N>,
+) -> Result<SVector<S, N>, NotPositiveDefinite> {
+    let chol = Cholesky::new(&crba(model, data))?;
+    Ok(chol.solve(&(tau_nm - nonlinear_effects(model, data, qd) - friction(model, qd))))
+}
+
+/// The operational-space quantities at the tool point: `Λ⁻¹ = J M⁻¹ Jᵀ` and, when it is
+/// invertible, the passive Cartesian inertia `Λ = (J M⁻¹ Jᵀ)⁻¹` (Eq 14).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaskInertia<S: RealField + Copy, const N: usize> {
+    /// `M⁻¹ Jᵀ`, N×6.
+    pub minv_jt: SMatrix<S, N, 6>,
+    /// `Λ⁻¹ = J M⁻¹ Jᵀ`, 6×6 (always defined when M is).
+    pub lambda_inv: SMatrix<S, 6, 6>,
+}
+
+impl<S: RealField + Copy, const N: usize> TaskInertia<S, N> {
+    /// From a factored M and the Jacobian.
+    pub fn new(m_chol: &Cholesky<S, N>, jac: &SMatrix<S, 6, N>) -> Self {
+        let minv_jt = m_chol.solve_matrix(&jac.transpose());
+        let mut lambda_inv = jac * minv_jt;
+        // Symmetrise the roundoff away.
+        lambda_inv = (lambda_inv + lambda_inv.transpose()) * nalgebra::convert::<f64, S>(0.5);
+        Self { minv_jt, lambda_inv }
+    }
+
+    /// `Λ`, or an error when J has lost rank (Λ⁻¹ singular).
+    pub fn lambda(&self) -> Result<SMatrix<S, 6, 6>, NotPositiveDefinite> {
+        Ok(Cholesky::new(&self.lambda_inv)?.inverse())
+    }
 }

@@ -5,15 +5,23 @@
 //!
 //! * [`model`]: the immutable arm model (pinocchio's `Model`), with the default arm as constants.
 //! * [`kinematics`]: the workspace [`kinematics::Data`], forward kinematics, Jacobian, J̇q̇.
-//! * [`dynamics`]: RNEA (`C q̇`, `g`) and CRBA (`M`).
+//! * [`dynamics`]: RNEA (`C q̇`, `g`), CRBA (`M`), friction, forward dynamics, Λ.
+//! * [`linalg`]: Cholesky factorisation that reports a matrix that is not positive definite.
+//! * [`pose`]: pose error in exponential coordinates.
+//! * [`law`]: the multi-priority impedance laws (Eq 12, 17, 19, 20 and the presets of Sec III-C).
+//! * [`stability`]: the discrete-time gain check.
 //!
-//! The control laws and the bus-master runtime are to come (issues 3 and 5).
+//! The bus-master runtime is to come (issue 5).
 #![no_std]
 #![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing))]
 
 pub mod dynamics;
 pub mod kinematics;
+pub mod law;
+pub mod linalg;
 pub mod model;
+pub mod pose;
+pub mod stability;
 
 pub use armbus_protocol as protocol;
 

@@ -19,6 +19,36 @@ pub struct Body<S: RealField + Copy> {
     pub inertia_kgm2: Matrix3<S>,
 }
 
+/// Joint friction, part of η in `τ_a = u + η`: `τ_f = viscous · q̇ + coulomb · tanh(q̇ / coulomb_velocity)`.
+///
+/// The Coulomb term is smoothed by `tanh` over `coulomb_velocity_rad_s` so that the commanded torque
+/// does not chatter at rest; zero values disable either term.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Friction<S: RealField + Copy> {
+    /// Viscous coefficient, N·m·s/rad.
+    pub viscous_nm_s_rad: S,
+    /// Coulomb (dry) friction torque, N·m.
+    pub coulomb_nm: S,
+    /// Speed over which the Coulomb term is smoothed, rad/s (must be > 0 when `coulomb_nm` ≠ 0).
+    pub coulomb_velocity_rad_s: S,
+}
+
+impl<S: RealField + Copy> Friction<S> {
+    /// No friction.
+    pub fn none() -> Self {
+        Self { viscous_nm_s_rad: S::zero(), coulomb_nm: S::zero(), coulomb_velocity_rad_s: nalgebra::convert(0.01) }
+    }
+
+    /// Friction torque at joint speed `qd_rad_s`, N·m.
+    pub fn torque_nm(&self, qd_rad_s: S) -> S {
+        let mut t = self.viscous_nm_s_rad * qd_rad_s;
+        if self.coulomb_nm != S::zero() && self.coulomb_velocity_rad_s > S::zero() {
+            t += self.coulomb_nm * (qd_rad_s / self.coulomb_velocity_rad_s).tanh();
+        }
+        t
+    }
+}
+
 /// One revolute joint and the body it carries.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Joint<S: RealField + Copy> {
@@ -36,6 +66,8 @@ pub struct Joint<S: RealField + Copy> {
     pub velocity_limit_rad_s: S,
     /// Torque limit, N·m.
     pub torque_limit_nm: S,
+    /// Friction model of the joint (zero for the default arm).
+    pub friction: Friction<S>,
 }
 
 /// The arm: N joints, a tool point, gravity.
@@ -90,6 +122,7 @@ impl<S: RealField + Copy> Model<S, 7> {
             position_limits_rad: (nalgebra::convert(-R2_POSITION_LIMIT_RAD), nalgebra::convert(R2_POSITION_LIMIT_RAD)),
             velocity_limit_rad_s: nalgebra::convert(100.0),
             torque_limit_nm: nalgebra::convert(1000.0),
+            friction: Friction::none(),
         });
         Self {
             joints,

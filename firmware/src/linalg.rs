@@ -1,0 +1,175 @@
+//! Small dense linear algebra for fixed sizes: a Cholesky factorisation `A = L Lᵀ` that reports a
+//! matrix that is not (numerically) positive definite instead of producing NaN, and solves with it.
+//!
+//! The test for positive definiteness is relative: pivot `k` must exceed
+//! `tolerance · max_i A_ii`, where `tolerance` is [`default_tolerance`] (`100 ε` of the scalar:
+//! 2.2·10⁻¹⁴ in f64, 1.2·10⁻⁵ in f32) unless given. A matrix whose smallest eigenvalue is below
+//! that fraction of its largest diagonal element cannot be inverted meaningfully in that precision.
+
+// Every index below is a loop counter bounded by the const dimension of the matrix it indexes.
+#![allow(clippy::indexing_slicing)]
+
+use nalgebra::{RealField, SMatrix, SVector};
+
+/// A factorisation failed because the matrix is not positive definite.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct NotPositiveDefinite {
+    /// Index of the first pivot that fell below the tolerance (0-based).
+    pub pivot: usize,
+}
+
+/// `100 ε` of the scalar type.
+pub fn default_tolerance<S: RealField + Copy>() -> S {
+    S::default_epsilon() * nalgebra::convert(100.0)
+}
+
+/// Lower-triangular Cholesky factor `L` with `A = L Lᵀ`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Cholesky<S: RealField + Copy, const D: usize> {
+    l: SMatrix<S, D, D>,
+}
+
+impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
+    /// Factors the symmetric matrix `a` (only its lower triangle is read) with the
+    /// [`default_tolerance`].
+    pub fn new(a: &SMatrix<S, D, D>) -> Result<Self, NotPositiveDefinite> {
+        Self::with_tolerance(a, default_tolerance())
+    }
+
+    /// Factors `a`; pivot `k` must exceed `tolerance · max_i a_ii`.
+    pub fn with_tolerance(a: &SMatrix<S, D, D>, tolerance: S) -> Result<Self, NotPositiveDefinite> {
+        let mut scale = S::zero();
+        for i in 0..D {
+            let d = a[(i, i)];
+            if !d.is_finite() {
+                return Err(NotPositiveDefinite { pivot: i });
+            }
+            scale = scale.max(d);
+        }
+        let floor = tolerance * scale;
+        let mut l = SMatrix::<S, D, D>::zeros();
+        for j in 0..D {
+            let mut d = a[(j, j)];
+            for k in 0..j {
+                d -= l[(j, k)] * l[(j, k)];
+            }
+            // `!(d > floor)` also catches NaN.
+            if !(d > floor) || !d.is_finite() {
+                return Err(NotPositiveDefinite { pivot: j });
+            }
+            let ljj = d.sqrt();
+            l[(j, j)] = ljj;
+            for i in (j + 1)..D {
+                let mut s = a[(i, j)];
+                for k in 0..j {
+                    s -= l[(i, k)] * l[(j, k)];
+                }
+                l[(i, j)] = s / ljj;
+            }
+        }
+        Ok(Self { l })
+    }
+
+    /// The factor `L`.
+    pub fn l(&self) -> &SMatrix<S, D, D> {
+        &self.l
+    }
+
+    /// The smallest pivot `L_kk²`: an upper bound on the smallest eigenvalue of `A`, and zero
+    /// exactly when `A` is singular.
+    pub fn min_pivot(&self) -> S {
+        let mut m = S::max_value().unwrap_or_else(S::one);
+        for i in 0..D {
+            m = m.min(self.l[(i, i)] * self.l[(i, i)]);
+        }
+        m
+    }
+
+    /// Solves `A x = b` in place.
+    pub fn solve_in_place(&self, b: &mut SVector<S, D>) {
+        // Forward: L y = b.
+        for i in 0..D {
+            let mut s = b[i];
+            for k in 0..i {
+                s -= self.l[(i, k)] * b[k];
+            }
+            b[i] = s / self.l[(i, i)];
+        }
+        // Backward: Lᵀ x = y.
+        for i in (0..D).rev() {
+            let mut s = b[i];
+            for k in (i + 1)..D {
+                s -= self.l[(k, i)] * b[k];
+            }
+            b[i] = s / self.l[(i, i)];
+        }
+    }
+
+    /// `A⁻¹ b`.
+    pub fn solve(&self, b: &SVector<S, D>) -> SVector<S, D> {
+        let mut x = *b;
+        self.solve_in_place(&mut x);
+        x
+    }
+
+    /// `A⁻¹ B` for a block of `C` right-hand sides.
+    pub fn solve_matrix<const C: usize>(&self, b: &SMatrix<S, D, C>) -> SMatrix<S, D, C> {
+        let mut x = *b;
+        for c in 0..C {
+            let mut col: SVector<S, D> = x.column(c).into_owned();
+            self.solve_in_place(&mut col);
+            x.set_column(c, &col);
+        }
+        x
+    }
+
+    /// `A⁻¹`, for the places that need the matrix itself (Λ = (J M⁻¹ Jᵀ)⁻¹).
+    pub fn inverse(&self) -> SMatrix<S, D, D> {
+        self.solve_matrix(&SMatrix::<S, D, D>::identity())
+    }
+}
+
+/// `true` when every element is finite.
+pub fn all_finite<S: RealField + Copy, const R: usize, const C: usize>(m: &SMatrix<S, R, C>) -> bool {
+    m.iter().all(|x| x.is_finite())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Matrix3, Vector3};
+
+    #[test]
+    fn solves_a_positive_definite_system() {
+        let a = Matrix3::new(4.0, 2.0, 0.6, 2.0, 5.0, 1.0, 0.6, 1.0, 3.0);
+        let c = Cholesky::new(&a).unwrap();
+        assert!((c.l() * c.l().transpose() - a).norm() < 1e-14);
+        let b = Vector3::new(1.0, -2.0, 0.5);
+        assert!((a * c.solve(&b) - b).norm() < 1e-14);
+        assert!((a * c.inverse() - Matrix3::identity()).norm() < 1e-14);
+        assert!(c.min_pivot() > 0.0);
+    }
+
+    #[test]
+    fn refuses_singular_indefinite_and_nan() {
+        let singular = Matrix3::new(1.0, 1.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0);
+        assert_eq!(Cholesky::new(&singular), Err(NotPositiveDefinite { pivot: 1 }));
+        let indefinite = Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0);
+        assert_eq!(Cholesky::new(&indefinite), Err(NotPositiveDefinite { pivot: 1 }));
+        let mut nan = Matrix3::<f64>::identity();
+        nan[(2, 1)] = f64::NAN;
+        assert_eq!(Cholesky::new(&nan), Err(NotPositiveDefinite { pivot: 2 }));
+        let inf = Matrix3::<f64>::identity() * f64::INFINITY;
+        assert!(Cholesky::new(&inf).is_err());
+    }
+
+    #[test]
+    fn roundoff_level_pivot_is_refused() {
+        // Rank-deficient up to roundoff, as M of the co-located shoulder at J2 = 0.
+        let a = Matrix3::new(0.638, 0.638 + 1e-16, 0.0, 0.638 + 1e-16, 0.638, 0.0, 0.0, 0.0, 2.0);
+        assert!(Cholesky::new(&a).is_err());
+        let f32_ok = Matrix3::<f32>::new(2.0, 0.0, 0.0, 0.0, 0.004, 0.0, 0.0, 0.0, 1.0);
+        assert!(Cholesky::new(&f32_ok).is_ok());
+    }
+}
