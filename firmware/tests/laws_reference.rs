@@ -1,7 +1,7 @@
 //! Λ, forward dynamics, pose error and the outputs of Eq 19, Eq 20, Eq 17 and Eq 12 against
 //! pinocchio 4.1 (`tests/data/r2-arm/dynamics_reference.json`): ≤ 1e-9 relative in f64; in f32
-//! ≤ 2e-3 relative for the laws and Λ (they solve with M, whose condition number reaches ~600 at
-//! these states, so f32's 6e-8 becomes ~1e-4 typical, 2e-3 worst) and ≤ 1e-4 for the rest.
+//! ≤ 5e-4 relative (to the largest element) for the laws, Λ and q̈ (they solve with M, whose
+//! condition number reaches ~600 at these states: the worst error seen is 1.4e-4) and ≤ 1e-4 for the rest.
 
 use armbus_firmware::dynamics::{forward_dynamics, TaskInertia};
 use armbus_firmware::kinematics::{forward_kinematics, jacobian, Data};
