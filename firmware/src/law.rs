@@ -380,10 +380,17 @@ impl<S: RealField + Copy, const N: usize> Terms<S, N> {
         forward_kinematics(model, data, q);
         let jacobian = jacobian(data);
         let mass = crba(model, data);
-        let mass_chol =
-            Cholesky::new(&mass).map_err(|NotPositiveDefinite { pivot }| LawError::MassNotPositiveDefinite { pivot })?;
+        let mass_chol = Cholesky::new(&mass)
+            .map_err(|NotPositiveDefinite { pivot }| LawError::MassNotPositiveDefinite { pivot })?;
         let task = TaskInertia::new(&mass_chol, &jacobian);
-        Ok(Self { jacobian, jdot_qd: jdot_qd(data, qd), mass, mass_chol, task, nle_nm: nonlinear_effects(model, data, qd) })
+        Ok(Self {
+            jacobian,
+            jdot_qd: jdot_qd(data, qd),
+            mass,
+            mass_chol,
+            task,
+            nle_nm: nonlinear_effects(model, data, qd),
+        })
     }
 }
 
@@ -395,11 +402,7 @@ struct WeightedPinv<S: RealField + Copy, const N: usize> {
 }
 
 impl<S: RealField + Copy, const N: usize> WeightedPinv<S, N> {
-    fn new(
-        weighting: &Weighting<S, N>,
-        terms: &Terms<S, N>,
-        robust: Option<&Robustness<S>>,
-    ) -> Result<Self, LawError> {
+    fn new(weighting: &Weighting<S, N>, terms: &Terms<S, N>, robust: Option<&Robustness<S>>) -> Result<Self, LawError> {
         let (y, a) = match weighting {
             Weighting::Identity => {
                 let jt = terms.jacobian.transpose();
@@ -555,9 +558,9 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
                 let qdd = if *null_space {
                     let s = match omega_joint {
                         JointInertia::Passive => terms.mass_chol.solve(&(tau - tau_star)),
-                        JointInertia::Matrix(oj) => {
-                            Cholesky::new(oj).map_err(|_| LawError::InertiaNotPositiveDefinite)?.solve(&(tau - tau_star))
-                        }
+                        JointInertia::Matrix(oj) => Cholesky::new(oj)
+                            .map_err(|_| LawError::InertiaNotPositiveDefinite)?
+                            .solve(&(tau - tau_star)),
                     };
                     s + pinv.apply(&(a - j * s))
                 } else {

@@ -13,6 +13,8 @@
 //!
 //! The bus-master runtime is to come (issue 5).
 #![no_std]
+// `!(x > y)` is used on purpose: unlike `x <= y` it is true when x is NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 #![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing))]
 
 pub mod dynamics;

@@ -135,6 +135,75 @@ pub fn all_finite<S: RealField + Copy, const R: usize, const C: usize>(m: &SMatr
     m.iter().all(|x| x.is_finite())
 }
 
+/// Eigen-decomposition of a symmetric matrix by cyclic Jacobi rotations: `(values, vectors)` with
+/// `A = V diag(values) Vᵀ`, eigenvector `k` in column `k`, values ascending. Off the cyclic path
+/// (the gain check); converges quadratically, at most `sweeps` sweeps (10 are plenty for D ≤ 12).
+pub fn symmetric_eigen<S: RealField + Copy, const D: usize>(
+    a: &SMatrix<S, D, D>,
+    sweeps: usize,
+) -> (SVector<S, D>, SMatrix<S, D, D>) {
+    let mut a = (a + a.transpose()) * nalgebra::convert::<f64, S>(0.5);
+    let mut v = SMatrix::<S, D, D>::identity();
+    let two: S = nalgebra::convert(2.0);
+    for _ in 0..sweeps {
+        let mut off = S::zero();
+        for p in 0..D {
+            for q in (p + 1)..D {
+                off += a[(p, q)] * a[(p, q)];
+            }
+        }
+        if !(off > S::default_epsilon() * S::default_epsilon() * a.norm_squared()) {
+            break;
+        }
+        for p in 0..D {
+            for q in (p + 1)..D {
+                let apq = a[(p, q)];
+                if apq == S::zero() {
+                    continue;
+                }
+                let theta = (a[(q, q)] - a[(p, p)]) / (two * apq);
+                let t = theta.signum() / (theta.abs() + (theta * theta + S::one()).sqrt());
+                let t = if theta == S::zero() { S::one() } else { t };
+                let c = S::one() / (t * t + S::one()).sqrt();
+                let s = t * c;
+                for k in 0..D {
+                    let akp = a[(k, p)];
+                    let akq = a[(k, q)];
+                    a[(k, p)] = c * akp - s * akq;
+                    a[(k, q)] = s * akp + c * akq;
+                }
+                for k in 0..D {
+                    let apk = a[(p, k)];
+                    let aqk = a[(q, k)];
+                    a[(p, k)] = c * apk - s * aqk;
+                    a[(q, k)] = s * apk + c * aqk;
+                }
+                for k in 0..D {
+                    let vkp = v[(k, p)];
+                    let vkq = v[(k, q)];
+                    v[(k, p)] = c * vkp - s * vkq;
+                    v[(k, q)] = s * vkp + c * vkq;
+                }
+            }
+        }
+    }
+    // Selection sort ascending (D is small).
+    let mut values = SVector::<S, D>::from_fn(|i, _| a[(i, i)]);
+    for i in 0..D {
+        let mut m = i;
+        for j in (i + 1)..D {
+            if values[j] < values[m] {
+                m = j;
+            }
+        }
+        if m != i {
+            values.swap_rows(i, m);
+            v.swap_columns(i, m);
+        }
+    }
+    (values, v)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -162,6 +231,18 @@ mod tests {
         assert_eq!(Cholesky::new(&nan), Err(NotPositiveDefinite { pivot: 2 }));
         let inf = Matrix3::<f64>::identity() * f64::INFINITY;
         assert!(Cholesky::new(&inf).is_err());
+    }
+
+    #[test]
+    fn jacobi_eigen_decomposes() {
+        let a =
+            nalgebra::Matrix4::new(4.0, 1.0, -2.0, 2.0, 1.0, 2.0, 0.0, 1.0, -2.0, 0.0, 3.0, -2.0, 2.0, 1.0, -2.0, -1.0);
+        let (w, v) = symmetric_eigen(&a, 20);
+        assert!((v * nalgebra::Matrix4::from_diagonal(&w) * v.transpose() - a).norm() < 1e-12);
+        assert!((v.transpose() * v - nalgebra::Matrix4::identity()).norm() < 1e-12);
+        assert!(w[0] <= w[1] && w[1] <= w[2] && w[2] <= w[3]);
+        let (w, _) = symmetric_eigen(&nalgebra::Matrix2::new(2.0, 0.0, 0.0, 1.0), 5);
+        assert_eq!(w, nalgebra::Vector2::new(1.0, 2.0));
     }
 
     #[test]

@@ -6,8 +6,7 @@
 use armbus_firmware::dynamics::{forward_dynamics, TaskInertia};
 use armbus_firmware::kinematics::{forward_kinematics, jacobian, Data};
 use armbus_firmware::law::{
-    pose_error, CartesianInertia, Controller, Gains, JointInertia, Law, LawError, Loads, Measured, Reference,
-    Weighting,
+    pose_error, CartesianInertia, Controller, Gains, JointInertia, Law, LawError, Loads, Measured, Reference, Weighting,
 };
 use armbus_firmware::linalg::Cholesky;
 use armbus_firmware::model::Model;
@@ -142,9 +141,10 @@ fn singular_mass_matrix_is_an_error() {
     let q = vec7::<f64>(&c["q"]);
     forward_kinematics(&model, &mut data, &q);
     let m = armbus_firmware::dynamics::crba(&model, &data);
-    check("M", "j3shoulder q0", &m.transpose().as_slice().to_vec(), &flat(&c["M"]), 1e-12);
+    check("M", "j3shoulder q0", m.transpose().as_slice(), &flat(&c["M"]), 1e-12);
     let reference = Reference::hold(&model, &mut data, &q);
-    for law in [Law::MinAcceleration, Law::Gauss, Law::khatib(), Law::LoadSensorFree { weighting: Weighting::Identity }] {
+    for law in [Law::MinAcceleration, Law::Gauss, Law::khatib(), Law::LoadSensorFree { weighting: Weighting::Identity }]
+    {
         let ctl = Controller::new(model, law, Gains::paper_sim2());
         let err = ctl.step(&mut data, &Measured::state(q, SVector::zeros()), &reference).unwrap_err();
         assert!(matches!(err, LawError::MassNotPositiveDefinite { .. }), "{err:?}");
