@@ -292,6 +292,12 @@ pub struct Robustness<S: RealField + Copy> {
     pub threshold: S,
     /// λ²_max: the damping at an exact singularity.
     pub max_damping: S,
+    /// ε_M, kg·m²: M is regularised to `M + μ I` for its solves (M⁻¹, Λ) when the estimate of its
+    /// smallest eigenvalue drops below this, as a small rotor inertia would. The default arm's M is
+    /// singular at the straight elbow (J3 and J5 coaxial, nothing between them).
+    pub mass_threshold: S,
+    /// μ_max, kg·m²: the regularisation at an exactly singular M.
+    pub mass_max_damping: S,
 }
 
 impl<S: RealField + Copy> Robustness<S> {
@@ -303,17 +309,28 @@ impl<S: RealField + Copy> Robustness<S> {
             Weighting::Inertia => nalgebra::convert(1e-2),
             Weighting::Identity | Weighting::Matrix(_) => nalgebra::convert(1e-3),
         };
-        Self { threshold: e, max_damping: e }
+        let m: S = nalgebra::convert(1e-4);
+        Self { threshold: e, max_damping: e, mass_threshold: m, mass_max_damping: m }
     }
 
-    /// `λ²` for the smallest-eigenvalue estimate `sigma`.
+    /// `λ²` for the smallest-eigenvalue estimate `sigma` of `J W⁻¹ Jᵀ`.
     pub fn damping(&self, sigma: S) -> S {
-        if !(sigma < self.threshold) || self.threshold <= S::zero() {
-            return S::zero();
-        }
-        let r = sigma.max(S::zero()) / self.threshold;
-        self.max_damping * (S::one() - r * r)
+        fade(sigma, self.threshold, self.max_damping)
     }
+
+    /// `μ` for the smallest-eigenvalue estimate `sigma` of M.
+    pub fn mass_damping(&self, sigma: S) -> S {
+        fade(sigma, self.mass_threshold, self.mass_max_damping)
+    }
+}
+
+/// `max (1 − (σ/ε)²)` below ε, 0 above.
+fn fade<S: RealField + Copy>(sigma: S, threshold: S, max: S) -> S {
+    if !(sigma < threshold) || threshold <= S::zero() {
+        return S::zero();
+    }
+    let r = sigma.max(S::zero()) / threshold;
+    max * (S::one() - r * r)
 }
 
 /// Why a control step produced no torque.
@@ -350,6 +367,9 @@ pub struct Command<S: RealField + Copy, const N: usize> {
     pub pose_error: Vector6<S>,
     /// The damped-least-squares λ² applied (0 away from singularities).
     pub damping: S,
+    /// The regularisation μ of M applied, kg·m² (0 unless M is near singular): a flag that the
+    /// model's M is not (numerically) positive definite here.
+    pub mass_damping: S,
 }
 
 /// Everything of the arm at one state that the laws read.
@@ -367,30 +387,40 @@ pub struct Terms<S: RealField + Copy, const N: usize> {
     pub task: TaskInertia<S, N>,
     /// C q̇ + g.
     pub nle_nm: SVector<S, N>,
+    /// The regularisation μ added to M for its solves (0 unless M is near singular).
+    pub mass_damping: S,
 }
 
 impl<S: RealField + Copy, const N: usize> Terms<S, N> {
-    /// Kinematics and dynamics at `(q, q̇)`.
+    /// Kinematics and dynamics at `(q, q̇)`. With `robust`, a near-singular M is regularised
+    /// (see [`Robustness::mass_threshold`]); without, it is an error.
     pub fn compute(
         model: &Model<S, N>,
         data: &mut Data<S, N>,
         q: &SVector<S, N>,
         qd: &SVector<S, N>,
+        robust: Option<&Robustness<S>>,
     ) -> Result<Self, LawError> {
+        let refuse = |NotPositiveDefinite { pivot }| LawError::MassNotPositiveDefinite { pivot };
         forward_kinematics(model, data, q);
         let jacobian = jacobian(data);
         let mass = crba(model, data);
-        let mass_chol = Cholesky::new(&mass)
-            .map_err(|NotPositiveDefinite { pivot }| LawError::MassNotPositiveDefinite { pivot })?;
+        let exact = Cholesky::new(&mass);
+        let (mass_chol, mass_damping) = match robust {
+            None => (exact.map_err(refuse)?, S::zero()),
+            Some(r) => {
+                let sigma = exact.map(|c| c.smallest_eigenvalue_bound()).unwrap_or_else(|_| S::zero());
+                let mu = r.mass_damping(sigma);
+                if mu > S::zero() {
+                    (Cholesky::new(&(mass + SMatrix::<S, N, N>::identity() * mu)).map_err(refuse)?, mu)
+                } else {
+                    (exact.map_err(refuse)?, S::zero())
+                }
+            }
+        };
         let task = TaskInertia::new(&mass_chol, &jacobian);
-        Ok(Self {
-            jacobian,
-            jdot_qd: jdot_qd(data, qd),
-            mass,
-            mass_chol,
-            task,
-            nle_nm: nonlinear_effects(model, data, qd),
-        })
+        let nle_nm = nonlinear_effects(model, data, qd);
+        Ok(Self { jacobian, jdot_qd: jdot_qd(data, qd), mass, mass_chol, task, nle_nm, mass_damping })
     }
 }
 
@@ -421,7 +451,7 @@ impl<S: RealField + Copy, const N: usize> WeightedPinv<S, N> {
             return Ok(Self { y, a: chol, damping: S::zero() });
         };
         let sigma = match Cholesky::new(&a) {
-            Ok(c) => smallest_eigenvalue_bound(&c),
+            Ok(c) => c.smallest_eigenvalue_bound(),
             Err(_) => S::zero(),
         };
         let damping = r.damping(sigma);
@@ -433,25 +463,6 @@ impl<S: RealField + Copy, const N: usize> WeightedPinv<S, N> {
     fn apply(&self, b: &Vector6<S>) -> SVector<S, N> {
         self.y * self.a.solve(b)
     }
-}
-
-/// An upper bound of the smallest eigenvalue of a factored SPD 6×6 matrix: the smaller of the
-/// smallest pivot and a Rayleigh quotient after inverse iteration.
-fn smallest_eigenvalue_bound<S: RealField + Copy>(c: &Cholesky<S, 6>) -> S {
-    let mut x = Vector6::<S>::from_fn(|i, _| nalgebra::convert(1.0 + 0.1 * i as f64));
-    x /= x.norm();
-    let mut est = S::max_value().unwrap_or_else(S::one);
-    for _ in 0..4 {
-        let y = c.solve(&x);
-        let ny = y.norm();
-        if !(ny > S::zero()) || !ny.is_finite() {
-            return S::zero();
-        }
-        // ‖x‖ = 1, so 1/‖A⁻¹x‖ ≥ λ_min.
-        est = S::one() / ny;
-        x = y / ny;
-    }
-    est.min(c.min_pivot())
 }
 
 /// A controller: the model, the law, its gains and options. Stateless between cycles; every call
@@ -487,7 +498,7 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
         if !inputs_finite(measured, reference) {
             return Err(LawError::NonFiniteInput);
         }
-        let terms = Terms::compute(&self.model, data, &measured.q_rad, &measured.qd_rad_s)?;
+        let terms = Terms::compute(&self.model, data, &measured.q_rad, &measured.qd_rad_s, self.robustness.as_ref())?;
         let x_err = pose_error(&data.tip_m, &data.tip_rotation, &reference.position_m, &reference.rotation);
         let (u, damping) = self.command(&terms, measured, reference, &x_err)?;
         let mut eta = terms.nle_nm;
@@ -499,7 +510,15 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
             return Err(LawError::NonFiniteOutput);
         }
         let (torque_nm, saturated) = saturate(&self.model, &tau);
-        Ok(Command { torque_nm, saturated, u_nm: u, eta_nm: eta, pose_error: x_err, damping })
+        Ok(Command {
+            torque_nm,
+            saturated,
+            u_nm: u,
+            eta_nm: eta,
+            pose_error: x_err,
+            damping,
+            mass_damping: terms.mass_damping,
+        })
     }
 
     /// The law's command u at precomputed terms (the step without η and saturation).

@@ -124,6 +124,25 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
         x
     }
 
+    /// An upper bound of the smallest eigenvalue of `A`: the smaller of the smallest pivot and
+    /// `1/‖A⁻¹x‖` after four steps of inverse iteration from a fixed unit vector.
+    pub fn smallest_eigenvalue_bound(&self) -> S {
+        let mut x = SVector::<S, D>::from_fn(|i, _| nalgebra::convert(1.0 + 0.1 * i as f64));
+        x /= x.norm();
+        let mut est = self.min_pivot();
+        for _ in 0..4 {
+            let y = self.solve(&x);
+            let ny = y.norm();
+            if !(ny > S::zero()) || !ny.is_finite() {
+                return S::zero();
+            }
+            // ‖x‖ = 1, so 1/‖A⁻¹x‖ ≥ λ_min.
+            est = est.min(S::one() / ny);
+            x = y / ny;
+        }
+        est
+    }
+
     /// `A⁻¹`, for the places that need the matrix itself (Λ = (J M⁻¹ Jᵀ)⁻¹).
     pub fn inverse(&self) -> SMatrix<S, D, D> {
         self.solve_matrix(&SMatrix::<S, D, D>::identity())

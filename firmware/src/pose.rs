@@ -91,7 +91,7 @@ mod tests {
         if angle < PI - 1e-9 {
             assert!((w - a * angle).norm() < tol, "{axis:?} {angle}: {w:?}");
         } else {
-            assert!((w.norm() - PI).abs() < tol);
+            assert!((w.norm() - angle).abs() < tol, "{axis:?} {angle}: |w| = {}", w.norm());
         }
     }
 

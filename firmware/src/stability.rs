@@ -138,7 +138,7 @@ pub fn modes_at<S: RealField + Copy, const N: usize>(
     configuration: usize,
 ) -> Result<Modes<S>, LawError> {
     let mut data = Data::<S, N>::default();
-    let terms = Terms::compute(model, &mut data, q, &SVector::zeros())?;
+    let terms = Terms::compute(model, &mut data, q, &SVector::zeros(), None)?;
     let mut out = Modes { modes: [None; 32], len: 0 };
     let make = |space, b: S, k: S| Mode {
         space,
@@ -320,7 +320,7 @@ mod tests {
         assert_eq!(modes.iter().filter(|m| m.space == Space::Task).count(), 6);
         // Min acceleration: rates nᵀM⁻¹B_jn and nᵀM⁻¹K_jn.
         let mut data = Data::default();
-        let terms = Terms::compute(&model, &mut data, &q0, &SVector::zeros()).unwrap();
+        let terms = Terms::compute(&model, &mut data, &q0, &SVector::zeros(), None).unwrap();
         let n = SVector::<f64, 7>::from_column_slice(&[1.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0]) / 2f64.sqrt();
         let g = Gains::<f64, 7>::paper_sim2();
         let want = (n.transpose() * terms.mass.try_inverse().unwrap() * g.joint_damping * n)[0];

@@ -97,6 +97,7 @@ fn run<S: RealField + Copy + Into<f64>>(tol: f64, tol_solve: f64) -> usize {
             ctl.robustness = Some(armbus_firmware::law::Robustness::default_for(&law.weighting()));
             let robust = ctl.step(&mut data, &measured, &reference).unwrap();
             assert_eq!(robust.damping, S::zero(), "{name} {key}");
+            assert_eq!(robust.mass_damping, S::zero(), "{name} {key}");
             // τ_a = u + C q̇ + g, clipped to the 1000 N·m limit of the URDF with a flag per joint.
             let raw = out.u_nm + out.eta_nm;
             for i in 0..7 {
@@ -124,8 +125,8 @@ fn laws_match_pinocchio_f32() {
     assert_eq!(run::<f32>(1e-4, 5e-4), 8);
 }
 
-/// The literal co-located shoulder (`r2_arm_j3shoulder.urdf`) at J2 = 0: M is singular. Every law
-/// must report it, never return NaN.
+/// The literal co-located shoulder (`r2_arm_j3shoulder.urdf`) at J2 = 0: M is singular. Every exact
+/// law reports it; the robust default regularises M and flags it (`mass_damping`); never a NaN.
 #[test]
 fn singular_mass_matrix_is_an_error() {
     let mut model = Model::<f64, 7>::r2();
@@ -145,9 +146,17 @@ fn singular_mass_matrix_is_an_error() {
     let reference = Reference::hold(&model, &mut data, &q);
     for law in [Law::MinAcceleration, Law::Gauss, Law::khatib(), Law::LoadSensorFree { weighting: Weighting::Identity }]
     {
-        let ctl = Controller::new(model, law, Gains::paper_sim2());
-        let err = ctl.step(&mut data, &Measured::state(q, SVector::zeros()), &reference).unwrap_err();
+        // Exact: an error naming the failing pivot.
+        let mut ctl = Controller::new(model, law, Gains::paper_sim2());
+        ctl.robustness = None;
+        let meas = Measured::state(q, SVector::zeros());
+        let err = ctl.step(&mut data, &meas, &reference).unwrap_err();
         assert!(matches!(err, LawError::MassNotPositiveDefinite { .. }), "{err:?}");
+        // Robust (the default): M regularised, flagged, torques finite.
+        let ctl = Controller::new(model, law, Gains::paper_sim2());
+        let out = ctl.step(&mut data, &meas, &reference).unwrap();
+        assert!(out.mass_damping > 0.0);
+        assert!(out.torque_nm.iter().all(|x| x.is_finite()));
     }
     assert!(forward_dynamics(&model, &data, &SVector::zeros(), &SVector::zeros()).is_err());
     // Away from J2 = 0 it is regular again.
