@@ -8,4 +8,7 @@
 
 pub mod budget;
 pub mod dbc;
+pub mod inspect;
 pub mod plant;
+pub mod scenario;
+pub mod urdf;

@@ -1,5 +1,6 @@
 //! The `armbus` command-line tool.
 
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 use armbus_protocol::timing::{budget, BitRates, BudgetConfig};
@@ -62,6 +63,42 @@ enum Command {
         #[arg(long)]
         check: bool,
     },
+    /// Kinematics and dynamics of an arm at one state: tip pose, M, C q̇, g, J, J̇q̇, Λ.
+    Dynamics {
+        /// URDF file (default: the built-in arm, `r2_arm.urdf`).
+        #[arg(long)]
+        urdf: Option<PathBuf>,
+        /// Tip frame (a link of the URDF); needed when the tree branches.
+        #[arg(long)]
+        tip: Option<String>,
+        /// Freeze this movable joint at 0 (repeatable), e.g. the fingers of a hand.
+        #[arg(long = "fix")]
+        fix: Vec<String>,
+        /// Joint positions, rad: v1,...,vN.
+        #[arg(long, allow_hyphen_values = true)]
+        q: String,
+        /// Joint speeds, rad/s: v1,...,vN (default 0).
+        #[arg(long, allow_hyphen_values = true)]
+        qd: Option<String>,
+        /// Gravity, m/s²: gx,gy,gz (default 0,0,-9.81).
+        #[arg(long, allow_hyphen_values = true)]
+        gravity: Option<String>,
+        /// Print JSON (stable keys) instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Gain check: is the sampled loop of a scenario's laws, gains and period stable?
+    Gains {
+        /// Built-in scenario name (paper-sim1, paper-sim2) or a TOML file.
+        #[arg(long)]
+        scenario: String,
+        /// Check at this control period instead of the scenario's, µs.
+        #[arg(long)]
+        period_us: Option<u32>,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
     /// Print the DBC file of the bus (the committed docs/armbus.dbc is its output for the default arm).
     Dbc {
         /// Number of joints; the default arm's torque scales for 7, 2^-8 N·m for every joint otherwise.
@@ -118,6 +155,8 @@ fn main() -> ExitCode {
             }
             ExitCode::SUCCESS
         }
+        Command::Dynamics { urdf, tip, fix, q, qd, gravity, json } => dynamics(urdf, tip, fix, q, qd, gravity, json),
+        Command::Gains { scenario, period_us, json } => gains(scenario, period_us, json),
         Command::Dbc { joints } => {
             let layout = if joints == 7 {
                 Ok(Layout::r2(BusKind::Fd { brs: true }))
@@ -135,5 +174,100 @@ fn main() -> ExitCode {
                 }
             }
         }
+    }
+}
+
+fn fail(cmd: &str, msg: impl std::fmt::Display) -> ExitCode {
+    eprintln!("armbus {cmd}: {msg}");
+    ExitCode::from(2)
+}
+
+fn dynamics(
+    urdf: Option<PathBuf>,
+    tip: Option<String>,
+    fix: Vec<String>,
+    q: String,
+    qd: Option<String>,
+    gravity: Option<String>,
+    json: bool,
+) -> ExitCode {
+    use armbus_sim::inspect::{arm, dynamics_report, dynamics_text, parse_list, MAX_JOINTS};
+    let chain = match arm(urdf.as_deref(), tip.as_deref(), &fix) {
+        Ok(c) => c,
+        Err(e) => return fail("dynamics", e),
+    };
+    let n = chain.len();
+    let q = match parse_list(&q) {
+        Ok(v) if v.len() == n => v,
+        Ok(v) => {
+            return fail(
+                "dynamics",
+                format!("--q has {} values, the arm has {n} joints ({})", v.len(), chain.joint_names.join(", ")),
+            )
+        }
+        Err(e) => return fail("dynamics", format!("--q: {e}")),
+    };
+    let qd = match qd.as_deref().map(parse_list) {
+        None => vec![0.0; n],
+        Some(Ok(v)) if v.len() == n => v,
+        Some(Ok(v)) => return fail("dynamics", format!("--qd has {} values, the arm has {n} joints", v.len())),
+        Some(Err(e)) => return fail("dynamics", format!("--qd: {e}")),
+    };
+    let gravity = match gravity.as_deref().map(parse_list) {
+        None => nalgebra::Vector3::new(0.0, 0.0, -9.81),
+        Some(Ok(v)) if v.len() == 3 => nalgebra::Vector3::new(v[0], v[1], v[2]),
+        Some(Ok(_)) => return fail("dynamics", "--gravity takes three values gx,gy,gz"),
+        Some(Err(e)) => return fail("dynamics", format!("--gravity: {e}")),
+    };
+    let report = armbus_sim::with_joints!(
+        n,
+        dynamics_report(&chain, gravity, &q, &qd),
+        Err(format!("{n} joints: 1..={MAX_JOINTS} are supported"))
+    );
+    match report {
+        Ok(r) => {
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r).unwrap_or_default());
+            } else {
+                print!("{}", dynamics_text(&r));
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => fail("dynamics", e),
+    }
+}
+
+fn gains(scenario: String, period_us: Option<u32>, json: bool) -> ExitCode {
+    use armbus_sim::inspect::{arm, gains_report, gains_text, MAX_JOINTS};
+    use armbus_sim::scenario::{Scenario, ScenarioError};
+    let s = match Scenario::load(&scenario) {
+        Ok(s) => s,
+        Err(e) => return fail("gains", e),
+    };
+    let chain = match arm(s.arm.urdf.as_deref(), s.arm.tip.as_deref(), &s.arm.fix) {
+        Ok(c) => c,
+        Err(e) => return fail("gains", format!("arm: {e}")),
+    };
+    let n = chain.len();
+    let report = armbus_sim::with_joints!(
+        n,
+        gains_report(&s, &chain, period_us),
+        Err(ScenarioError { field: "arm".into(), reason: format!("{n} joints: 1..={MAX_JOINTS} are supported") })
+    );
+    match report {
+        Ok(r) => {
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r).unwrap_or_default());
+            } else {
+                print!("{}", gains_text(&r));
+            }
+            let stable = r["laws"].as_array().is_some_and(|l| l.iter().all(|x| x["stable"].as_bool() == Some(true)));
+            if stable {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            }
+        }
+        Err(e) => fail("gains", e),
     }
 }

@@ -1,0 +1,436 @@
+//! Scenario files (TOML): the arm, the laws and gains, the control period, the start pose, the
+//! external forces and the duration. The bus, drive and fault sections come with the simulator.
+//!
+//! ```toml
+//! name = "paper-sim2"
+//! duration_s = 5.0
+//!
+//! [arm]                  # built-in "r2" (default) or a URDF
+//! builtin = "r2"         # or: urdf = "path/arm.urdf", tip = "tool0", fix = ["finger_joint1"]
+//! gravity = [0.0, 0.0, 0.0]
+//!
+//! [control]
+//! period_us = 100
+//! laws = ["min-accel", "gauss"]
+//!
+//! [gains]                # scalar = multiple of I, list = diagonal, list of lists = full matrix
+//! K = 200.0
+//! B = 80.0
+//! Kj = [0.0, 0.0, 200.0, 0.0, 0.0, 0.0, 0.0]
+//! Bj = [1.0, 1.0, 26.0, 1.0, 1.0, 1.0, 1.0]
+//!
+//! [start]
+//! q = [0.0, 0.0, 0.0, 1.5707963267948966, 0.0, 0.0, 0.0]
+//!
+//! [[force]]              # step at the tool, world axes
+//! kind = "step"
+//! t_s = 0.3
+//! wrench = [0.0, 0.0, 20.0, 0.0, 0.0, 0.0]
+//! ```
+//!
+//! Law names: `min-accel` (Eq 19, W = I), `gauss` (Eq 20, W = M), `eq17-identity`, `eq17-inertia`
+//! (Eq 17 through the general W path), `inverse-dynamics`, `khatib`, `impedance` (Eq 3, Ω = I),
+//! `hogan` (Ω = I). Unknown fields are errors that name the field.
+
+use std::path::{Path, PathBuf};
+
+use armbus_firmware::law::{Gains, Law, Weighting};
+use nalgebra::{Matrix6, SMatrix, SVector};
+use serde::Deserialize;
+
+/// A scenario file.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Name, used for output folders.
+    pub name: String,
+    /// Simulated time, s.
+    #[serde(default = "default_duration")]
+    pub duration_s: f64,
+    /// The arm.
+    #[serde(default)]
+    pub arm: ArmSpec,
+    /// Control period and laws.
+    pub control: ControlSpec,
+    /// Gains of both priorities.
+    pub gains: GainSpec,
+    /// Start configuration (also the joint reference and, through its tool pose, the Cartesian one).
+    pub start: StartSpec,
+    /// External wrenches at the tool.
+    #[serde(default, rename = "force")]
+    pub forces: Vec<ForceSpec>,
+    /// Extra configurations for the gain check (the start is always included).
+    #[serde(default)]
+    pub gain_check: GainCheckSpec,
+}
+
+fn default_duration() -> f64 {
+    5.0
+}
+
+/// `[arm]`.
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct ArmSpec {
+    /// `"r2"`, the default arm.
+    pub builtin: Option<String>,
+    /// A URDF file (relative to the scenario file).
+    pub urdf: Option<PathBuf>,
+    /// Tip frame of the URDF.
+    pub tip: Option<String>,
+    /// URDF joints to freeze.
+    #[serde(default)]
+    pub fix: Vec<String>,
+    /// Gravity, m/s² (default 0, 0, −9.81).
+    pub gravity: Option<[f64; 3]>,
+}
+
+/// `[control]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControlSpec {
+    /// Control period, µs.
+    pub period_us: u32,
+    /// Laws to run, by name.
+    pub laws: Vec<String>,
+}
+
+/// A gain: scalar (× I), diagonal, or full matrix.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum GainValue {
+    /// Multiple of the identity.
+    Scalar(f64),
+    /// Diagonal.
+    Diagonal(Vec<f64>),
+    /// Full matrix, row-major.
+    Matrix(Vec<Vec<f64>>),
+}
+
+/// `[gains]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GainSpec {
+    /// Cartesian stiffness.
+    #[serde(rename = "K")]
+    pub k: GainValue,
+    /// Cartesian damping.
+    #[serde(rename = "B")]
+    pub b: GainValue,
+    /// Joint stiffness.
+    #[serde(rename = "Kj", default = "zero_gain")]
+    pub kj: GainValue,
+    /// Joint damping.
+    #[serde(rename = "Bj")]
+    pub bj: GainValue,
+}
+
+fn zero_gain() -> GainValue {
+    GainValue::Scalar(0.0)
+}
+
+/// `[start]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StartSpec {
+    /// Joint positions, rad.
+    pub q: Vec<f64>,
+}
+
+/// `[[force]]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ForceSpec {
+    /// `"step"`.
+    pub kind: String,
+    /// Start time, s.
+    pub t_s: f64,
+    /// Wrench (N, N·m), world axes.
+    pub wrench: [f64; 6],
+}
+
+/// `[gain_check]`.
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct GainCheckSpec {
+    /// More joint configurations to check, rad.
+    #[serde(default)]
+    pub configurations: Vec<Vec<f64>>,
+}
+
+/// A scenario that cannot be used, naming the field.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScenarioError {
+    /// The field (dotted path) or the file.
+    pub field: String,
+    /// Why.
+    pub reason: String,
+}
+
+impl std::fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.field, self.reason)
+    }
+}
+
+impl std::error::Error for ScenarioError {}
+
+fn err(field: &str, reason: impl Into<String>) -> ScenarioError {
+    ScenarioError { field: field.into(), reason: reason.into() }
+}
+
+const PAPER_SIM1: &str = r#"
+name = "paper-sim1"
+duration_s = 5.0
+[arm]
+builtin = "r2"
+gravity = [0.0, 0.0, 0.0]
+[control]
+period_us = 100
+laws = ["min-accel", "gauss"]
+[gains]
+K = 200.0
+B = 80.0
+Kj = 0.0
+Bj = 1.0
+[start]
+q = [0.0, 0.0, 0.0, 1.5707963267948966, 0.0, 0.0, 0.0]
+[[force]]
+kind = "step"
+t_s = 0.1
+wrench = [0.0, 0.0, 20.0, 0.0, 0.0, 0.0]
+"#;
+
+const PAPER_SIM2: &str = r#"
+name = "paper-sim2"
+duration_s = 5.0
+[arm]
+builtin = "r2"
+gravity = [0.0, 0.0, 0.0]
+[control]
+period_us = 100
+laws = ["min-accel", "gauss"]
+[gains]
+K = 200.0
+B = 80.0
+Kj = [0.0, 0.0, 200.0, 0.0, 0.0, 0.0, 0.0]
+Bj = [1.0, 1.0, 26.0, 1.0, 1.0, 1.0, 1.0]
+[start]
+q = [0.0, 0.0, 0.0, 1.5707963267948966, 0.0, 0.0, 0.0]
+[[force]]
+kind = "step"
+t_s = 0.3
+wrench = [0.0, 0.0, 20.0, 0.0, 0.0, 0.0]
+"#;
+
+/// Names of the built-in scenarios.
+pub const BUILT_IN: [&str; 2] = ["paper-sim1", "paper-sim2"];
+
+impl Scenario {
+    /// Parses TOML text; `base` resolves a relative URDF path.
+    pub fn parse(text: &str, base: Option<&Path>) -> Result<Self, ScenarioError> {
+        let mut s: Scenario = toml::from_str(text).map_err(|e| {
+            let field = e.span().map(|sp| locate(text, sp.start)).unwrap_or_else(|| "scenario".into());
+            err(&field, e.message().to_string())
+        })?;
+        if let (Some(base), Some(u)) = (base, s.arm.urdf.as_ref()) {
+            if u.is_relative() {
+                s.arm.urdf = Some(base.join(u));
+            }
+        }
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// A built-in scenario by name, or a file.
+    pub fn load(name_or_path: &str) -> Result<Self, ScenarioError> {
+        match name_or_path {
+            "paper-sim1" => Self::parse(PAPER_SIM1, None),
+            "paper-sim2" => Self::parse(PAPER_SIM2, None),
+            path => {
+                let p = Path::new(path);
+                let text = std::fs::read_to_string(p).map_err(|e| {
+                    err(path, format!("cannot read ({e}); built-in scenarios are {}", BUILT_IN.join(", ")))
+                })?;
+                Self::parse(&text, p.parent())
+            }
+        }
+    }
+
+    fn validate(&self) -> Result<(), ScenarioError> {
+        if self.duration_s.is_nan() || self.duration_s <= 0.0 || !self.duration_s.is_finite() {
+            return Err(err("duration_s", "must be a positive number of seconds"));
+        }
+        if self.control.period_us == 0 {
+            return Err(err("control.period_us", "must be above 0"));
+        }
+        if self.control.laws.is_empty() {
+            return Err(err("control.laws", "name at least one law"));
+        }
+        for (i, l) in self.control.laws.iter().enumerate() {
+            if !LAW_NAMES.contains(&l.as_str()) {
+                return Err(err(
+                    &format!("control.laws[{i}]"),
+                    format!("unknown law `{l}`; known: {}", LAW_NAMES.join(", ")),
+                ));
+            }
+        }
+        match (&self.arm.builtin, &self.arm.urdf) {
+            (Some(_), Some(_)) => return Err(err("arm", "give either builtin or urdf, not both")),
+            (Some(b), None) if b != "r2" => return Err(err("arm.builtin", format!("unknown arm `{b}`; built-in: r2"))),
+            _ => {}
+        }
+        if self.start.q.iter().any(|x| !x.is_finite()) {
+            return Err(err("start.q", "must be finite numbers"));
+        }
+        for (i, f) in self.forces.iter().enumerate() {
+            if f.kind != "step" {
+                return Err(err(&format!("force[{i}].kind"), format!("unknown kind `{}`; known: step", f.kind)));
+            }
+            if !f.t_s.is_finite() || f.wrench.iter().any(|x| !x.is_finite()) {
+                return Err(err(&format!("force[{i}]"), "must be finite numbers"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Control period, s.
+    pub fn period_s(&self) -> f64 {
+        f64::from(self.control.period_us) * 1e-6
+    }
+
+    /// The gains for N joints.
+    pub fn gains<const N: usize>(&self) -> Result<Gains<f64, N>, ScenarioError> {
+        Ok(Gains {
+            stiffness: matrix::<6>(&self.gains.k, "gains.K")?,
+            damping: matrix::<6>(&self.gains.b, "gains.B")?,
+            joint_stiffness: matrix::<N>(&self.gains.kj, "gains.Kj")?,
+            joint_damping: matrix::<N>(&self.gains.bj, "gains.Bj")?,
+        })
+    }
+
+    /// Start configuration for N joints.
+    pub fn start<const N: usize>(&self) -> Result<SVector<f64, N>, ScenarioError> {
+        vector::<N>(&self.start.q, "start.q")
+    }
+
+    /// Start plus the extra gain-check configurations.
+    pub fn configurations<const N: usize>(&self) -> Result<Vec<SVector<f64, N>>, ScenarioError> {
+        let mut v = vec![self.start::<N>()?];
+        for (i, c) in self.gain_check.configurations.iter().enumerate() {
+            v.push(vector::<N>(c, &format!("gain_check.configurations[{i}]"))?);
+        }
+        Ok(v)
+    }
+}
+
+/// The law names a scenario may use.
+pub const LAW_NAMES: [&str; 8] =
+    ["min-accel", "gauss", "eq17-identity", "eq17-inertia", "inverse-dynamics", "khatib", "impedance", "hogan"];
+
+/// The law of a name (see [`LAW_NAMES`]).
+pub fn law<const N: usize>(name: &str) -> Option<Law<f64, N>> {
+    Some(match name {
+        "min-accel" => Law::MinAcceleration,
+        "gauss" => Law::Gauss,
+        "eq17-identity" => Law::LoadSensorFree { weighting: Weighting::Identity },
+        "eq17-inertia" => Law::LoadSensorFree { weighting: Weighting::Inertia },
+        "inverse-dynamics" => Law::inverse_dynamics(),
+        "khatib" => Law::khatib(),
+        "impedance" => Law::impedance(Matrix6::identity()),
+        "hogan" => Law::hogan(Matrix6::identity()),
+        _ => return None,
+    })
+}
+
+fn vector<const N: usize>(v: &[f64], field: &str) -> Result<SVector<f64, N>, ScenarioError> {
+    if v.len() != N {
+        return Err(err(field, format!("has {} values, the arm has {N} joints", v.len())));
+    }
+    Ok(SVector::from_column_slice(v))
+}
+
+fn matrix<const D: usize>(g: &GainValue, field: &str) -> Result<SMatrix<f64, D, D>, ScenarioError> {
+    let m = match g {
+        GainValue::Scalar(s) => SMatrix::<f64, D, D>::identity() * *s,
+        GainValue::Diagonal(d) => {
+            if d.len() != D {
+                return Err(err(field, format!("diagonal has {} values, {D} expected", d.len())));
+            }
+            SMatrix::<f64, D, D>::from_diagonal(&SVector::from_column_slice(d))
+        }
+        GainValue::Matrix(rows) => {
+            if rows.len() != D || rows.iter().any(|r| r.len() != D) {
+                return Err(err(field, format!("matrix must be {D}×{D}")));
+            }
+            SMatrix::<f64, D, D>::from_fn(|i, j| rows[i][j])
+        }
+    };
+    if m.iter().any(|x| !x.is_finite()) {
+        return Err(err(field, "must be finite"));
+    }
+    if (m - m.transpose()).amax() > 1e-12 * m.amax().max(1.0) {
+        return Err(err(field, "must be symmetric"));
+    }
+    if armbus_firmware::linalg::symmetric_eigen(&m, 40).0.iter().any(|&e| e < -1e-12 * m.amax().max(1.0)) {
+        return Err(err(field, "must be positive semi-definite"));
+    }
+    Ok(m)
+}
+
+/// The dotted key path at a byte offset of the TOML text (best effort: the table header and key).
+fn locate(text: &str, offset: usize) -> String {
+    let upto = &text[..offset.min(text.len())];
+    let mut table = String::new();
+    for line in upto.lines() {
+        let t = line.trim();
+        if t.starts_with('[') {
+            table = t.trim_matches(|c| c == '[' || c == ']').trim().to_string();
+        }
+    }
+    let line = upto.lines().last().unwrap_or("");
+    let key = line.split('=').next().unwrap_or("").trim();
+    match (table.is_empty(), key.is_empty() || key.starts_with('[')) {
+        (true, true) => "scenario".into(),
+        (true, false) => key.into(),
+        (false, true) => table,
+        (false, false) => format!("{table}.{key}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn built_ins_parse_and_carry_the_papers_gains() {
+        let s = Scenario::load("paper-sim2").unwrap();
+        let g = s.gains::<7>().unwrap();
+        assert_eq!(g, Gains::paper_sim2());
+        assert_eq!(Scenario::load("paper-sim1").unwrap().gains::<7>().unwrap(), Gains::paper_sim1());
+        assert!((s.period_s() - 1e-4).abs() < 1e-18);
+        assert_eq!(s.configurations::<7>().unwrap().len(), 1);
+    }
+
+    #[test]
+    fn errors_name_the_field() {
+        let bad = PAPER_SIM2.replace("period_us = 100", "period_us = \"fast\"");
+        let e = Scenario::parse(&bad, None).unwrap_err();
+        assert_eq!(e.field, "control.period_us", "{e}");
+        let bad = PAPER_SIM2.replace("laws = [\"min-accel\", \"gauss\"]", "laws = [\"pid\"]");
+        let e = Scenario::parse(&bad, None).unwrap_err();
+        assert_eq!(e.field, "control.laws[0]");
+        assert!(e.reason.contains("unknown law `pid`"));
+        let bad = PAPER_SIM2.replace("B = 80.0", "B = 80.0\nBogus = 1");
+        let e = Scenario::parse(&bad, None).unwrap_err();
+        assert!(e.reason.contains("unknown field `Bogus`"), "{e}");
+        let s =
+            Scenario::parse(&PAPER_SIM2.replace("Kj = [0.0, 0.0, 200.0, 0.0, 0.0, 0.0, 0.0]", "Kj = [1.0, 2.0]"), None)
+                .unwrap();
+        let e = s.gains::<7>().unwrap_err();
+        assert_eq!(e.field, "gains.Kj");
+        let s = Scenario::parse(&PAPER_SIM2.replace("K = 200.0", "K = -1.0"), None).unwrap();
+        assert!(s.gains::<7>().unwrap_err().reason.contains("semi-definite"));
+        assert!(Scenario::load("/no/such/file.toml").unwrap_err().reason.contains("built-in scenarios"));
+    }
+}
