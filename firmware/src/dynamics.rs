@@ -43,13 +43,16 @@ pub fn rnea<S: RealField + Copy, const N: usize>(
         let z = data.axis[i];
         alpha += z * qdd[i] + w.cross(&(z * qd[i]));
         w += z * qd[i];
+        p_prev = data.origin_m[i];
+        if !data.has_inertia[i] {
+            continue;
+        }
         let r = data.com_m[i] - data.origin_m[i];
         let ac = a + alpha.cross(&r) + w.cross(&w.cross(&r));
         let m = model.joints[i].body.mass_kg;
         let inertia = data.inertia_kgm2[i];
         force[i] = ac * m;
         moment[i] = inertia * alpha + w.cross(&(inertia * w)) + r.cross(&force[i]);
-        p_prev = data.origin_m[i];
     }
     let mut tau = SVector::<S, N>::zeros();
     let mut f_next = Vector3::zeros();
@@ -79,6 +82,16 @@ pub fn gravity<S: RealField + Copy, const N: usize>(model: &Model<S, N>, data: &
     rnea(model, data, &SVector::zeros(), &SVector::zeros(), &model.gravity_m_s2)
 }
 
+/// `m (|c|² I − c cᵀ)`: the inertia of a point mass m at c about the origin.
+fn parallel_axis<S: RealField + Copy>(c: &Vector3<S>, m: S) -> Matrix3<S> {
+    let mut out = c * c.transpose() * (-m);
+    let d = c.norm_squared() * m;
+    out.m11 += d;
+    out.m22 += d;
+    out.m33 += d;
+    out
+}
+
 /// Mass matrix by CRBA (after [`forward_kinematics`]).
 pub fn crba<S: RealField + Copy, const N: usize>(model: &Model<S, N>, data: &Data<S, N>) -> SMatrix<S, N, N> {
     let mut m_mat = SMatrix::<S, N, N>::zeros();
@@ -87,24 +100,26 @@ pub fn crba<S: RealField + Copy, const N: usize>(model: &Model<S, N>, data: &Dat
     let mut first = Vector3::zeros();
     let mut inertia_o = Matrix3::zeros();
     for j in (0..N).rev() {
-        let b = &model.joints[j].body;
-        let c = data.com_m[j];
-        let cx = c.cross_matrix();
-        mass += b.mass_kg;
-        first += c * b.mass_kg;
-        // Parallel axis about the world origin: I_o = I_c − m [c]ₓ².
-        inertia_o += data.inertia_kgm2[j] - cx * cx * b.mass_kg;
+        if data.has_inertia[j] {
+            let b = &model.joints[j].body;
+            let c = data.com_m[j];
+            mass += b.mass_kg;
+            first += c * b.mass_kg;
+            // Parallel axis about the world origin: I_o = I_c − m [c]ₓ² = I_c + m (|c|² I − c cᵀ).
+            inertia_o += data.inertia_kgm2[j] + parallel_axis(&c, b.mass_kg);
+        }
         if mass <= S::zero() {
             continue;
         }
         let zj = data.axis[j];
         let pj = data.origin_m[j];
         let com = first / mass;
-        let comx = com.cross_matrix();
-        let inertia_c = inertia_o + comx * comx * mass;
+        let inertia_c = inertia_o - parallel_axis(&com, mass);
         let force = zj.cross(&(com - pj)) * mass;
+        // Moment about the COM of the subtree; about pᵢ it gains (c − pᵢ) × F.
+        let n_c = inertia_c * zj + com.cross(&force);
         for i in 0..=j {
-            let n = inertia_c * zj + (com - data.origin_m[i]).cross(&force);
+            let n = n_c - data.origin_m[i].cross(&force);
             let v = data.axis[i].dot(&n);
             m_mat[(i, j)] = v;
             m_mat[(j, i)] = v;
@@ -155,10 +170,13 @@ pub fn forward_dynamics<S: RealField + Copy, const N: usize>(
 
 /// The operational-space quantities at the tool point: `Λ⁻¹ = J M⁻¹ Jᵀ` and, when it is
 /// invertible, the passive Cartesian inertia `Λ = (J M⁻¹ Jᵀ)⁻¹` (Eq 14).
+///
+/// With `M = L Lᵀ` and `Y = L⁻¹ Jᵀ`: `Λ⁻¹ = Yᵀ Y` (symmetric positive semi-definite by
+/// construction) and `M⁻¹ Jᵀ b = L⁻ᵀ (Y b)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TaskInertia<S: RealField + Copy, const N: usize> {
-    /// `M⁻¹ Jᵀ`, N×6.
-    pub minv_jt: SMatrix<S, N, 6>,
+    /// `Y = L⁻¹ Jᵀ`, N×6.
+    pub l_inv_jt: SMatrix<S, N, 6>,
     /// `Λ⁻¹ = J M⁻¹ Jᵀ`, 6×6 (always defined when M is).
     pub lambda_inv: SMatrix<S, 6, 6>,
 }
@@ -166,11 +184,14 @@ pub struct TaskInertia<S: RealField + Copy, const N: usize> {
 impl<S: RealField + Copy, const N: usize> TaskInertia<S, N> {
     /// From a factored M and the Jacobian.
     pub fn new(m_chol: &Cholesky<S, N>, jac: &SMatrix<S, 6, N>) -> Self {
-        let minv_jt = m_chol.solve_matrix(&jac.transpose());
-        let mut lambda_inv = jac * minv_jt;
-        // Symmetrise the roundoff away.
-        lambda_inv = (lambda_inv + lambda_inv.transpose()) * nalgebra::convert::<f64, S>(0.5);
-        Self { minv_jt, lambda_inv }
+        let l_inv_jt = m_chol.forward_solve_matrix(&jac.transpose());
+        let lambda_inv = l_inv_jt.tr_mul(&l_inv_jt);
+        Self { l_inv_jt, lambda_inv }
+    }
+
+    /// `M⁻¹ Jᵀ b` (`m_chol` the factor this was made from).
+    pub fn minv_jt_mul(&self, m_chol: &Cholesky<S, N>, b: &nalgebra::Vector6<S>) -> SVector<S, N> {
+        m_chol.back_solve(&(self.l_inv_jt * b))
     }
 
     /// `Λ`, or an error when J has lost rank (Λ⁻¹ singular).

@@ -30,6 +30,8 @@ pub struct Data<S: RealField + Copy, const N: usize> {
     pub com_m: [Vector3<S>; N],
     /// World inertia of each body about its centre of mass, kg·m².
     pub inertia_kgm2: [Matrix3<S>; N],
+    /// `true` for each body with mass or inertia (massless bodies are skipped by the dynamics).
+    pub has_inertia: [bool; N],
     /// Tool point, m.
     pub tip_m: Vector3<S>,
     /// Tool frame rotation.
@@ -44,6 +46,7 @@ impl<S: RealField + Copy, const N: usize> Default for Data<S, N> {
             axis: [Vector3::zeros(); N],
             com_m: [Vector3::zeros(); N],
             inertia_kgm2: [Matrix3::zeros(); N],
+            has_inertia: [false; N],
             tip_m: Vector3::zeros(),
             tip_rotation: Matrix3::identity(),
         }
@@ -65,15 +68,27 @@ pub fn forward_kinematics<S: RealField + Copy, const N: usize>(
 ) {
     let mut r = Matrix3::identity();
     let mut p = Vector3::zeros();
+    let identity = Matrix3::identity();
     for (i, j) in model.joints.iter().enumerate() {
         p += r * j.origin_translation_m;
-        r *= j.origin_rotation;
+        // Most URDF joints have rpy = 0: skip the product then.
+        if j.origin_rotation != identity {
+            r *= j.origin_rotation;
+        }
         data.axis[i] = r * j.axis;
         r *= axis_angle(&j.axis, q[i]);
         data.rotation[i] = r;
         data.origin_m[i] = p;
-        data.com_m[i] = p + r * j.body.com_m;
-        data.inertia_kgm2[i] = r * j.body.inertia_kgm2 * r.transpose();
+        let b = &j.body;
+        let has = b.mass_kg != S::zero() || b.inertia_kgm2 != Matrix3::zeros();
+        data.has_inertia[i] = has;
+        if has {
+            data.com_m[i] = p + r * b.com_m;
+            data.inertia_kgm2[i] = r * b.inertia_kgm2 * r.transpose();
+        } else {
+            data.com_m[i] = p;
+            data.inertia_kgm2[i] = Matrix3::zeros();
+        }
     }
     data.tip_m = p + r * model.tip_translation_m;
     data.tip_rotation = r * model.tip_rotation;

@@ -38,9 +38,11 @@
 //!
 //! **Singularity robustness** ([`Robustness`]): the 6×6 matrix `A = J W⁻¹ Jᵀ` is replaced by
 //! `A + λ² I`, where `λ² = λ²_max (1 − (σ/ε)²)` when the estimate σ of A's smallest eigenvalue falls
-//! below ε, and 0 otherwise (damped least squares, Nakamura / Chiaverini). σ is the smaller of the
-//! smallest Cholesky pivot and an inverse-iteration estimate, both upper bounds of the smallest
-//! eigenvalue. Away from singularities the law is exact; through one the torques stay bounded.
+//! below ε, and 0 otherwise (damped least squares, Nakamura / Chiaverini). σ = 1/trace(A⁻¹) from
+//! the Cholesky factor: a smooth lower bound of the smallest eigenvalue (within a factor 6), so
+//! the damping fades in smoothly and never too late. M is treated the same way
+//! ([`Robustness::mass_threshold`]). Away from singularities the law is exact; through one the
+//! torques stay bounded.
 
 // Every index below is a loop counter bounded by the const dimension it indexes.
 #![allow(clippy::indexing_slicing)]
@@ -383,7 +385,7 @@ pub struct Terms<S: RealField + Copy, const N: usize> {
     pub mass: SMatrix<S, N, N>,
     /// Cholesky factor of M.
     pub mass_chol: Cholesky<S, N>,
-    /// M⁻¹Jᵀ and Λ⁻¹.
+    /// `L⁻¹Jᵀ` and Λ⁻¹.
     pub task: TaskInertia<S, N>,
     /// C q̇ + g.
     pub nle_nm: SVector<S, N>,
@@ -424,9 +426,15 @@ impl<S: RealField + Copy, const N: usize> Terms<S, N> {
     }
 }
 
+/// `Y = W⁻¹ Jᵀ`, explicitly or (W = M) through the factor of M.
+enum WeightedJt<S: RealField + Copy, const N: usize> {
+    Explicit(SMatrix<S, N, 6>),
+    Inertia,
+}
+
 /// The factored `A = J W⁻¹ Jᵀ (+ λ² I)` and `Y = W⁻¹ Jᵀ`: `J_W⁺ b = Y A⁻¹ b`.
 struct WeightedPinv<S: RealField + Copy, const N: usize> {
-    y: SMatrix<S, N, 6>,
+    y: WeightedJt<S, N>,
     a: Cholesky<S, 6>,
     damping: S,
 }
@@ -436,32 +444,37 @@ impl<S: RealField + Copy, const N: usize> WeightedPinv<S, N> {
         let (y, a) = match weighting {
             Weighting::Identity => {
                 let jt = terms.jacobian.transpose();
-                (jt, terms.jacobian * jt)
+                (WeightedJt::Explicit(jt), terms.jacobian * jt)
             }
-            Weighting::Inertia => (terms.task.minv_jt, terms.task.lambda_inv),
+            Weighting::Inertia => (WeightedJt::Inertia, terms.task.lambda_inv),
             Weighting::Matrix(w) => {
                 let wc = Cholesky::new(w).map_err(|_| LawError::InertiaNotPositiveDefinite)?;
                 let y = wc.solve_matrix(&terms.jacobian.transpose());
-                (y, terms.jacobian * y)
+                let a = terms.jacobian * y;
+                (WeightedJt::Explicit(y), (a + a.transpose()) * nalgebra::convert::<f64, S>(0.5))
             }
         };
-        let a = (a + a.transpose()) * nalgebra::convert::<f64, S>(0.5);
         let Some(r) = robust else {
             let chol = Cholesky::new(&a).map_err(|_| LawError::TaskSingular)?;
             return Ok(Self { y, a: chol, damping: S::zero() });
         };
-        let sigma = match Cholesky::new(&a) {
-            Ok(c) => c.smallest_eigenvalue_bound(),
-            Err(_) => S::zero(),
-        };
+        let exact = Cholesky::new(&a);
+        let sigma = exact.as_ref().map(|c| c.smallest_eigenvalue_bound()).unwrap_or_else(|_| S::zero());
         let damping = r.damping(sigma);
-        let chol = Cholesky::new(&(a + Matrix6::identity() * damping)).map_err(|_| LawError::TaskSingular)?;
+        let chol = match exact {
+            Ok(c) if damping == S::zero() => c,
+            _ => Cholesky::new(&(a + Matrix6::identity() * damping)).map_err(|_| LawError::TaskSingular)?,
+        };
         Ok(Self { y, a: chol, damping })
     }
 
     /// `J_W⁺ b`.
-    fn apply(&self, b: &Vector6<S>) -> SVector<S, N> {
-        self.y * self.a.solve(b)
+    fn apply(&self, terms: &Terms<S, N>, b: &Vector6<S>) -> SVector<S, N> {
+        let x = self.a.solve(b);
+        match &self.y {
+            WeightedJt::Explicit(y) => y * x,
+            WeightedJt::Inertia => terms.task.minv_jt_mul(&terms.mass_chol, &x),
+        }
     }
 }
 
@@ -542,9 +555,9 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
                 // u = M J⁺ (ẍ* − Λ⁻¹ f* − J̇q̇) − M N M⁻¹ τ*, N s = s − J⁺ J s.
                 let pinv = WeightedPinv::new(&Weighting::Identity, terms, robust)?;
                 let s = terms.mass_chol.solve(&tau_star);
-                let ns = s - pinv.apply(&(j * s));
+                let ns = s - pinv.apply(terms, &(j * s));
                 let a = reference.acceleration - terms.task.lambda_inv * f_star - terms.jdot_qd;
-                Ok((m * (pinv.apply(&a) - ns), pinv.damping))
+                Ok((m * (pinv.apply(terms, &a) - ns), pinv.damping))
             }
             Law::Gauss => {
                 // u = Jᵀ [Λ (ẍ* − J̇q̇ + J M⁻¹ τ*) − f*] − τ*  (= −Jᵀf* − JᵀΛJ̇q̇ − N_Mᵀτ* + JᵀΛẍ*).
@@ -558,7 +571,7 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
                 let pinv = WeightedPinv::new(weighting, terms, robust)?;
                 let s = terms.mass_chol.solve(&tau_star);
                 let a = reference.acceleration - terms.jdot_qd - terms.task.lambda_inv * f_star;
-                Ok((m * (pinv.apply(&(a + j * s)) - s), pinv.damping))
+                Ok((m * (pinv.apply(terms, &(a + j * s)) - s), pinv.damping))
             }
             Law::General { omega, omega_joint, weighting, null_space, loads } => {
                 let pinv = WeightedPinv::new(weighting, terms, robust)?;
@@ -581,9 +594,9 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
                             .map_err(|_| LawError::InertiaNotPositiveDefinite)?
                             .solve(&(tau - tau_star)),
                     };
-                    s + pinv.apply(&(a - j * s))
+                    s + pinv.apply(terms, &(a - j * s))
                 } else {
-                    pinv.apply(&a)
+                    pinv.apply(terms, &a)
                 };
                 Ok((m * qdd - tau, pinv.damping))
             }

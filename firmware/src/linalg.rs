@@ -106,6 +106,34 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
         }
     }
 
+    /// `L⁻¹ B` (forward substitution) for a block of `C` right-hand sides.
+    pub fn forward_solve_matrix<const C: usize>(&self, b: &SMatrix<S, D, C>) -> SMatrix<S, D, C> {
+        let mut x = *b;
+        for c in 0..C {
+            for i in 0..D {
+                let mut s = x[(i, c)];
+                for k in 0..i {
+                    s -= self.l[(i, k)] * x[(k, c)];
+                }
+                x[(i, c)] = s / self.l[(i, i)];
+            }
+        }
+        x
+    }
+
+    /// `L⁻ᵀ y` (backward substitution).
+    pub fn back_solve(&self, y: &SVector<S, D>) -> SVector<S, D> {
+        let mut b = *y;
+        for i in (0..D).rev() {
+            let mut s = b[i];
+            for k in (i + 1)..D {
+                s -= self.l[(k, i)] * b[k];
+            }
+            b[i] = s / self.l[(i, i)];
+        }
+        b
+    }
+
     /// `A⁻¹ b`.
     pub fn solve(&self, b: &SVector<S, D>) -> SVector<S, D> {
         let mut x = *b;
@@ -124,23 +152,28 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
         x
     }
 
-    /// An upper bound of the smallest eigenvalue of `A`: the smaller of the smallest pivot and
-    /// `1/‖A⁻¹x‖` after four steps of inverse iteration from a fixed unit vector.
+    /// A lower bound of the smallest eigenvalue of `A`: `1 / trace(A⁻¹) = 1 / ‖L⁻¹‖²_F`, within a
+    /// factor D of it (`λ_min / D ≤ bound ≤ λ_min`). Smooth in A and cheap (one triangular
+    /// inverse, D³/6 multiply-adds), so a damping scheduled on it fades in smoothly.
     pub fn smallest_eigenvalue_bound(&self) -> S {
-        let mut x = SVector::<S, D>::from_fn(|i, _| nalgebra::convert(1.0 + 0.1 * i as f64));
-        x /= x.norm();
-        let mut est = self.min_pivot();
-        for _ in 0..4 {
-            let y = self.solve(&x);
-            let ny = y.norm();
-            if !(ny > S::zero()) || !ny.is_finite() {
-                return S::zero();
+        // Column by column of L⁻¹ (lower triangular): L x = e_c.
+        let mut sum = S::zero();
+        for c in 0..D {
+            let mut x = SVector::<S, D>::zeros();
+            for i in c..D {
+                let mut s = if i == c { S::one() } else { S::zero() };
+                for k in c..i {
+                    s -= self.l[(i, k)] * x[k];
+                }
+                x[i] = s / self.l[(i, i)];
+                sum += x[i] * x[i];
             }
-            // ‖x‖ = 1, so 1/‖A⁻¹x‖ ≥ λ_min.
-            est = est.min(S::one() / ny);
-            x = y / ny;
         }
-        est
+        if sum > S::zero() && sum.is_finite() {
+            S::one() / sum
+        } else {
+            S::zero()
+        }
     }
 
     /// `A⁻¹`, for the places that need the matrix itself (Λ = (J M⁻¹ Jᵀ)⁻¹).
@@ -237,6 +270,9 @@ mod tests {
         assert!((a * c.solve(&b) - b).norm() < 1e-14);
         assert!((a * c.inverse() - Matrix3::identity()).norm() < 1e-14);
         assert!(c.min_pivot() > 0.0);
+        let (w, _) = symmetric_eigen(&a, 20);
+        let bound = c.smallest_eigenvalue_bound();
+        assert!(bound <= w[0] && bound >= w[0] / 3.0, "{bound} vs {}", w[0]);
     }
 
     #[test]

@@ -94,6 +94,10 @@ pub struct GainReport<S: RealField + Copy> {
 
 /// Spectral radius of the held mode (β = Tβ', κ = T²κ').
 pub fn mode_spectral_radius<S: RealField + Copy>(beta: S, kappa: S) -> S {
+    if kappa == S::zero() {
+        // Eigenvalues 1 (free drift) and 1 − β, exactly.
+        return (S::one() - beta).abs().max(S::one());
+    }
     let half: S = nalgebra::convert(0.5);
     let t = nalgebra::convert::<f64, S>(2.0) - beta - kappa * half;
     let d = S::one() - beta + kappa * half;

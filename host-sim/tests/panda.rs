@@ -36,7 +36,8 @@ fn rows<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> Vec<f64> {
 fn panda() -> Model<f64, 7> {
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/data/panda");
     let fingers = ["panda_finger_joint1".to_string(), "panda_finger_joint2".to_string()];
-    let chain = urdf::load(std::path::Path::new(&format!("{dir}/panda.urdf")), Some("panda_hand_tcp"), &fingers).unwrap();
+    let chain =
+        urdf::load(std::path::Path::new(&format!("{dir}/panda.urdf")), Some("panda_hand_tcp"), &fingers).unwrap();
     assert_eq!(chain.joint_names, (1..=7).map(|i| format!("panda_joint{i}")).collect::<Vec<_>>());
     // The URDF's joint damping (0.003 N·m·s/rad) is read as viscous friction...
     assert!((chain.joints[0].friction.viscous_nm_s_rad - 0.003).abs() < 1e-15);

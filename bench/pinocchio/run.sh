@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# armbus' Eq 19 / Eq 20 control step (criterion) against pinocchio's C++ CRBA + non-linear effects +
+# frame Jacobian + classical acceleration on the same URDF, in one session; prints both medians and
+# the ratio. Needs network access to PyPI and Debian (first run only).
+#
+#   bash bench/pinocchio/run.sh            # venv in ${ARMBUS_PYENV:-/tmp/armbus-pin}
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+root="$(cd "$here/../.." && pwd)"
+venv="${ARMBUS_PYENV:-/tmp/armbus-pin}"
+
+if ! dpkg -s liburdfdom-headers-dev >/dev/null 2>&1; then
+    sudo_cmd=""; [ "$(id -u)" -ne 0 ] && sudo_cmd="sudo"
+    $sudo_cmd apt-get install -y -q liburdfdom-headers-dev g++ >/dev/null
+fi
+if [ ! -x "$venv/bin/python" ]; then
+    python3 -m venv "$venv"
+fi
+"$venv/bin/pip" install -q "pin==4.1.0" cmeel-eigen
+prefix="$("$venv/bin/python" -c 'import cmeel, os; print(os.path.join(os.path.dirname(cmeel.__file__), "..", "cmeel.prefix"))' 2>/dev/null || true)"
+[ -d "$prefix/include/pinocchio" ] || prefix="$(ls -d "$venv"/lib/python3*/site-packages/cmeel.prefix)"
+
+# The definitions of pinocchio's CMake config (pinocchioTargets.cmake); no -march=native (it breaks
+# Eigen's ABI against the shipped library).
+bin="$root/target/pinocchio_bench"
+g++ -std=c++17 -O3 -DNDEBUG \
+    -DBOOST_MPL_LIMIT_LIST_SIZE=30 -DBOOST_MPL_LIMIT_VECTOR_SIZE=30 -DBOOST_MPL_CFG_NO_PREPROCESSED_HEADERS \
+    -DBOOST_FUSION_INVOKE_MAX_ARITY=12 -DPINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION -DPINOCCHIO_WITH_URDFDOM \
+    -DPINOCCHIO_URDFDOM_HEADERS_MAJOR_VERSION=3 -DPINOCCHIO_URDFDOM_HEADERS_MINOR_VERSION=0 \
+    -DPINOCCHIO_URDFDOM_HEADERS_PATCH_VERSION=0 \
+    -I"$prefix/include" -I"$prefix/include/eigen3" "$here/pinocchio_bench.cpp" -o "$bin" \
+    -L"$prefix/lib" -Wl,-rpath,"$prefix/lib" -lpinocchio_default -lpinocchio_parsers -lurdfdom_model
+
+cd "$root"
+cargo bench -q -p armbus-firmware --bench control_step -- 'f64/' >/dev/null 2>&1
+pin_json="$("$bin" "$root/tests/data/r2-arm/r2_arm.urdf" tip)"
+cargo bench -q -p armbus-firmware --bench control_step -- 'f64/eq' >/dev/null 2>&1
+python3 - "$pin_json" <<'PY'
+import json, sys
+pin = json.loads(sys.argv[1])
+def median(name):
+    with open(f"target/criterion/{name}/new/estimates.json") as f:
+        return json.load(f)["median"]["point_estimate"]
+rows = {n: median(f"f64_{n}") for n in ["fk_jacobian", "jdot_qd", "crba", "rnea_nle", "eq19_step", "eq20_step"]}
+print(f"pinocchio {pin['pinocchio']} (C++, -O3): crba {pin['crba_ns']:.0f} ns, nle {pin['nle_ns']:.0f} ns, "
+      f"frame Jacobian {pin['frame_jacobian_ns']:.0f} ns, classical acceleration {pin['classical_acceleration_ns']:.0f} ns")
+print(f"pinocchio, the four calls together: {pin['four_calls_ns']:.0f} ns")
+for n, v in rows.items():
+    print(f"armbus f64 {n:12s} {v:8.0f} ns")
+for law in ["eq20_step", "eq19_step"]:
+    print(f"ratio pinocchio four calls / armbus {law} (dynamics included): {pin['four_calls_ns'] / rows[law]:.2f}x")
+PY
