@@ -54,7 +54,9 @@ fn bench_scalar<S: RealField + Copy>(c: &mut Criterion, tag: &str) {
     c.bench_function(&format!("{tag}/rnea_nle"), |b| {
         b.iter(|| black_box(nonlinear_effects(&model, black_box(&data), black_box(&xs[pick()].1))))
     });
-    let q0 = SVector::<S, 7>::from_column_slice(&[0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0].map(nalgebra::convert));
+    let q0 = SVector::<S, 7>::from_column_slice(
+        &[0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0].map(nalgebra::convert),
+    );
     let reference = Reference::hold(&model, &mut data, &q0);
     for (name, law) in [("eq19_step", Law::MinAcceleration), ("eq20_step", Law::Gauss)] {
         let ctl = Controller::new(model, law, Gains::paper_sim2());
