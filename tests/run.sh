@@ -36,6 +36,13 @@ if cargo run -q -p armbus-sim -- budget --bus classic --nominal 1000000 --joints
   exit 1
 fi
 
+step "gain check (armbus gains): the paper's gains need a 10 kHz loop"
+cargo run -q -p armbus-sim -- gains --scenario paper-sim2
+if cargo run -q -p armbus-sim -- gains --scenario paper-sim2 --period-us 1000 >/dev/null; then
+  echo "the paper's gains at 1 kHz must be refused" >&2
+  exit 1
+fi
+
 echo
 # One closing line over every test binary, for CI: "N passed, N failed".
 awk '/^test result:/ { p += $4; f += $6 } END { printf "armbus: %d passed, %d failed\n", p, f }' target/test-output.log
