@@ -32,7 +32,7 @@ g++ -std=c++17 -O3 -DNDEBUG \
     -L"$prefix/lib" -Wl,-rpath,"$prefix/lib" -lpinocchio_default -lpinocchio_parsers -lurdfdom_model
 
 cd "$root"
-cargo bench -q -p armbus-firmware --bench control_step -- 'f64/' >/dev/null 2>&1
+cargo bench -q -p armbus-firmware --bench control_step >/dev/null 2>&1
 pin_json="$("$bin" "$root/tests/data/r2-arm/r2_arm.urdf" tip)"
 cargo bench -q -p armbus-firmware --bench control_step -- 'f64/eq' >/dev/null 2>&1
 python3 - "$pin_json" <<'PY'
@@ -41,12 +41,14 @@ pin = json.loads(sys.argv[1])
 def median(name):
     with open(f"target/criterion/{name}/new/estimates.json") as f:
         return json.load(f)["median"]["point_estimate"]
-rows = {n: median(f"f64_{n}") for n in ["fk_jacobian", "jdot_qd", "crba", "rnea_nle", "eq19_step", "eq20_step"]}
+names = ["fk_jacobian", "jdot_qd", "crba", "rnea_nle", "eq19_step", "eq20_step"]
+rows = {n: median(f"f64_{n}") for n in names}
+rows32 = {n: median(f"f32_{n}") for n in names}
 print(f"pinocchio {pin['pinocchio']} (C++, -O3): crba {pin['crba_ns']:.0f} ns, nle {pin['nle_ns']:.0f} ns, "
       f"frame Jacobian {pin['frame_jacobian_ns']:.0f} ns, classical acceleration {pin['classical_acceleration_ns']:.0f} ns")
 print(f"pinocchio, the four calls together: {pin['four_calls_ns']:.0f} ns")
-for n, v in rows.items():
-    print(f"armbus f64 {n:12s} {v:8.0f} ns")
+for n in names:
+    print(f"armbus {n:12s} f64 {rows[n]:8.0f} ns   f32 {rows32[n]:8.0f} ns")
 for law in ["eq20_step", "eq19_step"]:
     print(f"ratio pinocchio four calls / armbus {law} (dynamics included): {pin['four_calls_ns'] / rows[law]:.2f}x")
 PY
