@@ -55,6 +55,12 @@ pub enum UrdfError {
     },
     /// No moving link has any mass.
     NoInertia,
+    /// A joint moves no mass at all (every link beyond it lacks an `<inertial>`): M would have a
+    /// zero row and column for it at every configuration.
+    MasslessSubtree {
+        /// The joint.
+        joint: String,
+    },
     /// The chain has a different number of joints than asked for.
     JointCount {
         /// Joints found.
@@ -83,6 +89,10 @@ impl std::fmt::Display for UrdfError {
             UrdfError::NoSuchJoint(j) => write!(f, "joint `{j}` (to fix) is not in this URDF"),
             UrdfError::BadInertial { link, reason } => write!(f, "link `{link}`: {reason}"),
             UrdfError::NoInertia => write!(f, "no moving link has an <inertial>: the mass matrix would be zero"),
+            UrdfError::MasslessSubtree { joint } => write!(
+                f,
+                "joint `{joint}` moves no mass (no link beyond it has an <inertial>): its row of M would be zero"
+            ),
             UrdfError::JointCount { found, expected } => {
                 write!(f, "the chain has {found} movable joints, {expected} expected")
             }
@@ -397,6 +407,14 @@ fn from_robot(robot: &Robot, tip: Option<&str>, fixed: &[String]) -> Result<Chai
     if joints.is_empty() || moving_mass <= 0.0 {
         return Err(UrdfError::NoInertia);
     }
+    // The most distal joints must carry something, or M is singular everywhere.
+    if let Some((k, _)) =
+        joints.iter().enumerate().rev().find(|(_, j)| j.body.mass_kg > 0.0 || j.body.inertia_kgm2 != Matrix3::zeros())
+    {
+        if let Some(name) = names.get(k + 1) {
+            return Err(UrdfError::MasslessSubtree { joint: name.clone() });
+        }
+    }
     Ok(Chain {
         joints,
         joint_names: names,
@@ -484,6 +502,13 @@ mod tests {
         let none = r#"<robot name="n"><link name="a"/><joint name="j" type="continuous"><parent link="a"/><child link="b"/>
             <axis xyz="0 0 1"/></joint><link name="b"/></robot>"#;
         assert_eq!(load_str(none, None, &[]), Err(UrdfError::NoInertia));
+        // The last link lacks its inertial: the last joint moves nothing.
+        let tail = r#"<robot name="t"><link name="a"/>
+            <joint name="j1" type="continuous"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/></joint>
+            <link name="b"><inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial></link>
+            <joint name="j2" type="continuous"><parent link="b"/><child link="c"/><axis xyz="0 1 0"/></joint>
+            <link name="c"/></robot>"#;
+        assert_eq!(load_str(tail, None, &[]), Err(UrdfError::MasslessSubtree { joint: "j2".into() }));
         assert!(matches!(load_str("<robot", None, &[]), Err(UrdfError::Parse(_))));
     }
 }
