@@ -1,0 +1,740 @@
+//! A simulated joint drive that speaks `docs/protocol.md` exactly: the state machine (§6), the
+//! cycle (§3: latch on SYNC, reply, apply the torque on receipt or at the next SYNC), end-to-end
+//! checks (§4), the emergency stop, fault frames, node commands, parameter access (§5, §7), the
+//! heartbeat, the watchdog and the safe behaviour (§6.3), and the malformed-frame rules (§10).
+//!
+//! The drive is a pure state machine over time: [`SimDrive::receive`] takes a frame at a time
+//! `now_us`, [`SimDrive::poll`] advances its timers (boot, heartbeat, watchdog, limits); both push
+//! the frames it sends into `out`. [`SimDrive::torque_nm`] is the torque it applies to its joint.
+//! By default it is an ideal torque source; [`DriveOptions`] adds a first-order torque lag and
+//! encoder quantisation.
+
+use armbus_protocol::node::{FaultCode, NodeCommand, NodeState, SafeMode};
+use armbus_protocol::params::{ParamId, ParamStore, ParamValue};
+use armbus_protocol::wire::acyclic::{FaultRepr, HeartbeatRepr};
+use armbus_protocol::wire::param::{ParamOp, ParamResponseRepr};
+use armbus_protocol::wire::state::StateRepr;
+use armbus_protocol::{e2e::SequenceChecker, BusKind, Error, Layout, Message, NodeId, RawFrame, Target};
+
+/// Optional non-idealities, all off by default.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct DriveOptions {
+    /// Time constant of a first-order lag between command and torque, s (0: none).
+    pub torque_lag_s: f64,
+    /// Encoder counts per revolution (0: the position is exact before the bus quantises it).
+    pub encoder_counts_per_rev: u32,
+    /// Time from power-on (or reset) to the boot heartbeat, µs.
+    pub boot_us: u64,
+}
+
+/// What the drive measures of its joint.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct JointSense {
+    /// Position, rad.
+    pub q_rad: f64,
+    /// Speed, rad/s.
+    pub qd_rad_s: f64,
+}
+
+/// Counters of what the drive saw (beyond the parameters `malformed_count` and `e2e_error_count`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct DriveStats {
+    /// Valid cycle (SYNC) frames answered.
+    pub replies: u64,
+    /// Commands applied.
+    pub commands: u64,
+    /// Cycles reported lost by the counter check.
+    pub lost_cycles: u64,
+    /// Frames dropped as malformed (§10), cyclic ones included.
+    pub malformed: u64,
+    /// Cyclic frames rejected by the end-to-end checks.
+    pub e2e_errors: u64,
+}
+
+/// One simulated drive.
+#[derive(Debug, Clone)]
+pub struct SimDrive {
+    node: NodeId,
+    options: DriveOptions,
+    params: ParamStore,
+    state: NodeState,
+    fault: FaultCode,
+    boot_done_us: Option<u64>,
+    next_heartbeat_us: u64,
+    seq: SequenceChecker,
+    sync_counter: Option<u8>,
+    consecutive_e2e: u32,
+    last_command_us: u64,
+    commanded_nm: f64,
+    pending_nm: Option<f64>,
+    limiting: bool,
+    applied_nm: f64,
+    last_update_us: u64,
+    sense: JointSense,
+    stats: DriveStats,
+}
+
+impl SimDrive {
+    /// A drive that powers on at time `now_us`, with `params` written over the defaults (as if
+    /// stored in its non-volatile memory: e.g. `joint_count`, `bus_mode`, `torque_lsb_exp`).
+    pub fn new(node: NodeId, now_us: u64, options: DriveOptions, params: &[(ParamId, ParamValue)]) -> Self {
+        let mut d = Self {
+            node,
+            options,
+            params: ParamStore::default(),
+            state: NodeState::Boot,
+            fault: FaultCode::None,
+            boot_done_us: None,
+            next_heartbeat_us: 0,
+            seq: SequenceChecker::new_u8(1),
+            sync_counter: None,
+            consecutive_e2e: 0,
+            last_command_us: now_us,
+            commanded_nm: 0.0,
+            pending_nm: None,
+            limiting: false,
+            applied_nm: 0.0,
+            last_update_us: now_us,
+            sense: JointSense::default(),
+            stats: DriveStats::default(),
+        };
+        d.power_on(now_us, params);
+        d
+    }
+
+    fn power_on(&mut self, now_us: u64, params: &[(ParamId, ParamValue)]) {
+        self.params = ParamStore::default();
+        self.params.set_internal(ParamId::NodeIdParam, ParamValue::U32(u32::from(self.node.get())));
+        for (id, v) in params {
+            self.params.set_internal(*id, *v);
+        }
+        self.state = NodeState::Boot;
+        self.fault = FaultCode::None;
+        self.boot_done_us = Some(now_us + self.options.boot_us);
+        self.seq.reset();
+        self.sync_counter = None;
+        self.consecutive_e2e = 0;
+        self.commanded_nm = 0.0;
+        self.pending_nm = None;
+    }
+
+    /// Node id.
+    pub fn node(&self) -> NodeId {
+        self.node
+    }
+
+    /// Current state.
+    pub fn state(&self) -> NodeState {
+        self.state
+    }
+
+    /// Active fault.
+    pub fn fault(&self) -> FaultCode {
+        self.fault
+    }
+
+    /// Parameters.
+    pub fn params(&self) -> &ParamStore {
+        &self.params
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> DriveStats {
+        self.stats
+    }
+
+    /// The layout this drive expects, from its parameters (`joint_count`, `bus_mode`, own
+    /// `torque_lsb_exp` for every slot: it only decodes its own).
+    pub fn layout(&self) -> Result<Layout, Error> {
+        let n = match self.params.get(ParamId::JointCount) {
+            ParamValue::U32(n) => n as usize,
+            _ => 7,
+        };
+        let kind = match self.params.get(ParamId::BusMode) {
+            ParamValue::U32(v) => BusKind::from_param(v).unwrap_or(BusKind::Classic),
+            _ => BusKind::Classic,
+        };
+        let exp = match self.params.get(ParamId::TorqueLsbExp) {
+            ParamValue::I32(e) => e as i8,
+            _ => -8,
+        };
+        Layout::uniform(kind, n, exp)
+    }
+
+    fn f32_param(&self, id: ParamId) -> f64 {
+        self.params.get(id).as_f64()
+    }
+
+    fn u32_param(&self, id: ParamId) -> u32 {
+        match self.params.get(id) {
+            ParamValue::U32(v) => v,
+            other => other.as_f64() as u32,
+        }
+    }
+
+    fn period_us(&self) -> u64 {
+        u64::from(self.u32_param(ParamId::ControlPeriodUs).max(1))
+    }
+
+    fn count_malformed(&mut self, cyclic: bool) {
+        self.stats.malformed += 1;
+        let m = self.u32_param(ParamId::MalformedCount).saturating_add(1);
+        self.params.set_internal(ParamId::MalformedCount, ParamValue::U32(m));
+        if cyclic {
+            self.count_e2e();
+        }
+    }
+
+    fn count_e2e(&mut self) {
+        self.stats.e2e_errors += 1;
+        let e = self.u32_param(ParamId::E2eErrorCount).saturating_add(1);
+        self.params.set_internal(ParamId::E2eErrorCount, ParamValue::U32(e));
+    }
+
+    fn emit(&self, msg: &Message, out: &mut Vec<RawFrame>) {
+        if let Ok(layout) = self.layout() {
+            if let Ok(f) = msg.to_raw(&layout) {
+                out.push(f);
+            }
+        }
+    }
+
+    fn enter_fault(&mut self, code: FaultCode, detail: u16, out: &mut Vec<RawFrame>) {
+        if self.state == NodeState::Boot {
+            return;
+        }
+        let next = code.resulting_state(self.state);
+        if next != self.state && self.state == NodeState::Operational {
+            self.seq.reset();
+        }
+        self.state = next;
+        self.fault = code;
+        self.params.set_internal(ParamId::ActiveFault, ParamValue::U32(code as u32));
+        self.pending_nm = None;
+        self.emit(&Message::Fault(self.node, FaultRepr { code, state: self.state, detail }), out);
+    }
+
+    fn set_state(&mut self, s: NodeState) {
+        if self.state == NodeState::Operational && s != NodeState::Operational {
+            self.seq.reset();
+            self.pending_nm = None;
+        }
+        if s == NodeState::Operational && self.state != NodeState::Operational {
+            self.seq.reset();
+            self.consecutive_e2e = 0;
+            self.commanded_nm = 0.0;
+            self.pending_nm = None;
+        }
+        if s == NodeState::PreOperational {
+            self.fault = FaultCode::None;
+            self.params.set_internal(ParamId::ActiveFault, ParamValue::U32(0));
+        }
+        self.state = s;
+    }
+
+    /// Advances the timers to `now_us` with the joint measured at `sense`: boot, heartbeat,
+    /// watchdog, position and velocity limits, the torque lag.
+    pub fn poll(&mut self, now_us: u64, sense: JointSense, out: &mut Vec<RawFrame>) {
+        self.update_torque(now_us);
+        self.sense = sense;
+        if let Some(t) = self.boot_done_us {
+            if now_us >= t {
+                self.boot_done_us = None;
+                self.emit(
+                    &Message::Heartbeat(self.node, HeartbeatRepr { state: NodeState::Boot, fault: FaultCode::None }),
+                    out,
+                );
+                self.state = NodeState::PreOperational;
+                self.next_heartbeat_us = now_us + 1000 * u64::from(self.u32_param(ParamId::HeartbeatPeriodMs));
+            }
+            return;
+        }
+        let hb_ms = self.u32_param(ParamId::HeartbeatPeriodMs);
+        if hb_ms > 0 && now_us >= self.next_heartbeat_us {
+            self.emit(&Message::Heartbeat(self.node, HeartbeatRepr { state: self.state, fault: self.fault }), out);
+            self.next_heartbeat_us = now_us + 1000 * u64::from(hb_ms);
+        }
+        if self.state == NodeState::Operational {
+            let limit = u64::from(self.u32_param(ParamId::WatchdogCycles)) * self.period_us();
+            let elapsed = now_us.saturating_sub(self.last_command_us);
+            if elapsed >= limit {
+                let periods = (elapsed / self.period_us()).min(u64::from(u16::MAX)) as u16;
+                self.enter_fault(FaultCode::Watchdog, periods, out);
+            }
+        }
+        if self.state != NodeState::Fault {
+            let (lo, hi) = (self.f32_param(ParamId::PositionMin), self.f32_param(ParamId::PositionMax));
+            if sense.q_rad < lo || sense.q_rad > hi {
+                self.enter_fault(FaultCode::PositionLimit, 0, out);
+            } else if sense.qd_rad_s.abs() > self.f32_param(ParamId::VelocityLimit) {
+                self.enter_fault(FaultCode::VelocityLimit, 0, out);
+            }
+        }
+    }
+
+    fn update_torque(&mut self, now_us: u64) {
+        let target = self.target_torque();
+        let dt = now_us.saturating_sub(self.last_update_us) as f64 * 1e-6;
+        self.last_update_us = now_us;
+        let tau = self.options.torque_lag_s;
+        self.applied_nm = if tau > 0.0 { target + (self.applied_nm - target) * (-dt / tau).exp() } else { target };
+    }
+
+    fn target_torque(&self) -> f64 {
+        let lim = self.f32_param(ParamId::TorqueLimit).abs();
+        match self.state {
+            NodeState::Operational => self.commanded_nm.clamp(-lim, lim),
+            NodeState::SafeState | NodeState::Fault => match SafeMode::from_raw(self.u32_param(ParamId::SafeMode)) {
+                Some(SafeMode::Damping) => {
+                    (-self.f32_param(ParamId::SafeDamping) * self.sense.qd_rad_s).clamp(-lim, lim)
+                }
+                _ => 0.0,
+            },
+            NodeState::Boot | NodeState::PreOperational => 0.0,
+        }
+    }
+
+    /// The torque the drive applies now, N·m (in safe state it depends on the last sensed speed).
+    pub fn torque_nm(&self) -> f64 {
+        if self.options.torque_lag_s > 0.0 {
+            self.applied_nm
+        } else {
+            self.target_torque()
+        }
+    }
+
+    fn sensed_position(&self) -> f64 {
+        let n = self.options.encoder_counts_per_rev;
+        if n == 0 {
+            return self.sense.q_rad;
+        }
+        let lsb = core::f64::consts::TAU / f64::from(n);
+        (self.sense.q_rad / lsb).round() * lsb
+    }
+
+    /// Handles a frame received at `now_us` (the drive sees every frame on the bus).
+    pub fn receive(&mut self, now_us: u64, frame: &RawFrame, out: &mut Vec<RawFrame>) {
+        self.update_torque(now_us);
+        if self.boot_done_us.is_some() {
+            // Boot: ignored; malformed frames are still counted.
+            if self.layout().and_then(|l| Message::from_fd_frame(&l, frame)).is_err() {
+                self.count_malformed(false);
+            }
+            return;
+        }
+        let Ok(layout) = self.layout() else { return };
+        let id = if frame.is_extended() { u16::MAX } else { u16::try_from(frame.raw_id()).unwrap_or(u16::MAX) };
+        let cyclic = (0x080..0x100).contains(&id);
+        let msg = match Message::from_fd_frame(&layout, frame) {
+            Ok(m) => m,
+            Err(_) => {
+                self.count_malformed(cyclic);
+                self.on_e2e_error(cyclic, out);
+                return;
+            }
+        };
+        match msg {
+            Message::Cycle { index, repr } => self.on_cycle(now_us, &layout, id, index, &repr, out),
+            Message::EmergencyStop(_) if self.state != NodeState::Fault => {
+                self.enter_fault(FaultCode::EmergencyStop, 0, out);
+            }
+            Message::NodeCommand(target, cmd) if target == Target::All || target == Target::Node(self.node) => {
+                self.on_command(now_us, cmd);
+            }
+            Message::ParamRequest(node, req) if node == self.node => {
+                let (status, value) = match req.op {
+                    ParamOp::Read => self.params.read(req.index),
+                    ParamOp::Write => self.params.write(req.index, req.value, self.state),
+                };
+                let resp = ParamResponseRepr { op: req.op, index: req.index, status, value };
+                self.emit(&Message::ParamResponse(self.node, resp), out);
+            }
+            _ => {}
+        }
+    }
+
+    fn on_e2e_error(&mut self, cyclic: bool, out: &mut Vec<RawFrame>) {
+        if !cyclic || self.state != NodeState::Operational {
+            return;
+        }
+        self.consecutive_e2e += 1;
+        if self.consecutive_e2e >= self.u32_param(ParamId::E2eErrorLimit) {
+            let n = self.consecutive_e2e.min(u32::from(u16::MAX)) as u16;
+            self.enter_fault(FaultCode::EndToEnd, n, out);
+        }
+    }
+
+    fn on_command(&mut self, now_us: u64, cmd: NodeCommand) {
+        if cmd == NodeCommand::ResetNode {
+            self.power_on(now_us, &[]);
+            return;
+        }
+        if let Ok(next) = self.state.on_command(cmd) {
+            if next == NodeState::Operational && self.state != NodeState::Operational {
+                self.last_command_us = now_us;
+            }
+            self.set_state(next);
+        }
+    }
+
+    fn on_cycle(
+        &mut self,
+        now_us: u64,
+        layout: &Layout,
+        id: u16,
+        index: u8,
+        repr: &armbus_protocol::wire::cycle::CycleRepr,
+        out: &mut Vec<RawFrame>,
+    ) {
+        // End-to-end: the SYNC's counter in sequence; later frames of a classic cycle must carry it.
+        if index == 0 {
+            match self.seq.check(id, repr.counter) {
+                Ok(fresh) => {
+                    self.stats.lost_cycles += u64::from(fresh.lost);
+                    self.sync_counter = Some(repr.counter);
+                }
+                Err(_) => {
+                    self.count_e2e();
+                    self.on_e2e_error(true, out);
+                    return;
+                }
+            }
+        } else if self.sync_counter != Some(repr.counter) {
+            self.count_e2e();
+            self.on_e2e_error(true, out);
+            return;
+        }
+        self.consecutive_e2e = 0;
+        let timing_next_sync = self.u32_param(ParamId::CommandTiming) == 1;
+        if index == 0 {
+            // SYNC: a command held for the next SYNC takes effect now; latch and reply.
+            if let Some(t) = self.pending_nm.take() {
+                self.commanded_nm = t;
+            }
+            let torque_fixed = layout.measured_torque(self.node);
+            let q = self.sensed_position();
+            let (st, sat) = match StateRepr::from_physical(
+                repr.counter,
+                self.state,
+                self.limiting,
+                q,
+                self.sense.qd_rad_s,
+                self.torque_nm(),
+                torque_fixed,
+            ) {
+                Ok(v) => v,
+                Err(_) => return,
+            };
+            let mut st = st;
+            st.limit |= sat.position || sat.velocity || sat.torque;
+            self.emit(&Message::State(self.node, st), out);
+            self.stats.replies += 1;
+        }
+        // The command, if this frame carries this drive's slot.
+        let (frame_k, slot) = layout.cycle_slot(self.node);
+        if usize::from(index) != frame_k || self.state != NodeState::Operational {
+            return;
+        }
+        let Some(raw) = repr.torques().get(slot) else { return };
+        let torque = layout.command_torque(self.node).decode::<f64>(i32::from(*raw));
+        let lim = self.f32_param(ParamId::TorqueLimit).abs();
+        self.limiting = torque.abs() > lim;
+        self.last_command_us = now_us;
+        self.stats.commands += 1;
+        if timing_next_sync {
+            self.pending_nm = Some(torque);
+        } else {
+            self.commanded_nm = torque;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use armbus_protocol::params::ParamStatus;
+    use armbus_protocol::wire::acyclic::{EmergencyStopRepr, StopReason};
+    use armbus_protocol::wire::cycle::CycleRepr;
+    use armbus_protocol::wire::param::ParamRequestRepr;
+
+    const T: u64 = 1000;
+
+    fn fd() -> Layout {
+        Layout::r2(BusKind::Fd { brs: true })
+    }
+
+    fn node(n: u8) -> NodeId {
+        NodeId::new(n).unwrap()
+    }
+
+    fn drive(n: u8, layout: &Layout) -> SimDrive {
+        let exp = layout.torque_lsb_exp(node(n));
+        SimDrive::new(
+            node(n),
+            0,
+            DriveOptions { boot_us: 5000, ..Default::default() },
+            &[
+                (ParamId::BusMode, ParamValue::U32(layout.kind().param_value())),
+                (ParamId::JointCount, ParamValue::U32(layout.joints() as u32)),
+                (ParamId::TorqueLsbExp, ParamValue::I32(i32::from(exp))),
+            ],
+        )
+    }
+
+    /// The cycle frames of counter `c` with torques `tau` (N·m) for every joint.
+    fn cycle(layout: &Layout, c: u8, tau: &[f64]) -> Vec<RawFrame> {
+        let raw: Vec<i16> = layout
+            .nodes()
+            .zip(tau)
+            .map(|(n, t)| layout.command_torque(n).encode(*t, "t").unwrap().raw as i16)
+            .collect();
+        (0..layout.cycle_frames())
+            .map(|k| {
+                let lo = if layout.is_fd() { 0 } else { 3 * k };
+                let hi = if layout.is_fd() { raw.len() } else { (3 * k + 3).min(raw.len()) };
+                let repr = CycleRepr::new(c, &raw[lo..hi]).unwrap();
+                Message::Cycle { index: k as u8, repr }.to_raw(layout).unwrap()
+            })
+            .collect()
+    }
+
+    fn msgs(layout: &Layout, out: &[RawFrame]) -> Vec<Message> {
+        out.iter().map(|f| Message::from_fd_frame(layout, f).unwrap()).collect()
+    }
+
+    fn boot(d: &mut SimDrive, layout: &Layout) -> u64 {
+        let mut out = Vec::new();
+        d.poll(1000, JointSense::default(), &mut out);
+        assert!(out.is_empty(), "still booting");
+        // In boot a SYNC is not answered.
+        d.receive(1000, &cycle(layout, 0, &[0.0; 7])[0], &mut out);
+        assert!(out.is_empty());
+        d.poll(5000, JointSense::default(), &mut out);
+        assert_eq!(
+            msgs(layout, &out),
+            [Message::Heartbeat(d.node(), HeartbeatRepr { state: NodeState::Boot, fault: FaultCode::None })]
+        );
+        assert_eq!(d.state(), NodeState::PreOperational);
+        5000
+    }
+
+    fn command(d: &mut SimDrive, layout: &Layout, t: u64, cmd: NodeCommand) {
+        let f = Message::NodeCommand(Target::All, cmd).to_raw(layout).unwrap();
+        d.receive(t, &f, &mut Vec::new());
+    }
+
+    #[test]
+    fn boot_sync_reply_enable_and_torque() {
+        let l = fd();
+        let mut d = drive(3, &l);
+        let mut t = boot(&mut d, &l);
+        let mut out = Vec::new();
+        let sense = JointSense { q_rad: 0.25, qd_rad_s: -0.5 };
+        d.poll(t, sense, &mut out);
+        // Pre-operational: reply, torque ignored.
+        d.receive(t, &cycle(&l, 10, &[1.0; 7])[0], &mut out);
+        let m = msgs(&l, &out);
+        let Message::State(n, st) = m[0] else { panic!("{m:?}") };
+        assert_eq!((n, st.counter, st.state), (node(3), 10 & 0xF, NodeState::PreOperational));
+        assert_eq!(st.position_rad::<f64>(), 0.25);
+        assert_eq!(st.velocity_rad_s::<f64>(), -0.5);
+        assert_eq!(d.torque_nm(), 0.0);
+        // Enable: the command is applied on receipt.
+        command(&mut d, &l, t, NodeCommand::Enable);
+        assert_eq!(d.state(), NodeState::Operational);
+        for c in 11..20u8 {
+            t += T;
+            out.clear();
+            d.poll(t, sense, &mut out);
+            d.receive(t, &cycle(&l, c, &[0.5, 0.0, 2.5, 0.0, 0.0, 0.0, 0.0])[0], &mut out);
+            assert_eq!(d.torque_nm(), 2.5);
+            let Message::State(_, st) = msgs(&l, &out)[0] else { panic!() };
+            assert_eq!((st.counter, st.state), (c & 0xF, NodeState::Operational));
+        }
+        assert_eq!(d.stats().commands, 9);
+        // Disable: back to zero torque.
+        command(&mut d, &l, t, NodeCommand::Disable);
+        assert_eq!((d.state(), d.torque_nm()), (NodeState::PreOperational, 0.0));
+    }
+
+    #[test]
+    fn watchdog_puts_the_drive_in_safe_state_with_damping() {
+        let l = fd();
+        let mut d = drive(1, &l);
+        let mut t = boot(&mut d, &l);
+        command(&mut d, &l, t, NodeCommand::Enable);
+        let sense = JointSense { q_rad: 0.0, qd_rad_s: 2.0 };
+        let mut out = Vec::new();
+        d.receive(t, &cycle(&l, 0, &[3.0; 7])[0], &mut out);
+        assert_eq!(d.torque_nm(), 3.0);
+        // The controller stops: after watchdog_cycles (3) periods, safe state.
+        for _ in 0..2 {
+            t += T;
+            d.poll(t, sense, &mut out);
+            assert_eq!(d.state(), NodeState::Operational);
+        }
+        out.clear();
+        t += T;
+        d.poll(t, sense, &mut out);
+        assert_eq!(d.state(), NodeState::SafeState);
+        assert!(msgs(&l, &out).contains(&Message::Fault(
+            node(1),
+            FaultRepr { code: FaultCode::Watchdog, state: NodeState::SafeState, detail: 3 }
+        )));
+        // Safe behaviour: damping 1 N·m·s/rad.
+        assert_eq!(d.torque_nm(), -2.0);
+        // Torque commands are ignored now, SYNC still answered; enable is refused.
+        out.clear();
+        d.receive(t, &cycle(&l, 1, &[3.0; 7])[0], &mut out);
+        assert_eq!(d.torque_nm(), -2.0);
+        assert_eq!(out.len(), 1);
+        command(&mut d, &l, t, NodeCommand::Enable);
+        assert_eq!(d.state(), NodeState::SafeState);
+        command(&mut d, &l, t, NodeCommand::ResetFault);
+        assert_eq!((d.state(), d.fault()), (NodeState::PreOperational, FaultCode::None));
+    }
+
+    #[test]
+    fn malformed_and_stale_frames_are_counted_and_never_acted_on() {
+        let l = fd();
+        let mut d = drive(2, &l);
+        let t = boot(&mut d, &l);
+        command(&mut d, &l, t, NodeCommand::Enable);
+        let mut out = Vec::new();
+        d.receive(t, &cycle(&l, 5, &[1.0; 7])[0], &mut out);
+        assert_eq!(d.torque_nm(), 1.0);
+        // Bad CRC.
+        let good = cycle(&l, 6, &[4.0; 7]).remove(0);
+        let mut bytes = good.payload().to_vec();
+        bytes[0] ^= 0x55;
+        let bad = RawFrame::new_standard(0x080, &bytes, true, true).unwrap();
+        out.clear();
+        d.receive(t, &bad, &mut out);
+        assert!(out.is_empty());
+        assert_eq!(d.torque_nm(), 1.0);
+        // Repeated counter: rejected.
+        d.receive(t, &cycle(&l, 5, &[4.0; 7])[0], &mut out);
+        assert!(out.is_empty());
+        assert_eq!(d.torque_nm(), 1.0);
+        // Classic frame on the FD bus, wrong length, unknown id.
+        d.receive(t, &RawFrame::new_standard(0x080, &bytes[..8], false, false).unwrap(), &mut out);
+        d.receive(t, &RawFrame::new_standard(0x555, &[1, 2], false, false).unwrap(), &mut out);
+        assert_eq!(d.params().get(ParamId::MalformedCount), ParamValue::U32(3));
+        // Three consecutive rejected cycle frames: safe state, fault end_to_end.
+        assert_eq!(d.state(), NodeState::SafeState, "bad CRC, repeat, wrong format = 3 e2e errors");
+        assert_eq!(d.fault(), FaultCode::EndToEnd);
+        assert_eq!(d.params().get(ParamId::E2eErrorCount), ParamValue::U32(3));
+    }
+
+    #[test]
+    fn parameters_emergency_stop_and_classic_layout() {
+        let l = Layout::r2(BusKind::Classic);
+        let mut d = drive(5, &l);
+        let t = boot(&mut d, &l);
+        let req = |op, index, value| {
+            Message::ParamRequest(node(5), ParamRequestRepr { op, index, value }).to_raw(&l).unwrap()
+        };
+        let mut out = Vec::new();
+        d.receive(t, &req(ParamOp::Write, 0x01, 25.0f32.to_bits()), &mut out);
+        d.receive(t, &req(ParamOp::Read, 0x01, 0), &mut out);
+        d.receive(t, &req(ParamOp::Write, 0x10, 7), &mut out);
+        d.receive(t, &req(ParamOp::Read, 0x7F, 0), &mut out);
+        let got: Vec<(ParamStatus, u32)> = msgs(&l, &out)
+            .into_iter()
+            .map(|m| match m {
+                Message::ParamResponse(_, r) => (r.status, r.value),
+                other => panic!("{other:?}"),
+            })
+            .collect();
+        assert_eq!(
+            got,
+            [
+                (ParamStatus::Ok, 25.0f32.to_bits()),
+                (ParamStatus::Ok, 25.0f32.to_bits()),
+                (ParamStatus::ReadOnly, 1),
+                (ParamStatus::UnknownParam, 0)
+            ]
+        );
+        // A request for another drive is not answered.
+        out.clear();
+        d.receive(
+            t,
+            &Message::ParamRequest(node(4), ParamRequestRepr { op: ParamOp::Read, index: 1, value: 0 })
+                .to_raw(&l)
+                .unwrap(),
+            &mut out,
+        );
+        assert!(out.is_empty());
+        // Pre-op parameters are refused in operational.
+        command(&mut d, &l, t, NodeCommand::Enable);
+        d.receive(t, &req(ParamOp::Write, 0x03, 5), &mut out);
+        let Message::ParamResponse(_, r) = msgs(&l, &out)[0] else { panic!() };
+        assert_eq!(r.status, ParamStatus::WrongState);
+        // Classic: joint 5 sits in frame 1, slot 1; applied on receipt of that frame.
+        out.clear();
+        let frames = cycle(&l, 1, &[0.0, 0.0, 0.0, 0.0, 7.5, 0.0, 0.0]);
+        assert_eq!(frames.len(), 3);
+        d.receive(t, &frames[0], &mut out);
+        assert_eq!(d.torque_nm(), 0.0);
+        d.receive(t, &frames[1], &mut out);
+        assert_eq!(d.torque_nm(), 7.5);
+        // Emergency stop: safe state at once, fault frame.
+        out.clear();
+        let stop =
+            Message::EmergencyStop(EmergencyStopRepr { reason: StopReason::Operator, source: 0 }).to_raw(&l).unwrap();
+        d.receive(t, &stop, &mut out);
+        assert_eq!(d.state(), NodeState::SafeState);
+        assert!(matches!(msgs(&l, &out)[0], Message::Fault(_, FaultRepr { code: FaultCode::EmergencyStop, .. })));
+    }
+
+    #[test]
+    fn command_at_next_sync_and_torque_limit() {
+        let l = fd();
+        let mut d = SimDrive::new(
+            node(1),
+            0,
+            DriveOptions::default(),
+            &[
+                (ParamId::BusMode, ParamValue::U32(2)),
+                (ParamId::CommandTiming, ParamValue::U32(1)),
+                (ParamId::TorqueLimit, ParamValue::F32(2.0)),
+            ],
+        );
+        let mut out = Vec::new();
+        d.poll(0, JointSense::default(), &mut out);
+        command(&mut d, &l, 0, NodeCommand::Enable);
+        d.receive(0, &cycle(&l, 0, &[1.5; 7])[0], &mut out);
+        assert_eq!(d.torque_nm(), 0.0, "held until the next SYNC");
+        d.receive(T, &cycle(&l, 1, &[5.0; 7])[0], &mut out);
+        assert_eq!(d.torque_nm(), 1.5);
+        d.receive(2 * T, &cycle(&l, 2, &[0.0; 7])[0], &mut out);
+        assert_eq!(d.torque_nm(), 2.0, "5 N·m clamped to the 2 N·m limit");
+    }
+
+    #[test]
+    fn garbage_never_panics() {
+        let l = fd();
+        let mut d = drive(1, &l);
+        let mut out = Vec::new();
+        let mut x: u64 = 20261213;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        for k in 0..200_000u64 {
+            let len = [0usize, 1, 2, 4, 8, 12, 16, 64][(next() % 8) as usize];
+            let bytes: Vec<u8> = (0..len).map(|_| next() as u8).collect();
+            let id = (next() % 0x800) as u16;
+            let fd = next() % 2 == 0;
+            if let Some(f) = RawFrame::new_standard(id, &bytes, fd, fd) {
+                d.receive(k * 10, &f, &mut out);
+            }
+            d.poll(k * 10, JointSense { q_rad: 0.1, qd_rad_s: 0.0 }, &mut out);
+            assert!(d.torque_nm().is_finite());
+            out.clear();
+        }
+        assert!(d.stats().malformed > 100_000);
+    }
+}
