@@ -206,6 +206,78 @@ pub fn modes_at<S: RealField + Copy, const N: usize>(
     Ok(out)
 }
 
+/// The largest x > 0 with `stable(x)`, by doubling then bisection, for a quantity whose natural
+/// scale is `1/rate` (0 when nothing is stable or the rate is 0).
+fn largest<S: RealField + Copy>(stable: impl Fn(S) -> bool, rate: S) -> S {
+    if !(rate > S::zero()) {
+        return S::zero();
+    }
+    let mut hi = S::one() / rate;
+    let mut lo = S::zero();
+    // Find an unstable upper end.
+    for _ in 0..60 {
+        if !stable(hi) {
+            break;
+        }
+        lo = hi;
+        hi *= nalgebra::convert(2.0);
+    }
+    for _ in 0..80 {
+        let mid = (lo + hi) * nalgebra::convert(0.5);
+        if stable(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
+}
+
+/// Largest root modulus of the monic quadratic `z² + p z + q`.
+fn quadratic_radius<S: RealField + Copy>(p: S, q: S) -> S {
+    let half: S = nalgebra::convert(0.5);
+    let disc = p * p - q * nalgebra::convert(4.0);
+    if disc >= S::zero() {
+        let r = disc.sqrt();
+        ((-p + r) * half).abs().max(((-p - r) * half).abs())
+    } else {
+        q.abs().sqrt()
+    }
+}
+
+/// Spectral radius of the held mode when the command also arrives one period late (the bus
+/// runtime's transport delay, `docs/protocol.md` §3.3): the map of `(x, T v, T² a_prev)` is
+/// `[[1, 1, ½], [0, 1, 1], [−κ, −β, 0]]`, characteristic polynomial
+/// `z³ − 2z² + (1 + β + κ/2) z + (κ/2 − β)`.
+pub fn delayed_mode_spectral_radius<S: RealField + Copy>(beta: S, kappa: S) -> S {
+    let half: S = nalgebra::convert(0.5);
+    let two: S = nalgebra::convert(2.0);
+    // z³ + a z² + b z + c
+    let a = -two;
+    let b = S::one() + beta + kappa * half;
+    let c = kappa * half - beta;
+    if kappa == S::zero() {
+        // (z − 1)(z² − z + β): the free-drift root 1 and the speed loop.
+        return quadratic_radius(-S::one(), beta).max(S::one());
+    }
+    // One real root by bisection inside the Cauchy bound, then deflate.
+    let f = |z: S| ((z + a) * z + b) * z + c;
+    let bound = S::one() + a.abs().max(b.abs()).max(c.abs());
+    let (mut lo, mut hi) = (-bound, bound);
+    for _ in 0..200 {
+        let mid = (lo + hi) * half;
+        if f(lo) * f(mid) <= S::zero() {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    let r = (lo + hi) * half;
+    let p = a + r;
+    let q = b + r * p;
+    r.abs().max(quadratic_radius(p, q))
+}
+
 /// Checks `law` with `gains` at period `period_s` over `configurations` (joint positions, rad).
 ///
 /// Errors when M is not positive definite or J loses rank at a configuration (the check needs Λ),
@@ -217,6 +289,20 @@ pub fn check_gains<'a, S: RealField + Copy + 'a, const N: usize>(
     period_s: S,
     configurations: impl IntoIterator<Item = &'a SVector<S, N>>,
 ) -> Result<GainReport<S>, LawError> {
+    check_gains_delayed(model, law, gains, period_s, false, configurations)
+}
+
+/// [`check_gains`], optionally with the command applied one period late (`delayed`), as the bus
+/// runtime does (`docs/protocol.md` §3.3): per mode [`delayed_mode_spectral_radius`]; the largest
+/// stable scale and period are then found by bisection.
+pub fn check_gains_delayed<'a, S: RealField + Copy + 'a, const N: usize>(
+    model: &Model<S, N>,
+    law: &Law<S, N>,
+    gains: &Gains<S, N>,
+    period_s: S,
+    delayed: bool,
+    configurations: impl IntoIterator<Item = &'a SVector<S, N>>,
+) -> Result<GainReport<S>, LawError> {
     let two: S = nalgebra::convert(2.0);
     let mut report: Option<GainReport<S>> = None;
     let mut count = 0usize;
@@ -224,14 +310,25 @@ pub fn check_gains<'a, S: RealField + Copy + 'a, const N: usize>(
         count += 1;
         let modes = modes_at(model, law, gains, period_s, q, c)?;
         for m in modes.iter() {
+            let mut m = *m;
             let beta = m.damping_rate * period_s;
             let kappa = m.stiffness_rate * period_s * period_s;
-            let scale = if beta > S::zero() { two / beta } else { S::zero() };
-            let mut t_max = if m.damping_rate > S::zero() { two / m.damping_rate } else { S::zero() };
-            if m.stiffness_rate > S::zero() {
-                t_max = t_max.min(two * m.damping_rate / m.stiffness_rate);
-            }
-            let stiff_ok = kappa * nalgebra::convert(0.5) < beta;
+            let (scale, t_max, stiff_ok) = if delayed {
+                m.spectral_radius = delayed_mode_spectral_radius(beta, kappa);
+                let stable = |s: S| delayed_mode_spectral_radius(beta * s, kappa * s) < S::one();
+                let stable_t =
+                    |t: S| delayed_mode_spectral_radius(m.damping_rate * t, m.stiffness_rate * t * t) < S::one();
+                // The stiffness/damping balance is part of ρ here.
+                (largest(stable, beta), largest(stable_t, m.damping_rate), true)
+            } else {
+                let scale = if beta > S::zero() { two / beta } else { S::zero() };
+                let mut t_max = if m.damping_rate > S::zero() { two / m.damping_rate } else { S::zero() };
+                if m.stiffness_rate > S::zero() {
+                    t_max = t_max.min(two * m.damping_rate / m.stiffness_rate);
+                }
+                (scale, t_max, kappa * nalgebra::convert(0.5) < beta)
+            };
+            let m = &m;
             let neutral = usize::from(m.stiffness_rate == S::zero());
             let rho = if neutral == 1 { m.spectral_radius.max(S::one()) } else { m.spectral_radius };
             report = Some(match report {
@@ -309,6 +406,40 @@ mod tests {
             let scaled = check_gains(&model, &law, &gains.scaled(0.9 * slow.max_gain_scale), 1e-3, [&q0]).unwrap();
             assert_eq!(scaled.verdict, Verdict::Stable, "{scaled:?}");
         }
+    }
+
+    #[test]
+    fn one_period_of_delay_halves_the_damping_margin() {
+        // Pure damping with a one-period delay: v ← v − β v_prev, stable iff β < 1.
+        assert!(delayed_mode_spectral_radius(0.99f64, 0.0) <= 1.0 + 1e-12);
+        assert!(delayed_mode_spectral_radius(1.01f64, 0.0) > 1.0);
+        // Small gains: both maps agree to first order.
+        let (a, b) = (delayed_mode_spectral_radius(1e-3f64, 1e-6), mode_spectral_radius(1e-3f64, 1e-6));
+        assert!((a - b).abs() < 1e-5, "{a} {b}");
+        // Check against the companion matrix' powers: ρ = lim ‖Aᵏ‖^(1/k).
+        for (beta, kappa) in [(0.5f64, 0.05), (0.9, 0.3), (1.2, 0.1), (0.3, 0.5)] {
+            let a = nalgebra::Matrix3::new(1.0, 1.0, 0.5, 0.0, 1.0, 1.0, -kappa, -beta, 0.0);
+            let mut p = a;
+            let mut log = 0.0;
+            for _ in 0..40 {
+                p = p * p;
+                let n = p.norm();
+                log = 2.0 * log + n.ln();
+                p /= n;
+            }
+            let rho = (log / 2f64.powi(40)).exp();
+            let ours = delayed_mode_spectral_radius(beta, kappa);
+            assert!((rho - ours).abs() < 1e-6, "{beta} {kappa}: {rho} vs {ours}");
+        }
+        // The paper's gains at 10 kHz pass without delay and fail with it (β = 1.42 on the wrist).
+        let model = Model::<f64, 7>::r2();
+        let q0 = SVector::<f64, 7>::from_column_slice(&[0.0, 0.0, 0.0, core::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0]);
+        let g = Gains::<f64, 7>::paper_sim2();
+        let r = check_gains_delayed(&model, &Law::Gauss, &g, 1e-4, true, [&q0]).unwrap();
+        assert_eq!(r.verdict, Verdict::Unstable);
+        assert!((r.max_period_s - 0.00564 / 80.0).abs() < 2e-6, "{}", r.max_period_s);
+        let scaled = check_gains_delayed(&model, &Law::Gauss, &g.scaled(0.95 * r.max_gain_scale), 1e-4, true, [&q0]);
+        assert_eq!(scaled.unwrap().verdict, Verdict::Stable);
     }
 
     #[test]

@@ -12,7 +12,7 @@ use armbus_firmware::kinematics::{forward_kinematics, jacobian, jdot_qd, Data};
 use armbus_firmware::law::Gains;
 use armbus_firmware::linalg::Cholesky;
 use armbus_firmware::model::Model;
-use armbus_firmware::stability::{check_gains, GainReport, Space, Verdict};
+use armbus_firmware::stability::{check_gains_delayed, GainReport, Space, Verdict};
 use nalgebra::{SMatrix, SVector, Vector3};
 use serde_json::{json, Value};
 
@@ -178,16 +178,21 @@ pub fn gains_report<const N: usize>(
     scenario: &Scenario,
     chain: &Chain,
     period_us: Option<u32>,
+    delay_periods: Option<u8>,
 ) -> Result<Value, ScenarioError> {
     let gravity = scenario.arm.gravity.map(Vector3::from).unwrap_or(Vector3::new(0.0, 0.0, -9.81));
     let model = chain.model::<N>(gravity).map_err(|e| ScenarioError { field: "arm".into(), reason: e.to_string() })?;
     let gains: Gains<f64, N> = scenario.gains::<N>()?;
     let configs = scenario.configurations::<N>()?;
     let period_s = period_us.map(|p| f64::from(p) * 1e-6).unwrap_or_else(|| scenario.period_s());
+    let delay = delay_periods.unwrap_or(scenario.control.delay_periods);
+    if delay > 1 {
+        return Err(ScenarioError { field: "--delay-periods".into(), reason: "must be 0 or 1".into() });
+    }
     let mut laws = Vec::new();
     for name in &scenario.control.laws {
         let l = law::<N>(name).ok_or_else(|| ScenarioError { field: "control.laws".into(), reason: name.clone() })?;
-        let r: GainReport<f64> = check_gains(&model, &l, &gains, period_s, configs.iter())
+        let r: GainReport<f64> = check_gains_delayed(&model, &l, &gains, period_s, delay == 1, configs.iter())
             .map_err(|e| ScenarioError { field: "start".into(), reason: format!("gain check impossible: {e:?}") })?;
         let space = |s: Space| if s == Space::Task { "task" } else { "null" };
         let suggested = 0.9 * r.max_gain_scale;
@@ -211,6 +216,7 @@ pub fn gains_report<const N: usize>(
     Ok(json!({
         "scenario": scenario.name,
         "period_s": period_s,
+        "delay_periods": delay,
         "configurations": configs.len(),
         "laws": laws,
     }))
@@ -222,10 +228,11 @@ pub fn gains_text(r: &Value) -> String {
     let period = r["period_s"].as_f64().unwrap_or(0.0);
     let _ = writeln!(
         out,
-        "gain check: scenario {}, period {:.1} µs ({:.0} Hz), {} configuration(s)",
+        "gain check: scenario {}, period {:.1} µs ({:.0} Hz), command delay {} period(s), {} configuration(s)",
         r["scenario"].as_str().unwrap_or("?"),
         period * 1e6,
         1.0 / period,
+        r["delay_periods"],
         r["configurations"]
     );
     for l in r["laws"].as_array().into_iter().flatten() {

@@ -95,6 +95,9 @@ enum Command {
         /// Check at this control period instead of the scenario's, µs.
         #[arg(long)]
         period_us: Option<u32>,
+        /// Command delay in periods (0: lockstep simulator, 1: bus runtime), instead of the scenario's.
+        #[arg(long)]
+        delay_periods: Option<u8>,
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
@@ -156,7 +159,7 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Command::Dynamics { urdf, tip, fix, q, qd, gravity, json } => dynamics(urdf, tip, fix, q, qd, gravity, json),
-        Command::Gains { scenario, period_us, json } => gains(scenario, period_us, json),
+        Command::Gains { scenario, period_us, delay_periods, json } => gains(scenario, period_us, delay_periods, json),
         Command::Dbc { joints } => {
             let layout = if joints == 7 {
                 Ok(Layout::r2(BusKind::Fd { brs: true }))
@@ -237,7 +240,7 @@ fn dynamics(
     }
 }
 
-fn gains(scenario: String, period_us: Option<u32>, json: bool) -> ExitCode {
+fn gains(scenario: String, period_us: Option<u32>, delay_periods: Option<u8>, json: bool) -> ExitCode {
     use armbus_sim::inspect::{arm, gains_report, gains_text, MAX_JOINTS};
     use armbus_sim::scenario::{Scenario, ScenarioError};
     let s = match Scenario::load(&scenario) {
@@ -251,7 +254,7 @@ fn gains(scenario: String, period_us: Option<u32>, json: bool) -> ExitCode {
     let n = chain.len();
     let report = armbus_sim::with_joints!(
         n,
-        gains_report(&s, &chain, period_us),
+        gains_report(&s, &chain, period_us, delay_periods),
         Err(ScenarioError { field: "arm".into(), reason: format!("{n} joints: 1..={MAX_JOINTS} are supported") })
     );
     match report {

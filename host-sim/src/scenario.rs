@@ -12,6 +12,7 @@
 //! [control]
 //! period_us = 100
 //! laws = ["min-accel", "gauss"]
+//! delay_periods = 0      # 1: the command takes effect one period after its sample (bus runtime)
 //!
 //! [gains]                # scalar = multiple of I, list = diagonal, list of lists = full matrix
 //! K = 200.0
@@ -93,6 +94,10 @@ pub struct ControlSpec {
     pub period_us: u32,
     /// Laws to run, by name.
     pub laws: Vec<String>,
+    /// Periods between the state sample and the command taking effect, as the gain check models
+    /// it: 0 (the lockstep simulator collapses the delay) or 1 (the bus runtime, protocol §3.3).
+    #[serde(default)]
+    pub delay_periods: u8,
 }
 
 /// A gain: scalar (× I), diagonal, or full matrix.
@@ -263,6 +268,9 @@ impl Scenario {
         }
         if self.control.period_us == 0 {
             return Err(err("control.period_us", "must be above 0"));
+        }
+        if self.control.delay_periods > 1 {
+            return Err(err("control.delay_periods", "must be 0 or 1"));
         }
         if self.control.laws.is_empty() {
             return Err(err("control.laws", "name at least one law"));

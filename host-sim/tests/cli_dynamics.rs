@@ -124,6 +124,16 @@ fn gains_verdicts_and_exit_codes() {
         let s = l["max_gain_scale"].as_f64().unwrap();
         assert!((s - 0.141).abs() < 1e-3, "{s}");
     }
+    // With the bus runtime's one-period command delay the paper's gains fail even at 10 kHz.
+    let (code, out, _) = armbus(&["gains", "--scenario", "paper-sim2", "--delay-periods", "1", "--json"]);
+    assert_eq!(code, 1, "{out}");
+    let j: Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(j["delay_periods"], 1);
+    let t = j["laws"][0]["max_period_s"].as_f64().unwrap();
+    assert!((t - 70.5e-6).abs() < 1e-6, "{t}");
+    let (code, _, err) = armbus(&["gains", "--scenario", "paper-sim2", "--delay-periods", "2"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("0 or 1"), "{err}");
     let (code, _, err) = armbus(&["gains", "--scenario", "no-such"]);
     assert_eq!(code, 2);
     assert!(err.contains("built-in scenarios are paper-sim1, paper-sim2"), "{err}");

@@ -25,7 +25,7 @@ fn force(t: f64) -> Vector6<f64> {
 }
 
 /// Samples every millisecond: (t, tip position, q3).
-type Trace = Vec<(f64, Vector3<f64>, f64)>;
+type Trace = Vec<(f64, Vector3<f64>, f64, SVector<f64, 7>)>;
 
 fn controller(law: Law<f64, 7>) -> (Controller<f64, 7>, Reference<f64, 7>) {
     let mut model = Model::<f64, 7>::r2();
@@ -36,7 +36,18 @@ fn controller(law: Law<f64, 7>) -> (Controller<f64, 7>, Reference<f64, 7>) {
 }
 
 fn sampled(law: Law<f64, 7>, period_s: f64, duration_s: f64) -> (Trace, Option<f64>) {
-    let (ctl, reference) = controller(law);
+    sampled_with(controller(law), period_s, duration_s, false, &force)
+}
+
+/// `delayed`: the torque computed from cycle k's state takes effect at cycle k + 1 (the bus runtime).
+fn sampled_with(
+    (ctl, reference): (Controller<f64, 7>, Reference<f64, 7>),
+    period_s: f64,
+    duration_s: f64,
+    delayed: bool,
+    force: &impl Fn(f64) -> Vector6<f64>,
+) -> (Trace, Option<f64>) {
+    let mut held = SVector::<f64, 7>::zeros();
     let mut plant = Plant::new(ctl.model, q0());
     let mut data = Data::default();
     let mut trace = Trace::new();
@@ -50,14 +61,20 @@ fn sampled(law: Law<f64, 7>, period_s: f64, duration_s: f64) -> (Trace, Option<f
         }
         if k % per_ms == 0 {
             let (p, _) = plant.tip();
-            trace.push((t, p, plant.q_rad[2]));
+            trace.push((t, p, plant.q_rad[2], plant.q_rad));
         }
         let cmd = ctl.step(&mut data, &Measured::state(plant.q_rad, plant.qd_rad_s), &reference);
         let Ok(cmd) = cmd else { return (trace, Some(t)) };
         assert!(cmd.torque_nm.iter().all(|x| x.is_finite()));
+        // Divergence also shows as torques driven into the drives' 1000 N·m limit (a saturated
+        // limit cycle instead of a runaway).
+        if cmd.saturated.iter().any(|s| *s) {
+            return (trace, Some(t));
+        }
         // The plant sees f; the load-sensor-free law does not measure it.
         plant.t_s = t;
-        if plant.advance_held(period_s, &cmd.torque_nm, &force).is_err() {
+        let apply = if delayed { std::mem::replace(&mut held, cmd.torque_nm) } else { cmd.torque_nm };
+        if plant.advance_held(period_s, &apply, force).is_err() {
             return (trace, Some(t));
         }
     }
@@ -74,7 +91,7 @@ fn continuous(law: Law<f64, 7>, duration_s: f64) -> Trace {
     for k in 0..steps {
         if k % 50 == 0 {
             let (p, _) = plant.tip();
-            trace.push((k as f64 * dt, p, plant.q_rad[2]));
+            trace.push((k as f64 * dt, p, plant.q_rad[2], plant.q_rad));
         }
         plant.t_s = k as f64 * dt;
         plant
@@ -121,7 +138,7 @@ fn paper_sim2_diverges_at_1khz_and_matches_continuous_at_10khz() {
         let mut max_dp = 0.0f64;
         let mut max_dq3 = 0.0f64;
         let mut max_disp = 0.0f64;
-        for ((t1, p1, q1), (t2, p2, q2)) in fast.iter().zip(&cont) {
+        for ((t1, p1, q1, _), (t2, p2, q2, _)) in fast.iter().zip(&cont) {
             assert!((t1 - t2).abs() < 1e-9);
             max_dp = max_dp.max((p1 - p2).norm());
             max_dq3 = max_dq3.max((q1 - q2).abs());
@@ -132,4 +149,41 @@ fn paper_sim2_diverges_at_1khz_and_matches_continuous_at_10khz() {
         assert!(max_dp < 0.01 * max_disp, "{law:?}: tip differs by {max_dp} m");
         assert!(max_dq3 < 1e-3, "{law:?}: q3 differs by {max_dq3} rad");
     }
+}
+
+/// The delayed gain check against the delayed simulation: at 10 kHz with the bus runtime's
+/// one-period delay the paper's gains diverge; scaled to 0.9 of the largest stable scale the check
+/// reports they are stable, and they are. The only unstable mode is the wrist roll about the
+/// forearm, which the paper's +z force does not excite by symmetry: the step here adds a 0.05 N·m
+/// moment about x.
+#[test]
+fn one_period_delay_check_matches_the_delayed_simulation() {
+    use armbus_firmware::stability::check_gains_delayed;
+    let (ctl, reference) = controller(Law::Gauss);
+    let r = check_gains_delayed(&ctl.model, &Law::Gauss, &ctl.gains, 1e-4, true, [&q0()]).unwrap();
+    assert_eq!(r.verdict, Verdict::Unstable);
+    let push = |t: f64| force(t) + Vector6::new(0.0, 0.0, 0.0, if t >= STEP_S - 1e-12 { 0.05 } else { 0.0 }, 0.0, 0.0);
+    let (_, diverged) = sampled_with((ctl, reference), 1e-4, 0.4, true, &push);
+    let t = diverged.expect("the delayed loop diverges");
+    assert!(t > STEP_S && t < STEP_S + 0.05, "{t}");
+    eprintln!("delayed 10 kHz: diverged {:.1} ms after the step", (t - STEP_S) * 1e3);
+    // The configurations in use: those the arm passes through under this experiment (the
+    // undelayed 10 kHz run), every 10 ms.
+    let (path, _) = sampled(Law::Gauss, 1e-4, 0.8);
+    let configs: Vec<SVector<f64, 7>> = path.iter().step_by(10).map(|x| x.3).collect();
+    let over_path = check_gains_delayed(&ctl.model, &Law::Gauss, &ctl.gains, 1e-4, true, configs.iter()).unwrap();
+    assert!(over_path.max_gain_scale < r.max_gain_scale, "the start pose is not the worst");
+    let mut slow = ctl;
+    slow.gains = ctl.gains.scaled(0.9 * over_path.max_gain_scale);
+    let ok = check_gains_delayed(&slow.model, &Law::Gauss, &slow.gains, 1e-4, true, configs.iter()).unwrap();
+    assert_eq!(ok.verdict, Verdict::Stable);
+    let (trace, diverged) = sampled_with((slow, reference), 1e-4, 0.8, true, &push);
+    eprintln!(
+        "delayed 10 kHz at × {:.3} (largest stable over {} configurations of the path): diverged {diverged:?}",
+        0.9 * over_path.max_gain_scale,
+        configs.len()
+    );
+    assert_eq!(diverged, None);
+    let (_, p, _, _) = trace.last().unwrap();
+    assert!(p.z > 0.02, "the scaled-down impedance still yields to the force: {p:?}");
 }
