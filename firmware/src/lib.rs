@@ -10,19 +10,21 @@
 //! * [`pose`]: pose error in exponential coordinates.
 //! * [`law`]: the multi-priority impedance laws (Eq 12, 17, 19, 20 and the presets of Sec III-C).
 //! * [`stability`]: the discrete-time gain check.
-//!
-//! The bus-master runtime is to come (issue 5).
+//! * [`bus`]: the hardware boundary (CAN / CAN FD controller, clock) as small traits.
+//! * [`runtime`]: the bus master: bring-up, cycle, anomaly handling, safe stop.
 #![no_std]
 // `!(x > y)` is used on purpose: unlike `x <= y` it is true when x is NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 #![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing))]
 
+pub mod bus;
 pub mod dynamics;
 pub mod kinematics;
 pub mod law;
 pub mod linalg;
 pub mod model;
 pub mod pose;
+pub mod runtime;
 pub mod stability;
 
 pub use armbus_protocol as protocol;

@@ -278,6 +278,14 @@ pub fn delayed_mode_spectral_radius<S: RealField + Copy>(beta: S, kappa: S) -> S
     r.abs().max(quadratic_radius(p, q))
 }
 
+/// Stability of the delayed mode; a neutral mode (κ = 0) counts as stable when its speed loop is.
+fn delayed_mode_stable<S: RealField + Copy>(beta: S, kappa: S) -> bool {
+    if kappa == S::zero() {
+        return beta > S::zero() && quadratic_radius(-S::one(), beta) < S::one();
+    }
+    delayed_mode_spectral_radius(beta, kappa) < S::one()
+}
+
 /// Checks `law` with `gains` at period `period_s` over `configurations` (joint positions, rad).
 ///
 /// Errors when M is not positive definite or J loses rank at a configuration (the check needs Λ),
@@ -315,9 +323,8 @@ pub fn check_gains_delayed<'a, S: RealField + Copy + 'a, const N: usize>(
             let kappa = m.stiffness_rate * period_s * period_s;
             let (scale, t_max, stiff_ok) = if delayed {
                 m.spectral_radius = delayed_mode_spectral_radius(beta, kappa);
-                let stable = |s: S| delayed_mode_spectral_radius(beta * s, kappa * s) < S::one();
-                let stable_t =
-                    |t: S| delayed_mode_spectral_radius(m.damping_rate * t, m.stiffness_rate * t * t) < S::one();
+                let stable = |s: S| delayed_mode_stable(beta * s, kappa * s);
+                let stable_t = |t: S| delayed_mode_stable(m.damping_rate * t, m.stiffness_rate * t * t);
                 // The stiffness/damping balance is part of ρ here.
                 (largest(stable, beta), largest(stable_t, m.damping_rate), true)
             } else {

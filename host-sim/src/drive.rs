@@ -25,6 +25,20 @@ pub struct DriveOptions {
     pub encoder_counts_per_rev: u32,
     /// Time from power-on (or reset) to the boot heartbeat, µs.
     pub boot_us: u64,
+    /// When the state answering a SYNC is sampled.
+    pub latch: Latch,
+}
+
+/// When a drive samples the state it sends in reply to a SYNC.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Latch {
+    /// At the SYNC, as the protocol says (§3.3): the command computed from it takes effect one
+    /// period later.
+    #[default]
+    OnSync,
+    /// At the end of the period ([`SimDrive::reply_deferred`]): the lockstep simulator's collapsed
+    /// delay, so that the command computed from a state acts at once, as in a continuous-time loop.
+    EndOfPeriod,
 }
 
 /// What the drive measures of its joint.
@@ -72,6 +86,7 @@ pub struct SimDrive {
     last_update_us: u64,
     sense: JointSense,
     stats: DriveStats,
+    deferred: Option<u8>,
 }
 
 impl SimDrive {
@@ -97,6 +112,7 @@ impl SimDrive {
             last_update_us: now_us,
             sense: JointSense::default(),
             stats: DriveStats::default(),
+            deferred: None,
         };
         d.power_on(now_us, params);
         d
@@ -411,10 +427,30 @@ impl SimDrive {
             if let Some(t) = self.pending_nm.take() {
                 self.commanded_nm = t;
             }
+            if self.options.latch == Latch::EndOfPeriod {
+                self.deferred = Some(repr.counter);
+            } else {
+                self.reply(layout, repr.counter, out);
+            }
+        }
+        self.take_command(now_us, layout, index, repr, timing_next_sync);
+    }
+
+    /// With [`Latch::EndOfPeriod`]: samples `sense` now and sends the reply to the last SYNC.
+    pub fn reply_deferred(&mut self, now_us: u64, sense: JointSense, out: &mut Vec<RawFrame>) {
+        self.update_torque(now_us);
+        self.sense = sense;
+        if let (Some(c), Ok(layout)) = (self.deferred.take(), self.layout()) {
+            self.reply(&layout, c, out);
+        }
+    }
+
+    fn reply(&mut self, layout: &Layout, counter: u8, out: &mut Vec<RawFrame>) {
+        {
             let torque_fixed = layout.measured_torque(self.node);
             let q = self.sensed_position();
             let (st, sat) = match StateRepr::from_physical(
-                repr.counter,
+                counter,
                 self.state,
                 self.limiting,
                 q,
@@ -430,6 +466,16 @@ impl SimDrive {
             self.emit(&Message::State(self.node, st), out);
             self.stats.replies += 1;
         }
+    }
+
+    fn take_command(
+        &mut self,
+        now_us: u64,
+        layout: &Layout,
+        index: u8,
+        repr: &armbus_protocol::wire::cycle::CycleRepr,
+        timing_next_sync: bool,
+    ) {
         // The command, if this frame carries this drive's slot.
         let (frame_k, slot) = layout.cycle_slot(self.node);
         if usize::from(index) != frame_k || self.state != NodeState::Operational {

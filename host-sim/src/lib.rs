@@ -11,5 +11,6 @@ pub mod dbc;
 pub mod drive;
 pub mod inspect;
 pub mod plant;
+pub mod rig;
 pub mod scenario;
 pub mod urdf;

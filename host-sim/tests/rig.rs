@@ -1,0 +1,143 @@
+//! Controller (the firmware bus master), seven simulated drives and the arm in lockstep on the
+//! ideal in-process bus: bring-up, the paper's Simulation 2 through the bus against the direct
+//! simulation, the gain check refusing to enable, and the safe stop when a drive goes silent.
+
+use armbus_firmware::kinematics::Data;
+use armbus_firmware::law::{Controller, Gains, Law, Measured, Reference};
+use armbus_firmware::model::Model;
+use armbus_firmware::runtime::{Phase, RuntimeConfig, StopReason};
+use armbus_protocol::node::NodeState;
+use armbus_protocol::{BusKind, Layout};
+use armbus_sim::drive::Latch;
+use armbus_sim::plant::Plant;
+use armbus_sim::rig::Rig;
+use nalgebra::{SVector, Vector3, Vector6};
+
+fn q0() -> SVector<f64, 7> {
+    SVector::from_column_slice(&[0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0])
+}
+
+fn model() -> Model<f64, 7> {
+    let mut m = Model::<f64, 7>::r2();
+    m.gravity_m_s2 = Vector3::zeros();
+    m
+}
+
+fn force_at(step_s: f64) -> impl Fn(f64) -> Vector6<f64> {
+    move |t| if t >= step_s - 1e-12 { Vector6::new(0.0, 0.0, 20.0, 0.0, 0.0, 0.0) } else { Vector6::zeros() }
+}
+
+fn rig(law: Law<f64, 7>, gains: Gains<f64, 7>, period_us: u32, delay: u8, latch: Latch) -> Rig<7> {
+    let ctl = Controller::new(model(), law, gains);
+    let reference = Reference::hold(&ctl.model, &mut Data::default(), &q0());
+    let config = RuntimeConfig { period_us, command_delay_periods: delay, ..Default::default() };
+    Rig::new(Layout::r2(BusKind::Fd { brs: true }), ctl, reference, config, q0(), latch).unwrap()
+}
+
+#[test]
+fn bring_up_reaches_operational() {
+    let mut r = rig(Law::Gauss, Gains::paper_sim2(), 100, 0, Latch::EndOfPeriod);
+    let f = force_at(1e9);
+    let mut cycles_to_op = None;
+    for k in 0..400 {
+        r.step(&f).unwrap();
+        if cycles_to_op.is_none() && r.master.phase() == Phase::Operational {
+            cycles_to_op = Some(k);
+        }
+    }
+    let k = cycles_to_op.expect("operational");
+    eprintln!("operational after {k} periods (7 drives × 7 parameters written and read back)");
+    assert!(r.drives.iter().all(|d| d.state() == NodeState::Operational));
+    let d = r.master.diagnostics();
+    assert_eq!((d.missing_replies, d.stale_replies, d.malformed_frames, d.law_errors), (0, 0, 0, 0));
+    assert!(d.commanded_cycles > 300);
+    // At rest at the reference: the arm has hardly moved (the bus quantises positions to 2⁻¹⁶ rad).
+    assert!((r.plant.q_rad - q0()).amax() < 1e-4, "{:?}", r.plant.q_rad - q0());
+}
+
+/// The paper's Sim 2 at 10 kHz through the bus (every torque, position and speed quantised by the
+/// protocol) against the direct simulation of the same law.
+#[test]
+fn paper_sim2_through_the_bus_matches_the_direct_loop() {
+    for law in [Law::Gauss, Law::MinAcceleration] {
+        let mut r = rig(law, Gains::paper_sim2(), 100, 0, Latch::EndOfPeriod);
+        let mut t_op = None;
+        while t_op.is_none() {
+            r.step(&force_at(1e9)).unwrap();
+            assert!(r.t_us < 100_000, "stuck in {:?} ({:?})", r.master.phase(), r.master.stop_reason());
+            if !r.braked() {
+                t_op = Some(r.t_us as f64 * 1e-6);
+            }
+        }
+        let t0 = t_op.unwrap();
+        let step_at = t0 + 0.3;
+        let f = force_at(step_at);
+        // The direct loop, started from the same state at the same time.
+        let ctl = Controller::new(model(), law, Gains::paper_sim2());
+        let reference = Reference::hold(&ctl.model, &mut Data::default(), &q0());
+        let mut p = Plant::new(ctl.model, q0());
+        let mut data = Data::default();
+        let mut max_dz: f64 = 0.0;
+        let mut max_dq3: f64 = 0.0;
+        for k in 0..10_000 {
+            r.step(&f).unwrap();
+            let t = t0 + k as f64 * 1e-4;
+            let cmd = ctl.step(&mut data, &Measured::state(p.q_rad, p.qd_rad_s), &reference).unwrap();
+            p.t_s = t;
+            p.advance_held(1e-4, &cmd.torque_nm, &f).unwrap();
+            let (a, _) = r.plant.tip();
+            let (b, _) = p.tip();
+            max_dz = max_dz.max((a - b).norm());
+            max_dq3 = max_dq3.max((r.plant.q_rad[2] - p.q_rad[2]).abs());
+        }
+        let (tip, _) = r.plant.tip();
+        eprintln!(
+            "{law:?} via the bus: tip z {:.5} m at 1 s; vs direct: tip {max_dz:.2e} m, q3 {max_dq3:.2e} rad",
+            tip.z
+        );
+        assert!(tip.z > 0.05, "the force moved the tip: {tip:?}");
+        assert!(max_dz < 2e-4, "{law:?}: {max_dz}");
+        assert!(max_dq3 < 1e-3, "{law:?}: {max_dq3}");
+        assert_eq!(r.master.phase(), Phase::Operational);
+    }
+}
+
+#[test]
+fn gains_that_fail_the_check_are_not_enabled() {
+    // The paper's gains with the real bus's one-period delay: refused before any torque.
+    let mut r = rig(Law::Gauss, Gains::paper_sim2(), 1000, 1, Latch::OnSync);
+    for _ in 0..200 {
+        r.step(&force_at(1e9)).unwrap();
+    }
+    assert_eq!(r.master.phase(), Phase::SafeStop);
+    assert_eq!(r.master.stop_reason(), Some(StopReason::GainCheck));
+    assert!(r.drives.iter().all(|d| d.state() == NodeState::SafeState), "go_safe sent");
+    assert_eq!(r.master.diagnostics().commanded_cycles, 0);
+}
+
+#[test]
+fn a_silent_drive_stops_the_arm_within_two_cycles() {
+    // Gains stable at 1 kHz with the delay (the gain check passes).
+    let gains = Gains::<f64, 7>::isotropic(50.0, 0.2, 0.05);
+    let mut r = rig(Law::Gauss, gains, 1000, 1, Latch::OnSync);
+    let f = force_at(1e9);
+    while r.master.phase() != Phase::Operational {
+        r.step(&f).unwrap();
+        assert!(r.t_us < 1_000_000, "stuck in {:?} ({:?})", r.master.phase(), r.master.stop_reason());
+    }
+    for _ in 0..20 {
+        r.step(&f).unwrap();
+    }
+    // Drive 4 goes silent: it is removed from the bus.
+    let silent = r.drives.remove(3);
+    let mut cycles = 0;
+    while r.master.phase() == Phase::Operational {
+        r.step(&f).unwrap();
+        cycles += 1;
+        assert!(cycles < 10);
+    }
+    assert_eq!(r.master.stop_reason(), Some(StopReason::MissingReply { node: 4 }));
+    assert!(cycles <= 2, "detected after {cycles} cycles");
+    assert_eq!(r.master.diagnostics().held_states, 1, "held for hold_cycles = 1");
+    let _ = silent;
+}
