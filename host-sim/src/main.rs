@@ -63,6 +63,16 @@ enum Command {
         #[arg(long)]
         check: bool,
     },
+    /// Run scenarios with the firmware controller, simulated drives and the arm in one process;
+    /// with no arguments the paper's two simulations. Writes <out>/<scenario>/<law>/.
+    Demo {
+        /// Built-in scenario name (paper-sim1, paper-sim2) or a TOML file; repeatable.
+        #[arg(long)]
+        scenario: Vec<String>,
+        /// Output folder.
+        #[arg(long, default_value = "armbus-out")]
+        out: PathBuf,
+    },
     /// Kinematics and dynamics of an arm at one state: tip pose, M, C q̇, g, J, J̇q̇, Λ.
     Dynamics {
         /// URDF file (default: the built-in arm, `r2_arm.urdf`).
@@ -158,6 +168,7 @@ fn main() -> ExitCode {
             }
             ExitCode::SUCCESS
         }
+        Command::Demo { scenario, out } => demo(scenario, out),
         Command::Dynamics { urdf, tip, fix, q, qd, gravity, json } => dynamics(urdf, tip, fix, q, qd, gravity, json),
         Command::Gains { scenario, period_us, delay_periods, json } => gains(scenario, period_us, delay_periods, json),
         Command::Dbc { joints } => {
@@ -273,4 +284,73 @@ fn gains(scenario: String, period_us: Option<u32>, delay_periods: Option<u8>, js
         }
         Err(e) => fail("gains", e),
     }
+}
+
+fn demo(scenarios: Vec<String>, out: PathBuf) -> ExitCode {
+    use armbus_sim::inspect::{arm, MAX_JOINTS};
+    use armbus_sim::scenario::Scenario;
+    let names = if scenarios.is_empty() { vec!["paper-sim1".to_string(), "paper-sim2".to_string()] } else { scenarios };
+    let mut failed = false;
+    for name in names {
+        let s = match Scenario::load(&name) {
+            Ok(s) => s,
+            Err(e) => return fail("demo", e),
+        };
+        let chain = match arm(s.arm.urdf.as_deref(), s.arm.tip.as_deref(), &s.arm.fix) {
+            Ok(c) => c,
+            Err(e) => return fail("demo", format!("arm: {e}")),
+        };
+        if s.control.period_us <= 100 && s.name.starts_with("paper") {
+            eprintln!(
+                "{}: the paper's gains (K = 200, B = 80) are stable only below a {:.0} µs period: running at {} µs (armbus gains --scenario {} explains)",
+                s.name, 141.0, s.control.period_us, s.name
+            );
+        }
+        for law in &s.control.laws {
+            let t0 = std::time::Instant::now();
+            let n = chain.len();
+            let r = armbus_sim::with_joints!(
+                n,
+                run_demo(&s, &chain, law, &out, std::io::IsTerminal::is_terminal(&std::io::stderr())),
+                Err(format!("{n} joints: 1..={MAX_JOINTS} are supported"))
+            );
+            match r {
+                Ok(summary) => {
+                    let p = &summary["final"]["tip_position"];
+                    println!(
+                        "{}/{}: {:.1} s simulated in {:.2} s; tip at ({:.4}, {:.4}, {:.4}) m, {} missed cycles, stop: {} -> {}",
+                        s.name,
+                        law,
+                        s.duration_s,
+                        t0.elapsed().as_secs_f64(),
+                        p[0].as_f64().unwrap_or(f64::NAN),
+                        p[1].as_f64().unwrap_or(f64::NAN),
+                        p[2].as_f64().unwrap_or(f64::NAN),
+                        summary["runtime"]["missed_cycles"],
+                        summary["runtime"]["stop_reason"],
+                        out.join(&s.name).join(law).display()
+                    );
+                }
+                Err(e) => {
+                    eprintln!("armbus demo: {}/{law}: {e}", s.name);
+                    failed = true;
+                }
+            }
+        }
+    }
+    if failed {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    }
+}
+
+fn run_demo<const N: usize>(
+    s: &armbus_sim::scenario::Scenario,
+    chain: &armbus_sim::urdf::Chain,
+    law: &str,
+    out: &std::path::Path,
+    progress: bool,
+) -> Result<serde_json::Value, String> {
+    armbus_sim::demo::run::<N>(s, chain, law, out, progress)
 }

@@ -1,0 +1,206 @@
+//! `armbus demo`: a scenario's laws run with the firmware master, the simulated drives and the arm
+//! in one process on the ideal in-process bus (lockstep, the delay collapsed: [`Latch::EndOfPeriod`]).
+//!
+//! Each run writes into `<out>/<scenario>/<law>/` (stable names, other tools read them):
+//!
+//! * `trajectory.csv`: header row, then one row per control period or per millisecond, whichever is
+//!   coarser: `t`, `x`, `y`, `z` (tip position, m), `rx`, `ry`, `rz` (tip rotation vector, rad),
+//!   `q1`..`qN` (rad), `qd1`..`qdN` (rad/s), `tau1`..`tauN` (commanded torques, N·m), `fx`, `fy`,
+//!   `fz` (external force at the tip, N). Time 0 is the first operational cycle.
+//! * `bus.log`: every frame in candump's log format, `(t) vcan0 ID#DATA`, FD frames `ID##FDATA`
+//!   (F = flags: 1 = bit-rate switch), t in simulated seconds.
+//! * `summary.json`: the run's settings, final and peak values, bus and runtime counters, the stop
+//!   reason if any.
+
+use std::fmt::Write as _;
+use std::io::Write as _;
+use std::path::Path;
+
+use armbus_firmware::kinematics::Data;
+use armbus_firmware::law::{Controller, Reference};
+use armbus_firmware::pose::rotation_log;
+use armbus_firmware::runtime::{Phase, RuntimeConfig};
+use armbus_protocol::{BusKind, Layout, RawFrame};
+use nalgebra::{SVector, Vector3, Vector6};
+use serde_json::{json, Value};
+
+use crate::drive::Latch;
+use crate::rig::Rig;
+use crate::scenario::{law, Scenario};
+use crate::urdf::Chain;
+
+/// One candump log line.
+pub fn candump_line(t_us: u64, iface: &str, f: &RawFrame) -> String {
+    let mut s = format!("({}.{:06}) {iface} {:03X}", t_us / 1_000_000, t_us % 1_000_000, f.raw_id());
+    if f.fd() {
+        let _ = write!(s, "##{}", if f.brs() { 1 } else { 0 });
+    } else {
+        s.push('#');
+    }
+    for b in f.payload() {
+        let _ = write!(s, "{b:02X}");
+    }
+    s
+}
+
+/// The bus layout for N joints: the default arm's torque scales for 7, 2⁻⁸ N·m otherwise.
+pub fn layout_for(n: usize) -> Result<Layout, String> {
+    if n == 7 {
+        Ok(Layout::r2(BusKind::Fd { brs: true }))
+    } else {
+        Layout::uniform(BusKind::Fd { brs: true }, n, -8).map_err(|e| e.to_string())
+    }
+}
+
+/// The external wrench of a scenario at time t (s since the first operational cycle).
+pub fn wrench(s: &Scenario, t: f64) -> Vector6<f64> {
+    let mut w = Vector6::zeros();
+    for f in &s.forces {
+        if f.kind == "step" && t >= f.t_s - 1e-12 {
+            w += Vector6::from_column_slice(&f.wrench);
+        }
+    }
+    w
+}
+
+/// Runs one law of a scenario and writes its folder. Returns the summary.
+pub fn run<const N: usize>(
+    scenario: &Scenario,
+    chain: &Chain,
+    law_name: &str,
+    out: &Path,
+    progress: bool,
+) -> Result<Value, String> {
+    let gravity = scenario.arm.gravity.map(Vector3::from).unwrap_or(Vector3::new(0.0, 0.0, -9.81));
+    let model = chain.model::<N>(gravity).map_err(|e| e.to_string())?;
+    let l = law::<N>(law_name).ok_or_else(|| format!("unknown law {law_name}"))?;
+    let gains = scenario.gains::<N>().map_err(|e| e.to_string())?;
+    let q0 = scenario.start::<N>().map_err(|e| e.to_string())?;
+    let controller = Controller::new(model, l, gains);
+    let reference = Reference::hold(&model, &mut Data::default(), &q0);
+    let config = RuntimeConfig {
+        period_us: scenario.control.period_us,
+        command_delay_periods: 0,
+        gain_check: true,
+        ..Default::default()
+    };
+    let layout = layout_for(N)?;
+    let mut rig = Rig::new(layout, controller, reference, config, q0, Latch::EndOfPeriod).map_err(|e| e.to_string())?;
+    rig.log = Some(Vec::new());
+
+    let dir = out.join(&scenario.name).join(law_name);
+    std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let mut log =
+        std::io::BufWriter::new(std::fs::File::create(dir.join("bus.log")).map_err(|e| format!("bus.log: {e}"))?);
+    let mut write_log = |rig: &mut Rig<N>| -> Result<(), String> {
+        if let Some(frames) = rig.log.as_mut() {
+            for (t, f) in frames.drain(..) {
+                writeln!(log, "{}", candump_line(t, "vcan0", &f)).map_err(|e| format!("bus.log: {e}"))?;
+            }
+        }
+        Ok(())
+    };
+
+    // Bring-up (the arm is braked meanwhile).
+    let idle = |_: f64| Vector6::zeros();
+    let mut bring_up = 0u64;
+    while rig.braked() {
+        if matches!(rig.master.phase(), Phase::SafeStop | Phase::Failed) || bring_up > 100_000 {
+            return Err(format!("bring-up stopped in {:?}: {:?}", rig.master.phase(), rig.master.stop_reason()));
+        }
+        rig.step(&idle).map_err(|e| e.to_string())?;
+        write_log(&mut rig)?;
+        bring_up += 1;
+    }
+    let t0_us = rig.t_us;
+    let period_us = u64::from(scenario.control.period_us);
+    let cycles = (scenario.duration_s * 1e6 / period_us as f64).round() as u64;
+    let every = (1000 / period_us).max(1);
+    let mut csv = String::new();
+    csv.push_str("t,x,y,z,rx,ry,rz");
+    for prefix in ["q", "qd", "tau"] {
+        for j in 1..=N {
+            let _ = write!(csv, ",{prefix}{j}");
+        }
+    }
+    csv.push_str(",fx,fy,fz\n");
+    let mut peak_disp = 0.0f64;
+    let mut peak_tau = [0.0f64; N];
+    let mut peak_q = [0.0f64; N];
+    let p0 = rig.plant.tip().0;
+    let scen_wrench = |t: f64| wrench(scenario, t - t0_us as f64 * 1e-6);
+    let mut last_pct = 0;
+    for k in 0..=cycles {
+        let t = (rig.t_us - t0_us) as f64 * 1e-6;
+        let tau = rig.master.last_command().map(|c| c.torque_nm).unwrap_or_else(SVector::zeros);
+        let (p, r) = rig.plant.tip();
+        peak_disp = peak_disp.max((p - p0).norm());
+        for j in 0..N {
+            peak_tau[j] = peak_tau[j].max(tau[j].abs());
+            peak_q[j] = peak_q[j].max((rig.plant.q_rad[j] - q0[j]).abs());
+        }
+        if k % every == 0 {
+            let w = rotation_log(&r);
+            let f = wrench(scenario, t);
+            let _ = write!(csv, "{t:.6},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9}", p.x, p.y, p.z, w.x, w.y, w.z);
+            for v in rig.plant.q_rad.iter().chain(rig.plant.qd_rad_s.iter()).chain(tau.iter()) {
+                let _ = write!(csv, ",{v:.9}");
+            }
+            let _ = writeln!(csv, ",{:.6},{:.6},{:.6}", f[0], f[1], f[2]);
+        }
+        if k == cycles {
+            break;
+        }
+        rig.step(&scen_wrench).map_err(|e| format!("the arm's dynamics failed at t = {t:.4} s: {e}"))?;
+        write_log(&mut rig)?;
+        if progress && cycles > 0 {
+            let pct = (100 * (k + 1) / cycles) as usize;
+            if pct >= last_pct + 5 {
+                last_pct = pct;
+                eprint!("\r  {}/{}: [{:<20}] {pct:3}%", scenario.name, law_name, "#".repeat(pct / 5));
+            }
+        }
+    }
+    if progress {
+        eprintln!();
+    }
+    std::fs::write(dir.join("trajectory.csv"), csv).map_err(|e| format!("trajectory.csv: {e}"))?;
+    let (p, r) = rig.plant.tip();
+    let d = rig.master.diagnostics();
+    let summary = json!({
+        "scenario": scenario.name,
+        "law": law_name,
+        "period_s": period_us as f64 * 1e-6,
+        "duration_s": scenario.duration_s,
+        "joints": chain.joint_names,
+        "bus": "ideal (in-process, lockstep; command delay collapsed)",
+        "bring_up_cycles": bring_up,
+        "final": {
+            "tip_position": [p.x, p.y, p.z],
+            "tip_rotvec": rotation_log(&r).iter().copied().collect::<Vec<f64>>(),
+            "q": rig.plant.q_rad.iter().copied().collect::<Vec<f64>>(),
+            "qd": rig.plant.qd_rad_s.iter().copied().collect::<Vec<f64>>(),
+        },
+        "peak": {
+            "tip_displacement_m": peak_disp,
+            "torque_nm": peak_tau.to_vec(),
+            "joint_displacement_rad": peak_q.to_vec(),
+        },
+        "runtime": {
+            "phase": format!("{:?}", rig.master.phase()),
+            "stop_reason": rig.master.stop_reason().map(|s| format!("{s:?}")),
+            "cycles": d.cycles,
+            "commanded_cycles": d.commanded_cycles,
+            "missed_cycles": d.missing_replies,
+            "stale_replies": d.stale_replies,
+            "malformed_frames": d.malformed_frames,
+            "saturated_torques": d.saturated_torques,
+            "law_errors": d.law_errors,
+        },
+        "faults": rig.drives.iter().filter(|d| d.fault() != armbus_protocol::node::FaultCode::None)
+            .map(|d| json!({"node": d.node().get(), "fault": d.fault().name()})).collect::<Vec<_>>(),
+    });
+    std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary).unwrap_or_default())
+        .map_err(|e| format!("summary.json: {e}"))?;
+    Ok(summary)
+}

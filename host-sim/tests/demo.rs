@@ -1,0 +1,111 @@
+//! `armbus demo` as a user runs it: the paper's two simulations through the firmware master, the
+//! simulated drives and the arm on the in-process bus, checked against the paper's claims and
+//! MODEL.md §4, and run twice for determinism.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use serde_json::Value;
+
+fn demo(out: &Path, scenario: &str) {
+    let st = Command::new(env!("CARGO_BIN_EXE_armbus"))
+        .args(["demo", "--scenario", scenario, "--out", out.to_str().unwrap()])
+        .status()
+        .unwrap();
+    assert!(st.success());
+}
+
+struct Csv {
+    header: Vec<String>,
+    rows: Vec<Vec<f64>>,
+}
+
+impl Csv {
+    fn read(p: &Path) -> Self {
+        let text = std::fs::read_to_string(p).unwrap();
+        let mut lines = text.lines();
+        let header = lines.next().unwrap().split(',').map(String::from).collect();
+        let rows = lines.map(|l| l.split(',').map(|x| x.parse().unwrap()).collect()).collect();
+        Self { header, rows }
+    }
+    fn col(&self, name: &str) -> Vec<f64> {
+        let i = self.header.iter().position(|h| h == name).unwrap_or_else(|| panic!("no column {name}"));
+        self.rows.iter().map(|r| r[i]).collect()
+    }
+}
+
+fn out_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("armbus-demo-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+#[test]
+fn paper_sim1() {
+    let out = out_dir("sim1");
+    demo(&out, "paper-sim1");
+    let ma = Csv::read(&out.join("paper-sim1/min-accel/trajectory.csv"));
+    let g = Csv::read(&out.join("paper-sim1/gauss/trajectory.csv"));
+    let mut cols = vec!["t", "x", "y", "z", "rx", "ry", "rz"];
+    let names: Vec<String> = ["q", "qd", "tau"].iter().flat_map(|p| (1..=7).map(move |j| format!("{p}{j}"))).collect();
+    cols.extend(names.iter().map(String::as_str));
+    cols.extend(["fx", "fy", "fz"]);
+    assert_eq!(ma.header, cols);
+    assert_eq!(ma.rows.len(), 5001, "one row per ms over 5 s");
+    // Tip z → 20 N / 200 N/m within 1 %, x and y within 2 mm of the start.
+    for c in [&ma, &g] {
+        let (x, y, z) = (c.col("x"), c.col("y"), c.col("z"));
+        assert!((z.last().unwrap() - 0.1).abs() < 1e-3, "z = {}", z.last().unwrap());
+        assert!(x.iter().all(|v| (v - 0.55).abs() < 2e-3) && y.iter().all(|v| (v - 0.38).abs() < 2e-3));
+        let fz = c.col("fz");
+        assert_eq!((fz[99], fz[100]), (0.0, 20.0), "the step at 0.1 s");
+    }
+    // Both laws realise the same Cartesian impedance: tip paths agree within 1e-4 m.
+    let d = ["x", "y", "z"]
+        .iter()
+        .map(|k| ma.col(k).iter().zip(g.col(k)).map(|(a, b)| (a - b).abs()).fold(0.0f64, f64::max));
+    let worst = d.fold(0.0f64, f64::max);
+    assert!(worst < 1e-4, "tip paths differ by {worst} m");
+    // W = I drifts in the null space (J1 and J3 counter-rotate); W = M settles.
+    let s_ma: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("paper-sim1/min-accel/summary.json")).unwrap()).unwrap();
+    let s_g: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("paper-sim1/gauss/summary.json")).unwrap()).unwrap();
+    let qd = |s: &Value, j: usize| s["final"]["qd"][j].as_f64().unwrap();
+    assert!(qd(&s_ma, 0).abs() > 0.05 && qd(&s_ma, 0) * qd(&s_ma, 2) < 0.0, "{}", s_ma["final"]["qd"]);
+    assert!((0..7).all(|j| qd(&s_g, j).abs() < 1e-3), "{}", s_g["final"]["qd"]);
+    assert_eq!(s_g["runtime"]["missed_cycles"], 0);
+    std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
+fn paper_sim2_and_determinism() {
+    let out = out_dir("sim2");
+    demo(&out, "paper-sim2");
+    let s = |law: &str| -> Value {
+        serde_json::from_str(&std::fs::read_to_string(out.join(format!("paper-sim2/{law}/summary.json"))).unwrap())
+            .unwrap()
+    };
+    // W = M returns J3 to its reference.
+    let q3 = s("gauss")["final"]["q"][2].as_f64().unwrap();
+    assert!(q3.abs() < 1e-4, "Gauss J3 at 5 s: {q3}");
+    // W = I holds the offset the null-space balance predicts (1.356 mrad; see paper_claims.rs).
+    let q3 = s("min-accel")["final"]["q"][2].as_f64().unwrap();
+    assert!((q3 - 1.356e-3).abs() < 0.03 * 1.356e-3, "min-accel J3 at 5 s: {q3}");
+    // Determinism: the same scenario again gives byte-identical files.
+    let again = out_dir("sim2-again");
+    demo(&again, "paper-sim2");
+    for law in ["gauss", "min-accel"] {
+        for f in ["trajectory.csv", "bus.log"] {
+            let a = std::fs::read(out.join(format!("paper-sim2/{law}/{f}"))).unwrap();
+            let b = std::fs::read(again.join(format!("paper-sim2/{law}/{f}"))).unwrap();
+            assert!(a == b, "{law}/{f} differs between two runs");
+        }
+    }
+    // The bus log is candump's format.
+    let log = std::fs::read_to_string(out.join("paper-sim2/gauss/bus.log")).unwrap();
+    let fd = log.lines().find(|l| l.contains(" 080##")).unwrap();
+    assert!(fd.starts_with('(') && fd.contains(") vcan0 080##1"), "{fd}");
+    std::fs::remove_dir_all(&out).ok();
+    std::fs::remove_dir_all(&again).ok();
+}
