@@ -204,3 +204,69 @@ pub fn run<const N: usize>(
         .map_err(|e| format!("summary.json: {e}"))?;
     Ok(summary)
 }
+
+/// Columns of a `trajectory.csv`, by name.
+fn read_columns(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap_or("").split(',').map(String::from).collect();
+    let mut cols = vec![Vec::new(); header.len()];
+    for l in lines {
+        for (c, v) in cols.iter_mut().zip(l.split(',')) {
+            c.push(v.parse::<f64>().unwrap_or(f64::NAN));
+        }
+    }
+    Ok((header, cols))
+}
+
+/// The figures of a scenario, from its runs' `trajectory.csv`: `<scenario>/fig2_tip_xyz`,
+/// `<scenario>/fig3_j3` (every law on one plot) and `<scenario>/<law>/torques`, each `.png` and
+/// `.svg`.
+pub fn figures(out: &Path, scenario: &str, laws: &[String]) -> Result<(), String> {
+    use crate::plot::{write, Panel, Series};
+    let dir = out.join(scenario);
+    let mut runs = Vec::new();
+    for law in laws {
+        let (h, c) = read_columns(&dir.join(law).join("trajectory.csv"))?;
+        runs.push((law.clone(), h, c));
+    }
+    let col = |h: &[String], c: &[Vec<f64>], name: &str| -> Vec<(f64, f64)> {
+        let t = h.iter().position(|x| x == "t");
+        let i = h.iter().position(|x| x == name);
+        match (t, i) {
+            (Some(t), Some(i)) => c[t].iter().copied().zip(c[i].iter().copied()).collect(),
+            _ => Vec::new(),
+        }
+    };
+    let data: Vec<(String, [Vec<(f64, f64)>; 4])> = runs
+        .iter()
+        .map(|(l, h, c)| (l.clone(), [col(h, c, "x"), col(h, c, "y"), col(h, c, "z"), col(h, c, "q3")]))
+        .collect();
+    let panels: Vec<Panel<'_>> = ["x", "y", "z"]
+        .iter()
+        .enumerate()
+        .map(|(k, axis)| Panel {
+            title: format!("{scenario}: tip {axis}"),
+            y_label: format!("{axis} (m)"),
+            series: data.iter().map(|(l, d)| Series { label: l.clone(), points: &d[k] }).collect(),
+        })
+        .collect();
+    write(&dir.join("fig2_tip_xyz"), &panels)?;
+    let j3 = [Panel {
+        title: format!("{scenario}: J3"),
+        y_label: "q3 (rad)".into(),
+        series: data.iter().map(|(l, d)| Series { label: l.clone(), points: &d[3] }).collect(),
+    }];
+    write(&dir.join("fig3_j3"), &j3)?;
+    for (law, h, c) in &runs {
+        let taus: Vec<(String, Vec<(f64, f64)>)> =
+            h.iter().filter(|n| n.starts_with("tau")).map(|n| (n.clone(), col(h, c, n))).collect();
+        let panel = [Panel {
+            title: format!("{scenario}/{law}: commanded joint torques"),
+            y_label: "torque (N·m)".into(),
+            series: taus.iter().map(|(n, p)| Series { label: n.clone(), points: p }).collect(),
+        }];
+        write(&dir.join(law).join("torques"), &panel)?;
+    }
+    Ok(())
+}

@@ -12,6 +12,7 @@ pub mod demo;
 pub mod drive;
 pub mod inspect;
 pub mod plant;
+pub mod plot;
 pub mod rig;
 pub mod scenario;
 pub mod urdf;

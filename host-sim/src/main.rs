@@ -337,6 +337,12 @@ fn demo(scenarios: Vec<String>, out: PathBuf) -> ExitCode {
                 }
             }
         }
+        if !failed {
+            if let Err(e) = armbus_sim::demo::figures(&out, &s.name, &s.control.laws) {
+                eprintln!("armbus demo: {}: figures: {e}", s.name);
+                failed = true;
+            }
+        }
     }
     if failed {
         ExitCode::from(1)

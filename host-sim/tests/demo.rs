@@ -75,6 +75,13 @@ fn paper_sim1() {
     assert!(qd(&s_ma, 0).abs() > 0.05 && qd(&s_ma, 0) * qd(&s_ma, 2) < 0.0, "{}", s_ma["final"]["qd"]);
     assert!((0..7).all(|j| qd(&s_g, j).abs() < 1e-3), "{}", s_g["final"]["qd"]);
     assert_eq!(s_g["runtime"]["missed_cycles"], 0);
+    // The figures: Fig 2 and Fig 3 of the paper for both laws, each law's torques, PNG and SVG.
+    for f in ["fig2_tip_xyz", "fig3_j3", "gauss/torques", "min-accel/torques"] {
+        let png = std::fs::read(out.join(format!("paper-sim1/{f}.png"))).unwrap();
+        assert!(png.starts_with(b"\x89PNG") && png.len() > 10_000, "{f}.png");
+        let svg = std::fs::read_to_string(out.join(format!("paper-sim1/{f}.svg"))).unwrap();
+        assert!(svg.contains("<svg") && svg.contains("t (s)"), "{f}.svg");
+    }
     std::fs::remove_dir_all(&out).ok();
 }
 
