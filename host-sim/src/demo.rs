@@ -205,6 +205,9 @@ pub fn run<const N: usize>(
     Ok(summary)
 }
 
+/// (t, value) pairs of one curve.
+type Points = Vec<(f64, f64)>;
+
 /// Columns of a `trajectory.csv`, by name.
 fn read_columns(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
@@ -238,7 +241,7 @@ pub fn figures(out: &Path, scenario: &str, laws: &[String]) -> Result<(), String
             _ => Vec::new(),
         }
     };
-    let data: Vec<(String, [Vec<(f64, f64)>; 4])> = runs
+    let data: Vec<(String, [Points; 4])> = runs
         .iter()
         .map(|(l, h, c)| (l.clone(), [col(h, c, "x"), col(h, c, "y"), col(h, c, "z"), col(h, c, "q3")]))
         .collect();

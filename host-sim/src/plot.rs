@@ -60,7 +60,7 @@ where
                 y1 = y1.max(y);
             }
         }
-        if !(t1 > t0) {
+        if t1.is_nan() || t1 <= t0 {
             t1 = t0 + 1.0;
         }
         let pad = ((y1 - y0) * 0.08).max(1e-6);
