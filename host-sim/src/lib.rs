@@ -8,6 +8,7 @@
 
 pub mod budget;
 pub mod dbc;
+pub mod decode;
 pub mod demo;
 pub mod drive;
 pub mod inspect;

@@ -73,6 +73,17 @@ enum Command {
         #[arg(long, default_value = "armbus-out")]
         out: PathBuf,
     },
+    /// Decode a candump log (`candump -L`, or a demo's bus.log; `-` for standard input).
+    Decode {
+        /// The log file, or `-`.
+        file: String,
+        /// Bus kind of the cyclic frames.
+        #[arg(long, value_enum, default_value = "fd")]
+        bus: Bus,
+        /// Number of joints (the default arm's torque scales for 7, 2^-8 N·m otherwise).
+        #[arg(long, default_value_t = 7)]
+        joints: usize,
+    },
     /// Kinematics and dynamics of an arm at one state: tip pose, M, C q̇, g, J, J̇q̇, Λ.
     Dynamics {
         /// URDF file (default: the built-in arm, `r2_arm.urdf`).
@@ -169,6 +180,7 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Command::Demo { scenario, out } => demo(scenario, out),
+        Command::Decode { file, bus, joints } => decode(&file, bus, joints),
         Command::Dynamics { urdf, tip, fix, q, qd, gravity, json } => dynamics(urdf, tip, fix, q, qd, gravity, json),
         Command::Gains { scenario, period_us, delay_periods, json } => gains(scenario, period_us, delay_periods, json),
         Command::Dbc { joints } => {
@@ -359,4 +371,30 @@ fn run_demo<const N: usize>(
     progress: bool,
 ) -> Result<serde_json::Value, String> {
     armbus_sim::demo::run::<N>(s, chain, law, out, progress)
+}
+
+fn decode(file: &str, bus: Bus, joints: usize) -> ExitCode {
+    use std::io::Read as _;
+    let kind = match bus {
+        Bus::Classic => BusKind::Classic,
+        Bus::Fd => BusKind::Fd { brs: true },
+    };
+    let layout = if joints == 7 { Ok(Layout::r2(kind)) } else { Layout::uniform(kind, joints, -8) };
+    let layout = match layout {
+        Ok(l) => l,
+        Err(e) => return fail("decode", e),
+    };
+    let mut text = String::new();
+    let read = if file == "-" {
+        std::io::stdin().read_to_string(&mut text).map(|_| ())
+    } else {
+        std::fs::read_to_string(file).map(|t| text = t)
+    };
+    if let Err(e) = read {
+        return fail("decode", format!("{file}: {e}"));
+    }
+    let (out, n, bad) = armbus_sim::decode::decode_log(&layout, &text);
+    print!("{out}");
+    eprintln!("armbus decode: {n} frames, {bad} malformed or unreadable lines");
+    ExitCode::SUCCESS
 }

@@ -116,3 +116,25 @@ fn paper_sim2_and_determinism() {
     std::fs::remove_dir_all(&out).ok();
     std::fs::remove_dir_all(&again).ok();
 }
+
+#[test]
+fn decode_reads_the_demo_bus_log() {
+    let out = out_dir("decode");
+    let st = Command::new(env!("CARGO_BIN_EXE_armbus"))
+        .args(["demo", "--scenario", "paper-sim1", "--out", out.to_str().unwrap()])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let o = Command::new(env!("CARGO_BIN_EXE_armbus"))
+        .args(["decode", out.join("paper-sim1/gauss/bus.log").to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let text = String::from_utf8_lossy(&o.stdout);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains(" 0 malformed"), "{err}");
+    assert!(text.lines().any(|l| l.contains("cycle[0] counter=") && l.contains("J7=")));
+    assert!(text.lines().any(|l| l.contains("state J3") && l.contains("Operational")));
+    assert!(text.lines().any(|l| l.contains("heartbeat J1 Boot")));
+    std::fs::remove_dir_all(&out).ok();
+}

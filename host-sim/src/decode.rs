@@ -1,0 +1,189 @@
+//! `armbus decode`: a candump log (`candump -L`, or `armbus demo`'s `bus.log`) → one readable line
+//! per frame, decoded by the protocol crate (SI units).
+//!
+//! Accepted lines: `(t) iface ID#DATA` (classic), `(t) iface ID##FDATA` (CAN FD, F = flags nibble),
+//! `(t) iface ID#R` (remote). Anything else, and every frame the protocol refuses, is reported as
+//! such: decoding never stops at a bad line.
+
+use std::fmt::Write as _;
+
+use armbus_protocol::{Layout, Message, NodeId};
+
+/// A parsed log line.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LogFrame {
+    /// Time stamp as written.
+    pub time: String,
+    /// Interface.
+    pub iface: String,
+    /// Identifier.
+    pub id: u32,
+    /// 29-bit identifier (more than 3 hex digits).
+    pub extended: bool,
+    /// CAN FD.
+    pub fd: bool,
+    /// Bit-rate switch (FD flag bit 0).
+    pub brs: bool,
+    /// Remote frame.
+    pub remote: bool,
+    /// Payload.
+    pub data: Vec<u8>,
+}
+
+/// Parses one candump log line.
+pub fn parse_line(line: &str) -> Result<LogFrame, String> {
+    let mut it = line.split_whitespace();
+    let (Some(time), Some(iface), Some(frame)) = (it.next(), it.next(), it.next()) else {
+        return Err("expected `(time) iface frame`".into());
+    };
+    let time = time.trim_start_matches('(').trim_end_matches(')').to_string();
+    let (id_s, rest) = frame.split_once('#').ok_or("no `#` in the frame")?;
+    let id = u32::from_str_radix(id_s, 16).map_err(|e| format!("identifier `{id_s}`: {e}"))?;
+    let extended = id_s.len() > 3;
+    let (fd, brs, remote, hex) = if let Some(fdrest) = rest.strip_prefix('#') {
+        let mut chars = fdrest.chars();
+        let flags = chars.next().and_then(|c| c.to_digit(16)).ok_or("FD frame without a flags digit")?;
+        (true, flags & 1 == 1, false, chars.as_str().to_string())
+    } else if rest.starts_with('R') {
+        (false, false, true, String::new())
+    } else {
+        (false, false, false, rest.to_string())
+    };
+    if hex.len() % 2 != 0 {
+        return Err("odd number of hex digits".into());
+    }
+    let data = (0..hex.len())
+        .step_by(2)
+        .map(|i| u8::from_str_radix(hex.get(i..i + 2).unwrap_or("zz"), 16).map_err(|e| format!("data: {e}")))
+        .collect::<Result<Vec<u8>, String>>()?;
+    Ok(LogFrame { time, iface: iface.to_string(), id, extended, fd, brs, remote, data })
+}
+
+fn node_torque(layout: &Layout, j: usize, raw: i16) -> f64 {
+    NodeId::new(j as u8 + 1).map(|n| layout.command_torque(n).decode::<f64>(i32::from(raw))).unwrap_or(f64::NAN)
+}
+
+/// One decoded line.
+pub fn describe(layout: &Layout, f: &LogFrame) -> String {
+    let mut s = format!("{} {:03X} ", f.time, f.id);
+    if f.extended || f.remote {
+        s.push_str("malformed: extended or remote frame (§10)");
+        return s;
+    }
+    let msg = match Message::parse(layout, f.id as u16, &f.data, f.fd) {
+        Ok(m) => m,
+        Err(e) => {
+            let _ = write!(s, "malformed: {e}");
+            return s;
+        }
+    };
+    match msg {
+        Message::Cycle { index, repr } => {
+            let first = if layout.is_fd() { 0 } else { 3 * usize::from(index) };
+            let t: Vec<String> = repr
+                .torques()
+                .iter()
+                .enumerate()
+                .map(|(k, r)| format!("J{}={:.4}", first + k + 1, node_torque(layout, first + k, *r)))
+                .collect();
+            let _ = write!(s, "cycle[{index}] counter={} torque_nm {}", repr.counter, t.join(" "));
+        }
+        Message::State(n, st) => {
+            let tq = st.torque_nm::<f64>(layout.measured_torque(n));
+            let _ = write!(
+                s,
+                "state J{} counter={} {:?}{} q={:.6} rad qd={:.5} rad/s tau={:.4} N·m",
+                n.get(),
+                st.counter,
+                st.state,
+                if st.limit { " LIMIT" } else { "" },
+                st.position_rad::<f64>(),
+                st.velocity_rad_s::<f64>(),
+                tq
+            );
+        }
+        Message::Fault(n, fr) => {
+            let _ = write!(s, "fault J{} {} -> {:?} detail={}", n.get(), fr.code.name(), fr.state, fr.detail);
+        }
+        Message::Heartbeat(n, hb) => {
+            let _ = write!(s, "heartbeat J{} {:?} fault={}", n.get(), hb.state, hb.fault.name());
+        }
+        Message::NodeCommand(t, c) => {
+            let _ = write!(s, "command {:?} -> {t:?}", c);
+        }
+        Message::ParamRequest(n, r) => {
+            let _ = write!(s, "param request J{} {:?} index=0x{:02X} value=0x{:08X}", n.get(), r.op, r.index, r.value);
+        }
+        Message::ParamResponse(n, r) => {
+            let _ = write!(
+                s,
+                "param response J{} {:?} index=0x{:02X} {:?} value=0x{:08X}",
+                n.get(),
+                r.op,
+                r.index,
+                r.status,
+                r.value
+            );
+        }
+        Message::EmergencyStop(e) => {
+            let _ = write!(s, "EMERGENCY STOP {:?} source={}", e.reason, e.source);
+        }
+    }
+    s
+}
+
+/// Decodes a whole log: `(text, frames, malformed or unreadable lines)`.
+pub fn decode_log(layout: &Layout, text: &str) -> (String, usize, usize) {
+    let mut out = String::new();
+    let (mut n, mut bad) = (0, 0);
+    for (k, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        match parse_line(line) {
+            Ok(f) => {
+                let d = describe(layout, &f);
+                if d.contains("malformed") {
+                    bad += 1;
+                }
+                n += 1;
+                out.push_str(&d);
+                out.push('\n');
+            }
+            Err(e) => {
+                bad += 1;
+                let _ = writeln!(out, "line {}: not a candump log line ({e}): {line}", k + 1);
+            }
+        }
+    }
+    (out, n, bad)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use armbus_protocol::BusKind;
+
+    #[test]
+    fn parses_candump_lines() {
+        let f = parse_line("(1436509052.249713) vcan0 044#2A366C2BBA").unwrap();
+        assert_eq!((f.id, f.fd, f.data.len()), (0x44, false, 5));
+        let f = parse_line("(0.009800) vcan0 080##1192000").unwrap();
+        assert_eq!((f.id, f.fd, f.brs, f.data), (0x80, true, true, vec![0x19, 0x20, 0x00]));
+        assert!(parse_line("(0.1) vcan0 12345678#R").unwrap().remote);
+        assert!(parse_line("garbage").is_err());
+        assert!(parse_line("(0) vcan0 1G0#00").is_err());
+        assert!(parse_line("(0) vcan0 100#0").is_err());
+    }
+
+    #[test]
+    fn decodes_and_flags() {
+        let l = Layout::r2(BusKind::Fd { brs: true });
+        let log = "(0.000000) vcan0 701#0000\n(0.1) vcan0 701#FF00\nnonsense\n(0.2) vcan0 000#0100\n";
+        let (text, n, bad) = decode_log(&l, log);
+        assert_eq!((n, bad), (3, 2), "{text}");
+        assert!(text.contains("heartbeat J1 Boot fault=none"), "{text}");
+        assert!(text.contains("EMERGENCY STOP Operator source=0"), "{text}");
+        assert!(text.contains("malformed"), "{text}");
+    }
+}
