@@ -28,6 +28,9 @@ step "no_std crates for thumbv7em-none-eabihf"
 cargo build -p armbus-protocol -p armbus-firmware --target thumbv7em-none-eabihf
 cargo build -p armbus-protocol -p armbus-firmware --target thumbv7em-none-eabihf --release --features defmt
 
+step "the controller on an emulated Cortex-M7 (QEMU mps2-an500): f32 vs f64 torques, instructions, size"
+bash firmware/qemu/run.sh
+
 step "bus budget targets (armbus budget)"
 cargo run -q -p armbus-sim -- budget --bus fd --nominal 1000000 --data 5000000 --joints 7 --rate-hz 1000 --check
 cargo run -q -p armbus-sim -- budget --bus classic --nominal 1000000 --joints 7 --rate-hz 500 --check
