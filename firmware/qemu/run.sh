@@ -15,15 +15,21 @@ rustup component add llvm-tools >/dev/null 2>&1 || true
 cargo fmt --check
 cargo clippy -q --release -- -D warnings
 cargo build --release -q
-elf=target/thumbv7em-none-eabihf/release/armbus-qemu
-timeout 300 qemu-system-arm -cpu cortex-m7 -machine mps2-an500 -nographic \
-    -semihosting-config enable=on,target=native -icount shift=0 -kernel "$elf"
-
+dir=target/thumbv7em-none-eabihf/release
+run() {
+    timeout 300 qemu-system-arm -cpu cortex-m7 -machine mps2-an500 -nographic \
+        -semihosting-config enable=on,target=native -icount shift=0 -kernel "$1"
+}
 size="$(find "$(rustc --print sysroot)" -name llvm-size -type f | head -1)"
-if [ -n "$size" ]; then
-    "$size" -A "$elf" | awk '
+report() {
+    [ -n "$size" ] || return 0
+    "$size" -A "$1" | awk -v name="$2" '
         $1 == ".vector_table" || $1 == ".text" || $1 == ".rodata" { flash += $2 }
         $1 == ".data" { flash += $2; ram += $2 }
         $1 == ".bss" || $1 == ".uninit" { ram += $2 }
-        END { printf "flash: %d bytes (%.1f KiB); static RAM: %d bytes (add the stack high-water mark above)\n", flash, flash / 1024, ram }'
-fi
+        END { printf "%s: flash %d bytes (%.1f KiB), static RAM %d bytes (plus the stack high-water mark above)\n", name, flash, flash / 1024, ram }'
+}
+run "$dir/armbus-qemu"
+report "$dir/armbus-qemu" "checks binary (with its test vectors and replay data)"
+run "$dir/footprint"
+report "$dir/footprint" "controller footprint (bus master, Gauss law, 7 joints, f32)"

@@ -35,16 +35,47 @@ pub struct MasterPort {
     pub sent: Vec<RawFrame>,
     /// Frames waiting for the master.
     pub inbox: std::collections::VecDeque<RawFrame>,
+    /// Everything the master saw and did, in order, when enabled (for replay on the MCU).
+    pub trace: Option<Vec<MasterEvent>>,
+    now_us: u64,
+}
+
+/// One event of the master's life, for replaying it elsewhere.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum MasterEvent {
+    /// A frame handed to the master at a time (µs).
+    Rx(u64, RawFrame),
+    /// `start_cycle` at a time.
+    Start(u64),
+    /// A frame the master transmitted.
+    Tx(RawFrame),
+    /// `end_cycle` at a time.
+    End(u64),
 }
 
 impl CanBus for MasterPort {
     fn transmit(&mut self, frame: &RawFrame) -> nb::Result<Option<RawFrame>, BusError> {
         self.sent.push(*frame);
+        if let Some(t) = self.trace.as_mut() {
+            t.push(MasterEvent::Tx(*frame));
+        }
         Ok(None)
     }
 
     fn receive(&mut self) -> nb::Result<RawFrame, BusError> {
-        self.inbox.pop_front().ok_or(nb::Error::WouldBlock)
+        let f = self.inbox.pop_front().ok_or(nb::Error::WouldBlock)?;
+        if let Some(t) = self.trace.as_mut() {
+            t.push(MasterEvent::Rx(self.now_us, f));
+        }
+        Ok(f)
+    }
+}
+
+impl MasterPort {
+    fn event(&mut self, e: MasterEvent) {
+        if let Some(t) = self.trace.as_mut() {
+            t.push(e);
+        }
     }
 }
 
@@ -150,7 +181,9 @@ impl<const N: usize> Rig<N> {
             }
             self.deliver(out, Some(j));
         }
+        self.port.now_us = t;
         self.master.receive_all(t, &mut self.port);
+        self.port.event(MasterEvent::Start(t));
         self.master.start_cycle(t);
         self.master.flush(&mut self.port);
         let sent = std::mem::take(&mut self.port.sent);
@@ -178,7 +211,9 @@ impl<const N: usize> Rig<N> {
             }
             self.deliver(out, Some(j));
         }
+        self.port.now_us = self.t_us;
         self.master.receive_all(self.t_us, &mut self.port);
+        self.port.event(MasterEvent::End(self.t_us));
         self.master.end_cycle(self.t_us);
         Ok(())
     }

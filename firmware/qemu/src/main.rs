@@ -8,6 +8,8 @@
 #![no_std]
 #![no_main]
 
+mod replay;
+mod replay_types;
 mod vectors;
 
 use armbus_firmware::kinematics::Data;
@@ -79,6 +81,118 @@ fn ticks_of(syst: &mut cortex_m::peripheral::SYST, f: impl FnOnce()) -> u32 {
     let end = cortex_m::peripheral::SYST::get_current();
     // SysTick counts down from the reload value.
     start.wrapping_sub(end) & 0x00FF_FFFF
+}
+
+/// The controller's side of an in-memory bus: what the master transmits.
+struct Capture(heapless::Deque<armbus_protocol::RawFrame, 64>);
+
+impl armbus_firmware::bus::CanBus for Capture {
+    fn transmit(
+        &mut self,
+        frame: &armbus_protocol::RawFrame,
+    ) -> nb::Result<Option<armbus_protocol::RawFrame>, armbus_firmware::bus::BusError> {
+        self.0.push_back(*frame).map_err(|_| nb::Error::WouldBlock)?;
+        Ok(None)
+    }
+    fn receive(&mut self) -> nb::Result<armbus_protocol::RawFrame, armbus_firmware::bus::BusError> {
+        Err(nb::Error::WouldBlock)
+    }
+}
+
+/// Replays the frames the host's f64 master received into an f32 master here and checks that it
+/// sends the same frames: identical except the cycle frames' torques, which must agree within
+/// `TOL · max(1, |τ|)` plus 2 LSB.
+fn replay(syst: &mut cortex_m::peripheral::SYST) -> bool {
+    use armbus_firmware::runtime::{Master, Phase, RuntimeConfig};
+    use armbus_protocol::{BusKind, Layout, Message, NodeId, RawFrame};
+    use replay_types::{Ev, F};
+    let raw = |f: &F| RawFrame::new_standard(f.id, f.data, f.fd, f.brs);
+    let layout = Layout::r2(BusKind::Fd { brs: true });
+    let model = Model::<f32, 7>::r2();
+    let q0 = SVector::<f32, 7>::from_column_slice(&[0.0, 0.0, 0.0, core::f32::consts::FRAC_PI_2, 0.0, 0.0, 0.0]);
+    let reference = Reference::hold(&model, &mut Data::default(), &q0);
+    let ctl = Controller::new(model, Law::Gauss, Gains::isotropic(50.0, 0.2, 0.05));
+    let config = RuntimeConfig { period_us: 1000, command_delay_periods: 1, ..Default::default() };
+    let Ok(mut m) = Master::new(layout, ctl, reference, config) else {
+        hprintln!("replay: bad layout");
+        return false;
+    };
+    let mut bus = Capture(heapless::Deque::new());
+    let (mut frames, mut cycle_frames, mut bad) = (0u32, 0u32, 0u32);
+    let mut worst = 0.0f64;
+    let mut end_ticks = 0u32;
+    let mut end_calls = 0u32;
+    for e in replay::EVENTS.iter() {
+        match e {
+            Ev::Rx(t, f) => {
+                if let Some(r) = raw(f) {
+                    m.handle_frame(*t, &r);
+                }
+            }
+            Ev::Start(t) => {
+                m.start_cycle(*t);
+                m.flush(&mut bus);
+            }
+            Ev::End(t) => {
+                let operational = m.phase() == Phase::Operational;
+                let dt = ticks_of(syst, || m.end_cycle(*t));
+                if operational {
+                    end_ticks += dt;
+                    end_calls += 1;
+                }
+                m.flush(&mut bus);
+            }
+            Ev::Tx(want) => {
+                frames += 1;
+                let (Some(got), Some(want)) = (bus.0.pop_front(), raw(want)) else {
+                    bad += 1;
+                    continue;
+                };
+                let same_kind = got.raw_id() == want.raw_id()
+                    && got.fd() == want.fd()
+                    && got.payload().len() == want.payload().len();
+                match (Message::from_fd_frame(&layout, &got), Message::from_fd_frame(&layout, &want)) {
+                    (Ok(Message::Cycle { repr: a, .. }), Ok(Message::Cycle { repr: b, .. })) if same_kind => {
+                        cycle_frames += 1;
+                        if a.counter != b.counter || a.torques().len() != b.torques().len() {
+                            bad += 1;
+                        }
+                        for (j, (x, y)) in a.torques().iter().zip(b.torques()).enumerate() {
+                            let Some(node) = NodeId::new(j as u8 + 1) else { continue };
+                            let fx = layout.command_torque(node);
+                            let (tx, ty) = (fx.decode::<f64>(i32::from(*x)), fx.decode::<f64>(i32::from(*y)));
+                            let lsb = fx.decode::<f64>(1);
+                            let d = if tx > ty { tx - ty } else { ty - tx };
+                            let scale = 1.0f64.max(if ty < 0.0 { -ty } else { ty });
+                            let e = d / scale;
+                            if e > worst {
+                                worst = e;
+                            }
+                            if d > vectors::TOL * scale + 2.0 * lsb {
+                                bad += 1;
+                            }
+                        }
+                    }
+                    _ => {
+                        if !same_kind || got.payload() != want.payload() {
+                            bad += 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let ok = bad == 0 && bus.0.is_empty() && m.phase() == Phase::Operational;
+    hprintln!(
+        "replay: {} frames compared ({} cycle frames), {} mismatches, worst torque error {:e} (relative), phase {:?}; runtime end_cycle (law included) {} instructions",
+        frames,
+        cycle_frames,
+        bad,
+        worst,
+        m.phase(),
+        end_ticks * INSNS_PER_TICK / end_calls.max(1)
+    );
+    ok
 }
 
 #[entry]
@@ -155,6 +269,7 @@ fn main() -> ! {
             ticks_total * INSNS_PER_TICK / n
         );
     }
+    ok &= replay(&mut cp.SYST);
     let stack = stack_high_water(lo, top);
     hprintln!("stack high-water mark: {} bytes", stack);
     hprintln!("result: {}", if ok { "PASS" } else { "FAIL" });
