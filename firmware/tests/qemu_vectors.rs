@@ -30,10 +30,7 @@ fn states() -> Vec<(String, [f32; 7], [f32; 7])> {
         .collect()
 }
 
-fn torques<S: RealField + Copy>(law: Law<S, 7>, q: &[f32; 7], qd: &[f32; 7]) -> [f64; 7]
-where
-    S: Into<f64>,
-{
+fn torques<S: RealField + Copy + Into<f64>>(law: Law<S, 7>, q: &[f32; 7], qd: &[f32; 7]) -> [f64; 7] {
     let model = Model::<S, 7>::r2();
     let q0 =
         SVector::<S, 7>::from_fn(|i, _| nalgebra::convert(if i == 3 { core::f64::consts::FRAC_PI_2 } else { 0.0 }));
