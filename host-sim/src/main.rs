@@ -64,7 +64,7 @@ enum Command {
         check: bool,
     },
     /// Run scenarios with the firmware controller, simulated drives and the arm in one process;
-    /// with no arguments the paper's two simulations. Writes <out>/<scenario>/<law>/.
+    /// with no arguments the paper's two simulations. Writes `<out>/<scenario>/<law>/`.
     Demo {
         /// Built-in scenario name (paper-sim1, paper-sim2) or a TOML file; repeatable.
         #[arg(long)]
