@@ -6,7 +6,8 @@
 //! * `trajectory.csv`: header row, then one row per control period or per millisecond, whichever is
 //!   coarser: `t`, `x`, `y`, `z` (tip position, m), `rx`, `ry`, `rz` (tip rotation vector, rad),
 //!   `q1`..`qN` (rad), `qd1`..`qdN` (rad/s), `tau1`..`tauN` (commanded torques, N·m), `fx`, `fy`,
-//!   `fz` (external force at the tip, N). Time 0 is the first operational cycle.
+//!   `fz` (external force at the tip, scripted plus wall contact, N). Time 0 is the first
+//!   operational cycle.
 //! * `bus.log`: every frame in candump's log format, `(t) vcan0 ID#DATA`, FD frames `ID##FDATA`
 //!   (F = flags: 1 = bit-rate switch), t in simulated seconds.
 //! * `summary.json`: the run's settings, final and peak values, bus and runtime counters, the stop
@@ -56,9 +57,7 @@ pub fn layout_for(n: usize) -> Result<Layout, String> {
 pub fn wrench(s: &Scenario, t: f64) -> Vector6<f64> {
     let mut w = Vector6::zeros();
     for f in &s.forces {
-        if f.kind == "step" && t >= f.t_s - 1e-12 {
-            w += Vector6::from_column_slice(&f.wrench);
-        }
+        w += Vector6::from_column_slice(&f.wrench) * f.factor(t);
     }
     w
 }
@@ -87,6 +86,15 @@ pub fn run<const N: usize>(
     let layout = layout_for(N)?;
     let mut rig = Rig::new(layout, controller, reference, config, q0, Latch::EndOfPeriod).map_err(|e| e.to_string())?;
     rig.log = Some(Vec::new());
+    if let Some(w) = &scenario.wall {
+        let n = Vector3::from(w.normal);
+        rig.plant.wall = Some(crate::plant::Wall {
+            normal: n / n.norm(),
+            offset_m: w.offset_m,
+            stiffness_n_m: w.stiffness_n_m,
+            damping_n_s_m: w.damping_n_s_m,
+        });
+    }
 
     let dir = out.join(&scenario.name).join(law_name);
     std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
@@ -128,6 +136,8 @@ pub fn run<const N: usize>(
     let mut peak_tau = [0.0f64; N];
     let mut peak_q = [0.0f64; N];
     let p0 = rig.plant.tip().0;
+    let (k0, u0) = rig.plant.kinetic_potential_j();
+    let e0 = k0 + u0;
     let scen_wrench = |t: f64| wrench(scenario, t - t0_us as f64 * 1e-6);
     let mut last_pct = 0;
     for k in 0..=cycles {
@@ -141,7 +151,8 @@ pub fn run<const N: usize>(
         }
         if k % every == 0 {
             let w = rotation_log(&r);
-            let f = wrench(scenario, t);
+            // What the tool feels: the scripted wrench plus the wall's contact force.
+            let f = if k == 0 { wrench(scenario, t) } else { rig.plant.last_wrench };
             let _ = write!(csv, "{t:.6},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9}", p.x, p.y, p.z, w.x, w.y, w.z);
             for v in rig.plant.q_rad.iter().chain(rig.plant.qd_rad_s.iter()).chain(tau.iter()) {
                 let _ = write!(csv, ",{v:.9}");
@@ -166,6 +177,8 @@ pub fn run<const N: usize>(
     }
     std::fs::write(dir.join("trajectory.csv"), csv).map_err(|e| format!("trajectory.csv: {e}"))?;
     let (p, r) = rig.plant.tip();
+    let (k1, u1) = rig.plant.kinetic_potential_j();
+    let e_change = (k1 + u1) - e0;
     let d = rig.master.diagnostics();
     let summary = json!({
         "scenario": scenario.name,
@@ -175,6 +188,12 @@ pub fn run<const N: usize>(
         "joints": chain.joint_names,
         "bus": "ideal (in-process, lockstep; command delay collapsed)",
         "bring_up_cycles": bring_up,
+        "energy": {
+            "kinetic_potential_change_j": e_change,
+            "actuator_work_j": rig.plant.energy.actuator_work_j,
+            "external_work_j": rig.plant.energy.external_work_j,
+            "friction_loss_j": rig.plant.energy.friction_loss_j,
+        },
         "final": {
             "tip_position": [p.x, p.y, p.z],
             "tip_rotvec": rotation_log(&r).iter().copied().collect::<Vec<f64>>(),

@@ -10,7 +10,7 @@
 use armbus_firmware::dynamics::forward_dynamics;
 use armbus_firmware::kinematics::{forward_kinematics, jacobian, Data};
 use armbus_firmware::model::Model;
-use nalgebra::{SVector, Vector6};
+use nalgebra::{SVector, Vector3, Vector6};
 
 /// Why the plant could not advance.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -32,6 +32,44 @@ impl std::fmt::Display for PlantError {
 
 impl std::error::Error for PlantError {}
 
+/// A spring-damper wall the tool point can push into: the half-space `n · p > offset` is solid;
+/// inside it the tool feels `f = −n · max(0, k · depth + c · (n · v))` (it never pulls).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Wall {
+    /// Unit outward normal of the solid side, world axes.
+    pub normal: Vector3<f64>,
+    /// Plane offset along the normal, m.
+    pub offset_m: f64,
+    /// Stiffness, N/m.
+    pub stiffness_n_m: f64,
+    /// Damping, N·s/m.
+    pub damping_n_s_m: f64,
+}
+
+impl Wall {
+    /// The contact force at tool position `p` and velocity `v` (zero outside the wall).
+    pub fn force(&self, p: &Vector3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
+        let depth = self.normal.dot(p) - self.offset_m;
+        if depth <= 0.0 {
+            return Vector3::zeros();
+        }
+        let push = (self.stiffness_n_m * depth + self.damping_n_s_m * self.normal.dot(v)).max(0.0);
+        -self.normal * push
+    }
+}
+
+/// Energy bookkeeping since the plant was made: at any time
+/// `kinetic + potential − initial ≈ actuator_work + external_work − friction_loss`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Energy {
+    /// Work of the actuator torques, J.
+    pub actuator_work_j: f64,
+    /// Work of the external wrenches (scripted and wall), J.
+    pub external_work_j: f64,
+    /// Energy dissipated by the model's joint friction, J.
+    pub friction_loss_j: f64,
+}
+
 /// The simulated arm.
 #[derive(Debug, Clone)]
 pub struct Plant<const N: usize> {
@@ -46,15 +84,31 @@ pub struct Plant<const N: usize> {
     pub t_s: f64,
     /// Largest RK4 step, s.
     pub max_step_s: f64,
+    /// An optional wall the tool can touch.
+    pub wall: Option<Wall>,
+    /// Work done so far.
+    pub energy: Energy,
+    /// The last external wrench at the tool (scripted plus wall), for logs.
+    pub last_wrench: Vector6<f64>,
 }
 
 impl<const N: usize> Plant<N> {
     /// At rest at `q_rad`, time 0, sub-steps of at most 0.1 ms.
     pub fn new(model: Model<f64, N>, q_rad: SVector<f64, N>) -> Self {
-        Self { model, data: Data::default(), q_rad, qd_rad_s: SVector::zeros(), t_s: 0.0, max_step_s: 1e-4 }
+        Self {
+            model,
+            data: Data::default(),
+            q_rad,
+            qd_rad_s: SVector::zeros(),
+            t_s: 0.0,
+            max_step_s: 1e-4,
+            wall: None,
+            energy: Energy::default(),
+            last_wrench: Vector6::zeros(),
+        }
     }
 
-    /// `q̈` for actuator torques `tau_nm` and the tool wrench `wrench` (world axes).
+    /// `q̈` for actuator torques `tau_nm` and the tool wrench `wrench` (world axes), plus the wall.
     pub fn acceleration(
         &mut self,
         q: &SVector<f64, N>,
@@ -62,9 +116,43 @@ impl<const N: usize> Plant<N> {
         tau_nm: &SVector<f64, N>,
         wrench: &Vector6<f64>,
     ) -> Result<SVector<f64, N>, PlantError> {
+        Ok(self.stage(q, qd, tau_nm, wrench)?.0)
+    }
+
+    /// `q̈` and the powers (actuator, external, friction) at one state.
+    fn stage(
+        &mut self,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+        tau_nm: &SVector<f64, N>,
+        wrench: &Vector6<f64>,
+    ) -> Result<(SVector<f64, N>, [f64; 3]), PlantError> {
         forward_kinematics(&self.model, &mut self.data, q);
-        let ext = jacobian(&self.data).transpose() * wrench;
-        forward_dynamics(&self.model, &self.data, qd, &(tau_nm + ext)).map_err(|_| PlantError::SingularMass)
+        let jac = jacobian(&self.data);
+        let mut w = *wrench;
+        if let Some(wall) = &self.wall {
+            let v = jac * qd;
+            let f = wall.force(&self.data.tip_m, &Vector3::new(v[0], v[1], v[2]));
+            w[0] += f.x;
+            w[1] += f.y;
+            w[2] += f.z;
+        }
+        self.last_wrench = w;
+        let ext = jac.transpose() * w;
+        let qdd =
+            forward_dynamics(&self.model, &self.data, qd, &(tau_nm + ext)).map_err(|_| PlantError::SingularMass)?;
+        let fric = armbus_firmware::dynamics::friction(&self.model, qd);
+        Ok((qdd, [tau_nm.dot(qd), ext.dot(qd), fric.dot(qd)]))
+    }
+
+    /// Kinetic and potential energy at the current state, J.
+    pub fn kinetic_potential_j(&mut self) -> (f64, f64) {
+        forward_kinematics(&self.model, &mut self.data, &self.q_rad);
+        let m = armbus_firmware::dynamics::crba(&self.model, &self.data);
+        let kin = 0.5 * (self.qd_rad_s.transpose() * m * self.qd_rad_s)[0];
+        let pot: f64 =
+            (0..N).map(|i| -self.model.joints[i].body.mass_kg * self.model.gravity_m_s2.dot(&self.data.com_m[i])).sum();
+        (kin, pot)
     }
 
     /// One RK4 step of `dt` with the torque given by `torque(t, q, q̇)` at every stage.
@@ -75,18 +163,23 @@ impl<const N: usize> Plant<N> {
         wrench: &impl Fn(f64) -> Vector6<f64>,
     ) -> Result<(), PlantError> {
         let (t, q, v) = (self.t_s, self.q_rad, self.qd_rad_s);
-        let mut acc = |tt: f64, qq: &SVector<f64, N>, vv: &SVector<f64, N>| -> Result<SVector<f64, N>, PlantError> {
+        let mut acc = |tt: f64, qq: &SVector<f64, N>, vv: &SVector<f64, N>| {
             let tau = torque(tt, qq, vv)?;
-            self.acceleration(qq, vv, &tau, &wrench(tt))
+            self.stage(qq, vv, &tau, &wrench(tt))
         };
         let h = dt / 2.0;
-        let a1 = acc(t, &q, &v)?;
+        let (a1, p1) = acc(t, &q, &v)?;
         let (q2, v2) = (q + v * h, v + a1 * h);
-        let a2 = acc(t + h, &q2, &v2)?;
+        let (a2, p2) = acc(t + h, &q2, &v2)?;
         let (q3, v3) = (q + v2 * h, v + a2 * h);
-        let a3 = acc(t + h, &q3, &v3)?;
+        let (a3, p3) = acc(t + h, &q3, &v3)?;
         let (q4, v4) = (q + v3 * dt, v + a3 * dt);
-        let a4 = acc(t + dt, &q4, &v4)?;
+        let (a4, p4) = acc(t + dt, &q4, &v4)?;
+        // The works integrate the powers with the same RK4 weights.
+        let work = |k: usize| (p1[k] + 2.0 * p2[k] + 2.0 * p3[k] + p4[k]) * dt / 6.0;
+        self.energy.actuator_work_j += work(0);
+        self.energy.external_work_j += work(1);
+        self.energy.friction_loss_j += work(2);
         let q_new = q + (v + v2 * 2.0 + v3 * 2.0 + v4) * (dt / 6.0);
         let v_new = v + (a1 + a2 * 2.0 + a3 * 2.0 + a4) * (dt / 6.0);
         if !(q_new.iter().chain(v_new.iter()).all(|x| x.is_finite())) {
@@ -135,6 +228,56 @@ mod tests {
         assert_eq!(p.substeps(1e-4), 1);
         assert_eq!(p.substeps(1e-3), 10);
         assert_eq!(p.substeps(2.5e-4), 3);
+    }
+
+    /// The bookkeeping closes: with the Gauss law holding the arm, a 20 N push, a wall it is pushed
+    /// into and joint friction, `ΔE = W_actuators + W_external − friction loss`.
+    #[test]
+    fn energy_balance_with_control_contact_and_friction() {
+        use armbus_firmware::law::{Controller, Gains, Law, Measured, Reference};
+        let mut model = Model::<f64, 7>::r2();
+        for j in &mut model.joints {
+            j.friction.viscous_nm_s_rad = 0.05;
+        }
+        let q0 = SVector::<f64, 7>::from_column_slice(&[0.0, 0.0, 0.0, 1.5707963267948966, 0.0, 0.0, 0.0]);
+        let ctl = Controller::new(model, Law::Gauss, Gains::paper_sim2());
+        let reference = Reference::hold(&model, &mut Data::default(), &q0);
+        let mut p = Plant::new(model, q0);
+        p.wall = Some(Wall {
+            normal: Vector3::new(0.0, 0.0, 1.0),
+            offset_m: 0.05,
+            stiffness_n_m: 2000.0,
+            damping_n_s_m: 5.0,
+        });
+        let (k0, u0) = p.kinetic_potential_j();
+        let push = |t: f64| if t >= 0.05 { Vector6::new(0.0, 0.0, 20.0, 0.0, 0.0, 0.0) } else { Vector6::zeros() };
+        let mut data = Data::default();
+        let mut touched = false;
+        for k in 0..5000 {
+            p.t_s = k as f64 * 1e-4;
+            let cmd = ctl.step(&mut data, &Measured::state(p.q_rad, p.qd_rad_s), &reference).unwrap();
+            p.advance_held(1e-4, &cmd.torque_nm, &push).unwrap();
+            touched |= p.last_wrench[2] < 20.0 - 1e-9 && p.t_s > 0.06;
+        }
+        let (k1, u1) = p.kinetic_potential_j();
+        let e = p.energy;
+        let lhs = (k1 + u1) - (k0 + u0);
+        let rhs = e.actuator_work_j + e.external_work_j - e.friction_loss_j;
+        let scale = e.actuator_work_j.abs() + e.external_work_j.abs() + e.friction_loss_j.abs();
+        assert!(touched, "the tool reached the wall");
+        assert!(e.friction_loss_j > 0.0);
+        assert!((lhs - rhs).abs() < 1e-6 * scale.max(1.0), "ΔE {lhs} vs work {rhs} ({e:?})");
+        let (tip, _) = p.tip();
+        assert!(tip.z > 0.05 && tip.z < 0.06, "held at the wall: {tip:?}");
+    }
+
+    #[test]
+    fn wall_pushes_only_inside_and_never_pulls() {
+        let w = Wall { normal: Vector3::new(1.0, 0.0, 0.0), offset_m: 0.5, stiffness_n_m: 1000.0, damping_n_s_m: 10.0 };
+        assert_eq!(w.force(&Vector3::new(0.4, 0.0, 0.0), &Vector3::new(1.0, 0.0, 0.0)), Vector3::zeros());
+        assert!((w.force(&Vector3::new(0.51, 0.0, 0.0), &Vector3::zeros()) - Vector3::new(-10.0, 0.0, 0.0)).norm() < 1e-9);
+        // Leaving fast: the damper would pull; the contact force is clamped at zero.
+        assert_eq!(w.force(&Vector3::new(0.501, 0.0, 0.0), &Vector3::new(-5.0, 0.0, 0.0)), Vector3::zeros());
     }
 
     #[test]

@@ -23,10 +23,16 @@
 //! [start]
 //! q = [0.0, 0.0, 0.0, 1.5707963267948966, 0.0, 0.0, 0.0]
 //!
-//! [[force]]              # step at the tool, world axes
+//! [[force]]              # at the tool, world axes: step, ramp, sine, impulse
 //! kind = "step"
 //! t_s = 0.3
 //! wrench = [0.0, 0.0, 20.0, 0.0, 0.0, 0.0]
+//!
+//! [wall]                 # optional: the tool can make and break contact
+//! normal = [0.0, 0.0, 1.0]
+//! offset_m = 0.05
+//! stiffness_n_m = 5000.0
+//! damping_n_s_m = 20.0
 //! ```
 //!
 //! Law names: `min-accel` (Eq 19, W = I), `gauss` (Eq 20, W = M), `eq17-identity`, `eq17-inertia`
@@ -60,6 +66,8 @@ pub struct Scenario {
     /// External wrenches at the tool.
     #[serde(default, rename = "force")]
     pub forces: Vec<ForceSpec>,
+    /// A wall the tool can make and break contact with.
+    pub wall: Option<WallSpec>,
     /// Extra configurations for the gain check (the start is always included).
     #[serde(default)]
     pub gain_check: GainCheckSpec,
@@ -142,16 +150,57 @@ pub struct StartSpec {
     pub q: Vec<f64>,
 }
 
-/// `[[force]]`.
+/// `[[force]]`: a wrench at the tool over time.
+///
+/// * `step`: `wrench` from `t_s` on;
+/// * `ramp`: from 0 at `t_s` to `wrench` at `t_s + duration_s`, then held;
+/// * `sine`: `wrench · sin(2π frequency_hz (t − t_s))` from `t_s` (for `duration_s` if given);
+/// * `impulse`: `wrench` from `t_s` for `duration_s` (a rectangular pulse).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ForceSpec {
-    /// `"step"`.
+    /// `"step"`, `"ramp"`, `"sine"` or `"impulse"`.
     pub kind: String,
     /// Start time, s.
     pub t_s: f64,
-    /// Wrench (N, N·m), world axes.
+    /// Wrench (N, N·m), world axes: the final value, amplitude or pulse height.
     pub wrench: [f64; 6],
+    /// Ramp time, pulse length, or how long a sine lasts, s.
+    pub duration_s: Option<f64>,
+    /// Sine frequency, Hz.
+    pub frequency_hz: Option<f64>,
+}
+
+impl ForceSpec {
+    /// The scale of `wrench` at time `t` (s).
+    pub fn factor(&self, t: f64) -> f64 {
+        let dt = t - self.t_s;
+        if dt < -1e-12 {
+            return 0.0;
+        }
+        let d = self.duration_s.unwrap_or(f64::INFINITY);
+        match self.kind.as_str() {
+            "step" => 1.0,
+            "ramp" => (dt / d).clamp(0.0, 1.0),
+            "sine" if dt <= d => (std::f64::consts::TAU * self.frequency_hz.unwrap_or(0.0) * dt).sin(),
+            "impulse" if dt < d => 1.0,
+            _ => 0.0,
+        }
+    }
+}
+
+/// `[wall]`: a spring-damper wall the tool can touch (the half-space `normal · p > offset_m`).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WallSpec {
+    /// Outward normal of the solid side (normalised on use).
+    pub normal: [f64; 3],
+    /// Plane offset along the normal, m.
+    pub offset_m: f64,
+    /// Stiffness, N/m.
+    pub stiffness_n_m: f64,
+    /// Damping, N·s/m.
+    pub damping_n_s_m: f64,
 }
 
 /// `[gain_check]`.
@@ -228,8 +277,43 @@ t_s = 0.3
 wrench = [0.0, 0.0, 20.0, 0.0, 0.0, 0.0]
 "#;
 
+const WALL_CONTACT: &str = r#"
+name = "wall-contact"
+duration_s = 3.0
+[arm]
+builtin = "r2"
+gravity = [0.0, 0.0, -9.81]
+[control]
+period_us = 100
+laws = ["gauss"]
+[gains]
+K = 200.0
+B = 80.0
+Kj = [0.0, 0.0, 200.0, 0.0, 0.0, 0.0, 0.0]
+Bj = [1.0, 1.0, 26.0, 1.0, 1.0, 1.0, 1.0]
+[start]
+q = [0.0, 0.0, 0.0, 1.5707963267948966, 0.0, 0.0, 0.0]
+# A 20 N push along +z ramped in over 0.2 s and released after 1.5 s; a stiff wall 3 cm above the
+# start stops the tool (contact made), and the impedance pulls it back when the push ends (broken).
+[[force]]
+kind = "ramp"
+t_s = 0.2
+duration_s = 0.2
+wrench = [0.0, 0.0, 20.0, 0.0, 0.0, 0.0]
+[[force]]
+kind = "ramp"
+t_s = 1.7
+duration_s = 0.2
+wrench = [0.0, 0.0, -20.0, 0.0, 0.0, 0.0]
+[wall]
+normal = [0.0, 0.0, 1.0]
+offset_m = 0.03
+stiffness_n_m = 20000.0
+damping_n_s_m = 50.0
+"#;
+
 /// Names of the built-in scenarios.
-pub const BUILT_IN: [&str; 2] = ["paper-sim1", "paper-sim2"];
+pub const BUILT_IN: [&str; 3] = ["paper-sim1", "paper-sim2", "wall-contact"];
 
 impl Scenario {
     /// Parses TOML text; `base` resolves a relative URDF path.
@@ -252,6 +336,7 @@ impl Scenario {
         match name_or_path {
             "paper-sim1" => Self::parse(PAPER_SIM1, None),
             "paper-sim2" => Self::parse(PAPER_SIM2, None),
+            "wall-contact" => Self::parse(WALL_CONTACT, None),
             path => {
                 let p = Path::new(path);
                 let text = std::fs::read_to_string(p).map_err(|e| {
@@ -292,11 +377,31 @@ impl Scenario {
             return Err(err("start.q", "must be finite numbers"));
         }
         for (i, f) in self.forces.iter().enumerate() {
-            if f.kind != "step" {
-                return Err(err(&format!("force[{i}].kind"), format!("unknown kind `{}`; known: step", f.kind)));
+            let field = |k: &str| format!("force[{i}].{k}");
+            if !["step", "ramp", "sine", "impulse"].contains(&f.kind.as_str()) {
+                return Err(err(
+                    &field("kind"),
+                    format!("unknown kind `{}`; known: step, ramp, sine, impulse", f.kind),
+                ));
             }
             if !f.t_s.is_finite() || f.wrench.iter().any(|x| !x.is_finite()) {
                 return Err(err(&format!("force[{i}]"), "must be finite numbers"));
+            }
+            let positive = |v: Option<f64>| v.is_some_and(|x| x.is_finite() && x > 0.0);
+            if matches!(f.kind.as_str(), "ramp" | "impulse") && !positive(f.duration_s) {
+                return Err(err(&field("duration_s"), format!("a {} needs a positive duration_s", f.kind)));
+            }
+            if f.kind == "sine" && !positive(f.frequency_hz) {
+                return Err(err(&field("frequency_hz"), "a sine needs a positive frequency_hz"));
+            }
+        }
+        if let Some(w) = &self.wall {
+            let n = (w.normal[0] * w.normal[0] + w.normal[1] * w.normal[1] + w.normal[2] * w.normal[2]).sqrt();
+            if !(n.is_finite() && n > 1e-9) {
+                return Err(err("wall.normal", "must be a non-zero vector"));
+            }
+            if !(w.offset_m.is_finite() && w.stiffness_n_m >= 0.0 && w.damping_n_s_m >= 0.0) {
+                return Err(err("wall", "offset must be finite, stiffness and damping non-negative"));
             }
         }
         Ok(())
@@ -421,6 +526,26 @@ mod tests {
     }
 
     #[test]
+    fn force_profiles() {
+        let f = |kind: &str, d: Option<f64>, hz: Option<f64>| ForceSpec {
+            kind: kind.into(),
+            t_s: 1.0,
+            wrench: [0.0; 6],
+            duration_s: d,
+            frequency_hz: hz,
+        };
+        assert_eq!((f("step", None, None).factor(0.99), f("step", None, None).factor(1.0)), (0.0, 1.0));
+        assert_eq!(f("ramp", Some(2.0), None).factor(2.0), 0.5);
+        assert_eq!(f("ramp", Some(2.0), None).factor(9.0), 1.0);
+        assert!((f("sine", None, Some(0.25)).factor(2.0) - 1.0).abs() < 1e-12);
+        assert_eq!(f("sine", Some(0.5), Some(1.0)).factor(2.0), 0.0);
+        assert_eq!(
+            (f("impulse", Some(0.01), None).factor(1.005), f("impulse", Some(0.01), None).factor(1.02)),
+            (1.0, 0.0)
+        );
+    }
+
+    #[test]
     fn errors_name_the_field() {
         let bad = PAPER_SIM2.replace("period_us = 100", "period_us = \"fast\"");
         let e = Scenario::parse(&bad, None).unwrap_err();
@@ -440,5 +565,9 @@ mod tests {
         let s = Scenario::parse(&PAPER_SIM2.replace("K = 200.0", "K = -1.0"), None).unwrap();
         assert!(s.gains::<7>().unwrap_err().reason.contains("semi-definite"));
         assert!(Scenario::load("/no/such/file.toml").unwrap_err().reason.contains("built-in scenarios"));
+        let bad = PAPER_SIM2.replace("kind = \"step\"", "kind = \"ramp\"");
+        assert_eq!(Scenario::parse(&bad, None).unwrap_err().field, "force[0].duration_s");
+        let bad = format!("{PAPER_SIM2}\n[wall]\nnormal = [0.0, 0.0, 0.0]\noffset_m = 0.1\nstiffness_n_m = 1.0\ndamping_n_s_m = 0.0\n");
+        assert_eq!(Scenario::parse(&bad, None).unwrap_err().field, "wall.normal");
     }
 }

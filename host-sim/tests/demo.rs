@@ -138,3 +138,29 @@ fn decode_reads_the_demo_bus_log() {
     assert!(text.lines().any(|l| l.contains("heartbeat J1 Boot")));
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// Impedance control making and breaking contact with a spring-damper wall 3 cm above the start.
+#[test]
+fn wall_contact_is_made_and_broken() {
+    let out = out_dir("wall");
+    demo(&out, "wall-contact");
+    let c = Csv::read(&out.join("wall-contact/gauss/trajectory.csv"));
+    let (t, z, fz) = (c.col("t"), c.col("z"), c.col("fz"));
+    let at = |time: f64| t.iter().position(|x| (*x - time).abs() < 5e-4).unwrap();
+    // Pushed with 20 N against the 200 N/m impedance: the wall stops the tool just inside it,
+    // and takes 20 − 200 · 0.03 = 14 N of the push.
+    let k = at(1.5);
+    assert!(z[k] > 0.03 && z[k] < 0.0315, "in contact at 1.5 s: z = {}", z[k]);
+    assert!((fz[k] - 6.0).abs() < 0.5, "net force on the tool {} N", fz[k]);
+    // Released: contact broken, back to the start.
+    let k = at(2.9);
+    assert!(z[k].abs() < 2e-3 && fz[k].abs() < 1e-9, "z = {}, fz = {}", z[k], fz[k]);
+    let s: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("wall-contact/gauss/summary.json")).unwrap()).unwrap();
+    let e = &s["energy"];
+    let f = |k: &str| e[k].as_f64().unwrap();
+    let balance =
+        f("kinetic_potential_change_j") - (f("actuator_work_j") + f("external_work_j") - f("friction_loss_j"));
+    assert!(balance.abs() < 1e-6 * f("actuator_work_j").abs().max(1.0), "energy balance off by {balance} J: {e}");
+    std::fs::remove_dir_all(&out).ok();
+}
