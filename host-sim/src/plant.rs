@@ -239,7 +239,7 @@ mod tests {
         for j in &mut model.joints {
             j.friction.viscous_nm_s_rad = 0.05;
         }
-        let q0 = SVector::<f64, 7>::from_column_slice(&[0.0, 0.0, 0.0, 1.5707963267948966, 0.0, 0.0, 0.0]);
+        let q0 = SVector::<f64, 7>::from_column_slice(&[0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0]);
         let ctl = Controller::new(model, Law::Gauss, Gains::paper_sim2());
         let reference = Reference::hold(&model, &mut Data::default(), &q0);
         let mut p = Plant::new(model, q0);
@@ -275,7 +275,9 @@ mod tests {
     fn wall_pushes_only_inside_and_never_pulls() {
         let w = Wall { normal: Vector3::new(1.0, 0.0, 0.0), offset_m: 0.5, stiffness_n_m: 1000.0, damping_n_s_m: 10.0 };
         assert_eq!(w.force(&Vector3::new(0.4, 0.0, 0.0), &Vector3::new(1.0, 0.0, 0.0)), Vector3::zeros());
-        assert!((w.force(&Vector3::new(0.51, 0.0, 0.0), &Vector3::zeros()) - Vector3::new(-10.0, 0.0, 0.0)).norm() < 1e-9);
+        assert!(
+            (w.force(&Vector3::new(0.51, 0.0, 0.0), &Vector3::zeros()) - Vector3::new(-10.0, 0.0, 0.0)).norm() < 1e-9
+        );
         // Leaving fast: the damper would pull; the contact force is clamped at zero.
         assert_eq!(w.force(&Vector3::new(0.501, 0.0, 0.0), &Vector3::new(-5.0, 0.0, 0.0)), Vector3::zeros());
     }
