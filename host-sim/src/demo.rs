@@ -44,12 +44,41 @@ pub fn candump_line(t_us: u64, iface: &str, f: &RawFrame) -> String {
     s
 }
 
-/// The bus layout for N joints: the default arm's torque scales for 7, 2⁻⁸ N·m otherwise.
+/// The CAN FD bus layout for N joints: the default arm's torque scales for 7, 2⁻⁸ N·m otherwise.
 pub fn layout_for(n: usize) -> Result<Layout, String> {
+    layout_for_kind(n, BusKind::Fd { brs: true })
+}
+
+/// The layout of a bus kind for N joints.
+pub fn layout_for_kind(n: usize, kind: BusKind) -> Result<Layout, String> {
     if n == 7 {
-        Ok(Layout::r2(BusKind::Fd { brs: true }))
+        Ok(Layout::r2(kind))
     } else {
-        Layout::uniform(BusKind::Fd { brs: true }, n, -8).map_err(|e| e.to_string())
+        Layout::uniform(kind, n, -8).map_err(|e| e.to_string())
+    }
+}
+
+/// The timing model's load for a scenario's bus (None on the ideal bus).
+fn bus_load(s: &Scenario, n: usize) -> Value {
+    use armbus_protocol::timing::{budget, BitRates, BudgetConfig};
+    if !s.bus.real_timing() {
+        return Value::Null;
+    }
+    let kind = if s.bus.kind == "classic" { BusKind::Classic } else { BusKind::Fd { brs: true } };
+    let cfg = BudgetConfig {
+        kind,
+        joints: n,
+        rates: BitRates { nominal_bps: s.bus.nominal_bps, data_bps: s.bus.data_bps },
+        rate_hz: (1_000_000 / s.control.period_us.max(1)).max(1),
+        compute_us: 100,
+        drive_latency_us: 50,
+        master_jitter_us: 10,
+        heartbeat_ms: 100,
+    };
+    match budget(&cfg) {
+        Ok(b) => json!({"worst_case_load": b.worst_case_load, "typical_load": b.typical_load, "feasible": b.feasible,
+            "source": "timing model (armbus budget); the in-process bus is not timed"}),
+        Err(e) => json!({"error": e.to_string()}),
     }
 }
 
@@ -79,12 +108,14 @@ pub fn run<const N: usize>(
     let reference = Reference::hold(&model, &mut Data::default(), &q0);
     let config = RuntimeConfig {
         period_us: scenario.control.period_us,
-        command_delay_periods: 0,
+        command_delay_periods: scenario.delay_periods(),
         gain_check: true,
         ..Default::default()
     };
-    let layout = layout_for(N)?;
-    let mut rig = Rig::new(layout, controller, reference, config, q0, Latch::EndOfPeriod).map_err(|e| e.to_string())?;
+    let kind = if scenario.bus.kind == "classic" { BusKind::Classic } else { BusKind::Fd { brs: true } };
+    let layout = layout_for_kind(N, kind)?;
+    let latch = if scenario.bus.real_timing() { Latch::OnSync } else { Latch::EndOfPeriod };
+    let mut rig = Rig::new(layout, controller, reference, config, q0, latch).map_err(|e| e.to_string())?;
     rig.log = Some(Vec::new());
     if let Some(w) = &scenario.wall {
         let n = Vector3::from(w.normal);
@@ -186,7 +217,12 @@ pub fn run<const N: usize>(
         "period_s": period_us as f64 * 1e-6,
         "duration_s": scenario.duration_s,
         "joints": chain.joint_names,
-        "bus": "ideal (in-process, lockstep; command delay collapsed)",
+        "bus": if scenario.bus.real_timing() {
+            format!("{} (in-process, lockstep; replies latched at SYNC, one period of command delay)", scenario.bus.kind)
+        } else {
+            "ideal (in-process, lockstep; command delay collapsed)".to_string()
+        },
+        "bus_load": bus_load(scenario, N),
         "bring_up_cycles": bring_up,
         "energy": {
             "kinetic_potential_change_j": e_change,

@@ -185,7 +185,7 @@ pub fn gains_report<const N: usize>(
     let gains: Gains<f64, N> = scenario.gains::<N>()?;
     let configs = scenario.configurations::<N>()?;
     let period_s = period_us.map(|p| f64::from(p) * 1e-6).unwrap_or_else(|| scenario.period_s());
-    let delay = delay_periods.unwrap_or(scenario.control.delay_periods);
+    let delay = delay_periods.unwrap_or(scenario.delay_periods());
     if delay > 1 {
         return Err(ScenarioError { field: "--delay-periods".into(), reason: "must be 0 or 1".into() });
     }

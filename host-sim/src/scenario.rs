@@ -68,6 +68,9 @@ pub struct Scenario {
     pub forces: Vec<ForceSpec>,
     /// A wall the tool can make and break contact with.
     pub wall: Option<WallSpec>,
+    /// The bus.
+    #[serde(default)]
+    pub bus: BusSpec,
     /// Extra configurations for the gain check (the start is always included).
     #[serde(default)]
     pub gain_check: GainCheckSpec,
@@ -104,8 +107,8 @@ pub struct ControlSpec {
     pub laws: Vec<String>,
     /// Periods between the state sample and the command taking effect, as the gain check models
     /// it: 0 (the lockstep simulator collapses the delay) or 1 (the bus runtime, protocol §3.3).
-    #[serde(default)]
-    pub delay_periods: u8,
+    /// Default: 0 on the ideal bus, 1 on `fd` and `classic`.
+    pub delay_periods: Option<u8>,
 }
 
 /// A gain: scalar (× I), diagonal, or full matrix.
@@ -186,6 +189,47 @@ impl ForceSpec {
             "impulse" if dt < d => 1.0,
             _ => 0.0,
         }
+    }
+}
+
+/// `[bus]`: which bus the run uses.
+///
+/// * `ideal` (default): the in-process bus with the command delay collapsed (drives reply with the
+///   state at the end of the period), as the paper's continuous-time results need;
+/// * `fd`, `classic`: the in-process bus with the protocol's real timing (replies latched at SYNC,
+///   a command takes effect one period after the state it was computed from) and that bus kind's
+///   frames; the bus load reported is the timing model's (`armbus budget`) for these bit rates.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BusSpec {
+    /// `ideal`, `fd` or `classic`.
+    pub kind: String,
+    /// Nominal bit rate, bit/s.
+    #[serde(default = "default_nominal")]
+    pub nominal_bps: u32,
+    /// CAN FD data bit rate, bit/s.
+    #[serde(default = "default_data")]
+    pub data_bps: u32,
+}
+
+fn default_nominal() -> u32 {
+    1_000_000
+}
+
+fn default_data() -> u32 {
+    5_000_000
+}
+
+impl Default for BusSpec {
+    fn default() -> Self {
+        Self { kind: "ideal".into(), nominal_bps: default_nominal(), data_bps: default_data() }
+    }
+}
+
+impl BusSpec {
+    /// `true` for the real timing (one period of command delay).
+    pub fn real_timing(&self) -> bool {
+        self.kind != "ideal"
     }
 }
 
@@ -312,8 +356,63 @@ stiffness_n_m = 20000.0
 damping_n_s_m = 50.0
 "#;
 
+// The Sim 2 experiment at bus rate, with the real one-period command delay. The paper's gains
+// cannot run there (armbus gains): the wrist's rotational damping and the null-space damping are cut
+// to what the delayed loop tolerates with margin (largest stable scale ≥ 2 over the path), the
+// translational impedance (K = 200 N/m, B = 80 N·s/m) and so the tip's 0.1 m response are kept.
+const BUS_FD_1KHZ: &str = r#"
+name = "bus-fd-1khz"
+duration_s = 5.0
+[arm]
+builtin = "r2"
+gravity = [0.0, 0.0, 0.0]
+[bus]
+kind = "fd"
+nominal_bps = 1000000
+data_bps = 5000000
+[control]
+period_us = 1000
+laws = ["min-accel", "gauss"]
+[gains]
+K = [200.0, 200.0, 200.0, 20.0, 20.0, 20.0]
+B = [80.0, 80.0, 80.0, 1.0, 1.0, 1.0]
+Kj = [0.0, 0.0, 20.0, 0.0, 0.0, 0.0, 0.0]
+Bj = [0.5, 0.5, 1.0, 0.5, 0.5, 0.5, 0.5]
+[start]
+q = [0.0, 0.0, 0.0, 1.5707963267948966, 0.0, 0.0, 0.0]
+[[force]]
+kind = "step"
+t_s = 0.3
+wrench = [0.0, 0.0, 20.0, 0.0, 0.0, 0.0]
+"#;
+
+const BUS_CLASSIC_500HZ: &str = r#"
+name = "bus-classic-500hz"
+duration_s = 5.0
+[arm]
+builtin = "r2"
+gravity = [0.0, 0.0, 0.0]
+[bus]
+kind = "classic"
+nominal_bps = 1000000
+[control]
+period_us = 2000
+laws = ["min-accel", "gauss"]
+[gains]
+K = [200.0, 200.0, 200.0, 10.0, 10.0, 10.0]
+B = [80.0, 80.0, 80.0, 0.5, 0.5, 0.5]
+Kj = [0.0, 0.0, 10.0, 0.0, 0.0, 0.0, 0.0]
+Bj = [0.25, 0.25, 0.5, 0.25, 0.25, 0.25, 0.25]
+[start]
+q = [0.0, 0.0, 0.0, 1.5707963267948966, 0.0, 0.0, 0.0]
+[[force]]
+kind = "step"
+t_s = 0.3
+wrench = [0.0, 0.0, 20.0, 0.0, 0.0, 0.0]
+"#;
+
 /// Names of the built-in scenarios.
-pub const BUILT_IN: [&str; 3] = ["paper-sim1", "paper-sim2", "wall-contact"];
+pub const BUILT_IN: [&str; 5] = ["paper-sim1", "paper-sim2", "wall-contact", "bus-fd-1khz", "bus-classic-500hz"];
 
 impl Scenario {
     /// Parses TOML text; `base` resolves a relative URDF path.
@@ -337,6 +436,8 @@ impl Scenario {
             "paper-sim1" => Self::parse(PAPER_SIM1, None),
             "paper-sim2" => Self::parse(PAPER_SIM2, None),
             "wall-contact" => Self::parse(WALL_CONTACT, None),
+            "bus-fd-1khz" => Self::parse(BUS_FD_1KHZ, None),
+            "bus-classic-500hz" => Self::parse(BUS_CLASSIC_500HZ, None),
             path => {
                 let p = Path::new(path);
                 let text = std::fs::read_to_string(p).map_err(|e| {
@@ -354,7 +455,10 @@ impl Scenario {
         if self.control.period_us == 0 {
             return Err(err("control.period_us", "must be above 0"));
         }
-        if self.control.delay_periods > 1 {
+        if !["ideal", "fd", "classic"].contains(&self.bus.kind.as_str()) {
+            return Err(err("bus.kind", format!("unknown bus `{}`; known: ideal, fd, classic", self.bus.kind)));
+        }
+        if self.control.delay_periods.is_some_and(|d| d > 1) {
             return Err(err("control.delay_periods", "must be 0 or 1"));
         }
         if self.control.laws.is_empty() {
@@ -405,6 +509,11 @@ impl Scenario {
             }
         }
         Ok(())
+    }
+
+    /// The command delay the gain check assumes, periods.
+    pub fn delay_periods(&self) -> u8 {
+        self.control.delay_periods.unwrap_or(u8::from(self.bus.real_timing()))
     }
 
     /// Control period, s.

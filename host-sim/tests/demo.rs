@@ -164,3 +164,34 @@ fn wall_contact_is_made_and_broken() {
     assert!(balance.abs() < 1e-6 * f("actuator_work_j").abs().max(1.0), "energy balance off by {balance} J: {e}");
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// The same 20 N step experiment at bus rate, with the protocol's real timing (one period of
+/// command delay): gains that pass the gain check, the tip at 0.1 m, the same J3 behaviour as the
+/// paper's Sim 2, and the bus load of the timing model.
+#[test]
+fn bus_rate_scenarios() {
+    let out = out_dir("bus");
+    for (scenario, load) in [("bus-fd-1khz", 0.4676), ("bus-classic-500hz", 0.6602)] {
+        let st = Command::new(env!("CARGO_BIN_EXE_armbus")).args(["gains", "--scenario", scenario]).output().unwrap();
+        assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stdout));
+        assert!(String::from_utf8_lossy(&st.stdout).contains("command delay 1 period"));
+        demo(&out, scenario);
+        let s = |law: &str| -> Value {
+            serde_json::from_str(&std::fs::read_to_string(out.join(format!("{scenario}/{law}/summary.json"))).unwrap())
+                .unwrap()
+        };
+        for law in ["min-accel", "gauss"] {
+            let v = s(law);
+            assert!(v["runtime"]["stop_reason"].is_null(), "{scenario}/{law}: {}", v["runtime"]);
+            assert_eq!(v["runtime"]["missed_cycles"], 0);
+            let z = v["final"]["tip_position"][2].as_f64().unwrap();
+            assert!((z - 0.1).abs() < 1e-3, "{scenario}/{law}: z = {z}");
+            let l = v["bus_load"]["worst_case_load"].as_f64().unwrap();
+            assert!((l - load).abs() < 1e-3, "{scenario}: load {l}");
+        }
+        let q3 = |law: &str| s(law)["final"]["q"][2].as_f64().unwrap();
+        assert!(q3("min-accel") > 5e-3, "W = I keeps a J3 offset: {}", q3("min-accel"));
+        assert!(q3("gauss").abs() < 1e-3, "W = M returns J3: {}", q3("gauss"));
+    }
+    std::fs::remove_dir_all(&out).ok();
+}
