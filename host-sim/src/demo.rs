@@ -77,7 +77,7 @@ fn bus_load(s: &Scenario, n: usize) -> Value {
     };
     match budget(&cfg) {
         Ok(b) => json!({"worst_case_load": b.worst_case_load, "typical_load": b.typical_load, "feasible": b.feasible,
-            "source": "timing model (armbus budget); the in-process bus is not timed"}),
+            "source": "worst_case_load and typical_load: timing model (armbus budget); measured_load: the exact bit time (stuff bits included) of every frame this run put on the in-process bus, over the operational time"}),
         Err(e) => json!({"error": e.to_string()}),
     }
 }
@@ -117,6 +117,12 @@ pub fn run<const N: usize>(
     let latch = if scenario.bus.real_timing() { Latch::OnSync } else { Latch::EndOfPeriod };
     let mut rig = Rig::new(layout, controller, reference, config, q0, latch).map_err(|e| e.to_string())?;
     rig.log = Some(Vec::new());
+    if scenario.bus.real_timing() {
+        rig.rates = Some(armbus_protocol::timing::BitRates {
+            nominal_bps: scenario.bus.nominal_bps,
+            data_bps: scenario.bus.data_bps,
+        });
+    }
     if let Some(w) = &scenario.wall {
         let n = Vector3::from(w.normal);
         rig.plant.wall = Some(crate::plant::Wall {
@@ -152,6 +158,7 @@ pub fn run<const N: usize>(
         bring_up += 1;
     }
     let t0_us = rig.t_us;
+    let bus0_ns = rig.bus_time_ns;
     let period_us = u64::from(scenario.control.period_us);
     let cycles = (scenario.duration_s * 1e6 / period_us as f64).round() as u64;
     let every = (1000 / period_us).max(1);
@@ -211,6 +218,11 @@ pub fn run<const N: usize>(
     let (k1, u1) = rig.plant.kinetic_potential_j();
     let e_change = (k1 + u1) - e0;
     let d = rig.master.diagnostics();
+    let mut load = bus_load(scenario, N);
+    if let Some(o) = load.as_object_mut() {
+        let elapsed_ns = (rig.t_us - t0_us) as f64 * 1e3;
+        o.insert("measured_load".into(), json!((rig.bus_time_ns - bus0_ns) as f64 / elapsed_ns.max(1.0)));
+    }
     let summary = json!({
         "scenario": scenario.name,
         "law": law_name,
@@ -222,7 +234,7 @@ pub fn run<const N: usize>(
         } else {
             "ideal (in-process, lockstep; command delay collapsed)".to_string()
         },
-        "bus_load": bus_load(scenario, N),
+        "bus_load": load,
         "bring_up_cycles": bring_up,
         "energy": {
             "kinetic_potential_change_j": e_change,

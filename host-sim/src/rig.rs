@@ -98,6 +98,11 @@ pub struct Rig<const N: usize> {
     pub period_us: u64,
     /// Every frame on the bus, when enabled.
     pub log: Option<Vec<LoggedFrame>>,
+    /// Bit rates to charge each frame its exact duration (stuff bits included) for the load
+    /// account; `None` on the ideal bus.
+    pub rates: Option<armbus_protocol::timing::BitRates>,
+    /// Bus time used by every frame delivered so far, ns (with `rates`).
+    pub bus_time_ns: u64,
     brakes: bool,
 }
 
@@ -136,6 +141,8 @@ impl<const N: usize> Rig<N> {
             t_us: 0,
             period_us: u64::from(config.period_us),
             log: None,
+            rates: None,
+            bus_time_ns: 0,
             brakes: true,
         })
     }
@@ -152,6 +159,17 @@ impl<const N: usize> Rig<N> {
         while let Some((src, f)) = queue.pop_front() {
             if let Some(log) = self.log.as_mut() {
                 log.push((self.t_us, f));
+            }
+            if let Some(r) = &self.rates {
+                use armbus_protocol::timing::bits::{exact_bits, FrameFormat};
+                let format = if f.fd() {
+                    FrameFormat::Fd { extended: f.is_extended(), brs: f.brs() }
+                } else {
+                    FrameFormat::Classic { extended: f.is_extended() }
+                };
+                if let Ok(b) = exact_bits(format, f.raw_id(), f.payload()) {
+                    self.bus_time_ns += r.duration_ns(&b);
+                }
             }
             if src.is_some() {
                 self.port.inbox.push_back(f);

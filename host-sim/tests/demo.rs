@@ -188,6 +188,11 @@ fn bus_rate_scenarios() {
             assert!((z - 0.1).abs() < 1e-3, "{scenario}/{law}: z = {z}");
             let l = v["bus_load"]["worst_case_load"].as_f64().unwrap();
             assert!((l - load).abs() < 1e-3, "{scenario}: load {l}");
+            // The load this run's frames actually took (exact bits, real payloads) lies between
+            // the model's typical and worst case, near the typical.
+            let m = v["bus_load"]["measured_load"].as_f64().unwrap();
+            let typical = v["bus_load"]["typical_load"].as_f64().unwrap();
+            assert!(m >= typical - 1e-3 && m <= l && m - typical < 0.03, "{scenario}: measured {m}, typical {typical}");
         }
         let q3 = |law: &str| s(law)["final"]["q"][2].as_f64().unwrap();
         assert!(q3("min-accel") > 5e-3, "W = I keeps a J3 offset: {}", q3("min-accel"));
