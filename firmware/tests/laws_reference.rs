@@ -13,26 +13,8 @@ use armbus_firmware::model::Model;
 use nalgebra::{Matrix3, RealField, SVector, Vector3, Vector6};
 use serde_json::Value;
 
-fn reference() -> Value {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/data/r2-arm/dynamics_reference.json");
-    serde_json::from_str(&std::fs::read_to_string(path).expect("reference file")).unwrap()
-}
-
-fn flat(v: &Value) -> Vec<f64> {
-    match v {
-        Value::Array(a) => a.iter().flat_map(flat).collect(),
-        Value::Number(n) => vec![n.as_f64().unwrap()],
-        _ => panic!("not numeric"),
-    }
-}
-
-fn check(name: &str, case: &str, ours: &[f64], theirs: &[f64], tol: f64) {
-    assert_eq!(ours.len(), theirs.len(), "{case} {name}");
-    let scale = theirs.iter().fold(1.0f64, |m, x| m.max(x.abs()));
-    for (k, (a, b)) in ours.iter().zip(theirs).enumerate() {
-        assert!((a - b).abs() <= tol * scale, "{case} {name}[{k}]: {a} vs {b} (tol {tol}, scale {scale})");
-    }
-}
+mod common;
+use common::{check, flat, reference};
 
 fn vec7<S: RealField + Copy>(v: &Value) -> SVector<S, 7> {
     SVector::from_iterator(flat(v).into_iter().map(nalgebra::convert))

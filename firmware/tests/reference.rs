@@ -5,29 +5,9 @@ use armbus_firmware::dynamics::{coriolis, crba, gravity};
 use armbus_firmware::kinematics::{forward_kinematics, jacobian, jdot_qd, Data};
 use armbus_firmware::model::Model;
 use nalgebra::{RealField, SVector};
-use serde_json::Value;
 
-fn reference() -> Value {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/data/r2-arm/dynamics_reference.json");
-    serde_json::from_str(&std::fs::read_to_string(path).expect("reference file")).unwrap()
-}
-
-fn flat(v: &Value) -> Vec<f64> {
-    match v {
-        Value::Array(a) => a.iter().flat_map(flat).collect(),
-        Value::Number(n) => vec![n.as_f64().unwrap()],
-        _ => panic!("not numeric"),
-    }
-}
-
-/// Relative error against the reference's scale (max |ref|, at least 1).
-fn check(name: &str, case: &str, ours: &[f64], theirs: &[f64], tol: f64) {
-    assert_eq!(ours.len(), theirs.len(), "{case} {name}");
-    let scale = theirs.iter().fold(1.0f64, |m, x| m.max(x.abs()));
-    for (k, (a, b)) in ours.iter().zip(theirs).enumerate() {
-        assert!((a - b).abs() <= tol * scale, "{case} {name}[{k}]: {a} vs {b}");
-    }
-}
+mod common;
+use common::{check, flat, reference};
 
 fn run<S: RealField + Copy + Into<f64>>(tol: f64) -> usize {
     let r = reference();

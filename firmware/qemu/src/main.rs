@@ -8,6 +8,7 @@
 #![no_std]
 #![no_main]
 
+mod common;
 mod replay;
 mod replay_types;
 mod vectors;
@@ -15,6 +16,7 @@ mod vectors;
 use armbus_firmware::kinematics::Data;
 use armbus_firmware::law::{Controller, Gains, Law, Measured, Reference};
 use armbus_firmware::model::Model;
+use common::{halt, paint_stack, stack_high_water};
 use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hprintln};
@@ -23,56 +25,6 @@ use nalgebra::SVector;
 /// Instructions per SysTick tick expected under `-icount shift=0` on mps2 (25 MHz SysTick, 1 GHz
 /// virtual); checked at start-up against a loop of known length.
 const INSNS_PER_TICK: u32 = 40;
-const PAINT: u32 = 0xA5A5_A5A5;
-
-/// After a semihosting exit (which QEMU does not return from): wait for interrupts forever.
-fn halt() -> ! {
-    loop {
-        cortex_m::asm::wfi();
-    }
-}
-
-#[panic_handler]
-fn panic(info: &core::panic::PanicInfo) -> ! {
-    hprintln!("panic: {}", info);
-    debug::exit(debug::EXIT_FAILURE);
-    halt()
-}
-
-extern "C" {
-    static mut __ebss: u32;
-    static _stack_start: u32;
-}
-
-/// Paints the unused stack (from the end of .bss to 256 bytes below the current SP).
-fn paint_stack() -> (usize, usize) {
-    let sp = cortex_m::register::msp::read() as usize;
-    // SAFETY: the region between the end of .bss and (SP − 256) belongs to no live object: it is
-    // the part of the stack that has not been used yet; words are written with volatile stores.
-    #[allow(unsafe_code)]
-    unsafe {
-        let lo = core::ptr::addr_of_mut!(__ebss) as usize;
-        let mut p = lo;
-        while p + 4 <= sp - 256 {
-            core::ptr::write_volatile(p as *mut u32, PAINT);
-            p += 4;
-        }
-        (lo, core::ptr::addr_of!(_stack_start) as usize)
-    }
-}
-
-/// Lowest address whose word was overwritten: the stack's high-water mark.
-fn stack_high_water(lo: usize, top: usize) -> usize {
-    let mut p = lo;
-    // SAFETY: reads of the painted region only.
-    #[allow(unsafe_code)]
-    unsafe {
-        while p < top && core::ptr::read_volatile(p as *const u32) == PAINT {
-            p += 4;
-        }
-    }
-    top - p
-}
 
 fn ticks_of(syst: &mut cortex_m::peripheral::SYST, f: impl FnOnce()) -> u32 {
     syst.clear_current();

@@ -15,29 +15,13 @@ use armbus_protocol::wire::acyclic::HeartbeatRepr;
 use armbus_protocol::wire::param::{ParamOp, ParamResponseRepr};
 use armbus_protocol::wire::state::StateRepr;
 use armbus_protocol::{BusKind, Layout, Message, NodeId, RawFrame};
+#[path = "../common.rs"]
+mod common;
+
+use common::{halt, paint_stack, stack_high_water};
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hprintln};
 use nalgebra::SVector;
-
-const PAINT: u32 = 0xA5A5_A5A5;
-
-fn halt() -> ! {
-    loop {
-        cortex_m::asm::wfi();
-    }
-}
-
-#[panic_handler]
-fn panic(info: &core::panic::PanicInfo) -> ! {
-    hprintln!("panic: {}", info);
-    debug::exit(debug::EXIT_FAILURE);
-    halt()
-}
-
-extern "C" {
-    static mut __ebss: u32;
-    static _stack_start: u32;
-}
 
 struct Wire(heapless::Deque<RawFrame, 64>);
 
@@ -53,18 +37,7 @@ impl CanBus for Wire {
 
 #[entry]
 fn main() -> ! {
-    let sp = cortex_m::register::msp::read() as usize;
-    // SAFETY: paints the not-yet-used stack below SP − 256 (no live object there).
-    #[allow(unsafe_code)]
-    let (lo, top) = unsafe {
-        let lo = core::ptr::addr_of_mut!(__ebss) as usize;
-        let mut p = lo;
-        while p + 4 <= sp - 256 {
-            core::ptr::write_volatile(p as *mut u32, PAINT);
-            p += 4;
-        }
-        (lo, core::ptr::addr_of!(_stack_start) as usize)
-    };
+    let (lo, top) = paint_stack();
     let layout = Layout::r2(BusKind::Fd { brs: true });
     let model = Model::<f32, 7>::r2();
     let q0 = SVector::<f32, 7>::from_column_slice(&[0.0, 0.0, 0.0, core::f32::consts::FRAC_PI_2, 0.0, 0.0, 0.0]);
@@ -130,20 +103,13 @@ fn main() -> ! {
         t += 1000;
         m.end_cycle(t);
     }
-    let mut p = lo;
-    // SAFETY: reads of the painted region only.
-    #[allow(unsafe_code)]
-    unsafe {
-        while p < top && core::ptr::read_volatile(p as *const u32) == PAINT {
-            p += 4;
-        }
-    }
+    let stack = stack_high_water(lo, top);
     let ok = m.phase() == Phase::Operational && m.diagnostics().commanded_cycles > 100;
     hprintln!(
         "footprint: phase {:?}, {} commanded cycles; stack high-water mark {} bytes",
         m.phase(),
         m.diagnostics().commanded_cycles,
-        top - p
+        stack
     );
     debug::exit(if ok { debug::EXIT_SUCCESS } else { debug::EXIT_FAILURE });
     halt()
