@@ -44,7 +44,7 @@ pub fn rnea<S: RealField + Copy, const N: usize>(
         alpha += z * qdd[i] + w.cross(&(z * qd[i]));
         w += z * qd[i];
         p_prev = data.origin_m[i];
-        if !data.has_inertia[i] {
+        if !model.joints[i].body.has_inertia() {
             continue;
         }
         let r = data.com_m[i] - data.origin_m[i];
@@ -100,7 +100,7 @@ pub fn crba<S: RealField + Copy, const N: usize>(model: &Model<S, N>, data: &Dat
     let mut first = Vector3::zeros();
     let mut inertia_o = Matrix3::zeros();
     for j in (0..N).rev() {
-        if data.has_inertia[j] {
+        if model.joints[j].body.has_inertia() {
             let b = &model.joints[j].body;
             let c = data.com_m[j];
             mass += b.mass_kg;

@@ -30,8 +30,6 @@ pub struct Data<S: RealField + Copy, const N: usize> {
     pub com_m: [Vector3<S>; N],
     /// World inertia of each body about its centre of mass, kg·m².
     pub inertia_kgm2: [Matrix3<S>; N],
-    /// `true` for each body with mass or inertia (massless bodies are skipped by the dynamics).
-    pub has_inertia: [bool; N],
     /// Tool point, m.
     pub tip_m: Vector3<S>,
     /// Tool frame rotation.
@@ -46,7 +44,6 @@ impl<S: RealField + Copy, const N: usize> Default for Data<S, N> {
             axis: [Vector3::zeros(); N],
             com_m: [Vector3::zeros(); N],
             inertia_kgm2: [Matrix3::zeros(); N],
-            has_inertia: [false; N],
             tip_m: Vector3::zeros(),
             tip_rotation: Matrix3::identity(),
         }
@@ -80,9 +77,7 @@ pub fn forward_kinematics<S: RealField + Copy, const N: usize>(
         data.rotation[i] = r;
         data.origin_m[i] = p;
         let b = &j.body;
-        let has = b.mass_kg != S::zero() || b.inertia_kgm2 != Matrix3::zeros();
-        data.has_inertia[i] = has;
-        if has {
+        if b.has_inertia() {
             data.com_m[i] = p + r * b.com_m;
             data.inertia_kgm2[i] = r * b.inertia_kgm2 * r.transpose();
         } else {

@@ -49,6 +49,13 @@ impl<S: RealField + Copy> Friction<S> {
     }
 }
 
+impl<S: RealField + Copy> Body<S> {
+    /// `true` when the body has mass or inertia (massless bodies are skipped by the dynamics).
+    pub fn has_inertia(&self) -> bool {
+        self.mass_kg != S::zero() || self.inertia_kgm2 != Matrix3::zeros()
+    }
+}
+
 /// One revolute joint and the body it carries.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Joint<S: RealField + Copy> {

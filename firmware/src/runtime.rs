@@ -516,9 +516,7 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
         self.reply = [None; N];
         let torques = self.torque_raw;
         for k in 0..self.layout.cycle_frames() {
-            let lo = if self.layout.is_fd() { 0 } else { 3 * k };
-            let hi = if self.layout.is_fd() { N } else { (3 * k + 3).min(N) };
-            let slice = torques.get(lo..hi).unwrap_or(&[]);
+            let slice = torques.get(self.layout.frame_joints(k)).unwrap_or(&[]);
             if let Ok(repr) = CycleRepr::new(self.counter, slice) {
                 self.queue(&Message::Cycle { index: k as u8, repr });
             }

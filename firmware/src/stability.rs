@@ -99,15 +99,10 @@ pub fn mode_spectral_radius<S: RealField + Copy>(beta: S, kappa: S) -> S {
         return (S::one() - beta).abs().max(S::one());
     }
     let half: S = nalgebra::convert(0.5);
+    // z² − t z + d with t = 2 − β − κ/2, d = 1 − β + κ/2.
     let t = nalgebra::convert::<f64, S>(2.0) - beta - kappa * half;
     let d = S::one() - beta + kappa * half;
-    let disc = t * t - d * nalgebra::convert(4.0);
-    if disc >= S::zero() {
-        let r = disc.sqrt();
-        ((t + r) * half).abs().max(((t - r) * half).abs())
-    } else {
-        d.abs().sqrt()
-    }
+    quadratic_radius(-t, d)
 }
 
 /// The modes of the linearised loop at one configuration (at most 6 + (N − 6) ≤ 32).

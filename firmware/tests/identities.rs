@@ -315,6 +315,7 @@ fn singular_elbow_is_passed_with_bounded_torques() {
         // Exactly at the singularity the exact law refuses; just beside it, it is huge.
         assert!(exact.step(&mut Data::default(), &Measured::state(q_at(0.0), qd), &reference).is_err());
         let near = exact.step(&mut Data::default(), &Measured::state(q_at(1e-6), qd), &reference).unwrap();
+        eprintln!("{law:?}: the exact law 1e-6 rad from the singularity: |u| = {:.3e} N·m", near.u_nm.amax());
         assert!(near.u_nm.amax() > 10.0 * peak, "{law:?}: exact near singularity {}", near.u_nm.amax());
         // Away from it both agree exactly.
         let away = Measured::state(q_at(1.2), qd);

@@ -1,7 +1,7 @@
 //! Λ, forward dynamics, pose error and the outputs of Eq 19, Eq 20, Eq 17 and Eq 12 against
 //! pinocchio 4.1 (`tests/data/r2-arm/dynamics_reference.json`): ≤ 1e-9 relative in f64; in f32
 //! ≤ 5e-4 relative (to the largest element) for the laws, Λ and q̈ (they solve with M, whose
-//! condition number reaches ~600 at these states: the worst error seen is 1.4e-4) and ≤ 1e-4 for the rest.
+//! condition number reaches ~600 at these states; the test prints the worst error) and ≤ 1e-4 for the rest.
 
 use armbus_firmware::dynamics::{forward_dynamics, TaskInertia};
 use armbus_firmware::kinematics::{forward_kinematics, jacobian, Data};
@@ -37,6 +37,7 @@ fn run<S: RealField + Copy + Into<f64>>(tol: f64, tol_solve: f64) -> usize {
     reference.rotation = r_ref;
     let gains = Gains::<S, 7>::paper_sim2();
     let mut n = 0;
+    let mut worst = 0.0f64;
     for c in arm["cases"].as_array().unwrap() {
         let name = c["name"].as_str().unwrap();
         let q = vec7::<S>(&c["q"]);
@@ -75,6 +76,11 @@ fn run<S: RealField + Copy + Into<f64>>(tol: f64, tol_solve: f64) -> usize {
             ctl.robustness = None;
             let out = ctl.step(&mut data, &measured, &reference).unwrap();
             check(key, name, &to(out.u_nm.as_slice()), &flat(&c["u"][key]), tol_solve);
+            let want = flat(&c["u"][key]);
+            let scale = want.iter().fold(1.0f64, |m, x| m.max(x.abs()));
+            for (a, b) in to(out.u_nm.as_slice()).iter().zip(&want) {
+                worst = worst.max((a - b).abs() / scale);
+            }
             // With the default robustness these well-conditioned states are untouched.
             ctl.robustness = Some(armbus_firmware::law::Robustness::default_for(&law.weighting()));
             let robust = ctl.step(&mut data, &measured, &reference).unwrap();
@@ -94,6 +100,7 @@ fn run<S: RealField + Copy + Into<f64>>(tol: f64, tol_solve: f64) -> usize {
         }
         n += 1;
     }
+    eprintln!("{}: worst relative error of the laws' u {worst:.1e}", core::any::type_name::<S>());
     n
 }
 

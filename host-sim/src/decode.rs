@@ -79,7 +79,7 @@ pub fn describe(layout: &Layout, f: &LogFrame) -> String {
     };
     match msg {
         Message::Cycle { index, repr } => {
-            let first = if layout.is_fd() { 0 } else { 3 * usize::from(index) };
+            let first = layout.frame_joints(usize::from(index)).start;
             let t: Vec<String> = repr
                 .torques()
                 .iter()

@@ -536,9 +536,7 @@ mod tests {
             .collect();
         (0..layout.cycle_frames())
             .map(|k| {
-                let lo = if layout.is_fd() { 0 } else { 3 * k };
-                let hi = if layout.is_fd() { raw.len() } else { (3 * k + 3).min(raw.len()) };
-                let repr = CycleRepr::new(c, &raw[lo..hi]).unwrap();
+                let repr = CycleRepr::new(c, &raw[layout.frame_joints(k)]).unwrap();
                 Message::Cycle { index: k as u8, repr }.to_raw(layout).unwrap()
             })
             .collect()

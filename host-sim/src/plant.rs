@@ -266,6 +266,10 @@ mod tests {
         let scale = e.actuator_work_j.abs() + e.external_work_j.abs() + e.friction_loss_j.abs();
         assert!(touched, "the tool reached the wall");
         assert!(e.friction_loss_j > 0.0);
+        eprintln!(
+            "energy books with control, contact and friction: off by {:.1e} relative",
+            (lhs - rhs).abs() / scale.max(1.0)
+        );
         assert!((lhs - rhs).abs() < 1e-6 * scale.max(1.0), "ΔE {lhs} vs work {rhs} ({e:?})");
         let (tip, _) = p.tip();
         assert!(tip.z > 0.05 && tip.z < 0.06, "held at the wall: {tip:?}");
@@ -284,18 +288,12 @@ mod tests {
 
     #[test]
     fn free_fall_conserves_energy() {
-        use armbus_firmware::dynamics::crba;
         let model = Model::<f64, 7>::r2();
         let q0 = SVector::<f64, 7>::from_column_slice(&[0.3, 0.2, -0.4, 1.2, 0.5, -0.3, 0.2]);
         let mut p = Plant::new(model, q0);
         let energy = |p: &mut Plant<7>| {
-            let mut d = Data::default();
-            forward_kinematics(&p.model, &mut d, &p.q_rad);
-            let m = crba(&p.model, &d);
-            let kin = 0.5 * (p.qd_rad_s.transpose() * m * p.qd_rad_s)[0];
-            let pot: f64 =
-                (0..7).map(|i| -p.model.joints[i].body.mass_kg * p.model.gravity_m_s2.dot(&d.com_m[i])).sum();
-            kin + pot
+            let (k, u) = p.kinetic_potential_j();
+            k + u
         };
         let e0 = energy(&mut p);
         let zero = SVector::zeros();
@@ -303,6 +301,10 @@ mod tests {
             p.advance_held(1e-3, &zero, &|_| Vector6::zeros()).unwrap();
         }
         let e1 = energy(&mut p);
+        eprintln!(
+            "free fall, 0.5 s of RK4 at 0.1 ms: energy drift {:.1e} relative",
+            (e1 - e0).abs() / e0.abs().max(1.0)
+        );
         assert!(p.qd_rad_s.norm() > 1.0, "the arm fell");
         assert!((e1 - e0).abs() < 1e-6 * e0.abs().max(1.0), "{e0} → {e1}");
     }

@@ -150,6 +150,11 @@ fn wall_contact_is_made_and_broken() {
     // Pushed with 20 N against the 200 N/m impedance: the wall stops the tool just inside it,
     // and takes 20 − 200 · 0.03 = 14 N of the push.
     let k = at(1.5);
+    eprintln!(
+        "wall contact at 1.5 s: {:.2} mm inside the wall, net force on the tool {:.3} N",
+        (z[k] - 0.03) * 1e3,
+        fz[k]
+    );
     assert!(z[k] > 0.03 && z[k] < 0.0315, "in contact at 1.5 s: z = {}", z[k]);
     assert!((fz[k] - 6.0).abs() < 0.5, "net force on the tool {} N", fz[k]);
     // Released: contact broken, back to the start.
@@ -161,6 +166,7 @@ fn wall_contact_is_made_and_broken() {
     let f = |k: &str| e[k].as_f64().unwrap();
     let balance =
         f("kinetic_potential_change_j") - (f("actuator_work_j") + f("external_work_j") - f("friction_loss_j"));
+    eprintln!("wall-contact energy books: off by {balance:.1e} J of {:.3} J actuator work", f("actuator_work_j"));
     assert!(balance.abs() < 1e-6 * f("actuator_work_j").abs().max(1.0), "energy balance off by {balance} J: {e}");
     std::fs::remove_dir_all(&out).ok();
 }

@@ -195,6 +195,16 @@ impl Layout {
         }
     }
 
+    /// The joints (0-based indices) whose torques cycle frame `k` carries, slot 0 first (empty for
+    /// a frame the layout does not have).
+    pub fn frame_joints(&self, k: usize) -> core::ops::Range<usize> {
+        let first = match self.kind {
+            BusKind::Fd { .. } => 0,
+            BusKind::Classic => k * CLASSIC_TORQUES_PER_FRAME,
+        };
+        first..first + self.torques_in_frame(k)
+    }
+
     /// Payload length of cycle frame `k` in bytes: `2 + 2·m` for `m` torques, rounded up to an FD
     /// length on FD.
     pub fn cycle_frame_len(&self, k: usize) -> usize {
@@ -228,6 +238,17 @@ impl Layout {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn frame_joints_cover_every_joint_once() {
+        let c = Layout::r2(BusKind::Classic);
+        assert_eq!(
+            [c.frame_joints(0), c.frame_joints(1), c.frame_joints(2), c.frame_joints(3)],
+            [0..3, 3..6, 6..7, 9..9]
+        );
+        let f = Layout::r2(BusKind::Fd { brs: true });
+        assert_eq!((f.frame_joints(0), f.frame_joints(1)), (0..7, 0..0));
+    }
 
     #[test]
     fn classic_frames() {
