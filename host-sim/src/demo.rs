@@ -25,9 +25,12 @@ use armbus_protocol::{BusKind, Layout, RawFrame};
 use nalgebra::{SVector, Vector3, Vector6};
 use serde_json::{json, Value};
 
-use crate::drive::Latch;
+use crate::drive::{DriveOptions, Latch};
+use crate::faults::FaultInjector;
+use crate::inproc::{BusMode, InProcessBus};
 use crate::rig::Rig;
 use crate::scenario::{law, Scenario};
+use crate::sim::{Recorder, SimNode};
 use crate::urdf::Chain;
 
 /// One candump log line.
@@ -114,31 +117,18 @@ pub fn run<const N: usize>(
     };
     let kind = if scenario.bus.kind == "classic" { BusKind::Classic } else { BusKind::Fd { brs: true } };
     let layout = layout_for_kind(N, kind)?;
-    let latch = if scenario.bus.real_timing() { Latch::OnSync } else { Latch::EndOfPeriod };
-    let mut rig = Rig::new(layout, controller, reference, config, q0, latch).map_err(|e| e.to_string())?;
-    rig.log = Some(Vec::new());
-    if scenario.bus.real_timing() {
-        rig.rates = Some(armbus_protocol::timing::BitRates {
-            nominal_bps: scenario.bus.nominal_bps,
-            data_bps: scenario.bus.data_bps,
-        });
-    }
-    if let Some(w) = &scenario.wall {
-        let n = Vector3::from(w.normal);
-        rig.plant.wall = Some(crate::plant::Wall {
-            normal: n / n.norm(),
-            offset_m: w.offset_m,
-            stiffness_n_m: w.stiffness_n_m,
-            damping_n_s_m: w.damping_n_s_m,
-        });
-    }
+    let mut rig = Rig::with_drives(layout, controller, reference, config, q0, drive_options(scenario))
+        .map_err(|e| e.to_string())?;
+    configure_sim(&mut rig.sim, scenario, q0);
+    rig.bus = bus_for(scenario, N);
+    rig.bus.log = Some(Vec::new());
 
     let dir = out.join(&scenario.name).join(law_name);
     std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let mut log =
         std::io::BufWriter::new(std::fs::File::create(dir.join("bus.log")).map_err(|e| format!("bus.log: {e}"))?);
     let mut write_log = |rig: &mut Rig<N>| -> Result<(), String> {
-        if let Some(frames) = rig.log.as_mut() {
+        if let Some(frames) = rig.bus.log.as_mut() {
             for (t, f) in frames.drain(..) {
                 writeln!(log, "{}", candump_line(t, "vcan0", &f)).map_err(|e| format!("bus.log: {e}"))?;
             }
@@ -146,64 +136,24 @@ pub fn run<const N: usize>(
         Ok(())
     };
 
-    // Bring-up (the arm is braked meanwhile).
-    let idle = |_: f64| Vector6::zeros();
-    let mut bring_up = 0u64;
-    while rig.braked() {
-        if matches!(rig.master.phase(), Phase::SafeStop | Phase::Failed) || bring_up > 100_000 {
+    let cycles = rig.sim.recorder.as_ref().map(|r| r.cycles()).unwrap_or(0);
+    let mut steps = 0u64;
+    let mut last_pct = 0;
+    let mut bus0_ns = None;
+    while !rig.sim.recording_done() {
+        if rig.braked() && (matches!(rig.master.phase(), Phase::SafeStop | Phase::Failed) || steps > 100_000) {
             return Err(format!("bring-up stopped in {:?}: {:?}", rig.master.phase(), rig.master.stop_reason()));
         }
-        rig.step(&idle).map_err(|e| e.to_string())?;
+        let t = rig.sim.t0_us.map(|t0| (rig.t_us() - t0) as f64 * 1e-6).unwrap_or(0.0);
+        rig.step().map_err(|e| format!("the arm's dynamics failed at t = {t:.4} s: {e}"))?;
+        if bus0_ns.is_none() && !rig.braked() {
+            bus0_ns = Some(rig.bus.stats.bus_time_ns);
+        }
         write_log(&mut rig)?;
-        bring_up += 1;
-    }
-    let t0_us = rig.t_us;
-    let bus0_ns = rig.bus_time_ns;
-    let period_us = u64::from(scenario.control.period_us);
-    let cycles = (scenario.duration_s * 1e6 / period_us as f64).round() as u64;
-    let every = (1000 / period_us).max(1);
-    let mut csv = String::new();
-    csv.push_str("t,x,y,z,rx,ry,rz");
-    for prefix in ["q", "qd", "tau"] {
-        for j in 1..=N {
-            let _ = write!(csv, ",{prefix}{j}");
-        }
-    }
-    csv.push_str(",fx,fy,fz\n");
-    let mut peak_disp = 0.0f64;
-    let mut peak_tau = [0.0f64; N];
-    let mut peak_q = [0.0f64; N];
-    let p0 = rig.plant.tip().0;
-    let (k0, u0) = rig.plant.kinetic_potential_j();
-    let e0 = k0 + u0;
-    let scen_wrench = |t: f64| wrench(scenario, t - t0_us as f64 * 1e-6);
-    let mut last_pct = 0;
-    for k in 0..=cycles {
-        let t = (rig.t_us - t0_us) as f64 * 1e-6;
-        let tau = rig.master.last_command().map(|c| c.torque_nm).unwrap_or_else(SVector::zeros);
-        let (p, r) = rig.plant.tip();
-        peak_disp = peak_disp.max((p - p0).norm());
-        for j in 0..N {
-            peak_tau[j] = peak_tau[j].max(tau[j].abs());
-            peak_q[j] = peak_q[j].max((rig.plant.q_rad[j] - q0[j]).abs());
-        }
-        if k % every == 0 {
-            let w = rotation_log(&r);
-            // What the tool feels: the scripted wrench plus the wall's contact force.
-            let f = if k == 0 { wrench(scenario, t) } else { rig.plant.last_wrench };
-            let _ = write!(csv, "{t:.6},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9}", p.x, p.y, p.z, w.x, w.y, w.z);
-            for v in rig.plant.q_rad.iter().chain(rig.plant.qd_rad_s.iter()).chain(tau.iter()) {
-                let _ = write!(csv, ",{v:.9}");
-            }
-            let _ = writeln!(csv, ",{:.6},{:.6},{:.6}", f[0], f[1], f[2]);
-        }
-        if k == cycles {
-            break;
-        }
-        rig.step(&scen_wrench).map_err(|e| format!("the arm's dynamics failed at t = {t:.4} s: {e}"))?;
-        write_log(&mut rig)?;
+        steps += 1;
+        let rows = rig.sim.recorder.as_ref().map(|r| r.rows).unwrap_or(0);
         if progress && cycles > 0 {
-            let pct = (100 * (k + 1) / cycles) as usize;
+            let pct = (100 * rows / (cycles + 1)) as usize;
             if pct >= last_pct + 5 {
                 last_pct = pct;
                 eprint!("\r  {}/{}: [{:<20}] {pct:3}%", scenario.name, law_name, "#".repeat(pct / 5));
@@ -213,63 +163,145 @@ pub fn run<const N: usize>(
     if progress {
         eprintln!();
     }
-    std::fs::write(dir.join("trajectory.csv"), csv).map_err(|e| format!("trajectory.csv: {e}"))?;
-    let (p, r) = rig.plant.tip();
-    let (k1, u1) = rig.plant.kinetic_potential_j();
-    let e_change = (k1 + u1) - e0;
+    let rec = rig.sim.recorder.take().ok_or("no recorder")?;
+    std::fs::write(dir.join("trajectory.csv"), &rec.csv).map_err(|e| format!("trajectory.csv: {e}"))?;
+    let mut summary = sim_summary(scenario, law_name, chain, &rec, &rig.sim, &rig.bus);
     let d = rig.master.diagnostics();
-    let mut load = bus_load(scenario, N);
-    if let Some(o) = load.as_object_mut() {
-        let elapsed_ns = (rig.t_us - t0_us) as f64 * 1e3;
-        o.insert("measured_load".into(), json!((rig.bus_time_ns - bus0_ns) as f64 / elapsed_ns.max(1.0)));
+    if let (Some(o), Some(b0)) = (summary.get_mut("bus_load").and_then(|v| v.as_object_mut()), bus0_ns) {
+        let elapsed_ns = cycles as f64 * scenario.control.period_us as f64 * 1e3;
+        o.insert("measured_load".into(), json!((rig.bus.stats.bus_time_ns - b0) as f64 / elapsed_ns.max(1.0)));
     }
-    let summary = json!({
+    if let Some(o) = summary.as_object_mut() {
+        o.insert("bring_up_cycles".into(), json!(steps - rec.rows));
+        o.insert("runtime".into(), runtime_json(&rig.master));
+        let _ = d;
+    }
+    std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary).unwrap_or_default())
+        .map_err(|e| format!("summary.json: {e}"))?;
+    Ok(summary)
+}
+
+/// The drives' options of a scenario: the `[drive]` non-idealities, and the latch of its bus (the
+/// collapsed delay on the ideal bus, replies latched at SYNC on the timed ones).
+pub fn drive_options(s: &Scenario) -> DriveOptions {
+    let d = &s.drive;
+    DriveOptions {
+        torque_lag_s: d.torque_lag_s,
+        encoder_counts_per_rev: d.encoder_counts_per_rev,
+        boot_us: 0,
+        latch: if s.bus.real_timing() { Latch::OnSync } else { Latch::EndOfPeriod },
+        torque_saturation_nm: d.torque_saturation_nm.unwrap_or(0.0),
+        viscous_nm_s_rad: d.viscous_nm_s_rad,
+        coulomb_nm: d.coulomb_nm,
+        noise_position_rad: d.noise_position_rad,
+        noise_velocity_rad_s: d.noise_velocity_rad_s,
+        seed: d.seed,
+    }
+}
+
+/// The in-process bus of a scenario: ideal, or timed at its bit rates; with its faults.
+pub fn bus_for(s: &Scenario, joints: usize) -> InProcessBus {
+    let mode = if s.bus.real_timing() {
+        BusMode::Timed { rates: bit_rates(s), drive_latency_us: DRIVE_LATENCY_US }
+    } else {
+        BusMode::Ideal
+    };
+    let mut bus = InProcessBus::new(mode, joints);
+    bus.faults = FaultInjector::new(&s.faults, joints);
+    bus
+}
+
+/// The simulated drives' latency from a SYNC to queueing the reply on the timed bus, µs (the
+/// protocol allows 50, §3.3).
+pub const DRIVE_LATENCY_US: u64 = 20;
+
+fn bit_rates(s: &Scenario) -> armbus_protocol::timing::BitRates {
+    armbus_protocol::timing::BitRates { nominal_bps: s.bus.nominal_bps, data_bps: s.bus.data_bps }
+}
+
+/// Sets up a scenario's simulator side: wall, forces, sensor and drive faults, the recorder.
+pub fn configure_sim<const N: usize>(sim: &mut SimNode<N>, s: &Scenario, q0: SVector<f64, N>) {
+    if let Some(w) = &s.wall {
+        let n = Vector3::from(w.normal);
+        sim.plant.wall = Some(crate::plant::Wall {
+            normal: n / n.norm(),
+            offset_m: w.offset_m,
+            stiffness_n_m: w.stiffness_n_m,
+            damping_n_s_m: w.damping_n_s_m,
+        });
+    }
+    let forces = s.clone();
+    sim.wrench = Box::new(move |t| wrench(&forces, t));
+    sim.faults = FaultInjector::new(&s.faults, N);
+    let period_us = u64::from(s.control.period_us);
+    let cycles = (s.duration_s * 1e6 / period_us as f64).round() as u64;
+    sim.recorder = Some(Recorder::new(period_us, cycles, q0));
+}
+
+/// The master's counters as JSON (`summary.json` → `runtime`).
+pub fn runtime_json<const N: usize>(m: &armbus_firmware::runtime::Master<f64, N>) -> Value {
+    let d = m.diagnostics();
+    json!({
+        "phase": format!("{:?}", m.phase()),
+        "stop_reason": m.stop_reason().map(|s| format!("{s:?}")),
+        "cycles": d.cycles,
+        "commanded_cycles": d.commanded_cycles,
+        "missed_cycles": d.missing_replies,
+        "held_states": d.held_states,
+        "stale_replies": d.stale_replies,
+        "malformed_frames": d.malformed_frames,
+        "saturated_torques": d.saturated_torques,
+        "law_errors": d.law_errors,
+    })
+}
+
+/// The simulator's part of `summary.json`: settings, final and peak values, energy, bus, faults.
+pub fn sim_summary<const N: usize>(
+    scenario: &Scenario,
+    law_name: &str,
+    chain: &Chain,
+    rec: &Recorder<N>,
+    sim: &SimNode<N>,
+    bus: &InProcessBus,
+) -> Value {
+    let period_us = u64::from(scenario.control.period_us);
+    let last = rec.last;
+    let v = |x: Option<Vec<f64>>| x.unwrap_or_default();
+    let load = bus_load(scenario, N);
+    json!({
         "scenario": scenario.name,
         "law": law_name,
         "period_s": period_us as f64 * 1e-6,
         "duration_s": scenario.duration_s,
         "joints": chain.joint_names,
         "bus": if scenario.bus.real_timing() {
-            format!("{} (in-process, lockstep; replies latched at SYNC, one period of command delay)", scenario.bus.kind)
+            format!("{} (in-process, lockstep, timed: bit-exact frame times, arbitration; replies latched at SYNC, one period of command delay)", scenario.bus.kind)
         } else {
             "ideal (in-process, lockstep; command delay collapsed)".to_string()
         },
         "bus_load": load,
-        "bring_up_cycles": bring_up,
+        "bus_stats": bus.stats,
         "energy": {
-            "kinetic_potential_change_j": e_change,
-            "actuator_work_j": rig.plant.energy.actuator_work_j,
-            "external_work_j": rig.plant.energy.external_work_j,
-            "friction_loss_j": rig.plant.energy.friction_loss_j,
+            "kinetic_potential_change_j": last.map(|l| l.energy_change_j),
+            "actuator_work_j": last.map(|l| l.energy.actuator_work_j),
+            "external_work_j": last.map(|l| l.energy.external_work_j),
+            "friction_loss_j": last.map(|l| l.energy.friction_loss_j),
         },
         "final": {
-            "tip_position": [p.x, p.y, p.z],
-            "tip_rotvec": rotation_log(&r).iter().copied().collect::<Vec<f64>>(),
-            "q": rig.plant.q_rad.iter().copied().collect::<Vec<f64>>(),
-            "qd": rig.plant.qd_rad_s.iter().copied().collect::<Vec<f64>>(),
+            "tip_position": v(last.map(|l| l.tip_m.iter().copied().collect())),
+            "tip_rotvec": v(last.map(|l| rotation_log(&l.tip_rotation).iter().copied().collect())),
+            "q": v(last.map(|l| l.q_rad.iter().copied().collect())),
+            "qd": v(last.map(|l| l.qd_rad_s.iter().copied().collect())),
         },
         "peak": {
-            "tip_displacement_m": peak_disp,
-            "torque_nm": peak_tau.to_vec(),
-            "joint_displacement_rad": peak_q.to_vec(),
+            "tip_displacement_m": rec.peak_displacement_m,
+            "torque_nm": rec.peak_torque_nm.to_vec(),
+            "joint_displacement_rad": rec.peak_joint_rad.to_vec(),
         },
-        "runtime": {
-            "phase": format!("{:?}", rig.master.phase()),
-            "stop_reason": rig.master.stop_reason().map(|s| format!("{s:?}")),
-            "cycles": d.cycles,
-            "commanded_cycles": d.commanded_cycles,
-            "missed_cycles": d.missing_replies,
-            "stale_replies": d.stale_replies,
-            "malformed_frames": d.malformed_frames,
-            "saturated_torques": d.saturated_torques,
-            "law_errors": d.law_errors,
-        },
-        "faults": rig.drives.iter().filter(|d| d.fault() != armbus_protocol::node::FaultCode::None)
+        "injected": bus.faults.stats,
+        "faults": sim.drives.iter().filter(|d| d.fault() != armbus_protocol::node::FaultCode::None)
             .map(|d| json!({"node": d.node().get(), "fault": d.fault().name()})).collect::<Vec<_>>(),
-    });
-    std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary).unwrap_or_default())
-        .map_err(|e| format!("summary.json: {e}"))?;
-    Ok(summary)
+    })
 }
 
 /// (t, value) pairs of one curve.

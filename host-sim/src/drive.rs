@@ -6,8 +6,9 @@
 //! The drive is a pure state machine over time: [`SimDrive::receive`] takes a frame at a time
 //! `now_us`, [`SimDrive::poll`] advances its timers (boot, heartbeat, watchdog, limits); both push
 //! the frames it sends into `out`. [`SimDrive::torque_nm`] is the torque it applies to its joint.
-//! By default it is an ideal torque source; [`DriveOptions`] adds a first-order torque lag and
-//! encoder quantisation.
+//! By default it is an ideal torque source; [`DriveOptions`] adds a first-order torque lag, a
+//! power-stage saturation, viscous and Coulomb friction of the drive train, encoder quantisation
+//! and seeded Gaussian measurement noise.
 
 use armbus_protocol::node::{FaultCode, NodeCommand, NodeState, SafeMode};
 use armbus_protocol::params::{ParamId, ParamStore, ParamValue};
@@ -27,6 +28,50 @@ pub struct DriveOptions {
     pub boot_us: u64,
     /// When the state answering a SYNC is sampled.
     pub latch: Latch,
+    /// Peak torque of the power stage, N·m (0: none beyond the `torque_limit` parameter).
+    pub torque_saturation_nm: f64,
+    /// Viscous friction of the drive train, N·m·s/rad: the joint gets `τ − b q̇`.
+    pub viscous_nm_s_rad: f64,
+    /// Coulomb friction of the drive train, N·m: the joint gets `τ − c tanh(q̇ / 0.01 rad/s)`.
+    pub coulomb_nm: f64,
+    /// Standard deviation of the noise on the position the drive reports, rad.
+    pub noise_position_rad: f64,
+    /// Standard deviation of the noise on the velocity the drive reports, rad/s.
+    pub noise_velocity_rad_s: f64,
+    /// Seed of the noise (mixed with the node id, so drives are independent).
+    pub seed: u64,
+}
+
+/// A small deterministic generator (SplitMix64) for seeded noise and fault injection.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SplitMix64(u64);
+
+impl SplitMix64 {
+    /// A generator from a seed.
+    pub const fn new(seed: u64) -> Self {
+        Self(seed)
+    }
+
+    /// The next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in [0, 1).
+    pub fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+
+    /// Standard normal (Box–Muller).
+    pub fn normal(&mut self) -> f64 {
+        let u1 = 1.0 - self.uniform();
+        let u2 = self.uniform();
+        (-2.0 * u1.ln()).sqrt() * (core::f64::consts::TAU * u2).cos()
+    }
 }
 
 /// When a drive samples the state it sends in reply to a SYNC.
@@ -87,6 +132,7 @@ pub struct SimDrive {
     sense: JointSense,
     stats: DriveStats,
     deferred: Option<u8>,
+    rng: SplitMix64,
 }
 
 impl SimDrive {
@@ -113,6 +159,7 @@ impl SimDrive {
             sense: JointSense::default(),
             stats: DriveStats::default(),
             deferred: None,
+            rng: SplitMix64::new(options.seed ^ (u64::from(node.get()) << 32)),
         };
         d.power_on(now_us, params);
         d
@@ -230,6 +277,14 @@ impl SimDrive {
         self.emit(&Message::Fault(self.node, FaultRepr { code, state: self.state, detail }), out);
     }
 
+    /// The drive detects an internal fault (e.g. over-temperature): it enters the fault's state
+    /// and sends the fault frame, once (a fault already active is not re-sent).
+    pub fn detect_fault(&mut self, code: FaultCode, out: &mut Vec<RawFrame>) {
+        if self.fault != code && self.state != NodeState::Fault {
+            self.enter_fault(code, 0, out);
+        }
+    }
+
     fn set_state(&mut self, s: NodeState) {
         if self.state == NodeState::Operational && s != NodeState::Operational {
             self.seq.reset();
@@ -310,13 +365,22 @@ impl SimDrive {
         }
     }
 
-    /// The torque the drive applies now, N·m (in safe state it depends on the last sensed speed).
+    /// The torque the drive applies now, N·m (in safe state it depends on the last sensed speed):
+    /// the lagged command, saturated by the power stage, less the drive train's friction at the
+    /// last sensed speed.
     pub fn torque_nm(&self) -> f64 {
-        if self.options.torque_lag_s > 0.0 {
-            self.applied_nm
-        } else {
-            self.target_torque()
+        let o = &self.options;
+        let mut tau = if o.torque_lag_s > 0.0 { self.applied_nm } else { self.target_torque() };
+        if o.torque_saturation_nm > 0.0 {
+            tau = tau.clamp(-o.torque_saturation_nm, o.torque_saturation_nm);
         }
+        let qd = self.sense.qd_rad_s;
+        tau - o.viscous_nm_s_rad * qd - o.coulomb_nm * (qd / 0.01).tanh()
+    }
+
+    /// The last torque command the drive accepted from the bus, N·m (decoded, before any limit).
+    pub fn command_nm(&self) -> f64 {
+        self.commanded_nm
     }
 
     fn sensed_position(&self) -> f64 {
@@ -448,13 +512,20 @@ impl SimDrive {
     fn reply(&mut self, layout: &Layout, counter: u8, out: &mut Vec<RawFrame>) {
         {
             let torque_fixed = layout.measured_torque(self.node);
-            let q = self.sensed_position();
+            let mut q = self.sensed_position();
+            let mut qd = self.sense.qd_rad_s;
+            if self.options.noise_position_rad > 0.0 {
+                q += self.options.noise_position_rad * self.rng.normal();
+            }
+            if self.options.noise_velocity_rad_s > 0.0 {
+                qd += self.options.noise_velocity_rad_s * self.rng.normal();
+            }
             let (st, sat) = match StateRepr::from_physical(
                 counter,
                 self.state,
                 self.limiting,
                 q,
-                self.sense.qd_rad_s,
+                qd,
                 self.torque_nm(),
                 torque_fixed,
             ) {

@@ -74,6 +74,46 @@ pub struct Scenario {
     /// Extra configurations for the gain check (the start is always included).
     #[serde(default)]
     pub gain_check: GainCheckSpec,
+    /// Non-idealities of every simulated drive (all off by default).
+    #[serde(default)]
+    pub drive: DriveSpec,
+    /// Faults injected on the in-process bus and in the drives.
+    #[serde(default, rename = "fault")]
+    pub faults: Vec<crate::faults::FaultSpec>,
+}
+
+/// `[drive]`: non-idealities of every simulated drive, all off by default (an ideal torque
+/// source: only the protocol's own quantisation differs from the continuous model).
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct DriveSpec {
+    /// Time constant of a first-order lag from command to torque, s.
+    #[serde(default)]
+    pub torque_lag_s: f64,
+    /// Peak torque the power stage can give, N·m (absent: no saturation beyond `torque_limit`).
+    pub torque_saturation_nm: Option<f64>,
+    /// Encoder counts per revolution (0: exact).
+    #[serde(default)]
+    pub encoder_counts_per_rev: u32,
+    /// Viscous friction of the drive train, N·m·s/rad.
+    #[serde(default)]
+    pub viscous_nm_s_rad: f64,
+    /// Coulomb friction of the drive train, N·m.
+    #[serde(default)]
+    pub coulomb_nm: f64,
+    /// Standard deviation of the position measurement noise, rad.
+    #[serde(default)]
+    pub noise_position_rad: f64,
+    /// Standard deviation of the velocity measurement noise, rad/s.
+    #[serde(default)]
+    pub noise_velocity_rad_s: f64,
+    /// Seed of the measurement noise (each drive derives its own stream from it).
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+}
+
+fn default_seed() -> u64 {
+    1
 }
 
 fn default_duration() -> f64 {
@@ -498,6 +538,23 @@ impl Scenario {
             if f.kind == "sine" && !positive(f.frequency_hz) {
                 return Err(err(&field("frequency_hz"), "a sine needs a positive frequency_hz"));
             }
+        }
+        let d = &self.drive;
+        let non_negative = [
+            ("drive.torque_lag_s", d.torque_lag_s),
+            ("drive.viscous_nm_s_rad", d.viscous_nm_s_rad),
+            ("drive.coulomb_nm", d.coulomb_nm),
+            ("drive.noise_position_rad", d.noise_position_rad),
+            ("drive.noise_velocity_rad_s", d.noise_velocity_rad_s),
+            ("drive.torque_saturation_nm", d.torque_saturation_nm.unwrap_or(0.0)),
+        ];
+        for (field, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(err(field, "must be a finite number ≥ 0"));
+            }
+        }
+        for (i, f) in self.faults.iter().enumerate() {
+            f.validate().map_err(|(k, reason)| err(&format!("fault[{i}].{k}"), reason))?;
         }
         if let Some(w) = &self.wall {
             let n = (w.normal[0] * w.normal[0] + w.normal[1] * w.normal[1] + w.normal[2] * w.normal[2]).sqrt();

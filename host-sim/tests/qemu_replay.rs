@@ -31,19 +31,20 @@ fn record() -> String {
     let config = RuntimeConfig { period_us: 1000, command_delay_periods: 1, ..Default::default() };
     let mut rig = Rig::new(Layout::r2(BusKind::Fd { brs: true }), ctl, reference, config, q0, Latch::OnSync).unwrap();
     rig.port.trace = Some(Vec::new());
-    let force = |t: f64| if t >= 0.2 { Vector6::new(0.0, 0.0, 20.0, 0.0, 0.0, 0.0) } else { Vector6::zeros() };
+    let force = |t: f64| if t >= 0.05 { Vector6::new(0.0, 0.0, 20.0, 0.0, 0.0, 0.0) } else { Vector6::zeros() };
+    rig.sim.wrench = Box::new(force);
     for _ in 0..CYCLES {
-        rig.step(&force).unwrap();
+        rig.step().unwrap();
     }
     assert_eq!(rig.master.phase(), Phase::Operational);
     let d = rig.master.diagnostics();
     assert!(d.commanded_cycles > 150, "{d:?}");
-    let (tip, _) = rig.plant.tip();
+    let (tip, _) = rig.sim.plant.tip();
     assert!(tip.z > 0.01, "the step moved the arm: {tip:?}");
     let mut s = String::new();
     s.push_str("//! Recorded by `ARMBUS_REGENERATE=1 cargo test -p armbus-sim --test qemu_replay`; do not edit.\n");
     s.push_str("//! The f64 master's life on the host: Gauss law, K = 50, B = 0.2, B_j = 0.05, 1 kHz, one period\n");
-    s.push_str("//! of command delay, 20 N along z from t = 0.2 s.\n\n");
+    s.push_str("//! of command delay, 20 N along z from 0.05 s after the first operational cycle.\n\n");
     s.push_str("use crate::replay_types::{Ev, F};\n\n");
     let events = rig.port.trace.take().unwrap();
     let _ = writeln!(s, "/// Every event, in order.\n#[rustfmt::skip]\npub static EVENTS: [Ev; {}] = [", events.len());

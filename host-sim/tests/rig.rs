@@ -9,6 +9,7 @@ use armbus_firmware::runtime::{Phase, RuntimeConfig, StopReason};
 use armbus_protocol::node::NodeState;
 use armbus_protocol::{BusKind, Layout};
 use armbus_sim::drive::Latch;
+use armbus_sim::faults::{FaultInjector, FaultSpec};
 use armbus_sim::plant::Plant;
 use armbus_sim::rig::Rig;
 use nalgebra::{SVector, Vector3, Vector6};
@@ -37,22 +38,21 @@ fn rig(law: Law<f64, 7>, gains: Gains<f64, 7>, period_us: u32, delay: u8, latch:
 #[test]
 fn bring_up_reaches_operational() {
     let mut r = rig(Law::Gauss, Gains::paper_sim2(), 100, 0, Latch::EndOfPeriod);
-    let f = force_at(1e9);
     let mut cycles_to_op = None;
     for k in 0..400 {
-        r.step(&f).unwrap();
+        r.step().unwrap();
         if cycles_to_op.is_none() && r.master.phase() == Phase::Operational {
             cycles_to_op = Some(k);
         }
     }
     let k = cycles_to_op.expect("operational");
     eprintln!("operational after {k} periods (7 drives × 7 parameters written and read back)");
-    assert!(r.drives.iter().all(|d| d.state() == NodeState::Operational));
+    assert!(r.sim.drives.iter().all(|d| d.state() == NodeState::Operational));
     let d = r.master.diagnostics();
     assert_eq!((d.missing_replies, d.stale_replies, d.malformed_frames, d.law_errors), (0, 0, 0, 0));
     assert!(d.commanded_cycles > 300);
     // At rest at the reference: the arm has hardly moved (the bus quantises positions to 2⁻¹⁶ rad).
-    assert!((r.plant.q_rad - q0()).amax() < 1e-4, "{:?}", r.plant.q_rad - q0());
+    assert!((r.sim.plant.q_rad - q0()).amax() < 1e-4, "{:?}", r.sim.plant.q_rad - q0());
 }
 
 /// The paper's Sim 2 at 10 kHz through the bus (every torque, position and speed quantised by the
@@ -63,15 +63,16 @@ fn paper_sim2_through_the_bus_matches_the_direct_loop() {
         let mut r = rig(law, Gains::paper_sim2(), 100, 0, Latch::EndOfPeriod);
         let mut t_op = None;
         while t_op.is_none() {
-            r.step(&force_at(1e9)).unwrap();
-            assert!(r.t_us < 100_000, "stuck in {:?} ({:?})", r.master.phase(), r.master.stop_reason());
+            r.step().unwrap();
+            assert!(r.t_us() < 100_000, "stuck in {:?} ({:?})", r.master.phase(), r.master.stop_reason());
             if !r.braked() {
-                t_op = Some(r.t_us as f64 * 1e-6);
+                t_op = Some(r.t_us() as f64 * 1e-6);
             }
         }
-        let t0 = t_op.unwrap();
-        let step_at = t0 + 0.3;
-        let f = force_at(step_at);
+        let _ = t_op;
+        // Forces are in scenario time: 0 is the first operational period (already simulated).
+        let f = force_at(0.3);
+        r.sim.wrench = Box::new(force_at(0.3));
         // The direct loop, started from the same state at the same time.
         let ctl = Controller::new(model(), law, Gains::paper_sim2());
         let reference = Reference::hold(&ctl.model, &mut Data::default(), &q0());
@@ -80,17 +81,17 @@ fn paper_sim2_through_the_bus_matches_the_direct_loop() {
         let mut max_dz: f64 = 0.0;
         let mut max_dq3: f64 = 0.0;
         for k in 0..10_000 {
-            r.step(&f).unwrap();
-            let t = t0 + k as f64 * 1e-4;
+            r.step().unwrap();
+            let t = (k + 1) as f64 * 1e-4;
             let cmd = ctl.step(&mut data, &Measured::state(p.q_rad, p.qd_rad_s), &reference).unwrap();
             p.t_s = t;
             p.advance_held(1e-4, &cmd.torque_nm, &f).unwrap();
-            let (a, _) = r.plant.tip();
+            let (a, _) = r.sim.plant.tip();
             let (b, _) = p.tip();
             max_dz = max_dz.max((a - b).norm());
-            max_dq3 = max_dq3.max((r.plant.q_rad[2] - p.q_rad[2]).abs());
+            max_dq3 = max_dq3.max((r.sim.plant.q_rad[2] - p.q_rad[2]).abs());
         }
-        let (tip, _) = r.plant.tip();
+        let (tip, _) = r.sim.plant.tip();
         eprintln!(
             "{law:?} via the bus: tip z {:.5} m at 1 s; vs direct: tip {max_dz:.2e} m, q3 {max_dq3:.2e} rad",
             tip.z
@@ -107,11 +108,11 @@ fn gains_that_fail_the_check_are_not_enabled() {
     // The paper's gains with the real bus's one-period delay: refused before any torque.
     let mut r = rig(Law::Gauss, Gains::paper_sim2(), 1000, 1, Latch::OnSync);
     for _ in 0..200 {
-        r.step(&force_at(1e9)).unwrap();
+        r.step().unwrap();
     }
     assert_eq!(r.master.phase(), Phase::SafeStop);
     assert_eq!(r.master.stop_reason(), Some(StopReason::GainCheck));
-    assert!(r.drives.iter().all(|d| d.state() == NodeState::SafeState), "go_safe sent");
+    assert!(r.sim.drives.iter().all(|d| d.state() == NodeState::SafeState), "go_safe sent");
     assert_eq!(r.master.diagnostics().commanded_cycles, 0);
 }
 
@@ -120,24 +121,23 @@ fn a_silent_drive_stops_the_arm_within_two_cycles() {
     // Gains stable at 1 kHz with the delay (the gain check passes).
     let gains = Gains::<f64, 7>::isotropic(50.0, 0.2, 0.05);
     let mut r = rig(Law::Gauss, gains, 1000, 1, Latch::OnSync);
-    let f = force_at(1e9);
     while r.master.phase() != Phase::Operational {
-        r.step(&f).unwrap();
-        assert!(r.t_us < 1_000_000, "stuck in {:?} ({:?})", r.master.phase(), r.master.stop_reason());
+        r.step().unwrap();
+        assert!(r.t_us() < 1_000_000, "stuck in {:?} ({:?})", r.master.phase(), r.master.stop_reason());
     }
     for _ in 0..20 {
-        r.step(&f).unwrap();
+        r.step().unwrap();
     }
-    // Drive 4 goes silent: it is removed from the bus.
-    let silent = r.drives.remove(3);
+    // Drive 4 goes silent from now on (fault injection on the bus).
+    let now_s = (r.t_us() - r.sim.t0_us.unwrap()) as f64 * 1e-6;
+    r.bus.faults = FaultInjector::new(&[FaultSpec { node: Some(4), t_s: now_s, ..FaultSpec::new("silent") }], 7);
     let mut cycles = 0;
     while r.master.phase() == Phase::Operational {
-        r.step(&f).unwrap();
+        r.step().unwrap();
         cycles += 1;
         assert!(cycles < 10);
     }
     assert_eq!(r.master.stop_reason(), Some(StopReason::MissingReply { node: 4 }));
     assert!(cycles <= 2, "detected after {cycles} cycles");
     assert_eq!(r.master.diagnostics().held_states, 1, "held for hold_cycles = 1");
-    let _ = silent;
 }
