@@ -298,6 +298,12 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
         self.last_valid
     }
 
+    /// State replies accepted so far in the open cycle (a host loop may run the law as soon as all
+    /// N are in instead of waiting for the deadline).
+    pub fn replies_received(&self) -> usize {
+        self.reply.iter().filter(|r| r.is_some()).count()
+    }
+
     /// Asks for a safe stop (e.g. from an operator input).
     pub fn request_stop(&mut self) {
         self.safe_stop(StopReason::Requested);

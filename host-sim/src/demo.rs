@@ -102,21 +102,7 @@ pub fn run<const N: usize>(
     out: &Path,
     progress: bool,
 ) -> Result<Value, String> {
-    let gravity = scenario.arm.gravity.map(Vector3::from).unwrap_or(Vector3::new(0.0, 0.0, -9.81));
-    let model = chain.model::<N>(gravity).map_err(|e| e.to_string())?;
-    let l = law::<N>(law_name).ok_or_else(|| format!("unknown law {law_name}"))?;
-    let gains = scenario.gains::<N>().map_err(|e| e.to_string())?;
-    let q0 = scenario.start::<N>().map_err(|e| e.to_string())?;
-    let controller = Controller::new(model, l, gains);
-    let reference = Reference::hold(&model, &mut Data::default(), &q0);
-    let config = RuntimeConfig {
-        period_us: scenario.control.period_us,
-        command_delay_periods: scenario.delay_periods(),
-        gain_check: true,
-        ..Default::default()
-    };
-    let kind = if scenario.bus.kind == "classic" { BusKind::Classic } else { BusKind::Fd { brs: true } };
-    let layout = layout_for_kind(N, kind)?;
+    let Setup { layout, controller, reference, config, q0 } = setup::<N>(scenario, chain, law_name)?;
     let mut rig = Rig::with_drives(layout, controller, reference, config, q0, drive_options(scenario))
         .map_err(|e| e.to_string())?;
     configure_sim(&mut rig.sim, scenario, q0);
@@ -165,7 +151,7 @@ pub fn run<const N: usize>(
     }
     let rec = rig.sim.recorder.take().ok_or("no recorder")?;
     std::fs::write(dir.join("trajectory.csv"), &rec.csv).map_err(|e| format!("trajectory.csv: {e}"))?;
-    let mut summary = sim_summary(scenario, law_name, chain, &rec, &rig.sim, &rig.bus);
+    let mut summary = sim_summary(scenario, law_name, chain, &rec, &rig.sim, Some(&rig.bus));
     let d = rig.master.diagnostics();
     if let (Some(o), Some(b0)) = (summary.get_mut("bus_load").and_then(|v| v.as_object_mut()), bus0_ns) {
         let elapsed_ns = cycles as f64 * scenario.control.period_us as f64 * 1e3;
@@ -179,6 +165,44 @@ pub fn run<const N: usize>(
     std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary).unwrap_or_default())
         .map_err(|e| format!("summary.json: {e}"))?;
     Ok(summary)
+}
+
+/// What a run of one law needs: the bus layout, the controller, its reference and configuration,
+/// the start pose.
+pub struct Setup<const N: usize> {
+    /// Bus layout.
+    pub layout: Layout,
+    /// The law with its gains and the arm model.
+    pub controller: Controller<f64, N>,
+    /// The reference: hold the start pose.
+    pub reference: Reference<f64, N>,
+    /// The master's configuration.
+    pub config: RuntimeConfig,
+    /// Start pose.
+    pub q0: SVector<f64, N>,
+}
+
+/// The setup of one law of a scenario.
+///
+/// # Errors
+/// An arm, law or gains that do not fit N joints.
+pub fn setup<const N: usize>(scenario: &Scenario, chain: &Chain, law_name: &str) -> Result<Setup<N>, String> {
+    let gravity = scenario.arm.gravity.map(Vector3::from).unwrap_or(Vector3::new(0.0, 0.0, -9.81));
+    let model = chain.model::<N>(gravity).map_err(|e| e.to_string())?;
+    let l = law::<N>(law_name).ok_or_else(|| format!("unknown law {law_name}"))?;
+    let gains = scenario.gains::<N>().map_err(|e| e.to_string())?;
+    let q0 = scenario.start::<N>().map_err(|e| e.to_string())?;
+    let controller = Controller::new(model, l, gains);
+    let reference = Reference::hold(&model, &mut Data::default(), &q0);
+    let config = RuntimeConfig {
+        period_us: scenario.control.period_us,
+        command_delay_periods: scenario.delay_periods(),
+        gain_check: true,
+        ..Default::default()
+    };
+    let kind = if scenario.bus.kind == "classic" { BusKind::Classic } else { BusKind::Fd { brs: true } };
+    let layout = layout_for_kind(N, kind)?;
+    Ok(Setup { layout, controller, reference, config, q0 })
 }
 
 /// The drives' options of a scenario: the `[drive]` non-idealities, and the latch of its bus (the
@@ -262,7 +286,7 @@ pub fn sim_summary<const N: usize>(
     chain: &Chain,
     rec: &Recorder<N>,
     sim: &SimNode<N>,
-    bus: &InProcessBus,
+    bus: Option<&InProcessBus>,
 ) -> Value {
     let period_us = u64::from(scenario.control.period_us);
     let last = rec.last;
@@ -280,7 +304,7 @@ pub fn sim_summary<const N: usize>(
             "ideal (in-process, lockstep; command delay collapsed)".to_string()
         },
         "bus_load": load,
-        "bus_stats": bus.stats,
+        "bus_stats": bus.map(|b| b.stats),
         "energy": {
             "kinetic_potential_change_j": last.map(|l| l.energy_change_j),
             "actuator_work_j": last.map(|l| l.energy.actuator_work_j),
@@ -298,7 +322,7 @@ pub fn sim_summary<const N: usize>(
             "torque_nm": rec.peak_torque_nm.to_vec(),
             "joint_displacement_rad": rec.peak_joint_rad.to_vec(),
         },
-        "injected": bus.faults.stats,
+        "injected": bus.map(|b| b.faults.stats),
         "faults": sim.drives.iter().filter(|d| d.fault() != armbus_protocol::node::FaultCode::None)
             .map(|d| json!({"node": d.node().get(), "fault": d.fault().name()})).collect::<Vec<_>>(),
     })

@@ -51,6 +51,8 @@ pub struct SimNode<const N: usize> {
     pub faults: FaultInjector,
     /// The trajectory recorder, when recording.
     pub recorder: Option<Recorder<N>>,
+    /// The drives' clock in real-time mode (µs of wall time); `None`: the simulated time.
+    pub clock_us: Option<u64>,
     brakes: bool,
 }
 
@@ -71,6 +73,7 @@ impl<const N: usize> SimNode<N> {
             wrench: Box::new(|_| Vector6::zeros()),
             faults: FaultInjector::new(&[], N),
             recorder: None,
+            clock_us: None,
             brakes: true,
         }
     }
@@ -78,6 +81,11 @@ impl<const N: usize> SimNode<N> {
     /// `true` while the brakes hold the arm (not every drive operational yet).
     pub fn braked(&self) -> bool {
         self.brakes
+    }
+
+    /// The drives' present: the wall clock in real-time mode, the simulated time otherwise, µs.
+    pub fn now_us(&self) -> u64 {
+        self.clock_us.unwrap_or(self.t_us)
     }
 
     fn sense(&self, j: usize) -> JointSense {
@@ -90,11 +98,11 @@ impl<const N: usize> SimNode<N> {
 
     /// Step 1: the drives' timers at the current time; returns what they send.
     pub fn poll(&mut self) -> DriveFrames {
-        let t = self.t_us;
+        let t = self.now_us();
         let mut frames = Vec::new();
         for j in 0..N {
             let sense = self.sense(j);
-            let fault = self.faults.drive_fault(t, j);
+            let fault = self.faults.drive_fault(self.t_us, j);
             let mut out = Vec::new();
             if let Some(d) = self.drives.get_mut(j) {
                 if let Some(code) = fault {
@@ -150,12 +158,13 @@ impl<const N: usize> SimNode<N> {
         self.t_us = t + self.period_us;
         self.plant.t_s = self.t0_us.map(|t0| (self.t_us - t0) as f64 * 1e-6).unwrap_or(0.0);
 
+        let now = self.now_us();
         let mut frames = Vec::new();
         for j in 0..N {
             let sense = self.sense(j);
             let mut out = Vec::new();
             if let Some(d) = self.drives.get_mut(j) {
-                d.reply_deferred(self.t_us, sense, &mut out);
+                d.reply_deferred(now, sense, &mut out);
             }
             frames.extend(out.into_iter().map(|f| (j, f)));
         }

@@ -1,0 +1,124 @@
+//! `armbus sim` and `armbus control`: one law of a scenario with the simulator and the controller
+//! as separate programs on a [`Transport`] (SocketCAN, or the in-process [`crate::transport::pair`]
+//! in tests), in lockstep or in real time ([`crate::lockstep`]).
+//!
+//! * The simulator writes `<out>/<scenario>/<law>/trajectory.csv` (the columns of `armbus demo`)
+//!   and `sim.json` (the simulator's part of `summary.json` plus the lockstep counters).
+//! * The controller writes `<out>/<scenario>/<law>/control.json` (the master's counters) and, in
+//!   real time, the cycle statistics to the `--stats` file.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use armbus_firmware::runtime::Master;
+use serde_json::{json, Value};
+
+use crate::demo::{configure_sim, drive_options, runtime_json, setup, sim_summary, Setup};
+use crate::lockstep::{control_lockstep, control_realtime, serve_lockstep, serve_realtime};
+use crate::plant::Plant;
+use crate::scenario::Scenario;
+use crate::sim::SimNode;
+use crate::transport::Transport;
+use crate::urdf::Chain;
+
+/// Lockstep or real time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Pace {
+    /// Marker-synchronised, deterministic, as fast as both sides go.
+    Lockstep,
+    /// The controller's clock paces the cycle for this long.
+    Realtime(Duration),
+}
+
+/// How long either side waits for the other before giving up.
+pub const IDLE: Duration = Duration::from_secs(10);
+
+fn run_dir(out: &Path, scenario: &Scenario, law: &str) -> Result<PathBuf, String> {
+    let dir = out.join(&scenario.name).join(law);
+    std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    Ok(dir)
+}
+
+/// The simulator's side: drives and arm on `bus`. Returns `sim.json`'s content.
+///
+/// # Errors
+/// Setup, transport, lockstep or file errors, as text.
+pub fn simulate<T: Transport, const N: usize>(
+    bus: &mut T,
+    scenario: &Scenario,
+    chain: &Chain,
+    law: &str,
+    out: &Path,
+    pace: Pace,
+) -> Result<Value, String> {
+    let Setup { controller, config, q0, .. } = setup::<N>(scenario, chain, law)?;
+    let mut opts = drive_options(scenario);
+    if matches!(pace, Pace::Realtime(_)) {
+        opts.latch = crate::drive::Latch::OnSync;
+    }
+    let mut sim = SimNode::new(Plant::new(controller.model, q0), opts, u64::from(config.period_us));
+    configure_sim(&mut sim, scenario, q0);
+    let outcome = match pace {
+        Pace::Lockstep => serve_lockstep(bus, &mut sim, IDLE),
+        Pace::Realtime(d) => serve_realtime(bus, &mut sim, d + IDLE, Duration::from_secs(2)),
+    }
+    .map_err(|e| e.to_string())?;
+    let dir = run_dir(out, scenario, law)?;
+    let rec = sim.recorder.take().ok_or("no recorder")?;
+    std::fs::write(dir.join("trajectory.csv"), &rec.csv).map_err(|e| format!("trajectory.csv: {e}"))?;
+    let mut summary = sim_summary(scenario, law, chain, &rec, &sim, None);
+    if let Some(o) = summary.as_object_mut() {
+        o.insert("lockstep".into(), json!(outcome));
+        o.insert("transport".into(), json!(bus.stats()));
+        o.insert("pace".into(), json!(format!("{pace:?}")));
+    }
+    std::fs::write(dir.join("sim.json"), serde_json::to_string_pretty(&summary).unwrap_or_default())
+        .map_err(|e| format!("sim.json: {e}"))?;
+    Ok(summary)
+}
+
+/// The controller's side: the firmware bus master on `bus`. Returns `control.json`'s content
+/// (with the cycle statistics in real time, also written to `stats` if given).
+///
+/// # Errors
+/// Setup, transport, lockstep or file errors, as text.
+pub fn control<T: Transport, const N: usize>(
+    bus: &mut T,
+    scenario: &Scenario,
+    chain: &Chain,
+    law: &str,
+    out: Option<&Path>,
+    pace: Pace,
+    stats: Option<&Path>,
+) -> Result<Value, String> {
+    let Setup { layout, controller, reference, config, .. } = setup::<N>(scenario, chain, law)?;
+    let mut master = Master::new(layout, controller, reference, config).map_err(|e| e.to_string())?;
+    let period_us = u64::from(config.period_us);
+    let mut report = match pace {
+        Pace::Lockstep => {
+            let o = control_lockstep(bus, &mut master, period_us, IDLE, 10_000_000).map_err(|e| e.to_string())?;
+            json!({ "lockstep": o })
+        }
+        Pace::Realtime(d) => {
+            let s = control_realtime(bus, &mut master, period_us, d).map_err(|e| e.to_string())?;
+            let v = json!(s);
+            if let Some(p) = stats {
+                std::fs::write(p, serde_json::to_string_pretty(&v).unwrap_or_default())
+                    .map_err(|e| format!("{}: {e}", p.display()))?;
+            }
+            json!({ "cycle_stats": v })
+        }
+    };
+    if let Some(o) = report.as_object_mut() {
+        o.insert("scenario".into(), json!(scenario.name));
+        o.insert("law".into(), json!(law));
+        o.insert("runtime".into(), runtime_json(&master));
+        o.insert("transport".into(), json!(bus.stats()));
+    }
+    if let Some(out) = out {
+        let dir = run_dir(out, scenario, law)?;
+        std::fs::write(dir.join("control.json"), serde_json::to_string_pretty(&report).unwrap_or_default())
+            .map_err(|e| format!("control.json: {e}"))?;
+    }
+    Ok(report)
+}

@@ -1,0 +1,59 @@
+//! The simulator and the controller as two programs (here two threads on the in-process
+//! transport; `tests/vcan.sh` runs the same binaries on a real `vcan0`): the lockstep run gives the
+//! byte-identical `trajectory.csv` of the one-process `armbus demo`.
+
+use std::path::Path;
+
+use armbus_sim::inspect::builtin_chain;
+use armbus_sim::scenario::Scenario;
+use armbus_sim::transport::pair;
+use armbus_sim::twoproc::{control, simulate, Pace};
+
+fn two_programs(scenario: &Scenario, law: &str, out: &Path) -> (serde_json::Value, serde_json::Value) {
+    let chain = builtin_chain();
+    let (mut a, mut b) = pair();
+    let (s2, c2, o2) = (scenario.clone(), chain.clone(), out.to_path_buf());
+    let l2 = law.to_string();
+    let sim = std::thread::spawn(move || simulate::<_, 7>(&mut a, &s2, &c2, &l2, &o2, Pace::Lockstep));
+    let ctl = control::<_, 7>(&mut b, scenario, &chain, law, Some(out), Pace::Lockstep, None).unwrap();
+    (sim.join().unwrap().unwrap(), ctl)
+}
+
+#[test]
+fn lockstep_over_a_transport_is_byte_identical_to_the_in_process_run() {
+    let base = std::env::temp_dir().join(format!("armbus-two-{}", std::process::id()));
+    let mut s = Scenario::load("paper-sim2").unwrap();
+    s.duration_s = 1.0;
+    for law in ["gauss", "min-accel"] {
+        let t = std::time::Instant::now();
+        let (sim, ctl) = two_programs(&s, law, &base.join("two"));
+        let two_s = t.elapsed().as_secs_f64();
+        armbus_sim::demo::run::<7>(&s, &builtin_chain(), law, &base.join("one"), false).unwrap();
+        let a = std::fs::read(base.join("two/paper-sim2").join(law).join("trajectory.csv")).unwrap();
+        let b = std::fs::read(base.join("one/paper-sim2").join(law).join("trajectory.csv")).unwrap();
+        eprintln!(
+            "{law}: {} rows, {} periods over the transport in {two_s:.2} s; runtime {}",
+            a.iter().filter(|&&c| c == b'\n').count() - 1,
+            sim["lockstep"]["periods"],
+            ctl["runtime"]
+        );
+        assert_eq!(ctl["runtime"]["phase"], "Operational");
+        assert_eq!(ctl["runtime"]["missed_cycles"], 0);
+        assert!(a.len() > 10_000);
+        assert!(a == b, "{law}: trajectory.csv differs between two programs and one");
+    }
+    let _ = std::fs::remove_dir_all(&base);
+}
+
+#[test]
+fn the_classic_bus_scenario_runs_in_lockstep_too() {
+    let base = std::env::temp_dir().join(format!("armbus-two-classic-{}", std::process::id()));
+    let mut s = Scenario::load("bus-classic-500hz").unwrap();
+    s.duration_s = 1.0;
+    let (sim, ctl) = two_programs(&s, "gauss", &base);
+    assert_eq!(ctl["runtime"]["phase"], "Operational", "{ctl}");
+    let z = sim["final"]["tip_position"][2].as_f64().unwrap();
+    eprintln!("classic 500 Hz over the transport: tip z {z:.4} m after 1 s");
+    assert!(z > 0.05, "the 20 N step moved the tip up: {z}");
+    let _ = std::fs::remove_dir_all(&base);
+}
