@@ -66,6 +66,10 @@ fn node_torque(layout: &Layout, j: usize, raw: i16) -> f64 {
 /// One decoded line.
 pub fn describe(layout: &Layout, f: &LogFrame) -> String {
     let mut s = format!("{} {:03X} ", f.time, f.id);
+    if let Some((m, t, flags)) = marker(f) {
+        let _ = write!(s, "lockstep marker {} t={t} µs flags={flags} (simulator only, not protocol)", m.name());
+        return s;
+    }
     if f.extended || f.remote {
         s.push_str("malformed: extended or remote frame (§10)");
         return s;
@@ -132,6 +136,103 @@ pub fn describe(layout: &Layout, f: &LogFrame) -> String {
     s
 }
 
+/// A lockstep marker of `armbus sim`/`armbus control` ([`crate::lockstep`]).
+pub fn marker(f: &LogFrame) -> Option<(crate::lockstep::Marker, u64, u8)> {
+    use armbus_protocol::FdFrame as _;
+    if !f.extended || f.fd || f.remote {
+        return None;
+    }
+    let id = embedded_can::ExtendedId::new(f.id)?;
+    let raw = armbus_protocol::RawFrame::new_frame(embedded_can::Id::Extended(id), &f.data, false, false)?;
+    crate::lockstep::Marker::parse(&raw)
+}
+
+/// A frame as the DBC file names it: message name and `(signal, physical value)` pairs, from the
+/// protocol crate's own decoding (so that an independent DBC decoder can be compared with it).
+/// `None` for malformed frames and markers.
+pub fn signals(layout: &Layout, f: &LogFrame) -> Option<(String, Vec<(String, f64)>)> {
+    if f.extended || f.remote {
+        return None;
+    }
+    let msg = Message::parse(layout, f.id as u16, &f.data, f.fd).ok()?;
+    let crc = f64::from(*f.data.first().unwrap_or(&0));
+    let v = |name: &str, x: f64| (name.to_string(), x);
+    Some(match msg {
+        Message::Cycle { index, repr } => {
+            let name = if f.fd { "CycleFd".to_string() } else { format!("Cycle{index}") };
+            let first = layout.frame_joints(usize::from(index)).start;
+            let mut sig = vec![v("Crc", crc), v("Counter", f64::from(repr.counter))];
+            for (k, r) in repr.torques().iter().enumerate() {
+                sig.push(v(&format!("TorqueCmd_J{}", first + k + 1), node_torque(layout, first + k, *r)));
+            }
+            (name, sig)
+        }
+        Message::State(n, st) => {
+            let j = n.get();
+            let sig = vec![
+                v("Crc", crc),
+                v("Counter", f64::from(st.counter)),
+                v("State", f64::from(st.state as u8)),
+                v("Limit", f64::from(u8::from(st.limit))),
+                v(&format!("Position_J{j}"), st.position_rad::<f64>()),
+                v(&format!("Velocity_J{j}"), st.velocity_rad_s::<f64>()),
+                v(&format!("Torque_J{j}"), st.torque_nm::<f64>(layout.measured_torque(n))),
+            ];
+            (format!("State{j}"), sig)
+        }
+        Message::Fault(n, fr) => (
+            format!("Fault{}", n.get()),
+            vec![
+                v("Code", f64::from(fr.code as u8)),
+                v("State", f64::from(fr.state as u8)),
+                v("Detail", f64::from(fr.detail)),
+            ],
+        ),
+        Message::Heartbeat(n, hb) => (
+            format!("Heartbeat{}", n.get()),
+            vec![v("State", f64::from(hb.state as u8)), v("Fault", f64::from(hb.fault as u8))],
+        ),
+        Message::NodeCommand(t, c) => {
+            let name = match t {
+                armbus_protocol::Target::All => "NodeCommandAll".to_string(),
+                armbus_protocol::Target::Node(n) => format!("NodeCommand{}", n.get()),
+            };
+            (name, vec![v("Command", f64::from(c as u8))])
+        }
+        Message::ParamRequest(n, r) => (
+            format!("ParamRequest{}", n.get()),
+            vec![v("Op", f64::from(r.op as u8)), v("Index", f64::from(r.index)), v("Value", f64::from(r.value))],
+        ),
+        Message::ParamResponse(n, r) => (
+            format!("ParamResponse{}", n.get()),
+            vec![
+                v("Op", f64::from(r.op as u8)),
+                v("Index", f64::from(r.index)),
+                v("Status", f64::from(r.status as u8)),
+                v("Value", f64::from(r.value)),
+            ],
+        ),
+        Message::EmergencyStop(e) => (
+            "EmergencyStop".to_string(),
+            vec![v("Reason", f64::from(e.reason as u8)), v("Source", f64::from(e.source))],
+        ),
+    })
+}
+
+/// A candump log as JSON lines: `{"line": k, "id": .., "message": .., "signals": {..}}` for each
+/// protocol frame (markers and malformed frames are left out).
+pub fn decode_log_json(layout: &Layout, text: &str) -> String {
+    let mut out = String::new();
+    for (k, line) in text.lines().enumerate() {
+        let Ok(f) = parse_line(line) else { continue };
+        let Some((name, sig)) = signals(layout, &f) else { continue };
+        let map: serde_json::Map<String, serde_json::Value> =
+            sig.into_iter().map(|(n, x)| (n, serde_json::json!(x))).collect();
+        let _ = writeln!(out, "{}", serde_json::json!({"line": k + 1, "id": f.id, "message": name, "signals": map}));
+    }
+    out
+}
+
 /// Decodes a whole log: `(text, frames, malformed or unreadable lines)`.
 pub fn decode_log(layout: &Layout, text: &str) -> (String, usize, usize) {
     let mut out = String::new();
@@ -143,7 +244,7 @@ pub fn decode_log(layout: &Layout, text: &str) -> (String, usize, usize) {
         match parse_line(line) {
             Ok(f) => {
                 let d = describe(layout, &f);
-                if d.contains("malformed") {
+                if d.contains("malformed") && marker(&f).is_none() {
                     bad += 1;
                 }
                 n += 1;

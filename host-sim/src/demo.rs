@@ -187,6 +187,19 @@ pub struct Setup<const N: usize> {
 /// # Errors
 /// An arm, law or gains that do not fit N joints.
 pub fn setup<const N: usize>(scenario: &Scenario, chain: &Chain, law_name: &str) -> Result<Setup<N>, String> {
+    setup_on::<N>(scenario, chain, law_name, None)
+}
+
+/// The setup of one law of a scenario on a bus kind (`None`: the scenario's; the ideal bus is FD).
+///
+/// # Errors
+/// An arm, law or gains that do not fit N joints.
+pub fn setup_on<const N: usize>(
+    scenario: &Scenario,
+    chain: &Chain,
+    law_name: &str,
+    kind: Option<BusKind>,
+) -> Result<Setup<N>, String> {
     let gravity = scenario.arm.gravity.map(Vector3::from).unwrap_or(Vector3::new(0.0, 0.0, -9.81));
     let model = chain.model::<N>(gravity).map_err(|e| e.to_string())?;
     let l = law::<N>(law_name).ok_or_else(|| format!("unknown law {law_name}"))?;
@@ -200,7 +213,8 @@ pub fn setup<const N: usize>(scenario: &Scenario, chain: &Chain, law_name: &str)
         gain_check: true,
         ..Default::default()
     };
-    let kind = if scenario.bus.kind == "classic" { BusKind::Classic } else { BusKind::Fd { brs: true } };
+    let kind =
+        kind.unwrap_or(if scenario.bus.kind == "classic" { BusKind::Classic } else { BusKind::Fd { brs: true } });
     let layout = layout_for_kind(N, kind)?;
     Ok(Setup { layout, controller, reference, config, q0 })
 }

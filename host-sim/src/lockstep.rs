@@ -26,9 +26,11 @@
 //!
 //! The controller runs the cycle from a clock ([`control_realtime`]): cycle frame at every
 //! period, replies collected until all N are in or the deadline (T − 100 µs), law, next period.
-//! The simulator is SYNC-driven ([`serve_realtime`]): each SYNC first moves the arm one period
-//! under the torques in force, then the drives latch and reply (one period of command delay, as on
-//! a real bus); the drives' timers (watchdog, heartbeat) run on the wall clock.
+//! The simulator is SYNC-driven ([`serve_realtime`]): at each SYNC the drives latch and reply at
+//! once, take the cycle's commands (on receipt), and once the cycle's last frame is in the arm
+//! moves one period under them — so the state answering the next SYNC is one period later (one
+//! period of command delay, as on a real bus). The drives' timers (watchdog, heartbeat) run on the
+//! wall clock.
 
 use std::time::{Duration, Instant};
 
@@ -504,6 +506,7 @@ pub fn serve_realtime<T: Transport, const N: usize>(
     let mut next_poll = Instant::now();
     let mut synced = false;
     let mut last_frame = Instant::now();
+    let mut owe = false;
     while start.elapsed() < duration {
         sim.clock_us = Some(start.elapsed().as_micros() as u64);
         if Instant::now() >= next_poll {
@@ -513,7 +516,11 @@ pub fn serve_realtime<T: Transport, const N: usize>(
             send_all(bus, &w)?;
             next_poll += Duration::from_millis(1);
         }
-        let Some(f) = bus.recv(Duration::from_micros(500))? else {
+        let got = match bus.recv(Duration::from_micros(500)) {
+            Err(TransportError::Closed) => break,
+            other => other?,
+        };
+        let Some(f) = got else {
             if synced && last_frame.elapsed() > idle {
                 break;
             }
@@ -525,16 +532,28 @@ pub fn serve_realtime<T: Transport, const N: usize>(
         out.frames_in += 1;
         sim.clock_us = Some(start.elapsed().as_micros() as u64);
         last_frame = Instant::now();
-        let is_sync = !f.is_extended() && (f.raw_id() == 0x080 || f.raw_id() == 0x081);
+        let id = if f.is_extended() { u32::MAX } else { f.raw_id() };
+        let is_sync = id == 0x080 || id == 0x081;
+        let last_of_cycle = id == 0x080 || id == 0x081 + (N as u32).div_ceil(3) - 1;
         if is_sync {
             synced = true;
-            sim.advance()?;
-            out.periods += 1;
+            if owe {
+                // The rest of the last cycle never came: the arm still moves one period.
+                sim.advance()?;
+                out.periods += 1;
+            }
+            owe = true;
         }
         let answers = sim.receive(sim.now_us(), &f, None);
         let w = spread_answers(sim, answers);
         out.frames_out += w.len() as u64;
         send_all(bus, &w)?;
+        if owe && last_of_cycle {
+            // Replies are out; the commands of the cycle are in: move the arm to the next SYNC.
+            sim.advance()?;
+            out.periods += 1;
+            owe = false;
+        }
     }
     Ok(out)
 }

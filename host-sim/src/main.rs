@@ -73,6 +73,64 @@ enum Command {
         #[arg(long, default_value = "armbus-out")]
         out: PathBuf,
     },
+    /// The simulated drives and the arm on a SocketCAN interface (`vcan0`, `can0`), serving
+    /// `armbus control` (or your own master). Writes `<out>/<scenario>/<law>/{trajectory.csv,sim.json}`.
+    Sim {
+        /// SocketCAN interface.
+        #[arg(long)]
+        bus: String,
+        /// Open a CAN FD socket (the interface needs MTU 72; FD scenarios need it).
+        #[arg(long)]
+        fd: bool,
+        /// Built-in scenario name or a TOML file.
+        #[arg(long, default_value = "paper-sim2")]
+        scenario: String,
+        /// Law (default: the scenario's first).
+        #[arg(long)]
+        law: Option<String>,
+        /// Output folder.
+        #[arg(long, default_value = "armbus-out")]
+        out: PathBuf,
+        /// Real time, SYNC-driven (default: lockstep with `armbus control`).
+        #[arg(long)]
+        realtime: bool,
+        /// Simulated time to record, s (default: the scenario's duration).
+        #[arg(long)]
+        duration_s: Option<f64>,
+        /// Largest RK4 step of the arm, µs (a real-time run on a slow machine may need more).
+        #[arg(long, default_value_t = 100)]
+        substep_us: u32,
+    },
+    /// The firmware bus master on a SocketCAN interface, against `armbus sim` or real drives.
+    Control {
+        /// SocketCAN interface.
+        #[arg(long)]
+        bus: String,
+        /// Open a CAN FD socket.
+        #[arg(long)]
+        fd: bool,
+        /// Built-in scenario name or a TOML file.
+        #[arg(long, default_value = "paper-sim2")]
+        scenario: String,
+        /// Law (default: the scenario's first).
+        #[arg(long)]
+        law: Option<String>,
+        /// Output folder for control.json.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Real time: one cycle per period of the wall clock (default: lockstep with `armbus sim`).
+        #[arg(long)]
+        realtime: bool,
+        /// Real-time run length, s (default: the scenario's duration).
+        #[arg(long)]
+        duration_s: Option<f64>,
+        /// Write the real-time cycle statistics (JSON) here.
+        #[arg(long)]
+        stats: Option<PathBuf>,
+        /// Cycles a missing reply is bridged by the last valid state before the safe stop.
+        #[arg(long, default_value_t = 1)]
+        hold_cycles: u8,
+    },
     /// Decode a candump log (`candump -L`, or a demo's bus.log; `-` for standard input).
     Decode {
         /// The log file, or `-`.
@@ -83,6 +141,9 @@ enum Command {
         /// Number of joints (the default arm's torque scales for 7, 2^-8 N·m otherwise).
         #[arg(long, default_value_t = 7)]
         joints: usize,
+        /// JSON lines with the DBC's message and signal names (for comparing with a DBC decoder).
+        #[arg(long)]
+        json: bool,
     },
     /// Kinematics and dynamics of an arm at one state: tip pose, M, C q̇, g, J, J̇q̇, Λ.
     Dynamics {
@@ -180,7 +241,15 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Command::Demo { scenario, out } => demo(scenario, out),
-        Command::Decode { file, bus, joints } => decode(&file, bus, joints),
+        Command::Sim { bus, fd, scenario, law, out, realtime, duration_s, substep_us } => {
+            let opts = Opts { substep_us, hold_cycles: 1 };
+            two_programs(Role::Sim, &bus, fd, &scenario, law, Some(out), realtime, duration_s, None, opts)
+        }
+        Command::Control { bus, fd, scenario, law, out, realtime, duration_s, stats, hold_cycles } => {
+            let opts = Opts { substep_us: 100, hold_cycles };
+            two_programs(Role::Control, &bus, fd, &scenario, law, out, realtime, duration_s, stats, opts)
+        }
+        Command::Decode { file, bus, joints, json } => decode(&file, bus, joints, json),
         Command::Dynamics { urdf, tip, fix, q, qd, gravity, json } => dynamics(urdf, tip, fix, q, qd, gravity, json),
         Command::Gains { scenario, period_us, delay_periods, json } => gains(scenario, period_us, delay_periods, json),
         Command::Dbc { joints } => {
@@ -363,6 +432,125 @@ fn demo(scenarios: Vec<String>, out: PathBuf) -> ExitCode {
     }
 }
 
+#[derive(Clone, Copy)]
+struct Opts {
+    substep_us: u32,
+    hold_cycles: u8,
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Role {
+    Sim,
+    Control,
+}
+
+#[allow(clippy::too_many_arguments)]
+fn two_programs(
+    role: Role,
+    iface: &str,
+    fd: bool,
+    scenario: &str,
+    law: Option<String>,
+    out: Option<PathBuf>,
+    realtime: bool,
+    duration_s: Option<f64>,
+    stats: Option<PathBuf>,
+    opts: Opts,
+) -> ExitCode {
+    use armbus_sim::inspect::{arm, MAX_JOINTS};
+    use armbus_sim::scenario::Scenario;
+    use armbus_sim::twoproc::Pace;
+    let what = if role == Role::Sim { "sim" } else { "control" };
+    let mut s = match Scenario::load(scenario) {
+        Ok(s) => s,
+        Err(e) => return fail(what, e),
+    };
+    if let Some(d) = duration_s {
+        if !(d.is_finite() && d > 0.0) {
+            return fail(what, "--duration-s must be a positive number of seconds");
+        }
+        s.duration_s = d;
+    }
+    let law = law.unwrap_or_else(|| s.control.laws.first().cloned().unwrap_or_default());
+    if !s.control.laws.contains(&law) && armbus_sim::scenario::law::<7>(&law).is_none() {
+        return fail(what, format!("unknown law `{law}`"));
+    }
+    if s.bus.kind == "fd" && !fd {
+        return fail(what, format!("scenario {} uses CAN FD frames: add --fd (and an FD interface, MTU 72)", s.name));
+    }
+    let chain = match arm(s.arm.urdf.as_deref(), s.arm.tip.as_deref(), &s.arm.fix) {
+        Ok(c) => c,
+        Err(e) => return fail(what, format!("arm: {e}")),
+    };
+    let pace = if realtime {
+        Pace::Realtime(std::time::Duration::from_secs_f64(duration_s.unwrap_or(s.duration_s).max(0.0)))
+    } else {
+        Pace::Lockstep
+    };
+    let mut bus = match armbus_sim::transport::SocketCanBus::open(iface, fd) {
+        Ok(b) => b,
+        Err(e) => {
+            return fail(what, format!("{iface}: {e} (does the interface exist and is it up? see docs/runtime.md)"))
+        }
+    };
+    let n = chain.len();
+    let t0 = std::time::Instant::now();
+    let r = if role == Role::Sim {
+        let out = out.unwrap_or_else(|| PathBuf::from("armbus-out"));
+        armbus_sim::with_joints!(
+            n,
+            run_sim(&mut bus, &s, &chain, &law, &out, pace, opts),
+            Err(format!("{n} joints: 1..={MAX_JOINTS} are supported"))
+        )
+    } else {
+        armbus_sim::with_joints!(
+            n,
+            run_control(&mut bus, &s, &chain, &law, out.as_deref(), pace, stats.as_deref(), fd, opts),
+            Err(format!("{n} joints: 1..={MAX_JOINTS} are supported"))
+        )
+    };
+    match r {
+        Ok(v) => {
+            eprintln!("armbus {what}: {}/{law} on {iface} done in {:.2} s", s.name, t0.elapsed().as_secs_f64());
+            if role == Role::Control {
+                println!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => fail(what, e),
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_sim<const N: usize>(
+    bus: &mut armbus_sim::transport::SocketCanBus,
+    s: &armbus_sim::scenario::Scenario,
+    chain: &armbus_sim::urdf::Chain,
+    law: &str,
+    out: &std::path::Path,
+    pace: armbus_sim::twoproc::Pace,
+    opts: Opts,
+) -> Result<serde_json::Value, String> {
+    let o = armbus_sim::twoproc::SimOptions { max_step_s: f64::from(opts.substep_us.max(1)) * 1e-6 };
+    armbus_sim::twoproc::simulate::<_, N>(bus, s, chain, law, out, pace, o)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_control<const N: usize>(
+    bus: &mut armbus_sim::transport::SocketCanBus,
+    s: &armbus_sim::scenario::Scenario,
+    chain: &armbus_sim::urdf::Chain,
+    law: &str,
+    out: Option<&std::path::Path>,
+    pace: armbus_sim::twoproc::Pace,
+    stats: Option<&std::path::Path>,
+    fd: bool,
+    opts: Opts,
+) -> Result<serde_json::Value, String> {
+    let o = armbus_sim::twoproc::ControlOptions { fd, hold_cycles: opts.hold_cycles };
+    armbus_sim::twoproc::control::<_, N>(bus, s, chain, law, out, pace, stats, o)
+}
+
 fn run_demo<const N: usize>(
     s: &armbus_sim::scenario::Scenario,
     chain: &armbus_sim::urdf::Chain,
@@ -373,7 +561,7 @@ fn run_demo<const N: usize>(
     armbus_sim::demo::run::<N>(s, chain, law, out, progress)
 }
 
-fn decode(file: &str, bus: Bus, joints: usize) -> ExitCode {
+fn decode(file: &str, bus: Bus, joints: usize, json: bool) -> ExitCode {
     use std::io::Read as _;
     let kind = match bus {
         Bus::Classic => BusKind::Classic,
@@ -392,6 +580,10 @@ fn decode(file: &str, bus: Bus, joints: usize) -> ExitCode {
     };
     if let Err(e) = read {
         return fail("decode", format!("{file}: {e}"));
+    }
+    if json {
+        print!("{}", armbus_sim::decode::decode_log_json(&layout, &text));
+        return ExitCode::SUCCESS;
     }
     let (out, n, bad) = armbus_sim::decode::decode_log(&layout, &text);
     print!("{out}");

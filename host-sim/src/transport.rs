@@ -143,6 +143,7 @@ pub struct SocketCanBus {
     socket: Socket,
     stats: TransportStats,
     iface: String,
+    read_timeout: Option<Duration>,
 }
 
 impl std::fmt::Debug for SocketCanBus {
@@ -167,12 +168,39 @@ impl SocketCanBus {
             s.set_error_filter_accept_all()?;
             Socket::Classic(s)
         };
-        Ok(Self { socket, stats: TransportStats::default(), iface: iface.to_string() })
+        Ok(Self { socket, stats: TransportStats::default(), iface: iface.to_string(), read_timeout: None })
     }
 
     /// The interface name.
     pub fn iface(&self) -> &str {
         &self.iface
+    }
+
+    /// One blocking read with `SO_RCVTIMEO` (one system call per frame, where `poll` + `read`
+    /// would take two: it matters under emulation).
+    fn read_once(&mut self, timeout: Duration) -> std::io::Result<Option<Result<RawFrame, u32>>> {
+        use socketcan::{EmbeddedFrame as _, Socket as _};
+        // SO_RCVTIMEO of zero means "block forever".
+        let t = timeout.max(Duration::from_micros(1));
+        if self.read_timeout != Some(t) {
+            match &self.socket {
+                Socket::Classic(s) => s.set_read_timeout(t)?,
+                Socket::Fd(s) => s.set_read_timeout(t)?,
+            }
+            self.read_timeout = Some(t);
+        }
+        Ok(match &self.socket {
+            Socket::Classic(s) => match s.read_frame()? {
+                socketcan::CanFrame::Error(e) => Some(Err(e.error_bits())),
+                other => raw_from(other.id(), other.data(), false, false).map(Ok),
+            },
+            Socket::Fd(s) => match s.read_frame()? {
+                socketcan::CanAnyFrame::Error(e) => Some(Err(e.error_bits())),
+                socketcan::CanAnyFrame::Fd(f) => raw_from(f.id(), f.data(), true, f.is_brs()).map(Ok),
+                socketcan::CanAnyFrame::Normal(f) => raw_from(f.id(), f.data(), false, false).map(Ok),
+                socketcan::CanAnyFrame::Remote(_) => None,
+            },
+        })
     }
 
     fn write_once(&self, frame: &RawFrame) -> Result<(), TransportError> {
@@ -242,29 +270,16 @@ impl Transport for SocketCanBus {
     }
 
     fn recv(&mut self, timeout: Duration) -> Result<Option<RawFrame>, TransportError> {
-        use socketcan::{EmbeddedFrame as _, Socket as _};
         let deadline = Instant::now() + timeout;
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
-            let got = match &self.socket {
-                Socket::Classic(s) => s.read_frame_timeout(left).map(|f| match f {
-                    socketcan::CanFrame::Error(e) => Err(e.error_bits()),
-                    other => Ok(raw_from(other.id(), other.data(), false, false)),
-                }),
-                Socket::Fd(s) => s.read_frame_timeout(left).map(|f| match f {
-                    socketcan::CanAnyFrame::Error(e) => Err(e.error_bits()),
-                    socketcan::CanAnyFrame::Fd(f) => Ok(raw_from(f.id(), f.data(), true, f.is_brs())),
-                    socketcan::CanAnyFrame::Normal(f) => Ok(raw_from(f.id(), f.data(), false, false)),
-                    socketcan::CanAnyFrame::Remote(_) => Ok(None),
-                }),
-            };
-            match got {
-                Ok(Ok(Some(f))) => {
+            match self.read_once(left) {
+                Ok(Some(Ok(f))) => {
                     self.stats.received += 1;
                     return Ok(Some(f));
                 }
-                Ok(Ok(None)) => {}
-                Ok(Err(class)) => {
+                Ok(None) => {}
+                Ok(Some(Err(class))) => {
                     self.stats.error_frames += 1;
                     self.stats.last_error_class = class;
                     if class & CAN_ERR_BUSOFF != 0 {

@@ -13,7 +13,9 @@ use std::time::Duration;
 use armbus_firmware::runtime::Master;
 use serde_json::{json, Value};
 
-use crate::demo::{configure_sim, drive_options, runtime_json, setup, sim_summary, Setup};
+use armbus_protocol::BusKind;
+
+use crate::demo::{configure_sim, drive_options, runtime_json, setup, setup_on, sim_summary, Setup};
 use crate::lockstep::{control_lockstep, control_realtime, serve_lockstep, serve_realtime};
 use crate::plant::Plant;
 use crate::scenario::Scenario;
@@ -28,6 +30,35 @@ pub enum Pace {
     Lockstep,
     /// The controller's clock paces the cycle for this long.
     Realtime(Duration),
+}
+
+/// Options of the controller's side.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlOptions {
+    /// The transport carries CAN FD (see [`control`]).
+    pub fd: bool,
+    /// Cycles a missing reply may be bridged by the last valid state (the runtime's k, default 1).
+    pub hold_cycles: u8,
+}
+
+impl Default for ControlOptions {
+    fn default() -> Self {
+        Self { fd: true, hold_cycles: 1 }
+    }
+}
+
+/// Options of the simulator's side.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimOptions {
+    /// Largest RK4 step of the arm, s (default 0.1 ms; a real-time run on a slow or emulated
+    /// machine may need a coarser one to keep up).
+    pub max_step_s: f64,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        Self { max_step_s: 1e-4 }
+    }
 }
 
 /// How long either side waits for the other before giving up.
@@ -50,6 +81,7 @@ pub fn simulate<T: Transport, const N: usize>(
     law: &str,
     out: &Path,
     pace: Pace,
+    options: SimOptions,
 ) -> Result<Value, String> {
     let Setup { controller, config, q0, .. } = setup::<N>(scenario, chain, law)?;
     let mut opts = drive_options(scenario);
@@ -58,6 +90,7 @@ pub fn simulate<T: Transport, const N: usize>(
     }
     let mut sim = SimNode::new(Plant::new(controller.model, q0), opts, u64::from(config.period_us));
     configure_sim(&mut sim, scenario, q0);
+    sim.plant.max_step_s = options.max_step_s;
     let outcome = match pace {
         Pace::Lockstep => serve_lockstep(bus, &mut sim, IDLE),
         Pace::Realtime(d) => serve_realtime(bus, &mut sim, d + IDLE, Duration::from_secs(2)),
@@ -71,6 +104,7 @@ pub fn simulate<T: Transport, const N: usize>(
         o.insert("lockstep".into(), json!(outcome));
         o.insert("transport".into(), json!(bus.stats()));
         o.insert("pace".into(), json!(format!("{pace:?}")));
+        o.insert("max_step_s".into(), json!(options.max_step_s));
     }
     std::fs::write(dir.join("sim.json"), serde_json::to_string_pretty(&summary).unwrap_or_default())
         .map_err(|e| format!("sim.json: {e}"))?;
@@ -79,6 +113,10 @@ pub fn simulate<T: Transport, const N: usize>(
 
 /// The controller's side: the firmware bus master on `bus`. Returns `control.json`'s content
 /// (with the cycle statistics in real time, also written to `stats` if given).
+///
+/// `options.fd` says whether the transport carries CAN FD: a scenario on the ideal bus (which has no frame
+/// format of its own) then uses the FD layout, otherwise the classic one; the drives follow the
+/// master's `bus_mode` parameter. Either gives the same values on the bus, so the same run.
 ///
 /// # Errors
 /// Setup, transport, lockstep or file errors, as text.
@@ -90,8 +128,12 @@ pub fn control<T: Transport, const N: usize>(
     out: Option<&Path>,
     pace: Pace,
     stats: Option<&Path>,
+    options: ControlOptions,
 ) -> Result<Value, String> {
-    let Setup { layout, controller, reference, config, .. } = setup::<N>(scenario, chain, law)?;
+    let kind =
+        (scenario.bus.kind == "ideal").then_some(if options.fd { BusKind::Fd { brs: true } } else { BusKind::Classic });
+    let Setup { layout, controller, reference, mut config, .. } = setup_on::<N>(scenario, chain, law, kind)?;
+    config.hold_cycles = options.hold_cycles;
     let mut master = Master::new(layout, controller, reference, config).map_err(|e| e.to_string())?;
     let period_us = u64::from(config.period_us);
     let mut report = match pace {
@@ -114,6 +156,7 @@ pub fn control<T: Transport, const N: usize>(
         o.insert("law".into(), json!(law));
         o.insert("runtime".into(), runtime_json(&master));
         o.insert("transport".into(), json!(bus.stats()));
+        o.insert("hold_cycles".into(), json!(options.hold_cycles));
     }
     if let Some(out) = out {
         let dir = run_dir(out, scenario, law)?;

@@ -7,15 +7,26 @@ use std::path::Path;
 use armbus_sim::inspect::builtin_chain;
 use armbus_sim::scenario::Scenario;
 use armbus_sim::transport::pair;
-use armbus_sim::twoproc::{control, simulate, Pace};
+use armbus_sim::twoproc::{control, simulate, ControlOptions, Pace, SimOptions};
 
-fn two_programs(scenario: &Scenario, law: &str, out: &Path) -> (serde_json::Value, serde_json::Value) {
+fn two_programs(scenario: &Scenario, law: &str, out: &Path, fd: bool) -> (serde_json::Value, serde_json::Value) {
     let chain = builtin_chain();
     let (mut a, mut b) = pair();
     let (s2, c2, o2) = (scenario.clone(), chain.clone(), out.to_path_buf());
     let l2 = law.to_string();
-    let sim = std::thread::spawn(move || simulate::<_, 7>(&mut a, &s2, &c2, &l2, &o2, Pace::Lockstep));
-    let ctl = control::<_, 7>(&mut b, scenario, &chain, law, Some(out), Pace::Lockstep, None).unwrap();
+    let sim =
+        std::thread::spawn(move || simulate::<_, 7>(&mut a, &s2, &c2, &l2, &o2, Pace::Lockstep, SimOptions::default()));
+    let ctl = control::<_, 7>(
+        &mut b,
+        scenario,
+        &chain,
+        law,
+        Some(out),
+        Pace::Lockstep,
+        None,
+        ControlOptions { fd, ..Default::default() },
+    )
+    .unwrap();
     (sim.join().unwrap().unwrap(), ctl)
 }
 
@@ -24,15 +35,16 @@ fn lockstep_over_a_transport_is_byte_identical_to_the_in_process_run() {
     let base = std::env::temp_dir().join(format!("armbus-two-{}", std::process::id()));
     let mut s = Scenario::load("paper-sim2").unwrap();
     s.duration_s = 1.0;
-    for law in ["gauss", "min-accel"] {
+    // Gauss on CAN FD frames, min-accel on classic ones (the ideal bus has no format of its own).
+    for (law, fd) in [("gauss", true), ("min-accel", false)] {
         let t = std::time::Instant::now();
-        let (sim, ctl) = two_programs(&s, law, &base.join("two"));
+        let (sim, ctl) = two_programs(&s, law, &base.join("two"), fd);
         let two_s = t.elapsed().as_secs_f64();
         armbus_sim::demo::run::<7>(&s, &builtin_chain(), law, &base.join("one"), false).unwrap();
         let a = std::fs::read(base.join("two/paper-sim2").join(law).join("trajectory.csv")).unwrap();
         let b = std::fs::read(base.join("one/paper-sim2").join(law).join("trajectory.csv")).unwrap();
         eprintln!(
-            "{law}: {} rows, {} periods over the transport in {two_s:.2} s; runtime {}",
+            "{law} (fd: {fd}): {} rows, {} periods over the transport in {two_s:.2} s; runtime {}",
             a.iter().filter(|&&c| c == b'\n').count() - 1,
             sim["lockstep"]["periods"],
             ctl["runtime"]
@@ -50,10 +62,47 @@ fn the_classic_bus_scenario_runs_in_lockstep_too() {
     let base = std::env::temp_dir().join(format!("armbus-two-classic-{}", std::process::id()));
     let mut s = Scenario::load("bus-classic-500hz").unwrap();
     s.duration_s = 1.0;
-    let (sim, ctl) = two_programs(&s, "gauss", &base);
+    let (sim, ctl) = two_programs(&s, "gauss", &base, false);
     assert_eq!(ctl["runtime"]["phase"], "Operational", "{ctl}");
     let z = sim["final"]["tip_position"][2].as_f64().unwrap();
     eprintln!("classic 500 Hz over the transport: tip z {z:.4} m after 1 s");
     assert!(z > 0.05, "the 20 N step moved the tip up: {z}");
+    let _ = std::fs::remove_dir_all(&base);
+}
+
+#[test]
+fn real_time_pair_runs_at_the_bus_rate_and_reports_cycle_statistics() {
+    let base = std::env::temp_dir().join(format!("armbus-rt-{}", std::process::id()));
+    let s = Scenario::load("bus-fd-1khz").unwrap();
+    let chain = builtin_chain();
+    let (mut a, mut b) = pair();
+    let (s2, c2, o2) = (s.clone(), chain.clone(), base.clone());
+    let d = std::time::Duration::from_secs(2);
+    let sim = std::thread::spawn(move || {
+        simulate::<_, 7>(&mut a, &s2, &c2, "gauss", &o2, Pace::Realtime(d), SimOptions::default())
+    });
+    std::fs::create_dir_all(&base).unwrap();
+    let stats = base.join("stats.json");
+    let ctl = control::<_, 7>(
+        &mut b,
+        &s,
+        &chain,
+        "gauss",
+        None,
+        Pace::Realtime(d),
+        Some(&stats),
+        ControlOptions { fd: true, hold_cycles: 5 },
+    )
+    .unwrap();
+    drop(b);
+    let simr = sim.join().unwrap().unwrap();
+    let st: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    eprintln!("real time over threads: {}", serde_json::to_string(&st).unwrap());
+    assert_eq!(ctl["runtime"]["phase"], "Operational", "{ctl}");
+    assert!(st["cycles"].as_u64().unwrap() >= 1900);
+    // Lenient: a loaded CI machine may miss a few; a broken loop misses them all.
+    assert!(st["missed_cycles"].as_u64().unwrap() < 50, "{st}");
+    assert!(st["reply_latency_us"]["p50"].as_f64().unwrap() > 0.0);
+    assert!(simr["lockstep"]["periods"].as_u64().unwrap() > 1500, "{simr}");
     let _ = std::fs::remove_dir_all(&base);
 }
