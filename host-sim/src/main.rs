@@ -547,8 +547,8 @@ fn run_control<const N: usize>(
     fd: bool,
     opts: Opts,
 ) -> Result<serde_json::Value, String> {
-    let o = armbus_sim::twoproc::ControlOptions { fd, hold_cycles: opts.hold_cycles };
-    armbus_sim::twoproc::control::<_, N>(bus, s, chain, law, out, pace, stats, o)
+    let o = armbus_sim::twoproc::ControlOptions { stats: stats.map(Into::into), fd, hold_cycles: opts.hold_cycles };
+    armbus_sim::twoproc::control::<_, N>(bus, s, chain, law, out, pace, &o)
 }
 
 fn run_demo<const N: usize>(

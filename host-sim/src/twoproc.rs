@@ -33,8 +33,10 @@ pub enum Pace {
 }
 
 /// Options of the controller's side.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct ControlOptions {
+    /// Where to write the real-time cycle statistics (JSON).
+    pub stats: Option<PathBuf>,
     /// The transport carries CAN FD (see [`control`]).
     pub fd: bool,
     /// Cycles a missing reply may be bridged by the last valid state (the runtime's k, default 1).
@@ -43,7 +45,7 @@ pub struct ControlOptions {
 
 impl Default for ControlOptions {
     fn default() -> Self {
-        Self { fd: true, hold_cycles: 1 }
+        Self { stats: None, fd: true, hold_cycles: 1 }
     }
 }
 
@@ -112,7 +114,7 @@ pub fn simulate<T: Transport, const N: usize>(
 }
 
 /// The controller's side: the firmware bus master on `bus`. Returns `control.json`'s content
-/// (with the cycle statistics in real time, also written to `stats` if given).
+/// (with the cycle statistics in real time, also written to `options.stats` if given).
 ///
 /// `options.fd` says whether the transport carries CAN FD: a scenario on the ideal bus (which has no frame
 /// format of its own) then uses the FD layout, otherwise the classic one; the drives follow the
@@ -127,8 +129,7 @@ pub fn control<T: Transport, const N: usize>(
     law: &str,
     out: Option<&Path>,
     pace: Pace,
-    stats: Option<&Path>,
-    options: ControlOptions,
+    options: &ControlOptions,
 ) -> Result<Value, String> {
     let kind =
         (scenario.bus.kind == "ideal").then_some(if options.fd { BusKind::Fd { brs: true } } else { BusKind::Classic });
@@ -144,7 +145,7 @@ pub fn control<T: Transport, const N: usize>(
         Pace::Realtime(d) => {
             let s = control_realtime(bus, &mut master, period_us, d).map_err(|e| e.to_string())?;
             let v = json!(s);
-            if let Some(p) = stats {
+            if let Some(p) = &options.stats {
                 std::fs::write(p, serde_json::to_string_pretty(&v).unwrap_or_default())
                     .map_err(|e| format!("{}: {e}", p.display()))?;
             }

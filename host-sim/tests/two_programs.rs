@@ -23,8 +23,7 @@ fn two_programs(scenario: &Scenario, law: &str, out: &Path, fd: bool) -> (serde_
         law,
         Some(out),
         Pace::Lockstep,
-        None,
-        ControlOptions { fd, ..Default::default() },
+        &ControlOptions { fd, ..Default::default() },
     )
     .unwrap();
     (sim.join().unwrap().unwrap(), ctl)
@@ -90,8 +89,7 @@ fn real_time_pair_runs_at_the_bus_rate_and_reports_cycle_statistics() {
         "gauss",
         None,
         Pace::Realtime(d),
-        Some(&stats),
-        ControlOptions { fd: true, hold_cycles: 5 },
+        &ControlOptions { stats: Some(stats.clone()), fd: true, hold_cycles: 5 },
     )
     .unwrap();
     drop(b);
