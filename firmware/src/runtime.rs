@@ -577,10 +577,29 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
         Measured::state(q, qd)
     }
 
+    /// Takes the replies of an enabling cycle: no torque is commanded yet, so a missing reply is
+    /// counted and waited for (up to `enable_timeout_cycles`), not a stop. `true` once every drive
+    /// has answered at least once.
+    fn take_enable_replies(&mut self) -> bool {
+        for j in 0..N {
+            let reply = self.reply.get(j).copied().flatten();
+            let (Some(valid), Some(have)) = (self.last_valid.get_mut(j), self.have_valid.get_mut(j)) else {
+                continue;
+            };
+            match reply {
+                Some(r) => {
+                    *valid = r;
+                    *have = true;
+                }
+                None => self.diag.missing_replies += 1,
+            }
+        }
+        self.have_valid.iter().all(|h| *h)
+    }
+
     fn end_enable_cycle(&mut self) {
-        if let Err(r) = self.take_replies() {
-            // Before enabling, a missing drive is a bring-up failure, but the cycle has started.
-            self.safe_stop(r);
+        if !self.take_enable_replies() {
+            self.enable_timeout_tick();
             return;
         }
         let all_pre = self.drive_state.iter().all(|s| *s == NodeState::PreOperational);
@@ -608,6 +627,10 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
             self.enable_sent = true;
             return;
         }
+        self.enable_timeout_tick();
+    }
+
+    fn enable_timeout_tick(&mut self) {
         self.enable_cycles = self.enable_cycles.saturating_add(1);
         if self.enable_cycles > self.config.enable_timeout_cycles {
             let mut missing = 0;

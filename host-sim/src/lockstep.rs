@@ -208,7 +208,7 @@ pub fn serve_lockstep<T: Transport, const N: usize>(
             }));
         };
         let wire = match Marker::parse(&f) {
-            Some((Marker::Hello, _, _)) => {
+            Some((Marker::Hello, _, _)) if !started => {
                 started = true;
                 let polled = sim.poll();
                 let mut w = spread(sim, sim.t_us, polled);
@@ -309,8 +309,17 @@ pub fn control_lockstep<T: Transport, const N: usize>(
 ) -> Result<ControlOutcome, LockstepError> {
     let mut out = ControlOutcome::default();
     let mut t = 0u64;
-    bus.send(&Marker::Hello.frame(0, 0))?;
-    read_until(bus, master, t, Marker::SimPolled, t, idle)?;
+    // Hello until the simulator answers: it may not have its socket open yet (a frame sent before
+    // a receiver exists is gone). The simulator answers only the first.
+    let since = std::time::Instant::now();
+    loop {
+        bus.send(&Marker::Hello.frame(0, 0))?;
+        match read_until(bus, master, t, Marker::SimPolled, t, Duration::from_millis(200)) {
+            Ok(_) => break,
+            Err(LockstepError::Timeout(_)) if since.elapsed() < idle => {}
+            Err(e) => return Err(e),
+        }
+    }
     loop {
         master.start_cycle(t);
         let mut ob = Outbox::default();
@@ -549,7 +558,9 @@ pub fn serve_realtime<T: Transport, const N: usize>(
         out.frames_out += w.len() as u64;
         send_all(bus, &w)?;
         if owe && last_of_cycle {
-            // Replies are out; the commands of the cycle are in: move the arm to the next SYNC.
+            // Replies are out; the commands of the cycle are in: move the arm to the next SYNC,
+            // after letting the controller (on one CPU, at the same priority) read the replies.
+            std::thread::yield_now();
             sim.advance()?;
             out.periods += 1;
             owe = false;

@@ -143,7 +143,6 @@ pub struct SocketCanBus {
     socket: Socket,
     stats: TransportStats,
     iface: String,
-    read_timeout: Option<Duration>,
 }
 
 impl std::fmt::Debug for SocketCanBus {
@@ -162,13 +161,15 @@ impl SocketCanBus {
         let socket = if fd {
             let s = socketcan::CanFdSocket::open(iface)?;
             s.set_error_filter_accept_all()?;
+            s.set_nonblocking(true)?;
             Socket::Fd(s)
         } else {
             let s = socketcan::CanSocket::open(iface)?;
             s.set_error_filter_accept_all()?;
+            s.set_nonblocking(true)?;
             Socket::Classic(s)
         };
-        Ok(Self { socket, stats: TransportStats::default(), iface: iface.to_string(), read_timeout: None })
+        Ok(Self { socket, stats: TransportStats::default(), iface: iface.to_string() })
     }
 
     /// The interface name.
@@ -176,19 +177,33 @@ impl SocketCanBus {
         &self.iface
     }
 
-    /// One blocking read with `SO_RCVTIMEO` (one system call per frame, where `poll` + `read`
-    /// would take two: it matters under emulation).
+    /// The next frame: a non-blocking read first (one system call when frames are queued, which
+    /// matters under emulation), else waits up to `timeout` with `ppoll` (nanosecond timeout:
+    /// `SO_RCVTIMEO` and `poll` round to jiffies or milliseconds, too coarse for a 1 kHz cycle)
+    /// and reads.
     fn read_once(&mut self, timeout: Duration) -> std::io::Result<Option<Result<RawFrame, u32>>> {
-        use socketcan::{EmbeddedFrame as _, Socket as _};
-        // SO_RCVTIMEO of zero means "block forever".
-        let t = timeout.max(Duration::from_micros(1));
-        if self.read_timeout != Some(t) {
-            match &self.socket {
-                Socket::Classic(s) => s.set_read_timeout(t)?,
-                Socket::Fd(s) => s.set_read_timeout(t)?,
-            }
-            self.read_timeout = Some(t);
+        use nix::poll::{ppoll, PollFd, PollFlags};
+        use std::os::fd::AsFd as _;
+        match self.read_now() {
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {}
+            other => return other,
         }
+        let fd = match &self.socket {
+            Socket::Classic(s) => s.as_fd(),
+            Socket::Fd(s) => s.as_fd(),
+        };
+        let mut fds = [PollFd::new(fd, PollFlags::POLLIN)];
+        let ready = ppoll(&mut fds, Some(nix::sys::time::TimeSpec::from_duration(timeout)), None)
+            .map_err(std::io::Error::from)?;
+        if ready == 0 {
+            return Err(std::io::ErrorKind::TimedOut.into());
+        }
+        self.read_now()
+    }
+
+    /// One non-blocking read.
+    fn read_now(&mut self) -> std::io::Result<Option<Result<RawFrame, u32>>> {
+        use socketcan::{EmbeddedFrame as _, Socket as _};
         Ok(match &self.socket {
             Socket::Classic(s) => match s.read_frame()? {
                 socketcan::CanFrame::Error(e) => Some(Err(e.error_bits())),
@@ -256,7 +271,10 @@ impl Transport for SocketCanBus {
                     self.stats.sent += 1;
                     return Ok(());
                 }
-                Err(TransportError::Io(e)) if e.raw_os_error() == Some(ENOBUFS) => {
+                // ENOBUFS: the interface queue is full; EAGAIN: the socket's send buffer is.
+                Err(TransportError::Io(e))
+                    if e.raw_os_error() == Some(ENOBUFS) || e.kind() == std::io::ErrorKind::WouldBlock =>
+                {
                     self.stats.enobufs_retries += 1;
                     if start.elapsed() > ENOBUFS_BUDGET {
                         return Err(TransportError::TxQueueFull { waited: start.elapsed() });

@@ -1,0 +1,50 @@
+#!/bin/bash
+# Runs where vcan0 (classic, MTU 16) and vcanfd0 (FD, MTU 72) exist (tools/vcan.sh run): natively
+# or inside the VM. Writes everything into $VMOUT. Part `lockstep` or `realtime`.
+set -u
+B=${ARMBUS_BIN:?ARMBUS_BIN must name the armbus binary}
+O=${VMOUT:?}
+fail=0
+pair() { # iface fdflag scenario law outdir [sim args] -- two programs in lockstep
+  local iface=$1 fd=$2 sc=$3 law=$4 out=$5; shift 5
+  chrt -b 0 "$B" sim --bus "$iface" $fd --scenario "$sc" --law "$law" --out "$out" "$@" 2> "$out.sim.err" &
+  local sp=$!
+  chrt -b 0 "$B" control --bus "$iface" $fd --scenario "$sc" --law "$law" --out "$out" > "$out.control.json" 2> "$out.control.err"
+  local crc=$?
+  wait $sp; local src=$?
+  echo "$sc/$law on $iface: control rc=$crc sim rc=$src ($(tail -1 "$out.sim.err"))"
+  [ $crc = 0 ] && [ $src = 0 ] || { cat "$out.sim.err" "$out.control.err"; fail=1; }
+}
+case ${1:-} in
+  lockstep)
+    ip -details link show vcan0 | head -1; ip -details link show vcanfd0 | head -1
+    # The whole paper-sim2 (5 s at 10 kHz), once per interface.
+    pair vcanfd0 --fd paper-sim2 gauss "$O/two-fd"
+    pair vcan0 "" paper-sim2 min-accel "$O/two-classic"
+    # Captures of both bus kinds with can-utils' candump, 1 s of each bus-rate scenario.
+    for k in classic fd; do
+      if [ $k = classic ]; then iface=vcan0; fd=""; sc=bus-classic-500hz; else iface=vcanfd0; fd=--fd; sc=bus-fd-1khz; fi
+      candump -L "$iface" > "/tmp/cap-$k.log" & cd_pid=$!
+      sleep 0.5
+      pair $iface "$fd" $sc gauss "$O/cap-$k" --duration-s 1
+      sleep 0.5; kill $cd_pid; wait $cd_pid 2>/dev/null
+      cp "/tmp/cap-$k.log" "$O/cap-$k.log"
+      echo "candump: $(wc -l < "$O/cap-$k.log") frames on $iface"
+    done
+    ;;
+  realtime)
+    # bus-fd-1khz in real time for ${RT_SECONDS:-60} s: the simulator SYNC-driven, the controller on
+    # its clock with real-time priority (as a Linux controller would run).
+    s=${RT_SECONDS:-60}
+    chrt -f 30 "$B" sim --bus vcanfd0 --fd --scenario bus-fd-1khz --law gauss --realtime --duration-s "$s" \
+      --substep-us 1000 --out "$O/rt" 2> "$O/rt.sim.err" &
+    sp=$!
+    sleep 0.5
+    chrt -f 30 "$B" control --bus vcanfd0 --fd --scenario bus-fd-1khz --law gauss --realtime --duration-s "$s" \
+      --hold-cycles 3 --stats "$O/rt-stats.json" --out "$O/rt" > "$O/rt.control.json" 2> "$O/rt.control.err" || fail=1
+    wait $sp || fail=1
+    cat "$O/rt.sim.err" "$O/rt.control.err"
+    ;;
+  *) echo "usage: inside.sh lockstep|realtime" >&2; exit 2;;
+esac
+exit $fail

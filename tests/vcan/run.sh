@@ -1,0 +1,90 @@
+#!/bin/bash
+# End to end on real SocketCAN interfaces (tools/vcan.sh: native vcan, or a VM when the kernel has
+# none): `armbus sim` and `armbus control` as two processes.
+#
+#  1. paper-sim2 in lockstep, 5 s at 10 kHz, Gauss on CAN FD (vcanfd0, MTU 72) and min-accel on
+#     classic CAN (vcan0, MTU 16): trajectory.csv byte-identical to the in-process `armbus demo`;
+#  2. candump -L captures of bus-classic-500hz and bus-fd-1khz (1 s each): `armbus decode` reads
+#     them with no malformed frame, and Python cantools decodes them with docs/armbus.dbc to the
+#     same value as armbus, signal by signal (tests/vcan/dbc_check.py);
+#  3. bus-fd-1khz in real time for 60 s (in a second VM, in parallel): cycle statistics into
+#     rt-stats.json.
+# Results go to ${ARMBUS_VCAN_OUT:-target/vcan}. Needs: can-utils, python3-venv (installed here).
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+ROOT=$PWD
+OUT=${ARMBUS_VCAN_OUT:-$ROOT/target/vcan}
+rm -rf "$OUT"; mkdir -p "$OUT"
+export DEBIAN_FRONTEND=noninteractive
+need=()
+command -v candump >/dev/null || need+=(can-utils)
+python3 -c 'import ensurepip' 2>/dev/null || need+=(python3-venv)
+command -v chrt >/dev/null || need+=(util-linux)
+if [ ${#need[@]} -gt 0 ]; then apt-get update -q >/dev/null; apt-get install -y -q --no-install-recommends "${need[@]}" >/dev/null; fi
+VENV=${ARMBUS_CANTOOLS_VENV:-$HOME/.cache/armbus-cantools}
+[ -x "$VENV/bin/python" ] && "$VENV/bin/python" -c 'import cantools' 2>/dev/null \
+  || { python3 -m venv "$VENV" && "$VENV/bin/pip" install -q cantools; }
+
+cargo build -q -p armbus-sim
+export ARMBUS_BIN=$ROOT/target/debug/armbus
+bash tools/vcan.sh setup
+echo "vcan: $(bash tools/vcan.sh mode) SocketCAN"
+
+t0=$(date +%s)
+bash tools/vcan.sh run -t 1500 -o "$OUT/lockstep" -- bash tests/vcan/inside.sh lockstep > "$OUT/lockstep.txt" 2>&1 &
+lp=$!
+RT_SECONDS=${RT_SECONDS:-60} bash tools/vcan.sh run -t 600 -o "$OUT/realtime" -- bash tests/vcan/inside.sh realtime \
+  > "$OUT/realtime.txt" 2>&1 &
+rp=$!
+# Meanwhile, the in-process reference runs.
+"$ARMBUS_BIN" demo --scenario paper-sim2 --out "$OUT/one" > "$OUT/one.txt"
+lrc=0; wait $lp || lrc=$?
+rrc=0; wait $rp || rrc=$?
+cat "$OUT/lockstep.txt"
+echo "vcan: VMs done in $(( $(date +%s) - t0 )) s (lockstep rc=$lrc, realtime rc=$rrc)"
+[ $lrc = 0 ] || { echo "FAIL: lockstep part"; exit 1; }
+
+fail=0
+for pair in "gauss two-fd" "min-accel two-classic"; do
+  set -- $pair
+  a="$OUT/lockstep/$2/paper-sim2/$1/trajectory.csv"; b="$OUT/one/paper-sim2/$1/trajectory.csv"
+  if cmp -s "$a" "$b"; then echo "PASS: paper-sim2/$1 over $2: trajectory.csv byte-identical to the in-process run ($(wc -l < "$a") lines)"
+  else echo "FAIL: paper-sim2/$1 over $2: trajectory.csv differs"; cmp "$a" "$b" || true; fail=1; fi
+done
+
+for k in classic fd; do
+  cap="$OUT/lockstep/cap-$k.log"
+  "$ARMBUS_BIN" decode --bus $k "$cap" > "$OUT/decoded-$k.txt" 2> "$OUT/decode-$k.err"
+  summary=$(tail -1 "$OUT/decode-$k.err")
+  echo "armbus decode ($k): $summary"
+  case $summary in *" 0 malformed"*) ;; *) echo "FAIL: malformed frames in the $k capture"; fail=1;; esac
+  grep -q 'state J7' "$OUT/decoded-$k.txt" && grep -q 'cycle\[0\]' "$OUT/decoded-$k.txt" \
+    || { echo "FAIL: the $k capture has no cyclic traffic"; fail=1; }
+  "$ARMBUS_BIN" decode --bus $k --json "$cap" > "$OUT/armbus-$k.jsonl"
+  "$VENV/bin/python" tests/vcan/dbc_check.py docs/armbus.dbc "$cap" "$OUT/armbus-$k.jsonl" || fail=1
+done
+# The checker must be able to fail: one signal changed must be caught.
+sed '0,/"Counter":\([0-9]\)/s//"Counter":9\1/' "$OUT/armbus-fd.jsonl" > "$OUT/mutant.jsonl"
+if "$VENV/bin/python" tests/vcan/dbc_check.py docs/armbus.dbc "$OUT/lockstep/cap-fd.log" "$OUT/mutant.jsonl" > /dev/null; then
+  echo "FAIL: dbc_check accepted a changed signal"; fail=1
+else echo "PASS: dbc_check rejects a changed signal"; fi
+
+cat "$OUT/realtime.txt" | tail -3
+if [ $rrc = 0 ] && [ -s "$OUT/realtime/rt-stats.json" ]; then
+  python3 - "$OUT/realtime/rt-stats.json" "$OUT/realtime/rt.control.json" <<'PY'
+import json, math, sys
+s = json.load(open(sys.argv[1])); c = json.load(open(sys.argv[2]))
+for k in ("cycle_period_jitter_us", "reply_latency_us", "command_latency_us"):
+    assert all(math.isfinite(v) for v in s[k].values()), k
+assert s["cycles"] >= 0.95 * 60_000_000 // s["period_us"] * (1 if s["cycles"] > 1000 else 0), s["cycles"]
+assert c["runtime"]["commanded_cycles"] > 0, "never operational"
+print("real time (emulated VM, a trend only): cycles %d, missed %d, jitter p50/p99/max %.0f/%.0f/%.0f us, "
+      "reply latency p50/p99/max %.0f/%.0f/%.0f us, command latency p50/p99/max %.0f/%.0f/%.0f us, end: %s %s" % (
+      s["cycles"], s["missed_cycles"], *[s["cycle_period_jitter_us"][q] for q in ("p50", "p99", "max")],
+      *[s["reply_latency_us"][q] for q in ("p50", "p99", "max")],
+      *[s["command_latency_us"][q] for q in ("p50", "p99", "max")], s["phase"], s["stop_reason"]))
+PY
+  [ $? = 0 ] || fail=1
+else echo "FAIL: the real-time run gave no statistics (rc=$rrc)"; fail=1; fi
+[ $fail = 0 ] && echo "vcan: all passed" || echo "vcan: FAILED"
+exit $fail
