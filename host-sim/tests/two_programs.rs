@@ -98,11 +98,13 @@ fn real_time_pair_runs_at_the_bus_rate_and_reports_cycle_statistics() {
     eprintln!("real time over threads: {}", serde_json::to_string(&st).unwrap());
     // A test machine is not a real-time one: the loop must run every cycle and become operational;
     // a late thread may cost a few cycles and, past the hold, a safe stop for a missing reply (the
-    // runtime doing its job), but nothing else.
+    // runtime doing its job) or, when the controller thread itself is starved for more than three
+    // periods, the drives' watchdog; nothing else.
     assert!(st["cycles"].as_u64().unwrap() >= 1900, "{st}");
     assert!(ctl["runtime"]["commanded_cycles"].as_u64().unwrap() > 100, "{ctl}");
     if ctl["runtime"]["phase"] != "Operational" {
-        assert!(ctl["runtime"]["stop_reason"].as_str().unwrap().starts_with("MissingReply"), "{ctl}");
+        let why = ctl["runtime"]["stop_reason"].as_str().unwrap();
+        assert!(why.starts_with("MissingReply") || why.contains("Watchdog"), "{ctl}");
     }
     assert!(st["reply_latency_us"]["p50"].as_f64().unwrap() > 0.0);
     assert!(simr["lockstep"]["periods"].as_u64().unwrap() > 1500, "{simr}");
