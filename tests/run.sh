@@ -46,6 +46,9 @@ if cargo run -q -p armbus-sim -- gains --scenario paper-sim2 --period-us 1000 >/
   exit 1
 fi
 
+step "real SocketCAN end to end (tools/vcan.sh: native vcan, else a VM): armbus sim + armbus control"
+bash tests/vcan/run.sh
+
 echo
 # One closing line over every test binary, for CI: "N passed, N failed".
 awk '/^test result:/ { p += $4; f += $6 } END { printf "armbus: %d passed, %d failed\n", p, f }' target/test-output.log

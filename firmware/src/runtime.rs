@@ -625,6 +625,8 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
             }
             self.queue(&Message::NodeCommand(Target::All, NodeCommand::Enable));
             self.enable_sent = true;
+            // The timeout now counts the wait for every drive to report operational.
+            self.enable_cycles = 0;
             return;
         }
         self.enable_timeout_tick();

@@ -156,18 +156,17 @@ impl From<PlantError> for LockstepError {
     }
 }
 
-/// Delivers drive frames among the drives (as the in-process ideal bus does, answers included)
-/// and returns every frame for the wire, in order.
+/// Delivers drive frames among the drives, as the in-process ideal bus does, and returns every
+/// frame for the wire, in order. Of what a drive sends, the other drives act only on an emergency
+/// stop (the rest is ignored by §6.2's table), so only that is delivered here: the same outcome,
+/// without parsing every reply six times.
 fn spread<const N: usize>(sim: &mut SimNode<N>, now_us: u64, frames: DriveFrames) -> Vec<RawFrame> {
-    let mut queue: std::collections::VecDeque<(Option<usize>, RawFrame)> =
-        frames.into_iter().map(|(j, f)| (Some(j), f)).collect();
+    let mut queue: std::collections::VecDeque<(usize, RawFrame)> = frames.into_iter().collect();
     let mut wire = Vec::new();
     while let Some((from, f)) = queue.pop_front() {
-        if from.is_some() {
-            wire.push(f);
-        }
-        for (j, a) in sim.receive(now_us, &f, from) {
-            queue.push_back((Some(j), a));
+        wire.push(f);
+        if !f.is_extended() && f.raw_id() == 0x000 {
+            queue.extend(sim.receive(now_us, &f, Some(from)));
         }
     }
     wire
@@ -177,8 +176,8 @@ fn send_all<T: Transport>(t: &mut T, frames: &[RawFrame]) -> Result<(), Transpor
     frames.iter().try_for_each(|f| t.send(f))
 }
 
-/// What the simulator saw of a lockstep run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+/// What the simulator saw of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct SimOutcome {
     /// Periods simulated.
     pub periods: u64,
@@ -186,6 +185,12 @@ pub struct SimOutcome {
     pub frames_in: u64,
     /// Frames sent (protocol and markers).
     pub frames_out: u64,
+    /// Real time: from a SYNC's reception to the drives' replies built, µs.
+    pub sync_handling_us: Option<Percentiles>,
+    /// Real time: sending the replies, µs.
+    pub reply_send_us: Option<Percentiles>,
+    /// Real time: moving the arm one period, µs.
+    pub advance_us: Option<Percentiles>,
 }
 
 /// The simulator's side of a lockstep run: serves until the controller says `bye`.
@@ -387,6 +392,8 @@ pub struct CycleStats {
     pub cycles: u64,
     /// Cycles in which not every state reply arrived before the deadline.
     pub missed_cycles: u64,
+    /// Cycles that ran past the next release (the releases missed are skipped, not caught up).
+    pub overruns: u64,
     /// Interval between consecutive cycle frames minus the period, µs.
     pub cycle_period_jitter_us: Percentiles,
     /// From sending the cycle frame(s) to the last state reply of the cycle, µs.
@@ -431,13 +438,14 @@ pub fn control_realtime<T: Transport, const N: usize>(
     let start = Instant::now();
     let period = Duration::from_micros(period_us);
     let compute = Duration::from_micros(crate::rig::COMPUTE_US.min(period_us / 2));
-    let cycles = (duration.as_micros() / u128::from(period_us.max(1))) as u64;
+    let end = start + duration;
     let us = |i: Instant| i.saturating_duration_since(start).as_micros() as u64;
     let (mut jitter, mut reply_lat, mut cmd_lat) = (Vec::new(), Vec::new(), Vec::new());
     let mut last_sync: Option<Instant> = None;
     let mut missed = 0;
-    for k in 0..cycles {
-        let release = start + period * (k as u32);
+    let (mut cycles, mut overruns) = (0u64, 0u64);
+    let mut release = start;
+    while release < end {
         wait_until(release);
         let now = Instant::now();
         // Frames that arrived between cycles (heartbeats, late replies).
@@ -483,6 +491,16 @@ pub fn control_realtime<T: Transport, const N: usize>(
             }
             cmd_lat.push(Instant::now().duration_since(sync_sent).as_secs_f64() * 1e6);
         }
+        cycles += 1;
+        // The next release; a cycle that ran past it skips the releases it missed (no burst of
+        // back-to-back cycles to catch up, which would flood the bus with stale work).
+        release += period;
+        let now = Instant::now();
+        if now > release {
+            let behind = (now - release).as_micros() / u128::from(period_us.max(1)) + 1;
+            overruns += 1;
+            release += period * (behind as u32);
+        }
     }
     Ok(CycleStats {
         note: "wall-clock figures of this machine; measured in an emulated VM they are trends, not real-time claims"
@@ -490,6 +508,7 @@ pub fn control_realtime<T: Transport, const N: usize>(
         period_us,
         cycles,
         missed_cycles: missed,
+        overruns,
         cycle_period_jitter_us: Percentiles::of(&mut jitter),
         reply_latency_us: Percentiles::of(&mut reply_lat),
         command_latency_us: Percentiles::of(&mut cmd_lat),
@@ -516,6 +535,7 @@ pub fn serve_realtime<T: Transport, const N: usize>(
     let mut synced = false;
     let mut last_frame = Instant::now();
     let mut owe = false;
+    let (mut drive_us, mut send_us, mut advance_us) = (Vec::new(), Vec::new(), Vec::new());
     while start.elapsed() < duration {
         sim.clock_us = Some(start.elapsed().as_micros() as u64);
         if Instant::now() >= next_poll {
@@ -553,18 +573,29 @@ pub fn serve_realtime<T: Transport, const N: usize>(
             }
             owe = true;
         }
+        let t_rx = Instant::now();
         let answers = sim.receive(sim.now_us(), &f, None);
         let w = spread_answers(sim, answers);
+        let t_built = Instant::now();
         out.frames_out += w.len() as u64;
         send_all(bus, &w)?;
+        if is_sync {
+            drive_us.push(t_built.duration_since(t_rx).as_secs_f64() * 1e6);
+            send_us.push(t_built.elapsed().as_secs_f64() * 1e6);
+        }
         if owe && last_of_cycle {
             // Replies are out; the commands of the cycle are in: move the arm to the next SYNC,
             // after letting the controller (on one CPU, at the same priority) read the replies.
             std::thread::yield_now();
+            let t_adv = Instant::now();
             sim.advance()?;
+            advance_us.push(t_adv.elapsed().as_secs_f64() * 1e6);
             out.periods += 1;
             owe = false;
         }
     }
+    out.sync_handling_us = Some(Percentiles::of(&mut drive_us));
+    out.reply_send_us = Some(Percentiles::of(&mut send_us));
+    out.advance_us = Some(Percentiles::of(&mut advance_us));
     Ok(out)
 }

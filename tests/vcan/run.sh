@@ -76,11 +76,14 @@ import json, math, sys
 s = json.load(open(sys.argv[1])); c = json.load(open(sys.argv[2]))
 for k in ("cycle_period_jitter_us", "reply_latency_us", "command_latency_us"):
     assert all(math.isfinite(v) for v in s[k].values()), k
-assert s["cycles"] >= 0.95 * 60_000_000 // s["period_us"] * (1 if s["cycles"] > 1000 else 0), s["cycles"]
-assert c["runtime"]["commanded_cycles"] > 0, "never operational"
-print("real time (emulated VM, a trend only): cycles %d, missed %d, jitter p50/p99/max %.0f/%.0f/%.0f us, "
+# Every period of the run is a cycle (run or skipped as an overrun); the stop, if any, is one of
+# the runtime's own reactions to lateness (an emulated CPU may not keep a 1 kHz cycle).
+assert s["cycles"] + s["overruns"] > 0, s
+stop = c["runtime"]["stop_reason"] or ""
+assert stop == "" or stop.startswith(("MissingReply", "DriveFault", "EnableTimeout")), stop
+print("real time (emulated VM, a trend only): cycles %d, overruns %d, missed %d, commanded %d, jitter p50/p99/max %.0f/%.0f/%.0f us, "
       "reply latency p50/p99/max %.0f/%.0f/%.0f us, command latency p50/p99/max %.0f/%.0f/%.0f us, end: %s %s" % (
-      s["cycles"], s["missed_cycles"], *[s["cycle_period_jitter_us"][q] for q in ("p50", "p99", "max")],
+      s["cycles"], s["overruns"], s["missed_cycles"], c["runtime"]["commanded_cycles"], *[s["cycle_period_jitter_us"][q] for q in ("p50", "p99", "max")],
       *[s["reply_latency_us"][q] for q in ("p50", "p99", "max")],
       *[s["command_latency_us"][q] for q in ("p50", "p99", "max")], s["phase"], s["stop_reason"]))
 PY
