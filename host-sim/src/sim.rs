@@ -7,10 +7,10 @@
 //! 1. [`SimNode::poll`]: the drives' timers run (boot, heartbeat, watchdog, limits) with the joint
 //!    state at t, and injected drive faults fire;
 //! 2. [`SimNode::receive`] for each of the master's frames of the period (the drives answer:
-//!    heartbeats, parameter responses and — with [`Latch::OnSync`] — state replies);
+//!    heartbeats, parameter responses and — with [`Latch::OnSync`](crate::drive::Latch::OnSync) — state replies);
 //! 3. [`SimNode::advance`]: a row is recorded, the arm moves from t to t + T under the drives'
 //!    torques and the external wrench (RK4, at most 0.1 ms per step; until every drive is
-//!    operational its brakes hold it still), and with [`Latch::EndOfPeriod`] the drives sample
+//!    operational its brakes hold it still), and with [`Latch::EndOfPeriod`](crate::drive::Latch::EndOfPeriod) the drives sample
 //!    the arm at t + T and reply.
 //!
 //! Time 0 of the scenario (forces, faults, the recording) is the first period in which every drive
