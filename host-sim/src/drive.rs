@@ -333,7 +333,12 @@ impl SimDrive {
                 self.enter_fault(FaultCode::Watchdog, periods, out);
             }
         }
-        if self.state != NodeState::Fault {
+        if !(sense.q_rad.is_finite() && sense.qd_rad_s.is_finite()) {
+            // The drive's own sensor check: no number, no position.
+            if self.state != NodeState::Fault {
+                self.enter_fault(FaultCode::Encoder, 0, out);
+            }
+        } else if self.state != NodeState::Fault {
             let (lo, hi) = (self.f32_param(ParamId::PositionMin), self.f32_param(ParamId::PositionMax));
             if sense.q_rad < lo || sense.q_rad > hi {
                 self.enter_fault(FaultCode::PositionLimit, 0, out);
@@ -375,7 +380,18 @@ impl SimDrive {
             tau = tau.clamp(-o.torque_saturation_nm, o.torque_saturation_nm);
         }
         let qd = self.sense.qd_rad_s;
-        tau - o.viscous_nm_s_rad * qd - o.coulomb_nm * (qd / 0.01).tanh()
+        if o.viscous_nm_s_rad > 0.0 {
+            tau -= o.viscous_nm_s_rad * qd;
+        }
+        if o.coulomb_nm > 0.0 {
+            tau -= o.coulomb_nm * (qd / 0.01).tanh();
+        }
+        // A power stage puts out a number or nothing.
+        if tau.is_finite() {
+            tau
+        } else {
+            0.0
+        }
     }
 
     /// The last torque command the drive accepted from the bus, N·m (decoded, before any limit).

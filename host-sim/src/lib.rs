@@ -7,6 +7,7 @@
 //! * [`dbc`]: the DBC file (`armbus dbc`).
 
 pub mod budget;
+pub mod campaign;
 pub mod dbc;
 pub mod decode;
 pub mod demo;

@@ -131,6 +131,16 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         hold_cycles: u8,
     },
+    /// The fault campaign: every fault class injected into a bus-rate run; prints the table of
+    /// docs/faults.md (detection, state reached, largest torque, non-finite torques, recovery).
+    Faults {
+        /// Write the Markdown table into this file too.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print JSON instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Decode a candump log (`candump -L`, or a demo's bus.log; `-` for standard input).
     Decode {
         /// The log file, or `-`.
@@ -248,6 +258,30 @@ fn main() -> ExitCode {
         Command::Control { bus, fd, scenario, law, out, realtime, duration_s, stats, hold_cycles } => {
             let opts = Opts { substep_us: 100, hold_cycles };
             two_programs(Role::Control, &bus, fd, &scenario, law, out, realtime, duration_s, stats, opts)
+        }
+        Command::Faults { out, json } => {
+            let t0 = std::time::Instant::now();
+            let (cases, outs) = armbus_sim::campaign::run_all();
+            let table = armbus_sim::campaign::table(&outs, &cases);
+            if json {
+                let v: Vec<serde_json::Value> = outs
+                    .iter()
+                    .map(|o| match o {
+                        Ok(o) => serde_json::json!(o),
+                        Err(e) => serde_json::json!({ "error": e }),
+                    })
+                    .collect();
+                println!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
+            } else {
+                print!("{table}");
+            }
+            eprintln!("armbus faults: {} cases in {:.1} s", cases.len(), t0.elapsed().as_secs_f64());
+            if let Some(p) = out {
+                if let Err(e) = armbus_sim::campaign::write_doc(&p, &table) {
+                    return fail("faults", e);
+                }
+            }
+            ExitCode::SUCCESS
         }
         Command::Decode { file, bus, joints, json } => decode(&file, bus, joints, json),
         Command::Dynamics { urdf, tip, fix, q, qd, gravity, json } => dynamics(urdf, tip, fix, q, qd, gravity, json),
