@@ -46,6 +46,12 @@ if cargo run -q -p armbus-sim -- gains --scenario paper-sim2 --period-us 1000 >/
   exit 1
 fi
 
+step "fuzz: 10^7 random frames into every decoder and 10^7 into a running master and drives (armbus fuzz)"
+cargo run -q -p armbus-sim -- fuzz --frames 10000000 --seed 20261213
+
+step "soak: 1 h of simulated time at bus rate under random disturbances (armbus soak)"
+cargo run -q -p armbus-sim -- soak --seconds 3600 --seed 20261213
+
 step "real SocketCAN end to end (tools/vcan.sh: native vcan, else a VM): armbus sim + armbus control"
 bash tests/vcan/run.sh
 

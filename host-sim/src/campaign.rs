@@ -81,7 +81,10 @@ pub fn cases() -> Vec<Case> {
     vec![
         c("frame drop 1 %", vec![d(FaultSpec { rate: Some(0.01), ..spec("drop") }, 0.5)]),
         c("frame drop 10 %", vec![d(FaultSpec { rate: Some(0.10), ..spec("drop") }, 0.5)]),
-        c("corruption 1 % (bit flip past the CAN CRC)", vec![d(FaultSpec { rate: Some(0.01), ..spec("corrupt") }, 0.5)]),
+        c(
+            "corruption 1 % (bit flip past the CAN CRC)",
+            vec![d(FaultSpec { rate: Some(0.01), ..spec("corrupt") }, 0.5)],
+        ),
         c(
             "delay 1 % by 1.5 periods",
             vec![d(FaultSpec { rate: Some(0.01), delay_us: Some(1500), ..spec("delay") }, 0.5)],
@@ -170,11 +173,7 @@ pub fn run(case: &Case) -> Result<Outcome, String> {
             detected.get_or_insert((k, format!("the arm's dynamics failed: {e}")));
             break;
         }
-        let effect_now = if node_fault {
-            t >= onset_us
-        } else {
-            injected_total(&rig.bus.faults.stats) > 0
-        };
+        let effect_now = if node_fault { t >= onset_us } else { injected_total(&rig.bus.faults.stats) > 0 };
         if effect_now && first_effect.is_none() {
             first_effect = Some(k);
         }

@@ -357,13 +357,17 @@ impl SimDrive {
     }
 
     fn target_torque(&self) -> f64 {
+        self.target_torque_at(self.sense.qd_rad_s)
+    }
+
+    /// The torque target at joint speed `qd`: the command in operational, the safe behaviour's
+    /// damping in safe state and fault.
+    fn target_torque_at(&self, qd: f64) -> f64 {
         let lim = self.f32_param(ParamId::TorqueLimit).abs();
         match self.state {
             NodeState::Operational => self.commanded_nm.clamp(-lim, lim),
             NodeState::SafeState | NodeState::Fault => match SafeMode::from_raw(self.u32_param(ParamId::SafeMode)) {
-                Some(SafeMode::Damping) => {
-                    (-self.f32_param(ParamId::SafeDamping) * self.sense.qd_rad_s).clamp(-lim, lim)
-                }
+                Some(SafeMode::Damping) => (-self.f32_param(ParamId::SafeDamping) * qd).clamp(-lim, lim),
                 _ => 0.0,
             },
             NodeState::Boot | NodeState::PreOperational => 0.0,
@@ -374,12 +378,19 @@ impl SimDrive {
     /// the lagged command, saturated by the power stage, less the drive train's friction at the
     /// last sensed speed.
     pub fn torque_nm(&self) -> f64 {
+        self.torque_at(self.sense.qd_rad_s)
+    }
+
+    /// The torque the drive applies while its joint turns at `qd`: what depends on the speed (the
+    /// safe behaviour's damping, the drive train's friction) is a drive's own fast loop, far
+    /// faster than the bus period, so the plant evaluates it at every integration stage; the
+    /// command itself is held.
+    pub fn torque_at(&self, qd: f64) -> f64 {
         let o = &self.options;
-        let mut tau = if o.torque_lag_s > 0.0 { self.applied_nm } else { self.target_torque() };
+        let mut tau = if o.torque_lag_s > 0.0 { self.applied_nm } else { self.target_torque_at(qd) };
         if o.torque_saturation_nm > 0.0 {
             tau = tau.clamp(-o.torque_saturation_nm, o.torque_saturation_nm);
         }
-        let qd = self.sense.qd_rad_s;
         if o.viscous_nm_s_rad > 0.0 {
             tau -= o.viscous_nm_s_rad * qd;
         }

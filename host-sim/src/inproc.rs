@@ -58,6 +58,9 @@ struct Pending {
     frame: RawFrame,
 }
 
+/// The sender index of frames from a node that is neither the master nor a drive (a babbler).
+pub const ROGUE: usize = usize::MAX;
+
 /// A logged frame: reception time (µs) and the frame.
 pub type LoggedFrame = (u64, RawFrame);
 
@@ -151,6 +154,12 @@ impl InProcessBus {
             BusMode::Ideal => 0,
             BusMode::Timed { drive_latency_us, .. } => drive_latency_us,
         };
+        // A drive acts on no other drive's frame but the emergency stop (§6.2's table), so drive
+        // frames reach the other drives only then; the master's and a rogue node's reach them all.
+        let from_drive = p.from.is_some_and(|j| j != ROGUE);
+        if from_drive && (p.frame.is_extended() || p.frame.raw_id() != 0x000) {
+            return;
+        }
         for (j, answer) in sim.receive(at_us, &p.frame, p.from) {
             self.send(at_us + latency_us, Some(j), answer);
         }
@@ -199,7 +208,7 @@ impl InProcessBus {
                     let p = match (babble, winner) {
                         (Some(b), w) if w.is_none_or(|(_, k)| arbitration_key(&b) < k) => {
                             self.faults.stats.babbled += 1;
-                            Pending { ready_ns: start, seq: 0, from: Some(usize::MAX), frame: b }
+                            Pending { ready_ns: start, seq: 0, from: Some(ROGUE), frame: b }
                         }
                         (_, Some((i, _))) => self.pending.swap_remove(i),
                         (_, None) => break,

@@ -141,6 +141,26 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Random frames (seeded) into every decoder and into a running master and drives; counts
+    /// panics, re-encode mismatches and bad torques on the bus.
+    Fuzz {
+        /// Frames into the decoders, and as many into the running system.
+        #[arg(long, default_value_t = 10_000_000)]
+        frames: u64,
+        /// Seed.
+        #[arg(long, default_value_t = 20261213)]
+        seed: u64,
+    },
+    /// A long run at bus rate (bus-fd-1khz) under random wrench disturbances: divergence,
+    /// spurious faults, energy, wall time.
+    Soak {
+        /// Simulated time, s.
+        #[arg(long, default_value_t = 3600.0)]
+        seconds: f64,
+        /// Seed of the disturbances.
+        #[arg(long, default_value_t = 20261213)]
+        seed: u64,
+    },
     /// Decode a candump log (`candump -L`, or a demo's bus.log; `-` for standard input).
     Decode {
         /// The log file, or `-`.
@@ -283,6 +303,33 @@ fn main() -> ExitCode {
             }
             ExitCode::SUCCESS
         }
+        Command::Fuzz { frames, seed } => {
+            let t0 = std::time::Instant::now();
+            let r = armbus_sim::fuzz::run(seed, frames, frames);
+            println!("{}", serde_json::to_string_pretty(&r).unwrap_or_default());
+            eprintln!(
+                "armbus fuzz: {} + {} frames in {:.1} s",
+                r.decoder_frames,
+                r.system_frames,
+                t0.elapsed().as_secs_f64()
+            );
+            if r.panics == 0 && r.reencode_mismatches == 0 && r.bad_torques == 0 {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            }
+        }
+        Command::Soak { seconds, seed } => match armbus_sim::soak::run(seconds, seed) {
+            Ok(r) => {
+                println!("{}", serde_json::to_string_pretty(&r).unwrap_or_default());
+                if r.operational && r.anomalies == 0 {
+                    ExitCode::SUCCESS
+                } else {
+                    ExitCode::from(1)
+                }
+            }
+            Err(e) => fail("soak", e),
+        },
         Command::Decode { file, bus, joints, json } => decode(&file, bus, joints, json),
         Command::Dynamics { urdf, tip, fix, q, qd, gravity, json } => dynamics(urdf, tip, fix, q, qd, gravity, json),
         Command::Gains { scenario, period_us, delay_periods, json } => gains(scenario, period_us, delay_periods, json),

@@ -174,7 +174,7 @@ impl<const N: usize> Rig<N> {
             if let Some(id) = self.bus.faults.babble_id(t) {
                 if let Some(f) = RawFrame::new_standard(id, &[0xFF; 8], false, false) {
                     for _ in 0..crate::faults::IDEAL_BABBLE_FRAMES {
-                        self.bus.send(t, Some(usize::MAX), f);
+                        self.bus.send(t, Some(crate::inproc::ROGUE), f);
                     }
                     self.bus.faults.stats.babbled += crate::faults::IDEAL_BABBLE_FRAMES as u64;
                 }

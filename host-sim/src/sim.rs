@@ -150,10 +150,18 @@ impl<const N: usize> SimNode<N> {
                 let f = if r.rows == 0 { (self.wrench)(0.0) } else { self.plant.last_wrench };
                 r.record(rel(t), &mut self.plant, &tau_cmd, &f);
             }
-            let tau = SVector::<f64, N>::from_fn(|j, _| self.drives.get(j).map(|d| d.torque_nm()).unwrap_or(0.0));
             self.plant.t_s = rel(t);
             let wrench = &self.wrench;
-            self.plant.advance_held(period_s, &tau, &|ts| wrench(ts))?;
+            let drives = &self.drives;
+            // The drives' torques at each stage's joint speeds (a held command, plus what their own
+            // fast loops do with the speed: safe damping, friction).
+            let torque = |_: f64, _: &SVector<f64, N>, qd: &SVector<f64, N>| {
+                Ok(SVector::<f64, N>::from_fn(|j, _| drives.get(j).map(|d| d.torque_at(qd[j])).unwrap_or(0.0)))
+            };
+            let n = self.plant.substeps(period_s);
+            for _ in 0..n {
+                self.plant.step_rk4(period_s / n as f64, torque, &|ts| wrench(ts))?;
+            }
         }
         self.t_us = t + self.period_us;
         self.plant.t_s = self.t0_us.map(|t0| (self.t_us - t0) as f64 * 1e-6).unwrap_or(0.0);
@@ -260,9 +268,9 @@ impl<const N: usize> Recorder<N> {
         }
         let k = self.rows;
         let (p, r) = plant.tip();
-        let (kin, pot) = plant.kinetic_potential_j();
         if self.p0.is_none() {
             self.p0 = Some(p);
+            let (kin, pot) = plant.kinetic_potential_j();
             self.e0 = kin + pot;
         }
         self.peak_displacement_m = self.peak_displacement_m.max((p - self.p0.unwrap_or(p)).norm());
@@ -279,6 +287,7 @@ impl<const N: usize> Recorder<N> {
             let _ = writeln!(self.csv, ",{:.6},{:.6},{:.6}", f[0], f[1], f[2]);
         }
         if k == self.cycles {
+            let (kin, pot) = plant.kinetic_potential_j();
             self.last = Some(FinalState {
                 tip_m: p,
                 tip_rotation: r,

@@ -12,7 +12,10 @@ fn campaign_meets_the_goals_and_docs_are_current() {
             assert!(c.socketcan_only, "{}: {o:?}", c.name);
             continue;
         };
-        eprintln!("{}: detected after {:?} by {}; {} {:?}", o.fault, o.detected_after_cycles, o.detected_by, o.master_phase, o.stop_reason);
+        eprintln!(
+            "{}: detected after {:?} by {}; {} {:?}",
+            o.fault, o.detected_after_cycles, o.detected_by, o.master_phase, o.stop_reason
+        );
         assert_eq!(o.non_finite_torques, 0, "{}", o.fault);
         assert!(o.max_torque_on_bus_nm.is_finite() && o.max_torque_on_bus_nm < 100.0, "{}", o.fault);
         if o.master_phase == "Operational" {

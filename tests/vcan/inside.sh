@@ -37,7 +37,7 @@ case ${1:-} in
     # its clock with real-time priority (as a Linux controller would run).
     s=${RT_SECONDS:-60}
     chrt -f 30 "$B" sim --bus vcanfd0 --fd --scenario bus-fd-1khz --law gauss --realtime --duration-s "$s" \
-      --substep-us 1000 --out "$O/rt" 2> "$O/rt.sim.err" &
+      --out "$O/rt" 2> "$O/rt.sim.err" &
     sp=$!
     sleep 0.5
     chrt -f 30 "$B" control --bus vcanfd0 --fd --scenario bus-fd-1khz --law gauss --realtime --duration-s "$s" \
