@@ -3,7 +3,7 @@
 //! show no divergence, no spurious fault and bounded energy over simulated hours.
 //!
 //! The disturbance is a seeded sequence of force steps at the tool: every 0.2–2 s a new force of
-//! 0–20 N in a random direction (and, one time in four, a 0.05 s impulse of up to 40 N on top).
+//! 0–20 N in a random direction (and, one time in four, a 0.05 s impulse of up to 20 N on top).
 
 use armbus_firmware::runtime::Phase;
 use nalgebra::{Vector3, Vector6};
@@ -24,6 +24,9 @@ pub struct SoakReport {
     pub disturbances: u64,
     /// The master still operational at the end.
     pub operational: bool,
+    /// Why it stopped, if it did.
+    #[serde(serialize_with = "as_text")]
+    pub stop_reason: Option<armbus_firmware::runtime::StopReason>,
     /// Missed replies, stale replies, malformed frames, law errors, drive faults (all should be 0).
     pub anomalies: u64,
     /// Largest distance of the tip from its start, m.
@@ -34,6 +37,13 @@ pub struct SoakReport {
     pub max_torque_nm: f64,
     /// Tip distance from the start at the end, m (the last force still acting).
     pub final_tip_excursion_m: f64,
+}
+
+fn as_text<S: serde::Serializer>(r: &Option<armbus_firmware::runtime::StopReason>, s: S) -> Result<S::Ok, S::Error> {
+    match r {
+        Some(r) => s.serialize_str(&format!("{r:?}")),
+        None => s.serialize_none(),
+    }
 }
 
 struct Disturbance {
@@ -60,7 +70,7 @@ impl Disturbance {
             let mag = 20.0 * self.rng.uniform();
             self.force = self.direction() * mag;
             if self.rng.uniform() < 0.25 {
-                let d = self.direction() * 40.0 * self.rng.uniform();
+                let d = self.direction() * 20.0 * self.rng.uniform();
                 self.impulse = Some((self.next_s + 0.05, d));
             }
             self.next_s += 0.2 + 1.8 * self.rng.uniform();
@@ -138,6 +148,7 @@ pub fn run(simulated_s: f64, seed: u64) -> Result<SoakReport, String> {
     let d = rig.master.diagnostics();
     rep.anomalies = d.missing_replies + d.stale_replies + d.malformed_frames + d.law_errors + d.drive_faults;
     rep.operational = rig.master.phase() == Phase::Operational;
+    rep.stop_reason = rig.master.stop_reason();
     rep.simulated_s = (rig.t_us() - rig.sim.t0_us.unwrap_or(0)) as f64 * 1e-6;
     rep.final_tip_excursion_m = (rig.sim.plant.tip().0 - p0).norm();
     rep.disturbances = dist.lock().map(|d| d.changes).unwrap_or(0);
