@@ -8,6 +8,7 @@
 
 pub mod budget;
 pub mod campaign;
+pub mod conformance;
 pub mod dbc;
 pub mod decode;
 pub mod demo;

@@ -161,6 +161,33 @@ enum Command {
         #[arg(long, default_value_t = 20261213)]
         seed: u64,
     },
+    /// Protocol conformance of a drive on a SocketCAN bus: pass/fail per rule with the section of
+    /// docs/protocol.md it checks (exit 1 on a failure). `--serve` instead puts the simulated drive
+    /// there (optionally broken by `--quirk`, to see the suite fail).
+    Conformance {
+        /// SocketCAN interface.
+        #[arg(long)]
+        bus: String,
+        /// What is under test: `drive` (the master role is not written yet).
+        #[arg(long, default_value = "drive")]
+        role: String,
+        /// Node id of the drive.
+        #[arg(long, default_value_t = 1)]
+        node: u8,
+        /// Deadline for a state reply, µs (protocol §3.3: T − compute = 900 µs at 1 kHz).
+        #[arg(long, default_value_t = 900)]
+        deadline_us: u64,
+        /// Serve the simulated drive on the interface for this many seconds instead of checking.
+        #[arg(long)]
+        serve: Option<u64>,
+        /// With --serve: break the drive (none, no-boot-heartbeat, enables-from-safe-state,
+        /// skips-replies, no-watchdog, accepts-bad-crc, accepts-refused-writes, ignores-estop).
+        #[arg(long, default_value = "none")]
+        quirk: String,
+        /// Print JSON instead of the report.
+        #[arg(long)]
+        json: bool,
+    },
     /// Decode a candump log (`candump -L`, or a demo's bus.log; `-` for standard input).
     Decode {
         /// The log file, or `-`.
@@ -330,6 +357,9 @@ fn main() -> ExitCode {
             }
             Err(e) => fail("soak", e),
         },
+        Command::Conformance { bus, role, node, deadline_us, serve, quirk, json } => {
+            conformance(&bus, &role, node, deadline_us, serve, &quirk, json)
+        }
         Command::Decode { file, bus, joints, json } => decode(&file, bus, joints, json),
         Command::Dynamics { urdf, tip, fix, q, qd, gravity, json } => dynamics(urdf, tip, fix, q, qd, gravity, json),
         Command::Gains { scenario, period_us, delay_periods, json } => gains(scenario, period_us, delay_periods, json),
@@ -510,6 +540,55 @@ fn demo(scenarios: Vec<String>, out: PathBuf) -> ExitCode {
         ExitCode::from(1)
     } else {
         ExitCode::SUCCESS
+    }
+}
+
+fn conformance(
+    iface: &str,
+    role: &str,
+    node: u8,
+    deadline_us: u64,
+    serve: Option<u64>,
+    quirk: &str,
+    json: bool,
+) -> ExitCode {
+    use armbus_sim::conformance::{check_drive, report, serve_drive, Quirk};
+    let Some(n) = armbus_protocol::NodeId::new(node) else {
+        return fail("conformance", "--node must be 1..=31");
+    };
+    if role != "drive" {
+        return fail(
+            "conformance",
+            format!("role `{role}`: only `drive` is implemented (the master rules are not yet)"),
+        );
+    }
+    let Some(q) = Quirk::from_name(quirk) else {
+        return fail("conformance", format!("unknown quirk `{quirk}`"));
+    };
+    let mut bus = match armbus_sim::transport::SocketCanBus::open(iface, false) {
+        Ok(b) => b,
+        Err(e) => return fail("conformance", format!("{iface}: {e}")),
+    };
+    if let Some(secs) = serve {
+        return match serve_drive(&mut bus, n, q, std::time::Duration::from_secs(secs)) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => fail("conformance", e),
+        };
+    }
+    match check_drive(&mut bus, n, std::time::Duration::from_micros(deadline_us)) {
+        Ok(checks) => {
+            if json {
+                println!("{}", serde_json::to_string_pretty(&checks).unwrap_or_default());
+            } else {
+                print!("{}", report(&checks));
+            }
+            if checks.iter().all(|c| c.pass) {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            }
+        }
+        Err(e) => fail("conformance", e),
     }
 }
 

@@ -50,19 +50,25 @@ impl BitField {
         }
     }
 
+    /// The bytes the field touches: first byte index and count (at most 5 for 32 bits).
+    fn window(&self) -> (usize, usize) {
+        let first = usize::from(self.start / 8);
+        let last = usize::from((self.end() - 1) / 8);
+        (first, last - first + 1)
+    }
+
     /// Reads the field; `None` if it does not lie inside `data`.
     pub fn get(&self, data: &[u8]) -> Option<i64> {
         if self.len == 0 || self.len > 32 || usize::from(self.end()) > data.len() * 8 {
             return None;
         }
-        let mut raw: u64 = 0;
-        for k in 0..u16::from(self.len) {
-            let bit = self.start + k;
-            let byte = data.get(usize::from(bit / 8))?;
-            if (byte >> (bit % 8)) & 1 == 1 {
-                raw |= 1 << k;
-            }
+        // A little-endian window of the bytes it touches, shifted down to the field.
+        let (first, n) = self.window();
+        let mut word: u64 = 0;
+        for (k, byte) in data.get(first..first + n)?.iter().enumerate() {
+            word |= u64::from(*byte) << (8 * k);
         }
+        let raw = (word >> (self.start % 8)) & ((1u64 << self.len) - 1);
         if self.signed && (raw >> (self.len - 1)) & 1 == 1 {
             Some(raw as i64 - (1i64 << self.len))
         } else {
@@ -81,17 +87,14 @@ impl BitField {
         {
             return false;
         }
-        let raw = value as u64;
-        for k in 0..u16::from(self.len) {
-            let bit = self.start + k;
-            if let Some(byte) = data.get_mut(usize::from(bit / 8)) {
-                let mask = 1u8 << (bit % 8);
-                if (raw >> k) & 1 == 1 {
-                    *byte |= mask;
-                } else {
-                    *byte &= !mask;
-                }
-            }
+        let (first, n) = self.window();
+        let Some(bytes) = data.get_mut(first..first + n) else { return false };
+        let shift = self.start % 8;
+        let mask = ((1u64 << self.len) - 1) << shift;
+        let bits = ((value as u64) << shift) & mask;
+        for (k, byte) in bytes.iter_mut().enumerate() {
+            let m = (mask >> (8 * k)) as u8;
+            *byte = (*byte & !m) | ((bits >> (8 * k)) as u8 & m);
         }
         true
     }
@@ -109,6 +112,55 @@ mod tests {
         assert!(f.set(&mut d, -2));
         assert_eq!(d, [0, 0, 0xFE, 0xFF, 0x0F, 0, 0, 0]);
         assert_eq!(f.get(&d), Some(-2));
+    }
+
+    /// The bit-at-a-time definition, for comparison.
+    fn reference_get(f: &BitField, data: &[u8]) -> i64 {
+        let mut raw: u64 = 0;
+        for k in 0..u16::from(f.len) {
+            let bit = f.start + k;
+            if (data[usize::from(bit / 8)] >> (bit % 8)) & 1 == 1 {
+                raw |= 1 << k;
+            }
+        }
+        if f.signed && (raw >> (f.len - 1)) & 1 == 1 {
+            raw as i64 - (1i64 << f.len)
+        } else {
+            raw as i64
+        }
+    }
+
+    #[test]
+    fn window_arithmetic_matches_the_bitwise_definition() {
+        // Every start and length in a 12-byte payload, signed and unsigned, with patterned data.
+        let mut seed = 0x1234_5678_9ABC_DEF0u64;
+        for start in 0..96u16 {
+            for len in 1..=32u8 {
+                if start + u16::from(len) > 96 {
+                    continue;
+                }
+                for signed in [false, true] {
+                    let f = BitField { start, len, signed };
+                    let mut d = [0u8; 12];
+                    for b in d.iter_mut() {
+                        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                        *b = (seed >> 56) as u8;
+                    }
+                    assert_eq!(f.get(&d), Some(reference_get(&f, &d)), "{f:?}");
+                    let before = d;
+                    let v = (seed as i64).rem_euclid(f.raw_max() - f.raw_min() + 1) + f.raw_min();
+                    assert!(f.set(&mut d, v));
+                    assert_eq!(reference_get(&f, &d), v, "{f:?}");
+                    // Bits outside the field are untouched.
+                    for bit in 0..96u16 {
+                        if bit < start || bit >= f.end() {
+                            let (a, b) = (before[usize::from(bit / 8)], d[usize::from(bit / 8)]);
+                            assert_eq!((a >> (bit % 8)) & 1, (b >> (bit % 8)) & 1, "{f:?} bit {bit}");
+                        }
+                    }
+                }
+            }
+        }
     }
 
     #[test]

@@ -69,6 +69,13 @@ if "$VENV/bin/python" tests/vcan/dbc_check.py docs/armbus.dbc "$OUT/lockstep/cap
   echo "FAIL: dbc_check accepted a changed signal"; fail=1
 else echo "PASS: dbc_check rejects a changed signal"; fi
 
+# Conformance on vcan0: the simulated drive passes every rule, the broken one fails exactly its own.
+if grep -q "^7 rules, 7 passed, 0 failed" "$OUT/lockstep/conformance-none.txt" \
+   && grep -q "^FAIL malformed-rejected" "$OUT/lockstep/conformance-accepts-bad-crc.txt" \
+   && [ "$(grep -c '^FAIL' "$OUT/lockstep/conformance-accepts-bad-crc.txt")" = 1 ]; then
+  echo "PASS: drive conformance on vcan0 (simulated drive 7/7; accepts-bad-crc fails only malformed-rejected)"
+else echo "FAIL: drive conformance on vcan0"; cat "$OUT/lockstep/conformance-"*.txt; fail=1; fi
+
 cat "$OUT/realtime.txt" | tail -3
 if [ $rrc = 0 ] && [ -s "$OUT/realtime/rt-stats.json" ]; then
   python3 - "$OUT/realtime/rt-stats.json" "$OUT/realtime/rt.control.json" <<'PY'

@@ -1,0 +1,474 @@
+//! Protocol conformance of a joint drive (`armbus conformance --bus IFACE --role drive --node N`):
+//! the checker plays the master on a [`Transport`] and reports, per rule, pass or fail with the
+//! section of `docs/protocol.md` it checks.
+//!
+//! [`serve_drive`] puts one simulated drive on a transport (real time), optionally broken by a
+//! [`Quirk`]: the test double with which the suite is itself tested — each quirk must fail
+//! exactly its matching check.
+
+use std::time::{Duration, Instant};
+
+use armbus_protocol::node::{FaultCode, NodeCommand, NodeState};
+use armbus_protocol::params::{ParamId, ParamStatus, ParamValue};
+use armbus_protocol::wire::acyclic::{EmergencyStopRepr, StopReason};
+use armbus_protocol::wire::cycle::CycleRepr;
+use armbus_protocol::wire::param::{ParamOp, ParamRequestRepr};
+use armbus_protocol::{BusKind, Layout, Message, NodeId, RawFrame, Target};
+use serde::Serialize;
+
+use crate::drive::{DriveOptions, JointSense, SimDrive};
+use crate::transport::{Transport, TransportError};
+
+/// A deliberately broken drive behaviour (for testing the suite).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Quirk {
+    /// Conforming.
+    None,
+    /// Sends no boot heartbeat.
+    NoBootHeartbeat,
+    /// Goes from safe state straight to operational on `enable` (a stop followed by torque).
+    EnablesFromSafeState,
+    /// Leaves every seventh SYNC unanswered.
+    SkipsReplies,
+    /// Its watchdog never fires.
+    NoWatchdog,
+    /// Repairs a bad CRC before acting on the frame (acts on corrupt frames).
+    AcceptsBadCrc,
+    /// Reports refused parameter writes as accepted.
+    AcceptsRefusedWrites,
+    /// Ignores the emergency stop.
+    IgnoresEstop,
+}
+
+impl Quirk {
+    /// The quirk of a name (`none`, `no-boot-heartbeat`, `enables-from-safe-state`, `skips-replies`,
+    /// `no-watchdog`, `accepts-bad-crc`, `accepts-refused-writes`, `ignores-estop`).
+    pub fn from_name(s: &str) -> Option<Self> {
+        Some(match s {
+            "none" => Quirk::None,
+            "no-boot-heartbeat" => Quirk::NoBootHeartbeat,
+            "enables-from-safe-state" => Quirk::EnablesFromSafeState,
+            "skips-replies" => Quirk::SkipsReplies,
+            "no-watchdog" => Quirk::NoWatchdog,
+            "accepts-bad-crc" => Quirk::AcceptsBadCrc,
+            "accepts-refused-writes" => Quirk::AcceptsRefusedWrites,
+            "ignores-estop" => Quirk::IgnoresEstop,
+            _ => return None,
+        })
+    }
+
+    /// Every broken behaviour.
+    pub const BROKEN: [Quirk; 7] = [
+        Quirk::NoBootHeartbeat,
+        Quirk::EnablesFromSafeState,
+        Quirk::SkipsReplies,
+        Quirk::NoWatchdog,
+        Quirk::AcceptsBadCrc,
+        Quirk::AcceptsRefusedWrites,
+        Quirk::IgnoresEstop,
+    ];
+
+    /// The check this quirk must fail.
+    pub const fn breaks(self) -> &'static str {
+        match self {
+            Quirk::None => "",
+            Quirk::NoBootHeartbeat => "boot-heartbeat",
+            Quirk::EnablesFromSafeState => "state-transitions",
+            Quirk::SkipsReplies => "reply-every-sync",
+            Quirk::NoWatchdog => "watchdog",
+            Quirk::AcceptsBadCrc => "malformed-rejected",
+            Quirk::AcceptsRefusedWrites => "parameters",
+            Quirk::IgnoresEstop => "emergency-stop",
+        }
+    }
+}
+
+/// Serves one simulated drive on `bus` in real time until `stop` passes or the other end closes.
+///
+/// # Errors
+/// A transport failure.
+pub fn serve_drive<T: Transport>(
+    bus: &mut T,
+    node: NodeId,
+    quirk: Quirk,
+    stop: Duration,
+) -> Result<(), TransportError> {
+    let start = Instant::now();
+    let now = || start.elapsed().as_micros() as u64;
+    let mut d = SimDrive::new(node, now(), DriveOptions::default(), &[]);
+    let layout = Layout::r2(BusKind::Classic);
+    let mut syncs = 0u64;
+    let mut last_cycle: Option<RawFrame> = None;
+    let mut last_fed = Instant::now();
+    while start.elapsed() < stop {
+        let mut out = Vec::new();
+        d.poll(now(), JointSense::default(), &mut out);
+        if quirk == Quirk::NoWatchdog
+            && d.state() == NodeState::Operational
+            && last_fed.elapsed() > Duration::from_micros(500)
+        {
+            // Keeps itself alive with the last command, as a drive without a watchdog would.
+            if let Some(f) = last_cycle {
+                let lay = d.layout().unwrap_or(layout);
+                if let Ok(Message::Cycle { index, repr }) = Message::from_fd_frame(&lay, &f) {
+                    let next = CycleRepr::new(repr.counter.wrapping_add(1), repr.torques());
+                    if let Ok(m) = next.map(|repr| Message::Cycle { index, repr }) {
+                        if let Ok(g) = m.to_raw(&lay) {
+                            let mut sink = Vec::new();
+                            d.receive(now(), &g, &mut sink);
+                            last_cycle = Some(g);
+                        }
+                    }
+                }
+            }
+            last_fed = Instant::now();
+        }
+        let got = match bus.recv(Duration::from_micros(200)) {
+            Err(TransportError::Closed) => return Ok(()),
+            other => other?,
+        };
+        if let Some(mut f) = got {
+            let id = if f.is_extended() { u32::MAX } else { f.raw_id() };
+            let lay = d.layout().unwrap_or(layout);
+            let pass = match quirk {
+                Quirk::IgnoresEstop => id != 0x000,
+                _ => true,
+            };
+            let enable = matches!(Message::from_fd_frame(&lay, &f), Ok(Message::NodeCommand(_, NodeCommand::Enable)));
+            if quirk == Quirk::EnablesFromSafeState && enable && d.state() == NodeState::SafeState {
+                // Clears the stop itself first.
+                let reset = Message::NodeCommand(Target::Node(node), NodeCommand::ResetFault).to_raw(&lay);
+                if let Ok(r) = reset {
+                    let mut sink = Vec::new();
+                    d.receive(now(), &r, &mut sink);
+                }
+            }
+            if quirk == Quirk::AcceptsBadCrc && (0x080..0x100).contains(&id) && f.payload().len() > 1 {
+                let mut data = [0u8; 64];
+                let n = f.payload().len();
+                data[..n].copy_from_slice(f.payload());
+                armbus_protocol::e2e::fill(id as u16, &mut data[..n]);
+                if let Some(g) = RawFrame::new_standard(id as u16, &data[..n], f.fd(), f.brs()) {
+                    f = g;
+                }
+            }
+            if (0x080..0x100).contains(&id) {
+                last_cycle = Some(f);
+                last_fed = Instant::now();
+            }
+            if pass {
+                d.receive(now(), &f, &mut out);
+            }
+            if id == 0x080 || id == 0x081 {
+                syncs += 1;
+            }
+        }
+        for f in out {
+            let lay = d.layout().unwrap_or(layout);
+            let m = Message::from_fd_frame(&lay, &f);
+            let drop = match (quirk, &m) {
+                (Quirk::NoBootHeartbeat, Ok(Message::Heartbeat(_, hb))) => hb.state == NodeState::Boot,
+                (Quirk::SkipsReplies, Ok(Message::State(..))) => syncs.is_multiple_of(7),
+                _ => false,
+            };
+            if drop {
+                continue;
+            }
+            let f = match (quirk, m) {
+                (Quirk::AcceptsRefusedWrites, Ok(Message::ParamResponse(n, mut r))) if r.status != ParamStatus::Ok => {
+                    r.status = ParamStatus::Ok;
+                    Message::ParamResponse(n, r).to_raw(&lay).unwrap_or(f)
+                }
+                _ => f,
+            };
+            bus.send(&f)?;
+        }
+    }
+    Ok(())
+}
+
+/// The control period the checker configures, µs.
+pub const CHECK_PERIOD_US: u32 = 10_000;
+
+/// One rule's result.
+#[derive(Debug, Clone, Serialize)]
+pub struct Check {
+    /// Short name.
+    pub name: &'static str,
+    /// The section of `docs/protocol.md`.
+    pub section: &'static str,
+    /// What it checks.
+    pub rule: &'static str,
+    /// Passed.
+    pub pass: bool,
+    /// What was seen.
+    pub detail: String,
+}
+
+/// The checker: the master's side of one drive.
+struct Tester<'a, T: Transport> {
+    bus: &'a mut T,
+    node: NodeId,
+    layout: Layout,
+    counter: u8,
+}
+
+impl<T: Transport> Tester<'_, T> {
+    fn send(&mut self, m: &Message) -> Result<(), String> {
+        let f = m.to_raw(&self.layout).map_err(|e| e.to_string())?;
+        self.bus.send(&f).map_err(|e| e.to_string())
+    }
+
+    /// Frames from the drive within `wait`.
+    fn collect(&mut self, wait: Duration) -> Result<Vec<(Duration, Message)>, String> {
+        self.collect_until(wait, |_| false)
+    }
+
+    /// Frames from the drive within `wait`, or until one satisfies `done`.
+    fn collect_until(
+        &mut self,
+        wait: Duration,
+        done: impl Fn(&Message) -> bool,
+    ) -> Result<Vec<(Duration, Message)>, String> {
+        let t0 = Instant::now();
+        let mut v = Vec::new();
+        while t0.elapsed() < wait {
+            if let Some(f) = self.bus.recv(wait.saturating_sub(t0.elapsed())).map_err(|e| e.to_string())? {
+                if let Ok(m) = Message::from_fd_frame(&self.layout, &f) {
+                    let stop = done(&m);
+                    v.push((t0.elapsed(), m));
+                    if stop {
+                        break;
+                    }
+                }
+            }
+        }
+        Ok(v)
+    }
+
+    fn command(&mut self, c: NodeCommand) -> Result<(), String> {
+        self.send(&Message::NodeCommand(Target::Node(self.node), c))
+    }
+
+    fn param(&mut self, op: ParamOp, id: ParamId, value: u32) -> Result<Option<(ParamStatus, u32)>, String> {
+        self.send(&Message::ParamRequest(self.node, ParamRequestRepr { op, index: id as u8, value }))?;
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_millis(100) {
+            if let Some(f) = self.bus.recv(Duration::from_millis(10)).map_err(|e| e.to_string())? {
+                if let Ok(Message::ParamResponse(n, r)) = Message::from_fd_frame(&self.layout, &f) {
+                    if n == self.node && r.index == id as u8 {
+                        return Ok(Some((r.status, r.value)));
+                    }
+                }
+            }
+        }
+        Ok(None)
+    }
+
+    /// One cycle: the SYNC (and the other classic frames) with `torque_raw` for this drive;
+    /// returns the replies within `wait`.
+    fn cycle(&mut self, torque_raw: i16, wait: Duration) -> Result<Vec<(Duration, Message)>, String> {
+        self.counter = self.counter.wrapping_add(1);
+        let (k_drive, slot) = self.layout.cycle_slot(self.node);
+        for k in 0..self.layout.cycle_frames() {
+            let mut t = [0i16; 3];
+            if k == k_drive {
+                t[slot] = torque_raw;
+            }
+            let n = self.layout.torques_in_frame(k);
+            let repr = CycleRepr::new(self.counter, &t[..n]).map_err(|e| e.to_string())?;
+            self.send(&Message::Cycle { index: k as u8, repr })?;
+        }
+        let node = self.node;
+        self.collect_until(wait, |m| matches!(m, Message::State(n, _) if *n == node))
+    }
+
+    /// The drive's state and measured torque (raw) from its reply: up to three cycles, each
+    /// waiting at most 2 ms (well inside the watchdog), so one lost reply does not hide the state.
+    fn observe(&mut self) -> Result<Option<(NodeState, i16)>, String> {
+        let node = self.node;
+        for _ in 0..3 {
+            let v = self.cycle(0, Duration::from_millis(2))?;
+            let seen = v.iter().find_map(|(_, m)| match m {
+                Message::State(n, s) if *n == node => Some((s.state, s.torque_raw)),
+                _ => None,
+            });
+            if seen.is_some() {
+                return Ok(seen);
+            }
+        }
+        Ok(None)
+    }
+}
+
+/// Runs the drive rules against node `node` on `bus` (classic frames, `control_period` set to
+/// [`CHECK_PERIOD_US`], other parameters at their defaults), with `deadline` for a state reply.
+///
+/// # Errors
+/// A transport failure, as text.
+pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) -> Result<Vec<Check>, String> {
+    let mut t = Tester { bus, node, layout: Layout::r2(BusKind::Classic), counter: 0 };
+    let mut out = Vec::new();
+    // How long a cycle waits for its reply (the deadline, or a period if shorter).
+    let period = deadline.max(Duration::from_millis(1));
+    let mut push = |name, section, rule, pass, detail: String| out.push(Check { name, section, rule, pass, detail });
+
+    // Boot heartbeat after a reset.
+    t.command(NodeCommand::ResetNode)?;
+    let seen = t.collect(Duration::from_millis(150))?;
+    let boot =
+        seen.iter().find(|(_, m)| matches!(m, Message::Heartbeat(n, h) if *n == node && h.state == NodeState::Boot));
+    push(
+        "boot-heartbeat",
+        "§5.5, §6.2",
+        "after reset_node: a heartbeat in boot, within 100 ms",
+        boot.is_some_and(|(t, _)| *t <= Duration::from_millis(100)),
+        format!("boot heartbeat after {:?}", boot.map(|b| b.0)),
+    );
+
+    // Parameters: a write read back; a refused write refused. The control period is set to 10 ms
+    // (watchdog 3 periods = 30 ms) so that a slow checker does not trip the watchdog between
+    // frames; the watchdog rule then checks that timing.
+    let w0 = t.param(ParamOp::Write, ParamId::ControlPeriodUs, ParamValue::U32(CHECK_PERIOD_US).to_bits())?;
+    let w = t.param(ParamOp::Write, ParamId::WatchdogCycles, ParamValue::U32(3).to_bits())?;
+    let r = t.param(ParamOp::Read, ParamId::WatchdogCycles, 0)?;
+    let refused = t.param(ParamOp::Write, ParamId::NodeIdParam, 9)?;
+    let ok = w0.is_some_and(|x| x.0 == ParamStatus::Ok)
+        && w.is_some_and(|x| x.0 == ParamStatus::Ok)
+        && r.is_some_and(|x| x.0 == ParamStatus::Ok && x.1 == 3)
+        && refused.is_some_and(|x| x.0 != ParamStatus::Ok);
+    push(
+        "parameters",
+        "§5.4, §7",
+        "a write is answered and reads back; a write to a read-only parameter is refused",
+        ok,
+        format!("write {w:?}, read {r:?}, write node_id {refused:?}"),
+    );
+
+    // A reply to every SYNC within the deadline (pre-operational).
+    let mut late = 0;
+    let mut missing = 0;
+    let mut worst = Duration::ZERO;
+    for _ in 0..100 {
+        let v = t.cycle(0, period)?;
+        match v.iter().find(|(_, m)| matches!(m, Message::State(n, _) if *n == node)) {
+            Some((d, _)) => {
+                worst = worst.max(*d);
+                late += usize::from(*d > deadline);
+            }
+            None => missing += 1,
+        }
+    }
+    push(
+        "reply-every-sync",
+        "§3.3",
+        "a state reply to every cycle frame, before the deadline",
+        missing == 0 && late == 0,
+        format!("100 SYNCs: {missing} unanswered, {late} late, slowest {worst:?} (deadline {deadline:?})"),
+    );
+
+    // Transitions: enable, disable, go_safe, refuse enable in safe state, reset_fault.
+    let mut seq = Vec::new();
+    for (c, want) in [
+        (NodeCommand::Enable, NodeState::Operational),
+        (NodeCommand::Disable, NodeState::PreOperational),
+        (NodeCommand::GoSafe, NodeState::SafeState),
+        (NodeCommand::Enable, NodeState::SafeState),
+        (NodeCommand::ResetFault, NodeState::PreOperational),
+    ] {
+        t.command(c)?;
+        let got = t.observe()?.map(|x| x.0);
+        seq.push((c, want, got));
+    }
+    push(
+        "state-transitions",
+        "§6.2",
+        "enable → operational, disable → pre-operational, go_safe → safe state, enable refused there, reset_fault → pre-operational",
+        seq.iter().all(|(_, w, g)| Some(*w) == *g),
+        format!("{:?}", seq.iter().map(|(c, w, g)| format!("{c:?}: want {w:?} got {g:?}")).collect::<Vec<_>>()),
+    );
+
+    // Malformed frames never acted on: in operational, a cycle frame with a bad CRC carrying a
+    // large torque must not change the applied torque, and must be counted.
+    t.command(NodeCommand::Enable)?;
+    let _ = t.observe()?;
+    let before = t.param(ParamOp::Read, ParamId::E2eErrorCount, 0)?.map(|x| x.1).unwrap_or(0);
+    t.counter = t.counter.wrapping_add(1);
+    let (k_drive, slot) = t.layout.cycle_slot(node);
+    let mut torques = [0i16; 3];
+    torques[slot] = 20_000;
+    let n = t.layout.torques_in_frame(k_drive);
+    let repr = CycleRepr::new(t.counter, &torques[..n]).map_err(|e| e.to_string())?;
+    let mut bad = Message::Cycle { index: k_drive as u8, repr }.to_raw(&t.layout).map_err(|e| e.to_string())?;
+    let mut data = [0u8; 8];
+    let len = bad.payload().len();
+    data[..len].copy_from_slice(bad.payload());
+    data[0] ^= 0x5A;
+    if let Some(f) = RawFrame::new_standard(bad.raw_id() as u16, &data[..len], false, false) {
+        bad = f;
+    }
+    if k_drive != 0 {
+        // Its SYNC first (valid, zero torque for the others).
+        let sync = CycleRepr::new(t.counter, &[0; 3][..t.layout.torques_in_frame(0)]).map_err(|e| e.to_string())?;
+        t.send(&Message::Cycle { index: 0, repr: sync })?;
+    }
+    t.bus.send(&bad).map_err(|e| e.to_string())?;
+    // The next valid cycle at once (frames are taken in order; no pause for the watchdog).
+    let seen = t.observe()?;
+    let after = t.param(ParamOp::Read, ParamId::E2eErrorCount, 0)?.map(|x| x.1).unwrap_or(0);
+    push(
+        "malformed-rejected",
+        "§4, §10",
+        "a cycle frame with a bad CRC is counted and its torque never applied (the drive stays operational)",
+        after > before && seen == Some((NodeState::Operational, 0)),
+        format!("e2e_error_count {before} → {after}; state and measured torque (raw) after it {seen:?}"),
+    );
+
+    // Watchdog: stop cycling in operational; safe state with fault watchdog within watchdog_cycles + 1.
+    let was = t.observe()?.map(|x| x.0);
+    let limit = Duration::from_micros(4 * u64::from(CHECK_PERIOD_US));
+    let v = t.collect(limit + Duration::from_micros(u64::from(CHECK_PERIOD_US)))?;
+    let wd = v.iter().find(|(_, m)| matches!(m, Message::Fault(n, f) if *n == node && f.code == FaultCode::Watchdog));
+    push(
+        "watchdog",
+        "§6.3",
+        "no cycle frame for watchdog_cycles (3) periods in operational → fault `watchdog` within one more period",
+        wd.is_some_and(|(t, _)| *t >= Duration::from_micros(3 * u64::from(CHECK_PERIOD_US)) && *t <= limit),
+        format!("in {was:?}, then no cycle frame: watchdog fault after {:?}", wd.map(|w| w.0)),
+    );
+
+    // Emergency stop: from operational to safe state.
+    t.command(NodeCommand::ResetFault)?;
+    let _ = t.observe()?;
+    t.command(NodeCommand::Enable)?;
+    let _ = t.observe()?;
+    t.send(&Message::EmergencyStop(EmergencyStopRepr { reason: StopReason::Operator, source: 0 }))?;
+    let st = t.observe()?.map(|x| x.0);
+    push(
+        "emergency-stop",
+        "§5.1, §6.2",
+        "an emergency stop puts an operational drive in safe state",
+        st == Some(NodeState::SafeState),
+        format!("state after the stop: {st:?}"),
+    );
+    t.command(NodeCommand::ResetFault)?;
+    Ok(out)
+}
+
+/// The report as text: one line per rule.
+pub fn report(checks: &[Check]) -> String {
+    let mut s = String::new();
+    for c in checks {
+        s.push_str(&format!(
+            "{} {:<20} {:<12} {}\n      {}\n",
+            if c.pass { "PASS" } else { "FAIL" },
+            c.name,
+            c.section,
+            c.rule,
+            c.detail
+        ));
+    }
+    let failed = checks.iter().filter(|c| !c.pass).count();
+    s.push_str(&format!("{} rules, {} passed, {failed} failed\n", checks.len(), checks.len() - failed));
+    s
+}
