@@ -210,6 +210,7 @@ pub fn setup_on<const N: usize>(
     let config = RuntimeConfig {
         period_us: scenario.control.period_us,
         command_delay_periods: scenario.delay_periods(),
+        command_timing: scenario.control.command_timing,
         gain_check: true,
         ..Default::default()
     };

@@ -879,4 +879,61 @@ mod tests {
         }
         assert!(d.stats().malformed > 100_000);
     }
+
+    #[test]
+    fn noise_is_seeded_friction_opposes_motion_saturation_clamps_and_nan_is_an_encoder_fault() {
+        let layout = fd();
+        let noisy = |seed| {
+            let mut d = SimDrive::new(
+                node(2),
+                0,
+                DriveOptions { noise_position_rad: 1e-3, noise_velocity_rad_s: 1e-2, seed, ..Default::default() },
+                &[
+                    (ParamId::BusMode, ParamValue::U32(layout.kind().param_value())),
+                    (ParamId::JointCount, ParamValue::U32(7)),
+                    (ParamId::TorqueLsbExp, ParamValue::I32(i32::from(layout.torque_lsb_exp(node(2))))),
+                ],
+            );
+            let mut out = Vec::new();
+            d.poll(0, JointSense { q_rad: 0.5, qd_rad_s: 0.0 }, &mut out);
+            let mut qs = Vec::new();
+            for c in 0..50u8 {
+                let mut out = Vec::new();
+                d.receive(u64::from(c) * 1000, &cycle(&layout, c, &[0.0; 7])[0], &mut out);
+                for m in msgs(&layout, &out) {
+                    if let Message::State(_, st) = m {
+                        qs.push(st.position_rad::<f64>());
+                    }
+                }
+            }
+            qs
+        };
+        let (a, b, c) = (noisy(1), noisy(1), noisy(2));
+        assert_eq!(a.len(), 50);
+        assert_eq!(a, b, "same seed, same noise");
+        assert_ne!(a, c, "another seed, other noise");
+        let mean = a.iter().sum::<f64>() / 50.0;
+        let sd = (a.iter().map(|q| (q - mean).powi(2)).sum::<f64>() / 49.0).sqrt();
+        assert!((mean - 0.5).abs() < 1e-3 && (sd - 1e-3).abs() < 5e-4, "mean {mean}, sd {sd}");
+
+        let mut f = drive(1, &layout);
+        f.options.viscous_nm_s_rad = 2.0;
+        f.options.coulomb_nm = 0.5;
+        f.options.torque_saturation_nm = 3.0;
+        // Pre-operational: no command, so the torque is friction alone, against the motion.
+        assert!((f.torque_at(1.0) - (-2.0 - 0.5)).abs() < 1e-6);
+        assert!(f.torque_at(-1.0) > 2.4);
+        assert_eq!(f.torque_at(0.0), 0.0);
+        assert_eq!(f.torque_at(f64::NAN), 0.0, "never a non-finite torque");
+        f.commanded_nm = 10.0;
+        f.state = NodeState::Operational;
+        assert!((f.torque_at(0.0) - 3.0).abs() < 1e-9, "the power stage saturates at 3 N·m");
+
+        let mut g = drive(3, &layout);
+        let t = boot(&mut g, &layout);
+        let mut out = Vec::new();
+        g.poll(t + 1000, JointSense { q_rad: f64::NAN, qd_rad_s: 0.0 }, &mut out);
+        assert_eq!(g.state(), NodeState::Fault);
+        assert_eq!(g.fault(), FaultCode::Encoder);
+    }
 }

@@ -13,6 +13,7 @@
 //! period_us = 100
 //! laws = ["min-accel", "gauss"]
 //! delay_periods = 0      # 1: the command takes effect one period after its sample (bus runtime)
+//! command_timing = 0     # drives apply a command on receipt (0) or at the next SYNC (1)
 //!
 //! [gains]                # scalar = multiple of I, list = diagonal, list of lists = full matrix
 //! K = 200.0
@@ -149,6 +150,10 @@ pub struct ControlSpec {
     /// it: 0 (the lockstep simulator collapses the delay) or 1 (the bus runtime, protocol §3.3).
     /// Default: 0 on the ideal bus, 1 on `fd` and `classic`.
     pub delay_periods: Option<u8>,
+    /// When the drives apply a command (parameter `command_timing`, protocol §3.3): 0 on receipt
+    /// (default), 1 at the next SYNC.
+    #[serde(default)]
+    pub command_timing: u8,
 }
 
 /// A gain: scalar (× I), diagonal, or full matrix.
@@ -498,6 +503,9 @@ impl Scenario {
         if !["ideal", "fd", "classic"].contains(&self.bus.kind.as_str()) {
             return Err(err("bus.kind", format!("unknown bus `{}`; known: ideal, fd, classic", self.bus.kind)));
         }
+        if self.control.command_timing > 1 {
+            return Err(err("control.command_timing", "must be 0 (on receipt) or 1 (at the next SYNC)"));
+        }
         if self.control.delay_periods.is_some_and(|d| d > 1) {
             return Err(err("control.delay_periods", "must be 0 or 1"));
         }
@@ -735,5 +743,17 @@ mod tests {
         assert_eq!(Scenario::parse(&bad, None).unwrap_err().field, "force[0].duration_s");
         let bad = format!("{PAPER_SIM2}\n[wall]\nnormal = [0.0, 0.0, 0.0]\noffset_m = 0.1\nstiffness_n_m = 1.0\ndamping_n_s_m = 0.0\n");
         assert_eq!(Scenario::parse(&bad, None).unwrap_err().field, "wall.normal");
+        let bad = PAPER_SIM2.replace("period_us = 100", "period_us = 100\ncommand_timing = 2");
+        assert_eq!(Scenario::parse(&bad, None).unwrap_err().field, "control.command_timing");
+        let bad = format!("{PAPER_SIM2}\n[drive]\ncoulomb_nm = -1.0\n");
+        assert_eq!(Scenario::parse(&bad, None).unwrap_err().field, "drive.coulomb_nm");
+        let bad = format!("{PAPER_SIM2}\n[[fault]]\nkind = \"drop\"\n");
+        assert_eq!(Scenario::parse(&bad, None).unwrap_err().field, "fault[0].rate");
+        let bad = format!("{PAPER_SIM2}\n[[fault]]\nkind = \"meteor\"\n");
+        let e = Scenario::parse(&bad, None).unwrap_err();
+        assert!(e.field == "fault[0].kind" && e.reason.contains("known: drop"), "{e}");
+        let ok = format!("{PAPER_SIM2}\n[drive]\ntorque_lag_s = 0.001\nnoise_position_rad = 1e-5\nseed = 4\n[[fault]]\nkind = \"silent\"\nnode = 2\nt_s = 1.0\n");
+        let s = Scenario::parse(&ok, None).unwrap();
+        assert_eq!((s.drive.seed, s.faults.len(), s.faults[0].node), (4, 1, Some(2)));
     }
 }
