@@ -31,6 +31,10 @@ cargo build -p armbus-protocol -p armbus-firmware --target thumbv7em-none-eabihf
 step "the controller on an emulated Cortex-M7 (QEMU mps2-an500): f32 vs f64 torques, instructions, size"
 bash firmware/qemu/run.sh
 
+step "the board example (NUCLEO-H743ZI2, FDCAN 1/5 Mbit/s, defmt, probe-rs): fmt, clippy, build"
+(cd firmware/boards/nucleo-h743zi && cargo fmt --check && cargo clippy --release -q -- -D warnings && cargo build --release -q \
+  && echo "board example built: firmware/boards/nucleo-h743zi/target/thumbv7em-none-eabihf/release/armbus-nucleo-h743zi")
+
 step "bus budget targets (armbus budget)"
 cargo run -q -p armbus-sim -- budget --bus fd --nominal 1000000 --data 5000000 --joints 7 --rate-hz 1000 --check
 cargo run -q -p armbus-sim -- budget --bus classic --nominal 1000000 --joints 7 --rate-hz 500 --check
