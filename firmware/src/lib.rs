@@ -17,6 +17,22 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 #![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing))]
 
+/// The runtime's log lines: through defmt (feature `defmt`, the MCU), the `log` facade (feature
+/// `log`, the host), or nowhere. Two format strings, because defmt's `{}` takes `defmt::Format`
+/// and log's `{:?}` takes `Debug`.
+macro_rules! rt_log {
+    ($level:ident, $defmt:literal, $log:literal $(, $arg:expr)* $(,)?) => {{
+        #[cfg(feature = "defmt")]
+        defmt::$level!($defmt $(, $arg)*);
+        #[cfg(feature = "log")]
+        log::$level!($log $(, $arg)*);
+        #[cfg(not(any(feature = "defmt", feature = "log")))]
+        {
+            $(let _ = &$arg;)*
+        }
+    }};
+}
+
 pub mod bus;
 pub mod dynamics;
 pub mod kinematics;

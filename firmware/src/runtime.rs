@@ -328,6 +328,7 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
         if matches!(self.phase, Phase::SafeStop | Phase::Failed) {
             return;
         }
+        rt_log!(warn, "safe stop: {} (cycle {})", "safe stop: {:?} (cycle {})", reason, self.diag.cycles);
         self.stop = Some(reason);
         self.torque_raw = [0; N];
         if self.cycling {
@@ -479,6 +480,7 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
             self.cursor.joint += 1;
         }
         if self.cursor.joint == N {
+            rt_log!(info, "drives configured and read back: enabling", "drives configured and read back: enabling");
             self.phase = Phase::Enable;
         } else {
             self.send_config_request(now_us);
@@ -493,6 +495,7 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
             Phase::WaitBoot => {
                 let all = if N >= 32 { u32::MAX } else { (1u32 << N) - 1 };
                 if self.booted & all == all {
+                    rt_log!(info, "all {} drives booted: configuring", "all {} drives booted: configuring", N);
                     self.phase = Phase::Configure;
                     self.send_config_request(now_us);
                 } else if now_us.saturating_sub(started) > self.config.boot_timeout_us {
@@ -605,6 +608,7 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
         let all_pre = self.drive_state.iter().all(|s| *s == NodeState::PreOperational);
         let all_op = self.drive_state.iter().all(|s| *s == NodeState::Operational);
         if all_op && self.enable_sent {
+            rt_log!(info, "all drives operational", "all drives operational");
             self.phase = Phase::Operational;
             self.end_operational_cycle();
             return;
