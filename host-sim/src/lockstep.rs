@@ -177,7 +177,7 @@ fn send_all<T: Transport>(t: &mut T, frames: &[RawFrame]) -> Result<(), Transpor
 }
 
 /// What the simulator saw of a run.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize)]
 pub struct SimOutcome {
     /// Periods simulated.
     pub periods: u64,
@@ -191,6 +191,10 @@ pub struct SimOutcome {
     pub reply_send_us: Option<Percentiles>,
     /// Real time: moving the arm one period, µs.
     pub advance_us: Option<Percentiles>,
+    /// Real time: when the arm's dynamics failed (s after the first operational cycle), if they did.
+    pub diverged_at_s: Option<f64>,
+    /// Real time: how they failed.
+    pub divergence: Option<String>,
 }
 
 /// The simulator's side of a lockstep run: serves until the controller says `bye`.
@@ -518,6 +522,23 @@ pub fn control_realtime<T: Transport, const N: usize>(
     })
 }
 
+/// One period of the arm in real time. An arm whose dynamics fail (a loop made unstable by
+/// lateness diverges) stays where it was: the run goes on, so the controller's reaction is seen,
+/// and the time is reported.
+fn advance_rt<const N: usize>(sim: &mut SimNode<N>, out: &mut SimOutcome) -> Result<(), LockstepError> {
+    if out.diverged_at_s.is_some() {
+        return Ok(());
+    }
+    match sim.advance() {
+        Ok(_) => out.periods += 1,
+        Err(e) => {
+            out.diverged_at_s = Some(sim.t0_us.map(|t0| sim.t_us.saturating_sub(t0)).unwrap_or(sim.t_us) as f64 * 1e-6);
+            out.divergence = Some(format!("{e}"));
+        }
+    }
+    Ok(())
+}
+
 /// The simulator in real time, SYNC-driven, until nothing arrives for `idle` or `duration`
 /// passes: every SYNC moves the arm one period, then the drives latch and reply.
 ///
@@ -568,8 +589,7 @@ pub fn serve_realtime<T: Transport, const N: usize>(
             synced = true;
             if owe {
                 // The rest of the last cycle never came: the arm still moves one period.
-                sim.advance()?;
-                out.periods += 1;
+                advance_rt(sim, &mut out)?;
             }
             owe = true;
         }
@@ -588,9 +608,8 @@ pub fn serve_realtime<T: Transport, const N: usize>(
             // after letting the controller (on one CPU, at the same priority) read the replies.
             std::thread::yield_now();
             let t_adv = Instant::now();
-            sim.advance()?;
+            advance_rt(sim, &mut out)?;
             advance_us.push(t_adv.elapsed().as_secs_f64() * 1e6);
-            out.periods += 1;
             owe = false;
         }
     }

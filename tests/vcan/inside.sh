@@ -50,7 +50,7 @@ case ${1:-} in
     sp=$!
     sleep 0.5
     chrt -f 30 "$B" control --bus vcanfd0 --fd --scenario bus-fd-1khz --law gauss --realtime --duration-s "$s" \
-      --hold-cycles 3 --stats "$O/rt-stats.json" --out "$O/rt" > "$O/rt.control.json" 2> "$O/rt.control.err" || fail=1
+      --stats "$O/rt-stats.json" --out "$O/rt" > "$O/rt.control.json" 2> "$O/rt.control.err" || fail=1
     wait $sp || fail=1
     cat "$O/rt.sim.err" "$O/rt.control.err"
     ;;

@@ -78,9 +78,9 @@ else echo "FAIL: drive conformance on vcan0"; cat "$OUT/lockstep/conformance-"*.
 
 cat "$OUT/realtime.txt" | tail -3
 if [ $rrc = 0 ] && [ -s "$OUT/realtime/rt-stats.json" ]; then
-  python3 - "$OUT/realtime/rt-stats.json" "$OUT/realtime/rt.control.json" <<'PY'
+  python3 - "$OUT/realtime/rt-stats.json" "$OUT/realtime/rt.control.json" "$OUT/realtime/rt/bus-fd-1khz/gauss/sim.json" <<'PY'
 import json, math, sys
-s = json.load(open(sys.argv[1])); c = json.load(open(sys.argv[2]))
+s = json.load(open(sys.argv[1])); c = json.load(open(sys.argv[2])); m = json.load(open(sys.argv[3]))["lockstep"]
 for k in ("cycle_period_jitter_us", "reply_latency_us", "command_latency_us"):
     assert all(math.isfinite(v) for v in s[k].values()), k
 # Every period of the run is a cycle (run or skipped as an overrun); the stop, if any, is one of
@@ -93,6 +93,9 @@ print("real time (emulated VM, a trend only): cycles %d, overruns %d, missed %d,
       s["cycles"], s["overruns"], s["missed_cycles"], c["runtime"]["commanded_cycles"], *[s["cycle_period_jitter_us"][q] for q in ("p50", "p99", "max")],
       *[s["reply_latency_us"][q] for q in ("p50", "p99", "max")],
       *[s["command_latency_us"][q] for q in ("p50", "p99", "max")], s["phase"], s["stop_reason"]))
+print("  simulator: SYNC handling p50 %.0f us, reply sending p50 %.0f us, one period of the arm p50 %.0f us; arm diverged: %s" % (
+      m["sync_handling_us"]["p50"], m["reply_send_us"]["p50"], m["advance_us"]["p50"],
+      "no" if m["diverged_at_s"] is None else "at %.3f s (%s)" % (m["diverged_at_s"], m["divergence"])))
 PY
   [ $? = 0 ] || fail=1
 else echo "FAIL: the real-time run gave no statistics (rc=$rrc)"; fail=1; fi
