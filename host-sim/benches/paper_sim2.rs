@@ -4,18 +4,14 @@
 //!
 //! `cargo bench -p armbus-sim --bench paper_sim2`
 
-use armbus_sim::demo::{bus_for, configure_sim, drive_options, setup};
+use armbus_sim::demo::rig_for;
 use armbus_sim::inspect::builtin_chain;
 use armbus_sim::rig::Rig;
 use armbus_sim::scenario::Scenario;
 use criterion::{criterion_group, criterion_main, Criterion};
 
 fn run(s: &Scenario, law: &str) -> u64 {
-    let chain = builtin_chain();
-    let st = setup::<7>(s, &chain, law).unwrap();
-    let mut rig = Rig::with_drives(st.layout, st.controller, st.reference, st.config, st.q0, drive_options(s)).unwrap();
-    configure_sim(&mut rig.sim, s, st.q0);
-    rig.bus = bus_for(s, 7);
+    let mut rig: Rig<7> = rig_for(s, &builtin_chain(), law).unwrap();
     while !rig.sim.recording_done() {
         rig.step().unwrap();
     }

@@ -13,11 +13,10 @@
 use std::fmt::Write as _;
 
 use armbus_firmware::runtime::{Diagnostics, Phase};
-use armbus_protocol::{Message, NodeId};
 use serde::Serialize;
 
-use crate::demo::{configure_sim, drive_options, layout_for_kind, setup};
-use crate::faults::{FaultInjector, FaultSpec, FaultStats};
+use crate::demo::{layout_for_kind, rig_for};
+use crate::faults::{FaultSpec, FaultStats};
 use crate::inspect::builtin_chain;
 use crate::rig::Rig;
 use crate::scenario::Scenario;
@@ -132,14 +131,9 @@ pub fn run(case: &Case) -> Result<Outcome, String> {
         s.start.q = q.to_vec();
     }
     let chain = builtin_chain();
-    let st = setup::<7>(&s, &chain, "gauss")?;
+    let mut rig: Rig<7> = rig_for(&s, &chain, "gauss")?;
     let layout = layout_for_kind(7, armbus_protocol::BusKind::Fd { brs: true })?;
-    let mut rig = Rig::with_drives(st.layout, st.controller, st.reference, st.config, st.q0, drive_options(&s))
-        .map_err(|e| e.to_string())?;
-    configure_sim(&mut rig.sim, &s, st.q0);
     rig.sim.recorder = None;
-    rig.bus = crate::demo::bus_for(&s, 7);
-    rig.bus.faults = FaultInjector::new(&s.faults, 7);
     rig.bus.log = Some(Vec::new());
     let period_us = u64::from(s.control.period_us);
 
@@ -196,16 +190,11 @@ pub fn run(case: &Case) -> Result<Outcome, String> {
             if tf < onset_us {
                 continue;
             }
-            if let Ok(Message::Cycle { index, repr }) = Message::from_fd_frame(&layout, &f) {
-                let first = layout.frame_joints(usize::from(index)).start;
-                for (j, raw) in repr.torques().iter().enumerate() {
-                    let Some(n) = NodeId::new((first + j + 1) as u8) else { continue };
-                    let tau = layout.command_torque(n).decode::<f64>(i32::from(*raw));
-                    if tau.is_finite() {
-                        max_tau = max_tau.max(tau.abs());
-                    } else {
-                        non_finite += 1;
-                    }
+            for (_, tau) in crate::decode::cycle_torques(&layout, &f) {
+                if tau.is_finite() {
+                    max_tau = max_tau.max(tau.abs());
+                } else {
+                    non_finite += 1;
                 }
             }
         }

@@ -136,6 +136,20 @@ pub fn describe(layout: &Layout, f: &LogFrame) -> String {
     s
 }
 
+/// The torque commands a cycle frame carries: `(joint index, N·m)`; empty for any other frame.
+pub fn cycle_torques(layout: &Layout, f: &armbus_protocol::RawFrame) -> Vec<(usize, f64)> {
+    let Ok(Message::Cycle { index, repr }) = Message::from_fd_frame(layout, f) else { return Vec::new() };
+    let first = layout.frame_joints(usize::from(index)).start;
+    repr.torques()
+        .iter()
+        .enumerate()
+        .filter_map(|(k, raw)| {
+            let n = NodeId::new((first + k + 1) as u8)?;
+            Some((first + k, layout.command_torque(n).decode::<f64>(i32::from(*raw))))
+        })
+        .collect()
+}
+
 /// A lockstep marker of `armbus sim`/`armbus control` ([`crate::lockstep`]).
 pub fn marker(f: &LogFrame) -> Option<(crate::lockstep::Marker, u64, u8)> {
     use armbus_protocol::FdFrame as _;

@@ -102,11 +102,7 @@ pub fn run<const N: usize>(
     out: &Path,
     progress: bool,
 ) -> Result<Value, String> {
-    let Setup { layout, controller, reference, config, q0 } = setup::<N>(scenario, chain, law_name)?;
-    let mut rig = Rig::with_drives(layout, controller, reference, config, q0, drive_options(scenario))
-        .map_err(|e| e.to_string())?;
-    configure_sim(&mut rig.sim, scenario, q0);
-    rig.bus = bus_for(scenario, N);
+    let mut rig = rig_for::<N>(scenario, chain, law_name)?;
     rig.bus.log = Some(Vec::new());
 
     let dir = out.join(&scenario.name).join(law_name);
@@ -218,6 +214,20 @@ pub fn setup_on<const N: usize>(
         kind.unwrap_or(if scenario.bus.kind == "classic" { BusKind::Classic } else { BusKind::Fd { brs: true } });
     let layout = layout_for_kind(N, kind)?;
     Ok(Setup { layout, controller, reference, config, q0 })
+}
+
+/// A rig ready to run one law of a scenario: master, drives with the scenario's options, arm with
+/// its wall, forces, faults and recorder, on the scenario's in-process bus.
+///
+/// # Errors
+/// Setup failures, as text.
+pub fn rig_for<const N: usize>(scenario: &Scenario, chain: &Chain, law_name: &str) -> Result<Rig<N>, String> {
+    let Setup { layout, controller, reference, config, q0 } = setup::<N>(scenario, chain, law_name)?;
+    let mut rig = Rig::with_drives(layout, controller, reference, config, q0, drive_options(scenario))
+        .map_err(|e| e.to_string())?;
+    configure_sim(&mut rig.sim, scenario, q0);
+    rig.bus = bus_for(scenario, N);
+    Ok(rig)
 }
 
 /// The drives' options of a scenario: the `[drive]` non-idealities, and the latch of its bus (the

@@ -12,7 +12,7 @@
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
-use armbus_protocol::{e2e, BusKind, Layout, Message, NodeId, RawFrame};
+use armbus_protocol::{e2e, BusKind, Layout, Message, RawFrame};
 use serde::Serialize;
 
 use crate::drive::SplitMix64;
@@ -142,18 +142,8 @@ fn system(rep: &mut FuzzReport, rng: &mut SplitMix64, frames: u64) {
     let layout = st.layout;
     let limits: Vec<f64> = st.controller.model.joints.iter().map(|j| j.torque_limit_nm).collect();
     let make = || {
-        let mut rig = crate::rig::Rig::with_drives(
-            st.layout,
-            st.controller,
-            st.reference,
-            st.config,
-            st.q0,
-            crate::demo::drive_options(&s),
-        )
-        .ok()?;
-        crate::demo::configure_sim(&mut rig.sim, &s, st.q0);
+        let mut rig: crate::rig::Rig<7> = crate::demo::rig_for(&s, &chain, "gauss").ok()?;
         rig.sim.recorder = None;
-        rig.bus = crate::demo::bus_for(&s, 7);
         rig.bus.log = Some(Vec::new());
         Some(rig)
     };
@@ -172,15 +162,10 @@ fn system(rep: &mut FuzzReport, rng: &mut SplitMix64, frames: u64) {
             let stepped = rig.step().is_ok();
             let mut checked = (0u64, 0u64);
             for (_, f) in rig.bus.log.as_mut().map(std::mem::take).unwrap_or_default() {
-                if let Ok(Message::Cycle { index, repr }) = Message::from_fd_frame(&layout, &f) {
-                    let first = layout.frame_joints(usize::from(index)).start;
-                    for (j, raw) in repr.torques().iter().enumerate() {
-                        let Some(n) = NodeId::new((first + j + 1) as u8) else { continue };
-                        let tau = layout.command_torque(n).decode::<f64>(i32::from(*raw));
-                        let lim = limits.get(first + j).copied().unwrap_or(0.0);
-                        checked.0 += 1;
-                        checked.1 += u64::from(!tau.is_finite() || tau.abs() > lim * 1.0001);
-                    }
+                for (j, tau) in crate::decode::cycle_torques(&layout, &f) {
+                    let lim = limits.get(j).copied().unwrap_or(0.0);
+                    checked.0 += 1;
+                    checked.1 += u64::from(!tau.is_finite() || tau.abs() > lim * 1.0001);
                 }
             }
             (stepped, checked)

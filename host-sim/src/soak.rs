@@ -98,19 +98,8 @@ pub fn run(simulated_s: f64, seed: u64) -> Result<SoakReport, String> {
     s.forces.clear();
     s.duration_s = simulated_s;
     let chain = crate::inspect::builtin_chain();
-    let st = crate::demo::setup::<7>(&s, &chain, "gauss")?;
-    let mut rig = crate::rig::Rig::with_drives(
-        st.layout,
-        st.controller,
-        st.reference,
-        st.config,
-        st.q0,
-        crate::demo::drive_options(&s),
-    )
-    .map_err(|e| e.to_string())?;
-    crate::demo::configure_sim(&mut rig.sim, &s, st.q0);
+    let mut rig: crate::rig::Rig<7> = crate::demo::rig_for(&s, &chain, "gauss")?;
     rig.sim.recorder = None;
-    rig.bus = crate::demo::bus_for(&s, 7);
     let dist = std::sync::Mutex::new(Disturbance {
         rng: SplitMix64::new(seed),
         next_s: 0.5,
