@@ -181,7 +181,11 @@ pub fn serve_drive<T: Transport>(
                 }
                 _ => f,
             };
-            bus.send(&f)?;
+            match bus.send(&f) {
+                // The checker is done and gone.
+                Err(TransportError::Closed) => return Ok(()),
+                other => other?,
+            }
         }
     }
     Ok(())
