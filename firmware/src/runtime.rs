@@ -45,7 +45,8 @@ pub struct RuntimeConfig {
     pub hold_cycles: u8,
     /// Time allowed for every drive's boot heartbeat, µs.
     pub boot_timeout_us: u64,
-    /// Time allowed for one parameter response, µs (protocol: 10 ms).
+    /// Time allowed for one parameter response, µs (protocol: 10 ms), counted from the first
+    /// [`Master::start_cycle`] after the request was queued (the latest the platform flushes it).
     pub param_timeout_us: u64,
     /// Drive watchdog, cycles (written to every drive).
     pub watchdog_cycles: u8,
@@ -185,7 +186,11 @@ const CONFIG_PARAMS: usize = 7;
 struct ConfigCursor {
     joint: usize,
     step: usize,
+    /// When the pending request was (at the latest) put on the bus.
     sent_at: Option<u64>,
+    /// The pending request has been through a [`Master::start_cycle`] (the latest it is flushed);
+    /// until then its timeout has not started.
+    on_wire: bool,
 }
 
 /// The bus master for N joints.
@@ -254,7 +259,7 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
             held: [0; N],
             drive_state: [NodeState::Boot; N],
             booted: 0,
-            cursor: ConfigCursor { joint: 0, step: 0, sent_at: None },
+            cursor: ConfigCursor { joint: 0, step: 0, sent_at: None, on_wire: false },
             enable_sent: false,
             enable_cycles: 0,
             outbox: Deque::new(),
@@ -455,6 +460,7 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
         };
         self.queue(&Message::ParamRequest(node, req));
         self.cursor.sent_at = Some(now_us);
+        self.cursor.on_wire = false;
     }
 
     fn on_param_response(&mut self, now_us: u64, n: NodeId, op: ParamOp, index: u8, status: ParamStatus, value: u32) {
@@ -505,7 +511,12 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
             }
             Phase::Configure => {
                 if let Some(t) = self.cursor.sent_at {
-                    if now_us.saturating_sub(t) > self.config.param_timeout_us {
+                    // A request queued while handling a frame waits for the platform's next flush,
+                    // at the latest the one after this call: its timeout runs from here.
+                    if !self.cursor.on_wire {
+                        self.cursor.on_wire = true;
+                        self.cursor.sent_at = Some(now_us.max(t));
+                    } else if now_us.saturating_sub(t) > self.config.param_timeout_us {
                         let (id, _) = self.config_param(self.cursor.joint, self.cursor.step % CONFIG_PARAMS);
                         let node = u8::try_from(self.cursor.joint + 1).unwrap_or(0);
                         self.safe_stop(StopReason::ConfigFailed { node, index: id as u8 });

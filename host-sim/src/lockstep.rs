@@ -429,6 +429,13 @@ fn wait_until(at: Instant) {
     }
 }
 
+/// Sends what the master has queued.
+fn flush_now<T: Transport, const N: usize>(bus: &mut T, master: &mut Master<f64, N>) -> Result<(), TransportError> {
+    let mut ob = Outbox::default();
+    master.flush(&mut ob);
+    send_all(bus, &ob.0)
+}
+
 /// The controller in real time for `duration`: one cycle every `period_us` of the wall clock.
 ///
 /// # Errors
@@ -456,6 +463,7 @@ pub fn control_realtime<T: Transport, const N: usize>(
         while let Some(f) = bus.recv(Duration::ZERO)? {
             master.handle_frame(us(Instant::now()), &f);
         }
+        flush_now(bus, master)?;
         master.start_cycle(us(now));
         let mut ob = Outbox::default();
         master.flush(&mut ob);
@@ -483,6 +491,9 @@ pub fn control_realtime<T: Transport, const N: usize>(
                 if !f.is_extended() && (0x101..0x180).contains(&f.raw_id()) {
                     last_reply = Some(Instant::now());
                 }
+                // What handling it queued (the next parameter request at bring-up, the stop on a
+                // fault frame) goes out at once, not a period later.
+                flush_now(bus, master)?;
             }
         }
         if cycling && master.replies_received() < N {

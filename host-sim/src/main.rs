@@ -130,6 +130,11 @@ enum Command {
         /// Cycles a missing reply is bridged by the last valid state before the safe stop.
         #[arg(long, default_value_t = 1)]
         hold_cycles: u8,
+        /// Break the master, to see the master conformance suite fail (real time only): none,
+        /// slow-clock, jitters, bad-crc, skips-counter, early-torque, holds-forever,
+        /// ignores-faults, no-gain-check.
+        #[arg(long, default_value = "none")]
+        quirk: String,
     },
     /// The fault campaign: every fault class injected into a bus-rate run; prints the table of
     /// docs/faults.md (detection, state reached, largest torque, non-finite torques, recovery).
@@ -161,16 +166,21 @@ enum Command {
         #[arg(long, default_value_t = 20261213)]
         seed: u64,
     },
-    /// Protocol conformance of a drive on a SocketCAN bus: pass/fail per rule with the section of
+    /// Protocol conformance of a drive or a master: pass/fail per rule with the section of
     /// docs/protocol.md it checks (exit 1 on a failure). `--serve` instead puts the simulated drive
-    /// there (optionally broken by `--quirk`, to see the suite fail).
+    /// on the bus (optionally broken by `--quirk`, to see the suite fail).
     Conformance {
-        /// SocketCAN interface.
+        /// SocketCAN interface, or `in-process` (the simulated drive or the firmware master in a
+        /// thread of this program, on an in-process transport).
         #[arg(long)]
         bus: String,
-        /// What is under test: `drive` (the master role is not written yet).
+        /// What is under test: `drive` (the checker plays the master) or `master` (the checker
+        /// plays every drive, in sessions; see --master-cmd).
         #[arg(long, default_value = "drive")]
         role: String,
+        /// Open a CAN FD socket (a master that cycles in CAN FD, on an FD interface).
+        #[arg(long)]
+        fd: bool,
         /// Node id of the drive.
         #[arg(long, default_value_t = 1)]
         node: u8,
@@ -180,10 +190,30 @@ enum Command {
         /// Serve the simulated drive on the interface for this many seconds instead of checking.
         #[arg(long)]
         serve: Option<u64>,
-        /// With --serve: break the drive (none, no-boot-heartbeat, enables-from-safe-state,
-        /// skips-replies, no-watchdog, accepts-bad-crc, accepts-refused-writes, ignores-estop).
+        /// A broken test double: with --serve, the drive (none, no-boot-heartbeat,
+        /// enables-from-safe-state, skips-replies, no-watchdog, accepts-bad-crc,
+        /// accepts-refused-writes, ignores-estop); with --role master --bus in-process, the master
+        /// (none, slow-clock, jitters, bad-crc, skips-counter, early-torque, holds-forever,
+        /// ignores-faults, no-gain-check).
         #[arg(long, default_value = "none")]
         quirk: String,
+        /// Role master: the shell command that starts the master for each session (it is killed at
+        /// the session's end), e.g. "armbus control --bus vcan0 --scenario S --realtime
+        /// --duration-s 60". Without it the checker asks on the terminal.
+        #[arg(long)]
+        master_cmd: Option<String>,
+        /// Role master, in-process: the master's scenario (built-in name or TOML file).
+        #[arg(long, default_value = "bus-fd-1khz")]
+        scenario: String,
+        /// Role master, in-process: the law (default: the scenario's first).
+        #[arg(long)]
+        law: Option<String>,
+        /// Role master: operational cycles measured for the period and jitter.
+        #[arg(long, default_value_t = 200)]
+        cycles: u32,
+        /// Role master: largest p99 |SYNC interval − T|, µs (default 10 % of T).
+        #[arg(long)]
+        jitter_us: Option<f64>,
         /// Print JSON instead of the report.
         #[arg(long)]
         json: bool,
@@ -321,11 +351,14 @@ fn main() -> ExitCode {
         }
         Command::Demo { scenario, out } => demo(scenario, out),
         Command::Sim { bus, fd, scenario, law, out, realtime, duration_s, substep_us } => {
-            let opts = Opts { substep_us, hold_cycles: 1 };
+            let opts = Opts { substep_us, hold_cycles: 1, quirk: armbus_sim::conformance::MasterQuirk::None };
             two_programs(Role::Sim, &bus, fd, &scenario, law, Some(out), realtime, duration_s, None, opts)
         }
-        Command::Control { bus, fd, scenario, law, out, realtime, duration_s, stats, hold_cycles } => {
-            let opts = Opts { substep_us: 100, hold_cycles };
+        Command::Control { bus, fd, scenario, law, out, realtime, duration_s, stats, hold_cycles, quirk } => {
+            let Some(quirk) = armbus_sim::conformance::MasterQuirk::from_name(&quirk) else {
+                return fail("control", format!("unknown quirk `{quirk}`"));
+            };
+            let opts = Opts { substep_us: 100, hold_cycles, quirk };
             two_programs(Role::Control, &bus, fd, &scenario, law, out, realtime, duration_s, stats, opts)
         }
         Command::Faults { out, json } => {
@@ -379,9 +412,35 @@ fn main() -> ExitCode {
             }
             Err(e) => fail("soak", e),
         },
-        Command::Conformance { bus, role, node, deadline_us, serve, quirk, json } => {
-            conformance(&bus, &role, node, deadline_us, serve, &quirk, json)
-        }
+        Command::Conformance {
+            bus,
+            role,
+            fd,
+            node,
+            deadline_us,
+            serve,
+            quirk,
+            master_cmd,
+            scenario,
+            law,
+            cycles,
+            jitter_us,
+            json,
+        } => conformance(ConformanceArgs {
+            bus,
+            role,
+            fd,
+            node,
+            deadline_us,
+            serve,
+            quirk,
+            master_cmd,
+            scenario,
+            law,
+            cycles,
+            jitter_us,
+            json,
+        }),
         Command::Decode { file, bus, joints, json } => decode(&file, bus, joints, json),
         Command::Dynamics { urdf, tip, fix, q, qd, gravity, json } => dynamics(urdf, tip, fix, q, qd, gravity, json),
         Command::Gains { scenario, period_us, delay_periods, json } => gains(scenario, period_us, delay_periods, json),
@@ -565,41 +624,99 @@ fn demo(scenarios: Vec<String>, out: PathBuf) -> ExitCode {
     }
 }
 
-fn conformance(
-    iface: &str,
-    role: &str,
+struct ConformanceArgs {
+    bus: String,
+    role: String,
+    fd: bool,
     node: u8,
     deadline_us: u64,
     serve: Option<u64>,
-    quirk: &str,
+    quirk: String,
+    master_cmd: Option<String>,
+    scenario: String,
+    law: Option<String>,
+    cycles: u32,
+    jitter_us: Option<f64>,
     json: bool,
-) -> ExitCode {
-    use armbus_sim::conformance::{check_drive, report, serve_drive, Quirk};
-    let Some(n) = armbus_protocol::NodeId::new(node) else {
-        return fail("conformance", "--node must be 1..=31");
+}
+
+fn conformance(a: ConformanceArgs) -> ExitCode {
+    use armbus_sim::conformance::{check_drive, report, serve_drive, Check, Quirk};
+    use std::time::Duration;
+    let in_process = a.bus == "in-process";
+    let checks: Result<Vec<Check>, String> = match a.role.as_str() {
+        "drive" => {
+            let Some(n) = armbus_protocol::NodeId::new(a.node) else {
+                return fail("conformance", "--node must be 1..=31");
+            };
+            let Some(q) = Quirk::from_name(&a.quirk) else {
+                return fail("conformance", format!("unknown drive quirk `{}`", a.quirk));
+            };
+            let deadline = Duration::from_micros(a.deadline_us);
+            if in_process {
+                let (mut drive_end, mut end) = armbus_sim::transport::pair();
+                let secs = a.serve.unwrap_or(600);
+                let server = std::thread::spawn(move || serve_drive(&mut drive_end, n, q, Duration::from_secs(secs)));
+                let r = check_drive(&mut end, n, deadline);
+                drop(end);
+                let _ = server.join();
+                r
+            } else {
+                let mut bus = match armbus_sim::transport::SocketCanBus::open(&a.bus, a.fd) {
+                    Ok(b) => b,
+                    Err(e) => return fail("conformance", format!("{}: {e}", a.bus)),
+                };
+                if let Some(secs) = a.serve {
+                    return match serve_drive(&mut bus, n, q, Duration::from_secs(secs)) {
+                        Ok(()) => ExitCode::SUCCESS,
+                        Err(e) => fail("conformance", e),
+                    };
+                }
+                check_drive(&mut bus, n, deadline)
+            }
+        }
+        "master" => {
+            use armbus_sim::conformance::master::{CommandMaster, InProcessMaster, PromptedMaster};
+            use armbus_sim::conformance::{check_master, MasterCheckOptions, MasterQuirk};
+            let Some(q) = MasterQuirk::from_name(&a.quirk) else {
+                return fail("conformance", format!("unknown master quirk `{}`", a.quirk));
+            };
+            let mut o = MasterCheckOptions::r2();
+            o.cycles = a.cycles;
+            o.jitter_us = a.jitter_us;
+            if in_process {
+                let s = match armbus_sim::scenario::Scenario::load(&a.scenario) {
+                    Ok(s) => s,
+                    Err(e) => return fail("conformance", e),
+                };
+                let law = a.law.clone().unwrap_or_else(|| s.control.laws.first().cloned().unwrap_or_default());
+                let (mut m, mut end) = InProcessMaster::new(s, &law, q);
+                check_master(&mut end, &mut m, &o)
+            } else {
+                if q != MasterQuirk::None {
+                    return fail(
+                        "conformance",
+                        "--quirk breaks the in-process master; on a SocketCAN bus give it to `armbus control --quirk`",
+                    );
+                }
+                let mut bus = match armbus_sim::transport::SocketCanBus::open(&a.bus, a.fd) {
+                    Ok(b) => b,
+                    Err(e) => return fail("conformance", format!("{}: {e}", a.bus)),
+                };
+                match &a.master_cmd {
+                    Some(cmd) => check_master(&mut bus, &mut CommandMaster::new(cmd), &o),
+                    None => {
+                        o.bring_up_timeout = Duration::from_secs(120);
+                        check_master(&mut bus, &mut PromptedMaster, &o)
+                    }
+                }
+            }
+        }
+        other => return fail("conformance", format!("role `{other}`: `drive` or `master`")),
     };
-    if role != "drive" {
-        return fail(
-            "conformance",
-            format!("role `{role}`: only `drive` is implemented (the master rules are not yet)"),
-        );
-    }
-    let Some(q) = Quirk::from_name(quirk) else {
-        return fail("conformance", format!("unknown quirk `{quirk}`"));
-    };
-    let mut bus = match armbus_sim::transport::SocketCanBus::open(iface, false) {
-        Ok(b) => b,
-        Err(e) => return fail("conformance", format!("{iface}: {e}")),
-    };
-    if let Some(secs) = serve {
-        return match serve_drive(&mut bus, n, q, std::time::Duration::from_secs(secs)) {
-            Ok(()) => ExitCode::SUCCESS,
-            Err(e) => fail("conformance", e),
-        };
-    }
-    match check_drive(&mut bus, n, std::time::Duration::from_micros(deadline_us)) {
+    match checks {
         Ok(checks) => {
-            if json {
+            if a.json {
                 println!("{}", serde_json::to_string_pretty(&checks).unwrap_or_default());
             } else {
                 print!("{}", report(&checks));
@@ -618,6 +735,7 @@ fn conformance(
 struct Opts {
     substep_us: u32,
     hold_cycles: u8,
+    quirk: armbus_sim::conformance::MasterQuirk,
 }
 
 #[derive(Clone, Copy, PartialEq)]
@@ -729,7 +847,12 @@ fn run_control<const N: usize>(
     fd: bool,
     opts: Opts,
 ) -> Result<serde_json::Value, String> {
-    let o = armbus_sim::twoproc::ControlOptions { stats: stats.map(Into::into), fd, hold_cycles: opts.hold_cycles };
+    let o = armbus_sim::twoproc::ControlOptions {
+        stats: stats.map(Into::into),
+        fd,
+        hold_cycles: opts.hold_cycles,
+        quirk: opts.quirk,
+    };
     armbus_sim::twoproc::control::<_, N>(bus, s, chain, law, out, pace, &o)
 }
 

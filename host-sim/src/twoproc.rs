@@ -15,6 +15,8 @@ use serde_json::{json, Value};
 
 use armbus_protocol::BusKind;
 
+use crate::conformance::master::QuirkyTransport;
+use crate::conformance::MasterQuirk;
 use crate::demo::{configure_sim, drive_options, runtime_json, setup, setup_on, sim_summary, Setup};
 use crate::lockstep::{control_lockstep, control_realtime, serve_lockstep, serve_realtime};
 use crate::plant::Plant;
@@ -41,11 +43,13 @@ pub struct ControlOptions {
     pub fd: bool,
     /// Cycles a missing reply may be bridged by the last valid state (the runtime's k, default 1).
     pub hold_cycles: u8,
+    /// A broken master, for testing the conformance suite (real time only; default none).
+    pub quirk: MasterQuirk,
 }
 
 impl Default for ControlOptions {
     fn default() -> Self {
-        Self { stats: None, fd: true, hold_cycles: 1 }
+        Self { stats: None, fd: true, hold_cycles: 1, quirk: MasterQuirk::None }
     }
 }
 
@@ -135,6 +139,7 @@ pub fn control<T: Transport, const N: usize>(
         (scenario.bus.kind == "ideal").then_some(if options.fd { BusKind::Fd { brs: true } } else { BusKind::Classic });
     let Setup { layout, controller, reference, mut config, .. } = setup_on::<N>(scenario, chain, law, kind)?;
     config.hold_cycles = options.hold_cycles;
+    let clock_us = options.quirk.configure(&mut config);
     let mut master = Master::new(layout, controller, reference, config).map_err(|e| e.to_string())?;
     let period_us = u64::from(config.period_us);
     let mut report = match pace {
@@ -143,7 +148,13 @@ pub fn control<T: Transport, const N: usize>(
             json!({ "lockstep": o })
         }
         Pace::Realtime(d) => {
-            let s = control_realtime(bus, &mut master, period_us, d).map_err(|e| e.to_string())?;
+            let s = if options.quirk.on_frames() {
+                let mut q = QuirkyTransport::new(bus, options.quirk, clock_us);
+                control_realtime(&mut q, &mut master, clock_us, d)
+            } else {
+                control_realtime(bus, &mut master, clock_us, d)
+            }
+            .map_err(|e| e.to_string())?;
             let v = json!(s);
             if let Some(p) = &options.stats {
                 std::fs::write(p, serde_json::to_string_pretty(&v).unwrap_or_default())
@@ -158,6 +169,9 @@ pub fn control<T: Transport, const N: usize>(
         o.insert("runtime".into(), runtime_json(&master));
         o.insert("transport".into(), json!(bus.stats()));
         o.insert("hold_cycles".into(), json!(options.hold_cycles));
+        if options.quirk != MasterQuirk::None {
+            o.insert("quirk".into(), json!(format!("{:?}", options.quirk)));
+        }
     }
     if let Some(out) = out {
         let dir = run_dir(out, scenario, law)?;

@@ -89,7 +89,7 @@ fn real_time_pair_runs_at_the_bus_rate_and_reports_cycle_statistics() {
         "gauss",
         None,
         Pace::Realtime(d),
-        &ControlOptions { stats: Some(stats.clone()), fd: true, hold_cycles: 5 },
+        &ControlOptions { stats: Some(stats.clone()), fd: true, hold_cycles: 5, ..Default::default() },
     )
     .unwrap();
     drop(b);

@@ -42,6 +42,15 @@ case ${1:-} in
     done
     ;;
   realtime)
+    # The master conformance suite on vcan0: the firmware master (armbus control in real time,
+    # 100 Hz, a fresh process per session) conforms, and a broken one fails exactly its rule.
+    # Jitter budget 8 ms: an emulated CPU (p99 measured 0.7-3.2 ms, outliers near a period).
+    for q in none skips-counter; do
+      "$B" conformance --bus vcan0 --role master --jitter-us 8000 \
+        --master-cmd "$B control --bus vcan0 --scenario tests/conformance/master-100hz.toml --realtime --duration-s 120 --quirk $q" \
+        > "$O/conformance-master-$q.txt" 2> "$O/conformance-master-$q.err"
+      echo "conformance vs master ($q): rc=$? $(tail -1 "$O/conformance-master-$q.txt")"
+    done
     # bus-fd-1khz in real time for ${RT_SECONDS:-60} s: the simulator SYNC-driven, the controller on
     # its clock with real-time priority (as a Linux controller would run).
     s=${RT_SECONDS:-60}

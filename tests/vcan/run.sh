@@ -7,7 +7,9 @@
 #  2. candump -L captures of bus-classic-500hz and bus-fd-1khz (1 s each): `armbus decode` reads
 #     them with no malformed frame, and Python cantools decodes them with docs/armbus.dbc to the
 #     same value as armbus, signal by signal (tests/vcan/dbc_check.py);
-#  3. bus-fd-1khz in real time for 60 s (in a second VM, in parallel): cycle statistics into
+#  3. the conformance suite on vcan0: drive role against the simulated drive (and a broken one);
+#     master role against `armbus control` in real time (and a broken one);
+#  4. bus-fd-1khz in real time for 60 s (in a second VM, in parallel): cycle statistics into
 #     rt-stats.json.
 # Results go to ${ARMBUS_VCAN_OUT:-target/vcan}. Needs: can-utils, python3-venv (installed here).
 set -euo pipefail
@@ -75,6 +77,14 @@ if grep -q "^7 rules, 7 passed, 0 failed" "$OUT/lockstep/conformance-none.txt" \
    && [ "$(grep -c '^FAIL' "$OUT/lockstep/conformance-accepts-bad-crc.txt")" = 1 ]; then
   echo "PASS: drive conformance on vcan0 (simulated drive 7/7; accepts-bad-crc fails only malformed-rejected)"
 else echo "FAIL: drive conformance on vcan0"; cat "$OUT/lockstep/conformance-"*.txt; fail=1; fi
+
+R=$OUT/realtime
+if grep -q "^8 rules, 8 passed, 0 failed" "$R/conformance-master-none.txt" \
+   && grep -q "^FAIL cycle-counters" "$R/conformance-master-skips-counter.txt" \
+   && [ "$(grep -c '^FAIL' "$R/conformance-master-skips-counter.txt")" = 1 ]; then
+  echo "PASS: master conformance on vcan0 (firmware master 8/8; skips-counter fails only cycle-counters)"
+  grep -A1 "^PASS cycle-jitter\|^PASS safe-stop" "$R/conformance-master-none.txt" | grep -v "^--" | sed 's/^/  /'
+else echo "FAIL: master conformance on vcan0"; cat "$R/conformance-master-"*; fail=1; fi
 
 cat "$OUT/realtime.txt" | tail -3
 if [ $rrc = 0 ] && [ -s "$OUT/realtime/rt-stats.json" ]; then

@@ -14,8 +14,8 @@ use armbus_protocol::wire::acyclic::{EmergencyStopRepr, StopReason};
 use armbus_protocol::wire::cycle::CycleRepr;
 use armbus_protocol::wire::param::{ParamOp, ParamRequestRepr};
 use armbus_protocol::{BusKind, Layout, Message, NodeId, RawFrame, Target};
-use serde::Serialize;
 
+use super::Check;
 use crate::drive::{DriveOptions, JointSense, SimDrive};
 use crate::transport::{Transport, TransportError};
 
@@ -194,21 +194,6 @@ pub fn serve_drive<T: Transport>(
 /// The control period the checker configures, µs.
 pub const CHECK_PERIOD_US: u32 = 10_000;
 
-/// One rule's result.
-#[derive(Debug, Clone, Serialize)]
-pub struct Check {
-    /// Short name.
-    pub name: &'static str,
-    /// The section of `docs/protocol.md`.
-    pub section: &'static str,
-    /// What it checks.
-    pub rule: &'static str,
-    /// Passed.
-    pub pass: bool,
-    /// What was seen.
-    pub detail: String,
-}
-
 /// The checker: the master's side of one drive.
 struct Tester<'a, T: Transport> {
     bus: &'a mut T,
@@ -254,13 +239,17 @@ impl<T: Transport> Tester<'_, T> {
         self.send(&Message::NodeCommand(Target::Node(self.node), c))
     }
 
+    /// A parameter request and its response. Waits up to a second (an emulated machine stalls for
+    /// tens of ms) after draining what is waiting, so that a late answer to an earlier request is
+    /// not taken for this one's.
     fn param(&mut self, op: ParamOp, id: ParamId, value: u32) -> Result<Option<(ParamStatus, u32)>, String> {
+        while self.bus.recv(Duration::ZERO).map_err(|e| e.to_string())?.is_some() {}
         self.send(&Message::ParamRequest(self.node, ParamRequestRepr { op, index: id as u8, value }))?;
         let t0 = Instant::now();
-        while t0.elapsed() < Duration::from_millis(100) {
+        while t0.elapsed() < Duration::from_secs(1) {
             if let Some(f) = self.bus.recv(Duration::from_millis(10)).map_err(|e| e.to_string())? {
                 if let Ok(Message::ParamResponse(n, r)) = Message::from_fd_frame(&self.layout, &f) {
-                    if n == self.node && r.index == id as u8 {
+                    if n == self.node && r.index == id as u8 && r.op == op {
                         return Ok(Some((r.status, r.value)));
                     }
                 }
@@ -283,8 +272,10 @@ impl<T: Transport> Tester<'_, T> {
             let repr = CycleRepr::new(self.counter, &t[..n]).map_err(|e| e.to_string())?;
             self.send(&Message::Cycle { index: k as u8, repr })?;
         }
-        let node = self.node;
-        self.collect_until(wait, |m| matches!(m, Message::State(n, _) if *n == node))
+        // This cycle's reply: the counter's low four bits (§3.2); a late reply to an earlier cycle
+        // is not taken for it.
+        let (node, c) = (self.node, self.counter & 0x0F);
+        self.collect_until(wait, |m| matches!(m, Message::State(n, s) if *n == node && s.counter == c))
     }
 
     /// The drive's state and measured torque (raw) from its reply: up to three cycles, each
@@ -293,8 +284,9 @@ impl<T: Transport> Tester<'_, T> {
         let node = self.node;
         for _ in 0..3 {
             let v = self.cycle(0, Duration::from_millis(2))?;
+            let c = self.counter & 0x0F;
             let seen = v.iter().find_map(|(_, m)| match m {
-                Message::State(n, s) if *n == node => Some((s.state, s.torque_raw)),
+                Message::State(n, s) if *n == node && s.counter == c => Some((s.state, s.torque_raw)),
                 _ => None,
             });
             if seen.is_some() {
@@ -355,7 +347,8 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
     let mut worst = Duration::ZERO;
     for _ in 0..100 {
         let v = t.cycle(0, period)?;
-        match v.iter().find(|(_, m)| matches!(m, Message::State(n, _) if *n == node)) {
+        let c = t.counter & 0x0F;
+        match v.iter().find(|(_, m)| matches!(m, Message::State(n, s) if *n == node && s.counter == c)) {
             Some((d, _)) => {
                 worst = worst.max(*d);
                 late += usize::from(*d > deadline);
@@ -396,7 +389,7 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
     // large torque must not change the applied torque, and must be counted.
     t.command(NodeCommand::Enable)?;
     let _ = t.observe()?;
-    let before = t.param(ParamOp::Read, ParamId::E2eErrorCount, 0)?.map(|x| x.1).unwrap_or(0);
+    let before = t.param(ParamOp::Read, ParamId::E2eErrorCount, 0)?.map(|x| x.1);
     t.counter = t.counter.wrapping_add(1);
     let (k_drive, slot) = t.layout.cycle_slot(node);
     let mut torques = [0i16; 3];
@@ -419,13 +412,13 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
     t.bus.send(&bad).map_err(|e| e.to_string())?;
     // The next valid cycle at once (frames are taken in order; no pause for the watchdog).
     let seen = t.observe()?;
-    let after = t.param(ParamOp::Read, ParamId::E2eErrorCount, 0)?.map(|x| x.1).unwrap_or(0);
+    let after = t.param(ParamOp::Read, ParamId::E2eErrorCount, 0)?.map(|x| x.1);
     push(
         "malformed-rejected",
         "§4, §10",
         "a cycle frame with a bad CRC is counted and its torque never applied (the drive stays operational)",
-        after > before && seen == Some((NodeState::Operational, 0)),
-        format!("e2e_error_count {before} → {after}; state and measured torque (raw) after it {seen:?}"),
+        matches!((before, after), (Some(b), Some(a)) if a > b) && seen == Some((NodeState::Operational, 0)),
+        format!("e2e_error_count {before:?} → {after:?}; state and measured torque (raw) after it {seen:?}"),
     );
 
     // Watchdog: stop cycling in operational; safe state with fault watchdog within watchdog_cycles + 1.
@@ -457,22 +450,4 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
     );
     t.command(NodeCommand::ResetFault)?;
     Ok(out)
-}
-
-/// The report as text: one line per rule.
-pub fn report(checks: &[Check]) -> String {
-    let mut s = String::new();
-    for c in checks {
-        s.push_str(&format!(
-            "{} {:<20} {:<12} {}\n      {}\n",
-            if c.pass { "PASS" } else { "FAIL" },
-            c.name,
-            c.section,
-            c.rule,
-            c.detail
-        ));
-    }
-    let failed = checks.iter().filter(|c| !c.pass).count();
-    s.push_str(&format!("{} rules, {} passed, {failed} failed\n", checks.len(), checks.len() - failed));
-    s
 }

@@ -1,4 +1,4 @@
-//! The drive conformance suite against the simulated drive (every rule passes) and against the
+//! The drive rules against the simulated drive (every rule passes) and against the
 //! broken test doubles (each fails exactly the rule it breaks), over the in-process transport;
 //! `armbus conformance --bus IFACE --role drive` runs the same checks on SocketCAN.
 
@@ -21,6 +21,7 @@ fn run(quirk: Quirk) -> Vec<armbus_sim::conformance::Check> {
 
 #[test]
 fn the_simulated_drive_conforms() {
+    let _one_at_a_time = crate::serial();
     let checks = run(Quirk::None);
     eprint!("{}", report(&checks));
     assert!(checks.len() >= 7);
@@ -29,6 +30,7 @@ fn the_simulated_drive_conforms() {
 
 #[test]
 fn each_broken_drive_fails_exactly_its_rule() {
+    let _one_at_a_time = crate::serial();
     for q in Quirk::BROKEN {
         let checks = run(q);
         let failed: Vec<&str> = checks.iter().filter(|c| !c.pass).map(|c| c.name).collect();

@@ -1,0 +1,927 @@
+//! Protocol conformance of a bus master (`armbus conformance --bus IFACE --role master`): the
+//! checker plays every drive (simulated drives on a clamped arm: a fixed measured pose, zero
+//! velocity) and watches what the master puts on the bus, against `docs/protocol.md` §6.5.
+//!
+//! A master cannot be told over the bus to start again, so the checker runs **sessions**, and the
+//! [`MasterUnderTest`] starts a fresh master for each and stops it after: a shell command
+//! ([`CommandMaster`], e.g. `armbus control ...` or a probe's reset), a person at a prompt
+//! ([`PromptedMaster`]), or the firmware master in a thread of this process ([`InProcessMaster`]).
+//!
+//! | session | the drives | rules |
+//! |---|---|---|
+//! | `nominal` | answer every SYNC; after [`MasterCheckOptions::cycles`] operational cycles the last drive goes silent | cycle-period, cycle-jitter, no-torque-before-enable, safe-stop-silent-drive |
+//! | `fault` | after 20 operational cycles the last drive reports fault `over_temperature` | safe-stop-drive-fault |
+//! | `gains` | report the singular pose: the master's gain check must fail | refuses-failing-gains |
+//!
+//! `well-formed` and `cycle-counters` are checked over every frame of every session.
+//!
+//! [`MasterQuirk`] breaks the firmware master one rule at a time (a wrapper around its transport,
+//! or a setting): the test doubles with which the suite is itself tested.
+
+use std::io::BufRead;
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use armbus_firmware::runtime::RuntimeConfig;
+use armbus_protocol::node::{FaultCode, NodeCommand, NodeState};
+use armbus_protocol::params::{ParamId, ParamValue};
+use armbus_protocol::wire::acyclic::HeartbeatRepr;
+use armbus_protocol::wire::state::StateRepr;
+use armbus_protocol::{BusKind, Layout, Message, NodeId, RawFrame, Target};
+
+use super::Check;
+use crate::drive::{DriveOptions, JointSense, SimDrive};
+use crate::scenario::Scenario;
+use crate::transport::{pair, ChannelEnd, Transport, TransportError, TransportStats};
+
+/// A deliberately broken master (for testing the suite): the firmware master with one rule broken.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MasterQuirk {
+    /// Conforming.
+    None,
+    /// Its clock runs 5 % slow: cycles 1.05 T apart while it tells the drives T.
+    SlowClock,
+    /// Every fourth SYNC goes out T/2 late.
+    Jitters,
+    /// One cycle frame in every 50 cycles has a wrong CRC.
+    BadCrc,
+    /// Every 40th cycle the counter skips a value.
+    SkipsCounter,
+    /// Puts a torque in the cycle frames before it has enabled the drives.
+    EarlyTorque,
+    /// Bridges a missing reply for 255 cycles instead of stopping.
+    HoldsForever,
+    /// Does not see drive faults (drops fault frames, reads a faulted drive as operational).
+    IgnoresFaults,
+    /// Enables without the gain check.
+    NoGainCheck,
+}
+
+impl MasterQuirk {
+    /// Every broken behaviour.
+    pub const BROKEN: [MasterQuirk; 8] = [
+        MasterQuirk::SlowClock,
+        MasterQuirk::Jitters,
+        MasterQuirk::BadCrc,
+        MasterQuirk::SkipsCounter,
+        MasterQuirk::EarlyTorque,
+        MasterQuirk::HoldsForever,
+        MasterQuirk::IgnoresFaults,
+        MasterQuirk::NoGainCheck,
+    ];
+
+    /// The quirk of a name (`none`, `slow-clock`, `jitters`, `bad-crc`, `skips-counter`,
+    /// `early-torque`, `holds-forever`, `ignores-faults`, `no-gain-check`).
+    pub fn from_name(s: &str) -> Option<Self> {
+        Some(match s {
+            "none" => MasterQuirk::None,
+            "slow-clock" => MasterQuirk::SlowClock,
+            "jitters" => MasterQuirk::Jitters,
+            "bad-crc" => MasterQuirk::BadCrc,
+            "skips-counter" => MasterQuirk::SkipsCounter,
+            "early-torque" => MasterQuirk::EarlyTorque,
+            "holds-forever" => MasterQuirk::HoldsForever,
+            "ignores-faults" => MasterQuirk::IgnoresFaults,
+            "no-gain-check" => MasterQuirk::NoGainCheck,
+            _ => return None,
+        })
+    }
+
+    /// The check this quirk must fail.
+    pub const fn breaks(self) -> &'static str {
+        match self {
+            MasterQuirk::None => "",
+            MasterQuirk::SlowClock => "cycle-period",
+            MasterQuirk::Jitters => "cycle-jitter",
+            MasterQuirk::BadCrc => "well-formed",
+            MasterQuirk::SkipsCounter => "cycle-counters",
+            MasterQuirk::EarlyTorque => "no-torque-before-enable",
+            MasterQuirk::HoldsForever => "safe-stop-silent-drive",
+            MasterQuirk::IgnoresFaults => "safe-stop-drive-fault",
+            MasterQuirk::NoGainCheck => "refuses-failing-gains",
+        }
+    }
+
+    /// Applies the quirk's settings to the master's configuration; returns the period its clock
+    /// runs at, µs (the configured one unless the clock is slow).
+    pub fn configure(self, config: &mut RuntimeConfig) -> u64 {
+        match self {
+            MasterQuirk::HoldsForever => config.hold_cycles = u8::MAX,
+            MasterQuirk::NoGainCheck => config.gain_check = false,
+            _ => {}
+        }
+        let p = u64::from(config.period_us);
+        if self == MasterQuirk::SlowClock {
+            p + p / 20
+        } else {
+            p
+        }
+    }
+
+    /// Whether the quirk acts on the frames (then the master's transport is wrapped in a
+    /// [`QuirkyTransport`]).
+    pub const fn on_frames(self) -> bool {
+        matches!(
+            self,
+            MasterQuirk::Jitters
+                | MasterQuirk::BadCrc
+                | MasterQuirk::SkipsCounter
+                | MasterQuirk::EarlyTorque
+                | MasterQuirk::IgnoresFaults
+        )
+    }
+}
+
+/// Whether `f` is a cycle frame, and its index in the cycle (0: the SYNC).
+fn cycle_index(f: &RawFrame) -> Option<u8> {
+    if f.is_extended() {
+        return None;
+    }
+    match f.raw_id() {
+        0x080 => Some(0),
+        id @ 0x081..=0x0FF => Some((id - 0x081) as u8),
+        _ => None,
+    }
+}
+
+/// The master's transport with a [`MasterQuirk`] acting on the frames it sends or receives.
+#[derive(Debug)]
+pub struct QuirkyTransport<'a, T: Transport> {
+    inner: &'a mut T,
+    quirk: MasterQuirk,
+    period_us: u64,
+    cycle_frames: u64,
+    syncs: u64,
+    counter_skip: u8,
+    enabled: bool,
+}
+
+impl<'a, T: Transport> QuirkyTransport<'a, T> {
+    /// Wraps `inner`; `period_us` is the master's period (for [`MasterQuirk::Jitters`]).
+    pub fn new(inner: &'a mut T, quirk: MasterQuirk, period_us: u64) -> Self {
+        Self { inner, quirk, period_us, cycle_frames: 0, syncs: 0, counter_skip: 0, enabled: false }
+    }
+
+    fn rewrite(f: &RawFrame, edit: impl FnOnce(&mut [u8])) -> RawFrame {
+        let mut data = [0u8; 64];
+        let n = f.payload().len();
+        data[..n].copy_from_slice(f.payload());
+        edit(&mut data[..n]);
+        RawFrame::new_standard(f.raw_id() as u16, &data[..n], f.fd(), f.brs()).unwrap_or(*f)
+    }
+
+    /// A drive's frame as the broken master reads it: fault frames dropped, a state reply or a
+    /// heartbeat in fault read as operational.
+    fn hide_fault(f: RawFrame) -> Option<RawFrame> {
+        let lay = Layout::r2(if f.fd() { BusKind::Fd { brs: f.brs() } } else { BusKind::Classic });
+        match Message::from_fd_frame(&lay, &f) {
+            Ok(Message::Fault(..)) => None,
+            Ok(Message::State(n, s)) if s.state == NodeState::Fault => {
+                let s = StateRepr { state: NodeState::Operational, ..s };
+                Some(Message::State(n, s).to_raw(&lay).unwrap_or(f))
+            }
+            Ok(Message::Heartbeat(n, h)) if h.state == NodeState::Fault => {
+                let h = HeartbeatRepr { state: NodeState::Operational, fault: FaultCode::None };
+                Some(Message::Heartbeat(n, h).to_raw(&lay).unwrap_or(f))
+            }
+            _ => Some(f),
+        }
+    }
+}
+
+impl<T: Transport> Transport for QuirkyTransport<'_, T> {
+    fn send(&mut self, frame: &RawFrame) -> Result<(), TransportError> {
+        let mut f = *frame;
+        if !f.is_extended() && f.raw_id() == 0x200 && f.payload().first() == Some(&(NodeCommand::Enable as u8)) {
+            self.enabled = true;
+        }
+        if !f.is_extended()
+            && (0x201..0x280).contains(&f.raw_id())
+            && f.payload().first() == Some(&(NodeCommand::Enable as u8))
+        {
+            self.enabled = true;
+        }
+        if let Some(index) = cycle_index(&f) {
+            self.cycle_frames += 1;
+            if index == 0 {
+                self.syncs += 1;
+            }
+            let id = f.raw_id() as u16;
+            match self.quirk {
+                MasterQuirk::Jitters if index == 0 && self.syncs.is_multiple_of(4) => {
+                    std::thread::sleep(Duration::from_micros(self.period_us / 2));
+                }
+                // The FD frame, or classic frame 1, of every 50th cycle: one rejected frame, which
+                // a drive rides through (three in a row would stop it, §4).
+                MasterQuirk::BadCrc if (id == 0x080 || index == 1) && self.syncs.is_multiple_of(50) => {
+                    f = Self::rewrite(&f, |d| d[0] ^= 0x55);
+                }
+                MasterQuirk::SkipsCounter => {
+                    if index == 0 && self.syncs.is_multiple_of(40) {
+                        self.counter_skip = self.counter_skip.wrapping_add(1);
+                    }
+                    let skip = self.counter_skip;
+                    f = Self::rewrite(&f, |d| {
+                        if let Some(c) = d.get_mut(1) {
+                            *c = c.wrapping_add(skip);
+                        }
+                        armbus_protocol::e2e::fill(id, d);
+                    });
+                }
+                MasterQuirk::EarlyTorque if !self.enabled => {
+                    f = Self::rewrite(&f, |d| {
+                        if let Some(t) = d.get_mut(2..4) {
+                            t.copy_from_slice(&100i16.to_le_bytes());
+                        }
+                        armbus_protocol::e2e::fill(id, d);
+                    });
+                }
+                _ => {}
+            }
+        }
+        self.inner.send(&f)
+    }
+
+    fn recv(&mut self, timeout: Duration) -> Result<Option<RawFrame>, TransportError> {
+        if self.quirk == MasterQuirk::SkipsCounter {
+            // The replies carry the skipped counter; the master, which skipped it, expects them so
+            // (its own reply check must not be what fails).
+            let skip = self.counter_skip;
+            return Ok(self.inner.recv(timeout)?.map(|f| match f.raw_id() {
+                id @ 0x101..=0x17F if !f.is_extended() => Self::rewrite(&f, |d| {
+                    if let Some(b) = d.get_mut(1) {
+                        *b = (*b & 0xF0) | ((*b & 0x0F).wrapping_sub(skip) & 0x0F);
+                    }
+                    armbus_protocol::e2e::fill(id as u16, d);
+                }),
+                _ => f,
+            }));
+        }
+        if self.quirk != MasterQuirk::IgnoresFaults {
+            return self.inner.recv(timeout);
+        }
+        let t0 = Instant::now();
+        loop {
+            let left = timeout.saturating_sub(t0.elapsed());
+            match self.inner.recv(left)? {
+                Some(f) => {
+                    if let Some(g) = Self::hide_fault(f) {
+                        return Ok(Some(g));
+                    }
+                }
+                None => return Ok(None),
+            }
+            if t0.elapsed() >= timeout {
+                return Ok(None);
+            }
+        }
+    }
+
+    fn stats(&self) -> TransportStats {
+        self.inner.stats()
+    }
+}
+
+/// Starts and stops the master under test, once per session.
+pub trait MasterUnderTest {
+    /// Starts a fresh master (power-on, launch or reset) for session `session`.
+    ///
+    /// # Errors
+    /// It could not be started, as text.
+    fn start(&mut self, session: &str) -> Result<(), String>;
+
+    /// Stops it: the session is over.
+    ///
+    /// # Errors
+    /// It could not be stopped, as text.
+    fn stop(&mut self) -> Result<(), String>;
+}
+
+/// A master started by a shell command (`sh -c`) and stopped by killing it.
+#[derive(Debug)]
+pub struct CommandMaster {
+    command: String,
+    child: Option<Child>,
+}
+
+impl CommandMaster {
+    /// The master that `command` runs (its standard output is discarded, its errors shown).
+    pub fn new(command: &str) -> Self {
+        Self { command: command.into(), child: None }
+    }
+}
+
+impl MasterUnderTest for CommandMaster {
+    fn start(&mut self, _session: &str) -> Result<(), String> {
+        let child = Command::new("sh")
+            .arg("-c")
+            .arg(format!("exec {}", self.command))
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .spawn()
+            .map_err(|e| format!("{}: {e}", self.command))?;
+        self.child = Some(child);
+        Ok(())
+    }
+
+    fn stop(&mut self) -> Result<(), String> {
+        if let Some(mut c) = self.child.take() {
+            // It may have ended by itself; killing a finished child is not an error here.
+            let _ = c.kill();
+            c.wait().map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    }
+}
+
+impl Drop for CommandMaster {
+    fn drop(&mut self) {
+        let _ = self.stop();
+    }
+}
+
+/// A master that a person starts and stops when asked (on standard error; Enter on standard input
+/// confirms a stop).
+#[derive(Debug, Default)]
+pub struct PromptedMaster;
+
+impl MasterUnderTest for PromptedMaster {
+    fn start(&mut self, session: &str) -> Result<(), String> {
+        eprintln!("conformance: session `{session}`: start (or reset) the master now");
+        Ok(())
+    }
+
+    fn stop(&mut self) -> Result<(), String> {
+        eprintln!("conformance: session over: stop the master, then press Enter");
+        let mut line = String::new();
+        std::io::stdin().lock().read_line(&mut line).map_err(|e| e.to_string())?;
+        Ok(())
+    }
+}
+
+/// An in-process transport end that reads as closed once `stop` is set (ends a master thread).
+#[derive(Debug)]
+struct Stoppable {
+    end: ChannelEnd,
+    stop: Arc<AtomicBool>,
+}
+
+impl Transport for Stoppable {
+    fn send(&mut self, frame: &RawFrame) -> Result<(), TransportError> {
+        if self.stop.load(Ordering::Relaxed) {
+            return Err(TransportError::Closed);
+        }
+        self.end.send(frame)
+    }
+
+    fn recv(&mut self, timeout: Duration) -> Result<Option<RawFrame>, TransportError> {
+        if self.stop.load(Ordering::Relaxed) {
+            return Err(TransportError::Closed);
+        }
+        // Short waits, so that a stop is seen promptly.
+        self.end.recv(timeout.min(Duration::from_millis(5)))
+    }
+
+    fn stats(&self) -> TransportStats {
+        self.end.stats()
+    }
+}
+
+/// The firmware master (`armbus control`'s, real time) in a thread, on an in-process transport.
+#[derive(Debug)]
+pub struct InProcessMaster {
+    scenario: Scenario,
+    law: String,
+    quirk: MasterQuirk,
+    end: Option<ChannelEnd>,
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<ChannelEnd>>,
+}
+
+impl InProcessMaster {
+    /// The master of `scenario` with `law`, broken by `quirk`; returns it and the checker's end of
+    /// the transport.
+    pub fn new(scenario: Scenario, law: &str, quirk: MasterQuirk) -> (Self, ChannelEnd) {
+        let (a, b) = pair();
+        let m = Self {
+            scenario,
+            law: law.into(),
+            quirk,
+            end: Some(a),
+            stop: Arc::new(AtomicBool::new(false)),
+            thread: None,
+        };
+        (m, b)
+    }
+}
+
+impl MasterUnderTest for InProcessMaster {
+    fn start(&mut self, _session: &str) -> Result<(), String> {
+        let end = self.end.take().ok_or("the master is already running")?;
+        self.stop.store(false, Ordering::Relaxed);
+        let stop = Arc::clone(&self.stop);
+        let (scenario, law, quirk) = (self.scenario.clone(), self.law.clone(), self.quirk);
+        let fd = scenario.bus.kind == "fd";
+        self.thread = Some(std::thread::spawn(move || {
+            let mut t = Stoppable { end, stop };
+            let a = &scenario.arm;
+            let Ok(chain) = crate::inspect::arm(a.urdf.as_deref(), a.tip.as_deref(), &a.fix) else {
+                return t.end;
+            };
+            let opts = crate::twoproc::ControlOptions { fd, quirk, ..Default::default() };
+            let pace = crate::twoproc::Pace::Realtime(Duration::from_secs(3600));
+            // Ends with "the other end closed" when stopped; anything else shows in the report.
+            let _ = crate::twoproc::control::<_, 7>(&mut t, &scenario, &chain, &law, None, pace, &opts);
+            t.end
+        }));
+        Ok(())
+    }
+
+    fn stop(&mut self) -> Result<(), String> {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(h) = self.thread.take() {
+            self.end = Some(h.join().map_err(|_| "the master thread panicked")?);
+        }
+        Ok(())
+    }
+}
+
+/// Settings of the master checks.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MasterCheckOptions {
+    /// The pose the drives report in the `nominal` and `fault` sessions, rad (one per drive).
+    pub pose_rad: Vec<f64>,
+    /// The pose of the `gains` session, at which the master's gain check must fail, rad.
+    pub singular_pose_rad: Vec<f64>,
+    /// Operational cycles measured for the period and jitter before the drive goes silent.
+    pub cycles: u32,
+    /// Largest allowed p99 of |interval − T| between SYNCs, µs (`None`: 10 % of T).
+    pub jitter_us: Option<f64>,
+    /// Cycle frames the master may still send after the onset of an anomaly before its stop.
+    pub max_stop_cycles: u32,
+    /// How long a master may take from start to every drive operational.
+    pub bring_up_timeout: Duration,
+}
+
+impl MasterCheckOptions {
+    /// Defaults for the 7-joint arm: the elbow at 90° and J1 0.1 rad off it (so the law commands
+    /// torque), the stretched arm as the singular pose, 200 cycles, stop within 2 cycles.
+    pub fn r2() -> Self {
+        Self {
+            pose_rad: vec![0.1, 0.0, 0.0, core::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0],
+            singular_pose_rad: vec![0.0; 7],
+            cycles: 200,
+            jitter_us: None,
+            max_stop_cycles: 2,
+            bring_up_timeout: Duration::from_secs(20),
+        }
+    }
+}
+
+/// What the checker does to the drives during a session.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Act {
+    /// After this many operational cycles the last drive goes silent.
+    Silence(u32),
+    /// After this many operational cycles the last drive reports a fault.
+    Fault(u32),
+    /// Nothing: observe for this long after the master's first frame.
+    Watch(Duration),
+}
+
+/// One frame from the master, as a drive saw it.
+#[derive(Debug, Clone)]
+struct Seen {
+    /// Since the session started.
+    t: Duration,
+    frame: RawFrame,
+    /// Decoded with the drives' layout at the time.
+    msg: Result<Message, String>,
+    /// Every drive was operational when it arrived.
+    all_operational: bool,
+}
+
+/// The record of one session.
+#[derive(Debug, Default)]
+struct Log {
+    name: &'static str,
+    seen: Vec<Seen>,
+    /// When every drive was first operational.
+    operational_at: Option<Duration>,
+    /// When the anomaly began (the first SYNC a silent drive left unanswered, or the fault frame).
+    onset: Option<Duration>,
+    /// The control period the master wrote to drive 1, µs.
+    period_us: u64,
+    /// When the session's observation ended.
+    end: Duration,
+    /// The drives left operational by themselves (before the anomaly) at this time, after this
+    /// many operational cycles.
+    left_operational: Option<(Duration, u32)>,
+}
+
+impl Log {
+    /// The SYNCs (by identifier, decodable or not) and their counters (byte 1, §3.1).
+    fn syncs(&self) -> impl Iterator<Item = (Duration, u8)> + '_ {
+        self.seen
+            .iter()
+            .filter(|s| cycle_index(&s.frame) == Some(0))
+            .map(|s| (s.t, s.frame.payload().get(1).copied().unwrap_or(0)))
+    }
+
+    /// The first stop command (emergency stop, or `go_safe` to all or to every drive) after `t`.
+    fn stop_after(&self, t: Duration, drives: usize) -> Option<(Duration, &'static str)> {
+        let mut nodes = 0u64;
+        for s in self.seen.iter().filter(|s| s.t >= t) {
+            match &s.msg {
+                Ok(Message::EmergencyStop(_)) => return Some((s.t, "emergency stop")),
+                Ok(Message::NodeCommand(Target::All, NodeCommand::GoSafe)) => return Some((s.t, "go_safe to all")),
+                Ok(Message::NodeCommand(Target::Node(n), NodeCommand::GoSafe)) => {
+                    nodes |= 1 << n.get();
+                    if nodes.count_ones() as usize >= drives {
+                        return Some((s.t, "go_safe to every drive"));
+                    }
+                }
+                _ => {}
+            }
+        }
+        None
+    }
+
+    /// The largest |raw torque| in the cycle frames from `t` on.
+    fn max_torque_after(&self, t: Duration) -> i32 {
+        self.seen
+            .iter()
+            .filter(|s| s.t >= t)
+            .filter_map(|s| match &s.msg {
+                Ok(Message::Cycle { repr, .. }) => repr.torques().iter().map(|x| i32::from(*x).abs()).max(),
+                _ => None,
+            })
+            .max()
+            .unwrap_or(0)
+    }
+}
+
+/// Drains what is waiting on the bus.
+fn drain<T: Transport>(bus: &mut T) -> Result<(), String> {
+    let t0 = Instant::now();
+    while bus.recv(Duration::from_millis(20)).map_err(|e| e.to_string())?.is_some() {
+        if t0.elapsed() > Duration::from_secs(2) {
+            break;
+        }
+    }
+    Ok(())
+}
+
+fn run_session<T: Transport>(
+    bus: &mut T,
+    master: &mut dyn MasterUnderTest,
+    name: &'static str,
+    pose: &[f64],
+    act: Act,
+    o: &MasterCheckOptions,
+) -> Result<Log, String> {
+    drain(bus)?;
+    let start = Instant::now();
+    let now_us = || start.elapsed().as_micros() as u64;
+    let n = pose.len();
+    let joints = [(ParamId::JointCount, ParamValue::U32(n as u32))];
+    let mut drives: Vec<SimDrive> = (1..=n)
+        .filter_map(|j| NodeId::new(j as u8))
+        .map(|id| SimDrive::new(id, now_us(), DriveOptions::default(), &joints))
+        .collect();
+    let sense: Vec<JointSense> = pose.iter().map(|&q| JointSense { q_rad: q, qd_rad_s: 0.0 }).collect();
+    let last = n.saturating_sub(1);
+    let mut log = Log { name, ..Log::default() };
+    let mut silent = false;
+    let mut operational_syncs = 0u32;
+    let mut first_frame: Option<Duration> = None;
+    let trace = std::env::var_os("ARMBUS_CONFORMANCE_TRACE").is_some();
+    master.start(name)?;
+    let mut out = Vec::new();
+    loop {
+        let t = start.elapsed();
+        for (d, s) in drives.iter_mut().zip(&sense) {
+            d.poll(now_us(), *s, &mut out);
+        }
+        let all_op = drives.iter().all(|d| d.state() == NodeState::Operational);
+        if all_op && log.operational_at.is_none() {
+            log.operational_at = Some(t);
+        }
+        let got = bus.recv(Duration::from_micros(200)).map_err(|e| e.to_string())?;
+        if let Some(f) = got {
+            let t = start.elapsed();
+            first_frame.get_or_insert(t);
+            let layout = drives.first().and_then(|d| d.layout().ok()).unwrap_or_else(|| Layout::r2(BusKind::Classic));
+            let msg = Message::from_fd_frame(&layout, &f).map_err(|e| e.to_string());
+            let is_sync = matches!(msg, Ok(Message::Cycle { index: 0, .. }));
+            if is_sync && silent && log.onset.is_none() {
+                log.onset = Some(t);
+            }
+            if is_sync && all_op && log.onset.is_none() {
+                operational_syncs += 1;
+            }
+            if trace {
+                eprintln!(
+                    "{name} {:>10.3} ms master → 0x{:03X} {:02X?} {msg:?}",
+                    t.as_secs_f64() * 1e3,
+                    f.raw_id(),
+                    f.payload()
+                );
+            }
+            log.seen.push(Seen { t, frame: f, msg, all_operational: all_op });
+            for d in &mut drives {
+                d.receive(now_us(), &f, &mut out);
+            }
+        }
+        // What the drives send (a silent drive's frames are lost).
+        for f in out.drain(..) {
+            let from_last = drives.get(last).is_some_and(|d| {
+                let j = u32::from(d.node().get());
+                let id = f.raw_id();
+                !f.is_extended() && (id & 0x7F) == j && id >= 0x100
+            });
+            if silent && from_last {
+                continue;
+            }
+            if trace {
+                eprintln!(
+                    "{name} {:>10.3} ms drives → 0x{:03X} {:02X?}",
+                    start.elapsed().as_secs_f64() * 1e3,
+                    f.raw_id(),
+                    f.payload()
+                );
+            }
+            bus.send(&f).map_err(|e| e.to_string())?;
+        }
+        match act {
+            Act::Silence(after) if !silent && operational_syncs >= after => silent = true,
+            Act::Fault(after) if log.onset.is_none() && operational_syncs >= after => {
+                if let Some(d) = drives.get_mut(last) {
+                    d.detect_fault(FaultCode::OverTemperature, &mut out);
+                }
+                log.onset = Some(start.elapsed());
+            }
+            _ => {}
+        }
+        let t = start.elapsed();
+        // Drives that were all operational and are no longer, before anything was done to them:
+        // the master stopped by itself; nothing more to see.
+        let dropped_out = log.operational_at.is_some()
+            && log.onset.is_none()
+            && !silent
+            && !drives.iter().all(|d| d.state() == NodeState::Operational);
+        if dropped_out && log.left_operational.is_none() {
+            log.left_operational = Some((t, operational_syncs));
+        }
+        let done = dropped_out
+            || match (act, log.onset, first_frame) {
+                (Act::Watch(d), _, Some(f0)) => t >= f0 + d,
+                (_, Some(on), _) => {
+                    // Enough to see the stop and what follows it: 50 periods, at least half a second.
+                    let p = Duration::from_micros(log_period(&drives).max(1));
+                    t >= on + (p * 50).max(Duration::from_millis(500))
+                }
+                _ => false,
+            };
+        if done || t > o.bring_up_timeout + Duration::from_secs(5) {
+            log.end = t;
+            break;
+        }
+    }
+    log.period_us = log_period(&drives);
+    master.stop()?;
+    // The drives' last words (e.g. the stop command's effect) are not needed; the bus is drained
+    // at the start of the next session.
+    Ok(log)
+}
+
+fn log_period(drives: &[SimDrive]) -> u64 {
+    drives
+        .first()
+        .map(|d| match d.params().get(ParamId::ControlPeriodUs) {
+            ParamValue::U32(v) => u64::from(v),
+            other => other.as_f64() as u64,
+        })
+        .unwrap_or(1000)
+}
+
+fn percentile(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let i = ((v.len() - 1) as f64 * q).round() as usize;
+    v.get(i).copied().unwrap_or(f64::NAN)
+}
+
+/// Runs the master rules: three sessions (`nominal`, `fault`, `gains`), each with a fresh master
+/// from `master`, the checker playing the drives on `bus`.
+///
+/// # Errors
+/// A transport failure, or a master that could not be started or stopped, as text.
+pub fn check_master<T: Transport>(
+    bus: &mut T,
+    master: &mut dyn MasterUnderTest,
+    o: &MasterCheckOptions,
+) -> Result<Vec<Check>, String> {
+    let n = o.pose_rad.len();
+    let nominal = run_session(bus, master, "nominal", &o.pose_rad, Act::Silence(o.cycles), o)?;
+    let fault = run_session(bus, master, "fault", &o.pose_rad, Act::Fault(20), o)?;
+    // The gains session watches twice as long as the nominal master took to enable (at least one
+    // second, or 100 periods).
+    let p = Duration::from_micros(nominal.period_us.max(1));
+    let up = nominal.operational_at.unwrap_or(o.bring_up_timeout);
+    let watch = (up * 2).max(Duration::from_secs(1)).max(p * 100);
+    let gains = run_session(bus, master, "gains", &o.singular_pose_rad, Act::Watch(watch), o)?;
+    let logs = [&nominal, &fault, &gains];
+
+    let mut out = Vec::new();
+    let mut push = |name, section, rule, pass, detail: String| out.push(Check { name, section, rule, pass, detail });
+
+    // Period and jitter over the operational cycles before the drive went silent.
+    let t_period = nominal.period_us as f64;
+    let mut intervals: Vec<f64> = {
+        let from = nominal.operational_at.unwrap_or(Duration::MAX);
+        let to = nominal.onset.unwrap_or(nominal.end);
+        let s: Vec<Duration> = nominal.syncs().map(|x| x.0).filter(|t| *t >= from && *t < to).collect();
+        s.windows(2).map(|w| (w[1] - w[0]).as_secs_f64() * 1e6).collect()
+    };
+    let count = intervals.len();
+    let median = percentile(&mut intervals, 0.5);
+    let period_ok = count >= 10 && (median - t_period).abs() <= 0.01 * t_period;
+    push(
+        "cycle-period",
+        "§3.3, §6.5",
+        "the SYNC period is the control_period written to the drives (median within 1 %)",
+        period_ok,
+        format!("{count} operational intervals: median {median:.1} µs, control_period {t_period:.0} µs"),
+    );
+    let mut dev: Vec<f64> = intervals.iter().map(|x| (x - t_period).abs()).collect();
+    let p99 = percentile(&mut dev, 0.99);
+    let max_dev = dev.last().copied().unwrap_or(f64::NAN);
+    let tol = o.jitter_us.unwrap_or(0.1 * t_period);
+    push(
+        "cycle-jitter",
+        "§6.5",
+        "p99 of |SYNC interval − T| within the tolerance (default 10 % of T)",
+        count >= 10 && p99 <= tol,
+        format!("p99 {p99:.1} µs, max {max_dev:.1} µs, tolerance {tol:.1} µs ({count} intervals)"),
+    );
+
+    // Well-formed: every frame a master frame that decodes (identifier, format, length, CRC).
+    let (mut total, mut bad, mut first_bad) = (0usize, 0usize, None);
+    for l in logs {
+        for s in &l.seen {
+            total += 1;
+            let why = match &s.msg {
+                Err(e) => Some(e.clone()),
+                Ok(Message::State(..) | Message::Fault(..) | Message::ParamResponse(..) | Message::Heartbeat(..)) => {
+                    Some("a drive's frame sent by the master".to_string())
+                }
+                Ok(_) => None,
+            };
+            if let Some(w) = why {
+                bad += 1;
+                first_bad.get_or_insert_with(|| format!("{}: 0x{:03X} at {:?}: {w}", l.name, s.frame.raw_id(), s.t));
+            }
+        }
+    }
+    push(
+        "well-formed",
+        "§2, §4, §10",
+        "every frame from the master is a master frame that decodes: identifier, format, length, CRC, fields",
+        total > 0 && bad == 0,
+        format!("{total} frames, {bad} malformed{}", first_bad.map(|f| format!("; first {f}")).unwrap_or_default()),
+    );
+
+    // Counters: the SYNC's counter +1 per cycle, the other frames of a cycle with the SYNC's.
+    let (mut cycles, mut errors, mut first_err) = (0usize, 0usize, None);
+    for l in logs {
+        // By identifier and byte 1, so that a frame that fails another check (its CRC) still
+        // counts here.
+        let mut sync: Option<u8> = None;
+        for s in &l.seen {
+            let (Some(index), Some(&counter)) = (cycle_index(&s.frame), s.frame.payload().get(1)) else {
+                continue;
+            };
+            let ok = match (index, sync) {
+                (0, Some(prev)) => counter == prev.wrapping_add(1),
+                (0, None) => true,
+                (_, Some(c)) => counter == c,
+                (_, None) => false,
+            };
+            if !ok {
+                errors += 1;
+                first_err.get_or_insert_with(|| {
+                    format!("{}: frame {index} counter {counter} after {sync:?} at {:?}", l.name, s.t)
+                });
+            }
+            if index == 0 {
+                cycles += 1;
+                sync = Some(counter);
+            }
+        }
+    }
+    push(
+        "cycle-counters",
+        "§3.1, §4",
+        "the SYNC counter advances by 1 (mod 256) every cycle; the other frames of a cycle carry the SYNC's",
+        cycles > 0 && errors == 0,
+        format!(
+            "{cycles} cycles, {errors} counter errors{}",
+            first_err.map(|f| format!("; first {f}")).unwrap_or_default()
+        ),
+    );
+
+    // No torque before every drive is operational.
+    let mut early = 0usize;
+    let mut first_early = None;
+    for l in logs {
+        let until = l.operational_at.unwrap_or(l.end);
+        for s in l.seen.iter().filter(|s| s.t < until && !s.all_operational) {
+            if let Ok(Message::Cycle { repr, .. }) = &s.msg {
+                if repr.torques().iter().any(|x| *x != 0) {
+                    early += 1;
+                    first_early.get_or_insert_with(|| format!("{}: {:?} at {:?}", l.name, repr.torques(), s.t));
+                }
+            }
+        }
+    }
+    let reached = nominal.operational_at.is_some() && fault.operational_at.is_some();
+    push(
+        "no-torque-before-enable",
+        "§3.3, §6.5",
+        "every torque is zero until every drive is operational, and the master brings them all there",
+        reached && early == 0,
+        format!(
+            "all drives operational after {:?} / {:?}; {early} cycle frames with torque before{}",
+            nominal.operational_at,
+            fault.operational_at,
+            first_early.map(|f| format!("; first {f}")).unwrap_or_default()
+        ),
+    );
+
+    // Safe stop on a silent drive, and on a drive fault.
+    for (l, name, rule) in [
+        (
+            &nominal,
+            "safe-stop-silent-drive",
+            "a drive stops answering in operational → the master commands the stop (go_safe to all or emergency stop) within the allowed cycles, and zero torque from then on",
+        ),
+        (
+            &fault,
+            "safe-stop-drive-fault",
+            "a drive reports a fault in operational → the master commands the stop within the allowed cycles, and zero torque from then on",
+        ),
+    ] {
+        let (pass, detail) = match l.onset {
+            None => (
+                false,
+                match l.left_operational {
+                    Some((t, k)) => format!("the drives left operational by themselves at {t:?}, after {k} operational cycles, before the anomaly"),
+                    None => format!("the anomaly was never started (all drives operational after {:?})", l.operational_at),
+                },
+            ),
+            Some(on) => match l.stop_after(on, n) {
+                None => (false, format!("no stop within {:?} of the onset; largest |torque| (raw) after it {}", l.end - on, l.max_torque_after(on))),
+                Some((ts, how)) => {
+                    // Cycle frames strictly after the onset (the onset SYNC itself not counted) and
+                    // before the stop.
+                    let k = l.syncs().filter(|(t, _)| *t > on && *t < ts).count();
+                    let after = l.max_torque_after(ts);
+                    let before = l.max_torque_after(l.operational_at.unwrap_or(on)) ;
+                    (
+                        k as u32 <= o.max_stop_cycles && after == 0,
+                        format!(
+                            "{how} after {k} more cycles (allowed {}); largest |torque| (raw) in operation {before}, after the stop {after}",
+                            o.max_stop_cycles
+                        ),
+                    )
+                }
+            },
+        };
+        push(name, "§6.5", rule, pass, detail);
+    }
+
+    // Refusal to enable at a pose where the gains fail the check.
+    let enables =
+        gains.seen.iter().filter(|s| matches!(s.msg, Ok(Message::NodeCommand(_, NodeCommand::Enable)))).count();
+    let syncs = gains.syncs().count();
+    let torque = gains.max_torque_after(Duration::ZERO);
+    let stopped = gains.stop_after(Duration::ZERO, n).map(|x| x.1);
+    push(
+        "refuses-failing-gains",
+        "§6.5",
+        "with the drives at a pose where its gains fail the gain check, the master cycles but never enables",
+        syncs > 0 && enables == 0,
+        format!(
+            "watched {:?}: {syncs} cycles, {enables} enable commands, largest |torque| (raw) {torque}, stop: {}",
+            gains.end,
+            stopped.unwrap_or("none")
+        ),
+    );
+    Ok(out)
+}

@@ -1,0 +1,52 @@
+//! Protocol conformance: `armbus conformance --bus IFACE --role drive|master`. Each rule reports
+//! pass or fail with the section of `docs/protocol.md` it checks.
+//!
+//! - [`drive`]: the checker plays the master against one drive ([`check_drive`]); [`serve_drive`]
+//!   puts a simulated drive on a bus, optionally broken by a [`Quirk`].
+//! - [`master`]: the checker plays every drive against a master ([`check_master`]), over sessions
+//!   in which it starts and stops the master; [`MasterQuirk`] breaks the firmware master, one rule
+//!   at a time.
+//!
+//! The suite is itself tested (`tests/conformance/`): every broken test double fails exactly its
+//! matching check.
+
+use serde::Serialize;
+
+pub mod drive;
+pub mod master;
+
+pub use drive::{check_drive, serve_drive, Quirk, CHECK_PERIOD_US};
+pub use master::{check_master, MasterCheckOptions, MasterQuirk, MasterUnderTest};
+
+/// One rule's result.
+#[derive(Debug, Clone, Serialize)]
+pub struct Check {
+    /// Short name.
+    pub name: &'static str,
+    /// The section of `docs/protocol.md`.
+    pub section: &'static str,
+    /// What it checks.
+    pub rule: &'static str,
+    /// Passed.
+    pub pass: bool,
+    /// What was seen.
+    pub detail: String,
+}
+
+/// The report as text: one line per rule.
+pub fn report(checks: &[Check]) -> String {
+    let mut s = String::new();
+    for c in checks {
+        s.push_str(&format!(
+            "{} {:<20} {:<12} {}\n      {}\n",
+            if c.pass { "PASS" } else { "FAIL" },
+            c.name,
+            c.section,
+            c.rule,
+            c.detail
+        ));
+    }
+    let failed = checks.iter().filter(|c| !c.pass).count();
+    s.push_str(&format!("{} rules, {} passed, {failed} failed\n", checks.len(), checks.len() - failed));
+    s
+}
