@@ -141,6 +141,8 @@ pub enum StopReason {
     },
     /// [`Master::request_stop`].
     Requested,
+    /// [`Master::bus_off`]: the platform's CAN controller went bus-off.
+    BusOff,
 }
 
 /// Counters of every anomaly, readable by the host.
@@ -312,6 +314,15 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
     /// Asks for a safe stop (e.g. from an operator input).
     pub fn request_stop(&mut self) {
         self.safe_stop(StopReason::Requested);
+    }
+
+    /// The platform's CAN controller reported bus-off: a safe stop. Nothing the master sends gets
+    /// out until the controller is back on the bus (its automatic recovery after 128 × 11
+    /// recessive bits, or a restart); the drives' watchdogs stop them meanwhile, and the queued
+    /// `go_safe` and the zero-torque cycles go out once it is back. The master never resumes
+    /// torque by itself after a bus-off.
+    pub fn bus_off(&mut self) {
+        self.safe_stop(StopReason::BusOff);
     }
 
     fn node(j: usize) -> Option<NodeId> {

@@ -287,8 +287,8 @@ pub fn run_all() -> (Vec<Case>, Vec<Result<Outcome, String>>) {
         .iter()
         .map(|c| {
             if c.socketcan_only {
-                Err("SocketCAN only: vcan produces no error frames; the transport counts error frames and \
-                     reports bus-off as an error (`transport.rs`), not exercised here"
+                Err("SocketCAN only (a CAN controller's reports): run on vcan0 by `armbus faults --socketcan vcan0`, \
+                     table in docs/faults-socketcan.md"
                     .to_string())
             } else {
                 run(c)

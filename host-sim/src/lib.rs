@@ -7,6 +7,7 @@
 //! * [`dbc`]: the DBC file (`armbus dbc`).
 
 pub mod budget;
+pub mod buserrors;
 pub mod campaign;
 pub mod conformance;
 pub mod dbc;

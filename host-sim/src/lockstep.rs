@@ -195,6 +195,8 @@ pub struct SimOutcome {
     pub diverged_at_s: Option<f64>,
     /// Real time: how they failed.
     pub divergence: Option<String>,
+    /// Bus-off reports from the CAN controller (the run went on).
+    pub bus_off_reports: u64,
 }
 
 /// The simulator's side of a lockstep run: serves until the controller says `bye`.
@@ -209,7 +211,15 @@ pub fn serve_lockstep<T: Transport, const N: usize>(
     let mut out = SimOutcome::default();
     let mut started = false;
     loop {
-        let Some(f) = bus.recv(idle)? else {
+        let got = match bus.recv(idle) {
+            // The drives' host lost the bus for a while: they cannot send, their watchdogs run.
+            Err(TransportError::BusOff) => {
+                out.bus_off_reports += 1;
+                continue;
+            }
+            other => other?,
+        };
+        let Some(f) = got else {
             return Err(LockstepError::Timeout(if started {
                 "waiting for the controller"
             } else {
@@ -289,7 +299,15 @@ fn read_until<T: Transport, const N: usize>(
     idle: Duration,
 ) -> Result<u8, LockstepError> {
     loop {
-        let f = bus.recv(idle)?.ok_or(LockstepError::Timeout("waiting for the simulator"))?;
+        let got = match bus.recv(idle) {
+            // The controller went bus-off: the master stops (and the run goes on).
+            Err(TransportError::BusOff) => {
+                master.bus_off();
+                continue;
+            }
+            other => other?,
+        };
+        let f = got.ok_or(LockstepError::Timeout("waiting for the simulator"))?;
         match Marker::parse(&f) {
             Some((m, t, flags)) if m == want => {
                 if t != want_us {
@@ -409,6 +427,8 @@ pub struct CycleStats {
     pub phase: String,
     /// Why it stopped, if it did.
     pub stop_reason: Option<String>,
+    /// Bus-off reports from the CAN controller (each made the master stop; the run went on).
+    pub bus_off_reports: u64,
     /// Transport counters.
     pub transport: crate::transport::TransportStats,
 }
@@ -426,6 +446,24 @@ fn wait_until(at: Instant) {
         } else {
             std::hint::spin_loop();
         }
+    }
+}
+
+/// The next frame in real time. A bus-off report does not end the run: the master makes its safe
+/// stop ([`Master::bus_off`]) and the loop goes on (sends fail until the controller is back).
+fn recv_rt<T: Transport, const N: usize>(
+    bus: &mut T,
+    master: &mut Master<f64, N>,
+    timeout: Duration,
+    bus_off: &mut u64,
+) -> Result<Option<RawFrame>, TransportError> {
+    match bus.recv(timeout) {
+        Err(TransportError::BusOff) => {
+            *bus_off += 1;
+            master.bus_off();
+            Ok(None)
+        }
+        other => other,
     }
 }
 
@@ -456,11 +494,12 @@ pub fn control_realtime<T: Transport, const N: usize>(
     let mut missed = 0;
     let (mut cycles, mut overruns) = (0u64, 0u64);
     let mut release = start;
+    let mut bus_off = 0u64;
     while release < end {
         wait_until(release);
         let now = Instant::now();
         // Frames that arrived between cycles (heartbeats, late replies).
-        while let Some(f) = bus.recv(Duration::ZERO)? {
+        while let Some(f) = recv_rt(bus, master, Duration::ZERO, &mut bus_off)? {
             master.handle_frame(us(Instant::now()), &f);
         }
         flush_now(bus, master)?;
@@ -486,7 +525,7 @@ pub fn control_realtime<T: Transport, const N: usize>(
             if left.is_zero() {
                 break;
             }
-            if let Some(f) = bus.recv(left)? {
+            if let Some(f) = recv_rt(bus, master, left, &mut bus_off)? {
                 master.handle_frame(us(Instant::now()), &f);
                 if !f.is_extended() && (0x101..0x180).contains(&f.raw_id()) {
                     last_reply = Some(Instant::now());
@@ -529,6 +568,7 @@ pub fn control_realtime<T: Transport, const N: usize>(
         command_latency_us: Percentiles::of(&mut cmd_lat),
         phase: format!("{:?}", master.phase()),
         stop_reason: master.stop_reason().map(|s| format!("{s:?}")),
+        bus_off_reports: bus_off,
         transport: bus.stats(),
     })
 }
@@ -579,6 +619,11 @@ pub fn serve_realtime<T: Transport, const N: usize>(
         }
         let got = match bus.recv(Duration::from_micros(500)) {
             Err(TransportError::Closed) => break,
+            // The drives' host lost the bus for a while: they cannot send, their watchdogs run.
+            Err(TransportError::BusOff) => {
+                out.bus_off_reports += 1;
+                continue;
+            }
             other => other?,
         };
         let Some(f) = got else {

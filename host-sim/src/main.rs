@@ -145,6 +145,11 @@ enum Command {
         /// Print JSON instead of the table.
         #[arg(long)]
         json: bool,
+        /// Instead: error frames and bus-off on this SocketCAN interface (classic; the whole system
+        /// in real time on it, an injector writing the controller's error frames), the table of
+        /// docs/faults-socketcan.md.
+        #[arg(long)]
+        socketcan: Option<String>,
     },
     /// Random frames (seeded) into every decoder and into a running master and drives; counts
     /// panics, re-encode mismatches and bad torques on the bus.
@@ -361,7 +366,27 @@ fn main() -> ExitCode {
             let opts = Opts { substep_us: 100, hold_cycles, quirk };
             two_programs(Role::Control, &bus, fd, &scenario, law, out, realtime, duration_s, stats, opts)
         }
-        Command::Faults { out, json } => {
+        Command::Faults { out, json, socketcan: Some(iface) } => {
+            let t0 = std::time::Instant::now();
+            let rows = match armbus_sim::buserrors::run_all(&iface) {
+                Ok(r) => r,
+                Err(e) => return fail("faults", e),
+            };
+            let table = armbus_sim::buserrors::table(&iface, &rows);
+            if json {
+                println!("{}", serde_json::to_string_pretty(&rows).unwrap_or_default());
+            } else {
+                print!("{table}");
+            }
+            eprintln!("armbus faults: {} cases on {iface} in {:.1} s", rows.len(), t0.elapsed().as_secs_f64());
+            if let Some(p) = out {
+                if let Err(e) = std::fs::write(&p, &table) {
+                    return fail("faults", format!("{}: {e}", p.display()));
+                }
+            }
+            ExitCode::SUCCESS
+        }
+        Command::Faults { out, json, socketcan: None } => {
             let t0 = std::time::Instant::now();
             let (cases, outs) = armbus_sim::campaign::run_all();
             let table = armbus_sim::campaign::table(&outs, &cases);

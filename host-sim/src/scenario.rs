@@ -456,8 +456,38 @@ t_s = 0.3
 wrench = [0.0, 0.0, 20.0, 0.0, 0.0, 0.0]
 "#;
 
+// The firmware master at 100 Hz on a classic bus: slow enough that a loaded test machine or an
+// emulated VM keeps the cycle (the master conformance suite, the SocketCAN bus-error campaign), with
+// the bus-fd-1khz gains scaled to what a 10 ms delayed loop tolerates (armbus gains: largest stable
+// scale 1.72).
+const BUS_CLASSIC_100HZ: &str = r#"
+name = "bus-classic-100hz"
+duration_s = 60.0
+[arm]
+builtin = "r2"
+gravity = [0.0, 0.0, 0.0]
+[bus]
+kind = "classic"
+nominal_bps = 1000000
+[control]
+period_us = 10000
+laws = ["gauss", "min-accel"]
+[gains]
+K = [40.0, 40.0, 40.0, 4.0, 4.0, 4.0]
+B = [16.0, 16.0, 16.0, 0.2, 0.2, 0.2]
+Kj = [0.0, 0.0, 4.0, 0.0, 0.0, 0.0, 0.0]
+Bj = [0.1, 0.1, 0.2, 0.1, 0.1, 0.1, 0.1]
+[start]
+q = [0.0, 0.0, 0.0, 1.5707963267948966, 0.0, 0.0, 0.0]
+[[force]]
+kind = "step"
+t_s = 0.5
+wrench = [0.0, 0.0, 5.0, 0.0, 0.0, 0.0]
+"#;
+
 /// Names of the built-in scenarios.
-pub const BUILT_IN: [&str; 5] = ["paper-sim1", "paper-sim2", "wall-contact", "bus-fd-1khz", "bus-classic-500hz"];
+pub const BUILT_IN: [&str; 6] =
+    ["paper-sim1", "paper-sim2", "wall-contact", "bus-fd-1khz", "bus-classic-500hz", "bus-classic-100hz"];
 
 impl Scenario {
     /// Parses TOML text; `base` resolves a relative URDF path.
@@ -482,6 +512,7 @@ impl Scenario {
             "paper-sim2" => Self::parse(PAPER_SIM2, None),
             "wall-contact" => Self::parse(WALL_CONTACT, None),
             "bus-fd-1khz" => Self::parse(BUS_FD_1KHZ, None),
+            "bus-classic-100hz" => Self::parse(BUS_CLASSIC_100HZ, None),
             "bus-classic-500hz" => Self::parse(BUS_CLASSIC_500HZ, None),
             path => {
                 let p = Path::new(path);

@@ -1,6 +1,6 @@
 //! The master rules against the firmware master (every rule passes) and against the broken
 //! masters (each fails exactly the rule it breaks), in-process, at 100 Hz
-//! (`tests/conformance/master-100hz.toml`).
+//! (the built-in scenario `bus-classic-100hz`).
 //!
 //! These are real-time checks on a shared machine: a case whose failures differ from the expected
 //! ones is run once more (the first report is printed), so that one scheduling hiccup (the checker's
@@ -12,8 +12,7 @@ use armbus_sim::conformance::{check_master, report, Check, MasterCheckOptions, M
 use armbus_sim::scenario::Scenario;
 
 fn run_once(quirk: MasterQuirk) -> Vec<Check> {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/conformance/master-100hz.toml");
-    let s = Scenario::load(path).unwrap();
+    let s = Scenario::load("bus-classic-100hz").unwrap();
     let (mut master, mut end) = InProcessMaster::new(s, "gauss", quirk);
     let mut o = MasterCheckOptions::r2();
     // A shared test machine is not real time: 3.5 ms of the 10 ms period (the broken master's

@@ -45,12 +45,24 @@ case ${1:-} in
     # The master conformance suite on vcan0: the firmware master (armbus control in real time,
     # 100 Hz, a fresh process per session) conforms, and a broken one fails exactly its rule.
     # Jitter budget 8 ms: an emulated CPU (p99 measured 0.7-3.2 ms, outliers near a period).
+    # An emulated CPU stalls for tens of ms now and then, and a master rightly stops when replies
+    # are two periods late: a result other than the expected one is run once more (both shown).
     for q in none skips-counter; do
-      "$B" conformance --bus vcan0 --role master --jitter-us 8000 \
-        --master-cmd "$B control --bus vcan0 --scenario tests/conformance/master-100hz.toml --realtime --duration-s 120 --quirk $q" \
-        > "$O/conformance-master-$q.txt" 2> "$O/conformance-master-$q.err"
-      echo "conformance vs master ($q): rc=$? $(tail -1 "$O/conformance-master-$q.txt")"
+      if [ $q = none ]; then want="8 rules, 8 passed, 0 failed"; else want="8 rules, 7 passed, 1 failed"; fi
+      for attempt in 1 2; do
+        "$B" conformance --bus vcan0 --role master --jitter-us 8000 \
+          --master-cmd "$B control --bus vcan0 --scenario bus-classic-100hz --realtime --duration-s 120 --quirk $q" \
+          > "$O/conformance-master-$q.txt" 2> "$O/conformance-master-$q.err"
+        echo "conformance vs master ($q), attempt $attempt: rc=$? $(tail -1 "$O/conformance-master-$q.txt")"
+        [ "$(tail -1 "$O/conformance-master-$q.txt")" = "$want" ] && break
+        grep -A1 "^FAIL" "$O/conformance-master-$q.txt"
+      done
     done
+    # Error frames and bus-off on vcan0: an injector socket writes the error frames a controller
+    # would report, into the whole system running in real time (docs/faults-socketcan.md).
+    "$B" faults --socketcan vcan0 --out "$O/faults-socketcan.md" --json > "$O/faults-socketcan.json" \
+      2> "$O/faults-socketcan.err"
+    echo "bus errors on vcan0: rc=$? $(tail -1 "$O/faults-socketcan.err")"
     # bus-fd-1khz in real time for ${RT_SECONDS:-60} s: the simulator SYNC-driven, the controller on
     # its clock with real-time priority (as a Linux controller would run).
     s=${RT_SECONDS:-60}

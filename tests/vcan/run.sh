@@ -86,6 +86,24 @@ if grep -q "^8 rules, 8 passed, 0 failed" "$R/conformance-master-none.txt" \
   grep -A1 "^PASS cycle-jitter\|^PASS safe-stop" "$R/conformance-master-none.txt" | grep -v "^--" | sed 's/^/  /'
 else echo "FAIL: master conformance on vcan0"; cat "$R/conformance-master-"*; fail=1; fi
 
+# Bus errors on vcan0: no non-finite torque ever; warnings ridden through and counted; bus-off
+# detected within 2 cycles, the master stopped for it, every drive in safe state.
+if python3 - "$R/faults-socketcan.json" <<'PY'
+import json, sys
+rows = json.load(open(sys.argv[1]))
+assert len(rows) == 3, rows
+base, warn, off = rows
+assert all(r["non_finite"] == 0 for r in rows), rows
+assert base["stop_reason"] is None and base["phase"] == "Operational" and base["error_frames"] == 0, base
+assert warn["error_frames"] >= 100 and warn["stop_reason"] is None and warn["phase"] == "Operational", warn
+assert off["bus_off_reports"] >= 1 and off["stop_reason"] == "BusOff", off
+assert off["detected_after_cycles"] is not None and off["detected_after_cycles"] <= 2, off
+assert off["drive_states"] == [["SafeState", 7]], off
+PY
+then echo "PASS: bus errors on vcan0 (baseline operational; warnings counted and ridden through; bus-off: stop within 2 cycles, 7 drives in safe state; 0 non-finite torques)"
+  cp "$R/faults-socketcan.md" "$OUT/faults-socketcan.md"; sed -n '/^| fault/,$p' "$R/faults-socketcan.md"
+else echo "FAIL: bus errors on vcan0"; cat "$R/faults-socketcan.md" "$R/faults-socketcan.err" 2>/dev/null; fail=1; fi
+
 cat "$OUT/realtime.txt" | tail -3
 if [ $rrc = 0 ] && [ -s "$OUT/realtime/rt-stats.json" ]; then
   python3 - "$OUT/realtime/rt-stats.json" "$OUT/realtime/rt.control.json" "$OUT/realtime/rt/bus-fd-1khz/gauss/sim.json" <<'PY'

@@ -398,7 +398,7 @@ pub struct InProcessMaster {
     quirk: MasterQuirk,
     end: Option<ChannelEnd>,
     stop: Arc<AtomicBool>,
-    thread: Option<JoinHandle<ChannelEnd>>,
+    thread: Option<JoinHandle<(ChannelEnd, Option<String>)>>,
 }
 
 impl InProcessMaster {
@@ -428,14 +428,16 @@ impl MasterUnderTest for InProcessMaster {
         self.thread = Some(std::thread::spawn(move || {
             let mut t = Stoppable { end, stop };
             let a = &scenario.arm;
-            let Ok(chain) = crate::inspect::arm(a.urdf.as_deref(), a.tip.as_deref(), &a.fix) else {
-                return t.end;
+            let chain = match crate::inspect::arm(a.urdf.as_deref(), a.tip.as_deref(), &a.fix) {
+                Ok(c) => c,
+                Err(e) => return (t.end, Some(format!("arm: {e}"))),
             };
             let opts = crate::twoproc::ControlOptions { fd, quirk, ..Default::default() };
             let pace = crate::twoproc::Pace::Realtime(Duration::from_secs(3600));
-            // Ends with "the other end closed" when stopped; anything else shows in the report.
-            let _ = crate::twoproc::control::<_, 7>(&mut t, &scenario, &chain, &law, None, pace, &opts);
-            t.end
+            // Ends with "the other end closed" when stopped; anything else is the master's failure.
+            let r = crate::twoproc::control::<_, 7>(&mut t, &scenario, &chain, &law, None, pace, &opts);
+            let closed = TransportError::Closed.to_string();
+            (t.end, r.err().filter(|e| !e.contains(&closed)))
         }));
         Ok(())
     }
@@ -443,7 +445,11 @@ impl MasterUnderTest for InProcessMaster {
     fn stop(&mut self) -> Result<(), String> {
         self.stop.store(true, Ordering::Relaxed);
         if let Some(h) = self.thread.take() {
-            self.end = Some(h.join().map_err(|_| "the master thread panicked")?);
+            let (end, failure) = h.join().map_err(|_| "the master thread panicked")?;
+            self.end = Some(end);
+            if let Some(e) = failure {
+                return Err(format!("the in-process master failed: {e}"));
+            }
         }
         Ok(())
     }
