@@ -102,6 +102,10 @@ assert off["drive_states"] == [["SafeState", 7]], off
 PY
 then echo "PASS: bus errors on vcan0 (baseline operational; warnings counted and ridden through; bus-off: stop within 2 cycles, 7 drives in safe state; 0 non-finite torques)"
   cp "$R/faults-socketcan.md" "$OUT/faults-socketcan.md"; sed -n '/^| fault/,$p' "$R/faults-socketcan.md"
+  # The committed table is one such run; lockstep makes it repeatable up to where in a period the
+  # kernel delivers an injected frame, so a difference is reported, not failed.
+  if cmp -s "$R/faults-socketcan.md" docs/faults-socketcan.md; then echo "  (the same table as docs/faults-socketcan.md)"
+  else echo "  (differs from docs/faults-socketcan.md:)"; diff docs/faults-socketcan.md "$R/faults-socketcan.md" | sed 's/^/    /'; fi
 else echo "FAIL: bus errors on vcan0"; cat "$R/faults-socketcan.md" "$R/faults-socketcan.err" 2>/dev/null; fail=1; fi
 
 cat "$OUT/realtime.txt" | tail -3
