@@ -122,6 +122,8 @@ pub struct SimDrive {
     next_heartbeat_us: u64,
     seq: SequenceChecker,
     sync_counter: Option<u8>,
+    /// The counter last accepted in each classic cycle frame 1.. (a second one in a cycle is a repeat).
+    frame_counter: [Option<u8>; 16],
     consecutive_e2e: u32,
     last_command_us: u64,
     commanded_nm: f64,
@@ -149,6 +151,7 @@ impl SimDrive {
             next_heartbeat_us: 0,
             seq: SequenceChecker::new_u8(1),
             sync_counter: None,
+            frame_counter: [None; 16],
             consecutive_e2e: 0,
             last_command_us: now_us,
             commanded_nm: 0.0,
@@ -175,6 +178,7 @@ impl SimDrive {
         self.fault = FaultCode::None;
         self.boot_done_us = Some(now_us + self.options.boot_us);
         self.seq.reset();
+        self.frame_counter = [None; 16];
         self.sync_counter = None;
         self.consecutive_e2e = 0;
         self.commanded_nm = 0.0;
@@ -269,6 +273,7 @@ impl SimDrive {
         let next = code.resulting_state(self.state);
         if next != self.state && self.state == NodeState::Operational {
             self.seq.reset();
+            self.frame_counter = [None; 16];
         }
         self.state = next;
         self.fault = code;
@@ -288,10 +293,12 @@ impl SimDrive {
     fn set_state(&mut self, s: NodeState) {
         if self.state == NodeState::Operational && s != NodeState::Operational {
             self.seq.reset();
+            self.frame_counter = [None; 16];
             self.pending_nm = None;
         }
         if s == NodeState::Operational && self.state != NodeState::Operational {
             self.seq.reset();
+            self.frame_counter = [None; 16];
             self.consecutive_e2e = 0;
             self.commanded_nm = 0.0;
             self.pending_nm = None;
@@ -494,6 +501,7 @@ impl SimDrive {
         out: &mut Vec<RawFrame>,
     ) {
         // End-to-end: the SYNC's counter in sequence; later frames of a classic cycle must carry it.
+        // A rejected counter is a malformed cyclic frame (§10): both counters.
         if index == 0 {
             match self.seq.check(id, repr.counter) {
                 Ok(fresh) => {
@@ -501,15 +509,23 @@ impl SimDrive {
                     self.sync_counter = Some(repr.counter);
                 }
                 Err(_) => {
-                    self.count_e2e();
+                    self.count_malformed(true);
                     self.on_e2e_error(true, out);
                     return;
                 }
             }
-        } else if self.sync_counter != Some(repr.counter) {
-            self.count_e2e();
-            self.on_e2e_error(true, out);
-            return;
+        } else {
+            // Frame k of this cycle: the SYNC's counter, and only once (§4).
+            let last = self.frame_counter.get_mut(usize::from(index));
+            let repeated = last.as_ref().is_some_and(|c| **c == Some(repr.counter));
+            if self.sync_counter != Some(repr.counter) || repeated {
+                self.count_malformed(true);
+                self.on_e2e_error(true, out);
+                return;
+            }
+            if let Some(c) = last {
+                *c = Some(repr.counter);
+            }
         }
         self.consecutive_e2e = 0;
         let timing_next_sync = self.u32_param(ParamId::CommandTiming) == 1;
@@ -761,11 +777,37 @@ mod tests {
         // Classic frame on the FD bus, wrong length, unknown id.
         d.receive(t, &RawFrame::new_standard(0x080, &bytes[..8], false, false).unwrap(), &mut out);
         d.receive(t, &RawFrame::new_standard(0x555, &[1, 2], false, false).unwrap(), &mut out);
-        assert_eq!(d.params().get(ParamId::MalformedCount), ParamValue::U32(3));
+        // Every one counted (§10: the repeated counter too).
+        assert_eq!(d.params().get(ParamId::MalformedCount), ParamValue::U32(4));
         // Three consecutive rejected cycle frames: safe state, fault end_to_end.
         assert_eq!(d.state(), NodeState::SafeState, "bad CRC, repeat, wrong format = 3 e2e errors");
         assert_eq!(d.fault(), FaultCode::EndToEnd);
         assert_eq!(d.params().get(ParamId::E2eErrorCount), ParamValue::U32(3));
+    }
+
+    #[test]
+    fn a_second_classic_frame_of_a_cycle_is_a_repeat() {
+        let l = Layout::r2(BusKind::Classic);
+        let mut d = drive(5, &l);
+        let t = boot(&mut d, &l);
+        command(&mut d, &l, t, NodeCommand::Enable);
+        let mut out = Vec::new();
+        let frames = cycle(&l, 9, &[1.0; 7]);
+        for f in &frames {
+            d.receive(t, f, &mut out);
+        }
+        assert_eq!(d.torque_nm(), 1.0);
+        // Frame 1 (J4–J6) again, same counter, another torque: rejected, counted, not applied.
+        let again = cycle(&l, 9, &[3.0; 7]).remove(1);
+        d.receive(t, &again, &mut out);
+        assert_eq!(d.torque_nm(), 1.0);
+        assert_eq!(d.params().get(ParamId::E2eErrorCount), ParamValue::U32(1));
+        // The next cycle is taken as usual.
+        for f in &cycle(&l, 10, &[2.0; 7]) {
+            d.receive(t, f, &mut out);
+        }
+        assert_eq!(d.torque_nm(), 2.0);
+        assert_eq!(d.state(), NodeState::Operational);
     }
 
     #[test]

@@ -385,40 +385,77 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
         format!("{:?}", seq.iter().map(|(c, w, g)| format!("{c:?}: want {w:?} got {g:?}")).collect::<Vec<_>>()),
     );
 
-    // Malformed frames never acted on: in operational, a cycle frame with a bad CRC carrying a
-    // large torque must not change the applied torque, and must be counted.
+    // Malformed frames never acted on (§4, §10): in operational, five bad frames, each carrying a
+    // large torque for this drive where it can, each followed by valid cycles: the torque never
+    // applied, the drive still operational, and each counted (`malformed_count` for all,
+    // `e2e_error_count` for the cyclic ones).
     t.command(NodeCommand::Enable)?;
     let _ = t.observe()?;
-    let before = t.param(ParamOp::Read, ParamId::E2eErrorCount, 0)?.map(|x| x.1);
-    t.counter = t.counter.wrapping_add(1);
+    let m0 = t.param(ParamOp::Read, ParamId::MalformedCount, 0)?.map(|x| x.1);
+    let e0 = t.param(ParamOp::Read, ParamId::E2eErrorCount, 0)?.map(|x| x.1);
     let (k_drive, slot) = t.layout.cycle_slot(node);
+    let n = t.layout.torques_in_frame(k_drive);
     let mut torques = [0i16; 3];
     torques[slot] = 20_000;
-    let n = t.layout.torques_in_frame(k_drive);
-    let repr = CycleRepr::new(t.counter, &torques[..n]).map_err(|e| e.to_string())?;
-    let mut bad = Message::Cycle { index: k_drive as u8, repr }.to_raw(&t.layout).map_err(|e| e.to_string())?;
-    let mut data = [0u8; 8];
-    let len = bad.payload().len();
-    data[..len].copy_from_slice(bad.payload());
-    data[0] ^= 0x5A;
-    if let Some(f) = RawFrame::new_standard(bad.raw_id() as u16, &data[..len], false, false) {
-        bad = f;
+    let mut seen_after = Vec::new();
+    for case in ["bad CRC", "wrong length", "repeated counter", "stale counter", "unknown identifier"] {
+        // The bad frame's counter: the next cycle's, the last one sent, or three behind it.
+        let c = match case {
+            "repeated counter" => t.counter,
+            "stale counter" => t.counter.wrapping_sub(3),
+            _ => t.counter.wrapping_add(1),
+        };
+        let repr = CycleRepr::new(c, &torques[..n]).map_err(|e| e.to_string())?;
+        let good = Message::Cycle { index: k_drive as u8, repr }.to_raw(&t.layout).map_err(|e| e.to_string())?;
+        let id = good.raw_id() as u16;
+        let mut data = [0u8; 8];
+        let len = good.payload().len();
+        data[..len].copy_from_slice(good.payload());
+        let bad = match case {
+            "bad CRC" => {
+                data[0] ^= 0x5A;
+                RawFrame::new_standard(id, &data[..len], false, false)
+            }
+            "wrong length" => {
+                // Two bytes short, with a CRC that is right for what is there: only the length is wrong.
+                armbus_protocol::e2e::fill(id, &mut data[..len - 2]);
+                RawFrame::new_standard(id, &data[..len - 2], false, false)
+            }
+            "repeated counter" | "stale counter" => Some(good),
+            // Function code 12 is not in §2.
+            _ => RawFrame::new_standard(0x600 + u16::from(node.get()), &data[..8], false, false),
+        }
+        .ok_or("cannot build the frame")?;
+        if matches!(case, "bad CRC" | "wrong length") {
+            t.counter = c;
+            if k_drive != 0 {
+                // Its SYNC first (valid, zero torque for the others).
+                let sync = CycleRepr::new(c, &[0; 3][..t.layout.torques_in_frame(0)]).map_err(|e| e.to_string())?;
+                t.send(&Message::Cycle { index: 0, repr: sync })?;
+            }
+        }
+        if case == "stale counter" && k_drive == 0 {
+            // The drive re-synchronises on a SYNC's jump (§4): the next cycle in sequence after it
+            // is taken. (A stale frame 1.. leaves the SYNC sequence alone.)
+            t.counter = c;
+        }
+        t.bus.send(&bad).map_err(|e| e.to_string())?;
+        // The next valid cycles at once (frames are taken in order; no pause for the watchdog).
+        seen_after.push((case, t.observe()?));
     }
-    if k_drive != 0 {
-        // Its SYNC first (valid, zero torque for the others).
-        let sync = CycleRepr::new(t.counter, &[0; 3][..t.layout.torques_in_frame(0)]).map_err(|e| e.to_string())?;
-        t.send(&Message::Cycle { index: 0, repr: sync })?;
-    }
-    t.bus.send(&bad).map_err(|e| e.to_string())?;
-    // The next valid cycle at once (frames are taken in order; no pause for the watchdog).
-    let seen = t.observe()?;
-    let after = t.param(ParamOp::Read, ParamId::E2eErrorCount, 0)?.map(|x| x.1);
+    let m1 = t.param(ParamOp::Read, ParamId::MalformedCount, 0)?.map(|x| x.1);
+    let e1 = t.param(ParamOp::Read, ParamId::E2eErrorCount, 0)?.map(|x| x.1);
+    let grew = |a: Option<u32>, b: Option<u32>, by: u32| matches!((a, b), (Some(a), Some(b)) if b >= a + by);
+    let untouched = seen_after.iter().all(|(_, s)| *s == Some((NodeState::Operational, 0)));
     push(
         "malformed-rejected",
         "§4, §10",
-        "a cycle frame with a bad CRC is counted and its torque never applied (the drive stays operational)",
-        matches!((before, after), (Some(b), Some(a)) if a > b) && seen == Some((NodeState::Operational, 0)),
-        format!("e2e_error_count {before:?} → {after:?}; state and measured torque (raw) after it {seen:?}"),
+        "bad CRC, wrong length, repeated and stale counter, unknown identifier: each counted and its torque never applied (the drive stays operational)",
+        grew(m0, m1, 5) && grew(e0, e1, 4) && untouched,
+        format!(
+            "malformed_count {m0:?} → {m1:?}, e2e_error_count {e0:?} → {e1:?}; state and measured torque (raw) after each: {}",
+            seen_after.iter().map(|(c, s)| format!("{c}: {s:?}")).collect::<Vec<_>>().join(", ")
+        ),
     );
 
     // Watchdog: stop cycling in operational; safe state with fault watchdog within watchdog_cycles + 1.
