@@ -57,6 +57,30 @@ pub fn axis_angle<S: RealField + Copy>(axis: &Vector3<S>, angle: S) -> Matrix3<S
     Matrix3::identity() + k * s + k * k * (S::one() - c)
 }
 
+/// `r ← r · Rot(axis, angle)`. For a principal axis (±x, ±y, ±z: most URDF joints, all of the
+/// default arm's) only the two columns of `r` that turn are combined (12 multiplications instead
+/// of a 3×3 product and Rodrigues' 27 + 27); otherwise the general product.
+pub fn post_rotate<S: RealField + Copy>(r: &mut Matrix3<S>, axis: &Vector3<S>, angle: S) {
+    let (zero, one) = (S::zero(), S::one());
+    let principal = match (axis.x, axis.y, axis.z) {
+        (a, b, c) if b == zero && c == zero && (a == one || a == -one) => Some((0, a)),
+        (a, b, c) if a == zero && c == zero && (b == one || b == -one) => Some((1, b)),
+        (a, b, c) if a == zero && b == zero && (c == one || c == -one) => Some((2, c)),
+        _ => None,
+    };
+    let Some((k, sign)) = principal else {
+        *r *= axis_angle(axis, angle);
+        return;
+    };
+    // About e_k: e_u → c e_u + s e_v, e_v → −s e_u + c e_v, with (u, v) the next two axes.
+    let (s, c) = (angle * sign).sin_cos();
+    let (u, v) = ((k + 1) % 3, (k + 2) % 3);
+    let cu = r.column(u).into_owned();
+    let cv = r.column(v).into_owned();
+    r.set_column(u, &(cu * c + cv * s));
+    r.set_column(v, &(cv * c - cu * s));
+}
+
 /// Places every frame for configuration `q`.
 pub fn forward_kinematics<S: RealField + Copy, const N: usize>(
     model: &Model<S, N>,
@@ -73,7 +97,7 @@ pub fn forward_kinematics<S: RealField + Copy, const N: usize>(
             r *= j.origin_rotation;
         }
         data.axis[i] = r * j.axis;
-        r *= axis_angle(&j.axis, q[i]);
+        post_rotate(&mut r, &j.axis, q[i]);
         data.rotation[i] = r;
         data.origin_m[i] = p;
         let b = &j.body;
@@ -119,4 +143,31 @@ pub fn jdot_qd<S: RealField + Copy, const N: usize>(data: &Data<S, N>, qd: &SVec
     let d = data.tip_m - p_prev;
     a += alpha.cross(&d) + w.cross(&w.cross(&d));
     Vector6::new(a.x, a.y, a.z, alpha.x, alpha.y, alpha.z)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn post_rotate_is_the_product_with_rodrigues() {
+        let r0 = axis_angle(&Vector3::new(0.3, -0.5, 0.8).normalize(), 0.7);
+        let axes = [
+            Vector3::x(),
+            -Vector3::x(),
+            Vector3::y(),
+            -Vector3::y(),
+            Vector3::z(),
+            -Vector3::z(),
+            Vector3::new(0.0, 0.6, 0.8),
+        ];
+        for a in axes {
+            for angle in [-2.5, -0.1, 0.0, 0.4, 3.1] {
+                let mut r = r0;
+                post_rotate(&mut r, &a, angle);
+                let want = r0 * axis_angle(&a, angle);
+                assert!((r - want).norm() < 1e-15, "{a:?} {angle}: {}", (r - want).norm());
+            }
+        }
+    }
 }

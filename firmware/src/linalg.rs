@@ -28,6 +28,8 @@ pub fn default_tolerance<S: RealField + Copy>() -> S {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Cholesky<S: RealField + Copy, const D: usize> {
     l: SMatrix<S, D, D>,
+    /// `1 / L_kk`: the solves multiply instead of dividing.
+    inv_diag: SVector<S, D>,
 }
 
 impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
@@ -49,6 +51,7 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
         }
         let floor = tolerance * scale;
         let mut l = SMatrix::<S, D, D>::zeros();
+        let mut inv_diag = SVector::<S, D>::zeros();
         for j in 0..D {
             let mut d = a[(j, j)];
             for k in 0..j {
@@ -59,16 +62,18 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
                 return Err(NotPositiveDefinite { pivot: j });
             }
             let ljj = d.sqrt();
+            let inv = S::one() / ljj;
             l[(j, j)] = ljj;
+            inv_diag[j] = inv;
             for i in (j + 1)..D {
                 let mut s = a[(i, j)];
                 for k in 0..j {
                     s -= l[(i, k)] * l[(j, k)];
                 }
-                l[(i, j)] = s / ljj;
+                l[(i, j)] = s * inv;
             }
         }
-        Ok(Self { l })
+        Ok(Self { l, inv_diag })
     }
 
     /// The factor `L`.
@@ -94,7 +99,7 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
             for k in 0..i {
                 s -= self.l[(i, k)] * b[k];
             }
-            b[i] = s / self.l[(i, i)];
+            b[i] = s * self.inv_diag[i];
         }
         // Backward: Lᵀ x = y.
         for i in (0..D).rev() {
@@ -102,7 +107,7 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
             for k in (i + 1)..D {
                 s -= self.l[(k, i)] * b[k];
             }
-            b[i] = s / self.l[(i, i)];
+            b[i] = s * self.inv_diag[i];
         }
     }
 
@@ -115,7 +120,7 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
                 for k in 0..i {
                     s -= self.l[(i, k)] * x[(k, c)];
                 }
-                x[(i, c)] = s / self.l[(i, i)];
+                x[(i, c)] = s * self.inv_diag[i];
             }
         }
         x
@@ -129,7 +134,7 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
             for k in (i + 1)..D {
                 s -= self.l[(k, i)] * b[k];
             }
-            b[i] = s / self.l[(i, i)];
+            b[i] = s * self.inv_diag[i];
         }
         b
     }
@@ -165,7 +170,7 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
                 for k in c..i {
                     s -= self.l[(i, k)] * x[k];
                 }
-                x[i] = s / self.l[(i, i)];
+                x[i] = s * self.inv_diag[i];
                 sum += x[i] * x[i];
             }
         }

@@ -614,7 +614,11 @@ pub fn serve_realtime<T: Transport, const N: usize>(
             let polled = sim.poll();
             let w = spread_answers(sim, polled);
             out.frames_out += w.len() as u64;
-            send_all(bus, &w)?;
+            // The controller is done and gone (its end closed between two reads): the run is over.
+            match send_all(bus, &w) {
+                Err(TransportError::Closed) => break,
+                other => other?,
+            }
             next_poll += Duration::from_millis(1);
         }
         let got = match bus.recv(Duration::from_micros(500)) {
@@ -654,7 +658,10 @@ pub fn serve_realtime<T: Transport, const N: usize>(
         let w = spread_answers(sim, answers);
         let t_built = Instant::now();
         out.frames_out += w.len() as u64;
-        send_all(bus, &w)?;
+        match send_all(bus, &w) {
+            Err(TransportError::Closed) => break,
+            other => other?,
+        }
         if is_sync {
             drive_us.push(t_built.duration_since(t_rx).as_secs_f64() * 1e6);
             send_us.push(t_built.elapsed().as_secs_f64() * 1e6);

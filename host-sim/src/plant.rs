@@ -128,9 +128,10 @@ impl<const N: usize> Plant<N> {
         wrench: &Vector6<f64>,
     ) -> Result<(SVector<f64, N>, [f64; 3]), PlantError> {
         forward_kinematics(&self.model, &mut self.data, q);
-        let jac = jacobian(&self.data);
+        // The Jacobian only when a wrench or a wall acts (most of a free run has neither).
+        let jac = (self.wall.is_some() || *wrench != Vector6::zeros()).then(|| jacobian(&self.data));
         let mut w = *wrench;
-        if let Some(wall) = &self.wall {
+        if let (Some(wall), Some(jac)) = (&self.wall, &jac) {
             let v = jac * qd;
             let f = wall.force(&self.data.tip_m, &Vector3::new(v[0], v[1], v[2]));
             w[0] += f.x;
@@ -138,7 +139,7 @@ impl<const N: usize> Plant<N> {
             w[2] += f.z;
         }
         self.last_wrench = w;
-        let ext = jac.transpose() * w;
+        let ext = jac.map_or_else(SVector::zeros, |j| j.transpose() * w);
         let qdd =
             forward_dynamics(&self.model, &self.data, qd, &(tau_nm + ext)).map_err(|_| PlantError::SingularMass)?;
         let fric = armbus_firmware::dynamics::friction(&self.model, qd);
