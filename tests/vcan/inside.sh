@@ -47,7 +47,7 @@ case ${1:-} in
     # Jitter budget 8 ms: an emulated CPU (p99 measured 0.7-3.2 ms, outliers near a period).
     # An emulated CPU stalls for tens of ms now and then, and a master rightly stops when replies
     # are two periods late: a result other than the expected one is run once more (both shown).
-    for q in none skips-counter; do
+    for q in none no-gain-check; do
       if [ $q = none ]; then want="8 rules, 8 passed, 0 failed"; else want="8 rules, 7 passed, 1 failed"; fi
       for attempt in 1 2; do
         "$B" conformance --bus vcan0 --role master --jitter-us 8000 \
