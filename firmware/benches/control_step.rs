@@ -10,6 +10,7 @@ use std::hint::black_box;
 use armbus_firmware::dynamics::{crba, nonlinear_effects};
 use armbus_firmware::kinematics::{forward_kinematics, jacobian, jdot_qd, Data};
 use armbus_firmware::law::{Controller, Gains, Law, Measured, Reference};
+use armbus_firmware::linalg::Cholesky;
 use armbus_firmware::model::Model;
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{RealField, SVector};
@@ -54,6 +55,8 @@ fn bench_scalar<S: RealField + Copy>(c: &mut Criterion, tag: &str) {
     c.bench_function(&format!("{tag}/rnea_nle"), |b| {
         b.iter(|| black_box(nonlinear_effects(&model, black_box(&data), black_box(&xs[pick()].1))))
     });
+    let m = crba(&model, &data);
+    c.bench_function(&format!("{tag}/cholesky_m"), |b| b.iter(|| black_box(Cholesky::new(black_box(&m)))));
     let q0 = SVector::<S, 7>::from_column_slice(
         &[0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0].map(nalgebra::convert),
     );

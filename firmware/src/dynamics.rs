@@ -2,14 +2,15 @@
 //!
 //! * [`rnea`]: recursive Newton–Euler, `τ = M(q) q̈ + C(q, q̇) q̇ + g(q)`. Forward pass
 //!   `ωᵢ = ωᵢ₋₁ + zᵢ q̇ᵢ`, `αᵢ = αᵢ₋₁ + zᵢ q̈ᵢ + ωᵢ₋₁ × zᵢ q̇ᵢ`, joint-origin acceleration
-//!   `aᵢ = aᵢ₋₁ + αᵢ₋₁ × dᵢ + ωᵢ₋₁ × (ωᵢ₋₁ × dᵢ)` (base: `−g`), COM acceleration
-//!   `a_cᵢ = aᵢ + αᵢ × rᵢ + ωᵢ × (ωᵢ × rᵢ)`; body force `Fᵢ = mᵢ a_cᵢ`, moment
-//!   `Nᵢ = Iᵢ αᵢ + ωᵢ × Iᵢ ωᵢ`. Backward pass: `fᵢ = Fᵢ + fᵢ₊₁`,
+//!   `aᵢ = aᵢ₋₁ + αᵢ₋₁ × dᵢ + ωᵢ₋₁ × (ωᵢ₋₁ × dᵢ)` (base: 0), COM acceleration
+//!   `a_cᵢ = aᵢ + αᵢ × rᵢ + ωᵢ × (ωᵢ × rᵢ)`; body force `Fᵢ = mᵢ (a_cᵢ − g)` (gravity enters here,
+//!   not at the base, so the same forward pass also gives J̇q̇:
+//!   [`nonlinear_effects_and_jdot_qd`]), moment `Nᵢ = Iᵢ αᵢ + ωᵢ × Iᵢ ωᵢ`. Backward pass: `fᵢ = Fᵢ + fᵢ₊₁`,
 //!   `nᵢ = Nᵢ + rᵢ × Fᵢ + nᵢ₊₁ + dᵢ₊₁ × fᵢ₊₁`, `τᵢ = zᵢ · nᵢ`.
-//! * [`crba`]: composite-rigid-body algorithm for the full symmetric `M(q)`: for the subtree of
-//!   joint `j` with mass `m`, COM `c` and inertia `I_c`, a unit acceleration of joint `j` needs the
-//!   force `F = m zⱼ × (c − pⱼ)` and moment about `pᵢ`, `n = I_c zⱼ + (c − pᵢ) × F`; `Mᵢⱼ = zᵢ · n`
-//!   for `i ≤ j`.
+//! * [`crba`]: composite-rigid-body algorithm for the full symmetric `M(q)`, with the composite of
+//!   the subtree of joint `j` kept about the world origin (mass `m`, first moment `h = m c`,
+//!   inertia `I_o`): joint `j`'s unit twist `sⱼ = (zⱼ, vⱼ = pⱼ × zⱼ)` needs the momentum
+//!   `F = m vⱼ + zⱼ × h`, `n_o = I_o zⱼ + h × vⱼ`, and `Mᵢⱼ = zᵢ · n_o + vᵢ · F` for `i ≤ j`.
 //! * [`nonlinear_effects`] (`C q̇ + g` in one pass), [`friction`], [`forward_dynamics`] (Cholesky
 //!   solve of M) and the task-space inertia [`TaskInertia`] (`Λ⁻¹ = J M⁻¹ Jᵀ`, `Λ`).
 
@@ -17,7 +18,7 @@
 // in range by construction, never derived from bus data.
 #![allow(clippy::indexing_slicing)]
 
-use nalgebra::{Matrix3, RealField, SMatrix, SVector, Vector3};
+use nalgebra::{RealField, SMatrix, SVector, Vector3, Vector6};
 
 use crate::kinematics::{forward_kinematics, Data};
 use crate::linalg::{Cholesky, NotPositiveDefinite};
@@ -31,29 +32,49 @@ pub fn rnea<S: RealField + Copy, const N: usize>(
     qdd: &SVector<S, N>,
     gravity_m_s2: &Vector3<S>,
 ) -> SVector<S, N> {
+    newton_euler(model, data, qd, Some(qdd), gravity_m_s2).0
+}
+
+/// The RNEA of [`rnea`] (`qdd = None`: q̈ = 0) and, from the same forward pass, the classical
+/// acceleration of the tool point with the angular acceleration (J̇q̇ + J q̈, without gravity: the
+/// recursion carries the motion alone and gravity enters each body's force as `−m g`).
+#[inline]
+fn newton_euler<S: RealField + Copy, const N: usize>(
+    model: &Model<S, N>,
+    data: &Data<S, N>,
+    qd: &SVector<S, N>,
+    qdd: Option<&SVector<S, N>>,
+    gravity_m_s2: &Vector3<S>,
+) -> (SVector<S, N>, Vector6<S>) {
     let mut force = [Vector3::zeros(); N];
     let mut moment = [Vector3::zeros(); N];
     let mut w = Vector3::zeros();
     let mut alpha = Vector3::zeros();
-    let mut a = -gravity_m_s2;
+    let mut a = Vector3::zeros();
     let mut p_prev = Vector3::zeros();
     for i in 0..N {
         let d = data.origin_m[i] - p_prev;
         a += alpha.cross(&d) + w.cross(&w.cross(&d));
         let z = data.axis[i];
-        alpha += z * qdd[i] + w.cross(&(z * qd[i]));
-        w += z * qd[i];
+        let wz = z * qd[i];
+        alpha += w.cross(&wz);
+        if let Some(qdd) = qdd {
+            alpha += z * qdd[i];
+        }
+        w += wz;
         p_prev = data.origin_m[i];
         if !model.joints[i].body.has_inertia() {
             continue;
         }
         let r = data.com_m[i] - data.origin_m[i];
-        let ac = a + alpha.cross(&r) + w.cross(&w.cross(&r));
+        let ac = a - gravity_m_s2 + alpha.cross(&r) + w.cross(&w.cross(&r));
         let m = model.joints[i].body.mass_kg;
         let inertia = data.inertia_kgm2[i];
         force[i] = ac * m;
         moment[i] = inertia * alpha + w.cross(&(inertia * w)) + r.cross(&force[i]);
     }
+    let d = data.tip_m - p_prev;
+    let tip = a + alpha.cross(&d) + w.cross(&w.cross(&d));
     let mut tau = SVector::<S, N>::zeros();
     let mut f_next = Vector3::zeros();
     let mut n_next = Vector3::zeros();
@@ -65,7 +86,7 @@ pub fn rnea<S: RealField + Copy, const N: usize>(
         f_next = f;
         n_next = n;
     }
-    tau
+    (tau, Vector6::new(tip.x, tip.y, tip.z, alpha.x, alpha.y, alpha.z))
 }
 
 /// Coriolis and centrifugal torques `C(q, q̇) q̇` (after [`forward_kinematics`]).
@@ -82,50 +103,53 @@ pub fn gravity<S: RealField + Copy, const N: usize>(model: &Model<S, N>, data: &
     rnea(model, data, &SVector::zeros(), &SVector::zeros(), &model.gravity_m_s2)
 }
 
-/// `m (|c|² I − c cᵀ)`: the inertia of a point mass m at c about the origin.
-fn parallel_axis<S: RealField + Copy>(c: &Vector3<S>, m: S) -> Matrix3<S> {
-    let mut out = c * c.transpose() * (-m);
-    let d = c.norm_squared() * m;
-    out.m11 += d;
-    out.m22 += d;
-    out.m33 += d;
-    out
-}
-
 /// Mass matrix by CRBA (after [`forward_kinematics`]).
+///
+/// The composite of the subtree from joint j to the tip is kept about the world origin: mass m,
+/// first moment h = m c, rotational inertia I_o = Σ (I_c + m (|c|² I − c cᵀ)). Joint j's unit
+/// rate is the twist s_j = (z_j, v_j) with v_j = p_j × z_j the velocity of the point at the world
+/// origin; the subtree's momentum under it is `F = m v_j + z_j × h`, `n_o = I_o z_j + h × v_j`, and
+/// `M_ij = s_i · (n_o, F) = z_i · n_o + v_i · F` for i ≤ j (the moment about p_i, dotted with z_i).
 pub fn crba<S: RealField + Copy, const N: usize>(model: &Model<S, N>, data: &Data<S, N>) -> SMatrix<S, N, N> {
-    let mut m_mat = SMatrix::<S, N, N>::zeros();
-    // Composite of the subtree from joint j to the tip: mass, first moment, inertia about the origin.
+    // upper[j][i] = M_ij for i ≤ j.
+    let mut upper = [[S::zero(); N]; N];
+    // The joints' twists: angular part z_i, linear part v_i = p_i × z_i.
+    let v: [Vector3<S>; N] = core::array::from_fn(|i| data.origin_m[i].cross(&data.axis[i]));
     let mut mass = S::zero();
     let mut first = Vector3::zeros();
-    let mut inertia_o = Matrix3::zeros();
+    // Lower triangle of I_o: xx, yy, zz, xy, xz, yz.
+    let (mut ixx, mut iyy, mut izz, mut ixy, mut ixz, mut iyz) =
+        (S::zero(), S::zero(), S::zero(), S::zero(), S::zero(), S::zero());
     for j in (0..N).rev() {
-        if model.joints[j].body.has_inertia() {
-            let b = &model.joints[j].body;
-            let c = data.com_m[j];
-            mass += b.mass_kg;
-            first += c * b.mass_kg;
-            // Parallel axis about the world origin: I_o = I_c − m [c]ₓ² = I_c + m (|c|² I − c cᵀ).
-            inertia_o += data.inertia_kgm2[j] + parallel_axis(&c, b.mass_kg);
+        let b = &model.joints[j].body;
+        if b.has_inertia() {
+            let (c, mb, ic) = (data.com_m[j], b.mass_kg, &data.inertia_kgm2[j]);
+            let mc = c * mb;
+            mass += mb;
+            first += mc;
+            // I_c + m (|c|² I − c cᵀ).
+            ixx += ic.m11 + mc.y * c.y + mc.z * c.z;
+            iyy += ic.m22 + mc.x * c.x + mc.z * c.z;
+            izz += ic.m33 + mc.x * c.x + mc.y * c.y;
+            ixy += ic.m21 - mc.x * c.y;
+            ixz += ic.m31 - mc.x * c.z;
+            iyz += ic.m32 - mc.y * c.z;
         }
         if mass <= S::zero() {
             continue;
         }
-        let zj = data.axis[j];
-        let pj = data.origin_m[j];
-        let com = first / mass;
-        let inertia_c = inertia_o - parallel_axis(&com, mass);
-        let force = zj.cross(&(com - pj)) * mass;
-        // Moment about the COM of the subtree; about pᵢ it gains (c − pᵢ) × F.
-        let n_c = inertia_c * zj + com.cross(&force);
-        for i in 0..=j {
-            let n = n_c - data.origin_m[i].cross(&force);
-            let v = data.axis[i].dot(&n);
-            m_mat[(i, j)] = v;
-            m_mat[(j, i)] = v;
+        let (z, vj) = (data.axis[j], v[j]);
+        let force = vj * mass + z.cross(&first);
+        let moment = Vector3::new(
+            ixx * z.x + ixy * z.y + ixz * z.z,
+            ixy * z.x + iyy * z.y + iyz * z.z,
+            ixz * z.x + iyz * z.y + izz * z.z,
+        ) + first.cross(&vj);
+        for (i, (zi, vi)) in data.axis.iter().zip(v.iter()).enumerate().take(j + 1) {
+            upper[j][i] = zi.dot(&moment) + vi.dot(&force);
         }
     }
-    m_mat
+    SMatrix::<S, N, N>::from_fn(|r, c| if r <= c { upper[c][r] } else { upper[r][c] })
 }
 
 /// Convenience: forward kinematics then `(M, C q̇, g)`.
@@ -145,7 +169,17 @@ pub fn nonlinear_effects<S: RealField + Copy, const N: usize>(
     data: &Data<S, N>,
     qd: &SVector<S, N>,
 ) -> SVector<S, N> {
-    rnea(model, data, qd, &SVector::zeros(), &model.gravity_m_s2)
+    newton_euler(model, data, qd, None, &model.gravity_m_s2).0
+}
+
+/// `(C q̇ + g, J̇ q̇)` from one Newton–Euler pass (after [`forward_kinematics`]): the same values as
+/// [`nonlinear_effects`] and [`jdot_qd`](crate::kinematics::jdot_qd), for the cost of the first.
+pub fn nonlinear_effects_and_jdot_qd<S: RealField + Copy, const N: usize>(
+    model: &Model<S, N>,
+    data: &Data<S, N>,
+    qd: &SVector<S, N>,
+) -> (SVector<S, N>, Vector6<S>) {
+    newton_euler(model, data, qd, None, &model.gravity_m_s2)
 }
 
 /// Joint friction torques of the model's [`Friction`](crate::model::Friction) at speed `qd`.
@@ -184,9 +218,24 @@ pub struct TaskInertia<S: RealField + Copy, const N: usize> {
 impl<S: RealField + Copy, const N: usize> TaskInertia<S, N> {
     /// From a factored M and the Jacobian.
     pub fn new(m_chol: &Cholesky<S, N>, jac: &SMatrix<S, 6, N>) -> Self {
-        let l_inv_jt = m_chol.forward_solve_matrix(&jac.transpose());
-        let lambda_inv = l_inv_jt.tr_mul(&l_inv_jt);
-        Self { l_inv_jt, lambda_inv }
+        let mut out = Self { l_inv_jt: SMatrix::zeros(), lambda_inv: SMatrix::zeros() };
+        out.update(m_chol, jac);
+        out
+    }
+
+    /// Recomputes `self` in place (no copy of the matrices) from a factored M and the Jacobian.
+    /// Only the upper triangle of the symmetric `Λ⁻¹ = Yᵀ Y` is summed (21 of 36 entries).
+    pub fn update(&mut self, m_chol: &Cholesky<S, N>, jac: &SMatrix<S, 6, N>) {
+        m_chol.forward_solve_transposed_into(jac, &mut self.l_inv_jt);
+        let y = &self.l_inv_jt;
+        for c in 0..6 {
+            let yc = y.column(c);
+            for r in 0..=c {
+                let v = y.column(r).dot(&yc);
+                self.lambda_inv[(r, c)] = v;
+                self.lambda_inv[(c, r)] = v;
+            }
+        }
     }
 
     /// `M⁻¹ Jᵀ b` (`m_chol` the factor this was made from).
@@ -197,5 +246,47 @@ impl<S: RealField + Copy, const N: usize> TaskInertia<S, N> {
     /// `Λ`, or an error when J has lost rank (Λ⁻¹ singular).
     pub fn lambda(&self) -> Result<SMatrix<S, 6, 6>, NotPositiveDefinite> {
         Ok(Cholesky::new(&self.lambda_inv)?.inverse())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::{jacobian, jdot_qd};
+
+    fn state(k: u32) -> (SVector<f64, 7>, SVector<f64, 7>) {
+        let f = |i: usize, s: f64| ((i as f64 + 1.0) * 0.7 + f64::from(k) * 1.3).sin() * s;
+        (SVector::from_fn(|i, _| f(i, 1.5)), SVector::from_fn(|i, _| f(i + 7, 2.0)))
+    }
+
+    #[test]
+    fn one_pass_gives_the_nonlinear_effects_and_jdot_qd() {
+        let model = Model::<f64, 7>::r2();
+        let mut data = Data::default();
+        for k in 0..8 {
+            let (q, qd) = state(k);
+            forward_kinematics(&model, &mut data, &q);
+            let (nle, jdqd) = nonlinear_effects_and_jdot_qd(&model, &data, &qd);
+            let want = rnea(&model, &data, &qd, &SVector::zeros(), &model.gravity_m_s2);
+            assert!((nle - want).norm() <= 1e-12 * want.norm().max(1.0), "{k}");
+            let want = jdot_qd(&data, &qd);
+            assert!((jdqd - want).norm() <= 1e-12 * want.norm().max(1.0), "{k}");
+        }
+    }
+
+    #[test]
+    fn task_inertia_in_place_is_the_gram_matrix() {
+        let model = Model::<f64, 7>::r2();
+        let mut data = Data::default();
+        let (q, _) = state(3);
+        forward_kinematics(&model, &mut data, &q);
+        let m = crba(&model, &data);
+        let j = jacobian(&data);
+        let chol = Cholesky::new(&m).unwrap();
+        let t = TaskInertia::new(&chol, &j);
+        let want = j * m.try_inverse().unwrap() * j.transpose();
+        assert!((t.lambda_inv - want).norm() <= 1e-10 * want.norm());
+        assert!((t.l_inv_jt - chol.forward_solve_matrix(&j.transpose())).norm() <= 1e-12 * t.l_inv_jt.norm());
+        assert_eq!(t.lambda_inv, t.lambda_inv.transpose());
     }
 }

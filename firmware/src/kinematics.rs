@@ -81,6 +81,36 @@ pub fn post_rotate<S: RealField + Copy>(r: &mut Matrix3<S>, axis: &Vector3<S>, a
     r.set_column(v, &(cv * c - cu * s));
 }
 
+/// `R I Rᵀ` for a symmetric `I` (its lower triangle is read): `A = R I` (9 products when I is
+/// diagonal, as URDF principal inertias usually are), then the six distinct entries of `A Rᵀ`.
+#[inline]
+pub fn rotate_inertia<S: RealField + Copy>(r: &Matrix3<S>, inertia: &Matrix3<S>) -> Matrix3<S> {
+    let zero = S::zero();
+    let a = if inertia.m21 == zero && inertia.m31 == zero && inertia.m32 == zero {
+        let mut a = *r;
+        a.column_mut(0).scale_mut(inertia.m11);
+        a.column_mut(1).scale_mut(inertia.m22);
+        a.column_mut(2).scale_mut(inertia.m33);
+        a
+    } else {
+        let sym = Matrix3::new(
+            inertia.m11,
+            inertia.m21,
+            inertia.m31,
+            inertia.m21,
+            inertia.m22,
+            inertia.m32,
+            inertia.m31,
+            inertia.m32,
+            inertia.m33,
+        );
+        r * sym
+    };
+    let e = |i: usize, j: usize| a.row(i).dot(&r.row(j));
+    let (xx, yy, zz, xy, xz, yz) = (e(0, 0), e(1, 1), e(2, 2), e(1, 0), e(2, 0), e(2, 1));
+    Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz)
+}
+
 /// Places every frame for configuration `q`.
 pub fn forward_kinematics<S: RealField + Copy, const N: usize>(
     model: &Model<S, N>,
@@ -103,7 +133,7 @@ pub fn forward_kinematics<S: RealField + Copy, const N: usize>(
         let b = &j.body;
         if b.has_inertia() {
             data.com_m[i] = p + r * b.com_m;
-            data.inertia_kgm2[i] = r * b.inertia_kgm2 * r.transpose();
+            data.inertia_kgm2[i] = rotate_inertia(&r, &b.inertia_kgm2);
         } else {
             data.com_m[i] = p;
             data.inertia_kgm2[i] = Matrix3::zeros();
@@ -148,6 +178,17 @@ pub fn jdot_qd<S: RealField + Copy, const N: usize>(data: &Data<S, N>, qd: &SVec
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rotate_inertia_is_r_i_rt() {
+        let r = axis_angle(&Vector3::new(0.3, -0.5, 0.8).normalize(), 0.7);
+        let diagonal = Matrix3::from_diagonal(&Vector3::new(0.08, 0.008, 0.05));
+        let full = Matrix3::new(0.08, 0.01, -0.02, 0.01, 0.03, 0.004, -0.02, 0.004, 0.05);
+        for i in [diagonal, full] {
+            let want = r * i * r.transpose();
+            assert!((rotate_inertia(&r, &i) - want).norm() < 1e-16, "{i}");
+        }
+    }
 
     #[test]
     fn post_rotate_is_the_product_with_rodrigues() {

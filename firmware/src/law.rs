@@ -49,9 +49,9 @@
 
 use nalgebra::{Matrix3, Matrix6, RealField, SMatrix, SVector, Vector3, Vector6};
 
-use crate::dynamics::{crba, friction, nonlinear_effects, TaskInertia};
-use crate::kinematics::{forward_kinematics, jacobian, jdot_qd, Data};
-use crate::linalg::{all_finite, Cholesky, NotPositiveDefinite};
+use crate::dynamics::{crba, friction, nonlinear_effects_and_jdot_qd, TaskInertia};
+use crate::kinematics::{forward_kinematics, jacobian, Data};
+use crate::linalg::{all_finite, default_tolerance, Cholesky, NotPositiveDefinite};
 use crate::model::Model;
 pub use crate::pose::pose_error;
 
@@ -403,26 +403,57 @@ impl<S: RealField + Copy, const N: usize> Terms<S, N> {
         qd: &SVector<S, N>,
         robust: Option<&Robustness<S>>,
     ) -> Result<Self, LawError> {
+        let mut terms = Self::zeroed();
+        terms.update(model, data, q, qd, robust)?;
+        Ok(terms)
+    }
+
+    /// All zeros: a place for [`Terms::update`] to fill.
+    pub fn zeroed() -> Self {
+        Self {
+            jacobian: SMatrix::zeros(),
+            jdot_qd: Vector6::zeros(),
+            mass: SMatrix::zeros(),
+            mass_chol: Cholesky::zeroed(),
+            task: TaskInertia { l_inv_jt: SMatrix::zeros(), lambda_inv: SMatrix::zeros() },
+            nle_nm: SVector::zeros(),
+            mass_damping: S::zero(),
+        }
+    }
+
+    /// [`Terms::compute`] in place: every matrix is written where it stays (no copies of the
+    /// factors). On an error `self` is not a valid evaluation.
+    pub fn update(
+        &mut self,
+        model: &Model<S, N>,
+        data: &mut Data<S, N>,
+        q: &SVector<S, N>,
+        qd: &SVector<S, N>,
+        robust: Option<&Robustness<S>>,
+    ) -> Result<(), LawError> {
         let refuse = |NotPositiveDefinite { pivot }| LawError::MassNotPositiveDefinite { pivot };
         forward_kinematics(model, data, q);
-        let jacobian = jacobian(data);
-        let mass = crba(model, data);
-        let exact = Cholesky::new(&mass);
-        let (mass_chol, mass_damping) = match robust {
-            None => (exact.map_err(refuse)?, S::zero()),
+        self.jacobian = jacobian(data);
+        self.mass = crba(model, data);
+        let exact = self.mass_chol.factor(&self.mass, default_tolerance());
+        self.mass_damping = S::zero();
+        match robust {
+            None => exact.map_err(refuse)?,
             Some(r) => {
-                let sigma = exact.map(|c| c.smallest_eigenvalue_bound()).unwrap_or_else(|_| S::zero());
+                let sigma = if exact.is_ok() { self.mass_chol.smallest_eigenvalue_bound() } else { S::zero() };
                 let mu = r.mass_damping(sigma);
                 if mu > S::zero() {
-                    (Cholesky::new(&(mass + SMatrix::<S, N, N>::identity() * mu)).map_err(refuse)?, mu)
+                    let regularised = self.mass + SMatrix::<S, N, N>::identity() * mu;
+                    self.mass_chol.factor(&regularised, default_tolerance()).map_err(refuse)?;
+                    self.mass_damping = mu;
                 } else {
-                    (exact.map_err(refuse)?, S::zero())
+                    exact.map_err(refuse)?;
                 }
             }
-        };
-        let task = TaskInertia::new(&mass_chol, &jacobian);
-        let nle_nm = nonlinear_effects(model, data, qd);
-        Ok(Self { jacobian, jdot_qd: jdot_qd(data, qd), mass, mass_chol, task, nle_nm, mass_damping })
+        }
+        self.task.update(&self.mass_chol, &self.jacobian);
+        (self.nle_nm, self.jdot_qd) = nonlinear_effects_and_jdot_qd(model, data, qd);
+        Ok(())
     }
 }
 
@@ -440,6 +471,7 @@ struct WeightedPinv<S: RealField + Copy, const N: usize> {
 }
 
 impl<S: RealField + Copy, const N: usize> WeightedPinv<S, N> {
+    #[inline]
     fn new(weighting: &Weighting<S, N>, terms: &Terms<S, N>, robust: Option<&Robustness<S>>) -> Result<Self, LawError> {
         let (y, a) = match weighting {
             Weighting::Identity => {
@@ -454,18 +486,19 @@ impl<S: RealField + Copy, const N: usize> WeightedPinv<S, N> {
                 (WeightedJt::Explicit(y), (a + a.transpose()) * nalgebra::convert::<f64, S>(0.5))
             }
         };
+        let singular = |_| LawError::TaskSingular;
+        let mut out = Self { y, a: Cholesky::zeroed(), damping: S::zero() };
+        let exact = out.a.factor(&a, default_tolerance());
         let Some(r) = robust else {
-            let chol = Cholesky::new(&a).map_err(|_| LawError::TaskSingular)?;
-            return Ok(Self { y, a: chol, damping: S::zero() });
+            exact.map_err(singular)?;
+            return Ok(out);
         };
-        let exact = Cholesky::new(&a);
-        let sigma = exact.as_ref().map(|c| c.smallest_eigenvalue_bound()).unwrap_or_else(|_| S::zero());
-        let damping = r.damping(sigma);
-        let chol = match exact {
-            Ok(c) if damping == S::zero() => c,
-            _ => Cholesky::new(&(a + Matrix6::identity() * damping)).map_err(|_| LawError::TaskSingular)?,
-        };
-        Ok(Self { y, a: chol, damping })
+        let sigma = if exact.is_ok() { out.a.smallest_eigenvalue_bound() } else { S::zero() };
+        out.damping = r.damping(sigma);
+        if exact.is_err() || out.damping > S::zero() {
+            out.a.factor(&(a + Matrix6::identity() * out.damping), default_tolerance()).map_err(singular)?;
+        }
+        Ok(out)
     }
 
     /// `J_W⁺ b`.
@@ -511,7 +544,8 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
         if !inputs_finite(measured, reference) {
             return Err(LawError::NonFiniteInput);
         }
-        let terms = Terms::compute(&self.model, data, &measured.q_rad, &measured.qd_rad_s, self.robustness.as_ref())?;
+        let mut terms = Terms::zeroed();
+        terms.update(&self.model, data, &measured.q_rad, &measured.qd_rad_s, self.robustness.as_ref())?;
         let x_err = pose_error(&data.tip_m, &data.tip_rotation, &reference.position_m, &reference.rotation);
         let (u, damping) = self.command(&terms, measured, reference, &x_err)?;
         let mut eta = terms.nle_nm;

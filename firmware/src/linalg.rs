@@ -24,23 +24,55 @@ pub fn default_tolerance<S: RealField + Copy>() -> S {
     S::default_epsilon() * nalgebra::convert(100.0)
 }
 
-/// Lower-triangular Cholesky factor `L` with `A = L Lᵀ`.
+/// `Σ x_k y_k` over two equally long slices.
+#[inline(always)]
+fn dot<S: RealField + Copy>(x: &[S], y: &[S]) -> S {
+    x.iter().zip(y).fold(S::zero(), |acc, (&a, &b)| acc + a * b)
+}
+
+/// Cholesky factorisation `A = L Lᵀ`, computed and kept as `A = L̃ D L̃ᵀ` (L̃ unit lower
+/// triangular, D diagonal, `L = L̃ D^½`).
+///
+/// The square-root-free form takes the square roots off the critical path: pivot j waits for one
+/// division by pivot j−1, not for a square root and a division; the `√d` needed by the solves with
+/// L alone are taken afterwards, all at once. L̃ is kept as rows (`l[i][k]`, `k < i`) so that every
+/// inner loop runs over contiguous slices of known length.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Cholesky<S: RealField + Copy, const D: usize> {
-    l: SMatrix<S, D, D>,
-    /// `1 / L_kk`: the solves multiply instead of dividing.
-    inv_diag: SVector<S, D>,
+    /// Rows of L̃ below the diagonal (the diagonal, 1, and the zeros above it are not read).
+    l: [[S; D]; D],
+    /// The pivots `d_k = L_kk²`.
+    d: [S; D],
+    /// `1 / d_k`.
+    inv_d: [S; D],
+    /// `1 / √d_k = 1 / L_kk`.
+    inv_sqrt_d: [S; D],
 }
 
 impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
     /// Factors the symmetric matrix `a` (only its lower triangle is read) with the
     /// [`default_tolerance`].
+    #[inline]
     pub fn new(a: &SMatrix<S, D, D>) -> Result<Self, NotPositiveDefinite> {
         Self::with_tolerance(a, default_tolerance())
     }
 
+    /// A placeholder (all zeros, not a valid factor) for [`Cholesky::factor`] to fill in place.
+    pub fn zeroed() -> Self {
+        let zero = [S::zero(); D];
+        Self { l: [zero; D], d: zero, inv_d: zero, inv_sqrt_d: zero }
+    }
+
     /// Factors `a`; pivot `k` must exceed `tolerance · max_i a_ii`.
+    #[inline]
     pub fn with_tolerance(a: &SMatrix<S, D, D>, tolerance: S) -> Result<Self, NotPositiveDefinite> {
+        let mut out = Self::zeroed();
+        out.factor(a, tolerance)?;
+        Ok(out)
+    }
+
+    /// Factors `a` into `self` (no copy of the factor); on an error `self` holds no valid factor.
+    pub fn factor(&mut self, a: &SMatrix<S, D, D>, tolerance: S) -> Result<(), NotPositiveDefinite> {
         let mut scale = S::zero();
         for i in 0..D {
             let d = a[(i, i)];
@@ -50,93 +82,123 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
             scale = scale.max(d);
         }
         let floor = tolerance * scale;
-        let mut l = SMatrix::<S, D, D>::zeros();
-        let mut inv_diag = SVector::<S, D>::zeros();
         for j in 0..D {
-            let mut d = a[(j, j)];
-            for k in 0..j {
-                d -= l[(j, k)] * l[(j, k)];
+            // w_k = L̃_jk d_k, k < j.
+            let mut w = [S::zero(); D];
+            for ((wk, &ljk), &dk) in w[..j].iter_mut().zip(&self.l[j][..j]).zip(&self.d[..j]) {
+                *wk = ljk * dk;
             }
+            let w = &w[..j];
+            let d = a[(j, j)] - dot(&self.l[j][..j], w);
             // `!(d > floor)` also catches NaN.
             if !(d > floor) || !d.is_finite() {
                 return Err(NotPositiveDefinite { pivot: j });
             }
-            let ljj = d.sqrt();
-            let inv = S::one() / ljj;
-            l[(j, j)] = ljj;
-            inv_diag[j] = inv;
+            let inv = S::one() / d;
+            self.d[j] = d;
+            self.inv_d[j] = inv;
             for i in (j + 1)..D {
-                let mut s = a[(i, j)];
-                for k in 0..j {
-                    s -= l[(i, k)] * l[(j, k)];
-                }
-                l[(i, j)] = s * inv;
+                self.l[i][j] = (a[(i, j)] - dot(&self.l[i][..j], w)) * inv;
             }
         }
-        Ok(Self { l, inv_diag })
+        for k in 0..D {
+            self.inv_sqrt_d[k] = S::one() / self.d[k].sqrt();
+        }
+        Ok(())
     }
 
-    /// The factor `L`.
-    pub fn l(&self) -> &SMatrix<S, D, D> {
-        &self.l
+    /// The factor `L = L̃ D^½`.
+    pub fn l(&self) -> SMatrix<S, D, D> {
+        SMatrix::from_fn(|i, k| match i.cmp(&k) {
+            core::cmp::Ordering::Less => S::zero(),
+            core::cmp::Ordering::Equal => self.d[k].sqrt(),
+            core::cmp::Ordering::Greater => self.l[i][k] * self.d[k].sqrt(),
+        })
     }
 
     /// The smallest pivot `L_kk²`: an upper bound on the smallest eigenvalue of `A`, and zero
     /// exactly when `A` is singular.
     pub fn min_pivot(&self) -> S {
-        let mut m = S::max_value().unwrap_or_else(S::one);
-        for i in 0..D {
-            m = m.min(self.l[(i, i)] * self.l[(i, i)]);
+        self.d.iter().fold(S::max_value().unwrap_or_else(S::one), |m, &d| m.min(d))
+    }
+
+    /// `L̃ y = b` in place (unit diagonal).
+    #[inline]
+    fn unit_forward(&self, b: &mut [S; D]) {
+        for i in 1..D {
+            b[i] -= dot(&self.l[i][..i], &b[..i]);
         }
-        m
+    }
+
+    /// `L̃ᵀ x = y` in place (column-oriented: row i of L̃ is column i of L̃ᵀ).
+    #[inline]
+    fn unit_backward(&self, b: &mut [S; D]) {
+        for i in (1..D).rev() {
+            let x = b[i];
+            for (bk, &lik) in b[..i].iter_mut().zip(&self.l[i][..i]) {
+                *bk -= lik * x;
+            }
+        }
     }
 
     /// Solves `A x = b` in place.
     pub fn solve_in_place(&self, b: &mut SVector<S, D>) {
-        // Forward: L y = b.
-        for i in 0..D {
-            let mut s = b[i];
-            for k in 0..i {
-                s -= self.l[(i, k)] * b[k];
-            }
-            b[i] = s * self.inv_diag[i];
+        let mut x: [S; D] = (*b).into();
+        self.unit_forward(&mut x);
+        for (xk, &inv) in x.iter_mut().zip(&self.inv_d) {
+            *xk *= inv;
         }
-        // Backward: Lᵀ x = y.
-        for i in (0..D).rev() {
-            let mut s = b[i];
-            for k in (i + 1)..D {
-                s -= self.l[(k, i)] * b[k];
-            }
-            b[i] = s * self.inv_diag[i];
-        }
+        self.unit_backward(&mut x);
+        *b = x.into();
     }
 
     /// `L⁻¹ B` (forward substitution) for a block of `C` right-hand sides.
+    #[inline]
     pub fn forward_solve_matrix<const C: usize>(&self, b: &SMatrix<S, D, C>) -> SMatrix<S, D, C> {
-        let mut x = *b;
-        for c in 0..C {
-            for i in 0..D {
-                let mut s = x[(i, c)];
-                for k in 0..i {
-                    s -= self.l[(i, k)] * x[(k, c)];
+        // Row by row, every column of the block at once: L̃ X̃ = B, then X = D^-½ X̃.
+        let mut x = [[S::zero(); C]; D];
+        for i in 0..D {
+            let mut row: [S; C] = core::array::from_fn(|c| b[(i, c)]);
+            for (xk, &lik) in x[..i].iter().zip(&self.l[i][..i]) {
+                for (r, &v) in row.iter_mut().zip(xk) {
+                    *r -= lik * v;
                 }
-                x[(i, c)] = s * self.inv_diag[i];
+            }
+            x[i] = row;
+        }
+        SMatrix::from_fn(|i, c| x[i][c] * self.inv_sqrt_d[i])
+    }
+
+    /// `X = L⁻¹ Bᵀ` written into `x` (the block given transposed, as a Jacobian is: `L⁻¹ Jᵀ`).
+    pub fn forward_solve_transposed_into<const C: usize>(&self, bt: &SMatrix<S, C, D>, x: &mut SMatrix<S, D, C>) {
+        // Row by row of X̃ (L̃ X̃ = Bᵀ), each row's C entries at once; X = D^-½ X̃ at the end.
+        for i in 0..D {
+            let mut row: [S; C] = core::array::from_fn(|c| bt[(c, i)]);
+            for (k, &lik) in self.l[i][..i].iter().enumerate() {
+                for (c, r) in row.iter_mut().enumerate() {
+                    *r -= lik * x[(k, c)];
+                }
+            }
+            for (c, r) in row.iter().enumerate() {
+                x[(i, c)] = *r;
             }
         }
-        x
+        for i in 0..D {
+            let inv = self.inv_sqrt_d[i];
+            for c in 0..C {
+                x[(i, c)] *= inv;
+            }
+        }
     }
 
     /// `L⁻ᵀ y` (backward substitution).
     pub fn back_solve(&self, y: &SVector<S, D>) -> SVector<S, D> {
-        let mut b = *y;
-        for i in (0..D).rev() {
-            let mut s = b[i];
-            for k in (i + 1)..D {
-                s -= self.l[(k, i)] * b[k];
-            }
-            b[i] = s * self.inv_diag[i];
+        let mut x: [S; D] = (*y).into();
+        for (xk, &inv) in x.iter_mut().zip(&self.inv_sqrt_d) {
+            *xk *= inv;
         }
-        b
+        self.unit_backward(&mut x);
+        x.into()
     }
 
     /// `A⁻¹ b`.
@@ -161,18 +223,20 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
     /// factor D of it (`λ_min / D ≤ bound ≤ λ_min`). Smooth in A and cheap (one triangular
     /// inverse, D³/6 multiply-adds), so a damping scheduled on it fades in smoothly.
     pub fn smallest_eigenvalue_bound(&self) -> S {
-        // Column by column of L⁻¹ (lower triangular): L x = e_c.
+        // ‖L⁻¹‖²_F = Σ_i ‖row i of L̃⁻¹‖² / d_i; X̃ = L̃⁻¹ row by row:
+        // X̃_ic = δ_ic − Σ_{c≤k<i} L̃_ik X̃_kc.
+        let mut x = [[S::zero(); D]; D];
         let mut sum = S::zero();
-        for c in 0..D {
-            let mut x = SVector::<S, D>::zeros();
-            for i in c..D {
-                let mut s = if i == c { S::one() } else { S::zero() };
-                for k in c..i {
-                    s -= self.l[(i, k)] * x[k];
+        for i in 0..D {
+            let mut row = [S::zero(); D];
+            row[i] = S::one();
+            for (xk, &lik) in x[..i].iter().zip(&self.l[i][..i]) {
+                for (r, &v) in row[..i].iter_mut().zip(xk) {
+                    *r -= lik * v;
                 }
-                x[i] = s * self.inv_diag[i];
-                sum += x[i] * x[i];
             }
+            sum += dot(&row[..=i], &row[..=i]) * self.inv_d[i];
+            x[i] = row;
         }
         if sum > S::zero() && sum.is_finite() {
             S::one() / sum
