@@ -38,7 +38,6 @@ pub fn rnea<S: RealField + Copy, const N: usize>(
 /// The RNEA of [`rnea`] (`qdd = None`: q̈ = 0) and, from the same forward pass, the classical
 /// acceleration of the tool point with the angular acceleration (J̇q̇ + J q̈, without gravity: the
 /// recursion carries the motion alone and gravity enters each body's force as `−m g`).
-#[inline]
 fn newton_euler<S: RealField + Copy, const N: usize>(
     model: &Model<S, N>,
     data: &Data<S, N>,
@@ -52,9 +51,13 @@ fn newton_euler<S: RealField + Copy, const N: usize>(
     let mut alpha = Vector3::zeros();
     let mut a = Vector3::zeros();
     let mut p_prev = Vector3::zeros();
+    let zero = Vector3::zeros();
     for i in 0..N {
         let d = data.origin_m[i] - p_prev;
-        a += alpha.cross(&d) + w.cross(&w.cross(&d));
+        // Joints often share an origin (a spherical shoulder or wrist): nothing to carry then.
+        if d != zero {
+            a += alpha.cross(&d) + w.cross(&w.cross(&d));
+        }
         let z = data.axis[i];
         let wz = z * qd[i];
         alpha += w.cross(&wz);
@@ -79,9 +82,12 @@ fn newton_euler<S: RealField + Copy, const N: usize>(
     let mut f_next = Vector3::zeros();
     let mut n_next = Vector3::zeros();
     for i in (0..N).rev() {
-        let d_next = if i + 1 < N { data.origin_m[i + 1] - data.origin_m[i] } else { Vector3::zeros() };
+        let d_next = if i + 1 < N { data.origin_m[i + 1] - data.origin_m[i] } else { zero };
         let f = force[i] + f_next;
-        let n = moment[i] + n_next + d_next.cross(&f_next);
+        let mut n = moment[i] + n_next;
+        if d_next != zero {
+            n += d_next.cross(&f_next);
+        }
         tau[i] = data.axis[i].dot(&n);
         f_next = f;
         n_next = n;
@@ -223,19 +229,10 @@ impl<S: RealField + Copy, const N: usize> TaskInertia<S, N> {
         out
     }
 
-    /// Recomputes `self` in place (no copy of the matrices) from a factored M and the Jacobian.
-    /// Only the upper triangle of the symmetric `Λ⁻¹ = Yᵀ Y` is summed (21 of 36 entries).
+    /// Recomputes `self` in place from a factored M and the Jacobian, in one pass over the rows
+    /// of Y; only the upper triangle of the symmetric `Λ⁻¹ = Yᵀ Y` is summed (21 of 36 entries).
     pub fn update(&mut self, m_chol: &Cholesky<S, N>, jac: &SMatrix<S, 6, N>) {
-        m_chol.forward_solve_transposed_into(jac, &mut self.l_inv_jt);
-        let y = &self.l_inv_jt;
-        for c in 0..6 {
-            let yc = y.column(c);
-            for r in 0..=c {
-                let v = y.column(r).dot(&yc);
-                self.lambda_inv[(r, c)] = v;
-                self.lambda_inv[(c, r)] = v;
-            }
-        }
+        m_chol.forward_solve_gram(jac, &mut self.l_inv_jt, &mut self.lambda_inv);
     }
 
     /// `M⁻¹ Jᵀ b` (`m_chol` the factor this was made from).

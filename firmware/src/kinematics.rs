@@ -57,30 +57,6 @@ pub fn axis_angle<S: RealField + Copy>(axis: &Vector3<S>, angle: S) -> Matrix3<S
     Matrix3::identity() + k * s + k * k * (S::one() - c)
 }
 
-/// `r ← r · Rot(axis, angle)`. For a principal axis (±x, ±y, ±z: most URDF joints, all of the
-/// default arm's) only the two columns of `r` that turn are combined (12 multiplications instead
-/// of a 3×3 product and Rodrigues' 27 + 27); otherwise the general product.
-pub fn post_rotate<S: RealField + Copy>(r: &mut Matrix3<S>, axis: &Vector3<S>, angle: S) {
-    let (zero, one) = (S::zero(), S::one());
-    let principal = match (axis.x, axis.y, axis.z) {
-        (a, b, c) if b == zero && c == zero && (a == one || a == -one) => Some((0, a)),
-        (a, b, c) if a == zero && c == zero && (b == one || b == -one) => Some((1, b)),
-        (a, b, c) if a == zero && b == zero && (c == one || c == -one) => Some((2, c)),
-        _ => None,
-    };
-    let Some((k, sign)) = principal else {
-        *r *= axis_angle(axis, angle);
-        return;
-    };
-    // About e_k: e_u → c e_u + s e_v, e_v → −s e_u + c e_v, with (u, v) the next two axes.
-    let (s, c) = (angle * sign).sin_cos();
-    let (u, v) = ((k + 1) % 3, (k + 2) % 3);
-    let cu = r.column(u).into_owned();
-    let cv = r.column(v).into_owned();
-    r.set_column(u, &(cu * c + cv * s));
-    r.set_column(v, &(cv * c - cu * s));
-}
-
 /// `R I Rᵀ` for a symmetric `I` (its lower triangle is read): `A = R I` (9 products when I is
 /// diagonal, as URDF principal inertias usually are), then the six distinct entries of `A Rᵀ`.
 #[inline]
@@ -111,7 +87,44 @@ pub fn rotate_inertia<S: RealField + Copy>(r: &Matrix3<S>, inertia: &Matrix3<S>)
     Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz)
 }
 
+/// `Some((k, ±1))` when `axis` is `±e_k` (most URDF joints, all of the default arm's).
+#[inline]
+fn principal_axis<S: RealField + Copy>(axis: &Vector3<S>) -> Option<(usize, S)> {
+    let (zero, one) = (S::zero(), S::one());
+    match (axis.x, axis.y, axis.z) {
+        (a, b, c) if b == zero && c == zero && (a == one || a == -one) => Some((0, a)),
+        (a, b, c) if a == zero && c == zero && (b == one || b == -one) => Some((1, b)),
+        (a, b, c) if a == zero && b == zero && (c == one || c == -one) => Some((2, c)),
+        _ => None,
+    }
+}
+
+/// `r ← r · Rot(±e_k, angle)`: only the two columns of `r` that turn are combined
+/// (12 multiplications instead of a 3×3 product and Rodrigues' 27 + 27).
+#[inline]
+fn rotate_about_principal<S: RealField + Copy>(r: &mut Matrix3<S>, k: usize, sign: S, angle: S) {
+    // About e_k: e_u → c e_u + s e_v, e_v → −s e_u + c e_v, with (u, v) the next two axes.
+    let (s, c) = (angle * sign).sin_cos();
+    let (u, v) = ((k + 1) % 3, (k + 2) % 3);
+    let cu = r.column(u).into_owned();
+    let cv = r.column(v).into_owned();
+    r.set_column(u, &(cu * c + cv * s));
+    r.set_column(v, &(cv * c - cu * s));
+}
+
+/// `r ← r · Rot(axis, angle)`. For a principal axis (±x, ±y, ±z) only the two columns of `r` that
+/// turn are combined; otherwise the general product.
+pub fn post_rotate<S: RealField + Copy>(r: &mut Matrix3<S>, axis: &Vector3<S>, angle: S) {
+    match principal_axis(axis) {
+        Some((k, sign)) => rotate_about_principal(r, k, sign, angle),
+        None => *r *= axis_angle(axis, angle),
+    }
+}
+
 /// Places every frame for configuration `q`.
+///
+/// The common URDF cases cost less: a zero translation or an identity origin rotation is
+/// skipped, and a principal joint axis `±e_k` gives the world axis as `±` column k of the frame.
 pub fn forward_kinematics<S: RealField + Copy, const N: usize>(
     model: &Model<S, N>,
     data: &mut Data<S, N>,
@@ -120,14 +133,24 @@ pub fn forward_kinematics<S: RealField + Copy, const N: usize>(
     let mut r = Matrix3::identity();
     let mut p = Vector3::zeros();
     let identity = Matrix3::identity();
+    let zero = Vector3::zeros();
     for (i, j) in model.joints.iter().enumerate() {
-        p += r * j.origin_translation_m;
-        // Most URDF joints have rpy = 0: skip the product then.
+        if j.origin_translation_m != zero {
+            p += r * j.origin_translation_m;
+        }
         if j.origin_rotation != identity {
             r *= j.origin_rotation;
         }
-        data.axis[i] = r * j.axis;
-        post_rotate(&mut r, &j.axis, q[i]);
+        match principal_axis(&j.axis) {
+            Some((k, sign)) => {
+                data.axis[i] = r.column(k) * sign;
+                rotate_about_principal(&mut r, k, sign, q[i]);
+            }
+            None => {
+                data.axis[i] = r * j.axis;
+                r *= axis_angle(&j.axis, q[i]);
+            }
+        }
         data.rotation[i] = r;
         data.origin_m[i] = p;
         let b = &j.body;

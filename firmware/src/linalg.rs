@@ -169,26 +169,35 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
         SMatrix::from_fn(|i, c| x[i][c] * self.inv_sqrt_d[i])
     }
 
-    /// `X = L⁻¹ Bᵀ` written into `x` (the block given transposed, as a Jacobian is: `L⁻¹ Jᵀ`).
-    pub fn forward_solve_transposed_into<const C: usize>(&self, bt: &SMatrix<S, C, D>, x: &mut SMatrix<S, D, C>) {
-        // Row by row of X̃ (L̃ X̃ = Bᵀ), each row's C entries at once; X = D^-½ X̃ at the end.
+    /// `X = L⁻¹ Bᵀ` into `x` and its Gram matrix `G = Xᵀ X = B A⁻¹ Bᵀ` into `gram`, for a block
+    /// given transposed as a Jacobian is (`L⁻¹ Jᵀ` and `J M⁻¹ Jᵀ`). Row by row of `X̃ = L̃⁻¹ Bᵀ`,
+    /// each row's C entries at once; `G = Σ_i X̃_iᵀ X̃_i / d_i` over the upper triangle.
+    pub fn forward_solve_gram<const C: usize>(
+        &self,
+        bt: &SMatrix<S, C, D>,
+        x: &mut SMatrix<S, D, C>,
+        gram: &mut SMatrix<S, C, C>,
+    ) {
+        let mut rows = [[S::zero(); C]; D];
+        let mut upper = [[S::zero(); C]; C];
         for i in 0..D {
             let mut row: [S; C] = core::array::from_fn(|c| bt[(c, i)]);
-            for (k, &lik) in self.l[i][..i].iter().enumerate() {
-                for (c, r) in row.iter_mut().enumerate() {
-                    *r -= lik * x[(k, c)];
+            for (xk, &lik) in rows[..i].iter().zip(&self.l[i][..i]) {
+                for (r, &v) in row.iter_mut().zip(xk) {
+                    *r -= lik * v;
                 }
             }
-            for (c, r) in row.iter().enumerate() {
-                x[(i, c)] = *r;
+            let inv = self.inv_d[i];
+            for (a, ua) in upper.iter_mut().enumerate() {
+                let ra = row[a] * inv;
+                for (g, &rb) in ua[a..].iter_mut().zip(&row[a..]) {
+                    *g += ra * rb;
+                }
             }
+            rows[i] = row;
         }
-        for i in 0..D {
-            let inv = self.inv_sqrt_d[i];
-            for c in 0..C {
-                x[(i, c)] *= inv;
-            }
-        }
+        *x = SMatrix::from_fn(|i, c| rows[i][c] * self.inv_sqrt_d[i]);
+        *gram = SMatrix::from_fn(|r, c| if r <= c { upper[r][c] } else { upper[c][r] });
     }
 
     /// `L⁻ᵀ y` (backward substitution).
