@@ -34,8 +34,8 @@ fn dot<S: RealField + Copy>(x: &[S], y: &[S]) -> S {
 /// triangular, D diagonal, `L = L̃ D^½`).
 ///
 /// The square-root-free form takes the square roots off the critical path: pivot j waits for one
-/// division by pivot j−1, not for a square root and a division; the `√d` needed by the solves with
-/// L alone are taken afterwards, all at once. L̃ is kept as rows (`l[i][k]`, `k < i`) so that every
+/// division by pivot j−1, not for a square root and a division; the `1/√d` needed by the solves
+/// with L alone (not by a solve with A) are taken when such a solve asks, all at once. L̃ is kept as rows (`l[i][k]`, `k < i`) so that every
 /// inner loop runs over contiguous slices of known length.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Cholesky<S: RealField + Copy, const D: usize> {
@@ -45,8 +45,6 @@ pub struct Cholesky<S: RealField + Copy, const D: usize> {
     d: [S; D],
     /// `1 / d_k`.
     inv_d: [S; D],
-    /// `1 / √d_k = 1 / L_kk`.
-    inv_sqrt_d: [S; D],
 }
 
 impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
@@ -60,7 +58,7 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
     /// A placeholder (all zeros, not a valid factor) for [`Cholesky::factor`] to fill in place.
     pub fn zeroed() -> Self {
         let zero = [S::zero(); D];
-        Self { l: [zero; D], d: zero, inv_d: zero, inv_sqrt_d: zero }
+        Self { l: [zero; D], d: zero, inv_d: zero }
     }
 
     /// Factors `a`; pivot `k` must exceed `tolerance · max_i a_ii`.
@@ -101,9 +99,6 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
                 self.l[i][j] = (a[(i, j)] - dot(&self.l[i][..j], w)) * inv;
             }
         }
-        for k in 0..D {
-            self.inv_sqrt_d[k] = S::one() / self.d[k].sqrt();
-        }
         Ok(())
     }
 
@@ -120,6 +115,13 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
     /// exactly when `A` is singular.
     pub fn min_pivot(&self) -> S {
         self.d.iter().fold(S::max_value().unwrap_or_else(S::one), |m, &d| m.min(d))
+    }
+
+    /// `1 / √d_k = 1 / L_kk`: only the solves with L alone need them (a solve with A does not),
+    /// and they are independent of each other, so they are taken when needed.
+    #[inline]
+    fn inv_sqrt_d(&self) -> [S; D] {
+        core::array::from_fn(|k| self.inv_d[k].sqrt())
     }
 
     /// `L̃ y = b` in place (unit diagonal).
@@ -166,7 +168,8 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
             }
             x[i] = row;
         }
-        SMatrix::from_fn(|i, c| x[i][c] * self.inv_sqrt_d[i])
+        let inv_sqrt_d = self.inv_sqrt_d();
+        SMatrix::from_fn(|i, c| x[i][c] * inv_sqrt_d[i])
     }
 
     /// `X = L⁻¹ Bᵀ` into `x` and its Gram matrix `G = Xᵀ X = B A⁻¹ Bᵀ` into `gram`, for a block
@@ -196,14 +199,15 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
             }
             rows[i] = row;
         }
-        *x = SMatrix::from_fn(|i, c| rows[i][c] * self.inv_sqrt_d[i]);
+        let inv_sqrt_d = self.inv_sqrt_d();
+        *x = SMatrix::from_fn(|i, c| rows[i][c] * inv_sqrt_d[i]);
         *gram = SMatrix::from_fn(|r, c| if r <= c { upper[r][c] } else { upper[c][r] });
     }
 
     /// `L⁻ᵀ y` (backward substitution).
     pub fn back_solve(&self, y: &SVector<S, D>) -> SVector<S, D> {
         let mut x: [S; D] = (*y).into();
-        for (xk, &inv) in x.iter_mut().zip(&self.inv_sqrt_d) {
+        for (xk, inv) in x.iter_mut().zip(self.inv_sqrt_d()) {
             *xk *= inv;
         }
         self.unit_backward(&mut x);

@@ -15,7 +15,7 @@ use armbus_protocol::params::{ParamId, ParamStore, ParamValue};
 use armbus_protocol::wire::acyclic::{FaultRepr, HeartbeatRepr};
 use armbus_protocol::wire::param::{ParamOp, ParamResponseRepr};
 use armbus_protocol::wire::state::StateRepr;
-use armbus_protocol::{e2e::SequenceChecker, BusKind, Error, Layout, Message, NodeId, RawFrame, Target};
+use armbus_protocol::{e2e::SequenceChecker, BusKind, Error, FrameId, Layout, Message, NodeId, RawFrame, Target};
 
 /// Optional non-idealities, all off by default.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -429,6 +429,9 @@ impl SimDrive {
     /// Handles a frame received at `now_us` (the drive sees every frame on the bus).
     pub fn receive(&mut self, now_us: u64, frame: &RawFrame, out: &mut Vec<RawFrame>) {
         self.update_torque(now_us);
+        if !self.accepts(frame) {
+            return;
+        }
         if self.boot_done_us.is_some() {
             // Boot: ignored; malformed frames are still counted.
             if self.layout().and_then(|l| Message::from_fd_frame(&l, frame)).is_err() {
@@ -464,6 +467,22 @@ impl SimDrive {
                 self.emit(&Message::ParamResponse(self.node, resp), out);
             }
             _ => {}
+        }
+    }
+
+    /// The acceptance filter of a drive's CAN controller: frames that other drives send (state,
+    /// fault, parameter response, heartbeat) and commands or parameter requests addressed to
+    /// another node never reach the firmware. Everything else, unknown identifiers included,
+    /// is received (and a malformed one counted).
+    fn accepts(&self, frame: &RawFrame) -> bool {
+        if frame.is_extended() {
+            return true;
+        }
+        let Ok(id) = u16::try_from(frame.raw_id()) else { return true };
+        match FrameId::from_raw(id) {
+            Ok(FrameId::State(_) | FrameId::Fault(_) | FrameId::ParamResponse(_) | FrameId::Heartbeat(_)) => false,
+            Ok(FrameId::NodeCommand(Target::Node(n)) | FrameId::ParamRequest(n)) => n == self.node,
+            _ => true,
         }
     }
 
@@ -679,6 +698,30 @@ mod tests {
     fn command(d: &mut SimDrive, layout: &Layout, t: u64, cmd: NodeCommand) {
         let f = Message::NodeCommand(Target::All, cmd).to_raw(layout).unwrap();
         d.receive(t, &f, &mut Vec::new());
+    }
+
+    #[test]
+    fn acceptance_filter_drops_other_drives_traffic_not_unknown_identifiers() {
+        let l = fd();
+        let mut d = drive(2, &l);
+        let t = boot(&mut d, &l);
+        let mut out = Vec::new();
+        // Garbage under another drive's state, fault, response and heartbeat identifiers, and a
+        // parameter request to another node: filtered, so neither answered nor counted.
+        for id in [0x103u16, 0x183, 0x303, 0x703, 0x283] {
+            let f = RawFrame::new_standard(id, &[0xAA; 3], true, true).unwrap();
+            d.receive(t, &f, &mut out);
+        }
+        assert!(out.is_empty());
+        assert_eq!(d.stats().malformed, 0);
+        // An identifier no node uses reaches the firmware and is counted as malformed (§10).
+        let f = RawFrame::new_standard(0x602, &[0xAA; 3], true, true).unwrap();
+        d.receive(t, &f, &mut out);
+        assert_eq!(d.stats().malformed, 1);
+        // A request to this node gets its answer.
+        let req = ParamRequestRepr { op: ParamOp::Read, index: 1, value: 0 };
+        d.receive(t, &Message::ParamRequest(node(2), req).to_raw(&l).unwrap(), &mut out);
+        assert!(matches!(msgs(&l, &out)[..], [Message::ParamResponse(n, _)] if n == node(2)));
     }
 
     #[test]

@@ -288,6 +288,9 @@ impl FaultInjector {
 
     /// The sensor fault of drive `j` (0-based) at `t_us`, if any.
     pub fn sensor(&self, t_us: u64, j: usize) -> Option<SensorFault> {
+        if self.is_empty() {
+            return None;
+        }
         let node = Some(j as u8 + 1);
         if self.active(t_us, "sensor-nan").any(|i| self.faults[i].0.node == node) {
             Some(SensorFault::Nan)
@@ -300,6 +303,9 @@ impl FaultInjector {
 
     /// The internal fault drive `j` (0-based) detects at `t_us`, if any.
     pub fn drive_fault(&self, t_us: u64, j: usize) -> Option<FaultCode> {
+        if self.is_empty() {
+            return None;
+        }
         let node = Some(j as u8 + 1);
         self.active(t_us, "drive-fault")
             .find(|&i| self.faults[i].0.node == node)

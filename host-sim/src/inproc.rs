@@ -130,6 +130,11 @@ impl InProcessBus {
 
     /// Queues a frame sent by `from` (`None`: the master) at `t_us`, through the faults.
     pub fn send(&mut self, t_us: u64, from: Option<usize>, frame: RawFrame) {
+        if self.faults.is_empty() {
+            self.seq += 1;
+            self.pending.push(Pending { ready_ns: t_us * 1000, seq: self.seq, from, frame });
+            return;
+        }
         for (delay_us, f) in self.faults.on_send(t_us, from, frame) {
             self.seq += 1;
             self.pending.push(Pending { ready_ns: (t_us + delay_us) * 1000, seq: self.seq, from, frame: f });
