@@ -218,7 +218,29 @@ pub const PARAMS: [ParamSpec; 19] = {
 
 /// The table row of wire index `index`.
 pub fn spec(index: u8) -> Option<&'static ParamSpec> {
-    PARAMS.iter().find(|s| s.id as u8 == index)
+    PARAMS.get(slot_of(index)?)
+}
+
+/// The position in [`PARAMS`] of each wire index (`u8::MAX`: none), built from [`PARAMS`] at
+/// compile time so that a lookup is one load rather than a search.
+// Evaluated by the compiler: an index out of range would fail the build, not run.
+#[allow(clippy::indexing_slicing)]
+const SLOTS: [u8; 256] = {
+    let mut table = [u8::MAX; 256];
+    let mut i = 0;
+    while i < PARAMS.len() {
+        table[PARAMS[i].id as usize] = i as u8;
+        i += 1;
+    }
+    table
+};
+
+/// The position in [`PARAMS`] of wire index `index`.
+fn slot_of(index: u8) -> Option<usize> {
+    match SLOTS.get(usize::from(index)) {
+        Some(&s) if s != u8::MAX => Some(usize::from(s)),
+        _ => None,
+    }
 }
 
 impl ParamSpec {
@@ -258,7 +280,7 @@ impl Default for ParamStore {
 
 impl ParamStore {
     fn slot(id: ParamId) -> Option<usize> {
-        PARAMS.iter().position(|s| s.id == id)
+        slot_of(id as u8)
     }
 
     /// The typed value of `id`.
@@ -307,6 +329,13 @@ impl ParamStore {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn slot_table_is_the_search() {
+        for index in 0..=u8::MAX {
+            assert_eq!(slot_of(index), PARAMS.iter().position(|s| s.id as u8 == index), "{index:#x}");
+        }
+    }
 
     #[test]
     fn table_is_consistent() {
