@@ -15,6 +15,7 @@ pub mod decode;
 pub mod demo;
 pub mod drive;
 pub mod faults;
+pub mod fixedfmt;
 pub mod fuzz;
 pub mod inproc;
 pub mod inspect;

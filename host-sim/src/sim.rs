@@ -25,6 +25,7 @@ use nalgebra::{Matrix3, SVector, Vector3, Vector6};
 
 use crate::drive::{DriveOptions, JointSense, SimDrive};
 use crate::faults::{FaultInjector, SensorFault};
+use crate::fixedfmt::push_fixed;
 use crate::plant::{Plant, PlantError};
 
 /// Frames sent by drives: (drive index, 0-based; frame).
@@ -280,11 +281,21 @@ impl<const N: usize> Recorder<N> {
         }
         if k.is_multiple_of(self.every) {
             let w = armbus_firmware::pose::rotation_log(&r);
-            let _ = write!(self.csv, "{t_s:.6},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9}", p.x, p.y, p.z, w.x, w.y, w.z);
-            for v in plant.q_rad.iter().chain(plant.qd_rad_s.iter()).chain(tau.iter()) {
-                let _ = write!(self.csv, ",{v:.9}");
+            // As `{:.6}` / `{:.9}` would write them, byte for byte (`fixedfmt`), faster.
+            push_fixed(&mut self.csv, t_s, 6);
+            for v in [p.x, p.y, p.z, w.x, w.y, w.z].iter().chain(plant.q_rad.iter()).chain(plant.qd_rad_s.iter()) {
+                self.csv.push(',');
+                push_fixed(&mut self.csv, *v, 9);
             }
-            let _ = writeln!(self.csv, ",{:.6},{:.6},{:.6}", f[0], f[1], f[2]);
+            for v in tau.iter() {
+                self.csv.push(',');
+                push_fixed(&mut self.csv, *v, 9);
+            }
+            for v in [f[0], f[1], f[2]] {
+                self.csv.push(',');
+                push_fixed(&mut self.csv, v, 6);
+            }
+            self.csv.push('\n');
         }
         if k == self.cycles {
             let (kin, pot) = plant.kinetic_potential_j();
