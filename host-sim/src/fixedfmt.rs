@@ -1,9 +1,10 @@
 //! Fixed-point decimal text of an `f64`, byte for byte what `format!("{v:.D$}")` writes, for the
 //! recorder's CSV (31 numbers per row): the standard formatter's exact path costs ~60 ns a number.
 //!
-//! The value is exact in binary, `v = m · 2^e`; `v · 10^D = m · 10^D · 2^e` is an integer below
-//! 2⁸³ (for `|v| < 2⁵³`, `D ≤ 9`) shifted right by `−e`, so the rounding — half to even, as the
-//! standard library rounds — is decided exactly on the bits shifted out. Anything else (a larger
+//! `|v| = i + f` splits exactly (the fraction f keeps v's binary exponent); f is exact in binary,
+//! `f = m · 2^e`, so `f · 10^D = m · 10^D · 2^e` is an integer below 2⁸³ (`D ≤ 9`) shifted right
+//! by `−e`, and the rounding — half to even, as the standard library rounds — is decided exactly
+//! on the bits shifted out (a carry goes to i). Anything else (a larger
 //! magnitude, a non-finite value, more decimals) goes to the standard formatter.
 
 use std::fmt::Write;
@@ -21,41 +22,49 @@ pub fn push_fixed(out: &mut String, v: f64, decimals: usize) {
         let _ = write!(out, "{v:.decimals$}");
         return;
     }
-    let bits = v.to_bits();
+    // |v| = int + frac with both parts exact (the fraction keeps v's binary exponent); only the
+    // fraction needs the wide product, and no 128-bit division is needed.
+    let a = v.abs();
+    let int_part = a.trunc();
+    let mut int = int_part as u64;
+    let mut digits = round_scaled(a - int_part, scale);
+    if digits == scale {
+        int += 1;
+        digits = 0;
+    }
+    if v.is_sign_negative() {
+        out.push('-');
+    }
+    push_u64(out, int, 1);
+    out.push('.');
+    push_u64(out, digits, decimals);
+}
+
+/// `round_half_even(f · scale)` for `0 ≤ f < 1` exactly, from the bits of `f`.
+fn round_scaled(f: f64, scale: u64) -> u64 {
+    let bits = f.to_bits();
     let exp_bits = ((bits >> 52) & 0x7ff) as i32;
     let frac = bits & ((1u64 << 52) - 1);
     let (m, e) = if exp_bits == 0 { (frac, -1074) } else { (frac | (1u64 << 52), exp_bits - 1075) };
-    let p = u128::from(m) * u128::from(scale);
-    let n: u128 = if e >= 0 {
-        p << e
-    } else {
-        let s = e.unsigned_abs();
-        if s >= 128 {
-            0
-        } else {
-            let q = p >> s;
-            let r = p & ((1u128 << s) - 1);
-            let half = 1u128 << (s - 1);
-            if r > half || (r == half && q & 1 == 1) {
-                q + 1
-            } else {
-                q
-            }
-        }
-    };
-    if bits >> 63 == 1 {
-        out.push('-');
+    // f < 1, so e < 0; m · scale < 2⁸³.
+    let s = e.unsigned_abs();
+    if s >= 128 {
+        return 0;
     }
-    let int = n / u128::from(scale);
-    let fracpart = n % u128::from(scale);
-    push_u128(out, int, 1);
-    out.push('.');
-    push_u128(out, fracpart, decimals);
+    let p = u128::from(m) * u128::from(scale);
+    let q = (p >> s) as u64;
+    let r = p & ((1u128 << s) - 1);
+    let half = 1u128 << (s - 1);
+    if r > half || (r == half && q & 1 == 1) {
+        q + 1
+    } else {
+        q
+    }
 }
 
 /// Decimal digits of `x`, zero-padded to at least `width`.
-fn push_u128(out: &mut String, mut x: u128, width: usize) {
-    let mut buf = [b'0'; 40];
+fn push_u64(out: &mut String, mut x: u64, width: usize) {
+    let mut buf = [b'0'; 24];
     let mut i = buf.len();
     while x > 0 || buf.len() - i < width {
         i -= 1;
