@@ -166,6 +166,26 @@ pub fn forward_kinematics<S: RealField + Copy, const N: usize>(
     data.tip_rotation = r * model.tip_rotation;
 }
 
+/// The tool pose `(position, rotation)` at `q` alone: [`forward_kinematics`] without the bodies'
+/// centres of mass and inertias and without writing a workspace (for a logger that wants the
+/// tool every period).
+pub fn tool_pose<S: RealField + Copy, const N: usize>(
+    model: &Model<S, N>,
+    q: &SVector<S, N>,
+) -> (Vector3<S>, Matrix3<S>) {
+    let mut r = Matrix3::identity();
+    let mut p = Vector3::zeros();
+    let identity = Matrix3::identity();
+    for (j, &qi) in model.joints.iter().zip(q.iter()) {
+        p += r * j.origin_translation_m;
+        if j.origin_rotation != identity {
+            r *= j.origin_rotation;
+        }
+        post_rotate(&mut r, &j.axis, qi);
+    }
+    (p + r * model.tip_translation_m, r * model.tip_rotation)
+}
+
 /// Geometric Jacobian at the tool point (after [`forward_kinematics`]).
 pub fn jacobian<S: RealField + Copy, const N: usize>(data: &Data<S, N>) -> SMatrix<S, 6, N> {
     let mut jac = SMatrix::<S, 6, N>::zeros();
@@ -201,6 +221,18 @@ pub fn jdot_qd<S: RealField + Copy, const N: usize>(data: &Data<S, N>, qd: &SVec
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tool_pose_is_the_forward_kinematics_tip() {
+        let model = Model::<f64, 7>::r2();
+        let mut data = Data::default();
+        for k in 0..5 {
+            let q = SVector::<f64, 7>::from_fn(|i, _| ((i + 3 * k) as f64 * 0.9).sin() * 2.0);
+            forward_kinematics(&model, &mut data, &q);
+            let (p, r) = tool_pose(&model, &q);
+            assert!((p - data.tip_m).norm() < 1e-15 && (r - data.tip_rotation).norm() < 1e-15);
+        }
+    }
 
     #[test]
     fn rotate_inertia_is_r_i_rt() {

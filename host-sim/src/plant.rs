@@ -214,8 +214,7 @@ impl<const N: usize> Plant<N> {
 
     /// Tool position and rotation at the current state.
     pub fn tip(&mut self) -> (nalgebra::Vector3<f64>, nalgebra::Matrix3<f64>) {
-        forward_kinematics(&self.model, &mut self.data, &self.q_rad);
-        (self.data.tip_m, self.data.tip_rotation)
+        armbus_firmware::kinematics::tool_pose(&self.model, &self.q_rad)
     }
 }
 

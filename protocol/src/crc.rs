@@ -8,19 +8,44 @@
 /// CRC-8/AUTOSAR over `data`, continuing from the register value `crc` (start with 0xFF).
 ///
 /// Returns the register, not the final value: xor the result with 0xFF to finish (see
-/// [`crc8_autosar`]).
+/// [`crc8_autosar`]). One lookup per byte in [`CRC8_AUTOSAR_TABLE`].
 pub const fn crc8_autosar_update(mut crc: u8, mut data: &[u8]) -> u8 {
     while let [byte, rest @ ..] = data {
-        crc ^= *byte;
-        let mut b = 0;
-        while b < 8 {
-            crc = if crc & 0x80 != 0 { (crc << 1) ^ 0x2F } else { crc << 1 };
-            b += 1;
-        }
+        crc = crc8_autosar_byte(crc ^ *byte);
         data = rest;
     }
     crc
 }
+
+/// The register after shifting the 8 bits of `x` through it (polynomial 0x2F), by table.
+// A `u8` indexes a 256-entry table: always in range.
+#[allow(clippy::indexing_slicing)]
+const fn crc8_autosar_byte(x: u8) -> u8 {
+    CRC8_AUTOSAR_TABLE[x as usize]
+}
+
+/// The register after 8 shifts from `x`, bit by bit: the definition the table is built from.
+pub const fn crc8_autosar_bitwise_byte(mut x: u8) -> u8 {
+    let mut b = 0;
+    while b < 8 {
+        x = if x & 0x80 != 0 { (x << 1) ^ 0x2F } else { x << 1 };
+        b += 1;
+    }
+    x
+}
+
+/// [`crc8_autosar_bitwise_byte`] of every byte value, built at compile time (256 bytes of flash).
+// Evaluated by the compiler over 0..256: in range by construction.
+#[allow(clippy::indexing_slicing)]
+pub const CRC8_AUTOSAR_TABLE: [u8; 256] = {
+    let mut t = [0u8; 256];
+    let mut i = 0;
+    while i < 256 {
+        t[i] = crc8_autosar_bitwise_byte(i as u8);
+        i += 1;
+    }
+    t
+};
 
 /// CRC-8/AUTOSAR of `data` (init 0xFF, xor-out 0xFF).
 pub const fn crc8_autosar(data: &[u8]) -> u8 {
