@@ -18,7 +18,7 @@ pub fn push_fixed(out: &mut String, v: f64, decimals: usize) {
         let _ = write!(out, "{v:.decimals$}");
         return;
     };
-    if decimals == 0 || !(v.abs() < 9_007_199_254_740_992.0) {
+    if decimals == 0 || !v.is_finite() || v.abs() >= 9_007_199_254_740_992.0 {
         let _ = write!(out, "{v:.decimals$}");
         return;
     }
