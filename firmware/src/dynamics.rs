@@ -204,7 +204,20 @@ pub fn forward_dynamics<S: RealField + Copy, const N: usize>(
     qd: &SVector<S, N>,
     tau_nm: &SVector<S, N>,
 ) -> Result<SVector<S, N>, NotPositiveDefinite> {
-    let chol = Cholesky::new(&crba(model, data))?;
+    forward_dynamics_in(model, data, &mut Cholesky::zeroed(), qd, tau_nm)
+}
+
+/// [`forward_dynamics`] with the caller's factor of M as workspace (filled in place, left holding
+/// this state's factor): a simulator calling it four times per RK4 step neither clears nor
+/// copies it.
+pub fn forward_dynamics_in<S: RealField + Copy, const N: usize>(
+    model: &Model<S, N>,
+    data: &Data<S, N>,
+    chol: &mut Cholesky<S, N>,
+    qd: &SVector<S, N>,
+    tau_nm: &SVector<S, N>,
+) -> Result<SVector<S, N>, NotPositiveDefinite> {
+    chol.factor(&crba(model, data), crate::linalg::default_tolerance())?;
     Ok(chol.solve(&(tau_nm - nonlinear_effects(model, data, qd) - friction(model, qd))))
 }
 

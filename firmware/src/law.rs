@@ -541,13 +541,26 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
         measured: &Measured<S, N>,
         reference: &Reference<S, N>,
     ) -> Result<Command<S, N>, LawError> {
+        self.step_in(data, &mut Terms::zeroed(), measured, reference)
+    }
+
+    /// [`Controller::step`] with the caller's [`Terms`] as the workspace of the dynamics (filled
+    /// in place; left holding this step's terms): a cyclic caller keeps one and the step neither
+    /// clears nor copies its ~2 KB (f64, N = 7).
+    pub fn step_in(
+        &self,
+        data: &mut Data<S, N>,
+        terms: &mut Terms<S, N>,
+        measured: &Measured<S, N>,
+        reference: &Reference<S, N>,
+    ) -> Result<Command<S, N>, LawError> {
         if !inputs_finite(measured, reference) {
             return Err(LawError::NonFiniteInput);
         }
-        let mut terms = Terms::zeroed();
         terms.update(&self.model, data, &measured.q_rad, &measured.qd_rad_s, self.robustness.as_ref())?;
+        let terms = &*terms;
         let x_err = pose_error(&data.tip_m, &data.tip_rotation, &reference.position_m, &reference.rotation);
-        let (u, damping) = self.command(&terms, measured, reference, &x_err)?;
+        let (u, damping) = self.command(terms, measured, reference, &x_err)?;
         let mut eta = terms.nle_nm;
         if self.compensate_friction {
             eta += friction(&self.model, &measured.qd_rad_s);

@@ -32,7 +32,7 @@ use nalgebra::{RealField, SVector};
 
 use crate::bus::CanBus;
 use crate::kinematics::Data;
-use crate::law::{Command, Controller, LawError, Measured, Reference};
+use crate::law::{Command, Controller, LawError, Measured, Reference, Terms};
 use crate::stability::{check_gains_delayed, Verdict};
 
 /// Settings of the runtime.
@@ -203,6 +203,8 @@ pub struct Master<S: RealField + Copy + Real, const N: usize> {
     controller: Controller<S, N>,
     reference: Reference<S, N>,
     data: Data<S, N>,
+    /// The law's workspace (kept so that a step neither clears nor copies it).
+    terms: Terms<S, N>,
     phase: Phase,
     stop: Option<StopReason>,
     started_at: Option<u64>,
@@ -248,6 +250,7 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
             controller,
             reference,
             data: Data::default(),
+            terms: Terms::zeroed(),
             phase: Phase::WaitBoot,
             stop: None,
             started_at: None,
@@ -693,7 +696,7 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
                 return;
             }
         }
-        let cmd = match self.controller.step(&mut self.data, &m, &self.reference) {
+        let cmd = match self.controller.step_in(&mut self.data, &mut self.terms, &m, &self.reference) {
             Ok(c) => c,
             Err(e) => {
                 self.diag.law_errors += 1;

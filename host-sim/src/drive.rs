@@ -135,6 +135,8 @@ pub struct SimDrive {
     stats: DriveStats,
     deferred: Option<u8>,
     rng: SplitMix64,
+    /// [`SimDrive::layout`] of the current parameters (rebuilt when a parameter is written).
+    layout: Result<Layout, Error>,
 }
 
 impl SimDrive {
@@ -163,6 +165,7 @@ impl SimDrive {
             stats: DriveStats::default(),
             deferred: None,
             rng: SplitMix64::new(options.seed ^ (u64::from(node.get()) << 32)),
+            layout: Err(Error::BadLayout),
         };
         d.power_on(now_us, params);
         d
@@ -174,6 +177,7 @@ impl SimDrive {
         for (id, v) in params {
             self.params.set_internal(*id, *v);
         }
+        self.layout = self.layout_from_params();
         self.state = NodeState::Boot;
         self.fault = FaultCode::None;
         self.boot_done_us = Some(now_us + self.options.boot_us);
@@ -213,6 +217,10 @@ impl SimDrive {
     /// The layout this drive expects, from its parameters (`joint_count`, `bus_mode`, own
     /// `torque_lsb_exp` for every slot: it only decodes its own).
     pub fn layout(&self) -> Result<Layout, Error> {
+        self.layout
+    }
+
+    fn layout_from_params(&self) -> Result<Layout, Error> {
         let n = match self.params.get(ParamId::JointCount) {
             ParamValue::U32(n) => n as usize,
             _ => 7,
@@ -461,7 +469,11 @@ impl SimDrive {
             Message::ParamRequest(node, req) if node == self.node => {
                 let (status, value) = match req.op {
                     ParamOp::Read => self.params.read(req.index),
-                    ParamOp::Write => self.params.write(req.index, req.value, self.state),
+                    ParamOp::Write => {
+                        let answer = self.params.write(req.index, req.value, self.state);
+                        self.layout = self.layout_from_params();
+                        answer
+                    }
                 };
                 let resp = ParamResponseRepr { op: req.op, index: req.index, status, value };
                 self.emit(&Message::ParamResponse(self.node, resp), out);

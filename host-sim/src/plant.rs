@@ -7,8 +7,9 @@
 //! [`Plant::max_step_s`] (0.1 ms by default: one at 10 kHz, ten at 1 kHz). The external wrench is a
 //! function of time, evaluated at every RK4 stage.
 
-use armbus_firmware::dynamics::forward_dynamics;
+use armbus_firmware::dynamics::forward_dynamics_in;
 use armbus_firmware::kinematics::{forward_kinematics, jacobian, Data};
+use armbus_firmware::linalg::Cholesky;
 use armbus_firmware::model::Model;
 use nalgebra::{SVector, Vector3, Vector6};
 
@@ -76,6 +77,8 @@ pub struct Plant<const N: usize> {
     /// The arm model.
     pub model: Model<f64, N>,
     data: Data<f64, N>,
+    /// The factor of M at the last stage (workspace).
+    chol: Cholesky<f64, N>,
     /// Joint positions, rad.
     pub q_rad: SVector<f64, N>,
     /// Joint speeds, rad/s.
@@ -98,6 +101,7 @@ impl<const N: usize> Plant<N> {
         Self {
             model,
             data: Data::default(),
+            chol: Cholesky::zeroed(),
             q_rad,
             qd_rad_s: SVector::zeros(),
             t_s: 0.0,
@@ -140,8 +144,8 @@ impl<const N: usize> Plant<N> {
         }
         self.last_wrench = w;
         let ext = jac.map_or_else(SVector::zeros, |j| j.transpose() * w);
-        let qdd =
-            forward_dynamics(&self.model, &self.data, qd, &(tau_nm + ext)).map_err(|_| PlantError::SingularMass)?;
+        let qdd = forward_dynamics_in(&self.model, &self.data, &mut self.chol, qd, &(tau_nm + ext))
+            .map_err(|_| PlantError::SingularMass)?;
         let fric = armbus_firmware::dynamics::friction(&self.model, qd);
         Ok((qdd, [tau_nm.dot(qd), ext.dot(qd), fric.dot(qd)]))
     }
