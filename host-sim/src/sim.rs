@@ -55,6 +55,20 @@ pub struct SimNode<const N: usize> {
     /// The drives' clock in real-time mode (µs of wall time); `None`: the simulated time.
     pub clock_us: Option<u64>,
     brakes: bool,
+    /// One drive's answers to one event, reused (no allocation per frame).
+    scratch: Vec<RawFrame>,
+}
+
+/// Moves drive `j`'s answers from `out` (left empty, its capacity kept) into `frames`, which gets
+/// room for one answer per drive the first time (`N` replies follow a SYNC).
+fn collect<const N: usize>(frames: &mut DriveFrames, j: usize, out: &mut Vec<RawFrame>) {
+    if out.is_empty() {
+        return;
+    }
+    if frames.capacity() == 0 {
+        frames.reserve(N);
+    }
+    frames.extend(out.drain(..).map(|f| (j, f)));
 }
 
 impl<const N: usize> SimNode<N> {
@@ -76,6 +90,7 @@ impl<const N: usize> SimNode<N> {
             recorder: None,
             clock_us: None,
             brakes: true,
+            scratch: Vec::with_capacity(4),
         }
     }
 
@@ -104,14 +119,15 @@ impl<const N: usize> SimNode<N> {
         for j in 0..N {
             let sense = self.sense(j);
             let fault = self.faults.drive_fault(self.t_us, j);
-            let mut out = Vec::new();
+            let mut out = std::mem::take(&mut self.scratch);
             if let Some(d) = self.drives.get_mut(j) {
                 if let Some(code) = fault {
                     d.detect_fault(code, &mut out);
                 }
                 d.poll(t, sense, &mut out);
             }
-            frames.extend(out.into_iter().map(|f| (j, f)));
+            collect::<N>(&mut frames, j, &mut out);
+            self.scratch = out;
         }
         frames
     }
@@ -124,9 +140,8 @@ impl<const N: usize> SimNode<N> {
             if from == Some(j) {
                 continue;
             }
-            let mut out = Vec::new();
-            d.receive(now_us, frame, &mut out);
-            frames.extend(out.into_iter().map(|f| (j, f)));
+            d.receive(now_us, frame, &mut self.scratch);
+            collect::<N>(&mut frames, j, &mut self.scratch);
         }
         frames
     }
@@ -171,11 +186,10 @@ impl<const N: usize> SimNode<N> {
         let mut frames = Vec::new();
         for j in 0..N {
             let sense = self.sense(j);
-            let mut out = Vec::new();
             if let Some(d) = self.drives.get_mut(j) {
-                d.reply_deferred(now, sense, &mut out);
+                d.reply_deferred(now, sense, &mut self.scratch);
             }
-            frames.extend(out.into_iter().map(|f| (j, f)));
+            collect::<N>(&mut frames, j, &mut self.scratch);
         }
         Ok(frames)
     }
