@@ -137,6 +137,8 @@ pub struct SimDrive {
     rng: SplitMix64,
     /// [`SimDrive::layout`] of the current parameters (rebuilt when a parameter is written).
     layout: Result<Layout, Error>,
+    /// `|torque_limit|` of the current parameters, N·m (likewise).
+    torque_limit_nm: f64,
 }
 
 impl SimDrive {
@@ -166,6 +168,7 @@ impl SimDrive {
             deferred: None,
             rng: SplitMix64::new(options.seed ^ (u64::from(node.get()) << 32)),
             layout: Err(Error::BadLayout),
+            torque_limit_nm: 0.0,
         };
         d.power_on(now_us, params);
         d
@@ -177,7 +180,7 @@ impl SimDrive {
         for (id, v) in params {
             self.params.set_internal(*id, *v);
         }
-        self.layout = self.layout_from_params();
+        self.refresh_from_params();
         self.state = NodeState::Boot;
         self.fault = FaultCode::None;
         self.boot_done_us = Some(now_us + self.options.boot_us);
@@ -218,6 +221,12 @@ impl SimDrive {
     /// `torque_lsb_exp` for every slot: it only decodes its own).
     pub fn layout(&self) -> Result<Layout, Error> {
         self.layout
+    }
+
+    /// Rebuilds what is kept of the parameters (after power-on or a write).
+    fn refresh_from_params(&mut self) {
+        self.layout = self.layout_from_params();
+        self.torque_limit_nm = self.f32_param(ParamId::TorqueLimit).abs();
     }
 
     fn layout_from_params(&self) -> Result<Layout, Error> {
@@ -378,7 +387,7 @@ impl SimDrive {
     /// The torque target at joint speed `qd`: the command in operational, the safe behaviour's
     /// damping in safe state and fault.
     fn target_torque_at(&self, qd: f64) -> f64 {
-        let lim = self.f32_param(ParamId::TorqueLimit).abs();
+        let lim = self.torque_limit_nm;
         match self.state {
             NodeState::Operational => self.commanded_nm.clamp(-lim, lim),
             NodeState::SafeState | NodeState::Fault => match SafeMode::from_raw(self.u32_param(ParamId::SafeMode)) {
@@ -471,7 +480,7 @@ impl SimDrive {
                     ParamOp::Read => self.params.read(req.index),
                     ParamOp::Write => {
                         let answer = self.params.write(req.index, req.value, self.state);
-                        self.layout = self.layout_from_params();
+                        self.refresh_from_params();
                         answer
                     }
                 };
@@ -628,7 +637,7 @@ impl SimDrive {
         }
         let Some(raw) = repr.torques().get(slot) else { return };
         let torque = layout.command_torque(self.node).decode::<f64>(i32::from(*raw));
-        let lim = self.f32_param(ParamId::TorqueLimit).abs();
+        let lim = self.torque_limit_nm;
         self.limiting = torque.abs() > lim;
         self.last_command_us = now_us;
         self.stats.commands += 1;
