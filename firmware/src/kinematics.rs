@@ -15,7 +15,7 @@
 
 use nalgebra::{Matrix3, RealField, SMatrix, SVector, Vector3, Vector6};
 
-use crate::model::Model;
+use crate::model::{Joint, Model};
 
 /// Workspace of one evaluation (pinocchio's `Data`): filled by [`forward_kinematics`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -121,6 +121,18 @@ pub fn post_rotate<S: RealField + Copy>(r: &mut Matrix3<S>, axis: &Vector3<S>, a
     }
 }
 
+/// Moves the frame `(r, p)` of the parent to joint `j`'s origin, before its rotation. A zero
+/// translation or an identity origin rotation (most URDF joints) is skipped.
+#[inline]
+fn to_joint_origin<S: RealField + Copy>(r: &mut Matrix3<S>, p: &mut Vector3<S>, j: &Joint<S>) {
+    if j.origin_translation_m != Vector3::zeros() {
+        *p += *r * j.origin_translation_m;
+    }
+    if j.origin_rotation != Matrix3::identity() {
+        *r *= j.origin_rotation;
+    }
+}
+
 /// Places every frame for configuration `q`.
 ///
 /// The common URDF cases cost less: a zero translation or an identity origin rotation is
@@ -132,15 +144,8 @@ pub fn forward_kinematics<S: RealField + Copy, const N: usize>(
 ) {
     let mut r = Matrix3::identity();
     let mut p = Vector3::zeros();
-    let identity = Matrix3::identity();
-    let zero = Vector3::zeros();
     for (i, j) in model.joints.iter().enumerate() {
-        if j.origin_translation_m != zero {
-            p += r * j.origin_translation_m;
-        }
-        if j.origin_rotation != identity {
-            r *= j.origin_rotation;
-        }
+        to_joint_origin(&mut r, &mut p, j);
         match principal_axis(&j.axis) {
             Some((k, sign)) => {
                 data.axis[i] = r.column(k) * sign;
@@ -175,12 +180,8 @@ pub fn tool_pose<S: RealField + Copy, const N: usize>(
 ) -> (Vector3<S>, Matrix3<S>) {
     let mut r = Matrix3::identity();
     let mut p = Vector3::zeros();
-    let identity = Matrix3::identity();
     for (j, &qi) in model.joints.iter().zip(q.iter()) {
-        p += r * j.origin_translation_m;
-        if j.origin_rotation != identity {
-            r *= j.origin_rotation;
-        }
+        to_joint_origin(&mut r, &mut p, j);
         post_rotate(&mut r, &j.axis, qi);
     }
     (p + r * model.tip_translation_m, r * model.tip_rotation)

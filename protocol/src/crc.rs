@@ -25,7 +25,7 @@ const fn crc8_autosar_byte(x: u8) -> u8 {
 }
 
 /// The register after 8 shifts from `x`, bit by bit: the definition the table is built from.
-pub const fn crc8_autosar_bitwise_byte(mut x: u8) -> u8 {
+const fn crc8_autosar_bitwise_byte(mut x: u8) -> u8 {
     let mut b = 0;
     while b < 8 {
         x = if x & 0x80 != 0 { (x << 1) ^ 0x2F } else { x << 1 };
@@ -34,7 +34,8 @@ pub const fn crc8_autosar_bitwise_byte(mut x: u8) -> u8 {
     x
 }
 
-/// [`crc8_autosar_bitwise_byte`] of every byte value, built at compile time (256 bytes of flash).
+/// The register after 8 bit-by-bit shifts from every byte value (polynomial 0x2F), built at compile
+/// time (256 bytes of flash).
 // Evaluated by the compiler over 0..256: in range by construction.
 #[allow(clippy::indexing_slicing)]
 pub const CRC8_AUTOSAR_TABLE: [u8; 256] = {
