@@ -52,7 +52,7 @@ fn newton_euler<S: RealField + Copy, const N: usize>(
     let mut a = Vector3::zeros();
     let mut p_prev = Vector3::zeros();
     let zero = Vector3::zeros();
-    for i in 0..N {
+    unrolled_for!(i in 0..N => {
         let d = data.origin_m[i] - p_prev;
         // Joints often share an origin (a spherical shoulder or wrist): nothing to carry then.
         if d != zero {
@@ -66,22 +66,21 @@ fn newton_euler<S: RealField + Copy, const N: usize>(
         }
         w += wz;
         p_prev = data.origin_m[i];
-        if !model.joints[i].body.has_inertia() {
-            continue;
+        if model.joints[i].body.has_inertia() {
+            let r = data.com_m[i] - data.origin_m[i];
+            let ac = a - gravity_m_s2 + alpha.cross(&r) + w.cross(&w.cross(&r));
+            let m = model.joints[i].body.mass_kg;
+            let inertia = data.inertia_kgm2[i];
+            force[i] = ac * m;
+            moment[i] = inertia * alpha + w.cross(&(inertia * w)) + r.cross(&force[i]);
         }
-        let r = data.com_m[i] - data.origin_m[i];
-        let ac = a - gravity_m_s2 + alpha.cross(&r) + w.cross(&w.cross(&r));
-        let m = model.joints[i].body.mass_kg;
-        let inertia = data.inertia_kgm2[i];
-        force[i] = ac * m;
-        moment[i] = inertia * alpha + w.cross(&(inertia * w)) + r.cross(&force[i]);
-    }
+    });
     let d = data.tip_m - p_prev;
     let tip = a + alpha.cross(&d) + w.cross(&w.cross(&d));
     let mut tau = SVector::<S, N>::zeros();
     let mut f_next = Vector3::zeros();
     let mut n_next = Vector3::zeros();
-    for i in (0..N).rev() {
+    unrolled_for!(i in (0..N).rev() => {
         let d_next = if i + 1 < N { data.origin_m[i + 1] - data.origin_m[i] } else { zero };
         let f = force[i] + f_next;
         let mut n = moment[i] + n_next;
@@ -91,7 +90,7 @@ fn newton_euler<S: RealField + Copy, const N: usize>(
         tau[i] = data.axis[i].dot(&n);
         f_next = f;
         n_next = n;
-    }
+    });
     (tau, Vector6::new(tip.x, tip.y, tip.z, alpha.x, alpha.y, alpha.z))
 }
 
@@ -126,7 +125,7 @@ pub fn crba<S: RealField + Copy, const N: usize>(model: &Model<S, N>, data: &Dat
     // Lower triangle of I_o: xx, yy, zz, xy, xz, yz.
     let (mut ixx, mut iyy, mut izz, mut ixy, mut ixz, mut iyz) =
         (S::zero(), S::zero(), S::zero(), S::zero(), S::zero(), S::zero());
-    for j in (0..N).rev() {
+    unrolled_for!(j in (0..N).rev() => {
         let b = &model.joints[j].body;
         if b.has_inertia() {
             let (c, mb, ic) = (data.com_m[j], b.mass_kg, &data.inertia_kgm2[j]);
@@ -141,20 +140,20 @@ pub fn crba<S: RealField + Copy, const N: usize>(model: &Model<S, N>, data: &Dat
             ixz += ic.m31 - mc.x * c.z;
             iyz += ic.m32 - mc.y * c.z;
         }
-        if mass <= S::zero() {
-            continue;
+        // Nothing from the tip to here has mass: column j stays zero.
+        if mass > S::zero() {
+            let (z, vj) = (data.axis[j], v[j]);
+            let force = vj * mass + z.cross(&first);
+            let moment = Vector3::new(
+                ixx * z.x + ixy * z.y + ixz * z.z,
+                ixy * z.x + iyy * z.y + iyz * z.z,
+                ixz * z.x + iyz * z.y + izz * z.z,
+            ) + first.cross(&vj);
+            for (i, (zi, vi)) in data.axis.iter().zip(v.iter()).enumerate().take(j + 1) {
+                upper[j][i] = zi.dot(&moment) + vi.dot(&force);
+            }
         }
-        let (z, vj) = (data.axis[j], v[j]);
-        let force = vj * mass + z.cross(&first);
-        let moment = Vector3::new(
-            ixx * z.x + ixy * z.y + ixz * z.z,
-            ixy * z.x + iyy * z.y + iyz * z.z,
-            ixz * z.x + iyz * z.y + izz * z.z,
-        ) + first.cross(&vj);
-        for (i, (zi, vi)) in data.axis.iter().zip(v.iter()).enumerate().take(j + 1) {
-            upper[j][i] = zi.dot(&moment) + vi.dot(&force);
-        }
-    }
+    });
     SMatrix::<S, N, N>::from_fn(|r, c| if r <= c { upper[c][r] } else { upper[r][c] })
 }
 

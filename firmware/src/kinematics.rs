@@ -16,6 +16,7 @@
 use nalgebra::{Matrix3, RealField, SMatrix, SVector, Vector3, Vector6};
 
 use crate::model::{Joint, Model};
+use crate::trig::sin_cos_all;
 
 /// Workspace of one evaluation (pinocchio's `Data`): filled by [`forward_kinematics`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -53,8 +54,14 @@ impl<S: RealField + Copy, const N: usize> Default for Data<S, N> {
 /// Rodrigues: rotation by `angle` about the unit `axis`.
 pub fn axis_angle<S: RealField + Copy>(axis: &Vector3<S>, angle: S) -> Matrix3<S> {
     let (s, c) = angle.sin_cos();
+    rodrigues(axis, s, c)
+}
+
+/// Rodrigues from the sine and cosine of the angle.
+#[inline]
+fn rodrigues<S: RealField + Copy>(axis: &Vector3<S>, sin: S, cos: S) -> Matrix3<S> {
     let k = axis.cross_matrix();
-    Matrix3::identity() + k * s + k * k * (S::one() - c)
+    Matrix3::identity() + k * sin + k * k * (S::one() - cos)
 }
 
 /// `R I Rᵀ` for a symmetric `I` (its lower triangle is read): `A = R I` (9 products when I is
@@ -99,12 +106,12 @@ fn principal_axis<S: RealField + Copy>(axis: &Vector3<S>) -> Option<(usize, S)> 
     }
 }
 
-/// `r ← r · Rot(±e_k, angle)`: only the two columns of `r` that turn are combined
-/// (12 multiplications instead of a 3×3 product and Rodrigues' 27 + 27).
+/// `r ← r · Rot(±e_k, angle)` from `(sin, cos)` of the angle: only the two columns of `r` that
+/// turn are combined (12 multiplications instead of a 3×3 product and Rodrigues' 27 + 27).
 #[inline]
-fn rotate_about_principal<S: RealField + Copy>(r: &mut Matrix3<S>, k: usize, sign: S, angle: S) {
+fn rotate_about_principal<S: RealField + Copy>(r: &mut Matrix3<S>, k: usize, sign: S, sin: S, c: S) {
     // About e_k: e_u → c e_u + s e_v, e_v → −s e_u + c e_v, with (u, v) the next two axes.
-    let (s, c) = (angle * sign).sin_cos();
+    let s = sin * sign;
     let (u, v) = ((k + 1) % 3, (k + 2) % 3);
     let cu = r.column(u).into_owned();
     let cv = r.column(v).into_owned();
@@ -115,9 +122,16 @@ fn rotate_about_principal<S: RealField + Copy>(r: &mut Matrix3<S>, k: usize, sig
 /// `r ← r · Rot(axis, angle)`. For a principal axis (±x, ±y, ±z) only the two columns of `r` that
 /// turn are combined; otherwise the general product.
 pub fn post_rotate<S: RealField + Copy>(r: &mut Matrix3<S>, axis: &Vector3<S>, angle: S) {
+    let (s, c) = angle.sin_cos();
+    post_rotate_sin_cos(r, axis, s, c);
+}
+
+/// [`post_rotate`] from the sine and cosine of the angle.
+#[inline]
+fn post_rotate_sin_cos<S: RealField + Copy>(r: &mut Matrix3<S>, axis: &Vector3<S>, sin: S, cos: S) {
     match principal_axis(axis) {
-        Some((k, sign)) => rotate_about_principal(r, k, sign, angle),
-        None => *r *= axis_angle(axis, angle),
+        Some((k, sign)) => rotate_about_principal(r, k, sign, sin, cos),
+        None => *r *= rodrigues(axis, sin, cos),
     }
 }
 
@@ -142,6 +156,7 @@ pub fn forward_kinematics<S: RealField + Copy, const N: usize>(
     data: &mut Data<S, N>,
     q: &SVector<S, N>,
 ) {
+    let (sin, cos) = sin_cos_all(&(*q).into());
     let mut r = Matrix3::identity();
     let mut p = Vector3::zeros();
     for (i, j) in model.joints.iter().enumerate() {
@@ -149,11 +164,11 @@ pub fn forward_kinematics<S: RealField + Copy, const N: usize>(
         match principal_axis(&j.axis) {
             Some((k, sign)) => {
                 data.axis[i] = r.column(k) * sign;
-                rotate_about_principal(&mut r, k, sign, q[i]);
+                rotate_about_principal(&mut r, k, sign, sin[i], cos[i]);
             }
             None => {
                 data.axis[i] = r * j.axis;
-                r *= axis_angle(&j.axis, q[i]);
+                r *= rodrigues(&j.axis, sin[i], cos[i]);
             }
         }
         data.rotation[i] = r;
@@ -178,11 +193,12 @@ pub fn tool_pose<S: RealField + Copy, const N: usize>(
     model: &Model<S, N>,
     q: &SVector<S, N>,
 ) -> (Vector3<S>, Matrix3<S>) {
+    let (sin, cos) = sin_cos_all(&(*q).into());
     let mut r = Matrix3::identity();
     let mut p = Vector3::zeros();
-    for (j, &qi) in model.joints.iter().zip(q.iter()) {
+    for ((j, &s), &c) in model.joints.iter().zip(sin.iter()).zip(cos.iter()) {
         to_joint_origin(&mut r, &mut p, j);
-        post_rotate(&mut r, &j.axis, qi);
+        post_rotate_sin_cos(&mut r, &j.axis, s, c);
     }
     (p + r * model.tip_translation_m, r * model.tip_rotation)
 }

@@ -10,6 +10,7 @@
 //! * [`pose`]: pose error in exponential coordinates.
 //! * [`law`]: the multi-priority impedance laws (Eq 12, 17, 19, 20 and the presets of Sec III-C).
 //! * [`stability`]: the discrete-time gain check.
+//! * [`trig`]: `sin` and `cos` of all joint angles at once.
 //! * [`bus`]: the hardware boundary (CAN / CAN FD controller, clock) as small traits.
 //! * [`runtime`]: the bus master: bring-up, cycle, anomaly handling, safe stop.
 #![no_std]
@@ -33,6 +34,34 @@ macro_rules! rt_log {
     }};
 }
 
+/// `for $i in 0..$n $body`, written out for the first 16 values of `$i` so that every copy sees
+/// `$i` as a constant: loops inside the body whose length depends on `$i` (the triangles of a
+/// factorisation) get constant trip counts and the compiler unrolls them, instead of running
+/// short loops of varying length with their counter, compare and branch each time. Values from
+/// 16 on run as a plain loop. The body must not `break` or `continue` the copies.
+macro_rules! unrolled_for {
+    ($i:ident in 0..$n:expr => $body:block) => {{
+        unrolled_for!(@each $i, $n, $body, 0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15);
+        #[allow(clippy::reversed_empty_ranges)]
+        for $i in 16..$n $body
+    }};
+    ($i:ident in (0..$n:expr).rev() => $body:block) => {{
+        #[allow(clippy::reversed_empty_ranges)]
+        for $i in (16..$n).rev() $body
+        unrolled_for!(@each $i, $n, $body, 15 14 13 12 11 10 9 8 7 6 5 4 3 2 1 0);
+    }};
+    (@each $i:ident, $n:expr, $body:block, $($k:literal)*) => {
+        $(
+            // The last copy may assign a carried value that no later copy reads.
+            #[allow(clippy::absurd_extreme_comparisons, unused_assignments)]
+            if $k < $n {
+                let $i: usize = $k;
+                $body
+            }
+        )*
+    };
+}
+
 pub mod bus;
 pub mod dynamics;
 pub mod kinematics;
@@ -42,6 +71,7 @@ pub mod model;
 pub mod pose;
 pub mod runtime;
 pub mod stability;
+pub mod trig;
 
 pub use armbus_protocol as protocol;
 

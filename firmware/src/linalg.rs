@@ -80,7 +80,7 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
             scale = scale.max(d);
         }
         let floor = tolerance * scale;
-        for j in 0..D {
+        unrolled_for!(j in 0..D => {
             // w_k = L̃_jk d_k, k < j.
             let mut w = [S::zero(); D];
             for ((wk, &ljk), &dk) in w[..j].iter_mut().zip(&self.l[j][..j]).zip(&self.d[..j]) {
@@ -98,7 +98,7 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
             for i in (j + 1)..D {
                 self.l[i][j] = (a[(i, j)] - dot(&self.l[i][..j], w)) * inv;
             }
-        }
+        });
         Ok(())
     }
 
@@ -127,20 +127,20 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
     /// `L̃ y = b` in place (unit diagonal).
     #[inline]
     fn unit_forward(&self, b: &mut [S; D]) {
-        for i in 1..D {
+        unrolled_for!(i in 0..D => {
             b[i] -= dot(&self.l[i][..i], &b[..i]);
-        }
+        });
     }
 
     /// `L̃ᵀ x = y` in place (column-oriented: row i of L̃ is column i of L̃ᵀ).
     #[inline]
     fn unit_backward(&self, b: &mut [S; D]) {
-        for i in (1..D).rev() {
+        unrolled_for!(i in (0..D).rev() => {
             let x = b[i];
             for (bk, &lik) in b[..i].iter_mut().zip(&self.l[i][..i]) {
                 *bk -= lik * x;
             }
-        }
+        });
     }
 
     /// Solves `A x = b` in place.
@@ -159,7 +159,7 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
     pub fn forward_solve_matrix<const C: usize>(&self, b: &SMatrix<S, D, C>) -> SMatrix<S, D, C> {
         // Row by row, every column of the block at once: L̃ X̃ = B, then X = D^-½ X̃.
         let mut x = [[S::zero(); C]; D];
-        for i in 0..D {
+        unrolled_for!(i in 0..D => {
             let mut row: [S; C] = core::array::from_fn(|c| b[(i, c)]);
             for (xk, &lik) in x[..i].iter().zip(&self.l[i][..i]) {
                 for (r, &v) in row.iter_mut().zip(xk) {
@@ -167,7 +167,7 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
                 }
             }
             x[i] = row;
-        }
+        });
         let inv_sqrt_d = self.inv_sqrt_d();
         SMatrix::from_fn(|i, c| x[i][c] * inv_sqrt_d[i])
     }
@@ -183,7 +183,7 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
     ) {
         let mut rows = [[S::zero(); C]; D];
         let mut upper = [[S::zero(); C]; C];
-        for i in 0..D {
+        unrolled_for!(i in 0..D => {
             let mut row: [S; C] = core::array::from_fn(|c| bt[(c, i)]);
             for (xk, &lik) in rows[..i].iter().zip(&self.l[i][..i]) {
                 for (r, &v) in row.iter_mut().zip(xk) {
@@ -198,7 +198,7 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
                 }
             }
             rows[i] = row;
-        }
+        });
         let inv_sqrt_d = self.inv_sqrt_d();
         *x = SMatrix::from_fn(|i, c| rows[i][c] * inv_sqrt_d[i]);
         *gram = SMatrix::from_fn(|r, c| if r <= c { upper[r][c] } else { upper[c][r] });
@@ -240,7 +240,7 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
         // X̃_ic = δ_ic − Σ_{c≤k<i} L̃_ik X̃_kc.
         let mut x = [[S::zero(); D]; D];
         let mut sum = S::zero();
-        for i in 0..D {
+        unrolled_for!(i in 0..D => {
             let mut row = [S::zero(); D];
             row[i] = S::one();
             for (xk, &lik) in x[..i].iter().zip(&self.l[i][..i]) {
@@ -250,7 +250,7 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
             }
             sum += dot(&row[..=i], &row[..=i]) * self.inv_d[i];
             x[i] = row;
-        }
+        });
         if sum > S::zero() && sum.is_finite() {
             S::one() / sum
         } else {

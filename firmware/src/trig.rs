@@ -1,0 +1,175 @@
+//! `sin` and `cos` of all N joint angles at once, for the forward kinematics.
+//!
+//! One call per evaluation instead of N calls into libm: every angle goes through the same
+//! straight-line code (no branch on the data), so the compiler can run several angles in one
+//! vector register, and nothing leaves the firmware (on the MCU, `libm`'s `sinf`/`cosf`).
+//!
+//! The method is the classical one (Cody–Waite, the kernels of fdlibm):
+//!
+//! * `n = round(x · 2/π)` (by adding and subtracting `1.5 · 2^p`, p the mantissa width), and
+//!   `r = x − n·(π/2)` with π/2 split into three parts whose products with `n` are exact, so
+//!   `|r| ≤ π/4` carries the error of one rounding;
+//! * `sin r = r + r³ P(r²)`, `cos r = 1 − r²/2 + r⁴ Q(r²)` (fdlibm's minimax coefficients; in
+//!   `f32` the first four of each);
+//! * the quadrant `n mod 4` picks `±sin r` or `±cos r`, by arithmetic rather than a branch.
+//!
+//! Accurate to about one unit in the last place for `|x| ≤ 10⁵` (f64) or `|x| ≤ 100` (f32);
+//! when an angle is beyond that or not finite, the scalar's own `sin_cos` answers for all.
+
+// Every index below is a loop counter bounded by the const length of the arrays it indexes.
+#![allow(clippy::indexing_slicing)]
+// The constants keep the digits they are published with (each is the nearest f64 either way).
+#![allow(clippy::excessive_precision)]
+
+use nalgebra::RealField;
+
+/// fdlibm's `__kernel_sin` coefficients S1…S6.
+const SIN: [f64; 6] = [
+    -1.666_666_666_666_663_2e-1,
+    8.333_333_333_322_489e-3,
+    -1.984_126_982_985_795e-4,
+    2.755_731_370_707_006_8e-6,
+    -2.505_076_025_340_686_3e-8,
+    1.589_690_995_211_55e-10,
+];
+
+/// fdlibm's `__kernel_cos` coefficients C1…C6.
+const COS: [f64; 6] = [
+    4.166_666_666_666_660_2e-2,
+    -1.388_888_888_887_411e-3,
+    2.480_158_728_947_673e-5,
+    -2.755_731_435_139_066_3e-7,
+    2.087_572_321_298_175e-9,
+    -1.135_964_755_778_819_5e-11,
+];
+
+/// π/2 in three parts of 33 bits (f64): `n · part` is exact for |n| < 2²⁰.
+const PIO2_F64: [f64; 3] = [1.570_796_326_734_125_6, 6.077_100_506_303_966e-11, 2.022_266_248_711_166_5e-21];
+
+/// π/2 in three parts for f32 (Cephes' split): `n · part` is exact for the small n used.
+const PIO2_F32: [f64; 3] = [1.570_312_5, 4.837_512_969_970_703e-4, 7.549_789_954_891_882e-8];
+
+/// `2/π`.
+const TWO_OVER_PI: f64 = core::f64::consts::FRAC_2_PI;
+
+/// `(sin x_i, cos x_i)` for every element of `x`.
+#[inline]
+pub fn sin_cos_all<S: RealField + Copy, const N: usize>(x: &[S; N]) -> ([S; N], [S; N]) {
+    let c = |v: f64| -> S { nalgebra::convert(v) };
+    let wide = S::default_epsilon() < c(1e-10);
+    // 1.5 · 2^p rounds to an integer when added and subtracted (p = 52 or 23): 1.5 / ε.
+    let magic = c(1.5) / S::default_epsilon();
+    let (pio2, limit, terms) = if wide { (PIO2_F64, c(1e5), 6) } else { (PIO2_F32, c(100.0), 4) };
+    let (p1, p2, p3) = (c(pio2[0]), c(pio2[1]), c(pio2[2]));
+    let two_over_pi = c(TWO_OVER_PI);
+    let (half, quarter, one, two) = (c(0.5), c(0.25), S::one(), c(2.0));
+    // `!(|x| <= limit)` is also true for NaN. One test for all: a branch per angle would let the
+    // compiler sink each angle's arithmetic into its own branch, one angle at a time.
+    if x.iter().any(|&xi| !(xi.abs() <= limit)) {
+        return scalar(x);
+    }
+    // Each step is one pass over all N angles, so that N independent chains of arithmetic are in
+    // flight at once (and neighbouring angles can share a vector register), rather than one angle
+    // at a time with each step waiting for the last.
+    let n = x.map(|xi| (xi * two_over_pi + magic) - magic);
+    let mut r = *x;
+    for (ri, &ni) in r.iter_mut().zip(&n) {
+        *ri = ((*ri - ni * p1) - ni * p2) - ni * p3;
+    }
+    let z = r.map(|ri| ri * ri);
+    let mut ps = [c(SIN[terms - 1]); N];
+    let mut pc = [c(COS[terms - 1]); N];
+    for k in (0..terms - 1).rev() {
+        let (sk, ck) = (c(SIN[k]), c(COS[k]));
+        for ((p, q), &zi) in ps.iter_mut().zip(pc.iter_mut()).zip(&z) {
+            *p = *p * zi + sk;
+            *q = *q * zi + ck;
+        }
+    }
+    let mut sin = [S::zero(); N];
+    let mut cos = [S::zero(); N];
+    for i in 0..N {
+        let (ni, ri, zi) = (n[i], r[i], z[i]);
+        let sin_r = ri + ri * zi * ps[i];
+        // fdlibm's cos kernel: 1 − z/2 rounded, plus what that rounding lost, plus z² Q(z).
+        let hz = half * zi;
+        let w = one - hz;
+        let cos_r = w + (((one - w) - hz) + zi * zi * pc[i]);
+        // The quadrant n mod 4 as two bits, without a branch (the angles are data: a branch on
+        // them would be mispredicted): floor(n/2) = round(n/2 − 1/4) exactly for an integer n.
+        let h = ((ni * half - quarter) + magic) - magic;
+        let bit0 = ni - two * h;
+        let bit1 = h - two * (((h * half - quarter) + magic) - magic);
+        let sign = one - two * bit1;
+        // Products with the exact 0, 1 and ±1 are exact.
+        sin[i] = ((one - bit0) * sin_r + bit0 * cos_r) * sign;
+        cos[i] = ((one - bit0) * cos_r - bit0 * sin_r) * sign;
+    }
+    (sin, cos)
+}
+
+/// Every angle through the scalar's own `sin_cos` (the rare path: an angle out of range).
+#[cold]
+#[inline(never)]
+fn scalar<S: RealField + Copy, const N: usize>(x: &[S; N]) -> ([S; N], [S; N]) {
+    let sc = x.map(|xi| xi.sin_cos());
+    (sc.map(|p| p.0), sc.map(|p| p.1))
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use std::vec::Vec;
+
+    fn sweep(lo: f64, hi: f64, n: usize) -> impl Iterator<Item = f64> {
+        (0..=n).map(move |k| lo + (hi - lo) * k as f64 / n as f64)
+    }
+
+    #[test]
+    fn f64_matches_libm_to_an_ulp_or_two() {
+        let mut worst = 0.0f64;
+        let xs: Vec<f64> = sweep(-20.0, 20.0, 40_001)
+            .chain(sweep(-1e5, 1e5, 10_001))
+            .chain([0.0, -0.0, 1e-300, -1e-12, core::f64::consts::FRAC_PI_2, core::f64::consts::PI, 1e5])
+            .collect();
+        for chunk in xs.chunks_exact(7) {
+            let a: [f64; 7] = chunk.try_into().unwrap();
+            let (s, c) = sin_cos_all(&a);
+            for i in 0..7 {
+                let (ws, wc) = a[i].sin_cos();
+                worst = worst.max((s[i] - ws).abs()).max((c[i] - wc).abs());
+            }
+        }
+        assert!(worst <= 4.0 * f64::EPSILON, "worst {worst:e}");
+    }
+
+    #[test]
+    fn f32_matches_libm() {
+        let mut worst = 0.0f32;
+        let xs: Vec<f32> = sweep(-100.0, 100.0, 70_001).map(|x| x as f32).collect();
+        for chunk in xs.chunks_exact(7) {
+            let a: [f32; 7] = chunk.try_into().unwrap();
+            let (s, c) = sin_cos_all(&a);
+            for i in 0..7 {
+                let (ws, wc) = (f64::from(a[i])).sin_cos();
+                worst = worst.max((s[i] - ws as f32).abs()).max((c[i] - wc as f32).abs());
+            }
+        }
+        assert!(worst <= 4.0 * f32::EPSILON, "worst {worst:e}");
+    }
+
+    #[test]
+    fn out_of_range_and_non_finite_fall_back() {
+        let a = [1e6, -3e7, f64::NAN, f64::INFINITY, 0.5, 1e300, -1e5 - 1.0];
+        let (s, c) = sin_cos_all(&a);
+        for i in [0, 1, 5, 6] {
+            assert_eq!((s[i], c[i]), a[i].sin_cos(), "{}", a[i]);
+        }
+        assert!((s[4] - 0.5f64.sin()).abs() < 1e-16 && (c[4] - 0.5f64.cos()).abs() < 1e-16);
+        assert!(s[2].is_nan() && c[2].is_nan() && s[3].is_nan() && c[3].is_nan());
+        let (s, c) = sin_cos_all(&[1e3f32, f32::NAN]);
+        assert_eq!((s[0], c[0]), 1e3f32.sin_cos());
+        assert!(s[1].is_nan() && c[1].is_nan());
+    }
+}
