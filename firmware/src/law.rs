@@ -385,7 +385,7 @@ pub struct Terms<S: RealField + Copy, const N: usize> {
     pub mass: SMatrix<S, N, N>,
     /// Cholesky factor of M.
     pub mass_chol: Cholesky<S, N>,
-    /// `L⁻¹Jᵀ` and Λ⁻¹.
+    /// `L̃⁻¹Jᵀ` and Λ⁻¹.
     pub task: TaskInertia<S, N>,
     /// C q̇ + g.
     pub nle_nm: SVector<S, N>,
@@ -415,7 +415,7 @@ impl<S: RealField + Copy, const N: usize> Terms<S, N> {
             jdot_qd: Vector6::zeros(),
             mass: SMatrix::zeros(),
             mass_chol: Cholesky::zeroed(),
-            task: TaskInertia { l_inv_jt: SMatrix::zeros(), lambda_inv: SMatrix::zeros() },
+            task: TaskInertia { unit_l_inv_jt: SMatrix::zeros(), lambda_inv: SMatrix::zeros() },
             nle_nm: SVector::zeros(),
             mass_damping: S::zero(),
         }
@@ -471,33 +471,26 @@ struct WeightedPinv<S: RealField + Copy, const N: usize> {
 }
 
 impl<S: RealField + Copy, const N: usize> WeightedPinv<S, N> {
-    #[inline]
+    #[inline(always)]
     fn new(weighting: &Weighting<S, N>, terms: &Terms<S, N>, robust: Option<&Robustness<S>>) -> Result<Self, LawError> {
-        let (y, a) = match weighting {
+        let mut out = Self { y: WeightedJt::Inertia, a: Cholesky::zeroed(), damping: S::zero() };
+        out.damping = match weighting {
             Weighting::Identity => {
                 let jt = terms.jacobian.transpose();
-                (WeightedJt::Explicit(jt), terms.jacobian * jt)
+                let a = terms.jacobian * jt;
+                out.y = WeightedJt::Explicit(jt);
+                factor_task(&mut out.a, &a, robust)?
             }
-            Weighting::Inertia => (WeightedJt::Inertia, terms.task.lambda_inv),
+            // A = Λ⁻¹, factored where it lies.
+            Weighting::Inertia => factor_task(&mut out.a, &terms.task.lambda_inv, robust)?,
             Weighting::Matrix(w) => {
                 let wc = Cholesky::new(w).map_err(|_| LawError::InertiaNotPositiveDefinite)?;
                 let y = wc.solve_matrix(&terms.jacobian.transpose());
                 let a = terms.jacobian * y;
-                (WeightedJt::Explicit(y), (a + a.transpose()) * nalgebra::convert::<f64, S>(0.5))
+                out.y = WeightedJt::Explicit(y);
+                factor_task(&mut out.a, &((a + a.transpose()) * nalgebra::convert::<f64, S>(0.5)), robust)?
             }
         };
-        let singular = |_| LawError::TaskSingular;
-        let mut out = Self { y, a: Cholesky::zeroed(), damping: S::zero() };
-        let exact = out.a.factor(&a, default_tolerance());
-        let Some(r) = robust else {
-            exact.map_err(singular)?;
-            return Ok(out);
-        };
-        let sigma = if exact.is_ok() { out.a.smallest_eigenvalue_bound() } else { S::zero() };
-        out.damping = r.damping(sigma);
-        if exact.is_err() || out.damping > S::zero() {
-            out.a.factor(&(a + Matrix6::identity() * out.damping), default_tolerance()).map_err(singular)?;
-        }
         Ok(out)
     }
 
@@ -509,6 +502,28 @@ impl<S: RealField + Copy, const N: usize> WeightedPinv<S, N> {
             WeightedJt::Inertia => terms.task.minv_jt_mul(&terms.mass_chol, &x),
         }
     }
+}
+
+/// Factors `A = J W⁻¹ Jᵀ` into `chol`, damped to `A + λ² I` near a singularity when `robust` is
+/// given (see [`Robustness`]); returns λ².
+#[inline(always)]
+fn factor_task<S: RealField + Copy>(
+    chol: &mut Cholesky<S, 6>,
+    a: &Matrix6<S>,
+    robust: Option<&Robustness<S>>,
+) -> Result<S, LawError> {
+    let singular = |_| LawError::TaskSingular;
+    let exact = chol.factor(a, default_tolerance());
+    let Some(r) = robust else {
+        exact.map_err(singular)?;
+        return Ok(S::zero());
+    };
+    let sigma = if exact.is_ok() { chol.smallest_eigenvalue_bound() } else { S::zero() };
+    let damping = r.damping(sigma);
+    if exact.is_err() || damping > S::zero() {
+        chol.factor(&(a + Matrix6::identity() * damping), default_tolerance()).map_err(singular)?;
+    }
+    Ok(damping)
 }
 
 /// A controller: the model, the law, its gains and options. Stateless between cycles; every call
