@@ -9,7 +9,7 @@ use std::hint::black_box;
 
 use armbus_firmware::dynamics::{crba, nonlinear_effects};
 use armbus_firmware::kinematics::{forward_kinematics, jacobian, jdot_qd, Data};
-use armbus_firmware::law::{Controller, Gains, Law, Measured, Reference};
+use armbus_firmware::law::{Controller, Gains, Law, Measured, Reference, Terms};
 use armbus_firmware::linalg::Cholesky;
 use armbus_firmware::model::Model;
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -61,12 +61,15 @@ fn bench_scalar<S: RealField + Copy>(c: &mut Criterion, tag: &str) {
         &[0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0].map(nalgebra::convert),
     );
     let reference = Reference::hold(&model, &mut data, &q0);
+    // The step as the runtime runs it: `step_in` with the cycle's kept `Terms` (pinocchio's calls
+    // likewise reuse one `Data`).
+    let mut terms = Terms::zeroed();
     for (name, law) in [("eq19_step", Law::MinAcceleration), ("eq20_step", Law::Gauss)] {
         let ctl = Controller::new(model, law, Gains::paper_sim2());
         c.bench_function(&format!("{tag}/{name}"), |b| {
             b.iter(|| {
                 let (q, qd) = xs[pick()];
-                black_box(ctl.step(&mut data, &Measured::state(black_box(q), black_box(qd)), &reference))
+                black_box(ctl.step_in(&mut data, &mut terms, &Measured::state(black_box(q), black_box(qd)), &reference))
             })
         });
     }

@@ -2,7 +2,7 @@
 use std::hint::black_box;
 
 use armbus_firmware::kinematics::Data;
-use armbus_firmware::law::{Controller, Gains, Law, Measured, Reference};
+use armbus_firmware::law::{Controller, Gains, Law, Measured, Reference, Terms};
 use armbus_firmware::model::Model;
 use nalgebra::SVector;
 
@@ -23,10 +23,11 @@ fn main() {
         (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
     };
     let mut sink = 0.0;
+    let mut terms = Terms::zeroed();
     for _ in 0..n {
         let q = SVector::<f64, 7>::from_fn(|i, _| if i == 3 { 1.2 + 0.3 * next() } else { next() });
         let qd = SVector::<f64, 7>::from_fn(|_, _| next());
-        if let Ok(c) = ctl.step(&mut data, &Measured::state(black_box(q), black_box(qd)), &reference) {
+        if let Ok(c) = ctl.step_in(&mut data, &mut terms, &Measured::state(black_box(q), black_box(qd)), &reference) {
             sink += c.torque_nm[0];
         }
     }

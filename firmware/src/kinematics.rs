@@ -139,12 +139,30 @@ fn post_rotate_sin_cos<S: RealField + Copy>(r: &mut Matrix3<S>, axis: &Vector3<S
 /// translation or an identity origin rotation (most URDF joints) is skipped.
 #[inline]
 fn to_joint_origin<S: RealField + Copy>(r: &mut Matrix3<S>, p: &mut Vector3<S>, j: &Joint<S>) {
-    if j.origin_translation_m != Vector3::zeros() {
-        *p += *r * j.origin_translation_m;
+    let t = &j.origin_translation_m;
+    let zero = S::zero();
+    // `&` rather than `&&`: all compares at once and one branch, not a branch per element.
+    if !((t.x == zero) & (t.y == zero) & (t.z == zero)) {
+        *p += *r * t;
     }
-    if j.origin_rotation != Matrix3::identity() {
+    if !is_identity(&j.origin_rotation) {
         *r *= j.origin_rotation;
     }
+}
+
+/// `m == I`, element by element, with one branch.
+#[inline]
+fn is_identity<S: RealField + Copy>(m: &Matrix3<S>) -> bool {
+    let (zero, one) = (S::zero(), S::one());
+    (m.m11 == one)
+        & (m.m22 == one)
+        & (m.m33 == one)
+        & (m.m12 == zero)
+        & (m.m13 == zero)
+        & (m.m21 == zero)
+        & (m.m23 == zero)
+        & (m.m31 == zero)
+        & (m.m32 == zero)
 }
 
 /// Places every frame for configuration `q`.
