@@ -116,8 +116,13 @@ pub fn gravity<S: RealField + Copy, const N: usize>(model: &Model<S, N>, data: &
 /// origin; the subtree's momentum under it is `F = m v_j + z_j × h`, `n_o = I_o z_j + h × v_j`, and
 /// `M_ij = s_i · (n_o, F) = z_i · n_o + v_i · F` for i ≤ j (the moment about p_i, dotted with z_i).
 pub fn crba<S: RealField + Copy, const N: usize>(model: &Model<S, N>, data: &Data<S, N>) -> SMatrix<S, N, N> {
-    // upper[j][i] = M_ij for i ≤ j.
-    let mut upper = [[S::zero(); N]; N];
+    let mut m = SMatrix::zeros();
+    crba_in(model, data, &mut m);
+    m
+}
+
+/// [`crba`] into `m` (every entry written; nothing of its old value is read).
+pub fn crba_in<S: RealField + Copy, const N: usize>(model: &Model<S, N>, data: &Data<S, N>, m: &mut SMatrix<S, N, N>) {
     // The joints' twists: angular part z_i, linear part v_i = p_i × z_i.
     let v: [Vector3<S>; N] = core::array::from_fn(|i| data.origin_m[i].cross(&data.axis[i]));
     let mut mass = S::zero();
@@ -140,8 +145,13 @@ pub fn crba<S: RealField + Copy, const N: usize>(model: &Model<S, N>, data: &Dat
             ixz += ic.m31 - mc.x * c.z;
             iyz += ic.m32 - mc.y * c.z;
         }
-        // Nothing from the tip to here has mass: column j stays zero.
-        if mass > S::zero() {
+        // Nothing from the tip to here has mass: column j is zero.
+        if !(mass > S::zero()) {
+            for i in 0..=j {
+                m[(i, j)] = S::zero();
+                m[(j, i)] = S::zero();
+            }
+        } else {
             let (z, vj) = (data.axis[j], v[j]);
             let force = vj * mass + z.cross(&first);
             let moment = Vector3::new(
@@ -150,11 +160,12 @@ pub fn crba<S: RealField + Copy, const N: usize>(model: &Model<S, N>, data: &Dat
                 ixz * z.x + iyz * z.y + izz * z.z,
             ) + first.cross(&vj);
             for (i, (zi, vi)) in data.axis.iter().zip(v.iter()).enumerate().take(j + 1) {
-                upper[j][i] = zi.dot(&moment) + vi.dot(&force);
+                let mij = zi.dot(&moment) + vi.dot(&force);
+                m[(i, j)] = mij;
+                m[(j, i)] = mij;
             }
         }
     });
-    SMatrix::<S, N, N>::from_fn(|r, c| if r <= c { upper[c][r] } else { upper[r][c] })
 }
 
 /// Convenience: forward kinematics then `(M, C q̇, g)`.
@@ -216,7 +227,9 @@ pub fn forward_dynamics_in<S: RealField + Copy, const N: usize>(
     qd: &SVector<S, N>,
     tau_nm: &SVector<S, N>,
 ) -> Result<SVector<S, N>, NotPositiveDefinite> {
-    chol.factor(&crba(model, data), crate::linalg::default_tolerance())?;
+    let mut m = SMatrix::zeros();
+    crba_in(model, data, &mut m);
+    chol.factor(&m, crate::linalg::default_tolerance())?;
     Ok(chol.solve(&(tau_nm - nonlinear_effects(model, data, qd) - friction(model, qd))))
 }
 

@@ -224,13 +224,18 @@ pub fn tool_pose<S: RealField + Copy, const N: usize>(
 /// Geometric Jacobian at the tool point (after [`forward_kinematics`]).
 pub fn jacobian<S: RealField + Copy, const N: usize>(data: &Data<S, N>) -> SMatrix<S, 6, N> {
     let mut jac = SMatrix::<S, 6, N>::zeros();
+    jacobian_in(data, &mut jac);
+    jac
+}
+
+/// [`jacobian`] into `jac` (every entry written).
+pub fn jacobian_in<S: RealField + Copy, const N: usize>(data: &Data<S, N>, jac: &mut SMatrix<S, 6, N>) {
     for i in 0..N {
         let z = data.axis[i];
         let lin = z.cross(&(data.tip_m - data.origin_m[i]));
         jac.fixed_view_mut::<3, 1>(0, i).copy_from(&lin);
         jac.fixed_view_mut::<3, 1>(3, i).copy_from(&z);
     }
-    jac
 }
 
 /// J̇q̇: classical acceleration of the tool point and angular acceleration at q̈ = 0, no gravity

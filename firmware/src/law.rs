@@ -41,7 +41,9 @@
 //! below ε, and 0 otherwise (damped least squares, Nakamura / Chiaverini). σ = 1/trace(A⁻¹) from
 //! the Cholesky factor: a smooth lower bound of the smallest eigenvalue (within a factor 6), so
 //! the damping fades in smoothly and never too late. M is treated the same way
-//! ([`Robustness::mass_threshold`]). Away from singularities the law is exact; through one the
+//! ([`Robustness::mass_threshold`]); there a cheaper, looser bound is tried first, and the tight one
+//! is computed only when the cheap one is below the threshold (above it the damping is zero either
+//! way). Away from singularities the law is exact; through one the
 //! torques stay bounded.
 
 // Every index below is a loop counter bounded by the const dimension it indexes.
@@ -49,9 +51,9 @@
 
 use nalgebra::{Matrix3, Matrix6, RealField, SMatrix, SVector, Vector3, Vector6};
 
-use crate::dynamics::{crba, friction, nonlinear_effects_and_jdot_qd, TaskInertia};
-use crate::kinematics::{forward_kinematics, jacobian, Data};
-use crate::linalg::{all_finite, default_tolerance, Cholesky, NotPositiveDefinite};
+use crate::dynamics::{crba_in, friction, nonlinear_effects_and_jdot_qd, TaskInertia};
+use crate::kinematics::{forward_kinematics, jacobian_in, Data};
+use crate::linalg::{all_finite, default_tolerance, non_finite_sum, Cholesky, NotPositiveDefinite};
 use crate::model::Model;
 pub use crate::pose::pose_error;
 
@@ -433,14 +435,24 @@ impl<S: RealField + Copy, const N: usize> Terms<S, N> {
     ) -> Result<(), LawError> {
         let refuse = |NotPositiveDefinite { pivot }| LawError::MassNotPositiveDefinite { pivot };
         forward_kinematics(model, data, q);
-        self.jacobian = jacobian(data);
-        self.mass = crba(model, data);
+        jacobian_in(data, &mut self.jacobian);
+        crba_in(model, data, &mut self.mass);
         let exact = self.mass_chol.factor(&self.mass, default_tolerance());
         self.mass_damping = S::zero();
         match robust {
             None => exact.map_err(refuse)?,
             Some(r) => {
-                let sigma = if exact.is_ok() { self.mass_chol.smallest_eigenvalue_bound() } else { S::zero() };
+                let sigma = if exact.is_ok() {
+                    // Above the threshold the regularisation is zero, whichever bound says so.
+                    let quick = self.mass_chol.smallest_eigenvalue_quick_bound();
+                    if quick >= r.mass_threshold {
+                        quick
+                    } else {
+                        self.mass_chol.smallest_eigenvalue_bound()
+                    }
+                } else {
+                    S::zero()
+                };
                 let mu = r.mass_damping(sigma);
                 if mu > S::zero() {
                     let regularised = self.mass + SMatrix::<S, N, N>::identity() * mu;
@@ -623,10 +635,12 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
             }
             Law::Gauss => {
                 // u = Jᵀ [Λ (ẍ* − J̇q̇ + J M⁻¹ τ*) − f*] − τ*  (= −Jᵀf* − JᵀΛJ̇q̇ − N_Mᵀτ* + JᵀΛẍ*).
-                let pinv = WeightedPinv::new(&Weighting::Inertia, terms, robust)?;
+                // A = Λ⁻¹ alone, factored here (W⁻¹Jᵀ = M⁻¹Jᵀ is not needed).
+                let mut a = Cholesky::zeroed();
+                let damping = factor_task(&mut a, &terms.task.lambda_inv, robust)?;
                 let s = terms.mass_chol.solve(&tau_star);
-                let lam = pinv.a.solve(&(reference.acceleration - terms.jdot_qd + j * s));
-                Ok((j.transpose() * (lam - f_star) - tau_star, pinv.damping))
+                let lam = a.solve(&(reference.acceleration - terms.jdot_qd + j * s));
+                Ok((j.tr_mul(&(lam - f_star)) - tau_star, damping))
             }
             Law::LoadSensorFree { weighting } => {
                 // q̈_c = −s + J_W⁺ (a + J s), a = ẍ* − J̇q̇ − Λ⁻¹ f*, s = M⁻¹ τ*; u = M q̈_c.
@@ -667,16 +681,13 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
 }
 
 fn inputs_finite<S: RealField + Copy, const N: usize>(m: &Measured<S, N>, r: &Reference<S, N>) -> bool {
-    all_finite(&m.q_rad)
-        && all_finite(&m.qd_rad_s)
-        && all_finite(&m.wrench)
-        && all_finite(&m.tau_ext_nm)
-        && all_finite(&r.position_m)
-        && all_finite(&r.rotation)
-        && all_finite(&r.twist)
-        && all_finite(&r.acceleration)
-        && all_finite(&r.q_rad)
-        && all_finite(&r.qd_rad_s)
+    // One sum of every input's `x − x` (see `non_finite_sum`) and one branch.
+    ((non_finite_sum(&m.q_rad) + non_finite_sum(&m.qd_rad_s))
+        + (non_finite_sum(&m.wrench) + non_finite_sum(&m.tau_ext_nm)))
+        + ((non_finite_sum(&r.position_m) + non_finite_sum(&r.rotation))
+            + (non_finite_sum(&r.twist) + non_finite_sum(&r.acceleration)))
+        + (non_finite_sum(&r.q_rad) + non_finite_sum(&r.qd_rad_s))
+        == S::zero()
 }
 
 /// Clips each torque to `±torque_limit_nm` of its joint; the flags mark the clipped joints.

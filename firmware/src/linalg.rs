@@ -269,6 +269,27 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
         }
     }
 
+    /// A cheaper, looser lower bound of the smallest eigenvalue than
+    /// [`Cholesky::smallest_eigenvalue_bound`] (never above it): `1 / Σ_i u_i² / d_i` with
+    /// `u_i = 1 + Σ_{k<i} |L̃_ik| u_k`, the triangle inequality's bound on the 1-norm of row i of
+    /// `L̃⁻¹` (`D²/2` multiply-adds instead of `D³/6`). A damping that is zero above a threshold
+    /// need not compute the tighter bound when this one is above the threshold already.
+    pub fn smallest_eigenvalue_quick_bound(&self) -> S {
+        let mut u = [S::zero(); D];
+        let mut sum = S::zero();
+        unrolled_for!(i in 0..D => {
+            let row = self.l[i][..i].iter().zip(&u[..i]);
+            let ui = S::one() + row.fold(S::zero(), |acc, (&lik, &uk)| acc + lik.abs() * uk);
+            u[i] = ui;
+            sum += ui * ui * self.inv_d[i];
+        });
+        if sum > S::zero() && sum.is_finite() {
+            S::one() / sum
+        } else {
+            S::zero()
+        }
+    }
+
     /// `A⁻¹`, for the places that need the matrix itself (Λ = (J M⁻¹ Jᵀ)⁻¹).
     pub fn inverse(&self) -> SMatrix<S, D, D> {
         self.solve_matrix(&SMatrix::<S, D, D>::identity())
@@ -276,8 +297,21 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
 }
 
 /// `true` when every element is finite.
+#[inline]
 pub fn all_finite<S: RealField + Copy, const R: usize, const C: usize>(m: &SMatrix<S, R, C>) -> bool {
-    m.iter().all(|x| x.is_finite())
+    non_finite_sum(m) == S::zero()
+}
+
+/// `Σ (x − x)` over the elements: `x − x` is 0 for a finite x and NaN for an infinite or NaN one,
+/// and a NaN survives any sum, so the sum is 0 exactly when every element is finite. Branch-free
+/// (a test per element would be a compare and a branch each), in four independent partial sums.
+#[inline]
+pub fn non_finite_sum<S: RealField + Copy, const R: usize, const C: usize>(m: &SMatrix<S, R, C>) -> S {
+    let mut acc = [S::zero(); 4];
+    for (k, &x) in m.iter().enumerate() {
+        acc[k % 4] += x - x;
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
 }
 
 /// Eigen-decomposition of a symmetric matrix by cyclic Jacobi rotations: `(values, vectors)` with
@@ -366,6 +400,12 @@ mod tests {
         let (w, _) = symmetric_eigen(&a, 20);
         let bound = c.smallest_eigenvalue_bound();
         assert!(bound <= w[0] && bound >= w[0] / 3.0, "{bound} vs {}", w[0]);
+        let quick = c.smallest_eigenvalue_quick_bound();
+        assert!(quick > 0.0 && quick <= bound, "{quick} vs {bound}");
+        // Exact for a diagonal matrix: both are 1 / trace(A⁻¹).
+        let d = Cholesky::new(&Matrix3::from_diagonal(&Vector3::new(2.0, 4.0, 8.0))).unwrap();
+        assert_eq!(d.smallest_eigenvalue_quick_bound(), d.smallest_eigenvalue_bound());
+        assert_eq!(d.smallest_eigenvalue_bound(), 1.0 / (0.5 + 0.25 + 0.125));
     }
 
     #[test]
