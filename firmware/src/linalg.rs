@@ -309,7 +309,10 @@ pub fn all_finite<S: RealField + Copy, const R: usize, const C: usize>(m: &SMatr
 pub fn non_finite_sum<S: RealField + Copy, const R: usize, const C: usize>(m: &SMatrix<S, R, C>) -> S {
     let mut acc = [S::zero(); 4];
     for (k, &x) in m.iter().enumerate() {
-        acc[k % 4] += x - x;
+        // `x − x` on purpose: 0 or NaN, the test itself.
+        #[allow(clippy::eq_op)]
+        let zero_if_finite = x - x;
+        acc[k % 4] += zero_if_finite;
     }
     (acc[0] + acc[1]) + (acc[2] + acc[3])
 }
