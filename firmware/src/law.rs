@@ -483,27 +483,43 @@ struct WeightedPinv<S: RealField + Copy, const N: usize> {
 }
 
 impl<S: RealField + Copy, const N: usize> WeightedPinv<S, N> {
+    /// A placeholder for [`WeightedPinv::build`] to fill in place.
     #[inline(always)]
-    fn new(weighting: &Weighting<S, N>, terms: &Terms<S, N>, robust: Option<&Robustness<S>>) -> Result<Self, LawError> {
-        let mut out = Self { y: WeightedJt::Inertia, a: Cholesky::zeroed(), damping: S::zero() };
-        out.damping = match weighting {
+    fn zeroed() -> Self {
+        Self { y: WeightedJt::Inertia, a: Cholesky::zeroed(), damping: S::zero() }
+    }
+
+    /// Factors `A = J W⁻¹ Jᵀ` (damped near a singularity) into `self`, with `Y = W⁻¹ Jᵀ` when W is
+    /// not M. In place: the factor is not moved or copied.
+    #[inline(always)]
+    fn build(&mut self, law: &Law<S, N>, terms: &Terms<S, N>, robust: Option<&Robustness<S>>) -> Result<(), LawError> {
+        // The law's W, matched by reference (`Law::weighting` would copy an N×N matrix).
+        let weighting = match law {
+            Law::General { weighting, .. } | Law::LoadSensorFree { weighting } => weighting,
+            Law::MinAcceleration => &Weighting::Identity,
+            Law::Gauss => &Weighting::Inertia,
+        };
+        self.damping = match weighting {
             Weighting::Identity => {
                 let jt = terms.jacobian.transpose();
                 let a = terms.jacobian * jt;
-                out.y = WeightedJt::Explicit(jt);
-                factor_task(&mut out.a, &a, robust)?
+                self.y = WeightedJt::Explicit(jt);
+                factor_task(&mut self.a, &a, robust)?
             }
-            // A = Λ⁻¹, factored where it lies.
-            Weighting::Inertia => factor_task(&mut out.a, &terms.task.lambda_inv, robust)?,
+            // A = Λ⁻¹, factored where it lies; W⁻¹Jᵀ = M⁻¹Jᵀ is applied through M's factor.
+            Weighting::Inertia => {
+                self.y = WeightedJt::Inertia;
+                factor_task(&mut self.a, &terms.task.lambda_inv, robust)?
+            }
             Weighting::Matrix(w) => {
                 let wc = Cholesky::new(w).map_err(|_| LawError::InertiaNotPositiveDefinite)?;
                 let y = wc.solve_matrix(&terms.jacobian.transpose());
                 let a = terms.jacobian * y;
-                out.y = WeightedJt::Explicit(y);
-                factor_task(&mut out.a, &((a + a.transpose()) * nalgebra::convert::<f64, S>(0.5)), robust)?
+                self.y = WeightedJt::Explicit(y);
+                factor_task(&mut self.a, &((a + a.transpose()) * nalgebra::convert::<f64, S>(0.5)), robust)?
             }
         };
-        Ok(out)
+        Ok(())
     }
 
     /// `J_W⁺ b`.
@@ -618,16 +634,18 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
     ) -> Result<(SVector<S, N>, S), LawError> {
         let g = &self.gains;
         let j = &terms.jacobian;
+        // The factorisation of A first: it is a chain of dependent divisions, and the impedance
+        // forces below do not depend on it, so they are computed while it completes.
+        let mut pinv = WeightedPinv::zeroed();
+        pinv.build(&self.law, terms, self.robustness.as_ref())?;
         let xd_err = j * measured.qd_rad_s - reference.twist;
         let f_star = g.damping * xd_err + g.stiffness * x_err;
         let q_err = measured.q_rad - reference.q_rad;
         let tau_star = g.joint_damping * (measured.qd_rad_s - reference.qd_rad_s) + g.joint_stiffness * q_err;
-        let robust = self.robustness.as_ref();
         let m = &terms.mass;
         match &self.law {
             Law::MinAcceleration => {
                 // u = M J⁺ (ẍ* − Λ⁻¹ f* − J̇q̇) − M N M⁻¹ τ*, N s = s − J⁺ J s.
-                let pinv = WeightedPinv::new(&Weighting::Identity, terms, robust)?;
                 let s = terms.mass_chol.solve(&tau_star);
                 let ns = s - pinv.apply(terms, &(j * s));
                 let a = reference.acceleration - terms.task.lambda_inv * f_star - terms.jdot_qd;
@@ -635,22 +653,17 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
             }
             Law::Gauss => {
                 // u = Jᵀ [Λ (ẍ* − J̇q̇ + J M⁻¹ τ*) − f*] − τ*  (= −Jᵀf* − JᵀΛJ̇q̇ − N_Mᵀτ* + JᵀΛẍ*).
-                // A = Λ⁻¹ alone, factored here (W⁻¹Jᵀ = M⁻¹Jᵀ is not needed).
-                let mut a = Cholesky::zeroed();
-                let damping = factor_task(&mut a, &terms.task.lambda_inv, robust)?;
                 let s = terms.mass_chol.solve(&tau_star);
-                let lam = a.solve(&(reference.acceleration - terms.jdot_qd + j * s));
-                Ok((j.tr_mul(&(lam - f_star)) - tau_star, damping))
+                let lam = pinv.a.solve(&(reference.acceleration - terms.jdot_qd + j * s));
+                Ok((j.tr_mul(&(lam - f_star)) - tau_star, pinv.damping))
             }
-            Law::LoadSensorFree { weighting } => {
+            Law::LoadSensorFree { .. } => {
                 // q̈_c = −s + J_W⁺ (a + J s), a = ẍ* − J̇q̇ − Λ⁻¹ f*, s = M⁻¹ τ*; u = M q̈_c.
-                let pinv = WeightedPinv::new(weighting, terms, robust)?;
                 let s = terms.mass_chol.solve(&tau_star);
                 let a = reference.acceleration - terms.jdot_qd - terms.task.lambda_inv * f_star;
                 Ok((m * (pinv.apply(terms, &(a + j * s)) - s), pinv.damping))
             }
-            Law::General { omega, omega_joint, weighting, null_space, loads } => {
-                let pinv = WeightedPinv::new(weighting, terms, robust)?;
+            Law::General { omega, omega_joint, null_space, loads, .. } => {
                 let (f, tau) = match loads {
                     Loads::Ignored => (Vector6::zeros(), SVector::zeros()),
                     Loads::AtTool => (measured.wrench, j.transpose() * measured.wrench),
