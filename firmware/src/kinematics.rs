@@ -18,11 +18,11 @@ use nalgebra::{Matrix3, RealField, SMatrix, SVector, Vector3, Vector6};
 use crate::model::{Joint, Model};
 use crate::trig::sin_cos_all;
 
-/// Workspace of one evaluation (pinocchio's `Data`): filled by [`forward_kinematics`].
+/// Workspace of one evaluation (pinocchio's `Data`): filled by [`forward_kinematics`] with what
+/// the dynamics and the Jacobian read (the joint frames' rotations are not kept: writing them was a
+/// tenth of the forward kinematics, and nothing reads them; the tool frame's is).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Data<S: RealField + Copy, const N: usize> {
-    /// World rotation of each joint frame.
-    pub rotation: [Matrix3<S>; N],
     /// World position of each joint origin, m.
     pub origin_m: [Vector3<S>; N],
     /// World joint axes.
@@ -40,7 +40,6 @@ pub struct Data<S: RealField + Copy, const N: usize> {
 impl<S: RealField + Copy, const N: usize> Default for Data<S, N> {
     fn default() -> Self {
         Self {
-            rotation: [Matrix3::identity(); N],
             origin_m: [Vector3::zeros(); N],
             axis: [Vector3::zeros(); N],
             com_m: [Vector3::zeros(); N],
@@ -189,7 +188,6 @@ pub fn forward_kinematics<S: RealField + Copy, const N: usize>(
                 r *= rodrigues(&j.axis, sin[i], cos[i]);
             }
         }
-        data.rotation[i] = r;
         data.origin_m[i] = p;
         let b = &j.body;
         if b.has_inertia() {
