@@ -236,33 +236,31 @@ pub fn forward_dynamics_in<S: RealField + Copy, const N: usize>(
 /// The operational-space quantities at the tool point: `Λ⁻¹ = J M⁻¹ Jᵀ` and, when it is
 /// invertible, the passive Cartesian inertia `Λ = (J M⁻¹ Jᵀ)⁻¹` (Eq 14).
 ///
-/// With `M = L̃ D L̃ᵀ` (L̃ unit lower triangular) and `X̃ = L̃⁻¹ Jᵀ`: `Λ⁻¹ = X̃ᵀ D⁻¹ X̃` (symmetric
-/// positive semi-definite by construction) and `M⁻¹ Jᵀ b = L̃⁻ᵀ D⁻¹ (X̃ b)`.
+/// With `M = L̃ D L̃ᵀ` (L̃ unit lower triangular) and `X̃ = L̃⁻¹ Jᵀ`: `Λ⁻¹ = X̃ᵀ D⁻¹ X̃`, symmetric
+/// positive semi-definite by construction.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TaskInertia<S: RealField + Copy, const N: usize> {
-    /// `X̃ = L̃⁻¹ Jᵀ`, N×6 (the unit factor of M; `L⁻¹ Jᵀ = D^-½ X̃`).
-    pub unit_l_inv_jt: SMatrix<S, N, 6>,
+pub struct TaskInertia<S: RealField + Copy> {
     /// `Λ⁻¹ = J M⁻¹ Jᵀ`, 6×6 (always defined when M is).
     pub lambda_inv: SMatrix<S, 6, 6>,
 }
 
-impl<S: RealField + Copy, const N: usize> TaskInertia<S, N> {
+impl<S: RealField + Copy> TaskInertia<S> {
+    /// All zeros: a place for [`TaskInertia::update`] to fill.
+    pub fn zeroed() -> Self {
+        Self { lambda_inv: SMatrix::zeros() }
+    }
+
     /// From a factored M and the Jacobian.
-    pub fn new(m_chol: &Cholesky<S, N>, jac: &SMatrix<S, 6, N>) -> Self {
-        let mut out = Self { unit_l_inv_jt: SMatrix::zeros(), lambda_inv: SMatrix::zeros() };
+    pub fn new<const N: usize>(m_chol: &Cholesky<S, N>, jac: &SMatrix<S, 6, N>) -> Self {
+        let mut out = Self::zeroed();
         out.update(m_chol, jac);
         out
     }
 
     /// Recomputes `self` in place from a factored M and the Jacobian, in one pass over the rows
     /// of X̃; only the upper triangle of the symmetric `Λ⁻¹` is summed (21 of 36 entries).
-    pub fn update(&mut self, m_chol: &Cholesky<S, N>, jac: &SMatrix<S, 6, N>) {
-        m_chol.unit_forward_solve_gram(jac, &mut self.unit_l_inv_jt, &mut self.lambda_inv);
-    }
-
-    /// `M⁻¹ Jᵀ b` (`m_chol` the factor this was made from).
-    pub fn minv_jt_mul(&self, m_chol: &Cholesky<S, N>, b: &nalgebra::Vector6<S>) -> SVector<S, N> {
-        m_chol.unit_back_solve(&(self.unit_l_inv_jt * b))
+    pub fn update<const N: usize>(&mut self, m_chol: &Cholesky<S, N>, jac: &SMatrix<S, 6, N>) {
+        m_chol.inverse_gram(jac, &mut self.lambda_inv);
     }
 
     /// `Λ`, or an error when J has lost rank (Λ⁻¹ singular).
@@ -308,13 +306,6 @@ mod tests {
         let t = TaskInertia::new(&chol, &j);
         let want = j * m.try_inverse().unwrap() * j.transpose();
         assert!((t.lambda_inv - want).norm() <= 1e-10 * want.norm());
-        // L⁻¹ Jᵀ = D^-½ X̃, D^½ the diagonal of L.
-        let l_inv_jt = SMatrix::<f64, 7, 6>::from_fn(|i, c| t.unit_l_inv_jt[(i, c)] / chol.l()[(i, i)]);
-        let want = chol.forward_solve_matrix(&j.transpose());
-        assert!((l_inv_jt - want).norm() <= 1e-12 * want.norm());
-        let b = nalgebra::Vector6::new(0.3, -0.1, 0.2, 0.5, -0.4, 0.1);
-        let want = chol.solve(&(j.transpose() * b));
-        assert!((t.minv_jt_mul(&chol, &b) - want).norm() <= 1e-12 * want.norm());
         assert_eq!(t.lambda_inv, t.lambda_inv.transpose());
     }
 }

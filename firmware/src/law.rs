@@ -387,8 +387,8 @@ pub struct Terms<S: RealField + Copy, const N: usize> {
     pub mass: SMatrix<S, N, N>,
     /// Cholesky factor of M.
     pub mass_chol: Cholesky<S, N>,
-    /// `L̃⁻¹Jᵀ` and Λ⁻¹.
-    pub task: TaskInertia<S, N>,
+    /// Λ⁻¹.
+    pub task: TaskInertia<S>,
     /// C q̇ + g.
     pub nle_nm: SVector<S, N>,
     /// The regularisation μ added to M for its solves (0 unless M is near singular).
@@ -417,7 +417,7 @@ impl<S: RealField + Copy, const N: usize> Terms<S, N> {
             jdot_qd: Vector6::zeros(),
             mass: SMatrix::zeros(),
             mass_chol: Cholesky::zeroed(),
-            task: TaskInertia { unit_l_inv_jt: SMatrix::zeros(), lambda_inv: SMatrix::zeros() },
+            task: TaskInertia::zeroed(),
             nle_nm: SVector::zeros(),
             mass_damping: S::zero(),
         }
@@ -527,7 +527,7 @@ impl<S: RealField + Copy, const N: usize> WeightedPinv<S, N> {
         let x = self.a.solve(b);
         match &self.y {
             WeightedJt::Explicit(y) => y * x,
-            WeightedJt::Inertia => terms.task.minv_jt_mul(&terms.mass_chol, &x),
+            WeightedJt::Inertia => terms.mass_chol.solve(&terms.jacobian.tr_mul(&x)),
         }
     }
 }

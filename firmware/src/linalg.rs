@@ -172,17 +172,11 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
         SMatrix::from_fn(|i, c| x[i][c] * inv_sqrt_d[i])
     }
 
-    /// `X̃ = L̃⁻¹ Bᵀ` into `x` (the unit factor: no square roots) and the Gram matrix
-    /// `G = X̃ᵀ D⁻¹ X̃ = B A⁻¹ Bᵀ` into `gram`, for a block given transposed as a Jacobian is
-    /// (`L̃⁻¹ Jᵀ` and `J M⁻¹ Jᵀ`). Row by row of X̃, each row's C entries at once;
-    /// `G = Σ_i X̃_iᵀ X̃_i / d_i` over the upper triangle. `A⁻¹ Bᵀ c` is then
-    /// [`Cholesky::unit_back_solve`] of `X̃ c`.
-    pub fn unit_forward_solve_gram<const C: usize>(
-        &self,
-        bt: &SMatrix<S, C, D>,
-        x: &mut SMatrix<S, D, C>,
-        gram: &mut SMatrix<S, C, C>,
-    ) {
+    /// The Gram matrix `G = B A⁻¹ Bᵀ` of a block given transposed as a Jacobian is
+    /// (`J M⁻¹ Jᵀ`), into `gram`: with `X̃ = L̃⁻¹ Bᵀ` (the unit factor: no square roots),
+    /// `G = X̃ᵀ D⁻¹ X̃ = Σ_i X̃_iᵀ X̃_i / d_i`, one row of X̃ at a time (each row's C entries at once),
+    /// over the upper triangle.
+    pub fn inverse_gram<const C: usize>(&self, bt: &SMatrix<S, C, D>, gram: &mut SMatrix<S, C, C>) {
         let mut rows = [[S::zero(); C]; D];
         let mut upper = [[S::zero(); C]; C];
         unrolled_for!(i in 0..D => {
@@ -201,18 +195,7 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
             }
             rows[i] = row;
         });
-        *x = SMatrix::from_fn(|i, c| rows[i][c]);
         *gram = SMatrix::from_fn(|r, c| if r <= c { upper[r][c] } else { upper[c][r] });
-    }
-
-    /// The second half of a solve with A: `L̃⁻ᵀ D⁻¹ y`, so that `A⁻¹ b` is this of `L̃⁻¹ b`.
-    pub fn unit_back_solve(&self, y: &SVector<S, D>) -> SVector<S, D> {
-        let mut x: [S; D] = (*y).into();
-        for (xk, &inv) in x.iter_mut().zip(&self.inv_d) {
-            *xk *= inv;
-        }
-        self.unit_backward(&mut x);
-        x.into()
     }
 
     /// `L⁻ᵀ y` (backward substitution).
