@@ -80,14 +80,18 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
             scale = scale.max(d);
         }
         let floor = tolerance * scale;
-        unrolled_for!(j in 0..D => {
-            // w_k = L̃_jk d_k, k < j.
-            let mut w = [S::zero(); D];
-            for ((wk, &ljk), &dk) in w[..j].iter_mut().zip(&self.l[j][..j]).zip(&self.d[..j]) {
-                *wk = ljk * dk;
+        // Right-looking (outer-product) order: pivot j is taken, then its column is subtracted from
+        // the trailing triangle at once. The next pivot then waits for one division, one product
+        // and one subtraction, not for a dot product over the columns before it.
+        // `w` holds the trailing triangle, unscaled (`w[i][k]` for k ≤ i).
+        let mut w = [[S::zero(); D]; D];
+        for (i, wi) in w.iter_mut().enumerate() {
+            for (k, wik) in wi[..=i].iter_mut().enumerate() {
+                *wik = a[(i, k)];
             }
-            let w = &w[..j];
-            let d = a[(j, j)] - dot(&self.l[j][..j], w);
+        }
+        unrolled_for!(j in 0..D => {
+            let d = w[j][j];
             // `!(d > floor)` also catches NaN.
             if !(d > floor) || !d.is_finite() {
                 return Err(NotPositiveDefinite { pivot: j });
@@ -96,7 +100,12 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
             self.d[j] = d;
             self.inv_d[j] = inv;
             for i in (j + 1)..D {
-                self.l[i][j] = (a[(i, j)] - dot(&self.l[i][..j], w)) * inv;
+                let lij = w[i][j] * inv;
+                self.l[i][j] = lij;
+                // w_ik −= L̃_ij · (L̃_kj d_j), for j < k ≤ i.
+                for k in (j + 1)..=i {
+                    w[i][k] -= lij * w[k][j];
+                }
             }
         });
         Ok(())
