@@ -102,7 +102,8 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
             for i in (j + 1)..D {
                 let lij = w[i][j] * inv;
                 self.l[i][j] = lij;
-                // w_ik −= L̃_ij · (L̃_kj d_j), for j < k ≤ i.
+                // w_ik −= L̃_ij · (L̃_kj d_j), for j < k ≤ i (rows i and k of the same array).
+                #[allow(clippy::needless_range_loop)]
                 for k in (j + 1)..=i {
                     w[i][k] -= lij * w[k][j];
                 }
