@@ -53,7 +53,7 @@ use nalgebra::{Matrix3, Matrix6, RealField, SMatrix, SVector, Vector3, Vector6};
 
 use crate::dynamics::{crba_in, friction, nonlinear_effects_and_jdot_qd, TaskInertia};
 use crate::kinematics::{forward_kinematics, jacobian_in, Data};
-use crate::linalg::{all_finite, default_tolerance, non_finite_sum, Cholesky, NotPositiveDefinite};
+use crate::linalg::{all_finite, default_tolerance, non_finite_sum, Cholesky, NotPositiveDefinite, UnitInverse};
 use crate::model::Model;
 pub use crate::pose::pose_error;
 
@@ -479,6 +479,9 @@ enum WeightedJt<S: RealField + Copy, const N: usize> {
 struct WeightedPinv<S: RealField + Copy, const N: usize> {
     y: WeightedJt<S, N>,
     a: Cholesky<S, 6>,
+    /// `L̃⁻¹` of `a`'s unit factor: the eigenvalue bound is computed from it, and the solves with A
+    /// use it.
+    a_inv: UnitInverse<S, 6>,
     damping: S,
 }
 
@@ -486,7 +489,7 @@ impl<S: RealField + Copy, const N: usize> WeightedPinv<S, N> {
     /// A placeholder for [`WeightedPinv::build`] to fill in place.
     #[inline(always)]
     fn zeroed() -> Self {
-        Self { y: WeightedJt::Inertia, a: Cholesky::zeroed(), damping: S::zero() }
+        Self { y: WeightedJt::Inertia, a: Cholesky::zeroed(), a_inv: UnitInverse::zeroed(), damping: S::zero() }
     }
 
     /// Factors `A = J W⁻¹ Jᵀ` (damped near a singularity) into `self`, with `Y = W⁻¹ Jᵀ` when W is
@@ -504,19 +507,24 @@ impl<S: RealField + Copy, const N: usize> WeightedPinv<S, N> {
                 let jt = terms.jacobian.transpose();
                 let a = terms.jacobian * jt;
                 self.y = WeightedJt::Explicit(jt);
-                factor_task(&mut self.a, &a, robust)?
+                factor_task(&mut self.a, &mut self.a_inv, &a, robust)?
             }
             // A = Λ⁻¹, factored where it lies; W⁻¹Jᵀ = M⁻¹Jᵀ is applied through M's factor.
             Weighting::Inertia => {
                 self.y = WeightedJt::Inertia;
-                factor_task(&mut self.a, &terms.task.lambda_inv, robust)?
+                factor_task(&mut self.a, &mut self.a_inv, &terms.task.lambda_inv, robust)?
             }
             Weighting::Matrix(w) => {
                 let wc = Cholesky::new(w).map_err(|_| LawError::InertiaNotPositiveDefinite)?;
                 let y = wc.solve_matrix(&terms.jacobian.transpose());
                 let a = terms.jacobian * y;
                 self.y = WeightedJt::Explicit(y);
-                factor_task(&mut self.a, &((a + a.transpose()) * nalgebra::convert::<f64, S>(0.5)), robust)?
+                factor_task(
+                    &mut self.a,
+                    &mut self.a_inv,
+                    &((a + a.transpose()) * nalgebra::convert::<f64, S>(0.5)),
+                    robust,
+                )?
             }
         };
         Ok(())
@@ -524,7 +532,7 @@ impl<S: RealField + Copy, const N: usize> WeightedPinv<S, N> {
 
     /// `J_W⁺ b`.
     fn apply(&self, terms: &Terms<S, N>, b: &Vector6<S>) -> SVector<S, N> {
-        let x = self.a.solve(b);
+        let x = self.a.solve_by_inverse(&self.a_inv, b);
         match &self.y {
             WeightedJt::Explicit(y) => y * x,
             WeightedJt::Inertia => terms.mass_chol.solve(&terms.jacobian.tr_mul(&x)),
@@ -533,23 +541,27 @@ impl<S: RealField + Copy, const N: usize> WeightedPinv<S, N> {
 }
 
 /// Factors `A = J W⁻¹ Jᵀ` into `chol`, damped to `A + λ² I` near a singularity when `robust` is
-/// given (see [`Robustness`]); returns λ².
+/// given (see [`Robustness`]), and inverts its unit factor into `inv`; returns λ².
 #[inline(always)]
 fn factor_task<S: RealField + Copy>(
     chol: &mut Cholesky<S, 6>,
+    inv: &mut UnitInverse<S, 6>,
     a: &Matrix6<S>,
     robust: Option<&Robustness<S>>,
 ) -> Result<S, LawError> {
     let singular = |_| LawError::TaskSingular;
     let exact = chol.factor(a, default_tolerance());
+    let sigma;
+    (*inv, sigma) = chol.invert_unit();
     let Some(r) = robust else {
         exact.map_err(singular)?;
         return Ok(S::zero());
     };
-    let sigma = if exact.is_ok() { chol.smallest_eigenvalue_bound() } else { S::zero() };
+    let sigma = if exact.is_ok() { sigma } else { S::zero() };
     let damping = r.damping(sigma);
     if exact.is_err() || damping > S::zero() {
         chol.factor(&(a + Matrix6::identity() * damping), default_tolerance()).map_err(singular)?;
+        *inv = chol.invert_unit().0;
     }
     Ok(damping)
 }
@@ -654,7 +666,7 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
             Law::Gauss => {
                 // u = Jᵀ [Λ (ẍ* − J̇q̇ + J M⁻¹ τ*) − f*] − τ*  (= −Jᵀf* − JᵀΛJ̇q̇ − N_Mᵀτ* + JᵀΛẍ*).
                 let s = terms.mass_chol.solve(&tau_star);
-                let lam = pinv.a.solve(&(reference.acceleration - terms.jdot_qd + j * s));
+                let lam = pinv.a.solve_by_inverse(&pinv.a_inv, &(reference.acceleration - terms.jdot_qd + j * s));
                 Ok((j.tr_mul(&(lam - f_star)) - tau_star, pinv.damping))
             }
             Law::LoadSensorFree { .. } => {

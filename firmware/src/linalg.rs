@@ -19,6 +19,21 @@ pub struct NotPositiveDefinite {
     pub pivot: usize,
 }
 
+/// `L̃⁻¹`, the inverse of the unit factor of a [`Cholesky`] (from [`Cholesky::invert_unit`]), as
+/// rows; for solves that must not wait on substitutions ([`Cholesky::solve_by_inverse`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UnitInverse<S: RealField + Copy, const D: usize> {
+    /// Rows of L̃⁻¹ (row i: entries 0..=i; the rest zero).
+    rows: [[S; D]; D],
+}
+
+impl<S: RealField + Copy, const D: usize> UnitInverse<S, D> {
+    /// A placeholder (all zeros, not an inverse) for [`Cholesky::invert_unit`] to replace.
+    pub fn zeroed() -> Self {
+        Self { rows: [[S::zero(); D]; D] }
+    }
+}
+
 /// `100 ε` of the scalar type.
 pub fn default_tolerance<S: RealField + Copy>() -> S {
     S::default_epsilon() * nalgebra::convert(100.0)
@@ -240,8 +255,13 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
     /// factor D of it (`λ_min / D ≤ bound ≤ λ_min`). Smooth in A and cheap (one triangular
     /// inverse, D³/6 multiply-adds), so a damping scheduled on it fades in smoothly.
     pub fn smallest_eigenvalue_bound(&self) -> S {
-        // ‖L⁻¹‖²_F = Σ_i ‖row i of L̃⁻¹‖² / d_i; X̃ = L̃⁻¹ row by row:
-        // X̃_ic = δ_ic − Σ_{c≤k<i} L̃_ik X̃_kc.
+        self.invert_unit().1
+    }
+
+    /// `L̃⁻¹` (for [`Cholesky::solve_by_inverse`]) and, from it, the bound of
+    /// [`Cholesky::smallest_eigenvalue_bound`]: `‖L⁻¹‖²_F = Σ_i ‖row i of L̃⁻¹‖² / d_i`.
+    pub fn invert_unit(&self) -> (UnitInverse<S, D>, S) {
+        // X = L̃⁻¹ row by row: X_ic = δ_ic − Σ_{c≤k<i} L̃_ik X_kc.
         let mut x = [[S::zero(); D]; D];
         let mut sum = S::zero();
         unrolled_for!(i in 0..D => {
@@ -255,11 +275,26 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
             sum += dot(&row[..=i], &row[..=i]) * self.inv_d[i];
             x[i] = row;
         });
-        if sum > S::zero() && sum.is_finite() {
-            S::one() / sum
-        } else {
-            S::zero()
-        }
+        let bound = if sum > S::zero() && sum.is_finite() { S::one() / sum } else { S::zero() };
+        (UnitInverse { rows: x }, bound)
+    }
+
+    /// `A⁻¹ b = X̃ᵀ D⁻¹ X̃ b` with `X̃ = L̃⁻¹` from [`Cholesky::invert_unit`] of this factor: two
+    /// triangular products, whose sums are independent of each other, instead of two
+    /// substitutions, each step of which waits for the one before.
+    pub fn solve_by_inverse(&self, inverse: &UnitInverse<S, D>, b: &SVector<S, D>) -> SVector<S, D> {
+        let x = &inverse.rows;
+        let mut y = [S::zero(); D];
+        unrolled_for!(i in 0..D => {
+            y[i] = dot(&x[i][..=i], &b.as_slice()[..=i]) * self.inv_d[i];
+        });
+        let mut out = [S::zero(); D];
+        unrolled_for!(i in 0..D => {
+            for (o, &xic) in out[..=i].iter_mut().zip(&x[i][..=i]) {
+                *o += xic * y[i];
+            }
+        });
+        out.into()
     }
 
     /// A cheaper, looser lower bound of the smallest eigenvalue than
@@ -396,6 +431,9 @@ mod tests {
         let (w, _) = symmetric_eigen(&a, 20);
         let bound = c.smallest_eigenvalue_bound();
         assert!(bound <= w[0] && bound >= w[0] / 3.0, "{bound} vs {}", w[0]);
+        let (inv, b2) = c.invert_unit();
+        assert_eq!(b2, bound);
+        assert!((c.solve_by_inverse(&inv, &b) - c.solve(&b)).norm() < 1e-14);
         let quick = c.smallest_eigenvalue_quick_bound();
         assert!(quick > 0.0 && quick <= bound, "{quick} vs {bound}");
         // Exact for a diagonal matrix: both are 1 / trace(A⁻¹).
