@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cstdio>
 #include <random>
+#include <string>
 #include <vector>
 
 #include <pinocchio/algorithm/crba.hpp>
@@ -31,9 +32,10 @@ template <class F> double median_ns(F&& f, int batch, int batches) {
 
 int main(int argc, char** argv) {
   if (argc < 3) {
-    std::fprintf(stderr, "usage: %s URDF TIP_FRAME\n", argv[0]);
+    std::fprintf(stderr, "usage: %s URDF TIP_FRAME [--four-only]\n", argv[0]);
     return 2;
   }
+  const bool four_only = argc > 3 && std::string(argv[3]) == "--four-only";
   pin::Model model;
   pin::urdf::buildModel(argv[1], model);
   pin::Data data(model);
@@ -74,6 +76,10 @@ int main(int argc, char** argv) {
   };
   for (int i = 0; i < 200000; ++i) four(i);  // warm up
   const int batch = 20000, batches = 51;
+  if (four_only) {  // one round of the paired comparison in run.sh
+    std::printf("{\"four_calls_ns\": %.1f, \"sink\": %g}\n", median_ns(four, batch, batches), sink);
+    return 0;
+  }
   std::printf("{\"pinocchio\": \"%s\", \"four_calls_ns\": %.1f, \"crba_ns\": %.1f, \"nle_ns\": %.1f, "
               "\"frame_jacobian_ns\": %.1f, \"classical_acceleration_ns\": %.1f, \"sink\": %g}\n",
               PINOCCHIO_VERSION, median_ns(four, batch, batches), median_ns(crba, batch, batches),

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
-# armbus' Eq 19 / Eq 20 control step (criterion) against pinocchio's C++ CRBA + non-linear effects +
-# frame Jacobian + classical acceleration on the same URDF, in one session; prints both medians and
-# the ratio. Needs network access to PyPI and Debian (first run only).
+# armbus' Eq 19 / Eq 20 control step against pinocchio's C++ CRBA + non-linear effects + frame
+# Jacobian + classical acceleration on the same URDF, in one session: criterion's medians of every
+# part next to pinocchio's, then the headline ratio from paired rounds (the same median-of-batches
+# method on both sides, alternated on one CPU; ARMBUS_ROUNDS, default 5). Needs network access to
+# PyPI and Debian (first run only).
 #
 #   bash bench/pinocchio/run.sh            # venv in ${ARMBUS_PYENV:-/tmp/armbus-pin}
 set -euo pipefail
@@ -35,6 +37,18 @@ cd "$root"
 cargo bench -q -p armbus-firmware --bench control_step >/dev/null 2>&1
 pin_json="$("$bin" "$root/tests/data/r2-arm/r2_arm.urdf" tip)"
 cargo bench -q -p armbus-firmware --bench control_step -- 'f64/eq' >/dev/null 2>&1
+
+# The paired comparison: the same method on both sides (median of 51 batches of 20 000 calls over
+# the same 64 states), in alternating rounds on one CPU, so that a noisy neighbour slows both.
+cargo build -q --release -p armbus-firmware --example step_timing
+pin_cpu=""; command -v taskset >/dev/null && pin_cpu="taskset -c 0"
+rounds="${ARMBUS_ROUNDS:-5}"
+pairs=""
+for _ in $(seq "$rounds"); do
+    p="$($pin_cpu "$bin" "$root/tests/data/r2-arm/r2_arm.urdf" tip --four-only)"
+    a="$($pin_cpu "$root/target/release/examples/step_timing")"
+    pairs="$pairs$p $a"$'\n'
+done
 python3 - "$pin_json" <<'PY'
 import json, sys
 pin = json.loads(sys.argv[1])
@@ -50,5 +64,22 @@ print(f"pinocchio, the four calls together: {pin['four_calls_ns']:.0f} ns")
 for n in names:
     print(f"armbus {n:12s} f64 {rows[n]:8.0f} ns   f32 {rows32[n]:8.0f} ns")
 for law in ["eq20_step", "eq19_step"]:
-    print(f"ratio pinocchio four calls / armbus {law} (dynamics included): {pin['four_calls_ns'] / rows[law]:.2f}x")
+    print(f"criterion: ratio pinocchio four calls / armbus {law} (dynamics included): {pin['four_calls_ns'] / rows[law]:.2f}x")
+PY
+python3 - "$pairs" <<'PY'
+import json, statistics, sys
+rounds = []
+for line in sys.argv[1].strip().splitlines():
+    pin_part, ours_part = line.split("} {")
+    rounds.append((json.loads(pin_part + "}"), json.loads("{" + ours_part)))
+print(f"paired rounds (same method both sides, alternating, one CPU): {len(rounds)}")
+for k, (p, a) in enumerate(rounds, 1):
+    print(f"  round {k}: pinocchio four calls {p['four_calls_ns']:7.0f} ns   armbus Eq 20 {a['eq20_step_ns']:6.0f} ns "
+          f"({p['four_calls_ns'] / a['eq20_step_ns']:.2f}x)   Eq 19 {a['eq19_step_ns']:6.0f} ns "
+          f"({p['four_calls_ns'] / a['eq19_step_ns']:.2f}x)")
+med = statistics.median
+for law, key in [("eq20_step", "eq20_step_ns"), ("eq19_step", "eq19_step_ns")]:
+    ratio = med(p["four_calls_ns"] / a[key] for p, a in rounds)
+    print(f"ratio pinocchio four calls / armbus {law} (dynamics included), median of the rounds: {ratio:.2f}x "
+          f"(pinocchio median {med(p['four_calls_ns'] for p, _ in rounds):.0f} ns, armbus median {med(a[key] for _, a in rounds):.0f} ns)")
 PY

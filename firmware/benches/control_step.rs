@@ -15,23 +15,9 @@ use armbus_firmware::model::Model;
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{RealField, SVector};
 
-fn states<S: RealField + Copy>() -> Vec<(SVector<S, 7>, SVector<S, 7>)> {
-    let mut x: u64 = 0x9e3779b97f4a7c15;
-    let mut next = move || {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    };
-    (0..64)
-        .map(|_| {
-            let q =
-                SVector::<S, 7>::from_fn(|i, _| nalgebra::convert(if i == 3 { 1.2 + 0.3 * next() } else { next() }));
-            let qd = SVector::<S, 7>::from_fn(|_, _| nalgebra::convert(next()));
-            (q, qd)
-        })
-        .collect()
-}
+#[path = "../examples/common/states.rs"]
+mod states;
+use states::states;
 
 fn bench_scalar<S: RealField + Copy>(c: &mut Criterion, tag: &str) {
     let model = Model::<S, 7>::r2();

@@ -6,6 +6,9 @@ use armbus_firmware::law::{Controller, Gains, Law, Measured, Reference, Terms};
 use armbus_firmware::model::Model;
 use nalgebra::SVector;
 
+#[path = "common/states.rs"]
+mod states;
+
 fn main() {
     let n: usize = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(10_000);
     let gauss = std::env::args().nth(2).as_deref() != Some("eq19");
@@ -15,18 +18,11 @@ fn main() {
     let reference = Reference::hold(&model, &mut data, &q0);
     let law = if gauss { Law::Gauss } else { Law::MinAcceleration };
     let ctl = Controller::new(model, law, Gains::paper_sim2());
-    let mut x: u64 = 0x9e3779b97f4a7c15;
-    let mut next = move || {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    };
+    let mut next = states::uniform();
     let mut sink = 0.0;
     let mut terms = Terms::zeroed();
     for _ in 0..n {
-        let q = SVector::<f64, 7>::from_fn(|i, _| if i == 3 { 1.2 + 0.3 * next() } else { next() });
-        let qd = SVector::<f64, 7>::from_fn(|_, _| next());
+        let (q, qd) = states::state::<f64>(&mut next);
         if let Ok(c) = ctl.step_in(&mut data, &mut terms, &Measured::state(black_box(q), black_box(qd)), &reference) {
             sink += c.torque_nm[0];
         }

@@ -53,7 +53,9 @@ use nalgebra::{Matrix3, Matrix6, RealField, SMatrix, SVector, Vector3, Vector6};
 
 use crate::dynamics::{crba_in, friction, nonlinear_effects_and_jdot_qd, TaskInertia};
 use crate::kinematics::{forward_kinematics, jacobian_in, Data};
-use crate::linalg::{all_finite, default_tolerance, non_finite_sum, Cholesky, NotPositiveDefinite, UnitInverse};
+use crate::linalg::{
+    all_finite, default_tolerance, mul_vec, non_finite_sum, tr_mul_vec, Cholesky, NotPositiveDefinite, UnitInverse,
+};
 use crate::model::Model;
 pub use crate::pose::pose_error;
 
@@ -650,10 +652,11 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
         // forces below do not depend on it, so they are computed while it completes.
         let mut pinv = WeightedPinv::zeroed();
         pinv.build(&self.law, terms, self.robustness.as_ref())?;
-        let xd_err = j * measured.qd_rad_s - reference.twist;
-        let f_star = g.damping * xd_err + g.stiffness * x_err;
+        let xd_err = mul_vec(j, &measured.qd_rad_s) - reference.twist;
+        let f_star = mul_vec(&g.damping, &xd_err) + mul_vec(&g.stiffness, x_err);
         let q_err = measured.q_rad - reference.q_rad;
-        let tau_star = g.joint_damping * (measured.qd_rad_s - reference.qd_rad_s) + g.joint_stiffness * q_err;
+        let tau_star =
+            mul_vec(&g.joint_damping, &(measured.qd_rad_s - reference.qd_rad_s)) + mul_vec(&g.joint_stiffness, &q_err);
         let m = &terms.mass;
         match &self.law {
             Law::MinAcceleration => {
@@ -666,8 +669,9 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
             Law::Gauss => {
                 // u = Jᵀ [Λ (ẍ* − J̇q̇ + J M⁻¹ τ*) − f*] − τ*  (= −Jᵀf* − JᵀΛJ̇q̇ − N_Mᵀτ* + JᵀΛẍ*).
                 let s = terms.mass_chol.solve(&tau_star);
-                let lam = pinv.a.solve_by_inverse(&pinv.a_inv, &(reference.acceleration - terms.jdot_qd + j * s));
-                Ok((j.tr_mul(&(lam - f_star)) - tau_star, pinv.damping))
+                let lam =
+                    pinv.a.solve_by_inverse(&pinv.a_inv, &(reference.acceleration - terms.jdot_qd + mul_vec(j, &s)));
+                Ok((tr_mul_vec(j, &(lam - f_star)) - tau_star, pinv.damping))
             }
             Law::LoadSensorFree { .. } => {
                 // q̈_c = −s + J_W⁺ (a + J s), a = ẍ* − J̇q̇ − Λ⁻¹ f*, s = M⁻¹ τ*; u = M q̈_c.

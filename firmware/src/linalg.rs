@@ -324,6 +324,35 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
     }
 }
 
+/// `m v` for fixed sizes, column by column (`Σ_c v_c · column c`): each column is contiguous, so the
+/// sums run over several rows at once; nalgebra's general product is not inlined here.
+#[inline(always)]
+pub fn mul_vec<S: RealField + Copy, const R: usize, const C: usize>(
+    m: &SMatrix<S, R, C>,
+    v: &SVector<S, C>,
+) -> SVector<S, R> {
+    let mut out = [S::zero(); R];
+    for (col, &vc) in m.column_iter().zip(v.iter()) {
+        for (o, &mrc) in out.iter_mut().zip(col.iter()) {
+            *o += mrc * vc;
+        }
+    }
+    out.into()
+}
+
+/// `mᵀ v` for fixed sizes: one dot product per (contiguous) column.
+#[inline(always)]
+pub fn tr_mul_vec<S: RealField + Copy, const R: usize, const C: usize>(
+    m: &SMatrix<S, R, C>,
+    v: &SVector<S, R>,
+) -> SVector<S, C> {
+    let mut out = [S::zero(); C];
+    for (o, col) in out.iter_mut().zip(m.column_iter()) {
+        *o = col.iter().zip(v.iter()).fold(S::zero(), |acc, (&a, &b)| acc + a * b);
+    }
+    out.into()
+}
+
 /// `true` when every element is finite.
 #[inline]
 pub fn all_finite<S: RealField + Copy, const R: usize, const C: usize>(m: &SMatrix<S, R, C>) -> bool {
@@ -440,6 +469,15 @@ mod tests {
         let d = Cholesky::new(&Matrix3::from_diagonal(&Vector3::new(2.0, 4.0, 8.0))).unwrap();
         assert_eq!(d.smallest_eigenvalue_quick_bound(), d.smallest_eigenvalue_bound());
         assert_eq!(d.smallest_eigenvalue_bound(), 1.0 / (0.5 + 0.25 + 0.125));
+    }
+
+    #[test]
+    fn fixed_size_products_are_nalgebras() {
+        let m = nalgebra::SMatrix::<f64, 6, 7>::from_fn(|r, c| (r as f64 * 0.7 - c as f64 * 1.3).sin());
+        let v = nalgebra::SVector::<f64, 7>::from_fn(|i, _| i as f64 - 2.5);
+        let w = nalgebra::SVector::<f64, 6>::from_fn(|i, _| 1.0 / (i as f64 + 1.0));
+        assert!((mul_vec(&m, &v) - m * v).norm() < 1e-13);
+        assert!((tr_mul_vec(&m, &w) - m.transpose() * w).norm() < 1e-13);
     }
 
     #[test]
