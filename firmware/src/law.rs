@@ -553,8 +553,7 @@ fn factor_task<S: RealField + Copy>(
 ) -> Result<S, LawError> {
     let singular = |_| LawError::TaskSingular;
     let exact = chol.factor(a, default_tolerance());
-    let sigma;
-    (*inv, sigma) = chol.invert_unit();
+    let sigma = chol.invert_unit(inv);
     let Some(r) = robust else {
         exact.map_err(singular)?;
         return Ok(S::zero());
@@ -563,7 +562,7 @@ fn factor_task<S: RealField + Copy>(
     let damping = r.damping(sigma);
     if exact.is_err() || damping > S::zero() {
         chol.factor(&(a + Matrix6::identity() * damping), default_tolerance()).map_err(singular)?;
-        *inv = chol.invert_unit().0;
+        chol.invert_unit(inv);
     }
     Ok(damping)
 }

@@ -255,14 +255,15 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
     /// factor D of it (`λ_min / D ≤ bound ≤ λ_min`). Smooth in A and cheap (one triangular
     /// inverse, D³/6 multiply-adds), so a damping scheduled on it fades in smoothly.
     pub fn smallest_eigenvalue_bound(&self) -> S {
-        self.invert_unit().1
+        self.invert_unit(&mut UnitInverse::zeroed())
     }
 
-    /// `L̃⁻¹` (for [`Cholesky::solve_by_inverse`]) and, from it, the bound of
-    /// [`Cholesky::smallest_eigenvalue_bound`]: `‖L⁻¹‖²_F = Σ_i ‖row i of L̃⁻¹‖² / d_i`.
-    pub fn invert_unit(&self) -> (UnitInverse<S, D>, S) {
+    /// `L̃⁻¹` into `inverse` (for [`Cholesky::solve_by_inverse`]; every entry written) and, from
+    /// it, the bound of [`Cholesky::smallest_eigenvalue_bound`]:
+    /// `‖L⁻¹‖²_F = Σ_i ‖row i of L̃⁻¹‖² / d_i`.
+    pub fn invert_unit(&self, inverse: &mut UnitInverse<S, D>) -> S {
         // X = L̃⁻¹ row by row: X_ic = δ_ic − Σ_{c≤k<i} L̃_ik X_kc.
-        let mut x = [[S::zero(); D]; D];
+        let x = &mut inverse.rows;
         let mut sum = S::zero();
         unrolled_for!(i in 0..D => {
             let mut row = [S::zero(); D];
@@ -275,8 +276,11 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
             sum += dot(&row[..=i], &row[..=i]) * self.inv_d[i];
             x[i] = row;
         });
-        let bound = if sum > S::zero() && sum.is_finite() { S::one() / sum } else { S::zero() };
-        (UnitInverse { rows: x }, bound)
+        if sum > S::zero() && sum.is_finite() {
+            S::one() / sum
+        } else {
+            S::zero()
+        }
     }
 
     /// `A⁻¹ b = X̃ᵀ D⁻¹ X̃ b` with `X̃ = L̃⁻¹` from [`Cholesky::invert_unit`] of this factor: two
@@ -460,8 +464,8 @@ mod tests {
         let (w, _) = symmetric_eigen(&a, 20);
         let bound = c.smallest_eigenvalue_bound();
         assert!(bound <= w[0] && bound >= w[0] / 3.0, "{bound} vs {}", w[0]);
-        let (inv, b2) = c.invert_unit();
-        assert_eq!(b2, bound);
+        let mut inv = UnitInverse::zeroed();
+        assert_eq!(c.invert_unit(&mut inv), bound);
         assert!((c.solve_by_inverse(&inv, &b) - c.solve(&b)).norm() < 1e-14);
         let quick = c.smallest_eigenvalue_quick_bound();
         assert!(quick > 0.0 && quick <= bound, "{quick} vs {bound}");
