@@ -16,6 +16,8 @@
 use nalgebra::{Matrix3, RealField, SMatrix, SVector, Vector3, Vector6};
 
 use crate::model::{Joint, Model};
+#[cfg(doc)]
+use crate::model::Body;
 use crate::trig::sin_cos_all;
 
 /// Workspace of one evaluation (pinocchio's `Data`): filled by [`forward_kinematics`] with what
@@ -27,9 +29,11 @@ pub struct Data<S: RealField + Copy, const N: usize> {
     pub origin_m: [Vector3<S>; N],
     /// World joint axes.
     pub axis: [Vector3<S>; N],
-    /// World centre of mass of each body, m.
+    /// World centre of mass of each body with inertia ([`Body::has_inertia`]; the others' are not
+    /// written), m.
     pub com_m: [Vector3<S>; N],
-    /// World inertia of each body about its centre of mass, kg·m².
+    /// World inertia of each body with inertia about its centre of mass (the others' are not
+    /// written), kg·m².
     pub inertia_kgm2: [Matrix3<S>; N],
     /// Tool point, m.
     pub tip_m: Vector3<S>,
@@ -190,12 +194,10 @@ pub fn forward_kinematics<S: RealField + Copy, const N: usize>(
         }
         data.origin_m[i] = p;
         let b = &j.body;
+        // A body without inertia is skipped by every reader (its entries are not written).
         if b.has_inertia() {
             data.com_m[i] = p + r * b.com_m;
             data.inertia_kgm2[i] = rotate_inertia(&r, &b.inertia_kgm2);
-        } else {
-            data.com_m[i] = p;
-            data.inertia_kgm2[i] = Matrix3::zeros();
         }
     }
     data.tip_m = p + r * model.tip_translation_m;
