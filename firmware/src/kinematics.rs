@@ -15,9 +15,9 @@
 
 use nalgebra::{Matrix3, RealField, SMatrix, SVector, Vector3, Vector6};
 
-use crate::model::{Joint, Model};
 #[cfg(doc)]
 use crate::model::Body;
+use crate::model::{Joint, Model};
 use crate::trig::sin_cos_all;
 
 /// Workspace of one evaluation (pinocchio's `Data`): filled by [`forward_kinematics`] with what

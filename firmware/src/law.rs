@@ -280,6 +280,12 @@ impl<S: RealField + Copy, const N: usize> Law<S, N> {
         }
     }
 
+    /// `true` when the law reads the measured wrench or joint torques (Eq 12 with
+    /// [`Loads::AtTool`] or [`Loads::Measured`]).
+    pub fn reads_loads(&self) -> bool {
+        matches!(self, Law::General { loads: Loads::AtTool | Loads::Measured, .. })
+    }
+
     /// The weighting this law uses.
     pub fn weighting(&self) -> Weighting<S, N> {
         match self {
@@ -343,7 +349,7 @@ fn fade<S: RealField + Copy>(sigma: S, threshold: S, max: S) -> S {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum LawError {
-    /// A measured or reference value is NaN or infinite.
+    /// A measured or reference value that the law reads is NaN or infinite.
     NonFiniteInput,
     /// M(q) is not positive definite (first failing pivot = joint index).
     MassNotPositiveDefinite {
@@ -610,7 +616,7 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
         measured: &Measured<S, N>,
         reference: &Reference<S, N>,
     ) -> Result<Command<S, N>, LawError> {
-        if !inputs_finite(measured, reference) {
+        if !inputs_finite(measured, reference, self.law.reads_loads()) {
             return Err(LawError::NonFiniteInput);
         }
         terms.update(&self.model, data, &measured.q_rad, &measured.qd_rad_s, self.robustness.as_ref())?;
@@ -708,14 +714,16 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
     }
 }
 
-fn inputs_finite<S: RealField + Copy, const N: usize>(m: &Measured<S, N>, r: &Reference<S, N>) -> bool {
+/// Every input the law reads is finite: the state and the references, and the measured wrench and
+/// joint torques when `loads` (Eq 12 with loads; the other laws do not read them).
+fn inputs_finite<S: RealField + Copy, const N: usize>(m: &Measured<S, N>, r: &Reference<S, N>, loads: bool) -> bool {
     // One sum of every input's `x − x` (see `non_finite_sum`) and one branch.
-    ((non_finite_sum(&m.q_rad) + non_finite_sum(&m.qd_rad_s))
-        + (non_finite_sum(&m.wrench) + non_finite_sum(&m.tau_ext_nm)))
+    let state = (non_finite_sum(&m.q_rad) + non_finite_sum(&m.qd_rad_s))
         + ((non_finite_sum(&r.position_m) + non_finite_sum(&r.rotation))
             + (non_finite_sum(&r.twist) + non_finite_sum(&r.acceleration)))
-        + (non_finite_sum(&r.q_rad) + non_finite_sum(&r.qd_rad_s))
-        == S::zero()
+        + (non_finite_sum(&r.q_rad) + non_finite_sum(&r.qd_rad_s));
+    let loads = if loads { non_finite_sum(&m.wrench) + non_finite_sum(&m.tau_ext_nm) } else { S::zero() };
+    state + loads == S::zero()
 }
 
 /// Clips each torque to `±torque_limit_nm` of its joint; the flags mark the clipped joints.

@@ -338,4 +338,11 @@ fn non_finite_inputs_are_refused() {
     r.rotation = axis_angle(&Vector3::new(0.0, 0.0, 1.0), f64::INFINITY);
     let e = ctl.step(&mut Data::default(), &Measured::state(V7::from_element(0.3), V7::zeros()), &r).unwrap_err();
     assert_eq!(e, armbus_firmware::law::LawError::NonFiniteInput);
+    // A wrench is an input of Eq 12 with loads only: Eq 20 does not read it.
+    let mut m = Measured::state(V7::from_element(0.3), V7::zeros());
+    m.wrench[2] = f64::NAN;
+    assert!(ctl.step(&mut Data::default(), &m, &reference).is_ok());
+    let hogan = Controller::new(model(), Law::hogan(nalgebra::Matrix6::identity() * 5.0), Gains::paper_sim2());
+    let e = hogan.step(&mut Data::default(), &m, &reference).unwrap_err();
+    assert_eq!(e, armbus_firmware::law::LawError::NonFiniteInput);
 }
