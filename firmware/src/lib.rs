@@ -10,7 +10,7 @@
 //! * [`pose`]: pose error in exponential coordinates.
 //! * [`law`]: the multi-priority impedance laws (Eq 12, 17, 19, 20 and the presets of Sec III-C).
 //! * [`stability`]: the discrete-time gain check.
-//! * [`trig`]: `sin` and `cos` of all joint angles at once.
+//! * [`trig`]: `sin` and `cos` of all joint angles at once; `atan2` in the upper half plane.
 //! * [`bus`]: the hardware boundary (CAN / CAN FD controller, clock) as small traits.
 //! * [`runtime`]: the bus master: bring-up, cycle, anomaly handling, safe stop.
 #![no_std]

@@ -14,6 +14,8 @@
 
 use nalgebra::{Matrix3, RealField, Vector3, Vector6};
 
+use crate::trig::angle_upper_half;
+
 /// The rotation vector `θ a` of `r` (a rotation matrix), `0 ≤ θ ≤ π`.
 pub fn rotation_log<S: RealField + Copy>(r: &Matrix3<S>) -> Vector3<S> {
     let half: S = nalgebra::convert(0.5);
@@ -22,7 +24,7 @@ pub fn rotation_log<S: RealField + Copy>(r: &Matrix3<S>) -> Vector3<S> {
     let v = Vector3::new(r.m32 - r.m23, r.m13 - r.m31, r.m21 - r.m12) * half;
     let cos = ((r.m11 + r.m22 + r.m33 - one) * half).clamp(-one, one);
     let sin = v.norm();
-    let theta = sin.atan2(cos);
+    let theta = angle_upper_half(sin, cos);
     if cos >= S::zero() {
         let t2 = theta * theta;
         let factor = if theta < nalgebra::convert(1e-3) {

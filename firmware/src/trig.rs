@@ -1,4 +1,5 @@
-//! `sin` and `cos` of all N joint angles at once, for the forward kinematics.
+//! `sin` and `cos` of all N joint angles at once, for the forward kinematics; and `atan2` in the
+//! upper half plane, for the rotation error ([`angle_upper_half`]).
 //!
 //! One call per evaluation instead of N calls into libm: every angle goes through the same
 //! straight-line code (no branch on the data), so the compiler can run several angles in one
@@ -108,6 +109,52 @@ pub fn sin_cos_all<S: RealField + Copy, const N: usize>(x: &[S; N]) -> ([S; N], 
     (sin, cos)
 }
 
+/// fdlibm's `atan` coefficients aT[0…10], for |u| < 7/16.
+const ATAN: [f64; 11] = [
+    3.333_333_333_333_293_2e-1,
+    -1.999_999_999_987_648_3e-1,
+    1.428_571_427_250_346_6e-1,
+    -1.111_111_040_546_235_6e-1,
+    9.090_887_133_436_506_6e-2,
+    -7.691_876_205_044_83e-2,
+    6.661_073_137_387_531e-2,
+    -5.833_570_133_790_573_5e-2,
+    4.976_877_994_615_932_4e-2,
+    -3.653_157_274_421_691_6e-2,
+    1.628_582_011_536_578_2e-2,
+];
+
+/// The angle `θ ∈ [0, π]` with `(sin θ, cos θ) ∝ (y, x)`, for `y ≥ 0`: `atan2(y, x)` in the upper
+/// half plane, without a call into `libm` and without a branch on the data.
+///
+/// `t = min(y, |x|) / max(y, |x|) ∈ [0, 1]`; `atan t = 2 atan u` with `u = t / (1 + √(1 + t²)) ≤
+/// tan(π/8)`, where fdlibm's polynomial holds; then `θ` from `atan t` by the octant. About two ulp.
+/// `y = x = 0` gives 0.
+#[inline]
+pub fn angle_upper_half<S: RealField + Copy>(y: S, x: S) -> S {
+    let c = |v: f64| -> S { nalgebra::convert(v) };
+    let one = S::one();
+    let ax = x.abs();
+    let (lo, hi) = (y.min(ax), y.max(ax));
+    let t = if hi > S::zero() { lo / hi } else { S::zero() };
+    let u = t / (one + (one + t * t).sqrt());
+    let z = u * u;
+    let w = z * z;
+    // fdlibm: the odd and even halves of the polynomial in w.
+    let s1 =
+        z * (c(ATAN[0]) + w * (c(ATAN[2]) + w * (c(ATAN[4]) + w * (c(ATAN[6]) + w * (c(ATAN[8]) + w * c(ATAN[10]))))));
+    let s2 = w * (c(ATAN[1]) + w * (c(ATAN[3]) + w * (c(ATAN[5]) + w * (c(ATAN[7]) + w * c(ATAN[9])))));
+    let atan_t = c(2.0) * (u - u * (s1 + s2));
+    let half_pi = c(core::f64::consts::FRAC_PI_2);
+    // atan(y/|x|): the angle itself below the diagonal, its complement above.
+    let first = if y <= ax { atan_t } else { half_pi - atan_t };
+    if x >= S::zero() {
+        first
+    } else {
+        c(core::f64::consts::PI) - first
+    }
+}
+
 /// Every angle through the scalar's own `sin_cos` (the rare path: an angle out of range).
 #[cold]
 #[inline(never)]
@@ -157,6 +204,25 @@ mod tests {
             }
         }
         assert!(worst <= 4.0 * f32::EPSILON, "worst {worst:e}");
+    }
+
+    #[test]
+    fn angle_upper_half_is_atan2() {
+        let mut worst = 0.0f64;
+        for k in 0..=20_000 {
+            let th = core::f64::consts::PI * k as f64 / 20_000.0;
+            for r in [1.0, 1e-3, 7.5] {
+                let (y, x) = (r * th.sin(), r * th.cos());
+                let y = y.max(0.0);
+                worst = worst.max((angle_upper_half(y, x) - y.atan2(x)).abs());
+            }
+        }
+        assert!(worst <= 4.0 * f64::EPSILON, "worst {worst:e}");
+        assert_eq!(angle_upper_half(0.0, 0.0), 0.0);
+        assert_eq!(angle_upper_half(0.0, -1.0), core::f64::consts::PI);
+        assert!((angle_upper_half(1e-300f64, 1.0) - 1e-300).abs() < 1e-310);
+        let f = angle_upper_half(0.6f32, -0.8f32);
+        assert!((f - 0.6f32.atan2(-0.8)).abs() <= 2.0 * f32::EPSILON);
     }
 
     #[test]
