@@ -639,8 +639,8 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
             return;
         }
         if !self.enable_sent && all_pre {
+            let m = self.measured();
             if self.config.gain_check {
-                let m = self.measured();
                 let c = &self.controller;
                 let period: S = nalgebra::convert(f64::from(self.config.period_us) * 1e-6);
                 let ok = matches!(
@@ -651,6 +651,15 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
                     self.safe_stop(StopReason::GainCheck);
                     return;
                 }
+            }
+            // The law once at the measured state before the drives are enabled: an error here (M
+            // not positive definite, a non-finite result) would stop the first operational cycle,
+            // so it refuses the enable instead. On a host it also brings the law's code and data
+            // into memory before the first cycle that has a deadline (an emulated or loaded
+            // machine otherwise stalls that cycle on the page faults).
+            if let Err(e) = self.controller.step_in(&mut self.data, &mut self.terms, &m, &self.reference) {
+                self.safe_stop(StopReason::Law(e));
+                return;
             }
             self.queue(&Message::NodeCommand(Target::All, NodeCommand::Enable));
             self.enable_sent = true;
