@@ -49,8 +49,8 @@ fn dot<S: RealField + Copy>(x: &[S], y: &[S]) -> S {
 /// triangular, D diagonal, `L = L̃ D^½`).
 ///
 /// The square-root-free form takes the square roots off the critical path: pivot j waits for one
-/// division by pivot j−1, not for a square root and a division; the `1/√d` needed by the solves
-/// with L alone (not by a solve with A) are taken when such a solve asks, all at once. L̃ is kept as rows (`l[i][k]`, `k < i`) so that every
+/// division by pivot j−1, not for a square root and a division; no solve with A needs a square
+/// root either. L̃ is kept as rows (`l[i][k]`, `k < i`) so that every
 /// inner loop runs over contiguous slices of known length.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Cholesky<S: RealField + Copy, const D: usize> {
@@ -142,13 +142,6 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
         self.d.iter().fold(S::max_value().unwrap_or_else(S::one), |m, &d| m.min(d))
     }
 
-    /// `1 / √d_k = 1 / L_kk`: only the solves with L alone need them (a solve with A does not),
-    /// and they are independent of each other, so they are taken when needed.
-    #[inline]
-    fn inv_sqrt_d(&self) -> [S; D] {
-        core::array::from_fn(|k| self.inv_d[k].sqrt())
-    }
-
     /// `L̃ y = b` in place (unit diagonal).
     #[inline]
     fn unit_forward(&self, b: &mut [S; D]) {
@@ -179,24 +172,6 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
         *b = x.into();
     }
 
-    /// `L⁻¹ B` (forward substitution) for a block of `C` right-hand sides.
-    #[inline]
-    pub fn forward_solve_matrix<const C: usize>(&self, b: &SMatrix<S, D, C>) -> SMatrix<S, D, C> {
-        // Row by row, every column of the block at once: L̃ X̃ = B, then X = D^-½ X̃.
-        let mut x = [[S::zero(); C]; D];
-        unrolled_for!(i in 0..D => {
-            let mut row: [S; C] = core::array::from_fn(|c| b[(i, c)]);
-            for (xk, &lik) in x[..i].iter().zip(&self.l[i][..i]) {
-                for (r, &v) in row.iter_mut().zip(xk) {
-                    *r -= lik * v;
-                }
-            }
-            x[i] = row;
-        });
-        let inv_sqrt_d = self.inv_sqrt_d();
-        SMatrix::from_fn(|i, c| x[i][c] * inv_sqrt_d[i])
-    }
-
     /// The Gram matrix `G = B A⁻¹ Bᵀ` of a block given transposed as a Jacobian is
     /// (`J M⁻¹ Jᵀ`), into `gram`: with `X̃ = L̃⁻¹ Bᵀ` (the unit factor: no square roots),
     /// `G = X̃ᵀ D⁻¹ X̃ = Σ_i X̃_iᵀ X̃_i / d_i`, one row of X̃ at a time (each row's C entries at once),
@@ -221,16 +196,6 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
             rows[i] = row;
         });
         *gram = SMatrix::from_fn(|r, c| if r <= c { upper[r][c] } else { upper[c][r] });
-    }
-
-    /// `L⁻ᵀ y` (backward substitution).
-    pub fn back_solve(&self, y: &SVector<S, D>) -> SVector<S, D> {
-        let mut x: [S; D] = (*y).into();
-        for (xk, inv) in x.iter_mut().zip(self.inv_sqrt_d()) {
-            *xk *= inv;
-        }
-        self.unit_backward(&mut x);
-        x.into()
     }
 
     /// `A⁻¹ b`.
