@@ -1,31 +1,35 @@
 //! # armbus-sim
 //!
-//! Host-side tools of armbus: the `armbus` command-line tool's subcommands as library functions,
-//! so that tests call exactly what users run.
+//! The host side of armbus: the `armbus` command-line tool, the simulated arm and drives, the
+//! buses and transports, and the runs built from them. Every subcommand is a library function, so
+//! that tests call exactly what users run.
 //!
-//! * [`budget`]: the bus budget report (`armbus budget`).
-//! * [`dbc`]: the DBC file (`armbus dbc`).
+//! The wings, and what flows between them:
+//!
+//! * [`cli`]: one file per subcommand (its arguments and its `run`); `main.rs` only parses and
+//!   dispatches. Reads flags, calls the wings below, prints, returns the exit code.
+//! * [`formats`]: what is read and written: scenario files (and the built-in scenarios), URDF,
+//!   candump logs, the CSV's fixed-point text, figures. Text in, typed values out.
+//! * [`sim`]: the simulated side: the plant, the drives, the simulator node, the in-process rig,
+//!   and [`sim::assemble`], where a scenario becomes a rig.
+//! * [`bus`]: how frames travel: the in-process bus with fault injection, the transports
+//!   (in-process pair, SocketCAN), lockstep and real time, `armbus sim` / `armbus control`.
+//! * [`conformance`]: the drive and master checks against `docs/protocol.md`; the broken test
+//!   doubles live in [`conformance::doubles`], which nothing on a production path imports.
+//! * [`runs`]: the demo, the fault campaigns, fuzz and soak: they assemble rigs and report.
+//! * [`reports`]: budget, DBC, dynamics and gains: computed before anything moves.
+//! * [`error`]: the crate's one error type, [`Error`].
+//!
+//! The firmware crate (`armbus-firmware`) provides the master and the laws; the protocol crate
+//! (`armbus-protocol`) the wire format and the bus timing. Nothing here changes what they do.
 
-pub mod budget;
-pub mod buserrors;
-pub mod campaign;
+pub mod bus;
+pub mod cli;
 pub mod conformance;
-pub mod dbc;
-pub mod decode;
-pub mod demo;
-pub mod drive;
-pub mod faults;
-pub mod fixedfmt;
-pub mod fuzz;
-pub mod inproc;
-pub mod inspect;
-pub mod lockstep;
-pub mod plant;
-pub mod plot;
-pub mod rig;
-pub mod scenario;
+pub mod error;
+pub mod formats;
+pub mod reports;
+pub mod runs;
 pub mod sim;
-pub mod soak;
-pub mod transport;
-pub mod twoproc;
-pub mod urdf;
+
+pub use error::Error;

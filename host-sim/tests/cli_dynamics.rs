@@ -93,7 +93,7 @@ fn dynamics_json_matches_pinocchio_on_every_urdf() {
 fn dynamics_argument_errors_are_clear() {
     let (code, _, err) = armbus(&["dynamics", "--q", "0,0"]);
     assert_eq!(code, 2);
-    assert!(err.contains("--q has 2 values, the arm has 7 joints"), "{err}");
+    assert!(err.contains("--q: 2 values, the arm has 7 joints"), "{err}");
     let (code, _, err) = armbus(&["dynamics", "--q", "0,0,0,x,0,0,0"]);
     assert_eq!(code, 2);
     assert!(err.contains("`x` is not a number"), "{err}");

@@ -2,7 +2,7 @@
 //! produces, and the goals hold — detection within 2 cycles, the safe state whenever the fault is
 //! not ridden through, never a non-finite torque on the bus.
 
-use armbus_sim::campaign::{run_all, table, write_doc};
+use armbus_sim::runs::campaign::{run_all, table, write_doc};
 
 #[test]
 fn campaign_meets_the_goals_and_docs_are_current() {

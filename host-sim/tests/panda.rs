@@ -8,7 +8,7 @@ use armbus_firmware::kinematics::{forward_kinematics, jacobian, jdot_qd, Data};
 use armbus_firmware::law::{pose_error, Controller, Gains, Law, Measured, Reference};
 use armbus_firmware::linalg::Cholesky;
 use armbus_firmware::model::{Friction, Model};
-use armbus_sim::urdf;
+use armbus_sim::formats::urdf;
 use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector3};
 use serde_json::Value;
 

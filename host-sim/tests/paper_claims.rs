@@ -9,7 +9,7 @@ use armbus_firmware::kinematics::{forward_kinematics, jacobian, Data};
 use armbus_firmware::law::{Controller, Gains, Law, Measured, Reference};
 use armbus_firmware::linalg::symmetric_eigen;
 use armbus_firmware::model::Model;
-use armbus_sim::plant::Plant;
+use armbus_sim::sim::plant::Plant;
 use nalgebra::{SVector, Vector3, Vector6};
 
 fn q0() -> SVector<f64, 7> {

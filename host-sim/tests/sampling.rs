@@ -7,7 +7,7 @@ use armbus_firmware::kinematics::Data;
 use armbus_firmware::law::{Controller, Gains, Law, Measured, Reference};
 use armbus_firmware::model::Model;
 use armbus_firmware::stability::{check_gains, Verdict};
-use armbus_sim::plant::{Plant, PlantError};
+use armbus_sim::sim::plant::{Plant, PlantError};
 use nalgebra::{SVector, Vector3, Vector6};
 
 const STEP_S: f64 = 0.3;

@@ -4,10 +4,10 @@
 
 use std::path::Path;
 
-use armbus_sim::inspect::builtin_chain;
-use armbus_sim::scenario::Scenario;
-use armbus_sim::transport::pair;
-use armbus_sim::twoproc::{control, simulate, ControlOptions, Pace, SimOptions};
+use armbus_sim::bus::transport::pair;
+use armbus_sim::bus::twoproc::{control, simulate, ControlOptions, Pace, SimOptions};
+use armbus_sim::formats::scenario::Scenario;
+use armbus_sim::sim::assemble::builtin_chain;
 
 fn two_programs(scenario: &Scenario, law: &str, out: &Path, fd: bool) -> (serde_json::Value, serde_json::Value) {
     let chain = builtin_chain();
@@ -39,7 +39,7 @@ fn lockstep_over_a_transport_is_byte_identical_to_the_in_process_run() {
         let t = std::time::Instant::now();
         let (sim, ctl) = two_programs(&s, law, &base.join("two"), fd);
         let two_s = t.elapsed().as_secs_f64();
-        armbus_sim::demo::run::<7>(&s, &builtin_chain(), law, &base.join("one"), false).unwrap();
+        armbus_sim::runs::demo::run::<7>(&s, &builtin_chain(), law, &base.join("one"), false).unwrap();
         let a = std::fs::read(base.join("two/paper-sim2").join(law).join("trajectory.csv")).unwrap();
         let b = std::fs::read(base.join("one/paper-sim2").join(law).join("trajectory.csv")).unwrap();
         eprintln!(

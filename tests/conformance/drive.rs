@@ -5,8 +5,8 @@
 use std::time::Duration;
 
 use armbus_protocol::NodeId;
+use armbus_sim::bus::transport::pair;
 use armbus_sim::conformance::{check_drive, report, serve_drive, Quirk};
-use armbus_sim::transport::pair;
 
 fn run(quirk: Quirk) -> Vec<armbus_sim::conformance::Check> {
     let node = NodeId::new(5).unwrap();

@@ -9,11 +9,11 @@
 
 use armbus_sim::conformance::master::InProcessMaster;
 use armbus_sim::conformance::{check_master, report, Check, MasterCheckOptions, MasterQuirk};
-use armbus_sim::scenario::Scenario;
+use armbus_sim::formats::scenario::Scenario;
 
 fn run_once(quirk: MasterQuirk) -> Vec<Check> {
     let s = Scenario::load("bus-classic-100hz").unwrap();
-    let (mut master, mut end) = InProcessMaster::new(s, "gauss", quirk);
+    let (mut master, mut end) = InProcessMaster::new(s, "gauss", quirk.tamper());
     let mut o = MasterCheckOptions::r2();
     // A shared test machine is not real time: 3.5 ms of the 10 ms period (the broken master's
     // late SYNCs are 5 ms late); over 200 cycles the p99 is the third largest deviation.

@@ -15,7 +15,7 @@ fn committed() -> String {
 #[test]
 fn committed_dbc_matches_generator() {
     assert!(
-        committed() == armbus_sim::dbc::default_dbc(),
+        committed() == armbus_sim::reports::dbc::default_dbc(),
         "docs/armbus.dbc drifted from the generator: run `cargo run -p armbus-sim -- dbc > docs/armbus.dbc`"
     );
 }

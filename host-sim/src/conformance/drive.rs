@@ -2,9 +2,8 @@
 //! the checker plays the master on a [`Transport`] and reports, per rule, pass or fail with the
 //! section of `docs/protocol.md` it checks.
 //!
-//! [`serve_drive`] puts one simulated drive on a transport (real time), optionally broken by a
-//! [`Quirk`]: the test double with which the suite is itself tested — each quirk must fail
-//! exactly its matching check.
+//! The simulated drive that serves a bus (`--serve`), and the broken drives with which the suite is
+//! itself tested, are in [`crate::conformance::doubles`].
 
 use std::time::{Duration, Instant};
 
@@ -16,180 +15,8 @@ use armbus_protocol::wire::param::{ParamOp, ParamRequestRepr};
 use armbus_protocol::{BusKind, Layout, Message, NodeId, RawFrame, Target};
 
 use super::Check;
-use crate::drive::{DriveOptions, JointSense, SimDrive};
-use crate::transport::{Transport, TransportError};
-
-/// A deliberately broken drive behaviour (for testing the suite).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Quirk {
-    /// Conforming.
-    None,
-    /// Sends no boot heartbeat.
-    NoBootHeartbeat,
-    /// Goes from safe state straight to operational on `enable` (a stop followed by torque).
-    EnablesFromSafeState,
-    /// Leaves every seventh SYNC unanswered.
-    SkipsReplies,
-    /// Its watchdog never fires.
-    NoWatchdog,
-    /// Repairs a bad CRC before acting on the frame (acts on corrupt frames).
-    AcceptsBadCrc,
-    /// Reports refused parameter writes as accepted.
-    AcceptsRefusedWrites,
-    /// Ignores the emergency stop.
-    IgnoresEstop,
-}
-
-impl Quirk {
-    /// The quirk of a name (`none`, `no-boot-heartbeat`, `enables-from-safe-state`, `skips-replies`,
-    /// `no-watchdog`, `accepts-bad-crc`, `accepts-refused-writes`, `ignores-estop`).
-    pub fn from_name(s: &str) -> Option<Self> {
-        Some(match s {
-            "none" => Quirk::None,
-            "no-boot-heartbeat" => Quirk::NoBootHeartbeat,
-            "enables-from-safe-state" => Quirk::EnablesFromSafeState,
-            "skips-replies" => Quirk::SkipsReplies,
-            "no-watchdog" => Quirk::NoWatchdog,
-            "accepts-bad-crc" => Quirk::AcceptsBadCrc,
-            "accepts-refused-writes" => Quirk::AcceptsRefusedWrites,
-            "ignores-estop" => Quirk::IgnoresEstop,
-            _ => return None,
-        })
-    }
-
-    /// Every broken behaviour.
-    pub const BROKEN: [Quirk; 7] = [
-        Quirk::NoBootHeartbeat,
-        Quirk::EnablesFromSafeState,
-        Quirk::SkipsReplies,
-        Quirk::NoWatchdog,
-        Quirk::AcceptsBadCrc,
-        Quirk::AcceptsRefusedWrites,
-        Quirk::IgnoresEstop,
-    ];
-
-    /// The check this quirk must fail.
-    pub const fn breaks(self) -> &'static str {
-        match self {
-            Quirk::None => "",
-            Quirk::NoBootHeartbeat => "boot-heartbeat",
-            Quirk::EnablesFromSafeState => "state-transitions",
-            Quirk::SkipsReplies => "reply-every-sync",
-            Quirk::NoWatchdog => "watchdog",
-            Quirk::AcceptsBadCrc => "malformed-rejected",
-            Quirk::AcceptsRefusedWrites => "parameters",
-            Quirk::IgnoresEstop => "emergency-stop",
-        }
-    }
-}
-
-/// Serves one simulated drive on `bus` in real time until `stop` passes or the other end closes.
-///
-/// # Errors
-/// A transport failure.
-pub fn serve_drive<T: Transport>(
-    bus: &mut T,
-    node: NodeId,
-    quirk: Quirk,
-    stop: Duration,
-) -> Result<(), TransportError> {
-    let start = Instant::now();
-    let now = || start.elapsed().as_micros() as u64;
-    let mut d = SimDrive::new(node, now(), DriveOptions::default(), &[]);
-    let layout = Layout::r2(BusKind::Classic);
-    let mut syncs = 0u64;
-    let mut last_cycle: Option<RawFrame> = None;
-    let mut last_fed = Instant::now();
-    while start.elapsed() < stop {
-        let mut out = Vec::new();
-        d.poll(now(), JointSense::default(), &mut out);
-        if quirk == Quirk::NoWatchdog
-            && d.state() == NodeState::Operational
-            && last_fed.elapsed() > Duration::from_micros(500)
-        {
-            // Keeps itself alive with the last command, as a drive without a watchdog would.
-            if let Some(f) = last_cycle {
-                let lay = d.layout().unwrap_or(layout);
-                if let Ok(Message::Cycle { index, repr }) = Message::from_fd_frame(&lay, &f) {
-                    let next = CycleRepr::new(repr.counter.wrapping_add(1), repr.torques());
-                    if let Ok(m) = next.map(|repr| Message::Cycle { index, repr }) {
-                        if let Ok(g) = m.to_raw(&lay) {
-                            let mut sink = Vec::new();
-                            d.receive(now(), &g, &mut sink);
-                            last_cycle = Some(g);
-                        }
-                    }
-                }
-            }
-            last_fed = Instant::now();
-        }
-        let got = match bus.recv(Duration::from_micros(200)) {
-            Err(TransportError::Closed) => return Ok(()),
-            other => other?,
-        };
-        if let Some(mut f) = got {
-            let id = if f.is_extended() { u32::MAX } else { f.raw_id() };
-            let lay = d.layout().unwrap_or(layout);
-            let pass = match quirk {
-                Quirk::IgnoresEstop => id != 0x000,
-                _ => true,
-            };
-            let enable = matches!(Message::from_fd_frame(&lay, &f), Ok(Message::NodeCommand(_, NodeCommand::Enable)));
-            if quirk == Quirk::EnablesFromSafeState && enable && d.state() == NodeState::SafeState {
-                // Clears the stop itself first.
-                let reset = Message::NodeCommand(Target::Node(node), NodeCommand::ResetFault).to_raw(&lay);
-                if let Ok(r) = reset {
-                    let mut sink = Vec::new();
-                    d.receive(now(), &r, &mut sink);
-                }
-            }
-            if quirk == Quirk::AcceptsBadCrc && (0x080..0x100).contains(&id) && f.payload().len() > 1 {
-                let mut data = [0u8; 64];
-                let n = f.payload().len();
-                data[..n].copy_from_slice(f.payload());
-                armbus_protocol::e2e::fill(id as u16, &mut data[..n]);
-                if let Some(g) = RawFrame::new_standard(id as u16, &data[..n], f.fd(), f.brs()) {
-                    f = g;
-                }
-            }
-            if (0x080..0x100).contains(&id) {
-                last_cycle = Some(f);
-                last_fed = Instant::now();
-            }
-            if pass {
-                d.receive(now(), &f, &mut out);
-            }
-            if id == 0x080 || id == 0x081 {
-                syncs += 1;
-            }
-        }
-        for f in out {
-            let lay = d.layout().unwrap_or(layout);
-            let m = Message::from_fd_frame(&lay, &f);
-            let drop = match (quirk, &m) {
-                (Quirk::NoBootHeartbeat, Ok(Message::Heartbeat(_, hb))) => hb.state == NodeState::Boot,
-                (Quirk::SkipsReplies, Ok(Message::State(..))) => syncs.is_multiple_of(7),
-                _ => false,
-            };
-            if drop {
-                continue;
-            }
-            let f = match (quirk, m) {
-                (Quirk::AcceptsRefusedWrites, Ok(Message::ParamResponse(n, mut r))) if r.status != ParamStatus::Ok => {
-                    r.status = ParamStatus::Ok;
-                    Message::ParamResponse(n, r).to_raw(&lay).unwrap_or(f)
-                }
-                _ => f,
-            };
-            match bus.send(&f) {
-                // The checker is done and gone.
-                Err(TransportError::Closed) => return Ok(()),
-                other => other?,
-            }
-        }
-    }
-    Ok(())
-}
+use crate::bus::transport::Transport;
+use crate::Error;
 
 /// The control period the checker configures, µs.
 pub const CHECK_PERIOD_US: u32 = 10_000;
@@ -203,13 +30,13 @@ struct Tester<'a, T: Transport> {
 }
 
 impl<T: Transport> Tester<'_, T> {
-    fn send(&mut self, m: &Message) -> Result<(), String> {
-        let f = m.to_raw(&self.layout).map_err(|e| e.to_string())?;
-        self.bus.send(&f).map_err(|e| e.to_string())
+    fn send(&mut self, m: &Message) -> Result<(), Error> {
+        let f = m.to_raw(&self.layout)?;
+        Ok(self.bus.send(&f)?)
     }
 
     /// Frames from the drive within `wait`.
-    fn collect(&mut self, wait: Duration) -> Result<Vec<(Duration, Message)>, String> {
+    fn collect(&mut self, wait: Duration) -> Result<Vec<(Duration, Message)>, Error> {
         self.collect_until(wait, |_| false)
     }
 
@@ -218,11 +45,11 @@ impl<T: Transport> Tester<'_, T> {
         &mut self,
         wait: Duration,
         done: impl Fn(&Message) -> bool,
-    ) -> Result<Vec<(Duration, Message)>, String> {
+    ) -> Result<Vec<(Duration, Message)>, Error> {
         let t0 = Instant::now();
         let mut v = Vec::new();
         while t0.elapsed() < wait {
-            if let Some(f) = self.bus.recv(wait.saturating_sub(t0.elapsed())).map_err(|e| e.to_string())? {
+            if let Some(f) = self.bus.recv(wait.saturating_sub(t0.elapsed()))? {
                 if let Ok(m) = Message::from_fd_frame(&self.layout, &f) {
                     let stop = done(&m);
                     v.push((t0.elapsed(), m));
@@ -235,19 +62,19 @@ impl<T: Transport> Tester<'_, T> {
         Ok(v)
     }
 
-    fn command(&mut self, c: NodeCommand) -> Result<(), String> {
+    fn command(&mut self, c: NodeCommand) -> Result<(), Error> {
         self.send(&Message::NodeCommand(Target::Node(self.node), c))
     }
 
     /// A parameter request and its response. Waits up to a second (an emulated machine stalls for
     /// tens of ms) after draining what is waiting, so that a late answer to an earlier request is
     /// not taken for this one's.
-    fn param(&mut self, op: ParamOp, id: ParamId, value: u32) -> Result<Option<(ParamStatus, u32)>, String> {
-        while self.bus.recv(Duration::ZERO).map_err(|e| e.to_string())?.is_some() {}
+    fn param(&mut self, op: ParamOp, id: ParamId, value: u32) -> Result<Option<(ParamStatus, u32)>, Error> {
+        while self.bus.recv(Duration::ZERO)?.is_some() {}
         self.send(&Message::ParamRequest(self.node, ParamRequestRepr { op, index: id as u8, value }))?;
         let t0 = Instant::now();
         while t0.elapsed() < Duration::from_secs(1) {
-            if let Some(f) = self.bus.recv(Duration::from_millis(10)).map_err(|e| e.to_string())? {
+            if let Some(f) = self.bus.recv(Duration::from_millis(10))? {
                 if let Ok(Message::ParamResponse(n, r)) = Message::from_fd_frame(&self.layout, &f) {
                     if n == self.node && r.index == id as u8 && r.op == op {
                         return Ok(Some((r.status, r.value)));
@@ -260,7 +87,7 @@ impl<T: Transport> Tester<'_, T> {
 
     /// One cycle: the SYNC (and the other classic frames) with `torque_raw` for this drive;
     /// returns the replies within `wait`.
-    fn cycle(&mut self, torque_raw: i16, wait: Duration) -> Result<Vec<(Duration, Message)>, String> {
+    fn cycle(&mut self, torque_raw: i16, wait: Duration) -> Result<Vec<(Duration, Message)>, Error> {
         self.counter = self.counter.wrapping_add(1);
         let (k_drive, slot) = self.layout.cycle_slot(self.node);
         for k in 0..self.layout.cycle_frames() {
@@ -269,7 +96,7 @@ impl<T: Transport> Tester<'_, T> {
                 t[slot] = torque_raw;
             }
             let n = self.layout.torques_in_frame(k);
-            let repr = CycleRepr::new(self.counter, &t[..n]).map_err(|e| e.to_string())?;
+            let repr = CycleRepr::new(self.counter, &t[..n])?;
             self.send(&Message::Cycle { index: k as u8, repr })?;
         }
         // This cycle's reply: the counter's low four bits (§3.2); a late reply to an earlier cycle
@@ -280,7 +107,7 @@ impl<T: Transport> Tester<'_, T> {
 
     /// The drive's state and measured torque (raw) from its reply: up to three cycles, each
     /// waiting at most 2 ms (well inside the watchdog), so one lost reply does not hide the state.
-    fn observe(&mut self) -> Result<Option<(NodeState, i16)>, String> {
+    fn observe(&mut self) -> Result<Option<(NodeState, i16)>, Error> {
         let node = self.node;
         for _ in 0..3 {
             let v = self.cycle(0, Duration::from_millis(2))?;
@@ -302,7 +129,7 @@ impl<T: Transport> Tester<'_, T> {
 ///
 /// # Errors
 /// A transport failure, as text.
-pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) -> Result<Vec<Check>, String> {
+pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) -> Result<Vec<Check>, Error> {
     let mut t = Tester { bus, node, layout: Layout::r2(BusKind::Classic), counter: 0 };
     let mut out = Vec::new();
     // How long a cycle waits for its reply (the deadline, or a period if shorter).
@@ -405,8 +232,8 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
             "stale counter" => t.counter.wrapping_sub(3),
             _ => t.counter.wrapping_add(1),
         };
-        let repr = CycleRepr::new(c, &torques[..n]).map_err(|e| e.to_string())?;
-        let good = Message::Cycle { index: k_drive as u8, repr }.to_raw(&t.layout).map_err(|e| e.to_string())?;
+        let repr = CycleRepr::new(c, &torques[..n])?;
+        let good = Message::Cycle { index: k_drive as u8, repr }.to_raw(&t.layout)?;
         let id = good.raw_id() as u16;
         let mut data = [0u8; 8];
         let len = good.payload().len();
@@ -425,12 +252,12 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
             // Function code 12 is not in §2.
             _ => RawFrame::new_standard(0x600 + u16::from(node.get()), &data[..8], false, false),
         }
-        .ok_or("cannot build the frame")?;
+        .ok_or_else(|| Error::run("cannot build the frame"))?;
         if matches!(case, "bad CRC" | "wrong length") {
             t.counter = c;
             if k_drive != 0 {
                 // Its SYNC first (valid, zero torque for the others).
-                let sync = CycleRepr::new(c, &[0; 3][..t.layout.torques_in_frame(0)]).map_err(|e| e.to_string())?;
+                let sync = CycleRepr::new(c, &[0; 3][..t.layout.torques_in_frame(0)])?;
                 t.send(&Message::Cycle { index: 0, repr: sync })?;
             }
         }
@@ -439,7 +266,7 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
             // is taken. (A stale frame 1.. leaves the SYNC sequence alone.)
             t.counter = c;
         }
-        t.bus.send(&bad).map_err(|e| e.to_string())?;
+        t.bus.send(&bad)?;
         // The next valid cycles at once (frames are taken in order; no pause for the watchdog).
         seen_after.push((case, t.observe()?));
     }

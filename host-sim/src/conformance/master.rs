@@ -15,8 +15,8 @@
 //!
 //! `well-formed` and `cycle-counters` are checked over every frame of every session.
 //!
-//! [`MasterQuirk`] breaks the firmware master one rule at a time (a wrapper around its transport,
-//! or a setting): the test doubles with which the suite is itself tested.
+//! The test doubles with which the suite is itself tested (the firmware master broken one rule at
+//! a time) are in [`crate::conformance::doubles`]; nothing here depends on them.
 
 use std::io::BufRead;
 use std::process::{Child, Command, Stdio};
@@ -25,118 +25,19 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use armbus_firmware::runtime::RuntimeConfig;
 use armbus_protocol::node::{FaultCode, NodeCommand, NodeState};
 use armbus_protocol::params::{ParamId, ParamValue};
-use armbus_protocol::wire::acyclic::HeartbeatRepr;
-use armbus_protocol::wire::state::StateRepr;
 use armbus_protocol::{BusKind, Layout, Message, NodeId, RawFrame, Target};
 
 use super::Check;
-use crate::drive::{DriveOptions, JointSense, SimDrive};
-use crate::scenario::Scenario;
-use crate::transport::{pair, ChannelEnd, Transport, TransportError, TransportStats};
-
-/// A deliberately broken master (for testing the suite): the firmware master with one rule broken.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum MasterQuirk {
-    /// Conforming.
-    None,
-    /// Its clock runs 5 % slow: cycles 1.05 T apart while it tells the drives T.
-    SlowClock,
-    /// Every fourth SYNC goes out T/2 late.
-    Jitters,
-    /// One cycle frame in every 50 cycles has a wrong CRC.
-    BadCrc,
-    /// Every 40th cycle the counter skips a value.
-    SkipsCounter,
-    /// Puts a torque in the cycle frames before it has enabled the drives.
-    EarlyTorque,
-    /// Bridges a missing reply for 255 cycles instead of stopping.
-    HoldsForever,
-    /// Does not see drive faults (drops fault frames, reads a faulted drive as operational).
-    IgnoresFaults,
-    /// Enables without the gain check.
-    NoGainCheck,
-}
-
-impl MasterQuirk {
-    /// Every broken behaviour.
-    pub const BROKEN: [MasterQuirk; 8] = [
-        MasterQuirk::SlowClock,
-        MasterQuirk::Jitters,
-        MasterQuirk::BadCrc,
-        MasterQuirk::SkipsCounter,
-        MasterQuirk::EarlyTorque,
-        MasterQuirk::HoldsForever,
-        MasterQuirk::IgnoresFaults,
-        MasterQuirk::NoGainCheck,
-    ];
-
-    /// The quirk of a name (`none`, `slow-clock`, `jitters`, `bad-crc`, `skips-counter`,
-    /// `early-torque`, `holds-forever`, `ignores-faults`, `no-gain-check`).
-    pub fn from_name(s: &str) -> Option<Self> {
-        Some(match s {
-            "none" => MasterQuirk::None,
-            "slow-clock" => MasterQuirk::SlowClock,
-            "jitters" => MasterQuirk::Jitters,
-            "bad-crc" => MasterQuirk::BadCrc,
-            "skips-counter" => MasterQuirk::SkipsCounter,
-            "early-torque" => MasterQuirk::EarlyTorque,
-            "holds-forever" => MasterQuirk::HoldsForever,
-            "ignores-faults" => MasterQuirk::IgnoresFaults,
-            "no-gain-check" => MasterQuirk::NoGainCheck,
-            _ => return None,
-        })
-    }
-
-    /// The check this quirk must fail.
-    pub const fn breaks(self) -> &'static str {
-        match self {
-            MasterQuirk::None => "",
-            MasterQuirk::SlowClock => "cycle-period",
-            MasterQuirk::Jitters => "cycle-jitter",
-            MasterQuirk::BadCrc => "well-formed",
-            MasterQuirk::SkipsCounter => "cycle-counters",
-            MasterQuirk::EarlyTorque => "no-torque-before-enable",
-            MasterQuirk::HoldsForever => "safe-stop-silent-drive",
-            MasterQuirk::IgnoresFaults => "safe-stop-drive-fault",
-            MasterQuirk::NoGainCheck => "refuses-failing-gains",
-        }
-    }
-
-    /// Applies the quirk's settings to the master's configuration; returns the period its clock
-    /// runs at, µs (the configured one unless the clock is slow).
-    pub fn configure(self, config: &mut RuntimeConfig) -> u64 {
-        match self {
-            MasterQuirk::HoldsForever => config.hold_cycles = u8::MAX,
-            MasterQuirk::NoGainCheck => config.gain_check = false,
-            _ => {}
-        }
-        let p = u64::from(config.period_us);
-        if self == MasterQuirk::SlowClock {
-            p + p / 20
-        } else {
-            p
-        }
-    }
-
-    /// Whether the quirk acts on the frames (then the master's transport is wrapped in a
-    /// [`QuirkyTransport`]).
-    pub const fn on_frames(self) -> bool {
-        matches!(
-            self,
-            MasterQuirk::Jitters
-                | MasterQuirk::BadCrc
-                | MasterQuirk::SkipsCounter
-                | MasterQuirk::EarlyTorque
-                | MasterQuirk::IgnoresFaults
-        )
-    }
-}
+use crate::bus::transport::{pair, ChannelEnd, Transport, TransportError, TransportStats};
+use crate::bus::twoproc::MasterTamper;
+use crate::formats::scenario::Scenario;
+use crate::sim::drive::{DriveOptions, JointSense, SimDrive};
+use crate::Error;
 
 /// Whether `f` is a cycle frame, and its index in the cycle (0: the SYNC).
-fn cycle_index(f: &RawFrame) -> Option<u8> {
+pub(crate) fn cycle_index(f: &RawFrame) -> Option<u8> {
     if f.is_extended() {
         return None;
     }
@@ -147,157 +48,19 @@ fn cycle_index(f: &RawFrame) -> Option<u8> {
     }
 }
 
-/// The master's transport with a [`MasterQuirk`] acting on the frames it sends or receives.
-#[derive(Debug)]
-pub struct QuirkyTransport<'a, T: Transport> {
-    inner: &'a mut T,
-    quirk: MasterQuirk,
-    period_us: u64,
-    cycle_frames: u64,
-    syncs: u64,
-    counter_skip: u8,
-    enabled: bool,
-}
-
-impl<'a, T: Transport> QuirkyTransport<'a, T> {
-    /// Wraps `inner`; `period_us` is the master's period (for [`MasterQuirk::Jitters`]).
-    pub fn new(inner: &'a mut T, quirk: MasterQuirk, period_us: u64) -> Self {
-        Self { inner, quirk, period_us, cycle_frames: 0, syncs: 0, counter_skip: 0, enabled: false }
-    }
-
-    fn rewrite(f: &RawFrame, edit: impl FnOnce(&mut [u8])) -> RawFrame {
-        let mut data = [0u8; 64];
-        let n = f.payload().len();
-        data[..n].copy_from_slice(f.payload());
-        edit(&mut data[..n]);
-        RawFrame::new_standard(f.raw_id() as u16, &data[..n], f.fd(), f.brs()).unwrap_or(*f)
-    }
-
-    /// A drive's frame as the broken master reads it: fault frames dropped, a state reply or a
-    /// heartbeat in fault read as operational.
-    fn hide_fault(f: RawFrame) -> Option<RawFrame> {
-        let lay = Layout::r2(if f.fd() { BusKind::Fd { brs: f.brs() } } else { BusKind::Classic });
-        match Message::from_fd_frame(&lay, &f) {
-            Ok(Message::Fault(..)) => None,
-            Ok(Message::State(n, s)) if s.state == NodeState::Fault => {
-                let s = StateRepr { state: NodeState::Operational, ..s };
-                Some(Message::State(n, s).to_raw(&lay).unwrap_or(f))
-            }
-            Ok(Message::Heartbeat(n, h)) if h.state == NodeState::Fault => {
-                let h = HeartbeatRepr { state: NodeState::Operational, fault: FaultCode::None };
-                Some(Message::Heartbeat(n, h).to_raw(&lay).unwrap_or(f))
-            }
-            _ => Some(f),
-        }
-    }
-}
-
-impl<T: Transport> Transport for QuirkyTransport<'_, T> {
-    fn send(&mut self, frame: &RawFrame) -> Result<(), TransportError> {
-        let mut f = *frame;
-        if !f.is_extended() && f.raw_id() == 0x200 && f.payload().first() == Some(&(NodeCommand::Enable as u8)) {
-            self.enabled = true;
-        }
-        if !f.is_extended()
-            && (0x201..0x280).contains(&f.raw_id())
-            && f.payload().first() == Some(&(NodeCommand::Enable as u8))
-        {
-            self.enabled = true;
-        }
-        if let Some(index) = cycle_index(&f) {
-            self.cycle_frames += 1;
-            if index == 0 {
-                self.syncs += 1;
-            }
-            let id = f.raw_id() as u16;
-            match self.quirk {
-                MasterQuirk::Jitters if index == 0 && self.syncs.is_multiple_of(4) => {
-                    std::thread::sleep(Duration::from_micros(self.period_us / 2));
-                }
-                // The FD frame, or classic frame 1, of every 50th cycle: one rejected frame, which
-                // a drive rides through (three in a row would stop it, §4).
-                MasterQuirk::BadCrc if (id == 0x080 || index == 1) && self.syncs.is_multiple_of(50) => {
-                    f = Self::rewrite(&f, |d| d[0] ^= 0x55);
-                }
-                MasterQuirk::SkipsCounter => {
-                    if index == 0 && self.syncs.is_multiple_of(40) {
-                        self.counter_skip = self.counter_skip.wrapping_add(1);
-                    }
-                    let skip = self.counter_skip;
-                    f = Self::rewrite(&f, |d| {
-                        if let Some(c) = d.get_mut(1) {
-                            *c = c.wrapping_add(skip);
-                        }
-                        armbus_protocol::e2e::fill(id, d);
-                    });
-                }
-                MasterQuirk::EarlyTorque if !self.enabled => {
-                    f = Self::rewrite(&f, |d| {
-                        if let Some(t) = d.get_mut(2..4) {
-                            t.copy_from_slice(&100i16.to_le_bytes());
-                        }
-                        armbus_protocol::e2e::fill(id, d);
-                    });
-                }
-                _ => {}
-            }
-        }
-        self.inner.send(&f)
-    }
-
-    fn recv(&mut self, timeout: Duration) -> Result<Option<RawFrame>, TransportError> {
-        if self.quirk == MasterQuirk::SkipsCounter {
-            // The replies carry the skipped counter; the master, which skipped it, expects them so
-            // (its own reply check must not be what fails).
-            let skip = self.counter_skip;
-            return Ok(self.inner.recv(timeout)?.map(|f| match f.raw_id() {
-                id @ 0x101..=0x17F if !f.is_extended() => Self::rewrite(&f, |d| {
-                    if let Some(b) = d.get_mut(1) {
-                        *b = (*b & 0xF0) | ((*b & 0x0F).wrapping_sub(skip) & 0x0F);
-                    }
-                    armbus_protocol::e2e::fill(id as u16, d);
-                }),
-                _ => f,
-            }));
-        }
-        if self.quirk != MasterQuirk::IgnoresFaults {
-            return self.inner.recv(timeout);
-        }
-        let t0 = Instant::now();
-        loop {
-            let left = timeout.saturating_sub(t0.elapsed());
-            match self.inner.recv(left)? {
-                Some(f) => {
-                    if let Some(g) = Self::hide_fault(f) {
-                        return Ok(Some(g));
-                    }
-                }
-                None => return Ok(None),
-            }
-            if t0.elapsed() >= timeout {
-                return Ok(None);
-            }
-        }
-    }
-
-    fn stats(&self) -> TransportStats {
-        self.inner.stats()
-    }
-}
-
 /// Starts and stops the master under test, once per session.
 pub trait MasterUnderTest {
     /// Starts a fresh master (power-on, launch or reset) for session `session`.
     ///
     /// # Errors
     /// It could not be started, as text.
-    fn start(&mut self, session: &str) -> Result<(), String>;
+    fn start(&mut self, session: &str) -> Result<(), Error>;
 
     /// Stops it: the session is over.
     ///
     /// # Errors
     /// It could not be stopped, as text.
-    fn stop(&mut self) -> Result<(), String>;
+    fn stop(&mut self) -> Result<(), Error>;
 }
 
 /// A master started by a shell command (`sh -c`) and stopped by killing it.
@@ -315,23 +78,23 @@ impl CommandMaster {
 }
 
 impl MasterUnderTest for CommandMaster {
-    fn start(&mut self, _session: &str) -> Result<(), String> {
+    fn start(&mut self, _session: &str) -> Result<(), Error> {
         let child = Command::new("sh")
             .arg("-c")
             .arg(format!("exec {}", self.command))
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .spawn()
-            .map_err(|e| format!("{}: {e}", self.command))?;
+            .map_err(|e| Error::run(format!("{}: {e}", self.command)))?;
         self.child = Some(child);
         Ok(())
     }
 
-    fn stop(&mut self) -> Result<(), String> {
+    fn stop(&mut self) -> Result<(), Error> {
         if let Some(mut c) = self.child.take() {
             // It may have ended by itself; killing a finished child is not an error here.
             let _ = c.kill();
-            c.wait().map_err(|e| e.to_string())?;
+            c.wait().map_err(|e| Error::io(&self.command, e))?;
         }
         Ok(())
     }
@@ -349,15 +112,15 @@ impl Drop for CommandMaster {
 pub struct PromptedMaster;
 
 impl MasterUnderTest for PromptedMaster {
-    fn start(&mut self, session: &str) -> Result<(), String> {
+    fn start(&mut self, session: &str) -> Result<(), Error> {
         eprintln!("conformance: session `{session}`: start (or reset) the master now");
         Ok(())
     }
 
-    fn stop(&mut self) -> Result<(), String> {
+    fn stop(&mut self) -> Result<(), Error> {
         eprintln!("conformance: session over: stop the master, then press Enter");
         let mut line = String::new();
-        std::io::stdin().lock().read_line(&mut line).map_err(|e| e.to_string())?;
+        std::io::stdin().lock().read_line(&mut line).map_err(|e| Error::io("stdin", e))?;
         Ok(())
     }
 }
@@ -395,21 +158,21 @@ impl Transport for Stoppable {
 pub struct InProcessMaster {
     scenario: Scenario,
     law: String,
-    quirk: MasterQuirk,
+    tamper: Option<Arc<dyn MasterTamper>>,
     end: Option<ChannelEnd>,
     stop: Arc<AtomicBool>,
     thread: Option<JoinHandle<(ChannelEnd, Option<String>)>>,
 }
 
 impl InProcessMaster {
-    /// The master of `scenario` with `law`, broken by `quirk`; returns it and the checker's end of
-    /// the transport.
-    pub fn new(scenario: Scenario, law: &str, quirk: MasterQuirk) -> (Self, ChannelEnd) {
+    /// The master of `scenario` with `law`, broken by `tamper` if given (one of the test doubles of
+    /// [`crate::conformance::doubles`]); returns it and the checker's end of the transport.
+    pub fn new(scenario: Scenario, law: &str, tamper: Option<Arc<dyn MasterTamper>>) -> (Self, ChannelEnd) {
         let (a, b) = pair();
         let m = Self {
             scenario,
             law: law.into(),
-            quirk,
+            tamper,
             end: Some(a),
             stop: Arc::new(AtomicBool::new(false)),
             thread: None,
@@ -419,36 +182,36 @@ impl InProcessMaster {
 }
 
 impl MasterUnderTest for InProcessMaster {
-    fn start(&mut self, _session: &str) -> Result<(), String> {
-        let end = self.end.take().ok_or("the master is already running")?;
+    fn start(&mut self, _session: &str) -> Result<(), Error> {
+        let end = self.end.take().ok_or_else(|| Error::run("the master is already running"))?;
         self.stop.store(false, Ordering::Relaxed);
         let stop = Arc::clone(&self.stop);
-        let (scenario, law, quirk) = (self.scenario.clone(), self.law.clone(), self.quirk);
+        let (scenario, law, tamper) = (self.scenario.clone(), self.law.clone(), self.tamper.clone());
         let fd = scenario.bus.kind == "fd";
         self.thread = Some(std::thread::spawn(move || {
             let mut t = Stoppable { end, stop };
             let a = &scenario.arm;
-            let chain = match crate::inspect::arm(a.urdf.as_deref(), a.tip.as_deref(), &a.fix) {
+            let chain = match crate::sim::assemble::arm(a.urdf.as_deref(), a.tip.as_deref(), &a.fix) {
                 Ok(c) => c,
                 Err(e) => return (t.end, Some(format!("arm: {e}"))),
             };
-            let opts = crate::twoproc::ControlOptions { fd, quirk, ..Default::default() };
-            let pace = crate::twoproc::Pace::Realtime(Duration::from_secs(3600));
+            let opts = crate::bus::twoproc::ControlOptions { fd, tamper, ..Default::default() };
+            let pace = crate::bus::twoproc::Pace::Realtime(Duration::from_secs(3600));
             // Ends with "the other end closed" when stopped; anything else is the master's failure.
-            let r = crate::twoproc::control::<_, 7>(&mut t, &scenario, &chain, &law, None, pace, &opts);
+            let r = crate::bus::twoproc::control::<_, 7>(&mut t, &scenario, &chain, &law, None, pace, &opts);
             let closed = TransportError::Closed.to_string();
-            (t.end, r.err().filter(|e| !e.contains(&closed)))
+            (t.end, r.err().map(|e| e.to_string()).filter(|e| !e.contains(&closed)))
         }));
         Ok(())
     }
 
-    fn stop(&mut self) -> Result<(), String> {
+    fn stop(&mut self) -> Result<(), Error> {
         self.stop.store(true, Ordering::Relaxed);
         if let Some(h) = self.thread.take() {
-            let (end, failure) = h.join().map_err(|_| "the master thread panicked")?;
+            let (end, failure) = h.join().map_err(|_| Error::run("the master thread panicked"))?;
             self.end = Some(end);
             if let Some(e) = failure {
-                return Err(format!("the in-process master failed: {e}"));
+                return Err(Error::run(format!("the in-process master failed: {e}")));
             }
         }
         Ok(())
@@ -505,7 +268,7 @@ struct Seen {
     t: Duration,
     frame: RawFrame,
     /// Decoded with the drives' layout at the time.
-    msg: Result<Message, String>,
+    msg: Result<Message, armbus_protocol::Error>,
     /// Every drive was operational when it arrived.
     all_operational: bool,
 }
@@ -571,9 +334,9 @@ impl Log {
 }
 
 /// Drains what is waiting on the bus.
-fn drain<T: Transport>(bus: &mut T) -> Result<(), String> {
+fn drain<T: Transport>(bus: &mut T) -> Result<(), Error> {
     let t0 = Instant::now();
-    while bus.recv(Duration::from_millis(20)).map_err(|e| e.to_string())?.is_some() {
+    while bus.recv(Duration::from_millis(20))?.is_some() {
         if t0.elapsed() > Duration::from_secs(2) {
             break;
         }
@@ -588,7 +351,7 @@ fn run_session<T: Transport>(
     pose: &[f64],
     act: Act,
     o: &MasterCheckOptions,
-) -> Result<Log, String> {
+) -> Result<Log, Error> {
     drain(bus)?;
     let start = Instant::now();
     let now_us = || start.elapsed().as_micros() as u64;
@@ -616,12 +379,12 @@ fn run_session<T: Transport>(
         if all_op && log.operational_at.is_none() {
             log.operational_at = Some(t);
         }
-        let got = bus.recv(Duration::from_micros(200)).map_err(|e| e.to_string())?;
+        let got = bus.recv(Duration::from_micros(200))?;
         if let Some(f) = got {
             let t = start.elapsed();
             first_frame.get_or_insert(t);
             let layout = drives.first().and_then(|d| d.layout().ok()).unwrap_or_else(|| Layout::r2(BusKind::Classic));
-            let msg = Message::from_fd_frame(&layout, &f).map_err(|e| e.to_string());
+            let msg = Message::from_fd_frame(&layout, &f);
             let is_sync = matches!(msg, Ok(Message::Cycle { index: 0, .. }));
             if is_sync && silent && log.onset.is_none() {
                 log.onset = Some(t);
@@ -660,7 +423,7 @@ fn run_session<T: Transport>(
                     f.payload()
                 );
             }
-            bus.send(&f).map_err(|e| e.to_string())?;
+            bus.send(&f)?;
         }
         match act {
             Act::Silence(after) if !silent && operational_syncs >= after => silent = true,
@@ -732,7 +495,7 @@ pub fn check_master<T: Transport>(
     bus: &mut T,
     master: &mut dyn MasterUnderTest,
     o: &MasterCheckOptions,
-) -> Result<Vec<Check>, String> {
+) -> Result<Vec<Check>, Error> {
     let n = o.pose_rad.len();
     let nominal = run_session(bus, master, "nominal", &o.pose_rad, Act::Silence(o.cycles), o)?;
     let fault = run_session(bus, master, "fault", &o.pose_rad, Act::Fault(20), o)?;
@@ -783,7 +546,7 @@ pub fn check_master<T: Transport>(
         for s in &l.seen {
             total += 1;
             let why = match &s.msg {
-                Err(e) => Some(e.clone()),
+                Err(e) => Some(e.to_string()),
                 Ok(Message::State(..) | Message::Fault(..) | Message::ParamResponse(..) | Message::Heartbeat(..)) => {
                     Some("a drive's frame sent by the master".to_string())
                 }

@@ -1,22 +1,25 @@
 //! Protocol conformance: `armbus conformance --bus IFACE --role drive|master`. Each rule reports
 //! pass or fail with the section of `docs/protocol.md` it checks.
 //!
-//! - [`drive`]: the checker plays the master against one drive ([`check_drive`]); [`serve_drive`]
-//!   puts a simulated drive on a bus, optionally broken by a [`Quirk`].
+//! - [`drive`]: the checker plays the master against one drive ([`check_drive`]).
 //! - [`master`]: the checker plays every drive against a master ([`check_master`]), over sessions
-//!   in which it starts and stops the master; [`MasterQuirk`] breaks the firmware master, one rule
-//!   at a time.
+//!   in which it starts and stops the master.
+//! - [`doubles`]: [`serve_drive`] puts a simulated drive on a bus, optionally broken by a
+//!   [`Quirk`]; [`MasterQuirk`] breaks the firmware master, one rule at a time. The checkers do
+//!   not depend on them.
 //!
 //! The suite is itself tested (`tests/conformance/`): every broken test double fails exactly its
 //! matching check.
 
 use serde::Serialize;
 
+pub mod doubles;
 pub mod drive;
 pub mod master;
 
-pub use drive::{check_drive, serve_drive, Quirk, CHECK_PERIOD_US};
-pub use master::{check_master, MasterCheckOptions, MasterQuirk, MasterUnderTest};
+pub use doubles::{serve_drive, MasterQuirk, Quirk};
+pub use drive::{check_drive, CHECK_PERIOD_US};
+pub use master::{check_master, MasterCheckOptions, MasterUnderTest};
 
 /// One rule's result.
 #[derive(Debug, Clone, Serialize)]

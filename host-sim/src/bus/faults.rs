@@ -1,0 +1,379 @@
+//! Seeded fault injection on the in-process bus and in the simulated drives.
+//!
+//! A scenario lists faults as `[[fault]]` tables; each is active from `t_s` (seconds after the first
+//! operational cycle) for `duration_s` (default: to the end of the run):
+//!
+//! ```toml
+//! [[fault]]
+//! kind = "drop"        # see the table below
+//! t_s = 1.0
+//! duration_s = 0.5
+//! rate = 0.01          # drop, corrupt, delay, duplicate: probability per frame
+//! node = 3             # silent, stale, babble (the babbler's id), drive-fault, sensor-nan, sensor-extreme
+//! delay_us = 1500      # delay
+//! seed = 7
+//! ```
+//!
+//! | kind | what happens |
+//! |---|---|
+//! | `drop` | each frame on the bus is lost with probability `rate` (for every receiver) |
+//! | `corrupt` | each frame gets one random payload bit flipped with probability `rate` (an error the CAN CRC missed; the protocol's CRC must catch it) |
+//! | `delay` | each frame is held back `delay_us` with probability `rate` |
+//! | `duplicate` | each frame is delivered twice with probability `rate` |
+//! | `stale` | drive `node` repeats its previous state frame instead of the fresh one (a stuck sender) |
+//! | `babble` | a node floods identifier `id` (default `0x001`, above every cyclic frame) back to back |
+//! | `silent` | drive `node` sends nothing (its frames are lost) |
+//! | `drive-fault` | drive `node` detects an internal fault (`code`, default over-temperature) |
+//! | `sensor-nan` | drive `node`'s position and speed read NaN |
+//! | `sensor-extreme` | drive `node`'s position and speed read ±1e6 |
+//!
+//! Everything is drawn from one [`SplitMix64`] per fault, so a run is reproducible.
+
+use armbus_protocol::node::FaultCode;
+use armbus_protocol::RawFrame;
+use serde::Deserialize;
+
+use crate::sim::rand::SplitMix64;
+
+/// The fault kinds a scenario may name.
+pub const FAULT_KINDS: [&str; 10] = [
+    "drop",
+    "corrupt",
+    "delay",
+    "duplicate",
+    "stale",
+    "babble",
+    "silent",
+    "drive-fault",
+    "sensor-nan",
+    "sensor-extreme",
+];
+
+/// Frames a babbling node sends per period on the ideal bus (which has no bus time to fill).
+pub const IDEAL_BABBLE_FRAMES: usize = 8;
+
+/// `[[fault]]`: one injected fault.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultSpec {
+    /// One of [`FAULT_KINDS`].
+    pub kind: String,
+    /// Start, s after the first operational cycle.
+    #[serde(default)]
+    pub t_s: f64,
+    /// How long it lasts, s (absent: to the end).
+    pub duration_s: Option<f64>,
+    /// Probability per frame (drop, corrupt, delay, duplicate).
+    pub rate: Option<f64>,
+    /// The drive concerned (1-based).
+    pub node: Option<u8>,
+    /// Delay, µs.
+    pub delay_us: Option<u64>,
+    /// Identifier a babbling node floods (default `0x001`).
+    pub id: Option<u16>,
+    /// Fault code a `drive-fault` reports (default 6, over-temperature).
+    pub code: Option<u8>,
+    /// Seed of this fault's random stream.
+    #[serde(default = "one")]
+    pub seed: u64,
+}
+
+fn one() -> u64 {
+    1
+}
+
+impl FaultSpec {
+    /// A fault of `kind` from time 0 to the end, no rate, node, delay or identifier set, seed 1.
+    pub fn new(kind: &str) -> Self {
+        Self {
+            kind: kind.into(),
+            t_s: 0.0,
+            duration_s: None,
+            rate: None,
+            node: None,
+            delay_us: None,
+            id: None,
+            code: None,
+            seed: 1,
+        }
+    }
+
+    /// Checks the fields a kind needs; `Err((field, reason))`.
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        if !FAULT_KINDS.contains(&self.kind.as_str()) {
+            return Err(("kind", format!("unknown fault `{}`; known: {}", self.kind, FAULT_KINDS.join(", "))));
+        }
+        if !(self.t_s.is_finite() && self.t_s >= 0.0) {
+            return Err(("t_s", "must be a finite time ≥ 0".into()));
+        }
+        if self.duration_s.is_some_and(|d| !(d.is_finite() && d > 0.0)) {
+            return Err(("duration_s", "must be a positive time".into()));
+        }
+        let rated = matches!(self.kind.as_str(), "drop" | "corrupt" | "delay" | "duplicate");
+        match self.rate {
+            Some(r) if !(0.0..=1.0).contains(&r) => return Err(("rate", "must be a probability in [0, 1]".into())),
+            None if rated => return Err(("rate", format!("a `{}` fault needs a rate", self.kind))),
+            _ => {}
+        }
+        let per_node =
+            matches!(self.kind.as_str(), "stale" | "silent" | "drive-fault" | "sensor-nan" | "sensor-extreme");
+        match self.node {
+            Some(0) => return Err(("node", "drives are numbered from 1".into())),
+            None if per_node => return Err(("node", format!("a `{}` fault needs a node", self.kind))),
+            _ => {}
+        }
+        if self.kind == "delay" && self.delay_us.is_none() {
+            return Err(("delay_us", "a `delay` fault needs delay_us".into()));
+        }
+        if self.id.is_some_and(|id| id > 0x7FF) {
+            return Err(("id", "must be an 11-bit identifier".into()));
+        }
+        if let Some(c) = self.code {
+            if FaultCode::from_raw(c).is_none_or(|f| f == FaultCode::None) {
+                return Err(("code", "must be a fault code 1..=10 of docs/protocol.md §5.2".into()));
+            }
+        }
+        Ok(())
+    }
+
+    fn active(&self, t_s: f64) -> bool {
+        t_s >= self.t_s && self.duration_s.is_none_or(|d| t_s < self.t_s + d)
+    }
+}
+
+/// What a drive's sensors read under a fault.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SensorFault {
+    /// NaN position and speed.
+    Nan,
+    /// ±1e6 rad and rad/s.
+    Extreme,
+}
+
+/// Counters of what the injector did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+pub struct FaultStats {
+    /// Frames lost (drop, silent).
+    pub dropped: u64,
+    /// Frames with a flipped bit.
+    pub corrupted: u64,
+    /// Frames held back.
+    pub delayed: u64,
+    /// Frames delivered twice.
+    pub duplicated: u64,
+    /// State frames replaced by the previous one.
+    pub stale: u64,
+    /// Frames a babbling node sent.
+    pub babbled: u64,
+}
+
+/// The faults of a run, with their random streams.
+#[derive(Debug, Clone)]
+pub struct FaultInjector {
+    faults: Vec<(FaultSpec, SplitMix64)>,
+    last_state: Vec<Option<RawFrame>>,
+    /// What was done so far.
+    pub stats: FaultStats,
+    /// Time origin: the first operational cycle, µs (faults are inactive before it).
+    pub t0_us: Option<u64>,
+}
+
+impl FaultInjector {
+    /// An injector for `faults` on a bus of `joints` drives.
+    pub fn new(faults: &[FaultSpec], joints: usize) -> Self {
+        Self {
+            faults: faults.iter().map(|f| (f.clone(), SplitMix64::new(f.seed))).collect(),
+            last_state: vec![None; joints],
+            stats: FaultStats::default(),
+            t0_us: None,
+        }
+    }
+
+    /// `true` if there is nothing to inject.
+    pub fn is_empty(&self) -> bool {
+        self.faults.is_empty()
+    }
+
+    fn rel_s(&self, t_us: u64) -> Option<f64> {
+        self.t0_us.map(|t0| t_us.saturating_sub(t0) as f64 * 1e-6).filter(|_| self.t0_us.is_some_and(|t0| t_us >= t0))
+    }
+
+    fn active<'a>(&'a self, t_us: u64, kind: &'a str) -> impl Iterator<Item = usize> + 'a {
+        let t = self.rel_s(t_us);
+        self.faults
+            .iter()
+            .enumerate()
+            .filter(move |(_, (f, _))| f.kind == kind && t.is_some_and(|t| f.active(t)))
+            .map(|(i, _)| i)
+    }
+
+    /// The first time (s after the first operational cycle) any fault becomes active.
+    pub fn onset_s(&self) -> Option<f64> {
+        self.faults.iter().map(|(f, _)| f.t_s).reduce(f64::min)
+    }
+
+    /// A frame sent at `t_us` by `from` (`None`: the master; `Some(j)`: drive `j`, 0-based) goes
+    /// through the faults: returns the copies that reach the bus, each with its extra delay (µs).
+    pub fn on_send(&mut self, t_us: u64, from: Option<usize>, frame: RawFrame) -> Vec<(u64, RawFrame)> {
+        let mut f = frame;
+        if let Some(j) = from {
+            let node = j + 1;
+            let is_state = !f.is_extended() && f.raw_id() == 0x100 + node as u32;
+            if self.active(t_us, "silent").any(|i| self.faults[i].0.node == Some(node as u8)) {
+                self.stats.dropped += 1;
+                return Vec::new();
+            }
+            if is_state {
+                let stale = self.active(t_us, "stale").any(|i| self.faults[i].0.node == Some(node as u8));
+                let prev = self.last_state.get(j).copied().flatten();
+                if let Some(slot) = self.last_state.get_mut(j) {
+                    if !stale || slot.is_none() {
+                        *slot = Some(f);
+                    }
+                }
+                if let (true, Some(p)) = (stale, prev) {
+                    self.stats.stale += 1;
+                    f = p;
+                }
+            }
+        }
+        let rated: Vec<usize> = ["drop", "corrupt", "delay", "duplicate"]
+            .iter()
+            .flat_map(|k| self.active(t_us, k).collect::<Vec<_>>())
+            .collect();
+        let mut delay_us = 0;
+        let mut copies = 1;
+        for i in rated {
+            let (spec, rng) = &mut self.faults[i];
+            let hit = rng.uniform() < spec.rate.unwrap_or(0.0);
+            if !hit {
+                continue;
+            }
+            match spec.kind.as_str() {
+                "drop" => {
+                    self.stats.dropped += 1;
+                    return Vec::new();
+                }
+                "corrupt" => {
+                    let len = f.payload().len();
+                    if len > 0 {
+                        let bit = (rng.next_u64() % (8 * len as u64)) as usize;
+                        let mut data = [0u8; 64];
+                        data[..len].copy_from_slice(f.payload());
+                        data[bit / 8] ^= 1 << (bit % 8);
+                        if let Some(c) = RawFrame::new_standard(f.raw_id() as u16, &data[..len], f.fd(), f.brs()) {
+                            f = c;
+                            self.stats.corrupted += 1;
+                        }
+                    }
+                }
+                "delay" => {
+                    delay_us += spec.delay_us.unwrap_or(0);
+                    self.stats.delayed += 1;
+                }
+                _ => {
+                    copies = 2;
+                    self.stats.duplicated += 1;
+                }
+            }
+        }
+        vec![(delay_us, f); copies]
+    }
+
+    /// The identifier a babbling node floods at `t_us`, if one babbles: the timed bus gives it
+    /// every idle moment it wins; the ideal bus delivers [`IDEAL_BABBLE_FRAMES`] per period.
+    pub fn babble_id(&self, t_us: u64) -> Option<u16> {
+        self.active(t_us, "babble").next().map(|i| self.faults[i].0.id.unwrap_or(0x001))
+    }
+
+    /// The sensor fault of drive `j` (0-based) at `t_us`, if any.
+    pub fn sensor(&self, t_us: u64, j: usize) -> Option<SensorFault> {
+        if self.is_empty() {
+            return None;
+        }
+        let node = Some(j as u8 + 1);
+        if self.active(t_us, "sensor-nan").any(|i| self.faults[i].0.node == node) {
+            Some(SensorFault::Nan)
+        } else if self.active(t_us, "sensor-extreme").any(|i| self.faults[i].0.node == node) {
+            Some(SensorFault::Extreme)
+        } else {
+            None
+        }
+    }
+
+    /// The internal fault drive `j` (0-based) detects at `t_us`, if any.
+    pub fn drive_fault(&self, t_us: u64, j: usize) -> Option<FaultCode> {
+        if self.is_empty() {
+            return None;
+        }
+        let node = Some(j as u8 + 1);
+        self.active(t_us, "drive-fault")
+            .find(|&i| self.faults[i].0.node == node)
+            .map(|i| self.faults[i].0.code.and_then(FaultCode::from_raw).unwrap_or(FaultCode::OverTemperature))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(kind: &str, rate: f64) -> FaultSpec {
+        FaultSpec { rate: Some(rate), node: Some(2), delay_us: Some(300), seed: 3, ..FaultSpec::new(kind) }
+    }
+
+    fn frame(id: u16) -> RawFrame {
+        RawFrame::new_standard(id, &[1, 2, 3, 4, 5, 6, 7, 8], false, false).unwrap()
+    }
+
+    #[test]
+    fn rates_are_seeded_and_close_to_the_spec() {
+        let mut a = FaultInjector::new(&[spec("drop", 0.1)], 7);
+        a.t0_us = Some(0);
+        let mut b = a.clone();
+        let n = 100_000;
+        let lost_a = (0..n).filter(|&t| a.on_send(t, None, frame(0x80)).is_empty()).count();
+        let lost_b = (0..n).filter(|&t| b.on_send(t, None, frame(0x80)).is_empty()).count();
+        assert_eq!(lost_a, lost_b, "same seed, same losses");
+        assert!((lost_a as f64 / n as f64 - 0.1).abs() < 0.005, "{lost_a}");
+    }
+
+    #[test]
+    fn corrupt_flips_one_bit_and_silent_and_stale_act_on_one_node() {
+        let mut c = FaultInjector::new(&[spec("corrupt", 1.0)], 7);
+        c.t0_us = Some(0);
+        let out = c.on_send(0, None, frame(0x80));
+        let flipped: u32 =
+            out[0].1.payload().iter().zip(frame(0x80).payload()).map(|(a, b)| (a ^ b).count_ones()).sum();
+        assert_eq!(flipped, 1);
+
+        let mut s = FaultInjector::new(&[spec("silent", 0.0)], 7);
+        s.t0_us = Some(0);
+        assert!(s.on_send(0, Some(1), frame(0x102)).is_empty());
+        assert_eq!(s.on_send(0, Some(0), frame(0x101)).len(), 1);
+
+        let mut st = FaultInjector::new(&[FaultSpec { t_s: 0.001, ..spec("stale", 0.0) }], 7);
+        st.t0_us = Some(0);
+        let first = RawFrame::new_standard(0x102, &[9; 8], false, false).unwrap();
+        assert_eq!(st.on_send(0, Some(1), first)[0].1, first);
+        let out = st.on_send(2000, Some(1), frame(0x102));
+        assert_eq!(out[0].1, first, "the previous state frame is repeated");
+    }
+
+    #[test]
+    fn nothing_before_the_first_operational_cycle_or_after_the_end() {
+        let mut d = FaultInjector::new(&[FaultSpec { t_s: 0.5, duration_s: Some(0.1), ..spec("drop", 1.0) }], 7);
+        assert_eq!(d.on_send(10, None, frame(0x80)).len(), 1, "no time origin yet");
+        d.t0_us = Some(1_000_000);
+        assert_eq!(d.on_send(1_400_000, None, frame(0x80)).len(), 1);
+        assert!(d.on_send(1_550_000, None, frame(0x80)).is_empty());
+        assert_eq!(d.on_send(1_650_000, None, frame(0x80)).len(), 1);
+    }
+
+    #[test]
+    fn validation_names_the_field() {
+        assert_eq!(FaultSpec { rate: None, ..spec("drop", 0.0) }.validate().unwrap_err().0, "rate");
+        assert_eq!(FaultSpec { node: None, ..spec("silent", 0.0) }.validate().unwrap_err().0, "node");
+        assert_eq!(spec("fire", 0.0).validate().unwrap_err().0, "kind");
+        assert_eq!(FaultSpec { code: Some(0), ..spec("drive-fault", 0.0) }.validate().unwrap_err().0, "code");
+    }
+}

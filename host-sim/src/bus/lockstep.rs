@@ -1,0 +1,309 @@
+//! The controller and the simulator as two programs on one bus (`armbus control` and
+//! `armbus sim`, e.g. on `vcan0`), in lockstep or in real time.
+//!
+//! # Lockstep
+//!
+//! The in-process rig's period ([`crate::sim::rig`]) split across a transport. Each side ends its part
+//! of a period with a **lockstep marker**, a classic frame with a 29-bit identifier
+//! `0x1FFFFF00 + kind` (outside the protocol, which uses 11-bit identifiers only; `armbus decode`
+//! names them, drives and the master never see them) whose 8 bytes are the sender's simulated
+//! time in µs (7 bytes, little-endian) and a flags byte:
+//!
+//! | kind | sender | meaning |
+//! |---|---|---|
+//! | 0 `hello` | controller | start: the simulator polls its drives at t = 0 |
+//! | 1 `master-done` | controller | the master's frames of the period starting at t are all sent |
+//! | 2 `sim-replied` | simulator | the arm moved to t (= previous t + T) and the replies are sent |
+//! | 3 `sim-polled` | simulator | the drives' timers ran at t; flags bit 0: the recording is complete |
+//! | 4 `bye` | controller | the run is over |
+//!
+//! So the frames, their order and every computation are those of the in-process run, and
+//! `trajectory.csv` is byte-identical whatever carries the frames; the bus's own timing plays no
+//! part. Frames among the drives (a drive's emergency stop) are delivered inside the simulator, as
+//! on the in-process bus.
+//!
+
+use std::time::Duration;
+
+use armbus_firmware::bus::{BusError, CanBus};
+use armbus_firmware::runtime::{Master, Phase};
+use armbus_protocol::RawFrame;
+use serde::Serialize;
+
+use crate::bus::marker::Marker;
+use crate::bus::stats::Percentiles;
+use crate::bus::transport::{Transport, TransportError};
+use crate::sim::node::{DriveFrames, SimNode};
+use crate::sim::plant::PlantError;
+
+/// Why a two-program run stopped early.
+#[derive(Debug)]
+pub enum LockstepError {
+    /// The transport failed.
+    Transport(TransportError),
+    /// Nothing arrived for the idle timeout.
+    Timeout(&'static str),
+    /// A marker with an unexpected time: the two sides are not running the same scenario.
+    OutOfStep {
+        /// The marker.
+        marker: &'static str,
+        /// Its time, µs.
+        got_us: u64,
+        /// The time expected, µs.
+        want_us: u64,
+    },
+    /// The arm's dynamics failed.
+    Plant(PlantError),
+    /// Bring-up did not finish.
+    BringUp(String),
+}
+
+impl std::fmt::Display for LockstepError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Transport(e) => write!(f, "transport: {e}"),
+            Self::Timeout(what) => write!(f, "timed out {what}"),
+            Self::OutOfStep { marker, got_us, want_us } => {
+                write!(f, "out of step: `{marker}` at {got_us} µs, expected {want_us} µs (same scenario and law on both sides?)")
+            }
+            Self::Plant(e) => write!(f, "the arm's dynamics failed: {e}"),
+            Self::BringUp(why) => write!(f, "bring-up failed: {why}"),
+        }
+    }
+}
+
+impl std::error::Error for LockstepError {}
+
+impl From<TransportError> for LockstepError {
+    fn from(e: TransportError) -> Self {
+        Self::Transport(e)
+    }
+}
+
+impl From<PlantError> for LockstepError {
+    fn from(e: PlantError) -> Self {
+        Self::Plant(e)
+    }
+}
+
+/// Delivers drive frames among the drives, as the in-process ideal bus does, and returns every
+/// frame for the wire, in order. Of what a drive sends, the other drives act only on an emergency
+/// stop (the rest is ignored by §6.2's table), so only that is delivered here: the same outcome,
+/// without parsing every reply six times.
+fn spread<const N: usize>(sim: &mut SimNode<N>, now_us: u64, frames: DriveFrames) -> Vec<RawFrame> {
+    let mut queue: std::collections::VecDeque<(usize, RawFrame)> = frames.into_iter().collect();
+    let mut wire = Vec::new();
+    while let Some((from, f)) = queue.pop_front() {
+        wire.push(f);
+        if !f.is_extended() && f.raw_id() == 0x000 {
+            queue.extend(sim.receive(now_us, &f, Some(from)));
+        }
+    }
+    wire
+}
+
+pub(crate) fn send_all<T: Transport>(t: &mut T, frames: &[RawFrame]) -> Result<(), TransportError> {
+    frames.iter().try_for_each(|f| t.send(f))
+}
+
+/// What the simulator saw of a run.
+#[derive(Debug, Clone, PartialEq, Default, Serialize)]
+pub struct SimOutcome {
+    /// Periods simulated.
+    pub periods: u64,
+    /// Protocol frames received from the controller.
+    pub frames_in: u64,
+    /// Frames sent (protocol and markers).
+    pub frames_out: u64,
+    /// Real time: from a SYNC's reception to the drives' replies built, µs.
+    pub sync_handling_us: Option<Percentiles>,
+    /// Real time: sending the replies, µs.
+    pub reply_send_us: Option<Percentiles>,
+    /// Real time: moving the arm one period, µs.
+    pub advance_us: Option<Percentiles>,
+    /// Real time: when the arm's dynamics failed (s after the first operational cycle), if they did.
+    pub diverged_at_s: Option<f64>,
+    /// Real time: how they failed.
+    pub divergence: Option<String>,
+    /// Bus-off reports from the CAN controller (the run went on).
+    pub bus_off_reports: u64,
+}
+
+/// The simulator's side of a lockstep run: serves until the controller says `bye`.
+///
+/// # Errors
+/// A transport failure, a silent controller for `idle`, markers out of step, the arm's dynamics.
+pub fn serve_lockstep<T: Transport, const N: usize>(
+    bus: &mut T,
+    sim: &mut SimNode<N>,
+    idle: Duration,
+) -> Result<SimOutcome, LockstepError> {
+    let mut out = SimOutcome::default();
+    let mut started = false;
+    loop {
+        let got = match bus.recv(idle) {
+            // The drives' host lost the bus for a while: they cannot send, their watchdogs run.
+            Err(TransportError::BusOff) => {
+                out.bus_off_reports += 1;
+                continue;
+            }
+            other => other?,
+        };
+        let Some(f) = got else {
+            return Err(LockstepError::Timeout(if started {
+                "waiting for the controller"
+            } else {
+                "waiting for the controller's hello"
+            }));
+        };
+        let wire = match Marker::parse(&f) {
+            Some((Marker::Hello, _, _)) if !started => {
+                started = true;
+                let polled = sim.poll();
+                let mut w = spread(sim, sim.t_us, polled);
+                w.push(Marker::SimPolled.frame(sim.t_us, u8::from(sim.recording_done())));
+                w
+            }
+            Some((Marker::MasterDone, t, _)) if started => {
+                if t != sim.t_us {
+                    return Err(LockstepError::OutOfStep { marker: "master-done", got_us: t, want_us: sim.t_us });
+                }
+                let replies = sim.advance()?;
+                out.periods += 1;
+                let mut w = spread(sim, sim.t_us, replies);
+                w.push(Marker::SimReplied.frame(sim.t_us, 0));
+                let polled = sim.poll();
+                w.extend(spread(sim, sim.t_us, polled));
+                w.push(Marker::SimPolled.frame(sim.t_us, u8::from(sim.recording_done())));
+                w
+            }
+            Some((Marker::Bye, _, _)) => return Ok(out),
+            Some(_) => Vec::new(),
+            None if started => {
+                out.frames_in += 1;
+                let answers = sim.receive(sim.t_us, &f, None);
+                spread_answers(sim, answers)
+            }
+            None => Vec::new(),
+        };
+        out.frames_out += wire.len() as u64;
+        send_all(bus, &wire)?;
+    }
+}
+
+pub(crate) fn spread_answers<const N: usize>(sim: &mut SimNode<N>, answers: DriveFrames) -> Vec<RawFrame> {
+    let now = sim.now_us();
+    spread(sim, now, answers)
+}
+
+/// The master's transmit queue on a host: frames collected, then sent over a [`Transport`].
+#[derive(Debug, Default)]
+pub struct Outbox(pub Vec<RawFrame>);
+
+impl CanBus for Outbox {
+    fn transmit(&mut self, frame: &RawFrame) -> nb::Result<Option<RawFrame>, BusError> {
+        self.0.push(*frame);
+        Ok(None)
+    }
+
+    fn receive(&mut self) -> nb::Result<RawFrame, BusError> {
+        Err(nb::Error::WouldBlock)
+    }
+}
+
+/// What the controller saw of a lockstep run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+pub struct ControlOutcome {
+    /// Periods run.
+    pub periods: u64,
+    /// Frames received that were neither protocol frames for the master nor markers.
+    pub foreign_frames: u64,
+}
+
+fn read_until<T: Transport, const N: usize>(
+    bus: &mut T,
+    master: &mut Master<f64, N>,
+    now_us: u64,
+    want: Marker,
+    want_us: u64,
+    idle: Duration,
+) -> Result<u8, LockstepError> {
+    loop {
+        let got = match bus.recv(idle) {
+            // The controller went bus-off: the master stops (and the run goes on).
+            Err(TransportError::BusOff) => {
+                master.bus_off();
+                continue;
+            }
+            other => other?,
+        };
+        let f = got.ok_or(LockstepError::Timeout("waiting for the simulator"))?;
+        match Marker::parse(&f) {
+            Some((m, t, flags)) if m == want => {
+                if t != want_us {
+                    return Err(LockstepError::OutOfStep { marker: m.name(), got_us: t, want_us });
+                }
+                return Ok(flags);
+            }
+            Some(_) => {}
+            None => master.handle_frame(now_us, &f),
+        }
+    }
+}
+
+/// The controller's side of a lockstep run with period `period_us`: runs until the simulator
+/// reports its recording complete (or `max_bring_up` periods pass without the arm released).
+///
+/// # Errors
+/// A transport failure, a silent simulator for `idle`, markers out of step, a bring-up that
+/// never finishes.
+pub fn control_lockstep<T: Transport, const N: usize>(
+    bus: &mut T,
+    master: &mut Master<f64, N>,
+    period_us: u64,
+    idle: Duration,
+    max_periods: u64,
+) -> Result<ControlOutcome, LockstepError> {
+    let mut out = ControlOutcome::default();
+    let mut t = 0u64;
+    // Hello until the simulator answers: it may not have its socket open yet (a frame sent before
+    // a receiver exists is gone). The simulator answers only the first.
+    let since = std::time::Instant::now();
+    loop {
+        bus.send(&Marker::Hello.frame(0, 0))?;
+        match read_until(bus, master, t, Marker::SimPolled, t, Duration::from_millis(200)) {
+            Ok(_) => break,
+            Err(LockstepError::Timeout(_)) if since.elapsed() < idle => {}
+            Err(e) => return Err(e),
+        }
+    }
+    loop {
+        master.start_cycle(t);
+        let mut ob = Outbox::default();
+        master.flush(&mut ob);
+        send_all(bus, &ob.0)?;
+        bus.send(&Marker::MasterDone.frame(t, 0))?;
+        read_until(bus, master, t, Marker::SimReplied, t + period_us, idle)?;
+        master.end_cycle(t + period_us);
+        t += period_us;
+        out.periods += 1;
+        let flags = read_until(bus, master, t, Marker::SimPolled, t, idle)?;
+        if flags & 1 != 0 {
+            bus.send(&Marker::Bye.frame(t, 0))?;
+            return Ok(out);
+        }
+        if out.periods >= max_periods {
+            bus.send(&Marker::Bye.frame(t, 0))?;
+            return Err(LockstepError::BringUp(format!(
+                "{} periods without a complete run; master in {:?} ({:?})",
+                out.periods,
+                master.phase(),
+                master.stop_reason()
+            )));
+        }
+        if matches!(master.phase(), Phase::Failed) {
+            bus.send(&Marker::Bye.frame(t, 0))?;
+            return Err(LockstepError::BringUp(format!("master failed: {:?}", master.stop_reason())));
+        }
+    }
+}

@@ -1,0 +1,204 @@
+//! `armbus sim` and `armbus control`: one law of a scenario with the simulator and the controller
+//! as separate programs on a [`Transport`] (SocketCAN, or the in-process [`crate::bus::transport::pair`]
+//! in tests), in lockstep or in real time ([`crate::bus::lockstep`]).
+//!
+//! * The simulator writes `<out>/<scenario>/<law>/trajectory.csv` (the columns of `armbus demo`)
+//!   and `sim.json` (the simulator's part of `summary.json` plus the lockstep counters).
+//! * The controller writes `<out>/<scenario>/<law>/control.json` (the master's counters) and, in
+//!   real time, the cycle statistics to the `--stats` file.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+
+use armbus_firmware::runtime::{Master, RuntimeConfig};
+use serde_json::{json, Value};
+
+use armbus_protocol::BusKind;
+
+use crate::bus::lockstep::{control_lockstep, serve_lockstep};
+use crate::bus::realtime::{control_realtime, serve_realtime};
+use crate::bus::transport::Transport;
+use crate::formats::scenario::Scenario;
+use crate::formats::urdf::Chain;
+use crate::sim::assemble::{configure_sim, drive_options, setup, setup_on, Setup};
+use crate::sim::node::SimNode;
+use crate::sim::plant::Plant;
+use crate::sim::summary::{runtime_json, sim_summary};
+use crate::Error;
+
+/// Lockstep or real time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Pace {
+    /// Marker-synchronised, deterministic, as fast as both sides go.
+    Lockstep,
+    /// The controller's clock paces the cycle for this long.
+    Realtime(Duration),
+}
+
+/// A change to the master under test: the hook through which the master conformance suite's
+/// broken doubles ([`crate::conformance::doubles`]) reach `armbus control`. Nothing on the
+/// production path implements it.
+pub trait MasterTamper: std::fmt::Debug + Send + Sync {
+    /// Changes the master's configuration; returns the period of the clock that paces its cycle,
+    /// µs (the configured period unless the tamper makes the clock wrong).
+    fn configure(&self, config: &mut RuntimeConfig) -> u64;
+
+    /// Whether it acts on the frames of a real-time run (then [`MasterTamper::wrap`] is used).
+    fn on_frames(&self) -> bool;
+
+    /// The transport of a real-time run, wrapped to act on the frames.
+    fn wrap<'a>(&self, bus: &'a mut dyn Transport, clock_us: u64) -> Box<dyn Transport + 'a>;
+
+    /// Its name, for `control.json`.
+    fn name(&self) -> String;
+}
+
+/// Options of the controller's side.
+#[derive(Debug, Clone)]
+pub struct ControlOptions {
+    /// Where to write the real-time cycle statistics (JSON).
+    pub stats: Option<PathBuf>,
+    /// The transport carries CAN FD (see [`control`]).
+    pub fd: bool,
+    /// Cycles a missing reply may be bridged by the last valid state (the runtime's k, default 1).
+    pub hold_cycles: u8,
+    /// A broken master, for testing the conformance suite (real time only; default none).
+    pub tamper: Option<Arc<dyn MasterTamper>>,
+}
+
+impl Default for ControlOptions {
+    fn default() -> Self {
+        Self { stats: None, fd: true, hold_cycles: 1, tamper: None }
+    }
+}
+
+/// Options of the simulator's side.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimOptions {
+    /// Largest RK4 step of the arm, s (default 0.1 ms; a real-time run on a slow or emulated
+    /// machine may need a coarser one to keep up).
+    pub max_step_s: f64,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        Self { max_step_s: 1e-4 }
+    }
+}
+
+/// How long either side waits for the other before giving up.
+pub const IDLE: Duration = Duration::from_secs(10);
+
+fn run_dir(out: &Path, scenario: &Scenario, law: &str) -> Result<PathBuf, Error> {
+    let dir = out.join(&scenario.name).join(law);
+    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    Ok(dir)
+}
+
+/// The simulator's side: drives and arm on `bus`. Returns `sim.json`'s content.
+///
+/// # Errors
+/// Setup, transport, lockstep or file errors, as text.
+pub fn simulate<T: Transport, const N: usize>(
+    bus: &mut T,
+    scenario: &Scenario,
+    chain: &Chain,
+    law: &str,
+    out: &Path,
+    pace: Pace,
+    options: SimOptions,
+) -> Result<Value, Error> {
+    let Setup { controller, config, q0, .. } = setup::<N>(scenario, chain, law)?;
+    let mut opts = drive_options(scenario);
+    if matches!(pace, Pace::Realtime(_)) {
+        opts.latch = crate::sim::drive::Latch::OnSync;
+    }
+    let mut sim = SimNode::new(Plant::new(controller.model, q0), opts, u64::from(config.period_us));
+    configure_sim(&mut sim, scenario, q0);
+    sim.plant.max_step_s = options.max_step_s;
+    let outcome = match pace {
+        Pace::Lockstep => serve_lockstep(bus, &mut sim, IDLE),
+        Pace::Realtime(d) => serve_realtime(bus, &mut sim, d + IDLE, Duration::from_secs(2)),
+    }?;
+    let dir = run_dir(out, scenario, law)?;
+    let rec = sim.recorder.take().ok_or_else(|| Error::run("no recorder"))?;
+    std::fs::write(dir.join("trajectory.csv"), &rec.csv).map_err(|e| Error::io("trajectory.csv", e))?;
+    let mut summary = sim_summary(scenario, law, chain, &rec, &sim, None);
+    if let Some(o) = summary.as_object_mut() {
+        o.insert("lockstep".into(), json!(outcome));
+        o.insert("transport".into(), json!(bus.stats()));
+        o.insert("pace".into(), json!(format!("{pace:?}")));
+        o.insert("max_step_s".into(), json!(options.max_step_s));
+    }
+    std::fs::write(dir.join("sim.json"), serde_json::to_string_pretty(&summary).unwrap_or_default())
+        .map_err(|e| Error::io("sim.json", e))?;
+    Ok(summary)
+}
+
+/// The controller's side: the firmware bus master on `bus`. Returns `control.json`'s content
+/// (with the cycle statistics in real time, also written to `options.stats` if given).
+///
+/// `options.fd` says whether the transport carries CAN FD: a scenario on the ideal bus (which has no frame
+/// format of its own) then uses the FD layout, otherwise the classic one; the drives follow the
+/// master's `bus_mode` parameter. Either gives the same values on the bus, so the same run.
+///
+/// # Errors
+/// Setup, transport, lockstep or file errors, as text.
+pub fn control<T: Transport, const N: usize>(
+    bus: &mut T,
+    scenario: &Scenario,
+    chain: &Chain,
+    law: &str,
+    out: Option<&Path>,
+    pace: Pace,
+    options: &ControlOptions,
+) -> Result<Value, Error> {
+    let kind =
+        (scenario.bus.kind == "ideal").then_some(if options.fd { BusKind::Fd { brs: true } } else { BusKind::Classic });
+    let Setup { layout, controller, reference, mut config, .. } = setup_on::<N>(scenario, chain, law, kind)?;
+    config.hold_cycles = options.hold_cycles;
+    let clock_us = match &options.tamper {
+        Some(t) => t.configure(&mut config),
+        None => u64::from(config.period_us),
+    };
+    let mut master = Master::new(layout, controller, reference, config)?;
+    let period_us = u64::from(config.period_us);
+    let mut report = match pace {
+        Pace::Lockstep => {
+            let o = control_lockstep(bus, &mut master, period_us, IDLE, 10_000_000)?;
+            json!({ "lockstep": o })
+        }
+        Pace::Realtime(d) => {
+            let s = match &options.tamper {
+                Some(t) if t.on_frames() => {
+                    let mut q = t.wrap(bus, clock_us);
+                    control_realtime(&mut q, &mut master, clock_us, d)
+                }
+                _ => control_realtime(bus, &mut master, clock_us, d),
+            }?;
+            let v = json!(s);
+            if let Some(p) = &options.stats {
+                std::fs::write(p, serde_json::to_string_pretty(&v).unwrap_or_default())
+                    .map_err(|e| Error::io(p, e))?;
+            }
+            json!({ "cycle_stats": v })
+        }
+    };
+    if let Some(o) = report.as_object_mut() {
+        o.insert("scenario".into(), json!(scenario.name));
+        o.insert("law".into(), json!(law));
+        o.insert("runtime".into(), runtime_json(&master));
+        o.insert("transport".into(), json!(bus.stats()));
+        o.insert("hold_cycles".into(), json!(options.hold_cycles));
+        if let Some(t) = &options.tamper {
+            o.insert("quirk".into(), json!(t.name()));
+        }
+    }
+    if let Some(out) = out {
+        let dir = run_dir(out, scenario, law)?;
+        std::fs::write(dir.join("control.json"), serde_json::to_string_pretty(&report).unwrap_or_default())
+            .map_err(|e| Error::io("control.json", e))?;
+    }
+    Ok(report)
+}

@@ -1,0 +1,78 @@
+//! `armbus budget`: what fits on the bus.
+
+use std::process::ExitCode;
+
+use armbus_protocol::timing::{budget, BitRates, BudgetConfig};
+
+use super::{print_json, BusArg};
+use crate::reports::budget::{to_json, to_text};
+use crate::Error;
+
+/// Bus budget: each frame's bits and duration, load, worst-case response times, verdict.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Bus kind.
+    #[arg(long, value_enum, default_value = "fd")]
+    pub bus: BusArg,
+    /// Nominal (arbitration) bit rate, bit/s.
+    #[arg(long, default_value_t = 1_000_000)]
+    pub nominal: u32,
+    /// Data bit rate of CAN FD frames, bit/s.
+    #[arg(long, default_value_t = 5_000_000)]
+    pub data: u32,
+    /// Turn the CAN FD bit-rate switch off.
+    #[arg(long)]
+    pub no_brs: bool,
+    /// Number of joints (drives), 1..=31.
+    #[arg(long, default_value_t = 7)]
+    pub joints: usize,
+    /// Control rate, Hz.
+    #[arg(long, default_value_t = 1000)]
+    pub rate_hz: u32,
+    /// Time kept at the end of each period for the control law, µs.
+    #[arg(long, default_value_t = 100)]
+    pub compute_us: u32,
+    /// Largest delay from SYNC reception to queueing the state reply, µs.
+    #[arg(long, default_value_t = 50)]
+    pub drive_latency_us: u32,
+    /// Release jitter of the master's cycle frames, µs.
+    #[arg(long, default_value_t = 10)]
+    pub master_jitter_us: u32,
+    /// Heartbeat period, ms.
+    #[arg(long, default_value_t = 100)]
+    pub heartbeat_ms: u32,
+    /// Print JSON instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// Exit with status 1 if the configuration does not fit.
+    #[arg(long)]
+    pub check: bool,
+}
+
+impl Args {
+    /// Prints the budget; exit 1 with `--check` when it does not fit.
+    ///
+    /// # Errors
+    /// A configuration the timing model refuses.
+    pub fn run(self) -> Result<ExitCode, Error> {
+        let cfg = BudgetConfig {
+            kind: self.bus.kind(!self.no_brs),
+            joints: self.joints,
+            rates: BitRates { nominal_bps: self.nominal, data_bps: self.data },
+            rate_hz: self.rate_hz,
+            compute_us: self.compute_us,
+            drive_latency_us: self.drive_latency_us,
+            master_jitter_us: self.master_jitter_us,
+            heartbeat_ms: self.heartbeat_ms,
+        };
+        let b = budget(&cfg).map_err(|e| {
+            Error::invalid("configuration", format!("{e} (joints 1..=31, rates and heartbeat above 0)"))
+        })?;
+        if self.json {
+            print_json(&to_json(&b));
+        } else {
+            print!("{}", to_text(&b));
+        }
+        Ok(super::verdict(!self.check || b.feasible))
+    }
+}

@@ -1,0 +1,153 @@
+//! `armbus conformance`: a drive or a master against `docs/protocol.md`, one PASS/FAIL line per
+//! rule; `--serve` puts the simulated drive on a bus instead.
+
+use std::process::ExitCode;
+use std::time::Duration;
+
+use armbus_protocol::NodeId;
+use clap::ValueEnum;
+
+use super::print_json;
+use crate::bus::transport::{pair, SocketCanBus};
+use crate::conformance::master::{CommandMaster, InProcessMaster, PromptedMaster};
+use crate::conformance::{
+    check_drive, check_master, report, serve_drive, Check, MasterCheckOptions, MasterQuirk, Quirk,
+};
+use crate::formats::scenario::Scenario;
+use crate::Error;
+
+/// What is under test.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Role {
+    /// A joint drive: the checker plays the master.
+    Drive,
+    /// A bus master: the checker plays every drive, in sessions (see `--master-cmd`).
+    Master,
+}
+
+/// Protocol conformance of a drive or a master.
+#[derive(clap::Args)]
+pub struct Args {
+    /// SocketCAN interface, or `in-process` (the simulated drive or the firmware master in a
+    /// thread of this program, on an in-process transport).
+    #[arg(long)]
+    pub bus: String,
+    /// What is under test.
+    #[arg(long, value_enum, default_value = "drive")]
+    pub role: Role,
+    /// Open a CAN FD socket (a master that cycles in CAN FD, on an FD interface).
+    #[arg(long)]
+    pub fd: bool,
+    /// Node id of the drive.
+    #[arg(long, default_value_t = 1)]
+    pub node: u8,
+    /// Deadline for a state reply, µs (protocol §3.3: T − compute = 900 µs at 1 kHz).
+    #[arg(long, default_value_t = 900)]
+    pub deadline_us: u64,
+    /// Serve the simulated drive on the interface for this many seconds instead of checking.
+    #[arg(long)]
+    pub serve: Option<u64>,
+    /// A broken test double: with --serve, the drive (none, no-boot-heartbeat,
+    /// enables-from-safe-state, skips-replies, no-watchdog, accepts-bad-crc,
+    /// accepts-refused-writes, ignores-estop); with --role master --bus in-process, the master
+    /// (none, slow-clock, jitters, bad-crc, skips-counter, early-torque, holds-forever,
+    /// ignores-faults, no-gain-check).
+    #[arg(long, default_value = "none")]
+    pub quirk: String,
+    /// Role master: the shell command that starts the master for each session (it is killed at
+    /// the session's end), e.g. "armbus control --bus vcan0 --scenario S --realtime
+    /// --duration-s 60". Without it the checker asks on the terminal.
+    #[arg(long)]
+    pub master_cmd: Option<String>,
+    /// Role master, in-process: the master's scenario (built-in name or TOML file).
+    #[arg(long, default_value = "bus-fd-1khz")]
+    pub scenario: String,
+    /// Role master, in-process: the law (default: the scenario's first).
+    #[arg(long)]
+    pub law: Option<String>,
+    /// Role master: operational cycles measured for the period and jitter.
+    #[arg(long, default_value_t = 200)]
+    pub cycles: u32,
+    /// Role master: largest p99 |SYNC interval − T|, µs (default 10 % of T).
+    #[arg(long)]
+    pub jitter_us: Option<f64>,
+    /// Print JSON instead of the report.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// A `--quirk` value of a test-double enum.
+fn quirk<Q: ValueEnum>(s: &str, of: &str) -> Result<Q, Error> {
+    Q::from_str(s, false).map_err(|_| Error::invalid("--quirk", format!("unknown {of} quirk `{s}`")))
+}
+
+fn open(iface: &str, fd: bool) -> Result<SocketCanBus, Error> {
+    SocketCanBus::open(iface, fd).map_err(|e| Error::from(e).context(iface))
+}
+
+impl Args {
+    /// Runs the checks (exit 1 on a failed rule), or serves the simulated drive.
+    ///
+    /// # Errors
+    /// Bad arguments, the interface, or a check that could not run.
+    pub fn run(self) -> Result<ExitCode, Error> {
+        let in_process = self.bus == "in-process";
+        let checks: Vec<Check> = match self.role {
+            Role::Drive => {
+                let n = NodeId::new(self.node).ok_or_else(|| Error::invalid("--node", "must be 1..=31"))?;
+                let q: Quirk = quirk(&self.quirk, "drive")?;
+                let deadline = Duration::from_micros(self.deadline_us);
+                if in_process {
+                    let (mut drive_end, mut end) = pair();
+                    let secs = self.serve.unwrap_or(600);
+                    let server =
+                        std::thread::spawn(move || serve_drive(&mut drive_end, n, q, Duration::from_secs(secs)));
+                    let r = check_drive(&mut end, n, deadline);
+                    drop(end);
+                    let _ = server.join();
+                    r?
+                } else {
+                    let mut bus = open(&self.bus, self.fd)?;
+                    if let Some(secs) = self.serve {
+                        serve_drive(&mut bus, n, q, Duration::from_secs(secs))?;
+                        return Ok(ExitCode::SUCCESS);
+                    }
+                    check_drive(&mut bus, n, deadline)?
+                }
+            }
+            Role::Master => {
+                let q: MasterQuirk = quirk(&self.quirk, "master")?;
+                let mut o = MasterCheckOptions::r2();
+                o.cycles = self.cycles;
+                o.jitter_us = self.jitter_us;
+                if in_process {
+                    let s = Scenario::load(&self.scenario)?;
+                    let law = self.law.clone().unwrap_or_else(|| s.control.laws.first().cloned().unwrap_or_default());
+                    let (mut m, mut end) = InProcessMaster::new(s, &law, q.tamper());
+                    check_master(&mut end, &mut m, &o)?
+                } else {
+                    if q != MasterQuirk::None {
+                        return Err(Error::invalid(
+                            "--quirk",
+                            "breaks the in-process master; on a SocketCAN bus give it to `armbus control --quirk`",
+                        ));
+                    }
+                    let mut bus = open(&self.bus, self.fd)?;
+                    match &self.master_cmd {
+                        Some(cmd) => check_master(&mut bus, &mut CommandMaster::new(cmd), &o)?,
+                        None => {
+                            o.bring_up_timeout = Duration::from_secs(120);
+                            check_master(&mut bus, &mut PromptedMaster, &o)?
+                        }
+                    }
+                }
+            }
+        };
+        if self.json {
+            print_json(&checks);
+        } else {
+            print!("{}", report(&checks));
+        }
+        Ok(super::verdict(checks.iter().all(|c| c.pass)))
+    }
+}

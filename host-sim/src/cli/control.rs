@@ -1,0 +1,79 @@
+//! `armbus control`: the firmware bus master on a SocketCAN interface, against `armbus sim` or
+//! real drives.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use super::print_json;
+use super::sim::TwoProgram;
+use crate::bus::twoproc::{control, ControlOptions};
+use crate::conformance::MasterQuirk;
+use crate::Error;
+
+/// The firmware bus master on a SocketCAN interface.
+#[derive(clap::Args)]
+pub struct Args {
+    /// SocketCAN interface.
+    #[arg(long)]
+    pub bus: String,
+    /// Open a CAN FD socket.
+    #[arg(long)]
+    pub fd: bool,
+    /// Built-in scenario name or a TOML file.
+    #[arg(long, default_value = "paper-sim2")]
+    pub scenario: String,
+    /// Law (default: the scenario's first).
+    #[arg(long)]
+    pub law: Option<String>,
+    /// Output folder for control.json.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Real time: one cycle per period of the wall clock (default: lockstep with `armbus sim`).
+    #[arg(long)]
+    pub realtime: bool,
+    /// Real-time run length, s (default: the scenario's duration).
+    #[arg(long)]
+    pub duration_s: Option<f64>,
+    /// Write the real-time cycle statistics (JSON) here.
+    #[arg(long)]
+    pub stats: Option<PathBuf>,
+    /// Cycles a missing reply is bridged by the last valid state before the safe stop.
+    #[arg(long, default_value_t = 1)]
+    pub hold_cycles: u8,
+    /// Break the master, to see the master conformance suite fail (real time only).
+    #[arg(long, value_enum, default_value = "none")]
+    pub quirk: MasterQuirk,
+}
+
+impl Args {
+    /// Runs the master; prints `control.json`'s content.
+    ///
+    /// # Errors
+    /// The scenario, the interface, the lockstep or the output files.
+    pub fn run(self) -> Result<ExitCode, Error> {
+        let TwoProgram { scenario, law, chain, pace, mut bus } =
+            TwoProgram::prepare(&self.bus, self.fd, &self.scenario, self.law, self.realtime, self.duration_s)?;
+        let t0 = Instant::now();
+        let o = ControlOptions {
+            stats: self.stats,
+            fd: self.fd,
+            hold_cycles: self.hold_cycles,
+            tamper: self.quirk.tamper(),
+        };
+        let n = chain.len();
+        let v = crate::with_joints!(
+            n,
+            control::<_>(&mut bus, &scenario, &chain, &law, self.out.as_deref(), pace, &o),
+            Err(Error::Joints(n))
+        )?;
+        eprintln!(
+            "armbus control: {}/{law} on {} done in {:.2} s",
+            scenario.name,
+            self.bus,
+            t0.elapsed().as_secs_f64()
+        );
+        print_json(&v);
+        Ok(ExitCode::SUCCESS)
+    }
+}

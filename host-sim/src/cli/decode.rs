@@ -1,0 +1,49 @@
+//! `armbus decode`: a candump log, one readable line per frame.
+
+use std::io::Read as _;
+use std::process::ExitCode;
+
+use super::BusArg;
+use crate::formats::candump::{decode_log, decode_log_json};
+use crate::sim::assemble::layout_for_kind;
+use crate::Error;
+
+/// Decode a candump log.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The log file, or `-`.
+    pub file: String,
+    /// Bus kind of the cyclic frames.
+    #[arg(long, value_enum, default_value = "fd")]
+    pub bus: BusArg,
+    /// Number of joints (the default arm's torque scales for 7, 2^-8 N·m otherwise).
+    #[arg(long, default_value_t = 7)]
+    pub joints: usize,
+    /// JSON lines with the DBC's message and signal names (for comparing with a DBC decoder).
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl Args {
+    /// Decodes the log.
+    ///
+    /// # Errors
+    /// The file cannot be read, or the joint count has no layout.
+    pub fn run(self) -> Result<ExitCode, Error> {
+        let layout = layout_for_kind(self.joints, self.bus.kind(true))?;
+        let mut text = String::new();
+        if self.file == "-" {
+            std::io::stdin().read_to_string(&mut text).map_err(|e| Error::io("-", e))?;
+        } else {
+            text = std::fs::read_to_string(&self.file).map_err(|e| Error::io(&self.file, e))?;
+        }
+        if self.json {
+            print!("{}", decode_log_json(&layout, &text));
+            return Ok(ExitCode::SUCCESS);
+        }
+        let (out, n, bad) = decode_log(&layout, &text);
+        print!("{out}");
+        eprintln!("armbus decode: {n} frames, {bad} malformed or unreadable lines");
+        Ok(ExitCode::SUCCESS)
+    }
+}

@@ -1,0 +1,72 @@
+//! `armbus faults`: the fault campaign (in process), or error frames and bus-off on a SocketCAN
+//! interface.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use super::print_json;
+use crate::runs::{buserrors, campaign};
+use crate::Error;
+
+/// The fault campaign: every fault class injected into a bus-rate run.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Write the Markdown table into this file too.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print JSON instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// Instead: error frames and bus-off on this SocketCAN interface (classic; the whole system
+    /// in real time on it, an injector writing the controller's error frames), the table of
+    /// docs/faults-socketcan.md.
+    #[arg(long)]
+    pub socketcan: Option<String>,
+}
+
+impl Args {
+    /// Runs the campaign and prints its table (or JSON).
+    ///
+    /// # Errors
+    /// A case that could not run on the interface, or the table could not be written.
+    pub fn run(self) -> Result<ExitCode, Error> {
+        let t0 = std::time::Instant::now();
+        let table = match &self.socketcan {
+            Some(iface) => {
+                let rows = buserrors::run_all(iface)?;
+                let table = buserrors::table(iface, &rows);
+                if self.json {
+                    print_json(&rows);
+                }
+                eprintln!("armbus faults: {} cases on {iface} in {:.1} s", rows.len(), t0.elapsed().as_secs_f64());
+                table
+            }
+            None => {
+                let (cases, outs) = campaign::run_all();
+                let table = campaign::table(&outs, &cases);
+                if self.json {
+                    let v: Vec<serde_json::Value> = outs
+                        .iter()
+                        .map(|o| match o {
+                            Ok(o) => serde_json::json!(o),
+                            Err(e) => serde_json::json!({ "error": e.to_string() }),
+                        })
+                        .collect();
+                    print_json(&v);
+                }
+                eprintln!("armbus faults: {} cases in {:.1} s", cases.len(), t0.elapsed().as_secs_f64());
+                table
+            }
+        };
+        if !self.json {
+            print!("{table}");
+        }
+        if let Some(p) = &self.out {
+            match &self.socketcan {
+                Some(_) => std::fs::write(p, &table).map_err(|e| Error::io(p, e))?,
+                None => campaign::write_doc(p, &table)?,
+            }
+        }
+        Ok(ExitCode::SUCCESS)
+    }
+}

@@ -1,0 +1,428 @@
+//! The test doubles of the conformance suite, and the simulated drive it serves.
+//!
+//! * [`serve_drive`]: one simulated drive on a transport in real time (`armbus conformance --serve`),
+//!   conforming with [`Quirk::None`] or broken by a [`Quirk`]: each quirk must fail exactly its
+//!   matching drive check.
+//! * [`MasterQuirk`]: the firmware master broken one rule at a time (a setting, or a
+//!   [`QuirkyTransport`] around its transport); it reaches the master through the
+//!   [`MasterTamper`] hook of [`crate::bus::twoproc::control`], so that the production path of
+//!   `armbus control` does not depend on this module (the command line applies `--quirk`).
+//!
+//! Nothing on a production path imports this module.
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use armbus_firmware::runtime::RuntimeConfig;
+use armbus_protocol::node::{FaultCode, NodeCommand, NodeState};
+use armbus_protocol::params::ParamStatus;
+use armbus_protocol::wire::acyclic::HeartbeatRepr;
+use armbus_protocol::wire::cycle::CycleRepr;
+use armbus_protocol::wire::state::StateRepr;
+use armbus_protocol::{BusKind, Layout, Message, NodeId, RawFrame, Target};
+
+use crate::bus::transport::{Transport, TransportError, TransportStats};
+use crate::bus::twoproc::MasterTamper;
+use crate::conformance::master::cycle_index;
+use crate::sim::drive::{DriveOptions, JointSense, SimDrive};
+
+/// A deliberately broken drive behaviour (for testing the suite).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Quirk {
+    /// Conforming.
+    None,
+    /// Sends no boot heartbeat.
+    NoBootHeartbeat,
+    /// Goes from safe state straight to operational on `enable` (a stop followed by torque).
+    EnablesFromSafeState,
+    /// Leaves every seventh SYNC unanswered.
+    SkipsReplies,
+    /// Its watchdog never fires.
+    NoWatchdog,
+    /// Repairs a bad CRC before acting on the frame (acts on corrupt frames).
+    AcceptsBadCrc,
+    /// Reports refused parameter writes as accepted.
+    AcceptsRefusedWrites,
+    /// Ignores the emergency stop.
+    IgnoresEstop,
+}
+
+impl Quirk {
+    /// Every broken behaviour.
+    pub const BROKEN: [Quirk; 7] = [
+        Quirk::NoBootHeartbeat,
+        Quirk::EnablesFromSafeState,
+        Quirk::SkipsReplies,
+        Quirk::NoWatchdog,
+        Quirk::AcceptsBadCrc,
+        Quirk::AcceptsRefusedWrites,
+        Quirk::IgnoresEstop,
+    ];
+
+    /// The check this quirk must fail.
+    pub const fn breaks(self) -> &'static str {
+        match self {
+            Quirk::None => "",
+            Quirk::NoBootHeartbeat => "boot-heartbeat",
+            Quirk::EnablesFromSafeState => "state-transitions",
+            Quirk::SkipsReplies => "reply-every-sync",
+            Quirk::NoWatchdog => "watchdog",
+            Quirk::AcceptsBadCrc => "malformed-rejected",
+            Quirk::AcceptsRefusedWrites => "parameters",
+            Quirk::IgnoresEstop => "emergency-stop",
+        }
+    }
+}
+
+/// Serves one simulated drive on `bus` in real time until `stop` passes or the other end closes.
+///
+/// # Errors
+/// A transport failure.
+pub fn serve_drive<T: Transport>(
+    bus: &mut T,
+    node: NodeId,
+    quirk: Quirk,
+    stop: Duration,
+) -> Result<(), TransportError> {
+    let start = Instant::now();
+    let now = || start.elapsed().as_micros() as u64;
+    let mut d = SimDrive::new(node, now(), DriveOptions::default(), &[]);
+    let layout = Layout::r2(BusKind::Classic);
+    let mut syncs = 0u64;
+    let mut last_cycle: Option<RawFrame> = None;
+    let mut last_fed = Instant::now();
+    while start.elapsed() < stop {
+        let mut out = Vec::new();
+        d.poll(now(), JointSense::default(), &mut out);
+        if quirk == Quirk::NoWatchdog
+            && d.state() == NodeState::Operational
+            && last_fed.elapsed() > Duration::from_micros(500)
+        {
+            // Keeps itself alive with the last command, as a drive without a watchdog would.
+            if let Some(f) = last_cycle {
+                let lay = d.layout().unwrap_or(layout);
+                if let Ok(Message::Cycle { index, repr }) = Message::from_fd_frame(&lay, &f) {
+                    let next = CycleRepr::new(repr.counter.wrapping_add(1), repr.torques());
+                    if let Ok(m) = next.map(|repr| Message::Cycle { index, repr }) {
+                        if let Ok(g) = m.to_raw(&lay) {
+                            let mut sink = Vec::new();
+                            d.receive(now(), &g, &mut sink);
+                            last_cycle = Some(g);
+                        }
+                    }
+                }
+            }
+            last_fed = Instant::now();
+        }
+        let got = match bus.recv(Duration::from_micros(200)) {
+            Err(TransportError::Closed) => return Ok(()),
+            other => other?,
+        };
+        if let Some(mut f) = got {
+            let id = if f.is_extended() { u32::MAX } else { f.raw_id() };
+            let lay = d.layout().unwrap_or(layout);
+            let pass = match quirk {
+                Quirk::IgnoresEstop => id != 0x000,
+                _ => true,
+            };
+            let enable = matches!(Message::from_fd_frame(&lay, &f), Ok(Message::NodeCommand(_, NodeCommand::Enable)));
+            if quirk == Quirk::EnablesFromSafeState && enable && d.state() == NodeState::SafeState {
+                // Clears the stop itself first.
+                let reset = Message::NodeCommand(Target::Node(node), NodeCommand::ResetFault).to_raw(&lay);
+                if let Ok(r) = reset {
+                    let mut sink = Vec::new();
+                    d.receive(now(), &r, &mut sink);
+                }
+            }
+            if quirk == Quirk::AcceptsBadCrc && (0x080..0x100).contains(&id) && f.payload().len() > 1 {
+                let mut data = [0u8; 64];
+                let n = f.payload().len();
+                data[..n].copy_from_slice(f.payload());
+                armbus_protocol::e2e::fill(id as u16, &mut data[..n]);
+                if let Some(g) = RawFrame::new_standard(id as u16, &data[..n], f.fd(), f.brs()) {
+                    f = g;
+                }
+            }
+            if (0x080..0x100).contains(&id) {
+                last_cycle = Some(f);
+                last_fed = Instant::now();
+            }
+            if pass {
+                d.receive(now(), &f, &mut out);
+            }
+            if id == 0x080 || id == 0x081 {
+                syncs += 1;
+            }
+        }
+        for f in out {
+            let lay = d.layout().unwrap_or(layout);
+            let m = Message::from_fd_frame(&lay, &f);
+            let drop = match (quirk, &m) {
+                (Quirk::NoBootHeartbeat, Ok(Message::Heartbeat(_, hb))) => hb.state == NodeState::Boot,
+                (Quirk::SkipsReplies, Ok(Message::State(..))) => syncs.is_multiple_of(7),
+                _ => false,
+            };
+            if drop {
+                continue;
+            }
+            let f = match (quirk, m) {
+                (Quirk::AcceptsRefusedWrites, Ok(Message::ParamResponse(n, mut r))) if r.status != ParamStatus::Ok => {
+                    r.status = ParamStatus::Ok;
+                    Message::ParamResponse(n, r).to_raw(&lay).unwrap_or(f)
+                }
+                _ => f,
+            };
+            match bus.send(&f) {
+                // The checker is done and gone.
+                Err(TransportError::Closed) => return Ok(()),
+                other => other?,
+            }
+        }
+    }
+    Ok(())
+}
+
+/// A deliberately broken master (for testing the suite): the firmware master with one rule broken.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum MasterQuirk {
+    /// Conforming.
+    None,
+    /// Its clock runs 5 % slow: cycles 1.05 T apart while it tells the drives T.
+    SlowClock,
+    /// Every fourth SYNC goes out T/2 late.
+    Jitters,
+    /// One cycle frame in every 50 cycles has a wrong CRC.
+    BadCrc,
+    /// Every 40th cycle the counter skips a value.
+    SkipsCounter,
+    /// Puts a torque in the cycle frames before it has enabled the drives.
+    EarlyTorque,
+    /// Bridges a missing reply for 255 cycles instead of stopping.
+    HoldsForever,
+    /// Does not see drive faults (drops fault frames, reads a faulted drive as operational).
+    IgnoresFaults,
+    /// Enables without the gain check.
+    NoGainCheck,
+}
+
+impl MasterQuirk {
+    /// Every broken behaviour.
+    pub const BROKEN: [MasterQuirk; 8] = [
+        MasterQuirk::SlowClock,
+        MasterQuirk::Jitters,
+        MasterQuirk::BadCrc,
+        MasterQuirk::SkipsCounter,
+        MasterQuirk::EarlyTorque,
+        MasterQuirk::HoldsForever,
+        MasterQuirk::IgnoresFaults,
+        MasterQuirk::NoGainCheck,
+    ];
+
+    /// The check this quirk must fail.
+    pub const fn breaks(self) -> &'static str {
+        match self {
+            MasterQuirk::None => "",
+            MasterQuirk::SlowClock => "cycle-period",
+            MasterQuirk::Jitters => "cycle-jitter",
+            MasterQuirk::BadCrc => "well-formed",
+            MasterQuirk::SkipsCounter => "cycle-counters",
+            MasterQuirk::EarlyTorque => "no-torque-before-enable",
+            MasterQuirk::HoldsForever => "safe-stop-silent-drive",
+            MasterQuirk::IgnoresFaults => "safe-stop-drive-fault",
+            MasterQuirk::NoGainCheck => "refuses-failing-gains",
+        }
+    }
+
+    /// Applies the quirk's settings to the master's configuration; returns the period its clock
+    /// runs at, µs (the configured one unless the clock is slow).
+    pub fn configure(self, config: &mut RuntimeConfig) -> u64 {
+        match self {
+            MasterQuirk::HoldsForever => config.hold_cycles = u8::MAX,
+            MasterQuirk::NoGainCheck => config.gain_check = false,
+            _ => {}
+        }
+        let p = u64::from(config.period_us);
+        if self == MasterQuirk::SlowClock {
+            p + p / 20
+        } else {
+            p
+        }
+    }
+
+    /// Whether the quirk acts on the frames (then the master's transport is wrapped in a
+    /// [`QuirkyTransport`]).
+    pub const fn on_frames(self) -> bool {
+        matches!(
+            self,
+            MasterQuirk::Jitters
+                | MasterQuirk::BadCrc
+                | MasterQuirk::SkipsCounter
+                | MasterQuirk::EarlyTorque
+                | MasterQuirk::IgnoresFaults
+        )
+    }
+}
+
+/// The master's transport with a [`MasterQuirk`] acting on the frames it sends or receives.
+#[derive(Debug)]
+pub struct QuirkyTransport<'a, T: Transport + ?Sized> {
+    inner: &'a mut T,
+    quirk: MasterQuirk,
+    period_us: u64,
+    cycle_frames: u64,
+    syncs: u64,
+    counter_skip: u8,
+    enabled: bool,
+}
+
+impl<'a, T: Transport + ?Sized> QuirkyTransport<'a, T> {
+    /// Wraps `inner`; `period_us` is the master's period (for [`MasterQuirk::Jitters`]).
+    pub fn new(inner: &'a mut T, quirk: MasterQuirk, period_us: u64) -> Self {
+        Self { inner, quirk, period_us, cycle_frames: 0, syncs: 0, counter_skip: 0, enabled: false }
+    }
+
+    fn rewrite(f: &RawFrame, edit: impl FnOnce(&mut [u8])) -> RawFrame {
+        let mut data = [0u8; 64];
+        let n = f.payload().len();
+        data[..n].copy_from_slice(f.payload());
+        edit(&mut data[..n]);
+        RawFrame::new_standard(f.raw_id() as u16, &data[..n], f.fd(), f.brs()).unwrap_or(*f)
+    }
+
+    /// A drive's frame as the broken master reads it: fault frames dropped, a state reply or a
+    /// heartbeat in fault read as operational.
+    fn hide_fault(f: RawFrame) -> Option<RawFrame> {
+        let lay = Layout::r2(if f.fd() { BusKind::Fd { brs: f.brs() } } else { BusKind::Classic });
+        match Message::from_fd_frame(&lay, &f) {
+            Ok(Message::Fault(..)) => None,
+            Ok(Message::State(n, s)) if s.state == NodeState::Fault => {
+                let s = StateRepr { state: NodeState::Operational, ..s };
+                Some(Message::State(n, s).to_raw(&lay).unwrap_or(f))
+            }
+            Ok(Message::Heartbeat(n, h)) if h.state == NodeState::Fault => {
+                let h = HeartbeatRepr { state: NodeState::Operational, fault: FaultCode::None };
+                Some(Message::Heartbeat(n, h).to_raw(&lay).unwrap_or(f))
+            }
+            _ => Some(f),
+        }
+    }
+}
+
+impl<T: Transport + ?Sized> Transport for QuirkyTransport<'_, T> {
+    fn send(&mut self, frame: &RawFrame) -> Result<(), TransportError> {
+        let mut f = *frame;
+        if !f.is_extended() && f.raw_id() == 0x200 && f.payload().first() == Some(&(NodeCommand::Enable as u8)) {
+            self.enabled = true;
+        }
+        if !f.is_extended()
+            && (0x201..0x280).contains(&f.raw_id())
+            && f.payload().first() == Some(&(NodeCommand::Enable as u8))
+        {
+            self.enabled = true;
+        }
+        if let Some(index) = cycle_index(&f) {
+            self.cycle_frames += 1;
+            if index == 0 {
+                self.syncs += 1;
+            }
+            let id = f.raw_id() as u16;
+            match self.quirk {
+                MasterQuirk::Jitters if index == 0 && self.syncs.is_multiple_of(4) => {
+                    std::thread::sleep(Duration::from_micros(self.period_us / 2));
+                }
+                // The FD frame, or classic frame 1, of every 50th cycle: one rejected frame, which
+                // a drive rides through (three in a row would stop it, §4).
+                MasterQuirk::BadCrc if (id == 0x080 || index == 1) && self.syncs.is_multiple_of(50) => {
+                    f = Self::rewrite(&f, |d| d[0] ^= 0x55);
+                }
+                MasterQuirk::SkipsCounter => {
+                    if index == 0 && self.syncs.is_multiple_of(40) {
+                        self.counter_skip = self.counter_skip.wrapping_add(1);
+                    }
+                    let skip = self.counter_skip;
+                    f = Self::rewrite(&f, |d| {
+                        if let Some(c) = d.get_mut(1) {
+                            *c = c.wrapping_add(skip);
+                        }
+                        armbus_protocol::e2e::fill(id, d);
+                    });
+                }
+                MasterQuirk::EarlyTorque if !self.enabled => {
+                    f = Self::rewrite(&f, |d| {
+                        if let Some(t) = d.get_mut(2..4) {
+                            t.copy_from_slice(&100i16.to_le_bytes());
+                        }
+                        armbus_protocol::e2e::fill(id, d);
+                    });
+                }
+                _ => {}
+            }
+        }
+        self.inner.send(&f)
+    }
+
+    fn recv(&mut self, timeout: Duration) -> Result<Option<RawFrame>, TransportError> {
+        if self.quirk == MasterQuirk::SkipsCounter {
+            // The replies carry the skipped counter; the master, which skipped it, expects them so
+            // (its own reply check must not be what fails).
+            let skip = self.counter_skip;
+            return Ok(self.inner.recv(timeout)?.map(|f| match f.raw_id() {
+                id @ 0x101..=0x17F if !f.is_extended() => Self::rewrite(&f, |d| {
+                    if let Some(b) = d.get_mut(1) {
+                        *b = (*b & 0xF0) | ((*b & 0x0F).wrapping_sub(skip) & 0x0F);
+                    }
+                    armbus_protocol::e2e::fill(id as u16, d);
+                }),
+                _ => f,
+            }));
+        }
+        if self.quirk != MasterQuirk::IgnoresFaults {
+            return self.inner.recv(timeout);
+        }
+        let t0 = Instant::now();
+        loop {
+            let left = timeout.saturating_sub(t0.elapsed());
+            match self.inner.recv(left)? {
+                Some(f) => {
+                    if let Some(g) = Self::hide_fault(f) {
+                        return Ok(Some(g));
+                    }
+                }
+                None => return Ok(None),
+            }
+            if t0.elapsed() >= timeout {
+                return Ok(None);
+            }
+        }
+    }
+
+    fn stats(&self) -> TransportStats {
+        self.inner.stats()
+    }
+}
+
+impl MasterTamper for MasterQuirk {
+    fn configure(&self, config: &mut RuntimeConfig) -> u64 {
+        MasterQuirk::configure(*self, config)
+    }
+
+    fn on_frames(&self) -> bool {
+        MasterQuirk::on_frames(*self)
+    }
+
+    fn wrap<'a>(&self, bus: &'a mut dyn Transport, clock_us: u64) -> Box<dyn Transport + 'a> {
+        Box::new(QuirkyTransport::new(bus, *self, clock_us))
+    }
+
+    fn name(&self) -> String {
+        format!("{self:?}")
+    }
+}
+
+impl MasterQuirk {
+    /// The tamper hook of this quirk for [`crate::bus::twoproc::ControlOptions`] (`None` when
+    /// conforming).
+    pub fn tamper(self) -> Option<Arc<dyn MasterTamper>> {
+        (self != MasterQuirk::None).then(|| Arc::new(self) as Arc<dyn MasterTamper>)
+    }
+}

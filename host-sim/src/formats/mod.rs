@@ -1,0 +1,13 @@
+//! File and text formats the tools read and write; no simulation in here.
+//!
+//! * [`scenario`]: scenario files (TOML), and the built-in scenarios (`host-sim/scenarios/`).
+//! * [`urdf`]: URDF → a serial chain of the firmware's model.
+//! * [`candump`]: candump logs, read (`armbus decode`) and written (`bus.log`).
+//! * [`fixedfmt`]: fast fixed-point decimal text for the CSV recorder.
+//! * [`plot`]: the demo's figures (PNG, SVG).
+
+pub mod candump;
+pub mod fixedfmt;
+pub mod plot;
+pub mod scenario;
+pub mod urdf;

@@ -1,0 +1,667 @@
+//! Scenario files (TOML): the arm, the laws and gains, the control period, the start pose, the
+//! external forces and the duration. The bus, drive and fault sections come with the simulator.
+//!
+//! ```toml
+//! name = "paper-sim2"
+//! duration_s = 5.0
+//!
+//! [arm]                  # built-in "r2" (default) or a URDF
+//! builtin = "r2"         # or: urdf = "path/arm.urdf", tip = "tool0", fix = ["finger_joint1"]
+//! gravity = [0.0, 0.0, 0.0]
+//!
+//! [control]
+//! period_us = 100
+//! laws = ["min-accel", "gauss"]
+//! delay_periods = 0      # 1: the command takes effect one period after its sample (bus runtime)
+//! command_timing = 0     # drives apply a command on receipt (0) or at the next SYNC (1)
+//!
+//! [gains]                # scalar = multiple of I, list = diagonal, list of lists = full matrix
+//! K = 200.0
+//! B = 80.0
+//! Kj = [0.0, 0.0, 200.0, 0.0, 0.0, 0.0, 0.0]
+//! Bj = [1.0, 1.0, 26.0, 1.0, 1.0, 1.0, 1.0]
+//!
+//! [start]
+//! q = [0.0, 0.0, 0.0, 1.5707963267948966, 0.0, 0.0, 0.0]
+//!
+//! [[force]]              # at the tool, world axes: step, ramp, sine, impulse
+//! kind = "step"
+//! t_s = 0.3
+//! wrench = [0.0, 0.0, 20.0, 0.0, 0.0, 0.0]
+//!
+//! [wall]                 # optional: the tool can make and break contact
+//! normal = [0.0, 0.0, 1.0]
+//! offset_m = 0.05
+//! stiffness_n_m = 5000.0
+//! damping_n_s_m = 20.0
+//! ```
+//!
+//! Law names: `min-accel` (Eq 19, W = I), `gauss` (Eq 20, W = M), `eq17-identity`, `eq17-inertia`
+//! (Eq 17 through the general W path), `inverse-dynamics`, `khatib`, `impedance` (Eq 3, Ω = I),
+//! `hogan` (Ω = I). Unknown fields are errors that name the field.
+
+use std::path::{Path, PathBuf};
+
+use armbus_firmware::law::{Gains, Law, Weighting};
+use nalgebra::{Matrix6, SMatrix, SVector};
+use serde::Deserialize;
+
+/// A scenario file.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Name, used for output folders.
+    pub name: String,
+    /// Simulated time, s.
+    #[serde(default = "default_duration")]
+    pub duration_s: f64,
+    /// The arm.
+    #[serde(default)]
+    pub arm: ArmSpec,
+    /// Control period and laws.
+    pub control: ControlSpec,
+    /// Gains of both priorities.
+    pub gains: GainSpec,
+    /// Start configuration (also the joint reference and, through its tool pose, the Cartesian one).
+    pub start: StartSpec,
+    /// External wrenches at the tool.
+    #[serde(default, rename = "force")]
+    pub forces: Vec<ForceSpec>,
+    /// A wall the tool can make and break contact with.
+    pub wall: Option<WallSpec>,
+    /// The bus.
+    #[serde(default)]
+    pub bus: BusSpec,
+    /// Extra configurations for the gain check (the start is always included).
+    #[serde(default)]
+    pub gain_check: GainCheckSpec,
+    /// Non-idealities of every simulated drive (all off by default).
+    #[serde(default)]
+    pub drive: DriveSpec,
+    /// Faults injected on the in-process bus and in the drives.
+    #[serde(default, rename = "fault")]
+    pub faults: Vec<crate::bus::faults::FaultSpec>,
+}
+
+/// `[drive]`: non-idealities of every simulated drive, all off by default (an ideal torque
+/// source: only the protocol's own quantisation differs from the continuous model).
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct DriveSpec {
+    /// Time constant of a first-order lag from command to torque, s.
+    #[serde(default)]
+    pub torque_lag_s: f64,
+    /// Peak torque the power stage can give, N·m (absent: no saturation beyond `torque_limit`).
+    pub torque_saturation_nm: Option<f64>,
+    /// Encoder counts per revolution (0: exact).
+    #[serde(default)]
+    pub encoder_counts_per_rev: u32,
+    /// Viscous friction of the drive train, N·m·s/rad.
+    #[serde(default)]
+    pub viscous_nm_s_rad: f64,
+    /// Coulomb friction of the drive train, N·m.
+    #[serde(default)]
+    pub coulomb_nm: f64,
+    /// Standard deviation of the position measurement noise, rad.
+    #[serde(default)]
+    pub noise_position_rad: f64,
+    /// Standard deviation of the velocity measurement noise, rad/s.
+    #[serde(default)]
+    pub noise_velocity_rad_s: f64,
+    /// Seed of the measurement noise (each drive derives its own stream from it).
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+}
+
+fn default_seed() -> u64 {
+    1
+}
+
+fn default_duration() -> f64 {
+    5.0
+}
+
+/// `[arm]`.
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct ArmSpec {
+    /// `"r2"`, the default arm.
+    pub builtin: Option<String>,
+    /// A URDF file (relative to the scenario file).
+    pub urdf: Option<PathBuf>,
+    /// Tip frame of the URDF.
+    pub tip: Option<String>,
+    /// URDF joints to freeze.
+    #[serde(default)]
+    pub fix: Vec<String>,
+    /// Gravity, m/s² (default 0, 0, −9.81).
+    pub gravity: Option<[f64; 3]>,
+}
+
+/// `[control]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControlSpec {
+    /// Control period, µs.
+    pub period_us: u32,
+    /// Laws to run, by name.
+    pub laws: Vec<String>,
+    /// Periods between the state sample and the command taking effect, as the gain check models
+    /// it: 0 (the lockstep simulator collapses the delay) or 1 (the bus runtime, protocol §3.3).
+    /// Default: 0 on the ideal bus, 1 on `fd` and `classic`.
+    pub delay_periods: Option<u8>,
+    /// When the drives apply a command (parameter `command_timing`, protocol §3.3): 0 on receipt
+    /// (default), 1 at the next SYNC.
+    #[serde(default)]
+    pub command_timing: u8,
+}
+
+/// A gain: scalar (× I), diagonal, or full matrix.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum GainValue {
+    /// Multiple of the identity.
+    Scalar(f64),
+    /// Diagonal.
+    Diagonal(Vec<f64>),
+    /// Full matrix, row-major.
+    Matrix(Vec<Vec<f64>>),
+}
+
+/// `[gains]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GainSpec {
+    /// Cartesian stiffness.
+    #[serde(rename = "K")]
+    pub k: GainValue,
+    /// Cartesian damping.
+    #[serde(rename = "B")]
+    pub b: GainValue,
+    /// Joint stiffness.
+    #[serde(rename = "Kj", default = "zero_gain")]
+    pub kj: GainValue,
+    /// Joint damping.
+    #[serde(rename = "Bj")]
+    pub bj: GainValue,
+}
+
+fn zero_gain() -> GainValue {
+    GainValue::Scalar(0.0)
+}
+
+/// `[start]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StartSpec {
+    /// Joint positions, rad.
+    pub q: Vec<f64>,
+}
+
+/// `[[force]]`: a wrench at the tool over time.
+///
+/// * `step`: `wrench` from `t_s` on;
+/// * `ramp`: from 0 at `t_s` to `wrench` at `t_s + duration_s`, then held;
+/// * `sine`: `wrench · sin(2π frequency_hz (t − t_s))` from `t_s` (for `duration_s` if given);
+/// * `impulse`: `wrench` from `t_s` for `duration_s` (a rectangular pulse).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ForceSpec {
+    /// `"step"`, `"ramp"`, `"sine"` or `"impulse"`.
+    pub kind: String,
+    /// Start time, s.
+    pub t_s: f64,
+    /// Wrench (N, N·m), world axes: the final value, amplitude or pulse height.
+    pub wrench: [f64; 6],
+    /// Ramp time, pulse length, or how long a sine lasts, s.
+    pub duration_s: Option<f64>,
+    /// Sine frequency, Hz.
+    pub frequency_hz: Option<f64>,
+}
+
+impl ForceSpec {
+    /// The scale of `wrench` at time `t` (s).
+    pub fn factor(&self, t: f64) -> f64 {
+        let dt = t - self.t_s;
+        if dt < -1e-12 {
+            return 0.0;
+        }
+        let d = self.duration_s.unwrap_or(f64::INFINITY);
+        match self.kind.as_str() {
+            "step" => 1.0,
+            "ramp" => (dt / d).clamp(0.0, 1.0),
+            "sine" if dt <= d => (std::f64::consts::TAU * self.frequency_hz.unwrap_or(0.0) * dt).sin(),
+            "impulse" if dt < d => 1.0,
+            _ => 0.0,
+        }
+    }
+}
+
+/// `[bus]`: which bus the run uses.
+///
+/// * `ideal` (default): the in-process bus with the command delay collapsed (drives reply with the
+///   state at the end of the period), as the paper's continuous-time results need;
+/// * `fd`, `classic`: the in-process bus with the protocol's real timing (replies latched at SYNC,
+///   a command takes effect one period after the state it was computed from) and that bus kind's
+///   frames; the bus load reported is the timing model's (`armbus budget`) for these bit rates.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BusSpec {
+    /// `ideal`, `fd` or `classic`.
+    pub kind: String,
+    /// Nominal bit rate, bit/s.
+    #[serde(default = "default_nominal")]
+    pub nominal_bps: u32,
+    /// CAN FD data bit rate, bit/s.
+    #[serde(default = "default_data")]
+    pub data_bps: u32,
+}
+
+fn default_nominal() -> u32 {
+    1_000_000
+}
+
+fn default_data() -> u32 {
+    5_000_000
+}
+
+impl Default for BusSpec {
+    fn default() -> Self {
+        Self { kind: "ideal".into(), nominal_bps: default_nominal(), data_bps: default_data() }
+    }
+}
+
+impl BusSpec {
+    /// `true` for the real timing (one period of command delay).
+    pub fn real_timing(&self) -> bool {
+        self.kind != "ideal"
+    }
+}
+
+/// `[wall]`: a spring-damper wall the tool can touch (the half-space `normal · p > offset_m`).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WallSpec {
+    /// Outward normal of the solid side (normalised on use).
+    pub normal: [f64; 3],
+    /// Plane offset along the normal, m.
+    pub offset_m: f64,
+    /// Stiffness, N/m.
+    pub stiffness_n_m: f64,
+    /// Damping, N·s/m.
+    pub damping_n_s_m: f64,
+}
+
+/// `[gain_check]`.
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct GainCheckSpec {
+    /// More joint configurations to check, rad.
+    #[serde(default)]
+    pub configurations: Vec<Vec<f64>>,
+}
+
+/// A scenario that cannot be used, naming the field.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScenarioError {
+    /// The field (dotted path) or the file.
+    pub field: String,
+    /// Why.
+    pub reason: String,
+}
+
+impl std::fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.field, self.reason)
+    }
+}
+
+impl std::error::Error for ScenarioError {}
+
+fn err(field: &str, reason: impl Into<String>) -> ScenarioError {
+    ScenarioError { field: field.into(), reason: reason.into() }
+}
+
+/// The built-in scenarios: `host-sim/scenarios/<name>.toml`, included at compile time.
+const BUILT_IN_FILES: [(&str, &str); 6] = [
+    ("paper-sim1", include_str!("../../scenarios/paper-sim1.toml")),
+    ("paper-sim2", include_str!("../../scenarios/paper-sim2.toml")),
+    ("wall-contact", include_str!("../../scenarios/wall-contact.toml")),
+    ("bus-fd-1khz", include_str!("../../scenarios/bus-fd-1khz.toml")),
+    ("bus-classic-500hz", include_str!("../../scenarios/bus-classic-500hz.toml")),
+    ("bus-classic-100hz", include_str!("../../scenarios/bus-classic-100hz.toml")),
+];
+
+/// Names of the built-in scenarios.
+pub const BUILT_IN: [&str; 6] = {
+    let mut names = [""; 6];
+    let mut i = 0;
+    while i < names.len() {
+        names[i] = BUILT_IN_FILES[i].0;
+        i += 1;
+    }
+    names
+};
+
+/// The text of a built-in scenario.
+pub fn built_in_text(name: &str) -> Option<&'static str> {
+    BUILT_IN_FILES.iter().find(|(n, _)| *n == name).map(|(_, t)| *t)
+}
+
+impl Scenario {
+    /// Parses TOML text; `base` resolves a relative URDF path.
+    pub fn parse(text: &str, base: Option<&Path>) -> Result<Self, ScenarioError> {
+        let mut s: Scenario = toml::from_str(text).map_err(|e| {
+            let field = e.span().map(|sp| locate(text, sp.start)).unwrap_or_else(|| "scenario".into());
+            err(&field, e.message().to_string())
+        })?;
+        if let (Some(base), Some(u)) = (base, s.arm.urdf.as_ref()) {
+            if u.is_relative() {
+                s.arm.urdf = Some(base.join(u));
+            }
+        }
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// A built-in scenario by name, or a file.
+    pub fn load(name_or_path: &str) -> Result<Self, ScenarioError> {
+        match built_in_text(name_or_path) {
+            Some(text) => Self::parse(text, None),
+            None => {
+                let path = name_or_path;
+                let p = Path::new(path);
+                let text = std::fs::read_to_string(p).map_err(|e| {
+                    err(path, format!("cannot read ({e}); built-in scenarios are {}", BUILT_IN.join(", ")))
+                })?;
+                Self::parse(&text, p.parent())
+            }
+        }
+    }
+
+    fn validate(&self) -> Result<(), ScenarioError> {
+        if self.duration_s.is_nan() || self.duration_s <= 0.0 || !self.duration_s.is_finite() {
+            return Err(err("duration_s", "must be a positive number of seconds"));
+        }
+        if self.control.period_us == 0 {
+            return Err(err("control.period_us", "must be above 0"));
+        }
+        if !["ideal", "fd", "classic"].contains(&self.bus.kind.as_str()) {
+            return Err(err("bus.kind", format!("unknown bus `{}`; known: ideal, fd, classic", self.bus.kind)));
+        }
+        if self.control.command_timing > 1 {
+            return Err(err("control.command_timing", "must be 0 (on receipt) or 1 (at the next SYNC)"));
+        }
+        if self.control.delay_periods.is_some_and(|d| d > 1) {
+            return Err(err("control.delay_periods", "must be 0 or 1"));
+        }
+        if self.control.laws.is_empty() {
+            return Err(err("control.laws", "name at least one law"));
+        }
+        for (i, l) in self.control.laws.iter().enumerate() {
+            if !LAW_NAMES.contains(&l.as_str()) {
+                return Err(err(
+                    &format!("control.laws[{i}]"),
+                    format!("unknown law `{l}`; known: {}", LAW_NAMES.join(", ")),
+                ));
+            }
+        }
+        match (&self.arm.builtin, &self.arm.urdf) {
+            (Some(_), Some(_)) => return Err(err("arm", "give either builtin or urdf, not both")),
+            (Some(b), None) if b != "r2" => return Err(err("arm.builtin", format!("unknown arm `{b}`; built-in: r2"))),
+            _ => {}
+        }
+        if self.start.q.iter().any(|x| !x.is_finite()) {
+            return Err(err("start.q", "must be finite numbers"));
+        }
+        for (i, f) in self.forces.iter().enumerate() {
+            let field = |k: &str| format!("force[{i}].{k}");
+            if !["step", "ramp", "sine", "impulse"].contains(&f.kind.as_str()) {
+                return Err(err(
+                    &field("kind"),
+                    format!("unknown kind `{}`; known: step, ramp, sine, impulse", f.kind),
+                ));
+            }
+            if !f.t_s.is_finite() || f.wrench.iter().any(|x| !x.is_finite()) {
+                return Err(err(&format!("force[{i}]"), "must be finite numbers"));
+            }
+            let positive = |v: Option<f64>| v.is_some_and(|x| x.is_finite() && x > 0.0);
+            if matches!(f.kind.as_str(), "ramp" | "impulse") && !positive(f.duration_s) {
+                return Err(err(&field("duration_s"), format!("a {} needs a positive duration_s", f.kind)));
+            }
+            if f.kind == "sine" && !positive(f.frequency_hz) {
+                return Err(err(&field("frequency_hz"), "a sine needs a positive frequency_hz"));
+            }
+        }
+        let d = &self.drive;
+        let non_negative = [
+            ("drive.torque_lag_s", d.torque_lag_s),
+            ("drive.viscous_nm_s_rad", d.viscous_nm_s_rad),
+            ("drive.coulomb_nm", d.coulomb_nm),
+            ("drive.noise_position_rad", d.noise_position_rad),
+            ("drive.noise_velocity_rad_s", d.noise_velocity_rad_s),
+            ("drive.torque_saturation_nm", d.torque_saturation_nm.unwrap_or(0.0)),
+        ];
+        for (field, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(err(field, "must be a finite number ≥ 0"));
+            }
+        }
+        for (i, f) in self.faults.iter().enumerate() {
+            f.validate().map_err(|(k, reason)| err(&format!("fault[{i}].{k}"), reason))?;
+        }
+        if let Some(w) = &self.wall {
+            let n = (w.normal[0] * w.normal[0] + w.normal[1] * w.normal[1] + w.normal[2] * w.normal[2]).sqrt();
+            if !(n.is_finite() && n > 1e-9) {
+                return Err(err("wall.normal", "must be a non-zero vector"));
+            }
+            if !(w.offset_m.is_finite() && w.stiffness_n_m >= 0.0 && w.damping_n_s_m >= 0.0) {
+                return Err(err("wall", "offset must be finite, stiffness and damping non-negative"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The command delay the gain check assumes, periods.
+    pub fn delay_periods(&self) -> u8 {
+        self.control.delay_periods.unwrap_or(u8::from(self.bus.real_timing()))
+    }
+
+    /// Control period, s.
+    pub fn period_s(&self) -> f64 {
+        f64::from(self.control.period_us) * 1e-6
+    }
+
+    /// The gains for N joints.
+    pub fn gains<const N: usize>(&self) -> Result<Gains<f64, N>, ScenarioError> {
+        Ok(Gains {
+            stiffness: matrix::<6>(&self.gains.k, "gains.K")?,
+            damping: matrix::<6>(&self.gains.b, "gains.B")?,
+            joint_stiffness: matrix::<N>(&self.gains.kj, "gains.Kj")?,
+            joint_damping: matrix::<N>(&self.gains.bj, "gains.Bj")?,
+        })
+    }
+
+    /// Start configuration for N joints.
+    pub fn start<const N: usize>(&self) -> Result<SVector<f64, N>, ScenarioError> {
+        vector::<N>(&self.start.q, "start.q")
+    }
+
+    /// Start plus the extra gain-check configurations.
+    pub fn configurations<const N: usize>(&self) -> Result<Vec<SVector<f64, N>>, ScenarioError> {
+        let mut v = vec![self.start::<N>()?];
+        for (i, c) in self.gain_check.configurations.iter().enumerate() {
+            v.push(vector::<N>(c, &format!("gain_check.configurations[{i}]"))?);
+        }
+        Ok(v)
+    }
+}
+
+/// The law names a scenario may use.
+pub const LAW_NAMES: [&str; 8] =
+    ["min-accel", "gauss", "eq17-identity", "eq17-inertia", "inverse-dynamics", "khatib", "impedance", "hogan"];
+
+/// The law of a name (see [`LAW_NAMES`]).
+pub fn law<const N: usize>(name: &str) -> Option<Law<f64, N>> {
+    Some(match name {
+        "min-accel" => Law::MinAcceleration,
+        "gauss" => Law::Gauss,
+        "eq17-identity" => Law::LoadSensorFree { weighting: Weighting::Identity },
+        "eq17-inertia" => Law::LoadSensorFree { weighting: Weighting::Inertia },
+        "inverse-dynamics" => Law::inverse_dynamics(),
+        "khatib" => Law::khatib(),
+        "impedance" => Law::impedance(Matrix6::identity()),
+        "hogan" => Law::hogan(Matrix6::identity()),
+        _ => return None,
+    })
+}
+
+fn vector<const N: usize>(v: &[f64], field: &str) -> Result<SVector<f64, N>, ScenarioError> {
+    if v.len() != N {
+        return Err(err(field, format!("has {} values, the arm has {N} joints", v.len())));
+    }
+    Ok(SVector::from_column_slice(v))
+}
+
+fn matrix<const D: usize>(g: &GainValue, field: &str) -> Result<SMatrix<f64, D, D>, ScenarioError> {
+    let m = match g {
+        GainValue::Scalar(s) => SMatrix::<f64, D, D>::identity() * *s,
+        GainValue::Diagonal(d) => {
+            if d.len() != D {
+                return Err(err(field, format!("diagonal has {} values, {D} expected", d.len())));
+            }
+            SMatrix::<f64, D, D>::from_diagonal(&SVector::from_column_slice(d))
+        }
+        GainValue::Matrix(rows) => {
+            if rows.len() != D || rows.iter().any(|r| r.len() != D) {
+                return Err(err(field, format!("matrix must be {D}×{D}")));
+            }
+            SMatrix::<f64, D, D>::from_fn(|i, j| rows[i][j])
+        }
+    };
+    if m.iter().any(|x| !x.is_finite()) {
+        return Err(err(field, "must be finite"));
+    }
+    if (m - m.transpose()).amax() > 1e-12 * m.amax().max(1.0) {
+        return Err(err(field, "must be symmetric"));
+    }
+    if armbus_firmware::linalg::symmetric_eigen(&m, 40).0.iter().any(|&e| e < -1e-12 * m.amax().max(1.0)) {
+        return Err(err(field, "must be positive semi-definite"));
+    }
+    Ok(m)
+}
+
+/// The dotted key path at a byte offset of the TOML text (best effort: the table header and key).
+fn locate(text: &str, offset: usize) -> String {
+    let upto = &text[..offset.min(text.len())];
+    let mut table = String::new();
+    for line in upto.lines() {
+        let t = line.trim();
+        if t.starts_with('[') {
+            table = t.trim_matches(|c| c == '[' || c == ']').trim().to_string();
+        }
+    }
+    let line = upto.lines().last().unwrap_or("");
+    let key = line.split('=').next().unwrap_or("").trim();
+    match (table.is_empty(), key.is_empty() || key.starts_with('[')) {
+        (true, true) => "scenario".into(),
+        (true, false) => key.into(),
+        (false, true) => table,
+        (false, false) => format!("{table}.{key}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const PAPER_SIM2: &str = include_str!("../../scenarios/paper-sim2.toml");
+
+    #[test]
+    fn every_scenario_file_is_built_in_and_loads_under_its_own_name() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+        let mut files: Vec<String> = std::fs::read_dir(&dir)
+            .unwrap()
+            .filter_map(|e| e.ok()?.file_name().to_str()?.strip_suffix(".toml").map(String::from))
+            .collect();
+        files.sort();
+        let mut names = BUILT_IN.to_vec();
+        names.sort_unstable();
+        assert_eq!(files, names, "host-sim/scenarios/ and BUILT_IN differ");
+        for name in BUILT_IN {
+            let s = Scenario::load(name).unwrap();
+            assert_eq!(s.name, name);
+            let from_file = Scenario::load(dir.join(format!("{name}.toml")).to_str().unwrap()).unwrap();
+            assert_eq!(from_file.name, name);
+            assert_eq!(from_file.control.period_us, s.control.period_us);
+        }
+    }
+
+    #[test]
+    fn built_ins_parse_and_carry_the_papers_gains() {
+        let s = Scenario::load("paper-sim2").unwrap();
+        let g = s.gains::<7>().unwrap();
+        assert_eq!(g, Gains::paper_sim2());
+        assert_eq!(Scenario::load("paper-sim1").unwrap().gains::<7>().unwrap(), Gains::paper_sim1());
+        assert!((s.period_s() - 1e-4).abs() < 1e-18);
+        assert_eq!(s.configurations::<7>().unwrap().len(), 1);
+    }
+
+    #[test]
+    fn force_profiles() {
+        let f = |kind: &str, d: Option<f64>, hz: Option<f64>| ForceSpec {
+            kind: kind.into(),
+            t_s: 1.0,
+            wrench: [0.0; 6],
+            duration_s: d,
+            frequency_hz: hz,
+        };
+        assert_eq!((f("step", None, None).factor(0.99), f("step", None, None).factor(1.0)), (0.0, 1.0));
+        assert_eq!(f("ramp", Some(2.0), None).factor(2.0), 0.5);
+        assert_eq!(f("ramp", Some(2.0), None).factor(9.0), 1.0);
+        assert!((f("sine", None, Some(0.25)).factor(2.0) - 1.0).abs() < 1e-12);
+        assert_eq!(f("sine", Some(0.5), Some(1.0)).factor(2.0), 0.0);
+        assert_eq!(
+            (f("impulse", Some(0.01), None).factor(1.005), f("impulse", Some(0.01), None).factor(1.02)),
+            (1.0, 0.0)
+        );
+    }
+
+    #[test]
+    fn errors_name_the_field() {
+        let bad = PAPER_SIM2.replace("period_us = 100", "period_us = \"fast\"");
+        let e = Scenario::parse(&bad, None).unwrap_err();
+        assert_eq!(e.field, "control.period_us", "{e}");
+        let bad = PAPER_SIM2.replace("laws = [\"min-accel\", \"gauss\"]", "laws = [\"pid\"]");
+        let e = Scenario::parse(&bad, None).unwrap_err();
+        assert_eq!(e.field, "control.laws[0]");
+        assert!(e.reason.contains("unknown law `pid`"));
+        let bad = PAPER_SIM2.replace("B = 80.0", "B = 80.0\nBogus = 1");
+        let e = Scenario::parse(&bad, None).unwrap_err();
+        assert!(e.reason.contains("unknown field `Bogus`"), "{e}");
+        let s =
+            Scenario::parse(&PAPER_SIM2.replace("Kj = [0.0, 0.0, 200.0, 0.0, 0.0, 0.0, 0.0]", "Kj = [1.0, 2.0]"), None)
+                .unwrap();
+        let e = s.gains::<7>().unwrap_err();
+        assert_eq!(e.field, "gains.Kj");
+        let s = Scenario::parse(&PAPER_SIM2.replace("K = 200.0", "K = -1.0"), None).unwrap();
+        assert!(s.gains::<7>().unwrap_err().reason.contains("semi-definite"));
+        assert!(Scenario::load("/no/such/file.toml").unwrap_err().reason.contains("built-in scenarios"));
+        let bad = PAPER_SIM2.replace("kind = \"step\"", "kind = \"ramp\"");
+        assert_eq!(Scenario::parse(&bad, None).unwrap_err().field, "force[0].duration_s");
+        let bad = format!("{PAPER_SIM2}\n[wall]\nnormal = [0.0, 0.0, 0.0]\noffset_m = 0.1\nstiffness_n_m = 1.0\ndamping_n_s_m = 0.0\n");
+        assert_eq!(Scenario::parse(&bad, None).unwrap_err().field, "wall.normal");
+        let bad = PAPER_SIM2.replace("period_us = 100", "period_us = 100\ncommand_timing = 2");
+        assert_eq!(Scenario::parse(&bad, None).unwrap_err().field, "control.command_timing");
+        let bad = format!("{PAPER_SIM2}\n[drive]\ncoulomb_nm = -1.0\n");
+        assert_eq!(Scenario::parse(&bad, None).unwrap_err().field, "drive.coulomb_nm");
+        let bad = format!("{PAPER_SIM2}\n[[fault]]\nkind = \"drop\"\n");
+        assert_eq!(Scenario::parse(&bad, None).unwrap_err().field, "fault[0].rate");
+        let bad = format!("{PAPER_SIM2}\n[[fault]]\nkind = \"meteor\"\n");
+        let e = Scenario::parse(&bad, None).unwrap_err();
+        assert!(e.field == "fault[0].kind" && e.reason.contains("known: drop"), "{e}");
+        let ok = format!("{PAPER_SIM2}\n[drive]\ntorque_lag_s = 0.001\nnoise_position_rad = 1e-5\nseed = 4\n[[fault]]\nkind = \"silent\"\nnode = 2\nt_s = 1.0\n");
+        let s = Scenario::parse(&ok, None).unwrap();
+        assert_eq!((s.drive.seed, s.faults.len(), s.faults[0].node), (4, 1, Some(2)));
+    }
+}

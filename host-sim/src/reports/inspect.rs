@@ -1,0 +1,237 @@
+//! `armbus dynamics` and `armbus gains`: looking at a model and a set of gains before the arm moves.
+//!
+//! `armbus dynamics --json` keys (stable): `tip_position` (3), `tip_rotation` (3×3 row-major), `M`
+//! (N×N), `C_qd` (N), `g` (N), `J` (6×N, linear rows first, world-aligned axes at the tip), `Jdot_qd`
+//! (6), `Lambda` (6×6, or `null` when M is not positive definite or J has lost rank), all nested
+//! arrays of numbers in SI units; also `joints` (names), `tip` (frame name), `errors` (strings).
+
+use std::fmt::Write as _;
+
+use armbus_firmware::dynamics::{crba, TaskInertia};
+use armbus_firmware::kinematics::{forward_kinematics, jacobian, jdot_qd, Data};
+use armbus_firmware::law::Gains;
+use armbus_firmware::linalg::Cholesky;
+use armbus_firmware::stability::{check_gains_delayed, GainReport, Space, Verdict};
+use nalgebra::{SMatrix, SVector, Vector3};
+use serde_json::{json, Value};
+
+use crate::formats::scenario::{law, Scenario, ScenarioError};
+use crate::formats::urdf::Chain;
+use crate::Error;
+
+fn rows<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> Value {
+    Value::Array((0..R).map(|i| Value::Array((0..C).map(|j| json!(m[(i, j)])).collect())).collect())
+}
+
+fn vecj<const R: usize>(v: &SVector<f64, R>) -> Value {
+    Value::Array(v.iter().map(|x| json!(x)).collect())
+}
+
+/// The `armbus dynamics` report at `(q, q̇)` for gravity `gravity`.
+pub fn dynamics_report<const N: usize>(
+    chain: &Chain,
+    gravity: Vector3<f64>,
+    q: &[f64],
+    qd: &[f64],
+) -> Result<Value, Error> {
+    let model = chain.model::<N>(gravity)?;
+    let q = SVector::<f64, N>::from_column_slice(q);
+    let qd = SVector::<f64, N>::from_column_slice(qd);
+    let mut d = Data::<f64, N>::default();
+    forward_kinematics(&model, &mut d, &q);
+    let j = jacobian(&d);
+    let m = crba(&model, &d);
+    let cqd = armbus_firmware::dynamics::coriolis(&model, &d, &qd);
+    let g = armbus_firmware::dynamics::gravity(&model, &d);
+    let mut errors = Vec::new();
+    let lambda = match Cholesky::new(&m) {
+        Ok(c) => match TaskInertia::new(&c, &j).lambda() {
+            Ok(l) => rows(&l),
+            Err(_) => {
+                errors.push("J has lost rank here: Λ = (J M⁻¹ Jᵀ)⁻¹ does not exist".to_string());
+                Value::Null
+            }
+        },
+        Err(e) => {
+            errors.push(format!(
+                "M is not positive definite here (Cholesky pivot {} of joint {}): M⁻¹, Λ and forward dynamics do not exist",
+                e.pivot,
+                chain.joint_names.get(e.pivot).map(String::as_str).unwrap_or("?")
+            ));
+            Value::Null
+        }
+    };
+    Ok(json!({
+        "joints": chain.joint_names,
+        "tip": chain.tip,
+        "q": vecj(&q),
+        "qd": vecj(&qd),
+        "gravity": [gravity.x, gravity.y, gravity.z],
+        "tip_position": vecj(&d.tip_m),
+        "tip_rotation": rows(&d.tip_rotation),
+        "M": rows(&m),
+        "C_qd": vecj(&cqd),
+        "g": vecj(&g),
+        "J": rows(&j),
+        "Jdot_qd": vecj(&jdot_qd(&d, &qd)),
+        "Lambda": lambda,
+        "errors": errors,
+    }))
+}
+
+fn fmt_matrix(out: &mut String, name: &str, v: &Value) {
+    let _ = writeln!(out, "{name}:");
+    match v {
+        Value::Array(r) if r.first().is_some_and(|x| x.is_array()) => {
+            for row in r {
+                let cells: Vec<String> = row
+                    .as_array()
+                    .map(|c| c.iter().map(|x| format!("{:>12.6}", x.as_f64().unwrap_or(f64::NAN))).collect())
+                    .unwrap_or_default();
+                let _ = writeln!(out, "  {}", cells.join(" "));
+            }
+        }
+        Value::Array(c) => {
+            let cells: Vec<String> = c.iter().map(|x| format!("{:>12.6}", x.as_f64().unwrap_or(f64::NAN))).collect();
+            let _ = writeln!(out, "  {}", cells.join(" "));
+        }
+        _ => {
+            let _ = writeln!(out, "  (none)");
+        }
+    }
+}
+
+/// The report as text.
+pub fn dynamics_text(r: &Value) -> String {
+    let mut out = String::new();
+    let names: Vec<&str> =
+        r["joints"].as_array().map(|a| a.iter().filter_map(|x| x.as_str()).collect()).unwrap_or_default();
+    let _ = writeln!(out, "joints: {}   tip frame: {}", names.join(" "), r["tip"].as_str().unwrap_or("?"));
+    for (key, label) in [
+        ("tip_position", "tip position, m"),
+        ("tip_rotation", "tip rotation"),
+        ("M", "M, kg·m²"),
+        ("C_qd", "C q̇, N·m"),
+        ("g", "g, N·m"),
+        ("J", "J (rows vx vy vz wx wy wz)"),
+        ("Jdot_qd", "J̇ q̇ (m/s², rad/s²)"),
+        ("Lambda", "Λ (kg, kg·m, kg·m²)"),
+    ] {
+        fmt_matrix(&mut out, label, &r[key]);
+    }
+    if let Some(errs) = r["errors"].as_array() {
+        for e in errs {
+            let _ = writeln!(out, "note: {}", e.as_str().unwrap_or(""));
+        }
+    }
+    out
+}
+
+/// `armbus gains`: the gain check of every law of a scenario at its period (or `period_us`).
+pub fn gains_report<const N: usize>(
+    scenario: &Scenario,
+    chain: &Chain,
+    period_us: Option<u32>,
+    delay_periods: Option<u8>,
+) -> Result<Value, Error> {
+    let gravity = scenario.arm.gravity.map(Vector3::from).unwrap_or(Vector3::new(0.0, 0.0, -9.81));
+    let model = chain.model::<N>(gravity).map_err(|e| ScenarioError { field: "arm".into(), reason: e.to_string() })?;
+    let gains: Gains<f64, N> = scenario.gains::<N>()?;
+    let configs = scenario.configurations::<N>()?;
+    let period_s = period_us.map(|p| f64::from(p) * 1e-6).unwrap_or_else(|| scenario.period_s());
+    let delay = delay_periods.unwrap_or(scenario.delay_periods());
+    if delay > 1 {
+        return Err(Error::invalid("--delay-periods", "must be 0 or 1"));
+    }
+    let mut laws = Vec::new();
+    for name in &scenario.control.laws {
+        let l = law::<N>(name).ok_or_else(|| ScenarioError { field: "control.laws".into(), reason: name.clone() })?;
+        let r: GainReport<f64> = check_gains_delayed(&model, &l, &gains, period_s, delay == 1, configs.iter())
+            .map_err(|e| ScenarioError { field: "start".into(), reason: format!("gain check impossible: {e:?}") })?;
+        let space = |s: Space| if s == Space::Task { "task" } else { "null" };
+        let suggested = 0.9 * r.max_gain_scale;
+        laws.push(json!({
+            "law": name,
+            "stable": r.verdict == Verdict::Stable,
+            "spectral_radius": r.spectral_radius,
+            "worst_mode": {"space": space(r.worst.space), "damping_rate_per_s": r.worst.damping_rate,
+                "stiffness_rate_per_s2": r.worst.stiffness_rate, "configuration": r.worst.configuration},
+            "fastest_mode": {"space": space(r.fastest.space), "damping_rate_per_s": r.fastest.damping_rate,
+                "stiffness_rate_per_s2": r.fastest.stiffness_rate, "configuration": r.fastest.configuration},
+            "max_gain_scale": r.max_gain_scale,
+            "max_period_s": r.max_period_s,
+            "stiffness_ok": r.stiffness_ok,
+            "neutral_modes": r.neutral_modes,
+            "suggested_scale": suggested,
+            "suggested_K_max": (gains.stiffness * suggested).amax(),
+            "suggested_B_max": (gains.damping * suggested).amax(),
+        }));
+    }
+    Ok(json!({
+        "scenario": scenario.name,
+        "period_s": period_s,
+        "delay_periods": delay,
+        "configurations": configs.len(),
+        "laws": laws,
+    }))
+}
+
+/// The gain report as text.
+pub fn gains_text(r: &Value) -> String {
+    let mut out = String::new();
+    let period = r["period_s"].as_f64().unwrap_or(0.0);
+    let _ = writeln!(
+        out,
+        "gain check: scenario {}, period {:.1} µs ({:.0} Hz), command delay {} period(s), {} configuration(s)",
+        r["scenario"].as_str().unwrap_or("?"),
+        period * 1e6,
+        1.0 / period,
+        r["delay_periods"],
+        r["configurations"]
+    );
+    for l in r["laws"].as_array().into_iter().flatten() {
+        let stable = l["stable"].as_bool().unwrap_or(false);
+        let f = |k: &str| l[k].as_f64().unwrap_or(f64::NAN);
+        let _ = writeln!(out, "\n  law {}:", l["law"].as_str().unwrap_or("?"));
+        let _ = writeln!(out, "    spectral radius      {:.6}", f("spectral_radius"));
+        let _ = writeln!(
+            out,
+            "    fastest mode         {} space, damping rate {:.1} 1/s (needs T < {:.1} µs)",
+            l["fastest_mode"]["space"].as_str().unwrap_or("?"),
+            l["fastest_mode"]["damping_rate_per_s"].as_f64().unwrap_or(f64::NAN),
+            f("max_period_s") * 1e6
+        );
+        let _ = writeln!(out, "    largest stable scale {:.4} of every gain", f("max_gain_scale"));
+        if stable {
+            let _ = writeln!(out, "    verdict: STABLE at this period");
+        } else {
+            let _ = writeln!(out, "    verdict: UNSTABLE at this period: the arm would diverge");
+            if l["stiffness_ok"].as_bool() == Some(false) {
+                let _ = writeln!(out, "    stiffness too large for the damping at this period (κ/2 ≥ β in some mode)");
+            }
+            let _ = writeln!(
+                out,
+                "    try: all gains × {:.4} (K up to {:.3}, B up to {:.3}), or a period below {:.1} µs",
+                f("suggested_scale"),
+                f("suggested_K_max"),
+                f("suggested_B_max"),
+                f("max_period_s") * 1e6
+            );
+        }
+    }
+    out
+}
+
+/// Parses `v1,v2,...` given as `what` (a flag, for the error).
+///
+/// # Errors
+/// A value that is not a finite number, named with `what`.
+pub fn parse_list(s: &str, what: &str) -> Result<Vec<f64>, Error> {
+    s.split(',')
+        .map(|x| match x.trim().parse::<f64>() {
+            Ok(v) if v.is_finite() => Ok(v),
+            Ok(_) => Err(Error::invalid(what, "values must be finite")),
+            Err(e) => Err(Error::invalid(what, format!("`{x}` is not a number ({e})"))),
+        })
+        .collect()
+}

@@ -1,0 +1,218 @@
+//! `armbus fuzz`: random frames, seeded, into every decoder and into a running system (the
+//! firmware master and seven drives of a bus-rate run on the in-process bus), counting panics.
+//!
+//! Frames are drawn so that most of them reach deep into the decoders: half the identifiers are
+//! the protocol's own (with random node numbers), lengths are random over 0..=64 with the valid
+//! CAN FD lengths favoured, and a quarter of the payloads get a correct end-to-end CRC.
+//!
+//! The running system gets 20 frames per control period on top of its normal traffic, as if from
+//! a rogue node: into the master's receive path and into every drive (a run the garbage stopped is
+//! watched for 100 periods in its safe state, then started afresh). It must never panic and never put a
+//! non-finite or out-of-limit torque on the bus, whatever state the garbage drives it into.
+
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+use armbus_protocol::{e2e, BusKind, Layout, Message, RawFrame};
+use serde::Serialize;
+
+use crate::sim::rand::SplitMix64;
+
+/// What a fuzz run did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+pub struct FuzzReport {
+    /// The seed.
+    pub seed: u64,
+    /// Frames into the decoders (each into every layout's decoder).
+    pub decoder_frames: u64,
+    /// Of those, frames some layout accepted.
+    pub decoded: u64,
+    /// Accepted frames that did not re-encode to the same bytes.
+    pub reencode_mismatches: u64,
+    /// Frames into the running master and drives.
+    pub system_frames: u64,
+    /// Control periods the system ran meanwhile.
+    pub system_periods: u64,
+    /// Torque commands seen on the bus.
+    pub torques_checked: u64,
+    /// Torque commands on the bus that were not finite or beyond the joint's limit.
+    pub bad_torques: u64,
+    /// Panics caught.
+    pub panics: u64,
+}
+
+/// A random frame (see the module docs).
+pub fn random_frame(rng: &mut SplitMix64) -> RawFrame {
+    const FD_LENS: [usize; 16] = [0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64];
+    let r = rng.next_u64();
+    let id: u16 = if r & 1 == 0 {
+        let base = [0x000, 0x080, 0x081, 0x100, 0x180, 0x200, 0x280, 0x300, 0x700][(r >> 1) as usize % 9];
+        base + ((r >> 8) % 40) as u16
+    } else {
+        ((r >> 8) & 0x7FF) as u16
+    };
+    let fd = (r >> 20) & 1 == 1;
+    // Half the time the length the protocol gives this identifier (7 joints), else any.
+    let proper = match id {
+        0x000 => 2,
+        0x080 => 16,
+        0x081 | 0x082 => 8,
+        0x083 => 4,
+        0x101..=0x17F | 0x281..=0x2FF | 0x301..=0x37F => 8,
+        0x181..=0x1FF => 4,
+        0x200..=0x27F => 1,
+        _ => 2,
+    };
+    let len = if (r >> 33) & 1 == 1 {
+        proper
+    } else if fd {
+        FD_LENS[(r >> 21) as usize % 16]
+    } else {
+        (r >> 21) as usize % 9
+    };
+    let mut data = [0u8; 64];
+    for chunk in data[..len].chunks_mut(8) {
+        let b = rng.next_u64().to_le_bytes();
+        chunk.copy_from_slice(&b[..chunk.len()]);
+    }
+    if (r >> 30) & 3 == 0 && len > 1 {
+        e2e::fill(id, &mut data[..len]);
+    }
+    RawFrame::new_standard(id, &data[..len], fd, fd && (r >> 32) & 1 == 1)
+        .unwrap_or_else(|| RawFrame::new_standard(0x7FF, &[], false, false).unwrap_or_else(|| unreachable!()))
+}
+
+fn layouts() -> Vec<Layout> {
+    let mut v = vec![Layout::r2(BusKind::Fd { brs: true }), Layout::r2(BusKind::Classic)];
+    for n in [1usize, 31] {
+        for kind in [BusKind::Fd { brs: true }, BusKind::Classic] {
+            if let Ok(l) = Layout::uniform(kind, n, -8) {
+                v.push(l);
+            }
+        }
+    }
+    v
+}
+
+/// Runs `decoder_frames` frames into the decoders and `system_frames` into a running system.
+pub fn run(seed: u64, decoder_frames: u64, system_frames: u64) -> FuzzReport {
+    let mut rep = FuzzReport { seed, ..Default::default() };
+    let mut rng = SplitMix64::new(seed);
+    let layouts = layouts();
+    let batch = 10_000u64;
+    let mut done = 0;
+    while done < decoder_frames {
+        let n = batch.min(decoder_frames - done);
+        let r = catch_unwind(AssertUnwindSafe(|| {
+            let (mut ok, mut bad) = (0u64, 0u64);
+            for _ in 0..n {
+                let f = random_frame(&mut rng);
+                let mut any = false;
+                for l in &layouts {
+                    if let Ok(m) = Message::from_fd_frame(l, &f) {
+                        any = true;
+                        match m.to_raw(l) {
+                            Ok(back) if back.payload() == f.payload() && back.raw_id() == f.raw_id() => {}
+                            _ => bad += 1,
+                        }
+                    }
+                }
+                ok += u64::from(any);
+            }
+            (ok, bad)
+        }));
+        match r {
+            Ok((ok, bad)) => {
+                rep.decoded += ok;
+                rep.reencode_mismatches += bad;
+            }
+            Err(_) => rep.panics += 1,
+        }
+        done += n;
+    }
+    rep.decoder_frames = done;
+    system(&mut rep, &mut rng, system_frames);
+    rep
+}
+
+fn system(rep: &mut FuzzReport, rng: &mut SplitMix64, frames: u64) {
+    let Ok(mut s) = crate::formats::scenario::Scenario::load("bus-fd-1khz") else { return };
+    s.duration_s = 1e9;
+    let chain = crate::sim::assemble::builtin_chain();
+    let Ok(st) = crate::sim::assemble::setup::<7>(&s, &chain, "gauss") else { return };
+    let layout = st.layout;
+    let limits: Vec<f64> = st.controller.model.joints.iter().map(|j| j.torque_limit_nm).collect();
+    let make = || {
+        let mut rig: crate::sim::rig::Rig<7> = crate::sim::assemble::rig_for(&s, &chain, "gauss").ok()?;
+        rig.sim.recorder = None;
+        rig.bus.log = Some(Vec::new());
+        Some(rig)
+    };
+    let Some(mut rig) = make() else { return };
+    let per_period = 20u64;
+    let mut stopped_for = 0u64;
+    let mut sent = 0u64;
+    while sent < frames {
+        let r = catch_unwind(AssertUnwindSafe(|| {
+            for _ in 0..per_period {
+                let f = random_frame(rng);
+                let now = rig.t_us();
+                rig.master.handle_frame(now, &f);
+                let _ = rig.sim.receive(now, &f, None);
+            }
+            let stepped = rig.step().is_ok();
+            let mut checked = (0u64, 0u64);
+            for (_, f) in rig.bus.log.as_mut().map(std::mem::take).unwrap_or_default() {
+                for (j, tau) in crate::formats::candump::cycle_torques(&layout, &f) {
+                    let lim = limits.get(j).copied().unwrap_or(0.0);
+                    checked.0 += 1;
+                    checked.1 += u64::from(!tau.is_finite() || tau.abs() > lim * 1.0001);
+                }
+            }
+            (stepped, checked)
+        }));
+        sent += per_period;
+        rep.system_periods += 1;
+        match r {
+            Ok((stepped, (c, b))) => {
+                rep.torques_checked += c;
+                rep.bad_torques += b;
+                // A state the garbage cannot bring back (a stop, a diverged arm): start afresh.
+                let stopped = matches!(
+                    rig.master.phase(),
+                    armbus_firmware::runtime::Phase::SafeStop | armbus_firmware::runtime::Phase::Failed
+                );
+                stopped_for = if stopped { stopped_for + 1 } else { 0 };
+                if !stepped || stopped_for > 100 {
+                    stopped_for = 0;
+                    if let Some(r) = make() {
+                        rig = r;
+                    }
+                }
+            }
+            Err(_) => {
+                rep.panics += 1;
+                if let Some(r) = make() {
+                    rig = r;
+                }
+            }
+        }
+    }
+    rep.system_frames = sent;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_short_run_is_clean_and_reproducible() {
+        let a = run(7, 20_000, 20_000);
+        let b = run(7, 20_000, 20_000);
+        assert_eq!(a, b, "seeded");
+        assert_eq!(a.panics, 0);
+        assert_eq!(a.reencode_mismatches, 0);
+        assert_eq!(a.bad_torques, 0);
+        assert!(a.decoded > 50, "the generator reaches the decoders: {a:?}");
+        assert!(a.torques_checked > 0, "{a:?}");
+    }
+}

@@ -1,0 +1,229 @@
+//! Scenario → rig: everything a run needs, built from a scenario file and an arm.
+//!
+//! The arm ([`arm`]: a URDF or the built-in one), the bus layout ([`layout_for_kind`]), the
+//! controller with its law, gains and reference and the master's configuration ([`setup_on`]),
+//! the simulated drives' options ([`drive_options`]), the in-process bus with its faults
+//! ([`bus_for`]) and the simulator's wall, forces and recorder ([`configure_sim`]); [`rig_for`] puts
+//! them together. The demo, the fault campaign, fuzz, soak, the two programs and the conformance
+//! suite all assemble their runs here.
+
+use armbus_firmware::kinematics::Data;
+use armbus_firmware::law::{Controller, Reference};
+use armbus_firmware::model::Model;
+use armbus_firmware::runtime::RuntimeConfig;
+use armbus_protocol::{BusKind, Layout};
+use nalgebra::{SVector, Vector3, Vector6};
+
+use crate::bus::faults::FaultInjector;
+use crate::bus::inproc::{BusMode, InProcessBus};
+use crate::formats::scenario::{law, Scenario};
+use crate::formats::urdf::{self, Chain, UrdfError};
+use crate::sim::drive::{DriveOptions, Latch};
+use crate::sim::node::{Recorder, SimNode};
+use crate::sim::rig::Rig;
+use crate::Error;
+
+/// Largest joint count the command-line tools dispatch to (the model is a const generic).
+pub const MAX_JOINTS: usize = 12;
+
+/// Calls `$f::<N>($args)` for the runtime joint count `$n` in 1..=12 (`$f::<_>(...)`: `$f::<_, N>`,
+/// for a function generic over its transport first).
+#[macro_export]
+macro_rules! with_joints {
+    ($n:expr, $f:ident ( $($args:expr),* ), $otherwise:expr) => {
+        match $n {
+            1 => $f::<1>($($args),*),
+            2 => $f::<2>($($args),*),
+            3 => $f::<3>($($args),*),
+            4 => $f::<4>($($args),*),
+            5 => $f::<5>($($args),*),
+            6 => $f::<6>($($args),*),
+            7 => $f::<7>($($args),*),
+            8 => $f::<8>($($args),*),
+            9 => $f::<9>($($args),*),
+            10 => $f::<10>($($args),*),
+            11 => $f::<11>($($args),*),
+            12 => $f::<12>($($args),*),
+            _ => $otherwise,
+        }
+    };
+    ($n:expr, $f:ident :: <_> ( $($args:expr),* ), $otherwise:expr) => {
+        match $n {
+            1 => $f::<_, 1>($($args),*),
+            2 => $f::<_, 2>($($args),*),
+            3 => $f::<_, 3>($($args),*),
+            4 => $f::<_, 4>($($args),*),
+            5 => $f::<_, 5>($($args),*),
+            6 => $f::<_, 6>($($args),*),
+            7 => $f::<_, 7>($($args),*),
+            8 => $f::<_, 8>($($args),*),
+            9 => $f::<_, 9>($($args),*),
+            10 => $f::<_, 10>($($args),*),
+            11 => $f::<_, 11>($($args),*),
+            12 => $f::<_, 12>($($args),*),
+            _ => $otherwise,
+        }
+    };
+}
+
+/// The built-in arm as a [`Chain`].
+pub fn builtin_chain() -> Chain {
+    let m = Model::<f64, 7>::r2();
+    Chain {
+        joints: m.joints.to_vec(),
+        joint_names: (1..=7).map(|i| format!("J{i}")).collect(),
+        tip_translation_m: m.tip_translation_m,
+        tip_rotation: m.tip_rotation,
+        tip: "tip".into(),
+        massless_links: vec![],
+    }
+}
+
+/// The arm a command names: a URDF or the built-in arm.
+pub fn arm(urdf_path: Option<&std::path::Path>, tip: Option<&str>, fix: &[String]) -> Result<Chain, UrdfError> {
+    match urdf_path {
+        Some(p) => urdf::load(p, tip, fix),
+        None => Ok(builtin_chain()),
+    }
+}
+
+/// The layout of a bus kind for N joints.
+pub fn layout_for_kind(n: usize, kind: BusKind) -> Result<Layout, Error> {
+    if n == 7 {
+        Ok(Layout::r2(kind))
+    } else {
+        Ok(Layout::uniform(kind, n, -8)?)
+    }
+}
+
+/// What a run of one law needs: the bus layout, the controller, its reference and configuration,
+/// the start pose.
+pub struct Setup<const N: usize> {
+    /// Bus layout.
+    pub layout: Layout,
+    /// The law with its gains and the arm model.
+    pub controller: Controller<f64, N>,
+    /// The reference: hold the start pose.
+    pub reference: Reference<f64, N>,
+    /// The master's configuration.
+    pub config: RuntimeConfig,
+    /// Start pose.
+    pub q0: SVector<f64, N>,
+}
+
+/// The setup of one law of a scenario.
+///
+/// # Errors
+/// An arm, law or gains that do not fit N joints.
+pub fn setup<const N: usize>(scenario: &Scenario, chain: &Chain, law_name: &str) -> Result<Setup<N>, Error> {
+    setup_on::<N>(scenario, chain, law_name, None)
+}
+
+/// The setup of one law of a scenario on a bus kind (`None`: the scenario's; the ideal bus is FD).
+///
+/// # Errors
+/// An arm, law or gains that do not fit N joints.
+pub fn setup_on<const N: usize>(
+    scenario: &Scenario,
+    chain: &Chain,
+    law_name: &str,
+    kind: Option<BusKind>,
+) -> Result<Setup<N>, Error> {
+    let gravity = scenario.arm.gravity.map(Vector3::from).unwrap_or(Vector3::new(0.0, 0.0, -9.81));
+    let model = chain.model::<N>(gravity)?;
+    let l = law::<N>(law_name).ok_or_else(|| Error::invalid("law", format!("unknown law {law_name}")))?;
+    let gains = scenario.gains::<N>()?;
+    let q0 = scenario.start::<N>()?;
+    let controller = Controller::new(model, l, gains);
+    let reference = Reference::hold(&model, &mut Data::default(), &q0);
+    let config = RuntimeConfig {
+        period_us: scenario.control.period_us,
+        command_delay_periods: scenario.delay_periods(),
+        command_timing: scenario.control.command_timing,
+        gain_check: true,
+        ..Default::default()
+    };
+    let kind =
+        kind.unwrap_or(if scenario.bus.kind == "classic" { BusKind::Classic } else { BusKind::Fd { brs: true } });
+    let layout = layout_for_kind(N, kind)?;
+    Ok(Setup { layout, controller, reference, config, q0 })
+}
+
+/// A rig ready to run one law of a scenario: master, drives with the scenario's options, arm with
+/// its wall, forces, faults and recorder, on the scenario's in-process bus.
+///
+/// # Errors
+/// Setup failures, as text.
+pub fn rig_for<const N: usize>(scenario: &Scenario, chain: &Chain, law_name: &str) -> Result<Rig<N>, Error> {
+    let Setup { layout, controller, reference, config, q0 } = setup::<N>(scenario, chain, law_name)?;
+    let mut rig = Rig::with_drives(layout, controller, reference, config, q0, drive_options(scenario))?;
+    configure_sim(&mut rig.sim, scenario, q0);
+    rig.bus = bus_for(scenario, N);
+    Ok(rig)
+}
+
+/// The drives' options of a scenario: the `[drive]` non-idealities, and the latch of its bus (the
+/// collapsed delay on the ideal bus, replies latched at SYNC on the timed ones).
+pub fn drive_options(s: &Scenario) -> DriveOptions {
+    let d = &s.drive;
+    DriveOptions {
+        torque_lag_s: d.torque_lag_s,
+        encoder_counts_per_rev: d.encoder_counts_per_rev,
+        boot_us: 0,
+        latch: if s.bus.real_timing() { Latch::OnSync } else { Latch::EndOfPeriod },
+        torque_saturation_nm: d.torque_saturation_nm.unwrap_or(0.0),
+        viscous_nm_s_rad: d.viscous_nm_s_rad,
+        coulomb_nm: d.coulomb_nm,
+        noise_position_rad: d.noise_position_rad,
+        noise_velocity_rad_s: d.noise_velocity_rad_s,
+        seed: d.seed,
+    }
+}
+
+/// The in-process bus of a scenario: ideal, or timed at its bit rates; with its faults.
+pub fn bus_for(s: &Scenario, joints: usize) -> InProcessBus {
+    let mode = if s.bus.real_timing() {
+        BusMode::Timed { rates: bit_rates(s), drive_latency_us: DRIVE_LATENCY_US }
+    } else {
+        BusMode::Ideal
+    };
+    let mut bus = InProcessBus::new(mode, joints);
+    bus.faults = FaultInjector::new(&s.faults, joints);
+    bus
+}
+
+/// The simulated drives' latency from a SYNC to queueing the reply on the timed bus, µs (the
+/// protocol allows 50, §3.3).
+pub const DRIVE_LATENCY_US: u64 = 20;
+
+fn bit_rates(s: &Scenario) -> armbus_protocol::timing::BitRates {
+    armbus_protocol::timing::BitRates { nominal_bps: s.bus.nominal_bps, data_bps: s.bus.data_bps }
+}
+
+/// Sets up a scenario's simulator side: wall, forces, sensor and drive faults, the recorder.
+pub fn configure_sim<const N: usize>(sim: &mut SimNode<N>, s: &Scenario, q0: SVector<f64, N>) {
+    if let Some(w) = &s.wall {
+        let n = Vector3::from(w.normal);
+        sim.plant.wall = Some(crate::sim::plant::Wall {
+            normal: n / n.norm(),
+            offset_m: w.offset_m,
+            stiffness_n_m: w.stiffness_n_m,
+            damping_n_s_m: w.damping_n_s_m,
+        });
+    }
+    let forces = s.clone();
+    sim.wrench = Box::new(move |t| wrench(&forces, t));
+    sim.faults = FaultInjector::new(&s.faults, N);
+    let period_us = u64::from(s.control.period_us);
+    let cycles = (s.duration_s * 1e6 / period_us as f64).round() as u64;
+    sim.recorder = Some(Recorder::new(period_us, cycles, q0));
+}
+
+/// The external wrench of a scenario at time t (s since the first operational cycle).
+pub fn wrench(s: &Scenario, t: f64) -> Vector6<f64> {
+    let mut w = Vector6::zeros();
+    for f in &s.forces {
+        w += Vector6::from_column_slice(&f.wrench) * f.factor(t);
+    }
+    w
+}
