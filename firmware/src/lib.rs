@@ -68,6 +68,7 @@ pub mod kinematics;
 pub mod law;
 pub mod linalg;
 pub mod model;
+pub mod period;
 pub mod pose;
 pub mod runtime;
 pub mod stability;

@@ -195,7 +195,7 @@ pub fn write<W: Write>(w: &mut W, layout: &Layout) -> fmt::Result {
         }
         for (id, sig) in [(FrameId::Fault(n).raw(), "Code"), (FrameId::Heartbeat(n).raw(), "Fault")] {
             write!(w, "VAL_ {id} {sig}")?;
-            for c in FaultCode::ALL {
+            for c in FaultCode::ALL.iter().copied() {
                 write!(w, " {} \"{}\"", c as u8, c.name())?;
             }
             writeln!(w, " ;")?;

@@ -220,6 +220,13 @@ impl Message {
             return Err(Error::WrongFormat { id, fd_required: layout.is_fd() });
         }
         let node_ok = |n: NodeId| if layout.has_node(n) { Ok(n) } else { Err(Error::UnknownId { id }) };
+        // A frame of one node: the node on this bus, the view's length check, the Repr's fields.
+        macro_rules! node_frame {
+            ($n:expr, $message:ident, $frame:ident, $repr:ident) => {{
+                let n = node_ok($n)?;
+                Ok(Message::$message(n, $repr::parse(&$frame::new_checked(data, id)?, id)?))
+            }};
+        }
         match fid {
             FrameId::EmergencyStop => {
                 let f = EmergencyStopFrame::new_checked(data, id)?;
@@ -238,16 +245,8 @@ impl Message {
                 let repr = CycleRepr::parse(&f, id, layout.torques_in_frame(k))?;
                 Ok(Message::Cycle { index, repr })
             }
-            FrameId::State(n) => {
-                let n = node_ok(n)?;
-                let f = StateFrame::new_checked(data, id)?;
-                Ok(Message::State(n, StateRepr::parse(&f, id)?))
-            }
-            FrameId::Fault(n) => {
-                let n = node_ok(n)?;
-                let f = FaultFrame::new_checked(data, id)?;
-                Ok(Message::Fault(n, FaultRepr::parse(&f, id)?))
-            }
+            FrameId::State(n) => node_frame!(n, State, StateFrame, StateRepr),
+            FrameId::Fault(n) => node_frame!(n, Fault, FaultFrame, FaultRepr),
             FrameId::NodeCommand(t) => {
                 if let Target::Node(n) = t {
                     node_ok(n)?;
@@ -255,21 +254,9 @@ impl Message {
                 let f = NodeCommandFrame::new_checked(data, id)?;
                 Ok(Message::NodeCommand(t, parse_command(&f, id)?))
             }
-            FrameId::ParamRequest(n) => {
-                let n = node_ok(n)?;
-                let f = ParamRequestFrame::new_checked(data, id)?;
-                Ok(Message::ParamRequest(n, ParamRequestRepr::parse(&f, id)?))
-            }
-            FrameId::ParamResponse(n) => {
-                let n = node_ok(n)?;
-                let f = ParamResponseFrame::new_checked(data, id)?;
-                Ok(Message::ParamResponse(n, ParamResponseRepr::parse(&f, id)?))
-            }
-            FrameId::Heartbeat(n) => {
-                let n = node_ok(n)?;
-                let f = HeartbeatFrame::new_checked(data, id)?;
-                Ok(Message::Heartbeat(n, HeartbeatRepr::parse(&f, id)?))
-            }
+            FrameId::ParamRequest(n) => node_frame!(n, ParamRequest, ParamRequestFrame, ParamRequestRepr),
+            FrameId::ParamResponse(n) => node_frame!(n, ParamResponse, ParamResponseFrame, ParamResponseRepr),
+            FrameId::Heartbeat(n) => node_frame!(n, Heartbeat, HeartbeatFrame, HeartbeatRepr),
         }
     }
 

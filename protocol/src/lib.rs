@@ -28,6 +28,7 @@ pub mod fixed;
 pub mod frame;
 pub mod id;
 pub mod layout;
+mod macros;
 pub mod node;
 pub mod params;
 pub mod timing;

@@ -14,36 +14,25 @@
 //! Only `Operational` applies the commanded torque. `SafeState` and `Fault` apply the safe
 //! behaviour ([`SafeMode`]); `Boot` and `PreOperational` apply zero torque.
 
-/// State of a joint drive, as carried in the heartbeat and the state frame (3 bits).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-#[repr(u8)]
-pub enum NodeState {
-    /// Initialising after power-on or reset; sends one heartbeat, then enters `PreOperational`.
-    Boot = 0,
-    /// Configurable, answers cycle frames, applies zero torque.
-    PreOperational = 1,
-    /// Applies the commanded torque; the command watchdog is armed.
-    Operational = 2,
-    /// Applies the safe behaviour after a watchdog expiry, a `GoSafe` command or an emergency stop.
-    SafeState = 3,
-    /// Applies the safe behaviour after a fault of the drive itself; needs `ResetFault`.
-    Fault = 4,
+use crate::macros::code_enum;
+
+code_enum! {
+    /// State of a joint drive, as carried in the heartbeat and the state frame (3 bits).
+    pub enum NodeState: u8 {
+        /// Initialising after power-on or reset; sends one heartbeat, then enters `PreOperational`.
+        Boot = 0,
+        /// Configurable, answers cycle frames, applies zero torque.
+        PreOperational = 1,
+        /// Applies the commanded torque; the command watchdog is armed.
+        Operational = 2,
+        /// Applies the safe behaviour after a watchdog expiry, a `GoSafe` command or an emergency stop.
+        SafeState = 3,
+        /// Applies the safe behaviour after a fault of the drive itself; needs `ResetFault`.
+        Fault = 4,
+    }
 }
 
 impl NodeState {
-    /// Decodes the 3-bit / 8-bit state value.
-    pub const fn from_raw(v: u8) -> Option<Self> {
-        match v {
-            0 => Some(NodeState::Boot),
-            1 => Some(NodeState::PreOperational),
-            2 => Some(NodeState::Operational),
-            3 => Some(NodeState::SafeState),
-            4 => Some(NodeState::Fault),
-            _ => None,
-        }
-    }
-
     /// `true` only in `Operational`: the commanded torque reaches the motor.
     pub const fn applies_command(self) -> bool {
         matches!(self, NodeState::Operational)
@@ -89,124 +78,62 @@ impl NodeState {
     }
 }
 
-/// A node command (`docs/protocol.md` §5.3).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-#[repr(u8)]
-pub enum NodeCommand {
-    /// `PreOperational → Operational`.
-    Enable = 1,
-    /// `Operational → PreOperational`.
-    Disable = 2,
-    /// `SafeState | Fault → PreOperational`.
-    ResetFault = 3,
-    /// `PreOperational | Operational → SafeState`.
-    GoSafe = 4,
-    /// Any state `→ Boot` (re-initialise, parameters back to their defaults).
-    ResetNode = 5,
-}
-
-impl NodeCommand {
-    /// Decodes the command byte.
-    pub const fn from_raw(v: u8) -> Option<Self> {
-        match v {
-            1 => Some(NodeCommand::Enable),
-            2 => Some(NodeCommand::Disable),
-            3 => Some(NodeCommand::ResetFault),
-            4 => Some(NodeCommand::GoSafe),
-            5 => Some(NodeCommand::ResetNode),
-            _ => None,
-        }
+code_enum! {
+    /// A node command (`docs/protocol.md` §5.3).
+    pub enum NodeCommand: u8 {
+        /// `PreOperational → Operational`.
+        Enable = 1,
+        /// `Operational → PreOperational`.
+        Disable = 2,
+        /// `SafeState | Fault → PreOperational`.
+        ResetFault = 3,
+        /// `PreOperational | Operational → SafeState`.
+        GoSafe = 4,
+        /// Any state `→ Boot` (re-initialise, parameters back to their defaults).
+        ResetNode = 5,
     }
 }
 
-/// What a drive does in `SafeState` and `Fault` (parameter `safe_mode`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-#[repr(u8)]
-pub enum SafeMode {
-    /// Zero motor torque: the joint is free (it falls under gravity).
-    ZeroTorque = 0,
-    /// Joint damping only, `τ = −d · q̇` with `d` = parameter `safe_damping`, limited by
-    /// `torque_limit`.
-    Damping = 1,
-}
-
-impl SafeMode {
-    /// Decodes the parameter value.
-    pub const fn from_raw(v: u32) -> Option<Self> {
-        match v {
-            0 => Some(SafeMode::ZeroTorque),
-            1 => Some(SafeMode::Damping),
-            _ => None,
-        }
+code_enum! {
+    /// What a drive does in `SafeState` and `Fault` (parameter `safe_mode`).
+    pub enum SafeMode: u32 {
+        /// Zero motor torque: the joint is free (it falls under gravity).
+        ZeroTorque = 0,
+        /// Joint damping only, `τ = −d · q̇` with `d` = parameter `safe_damping`, limited by
+        /// `torque_limit`.
+        Damping = 1,
     }
 }
 
-/// Fault codes carried by the fault frame and the heartbeat (`docs/protocol.md` §5.2).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-#[repr(u8)]
-pub enum FaultCode {
-    /// No fault (heartbeat only).
-    None = 0,
-    /// No valid command within `watchdog_cycles` control periods. State: `SafeState`.
-    Watchdog = 1,
-    /// An emergency-stop frame was received. State: `SafeState`.
-    EmergencyStop = 2,
-    /// Joint position outside `[position_min, position_max]`. State: `Fault`.
-    PositionLimit = 3,
-    /// Joint speed above `velocity_limit`. State: `Fault`.
-    VelocityLimit = 4,
-    /// Measured torque above 1.25 × `torque_limit`. State: `Fault`.
-    OverTorque = 5,
-    /// Motor or power stage over temperature. State: `Fault`.
-    OverTemperature = 6,
-    /// Position sensor failure. State: `Fault`.
-    Encoder = 7,
-    /// Too many end-to-end errors (more than `e2e_error_limit` in a row). State: `SafeState`.
-    EndToEnd = 8,
-    /// The CAN controller went error-passive or bus-off. State: `SafeState`.
-    Bus = 9,
-    /// Any other internal error. State: `Fault`.
-    Internal = 10,
+code_enum! {
+    /// Fault codes carried by the fault frame and the heartbeat (`docs/protocol.md` §5.2).
+    pub enum FaultCode: u8 {
+        /// No fault (heartbeat only).
+        None = 0,
+        /// No valid command within `watchdog_cycles` control periods. State: `SafeState`.
+        Watchdog = 1,
+        /// An emergency-stop frame was received. State: `SafeState`.
+        EmergencyStop = 2,
+        /// Joint position outside `[position_min, position_max]`. State: `Fault`.
+        PositionLimit = 3,
+        /// Joint speed above `velocity_limit`. State: `Fault`.
+        VelocityLimit = 4,
+        /// Measured torque above 1.25 × `torque_limit`. State: `Fault`.
+        OverTorque = 5,
+        /// Motor or power stage over temperature. State: `Fault`.
+        OverTemperature = 6,
+        /// Position sensor failure. State: `Fault`.
+        Encoder = 7,
+        /// Too many end-to-end errors (more than `e2e_error_limit` in a row). State: `SafeState`.
+        EndToEnd = 8,
+        /// The CAN controller went error-passive or bus-off. State: `SafeState`.
+        Bus = 9,
+        /// Any other internal error. State: `Fault`.
+        Internal = 10,
+    }
 }
 
 impl FaultCode {
-    /// Decodes the fault code byte.
-    pub const fn from_raw(v: u8) -> Option<Self> {
-        use FaultCode::*;
-        Some(match v {
-            0 => None,
-            1 => Watchdog,
-            2 => EmergencyStop,
-            3 => PositionLimit,
-            4 => VelocityLimit,
-            5 => OverTorque,
-            6 => OverTemperature,
-            7 => Encoder,
-            8 => EndToEnd,
-            9 => Bus,
-            10 => Internal,
-            _ => return Option::None,
-        })
-    }
-
-    /// Every defined code, in numeric order.
-    pub const ALL: [FaultCode; 11] = [
-        FaultCode::None,
-        FaultCode::Watchdog,
-        FaultCode::EmergencyStop,
-        FaultCode::PositionLimit,
-        FaultCode::VelocityLimit,
-        FaultCode::OverTorque,
-        FaultCode::OverTemperature,
-        FaultCode::Encoder,
-        FaultCode::EndToEnd,
-        FaultCode::Bus,
-        FaultCode::Internal,
-    ];
-
     /// Name as used in `docs/protocol.md` and the DBC value table.
     pub const fn name(self) -> &'static str {
         use FaultCode::*;

@@ -4,6 +4,7 @@
 //! parameter request and response frames. [`PARAMS`] is the single definition the drive, the
 //! master, the documentation and the DBC value tables use.
 
+use crate::macros::code_enum;
 use crate::node::NodeState;
 
 /// How a parameter's 32 bits are to be read.
@@ -72,34 +73,19 @@ impl ParamValue {
     }
 }
 
-/// Result of a parameter access, carried in the response frame.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-#[repr(u8)]
-pub enum ParamStatus {
-    /// Done; the response carries the (new) value.
-    Ok = 0,
-    /// No parameter with this index.
-    UnknownParam = 1,
-    /// The parameter cannot be written.
-    ReadOnly = 2,
-    /// The value is outside the parameter's range, or not finite.
-    OutOfRange = 3,
-    /// The parameter cannot be written in the drive's current state.
-    WrongState = 4,
-}
-
-impl ParamStatus {
-    /// Decodes the status byte.
-    pub const fn from_raw(v: u8) -> Option<Self> {
-        match v {
-            0 => Some(ParamStatus::Ok),
-            1 => Some(ParamStatus::UnknownParam),
-            2 => Some(ParamStatus::ReadOnly),
-            3 => Some(ParamStatus::OutOfRange),
-            4 => Some(ParamStatus::WrongState),
-            _ => None,
-        }
+code_enum! {
+    /// Result of a parameter access, carried in the response frame.
+    pub enum ParamStatus: u8 {
+        /// Done; the response carries the (new) value.
+        Ok = 0,
+        /// No parameter with this index.
+        UnknownParam = 1,
+        /// The parameter cannot be written.
+        ReadOnly = 2,
+        /// The value is outside the parameter's range, or not finite.
+        OutOfRange = 3,
+        /// The parameter cannot be written in the drive's current state.
+        WrongState = 4,
     }
 }
 

@@ -22,6 +22,9 @@ pub enum Marker {
 }
 
 impl Marker {
+    /// Every marker.
+    pub const ALL: [Marker; 5] = [Self::Hello, Self::MasterDone, Self::SimReplied, Self::SimPolled, Self::Bye];
+
     /// The marker's name.
     pub const fn name(self) -> &'static str {
         match self {
@@ -51,14 +54,8 @@ impl Marker {
         if !f.is_extended() || f.fd() || f.payload().len() != 8 {
             return None;
         }
-        let kind = match f.raw_id().checked_sub(MARKER_BASE)? {
-            0 => Self::Hello,
-            1 => Self::MasterDone,
-            2 => Self::SimReplied,
-            3 => Self::SimPolled,
-            4 => Self::Bye,
-            _ => return None,
-        };
+        let k = f.raw_id().checked_sub(MARKER_BASE)?;
+        let kind = *Self::ALL.iter().find(|m| **m as u32 == k)?;
         let p = f.payload();
         let mut t = [0u8; 8];
         t[..7].copy_from_slice(&p[..7]);

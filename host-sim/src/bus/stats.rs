@@ -2,6 +2,19 @@
 
 use serde::Serialize;
 
+/// The `q` quantile (0..=1) of `v`, sorted in place: the nearest rank, `v[round((n − 1) q)]`;
+/// NaN when `v` is empty.
+pub fn quantile(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    if !v.is_sorted_by(|a, b| a.total_cmp(b).is_le()) {
+        v.sort_by(f64::total_cmp);
+    }
+    let i = ((v.len() - 1) as f64 * q.clamp(0.0, 1.0)).round() as usize;
+    v.get(i).copied().unwrap_or(f64::NAN)
+}
+
 /// Percentiles of a sample, µs.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct Percentiles {
@@ -21,9 +34,8 @@ impl Percentiles {
         if v.is_empty() {
             return Self::default();
         }
-        v.sort_by(f64::total_cmp);
-        let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
-        Self { p50: at(0.5), p99: at(0.99), max: v[v.len() - 1], min: v[0] }
+        let p50 = quantile(v, 0.5);
+        Self { p50, p99: quantile(v, 0.99), max: quantile(v, 1.0), min: quantile(v, 0.0) }
     }
 }
 
@@ -55,4 +67,19 @@ pub struct CycleStats {
     pub bus_off_reports: u64,
     /// Transport counters.
     pub transport: crate::bus::transport::TransportStats,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantiles_by_nearest_rank() {
+        let mut v = [5.0, 1.0, 3.0, 2.0, 4.0];
+        assert_eq!(quantile(&mut v, 0.5), 3.0);
+        let p = Percentiles::of(&mut v);
+        assert_eq!((p.min, p.p50, p.p99, p.max), (1.0, 3.0, 5.0, 5.0));
+        assert!(quantile(&mut [], 0.5).is_nan());
+        assert_eq!(Percentiles::of(&mut []), Percentiles::default());
+    }
 }

@@ -114,7 +114,7 @@ pub fn simulate<T: Transport, const N: usize>(
     if matches!(pace, Pace::Realtime(_)) {
         opts.latch = crate::sim::drive::Latch::OnSync;
     }
-    let mut sim = SimNode::new(Plant::new(controller.model, q0), opts, u64::from(config.period_us));
+    let mut sim = SimNode::new(Plant::new(controller.model, q0), opts, config.period().clock_us());
     configure_sim(&mut sim, scenario, q0);
     sim.plant.max_step_s = options.max_step_s;
     let outcome = match pace {
@@ -160,10 +160,10 @@ pub fn control<T: Transport, const N: usize>(
     config.hold_cycles = options.hold_cycles;
     let clock_us = match &options.tamper {
         Some(t) => t.configure(&mut config),
-        None => u64::from(config.period_us),
+        None => config.period().clock_us(),
     };
     let mut master = Master::new(layout, controller, reference, config)?;
-    let period_us = u64::from(config.period_us);
+    let period_us = config.period().clock_us();
     let mut report = match pace {
         Pace::Lockstep => {
             let o = control_lockstep(bus, &mut master, period_us, IDLE, 10_000_000)?;
@@ -179,8 +179,7 @@ pub fn control<T: Transport, const N: usize>(
             }?;
             let v = json!(s);
             if let Some(p) = &options.stats {
-                std::fs::write(p, serde_json::to_string_pretty(&v).unwrap_or_default())
-                    .map_err(|e| Error::io(p, e))?;
+                std::fs::write(p, serde_json::to_string_pretty(&v).unwrap_or_default()).map_err(|e| Error::io(p, e))?;
             }
             json!({ "cycle_stats": v })
         }

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use super::print_json;
-use super::sim::TwoProgram;
+use super::sim::{TwoProgram, TwoProgramArgs};
 use crate::bus::twoproc::{control, ControlOptions};
 use crate::conformance::MasterQuirk;
 use crate::Error;
@@ -14,27 +14,12 @@ use crate::Error;
 /// The firmware bus master on a SocketCAN interface.
 #[derive(clap::Args)]
 pub struct Args {
-    /// SocketCAN interface.
-    #[arg(long)]
-    pub bus: String,
-    /// Open a CAN FD socket.
-    #[arg(long)]
-    pub fd: bool,
-    /// Built-in scenario name or a TOML file.
-    #[arg(long, default_value = "paper-sim2")]
-    pub scenario: String,
-    /// Law (default: the scenario's first).
-    #[arg(long)]
-    pub law: Option<String>,
+    /// The interface, scenario, law and pace.
+    #[command(flatten)]
+    pub run: TwoProgramArgs,
     /// Output folder for control.json.
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Real time: one cycle per period of the wall clock (default: lockstep with `armbus sim`).
-    #[arg(long)]
-    pub realtime: bool,
-    /// Real-time run length, s (default: the scenario's duration).
-    #[arg(long)]
-    pub duration_s: Option<f64>,
     /// Write the real-time cycle statistics (JSON) here.
     #[arg(long)]
     pub stats: Option<PathBuf>,
@@ -52,12 +37,11 @@ impl Args {
     /// # Errors
     /// The scenario, the interface, the lockstep or the output files.
     pub fn run(self) -> Result<ExitCode, Error> {
-        let TwoProgram { scenario, law, chain, pace, mut bus } =
-            TwoProgram::prepare(&self.bus, self.fd, &self.scenario, self.law, self.realtime, self.duration_s)?;
+        let TwoProgram { scenario, law, chain, pace, mut bus } = TwoProgram::prepare(&self.run)?;
         let t0 = Instant::now();
         let o = ControlOptions {
             stats: self.stats,
-            fd: self.fd,
+            fd: self.run.fd,
             hold_cycles: self.hold_cycles,
             tamper: self.quirk.tamper(),
         };
@@ -70,7 +54,7 @@ impl Args {
         eprintln!(
             "armbus control: {}/{law} on {} done in {:.2} s",
             scenario.name,
-            self.bus,
+            self.run.bus,
             t0.elapsed().as_secs_f64()
         );
         print_json(&v);

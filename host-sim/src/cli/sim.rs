@@ -15,6 +15,20 @@ use crate::Error;
 /// The simulated drives and the arm on a SocketCAN interface.
 #[derive(clap::Args)]
 pub struct Args {
+    /// The interface, scenario, law and pace.
+    #[command(flatten)]
+    pub run: TwoProgramArgs,
+    /// Output folder.
+    #[arg(long, default_value = "armbus-out")]
+    pub out: PathBuf,
+    /// Largest RK4 step of the arm, µs (a real-time run on a slow machine may need more).
+    #[arg(long, default_value_t = 100)]
+    pub substep_us: u32,
+}
+
+/// The arguments both programs of a two-program run take.
+#[derive(clap::Args)]
+pub struct TwoProgramArgs {
     /// SocketCAN interface.
     #[arg(long)]
     pub bus: String,
@@ -27,18 +41,14 @@ pub struct Args {
     /// Law (default: the scenario's first).
     #[arg(long)]
     pub law: Option<String>,
-    /// Output folder.
-    #[arg(long, default_value = "armbus-out")]
-    pub out: PathBuf,
-    /// Real time, SYNC-driven (default: lockstep with `armbus control`).
+    /// Real time: the controller's cycle paced by the wall clock, the simulator SYNC-driven
+    /// (default: lockstep between `armbus sim` and `armbus control`).
     #[arg(long)]
     pub realtime: bool,
-    /// Simulated time to record, s (default: the scenario's duration).
+    /// Run length, s: simulated time to record, or the real-time run's length (default: the
+    /// scenario's duration).
     #[arg(long)]
     pub duration_s: Option<f64>,
-    /// Largest RK4 step of the arm, µs (a real-time run on a slow machine may need more).
-    #[arg(long, default_value_t = 100)]
-    pub substep_us: u32,
 }
 
 /// What both sides of a two-program run prepare: the scenario (with its duration), the law, the
@@ -53,14 +63,9 @@ pub(super) struct TwoProgram {
 
 impl TwoProgram {
     /// Loads and checks everything before the interface is opened.
-    pub fn prepare(
-        iface: &str,
-        fd: bool,
-        scenario: &str,
-        law_name: Option<String>,
-        realtime: bool,
-        duration_s: Option<f64>,
-    ) -> Result<Self, Error> {
+    pub fn prepare(a: &TwoProgramArgs) -> Result<Self, Error> {
+        let (iface, fd, realtime, duration_s) = (a.bus.as_str(), a.fd, a.realtime, a.duration_s);
+        let (scenario, law_name) = (a.scenario.as_str(), a.law.clone());
         let mut s = Scenario::load(scenario)?;
         if let Some(d) = duration_s {
             if !(d.is_finite() && d > 0.0) {
@@ -97,8 +102,7 @@ impl Args {
     /// # Errors
     /// The scenario, the interface, the lockstep or the output files.
     pub fn run(self) -> Result<ExitCode, Error> {
-        let TwoProgram { scenario, law, chain, pace, mut bus } =
-            TwoProgram::prepare(&self.bus, self.fd, &self.scenario, self.law, self.realtime, self.duration_s)?;
+        let TwoProgram { scenario, law, chain, pace, mut bus } = TwoProgram::prepare(&self.run)?;
         let t0 = Instant::now();
         let o = SimOptions { max_step_s: f64::from(self.substep_us.max(1)) * 1e-6 };
         let n = chain.len();
@@ -107,7 +111,12 @@ impl Args {
             simulate::<_>(&mut bus, &scenario, &chain, &law, &self.out, pace, o),
             Err(Error::Joints(n))
         )?;
-        eprintln!("armbus sim: {}/{law} on {} done in {:.2} s", scenario.name, self.bus, t0.elapsed().as_secs_f64());
+        eprintln!(
+            "armbus sim: {}/{law} on {} done in {:.2} s",
+            scenario.name,
+            self.run.bus,
+            t0.elapsed().as_secs_f64()
+        );
         Ok(ExitCode::SUCCESS)
     }
 }

@@ -241,7 +241,7 @@ impl MasterQuirk {
             MasterQuirk::NoGainCheck => config.gain_check = false,
             _ => {}
         }
-        let p = u64::from(config.period_us);
+        let p = config.period().clock_us();
         if self == MasterQuirk::SlowClock {
             p + p / 20
         } else {

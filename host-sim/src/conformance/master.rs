@@ -30,6 +30,7 @@ use armbus_protocol::params::{ParamId, ParamValue};
 use armbus_protocol::{BusKind, Layout, Message, NodeId, RawFrame, Target};
 
 use super::Check;
+use crate::bus::stats::quantile;
 use crate::bus::transport::{pair, ChannelEnd, Transport, TransportError, TransportStats};
 use crate::bus::twoproc::MasterTamper;
 use crate::formats::scenario::Scenario;
@@ -477,15 +478,6 @@ fn log_period(drives: &[SimDrive]) -> u64 {
         .unwrap_or(1000)
 }
 
-fn percentile(v: &mut [f64], q: f64) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let i = ((v.len() - 1) as f64 * q).round() as usize;
-    v.get(i).copied().unwrap_or(f64::NAN)
-}
-
 /// Runs the master rules: three sessions (`nominal`, `fault`, `gains`), each with a fresh master
 /// from `master`, the checker playing the drives on `bus`.
 ///
@@ -519,7 +511,7 @@ pub fn check_master<T: Transport>(
         s.windows(2).map(|w| (w[1] - w[0]).as_secs_f64() * 1e6).collect()
     };
     let count = intervals.len();
-    let median = percentile(&mut intervals, 0.5);
+    let median = quantile(&mut intervals, 0.5);
     let period_ok = count >= 10 && (median - t_period).abs() <= 0.01 * t_period;
     push(
         "cycle-period",
@@ -529,7 +521,7 @@ pub fn check_master<T: Transport>(
         format!("{count} operational intervals: median {median:.1} µs, control_period {t_period:.0} µs"),
     );
     let mut dev: Vec<f64> = intervals.iter().map(|x| (x - t_period).abs()).collect();
-    let p99 = percentile(&mut dev, 0.99);
+    let p99 = quantile(&mut dev, 0.99);
     let max_dev = dev.last().copied().unwrap_or(f64::NAN);
     let tol = o.jitter_us.unwrap_or(0.1 * t_period);
     push(

@@ -467,9 +467,14 @@ impl Scenario {
         self.control.delay_periods.unwrap_or(u8::from(self.bus.real_timing()))
     }
 
+    /// The control period.
+    pub fn period(&self) -> armbus_firmware::period::Period {
+        armbus_firmware::period::Period::from_us(self.control.period_us)
+    }
+
     /// Control period, s.
     pub fn period_s(&self) -> f64 {
-        f64::from(self.control.period_us) * 1e-6
+        self.period().seconds_f64()
     }
 
     /// The gains for N joints.

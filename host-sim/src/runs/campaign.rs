@@ -136,7 +136,7 @@ pub fn run(case: &Case) -> Result<Outcome, Error> {
     let layout = layout_for_kind(7, armbus_protocol::BusKind::Fd { brs: true })?;
     rig.sim.recorder = None;
     rig.bus.log = Some(Vec::new());
-    let period_us = u64::from(s.control.period_us);
+    let period_us = s.period().clock_us();
 
     let mut steps = 0;
     while rig.braked() {

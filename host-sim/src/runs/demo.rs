@@ -1,5 +1,5 @@
 //! `armbus demo`: a scenario's laws run with the firmware master, the simulated drives and the arm
-//! in one process on the ideal in-process bus (lockstep, the delay collapsed: [`Latch::EndOfPeriod`]).
+//! in one process on the ideal in-process bus (lockstep, the delay collapsed: [`crate::sim::drive::Latch::EndOfPeriod`]).
 //!
 //! Each run writes into `<out>/<scenario>/<law>/` (stable names, other tools read them):
 //!

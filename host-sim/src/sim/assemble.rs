@@ -214,8 +214,8 @@ pub fn configure_sim<const N: usize>(sim: &mut SimNode<N>, s: &Scenario, q0: SVe
     let forces = s.clone();
     sim.wrench = Box::new(move |t| wrench(&forces, t));
     sim.faults = FaultInjector::new(&s.faults, N);
-    let period_us = u64::from(s.control.period_us);
-    let cycles = (s.duration_s * 1e6 / period_us as f64).round() as u64;
+    let period_us = s.period().clock_us();
+    let cycles = s.period().cycles_in(s.duration_s);
     sim.recorder = Some(Recorder::new(period_us, cycles, q0));
 }
 

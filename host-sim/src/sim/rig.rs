@@ -135,7 +135,7 @@ impl<const N: usize> Rig<N> {
         let master = Master::new(layout, controller, reference, config)?;
         Ok(Self {
             master,
-            sim: SimNode::new(plant, options, u64::from(config.period_us)),
+            sim: SimNode::new(plant, options, config.period().clock_us()),
             bus: InProcessBus::new(BusMode::Ideal, N),
             port: MasterPort::default(),
         })

@@ -36,14 +36,13 @@ pub fn sim_summary<const N: usize>(
     sim: &SimNode<N>,
     bus: Option<&InProcessBus>,
 ) -> Value {
-    let period_us = u64::from(scenario.control.period_us);
     let last = rec.last;
     let v = |x: Option<Vec<f64>>| x.unwrap_or_default();
     let load = bus_load(scenario, N);
     json!({
         "scenario": scenario.name,
         "law": law_name,
-        "period_s": period_us as f64 * 1e-6,
+        "period_s": scenario.period_s(),
         "duration_s": scenario.duration_s,
         "joints": chain.joint_names,
         "bus": if scenario.bus.real_timing() {

@@ -3,34 +3,21 @@
 
 use super::view;
 use crate::bits::BitField;
+use crate::macros::code_enum;
 use crate::node::{FaultCode, NodeCommand, NodeState};
 use crate::Error;
 
-/// Why an emergency stop was sent.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-#[repr(u8)]
-pub enum StopReason {
-    /// An operator pressed the stop button.
-    Operator = 1,
-    /// The master detected a fault it cannot ride through.
-    MasterFault = 2,
-    /// A drive requested the stop.
-    DriveRequest = 3,
-    /// An external safety device.
-    External = 4,
-}
-
-impl StopReason {
-    /// Decodes the reason byte.
-    pub const fn from_raw(v: u8) -> Option<Self> {
-        match v {
-            1 => Some(StopReason::Operator),
-            2 => Some(StopReason::MasterFault),
-            3 => Some(StopReason::DriveRequest),
-            4 => Some(StopReason::External),
-            _ => None,
-        }
+code_enum! {
+    /// Why an emergency stop was sent.
+    pub enum StopReason: u8 {
+        /// An operator pressed the stop button.
+        Operator = 1,
+        /// The master detected a fault it cannot ride through.
+        MasterFault = 2,
+        /// A drive requested the stop.
+        DriveRequest = 3,
+        /// An external safety device.
+        External = 4,
     }
 }
 

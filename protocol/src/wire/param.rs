@@ -3,28 +3,17 @@
 
 use super::view;
 use crate::bits::BitField;
+use crate::macros::code_enum;
 use crate::params::ParamStatus;
 use crate::Error;
 
-/// Read or write.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-#[repr(u8)]
-pub enum ParamOp {
-    /// Read the parameter.
-    Read = 1,
-    /// Write the parameter.
-    Write = 2,
-}
-
-impl ParamOp {
-    /// Decodes the operation byte.
-    pub const fn from_raw(v: u8) -> Option<Self> {
-        match v {
-            1 => Some(ParamOp::Read),
-            2 => Some(ParamOp::Write),
-            _ => None,
-        }
+code_enum! {
+    /// Read or write.
+    pub enum ParamOp: u8 {
+        /// Read the parameter.
+        Read = 1,
+        /// Write the parameter.
+        Write = 2,
     }
 }
 

@@ -1,0 +1,104 @@
+//! The terms of the arm at one state that every law reads: kinematics, J, J̇q̇, M and its factor,
+//! C q̇ + g, Λ⁻¹ (assembled in place, once per step).
+
+use nalgebra::{RealField, SMatrix, SVector, Vector6};
+
+use crate::dynamics::{crba_in, nonlinear_effects_and_jdot_qd, TaskInertia};
+use crate::kinematics::{forward_kinematics, jacobian_in, Data};
+use crate::linalg::{default_tolerance, Cholesky, NotPositiveDefinite};
+use crate::model::Model;
+
+use super::*;
+
+/// Everything of the arm at one state that the laws read.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Terms<S: RealField + Copy, const N: usize> {
+    /// J, 6×N.
+    pub jacobian: SMatrix<S, 6, N>,
+    /// J̇ q̇.
+    pub jdot_qd: Vector6<S>,
+    /// M.
+    pub mass: SMatrix<S, N, N>,
+    /// Cholesky factor of M.
+    pub mass_chol: Cholesky<S, N>,
+    /// Λ⁻¹.
+    pub task: TaskInertia<S>,
+    /// C q̇ + g.
+    pub nle_nm: SVector<S, N>,
+    /// The regularisation μ added to M for its solves (0 unless M is near singular).
+    pub mass_damping: S,
+}
+
+impl<S: RealField + Copy, const N: usize> Terms<S, N> {
+    /// Kinematics and dynamics at `(q, q̇)`. With `robust`, a near-singular M is regularised
+    /// (see [`Robustness::mass_threshold`]); without, it is an error.
+    pub fn compute(
+        model: &Model<S, N>,
+        data: &mut Data<S, N>,
+        q: &SVector<S, N>,
+        qd: &SVector<S, N>,
+        robust: Option<&Robustness<S>>,
+    ) -> Result<Self, LawError> {
+        let mut terms = Self::zeroed();
+        terms.update(model, data, q, qd, robust)?;
+        Ok(terms)
+    }
+
+    /// All zeros: a place for [`Terms::update`] to fill.
+    pub fn zeroed() -> Self {
+        Self {
+            jacobian: SMatrix::zeros(),
+            jdot_qd: Vector6::zeros(),
+            mass: SMatrix::zeros(),
+            mass_chol: Cholesky::zeroed(),
+            task: TaskInertia::zeroed(),
+            nle_nm: SVector::zeros(),
+            mass_damping: S::zero(),
+        }
+    }
+
+    /// [`Terms::compute`] in place: every matrix is written where it stays (no copies of the
+    /// factors). On an error `self` is not a valid evaluation.
+    pub fn update(
+        &mut self,
+        model: &Model<S, N>,
+        data: &mut Data<S, N>,
+        q: &SVector<S, N>,
+        qd: &SVector<S, N>,
+        robust: Option<&Robustness<S>>,
+    ) -> Result<(), LawError> {
+        let refuse = |NotPositiveDefinite { pivot }| LawError::MassNotPositiveDefinite { pivot };
+        forward_kinematics(model, data, q);
+        jacobian_in(data, &mut self.jacobian);
+        crba_in(model, data, &mut self.mass);
+        let exact = self.mass_chol.factor(&self.mass, default_tolerance());
+        self.mass_damping = S::zero();
+        match robust {
+            None => exact.map_err(refuse)?,
+            Some(r) => {
+                let sigma = if exact.is_ok() {
+                    // Above the threshold the regularisation is zero, whichever bound says so.
+                    let quick = self.mass_chol.smallest_eigenvalue_quick_bound();
+                    if quick >= r.mass_threshold {
+                        quick
+                    } else {
+                        self.mass_chol.smallest_eigenvalue_bound()
+                    }
+                } else {
+                    S::zero()
+                };
+                let mu = r.mass_damping(sigma);
+                if mu > S::zero() {
+                    let regularised = self.mass + SMatrix::<S, N, N>::identity() * mu;
+                    self.mass_chol.factor(&regularised, default_tolerance()).map_err(refuse)?;
+                    self.mass_damping = mu;
+                } else {
+                    exact.map_err(refuse)?;
+                }
+            }
+        }
+        self.task.update(&self.mass_chol, &self.jacobian);
+        (self.nle_nm, self.jdot_qd) = nonlinear_effects_and_jdot_qd(model, data, qd);
+        Ok(())
+    }
+}

@@ -1,0 +1,179 @@
+//! Bring-up: every drive's configuration written and read back (`docs/protocol.md` §6.4), then
+//! the gain check and the enable (`Configure` and `Enable` of [`Master`]).
+
+use crate::stability::{check_gains_delayed, Verdict};
+use armbus_protocol::node::{NodeCommand, NodeState};
+use armbus_protocol::params::{ParamId, ParamStatus, ParamValue};
+use armbus_protocol::wire::param::{ParamOp, ParamRequestRepr};
+use armbus_protocol::{fixed::Real, Message, NodeId, Target};
+use nalgebra::RealField;
+
+use super::*;
+
+/// The parameters written to each drive at bring-up, in order.
+pub(super) const CONFIG_PARAMS: usize = 7;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct ConfigCursor {
+    pub(super) joint: usize,
+    pub(super) step: usize,
+    /// When the pending request was (at the latest) put on the bus.
+    pub(super) sent_at: Option<u64>,
+    /// The pending request has been through a [`Master::start_cycle`] (the latest it is flushed);
+    /// until then its timeout has not started.
+    pub(super) on_wire: bool,
+}
+
+impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
+    pub(super) fn config_param(&self, joint: usize, k: usize) -> (ParamId, ParamValue) {
+        let node_exp = Self::node(joint).map(|n| self.layout.torque_lsb_exp(n)).unwrap_or(-8);
+        let limit = self
+            .controller
+            .model
+            .joints
+            .get(joint)
+            .map(|j| j.torque_limit_nm.to_f64())
+            .unwrap_or(10.0)
+            .clamp(0.0, 10_000.0);
+        match k {
+            0 => (ParamId::JointCount, ParamValue::U32(N as u32)),
+            1 => (ParamId::BusMode, ParamValue::U32(self.layout.kind().param_value())),
+            2 => (ParamId::TorqueLsbExp, ParamValue::I32(i32::from(node_exp))),
+            3 => (ParamId::ControlPeriodUs, ParamValue::U32(self.config.period_us)),
+            4 => (ParamId::WatchdogCycles, ParamValue::U32(u32::from(self.config.watchdog_cycles))),
+            5 => (ParamId::TorqueLimit, ParamValue::F32(limit as f32)),
+            _ => (ParamId::CommandTiming, ParamValue::U32(u32::from(self.config.command_timing))),
+        }
+    }
+
+    pub(super) fn send_config_request(&mut self, now_us: u64) {
+        let c = self.cursor;
+        let Some(node) = Self::node(c.joint) else { return };
+        let (id, value) = self.config_param(c.joint, c.step % CONFIG_PARAMS);
+        let write = c.step < CONFIG_PARAMS;
+        let req = ParamRequestRepr {
+            op: if write { ParamOp::Write } else { ParamOp::Read },
+            index: id as u8,
+            value: if write { value.to_bits() } else { 0 },
+        };
+        self.queue(&Message::ParamRequest(node, req));
+        self.cursor.sent_at = Some(now_us);
+        self.cursor.on_wire = false;
+    }
+
+    pub(super) fn on_param_response(
+        &mut self,
+        now_us: u64,
+        n: NodeId,
+        op: ParamOp,
+        index: u8,
+        status: ParamStatus,
+        value: u32,
+    ) {
+        if self.phase != Phase::Configure || self.cursor.sent_at.is_none() {
+            self.diag.foreign_frames += 1;
+            return;
+        }
+        let c = self.cursor;
+        let (id, want) = self.config_param(c.joint, c.step % CONFIG_PARAMS);
+        let want_op = if c.step < CONFIG_PARAMS { ParamOp::Write } else { ParamOp::Read };
+        if usize::from(n.get()) != c.joint + 1 || index != id as u8 || op != want_op {
+            self.diag.foreign_frames += 1;
+            return;
+        }
+        if status != ParamStatus::Ok || value != want.to_bits() {
+            self.safe_stop(StopReason::ConfigFailed { node: n.get(), index });
+            return;
+        }
+        self.cursor.step += 1;
+        self.cursor.sent_at = None;
+        if self.cursor.step == 2 * CONFIG_PARAMS {
+            self.cursor.step = 0;
+            self.cursor.joint += 1;
+        }
+        if self.cursor.joint == N {
+            rt_log!(info, "drives configured and read back: enabling", "drives configured and read back: enabling");
+            self.phase = Phase::Enable;
+        } else {
+            self.send_config_request(now_us);
+        }
+    }
+
+    /// Takes the replies of an enabling cycle: no torque is commanded yet, so a missing reply is
+    /// counted and waited for (up to `enable_timeout_cycles`), not a stop. `true` once every drive
+    /// has answered at least once.
+    pub(super) fn take_enable_replies(&mut self) -> bool {
+        for j in 0..N {
+            let reply = self.reply.get(j).copied().flatten();
+            let (Some(valid), Some(have)) = (self.last_valid.get_mut(j), self.have_valid.get_mut(j)) else {
+                continue;
+            };
+            match reply {
+                Some(r) => {
+                    *valid = r;
+                    *have = true;
+                }
+                None => self.diag.missing_replies += 1,
+            }
+        }
+        self.have_valid.iter().all(|h| *h)
+    }
+
+    pub(super) fn end_enable_cycle(&mut self) {
+        if !self.take_enable_replies() {
+            self.enable_timeout_tick();
+            return;
+        }
+        let all_pre = self.drive_state.iter().all(|s| *s == NodeState::PreOperational);
+        let all_op = self.drive_state.iter().all(|s| *s == NodeState::Operational);
+        if all_op && self.enable_sent {
+            rt_log!(info, "all drives operational", "all drives operational");
+            self.phase = Phase::Operational;
+            self.end_operational_cycle();
+            return;
+        }
+        if !self.enable_sent && all_pre {
+            let m = self.measured();
+            if self.config.gain_check {
+                let c = &self.controller;
+                let period: S = self.config.period().seconds();
+                let ok = matches!(
+                    check_gains_delayed(&c.model, &c.law, &c.gains, period, self.config.command_delay_periods > 0, [&m.q_rad]),
+                    Ok(r) if r.verdict == Verdict::Stable
+                );
+                if !ok {
+                    self.safe_stop(StopReason::GainCheck);
+                    return;
+                }
+            }
+            // The law once at the measured state before the drives are enabled: an error here (M
+            // not positive definite, a non-finite result) would stop the first operational cycle,
+            // so it refuses the enable instead. On a host it also brings the law's code and data
+            // into memory before the first cycle that has a deadline (an emulated or loaded
+            // machine otherwise stalls that cycle on the page faults).
+            if let Err(e) = self.controller.step_in(&mut self.data, &mut self.terms, &m, &self.reference) {
+                self.safe_stop(StopReason::Law(e));
+                return;
+            }
+            self.queue(&Message::NodeCommand(Target::All, NodeCommand::Enable));
+            self.enable_sent = true;
+            // The timeout now counts the wait for every drive to report operational.
+            self.enable_cycles = 0;
+            return;
+        }
+        self.enable_timeout_tick();
+    }
+
+    pub(super) fn enable_timeout_tick(&mut self) {
+        self.enable_cycles = self.enable_cycles.saturating_add(1);
+        if self.enable_cycles > self.config.enable_timeout_cycles {
+            let mut missing = 0;
+            for (j, s) in self.drive_state.iter().enumerate() {
+                if *s != NodeState::Operational {
+                    missing |= bit(j);
+                }
+            }
+            self.safe_stop(StopReason::EnableTimeout { missing });
+        }
+    }
+}

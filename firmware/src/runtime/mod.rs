@@ -1,0 +1,344 @@
+//! The bus master: bring-up, the operational cycle, anomaly handling and the safe stop
+//! (`docs/protocol.md` §3, §6.4; `docs/runtime.md`).
+//!
+//! ```text
+//! WaitBoot ──all heartbeats──► Configure ──written and read back──► Enable ──all operational──► Operational
+//!    │ timeout                    │ refused / timeout                 │ gain check fails / timeout     │ anomaly
+//!    └───────────► Failed ◄───────┘                                   └──────────► SafeStop ◄──────────┘
+//! ```
+//!
+//! Each control period the platform calls [`Master::start_cycle`] (queue the cycle frame with the
+//! counter and the torques computed last cycle), feeds every received frame to
+//! [`Master::handle_frame`], and at the deadline (`T − compute`) calls [`Master::end_cycle`]: the
+//! N replies are checked, the law runs, and the torques for the next cycle are encoded.
+//! [`Master::flush`] moves queued frames to the controller, honouring a displaced frame.
+//!
+//! A missing, late, corrupt or stale reply is replaced by the joint's last valid state for at most
+//! `hold_cycles` (default 1) consecutive cycles; beyond that, and on a drive fault or a drive that
+//! left operational, an emergency stop, a law error (non-finite input or result, M not positive
+//! definite), a joint outside its position or velocity limits, or a gain check that fails before
+//! enabling, the master commands `go_safe` to every drive and keeps cycling with zero torques so the
+//! drives' safe behaviour brakes the arm while their replies are still watched. Nothing on this path
+//! panics or allocates; every anomaly is counted in [`Diagnostics`].
+
+mod bringup;
+mod cycle;
+mod diagnostics;
+
+pub use diagnostics::Diagnostics;
+
+use armbus_protocol::node::{FaultCode, NodeCommand, NodeState};
+use armbus_protocol::{fixed::Real, Layout, Message, NodeId, RawFrame, Target, MAX_NODES};
+use heapless::Deque;
+use nalgebra::RealField;
+
+use crate::bus::CanBus;
+use crate::kinematics::Data;
+use crate::law::{Command, Controller, LawError, Reference, Terms};
+use crate::period::Period;
+
+use bringup::{ConfigCursor, CONFIG_PARAMS};
+
+/// Settings of the runtime.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct RuntimeConfig {
+    /// Control period, µs (written to every drive).
+    pub period_us: u32,
+    /// Cycles a joint's last valid state may stand in for a missing reply (default 1).
+    pub hold_cycles: u8,
+    /// Time allowed for every drive's boot heartbeat, µs.
+    pub boot_timeout_us: u64,
+    /// Time allowed for one parameter response, µs (protocol: 10 ms), counted from the first
+    /// [`Master::start_cycle`] after the request was queued (the latest the platform flushes it).
+    pub param_timeout_us: u64,
+    /// Drive watchdog, cycles (written to every drive).
+    pub watchdog_cycles: u8,
+    /// 0: drives apply a command on receipt; 1: at the next SYNC (written to every drive).
+    pub command_timing: u8,
+    /// Cycles allowed between `enable` and every drive reporting operational.
+    pub enable_timeout_cycles: u8,
+    /// Run the gain check at the measured pose before enabling, and refuse to enable if it fails.
+    pub gain_check: bool,
+    /// Periods from a state sample to its command taking effect, as the gain check models it: 1 on
+    /// a real bus (§3.3), 0 in the lockstep simulator that collapses the delay.
+    pub command_delay_periods: u8,
+}
+
+impl RuntimeConfig {
+    /// The control period.
+    pub const fn period(&self) -> Period {
+        Period::from_us(self.period_us)
+    }
+}
+
+impl Default for RuntimeConfig {
+    fn default() -> Self {
+        Self {
+            period_us: 1000,
+            hold_cycles: 1,
+            boot_timeout_us: 1_000_000,
+            param_timeout_us: 10_000,
+            watchdog_cycles: 3,
+            command_timing: 0,
+            enable_timeout_cycles: 10,
+            gain_check: true,
+            command_delay_periods: 1,
+        }
+    }
+}
+
+/// Where the master is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Phase {
+    /// Waiting for every drive's heartbeat.
+    WaitBoot,
+    /// Writing and reading back the drives' parameters.
+    Configure,
+    /// Cycling with zero torques; `enable` sent once every drive answers.
+    Enable,
+    /// The law commands the torques.
+    Operational,
+    /// Drives commanded to their safe state; cycling with zero torques.
+    SafeStop,
+    /// Bring-up failed before any torque; nothing is sent.
+    Failed,
+}
+
+/// Why the master stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum StopReason {
+    /// These drives (bit `j−1` for node `j`) sent no heartbeat in time.
+    BootTimeout {
+        /// Missing drives.
+        missing: u32,
+    },
+    /// A parameter write was refused, read back different, or not answered.
+    ConfigFailed {
+        /// The drive.
+        node: u8,
+        /// The parameter index.
+        index: u8,
+    },
+    /// These drives did not reach operational after `enable`.
+    EnableTimeout {
+        /// Drives not operational.
+        missing: u32,
+    },
+    /// The gain check failed at the measured pose: not enabled.
+    GainCheck,
+    /// A drive's reply was missing, late, corrupt or stale beyond `hold_cycles`.
+    MissingReply {
+        /// The drive.
+        node: u8,
+    },
+    /// A drive reported a fault or left operational.
+    DriveFault {
+        /// The drive.
+        node: u8,
+        /// Its fault code (`None` if it only changed state).
+        code: FaultCode,
+    },
+    /// An emergency stop frame was seen.
+    EmergencyStop,
+    /// The law produced no torque.
+    Law(LawError),
+    /// A joint left its position or velocity limits.
+    Limit {
+        /// Joint index (0-based).
+        joint: u8,
+    },
+    /// [`Master::request_stop`].
+    Requested,
+    /// [`Master::bus_off`]: the platform's CAN controller went bus-off.
+    BusOff,
+}
+
+/// The bus master for N joints.
+#[derive(Debug)]
+pub struct Master<S: RealField + Copy + Real, const N: usize> {
+    layout: Layout,
+    config: RuntimeConfig,
+    controller: Controller<S, N>,
+    reference: Reference<S, N>,
+    data: Data<S, N>,
+    /// The law's workspace (kept so that a step neither clears nor copies it).
+    terms: Terms<S, N>,
+    phase: Phase,
+    stop: Option<StopReason>,
+    started_at: Option<u64>,
+    counter: u8,
+    cycling: bool,
+    cycle_open: bool,
+    torque_raw: [i16; N],
+    reply: [Option<(S, S)>; N],
+    last_valid: [(S, S); N],
+    have_valid: [bool; N],
+    held: [u8; N],
+    drive_state: [NodeState; N],
+    booted: u32,
+    cursor: ConfigCursor,
+    enable_sent: bool,
+    enable_cycles: u8,
+    outbox: Deque<RawFrame, 32>,
+    diag: Diagnostics,
+    last_command: Option<Command<S, N>>,
+}
+
+fn bit(j: usize) -> u32 {
+    1u32 << (j & 31)
+}
+
+impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
+    /// A master for `layout` (which must have N joints) running `controller` towards `reference`.
+    ///
+    /// # Errors
+    /// [`armbus_protocol::Error::BadLayout`] when the layout's joint count is not N.
+    pub fn new(
+        layout: Layout,
+        controller: Controller<S, N>,
+        reference: Reference<S, N>,
+        config: RuntimeConfig,
+    ) -> Result<Self, armbus_protocol::Error> {
+        if layout.joints() != N || N > MAX_NODES {
+            return Err(armbus_protocol::Error::BadLayout);
+        }
+        Ok(Self {
+            layout,
+            config,
+            controller,
+            reference,
+            data: Data::default(),
+            terms: Terms::zeroed(),
+            phase: Phase::WaitBoot,
+            stop: None,
+            started_at: None,
+            counter: 0,
+            cycling: false,
+            cycle_open: false,
+            torque_raw: [0; N],
+            reply: [None; N],
+            last_valid: [(S::zero(), S::zero()); N],
+            have_valid: [false; N],
+            held: [0; N],
+            drive_state: [NodeState::Boot; N],
+            booted: 0,
+            cursor: ConfigCursor { joint: 0, step: 0, sent_at: None, on_wire: false },
+            enable_sent: false,
+            enable_cycles: 0,
+            outbox: Deque::new(),
+            diag: Diagnostics::default(),
+            last_command: None,
+        })
+    }
+
+    /// The phase.
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// Why the master stopped, if it did.
+    pub fn stop_reason(&self) -> Option<StopReason> {
+        self.stop
+    }
+
+    /// The anomaly counters.
+    pub fn diagnostics(&self) -> Diagnostics {
+        self.diag
+    }
+
+    /// The last command the law produced.
+    pub fn last_command(&self) -> Option<&Command<S, N>> {
+        self.last_command.as_ref()
+    }
+
+    /// The counter of the current cycle.
+    pub fn counter(&self) -> u8 {
+        self.counter
+    }
+
+    /// The references (to change them between cycles, e.g. along a trajectory).
+    pub fn reference_mut(&mut self) -> &mut Reference<S, N> {
+        &mut self.reference
+    }
+
+    /// The joint states the law used last (held or received), rad and rad/s.
+    pub fn joint_states(&self) -> [(S, S); N] {
+        self.last_valid
+    }
+
+    /// State replies accepted so far in the open cycle (a host loop may run the law as soon as all
+    /// N are in instead of waiting for the deadline).
+    pub fn replies_received(&self) -> usize {
+        self.reply.iter().filter(|r| r.is_some()).count()
+    }
+
+    /// Asks for a safe stop (e.g. from an operator input).
+    pub fn request_stop(&mut self) {
+        self.safe_stop(StopReason::Requested);
+    }
+
+    /// The platform's CAN controller reported bus-off: a safe stop. Nothing the master sends gets
+    /// out until the controller is back on the bus (its automatic recovery after 128 × 11
+    /// recessive bits, or a restart); the drives' watchdogs stop them meanwhile, and the queued
+    /// `go_safe` and the zero-torque cycles go out once it is back. The master never resumes
+    /// torque by itself after a bus-off.
+    pub fn bus_off(&mut self) {
+        self.safe_stop(StopReason::BusOff);
+    }
+
+    fn node(j: usize) -> Option<NodeId> {
+        NodeId::new(u8::try_from(j + 1).ok()?)
+    }
+
+    fn queue(&mut self, msg: &Message) {
+        match msg.to_raw(&self.layout) {
+            Ok(f) => {
+                if self.outbox.push_back(f).is_err() {
+                    self.diag.tx_dropped += 1;
+                }
+            }
+            Err(_) => self.diag.tx_dropped += 1,
+        }
+    }
+
+    fn safe_stop(&mut self, reason: StopReason) {
+        if matches!(self.phase, Phase::SafeStop | Phase::Failed) {
+            return;
+        }
+        rt_log!(warn, "safe stop: {} (cycle {})", "safe stop: {:?} (cycle {})", reason, self.diag.cycles);
+        self.stop = Some(reason);
+        self.torque_raw = [0; N];
+        if self.cycling {
+            self.phase = Phase::SafeStop;
+            self.queue(&Message::NodeCommand(Target::All, NodeCommand::GoSafe));
+        } else {
+            self.phase = Phase::Failed;
+        }
+    }
+
+    /// Moves queued frames to the controller. A displaced frame goes back to the front of the
+    /// queue, so a frame of lower priority never holds up one of higher priority.
+    pub fn flush(&mut self, bus: &mut impl CanBus) {
+        while let Some(f) = self.outbox.pop_front() {
+            match bus.transmit(&f) {
+                Ok(None) => {}
+                Ok(Some(displaced)) => {
+                    self.diag.tx_displaced += 1;
+                    if self.outbox.push_front(displaced).is_err() {
+                        self.diag.tx_dropped += 1;
+                    }
+                }
+                Err(nb::Error::WouldBlock) => {
+                    if self.outbox.push_front(f).is_err() {
+                        self.diag.tx_dropped += 1;
+                    }
+                    return;
+                }
+                Err(nb::Error::Other(_)) => self.diag.tx_errors += 1,
+            }
+        }
+    }
+}
