@@ -113,40 +113,24 @@ impl std::error::Error for Error {
     }
 }
 
-impl From<ScenarioError> for Error {
-    fn from(e: ScenarioError) -> Self {
-        Self::Scenario(e)
-    }
+/// `?` turns each layer's own error into its variant.
+macro_rules! from_layer {
+    ($($source:ty => $variant:ident),+ $(,)?) => {
+        $(impl From<$source> for Error {
+            fn from(e: $source) -> Self {
+                Self::$variant(e)
+            }
+        })+
+    };
 }
 
-impl From<UrdfError> for Error {
-    fn from(e: UrdfError) -> Self {
-        Self::Urdf(e)
-    }
-}
-
-impl From<TransportError> for Error {
-    fn from(e: TransportError) -> Self {
-        Self::Transport(e)
-    }
-}
-
-impl From<LockstepError> for Error {
-    fn from(e: LockstepError) -> Self {
-        Self::Lockstep(e)
-    }
-}
-
-impl From<PlantError> for Error {
-    fn from(e: PlantError) -> Self {
-        Self::Plant(e)
-    }
-}
-
-impl From<armbus_protocol::Error> for Error {
-    fn from(e: armbus_protocol::Error) -> Self {
-        Self::Protocol(e)
-    }
+from_layer! {
+    ScenarioError => Scenario,
+    UrdfError => Urdf,
+    TransportError => Transport,
+    LockstepError => Lockstep,
+    PlantError => Plant,
+    armbus_protocol::Error => Protocol,
 }
 
 /// `Result` with [`Error`].

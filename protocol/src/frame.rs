@@ -296,32 +296,17 @@ impl Message {
                 }
                 layout.cycle_frame_len(k)
             }
-            Message::State(n, _) => {
-                node_ok(n)?;
-                StateFrame::<&[u8]>::LEN
-            }
-            Message::Fault(n, _) => {
-                node_ok(n)?;
-                FaultFrame::<&[u8]>::LEN
-            }
+            Message::State(n, _) => node_ok(n).map(|()| StateFrame::<&[u8]>::LEN)?,
+            Message::Fault(n, _) => node_ok(n).map(|()| FaultFrame::<&[u8]>::LEN)?,
             Message::NodeCommand(t, _) => {
                 if let Target::Node(n) = t {
                     node_ok(n)?;
                 }
                 NodeCommandFrame::<&[u8]>::LEN
             }
-            Message::ParamRequest(n, _) => {
-                node_ok(n)?;
-                ParamRequestFrame::<&[u8]>::LEN
-            }
-            Message::ParamResponse(n, _) => {
-                node_ok(n)?;
-                ParamResponseFrame::<&[u8]>::LEN
-            }
-            Message::Heartbeat(n, _) => {
-                node_ok(n)?;
-                HeartbeatFrame::<&[u8]>::LEN
-            }
+            Message::ParamRequest(n, _) => node_ok(n).map(|()| ParamRequestFrame::<&[u8]>::LEN)?,
+            Message::ParamResponse(n, _) => node_ok(n).map(|()| ParamResponseFrame::<&[u8]>::LEN)?,
+            Message::Heartbeat(n, _) => node_ok(n).map(|()| HeartbeatFrame::<&[u8]>::LEN)?,
         })
     }
 

@@ -38,83 +38,70 @@ pub struct Cli {
     pub command: Command,
 }
 
-/// The subcommands.
-#[derive(Subcommand)]
-pub enum Command {
+/// The subcommands: `Variant(module)` runs `module::Args::run`, named `module` on the command line.
+macro_rules! subcommands {
+    ($( $(#[$doc:meta])* $variant:ident($module:ident), )+) => {
+        /// The subcommands.
+        #[derive(Subcommand)]
+        pub enum Command {
+            $( $(#[$doc])* $variant($module::Args), )+
+        }
+
+        impl Command {
+            /// The subcommand's name, as typed.
+            pub const fn name(&self) -> &'static str {
+                match self {
+                    $( Self::$variant(_) => stringify!($module), )+
+                }
+            }
+
+            /// Runs the subcommand: its exit code, or its error printed with exit code 2.
+            pub fn run(self) -> ExitCode {
+                let name = self.name();
+                let r = match self {
+                    $( Self::$variant(a) => a.run(), )+
+                };
+                r.unwrap_or_else(|e| {
+                    eprintln!("armbus {name}: {e}");
+                    ExitCode::from(2)
+                })
+            }
+        }
+    };
+}
+
+subcommands! {
     /// Bus budget: each frame's bits and duration, load, worst-case response times, verdict.
-    Budget(budget::Args),
+    Budget(budget),
     /// Run scenarios with the firmware controller, simulated drives and the arm in one process;
     /// with no arguments the paper's two simulations. Writes `<out>/<scenario>/<law>/`.
-    Demo(demo::Args),
+    Demo(demo),
     /// The simulated drives and the arm on a SocketCAN interface (`vcan0`, `can0`), serving
     /// `armbus control` (or your own master). Writes `<out>/<scenario>/<law>/{trajectory.csv,sim.json}`.
-    Sim(sim::Args),
+    Sim(sim),
     /// The firmware bus master on a SocketCAN interface, against `armbus sim` or real drives.
-    Control(control::Args),
+    Control(control),
     /// The fault campaign: every fault class injected into a bus-rate run; prints the table of
     /// docs/faults.md (detection, state reached, largest torque, non-finite torques, recovery).
-    Faults(faults::Args),
+    Faults(faults),
     /// Random frames (seeded) into every decoder and into a running master and drives; counts
     /// panics, re-encode mismatches and bad torques on the bus.
-    Fuzz(fuzz::Args),
+    Fuzz(fuzz),
     /// A long run at bus rate (bus-fd-1khz) under random wrench disturbances: divergence,
     /// spurious faults, energy, wall time.
-    Soak(soak::Args),
+    Soak(soak),
     /// Protocol conformance of a drive or a master: pass/fail per rule with the section of
     /// docs/protocol.md it checks (exit 1 on a failure). `--serve` instead puts the simulated drive
     /// on the bus (optionally broken by `--quirk`, to see the suite fail).
-    Conformance(conformance::Args),
+    Conformance(conformance),
     /// Decode a candump log (`candump -L`, or a demo's bus.log; `-` for standard input).
-    Decode(decode::Args),
+    Decode(decode),
     /// Kinematics and dynamics of an arm at one state: tip pose, M, C q̇, g, J, J̇q̇, Λ.
-    Dynamics(dynamics::Args),
+    Dynamics(dynamics),
     /// Gain check: is the sampled loop of a scenario's laws, gains and period stable?
-    Gains(gains::Args),
+    Gains(gains),
     /// Print the DBC file of the bus (the committed docs/armbus.dbc is its output for the default arm).
-    Dbc(dbc::Args),
-}
-
-impl Command {
-    /// The subcommand's name, as typed.
-    pub const fn name(&self) -> &'static str {
-        match self {
-            Self::Budget(_) => "budget",
-            Self::Demo(_) => "demo",
-            Self::Sim(_) => "sim",
-            Self::Control(_) => "control",
-            Self::Faults(_) => "faults",
-            Self::Fuzz(_) => "fuzz",
-            Self::Soak(_) => "soak",
-            Self::Conformance(_) => "conformance",
-            Self::Decode(_) => "decode",
-            Self::Dynamics(_) => "dynamics",
-            Self::Gains(_) => "gains",
-            Self::Dbc(_) => "dbc",
-        }
-    }
-
-    /// Runs the subcommand: its exit code, or its error printed with exit code 2.
-    pub fn run(self) -> ExitCode {
-        let name = self.name();
-        let r = match self {
-            Self::Budget(a) => a.run(),
-            Self::Demo(a) => a.run(),
-            Self::Sim(a) => a.run(),
-            Self::Control(a) => a.run(),
-            Self::Faults(a) => a.run(),
-            Self::Fuzz(a) => a.run(),
-            Self::Soak(a) => a.run(),
-            Self::Conformance(a) => a.run(),
-            Self::Decode(a) => a.run(),
-            Self::Dynamics(a) => a.run(),
-            Self::Gains(a) => a.run(),
-            Self::Dbc(a) => a.run(),
-        };
-        r.unwrap_or_else(|e| {
-            eprintln!("armbus {name}: {e}");
-            ExitCode::from(2)
-        })
-    }
+    Dbc(dbc),
 }
 
 /// A bus kind on the command line.

@@ -255,7 +255,7 @@ pub fn run_all(iface: &str) -> Result<Vec<Row>, Error> {
 pub fn table(iface: &str, rows: &[Row]) -> String {
     let mut s = format!(
         "# Bus errors on SocketCAN\n\nProduced by `armbus faults --socketcan {iface} --out docs/faults-socketcan.md` \
-         (in CI: `tests/vcan/run.sh`, on `vcan0` in a VM; definitions in `host-sim/src/buserrors.rs`). Each row is one \
+         (in CI: `tests/vcan/run.sh`, on `vcan0` in a VM; definitions in `host-sim/src/runs/buserrors.rs`). Each row is one \
          run of `{SCENARIO}` (Gauss law, 100 Hz, classic CAN, a 5 N push from 0.5 s) for {} s of simulated time, in \
          lockstep (`armbus sim` and `armbus control`'s pacing, so that the outcome does not depend on an emulated \
          machine's timing): the firmware master, the seven simulated drives and the arm, a monitor and an injector, \

@@ -312,7 +312,7 @@ pub fn write_doc(path: &std::path::Path, table: &str) -> Result<(), Error> {
          1 kHz, CAN FD 1/5 Mbit/s on the timed in-process bus, firmware master, seven simulated drives, \
          the arm), the fault from {ONSET_S} s after the first operational cycle (0.5 s long for the \
          rate faults, the babbler and the stale counter; to the end for the others), {RUN_S} s in all. \
-         Seeded (seed 20261213): the same table every time. Definitions in `host-sim/src/campaign.rs`; \
+         Seeded (seed 20261213): the same table every time. Definitions in `host-sim/src/runs/campaign.rs`; \
          the runtime's reactions in `docs/runtime.md`.\n\n{table}"
     );
     std::fs::write(path, text).map_err(|e| Error::run(format!("{}: {e}", path.display())))

@@ -30,40 +30,20 @@ pub const MAX_JOINTS: usize = 12;
 /// for a function generic over its transport first).
 #[macro_export]
 macro_rules! with_joints {
-    ($n:expr, $f:ident ( $($args:expr),* ), $otherwise:expr) => {
+    ($n:expr, $f:ident :: <_> $args:tt, $otherwise:expr) => {
+        $crate::with_joints!(@arms $n, $otherwise, [1 2 3 4 5 6 7 8 9 10 11 12], $f, [_], $args)
+    };
+    ($n:expr, $f:ident $args:tt, $otherwise:expr) => {
+        $crate::with_joints!(@arms $n, $otherwise, [1 2 3 4 5 6 7 8 9 10 11 12], $f, [], $args)
+    };
+    (@arms $n:expr, $otherwise:expr, [$($k:literal)+], $f:ident, $g:tt, $args:tt) => {
         match $n {
-            1 => $f::<1>($($args),*),
-            2 => $f::<2>($($args),*),
-            3 => $f::<3>($($args),*),
-            4 => $f::<4>($($args),*),
-            5 => $f::<5>($($args),*),
-            6 => $f::<6>($($args),*),
-            7 => $f::<7>($($args),*),
-            8 => $f::<8>($($args),*),
-            9 => $f::<9>($($args),*),
-            10 => $f::<10>($($args),*),
-            11 => $f::<11>($($args),*),
-            12 => $f::<12>($($args),*),
+            $($k => $crate::with_joints!(@call $k, $f, $g, $args),)+
             _ => $otherwise,
         }
     };
-    ($n:expr, $f:ident :: <_> ( $($args:expr),* ), $otherwise:expr) => {
-        match $n {
-            1 => $f::<_, 1>($($args),*),
-            2 => $f::<_, 2>($($args),*),
-            3 => $f::<_, 3>($($args),*),
-            4 => $f::<_, 4>($($args),*),
-            5 => $f::<_, 5>($($args),*),
-            6 => $f::<_, 6>($($args),*),
-            7 => $f::<_, 7>($($args),*),
-            8 => $f::<_, 8>($($args),*),
-            9 => $f::<_, 9>($($args),*),
-            10 => $f::<_, 10>($($args),*),
-            11 => $f::<_, 11>($($args),*),
-            12 => $f::<_, 12>($($args),*),
-            _ => $otherwise,
-        }
-    };
+    (@call $k:literal, $f:ident, [_], ($($args:expr),*)) => { $f::<_, $k>($($args),*) };
+    (@call $k:literal, $f:ident, [], ($($args:expr),*)) => { $f::<$k>($($args),*) };
 }
 
 /// The built-in arm as a [`Chain`].

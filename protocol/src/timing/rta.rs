@@ -47,52 +47,46 @@ fn ceil_div(a: u64, b: u64) -> u64 {
     }
 }
 
+/// The least fixed point of `x = f(x)` from `start`, iterated (every `f` here is monotone); `None`
+/// past `limit_ns` or [`MAX_ITER`] iterations.
+fn fixed_point(start: u64, limit_ns: u64, f: impl Fn(u64) -> u64) -> Option<u64> {
+    let mut x = start;
+    for _ in 0..=MAX_ITER {
+        let next = f(x);
+        if next == x {
+            return Some(x);
+        }
+        if next > limit_ns {
+            return None;
+        }
+        x = next;
+    }
+    None
+}
+
+/// Interference of `streams` matching `which` in a window of `w` ns (each with its release jitter,
+/// plus `extra_ns` of blocking slack): `Σ ⌈(w + J_k + extra) / T_k⌉ C_k`, saturating.
+fn interference(streams: &[Stream], which: impl Fn(&Stream) -> bool, w: u64, extra_ns: u64) -> u64 {
+    streams
+        .iter()
+        .filter(|k| which(k))
+        .map(|k| ceil_div(w.saturating_add(k.j_ns).saturating_add(extra_ns), k.t_ns).saturating_mul(k.c_ns))
+        .fold(0u64, u64::saturating_add)
+}
+
 /// Worst-case response time of stream `m` among `streams`.
 pub fn response_time(streams: &[Stream], m: &Stream, tau_bit_ns: u64, limit_ns: u64) -> Option<u64> {
     let lp = |k: &Stream| k.id > m.id;
     let hp = |k: &Stream| k.id < m.id;
     let b = streams.iter().filter(|k| lp(k)).map(|k| k.c_ns).max().unwrap_or(0);
     // Level-m busy period (streams of equal identifier count as m itself).
-    let mut t = m.c_ns;
-    let mut iter = 0;
-    loop {
-        let next = b + streams
-            .iter()
-            .filter(|k| !lp(k))
-            .map(|k| ceil_div(t + k.j_ns, k.t_ns).saturating_mul(k.c_ns))
-            .fold(0u64, u64::saturating_add);
-        if next == t {
-            break;
-        }
-        t = next;
-        iter += 1;
-        if t > limit_ns || iter > MAX_ITER {
-            return None;
-        }
-    }
-    let q_max = ceil_div(t + m.j_ns, m.t_ns).max(1);
+    let t = fixed_point(m.c_ns, limit_ns, |t| b.saturating_add(interference(streams, |k| !lp(k), t, 0)))?;
+    let q_max = ceil_div(t.saturating_add(m.j_ns), m.t_ns).max(1);
     let mut r_max = 0u64;
     for q in 0..q_max {
         let base = b.saturating_add(q.saturating_mul(m.c_ns));
-        let mut w = base;
-        let mut iter = 0;
-        loop {
-            let next = base
-                + streams
-                    .iter()
-                    .filter(|k| hp(k))
-                    .map(|k| ceil_div(w + k.j_ns + tau_bit_ns, k.t_ns).saturating_mul(k.c_ns))
-                    .fold(0u64, u64::saturating_add);
-            if next == w {
-                break;
-            }
-            w = next;
-            iter += 1;
-            if w > limit_ns || iter > MAX_ITER {
-                return None;
-            }
-        }
-        let r = (m.j_ns + w + m.c_ns).saturating_sub(q.saturating_mul(m.t_ns));
+        let w = fixed_point(base, limit_ns, |w| base.saturating_add(interference(streams, hp, w, tau_bit_ns)))?;
+        let r = m.j_ns.saturating_add(w).saturating_add(m.c_ns).saturating_sub(q.saturating_mul(m.t_ns));
         r_max = r_max.max(r);
     }
     Some(r_max)
