@@ -5,9 +5,9 @@
 //! `cargo bench -p armbus-sim --bench paper_sim2`
 
 use armbus_sim::formats::scenario::Scenario;
-use armbus_sim::sim::assemble::builtin_chain;
-use armbus_sim::sim::assemble::rig_for;
-use armbus_sim::sim::rig::Rig;
+use armbus_sim::rig::assemble::builtin_chain;
+use armbus_sim::rig::assemble::rig_for;
+use armbus_sim::rig::Rig;
 use criterion::{criterion_group, criterion_main, Criterion};
 
 fn run(s: &Scenario, law: &str) -> u64 {

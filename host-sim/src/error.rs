@@ -93,7 +93,7 @@ impl fmt::Display for Error {
             Self::Protocol(e) => write!(f, "{e}"),
             Self::Invalid { what, reason } => write!(f, "{what}: {reason}"),
             Self::Joints(n) => {
-                write!(f, "{n} joints: 1..={} are supported", crate::sim::assemble::MAX_JOINTS)
+                write!(f, "{n} joints: 1..={} are supported", crate::MAX_JOINTS)
             }
             Self::Run(s) | Self::Figure(s) => f.write_str(s),
             Self::Context { context, source } => write!(f, "{context}: {source}"),

@@ -8,12 +8,14 @@
 //!
 //! * [`cli`]: one file per subcommand (its arguments and its `run`); `main.rs` only parses and
 //!   dispatches. Reads flags, calls the wings below, prints, returns the exit code.
-//! * [`formats`]: what is read and written: scenario files (and the built-in scenarios), URDF,
-//!   candump logs, the CSV's fixed-point text, figures. Text in, typed values out.
-//! * [`sim`]: the simulated side: the plant, the drives, the simulator node, the in-process rig,
-//!   and [`sim::assemble`], where a scenario becomes a rig.
-//! * [`bus`]: how frames travel: the in-process bus with fault injection, the transports
-//!   (in-process pair, SocketCAN), lockstep and real time, `armbus sim` / `armbus control`.
+//! * [`formats`]: what is read and written: scenario files (and the built-in scenarios), fault
+//!   tables, URDF, candump logs, the lockstep markers, the CSV's fixed-point text, figures. Text in, typed values out.
+//! * [`sim`]: the simulated side: the plant, the drives (one module per drive profile), the
+//!   simulator node, the fault injection, the seeded generator.
+//! * [`bus`]: how frames travel: the in-process bus, the transports (in-process pair, SocketCAN),
+//!   lockstep and real time over a transport, the cycle statistics.
+//! * [`rig`]: the whole system: [`rig::assemble`] (scenario → rig), the in-process [`rig::Rig`],
+//!   and `armbus sim` / `armbus control` ([`rig::twoproc`]).
 //! * [`conformance`]: the drive and master checks against `docs/protocol.md`; the broken test
 //!   doubles live in [`conformance::doubles`], which nothing on a production path imports.
 //! * [`runs`]: the demo, the fault campaigns, fuzz and soak: they assemble rigs and report.
@@ -29,7 +31,31 @@ pub mod conformance;
 pub mod error;
 pub mod formats;
 pub mod reports;
+pub mod rig;
 pub mod runs;
 pub mod sim;
 
 pub use error::Error;
+
+/// Largest joint count the command-line tools dispatch to (the model is a const generic).
+pub const MAX_JOINTS: usize = 12;
+
+/// Calls `$f::<N>($args)` for the runtime joint count `$n` in 1..=12 (`$f::<_>(...)`: `$f::<_, N>`,
+/// for a function generic over its transport first).
+#[macro_export]
+macro_rules! with_joints {
+    ($n:expr, $f:ident :: <_> $args:tt, $otherwise:expr) => {
+        $crate::with_joints!(@arms $n, $otherwise, [1 2 3 4 5 6 7 8 9 10 11 12], $f, [_], $args)
+    };
+    ($n:expr, $f:ident $args:tt, $otherwise:expr) => {
+        $crate::with_joints!(@arms $n, $otherwise, [1 2 3 4 5 6 7 8 9 10 11 12], $f, [], $args)
+    };
+    (@arms $n:expr, $otherwise:expr, [$($k:literal)+], $f:ident, $g:tt, $args:tt) => {
+        match $n {
+            $($k => $crate::with_joints!(@call $k, $f, $g, $args),)+
+            _ => $otherwise,
+        }
+    };
+    (@call $k:literal, $f:ident, [_], ($($args:expr),*)) => { $f::<_, $k>($($args),*) };
+    (@call $k:literal, $f:ident, [], ($($args:expr),*)) => { $f::<$k>($($args),*) };
+}

@@ -8,10 +8,11 @@ use armbus_firmware::model::Model;
 use armbus_firmware::runtime::{Phase, RuntimeConfig, StopReason};
 use armbus_protocol::node::NodeState;
 use armbus_protocol::{BusKind, Layout};
-use armbus_sim::bus::faults::{FaultInjector, FaultSpec};
+use armbus_sim::formats::faults::FaultSpec;
+use armbus_sim::rig::Rig;
 use armbus_sim::sim::drive::Latch;
+use armbus_sim::sim::faults::FaultInjector;
 use armbus_sim::sim::plant::Plant;
-use armbus_sim::sim::rig::Rig;
 use nalgebra::{SVector, Vector3, Vector6};
 
 fn q0() -> SVector<f64, 7> {

@@ -5,9 +5,9 @@
 use std::path::Path;
 
 use armbus_sim::bus::transport::pair;
-use armbus_sim::bus::twoproc::{control, simulate, ControlOptions, Pace, SimOptions};
 use armbus_sim::formats::scenario::Scenario;
-use armbus_sim::sim::assemble::builtin_chain;
+use armbus_sim::rig::assemble::builtin_chain;
+use armbus_sim::rig::twoproc::{control, simulate, ControlOptions, Pace, SimOptions};
 
 fn two_programs(scenario: &Scenario, law: &str, out: &Path, fd: bool) -> (serde_json::Value, serde_json::Value) {
     let chain = builtin_chain();

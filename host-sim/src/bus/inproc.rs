@@ -1,5 +1,5 @@
 //! The in-process bus: deterministic, with an ideal mode and a timed mode, and seeded fault
-//! injection ([`crate::bus::faults`]) on every frame.
+//! injection ([`crate::sim::faults`]) on every frame.
 //!
 //! * **Ideal** ([`BusMode::Ideal`]): a frame reaches every other node the moment it is sent, in
 //!   the order sent (answers after the frame they answer). No bus time.
@@ -20,7 +20,7 @@ use armbus_protocol::timing::bits::{exact_bits, FrameFormat};
 use armbus_protocol::timing::BitRates;
 use armbus_protocol::RawFrame;
 
-use crate::bus::faults::FaultInjector;
+use crate::sim::faults::FaultInjector;
 use crate::sim::node::SimNode;
 
 /// How the bus charges time.

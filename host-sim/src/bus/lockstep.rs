@@ -3,7 +3,7 @@
 //!
 //! # Lockstep
 //!
-//! The in-process rig's period ([`crate::sim::rig`]) split across a transport. Each side ends its part
+//! The in-process rig's period ([`crate::rig`]) split across a transport. Each side ends its part
 //! of a period with a **lockstep marker**, a classic frame with a 29-bit identifier
 //! `0x1FFFFF00 + kind` (outside the protocol, which uses 11-bit identifiers only; `armbus decode`
 //! names them, drives and the master never see them) whose 8 bytes are the sender's simulated
@@ -30,9 +30,9 @@ use armbus_firmware::runtime::{Master, Phase};
 use armbus_protocol::RawFrame;
 use serde::Serialize;
 
-use crate::bus::marker::Marker;
 use crate::bus::stats::Percentiles;
 use crate::bus::transport::{Transport, TransportError};
+use crate::formats::marker::Marker;
 use crate::sim::node::{DriveFrames, SimNode};
 use crate::sim::plant::PlantError;
 

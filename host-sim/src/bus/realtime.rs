@@ -14,9 +14,9 @@ use armbus_firmware::runtime::Master;
 use armbus_protocol::RawFrame;
 
 use crate::bus::lockstep::{send_all, spread_answers, LockstepError, Outbox, SimOutcome};
-use crate::bus::marker::Marker;
 use crate::bus::stats::{CycleStats, Percentiles};
 use crate::bus::transport::{Transport, TransportError};
+use crate::formats::marker::Marker;
 use crate::sim::node::SimNode;
 
 /// Waits until `at` (sleeps to about 200 µs before, then spins).
@@ -72,7 +72,7 @@ pub fn control_realtime<T: Transport, const N: usize>(
 ) -> Result<CycleStats, LockstepError> {
     let start = Instant::now();
     let period = Duration::from_micros(period_us);
-    let compute = Duration::from_micros(crate::sim::rig::COMPUTE_US.min(period_us / 2));
+    let compute = Duration::from_micros(crate::bus::COMPUTE_US.min(period_us / 2));
     let end = start + duration;
     let us = |i: Instant| i.saturating_duration_since(start).as_micros() as u64;
     let (mut jitter, mut reply_lat, mut cmd_lat) = (Vec::new(), Vec::new(), Vec::new());

@@ -7,8 +7,8 @@ use std::time::Instant;
 
 use super::print_json;
 use super::sim::{TwoProgram, TwoProgramArgs};
-use crate::bus::twoproc::{control, ControlOptions};
 use crate::conformance::MasterQuirk;
+use crate::rig::twoproc::{control, ControlOptions};
 use crate::Error;
 
 /// The firmware bus master on a SocketCAN interface.

@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use armbus_protocol::BusKind;
 
-use crate::sim::assemble::layout_for_kind;
+use crate::rig::assemble::layout_for_kind;
 use crate::Error;
 
 /// Print the DBC file of the bus.

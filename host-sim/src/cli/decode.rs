@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use super::BusArg;
 use crate::formats::candump::{decode_log, decode_log_json};
-use crate::sim::assemble::layout_for_kind;
+use crate::rig::assemble::layout_for_kind;
 use crate::Error;
 
 /// Decode a candump log.

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use super::print_json;
 use crate::reports::inspect::{dynamics_report, dynamics_text, parse_list};
-use crate::sim::assemble::arm;
+use crate::rig::assemble::arm;
 use crate::Error;
 
 /// Kinematics and dynamics of an arm at one state: tip pose, M, C q̇, g, J, J̇q̇, Λ.

@@ -13,7 +13,7 @@ use serde::Serialize;
 
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;
-use crate::sim::assemble::arm;
+use crate::rig::assemble::arm;
 use crate::Error;
 
 pub mod budget;

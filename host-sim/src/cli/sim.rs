@@ -7,9 +7,9 @@ use std::time::Instant;
 
 use super::scenario_arm;
 use crate::bus::transport::SocketCanBus;
-use crate::bus::twoproc::{simulate, Pace, SimOptions};
 use crate::formats::scenario::{law, Scenario};
 use crate::formats::urdf::Chain;
+use crate::rig::twoproc::{simulate, Pace, SimOptions};
 use crate::Error;
 
 /// The simulated drives and the arm on a SocketCAN interface.

@@ -5,7 +5,7 @@
 //!   matching drive check.
 //! * [`MasterQuirk`]: the firmware master broken one rule at a time (a setting, or a
 //!   [`QuirkyTransport`] around its transport); it reaches the master through the
-//!   [`MasterTamper`] hook of [`crate::bus::twoproc::control`], so that the production path of
+//!   [`MasterTamper`] hook of [`crate::rig::twoproc::control`], so that the production path of
 //!   `armbus control` does not depend on this module (the command line applies `--quirk`).
 //!
 //! Nothing on a production path imports this module.
@@ -22,8 +22,8 @@ use armbus_protocol::wire::state::StateRepr;
 use armbus_protocol::{BusKind, Layout, Message, NodeId, RawFrame, Target};
 
 use crate::bus::transport::{Transport, TransportError, TransportStats};
-use crate::bus::twoproc::MasterTamper;
 use crate::conformance::master::cycle_index;
+use crate::rig::twoproc::MasterTamper;
 use crate::sim::drive::{DriveOptions, JointSense, SimDrive};
 
 /// A deliberately broken drive behaviour (for testing the suite).
@@ -420,7 +420,7 @@ impl MasterTamper for MasterQuirk {
 }
 
 impl MasterQuirk {
-    /// The tamper hook of this quirk for [`crate::bus::twoproc::ControlOptions`] (`None` when
+    /// The tamper hook of this quirk for [`crate::rig::twoproc::ControlOptions`] (`None` when
     /// conforming).
     pub fn tamper(self) -> Option<Arc<dyn MasterTamper>> {
         (self != MasterQuirk::None).then(|| Arc::new(self) as Arc<dyn MasterTamper>)

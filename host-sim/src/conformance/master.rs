@@ -32,8 +32,8 @@ use armbus_protocol::{BusKind, Layout, Message, NodeId, RawFrame, Target};
 use super::Check;
 use crate::bus::stats::quantile;
 use crate::bus::transport::{pair, ChannelEnd, Transport, TransportError, TransportStats};
-use crate::bus::twoproc::MasterTamper;
 use crate::formats::scenario::Scenario;
+use crate::rig::twoproc::MasterTamper;
 use crate::sim::drive::{DriveOptions, JointSense, SimDrive};
 use crate::Error;
 
@@ -192,14 +192,14 @@ impl MasterUnderTest for InProcessMaster {
         self.thread = Some(std::thread::spawn(move || {
             let mut t = Stoppable { end, stop };
             let a = &scenario.arm;
-            let chain = match crate::sim::assemble::arm(a.urdf.as_deref(), a.tip.as_deref(), &a.fix) {
+            let chain = match crate::rig::assemble::arm(a.urdf.as_deref(), a.tip.as_deref(), &a.fix) {
                 Ok(c) => c,
                 Err(e) => return (t.end, Some(format!("arm: {e}"))),
             };
-            let opts = crate::bus::twoproc::ControlOptions { fd, tamper, ..Default::default() };
-            let pace = crate::bus::twoproc::Pace::Realtime(Duration::from_secs(3600));
+            let opts = crate::rig::twoproc::ControlOptions { fd, tamper, ..Default::default() };
+            let pace = crate::rig::twoproc::Pace::Realtime(Duration::from_secs(3600));
             // Ends with "the other end closed" when stopped; anything else is the master's failure.
-            let r = crate::bus::twoproc::control::<_, 7>(&mut t, &scenario, &chain, &law, None, pace, &opts);
+            let r = crate::rig::twoproc::control::<_, 7>(&mut t, &scenario, &chain, &law, None, pace, &opts);
             let closed = TransportError::Closed.to_string();
             (t.end, r.err().map(|e| e.to_string()).filter(|e| !e.contains(&closed)))
         }));

@@ -173,14 +173,14 @@ pub fn cycle_torques(layout: &Layout, f: &armbus_protocol::RawFrame) -> Vec<(usi
 }
 
 /// A lockstep marker of `armbus sim`/`armbus control` ([`crate::bus::lockstep`]).
-pub fn marker(f: &LogFrame) -> Option<(crate::bus::marker::Marker, u64, u8)> {
+pub fn marker(f: &LogFrame) -> Option<(crate::formats::marker::Marker, u64, u8)> {
     use armbus_protocol::FdFrame as _;
     if !f.extended || f.fd || f.remote {
         return None;
     }
     let id = embedded_can::ExtendedId::new(f.id)?;
     let raw = armbus_protocol::RawFrame::new_frame(embedded_can::Id::Extended(id), &f.data, false, false)?;
-    crate::bus::marker::Marker::parse(&raw)
+    crate::formats::marker::Marker::parse(&raw)
 }
 
 /// A frame as the DBC file names it: message name and `(signal, physical value)` pairs, from the

@@ -2,12 +2,16 @@
 //!
 //! * [`scenario`]: scenario files (TOML), and the built-in scenarios (`host-sim/scenarios/`).
 //! * [`urdf`]: URDF → a serial chain of the firmware's model.
+//! * [`faults`]: the `[[fault]]` tables.
+//! * [`marker`]: the lockstep marker frames of two-program runs.
 //! * [`candump`]: candump logs, read (`armbus decode`) and written (`bus.log`).
 //! * [`fixedfmt`]: fast fixed-point decimal text for the CSV recorder.
 //! * [`plot`]: the demo's figures (PNG, SVG).
 
 pub mod candump;
+pub mod faults;
 pub mod fixedfmt;
+pub mod marker;
 pub mod plot;
 pub mod scenario;
 pub mod urdf;

@@ -80,7 +80,7 @@ pub struct Scenario {
     pub drive: DriveSpec,
     /// Faults injected on the in-process bus and in the drives.
     #[serde(default, rename = "fault")]
-    pub faults: Vec<crate::bus::faults::FaultSpec>,
+    pub faults: Vec<crate::formats::faults::FaultSpec>,
 }
 
 /// `[drive]`: non-idealities of every simulated drive, all off by default (an ideal torque

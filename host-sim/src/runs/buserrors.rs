@@ -21,10 +21,10 @@ use serde_json::Value;
 
 use armbus_protocol::RawFrame;
 
-use crate::bus::marker::Marker;
 use crate::bus::transport::{SocketCanBus, Transport, TransportError};
-use crate::bus::twoproc::{control, simulate, ControlOptions, Pace, SimOptions};
+use crate::formats::marker::Marker;
 use crate::formats::scenario::Scenario;
+use crate::rig::twoproc::{control, simulate, ControlOptions, Pace, SimOptions};
 use crate::Error;
 
 /// `CAN_ERR_CRTL`: controller problems (detail in data byte 1).
@@ -145,7 +145,7 @@ fn monitor(
 pub fn run_case(iface: &str, case: Injection) -> Result<Row, Error> {
     let mut scenario = Scenario::load(SCENARIO)?;
     scenario.duration_s = RUN.as_secs_f64();
-    let chain = crate::sim::assemble::builtin_chain();
+    let chain = crate::rig::assemble::builtin_chain();
     let law = "gauss";
     let out = std::env::temp_dir().join(format!("armbus-buserrors-{}", std::process::id()));
     let open = || SocketCanBus::open(iface, false).map_err(|e| Error::run(format!("{iface}: {e}")));

@@ -1,4 +1,4 @@
-//! The fault campaign (`armbus faults`): every fault class of [`crate::bus::faults`] injected into a
+//! The fault campaign (`armbus faults`): every fault class of [`crate::sim::faults`] injected into a
 //! bus-rate run (the `bus-fd-1khz` scenario on the timed in-process bus: firmware master, seven
 //! drives, the arm), one run per class, and what the system did — the table of `docs/faults.md`.
 //!
@@ -15,11 +15,12 @@ use std::fmt::Write as _;
 use armbus_firmware::runtime::{Diagnostics, Phase};
 use serde::Serialize;
 
-use crate::bus::faults::{FaultSpec, FaultStats};
+use crate::formats::faults::FaultSpec;
 use crate::formats::scenario::Scenario;
-use crate::sim::assemble::builtin_chain;
-use crate::sim::assemble::{layout_for_kind, rig_for};
-use crate::sim::rig::Rig;
+use crate::rig::assemble::builtin_chain;
+use crate::rig::assemble::{layout_for_kind, rig_for};
+use crate::rig::Rig;
+use crate::sim::faults::FaultStats;
 use crate::Error;
 
 /// Fault onset after the first operational cycle, s.

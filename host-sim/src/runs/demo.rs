@@ -22,9 +22,9 @@ use serde_json::{json, Value};
 use crate::formats::candump::candump_line;
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;
-use crate::sim::assemble::rig_for;
-use crate::sim::rig::Rig;
-use crate::sim::summary::{runtime_json, sim_summary};
+use crate::rig::assemble::rig_for;
+use crate::rig::summary::{runtime_json, sim_summary};
+use crate::rig::Rig;
 use crate::Error;
 
 /// Runs one law of a scenario and writes its folder. Returns the summary.

@@ -137,12 +137,12 @@ pub fn run(seed: u64, decoder_frames: u64, system_frames: u64) -> FuzzReport {
 fn system(rep: &mut FuzzReport, rng: &mut SplitMix64, frames: u64) {
     let Ok(mut s) = crate::formats::scenario::Scenario::load("bus-fd-1khz") else { return };
     s.duration_s = 1e9;
-    let chain = crate::sim::assemble::builtin_chain();
-    let Ok(st) = crate::sim::assemble::setup::<7>(&s, &chain, "gauss") else { return };
+    let chain = crate::rig::assemble::builtin_chain();
+    let Ok(st) = crate::rig::assemble::setup::<7>(&s, &chain, "gauss") else { return };
     let layout = st.layout;
     let limits: Vec<f64> = st.controller.model.joints.iter().map(|j| j.torque_limit_nm).collect();
     let make = || {
-        let mut rig: crate::sim::rig::Rig<7> = crate::sim::assemble::rig_for(&s, &chain, "gauss").ok()?;
+        let mut rig: crate::rig::Rig<7> = crate::rig::assemble::rig_for(&s, &chain, "gauss").ok()?;
         rig.sim.recorder = None;
         rig.bus.log = Some(Vec::new());
         Some(rig)

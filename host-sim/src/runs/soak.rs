@@ -98,8 +98,8 @@ pub fn run(simulated_s: f64, seed: u64) -> Result<SoakReport, Error> {
     let mut s = crate::formats::scenario::Scenario::load("bus-fd-1khz")?;
     s.forces.clear();
     s.duration_s = simulated_s;
-    let chain = crate::sim::assemble::builtin_chain();
-    let mut rig: crate::sim::rig::Rig<7> = crate::sim::assemble::rig_for(&s, &chain, "gauss")?;
+    let chain = crate::rig::assemble::builtin_chain();
+    let mut rig: crate::rig::Rig<7> = crate::rig::assemble::rig_for(&s, &chain, "gauss")?;
     rig.sim.recorder = None;
     let dist = std::sync::Mutex::new(Disturbance {
         rng: SplitMix64::new(seed),

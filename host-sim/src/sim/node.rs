@@ -1,5 +1,5 @@
 //! The simulator's side of the bus: N drives and the arm, advanced in lockstep, whatever carries
-//! the frames (the in-process bus of [`crate::sim::rig`], or SocketCAN in `armbus sim`). Both use this
+//! the frames (the in-process bus of [`crate::rig`], or SocketCAN in `armbus sim`). Both use this
 //! one type, so a run over `vcan0` and an in-process run are the same computation.
 //!
 //! One period at time t, from the simulator's side:
@@ -23,9 +23,9 @@ use armbus_protocol::params::{ParamId, ParamValue};
 use armbus_protocol::{NodeId, RawFrame};
 use nalgebra::{Matrix3, SVector, Vector3, Vector6};
 
-use crate::bus::faults::{FaultInjector, SensorFault};
 use crate::formats::fixedfmt::push_fixed;
 use crate::sim::drive::{DriveOptions, JointSense, SimDrive};
+use crate::sim::faults::{FaultInjector, SensorFault};
 use crate::sim::plant::{Plant, PlantError};
 
 /// Frames sent by drives: (drive index, 0-based; frame).

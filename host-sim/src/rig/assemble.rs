@@ -14,37 +14,16 @@ use armbus_firmware::runtime::RuntimeConfig;
 use armbus_protocol::{BusKind, Layout};
 use nalgebra::{SVector, Vector3, Vector6};
 
-use crate::bus::faults::FaultInjector;
 use crate::bus::inproc::{BusMode, InProcessBus};
 use crate::formats::scenario::{law, Scenario};
 use crate::formats::urdf::{self, Chain, UrdfError};
+use crate::rig::Rig;
 use crate::sim::drive::{DriveOptions, Latch};
+use crate::sim::faults::FaultInjector;
 use crate::sim::node::{Recorder, SimNode};
-use crate::sim::rig::Rig;
 use crate::Error;
 
-/// Largest joint count the command-line tools dispatch to (the model is a const generic).
-pub const MAX_JOINTS: usize = 12;
-
-/// Calls `$f::<N>($args)` for the runtime joint count `$n` in 1..=12 (`$f::<_>(...)`: `$f::<_, N>`,
-/// for a function generic over its transport first).
-#[macro_export]
-macro_rules! with_joints {
-    ($n:expr, $f:ident :: <_> $args:tt, $otherwise:expr) => {
-        $crate::with_joints!(@arms $n, $otherwise, [1 2 3 4 5 6 7 8 9 10 11 12], $f, [_], $args)
-    };
-    ($n:expr, $f:ident $args:tt, $otherwise:expr) => {
-        $crate::with_joints!(@arms $n, $otherwise, [1 2 3 4 5 6 7 8 9 10 11 12], $f, [], $args)
-    };
-    (@arms $n:expr, $otherwise:expr, [$($k:literal)+], $f:ident, $g:tt, $args:tt) => {
-        match $n {
-            $($k => $crate::with_joints!(@call $k, $f, $g, $args),)+
-            _ => $otherwise,
-        }
-    };
-    (@call $k:literal, $f:ident, [_], ($($args:expr),*)) => { $f::<_, $k>($($args),*) };
-    (@call $k:literal, $f:ident, [], ($($args:expr),*)) => { $f::<$k>($($args),*) };
-}
+pub use crate::MAX_JOINTS;
 
 /// The built-in arm as a [`Chain`].
 pub fn builtin_chain() -> Chain {

@@ -21,10 +21,10 @@ use crate::bus::realtime::{control_realtime, serve_realtime};
 use crate::bus::transport::Transport;
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;
-use crate::sim::assemble::{configure_sim, drive_options, setup, setup_on, Setup};
+use crate::rig::assemble::{configure_sim, drive_options, setup, setup_on, Setup};
+use crate::rig::summary::{runtime_json, sim_summary};
 use crate::sim::node::SimNode;
 use crate::sim::plant::Plant;
-use crate::sim::summary::{runtime_json, sim_summary};
 use crate::Error;
 
 /// Lockstep or real time.

@@ -87,8 +87,7 @@ impl MasterPort {
 
 pub use crate::bus::inproc::LoggedFrame;
 
-/// The master's deadline before the end of a period on the timed bus, µs (protocol §3.3, `compute`).
-pub const COMPUTE_US: u64 = 100;
+pub use crate::bus::COMPUTE_US;
 
 /// Controller, N drives and the arm.
 pub struct Rig<const N: usize> {
@@ -173,10 +172,10 @@ impl<const N: usize> Rig<N> {
         if !self.bus.timed() {
             if let Some(id) = self.bus.faults.babble_id(t) {
                 if let Some(f) = RawFrame::new_standard(id, &[0xFF; 8], false, false) {
-                    for _ in 0..crate::bus::faults::IDEAL_BABBLE_FRAMES {
+                    for _ in 0..crate::sim::faults::IDEAL_BABBLE_FRAMES {
                         self.bus.send(t, Some(crate::bus::inproc::ROGUE), f);
                     }
-                    self.bus.faults.stats.babbled += crate::bus::faults::IDEAL_BABBLE_FRAMES as u64;
+                    self.bus.faults.stats.babbled += crate::sim::faults::IDEAL_BABBLE_FRAMES as u64;
                 }
             }
             self.bus.run(t, &mut self.sim, &mut self.port.inbox);
