@@ -39,7 +39,7 @@ impl Period {
     /// The number of whole periods nearest to `duration_s` seconds (0 for a non-finite or negative
     /// duration, and for a zero period; saturating at `u64::MAX`).
     pub fn cycles_in(self, duration_s: f64) -> u64 {
-        let n = (duration_s * 1e6 / f64::from(self.us)).round();
+        let n = nalgebra::ComplexField::round(duration_s * 1e6 / f64::from(self.us));
         if n.is_finite() && n > 0.0 {
             n as u64
         } else {

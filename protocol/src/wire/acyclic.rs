@@ -182,3 +182,51 @@ impl FaultRepr {
         f.set_detail(i64::from(self.detail));
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn emergency_stop_bytes() {
+        let b = [0x01, 0x00];
+        let f = EmergencyStopFrame::new_checked(&b[..], 0x000).unwrap();
+        assert_eq!((f.reason(), f.source()), (1, 0));
+        let r = EmergencyStopRepr::parse(&f, 0x000).unwrap();
+        assert_eq!(r, EmergencyStopRepr { reason: StopReason::Operator, source: 0 });
+        let mut out = [0u8; 2];
+        r.emit(&mut EmergencyStopFrame::new_unchecked(&mut out[..]));
+        assert_eq!(out, b);
+        assert!(EmergencyStopFrame::new_checked(&b[..1], 0x000).is_err());
+    }
+
+    #[test]
+    fn node_command_bytes() {
+        let b = [0x04];
+        let f = NodeCommandFrame::new_checked(&b[..], 0x207).unwrap();
+        assert_eq!(parse_command(&f, 0x207).unwrap(), NodeCommand::GoSafe);
+        assert!(parse_command(&NodeCommandFrame::new_checked(&[0x09][..], 0x207).unwrap(), 0x207).is_err());
+        assert!(NodeCommandFrame::new_checked(&[][..], 0x207).is_err());
+    }
+
+    #[test]
+    fn heartbeat_and_fault_bytes() {
+        let b = [0x01, 0x00];
+        let r = HeartbeatRepr::parse(&HeartbeatFrame::new_checked(&b[..], 0x705).unwrap(), 0x705).unwrap();
+        assert_eq!(r, HeartbeatRepr { state: NodeState::PreOperational, fault: FaultCode::None });
+        let mut out = [0u8; 2];
+        r.emit(&mut HeartbeatFrame::new_unchecked(&mut out[..]));
+        assert_eq!(out, b);
+
+        let b = [0x01, 0x03, 0x03, 0x00];
+        let f = FaultFrame::new_checked(&b[..], 0x182).unwrap();
+        assert_eq!((f.code(), f.state(), f.detail()), (1, 3, 3));
+        let r = FaultRepr::parse(&f, 0x182).unwrap();
+        assert_eq!(r, FaultRepr { code: FaultCode::Watchdog, state: NodeState::SafeState, detail: 3 });
+        let mut out = [0u8; 4];
+        r.emit(&mut FaultFrame::new_unchecked(&mut out[..]));
+        assert_eq!(out, b);
+        // An unknown state byte is refused.
+        assert!(FaultRepr::parse(&FaultFrame::new_checked(&[0x01, 0x09, 0, 0][..], 0x182).unwrap(), 0x182).is_err());
+    }
+}

@@ -178,3 +178,42 @@ impl CycleRepr {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TORQUES: [i16; 7] = [256, -256, 512, -1, 1024, 4096, -4096];
+    /// The FD cycle frame 0x080 of 7 joints, counter 0x2A: CRC, counter, 7 little-endian i16.
+    const BYTES: [u8; 16] =
+        [0x1E, 0x2A, 0x00, 0x01, 0x00, 0xFF, 0x00, 0x02, 0xFF, 0xFF, 0x00, 0x04, 0x00, 0x10, 0x00, 0xF0];
+
+    #[test]
+    fn view_reads_counter_and_torques() {
+        let f = CycleFrame::new_checked(&BYTES[..], 0x080, BYTES.len()).unwrap();
+        assert_eq!((f.crc(), f.counter(), f.slots()), (0x1E, 0x2A, 7));
+        assert_eq!(f.torque_raw(3), Some(-1));
+        assert_eq!(f.torque_raw(7), None);
+        assert!(f.verify_crc(0x080).is_ok());
+        assert!(f.verify_crc(0x081).is_err());
+    }
+
+    #[test]
+    fn repr_round_trips_to_the_same_bytes() {
+        let f = CycleFrame::new_checked(&BYTES[..], 0x080, BYTES.len()).unwrap();
+        let r = CycleRepr::parse(&f, 0x080, 7).unwrap();
+        assert_eq!((r.counter, r.torques()), (0x2A, &TORQUES[..]));
+        let mut out = [0u8; 16];
+        r.emit(&mut CycleFrame::new_unchecked(&mut out[..]), 0x080).unwrap();
+        assert_eq!(out, BYTES);
+    }
+
+    #[test]
+    fn a_classic_frame_of_one_torque() {
+        // Classic frame 3 (0x083) of the default arm: joint 7's torque alone.
+        let bytes = [0xE4, 0x2A, 0x00, 0xF0];
+        let f = CycleFrame::new_checked(&bytes[..], 0x083, 4).unwrap();
+        assert_eq!(CycleRepr::parse(&f, 0x083, 1).unwrap().torques(), &[-4096]);
+        assert!(CycleFrame::new_checked(&bytes[..3], 0x083, 4).is_err());
+    }
+}

@@ -135,3 +135,41 @@ impl ParamResponseRepr {
         f.set_value(i64::from(self.value));
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Write torque_limit (index 1) = 2.5 N·m (f32 0x40200000): op, index, status/reserved, then the
+    /// value little-endian in bytes 4..8.
+    const WRITE: [u8; 8] = [0x02, 0x01, 0x00, 0x00, 0x00, 0x00, 0x20, 0x40];
+
+    #[test]
+    fn request_bytes() {
+        let f = ParamRequestFrame::new_checked(&WRITE[..], 0x281).unwrap();
+        let r = ParamRequestRepr::parse(&f, 0x281).unwrap();
+        assert_eq!(r, ParamRequestRepr { op: ParamOp::Write, index: 1, value: 0x4020_0000 });
+        let mut out = [0u8; 8];
+        r.emit(&mut ParamRequestFrame::new_unchecked(&mut out[..]));
+        assert_eq!(out, WRITE);
+        assert!(ParamRequestFrame::new_checked(&WRITE[..7], 0x281).is_err());
+        let mut bad_op = WRITE;
+        bad_op[0] = 3;
+        assert!(ParamRequestRepr::parse(&ParamRequestFrame::new_checked(&bad_op[..], 0x281).unwrap(), 0x281).is_err());
+    }
+
+    #[test]
+    fn response_bytes() {
+        // Refused: watchdog_cycles (index 3) out of range; the response carries the unchanged 3.
+        let b = [0x02, 0x03, 0x03, 0x00, 0x03, 0x00, 0x00, 0x00];
+        let r = ParamResponseRepr::parse(&ParamResponseFrame::new_checked(&b[..], 0x304).unwrap(), 0x304).unwrap();
+        assert_eq!(r, ParamResponseRepr { op: ParamOp::Write, index: 3, status: ParamStatus::OutOfRange, value: 3 });
+        let mut out = [0u8; 8];
+        r.emit(&mut ParamResponseFrame::new_unchecked(&mut out[..]));
+        assert_eq!(out, b);
+        let mut bad_status = b;
+        bad_status[2] = 9;
+        let f = ParamResponseFrame::new_checked(&bad_status[..], 0x304).unwrap();
+        assert!(ParamResponseRepr::parse(&f, 0x304).is_err());
+    }
+}

@@ -184,3 +184,46 @@ impl StateRepr {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Node 3 (0x103): counter 0xA, Operational, limit set, 1.5 rad, −0.25 rad/s, raw torque 64;
+    /// CRC-8/AUTOSAR over the identifier and bytes 1..8 (`docs/protocol.md` §4).
+    const BYTES: [u8; 8] = [0x49, 0xAA, 0x00, 0x80, 0x01, 0xE0, 0x0F, 0x04];
+    const REPR: StateRepr = StateRepr {
+        counter: 0xA,
+        state: NodeState::Operational,
+        limit: true,
+        position_raw: 0x18000,
+        velocity_raw: -512,
+        torque_raw: 64,
+    };
+
+    #[test]
+    fn view_reads_each_field_at_its_bits() {
+        let f = StateFrame::new_checked(&BYTES[..], 0x103).unwrap();
+        assert_eq!((f.crc(), f.counter(), f.state(), f.limit()), (0x49, 0xA, 2, 1));
+        assert_eq!((f.position_raw(), f.velocity_raw(), f.torque_raw()), (0x18000, -512, 64));
+    }
+
+    #[test]
+    fn repr_parses_and_emits_the_same_bytes() {
+        let f = StateFrame::new_checked(&BYTES[..], 0x103).unwrap();
+        assert_eq!(StateRepr::parse(&f, 0x103).unwrap(), REPR);
+        let mut out = [0u8; LEN];
+        REPR.emit(&mut StateFrame::new_unchecked(&mut out[..]), 0x103).unwrap();
+        assert_eq!(out, BYTES);
+    }
+
+    #[test]
+    fn wrong_length_crc_and_state_are_refused() {
+        assert!(StateFrame::new_checked(&BYTES[..7], 0x103).is_err());
+        let mut bad = BYTES;
+        bad[0] ^= 1;
+        assert!(StateRepr::parse(&StateFrame::new_checked(&bad[..], 0x103).unwrap(), 0x103).is_err());
+        // The same bytes under another node's identifier fail the CRC.
+        assert!(StateRepr::parse(&StateFrame::new_checked(&BYTES[..], 0x104).unwrap(), 0x104).is_err());
+    }
+}
