@@ -1,44 +1,25 @@
 //! The master rules against the firmware master (every rule passes) and against the broken
-//! masters (each fails exactly the rule it breaks), in-process, at 100 Hz
-//! (the built-in scenario `bus-classic-100hz`).
-//!
-//! These are real-time checks on a shared machine: a case whose failures differ from the expected
-//! ones is run once more (the first report is printed), so that one scheduling hiccup (the checker's
-//! replies two periods late, and the master rightly stopping) does not fail the suite, while a
-//! broken rule, which fails every time, still does.
+//! masters (each fails exactly the rule it breaks), in one process at 100 Hz (the built-in scenario
+//! `bus-classic-100hz`), on a virtual clock: the verdicts are exact whatever else the machine is
+//! doing, so there is no tolerance to widen and no retry. The wall-clock versions of the same checks
+//! run on SocketCAN in `tests/vcan/`.
 
-use armbus_sim::conformance::master::InProcessMaster;
-use armbus_sim::conformance::{check_master, report, Check, MasterCheckOptions, MasterQuirk};
+use armbus_sim::conformance::{check_sessions, report, Check, MasterCheckOptions, MasterQuirk, VirtualMaster};
 use armbus_sim::formats::scenario::Scenario;
 
-fn run_once(quirk: MasterQuirk) -> Vec<Check> {
+fn run(quirk: MasterQuirk) -> Vec<Check> {
     let s = Scenario::load("bus-classic-100hz").unwrap();
-    let (mut master, mut end) = InProcessMaster::new(s, "gauss", quirk.tamper());
-    let mut o = MasterCheckOptions::r2();
-    // A shared test machine is not real time: 3.5 ms of the 10 ms period (the broken master's
-    // late SYNCs are 5 ms late); over 200 cycles the p99 is the third largest deviation.
-    o.jitter_us = Some(3500.0);
-    check_master(&mut end, &mut master, &o).unwrap()
+    let mut master = VirtualMaster::new(s, "gauss", quirk.tamper()).unwrap();
+    check_sessions(&mut master, &MasterCheckOptions::r2()).unwrap()
 }
 
 fn failed(checks: &[Check]) -> Vec<&'static str> {
     checks.iter().filter(|c| !c.pass).map(|c| c.name).collect()
 }
 
-/// The checks of `quirk`, run again once if the failures are not exactly `want`.
-fn run(quirk: MasterQuirk, want: &[&str]) -> Vec<Check> {
-    let checks = run_once(quirk);
-    if failed(&checks) == want {
-        return checks;
-    }
-    eprintln!("{quirk:?}: first run failed {:?}, running again:\n{}", failed(&checks), report(&checks));
-    run_once(quirk)
-}
-
 #[test]
 fn the_firmware_master_conforms() {
-    let _one_at_a_time = crate::serial();
-    let checks = run(MasterQuirk::None, &[]);
+    let checks = run(MasterQuirk::None);
     eprint!("{}", report(&checks));
     assert_eq!(checks.len(), 8);
     assert!(checks.iter().all(|c| c.pass), "{}", report(&checks));
@@ -52,10 +33,20 @@ fn the_firmware_master_conforms() {
 
 #[test]
 fn each_broken_master_fails_exactly_its_rule() {
-    let _one_at_a_time = crate::serial();
     for q in MasterQuirk::BROKEN {
-        let checks = run(q, &[q.breaks()]);
+        let checks = run(q);
         eprintln!("{q:?}: fails {:?}", failed(&checks));
         assert_eq!(failed(&checks), [q.breaks()], "{q:?}\n{}", report(&checks));
     }
+}
+
+#[test]
+fn the_virtual_clock_gives_exact_figures() {
+    let checks = run(MasterQuirk::None);
+    let period = checks.iter().find(|c| c.name == "cycle-period").unwrap();
+    assert!(period.detail.contains("median 10000.0 µs"), "{}", period.detail);
+    let jitter = checks.iter().find(|c| c.name == "cycle-jitter").unwrap();
+    assert!(jitter.detail.starts_with("p99 0.0 µs, max 0.0 µs"), "{}", jitter.detail);
+    // The same run twice gives the same report, to the character.
+    assert_eq!(report(&checks), report(&run(MasterQuirk::None)));
 }

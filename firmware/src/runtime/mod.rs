@@ -244,6 +244,11 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
         self.stop
     }
 
+    /// The configuration it runs with.
+    pub fn config(&self) -> &RuntimeConfig {
+        &self.config
+    }
+
     /// The anomaly counters.
     pub fn diagnostics(&self) -> Diagnostics {
         self.diag

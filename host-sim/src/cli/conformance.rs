@@ -9,9 +9,10 @@ use clap::ValueEnum;
 
 use super::print_json;
 use crate::bus::transport::{pair, SocketCanBus};
-use crate::conformance::master::{CommandMaster, InProcessMaster, PromptedMaster};
+use crate::conformance::master::{CommandMaster, PromptedMaster};
 use crate::conformance::{
-    check_drive, check_master, report, serve_drive, Check, MasterCheckOptions, MasterQuirk, Quirk,
+    check_drive, check_master, check_sessions, report, serve_drive, Check, MasterCheckOptions, MasterQuirk, Quirk,
+    VirtualMaster,
 };
 use crate::formats::scenario::Scenario;
 use crate::Error;
@@ -28,8 +29,8 @@ pub enum Role {
 /// Protocol conformance of a drive or a master.
 #[derive(clap::Args)]
 pub struct Args {
-    /// SocketCAN interface, or `in-process` (the simulated drive or the firmware master in a
-    /// thread of this program, on an in-process transport).
+    /// SocketCAN interface, or `in-process` (the simulated drive in a thread of this program on an
+    /// in-process transport; the firmware master on a virtual clock).
     #[arg(long)]
     pub bus: String,
     /// What is under test.
@@ -123,8 +124,7 @@ impl Args {
                 if in_process {
                     let s = Scenario::load(&self.scenario)?;
                     let law = self.law.clone().unwrap_or_else(|| s.control.laws.first().cloned().unwrap_or_default());
-                    let (mut m, mut end) = InProcessMaster::new(s, &law, q.tamper());
-                    check_master(&mut end, &mut m, &o)?
+                    check_sessions(&mut VirtualMaster::new(s, &law, q.tamper())?, &o)?
                 } else {
                     if q != MasterQuirk::None {
                         return Err(Error::invalid(

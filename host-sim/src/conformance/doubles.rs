@@ -4,7 +4,7 @@
 //!   conforming with [`Quirk::None`] or broken by a [`Quirk`]: each quirk must fail exactly its
 //!   matching drive check.
 //! * [`MasterQuirk`]: the firmware master broken one rule at a time (a setting, or a
-//!   [`QuirkyTransport`] around its transport); it reaches the master through the
+//!   [`QuirkFrames`] filter on its frames); it reaches the master through the
 //!   [`MasterTamper`] hook of [`crate::rig::twoproc::control`], so that the production path of
 //!   `armbus control` does not depend on this module (the command line applies `--quirk`).
 //!
@@ -21,9 +21,9 @@ use armbus_protocol::wire::cycle::CycleRepr;
 use armbus_protocol::wire::state::StateRepr;
 use armbus_protocol::{BusKind, Layout, Message, NodeId, RawFrame, Target};
 
-use crate::bus::transport::{Transport, TransportError, TransportStats};
+use crate::bus::transport::{Transport, TransportError};
 use crate::conformance::master::cycle_index;
-use crate::rig::twoproc::MasterTamper;
+use crate::rig::twoproc::{FrameTamper, MasterTamper};
 use crate::sim::drive::{DriveOptions, JointSense, SimDrive};
 
 /// A deliberately broken drive behaviour (for testing the suite).
@@ -249,8 +249,7 @@ impl MasterQuirk {
         }
     }
 
-    /// Whether the quirk acts on the frames (then the master's transport is wrapped in a
-    /// [`QuirkyTransport`]).
+    /// Whether the quirk acts on the frames (then they pass through a [`QuirkFrames`]).
     pub const fn on_frames(self) -> bool {
         matches!(
             self,
@@ -263,10 +262,10 @@ impl MasterQuirk {
     }
 }
 
-/// The master's transport with a [`MasterQuirk`] acting on the frames it sends or receives.
-#[derive(Debug)]
-pub struct QuirkyTransport<'a, T: Transport + ?Sized> {
-    inner: &'a mut T,
+/// A [`MasterQuirk`] acting on the frames the master sends or receives (pure: frames in, frames
+/// and delays out; [`crate::rig::twoproc::TamperedTransport`] puts it on a transport).
+#[derive(Debug, Clone)]
+pub struct QuirkFrames {
     quirk: MasterQuirk,
     period_us: u64,
     cycle_frames: u64,
@@ -275,10 +274,10 @@ pub struct QuirkyTransport<'a, T: Transport + ?Sized> {
     enabled: bool,
 }
 
-impl<'a, T: Transport + ?Sized> QuirkyTransport<'a, T> {
-    /// Wraps `inner`; `period_us` is the master's period (for [`MasterQuirk::Jitters`]).
-    pub fn new(inner: &'a mut T, quirk: MasterQuirk, period_us: u64) -> Self {
-        Self { inner, quirk, period_us, cycle_frames: 0, syncs: 0, counter_skip: 0, enabled: false }
+impl QuirkFrames {
+    /// The quirk's frame filter; `period_us` is the master's period (for [`MasterQuirk::Jitters`]).
+    pub fn new(quirk: MasterQuirk, period_us: u64) -> Self {
+        Self { quirk, period_us, cycle_frames: 0, syncs: 0, counter_skip: 0, enabled: false }
     }
 
     fn rewrite(f: &RawFrame, edit: impl FnOnce(&mut [u8])) -> RawFrame {
@@ -308,8 +307,9 @@ impl<'a, T: Transport + ?Sized> QuirkyTransport<'a, T> {
     }
 }
 
-impl<T: Transport + ?Sized> Transport for QuirkyTransport<'_, T> {
-    fn send(&mut self, frame: &RawFrame) -> Result<(), TransportError> {
+impl FrameTamper for QuirkFrames {
+    fn outgoing(&mut self, frame: &RawFrame) -> (RawFrame, u64) {
+        let mut delay_us = 0;
         let mut f = *frame;
         if !f.is_extended() && f.raw_id() == 0x200 && f.payload().first() == Some(&(NodeCommand::Enable as u8)) {
             self.enabled = true;
@@ -328,7 +328,7 @@ impl<T: Transport + ?Sized> Transport for QuirkyTransport<'_, T> {
             let id = f.raw_id() as u16;
             match self.quirk {
                 MasterQuirk::Jitters if index == 0 && self.syncs.is_multiple_of(4) => {
-                    std::thread::sleep(Duration::from_micros(self.period_us / 2));
+                    delay_us = self.period_us / 2;
                 }
                 // The FD frame, or classic frame 1, of every 50th cycle: one rejected frame, which
                 // a drive rides through (three in a row would stop it, §4).
@@ -358,46 +358,28 @@ impl<T: Transport + ?Sized> Transport for QuirkyTransport<'_, T> {
                 _ => {}
             }
         }
-        self.inner.send(&f)
+        (f, delay_us)
     }
 
-    fn recv(&mut self, timeout: Duration) -> Result<Option<RawFrame>, TransportError> {
-        if self.quirk == MasterQuirk::SkipsCounter {
+    fn incoming(&mut self, f: RawFrame) -> Option<RawFrame> {
+        match self.quirk {
             // The replies carry the skipped counter; the master, which skipped it, expects them so
             // (its own reply check must not be what fails).
-            let skip = self.counter_skip;
-            return Ok(self.inner.recv(timeout)?.map(|f| match f.raw_id() {
-                id @ 0x101..=0x17F if !f.is_extended() => Self::rewrite(&f, |d| {
-                    if let Some(b) = d.get_mut(1) {
-                        *b = (*b & 0xF0) | ((*b & 0x0F).wrapping_sub(skip) & 0x0F);
-                    }
-                    armbus_protocol::e2e::fill(id as u16, d);
-                }),
-                _ => f,
-            }));
-        }
-        if self.quirk != MasterQuirk::IgnoresFaults {
-            return self.inner.recv(timeout);
-        }
-        let t0 = Instant::now();
-        loop {
-            let left = timeout.saturating_sub(t0.elapsed());
-            match self.inner.recv(left)? {
-                Some(f) => {
-                    if let Some(g) = Self::hide_fault(f) {
-                        return Ok(Some(g));
-                    }
-                }
-                None => return Ok(None),
+            MasterQuirk::SkipsCounter => {
+                let skip = self.counter_skip;
+                Some(match f.raw_id() {
+                    id @ 0x101..=0x17F if !f.is_extended() => Self::rewrite(&f, |d| {
+                        if let Some(b) = d.get_mut(1) {
+                            *b = (*b & 0xF0) | ((*b & 0x0F).wrapping_sub(skip) & 0x0F);
+                        }
+                        armbus_protocol::e2e::fill(id as u16, d);
+                    }),
+                    _ => f,
+                })
             }
-            if t0.elapsed() >= timeout {
-                return Ok(None);
-            }
+            MasterQuirk::IgnoresFaults => Self::hide_fault(f),
+            _ => Some(f),
         }
-    }
-
-    fn stats(&self) -> TransportStats {
-        self.inner.stats()
     }
 }
 
@@ -406,12 +388,8 @@ impl MasterTamper for MasterQuirk {
         MasterQuirk::configure(*self, config)
     }
 
-    fn on_frames(&self) -> bool {
-        MasterQuirk::on_frames(*self)
-    }
-
-    fn wrap<'a>(&self, bus: &'a mut dyn Transport, clock_us: u64) -> Box<dyn Transport + 'a> {
-        Box::new(QuirkyTransport::new(bus, *self, clock_us))
+    fn frames(&self, clock_us: u64) -> Option<Box<dyn FrameTamper>> {
+        self.on_frames().then(|| Box::new(QuirkFrames::new(*self, clock_us)) as Box<dyn FrameTamper>)
     }
 
     fn name(&self) -> String {

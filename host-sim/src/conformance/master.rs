@@ -5,7 +5,9 @@
 //! A master cannot be told over the bus to start again, so the checker runs **sessions**, and the
 //! [`MasterUnderTest`] starts a fresh master for each and stops it after: a shell command
 //! ([`CommandMaster`], e.g. `armbus control ...` or a probe's reset), a person at a prompt
-//! ([`PromptedMaster`]), or the firmware master in a thread of this process ([`InProcessMaster`]).
+//! ([`PromptedMaster`]); or, in one process, the firmware master on a virtual clock
+//! ([`crate::conformance::virtual_clock::VirtualMaster`]), whose verdicts do not depend on the
+//! machine's load.
 //!
 //! | session | the drives | rules |
 //! |---|---|---|
@@ -20,9 +22,6 @@
 
 use std::io::BufRead;
 use std::process::{Child, Command, Stdio};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use armbus_protocol::node::{FaultCode, NodeCommand, NodeState};
@@ -31,9 +30,7 @@ use armbus_protocol::{BusKind, Layout, Message, NodeId, RawFrame, Target};
 
 use super::Check;
 use crate::bus::stats::quantile;
-use crate::bus::transport::{pair, ChannelEnd, Transport, TransportError, TransportStats};
-use crate::formats::scenario::Scenario;
-use crate::rig::twoproc::MasterTamper;
+use crate::bus::transport::Transport;
 use crate::sim::drive::{DriveOptions, JointSense, SimDrive};
 use crate::Error;
 
@@ -126,99 +123,6 @@ impl MasterUnderTest for PromptedMaster {
     }
 }
 
-/// An in-process transport end that reads as closed once `stop` is set (ends a master thread).
-#[derive(Debug)]
-struct Stoppable {
-    end: ChannelEnd,
-    stop: Arc<AtomicBool>,
-}
-
-impl Transport for Stoppable {
-    fn send(&mut self, frame: &RawFrame) -> Result<(), TransportError> {
-        if self.stop.load(Ordering::Relaxed) {
-            return Err(TransportError::Closed);
-        }
-        self.end.send(frame)
-    }
-
-    fn recv(&mut self, timeout: Duration) -> Result<Option<RawFrame>, TransportError> {
-        if self.stop.load(Ordering::Relaxed) {
-            return Err(TransportError::Closed);
-        }
-        // Short waits, so that a stop is seen promptly.
-        self.end.recv(timeout.min(Duration::from_millis(5)))
-    }
-
-    fn stats(&self) -> TransportStats {
-        self.end.stats()
-    }
-}
-
-/// The firmware master (`armbus control`'s, real time) in a thread, on an in-process transport.
-#[derive(Debug)]
-pub struct InProcessMaster {
-    scenario: Scenario,
-    law: String,
-    tamper: Option<Arc<dyn MasterTamper>>,
-    end: Option<ChannelEnd>,
-    stop: Arc<AtomicBool>,
-    thread: Option<JoinHandle<(ChannelEnd, Option<String>)>>,
-}
-
-impl InProcessMaster {
-    /// The master of `scenario` with `law`, broken by `tamper` if given (one of the test doubles of
-    /// [`crate::conformance::doubles`]); returns it and the checker's end of the transport.
-    pub fn new(scenario: Scenario, law: &str, tamper: Option<Arc<dyn MasterTamper>>) -> (Self, ChannelEnd) {
-        let (a, b) = pair();
-        let m = Self {
-            scenario,
-            law: law.into(),
-            tamper,
-            end: Some(a),
-            stop: Arc::new(AtomicBool::new(false)),
-            thread: None,
-        };
-        (m, b)
-    }
-}
-
-impl MasterUnderTest for InProcessMaster {
-    fn start(&mut self, _session: &str) -> Result<(), Error> {
-        let end = self.end.take().ok_or_else(|| Error::run("the master is already running"))?;
-        self.stop.store(false, Ordering::Relaxed);
-        let stop = Arc::clone(&self.stop);
-        let (scenario, law, tamper) = (self.scenario.clone(), self.law.clone(), self.tamper.clone());
-        let fd = scenario.bus.kind == "fd";
-        self.thread = Some(std::thread::spawn(move || {
-            let mut t = Stoppable { end, stop };
-            let a = &scenario.arm;
-            let chain = match crate::rig::assemble::arm(a.urdf.as_deref(), a.tip.as_deref(), &a.fix) {
-                Ok(c) => c,
-                Err(e) => return (t.end, Some(format!("arm: {e}"))),
-            };
-            let opts = crate::rig::twoproc::ControlOptions { fd, tamper, ..Default::default() };
-            let pace = crate::rig::twoproc::Pace::Realtime(Duration::from_secs(3600));
-            // Ends with "the other end closed" when stopped; anything else is the master's failure.
-            let r = crate::rig::twoproc::control::<_, 7>(&mut t, &scenario, &chain, &law, None, pace, &opts);
-            let closed = TransportError::Closed.to_string();
-            (t.end, r.err().map(|e| e.to_string()).filter(|e| !e.contains(&closed)))
-        }));
-        Ok(())
-    }
-
-    fn stop(&mut self) -> Result<(), Error> {
-        self.stop.store(true, Ordering::Relaxed);
-        if let Some(h) = self.thread.take() {
-            let (end, failure) = h.join().map_err(|_| Error::run("the master thread panicked"))?;
-            self.end = Some(end);
-            if let Some(e) = failure {
-                return Err(Error::run(format!("the in-process master failed: {e}")));
-            }
-        }
-        Ok(())
-    }
-}
-
 /// Settings of the master checks.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MasterCheckOptions {
@@ -301,17 +205,18 @@ impl Log {
             .map(|s| (s.t, s.frame.payload().get(1).copied().unwrap_or(0)))
     }
 
-    /// The first stop command (emergency stop, or `go_safe` to all or to every drive) after `t`.
-    fn stop_after(&self, t: Duration, drives: usize) -> Option<(Duration, &'static str)> {
+    /// The first stop command (emergency stop, or `go_safe` to all or to every drive) after `t`:
+    /// its place in the log, its time and what it was.
+    fn stop_after(&self, t: Duration, drives: usize) -> Option<(usize, Duration, &'static str)> {
         let mut nodes = 0u64;
-        for s in self.seen.iter().filter(|s| s.t >= t) {
+        for (i, s) in self.seen.iter().enumerate().filter(|(_, s)| s.t >= t) {
             match &s.msg {
-                Ok(Message::EmergencyStop(_)) => return Some((s.t, "emergency stop")),
-                Ok(Message::NodeCommand(Target::All, NodeCommand::GoSafe)) => return Some((s.t, "go_safe to all")),
+                Ok(Message::EmergencyStop(_)) => return Some((i, s.t, "emergency stop")),
+                Ok(Message::NodeCommand(Target::All, NodeCommand::GoSafe)) => return Some((i, s.t, "go_safe to all")),
                 Ok(Message::NodeCommand(Target::Node(n), NodeCommand::GoSafe)) => {
                     nodes |= 1 << n.get();
                     if nodes.count_ones() as usize >= drives {
-                        return Some((s.t, "go_safe to every drive"));
+                        return Some((i, s.t, "go_safe to every drive"));
                     }
                 }
                 _ => {}
@@ -320,11 +225,9 @@ impl Log {
         None
     }
 
-    /// The largest |raw torque| in the cycle frames from `t` on.
-    fn max_torque_after(&self, t: Duration) -> i32 {
-        self.seen
-            .iter()
-            .filter(|s| s.t >= t)
+    /// The largest |raw torque| in the cycle frames of `seen`.
+    fn max_torque(seen: &[Seen]) -> i32 {
+        seen.iter()
             .filter_map(|s| match &s.msg {
                 Ok(Message::Cycle { repr, .. }) => repr.torques().iter().map(|x| i32::from(*x).abs()).max(),
                 _ => None,
@@ -332,35 +235,109 @@ impl Log {
             .max()
             .unwrap_or(0)
     }
-}
 
-/// Drains what is waiting on the bus.
-fn drain<T: Transport>(bus: &mut T) -> Result<(), Error> {
-    let t0 = Instant::now();
-    while bus.recv(Duration::from_millis(20))?.is_some() {
-        if t0.elapsed() > Duration::from_secs(2) {
-            break;
-        }
+    /// The largest |raw torque| in the cycle frames from `t` on.
+    fn max_torque_after(&self, t: Duration) -> i32 {
+        Self::max_torque(self.seen.get(self.seen.partition_point(|s| s.t < t)..).unwrap_or(&[]))
     }
-    Ok(())
+
+    /// The largest |raw torque| in the cycle frames sent after the one at `index` (in the order
+    /// sent: frames of one instant on a virtual clock are still ordered).
+    fn max_torque_after_index(&self, index: usize) -> i32 {
+        Self::max_torque(self.seen.get(index + 1..).unwrap_or(&[]))
+    }
 }
 
-fn run_session<T: Transport>(
-    bus: &mut T,
-    master: &mut dyn MasterUnderTest,
+/// Where the master sessions run: the bus on which the checker plays the drives, the clock it
+/// reads, and the master it starts and stops per session. [`WallClock`] is a real bus and the wall
+/// clock; [`VirtualMaster`] the firmware master stepped on a virtual clock.
+pub trait SessionBus {
+    /// Starts session `name`: the bus cleared, the clock at 0, a fresh master started.
+    ///
+    /// # Errors
+    /// The master could not be started, or the bus failed.
+    fn begin(&mut self, name: &str) -> Result<(), Error>;
+
+    /// Ends the session: the master stopped.
+    ///
+    /// # Errors
+    /// It could not be stopped, or it failed during the session.
+    fn end(&mut self) -> Result<(), Error>;
+
+    /// Time since the session began.
+    fn now(&self) -> Duration;
+
+    /// The next frame the master sent, waiting at most `timeout`.
+    ///
+    /// # Errors
+    /// The bus failed.
+    fn recv(&mut self, timeout: Duration) -> Result<Option<RawFrame>, Error>;
+
+    /// A drive's frame onto the bus.
+    ///
+    /// # Errors
+    /// The bus failed.
+    fn send(&mut self, frame: &RawFrame) -> Result<(), Error>;
+}
+
+/// A real bus (SocketCAN, or an in-process transport) on the wall clock, with the master under
+/// test started and stopped per session by a [`MasterUnderTest`].
+pub struct WallClock<'a, T: Transport> {
+    bus: &'a mut T,
+    master: &'a mut dyn MasterUnderTest,
+    start: Instant,
+}
+
+impl<'a, T: Transport> WallClock<'a, T> {
+    /// Sessions on `bus` with `master`.
+    pub fn new(bus: &'a mut T, master: &'a mut dyn MasterUnderTest) -> Self {
+        Self { bus, master, start: Instant::now() }
+    }
+}
+
+impl<T: Transport> SessionBus for WallClock<'_, T> {
+    fn begin(&mut self, name: &str) -> Result<(), Error> {
+        // Drains what is waiting on the bus (at most 2 s of it).
+        let t0 = Instant::now();
+        while self.bus.recv(Duration::from_millis(20))?.is_some() {
+            if t0.elapsed() > Duration::from_secs(2) {
+                break;
+            }
+        }
+        self.start = Instant::now();
+        self.master.start(name)
+    }
+
+    fn end(&mut self) -> Result<(), Error> {
+        self.master.stop()
+    }
+
+    fn now(&self) -> Duration {
+        self.start.elapsed()
+    }
+
+    fn recv(&mut self, timeout: Duration) -> Result<Option<RawFrame>, Error> {
+        Ok(self.bus.recv(timeout)?)
+    }
+
+    fn send(&mut self, frame: &RawFrame) -> Result<(), Error> {
+        Ok(self.bus.send(frame)?)
+    }
+}
+
+fn run_session(
+    bus: &mut dyn SessionBus,
     name: &'static str,
     pose: &[f64],
     act: Act,
     o: &MasterCheckOptions,
 ) -> Result<Log, Error> {
-    drain(bus)?;
-    let start = Instant::now();
-    let now_us = || start.elapsed().as_micros() as u64;
+    bus.begin(name)?;
     let n = pose.len();
     let joints = [(ParamId::JointCount, ParamValue::U32(n as u32))];
     let mut drives: Vec<SimDrive> = (1..=n)
         .filter_map(|j| NodeId::new(j as u8))
-        .map(|id| SimDrive::new(id, now_us(), DriveOptions::default(), &joints))
+        .map(|id| SimDrive::new(id, bus.now().as_micros() as u64, DriveOptions::default(), &joints))
         .collect();
     let sense: Vec<JointSense> = pose.iter().map(|&q| JointSense { q_rad: q, qd_rad_s: 0.0 }).collect();
     let last = n.saturating_sub(1);
@@ -369,12 +346,11 @@ fn run_session<T: Transport>(
     let mut operational_syncs = 0u32;
     let mut first_frame: Option<Duration> = None;
     let trace = std::env::var_os("ARMBUS_CONFORMANCE_TRACE").is_some();
-    master.start(name)?;
     let mut out = Vec::new();
     loop {
-        let t = start.elapsed();
+        let t = bus.now();
         for (d, s) in drives.iter_mut().zip(&sense) {
-            d.poll(now_us(), *s, &mut out);
+            d.poll(bus.now().as_micros() as u64, *s, &mut out);
         }
         let all_op = drives.iter().all(|d| d.state() == NodeState::Operational);
         if all_op && log.operational_at.is_none() {
@@ -382,7 +358,7 @@ fn run_session<T: Transport>(
         }
         let got = bus.recv(Duration::from_micros(200))?;
         if let Some(f) = got {
-            let t = start.elapsed();
+            let t = bus.now();
             first_frame.get_or_insert(t);
             let layout = drives.first().and_then(|d| d.layout().ok()).unwrap_or_else(|| Layout::r2(BusKind::Classic));
             let msg = Message::from_fd_frame(&layout, &f);
@@ -403,7 +379,7 @@ fn run_session<T: Transport>(
             }
             log.seen.push(Seen { t, frame: f, msg, all_operational: all_op });
             for d in &mut drives {
-                d.receive(now_us(), &f, &mut out);
+                d.receive(bus.now().as_micros() as u64, &f, &mut out);
             }
         }
         // What the drives send (a silent drive's frames are lost).
@@ -419,7 +395,7 @@ fn run_session<T: Transport>(
             if trace {
                 eprintln!(
                     "{name} {:>10.3} ms drives → 0x{:03X} {:02X?}",
-                    start.elapsed().as_secs_f64() * 1e3,
+                    bus.now().as_secs_f64() * 1e3,
                     f.raw_id(),
                     f.payload()
                 );
@@ -432,11 +408,11 @@ fn run_session<T: Transport>(
                 if let Some(d) = drives.get_mut(last) {
                     d.detect_fault(FaultCode::OverTemperature, &mut out);
                 }
-                log.onset = Some(start.elapsed());
+                log.onset = Some(bus.now());
             }
             _ => {}
         }
-        let t = start.elapsed();
+        let t = bus.now();
         // Drives that were all operational and are no longer, before anything was done to them:
         // the master stopped by itself; nothing more to see.
         let dropped_out = log.operational_at.is_some()
@@ -462,7 +438,7 @@ fn run_session<T: Transport>(
         }
     }
     log.period_us = log_period(&drives);
-    master.stop()?;
+    bus.end()?;
     // The drives' last words (e.g. the stop command's effect) are not needed; the bus is drained
     // at the start of the next session.
     Ok(log)
@@ -488,15 +464,24 @@ pub fn check_master<T: Transport>(
     master: &mut dyn MasterUnderTest,
     o: &MasterCheckOptions,
 ) -> Result<Vec<Check>, Error> {
+    check_sessions(&mut WallClock::new(bus, master), o)
+}
+
+/// [`check_master`] on any [`SessionBus`]: on a virtual clock ([`VirtualMaster`]) the verdicts
+/// do not depend on how busy the machine is.
+///
+/// # Errors
+/// As [`check_master`].
+pub fn check_sessions(bus: &mut dyn SessionBus, o: &MasterCheckOptions) -> Result<Vec<Check>, Error> {
     let n = o.pose_rad.len();
-    let nominal = run_session(bus, master, "nominal", &o.pose_rad, Act::Silence(o.cycles), o)?;
-    let fault = run_session(bus, master, "fault", &o.pose_rad, Act::Fault(20), o)?;
+    let nominal = run_session(bus, "nominal", &o.pose_rad, Act::Silence(o.cycles), o)?;
+    let fault = run_session(bus, "fault", &o.pose_rad, Act::Fault(20), o)?;
     // The gains session watches twice as long as the nominal master took to enable (at least one
     // second, or 100 periods).
     let p = Duration::from_micros(nominal.period_us.max(1));
     let up = nominal.operational_at.unwrap_or(o.bring_up_timeout);
     let watch = (up * 2).max(Duration::from_secs(1)).max(p * 100);
-    let gains = run_session(bus, master, "gains", &o.singular_pose_rad, Act::Watch(watch), o)?;
+    let gains = run_session(bus, "gains", &o.singular_pose_rad, Act::Watch(watch), o)?;
     let logs = [&nominal, &fault, &gains];
 
     let mut out = Vec::new();
@@ -648,11 +633,11 @@ pub fn check_master<T: Transport>(
             ),
             Some(on) => match l.stop_after(on, n) {
                 None => (false, format!("no stop within {:?} of the onset; largest |torque| (raw) after it {}", l.end - on, l.max_torque_after(on))),
-                Some((ts, how)) => {
+                Some((i, ts, how)) => {
                     // Cycle frames strictly after the onset (the onset SYNC itself not counted) and
                     // before the stop.
                     let k = l.syncs().filter(|(t, _)| *t > on && *t < ts).count();
-                    let after = l.max_torque_after(ts);
+                    let after = l.max_torque_after_index(i);
                     let before = l.max_torque_after(l.operational_at.unwrap_or(on)) ;
                     (
                         k as u32 <= o.max_stop_cycles && after == 0,
@@ -672,7 +657,7 @@ pub fn check_master<T: Transport>(
         gains.seen.iter().filter(|s| matches!(s.msg, Ok(Message::NodeCommand(_, NodeCommand::Enable)))).count();
     let syncs = gains.syncs().count();
     let torque = gains.max_torque_after(Duration::ZERO);
-    let stopped = gains.stop_after(Duration::ZERO, n).map(|x| x.1);
+    let stopped = gains.stop_after(Duration::ZERO, n).map(|x| x.2);
     push(
         "refuses-failing-gains",
         "§6.5",

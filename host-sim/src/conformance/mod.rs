@@ -16,10 +16,12 @@ use serde::Serialize;
 pub mod doubles;
 pub mod drive;
 pub mod master;
+pub mod virtual_clock;
 
 pub use doubles::{serve_drive, MasterQuirk, Quirk};
 pub use drive::{check_drive, CHECK_PERIOD_US};
-pub use master::{check_master, MasterCheckOptions, MasterUnderTest};
+pub use master::{check_master, check_sessions, MasterCheckOptions, MasterUnderTest, SessionBus};
+pub use virtual_clock::VirtualMaster;
 
 /// One rule's result.
 #[derive(Debug, Clone, Serialize)]

@@ -18,7 +18,9 @@ use armbus_protocol::BusKind;
 
 use crate::bus::lockstep::{control_lockstep, serve_lockstep};
 use crate::bus::realtime::{control_realtime, serve_realtime};
-use crate::bus::transport::Transport;
+use armbus_protocol::RawFrame;
+
+use crate::bus::transport::{Transport, TransportError, TransportStats};
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;
 use crate::rig::assemble::{configure_sim, drive_options, setup, setup_on, Setup};
@@ -44,14 +46,66 @@ pub trait MasterTamper: std::fmt::Debug + Send + Sync {
     /// µs (the configured period unless the tamper makes the clock wrong).
     fn configure(&self, config: &mut RuntimeConfig) -> u64;
 
-    /// Whether it acts on the frames of a real-time run (then [`MasterTamper::wrap`] is used).
-    fn on_frames(&self) -> bool;
-
-    /// The transport of a real-time run, wrapped to act on the frames.
-    fn wrap<'a>(&self, bus: &'a mut dyn Transport, clock_us: u64) -> Box<dyn Transport + 'a>;
+    /// A filter on the frames of a run (`None`: the frames are untouched); `clock_us` is the
+    /// period the master's clock runs at.
+    fn frames(&self, clock_us: u64) -> Option<Box<dyn FrameTamper>>;
 
     /// Its name, for `control.json`.
     fn name(&self) -> String;
+}
+
+/// A filter on the frames a master sends and receives (a [`MasterTamper`]'s part on the bus).
+pub trait FrameTamper: Send {
+    /// A frame the master sends, as it goes on the bus, and how long it is held back first, µs.
+    fn outgoing(&mut self, frame: &RawFrame) -> (RawFrame, u64);
+
+    /// A frame on the bus as the master reads it (`None`: it does not see it).
+    fn incoming(&mut self, frame: RawFrame) -> Option<RawFrame>;
+}
+
+/// A transport whose frames pass through a [`FrameTamper`] (a hold-back is a sleep).
+pub struct TamperedTransport<'a> {
+    inner: &'a mut dyn Transport,
+    frames: Box<dyn FrameTamper>,
+}
+
+impl<'a> TamperedTransport<'a> {
+    /// `inner` with its frames through `frames`.
+    pub fn new(inner: &'a mut dyn Transport, frames: Box<dyn FrameTamper>) -> Self {
+        Self { inner, frames }
+    }
+}
+
+impl Transport for TamperedTransport<'_> {
+    fn send(&mut self, frame: &RawFrame) -> Result<(), TransportError> {
+        let (f, delay_us) = self.frames.outgoing(frame);
+        if delay_us > 0 {
+            std::thread::sleep(Duration::from_micros(delay_us));
+        }
+        self.inner.send(&f)
+    }
+
+    fn recv(&mut self, timeout: Duration) -> Result<Option<RawFrame>, TransportError> {
+        let t0 = std::time::Instant::now();
+        loop {
+            let left = timeout.saturating_sub(t0.elapsed());
+            match self.inner.recv(left)? {
+                Some(f) => {
+                    if let Some(g) = self.frames.incoming(f) {
+                        return Ok(Some(g));
+                    }
+                }
+                None => return Ok(None),
+            }
+            if t0.elapsed() >= timeout {
+                return Ok(None);
+            }
+        }
+    }
+
+    fn stats(&self) -> TransportStats {
+        self.inner.stats()
+    }
 }
 
 /// Options of the controller's side.
@@ -136,6 +190,28 @@ pub fn simulate<T: Transport, const N: usize>(
     Ok(summary)
 }
 
+/// The firmware master of `controller`'s side for one law of a scenario, with `options`' hold and
+/// tamper applied; and the period its clock runs at, µs.
+///
+/// # Errors
+/// Setup errors, or a layout the master refuses.
+pub fn build_master<const N: usize>(
+    scenario: &Scenario,
+    chain: &Chain,
+    law: &str,
+    options: &ControlOptions,
+) -> Result<(Master<f64, N>, u64), Error> {
+    let kind =
+        (scenario.bus.kind == "ideal").then_some(if options.fd { BusKind::Fd { brs: true } } else { BusKind::Classic });
+    let Setup { layout, controller, reference, mut config, .. } = setup_on::<N>(scenario, chain, law, kind)?;
+    config.hold_cycles = options.hold_cycles;
+    let clock_us = match &options.tamper {
+        Some(t) => t.configure(&mut config),
+        None => config.period().clock_us(),
+    };
+    Ok((Master::new(layout, controller, reference, config)?, clock_us))
+}
+
 /// The controller's side: the firmware bus master on `bus`. Returns `control.json`'s content
 /// (with the cycle statistics in real time, also written to `options.stats` if given).
 ///
@@ -154,28 +230,17 @@ pub fn control<T: Transport, const N: usize>(
     pace: Pace,
     options: &ControlOptions,
 ) -> Result<Value, Error> {
-    let kind =
-        (scenario.bus.kind == "ideal").then_some(if options.fd { BusKind::Fd { brs: true } } else { BusKind::Classic });
-    let Setup { layout, controller, reference, mut config, .. } = setup_on::<N>(scenario, chain, law, kind)?;
-    config.hold_cycles = options.hold_cycles;
-    let clock_us = match &options.tamper {
-        Some(t) => t.configure(&mut config),
-        None => config.period().clock_us(),
-    };
-    let mut master = Master::new(layout, controller, reference, config)?;
-    let period_us = config.period().clock_us();
+    let (mut master, clock_us) = build_master::<N>(scenario, chain, law, options)?;
+    let period_us = master.config().period().clock_us();
     let mut report = match pace {
         Pace::Lockstep => {
             let o = control_lockstep(bus, &mut master, period_us, IDLE, 10_000_000)?;
             json!({ "lockstep": o })
         }
         Pace::Realtime(d) => {
-            let s = match &options.tamper {
-                Some(t) if t.on_frames() => {
-                    let mut q = t.wrap(bus, clock_us);
-                    control_realtime(&mut q, &mut master, clock_us, d)
-                }
-                _ => control_realtime(bus, &mut master, clock_us, d),
+            let s = match options.tamper.as_ref().and_then(|t| t.frames(clock_us)) {
+                Some(frames) => control_realtime(&mut TamperedTransport::new(bus, frames), &mut master, clock_us, d),
+                None => control_realtime(bus, &mut master, clock_us, d),
             }?;
             let v = json!(s);
             if let Some(p) = &options.stats {
