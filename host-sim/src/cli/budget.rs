@@ -65,8 +65,23 @@ impl Args {
             master_jitter_us: self.master_jitter_us,
             heartbeat_ms: self.heartbeat_ms,
         };
-        let b = budget(&cfg).map_err(|e| {
-            Error::invalid("configuration", format!("{e} (joints 1..=31, rates and heartbeat above 0)"))
+        use armbus_protocol::timing::budget::{MAX_DATA_BPS, MAX_NOMINAL_BPS, MAX_RATE_HZ, MIN_BIT_RATE_BPS};
+        use armbus_protocol::Error as E;
+        let b = budget(&cfg).map_err(|e| match e {
+            E::OutOfRange { field: "rate_hz" } => Error::invalid(
+                "--rate-hz",
+                format!("{} Hz: 1..={MAX_RATE_HZ} Hz (a period of at least 50 µs)", self.rate_hz),
+            ),
+            E::OutOfRange { field: "nominal_bps" } => Error::invalid(
+                "--nominal",
+                format!("{} bit/s: {MIN_BIT_RATE_BPS}..={MAX_NOMINAL_BPS} bit/s", self.nominal),
+            ),
+            E::OutOfRange { field: "data_bps" } => {
+                Error::invalid("--data", format!("{} bit/s: {MIN_BIT_RATE_BPS}..={MAX_DATA_BPS} bit/s", self.data))
+            }
+            E::OutOfRange { field: "heartbeat_ms" } => Error::invalid("--heartbeat-ms", "must be above 0"),
+            E::BadLayout => Error::invalid("--joints", format!("{}: 1..=31", self.joints)),
+            other => Error::invalid("configuration", other.to_string()),
         })?;
         if self.json {
             print_json(&to_json(&b));

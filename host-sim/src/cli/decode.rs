@@ -8,7 +8,7 @@ use crate::formats::candump::{decode_log, decode_log_json};
 use crate::rig::assemble::layout_for_kind;
 use crate::Error;
 
-/// Decode a candump log.
+/// Decode a candump log; exit 1 when a line does not decode (every line is still reported).
 #[derive(clap::Args)]
 pub struct Args {
     /// The log file, or `-`.
@@ -37,13 +37,10 @@ impl Args {
         } else {
             text = std::fs::read_to_string(&self.file).map_err(|e| Error::io(&self.file, e))?;
         }
-        if self.json {
-            print!("{}", decode_log_json(&layout, &text));
-            return Ok(ExitCode::SUCCESS);
-        }
-        let (out, n, bad) = decode_log(&layout, &text);
+        let (out, n, bad) = if self.json { decode_log_json(&layout, &text) } else { decode_log(&layout, &text) };
         print!("{out}");
         eprintln!("armbus decode: {n} frames, {bad} malformed or unreadable lines");
-        Ok(ExitCode::SUCCESS)
+        // A log with a line that does not decode is not a clean log: exit 1 (the lines are shown).
+        Ok(super::verdict(bad == 0))
     }
 }

@@ -13,7 +13,7 @@ use serde::Serialize;
 
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;
-use crate::rig::assemble::arm;
+use crate::rig::assemble::{arm, check_scenario};
 use crate::Error;
 
 pub mod budget;
@@ -142,5 +142,9 @@ pub fn print_json(v: &impl Serialize) {
 /// # Errors
 /// The URDF, in the context "arm".
 pub fn scenario_arm(s: &Scenario) -> Result<Chain, Error> {
-    arm(s.arm.urdf.as_deref(), s.arm.tip.as_deref(), &s.arm.fix).map_err(|e| Error::from(e).context("arm"))
+    let chain =
+        arm(s.arm.urdf.as_deref(), s.arm.tip.as_deref(), &s.arm.fix).map_err(|e| Error::from(e).context("arm"))?;
+    let n = chain.len();
+    crate::with_joints!(n, check_scenario(s, &chain), Err(Error::Joints(n)))?;
+    Ok(chain)
 }

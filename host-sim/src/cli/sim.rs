@@ -68,8 +68,9 @@ impl TwoProgram {
         let (scenario, law_name) = (a.scenario.as_str(), a.law.clone());
         let mut s = Scenario::load(scenario)?;
         if let Some(d) = duration_s {
-            if !(d.is_finite() && d > 0.0) {
-                return Err(Error::invalid("--duration-s", "must be a positive number of seconds"));
+            let max_s = crate::formats::scenario::limits::MAX_DURATION_S;
+            if !(d.is_finite() && d > 0.0 && d <= max_s) {
+                return Err(Error::invalid("--duration-s", format!("{d}: a number of seconds in (0, {max_s}]")));
             }
             s.duration_s = d;
         }

@@ -9,7 +9,7 @@ use crate::Error;
 #[derive(clap::Args)]
 pub struct Args {
     /// Simulated time, s.
-    #[arg(long, default_value_t = 3600.0)]
+    #[arg(long, default_value_t = 3600.0, allow_negative_numbers = true)]
     pub seconds: f64,
     /// Seed of the disturbances.
     #[arg(long, default_value_t = 20261213)]

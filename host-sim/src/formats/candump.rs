@@ -255,18 +255,45 @@ pub fn signals(layout: &Layout, f: &LogFrame) -> Option<(String, Vec<(String, f6
     })
 }
 
-/// A candump log as JSON lines: `{"line": k, "id": .., "message": .., "signals": {..}}` for each
-/// protocol frame (markers and malformed frames are left out).
-pub fn decode_log_json(layout: &Layout, text: &str) -> String {
+/// The log as JSON lines, one per line of the log that holds a frame: `line` (1-based), `id`,
+/// `message` and `signals` with the DBC's names (for comparing with a DBC decoder); a line that is
+/// not a candump line, or a frame the protocol refuses, gets `message: null`, empty `signals` and
+/// `error`. Returns the text, the frames and the bad lines (as [`decode_log`]).
+pub fn decode_log_json(layout: &Layout, text: &str) -> (String, usize, usize) {
     let mut out = String::new();
+    let (mut n, mut bad) = (0, 0);
+    let mut refuse = |out: &mut String, k: usize, id: Option<u32>, error: String| {
+        bad += 1;
+        let v = serde_json::json!({"line": k + 1, "id": id, "message": null, "signals": {}, "error": error});
+        let _ = writeln!(out, "{v}");
+    };
     for (k, line) in text.lines().enumerate() {
-        let Ok(f) = parse_line(line) else { continue };
-        let Some((name, sig)) = signals(layout, &f) else { continue };
-        let map: serde_json::Map<String, serde_json::Value> =
-            sig.into_iter().map(|(n, x)| (n, serde_json::json!(x))).collect();
-        let _ = writeln!(out, "{}", serde_json::json!({"line": k + 1, "id": f.id, "message": name, "signals": map}));
+        if line.trim().is_empty() {
+            continue;
+        }
+        let f = match parse_line(line) {
+            Ok(f) => f,
+            Err(e) => {
+                refuse(&mut out, k, None, format!("not a candump log line ({e})"));
+                continue;
+            }
+        };
+        n += 1;
+        match signals(layout, &f) {
+            Some((name, sig)) => {
+                let map: serde_json::Map<String, serde_json::Value> =
+                    sig.into_iter().map(|(n, x)| (n, serde_json::json!(x))).collect();
+                let _ = writeln!(
+                    out,
+                    "{}",
+                    serde_json::json!({"line": k + 1, "id": f.id, "message": name, "signals": map})
+                );
+            }
+            None if marker(&f).is_some() => {}
+            None => refuse(&mut out, k, Some(f.id), describe(layout, &f)),
+        }
     }
-    out
+    (out, n, bad)
 }
 
 /// Decodes a whole log: `(text, frames, malformed or unreadable lines)`.

@@ -98,11 +98,12 @@ impl FaultSpec {
         if !FAULT_KINDS.contains(&self.kind.as_str()) {
             return Err(("kind", format!("unknown fault `{}`; known: {}", self.kind, FAULT_KINDS.join(", "))));
         }
-        if !(self.t_s.is_finite() && self.t_s >= 0.0) {
-            return Err(("t_s", "must be a finite time ≥ 0".into()));
+        let max_s = crate::formats::scenario::limits::MAX_DURATION_S;
+        if !(self.t_s.is_finite() && (0.0..=max_s).contains(&self.t_s)) {
+            return Err(("t_s", format!("must be a time in [0, {max_s}] s")));
         }
-        if self.duration_s.is_some_and(|d| !(d.is_finite() && d > 0.0)) {
-            return Err(("duration_s", "must be a positive time".into()));
+        if self.duration_s.is_some_and(|d| !(d.is_finite() && d > 0.0 && d <= max_s)) {
+            return Err(("duration_s", format!("must be a time in (0, {max_s}] s")));
         }
         let rated = matches!(self.kind.as_str(), "drop" | "corrupt" | "delay" | "duplicate");
         match self.rate {
@@ -117,8 +118,11 @@ impl FaultSpec {
             None if per_node => return Err(("node", format!("a `{}` fault needs a node", self.kind))),
             _ => {}
         }
-        if self.kind == "delay" && self.delay_us.is_none() {
-            return Err(("delay_us", "a `delay` fault needs delay_us".into()));
+        let max_delay = crate::formats::scenario::limits::MAX_FAULT_DELAY_US;
+        match self.delay_us {
+            None if self.kind == "delay" => return Err(("delay_us", "a `delay` fault needs delay_us".into())),
+            Some(d) if d > max_delay => return Err(("delay_us", format!("must be at most {max_delay} µs"))),
+            _ => {}
         }
         if self.id.is_some_and(|id| id > 0x7FF) {
             return Err(("id", "must be an 11-bit identifier".into()));

@@ -322,6 +322,55 @@ fn err(field: &str, reason: impl Into<String>) -> ScenarioError {
     ScenarioError { field: field.into(), reason: reason.into() }
 }
 
+/// The limits a scenario's values are checked against when it is loaded (`docs/runtime.md`,
+/// Validation): what a drive accepts, and beyond that what no run needs, so that an absurd value
+/// is refused with its field named rather than found out later as an overflow, a hang or NaN.
+pub mod limits {
+    /// Longest run, s (a day of simulated time; the soak is an hour).
+    pub const MAX_DURATION_S: f64 = 86_400.0;
+    /// Longest scenario name (it names the output folder).
+    pub const NAME_MAX_LEN: usize = 64;
+    /// Largest |gravity| component, m/s².
+    pub const MAX_GRAVITY_M_S2: f64 = 100.0;
+    /// Slowest bit rate, bit/s.
+    pub const MIN_BIT_RATE_BPS: u32 = 10_000;
+    /// Fastest nominal (arbitration) bit rate, bit/s (ISO 11898-1).
+    pub const MAX_NOMINAL_BPS: u32 = 1_000_000;
+    /// Fastest CAN FD data bit rate, bit/s.
+    pub const MAX_DATA_BPS: u32 = 10_000_000;
+    /// Largest |force| or |torque| component of a scripted wrench, N or N·m.
+    pub const MAX_WRENCH: f64 = 10_000.0;
+    /// Highest frequency of a sine force, Hz.
+    pub const MAX_FREQUENCY_HZ: f64 = 10_000.0;
+    /// Largest |gain| entry (stiffness N/m, N·m/rad; damping N·s/m, N·m·s/rad).
+    pub const MAX_GAIN: f64 = 1.0e6;
+    /// Longest torque lag of a drive, s.
+    pub const MAX_TORQUE_LAG_S: f64 = 1.0;
+    /// Largest friction or power-stage saturation of a drive, N·m or N·m·s/rad.
+    pub const MAX_DRIVE_NM: f64 = 10_000.0;
+    /// Largest noise standard deviation, rad or rad/s.
+    pub const MAX_NOISE: f64 = 1_000.0;
+    /// Largest |wall offset|, m.
+    pub const MAX_WALL_OFFSET_M: f64 = 100.0;
+    /// Stiffest wall, N/m.
+    pub const MAX_WALL_STIFFNESS_N_M: f64 = 1.0e8;
+    /// Largest wall damping, N·s/m.
+    pub const MAX_WALL_DAMPING_N_S_M: f64 = 1.0e6;
+    /// Longest delay of a `delay` fault, µs.
+    pub const MAX_FAULT_DELAY_US: u64 = 1_000_000;
+
+    /// The control periods a drive accepts, µs: the range of its `control_period` parameter.
+    pub fn period_range_us() -> (u32, u32) {
+        armbus_protocol::params::spec(armbus_protocol::params::ParamId::ControlPeriodUs as u8)
+            .map_or((50, 100_000), |s| (s.min as u32, s.max as u32))
+    }
+
+    /// A name: 1..=[`NAME_MAX_LEN`] ASCII letters, digits, `-` or `_`.
+    pub fn is_identifier(s: &str) -> bool {
+        (1..=NAME_MAX_LEN).contains(&s.len()) && s.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_')
+    }
+}
+
 /// The built-in scenarios: `host-sim/scenarios/<name>.toml`, included at compile time.
 const BUILT_IN_FILES: [(&str, &str); 6] = [
     ("paper-sim1", include_str!("../../scenarios/paper-sim1.toml")),
@@ -380,12 +429,43 @@ impl Scenario {
     }
 
     fn validate(&self) -> Result<(), ScenarioError> {
-        if self.duration_s.is_nan() || self.duration_s <= 0.0 || !self.duration_s.is_finite() {
-            return Err(err("duration_s", "must be a positive number of seconds"));
+        use limits::*;
+        if !is_identifier(&self.name) {
+            return Err(err(
+                "name",
+                format!(
+                    "`{}` is not a name: 1..={NAME_MAX_LEN} letters, digits, `-` or `_` (it names the output folder)",
+                    self.name
+                ),
+            ));
         }
-        if self.control.period_us == 0 {
-            return Err(err("control.period_us", "must be above 0"));
+        if !(self.duration_s.is_finite() && self.duration_s > 0.0 && self.duration_s <= MAX_DURATION_S) {
+            return Err(err("duration_s", format!("must be a number of seconds in (0, {MAX_DURATION_S}]")));
         }
+        let (lo, hi) = period_range_us();
+        if !(lo..=hi).contains(&self.control.period_us) {
+            return Err(err(
+                "control.period_us",
+                format!("{} µs: a drive accepts {lo}..={hi} µs (parameter control_period)", self.control.period_us),
+            ));
+        }
+        if let Some(g) = self.arm.gravity {
+            if g.iter().any(|x| !(x.is_finite() && x.abs() <= MAX_GRAVITY_M_S2)) {
+                return Err(err(
+                    "arm.gravity",
+                    format!("must be finite, each component within ±{MAX_GRAVITY_M_S2} m/s²"),
+                ));
+            }
+        }
+        if self.bus.real_timing() {
+            if !(MIN_BIT_RATE_BPS..=MAX_NOMINAL_BPS).contains(&self.bus.nominal_bps) {
+                return Err(err("bus.nominal_bps", format!("must be {MIN_BIT_RATE_BPS}..={MAX_NOMINAL_BPS} bit/s")));
+            }
+            if self.bus.kind == "fd" && !(self.bus.nominal_bps..=MAX_DATA_BPS).contains(&self.bus.data_bps) {
+                return Err(err("bus.data_bps", format!("must be from the nominal rate to {MAX_DATA_BPS} bit/s")));
+            }
+        }
+        self.validate_gains()?;
         if !["ideal", "fd", "classic"].contains(&self.bus.kind.as_str()) {
             return Err(err("bus.kind", format!("unknown bus `{}`; known: ideal, fd, classic", self.bus.kind)));
         }
@@ -422,29 +502,43 @@ impl Scenario {
                     format!("unknown kind `{}`; known: step, ramp, sine, impulse", f.kind),
                 ));
             }
-            if !f.t_s.is_finite() || f.wrench.iter().any(|x| !x.is_finite()) {
-                return Err(err(&format!("force[{i}]"), "must be finite numbers"));
+            if !(f.t_s.is_finite() && (0.0..=limits::MAX_DURATION_S).contains(&f.t_s)) {
+                return Err(err(&field("t_s"), format!("must be a time in [0, {}] s", limits::MAX_DURATION_S)));
             }
-            let positive = |v: Option<f64>| v.is_some_and(|x| x.is_finite() && x > 0.0);
+            if f.wrench.iter().any(|x| !(x.is_finite() && x.abs() <= limits::MAX_WRENCH)) {
+                return Err(err(
+                    &field("wrench"),
+                    format!("must be finite, each component within ±{} N or N·m", limits::MAX_WRENCH),
+                ));
+            }
+            let positive = |v: Option<f64>| v.is_some_and(|x| x.is_finite() && x > 0.0 && x <= limits::MAX_DURATION_S);
             if matches!(f.kind.as_str(), "ramp" | "impulse") && !positive(f.duration_s) {
-                return Err(err(&field("duration_s"), format!("a {} needs a positive duration_s", f.kind)));
+                return Err(err(
+                    &field("duration_s"),
+                    format!("a {} needs a positive duration_s, at most {} s", f.kind, limits::MAX_DURATION_S),
+                ));
             }
-            if f.kind == "sine" && !positive(f.frequency_hz) {
-                return Err(err(&field("frequency_hz"), "a sine needs a positive frequency_hz"));
+            if f.kind == "sine"
+                && !f.frequency_hz.is_some_and(|x| x.is_finite() && x > 0.0 && x <= limits::MAX_FREQUENCY_HZ)
+            {
+                return Err(err(
+                    &field("frequency_hz"),
+                    format!("a sine needs a frequency_hz in (0, {}]", limits::MAX_FREQUENCY_HZ),
+                ));
             }
         }
         let d = &self.drive;
-        let non_negative = [
-            ("drive.torque_lag_s", d.torque_lag_s),
-            ("drive.viscous_nm_s_rad", d.viscous_nm_s_rad),
-            ("drive.coulomb_nm", d.coulomb_nm),
-            ("drive.noise_position_rad", d.noise_position_rad),
-            ("drive.noise_velocity_rad_s", d.noise_velocity_rad_s),
-            ("drive.torque_saturation_nm", d.torque_saturation_nm.unwrap_or(0.0)),
+        let bounded = [
+            ("drive.torque_lag_s", d.torque_lag_s, limits::MAX_TORQUE_LAG_S),
+            ("drive.viscous_nm_s_rad", d.viscous_nm_s_rad, limits::MAX_DRIVE_NM),
+            ("drive.coulomb_nm", d.coulomb_nm, limits::MAX_DRIVE_NM),
+            ("drive.noise_position_rad", d.noise_position_rad, limits::MAX_NOISE),
+            ("drive.noise_velocity_rad_s", d.noise_velocity_rad_s, limits::MAX_NOISE),
+            ("drive.torque_saturation_nm", d.torque_saturation_nm.unwrap_or(0.0), limits::MAX_DRIVE_NM),
         ];
-        for (field, v) in non_negative {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(err(field, "must be a finite number ≥ 0"));
+        for (field, v, max) in bounded {
+            if !(v.is_finite() && (0.0..=max).contains(&v)) {
+                return Err(err(field, format!("must be a number in [0, {max}]")));
             }
         }
         for (i, f) in self.faults.iter().enumerate() {
@@ -455,8 +549,41 @@ impl Scenario {
             if !(n.is_finite() && n > 1e-9) {
                 return Err(err("wall.normal", "must be a non-zero vector"));
             }
-            if !(w.offset_m.is_finite() && w.stiffness_n_m >= 0.0 && w.damping_n_s_m >= 0.0) {
-                return Err(err("wall", "offset must be finite, stiffness and damping non-negative"));
+            let ok = w.offset_m.is_finite()
+                && w.offset_m.abs() <= limits::MAX_WALL_OFFSET_M
+                && (0.0..=limits::MAX_WALL_STIFFNESS_N_M).contains(&w.stiffness_n_m)
+                && (0.0..=limits::MAX_WALL_DAMPING_N_S_M).contains(&w.damping_n_s_m);
+            if !ok {
+                return Err(err(
+                    "wall",
+                    format!(
+                        "offset within ±{} m, stiffness in [0, {}] N/m, damping in [0, {}] N·s/m",
+                        limits::MAX_WALL_OFFSET_M,
+                        limits::MAX_WALL_STIFFNESS_N_M,
+                        limits::MAX_WALL_DAMPING_N_S_M
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Every gain value finite and within [`limits::MAX_GAIN`] (definiteness is checked where the
+    /// joint count is known, [`Scenario::gains`]).
+    fn validate_gains(&self) -> Result<(), ScenarioError> {
+        for (field, g) in [
+            ("gains.K", &self.gains.k),
+            ("gains.B", &self.gains.b),
+            ("gains.Kj", &self.gains.kj),
+            ("gains.Bj", &self.gains.bj),
+        ] {
+            let values: Vec<f64> = match g {
+                GainValue::Scalar(s) => vec![*s],
+                GainValue::Diagonal(d) => d.clone(),
+                GainValue::Matrix(m) => m.iter().flatten().copied().collect(),
+            };
+            if values.iter().any(|x| !(x.is_finite() && x.abs() <= limits::MAX_GAIN)) {
+                return Err(err(field, format!("must be finite numbers within ±{}", limits::MAX_GAIN)));
             }
         }
         Ok(())

@@ -70,6 +70,18 @@ pub enum UrdfError {
     },
     /// A zero-length joint axis.
     BadAxis(String),
+    /// A number of a joint or link that is NaN or infinite.
+    NotFinite {
+        /// The joint or link.
+        element: String,
+        /// Which of its values.
+        what: String,
+    },
+    /// A part of the tree not connected to the rest: a second root, or a joint naming a link that
+    /// does not exist.
+    Detached(String),
+    /// A tip or a joint to fix asked of the built-in arm, which has neither.
+    BuiltIn(String),
 }
 
 impl std::fmt::Display for UrdfError {
@@ -97,6 +109,8 @@ impl std::fmt::Display for UrdfError {
                 write!(f, "the chain has {found} movable joints, {expected} expected")
             }
             UrdfError::BadAxis(j) => write!(f, "joint `{j}` has a zero-length axis"),
+            UrdfError::NotFinite { element, what } => write!(f, "{element}: {what} is not a finite number"),
+            UrdfError::Detached(e) | UrdfError::BuiltIn(e) => write!(f, "{e}"),
         }
     }
 }
@@ -220,16 +234,99 @@ fn check_inertial(link: &urdf_rs::Link) -> Result<(f64, Matrix3<f64>), UrdfError
     Ok((m, tensor))
 }
 
+/// Largest URDF file the loader reads, bytes.
+pub const MAX_FILE_BYTES: u64 = 16 << 20;
+/// Deepest XML element nesting the loader parses (a URDF needs four: robot, link, inertial, mass).
+pub const MAX_XML_DEPTH: usize = 32;
+
+/// The deepest element nesting of XML `text`, counted without parsing (tags, not their content:
+/// comments, processing instructions, declarations and self-closing tags do not nest). Stops
+/// counting past `limit`.
+pub fn xml_depth(text: &str, limit: usize) -> usize {
+    let b = text.as_bytes();
+    let (mut depth, mut max, mut i) = (0usize, 0usize, 0usize);
+    while let Some(off) = b.get(i..).and_then(|rest| rest.iter().position(|&c| c == b'<')) {
+        i += off + 1;
+        match b.get(i) {
+            Some(b'/') => depth = depth.saturating_sub(1),
+            Some(b'!') | Some(b'?') => {}
+            Some(_) => {
+                let end = b.get(i..).and_then(|rest| rest.iter().position(|&c| c == b'>')).map_or(b.len(), |e| i + e);
+                if b.get(end.saturating_sub(1)) != Some(&b'/') {
+                    depth += 1;
+                    max = max.max(depth);
+                    if max > limit {
+                        return max;
+                    }
+                }
+            }
+            None => break,
+        }
+    }
+    max
+}
+
 /// Loads `path`. `tip`: the tip link (default: the only leaf); `fixed`: movable joints to freeze.
 pub fn load(path: &Path, tip: Option<&str>, fixed: &[String]) -> Result<Chain, UrdfError> {
-    let robot = urdf_rs::read_file(path).map_err(|e| UrdfError::Parse(format!("{}: {e}", path.display())))?;
-    from_robot(&robot, tip, fixed)
+    let parse = |e: String| UrdfError::Parse(format!("{}: {e}", path.display()));
+    let size = std::fs::metadata(path).map_err(|e| parse(e.to_string()))?.len();
+    if size > MAX_FILE_BYTES {
+        return Err(parse(format!("{size} bytes; at most {MAX_FILE_BYTES} are read")));
+    }
+    let text = std::fs::read_to_string(path).map_err(|e| parse(e.to_string()))?;
+    load_str(&text, tip, fixed).map_err(|e| match e {
+        UrdfError::Parse(m) => parse(m),
+        other => other,
+    })
 }
 
 /// Loads URDF text (see [`load`]).
 pub fn load_str(text: &str, tip: Option<&str>, fixed: &[String]) -> Result<Chain, UrdfError> {
+    let depth = xml_depth(text, MAX_XML_DEPTH);
+    if depth > MAX_XML_DEPTH {
+        return Err(UrdfError::Parse(format!("XML nested deeper than {MAX_XML_DEPTH} elements")));
+    }
     let robot = urdf_rs::read_from_string(text).map_err(|e| UrdfError::Parse(e.to_string()))?;
     from_robot(&robot, tip, fixed)
+}
+
+/// Every number the model takes from a joint or a link is finite; every joint joins two links.
+fn check_numbers(robot: &Robot) -> Result<(), UrdfError> {
+    let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+    let bad = |joint: &str, what: &str| UrdfError::NotFinite { element: format!("joint `{joint}`"), what: what.into() };
+    let names: std::collections::HashSet<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();
+    for j in &robot.joints {
+        if !finite(&j.origin.xyz.0) || !finite(&j.origin.rpy.0) {
+            return Err(bad(&j.name, "origin"));
+        }
+        if !finite(&j.axis.xyz.0) {
+            return Err(bad(&j.name, "axis"));
+        }
+        let l = &j.limit;
+        if !finite(&[l.lower, l.upper, l.effort, l.velocity]) {
+            return Err(bad(&j.name, "limit"));
+        }
+        if let Some(d) = &j.dynamics {
+            if !(d.damping.is_finite() && d.damping >= 0.0 && d.friction.is_finite() && d.friction >= 0.0) {
+                return Err(bad(&j.name, "dynamics (damping and friction must be finite and ≥ 0)"));
+            }
+        }
+        for (role, link) in [("parent", &j.parent.link), ("child", &j.child.link)] {
+            if !names.contains(link.as_str()) {
+                return Err(UrdfError::Detached(format!(
+                    "joint `{}` names {role} link `{link}`, which does not exist",
+                    j.name
+                )));
+            }
+        }
+    }
+    for l in &robot.links {
+        let o = &l.inertial.origin;
+        if !finite(&o.xyz.0) || !finite(&o.rpy.0) {
+            return Err(UrdfError::NotFinite { element: format!("link `{}`", l.name), what: "inertial origin".into() });
+        }
+    }
+    Ok(())
 }
 
 fn is_fixed(j: &urdf_rs::Joint, fixed: &[String]) -> bool {
@@ -237,6 +334,7 @@ fn is_fixed(j: &urdf_rs::Joint, fixed: &[String]) -> bool {
 }
 
 fn from_robot(robot: &Robot, tip: Option<&str>, fixed: &[String]) -> Result<Chain, UrdfError> {
+    check_numbers(robot)?;
     for f in fixed {
         if !robot.joints.iter().any(|j| &j.name == f) {
             return Err(UrdfError::NoSuchJoint(f.clone()));
@@ -254,6 +352,13 @@ fn from_robot(robot: &Robot, tip: Option<&str>, fixed: &[String]) -> Result<Chai
     let roots: Vec<&str> =
         robot.links.iter().map(|l| l.name.as_str()).filter(|n| !parent_joint.contains_key(n)).collect();
     let [root] = roots.as_slice() else {
+        if roots.len() > 1 {
+            return Err(UrdfError::Detached(format!(
+                "{} links have no parent joint ({}): only one may be the root; the others are detached parts",
+                roots.len(),
+                roots.iter().take(8).copied().collect::<Vec<_>>().join(", ")
+            )));
+        }
         return Err(UrdfError::Root(format!("candidates {roots:?}")));
     };
     let tip_name = match tip {
@@ -300,7 +405,8 @@ fn from_robot(robot: &Robot, tip: Option<&str>, fixed: &[String]) -> Result<Chai
     let mut moving_mass = 0.0;
     let mut before_first = true;
 
-    // Adds `link` (at `at` from the body frame) and, recursively, its off-chain fixed subtrees.
+    // Adds `link` (at `at` from the body frame) and its off-chain fixed subtrees, depth first in
+    // document order, with an explicit stack (a file's tree depth is not the program's stack depth).
     struct Tree<'a> {
         links: &'a HashMap<&'a str, &'a urdf_rs::Link>,
         children: &'a HashMap<&'a str, Vec<&'a urdf_rs::Joint>>,
@@ -315,23 +421,26 @@ fn from_robot(robot: &Robot, tip: Option<&str>, fixed: &[String]) -> Result<Chai
             body: &mut Composite,
             massless: &mut Vec<String>,
         ) -> Result<(), UrdfError> {
-            if let Some(l) = self.links.get(link) {
-                let (m, tensor) = check_inertial(l)?;
-                if m > 0.0 {
-                    let o = at.then(&Iso::from_pose(&l.inertial.origin));
-                    body.add(m, o.p, o.r * tensor * o.r.transpose());
-                } else {
-                    massless.push(l.name.clone());
+            let mut stack: Vec<(&str, Iso)> = vec![(link, at)];
+            while let Some((link, at)) = stack.pop() {
+                if let Some(l) = self.links.get(link) {
+                    let (m, tensor) = check_inertial(l)?;
+                    if m > 0.0 {
+                        let o = at.then(&Iso::from_pose(&l.inertial.origin));
+                        body.add(m, o.p, o.r * tensor * o.r.transpose());
+                    } else {
+                        massless.push(l.name.clone());
+                    }
                 }
-            }
-            for j in self.children.get(link).map(|v| v.as_slice()).unwrap_or(&[]) {
-                if self.on_path.contains(&j.name.as_str()) {
-                    continue;
-                }
-                if !is_fixed(j, self.fixed) {
+                let kids = self.children.get(link).map(|v| v.as_slice()).unwrap_or(&[]);
+                let off_chain = || kids.iter().filter(|j| !self.on_path.contains(&j.name.as_str()));
+                if let Some(j) = off_chain().find(|j| !is_fixed(j, self.fixed)) {
                     return Err(UrdfError::Branch { joint: j.name.clone() });
                 }
-                self.attach(&j.child.link, at.then(&Iso::from_pose(&j.origin)), body, massless)?;
+                // Pushed in reverse, so that they are visited in document order.
+                let next: Vec<_> =
+                    off_chain().map(|j| (j.child.link.as_str(), at.then(&Iso::from_pose(&j.origin)))).collect();
+                stack.extend(next.into_iter().rev());
             }
             Ok(())
         }

@@ -138,7 +138,21 @@ pub fn gains_report<const N: usize>(
     let model = chain.model::<N>(gravity).map_err(|e| ScenarioError { field: "arm".into(), reason: e.to_string() })?;
     let gains: Gains<f64, N> = scenario.gains::<N>()?;
     let configs = scenario.configurations::<N>()?;
-    let period_s = period_us.map(|p| f64::from(p) * 1e-6).unwrap_or_else(|| scenario.period_s());
+    if let Some(q0) = configs.first() {
+        crate::rig::assemble::check_against_arm(scenario, &model, q0)?;
+    }
+    if let Some(p) = period_us {
+        let (lo, hi) = crate::formats::scenario::limits::period_range_us();
+        if !(lo..=hi).contains(&p) {
+            return Err(Error::invalid(
+                "--period-us",
+                format!("{p} µs: a drive accepts {lo}..={hi} µs (parameter control_period)"),
+            ));
+        }
+    }
+    let period_s = period_us
+        .map(|p| armbus_firmware::period::Period::from_us(p).seconds_f64())
+        .unwrap_or_else(|| scenario.period_s());
     let delay = delay_periods.unwrap_or(scenario.delay_periods());
     if delay > 1 {
         return Err(Error::invalid("--delay-periods", "must be 0 or 1"));

@@ -38,11 +38,29 @@ pub fn builtin_chain() -> Chain {
     }
 }
 
-/// The arm a command names: a URDF or the built-in arm.
+/// The arm a command names: a URDF or the built-in arm (whose tip is `tip` and whose joints
+/// `J1`..`J7` cannot be frozen: a tip or a joint to fix that it does not have is an error).
+///
+/// # Errors
+/// The URDF's, or a `tip`/`fix` the built-in arm does not have.
 pub fn arm(urdf_path: Option<&std::path::Path>, tip: Option<&str>, fix: &[String]) -> Result<Chain, UrdfError> {
     match urdf_path {
         Some(p) => urdf::load(p, tip, fix),
-        None => Ok(builtin_chain()),
+        None => {
+            let chain = builtin_chain();
+            if let Some(t) = tip.filter(|t| *t != chain.tip) {
+                return Err(UrdfError::BuiltIn(format!(
+                    "tip frame `{t}`: the built-in arm's tip is `{}` (give --urdf for another arm)",
+                    chain.tip
+                )));
+            }
+            if let Some(f) = fix.first() {
+                return Err(UrdfError::BuiltIn(format!(
+                    "joint `{f}` to fix: the built-in arm's joints cannot be frozen (give --urdf)"
+                )));
+            }
+            Ok(chain)
+        }
     }
 }
 
@@ -93,6 +111,7 @@ pub fn setup_on<const N: usize>(
     let l = law::<N>(law_name).ok_or_else(|| Error::invalid("law", format!("unknown law {law_name}")))?;
     let gains = scenario.gains::<N>()?;
     let q0 = scenario.start::<N>()?;
+    check_against_arm(scenario, &model, &q0)?;
     let controller = Controller::new(model, l, gains);
     let reference = Reference::hold(&model, &mut Data::default(), &q0);
     let config = RuntimeConfig {
@@ -106,6 +125,44 @@ pub fn setup_on<const N: usize>(
         kind.unwrap_or(if scenario.bus.kind == "classic" { BusKind::Classic } else { BusKind::Fd { brs: true } });
     let layout = layout_for_kind(N, kind)?;
     Ok(Setup { layout, controller, reference, config, q0 })
+}
+
+/// What can only be checked once the arm is known: the start pose within the joint limits, and
+/// every fault's node one of the arm's drives.
+///
+/// # Errors
+/// The field, as a [`crate::formats::scenario::ScenarioError`].
+pub fn check_against_arm<const N: usize>(
+    scenario: &Scenario,
+    model: &armbus_firmware::model::Model<f64, N>,
+    q0: &SVector<f64, N>,
+) -> Result<(), Error> {
+    use crate::formats::scenario::ScenarioError;
+    for (j, (q, joint)) in q0.iter().zip(model.joints.iter()).enumerate() {
+        let (lo, hi) = joint.position_limits_rad;
+        if !(lo..=hi).contains(q) {
+            let reason = format!("{q} rad is outside joint {}'s limits [{lo}, {hi}] rad", j + 1);
+            return Err(ScenarioError { field: format!("start.q[{j}]"), reason }.into());
+        }
+    }
+    for (i, f) in scenario.faults.iter().enumerate() {
+        if f.node.is_some_and(|n| usize::from(n) > N) {
+            let reason = format!("the arm has {N} drives (nodes 1..={N})");
+            return Err(ScenarioError { field: format!("fault[{i}].node"), reason }.into());
+        }
+    }
+    Ok(())
+}
+
+/// Checks a scenario against its arm before anything runs (see [`check_against_arm`]).
+///
+/// # Errors
+/// The arm's model, the start pose, or a field that does not fit the arm.
+pub fn check_scenario<const N: usize>(scenario: &Scenario, chain: &Chain) -> Result<(), Error> {
+    let gravity = scenario.arm.gravity.map(Vector3::from).unwrap_or(Vector3::new(0.0, 0.0, -9.81));
+    let model = chain.model::<N>(gravity)?;
+    scenario.gains::<N>()?;
+    check_against_arm(scenario, &model, &scenario.start::<N>()?)
 }
 
 /// A rig ready to run one law of a scenario: master, drives with the scenario's options, arm with

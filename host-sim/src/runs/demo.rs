@@ -72,7 +72,7 @@ pub fn run<const N: usize>(
         steps += 1;
         let rows = rig.sim.recorder.as_ref().map(|r| r.rows).unwrap_or(0);
         if progress && cycles > 0 {
-            let pct = (100 * rows / (cycles + 1)) as usize;
+            let pct = (rows.saturating_mul(100) / cycles.saturating_add(1)) as usize;
             if pct >= last_pct + 5 {
                 last_pct = pct;
                 eprint!("\r  {}/{}: [{:<20}] {pct:3}%", scenario.name, law_name, "#".repeat(pct / 5));

@@ -94,6 +94,10 @@ impl Disturbance {
 /// # Errors
 /// Setup failures or the arm's dynamics failing (a divergence), as text.
 pub fn run(simulated_s: f64, seed: u64) -> Result<SoakReport, Error> {
+    let max_s = crate::formats::scenario::limits::MAX_DURATION_S;
+    if !(simulated_s.is_finite() && simulated_s > 0.0 && simulated_s <= max_s) {
+        return Err(Error::invalid("--seconds", format!("{simulated_s}: a number of seconds in (0, {max_s}]")));
+    }
     let t_wall = std::time::Instant::now();
     let mut s = crate::formats::scenario::Scenario::load("bus-fd-1khz")?;
     s.forces.clear();

@@ -200,13 +200,34 @@ fn us(ns: u64) -> f64 {
     ns as f64 / 1000.0
 }
 
+/// Highest control rate the budget accepts, Hz: a 50 µs period, the shortest `control_period` a
+/// drive accepts (`docs/protocol.md` §7).
+pub const MAX_RATE_HZ: u32 = 20_000;
+/// Slowest bit rate the budget accepts, bit/s.
+pub const MIN_BIT_RATE_BPS: u32 = 10_000;
+/// Fastest nominal (arbitration) bit rate, bit/s (ISO 11898-1).
+pub const MAX_NOMINAL_BPS: u32 = 1_000_000;
+/// Fastest CAN FD data bit rate the budget accepts, bit/s.
+pub const MAX_DATA_BPS: u32 = 10_000_000;
+
 /// Computes the budget.
 ///
 /// # Errors
-/// [`Error::BadLayout`] for a joint count outside 1..=31 or a zero rate.
+/// [`Error::BadLayout`] for a joint count outside 1..=31; [`Error::OutOfRange`] naming the field
+/// (`rate_hz`, `nominal_bps`, `data_bps`, `heartbeat_ms`) outside the ranges above.
 pub fn budget(config: &BudgetConfig) -> Result<Budget, Error> {
-    if config.rate_hz == 0 || config.rates.nominal_bps == 0 || config.rates.data_bps == 0 || config.heartbeat_ms == 0 {
-        return Err(Error::BadLayout);
+    if !(1..=MAX_RATE_HZ).contains(&config.rate_hz) {
+        return Err(Error::OutOfRange { field: "rate_hz" });
+    }
+    if !(MIN_BIT_RATE_BPS..=MAX_NOMINAL_BPS).contains(&config.rates.nominal_bps) {
+        return Err(Error::OutOfRange { field: "nominal_bps" });
+    }
+    if matches!(config.kind, BusKind::Fd { .. }) && !(MIN_BIT_RATE_BPS..=MAX_DATA_BPS).contains(&config.rates.data_bps)
+    {
+        return Err(Error::OutOfRange { field: "data_bps" });
+    }
+    if config.heartbeat_ms == 0 {
+        return Err(Error::OutOfRange { field: "heartbeat_ms" });
     }
     let layout = Layout::uniform(config.kind, config.joints, -8)?;
     let period_ns = 1_000_000_000u64 / u64::from(config.rate_hz);
