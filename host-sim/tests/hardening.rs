@@ -175,3 +175,41 @@ fn decode_exit_code_and_json_tell_the_truth() {
     assert!(err.contains("2 malformed or unreadable lines"), "{err}");
     let _ = std::fs::remove_dir_all(&d);
 }
+
+const BUS_FD_1KHZ: &str = include_str!("../scenarios/bus-fd-1khz.toml");
+
+#[test]
+fn demo_exit_code_and_output_folders_tell_the_truth() {
+    let d = tmp("demo");
+    let out = d.join("out");
+    let out_s = out.to_str().unwrap();
+    // A drive goes silent: the master's safe stop, which this scenario does not declare.
+    let short = BUS_FD_1KHZ
+        .replace("name = \"bus-fd-1khz\"", "name = \"silent-drive\"")
+        .replace("duration_s = 5.0", "duration_s = 1.0")
+        .replace("laws = [\"min-accel\", \"gauss\"]", "laws = [\"gauss\"]");
+    let silent = format!("{short}\n[[fault]]\nkind = \"silent\"\nnode = 3\nt_s = 0.2\n");
+    let p = write(&d, "silent.toml", &silent);
+    let (code, _, err) = armbus(&["demo", "--scenario", &p, "--out", out_s]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("ended in a safe stop") && err.contains("does not expect"), "{err}");
+    // Declared, the same run is a success.
+    let p =
+        write(&d, "silent-ok.toml", &silent.replace("duration_s = 1.0", "duration_s = 1.0\nexpect_safe_stop = true"));
+    let (code, _, err) = armbus(&["demo", "--scenario", &p, "--out", out_s]);
+    assert_eq!(code, 0, "{err}");
+    // An invalid scenario next to a valid one: exit 2, and the valid one still gets its figures.
+    let bad = write(&d, "bad.toml", &short.replace("name = \"silent-drive\"", "name = \"a/b\""));
+    let good = write(&d, "good.toml", &short.replace("name = \"silent-drive\"", "name = \"good\""));
+    let (code, _, err) = armbus(&["demo", "--scenario", &bad, "--scenario", &good, "--out", out_s]);
+    assert_eq!(code, 2, "{err}");
+    assert!(out.join("good/fig2_tip_xyz.png").exists() && out.join("good/gauss/trajectory.csv").exists());
+    // No partial folder is left beside the finished ones.
+    let leftovers: Vec<_> = std::fs::read_dir(out.join("good"))
+        .unwrap()
+        .filter_map(|e| e.ok()?.file_name().into_string().ok())
+        .filter(|n| n.contains("partial"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+    let _ = std::fs::remove_dir_all(&d);
+}

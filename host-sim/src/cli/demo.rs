@@ -21,29 +21,47 @@ pub struct Args {
 }
 
 impl Args {
-    /// Runs every law of every scenario; exit 1 when a run or its figures failed.
+    /// Runs every law of every scenario; exit 2 when a scenario could not be loaded, else 1 when a
+    /// run failed, ended in a safe stop its scenario does not expect, or lost its figures.
     ///
     /// # Errors
-    /// A scenario or its arm that cannot be loaded.
+    /// None of its own: each scenario's errors are reported and the others run.
     pub fn run(self) -> Result<ExitCode, Error> {
         let names =
             if self.scenario.is_empty() { vec!["paper-sim1".into(), "paper-sim2".into()] } else { self.scenario };
         let progress = std::io::IsTerminal::is_terminal(&std::io::stderr());
-        let mut failed = false;
+        let (mut failed, mut refused) = (false, false);
         for name in names {
-            let s = Scenario::load(&name)?;
-            let chain = scenario_arm(&s)?;
+            // A scenario that cannot be loaded is reported; the others still run.
+            let loaded = Scenario::load(&name).map_err(Error::from).and_then(|s| Ok((scenario_arm(&s)?, s)));
+            let (chain, s) = match loaded {
+                Ok(v) => v,
+                Err(e) => {
+                    eprintln!("armbus demo: {name}: {e}");
+                    refused = true;
+                    continue;
+                }
+            };
             if s.control.period_us <= 100 && s.name.starts_with("paper") {
                 eprintln!(
                     "{}: the paper's gains (K = 200, B = 80) are stable only below a {:.0} µs period: running at {} µs (armbus gains --scenario {} explains)",
                     s.name, 141.0, s.control.period_us, s.name
                 );
             }
+            let (mut failed_here, mut complete) = (false, true);
             for law in &s.control.laws {
                 let t0 = std::time::Instant::now();
                 let n = chain.len();
                 match crate::with_joints!(n, run(&s, &chain, law, &self.out, progress), Err(Error::Joints(n))) {
                     Ok(summary) => {
+                        let stop = &summary["runtime"]["stop_reason"];
+                        if !stop.is_null() && !s.expect_safe_stop {
+                            eprintln!(
+                                "armbus demo: {}/{law}: the run ended in a safe stop ({stop}) that the scenario does not expect (expect_safe_stop = true declares one)",
+                                s.name
+                            );
+                            failed_here = true;
+                        }
                         let p = &summary["final"]["tip_position"];
                         println!(
                             "{}/{}: {:.1} s simulated in {:.2} s; tip at ({:.4}, {:.4}, {:.4}) m, {} missed cycles, stop: {} -> {}",
@@ -61,17 +79,20 @@ impl Args {
                     }
                     Err(e) => {
                         eprintln!("armbus demo: {}/{law}: {e}", s.name);
-                        failed = true;
+                        failed_here = true;
+                        complete = false;
                     }
                 }
             }
-            if !failed {
+            // Figures of every scenario whose runs all finished, whatever happened to the others.
+            if complete {
                 if let Err(e) = figures(&self.out, &s.name, &s.control.laws) {
                     eprintln!("armbus demo: {}: figures: {e}", s.name);
-                    failed = true;
+                    failed_here = true;
                 }
             }
+            failed |= failed_here;
         }
-        Ok(super::verdict(!failed))
+        Ok(if refused { ExitCode::from(2) } else { super::verdict(!failed) })
     }
 }

@@ -250,7 +250,7 @@ impl Log {
 
 /// Where the master sessions run: the bus on which the checker plays the drives, the clock it
 /// reads, and the master it starts and stops per session. [`WallClock`] is a real bus and the wall
-/// clock; [`VirtualMaster`] the firmware master stepped on a virtual clock.
+/// clock; [`crate::conformance::VirtualMaster`] the firmware master stepped on a virtual clock.
 pub trait SessionBus {
     /// Starts session `name`: the bus cleared, the clock at 0, a fresh master started.
     ///
@@ -467,7 +467,7 @@ pub fn check_master<T: Transport>(
     check_sessions(&mut WallClock::new(bus, master), o)
 }
 
-/// [`check_master`] on any [`SessionBus`]: on a virtual clock ([`VirtualMaster`]) the verdicts
+/// [`check_master`] on any [`SessionBus`]: on a virtual clock ([`crate::conformance::VirtualMaster`]) the verdicts
 /// do not depend on how busy the machine is.
 ///
 /// # Errors

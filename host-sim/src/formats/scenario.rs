@@ -55,6 +55,10 @@ pub struct Scenario {
     /// Simulated time, s.
     #[serde(default = "default_duration")]
     pub duration_s: f64,
+    /// The run is meant to end in the master's safe stop (a fault scenario); otherwise a safe stop
+    /// makes `armbus demo` exit 1.
+    #[serde(default)]
+    pub expect_safe_stop: bool,
     /// The arm.
     #[serde(default)]
     pub arm: ArmSpec,

@@ -38,8 +38,35 @@ pub fn run<const N: usize>(
     let mut rig = rig_for::<N>(scenario, chain, law_name)?;
     rig.bus.log = Some(Vec::new());
 
-    let dir = out.join(&scenario.name).join(law_name);
+    // Written into a partial folder that replaces `<out>/<scenario>/<law>/` only when the run is
+    // complete: a failed run leaves the previous complete folder (or none), never a mix.
+    let dir = out.join(&scenario.name).join(format!(".{law_name}.partial"));
+    let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    let result = record::<N>(rig, scenario, chain, law_name, &dir, progress);
+    let done = out.join(&scenario.name).join(law_name);
+    match result {
+        Ok(summary) => {
+            let _ = std::fs::remove_dir_all(&done);
+            std::fs::rename(&dir, &done).map_err(|e| Error::io(&done, e))?;
+            Ok(summary)
+        }
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&dir);
+            Err(e)
+        }
+    }
+}
+
+/// The run of [`run`], writing into `dir`.
+fn record<const N: usize>(
+    mut rig: Rig<N>,
+    scenario: &Scenario,
+    chain: &Chain,
+    law_name: &str,
+    dir: &Path,
+    progress: bool,
+) -> Result<Value, Error> {
     let mut log =
         std::io::BufWriter::new(std::fs::File::create(dir.join("bus.log")).map_err(|e| Error::io("bus.log", e))?);
     let mut write_log = |rig: &mut Rig<N>| -> Result<(), Error> {

@@ -38,6 +38,131 @@ pub struct FuzzReport {
     pub bad_torques: u64,
     /// Panics caught.
     pub panics: u64,
+    /// Inputs into the scenario and URDF loaders (random bytes, and mutations of valid files).
+    pub loader_inputs: u64,
+    /// Of those, inputs a loader accepted (and whose arm the scenario checks ran on).
+    pub loader_accepted: u64,
+    /// Panics caught in the loaders.
+    pub loader_panics: u64,
+}
+
+/// The valid files the loader inputs are mutations of: every built-in scenario and the URDFs in
+/// the repository.
+fn seed_files() -> (Vec<&'static str>, Vec<&'static str>) {
+    let scenarios =
+        crate::formats::scenario::BUILT_IN.iter().filter_map(|n| crate::formats::scenario::built_in_text(n)).collect();
+    let urdfs = vec![
+        include_str!("../../../tests/data/r2-arm/r2_arm.urdf"),
+        include_str!("../../../tests/data/panda/panda.urdf"),
+    ];
+    (scenarios, urdfs)
+}
+
+/// Tokens that stress a parser or a range check when spliced into a file.
+const NASTY: [&str; 16] = [
+    "nan",
+    "inf",
+    "-inf",
+    "1e308",
+    "-1e308",
+    "1e-320",
+    "18446744073709551615",
+    "-1",
+    "0",
+    "\"",
+    "<",
+    ">",
+    "<x>",
+    "]]>",
+    "[[fault]]",
+    "\u{0}",
+];
+
+/// `base` changed by a few random edits: byte flips, deletions, duplicated slices, nasty tokens.
+pub fn mutate(base: &str, rng: &mut SplitMix64) -> String {
+    let mut b = base.as_bytes().to_vec();
+    let edits = 1 + rng.next_u64() % 4;
+    for _ in 0..edits {
+        let len = b.len().max(1);
+        let at = (rng.next_u64() as usize) % len;
+        match rng.next_u64() % 5 {
+            0 => {
+                if let Some(x) = b.get_mut(at) {
+                    *x ^= 1 << (rng.next_u64() % 8);
+                }
+            }
+            1 => {
+                let n = ((rng.next_u64() % 64) as usize).min(b.len().saturating_sub(at));
+                b.drain(at..at + n);
+            }
+            2 => {
+                let n = ((rng.next_u64() % 256) as usize).min(b.len().saturating_sub(at));
+                let slice: Vec<u8> = b.get(at..at + n).map(<[u8]>::to_vec).unwrap_or_default();
+                let to = (rng.next_u64() as usize) % len;
+                b.splice(to.min(b.len())..to.min(b.len()), slice);
+            }
+            3 => {
+                // A number replaced by a nasty token.
+                let tok = NASTY[(rng.next_u64() % NASTY.len() as u64) as usize].as_bytes();
+                let end = b.get(at..).map_or(at, |r| {
+                    at + r.iter().take_while(|c| c.is_ascii_alphanumeric() || **c == b'.' || **c == b'-').count()
+                });
+                b.splice(at..end.min(b.len()), tok.iter().copied());
+            }
+            _ => b.truncate(at),
+        }
+    }
+    String::from_utf8_lossy(&b).into_owned()
+}
+
+/// `inputs` inputs, seeded, into the scenario loader and the URDF loader: random bytes and
+/// mutations of the valid files. A scenario that loads is checked against the built-in arm, a
+/// URDF that loads is turned into a model: neither may panic.
+pub fn loaders(rep: &mut FuzzReport, rng: &mut SplitMix64, inputs: u64) {
+    use crate::formats::{scenario::Scenario, urdf};
+    let (scenarios, urdfs) = seed_files();
+    let chain = crate::rig::assemble::builtin_chain();
+    for k in 0..inputs {
+        let pick = rng.next_u64();
+        let text = if pick.is_multiple_of(10) {
+            let n = (rng.next_u64() % 512) as usize;
+            String::from_utf8_lossy(&(0..n).map(|_| rng.next_u64() as u8).collect::<Vec<u8>>()).into_owned()
+        } else if k.is_multiple_of(2) {
+            mutate(scenarios[(pick as usize / 10) % scenarios.len()], rng)
+        } else {
+            mutate(urdfs[(pick as usize / 10) % urdfs.len()], rng)
+        };
+        let r = catch_unwind(AssertUnwindSafe(|| {
+            if k.is_multiple_of(2) {
+                match Scenario::parse(&text, None) {
+                    Ok(s) => {
+                        // Its checks against the arm may refuse it; they must not panic.
+                        let _ = crate::rig::assemble::check_scenario::<7>(&s, &chain);
+                        true
+                    }
+                    Err(_) => false,
+                }
+            } else {
+                match urdf::load_str(&text, None, &[]) {
+                    Ok(c) => {
+                        let n = c.len();
+                        let _ = crate::with_joints!(n, model_of(&c), Ok(()));
+                        true
+                    }
+                    Err(_) => false,
+                }
+            }
+        }));
+        match r {
+            Ok(accepted) => rep.loader_accepted += u64::from(accepted),
+            Err(_) => rep.loader_panics += 1,
+        }
+        rep.loader_inputs += 1;
+    }
+}
+
+fn model_of<const N: usize>(c: &crate::formats::urdf::Chain) -> Result<(), crate::formats::urdf::UrdfError> {
+    c.model::<N>(nalgebra::Vector3::new(0.0, 0.0, -9.81)).map(|_| ())
 }
 
 /// A random frame (see the module docs).
@@ -95,6 +220,11 @@ fn layouts() -> Vec<Layout> {
 
 /// Runs `decoder_frames` frames into the decoders and `system_frames` into a running system.
 pub fn run(seed: u64, decoder_frames: u64, system_frames: u64) -> FuzzReport {
+    run_all(seed, decoder_frames, system_frames, 0)
+}
+
+/// [`run`], then `loader_inputs` inputs into the scenario and URDF loaders ([`loaders`]).
+pub fn run_all(seed: u64, decoder_frames: u64, system_frames: u64, loader_inputs: u64) -> FuzzReport {
     let mut rep = FuzzReport { seed, ..Default::default() };
     let mut rng = SplitMix64::new(seed);
     let layouts = layouts();
@@ -131,6 +261,10 @@ pub fn run(seed: u64, decoder_frames: u64, system_frames: u64) -> FuzzReport {
     }
     rep.decoder_frames = done;
     system(&mut rep, &mut rng, system_frames);
+    let hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    loaders(&mut rep, &mut rng, loader_inputs);
+    std::panic::set_hook(hook);
     rep
 }
 
