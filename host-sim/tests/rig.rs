@@ -142,3 +142,136 @@ fn a_silent_drive_stops_the_arm_within_two_cycles() {
     assert!(cycles <= 2, "detected after {cycles} cycles");
     assert_eq!(r.master.diagnostics().held_states, 1, "held for hold_cycles = 1");
 }
+
+/// Pin test doubles for the board's safety I/O: a shared level, and a switch to make the pin fail.
+mod pins {
+    use std::cell::Cell;
+    use std::rc::Rc;
+
+    #[derive(Debug)]
+    pub struct PinError;
+    impl embedded_hal::digital::Error for PinError {
+        fn kind(&self) -> embedded_hal::digital::ErrorKind {
+            embedded_hal::digital::ErrorKind::Other
+        }
+    }
+
+    /// A pin whose level (and failure) the test holds.
+    #[derive(Debug, Clone, Default)]
+    pub struct Pin {
+        pub high: Rc<Cell<bool>>,
+        pub broken: Rc<Cell<bool>>,
+    }
+    impl embedded_hal::digital::ErrorType for Pin {
+        type Error = PinError;
+    }
+    impl embedded_hal::digital::OutputPin for Pin {
+        fn set_low(&mut self) -> Result<(), PinError> {
+            self.high.set(false);
+            if self.broken.get() {
+                Err(PinError)
+            } else {
+                Ok(())
+            }
+        }
+        fn set_high(&mut self) -> Result<(), PinError> {
+            self.high.set(true);
+            if self.broken.get() {
+                Err(PinError)
+            } else {
+                Ok(())
+            }
+        }
+    }
+    impl embedded_hal::digital::InputPin for Pin {
+        fn is_high(&mut self) -> Result<bool, PinError> {
+            if self.broken.get() {
+                Err(PinError)
+            } else {
+                Ok(self.high.get())
+            }
+        }
+        fn is_low(&mut self) -> Result<bool, PinError> {
+            self.is_high().map(|h| !h)
+        }
+    }
+}
+
+fn safety_rig() -> (Rig<7>, armbus_firmware::runtime::SafetyIo<pins::Pin, pins::Pin>, pins::Pin, pins::Pin) {
+    use armbus_firmware::runtime::{ActiveLevel, SafetyIo};
+    let mut r = rig(Law::Gauss, Gains::paper_sim1(), 100, 0, Latch::EndOfPeriod);
+    r.bus.log = Some(Vec::new());
+    let (brake, estop) = (pins::Pin::default(), pins::Pin::default());
+    // A normally-closed stop button: high while not pressed (active low); the brake line high =
+    // engaged.
+    estop.high.set(true);
+    let io = SafetyIo::new(Some((brake.clone(), ActiveLevel::High)), Some((estop.clone(), ActiveLevel::Low)));
+    (r, io, brake, estop)
+}
+
+#[test]
+fn the_safety_io_holds_the_brake_until_operational_and_an_estop_input_stops_everything() {
+    let (mut r, mut io, brake, estop) = safety_rig();
+    assert!(brake.high.get(), "engaged from the start");
+    while r.master.phase() != Phase::Operational {
+        io.poll(&mut r.master);
+        assert!(brake.high.get(), "engaged during bring-up ({:?})", r.master.phase());
+        r.step().unwrap();
+        assert!(r.t_us() < 1_000_000, "no bring-up");
+    }
+    for _ in 0..50 {
+        io.poll(&mut r.master);
+        r.step().unwrap();
+    }
+    assert!(!brake.high.get(), "released in operation");
+    assert_eq!(r.master.phase(), Phase::Operational);
+    // The button is pressed: the emergency stop frame from the master, every drive in safe state,
+    // the brake engaged, and it stays engaged after the button is released.
+    estop.high.set(false);
+    let pressed_at = r.t_us();
+    io.poll(&mut r.master);
+    assert_eq!(r.master.stop_reason(), Some(StopReason::EmergencyStopInput));
+    assert!(brake.high.get());
+    for _ in 0..20 {
+        r.step().unwrap();
+        estop.high.set(true);
+        io.poll(&mut r.master);
+        assert!(brake.high.get(), "stays engaged");
+    }
+    let estop_frames =
+        r.bus.log.as_ref().unwrap().iter().filter(|(t, f)| *t >= pressed_at && f.raw_id() == 0x000).count();
+    assert_eq!(estop_frames, 1, "one emergency stop frame on the bus");
+    assert!(r.sim.drives.iter().all(|d| d.state() == NodeState::SafeState));
+}
+
+#[test]
+fn a_stop_without_the_button_and_a_broken_pin_engage_the_brake_too() {
+    // The bus loses a drive: the master's own safe stop engages the brake.
+    let (mut r, mut io, brake, _estop) = safety_rig();
+    while r.master.phase() != Phase::Operational {
+        io.poll(&mut r.master);
+        r.step().unwrap();
+        assert!(r.t_us() < 1_000_000, "no bring-up");
+    }
+    io.poll(&mut r.master);
+    assert!(!brake.high.get());
+    r.bus.faults = FaultInjector::new(&[FaultSpec { node: Some(4), ..FaultSpec::new("silent") }], 7);
+    for _ in 0..10 {
+        r.step().unwrap();
+        io.poll(&mut r.master);
+    }
+    assert!(matches!(r.master.stop_reason(), Some(StopReason::MissingReply { .. })), "{:?}", r.master.stop_reason());
+    assert!(brake.high.get());
+    // An input that cannot be read is a pressed button.
+    let (mut r, mut io, brake, estop) = safety_rig();
+    while r.master.phase() != Phase::Operational {
+        io.poll(&mut r.master);
+        r.step().unwrap();
+        assert!(r.t_us() < 1_000_000, "no bring-up");
+    }
+    estop.broken.set(true);
+    let s = io.poll(&mut r.master);
+    assert!(s.estop_pressed && s.pin_errors == 1 && s.engaged);
+    assert_eq!(r.master.stop_reason(), Some(StopReason::EmergencyStopInput));
+    assert!(brake.high.get());
+}

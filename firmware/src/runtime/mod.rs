@@ -24,8 +24,10 @@
 mod bringup;
 mod cycle;
 mod diagnostics;
+mod safety;
 
 pub use diagnostics::Diagnostics;
+pub use safety::{ActiveLevel, SafetyIo, SafetyState};
 
 use armbus_protocol::node::{FaultCode, NodeCommand, NodeState};
 use armbus_protocol::{fixed::Real, Layout, Message, NodeId, RawFrame, Target, MAX_NODES};
@@ -154,6 +156,8 @@ pub enum StopReason {
     Requested,
     /// [`Master::bus_off`]: the platform's CAN controller went bus-off.
     BusOff,
+    /// [`Master::emergency_stop_input`]: the board's emergency-stop input was pressed.
+    EmergencyStopInput,
 }
 
 /// The bus master for N joints.
@@ -292,6 +296,19 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
     /// torque by itself after a bus-off.
     pub fn bus_off(&mut self) {
         self.safe_stop(StopReason::BusOff);
+    }
+
+    /// The board's emergency-stop input was pressed ([`SafetyIo`]): the emergency stop frame goes
+    /// on the bus (`docs/protocol.md` §5.1, reason operator, source 0: the master), every drive
+    /// goes to its safe state, and the master stops as on any anomaly. In bring-up, before any
+    /// torque, the master fails instead (and still sends the frame).
+    pub fn emergency_stop_input(&mut self) {
+        if matches!(self.phase, Phase::SafeStop | Phase::Failed) {
+            return;
+        }
+        use armbus_protocol::wire::acyclic::{EmergencyStopRepr, StopReason as EstopReason};
+        self.queue(&Message::EmergencyStop(EmergencyStopRepr { reason: EstopReason::Operator, source: 0 }));
+        self.safe_stop(StopReason::EmergencyStopInput);
     }
 
     fn node(j: usize) -> Option<NodeId> {

@@ -17,7 +17,7 @@ use armbus_firmware::bus::{BusError, CanBus, Clock};
 use armbus_firmware::kinematics::Data;
 use armbus_firmware::law::{Controller, Gains, Law, Reference};
 use armbus_firmware::model::Model;
-use armbus_firmware::runtime::{Master, Phase, RuntimeConfig};
+use armbus_firmware::runtime::{ActiveLevel, Master, Phase, RuntimeConfig, SafetyIo};
 use armbus_protocol::{BusKind, FdFrame as _, Layout, RawFrame};
 use cortex_m_rt::entry;
 use defmt_rtt as _;
@@ -161,6 +161,41 @@ fn gains() -> Gains<f32, 7> {
     }
 }
 
+/// The brake / safe-torque-off stand-in (PB14), as an `embedded-hal` 1.0 output for
+/// [`SafetyIo`] (the HAL implements the 0.2 traits; this is the thin adapter).
+struct BrakeLine(stm32h7xx_hal::gpio::Pin<'B', 14, stm32h7xx_hal::gpio::Output>);
+
+impl embedded_hal::digital::ErrorType for BrakeLine {
+    type Error = core::convert::Infallible;
+}
+
+impl embedded_hal::digital::OutputPin for BrakeLine {
+    fn set_low(&mut self) -> Result<(), Self::Error> {
+        self.0.set_low();
+        Ok(())
+    }
+    fn set_high(&mut self) -> Result<(), Self::Error> {
+        self.0.set_high();
+        Ok(())
+    }
+}
+
+/// The user button B1 (PC13) as the emergency-stop input, an `embedded-hal` 1.0 input.
+struct StopButton(stm32h7xx_hal::gpio::Pin<'C', 13, stm32h7xx_hal::gpio::Input>);
+
+impl embedded_hal::digital::ErrorType for StopButton {
+    type Error = core::convert::Infallible;
+}
+
+impl embedded_hal::digital::InputPin for StopButton {
+    fn is_high(&mut self) -> Result<bool, Self::Error> {
+        Ok(self.0.is_high())
+    }
+    fn is_low(&mut self) -> Result<bool, Self::Error> {
+        Ok(self.0.is_low())
+    }
+}
+
 #[entry]
 fn main() -> ! {
     let (Some(dp), Some(mut cp)) = (pac::Peripherals::take(), cortex_m::Peripherals::take()) else {
@@ -214,12 +249,22 @@ fn main() -> ! {
     let Ok(mut master) = Master::new(Layout::r2(BusKind::Fd { brs: true }), controller, reference, config) else {
         defmt::panic!("layout");
     };
+    // Outside the bus: the blue user button B1 (PC13, high while pressed) is the emergency-stop
+    // input, and PB14 (the red LED LD3, high = engaged) stands in for a brake or safe-torque-off
+    // line. Engaged from here until the master is operational, and for good once it has stopped.
+    let gpioc = dp.GPIOC.split(ccdr.peripheral.GPIOC);
+    let gpiob = dp.GPIOB.split(ccdr.peripheral.GPIOB);
+    let estop = StopButton(gpioc.pc13.into_pull_down_input());
+    let brake = BrakeLine(gpiob.pb14.into_push_pull_output());
+    let mut safety = SafetyIo::new(Some((brake, ActiveLevel::High)), Some((estop, ActiveLevel::High)));
+
     let mut clock = CycleClock { last: 0, high: 0 };
     let mut release = clock.now_us();
     let mut last_phase = master.phase();
     loop {
         // Start of the period: cycle frame(s) with the torques computed last period.
         while clock.now_us() < release {}
+        safety.poll(&mut master);
         master.start_cycle(release);
         master.flush(&mut bus);
         // Replies until the deadline (or all in), then the law.
