@@ -27,6 +27,10 @@ fn campaign_meets_the_goals_and_docs_are_current() {
             let d = o.detected_after_cycles.expect("detected");
             assert!(d <= 2, "{}: detected after {d} cycles", o.fault);
             assert!(!o.drive_states.contains("× Operational"), "{}: {}", o.fault, o.drive_states);
+            // The safe state holds the arm: no joint reaches its velocity limit after the stop.
+            let held = o.max_speed_after_stop.expect("measured after the stop");
+            assert!(held < 0.1, "{}: {held} of a velocity limit after the stop", o.fault);
+            assert!(!o.drive_states.contains("velocity_limit"), "{}: {}", o.fault, o.drive_states);
         }
     }
     let dir = std::env::temp_dir().join(format!("armbus-faults-{}", std::process::id()));

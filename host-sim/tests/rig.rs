@@ -47,11 +47,13 @@ fn bring_up_reaches_operational() {
         }
     }
     let k = cycles_to_op.expect("operational");
-    eprintln!("operational after {k} periods (7 drives × 7 parameters written and read back)");
+    eprintln!("operational after {k} periods (7 drives × 8 parameters written and read back)");
     assert!(r.sim.drives.iter().all(|d| d.state() == NodeState::Operational));
     let d = r.master.diagnostics();
     assert_eq!((d.missing_replies, d.stale_replies, d.malformed_frames, d.law_errors), (0, 0, 0, 0));
-    assert!(d.commanded_cycles > 300);
+    // Every cycle after the enable carries the law's torques.
+    assert!(d.commanded_cycles + 2 >= 400 - k as u64, "{} commanded after {k}", d.commanded_cycles);
+    assert!(k < 150, "bring-up took {k} periods");
     // At rest at the reference: the arm has hardly moved (the bus quantises positions to 2⁻¹⁶ rad).
     assert!((r.sim.plant.q_rad - q0()).amax() < 1e-4, "{:?}", r.sim.plant.q_rad - q0());
 }
@@ -274,4 +276,30 @@ fn a_stop_without_the_button_and_a_broken_pin_engage_the_brake_too() {
     assert!(s.estop_pressed && s.pin_errors == 1 && s.engaged);
     assert_eq!(r.master.stop_reason(), Some(StopReason::EmergencyStopInput));
     assert!(brake.high.get());
+}
+
+#[test]
+fn safe_damping_is_sized_from_the_joint_inertia_and_written_to_every_drive() {
+    use armbus_firmware::dynamics::crba;
+    use armbus_firmware::kinematics::forward_kinematics;
+    use armbus_protocol::params::{ParamId, ParamValue};
+    let mut r = rig(Law::Gauss, Gains::paper_sim2(), 100, 0, Latch::EndOfPeriod);
+    let d = r.master.safe_damping();
+    let mut data = Data::default();
+    forward_kinematics(&model(), &mut data, &q0());
+    let m = crba(&model(), &data);
+    for (j, dj) in d.iter().enumerate() {
+        let want = (m[(j, j)] / 0.010 * 64.0).round() / 64.0;
+        assert!((f64::from(*dj) - want).abs() < 1e-9, "joint {}: {dj} vs M_jj / 10 ms = {want}", j + 1);
+    }
+    eprintln!("safe damping at the start pose, N·m·s/rad: {d:?}");
+    // Shoulder far above the wrist, and the wrist not below the grid.
+    assert!(d[0] > 10.0 * d[6] && d[6] >= 1.0 / 64.0, "{d:?}");
+    while r.master.phase() != Phase::Operational {
+        r.step().unwrap();
+        assert!(r.t_us() < 1_000_000);
+    }
+    for (drive, dj) in r.sim.drives.iter().zip(d) {
+        assert_eq!(drive.params().get(ParamId::SafeDamping), ParamValue::F32(dj));
+    }
 }

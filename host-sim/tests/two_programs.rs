@@ -97,9 +97,7 @@ fn real_time_pair_runs_at_the_bus_rate_and_reports_cycle_statistics() {
     let st: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
     eprintln!("real time over threads: {}", serde_json::to_string(&st).unwrap());
     // What a loaded test machine cannot change: the statistics are written and consistent, the loop
-    // ran and brought the drives up, and a run that stopped stopped for a reason the runtime has for
-    // lateness (a missing reply past the hold, or the drives' watchdog when the controller thread
-    // is starved for more than three periods). How many of the 2000 releases it kept is a
+    // ran, and a run that stopped stopped for a reason the runtime has for lateness (below). How many of the 2000 releases it kept is a
     // real-time figure of the machine: `tests/vcan/run.sh` reports it for the two programs on
     // SocketCAN, with its tolerance (docs/runtime.md); here it is printed, not asserted.
     let cycles = st["cycles"].as_u64().unwrap();
@@ -118,8 +116,12 @@ fn real_time_pair_runs_at_the_bus_rate_and_reports_cycle_statistics() {
     assert!(st["reply_latency_us"]["p50"].as_f64().unwrap() > 0.0, "{st}");
     assert!(ctl["runtime"]["cycles"].as_u64().unwrap() > 0, "{ctl}");
     if ctl["runtime"]["phase"] != "Operational" {
+        // Only the reactions to lateness: a reply or a parameter answer not in time, a drive that
+        // did not come up or was not fed in time (its watchdog). Never the law, a limit, the gain
+        // check: those would be real failures.
         let why = ctl["runtime"]["stop_reason"].as_str().unwrap();
-        assert!(why.starts_with("MissingReply") || why.contains("Watchdog"), "{ctl}");
+        let late = ["MissingReply", "EnableTimeout", "ConfigFailed", "BootTimeout"];
+        assert!(late.iter().any(|r| why.starts_with(r)) || why.contains("Watchdog"), "{ctl}");
     }
     assert!(simr["lockstep"]["periods"].as_u64().unwrap() > 0, "{simr}");
     eprintln!(

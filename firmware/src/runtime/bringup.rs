@@ -11,7 +11,7 @@ use nalgebra::RealField;
 use super::*;
 
 /// The parameters written to each drive at bring-up, in order.
-pub(super) const CONFIG_PARAMS: usize = 7;
+pub(super) const CONFIG_PARAMS: usize = 8;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(super) struct ConfigCursor {
@@ -24,7 +24,45 @@ pub(super) struct ConfigCursor {
     pub(super) on_wire: bool,
 }
 
+/// Largest safe damping a drive is asked for, as a multiple of the joint's inertia, 1/s: a drive
+/// that applies `−d q̇` in its own loop at ≥ 10 kHz (Δ ≤ 100 µs) is stable for `d Δ / M < 2`;
+/// this keeps a factor of 4 (`d ≤ M / (2 Δ)`).
+const MAX_SAFE_DAMPING_PER_INERTIA: f64 = 5_000.0;
+
 impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
+    /// Sizes every drive's `safe_damping` from the model at the held pose `q*`:
+    /// `d_j = M_jj(q*) / τ` (τ = `safe_damping_time_constant_us`), below
+    /// [`MAX_SAFE_DAMPING_PER_INERTIA`]` · M_jj`, within the parameter's range, and on a 1/64
+    /// N·m·s/rad grid (so that an f32 and an f64 master write the same value).
+    pub(super) fn size_safe_damping(&mut self) {
+        let tau_us = self.config.safe_damping_time_constant_us;
+        if tau_us == 0 {
+            return;
+        }
+        // In the master's own workspace (overwritten by the first law step): no second `Data` on
+        // the MCU's stack.
+        crate::kinematics::forward_kinematics(&self.controller.model, &mut self.data, &self.reference.q_rad);
+        let m = crate::dynamics::crba(&self.controller.model, &self.data);
+        let tau_s = f64::from(tau_us) * 1e-6;
+        let (lo, hi) =
+            armbus_protocol::params::spec(ParamId::SafeDamping as u8).map_or((0.0, 1.0e3), |s| (s.min, s.max));
+        for (j, d) in self.safe_damping.iter_mut().enumerate() {
+            let mjj = m.get((j, j)).map_or(0.0, |x| x.to_f64());
+            if !(mjj.is_finite() && mjj > 0.0) {
+                continue;
+            }
+            let want = (mjj / tau_s).min(mjj * MAX_SAFE_DAMPING_PER_INERTIA).clamp(lo, hi);
+            // want ≥ 0: rounding half up by the saturating cast.
+            let steps = (want * 64.0 + 0.5) as u32;
+            *d = (f64::from(steps.max(1)) / 64.0) as f32;
+        }
+    }
+
+    /// Each drive's `safe_damping` as written at bring-up, N·m·s/rad.
+    pub fn safe_damping(&self) -> [f32; N] {
+        self.safe_damping
+    }
+
     pub(super) fn config_param(&self, joint: usize, k: usize) -> (ParamId, ParamValue) {
         let node_exp = Self::node(joint).map(|n| self.layout.torque_lsb_exp(n)).unwrap_or(-8);
         let limit = self
@@ -42,6 +80,7 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
             3 => (ParamId::ControlPeriodUs, ParamValue::U32(self.config.period_us)),
             4 => (ParamId::WatchdogCycles, ParamValue::U32(u32::from(self.config.watchdog_cycles))),
             5 => (ParamId::TorqueLimit, ParamValue::F32(limit as f32)),
+            6 => (ParamId::SafeDamping, ParamValue::F32(self.safe_damping.get(joint).copied().unwrap_or(1.0))),
             _ => (ParamId::CommandTiming, ParamValue::U32(u32::from(self.config.command_timing))),
         }
     }

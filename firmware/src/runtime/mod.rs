@@ -65,6 +65,10 @@ pub struct RuntimeConfig {
     /// Periods from a state sample to its command taking effect, as the gain check models it: 1 on
     /// a real bus (§3.3), 0 in the lockstep simulator that collapses the delay.
     pub command_delay_periods: u8,
+    /// Time constant of the drives' safe damping, µs: each joint's `safe_damping` is written as
+    /// `M_jj(q*) / τ` (its inertia at the held pose, so that after a stop every joint's speed
+    /// decays in τ), within what a drive's own loop stabilises; 0 leaves the drives' default.
+    pub safe_damping_time_constant_us: u32,
 }
 
 impl RuntimeConfig {
@@ -86,6 +90,7 @@ impl Default for RuntimeConfig {
             enable_timeout_cycles: 10,
             gain_check: true,
             command_delay_periods: 1,
+            safe_damping_time_constant_us: 10_000,
         }
     }
 }
@@ -189,6 +194,8 @@ pub struct Master<S: RealField + Copy + Real, const N: usize> {
     outbox: Deque<RawFrame, 32>,
     diag: Diagnostics,
     last_command: Option<Command<S, N>>,
+    /// Each drive's `safe_damping`, N·m·s/rad (written at bring-up).
+    safe_damping: [f32; N],
 }
 
 fn bit(j: usize) -> u32 {
@@ -209,7 +216,8 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
         if layout.joints() != N || N > MAX_NODES {
             return Err(armbus_protocol::Error::BadLayout);
         }
-        Ok(Self {
+        let mut master = Self {
+            safe_damping: [1.0; N],
             layout,
             config,
             controller,
@@ -235,7 +243,9 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
             outbox: Deque::new(),
             diag: Diagnostics::default(),
             last_command: None,
-        })
+        };
+        master.size_safe_damping();
+        Ok(master)
     }
 
     /// The phase.

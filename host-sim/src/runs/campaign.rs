@@ -66,6 +66,9 @@ pub struct Outcome {
     pub injected: FaultStats,
     /// Cycles run after the first operational one.
     pub cycles: u64,
+    /// After the master left operational: the largest |q̇_j| / velocity limit_j of any joint
+    /// (`None` while it rode through). Below 1: every drive held its joint in its safe state.
+    pub max_speed_after_stop: Option<f64>,
 }
 
 fn spec(kind: &str) -> FaultSpec {
@@ -147,7 +150,15 @@ pub fn run(case: &Case) -> Result<Outcome, Error> {
             for _ in 0..3 {
                 rig.step()?;
             }
-            return Ok(outcome(case, &rig, Some(0), why, 0.0, 0, 0));
+            let m = Measured {
+                latency: Some(0),
+                by: why,
+                max_tau: 0.0,
+                non_finite: 0,
+                cycles: 0,
+                max_speed_after_stop: Some(speed_fraction(&rig)),
+            };
+            return Ok(outcome(case, &rig, m));
         }
         rig.step()?;
         steps += 1;
@@ -163,6 +174,7 @@ pub fn run(case: &Case) -> Result<Outcome, Error> {
     let mut max_tau = 0.0f64;
     let mut non_finite = 0u64;
     let mut before = anomalies(&rig.master.diagnostics()).map(|a| a.0);
+    let mut after_stop: Option<f64> = None;
     for k in 0..cycles {
         let t = rig.t_us();
         if let Err(e) = rig.step() {
@@ -184,6 +196,10 @@ pub fn run(case: &Case) -> Result<Outcome, Error> {
             }
         }
         before = now.map(|a| a.0);
+        if rig.master.phase() != Phase::Operational {
+            let s = speed_fraction(&rig);
+            after_stop = Some(after_stop.map_or(s, |m: f64| m.max(s)));
+        }
 
         if let Some(c) = rig.master.last_command() {
             non_finite += c.torque_nm.iter().filter(|x| !x.is_finite()).count() as u64;
@@ -206,18 +222,34 @@ pub fn run(case: &Case) -> Result<Outcome, Error> {
         _ => None,
     };
     let by = detected.map(|d| d.1).unwrap_or_else(|| "—".into());
-    Ok(outcome(case, &rig, latency, by, max_tau, non_finite, cycles))
+    let m = Measured { latency, by, max_tau, non_finite, cycles, max_speed_after_stop: after_stop };
+    Ok(outcome(case, &rig, m))
 }
 
-fn outcome(
-    case: &Case,
-    rig: &Rig<7>,
+/// The largest |q̇_j| / velocity limit_j of the arm now.
+fn speed_fraction(rig: &Rig<7>) -> f64 {
+    let model = &rig.sim.plant.model;
+    rig.sim
+        .plant
+        .qd_rad_s
+        .iter()
+        .zip(model.joints.iter())
+        .map(|(qd, j)| qd.abs() / j.velocity_limit_rad_s)
+        .fold(0.0, f64::max)
+}
+
+/// What a run measured, for [`outcome`].
+struct Measured {
     latency: Option<u64>,
     by: String,
     max_tau: f64,
     non_finite: u64,
     cycles: u64,
-) -> Outcome {
+    max_speed_after_stop: Option<f64>,
+}
+
+fn outcome(case: &Case, rig: &Rig<7>, m: Measured) -> Outcome {
+    let Measured { latency, by, max_tau, non_finite, cycles, max_speed_after_stop } = m;
     let mut states: Vec<(String, usize)> = Vec::new();
     for d in &rig.sim.drives {
         let s = if d.fault() == armbus_protocol::node::FaultCode::None {
@@ -249,20 +281,21 @@ fn outcome(
         recovery,
         injected: rig.bus.faults.stats,
         cycles,
+        max_speed_after_stop,
     }
 }
 
 /// The campaign as a Markdown table (the body of `docs/faults.md`).
 pub fn table(outcomes: &[Result<Outcome, Error>], cases: &[Case]) -> String {
     let mut s = String::new();
-    s.push_str("| fault | detected after (cycles) | detected by | state reached | largest \\|τ\\| on the bus after onset (N·m) | non-finite torques | recovery |\n");
-    s.push_str("|---|---|---|---|---|---|---|\n");
+    s.push_str("| fault | detected after (cycles) | detected by | state reached | largest \\|τ\\| on the bus after onset (N·m) | non-finite torques | recovery | largest \\|q̇\\|/limit after the stop |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|\n");
     for (o, c) in outcomes.iter().zip(cases) {
         match o {
             Ok(o) => {
                 let _ = writeln!(
                     s,
-                    "| {} | {} | {} | master {}{}; drives {} | {:.3} | {} | {} |",
+                    "| {} | {} | {} | master {}{}; drives {} | {:.3} | {} | {} | {} |",
                     o.fault,
                     o.detected_after_cycles.map(|c| c.to_string()).unwrap_or_else(|| "not detected".into()),
                     o.detected_by,
@@ -271,11 +304,14 @@ pub fn table(outcomes: &[Result<Outcome, Error>], cases: &[Case]) -> String {
                     o.drive_states,
                     o.max_torque_on_bus_nm,
                     o.non_finite_torques,
-                    o.recovery
+                    o.recovery,
+                    o.max_speed_after_stop
+                        .map(|f| format!("{f:.3}{}", if f < 1.0 { " (held)" } else { " (a limit reached)" }))
+                        .unwrap_or_else(|| "—".into())
                 );
             }
             Err(e) => {
-                let _ = writeln!(s, "| {} | — | {e} | — | — | — | — |", c.name);
+                let _ = writeln!(s, "| {} | — | {e} | — | — | — | — | — |", c.name);
             }
         }
     }
@@ -314,7 +350,12 @@ pub fn write_doc(path: &std::path::Path, table: &str) -> Result<(), Error> {
          the arm), the fault from {ONSET_S} s after the first operational cycle (0.5 s long for the \
          rate faults, the babbler and the stale counter; to the end for the others), {RUN_S} s in all. \
          Seeded (seed 20261213): the same table every time. Definitions in `host-sim/src/runs/campaign.rs`; \
-         the runtime's reactions in `docs/runtime.md`.\n\n{table}"
+         the runtime's reactions in `docs/runtime.md`. The last column is the largest joint speed, as a \
+         fraction of that joint's velocity limit, from the moment the master left operational to the \
+         end: the drives' safe damping, sized by the master from the arm's inertia at the held pose \
+         (`safe_damping = M_jj(q*) / 10 ms`, docs/runtime.md), holds the arm under the scenario's \
+         20 N push (with the drives' old fixed 1 N·m·s/rad, five of the seven reached their velocity \
+         limit after the stop).\n\n{table}"
     );
-    std::fs::write(path, text).map_err(|e| Error::run(format!("{}: {e}", path.display())))
+    std::fs::write(path, text).map_err(|e| Error::io(path, e))
 }
