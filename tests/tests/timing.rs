@@ -171,6 +171,30 @@ fn budget_against_hand_calculation() {
     assert!(budget(&slow).unwrap().worst_case_load > 0.5);
 }
 
+/// A budget configuration from every field at once.
+#[allow(clippy::too_many_arguments)]
+fn config(
+    fd: bool,
+    joints: usize,
+    rate_hz: u32,
+    nominal: u32,
+    data: u32,
+    compute: u32,
+    latency: u32,
+    jitter: u32,
+    hb: u32,
+) -> BudgetConfig {
+    let mut c = BudgetConfig::new(if fd { BusKind::Fd { brs: true } } else { BusKind::Classic });
+    c.joints = joints;
+    c.rate_hz = rate_hz;
+    c.rates = BitRates { nominal_bps: nominal, data_bps: data };
+    c.compute_us = compute;
+    c.drive_latency_us = latency;
+    c.master_jitter_us = jitter;
+    c.heartbeat_ms = hb;
+    c
+}
+
 proptest::proptest! {
     #![proptest_config(proptest::prelude::ProptestConfig::with_cases(300))]
     /// No configuration makes the budget panic (debug builds check every overflow): it is a report
@@ -179,30 +203,14 @@ proptest::proptest! {
     fn budget_never_panics(
         fd in proptest::bool::ANY,
         joints in 0usize..40,
-        rate_hz in proptest::prelude::any::<u32>(),
-        nominal in proptest::prelude::any::<u32>(),
-        data in proptest::prelude::any::<u32>(),
-        compute_us in proptest::prelude::any::<u32>(),
-        latency_us in proptest::prelude::any::<u32>(),
-        jitter_us in proptest::prelude::any::<u32>(),
-        heartbeat_ms in proptest::prelude::any::<u32>(),
+        (rate_hz, nominal, data) in proptest::prelude::any::<(u32, u32, u32)>(),
+        (compute, latency, jitter, hb) in proptest::prelude::any::<(u32, u32, u32, u32)>(),
     ) {
-        let mut c = BudgetConfig::new(if fd { BusKind::Fd { brs: true } } else { BusKind::Classic });
-        c.joints = joints;
-        c.rate_hz = rate_hz;
-        c.rates = BitRates { nominal_bps: nominal, data_bps: data };
-        c.compute_us = compute_us;
-        c.drive_latency_us = latency_us;
-        c.master_jitter_us = jitter_us;
-        c.heartbeat_ms = heartbeat_ms;
-        if let Ok(b) = budget(&c) {
+        if let Ok(b) = budget(&config(fd, joints, rate_hz, nominal, data, compute, latency, jitter, hb)) {
             proptest::prop_assert!(b.worst_case_load.is_finite() && b.worst_case_load >= 0.0);
         }
     }
-}
 
-proptest::proptest! {
-    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(300))]
     /// Within the accepted rates, extreme latencies, jitters and heartbeats still give a report.
     #[test]
     fn budget_in_range_is_a_report(
@@ -211,20 +219,10 @@ proptest::proptest! {
         rate_hz in 1u32..=20_000,
         nominal in 10_000u32..=1_000_000,
         data in 10_000u32..=10_000_000,
-        compute_us in proptest::prelude::any::<u32>(),
-        latency_us in proptest::prelude::any::<u32>(),
-        jitter_us in proptest::prelude::any::<u32>(),
-        heartbeat_ms in 1u32..=u32::MAX,
+        (compute, latency, jitter) in proptest::prelude::any::<(u32, u32, u32)>(),
+        hb in 1u32..=u32::MAX,
     ) {
-        let mut c = BudgetConfig::new(if fd { BusKind::Fd { brs: true } } else { BusKind::Classic });
-        c.joints = joints;
-        c.rate_hz = rate_hz;
-        c.rates = BitRates { nominal_bps: nominal, data_bps: data };
-        c.compute_us = compute_us;
-        c.drive_latency_us = latency_us;
-        c.master_jitter_us = jitter_us;
-        c.heartbeat_ms = heartbeat_ms;
-        let b = budget(&c);
+        let b = budget(&config(fd, joints, rate_hz, nominal, data, compute, latency, jitter, hb));
         proptest::prop_assert!(b.is_ok(), "{b:?}");
     }
 }

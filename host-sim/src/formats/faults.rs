@@ -33,6 +33,8 @@
 use armbus_protocol::node::FaultCode;
 use serde::Deserialize;
 
+use crate::formats::scenario::ScenarioError;
+
 /// The fault kinds a scenario may name.
 pub const FAULT_KINDS: [&str; 10] = [
     "drop",
@@ -93,43 +95,44 @@ impl FaultSpec {
         }
     }
 
-    /// Checks the fields a kind needs; `Err((field, reason))`.
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+    /// Checks the fields a kind needs; the error names the field within the `[[fault]]` table.
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        let err = |field: &str, reason: String| ScenarioError { field: field.into(), reason };
         if !FAULT_KINDS.contains(&self.kind.as_str()) {
-            return Err(("kind", format!("unknown fault `{}`; known: {}", self.kind, FAULT_KINDS.join(", "))));
+            return Err(err("kind", format!("unknown fault `{}`; known: {}", self.kind, FAULT_KINDS.join(", "))));
         }
         let max_s = crate::formats::scenario::limits::MAX_DURATION_S;
         if !(self.t_s.is_finite() && (0.0..=max_s).contains(&self.t_s)) {
-            return Err(("t_s", format!("must be a time in [0, {max_s}] s")));
+            return Err(err("t_s", format!("must be a time in [0, {max_s}] s")));
         }
         if self.duration_s.is_some_and(|d| !(d.is_finite() && d > 0.0 && d <= max_s)) {
-            return Err(("duration_s", format!("must be a time in (0, {max_s}] s")));
+            return Err(err("duration_s", format!("must be a time in (0, {max_s}] s")));
         }
         let rated = matches!(self.kind.as_str(), "drop" | "corrupt" | "delay" | "duplicate");
         match self.rate {
-            Some(r) if !(0.0..=1.0).contains(&r) => return Err(("rate", "must be a probability in [0, 1]".into())),
-            None if rated => return Err(("rate", format!("a `{}` fault needs a rate", self.kind))),
+            Some(r) if !(0.0..=1.0).contains(&r) => return Err(err("rate", "must be a probability in [0, 1]".into())),
+            None if rated => return Err(err("rate", format!("a `{}` fault needs a rate", self.kind))),
             _ => {}
         }
         let per_node =
             matches!(self.kind.as_str(), "stale" | "silent" | "drive-fault" | "sensor-nan" | "sensor-extreme");
         match self.node {
-            Some(0) => return Err(("node", "drives are numbered from 1".into())),
-            None if per_node => return Err(("node", format!("a `{}` fault needs a node", self.kind))),
+            Some(0) => return Err(err("node", "drives are numbered from 1".into())),
+            None if per_node => return Err(err("node", format!("a `{}` fault needs a node", self.kind))),
             _ => {}
         }
         let max_delay = crate::formats::scenario::limits::MAX_FAULT_DELAY_US;
         match self.delay_us {
-            None if self.kind == "delay" => return Err(("delay_us", "a `delay` fault needs delay_us".into())),
-            Some(d) if d > max_delay => return Err(("delay_us", format!("must be at most {max_delay} µs"))),
+            None if self.kind == "delay" => return Err(err("delay_us", "a `delay` fault needs delay_us".into())),
+            Some(d) if d > max_delay => return Err(err("delay_us", format!("must be at most {max_delay} µs"))),
             _ => {}
         }
         if self.id.is_some_and(|id| id > 0x7FF) {
-            return Err(("id", "must be an 11-bit identifier".into()));
+            return Err(err("id", "must be an 11-bit identifier".into()));
         }
         if let Some(c) = self.code {
             if FaultCode::from_raw(c).is_none_or(|f| f == FaultCode::None) {
-                return Err(("code", "must be a fault code 1..=10 of docs/protocol.md §5.2".into()));
+                return Err(err("code", "must be a fault code 1..=10 of docs/protocol.md §5.2".into()));
             }
         }
         Ok(())

@@ -546,7 +546,7 @@ impl Scenario {
             }
         }
         for (i, f) in self.faults.iter().enumerate() {
-            f.validate().map_err(|(k, reason)| err(&format!("fault[{i}].{k}"), reason))?;
+            f.validate().map_err(|e| err(&format!("fault[{i}].{}", e.field), e.reason))?;
         }
         if let Some(w) = &self.wall {
             let n = (w.normal[0] * w.normal[0] + w.normal[1] * w.normal[1] + w.normal[2] * w.normal[2]).sqrt();

@@ -241,9 +241,9 @@ mod tests {
 
     #[test]
     fn validation_names_the_field() {
-        assert_eq!(FaultSpec { rate: None, ..spec("drop", 0.0) }.validate().unwrap_err().0, "rate");
-        assert_eq!(FaultSpec { node: None, ..spec("silent", 0.0) }.validate().unwrap_err().0, "node");
-        assert_eq!(spec("fire", 0.0).validate().unwrap_err().0, "kind");
-        assert_eq!(FaultSpec { code: Some(0), ..spec("drive-fault", 0.0) }.validate().unwrap_err().0, "code");
+        assert_eq!(FaultSpec { rate: None, ..spec("drop", 0.0) }.validate().unwrap_err().field, "rate");
+        assert_eq!(FaultSpec { node: None, ..spec("silent", 0.0) }.validate().unwrap_err().field, "node");
+        assert_eq!(spec("fire", 0.0).validate().unwrap_err().field, "kind");
+        assert_eq!(FaultSpec { code: Some(0), ..spec("drive-fault", 0.0) }.validate().unwrap_err().field, "code");
     }
 }
