@@ -598,6 +598,11 @@ impl Scenario {
         self.control.delay_periods.unwrap_or(u8::from(self.bus.real_timing()))
     }
 
+    /// Gravity of the arm, m/s² (`arm.gravity`, default 9.81 m/s² down the world z axis).
+    pub fn gravity_m_s2(&self) -> nalgebra::Vector3<f64> {
+        self.arm.gravity.map(nalgebra::Vector3::from).unwrap_or(nalgebra::Vector3::new(0.0, 0.0, -9.81))
+    }
+
     /// The control period.
     pub fn period(&self) -> armbus_firmware::period::Period {
         armbus_firmware::period::Period::from_us(self.control.period_us)

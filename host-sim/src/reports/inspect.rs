@@ -134,7 +134,7 @@ pub fn gains_report<const N: usize>(
     period_us: Option<u32>,
     delay_periods: Option<u8>,
 ) -> Result<Value, Error> {
-    let gravity = scenario.arm.gravity.map(Vector3::from).unwrap_or(Vector3::new(0.0, 0.0, -9.81));
+    let gravity = scenario.gravity_m_s2();
     let model = chain.model::<N>(gravity).map_err(|e| ScenarioError { field: "arm".into(), reason: e.to_string() })?;
     let gains: Gains<f64, N> = scenario.gains::<N>()?;
     let configs = scenario.configurations::<N>()?;

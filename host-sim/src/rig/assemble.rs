@@ -106,7 +106,7 @@ pub fn setup_on<const N: usize>(
     law_name: &str,
     kind: Option<BusKind>,
 ) -> Result<Setup<N>, Error> {
-    let gravity = scenario.arm.gravity.map(Vector3::from).unwrap_or(Vector3::new(0.0, 0.0, -9.81));
+    let gravity = scenario.gravity_m_s2();
     let model = chain.model::<N>(gravity)?;
     let l = law::<N>(law_name).ok_or_else(|| Error::invalid("law", format!("unknown law {law_name}")))?;
     let gains = scenario.gains::<N>()?;
@@ -159,7 +159,7 @@ pub fn check_against_arm<const N: usize>(
 /// # Errors
 /// The arm's model, the start pose, or a field that does not fit the arm.
 pub fn check_scenario<const N: usize>(scenario: &Scenario, chain: &Chain) -> Result<(), Error> {
-    let gravity = scenario.arm.gravity.map(Vector3::from).unwrap_or(Vector3::new(0.0, 0.0, -9.81));
+    let gravity = scenario.gravity_m_s2();
     let model = chain.model::<N>(gravity)?;
     scenario.gains::<N>()?;
     check_against_arm(scenario, &model, &scenario.start::<N>()?)
