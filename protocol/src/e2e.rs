@@ -38,6 +38,47 @@ pub fn fill(id: u16, payload: &mut [u8]) {
     }
 }
 
+/// The end-to-end CRC of a state frame (`docs/protocol.md` §4): as [`crc`], followed by the full
+/// 8-bit counter of the SYNC that the reply answers. Only its low 4 bits travel in the frame; the
+/// high 4 are implicit, so a reply to another cycle fails the receiver's check even when its 4-bit
+/// counter matches.
+pub fn state_crc(id: u16, payload: &[u8], cycle_counter: u8) -> u8 {
+    crc8_autosar_update(state_prefix(id, payload), &[cycle_counter]) ^ 0xFF
+}
+
+fn state_prefix(id: u16, payload: &[u8]) -> u8 {
+    let head = crc8_autosar_update(0xFF, &id.to_le_bytes());
+    crc8_autosar_update(head, payload.get(1..).unwrap_or(&[]))
+}
+
+/// Writes [`state_crc`] into byte 0 of `payload` (nothing for an empty payload).
+pub fn fill_state(id: u16, payload: &mut [u8], cycle_counter: u8) {
+    let c = state_crc(id, payload, cycle_counter);
+    if let Some(b) = payload.first_mut() {
+        *b = c;
+    }
+}
+
+/// The full 8-bit cycle counter that a state frame answers, recovered from its CRC and its 4-bit
+/// counter `reply_counter` (the low 4 bits of byte 1).
+///
+/// The CRC's last step is a bijection of the byte it absorbs, so the 16 candidate counters with
+/// these low bits give 16 different CRCs: at most one matches, and a receiver that accepts only
+/// its own current counter accepts exactly the frames whose [`state_crc`] it computes itself.
+///
+/// # Errors
+/// [`Error::BadCrc`] when no candidate matches (`computed` is the CRC for high bits 0),
+/// [`Error::WrongLength`] for an empty payload.
+pub fn recover_cycle_counter(id: u16, payload: &[u8], reply_counter: u8) -> Result<u8, Error> {
+    let received = *payload.first().ok_or(Error::WrongLength { id, expected: 1, actual: 0 })?;
+    let prefix = state_prefix(id, payload);
+    let low = reply_counter & 0x0F;
+    (0u8..16)
+        .map(|high| (high << 4) | low)
+        .find(|&c| crc8_autosar_update(prefix, &[c]) ^ 0xFF == received)
+        .ok_or(Error::BadCrc { id, computed: crc8_autosar_update(prefix, &[low]) ^ 0xFF, received })
+}
+
 /// Checks a rolling counter of one sender, frame after frame.
 ///
 /// A counter that advances by 1 is fresh. One that advances by 2..=`1 + max_lost` is accepted with
@@ -108,17 +149,16 @@ impl SequenceChecker {
     }
 }
 
-/// Checks that a state reply answers the current cycle: its 4-bit counter must equal the low 4 bits
-/// of the cycle counter of the cycle frame that latched it.
+/// Checks that a state reply answers the current cycle: the cycle counter it answers (the 8 bits
+/// recovered by [`recover_cycle_counter`]) must equal the counter of the current cycle frame.
 ///
 /// # Errors
 /// [`Error::Stale`] otherwise.
 pub fn check_reply_fresh(id: u16, cycle_counter: u8, reply_counter: u8) -> Result<(), Error> {
-    let expected = cycle_counter & 0x0F;
-    if reply_counter == expected {
+    if reply_counter == cycle_counter {
         Ok(())
     } else {
-        Err(Error::Stale { id, expected, received: reply_counter })
+        Err(Error::Stale { id, expected: cycle_counter, received: reply_counter })
     }
 }
 
@@ -140,6 +180,25 @@ mod tests {
     }
 
     #[test]
+    fn state_crc_binds_the_whole_cycle_counter() {
+        let mut p = [0u8, 0x2A, 0, 0x80, 1, 0xE0, 0x0F, 4];
+        for c in 0..=255u8 {
+            p[1] = (p[1] & 0xF0) | (c & 0x0F);
+            fill_state(0x103, &mut p, c);
+            assert_eq!(recover_cycle_counter(0x103, &p, c & 0x0F), Ok(c), "counter {c}");
+            // Every other cycle with the same low bits (16, 32, … 240 cycles away) fails.
+            for k in 1..16u8 {
+                let other = c.wrapping_add(k << 4);
+                assert_ne!(state_crc(0x103, &p, other), p[0], "{c} vs {other}");
+            }
+        }
+        fill_state(0x103, &mut p, 0x35);
+        p[3] ^= 0x04;
+        assert!(matches!(recover_cycle_counter(0x103, &p, 5), Err(Error::BadCrc { .. })));
+        assert!(recover_cycle_counter(0x103, &[], 0).is_err());
+    }
+
+    #[test]
     fn sequence() {
         let mut s = SequenceChecker::new_u8(1);
         assert_eq!(s.check(1, 254), Ok(Fresh { lost: 0 }));
@@ -152,7 +211,9 @@ mod tests {
         assert_eq!(t.check(1, 15), Ok(Fresh { lost: 0 }));
         assert_eq!(t.check(1, 0), Ok(Fresh { lost: 0 }));
         assert!(t.check(1, 16).is_err());
-        assert_eq!(check_reply_fresh(1, 0x23, 3), Ok(()));
-        assert!(check_reply_fresh(1, 0x23, 2).is_err());
+        assert_eq!(check_reply_fresh(1, 0x23, 0x23), Ok(()));
+        assert!(check_reply_fresh(1, 0x23, 0x22).is_err());
+        // 16 cycles old: the same 4-bit field, another cycle.
+        assert_eq!(check_reply_fresh(1, 0x23, 0x13), Err(Error::Stale { id: 1, expected: 0x23, received: 0x13 }));
     }
 }

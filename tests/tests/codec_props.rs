@@ -146,7 +146,16 @@ proptest! {
         let mut data = raw.payload().to_vec();
         let bit = bit % (data.len() * 8);
         data[bit / 8] ^= 1 << (bit % 8);
-        let ok = matches!(Message::parse(&l, raw.raw_id() as u16, &data, raw.fd()), Err(Error::BadCrc { .. }));
+        let parsed = Message::parse(&l, raw.raw_id() as u16, &data, raw.fd());
+        let ok = match (&m, parsed) {
+            (_, Err(Error::BadCrc { .. })) => true,
+            // A state frame's CRC covers the SYNC counter it answers, which a stateless decoder
+            // recovers from 16 candidates (`docs/protocol.md` §4): a corrupted frame may match
+            // another candidate, but never its own cycle, so every receiver that knows its
+            // cycle (the master) rejects it.
+            (Message::State(_, sent), Ok(Message::State(_, got))) => got.counter != sent.counter,
+            _ => false,
+        };
         prop_assert!(ok, "bit error not caught");
     }
 

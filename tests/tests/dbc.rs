@@ -84,7 +84,7 @@ fn independent_parser_decodes_golden_vectors_alike() {
     }
 
     // State frame golden vector and a sweep over every node with extreme values.
-    let st = [0x49, 0xAA, 0x00, 0x80, 0x01, 0xE0, 0x0F, 0x04];
+    let st = [0xF7, 0xAA, 0x00, 0x80, 0x01, 0xE0, 0x0F, 0x04];
     let m = message(&dbc, 0x103);
     assert_eq!(decode(signal(m, "Position_J3"), &st), 1.5);
     assert_eq!(decode(signal(m, "Velocity_J3"), &st), -0.25);

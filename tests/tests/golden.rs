@@ -59,10 +59,11 @@ fn cycle_classic() {
 
 #[test]
 fn state() {
-    // Node 3: counter 0xA, Operational, limit set, 1.5 rad, −0.25 rad/s, 2.0 N·m (LSB 2^-5 for J3).
-    let bytes = [0x49, 0xAA, 0x00, 0x80, 0x01, 0xE0, 0x0F, 0x04];
+    // Node 3 answering SYNC 0x3A (counter field 0xA; the CRC covers all 8 bits, §4), Operational,
+    // limit set, 1.5 rad, −0.25 rad/s, 2.0 N·m (LSB 2^-5 for J3).
+    let bytes = [0xF7, 0xAA, 0x00, 0x80, 0x01, 0xE0, 0x0F, 0x04];
     let repr = armbus_protocol::wire::state::StateRepr {
-        counter: 0xA,
+        counter: 0x3A,
         state: NodeState::Operational,
         limit: true,
         position_raw: 0x18000,
@@ -137,11 +138,11 @@ fn acyclic() {
 #[test]
 fn malformed_vectors_are_typed_errors() {
     let l = fd();
-    let good = [0x49, 0xAA, 0x00, 0x80, 0x01, 0xE0, 0x0F, 0x04];
+    let good = [0xF7, 0xAA, 0x00, 0x80, 0x01, 0xE0, 0x0F, 0x04];
     // One bit flipped in the position.
     let mut bad = good;
     bad[3] ^= 0x01;
-    assert!(matches!(Message::parse(&l, 0x103, &bad, true), Err(Error::BadCrc { id: 0x103, received: 0x49, .. })));
+    assert!(matches!(Message::parse(&l, 0x103, &bad, true), Err(Error::BadCrc { id: 0x103, received: 0xF7, .. })));
     // The same payload under another node's identifier: the CRC binds it to 0x103.
     assert!(matches!(Message::parse(&l, 0x104, &good, true), Err(Error::BadCrc { .. })));
     assert_eq!(

@@ -4,13 +4,21 @@
 
 use crate::bus::CanBus;
 use crate::law::{LawError, Measured};
+use armbus_protocol::bits::BitField;
 use armbus_protocol::e2e::check_reply_fresh;
 use armbus_protocol::node::{FaultCode, NodeState};
 use armbus_protocol::wire::cycle::CycleRepr;
+use armbus_protocol::wire::state::{POSITION, VELOCITY};
 use armbus_protocol::{fixed::Real, Message, NodeId, RawFrame};
 use nalgebra::{RealField, SVector};
 
 use super::*;
+
+/// `raw` is the most negative or the most positive value of `field`: the sender clamped it.
+fn at_field_end(raw: i32, field: BitField) -> bool {
+    let raw = i64::from(raw);
+    raw <= field.raw_min() || raw >= field.raw_max()
+}
 
 impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
     /// Reads every frame waiting in the controller.
@@ -54,6 +62,12 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
                 if let (Some(r), Some(s)) = (self.reply.get_mut(j), self.drive_state.get_mut(j)) {
                     *r = Some((st.position_rad::<S>(), st.velocity_rad_s::<S>()));
                     *s = st.state;
+                    if st.limit {
+                        self.reply_limited |= bit(j);
+                    }
+                    if at_field_end(st.position_raw, POSITION) || at_field_end(i32::from(st.velocity_raw), VELOCITY) {
+                        self.reply_saturated |= bit(j);
+                    }
                 }
             }
             Message::Fault(n, f) => {
@@ -114,6 +128,8 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
         self.cycle_open = true;
         self.diag.cycles += 1;
         self.reply = [None; N];
+        self.reply_limited = 0;
+        self.reply_saturated = 0;
         let torques = self.torque_raw;
         for k in 0..self.layout.cycle_frames() {
             let slice = torques.get(self.layout.frame_joints(k)).unwrap_or(&[]);
@@ -165,6 +181,25 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
         Ok(())
     }
 
+    /// Counts each drive's consecutive cycles with the `limit` bit; a drive past
+    /// [`RuntimeConfig::limit_timeout_us`] stops the master.
+    fn count_limited_cycles(&mut self) -> Result<(), StopReason> {
+        let period_us = self.config.period_us.max(1);
+        let allowed = self.config.limit_timeout_us / period_us;
+        for (j, n) in self.limited_cycles.iter_mut().enumerate() {
+            if self.reply_limited & bit(j) == 0 {
+                *n = 0;
+                continue;
+            }
+            self.diag.limited_replies += 1;
+            *n = n.saturating_add(1);
+            if self.config.limit_timeout_us > 0 && *n > allowed {
+                return Err(StopReason::DriveLimiting { node: u8::try_from(j + 1).unwrap_or(0) });
+            }
+        }
+        Ok(())
+    }
+
     pub(super) fn measured(&self) -> Measured<S, N> {
         let q = SVector::<S, N>::from_fn(|i, _| self.last_valid.get(i).map(|x| x.0).unwrap_or_else(S::zero));
         let qd = SVector::<S, N>::from_fn(|i, _| self.last_valid.get(i).map(|x| x.1).unwrap_or_else(S::zero));
@@ -187,11 +222,18 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
         let joints = self.controller.model.joints.iter().zip(m.q_rad.iter().zip(m.qd_rad_s.iter()));
         for (j, (joint, (&q, &qd))) in joints.enumerate() {
             let (lo, hi) = joint.position_limits_rad;
-            if q < lo || q > hi || qd.abs() > joint.velocity_limit_rad_s {
+            // A field at the end of its range reads "at least this far": beyond any limit it can
+            // hold, and beyond what the master can check otherwise (§3.2).
+            let saturated = self.reply_saturated & bit(j) != 0;
+            if saturated || q < lo || q > hi || qd.abs() > joint.velocity_limit_rad_s {
                 self.diag.limit_violations += 1;
                 self.safe_stop(StopReason::Limit { joint: j as u8 });
                 return;
             }
+        }
+        if let Err(r) = self.count_limited_cycles() {
+            self.safe_stop(r);
+            return;
         }
         let cmd = match self.controller.step_in(&mut self.data, &mut self.terms, &m, &self.reference) {
             Ok(c) => c,

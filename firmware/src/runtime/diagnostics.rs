@@ -34,4 +34,6 @@ pub struct Diagnostics {
     pub foreign_frames: u64,
     /// Torques that were clipped to a joint's limit.
     pub saturated_torques: u64,
+    /// Operational replies with the `limit` bit: the drive clamped its torque (or a field).
+    pub limited_replies: u64,
 }

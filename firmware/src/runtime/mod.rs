@@ -69,6 +69,11 @@ pub struct RuntimeConfig {
     /// `M_jj(q*) / τ` (its inertia at the held pose, so that after a stop every joint's speed
     /// decays in τ), within what a drive's own loop stabilises; 0 leaves the drives' default.
     pub safe_damping_time_constant_us: u32,
+    /// How long a drive may keep reporting `limit` (its torque clamped to its `torque_limit`,
+    /// §3.2) in consecutive operational cycles before the master stops, µs: the law's torque is
+    /// not what the joint gets, so the impedance it promises no longer holds. 0: never stop
+    /// (the cycles are still counted).
+    pub limit_timeout_us: u32,
 }
 
 impl RuntimeConfig {
@@ -91,6 +96,7 @@ impl Default for RuntimeConfig {
             gain_check: true,
             command_delay_periods: 1,
             safe_damping_time_constant_us: 10_000,
+            limit_timeout_us: 100_000,
         }
     }
 }
@@ -152,10 +158,17 @@ pub enum StopReason {
     EmergencyStop,
     /// The law produced no torque.
     Law(LawError),
-    /// A joint left its position or velocity limits.
+    /// A joint left its position or velocity limits, or its drive reported a position or
+    /// velocity at the end of the state frame's range (so at least that far out).
     Limit {
         /// Joint index (0-based).
         joint: u8,
+    },
+    /// A drive kept its torque clamped to its `torque_limit` for longer than
+    /// [`RuntimeConfig::limit_timeout_us`].
+    DriveLimiting {
+        /// The drive.
+        node: u8,
     },
     /// [`Master::request_stop`].
     Requested,
@@ -183,6 +196,12 @@ pub struct Master<S: RealField + Copy + Real, const N: usize> {
     cycle_open: bool,
     torque_raw: [i16; N],
     reply: [Option<(S, S)>; N],
+    /// Drives whose reply this cycle had the `limit` bit (bit `j` for joint `j`).
+    reply_limited: u32,
+    /// Drives whose reply this cycle had a position or velocity at the end of its field.
+    reply_saturated: u32,
+    /// Consecutive operational cycles each drive has reported `limit`.
+    limited_cycles: [u32; N],
     last_valid: [(S, S); N],
     have_valid: [bool; N],
     held: [u8; N],
@@ -232,6 +251,9 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
             cycle_open: false,
             torque_raw: [0; N],
             reply: [None; N],
+            reply_limited: 0,
+            reply_saturated: 0,
+            limited_cycles: [0; N],
             last_valid: [(S::zero(), S::zero()); N],
             have_valid: [false; N],
             held: [0; N],

@@ -369,10 +369,15 @@ impl FrameTamper for QuirkFrames {
                 let skip = self.counter_skip;
                 Some(match f.raw_id() {
                     id @ 0x101..=0x17F if !f.is_extended() => Self::rewrite(&f, |d| {
+                        let id = id as u16;
+                        let low = d.get(1).map_or(0, |b| b & 0x0F);
+                        // The cycle the reply answers is in its CRC (§4): move it back by the skip.
+                        let Ok(c) = armbus_protocol::e2e::recover_cycle_counter(id, d, low) else { return };
+                        let c = c.wrapping_sub(skip);
                         if let Some(b) = d.get_mut(1) {
-                            *b = (*b & 0xF0) | ((*b & 0x0F).wrapping_sub(skip) & 0x0F);
+                            *b = (*b & 0xF0) | (c & 0x0F);
                         }
-                        armbus_protocol::e2e::fill(id as u16, d);
+                        armbus_protocol::e2e::fill_state(id, d, c);
                     }),
                     _ => f,
                 })

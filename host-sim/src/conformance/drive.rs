@@ -99,9 +99,9 @@ impl<T: Transport> Tester<'_, T> {
             let repr = CycleRepr::new(self.counter, &t[..n])?;
             self.send(&Message::Cycle { index: k as u8, repr })?;
         }
-        // This cycle's reply: the counter's low four bits (§3.2); a late reply to an earlier cycle
-        // is not taken for it.
-        let (node, c) = (self.node, self.counter & 0x0F);
+        // This cycle's reply: the cycle counter it answers, recovered from its CRC (§4); a late
+        // reply to an earlier cycle is not taken for it.
+        let (node, c) = (self.node, self.counter);
         self.collect_until(wait, |m| matches!(m, Message::State(n, s) if *n == node && s.counter == c))
     }
 
@@ -111,7 +111,7 @@ impl<T: Transport> Tester<'_, T> {
         let node = self.node;
         for _ in 0..3 {
             let v = self.cycle(0, Duration::from_millis(2))?;
-            let c = self.counter & 0x0F;
+            let c = self.counter;
             let seen = v.iter().find_map(|(_, m)| match m {
                 Message::State(n, s) if *n == node && s.counter == c => Some((s.state, s.torque_raw)),
                 _ => None,
@@ -174,7 +174,7 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
     let mut worst = Duration::ZERO;
     for _ in 0..100 {
         let v = t.cycle(0, period)?;
-        let c = t.counter & 0x0F;
+        let c = t.counter;
         match v.iter().find(|(_, m)| matches!(m, Message::State(n, s) if *n == node && s.counter == c)) {
             Some((d, _)) => {
                 worst = worst.max(*d);

@@ -118,8 +118,9 @@ pub fn describe(layout: &Layout, f: &LogFrame) -> String {
             let tq = st.torque_nm::<f64>(layout.measured_torque(n));
             let _ = write!(
                 s,
-                "state J{} counter={} {:?}{} q={:.6} rad qd={:.5} rad/s tau={:.4} N·m",
+                "state J{} counter={} cycle={} {:?}{} q={:.6} rad qd={:.5} rad/s tau={:.4} N·m",
                 n.get(),
+                st.counter & 0x0F,
                 st.counter,
                 st.state,
                 if st.limit { " LIMIT" } else { "" },
@@ -207,7 +208,7 @@ pub fn signals(layout: &Layout, f: &LogFrame) -> Option<(String, Vec<(String, f6
             let j = n.get();
             let sig = vec![
                 v("Crc", crc),
-                v("Counter", f64::from(st.counter)),
+                v("Counter", f64::from(st.counter & 0x0F)),
                 v("State", f64::from(st.state as u8)),
                 v("Limit", f64::from(u8::from(st.limit))),
                 v(&format!("Position_J{j}"), st.position_rad::<f64>()),

@@ -23,6 +23,8 @@ pub fn runtime_json<const N: usize>(m: &armbus_firmware::runtime::Master<f64, N>
         "stale_replies": d.stale_replies,
         "malformed_frames": d.malformed_frames,
         "saturated_torques": d.saturated_torques,
+        "limited_replies": d.limited_replies,
+        "limit_violations": d.limit_violations,
         "law_errors": d.law_errors,
     })
 }

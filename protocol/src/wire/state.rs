@@ -2,10 +2,10 @@
 //!
 //! | bits | field | encoding |
 //! |---|---|---|
-//! | 0..8 | `crc` | CRC-8/AUTOSAR over identifier and bytes 1..8 |
-//! | 8..12 | `counter` | low 4 bits of the cycle counter of the SYNC that latched this state |
+//! | 0..8 | `crc` | CRC-8/AUTOSAR over identifier, bytes 1..8 and the SYNC's 8-bit counter ([`e2e::state_crc`]) |
+//! | 8..12 | `counter` | low 4 bits of the cycle counter of the SYNC that latched this state (all 8 in the CRC) |
 //! | 12..15 | `state` | [`NodeState`] |
-//! | 15 | `limit` | 1 while the drive limits torque, speed or position |
+//! | 15 | `limit` | 1 when the drive clamped this cycle's torque to its `torque_limit` or a value below saturated its field |
 //! | 16..36 | `position` | `i20`, LSB 2⁻¹⁶ rad (±8 rad) |
 //! | 36..52 | `velocity` | `i16`, LSB 2⁻¹¹ rad/s (±16 rad/s) |
 //! | 52..64 | `torque` | `i12`, LSB 2^(e+4) N·m, `e` the joint's torque exponent (same range as the command) |
@@ -68,7 +68,8 @@ view! {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct StateRepr {
-    /// Reply counter, 0..=15.
+    /// The cycle counter of the SYNC this reply answers: its low 4 bits are the frame's `counter`
+    /// field, all 8 go into the CRC ([`e2e::state_crc`]) and come back out of it on parsing.
     pub counter: u8,
     /// Drive state.
     pub state: NodeState,
@@ -113,14 +114,7 @@ impl StateRepr {
         let v = VELOCITY_ENC.encode(velocity_rad_s, "velocity")?;
         let t = torque.encode(torque_nm, "torque")?;
         Ok((
-            Self {
-                counter: counter & 0x0F,
-                state,
-                limit,
-                position_raw: p.raw,
-                velocity_raw: v.raw as i16,
-                torque_raw: t.raw as i16,
-            },
+            Self { counter, state, limit, position_raw: p.raw, velocity_raw: v.raw as i16, torque_raw: t.raw as i16 },
             StateSaturation { position: p.saturated, velocity: v.saturated, torque: t.saturated },
         ))
     }
@@ -140,12 +134,13 @@ impl StateRepr {
         torque.decode(i32::from(self.torque_raw))
     }
 
-    /// Parses after checking the CRC against `id`.
+    /// Parses after checking the CRC against `id`, recovering the full cycle counter the reply
+    /// answers from it ([`e2e::recover_cycle_counter`]).
     ///
     /// # Errors
     /// [`Error::BadCrc`], [`Error::BadField`] for an undefined state.
     pub fn parse<T: AsRef<[u8]>>(frame: &StateFrame<T>, id: u16) -> Result<Self, Error> {
-        e2e::verify(id, frame.as_bytes())?;
+        let counter = e2e::recover_cycle_counter(id, frame.as_bytes(), frame.counter() as u8)?;
         let raw_state = frame.state();
         let state = NodeState::from_raw(raw_state as u8).ok_or(Error::BadField {
             id,
@@ -153,7 +148,7 @@ impl StateRepr {
             value: raw_state as u32,
         })?;
         Ok(Self {
-            counter: frame.counter() as u8,
+            counter,
             state,
             limit: frame.limit() == 1,
             position_raw: frame.position_raw() as i32,
@@ -165,13 +160,13 @@ impl StateRepr {
     /// Writes every field and the CRC for `id`.
     ///
     /// # Errors
-    /// [`Error::OutOfRange`] if a raw value does not fit its field (counter above 15, position
-    /// outside 20 bits, torque outside 12 bits).
+    /// [`Error::OutOfRange`] if a raw value does not fit its field (position outside 20 bits,
+    /// torque outside 12 bits).
     pub fn emit<T: AsRef<[u8]> + AsMut<[u8]>>(&self, frame: &mut StateFrame<T>, id: u16) -> Result<(), Error> {
         if frame.as_bytes().len() != LEN {
             return Err(Error::BufferTooSmall);
         }
-        let ok = frame.set_counter(i64::from(self.counter))
+        let ok = frame.set_counter(i64::from(self.counter & 0x0F))
             && frame.set_state(self.state as i64)
             && frame.set_limit(i64::from(self.limit))
             && frame.set_position_raw(i64::from(self.position_raw))
@@ -180,7 +175,7 @@ impl StateRepr {
         if !ok {
             return Err(Error::OutOfRange { field: "state frame field" });
         }
-        e2e::fill(id, frame.buffer.as_mut());
+        e2e::fill_state(id, frame.buffer.as_mut(), self.counter);
         Ok(())
     }
 }
@@ -189,11 +184,12 @@ impl StateRepr {
 mod tests {
     use super::*;
 
-    /// Node 3 (0x103): counter 0xA, Operational, limit set, 1.5 rad, −0.25 rad/s, raw torque 64;
-    /// CRC-8/AUTOSAR over the identifier and bytes 1..8 (`docs/protocol.md` §4).
-    const BYTES: [u8; 8] = [0x49, 0xAA, 0x00, 0x80, 0x01, 0xE0, 0x0F, 0x04];
+    /// Node 3 (0x103) answering SYNC 0x3A (counter field 0xA), Operational, limit set, 1.5 rad,
+    /// −0.25 rad/s, raw torque 64; CRC-8/AUTOSAR over the identifier, bytes 1..8 and 0x3A
+    /// (`docs/protocol.md` §4).
+    const BYTES: [u8; 8] = [0xF7, 0xAA, 0x00, 0x80, 0x01, 0xE0, 0x0F, 0x04];
     const REPR: StateRepr = StateRepr {
-        counter: 0xA,
+        counter: 0x3A,
         state: NodeState::Operational,
         limit: true,
         position_raw: 0x18000,
@@ -204,7 +200,7 @@ mod tests {
     #[test]
     fn view_reads_each_field_at_its_bits() {
         let f = StateFrame::new_checked(&BYTES[..], 0x103).unwrap();
-        assert_eq!((f.crc(), f.counter(), f.state(), f.limit()), (0x49, 0xA, 2, 1));
+        assert_eq!((f.crc(), f.counter(), f.state(), f.limit()), (0xF7, 0xA, 2, 1));
         assert_eq!((f.position_raw(), f.velocity_raw(), f.torque_raw()), (0x18000, -512, 64));
     }
 
@@ -223,6 +219,15 @@ mod tests {
         let mut bad = BYTES;
         bad[0] ^= 1;
         assert!(StateRepr::parse(&StateFrame::new_checked(&bad[..], 0x103).unwrap(), 0x103).is_err());
+        // A reply to SYNC 0x4A carries the same counter field but fails: the CRC binds all 8 bits.
+        let mut other = [0u8; LEN];
+        StateRepr { counter: 0x4A, ..REPR }.emit(&mut StateFrame::new_unchecked(&mut other[..]), 0x103).unwrap();
+        assert_eq!(other[1..], BYTES[1..]);
+        assert_ne!(other[0], BYTES[0]);
+        assert_eq!(
+            StateRepr::parse(&StateFrame::new_checked(&other[..], 0x103).unwrap(), 0x103).unwrap().counter,
+            0x4A
+        );
         // The same bytes under another node's identifier fail the CRC.
         assert!(StateRepr::parse(&StateFrame::new_checked(&BYTES[..], 0x104).unwrap(), 0x104).is_err());
     }

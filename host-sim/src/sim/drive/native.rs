@@ -640,7 +640,7 @@ mod tests {
         d.receive(t, &cycle(&l, 10, &[1.0; 7])[0], &mut out);
         let m = msgs(&l, &out);
         let Message::State(n, st) = m[0] else { panic!("{m:?}") };
-        assert_eq!((n, st.counter, st.state), (node(3), 10 & 0xF, NodeState::PreOperational));
+        assert_eq!((n, st.counter, st.state), (node(3), 10, NodeState::PreOperational));
         assert_eq!(st.position_rad::<f64>(), 0.25);
         assert_eq!(st.velocity_rad_s::<f64>(), -0.5);
         assert_eq!(d.torque_nm(), 0.0);
@@ -654,7 +654,7 @@ mod tests {
             d.receive(t, &cycle(&l, c, &[0.5, 0.0, 2.5, 0.0, 0.0, 0.0, 0.0])[0], &mut out);
             assert_eq!(d.torque_nm(), 2.5);
             let Message::State(_, st) = msgs(&l, &out)[0] else { panic!() };
-            assert_eq!((st.counter, st.state), (c & 0xF, NodeState::Operational));
+            assert_eq!((st.counter, st.state), (c, NodeState::Operational));
         }
         assert_eq!(d.stats().commands, 9);
         // Disable: back to zero torque.
