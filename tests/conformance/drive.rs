@@ -1,27 +1,68 @@
-//! The drive rules against the simulated drive (every rule passes) and against the
-//! broken test doubles (each fails exactly the rule it breaks), over the in-process transport;
-//! `armbus conformance --bus IFACE --role drive` runs the same checks on SocketCAN.
+//! The drive rules against the simulated drive (every rule passes), against a slow but correct
+//! drive, and against the broken test doubles (each fails exactly the rule it breaks), on a virtual
+//! clock (the verdicts do not depend on the machine's load); one run over the in-process
+//! transport on the wall clock; `armbus conformance --bus IFACE --role drive` runs the same checks
+//! on SocketCAN.
 
 use std::time::Duration;
 
 use armbus_protocol::NodeId;
 use armbus_sim::bus::transport::pair;
-use armbus_sim::conformance::{check_drive, report, serve_drive, Quirk};
+use armbus_sim::conformance::{check_drive, report, serve_drive, Quirk, VirtualDriveBus, MAX_DEADLINE_US};
+
+fn run_with(quirk: Quirk, deadline: Duration) -> Vec<armbus_sim::conformance::Check> {
+    let node = NodeId::new(5).unwrap();
+    check_drive(&mut VirtualDriveBus::new(node, quirk), node, deadline).unwrap()
+}
 
 fn run(quirk: Quirk) -> Vec<armbus_sim::conformance::Check> {
+    // The CLI's default deadline: T − compute at 1 kHz.
+    run_with(quirk, Duration::from_micros(900))
+}
+
+#[test]
+fn a_slow_but_correct_drive_conforms_within_its_deadline() {
+    // Answers 6 ms late, parameters 9 ms: with a 20 ms deadline every rule passes (the checker
+    // waits as long as it was told, feeds the watchdog while it reads parameters, and times the
+    // watchdog from the last cycle frame it sent).
+    let checks = run_with(Quirk::Slow, Duration::from_millis(20));
+    eprint!("{}", report(&checks));
+    assert!(checks.iter().all(|c| c.pass), "{}", report(&checks));
+    // With a 5 ms deadline its replies are late, and that is what fails.
+    let checks = run_with(Quirk::Slow, Duration::from_millis(5));
+    let failed: Vec<&str> = checks.iter().filter(|c| !c.pass).map(|c| c.name).collect();
+    assert!(failed.contains(&"reply-every-sync"), "{}", report(&checks));
+}
+
+#[test]
+fn the_deadline_is_checked_where_it_enters() {
+    let node = NodeId::new(5).unwrap();
+    for us in [0, MAX_DEADLINE_US + 1] {
+        let e = check_drive(&mut VirtualDriveBus::new(node, Quirk::None), node, Duration::from_micros(us)).unwrap_err();
+        assert!(e.to_string().contains("--deadline-us"), "{e}");
+    }
+}
+
+#[test]
+fn the_checks_run_on_the_wall_clock_too() {
+    // The same checker over a real (in-process) transport, with the simulated drive in a thread:
+    // a lenient deadline, since a test machine is not real time (the CLI's default is 900 µs).
+    let _one_at_a_time = crate::serial();
     let node = NodeId::new(5).unwrap();
     let (mut a, mut b) = pair();
-    let server = std::thread::spawn(move || serve_drive(&mut a, node, quirk, Duration::from_secs(30)));
-    // Lenient reply deadline: a test machine is not real time (the CLI's default is 900 µs).
+    let server = std::thread::spawn(move || serve_drive(&mut a, node, Quirk::None, Duration::from_secs(30)));
     let checks = check_drive(&mut b, node, Duration::from_millis(20)).unwrap();
     drop(b);
     server.join().unwrap().unwrap();
-    checks
+    eprint!("{}", report(&checks));
+    assert!(checks.len() >= 7);
+    // Only what load cannot change is asserted here; the verdicts are the virtual clock's.
+    let timing = ["reply-every-sync", "watchdog"];
+    assert!(checks.iter().filter(|c| !timing.contains(&c.name)).all(|c| c.pass), "{}", report(&checks));
 }
 
 #[test]
 fn the_simulated_drive_conforms() {
-    let _one_at_a_time = crate::serial();
     let checks = run(Quirk::None);
     eprint!("{}", report(&checks));
     assert!(checks.len() >= 7);
@@ -30,7 +71,6 @@ fn the_simulated_drive_conforms() {
 
 #[test]
 fn each_broken_drive_fails_exactly_its_rule() {
-    let _one_at_a_time = crate::serial();
     for q in Quirk::BROKEN {
         let checks = run(q);
         let failed: Vec<&str> = checks.iter().filter(|c| !c.pass).map(|c| c.name).collect();

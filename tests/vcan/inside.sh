@@ -31,9 +31,10 @@ case ${1:-} in
       cp "/tmp/cap-$k.log" "$O/cap-$k.log"
       echo "candump: $(wc -l < "$O/cap-$k.log") frames on $iface"
     done
-    # The drive conformance suite on vcan0 against the simulated drive, and against a broken one
-    # (which must fail). Reply deadline 20 ms: an emulated CPU is far from real time (outliers of several ms).
-    for q in none accepts-bad-crc; do
+    # The drive conformance suite on vcan0 against the simulated drive, a slow but correct one
+    # (answers 6 ms late: must pass) and a broken one (which must fail). Reply deadline 20 ms: an
+    # emulated CPU is far from real time (outliers of several ms).
+    for q in none slow accepts-bad-crc; do
       "$B" conformance --bus vcan0 --serve 20 --node 3 --quirk $q & sp=$!
       sleep 0.5
       "$B" conformance --bus vcan0 --role drive --node 3 --deadline-us 20000 > "$O/conformance-$q.txt"

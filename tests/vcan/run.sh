@@ -73,9 +73,10 @@ else echo "PASS: dbc_check rejects a changed signal"; fi
 
 # Conformance on vcan0: the simulated drive passes every rule, the broken one fails exactly its own.
 if grep -q "^7 rules, 7 passed, 0 failed" "$OUT/lockstep/conformance-none.txt" \
+   && grep -q "^7 rules, 7 passed, 0 failed" "$OUT/lockstep/conformance-slow.txt" \
    && grep -q "^FAIL malformed-rejected" "$OUT/lockstep/conformance-accepts-bad-crc.txt" \
    && [ "$(grep -c '^FAIL' "$OUT/lockstep/conformance-accepts-bad-crc.txt")" = 1 ]; then
-  echo "PASS: drive conformance on vcan0 (simulated drive 7/7; accepts-bad-crc fails only malformed-rejected)"
+  echo "PASS: drive conformance on vcan0 (simulated drive 7/7, slow drive 7/7; accepts-bad-crc fails only malformed-rejected)"
 else echo "FAIL: drive conformance on vcan0"; cat "$OUT/lockstep/conformance-"*.txt; fail=1; fi
 
 R=$OUT/realtime

@@ -80,6 +80,15 @@ pub trait Transport {
 
     /// The counters.
     fn stats(&self) -> TransportStats;
+
+    /// The transport's clock: the time since the process started on a real transport (the
+    /// default), the virtual time of a simulated one. Whoever measures timing through a
+    /// transport (the conformance checker) reads it here, so that the same checks run on the
+    /// wall clock and on a virtual one.
+    fn now(&self) -> Duration {
+        static START: std::sync::OnceLock<Instant> = std::sync::OnceLock::new();
+        START.get_or_init(Instant::now).elapsed()
+    }
 }
 
 impl<T: Transport + ?Sized> Transport for Box<T> {
@@ -93,6 +102,10 @@ impl<T: Transport + ?Sized> Transport for Box<T> {
 
     fn stats(&self) -> TransportStats {
         (**self).stats()
+    }
+
+    fn now(&self) -> Duration {
+        (**self).now()
     }
 }
 

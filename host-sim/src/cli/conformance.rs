@@ -8,11 +8,11 @@ use armbus_protocol::NodeId;
 use clap::ValueEnum;
 
 use super::print_json;
-use crate::bus::transport::{pair, SocketCanBus};
+use crate::bus::transport::SocketCanBus;
 use crate::conformance::master::{CommandMaster, PromptedMaster};
 use crate::conformance::{
     check_drive, check_master, check_sessions, report, serve_drive, Check, MasterCheckOptions, MasterQuirk, Quirk,
-    VirtualMaster,
+    VirtualDriveBus, VirtualMaster,
 };
 use crate::formats::scenario::Scenario;
 use crate::Error;
@@ -29,8 +29,8 @@ pub enum Role {
 /// Protocol conformance of a drive or a master.
 #[derive(clap::Args)]
 pub struct Args {
-    /// SocketCAN interface, or `in-process` (the simulated drive in a thread of this program on an
-    /// in-process transport; the firmware master on a virtual clock).
+    /// SocketCAN interface, or `in-process` (the simulated drive, or the firmware master, in this
+    /// program on a virtual clock: verdicts that do not depend on the machine's load).
     #[arg(long)]
     pub bus: String,
     /// What is under test.
@@ -42,15 +42,16 @@ pub struct Args {
     /// Node id of the drive.
     #[arg(long, default_value_t = 1)]
     pub node: u8,
-    /// Deadline for a state reply, µs (protocol §3.3: T − compute = 900 µs at 1 kHz).
+    /// Deadline for a state reply and every other answer of the drive, µs (protocol §3.3:
+    /// T − compute = 900 µs at 1 kHz); at most 20 000 (two of the checker's 10 ms periods).
     #[arg(long, default_value_t = 900)]
     pub deadline_us: u64,
     /// Serve the simulated drive on the interface for this many seconds instead of checking.
     #[arg(long)]
     pub serve: Option<u64>,
-    /// A broken test double: with --serve, the drive (none, no-boot-heartbeat,
+    /// A broken test double: with --serve or --bus in-process, the drive (none, no-boot-heartbeat,
     /// enables-from-safe-state, skips-replies, no-watchdog, accepts-bad-crc,
-    /// accepts-refused-writes, ignores-estop); with --role master --bus in-process, the master
+    /// accepts-refused-writes, ignores-estop; or slow: conforming, answers 6 ms late); with --role master --bus in-process, the master
     /// (none, slow-clock, jitters, bad-crc, skips-counter, early-torque, holds-forever,
     /// ignores-faults, no-gain-check).
     #[arg(long, default_value = "none")]
@@ -99,14 +100,8 @@ impl Args {
                 let q: Quirk = quirk(&self.quirk, "drive")?;
                 let deadline = Duration::from_micros(self.deadline_us);
                 if in_process {
-                    let (mut drive_end, mut end) = pair();
-                    let secs = self.serve.unwrap_or(600);
-                    let server =
-                        std::thread::spawn(move || serve_drive(&mut drive_end, n, q, Duration::from_secs(secs)));
-                    let r = check_drive(&mut end, n, deadline);
-                    drop(end);
-                    let _ = server.join();
-                    r?
+                    // The simulated drive on a virtual clock: the verdicts do not depend on the load.
+                    check_drive(&mut VirtualDriveBus::new(n, q), n, deadline)?
                 } else {
                     let mut bus = open(&self.bus, self.fd)?;
                     if let Some(secs) = self.serve {

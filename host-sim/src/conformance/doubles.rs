@@ -21,7 +21,7 @@ use armbus_protocol::wire::cycle::CycleRepr;
 use armbus_protocol::wire::state::StateRepr;
 use armbus_protocol::{BusKind, Layout, Message, NodeId, RawFrame, Target};
 
-use crate::bus::transport::{Transport, TransportError};
+use crate::bus::transport::{Transport, TransportError, TransportStats};
 use crate::conformance::master::cycle_index;
 use crate::rig::twoproc::{FrameTamper, MasterTamper};
 use crate::sim::drive::{DriveOptions, JointSense, SimDrive};
@@ -45,6 +45,9 @@ pub enum Quirk {
     AcceptsRefusedWrites,
     /// Ignores the emergency stop.
     IgnoresEstop,
+    /// Conforming but slow: every answer comes 6 ms late, a parameter answer 9 ms (§5.4 allows
+    /// 10 ms), as a drive behind a slow gateway would; it passes with `--deadline-us` ≥ 6000.
+    Slow,
 }
 
 impl Quirk {
@@ -62,7 +65,7 @@ impl Quirk {
     /// The check this quirk must fail.
     pub const fn breaks(self) -> &'static str {
         match self {
-            Quirk::None => "",
+            Quirk::None | Quirk::Slow => "",
             Quirk::NoBootHeartbeat => "boot-heartbeat",
             Quirk::EnablesFromSafeState => "state-transitions",
             Quirk::SkipsReplies => "reply-every-sync",
@@ -70,6 +73,137 @@ impl Quirk {
             Quirk::AcceptsBadCrc => "malformed-rejected",
             Quirk::AcceptsRefusedWrites => "parameters",
             Quirk::IgnoresEstop => "emergency-stop",
+        }
+    }
+}
+
+/// The simulated drive of the conformance suite, sans I/O: frames in ([`QuirkDrive::receive`]),
+/// time passing ([`QuirkDrive::poll`]), and out the frames it sends, each with the time it is
+/// due on the bus (its answer latency: 0, or the slow drive's). [`serve_drive`] runs it on a
+/// transport in real time, [`VirtualDriveBus`] on a virtual clock.
+pub struct QuirkDrive {
+    drive: SimDrive,
+    quirk: Quirk,
+    layout: Layout,
+    syncs: u64,
+    last_cycle: Option<RawFrame>,
+    last_fed_us: u64,
+}
+
+/// How late the [`Quirk::Slow`] drive answers: state replies and heartbeats, µs.
+pub const SLOW_REPLY_US: u64 = 6_000;
+/// How late the [`Quirk::Slow`] drive answers a parameter request, µs (§5.4 allows 10 ms).
+pub const SLOW_PARAM_US: u64 = 9_000;
+
+impl QuirkDrive {
+    /// Drive `node`, booting at `now_us`.
+    pub fn new(node: NodeId, quirk: Quirk, now_us: u64) -> Self {
+        Self {
+            drive: SimDrive::new(node, now_us, DriveOptions::default(), &[]),
+            quirk,
+            layout: Layout::r2(BusKind::Classic),
+            syncs: 0,
+            last_cycle: None,
+            last_fed_us: now_us,
+        }
+    }
+
+    /// The drive's state.
+    pub fn state(&self) -> NodeState {
+        self.drive.state()
+    }
+
+    /// Advances the drive's timers to `now_us`; what it sends goes to `out` with its due time.
+    pub fn poll(&mut self, now_us: u64, out: &mut Vec<(u64, RawFrame)>) {
+        let mut sent = Vec::new();
+        self.drive.poll(now_us, JointSense::default(), &mut sent);
+        if self.quirk == Quirk::NoWatchdog
+            && self.drive.state() == NodeState::Operational
+            && now_us.saturating_sub(self.last_fed_us) > 500
+        {
+            // Keeps itself alive with the last command, as a drive without a watchdog would.
+            if let Some(f) = self.last_cycle {
+                let lay = self.drive.layout().unwrap_or(self.layout);
+                if let Ok(Message::Cycle { index, repr }) = Message::from_fd_frame(&lay, &f) {
+                    let next = CycleRepr::new(repr.counter.wrapping_add(1), repr.torques());
+                    if let Ok(g) = next.map(|repr| Message::Cycle { index, repr }).and_then(|m| m.to_raw(&lay)) {
+                        let mut sink = Vec::new();
+                        self.drive.receive(now_us, &g, &mut sink);
+                        self.last_cycle = Some(g);
+                    }
+                }
+            }
+            self.last_fed_us = now_us;
+        }
+        self.emit(now_us, sent, out);
+    }
+
+    /// Takes frame `f` at `now_us`; the answers go to `out` with their due times.
+    pub fn receive(&mut self, now_us: u64, f: &RawFrame, out: &mut Vec<(u64, RawFrame)>) {
+        let mut f = *f;
+        let node = self.drive.node();
+        let id = if f.is_extended() { u32::MAX } else { f.raw_id() };
+        let lay = self.drive.layout().unwrap_or(self.layout);
+        let pass = match self.quirk {
+            Quirk::IgnoresEstop => id != 0x000,
+            _ => true,
+        };
+        let enable = matches!(Message::from_fd_frame(&lay, &f), Ok(Message::NodeCommand(_, NodeCommand::Enable)));
+        if self.quirk == Quirk::EnablesFromSafeState && enable && self.drive.state() == NodeState::SafeState {
+            // Clears the stop itself first.
+            if let Ok(r) = Message::NodeCommand(Target::Node(node), NodeCommand::ResetFault).to_raw(&lay) {
+                let mut sink = Vec::new();
+                self.drive.receive(now_us, &r, &mut sink);
+            }
+        }
+        if self.quirk == Quirk::AcceptsBadCrc && (0x080..0x100).contains(&id) && f.payload().len() > 1 {
+            let mut data = [0u8; 64];
+            let n = f.payload().len();
+            data[..n].copy_from_slice(f.payload());
+            armbus_protocol::e2e::fill(id as u16, &mut data[..n]);
+            if let Some(g) = RawFrame::new_standard(id as u16, &data[..n], f.fd(), f.brs()) {
+                f = g;
+            }
+        }
+        if (0x080..0x100).contains(&id) {
+            self.last_cycle = Some(f);
+            self.last_fed_us = now_us;
+        }
+        let mut sent = Vec::new();
+        if pass {
+            self.drive.receive(now_us, &f, &mut sent);
+        }
+        if id == 0x080 || id == 0x081 {
+            self.syncs += 1;
+        }
+        self.emit(now_us, sent, out);
+    }
+
+    fn emit(&self, now_us: u64, sent: Vec<RawFrame>, out: &mut Vec<(u64, RawFrame)>) {
+        let lay = self.drive.layout().unwrap_or(self.layout);
+        for f in sent {
+            let m = Message::from_fd_frame(&lay, &f);
+            let drop = match (self.quirk, &m) {
+                (Quirk::NoBootHeartbeat, Ok(Message::Heartbeat(_, hb))) => hb.state == NodeState::Boot,
+                (Quirk::SkipsReplies, Ok(Message::State(..))) => self.syncs.is_multiple_of(7),
+                _ => false,
+            };
+            if drop {
+                continue;
+            }
+            let latency_us = match (self.quirk, &m) {
+                (Quirk::Slow, Ok(Message::ParamResponse(..))) => SLOW_PARAM_US,
+                (Quirk::Slow, _) => SLOW_REPLY_US,
+                _ => 0,
+            };
+            let f = match (self.quirk, m) {
+                (Quirk::AcceptsRefusedWrites, Ok(Message::ParamResponse(n, mut r))) if r.status != ParamStatus::Ok => {
+                    r.status = ParamStatus::Ok;
+                    Message::ParamResponse(n, r).to_raw(&lay).unwrap_or(f)
+                }
+                _ => f,
+            };
+            out.push((now_us.saturating_add(latency_us), f));
         }
     }
 }
@@ -86,92 +220,25 @@ pub fn serve_drive<T: Transport>(
 ) -> Result<(), TransportError> {
     let start = Instant::now();
     let now = || start.elapsed().as_micros() as u64;
-    let mut d = SimDrive::new(node, now(), DriveOptions::default(), &[]);
-    let layout = Layout::r2(BusKind::Classic);
-    let mut syncs = 0u64;
-    let mut last_cycle: Option<RawFrame> = None;
-    let mut last_fed = Instant::now();
+    let mut d = QuirkDrive::new(node, quirk, now());
+    // What the drive has sent, waiting for its due time (in order of due time).
+    let mut pending: Vec<(u64, RawFrame)> = Vec::new();
     while start.elapsed() < stop {
         let mut out = Vec::new();
-        d.poll(now(), JointSense::default(), &mut out);
-        if quirk == Quirk::NoWatchdog
-            && d.state() == NodeState::Operational
-            && last_fed.elapsed() > Duration::from_micros(500)
-        {
-            // Keeps itself alive with the last command, as a drive without a watchdog would.
-            if let Some(f) = last_cycle {
-                let lay = d.layout().unwrap_or(layout);
-                if let Ok(Message::Cycle { index, repr }) = Message::from_fd_frame(&lay, &f) {
-                    let next = CycleRepr::new(repr.counter.wrapping_add(1), repr.torques());
-                    if let Ok(m) = next.map(|repr| Message::Cycle { index, repr }) {
-                        if let Ok(g) = m.to_raw(&lay) {
-                            let mut sink = Vec::new();
-                            d.receive(now(), &g, &mut sink);
-                            last_cycle = Some(g);
-                        }
-                    }
-                }
-            }
-            last_fed = Instant::now();
-        }
-        let got = match bus.recv(Duration::from_micros(200)) {
+        d.poll(now(), &mut out);
+        let wait = pending.first().map_or(200, |(due, _)| due.saturating_sub(now()).min(200));
+        let got = match bus.recv(Duration::from_micros(wait)) {
             Err(TransportError::Closed) => return Ok(()),
             other => other?,
         };
-        if let Some(mut f) = got {
-            let id = if f.is_extended() { u32::MAX } else { f.raw_id() };
-            let lay = d.layout().unwrap_or(layout);
-            let pass = match quirk {
-                Quirk::IgnoresEstop => id != 0x000,
-                _ => true,
-            };
-            let enable = matches!(Message::from_fd_frame(&lay, &f), Ok(Message::NodeCommand(_, NodeCommand::Enable)));
-            if quirk == Quirk::EnablesFromSafeState && enable && d.state() == NodeState::SafeState {
-                // Clears the stop itself first.
-                let reset = Message::NodeCommand(Target::Node(node), NodeCommand::ResetFault).to_raw(&lay);
-                if let Ok(r) = reset {
-                    let mut sink = Vec::new();
-                    d.receive(now(), &r, &mut sink);
-                }
-            }
-            if quirk == Quirk::AcceptsBadCrc && (0x080..0x100).contains(&id) && f.payload().len() > 1 {
-                let mut data = [0u8; 64];
-                let n = f.payload().len();
-                data[..n].copy_from_slice(f.payload());
-                armbus_protocol::e2e::fill(id as u16, &mut data[..n]);
-                if let Some(g) = RawFrame::new_standard(id as u16, &data[..n], f.fd(), f.brs()) {
-                    f = g;
-                }
-            }
-            if (0x080..0x100).contains(&id) {
-                last_cycle = Some(f);
-                last_fed = Instant::now();
-            }
-            if pass {
-                d.receive(now(), &f, &mut out);
-            }
-            if id == 0x080 || id == 0x081 {
-                syncs += 1;
-            }
+        if let Some(f) = got {
+            d.receive(now(), &f, &mut out);
         }
-        for f in out {
-            let lay = d.layout().unwrap_or(layout);
-            let m = Message::from_fd_frame(&lay, &f);
-            let drop = match (quirk, &m) {
-                (Quirk::NoBootHeartbeat, Ok(Message::Heartbeat(_, hb))) => hb.state == NodeState::Boot,
-                (Quirk::SkipsReplies, Ok(Message::State(..))) => syncs.is_multiple_of(7),
-                _ => false,
-            };
-            if drop {
-                continue;
-            }
-            let f = match (quirk, m) {
-                (Quirk::AcceptsRefusedWrites, Ok(Message::ParamResponse(n, mut r))) if r.status != ParamStatus::Ok => {
-                    r.status = ParamStatus::Ok;
-                    Message::ParamResponse(n, r).to_raw(&lay).unwrap_or(f)
-                }
-                _ => f,
-            };
+        pending.extend(out);
+        pending.sort_by_key(|(due, _)| *due);
+        let t = now();
+        let ready = pending.iter().take_while(|(due, _)| *due <= t).count();
+        for (_, f) in pending.drain(..ready) {
             match bus.send(&f) {
                 // The checker is done and gone.
                 Err(TransportError::Closed) => return Ok(()),
@@ -180,6 +247,82 @@ pub fn serve_drive<T: Transport>(
         }
     }
     Ok(())
+}
+
+/// The simulated drive and the bus to it on a virtual clock, for the drive checks in one process
+/// (`armbus conformance --bus in-process --role drive`): time passes only while the checker
+/// waits, so the verdicts do not depend on how busy the machine is. A frame the checker sends
+/// reaches the drive at once; the drive's frames arrive at their due times.
+pub struct VirtualDriveBus {
+    drive: QuirkDrive,
+    now_us: u64,
+    pending: Vec<(u64, RawFrame)>,
+    stats: TransportStats,
+}
+
+impl VirtualDriveBus {
+    /// How often the drive's timers run while the checker waits, µs.
+    const TICK_US: u64 = 100;
+
+    /// Drive `node` with `quirk`, booting at time 0.
+    pub fn new(node: NodeId, quirk: Quirk) -> Self {
+        Self {
+            drive: QuirkDrive::new(node, quirk, 0),
+            now_us: 0,
+            pending: Vec::new(),
+            stats: TransportStats::default(),
+        }
+    }
+
+    /// The drive's state.
+    pub fn drive_state(&self) -> NodeState {
+        self.drive.state()
+    }
+
+    fn queue(&mut self, out: Vec<(u64, RawFrame)>) {
+        self.pending.extend(out);
+        self.pending.sort_by_key(|(due, _)| *due);
+    }
+}
+
+impl Transport for VirtualDriveBus {
+    fn send(&mut self, frame: &RawFrame) -> Result<(), TransportError> {
+        let mut out = Vec::new();
+        self.drive.receive(self.now_us, frame, &mut out);
+        self.queue(out);
+        self.stats.sent += 1;
+        Ok(())
+    }
+
+    fn recv(&mut self, timeout: Duration) -> Result<Option<RawFrame>, TransportError> {
+        let end = self.now_us.saturating_add(u64::try_from(timeout.as_micros()).unwrap_or(u64::MAX));
+        loop {
+            if let Some(&(due, f)) = self.pending.first() {
+                if due <= self.now_us {
+                    self.pending.remove(0);
+                    self.stats.received += 1;
+                    return Ok(Some(f));
+                }
+            }
+            if self.now_us >= end {
+                return Ok(None);
+            }
+            let next_tick = (self.now_us / Self::TICK_US + 1) * Self::TICK_US;
+            let next_due = self.pending.first().map_or(u64::MAX, |(due, _)| *due);
+            self.now_us = next_tick.min(next_due).min(end);
+            let mut out = Vec::new();
+            self.drive.poll(self.now_us, &mut out);
+            self.queue(out);
+        }
+    }
+
+    fn stats(&self) -> TransportStats {
+        self.stats
+    }
+
+    fn now(&self) -> Duration {
+        Duration::from_micros(self.now_us)
+    }
 }
 
 /// A deliberately broken master (for testing the suite): the firmware master with one rule broken.

@@ -5,7 +5,7 @@
 //! The simulated drive that serves a bus (`--serve`), and the broken drives with which the suite is
 //! itself tested, are in [`crate::conformance::doubles`].
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use armbus_protocol::node::{FaultCode, NodeCommand, NodeState};
 use armbus_protocol::params::{ParamId, ParamStatus, ParamValue};
@@ -21,12 +21,25 @@ use crate::Error;
 /// The control period the checker configures, µs.
 pub const CHECK_PERIOD_US: u32 = 10_000;
 
+/// The longest reply deadline the checker accepts, µs: two periods, so that a cycle frame every
+/// deadline still feeds the drive's watchdog (3 periods) with a period to spare.
+pub const MAX_DEADLINE_US: u64 = 2 * CHECK_PERIOD_US as u64;
+
+/// The watchdog the checker configures, periods.
+const WATCHDOG_CYCLES: u32 = 3;
+
 /// The checker: the master's side of one drive.
 struct Tester<'a, T: Transport> {
     bus: &'a mut T,
     node: NodeId,
     layout: Layout,
     counter: u8,
+    /// How long the drive may take to answer a cycle frame (`--deadline-us`).
+    deadline: Duration,
+    /// When the last cycle frame went out (the transport's clock).
+    last_cycle_sent: Duration,
+    /// Keep the drive's watchdog fed while waiting for something else (in operational).
+    feed: bool,
 }
 
 impl<T: Transport> Tester<'_, T> {
@@ -46,13 +59,14 @@ impl<T: Transport> Tester<'_, T> {
         wait: Duration,
         done: impl Fn(&Message) -> bool,
     ) -> Result<Vec<(Duration, Message)>, Error> {
-        let t0 = Instant::now();
+        let t0 = self.bus.now();
+        let elapsed = |bus: &T| bus.now().saturating_sub(t0);
         let mut v = Vec::new();
-        while t0.elapsed() < wait {
-            if let Some(f) = self.bus.recv(wait.saturating_sub(t0.elapsed()))? {
+        while elapsed(self.bus) < wait {
+            if let Some(f) = self.bus.recv(wait.saturating_sub(elapsed(self.bus)))? {
                 if let Ok(m) = Message::from_fd_frame(&self.layout, &f) {
                     let stop = done(&m);
-                    v.push((t0.elapsed(), m));
+                    v.push((elapsed(self.bus), m));
                     if stop {
                         break;
                     }
@@ -68,13 +82,19 @@ impl<T: Transport> Tester<'_, T> {
 
     /// A parameter request and its response. Waits up to a second (an emulated machine stalls for
     /// tens of ms) after draining what is waiting, so that a late answer to an earlier request is
-    /// not taken for this one's.
+    /// not taken for this one's. While it waits in operational, a cycle frame goes out every
+    /// period, so that a drive taking the 10 ms §5.4 allows does not trip its own watchdog.
     fn param(&mut self, op: ParamOp, id: ParamId, value: u32) -> Result<Option<(ParamStatus, u32)>, Error> {
         while self.bus.recv(Duration::ZERO)?.is_some() {}
         self.send(&Message::ParamRequest(self.node, ParamRequestRepr { op, index: id as u8, value }))?;
-        let t0 = Instant::now();
-        while t0.elapsed() < Duration::from_secs(1) {
-            if let Some(f) = self.bus.recv(Duration::from_millis(10))? {
+        let t0 = self.bus.now();
+        let period = Duration::from_micros(u64::from(CHECK_PERIOD_US));
+        while self.bus.now().saturating_sub(t0) < Duration::from_secs(1) {
+            if self.feed && self.bus.now().saturating_sub(self.last_cycle_sent) >= period {
+                self.send_cycle(0)?;
+            }
+            let wait = if self.feed { Duration::from_millis(1) } else { Duration::from_millis(10) };
+            if let Some(f) = self.bus.recv(wait)? {
                 if let Ok(Message::ParamResponse(n, r)) = Message::from_fd_frame(&self.layout, &f) {
                     if n == self.node && r.index == id as u8 && r.op == op {
                         return Ok(Some((r.status, r.value)));
@@ -88,6 +108,15 @@ impl<T: Transport> Tester<'_, T> {
     /// One cycle: the SYNC (and the other classic frames) with `torque_raw` for this drive;
     /// returns the replies within `wait`.
     fn cycle(&mut self, torque_raw: i16, wait: Duration) -> Result<Vec<(Duration, Message)>, Error> {
+        self.send_cycle(torque_raw)?;
+        // This cycle's reply: the cycle counter it answers, recovered from its CRC (§4); a late
+        // reply to an earlier cycle is not taken for it.
+        let (node, c) = (self.node, self.counter);
+        self.collect_until(wait, |m| matches!(m, Message::State(n, s) if *n == node && s.counter == c))
+    }
+
+    /// Sends the next cycle's frames, with `torque_raw` for this drive.
+    fn send_cycle(&mut self, torque_raw: i16) -> Result<(), Error> {
         self.counter = self.counter.wrapping_add(1);
         let (k_drive, slot) = self.layout.cycle_slot(self.node);
         for k in 0..self.layout.cycle_frames() {
@@ -99,18 +128,17 @@ impl<T: Transport> Tester<'_, T> {
             let repr = CycleRepr::new(self.counter, &t[..n])?;
             self.send(&Message::Cycle { index: k as u8, repr })?;
         }
-        // This cycle's reply: the cycle counter it answers, recovered from its CRC (§4); a late
-        // reply to an earlier cycle is not taken for it.
-        let (node, c) = (self.node, self.counter);
-        self.collect_until(wait, |m| matches!(m, Message::State(n, s) if *n == node && s.counter == c))
+        self.last_cycle_sent = self.bus.now();
+        Ok(())
     }
 
     /// The drive's state and measured torque (raw) from its reply: up to three cycles, each
-    /// waiting at most 2 ms (well inside the watchdog), so one lost reply does not hide the state.
+    /// waiting for the reply deadline (at most two periods, inside the watchdog), so one lost
+    /// reply does not hide the state.
     fn observe(&mut self) -> Result<Option<(NodeState, i16)>, Error> {
         let node = self.node;
         for _ in 0..3 {
-            let v = self.cycle(0, Duration::from_millis(2))?;
+            let v = self.cycle(0, self.deadline)?;
             let c = self.counter;
             let seen = v.iter().find_map(|(_, m)| match m {
                 Message::State(n, s) if *n == node && s.counter == c => Some((s.state, s.torque_raw)),
@@ -125,14 +153,30 @@ impl<T: Transport> Tester<'_, T> {
 }
 
 /// Runs the drive rules against node `node` on `bus` (classic frames, `control_period` set to
-/// [`CHECK_PERIOD_US`], other parameters at their defaults), with `deadline` for a state reply.
+/// [`CHECK_PERIOD_US`], other parameters at their defaults), with `deadline` for a state reply
+/// and every other answer of the drive's. Every wait follows the transport's clock
+/// ([`Transport::now`]): the wall clock on SocketCAN, a virtual one in process.
 ///
 /// # Errors
-/// A transport failure, as text.
+/// A deadline of 0 or above [`MAX_DEADLINE_US`]; a transport failure, as text.
 pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) -> Result<Vec<Check>, Error> {
-    let mut t = Tester { bus, node, layout: Layout::r2(BusKind::Classic), counter: 0 };
+    if deadline.is_zero() || deadline > Duration::from_micros(MAX_DEADLINE_US) {
+        return Err(Error::invalid(
+            "--deadline-us",
+            format!("must be 1..={MAX_DEADLINE_US} µs (two of the checker's periods, inside the drive's watchdog)"),
+        ));
+    }
+    let mut t = Tester {
+        bus,
+        node,
+        layout: Layout::r2(BusKind::Classic),
+        counter: 0,
+        deadline,
+        last_cycle_sent: Duration::ZERO,
+        feed: false,
+    };
     let mut out = Vec::new();
-    // How long a cycle waits for its reply (the deadline, or a period if shorter).
+    // How long a cycle waits for its reply (the deadline, or a millisecond if shorter).
     let period = deadline.max(Duration::from_millis(1));
     let mut push = |name, section, rule, pass, detail: String| out.push(Check { name, section, rule, pass, detail });
 
@@ -153,7 +197,7 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
     // (watchdog 3 periods = 30 ms) so that a slow checker does not trip the watchdog between
     // frames; the watchdog rule then checks that timing.
     let w0 = t.param(ParamOp::Write, ParamId::ControlPeriodUs, ParamValue::U32(CHECK_PERIOD_US).to_bits())?;
-    let w = t.param(ParamOp::Write, ParamId::WatchdogCycles, ParamValue::U32(3).to_bits())?;
+    let w = t.param(ParamOp::Write, ParamId::WatchdogCycles, ParamValue::U32(WATCHDOG_CYCLES).to_bits())?;
     let r = t.param(ParamOp::Read, ParamId::WatchdogCycles, 0)?;
     let refused = t.param(ParamOp::Write, ParamId::NodeIdParam, 9)?;
     let ok = w0.is_some_and(|x| x.0 == ParamStatus::Ok)
@@ -218,6 +262,7 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
     // `e2e_error_count` for the cyclic ones).
     t.command(NodeCommand::Enable)?;
     let _ = t.observe()?;
+    t.feed = true;
     let m0 = t.param(ParamOp::Read, ParamId::MalformedCount, 0)?.map(|x| x.1);
     let e0 = t.param(ParamOp::Read, ParamId::E2eErrorCount, 0)?.map(|x| x.1);
     let (k_drive, slot) = t.layout.cycle_slot(node);
@@ -286,16 +331,24 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
     );
 
     // Watchdog: stop cycling in operational; safe state with fault watchdog within watchdog_cycles + 1.
+    // Its clock runs from the last cycle frame sent (not from the reply to it, which may come up
+    // to the deadline later); the fault frame may take the deadline to arrive.
+    t.feed = false;
     let was = t.observe()?.map(|x| x.0);
-    let limit = Duration::from_micros(4 * u64::from(CHECK_PERIOD_US));
-    let v = t.collect(limit + Duration::from_micros(u64::from(CHECK_PERIOD_US)))?;
-    let wd = v.iter().find(|(_, m)| matches!(m, Message::Fault(n, f) if *n == node && f.code == FaultCode::Watchdog));
+    let p = Duration::from_micros(u64::from(CHECK_PERIOD_US));
+    let (earliest, latest) = (p * WATCHDOG_CYCLES, p * (WATCHDOG_CYCLES + 1) + deadline);
+    let since_sent = t.bus.now().saturating_sub(t.last_cycle_sent);
+    let v = t.collect((latest + p).saturating_sub(since_sent))?;
+    let wd = v
+        .iter()
+        .find(|(_, m)| matches!(m, Message::Fault(n, f) if *n == node && f.code == FaultCode::Watchdog))
+        .map(|(at, _)| *at + since_sent);
     push(
         "watchdog",
         "§6.3",
-        "no cycle frame for watchdog_cycles (3) periods in operational → fault `watchdog` within one more period",
-        wd.is_some_and(|(t, _)| *t >= Duration::from_micros(3 * u64::from(CHECK_PERIOD_US)) && *t <= limit),
-        format!("in {was:?}, then no cycle frame: watchdog fault after {:?}", wd.map(|w| w.0)),
+        "no cycle frame for watchdog_cycles (3) periods in operational → fault `watchdog` within one more period (the time from the last cycle frame sent; the fault frame may take the reply deadline)",
+        wd.is_some_and(|at| at >= earliest && at <= latest),
+        format!("in {was:?}, then no cycle frame: watchdog fault {wd:?} after the last cycle frame (allowed {earliest:?} ..= {latest:?})"),
     );
 
     // Emergency stop: from operational to safe state.

@@ -4,8 +4,9 @@
 //! - [`drive`]: the checker plays the master against one drive ([`check_drive`]).
 //! - [`master`]: the checker plays every drive against a master ([`check_master`]), over sessions
 //!   in which it starts and stops the master.
-//! - [`doubles`]: [`serve_drive`] puts a simulated drive on a bus, optionally broken by a
-//!   [`Quirk`]; [`MasterQuirk`] breaks the firmware master, one rule at a time. The checkers do
+//! - [`doubles`]: [`QuirkDrive`], the simulated drive optionally broken (or slowed) by a
+//!   [`Quirk`], which [`serve_drive`] puts on a bus in real time and [`VirtualDriveBus`] runs on
+//!   a virtual clock; [`MasterQuirk`] breaks the firmware master, one rule at a time. The checkers do
 //!   not depend on them.
 //!
 //! The suite is itself tested (`tests/conformance/`): every broken test double fails exactly its
@@ -18,8 +19,8 @@ pub mod drive;
 pub mod master;
 pub mod virtual_clock;
 
-pub use doubles::{serve_drive, MasterQuirk, Quirk};
-pub use drive::{check_drive, CHECK_PERIOD_US};
+pub use doubles::{serve_drive, MasterQuirk, Quirk, QuirkDrive, VirtualDriveBus};
+pub use drive::{check_drive, CHECK_PERIOD_US, MAX_DEADLINE_US};
 pub use master::{check_master, check_sessions, MasterCheckOptions, MasterUnderTest, SessionBus};
 pub use virtual_clock::VirtualMaster;
 

@@ -106,6 +106,10 @@ impl Transport for TamperedTransport<'_> {
     fn stats(&self) -> TransportStats {
         self.inner.stats()
     }
+
+    fn now(&self) -> Duration {
+        self.inner.now()
+    }
 }
 
 /// Options of the controller's side.
