@@ -125,3 +125,35 @@ fn independent_parser_decodes_golden_vectors_alike() {
     assert_eq!(decode(signal(m, "Code"), &[0x01, 0x03, 0x03, 0x00]), 1.0);
     assert_eq!(decode(signal(m, "Detail"), &[0x01, 0x03, 0x03, 0x00]), 3.0);
 }
+
+#[test]
+fn senders_and_value_tables_say_what_the_spec_says() {
+    let text = committed();
+    let dbc = Dbc::try_from(text.as_str()).expect("can-dbc parses docs/armbus.dbc");
+    // §5.1: any node may send the emergency stop.
+    let tx = dbc.message_transmitters.iter().find(|t| t.message_id == MessageId::Standard(0)).expect("BO_TX_BU_ 0");
+    let mut want = vec!["Master".to_string()];
+    want.extend((1..=7).map(|j| format!("Drive{j}")));
+    assert_eq!(tx.transmitter, want);
+    let table = |id: u16, sig: &str| -> Vec<(i64, String)> {
+        dbc.value_descriptions
+            .iter()
+            .find_map(|v| match v {
+                can_dbc::ValueDescription::Signal { message_id, name, value_descriptions }
+                    if *message_id == MessageId::Standard(id) && name == sig =>
+                {
+                    Some(value_descriptions.iter().map(|d| (d.id, d.description.clone())).collect())
+                }
+                _ => None,
+            })
+            .unwrap_or_else(|| panic!("no value table for {id:#x} {sig}"))
+    };
+    // Every enumeration has its table.
+    assert_eq!(table(0x000, "Reason").len(), 4);
+    assert_eq!(table(0x000, "Source").len(), 8);
+    assert_eq!(table(0x283, "Op"), [(1, "read".to_string()), (2, "write".to_string())]);
+    assert_eq!(table(0x303, "Status").len(), 5);
+    // §5.2: a fault frame's code is never 0; a heartbeat's 0 is "none".
+    assert!(table(0x183, "Code").iter().all(|(v, _)| *v != 0));
+    assert_eq!(table(0x703, "Fault").first(), Some(&(0, "none".to_string())));
+}
