@@ -213,3 +213,15 @@ fn demo_exit_code_and_output_folders_tell_the_truth() {
     assert!(leftovers.is_empty(), "{leftovers:?}");
     let _ = std::fs::remove_dir_all(&d);
 }
+
+#[test]
+fn the_drive_checker_refuses_a_real_interface_without_the_motor_free_flag() {
+    // Checked before the interface is opened: no CAN is needed to see the refusal.
+    let (code, _, err) = armbus(&["conformance", "--bus", "can0", "--role", "drive"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--motor-free-to-turn") && err.contains("can0"), "{err}");
+    // A deadline the checker cannot keep inside the drive's watchdog is refused by name.
+    let (code, _, err) = armbus(&["conformance", "--bus", "in-process", "--role", "drive", "--deadline-us", "30000"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--deadline-us"), "{err}");
+}

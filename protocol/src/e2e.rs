@@ -83,8 +83,10 @@ pub fn recover_cycle_counter(id: u16, payload: &[u8], reply_counter: u8) -> Resu
 ///
 /// A counter that advances by 1 is fresh. One that advances by 2..=`1 + max_lost` is accepted with
 /// `max_lost` frames reported lost; one that does not advance is a repeat (or a stuck sender) and is
-/// rejected; a larger jump is rejected and the checker re-synchronises on it, so the next frame in
-/// sequence after it is accepted again.
+/// rejected; one *behind* the last (by 1 up to half the counter's range: an old frame arriving late)
+/// is stale and rejected without re-synchronising, so the next frame in sequence is still taken; a
+/// jump forward beyond the allowed losses is rejected and the checker re-synchronises on it, so the
+/// next frame in sequence after it is accepted again.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct SequenceChecker {
@@ -125,8 +127,8 @@ impl SequenceChecker {
     /// Checks `counter` of frame `id`.
     ///
     /// # Errors
-    /// [`Error::CounterRepeated`] or [`Error::CounterJump`]; [`Error::OutOfRange`] if `counter` does
-    /// not fit the counter's width.
+    /// [`Error::CounterRepeated`], [`Error::Stale`] or [`Error::CounterJump`]; [`Error::OutOfRange`]
+    /// if `counter` does not fit the counter's width.
     pub fn check(&mut self, id: u16, counter: u8) -> Result<Fresh, Error> {
         if u16::from(counter) >= self.modulus {
             return Err(Error::OutOfRange { field: "counter" });
@@ -139,11 +141,14 @@ impl SequenceChecker {
         if delta == 0 {
             return Err(Error::CounterRepeated { id, counter });
         }
+        let expected = ((u16::from(last) + 1) % self.modulus) as u8;
+        if delta > self.modulus / 2 {
+            return Err(Error::Stale { id, expected, received: counter });
+        }
         self.last = Some(counter);
         if delta <= u16::from(self.max_lost) + 1 {
             Ok(Fresh { lost: (delta - 1) as u8 })
         } else {
-            let expected = ((u16::from(last) + 1) % self.modulus) as u8;
             Err(Error::CounterJump { id, expected, received: counter })
         }
     }
@@ -207,6 +212,12 @@ mod tests {
         assert_eq!(s.check(1, 1), Err(Error::CounterRepeated { id: 1, counter: 1 }));
         assert_eq!(s.check(1, 9), Err(Error::CounterJump { id: 1, expected: 2, received: 9 }));
         assert_eq!(s.check(1, 10), Ok(Fresh { lost: 0 }));
+        // An old frame, three behind: stale, and the sequence is kept (11 is still next).
+        assert_eq!(s.check(1, 7), Err(Error::Stale { id: 1, expected: 11, received: 7 }));
+        assert_eq!(s.check(1, 11), Ok(Fresh { lost: 0 }));
+        // Half the range ahead is a jump; 129 ahead is behind by 127: stale.
+        assert_eq!(s.check(1, 11 + 127), Err(Error::CounterJump { id: 1, expected: 12, received: 138 }));
+        assert_eq!(s.check(1, 138u8.wrapping_add(129)), Err(Error::Stale { id: 1, expected: 139, received: 11 }));
         let mut t = SequenceChecker::new_u4(0);
         assert_eq!(t.check(1, 15), Ok(Fresh { lost: 0 }));
         assert_eq!(t.check(1, 0), Ok(Fresh { lost: 0 }));

@@ -63,7 +63,8 @@ pub enum Error {
         /// The counter received.
         received: u8,
     },
-    /// A reply to an earlier cycle than the current one.
+    /// A reply to another cycle than the current one, or a cycle frame whose counter is behind
+    /// the last accepted one (an old frame).
     Stale {
         /// The identifier.
         id: u16,
@@ -123,7 +124,7 @@ impl core::fmt::Display for Error {
                 write!(f, "frame {id:#05x}: counter jumped to {received}, expected {expected}")
             }
             Error::Stale { id, expected, received } => {
-                write!(f, "frame {id:#05x}: stale reply (counter {received}, current cycle {expected})")
+                write!(f, "frame {id:#05x}: stale (counter {received} of another cycle; expected {expected})")
             }
             Error::BadField { id, field, value } => {
                 write!(f, "frame {id:#05x}: field `{field}` holds undefined value {value:#x}")

@@ -219,6 +219,10 @@ impl Message {
         if fid.is_cyclic() && fd != layout.is_fd() {
             return Err(Error::WrongFormat { id, fd_required: layout.is_fd() });
         }
+        // Acyclic frames are classic on either bus (§5): an FD one is malformed.
+        if !fid.is_cyclic() && fd {
+            return Err(Error::WrongFormat { id, fd_required: false });
+        }
         let node_ok = |n: NodeId| if layout.has_node(n) { Ok(n) } else { Err(Error::UnknownId { id }) };
         // A frame of one node: the node on this bus, the view's length check, the Repr's fields.
         macro_rules! node_frame {

@@ -132,6 +132,9 @@ pub enum ParamId {
     ActiveFault = 0x13,
     /// End-to-end errors (CRC, counter, stale) since boot (`u32`, read-only).
     E2eErrorCount = 0x14,
+    /// Cycles lost: SYNC counters skipped by an accepted SYNC (one behind the other, §4), since
+    /// boot (`u32`, read-only).
+    LostCycles = 0x15,
 }
 
 /// One row of the parameter table.
@@ -174,7 +177,7 @@ const fn p(
 pub const PROTOCOL_VERSION: u32 = 1;
 
 /// The parameter table.
-pub const PARAMS: [ParamSpec; 19] = {
+pub const PARAMS: [ParamSpec; 20] = {
     use Access::*;
     use ParamId::*;
     use ParamType::*;
@@ -199,6 +202,7 @@ pub const PARAMS: [ParamSpec; 19] = {
         p(MalformedCount, "malformed_count", "frames", U32, ReadOnly, 0.0, 4.3e9, V::U32(0)),
         p(ActiveFault, "active_fault", "", U32, ReadOnly, 0.0, 255.0, V::U32(0)),
         p(E2eErrorCount, "e2e_error_count", "frames", U32, ReadOnly, 0.0, 4.3e9, V::U32(0)),
+        p(LostCycles, "lost_cycles", "cycles", U32, ReadOnly, 0.0, 4.3e9, V::U32(0)),
     ]
 };
 
@@ -303,11 +307,24 @@ impl ParamStore {
             return (ParamStatus::UnknownParam, 0);
         };
         match s.check_write(bits, state) {
+            Ok(v) if !self.consistent_with(s.id, v) => (ParamStatus::OutOfRange, self.get_bits(s.id)),
             Ok(v) => {
                 self.set_internal(s.id, v);
                 (ParamStatus::Ok, v.to_bits())
             }
             Err(st) => (st, self.get_bits(s.id)),
+        }
+    }
+
+    /// The rules between parameters (`docs/protocol.md` §7): `position_min < position_max`, and a
+    /// `joint_count` that leaves the drive its own slot (at least its node id).
+    fn consistent_with(&self, id: ParamId, v: ParamValue) -> bool {
+        let x = v.as_f64();
+        match id {
+            ParamId::PositionMin => x < self.get(ParamId::PositionMax).as_f64(),
+            ParamId::PositionMax => x > self.get(ParamId::PositionMin).as_f64(),
+            ParamId::JointCount => x >= self.get(ParamId::NodeIdParam).as_f64(),
+            _ => true,
         }
     }
 }

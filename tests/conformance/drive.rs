@@ -78,3 +78,67 @@ fn each_broken_drive_fails_exactly_its_rule() {
         assert_eq!(failed, [q.breaks()], "{q:?}\n{}", report(&checks));
     }
 }
+
+/// A transport that records what the checker sends.
+struct Recorded<T> {
+    inner: T,
+    sent: Vec<armbus_protocol::RawFrame>,
+}
+
+impl<T: armbus_sim::bus::transport::Transport> armbus_sim::bus::transport::Transport for Recorded<T> {
+    fn send(&mut self, f: &armbus_protocol::RawFrame) -> Result<(), armbus_sim::bus::transport::TransportError> {
+        self.sent.push(*f);
+        self.inner.send(f)
+    }
+    fn recv(
+        &mut self,
+        timeout: Duration,
+    ) -> Result<Option<armbus_protocol::RawFrame>, armbus_sim::bus::transport::TransportError> {
+        self.inner.recv(timeout)
+    }
+    fn stats(&self) -> armbus_sim::bus::transport::TransportStats {
+        self.inner.stats()
+    }
+    fn now(&self) -> Duration {
+        self.inner.now()
+    }
+}
+
+#[test]
+fn the_checker_never_sends_a_torque_above_the_limit_it_set_and_only_after_it_took() {
+    use armbus_protocol::params::ParamId;
+    for quirk in [Quirk::None, Quirk::AcceptsBadCrc] {
+        let node = NodeId::new(5).unwrap();
+        let mut bus = Recorded { inner: VirtualDriveBus::new(node, quirk), sent: Vec::new() };
+        let checks = check_drive(&mut bus, node, Duration::from_micros(900)).unwrap();
+        // Every torque slot of every cycle-frame identifier, valid or malformed, read raw.
+        let mut first_torque = None;
+        let mut limit_read = None;
+        for (k, f) in bus.sent.iter().enumerate() {
+            let id = f.raw_id();
+            if (0x081..=0x083).contains(&id) {
+                for slot in f.payload().get(2..).unwrap_or(&[]).chunks_exact(2) {
+                    let raw = i16::from_le_bytes([slot[0], slot[1]]);
+                    // At the checker's scale 2^-8 N·m: never above the torque it announces, half its limit.
+                    let nm = f32::from(raw) / 256.0;
+                    assert!(nm.abs() <= armbus_sim::conformance::CHECK_TORQUE_NM, "{quirk:?}: {nm} N·m (raw {raw})");
+                    assert!(nm.abs() <= armbus_sim::conformance::CHECK_TORQUE_LIMIT_NM / 2.0);
+                    if raw != 0 && first_torque.is_none() {
+                        first_torque = Some(k);
+                    }
+                }
+            }
+            if id == 0x285
+                && f.payload().first() == Some(&1)
+                && f.payload().get(1) == Some(&(ParamId::TorqueLimit as u8))
+            {
+                limit_read.get_or_insert(k);
+            }
+        }
+        let (t, l) = (first_torque.expect("the malformed frames carry a torque"), limit_read.expect("limit read back"));
+        assert!(l < t, "{quirk:?}: a torque (frame {t}) before the limit was read back (frame {l})");
+        // The small torque still catches the drive that applies a corrupt frame's torque.
+        let failed: Vec<&str> = checks.iter().filter(|c| !c.pass).map(|c| c.name).collect();
+        assert_eq!(failed, [quirk.breaks()].iter().copied().filter(|s| !s.is_empty()).collect::<Vec<_>>());
+    }
+}

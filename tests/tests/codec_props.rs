@@ -187,6 +187,11 @@ proptest! {
         match step {
             0 => prop_assert_eq!(r, Err(Error::CounterRepeated { id: 1, counter: start })),
             1 => prop_assert!(r.is_ok()),
+            // Behind the last (an old frame): stale, and the sequence is kept.
+            129..=255 => {
+                prop_assert_eq!(r, Err(Error::Stale { id: 1, expected: start.wrapping_add(1), received: start.wrapping_add(step) }));
+                prop_assert!(s.check(1, start.wrapping_add(1)).is_ok());
+            }
             _ => prop_assert_eq!(r, Err(Error::CounterJump { id: 1, expected: start.wrapping_add(1), received: start.wrapping_add(step) })),
         }
     }

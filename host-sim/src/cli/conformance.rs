@@ -11,8 +11,8 @@ use super::print_json;
 use crate::bus::transport::SocketCanBus;
 use crate::conformance::master::{CommandMaster, PromptedMaster};
 use crate::conformance::{
-    check_drive, check_master, check_sessions, report, serve_drive, Check, MasterCheckOptions, MasterQuirk, Quirk,
-    VirtualDriveBus, VirtualMaster,
+    check_drive, check_master, check_sessions, plan, report, serve_drive, Check, MasterCheckOptions, MasterQuirk,
+    Quirk, VirtualDriveBus, VirtualMaster,
 };
 use crate::formats::scenario::Scenario;
 use crate::Error;
@@ -49,6 +49,11 @@ pub struct Args {
     /// Serve the simulated drive on the interface for this many seconds instead of checking.
     #[arg(long)]
     pub serve: Option<u64>,
+    /// Role drive on an interface that is not virtual (not `vcan*`): the motor under test is free
+    /// to turn (the checker enables it and sends torques of up to 0.25 N·m, after lowering its
+    /// torque limit to 0.5 N·m). Without it the checker refuses to run there.
+    #[arg(long)]
+    pub motor_free_to_turn: bool,
     /// A broken test double: with --serve or --bus in-process, the drive (none, no-boot-heartbeat,
     /// enables-from-safe-state, skips-replies, no-watchdog, accepts-bad-crc,
     /// accepts-refused-writes, ignores-estop; or slow: conforming, answers 6 ms late); with --role master --bus in-process, the master
@@ -103,11 +108,23 @@ impl Args {
                     // The simulated drive on a virtual clock: the verdicts do not depend on the load.
                     check_drive(&mut VirtualDriveBus::new(n, q), n, deadline)?
                 } else {
+                    let virtual_if = self.bus.starts_with("vcan");
+                    if self.serve.is_none() && !virtual_if && !self.motor_free_to_turn {
+                        return Err(Error::invalid(
+                            "--bus",
+                            format!(
+                                "{} is not a virtual interface: the checker enables the drive and sends torques; \
+                                 make sure its motor is free to turn, then pass --motor-free-to-turn",
+                                self.bus
+                            ),
+                        ));
+                    }
                     let mut bus = open(&self.bus, self.fd)?;
                     if let Some(secs) = self.serve {
                         serve_drive(&mut bus, n, q, Duration::from_secs(secs))?;
                         return Ok(ExitCode::SUCCESS);
                     }
+                    eprint!("{}", plan(n));
                     check_drive(&mut bus, n, deadline)?
                 }
             }
@@ -128,6 +145,7 @@ impl Args {
                         ));
                     }
                     let mut bus = open(&self.bus, self.fd)?;
+                    eprint!("{}", crate::conformance::master::plan(&o));
                     match &self.master_cmd {
                         Some(cmd) => check_master(&mut bus, &mut CommandMaster::new(cmd), &o)?,
                         None => {

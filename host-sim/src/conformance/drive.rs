@@ -28,6 +28,34 @@ pub const MAX_DEADLINE_US: u64 = 2 * CHECK_PERIOD_US as u64;
 /// The watchdog the checker configures, periods.
 const WATCHDOG_CYCLES: u32 = 3;
 
+/// The torque scale the checker writes (`torque_lsb_exp`), so that the raw torques it sends mean
+/// what it says whatever the drive's joint.
+const CHECK_TORQUE_LSB_EXP: i32 = -8;
+/// The torque limit the checker writes before anything that carries a torque, N·m: harmless if a
+/// broken drive applies it, and still visible in its measured torque (LSB 1/16 N·m).
+pub const CHECK_TORQUE_LIMIT_NM: f32 = 0.5;
+/// The largest torque the checker ever commands, N·m (half the limit it sets), as a raw value
+/// at [`CHECK_TORQUE_LSB_EXP`].
+pub const CHECK_TORQUE_NM: f32 = 0.25;
+const CHECK_TORQUE_RAW: i16 = 64;
+
+/// What the drive checker will send, said before it starts (`armbus conformance --role drive`
+/// prints it): for whoever points it at a real drive.
+pub fn plan(node: NodeId) -> String {
+    format!(
+        "The drive checker, as master of node {n} (classic frames, 10 ms period):\n\
+         - writes control_period 10 ms, watchdog_cycles 3, torque_lsb_exp {CHECK_TORQUE_LSB_EXP}, \
+         torque_limit {CHECK_TORQUE_LIMIT_NM} N·m, and reads each back; nothing carrying a torque is sent \
+         unless the torque limit read back is {CHECK_TORQUE_LIMIT_NM} N·m;\n\
+         - enables the drive (operational) and sends cycle frames with zero torque, and five malformed \
+         frames that a conforming drive rejects, each carrying {CHECK_TORQUE_NM} N·m (raw {CHECK_TORQUE_RAW}), \
+         half the limit it set: a drive that applies one turns its joint with at most {CHECK_TORQUE_NM} N·m;\n\
+         - stops cycling to let the watchdog fire, sends go_safe, an emergency stop and reset_fault; \
+         it ends with the drive in pre-operational.\n",
+        n = node.get()
+    )
+}
+
 /// The checker: the master's side of one drive.
 struct Tester<'a, T: Transport> {
     bus: &'a mut T,
@@ -204,12 +232,26 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
         && w.is_some_and(|x| x.0 == ParamStatus::Ok)
         && r.is_some_and(|x| x.0 == ParamStatus::Ok && x.1 == 3)
         && refused.is_some_and(|x| x.0 != ParamStatus::Ok);
+    // Before anything that carries a torque: a torque scale and a small limit, read back.
+    let we = t.param(ParamOp::Write, ParamId::TorqueLsbExp, ParamValue::I32(CHECK_TORQUE_LSB_EXP).to_bits())?;
+    let re = t.param(ParamOp::Read, ParamId::TorqueLsbExp, 0)?;
+    let wl = t.param(ParamOp::Write, ParamId::TorqueLimit, ParamValue::F32(CHECK_TORQUE_LIMIT_NM).to_bits())?;
+    let rl = t.param(ParamOp::Read, ParamId::TorqueLimit, 0)?;
+    let exp_bits = ParamValue::I32(CHECK_TORQUE_LSB_EXP).to_bits();
+    let limit_bits = ParamValue::F32(CHECK_TORQUE_LIMIT_NM).to_bits();
+    let torque_safe = we.is_some_and(|x| x.0 == ParamStatus::Ok)
+        && re.is_some_and(|x| x.0 == ParamStatus::Ok && x.1 == exp_bits)
+        && wl.is_some_and(|x| x.0 == ParamStatus::Ok)
+        && rl.is_some_and(|x| x.0 == ParamStatus::Ok && x.1 == limit_bits);
     push(
         "parameters",
         "§5.4, §7",
         "a write is answered and reads back; a write to a read-only parameter is refused",
-        ok,
-        format!("write {w:?}, read {r:?}, write node_id {refused:?}"),
+        ok && torque_safe,
+        format!(
+            "write {w:?}, read {r:?}, write node_id {refused:?}; torque_lsb_exp {we:?} → {re:?}, torque_limit {wl:?} → {:?}",
+            rl.map(|x| (x.0, f32::from_bits(x.1)))
+        ),
     );
 
     // A reply to every SYNC within the deadline (pre-operational).
@@ -257,7 +299,7 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
     );
 
     // Malformed frames never acted on (§4, §10): in operational, five bad frames, each carrying a
-    // large torque for this drive where it can, each followed by valid cycles: the torque never
+    // torque for this drive where it can (half the small limit set above), each followed by valid cycles: the torque never
     // applied, the drive still operational, and each counted (`malformed_count` for all,
     // `e2e_error_count` for the cyclic ones).
     t.command(NodeCommand::Enable)?;
@@ -268,7 +310,8 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
     let (k_drive, slot) = t.layout.cycle_slot(node);
     let n = t.layout.torques_in_frame(k_drive);
     let mut torques = [0i16; 3];
-    torques[slot] = 20_000;
+    // Only once the small limit took (above): half of it.
+    torques[slot] = if torque_safe { CHECK_TORQUE_RAW } else { 0 };
     let mut seen_after = Vec::new();
     for case in ["bad CRC", "wrong length", "repeated counter", "stale counter", "unknown identifier"] {
         // The bad frame's counter: the next cycle's, the last one sent, or three behind it.
@@ -306,11 +349,8 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
                 t.send(&Message::Cycle { index: 0, repr: sync })?;
             }
         }
-        if case == "stale counter" && k_drive == 0 {
-            // The drive re-synchronises on a SYNC's jump (§4): the next cycle in sequence after it
-            // is taken. (A stale frame 1.. leaves the SYNC sequence alone.)
-            t.counter = c;
-        }
+        // A stale counter (behind the last) is rejected without re-synchronising (§4): the next
+        // cycle in sequence is taken as usual.
         t.bus.send(&bad)?;
         // The next valid cycles at once (frames are taken in order; no pause for the watchdog).
         seen_after.push((case, t.observe()?));
@@ -318,14 +358,15 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
     let m1 = t.param(ParamOp::Read, ParamId::MalformedCount, 0)?.map(|x| x.1);
     let e1 = t.param(ParamOp::Read, ParamId::E2eErrorCount, 0)?.map(|x| x.1);
     let grew = |a: Option<u32>, b: Option<u32>, by: u32| matches!((a, b), (Some(a), Some(b)) if b >= a + by);
-    let untouched = seen_after.iter().all(|(_, s)| *s == Some((NodeState::Operational, 0)));
+    let untouched = torque_safe && seen_after.iter().all(|(_, s)| *s == Some((NodeState::Operational, 0)));
     push(
         "malformed-rejected",
         "§4, §10",
         "bad CRC, wrong length, repeated and stale counter, unknown identifier: each counted and its torque never applied (the drive stays operational)",
         grew(m0, m1, 5) && grew(e0, e1, 4) && untouched,
         format!(
-            "malformed_count {m0:?} → {m1:?}, e2e_error_count {e0:?} → {e1:?}; state and measured torque (raw) after each: {}",
+            "{}malformed_count {m0:?} → {m1:?}, e2e_error_count {e0:?} → {e1:?}; state and measured torque (raw) after each: {}",
+            if torque_safe { "" } else { "not run with a torque (the torque limit did not take); " },
             seen_after.iter().map(|(c, s)| format!("{c}: {s:?}")).collect::<Vec<_>>().join(", ")
         ),
     );

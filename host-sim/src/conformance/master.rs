@@ -454,6 +454,22 @@ fn log_period(drives: &[SimDrive]) -> u64 {
         .unwrap_or(1000)
 }
 
+/// What the master checker does, said before it starts (`armbus conformance --role master`
+/// prints it): the drives are played in software, so a master's torques move nothing unless real
+/// drives share the bus.
+pub fn plan(o: &MasterCheckOptions) -> String {
+    format!(
+        "The master checker plays {} drives in software on this bus (it answers for nodes 1..={}; no \
+         real drive may be connected: it would hear the master under test). The master under test may \
+         command any torque its law gives (the default arm's, up to its torque limits): it goes to \
+         the played drives only. The checker starts and stops the master for each session \
+         (nominal, fault, gains), reports a drive fault and a silent drive, and places the drives \
+         at a pose where the master's gain check must refuse to enable.\n",
+        o.pose_rad.len(),
+        o.pose_rad.len()
+    )
+}
+
 /// Runs the master rules: three sessions (`nominal`, `fault`, `gains`), each with a fresh master
 /// from `master`, the checker playing the drives on `bus`.
 ///

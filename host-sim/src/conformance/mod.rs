@@ -20,7 +20,7 @@ pub mod master;
 pub mod virtual_clock;
 
 pub use doubles::{serve_drive, MasterQuirk, Quirk, QuirkDrive, VirtualDriveBus};
-pub use drive::{check_drive, CHECK_PERIOD_US, MAX_DEADLINE_US};
+pub use drive::{check_drive, plan, CHECK_PERIOD_US, CHECK_TORQUE_LIMIT_NM, CHECK_TORQUE_NM, MAX_DEADLINE_US};
 pub use master::{check_master, check_sessions, MasterCheckOptions, MasterUnderTest, SessionBus};
 pub use virtual_clock::VirtualMaster;
 

@@ -119,7 +119,6 @@ pub fn mutate(base: &str, rng: &mut SplitMix64) -> String {
 /// mutations of the valid files. A scenario that loads is checked against the built-in arm, a
 /// URDF that loads is turned into a model: neither may panic.
 pub fn loaders(rep: &mut FuzzReport, rng: &mut SplitMix64, inputs: u64) {
-    use crate::formats::{scenario::Scenario, urdf};
     let (scenarios, urdfs) = seed_files();
     let chain = crate::rig::assemble::builtin_chain();
     for k in 0..inputs {
@@ -134,23 +133,9 @@ pub fn loaders(rep: &mut FuzzReport, rng: &mut SplitMix64, inputs: u64) {
         };
         let r = catch_unwind(AssertUnwindSafe(|| {
             if k.is_multiple_of(2) {
-                match Scenario::parse(&text, None) {
-                    Ok(s) => {
-                        // Its checks against the arm may refuse it; they must not panic.
-                        let _ = crate::rig::assemble::check_scenario::<7>(&s, &chain);
-                        true
-                    }
-                    Err(_) => false,
-                }
+                scenario_input(&text, &chain)
             } else {
-                match urdf::load_str(&text, None, &[]) {
-                    Ok(c) => {
-                        let n = c.len();
-                        let _ = crate::with_joints!(n, model_of(&c), Ok(()));
-                        true
-                    }
-                    Err(_) => false,
-                }
+                urdf_input(&text)
             }
         }));
         match r {
@@ -158,6 +143,32 @@ pub fn loaders(rep: &mut FuzzReport, rng: &mut SplitMix64, inputs: u64) {
             Err(_) => rep.loader_panics += 1,
         }
         rep.loader_inputs += 1;
+    }
+}
+
+/// One input into the scenario loader, as far as a user's file goes: parsed, then checked
+/// against `chain` (the arm). `true` if it loaded. Refusals are fine; a panic is the bug (the
+/// in-house loop counts it, the cargo-fuzz target `scenario_loader` aborts on it).
+pub fn scenario_input(text: &str, chain: &crate::formats::urdf::Chain) -> bool {
+    match crate::formats::scenario::Scenario::parse(text, None) {
+        Ok(s) => {
+            // Its checks against the arm may refuse it; they must not panic.
+            let _ = crate::rig::assemble::check_scenario::<7>(&s, chain);
+            true
+        }
+        Err(_) => false,
+    }
+}
+
+/// One input into the URDF loader: parsed, then turned into a model. `true` if it loaded.
+pub fn urdf_input(text: &str) -> bool {
+    match crate::formats::urdf::load_str(text, None, &[]) {
+        Ok(c) => {
+            let n = c.len();
+            let _ = crate::with_joints!(n, model_of(&c), Ok(()));
+            true
+        }
+        Err(_) => false,
     }
 }
 
@@ -200,13 +211,37 @@ pub fn random_frame(rng: &mut SplitMix64) -> RawFrame {
         chunk.copy_from_slice(&b[..chunk.len()]);
     }
     if (r >> 30) & 3 == 0 && len > 1 {
-        e2e::fill(id, &mut data[..len]);
+        if (0x101..=0x17F).contains(&id) {
+            // A state frame's CRC covers the cycle it answers (§4): any cycle.
+            e2e::fill_state(id, &mut data[..len], (r >> 40) as u8);
+        } else {
+            e2e::fill(id, &mut data[..len]);
+        }
     }
     RawFrame::new_standard(id, &data[..len], fd, fd && (r >> 32) & 1 == 1)
         .unwrap_or_else(|| RawFrame::new_standard(0x7FF, &[], false, false).unwrap_or_else(|| unreachable!()))
 }
 
-fn layouts() -> Vec<Layout> {
+/// One frame into the decoders of every layout in `layouts`: whether any decoded it, and how
+/// many decoded it to a message that does not re-encode to the very same frame (each one a bug).
+pub fn frame_input(layouts: &[Layout], f: &RawFrame) -> (bool, u64) {
+    let mut any = false;
+    let mut bad = 0;
+    for l in layouts {
+        if let Ok(m) = Message::from_fd_frame(l, f) {
+            any = true;
+            match m.to_raw(l) {
+                Ok(back) if back.payload() == f.payload() && back.raw_id() == f.raw_id() => {}
+                _ => bad += 1,
+            }
+        }
+    }
+    (any, bad)
+}
+
+/// The layouts the decoders are fuzzed with: the default arm on both bus kinds, and 1 and 31
+/// joints.
+pub fn layouts() -> Vec<Layout> {
     let mut v = vec![Layout::r2(BusKind::Fd { brs: true }), Layout::r2(BusKind::Classic)];
     for n in [1usize, 31] {
         for kind in [BusKind::Fd { brs: true }, BusKind::Classic] {
@@ -235,18 +270,9 @@ pub fn run_all(seed: u64, decoder_frames: u64, system_frames: u64, loader_inputs
         let r = catch_unwind(AssertUnwindSafe(|| {
             let (mut ok, mut bad) = (0u64, 0u64);
             for _ in 0..n {
-                let f = random_frame(&mut rng);
-                let mut any = false;
-                for l in &layouts {
-                    if let Ok(m) = Message::from_fd_frame(l, &f) {
-                        any = true;
-                        match m.to_raw(l) {
-                            Ok(back) if back.payload() == f.payload() && back.raw_id() == f.raw_id() => {}
-                            _ => bad += 1,
-                        }
-                    }
-                }
+                let (any, mismatches) = frame_input(&layouts, &random_frame(&mut rng));
                 ok += u64::from(any);
+                bad += mismatches;
             }
             (ok, bad)
         }));

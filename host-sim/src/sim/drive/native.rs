@@ -436,6 +436,10 @@ impl SimDrive {
             match self.seq.check(id, repr.counter) {
                 Ok(fresh) => {
                     self.stats.lost_cycles += u64::from(fresh.lost);
+                    if fresh.lost > 0 {
+                        let n = self.u32_param(ParamId::LostCycles).saturating_add(u32::from(fresh.lost));
+                        self.params.set_internal(ParamId::LostCycles, ParamValue::U32(n));
+                    }
                     self.sync_counter = Some(repr.counter);
                 }
                 Err(_) => {
