@@ -34,8 +34,8 @@ const CHECK_TORQUE_LSB_EXP: i32 = -8;
 /// The torque limit the checker writes before anything that carries a torque, N·m: harmless if a
 /// broken drive applies it, and still visible in its measured torque (LSB 1/16 N·m).
 pub const CHECK_TORQUE_LIMIT_NM: f32 = 0.5;
-/// The largest torque the checker ever commands, N·m (half the limit it sets), as a raw value
-/// at [`CHECK_TORQUE_LSB_EXP`].
+/// The largest torque the checker ever commands, N·m (half the limit it sets): raw 64 at the
+/// checker's torque scale of 2⁻⁸ N·m.
 pub const CHECK_TORQUE_NM: f32 = 0.25;
 const CHECK_TORQUE_RAW: i16 = 64;
 
