@@ -57,6 +57,11 @@ fn raw<W: Write>(w: &mut W, name: &str, field: BitField, receivers: &dyn fmt::Di
     signal(w, format_args!("{name}"), field, 0, "", receivers)
 }
 
+/// A reserved field: declared, with 0 as its only valid value (a non-zero one is malformed, §10).
+fn reserved<W: Write>(w: &mut W, field: BitField, receivers: &dyn fmt::Display) -> fmt::Result {
+    writeln!(w, " SG_ Reserved : {}|{}@1+ (1,0) [0|0] \"\" {receivers}", field.start, field.len)
+}
+
 /// Writes the DBC file for `layout`'s joints and torque scales.
 ///
 /// # Errors
@@ -134,6 +139,7 @@ pub fn write<W: Write>(w: &mut W, layout: &Layout) -> fmt::Result {
         writeln!(w, "BO_ {} ParamRequest{j}: 8 {master}", FrameId::ParamRequest(n).raw())?;
         raw(w, "Op", param::OP, &me)?;
         raw(w, "Index", param::INDEX, &me)?;
+        reserved(w, param::REQ_RESERVED, &me)?;
         raw(w, "Value", param::VALUE, &me)?;
         writeln!(w)?;
 
@@ -141,6 +147,7 @@ pub fn write<W: Write>(w: &mut W, layout: &Layout) -> fmt::Result {
         raw(w, "Op", param::OP, &master)?;
         raw(w, "Index", param::INDEX, &master)?;
         raw(w, "Status", param::STATUS, &master)?;
+        reserved(w, param::RESP_RESERVED, &master)?;
         raw(w, "Value", param::VALUE, &master)?;
         writeln!(w)?;
 

@@ -148,6 +148,16 @@ fn senders_and_value_tables_say_what_the_spec_says() {
             })
             .unwrap_or_else(|| panic!("no value table for {id:#x} {sig}"))
     };
+    // Reserved fields are declared, with 0 their only valid value.
+    for id in [0x283u16, 0x303] {
+        let r = message(&dbc, id).signals.iter().find(|s| s.name == "Reserved").expect("Reserved declared");
+        let zero = |v: &can_dbc::NumericValue| match v {
+            can_dbc::NumericValue::Uint(u) => *u == 0,
+            can_dbc::NumericValue::Int(i) => *i == 0,
+            can_dbc::NumericValue::Double(d) => *d == 0.0,
+        };
+        assert!(zero(&r.min) && zero(&r.max), "{:?} {:?}", r.min, r.max);
+    }
     // Every enumeration has its table.
     assert_eq!(table(0x000, "Reason").len(), 4);
     assert_eq!(table(0x000, "Source").len(), 8);

@@ -238,7 +238,13 @@ pub fn signals(layout: &Layout, f: &LogFrame) -> Option<(String, Vec<(String, f6
         }
         Message::ParamRequest(n, r) => (
             format!("ParamRequest{}", n.get()),
-            vec![v("Op", f64::from(r.op as u8)), v("Index", f64::from(r.index)), v("Value", f64::from(r.value))],
+            // Reserved: declared in the DBC with 0 its only value; a frame with another does not decode.
+            vec![
+                v("Op", f64::from(r.op as u8)),
+                v("Index", f64::from(r.index)),
+                v("Reserved", 0.0),
+                v("Value", f64::from(r.value)),
+            ],
         ),
         Message::ParamResponse(n, r) => (
             format!("ParamResponse{}", n.get()),
@@ -246,6 +252,7 @@ pub fn signals(layout: &Layout, f: &LogFrame) -> Option<(String, Vec<(String, f6
                 v("Op", f64::from(r.op as u8)),
                 v("Index", f64::from(r.index)),
                 v("Status", f64::from(r.status as u8)),
+                v("Reserved", 0.0),
                 v("Value", f64::from(r.value)),
             ],
         ),
