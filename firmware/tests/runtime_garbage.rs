@@ -3,7 +3,6 @@
 //! up, never panic, and every torque it puts on the bus must be finite and within the joints'
 //! limits (checked by decoding the cycle frames it sends).
 
-use armbus_firmware::bus::{BusError, CanBus};
 use armbus_firmware::kinematics::Data;
 use armbus_firmware::law::{Controller, Gains, Law, Reference};
 use armbus_firmware::model::Model;
@@ -15,18 +14,8 @@ use armbus_protocol::wire::state::StateRepr;
 use armbus_protocol::{BusKind, Layout, Message, NodeId, RawFrame};
 use nalgebra::SVector;
 
-#[derive(Default)]
-struct Capture(Vec<RawFrame>);
-
-impl CanBus for Capture {
-    fn transmit(&mut self, frame: &RawFrame) -> nb::Result<Option<RawFrame>, BusError> {
-        self.0.push(*frame);
-        Ok(None)
-    }
-    fn receive(&mut self) -> nb::Result<RawFrame, BusError> {
-        Err(nb::Error::WouldBlock)
-    }
-}
+mod capture;
+use capture::Capture;
 
 struct Rng(u64);
 impl Rng {

@@ -2,7 +2,6 @@
 //! cycle is stale even when its 4-bit counter matches, a position or velocity at the end of its
 //! field is beyond every limit, and a drive that keeps clamping its torque stops the master.
 
-use armbus_firmware::bus::{BusError, CanBus};
 use armbus_firmware::kinematics::Data;
 use armbus_firmware::law::{Controller, Gains, Law, Reference};
 use armbus_firmware::model::Model;
@@ -12,21 +11,11 @@ use armbus_protocol::params::ParamStore;
 use armbus_protocol::wire::acyclic::HeartbeatRepr;
 use armbus_protocol::wire::param::{ParamOp, ParamResponseRepr};
 use armbus_protocol::wire::state::StateRepr;
-use armbus_protocol::{BusKind, Layout, Message, NodeId, RawFrame};
+use armbus_protocol::{BusKind, Layout, Message, NodeId};
 use nalgebra::SVector;
 
-#[derive(Default)]
-struct Capture(Vec<RawFrame>);
-
-impl CanBus for Capture {
-    fn transmit(&mut self, frame: &RawFrame) -> nb::Result<Option<RawFrame>, BusError> {
-        self.0.push(*frame);
-        Ok(None)
-    }
-    fn receive(&mut self) -> nb::Result<RawFrame, BusError> {
-        Err(nb::Error::WouldBlock)
-    }
-}
+mod capture;
+use capture::Capture;
 
 /// What drive `j` (1-based) answers to SYNC `counter` in one cycle: (reply counter, limit bit,
 /// velocity in rad/s); `None` for the usual reply.
