@@ -184,3 +184,18 @@ fn a_drive_that_keeps_clamping_its_torque_stops_the_master() {
     assert_eq!(b.master.stop_reason(), Some(StopReason::DriveLimiting { node: 3 }));
     assert!(b.cycle > start + 200);
 }
+
+#[test]
+fn a_drive_of_another_protocol_version_is_not_configured() {
+    let mut b = Bench::new(100.0);
+    // Drive 4 speaks version 1: its protocol_version reads 1.
+    b.stores[3].set_internal(
+        armbus_protocol::params::ParamId::ProtocolVersion,
+        armbus_protocol::params::ParamValue::U32(armbus_protocol::params::PROTOCOL_VERSION - 1),
+    );
+    for _ in 0..200 {
+        b.step(&mut |_, _, _| None);
+    }
+    assert_eq!(b.master.stop_reason(), Some(StopReason::ConfigFailed { node: 4, index: 0x10 }));
+    assert_eq!(b.master.phase(), Phase::Failed, "no torque was ever enabled");
+}

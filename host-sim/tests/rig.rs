@@ -47,7 +47,7 @@ fn bring_up_reaches_operational() {
         }
     }
     let k = cycles_to_op.expect("operational");
-    eprintln!("operational after {k} periods (7 drives × 8 parameters written and read back)");
+    eprintln!("operational after {k} periods (7 drives: protocol version checked, 8 parameters written and read back)");
     assert!(r.sim.drives.iter().all(|d| d.state() == NodeState::Operational));
     let d = r.master.diagnostics();
     assert_eq!((d.missing_replies, d.stale_replies, d.malformed_frames, d.law_errors), (0, 0, 0, 0));

@@ -174,7 +174,7 @@ const fn p(
 }
 
 /// Version of this protocol, as read from [`ParamId::ProtocolVersion`].
-pub const PROTOCOL_VERSION: u32 = 1;
+pub const PROTOCOL_VERSION: u32 = 2;
 
 /// The parameter table.
 pub const PARAMS: [ParamSpec; 20] = {

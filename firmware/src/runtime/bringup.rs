@@ -1,5 +1,6 @@
-//! Bring-up: every drive's configuration written and read back (`docs/protocol.md` §6.4), then
-//! the gain check and the enable (`Configure` and `Enable` of [`Master`]).
+//! Bring-up: every drive's protocol version checked, its configuration written and read back
+//! (`docs/protocol.md` §6.4), then the gain check and the enable (`Configure` and `Enable` of
+//! [`Master`]).
 
 use crate::stability::{check_gains_delayed, Verdict};
 use armbus_protocol::node::{NodeCommand, NodeState};
@@ -12,6 +13,22 @@ use super::*;
 
 /// The parameters written to each drive at bring-up, in order.
 pub(super) const CONFIG_PARAMS: usize = 8;
+/// The exchanges with each drive: its `protocol_version` read, then [`CONFIG_PARAMS`] writes and
+/// as many reads back.
+pub(super) const CONFIG_STEPS: usize = 1 + 2 * CONFIG_PARAMS;
+/// The index [`Master::config_param`] gives the `protocol_version` check.
+const VERSION_CHECK: usize = CONFIG_PARAMS;
+
+/// Step `step` of a drive's bring-up: a write or a read, and which of [`Master::config_param`].
+pub(super) const fn config_step(step: usize) -> (ParamOp, usize) {
+    if step == 0 {
+        (ParamOp::Read, VERSION_CHECK)
+    } else if step <= CONFIG_PARAMS {
+        (ParamOp::Write, step - 1)
+    } else {
+        (ParamOp::Read, step - 1 - CONFIG_PARAMS)
+    }
+}
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(super) struct ConfigCursor {
@@ -81,15 +98,18 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
             4 => (ParamId::WatchdogCycles, ParamValue::U32(u32::from(self.config.watchdog_cycles))),
             5 => (ParamId::TorqueLimit, ParamValue::F32(limit as f32)),
             6 => (ParamId::SafeDamping, ParamValue::F32(self.safe_damping.get(joint).copied().unwrap_or(1.0))),
-            _ => (ParamId::CommandTiming, ParamValue::U32(u32::from(self.config.command_timing))),
+            7 => (ParamId::CommandTiming, ParamValue::U32(u32::from(self.config.command_timing))),
+            // A drive of another protocol version is not configured (its frames would not check).
+            _ => (ParamId::ProtocolVersion, ParamValue::U32(armbus_protocol::params::PROTOCOL_VERSION)),
         }
     }
 
     pub(super) fn send_config_request(&mut self, now_us: u64) {
         let c = self.cursor;
         let Some(node) = Self::node(c.joint) else { return };
-        let (id, value) = self.config_param(c.joint, c.step % CONFIG_PARAMS);
-        let write = c.step < CONFIG_PARAMS;
+        let (op, k) = config_step(c.step);
+        let (id, value) = self.config_param(c.joint, k);
+        let write = op == ParamOp::Write;
         let req = ParamRequestRepr {
             op: if write { ParamOp::Write } else { ParamOp::Read },
             index: id as u8,
@@ -114,8 +134,8 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
             return;
         }
         let c = self.cursor;
-        let (id, want) = self.config_param(c.joint, c.step % CONFIG_PARAMS);
-        let want_op = if c.step < CONFIG_PARAMS { ParamOp::Write } else { ParamOp::Read };
+        let (want_op, k) = config_step(c.step);
+        let (id, want) = self.config_param(c.joint, k);
         if usize::from(n.get()) != c.joint + 1 || index != id as u8 || op != want_op {
             self.diag.foreign_frames += 1;
             return;
@@ -126,7 +146,7 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
         }
         self.cursor.step += 1;
         self.cursor.sent_at = None;
-        if self.cursor.step == 2 * CONFIG_PARAMS {
+        if self.cursor.step == CONFIG_STEPS {
             self.cursor.step = 0;
             self.cursor.joint += 1;
         }

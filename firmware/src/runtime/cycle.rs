@@ -111,7 +111,7 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
                         self.cursor.on_wire = true;
                         self.cursor.sent_at = Some(now_us.max(t));
                     } else if now_us.saturating_sub(t) > self.config.param_timeout_us {
-                        let (id, _) = self.config_param(self.cursor.joint, self.cursor.step % CONFIG_PARAMS);
+                        let (id, _) = self.config_param(self.cursor.joint, bringup::config_step(self.cursor.step).1);
                         let node = u8::try_from(self.cursor.joint + 1).unwrap_or(0);
                         self.safe_stop(StopReason::ConfigFailed { node, index: id as u8 });
                     }

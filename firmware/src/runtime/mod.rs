@@ -7,6 +7,9 @@
 //!    └───────────► Failed ◄───────┘                                   └──────────► SafeStop ◄──────────┘
 //! ```
 //!
+//! In `Configure` each drive's `protocol_version` is read first (a drive of another version is
+//! refused), then its parameters are written and read back.
+//!
 //! Each control period the platform calls [`Master::start_cycle`] (queue the cycle frame with the
 //! counter and the torques computed last cycle), feeds every received frame to
 //! [`Master::handle_frame`], and at the deadline (`T − compute`) calls [`Master::end_cycle`]: the
@@ -39,7 +42,7 @@ use crate::kinematics::Data;
 use crate::law::{Command, Controller, LawError, Reference, Terms};
 use crate::period::Period;
 
-use bringup::{ConfigCursor, CONFIG_PARAMS};
+use bringup::ConfigCursor;
 
 /// Settings of the runtime.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

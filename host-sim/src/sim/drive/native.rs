@@ -786,7 +786,7 @@ mod tests {
             [
                 (ParamStatus::Ok, 25.0f32.to_bits()),
                 (ParamStatus::Ok, 25.0f32.to_bits()),
-                (ParamStatus::ReadOnly, 1),
+                (ParamStatus::ReadOnly, armbus_protocol::params::PROTOCOL_VERSION),
                 (ParamStatus::UnknownParam, 0)
             ]
         );
