@@ -14,7 +14,7 @@ mod replay_types;
 mod vectors;
 
 use armbus_firmware::kinematics::Data;
-use armbus_firmware::law::{Controller, Gains, Law, Measured, Reference};
+use armbus_firmware::law::{Controller, Gains, Law, Measured, Reference, Terms};
 use armbus_firmware::model::Model;
 use common::{halt, paint_stack, stack_high_water};
 use cortex_m::peripheral::syst::SystClkSource;
@@ -184,11 +184,23 @@ fn main() -> ! {
         let ctl = Controller::new(model, law, Gains::paper_sim2());
         let mut worst = 0.0f64;
         let mut ticks_total = 0u32;
+        let mut diag_ticks = 0u32;
+        let mut terms = Terms::zeroed();
         for case in vectors::CASES.iter() {
             let m = Measured::state(SVector::from_column_slice(&case.q), SVector::from_column_slice(&case.qd));
             let mut out = None;
             let t = ticks_of(&mut cp.SYST, || out = Some(ctl.step(&mut data, &m, &reference)));
             ticks_total += t;
+            // The diagonal of the law's velocity gain at the step's terms (what a drive-local
+            // damping loop would take, issue 17), timed on its own after an untimed step that
+            // leaves its terms.
+            let _ = ctl.step_in(&mut data, &mut terms, &m, &reference);
+            let mut d = None;
+            diag_ticks += ticks_of(&mut cp.SYST, || d = Some(ctl.local_damping(&terms, 1.0)));
+            if !matches!(d, Some(Ok(v)) if v.iter().all(|x| x.is_finite() && *x >= 0.0)) {
+                ok = false;
+                hprintln!("ERROR {} {}: no local damping", name, case.name);
+            }
             let want = if name == "eq19" { &case.eq19 } else { &case.eq20 };
             let scale = want.iter().fold(1.0f64, |a, x| a.max(if *x < 0.0 { -*x } else { *x }));
             match out {
@@ -219,6 +231,12 @@ fn main() -> ! {
             worst,
             vectors::TOL,
             ticks_total * INSNS_PER_TICK / n
+        );
+        hprintln!(
+            "{}: velocity-gain diagonal (local damping) {} instructions (mean, ±40); step + diagonal {}",
+            name,
+            diag_ticks * INSNS_PER_TICK / n,
+            (ticks_total + diag_ticks) * INSNS_PER_TICK / n
         );
     }
     ok &= replay(&mut cp.SYST);

@@ -51,6 +51,7 @@
 
 mod robust;
 mod terms;
+mod velocity_gain;
 
 pub use robust::Robustness;
 use robust::WeightedPinv;
