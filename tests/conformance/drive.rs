@@ -55,10 +55,12 @@ fn the_checks_run_on_the_wall_clock_too() {
     drop(b);
     server.join().unwrap().unwrap();
     eprint!("{}", report(&checks));
-    assert!(checks.len() >= 7);
-    // Only what load cannot change is asserted here; the verdicts are the virtual clock's.
-    let timing = ["reply-every-sync", "watchdog"];
-    assert!(checks.iter().filter(|c| !timing.contains(&c.name)).all(|c| c.pass), "{}", report(&checks));
+    // Only what load cannot change is asserted here (every rule ran; the parameter exchanges,
+    // which allow a second per answer, went through); the verdicts are the virtual clock's,
+    // the wall-clock ones are the SocketCAN run's (`tests/vcan/`).
+    assert_eq!(checks.len(), 7, "{}", report(&checks));
+    assert!(checks.iter().all(|c| !c.detail.is_empty()));
+    assert!(checks.iter().any(|c| c.name == "parameters" && c.pass), "{}", report(&checks));
 }
 
 #[test]
