@@ -8,8 +8,8 @@
 //!
 //! With `P = J_W⁺` (N×6), `R = M P`, `X = Ω⁻¹ D J` and `E = Ω_j⁻¹ D_j`, the laws of Eq 12, 17, 19
 //! and 20 all read `∂u/∂q̇ = −R X − M E + R J E` (the last two terms only with the null-space term;
-//! Eq 20 takes its Cartesian part as `Jᵀ D J` directly, as its step does). Only the diagonal is
-//! formed: one column of P per task direction, no N×N products.
+//! Eq 20 has its own form from the Gram matrices its factors give, see `gauss_diagonal`). Only the
+//! diagonal is used.
 
 use nalgebra::{RealField, SMatrix, SVector, Vector6};
 
@@ -25,55 +25,72 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
     pub fn velocity_gain_diagonal(&self, terms: &Terms<S, N>) -> Result<SVector<S, N>, LawError> {
         let mut pinv = WeightedPinv::zeroed();
         pinv.build(&self.law, terms, self.robustness.as_ref())?;
+        if matches!(self.law, Law::Gauss) {
+            return Ok(self.gauss_diagonal(terms, &pinv));
+        }
         let j = &terms.jacobian;
         let m = &terms.mass;
         let g = &self.gains;
-        // R = M J_W⁺, column by column; Eq 20's step applies Jᵀ A⁻¹ directly (no M M⁻¹, which
-        // differ when M is regularised).
-        let gauss = matches!(self.law, Law::Gauss);
+        // R = M J_W⁺, column by column.
         let mut r = SMatrix::<S, N, 6>::zeros();
         for i in 0..6 {
             let e = Vector6::from_fn(|row, _| if row == i { S::one() } else { S::zero() });
-            let column =
-                if gauss { j.tr_mul(&pinv.a.solve_by_inverse(&pinv.a_inv, &e)) } else { m * pinv.apply(terms, &e) };
-            r.set_column(i, &column);
+            r.set_column(i, &(m * pinv.apply(terms, &e)));
         }
         let (omega, null_space, omega_joint) = match &self.law {
             Law::General { omega, null_space, omega_joint, .. } => (*omega, *null_space, *omega_joint),
             _ => (CartesianInertia::Passive, true, JointInertia::Passive),
         };
-        // The Cartesian part's diagonal, diag(R X) (Eq 20: diag(Jᵀ D J)).
+        // The Cartesian part's diagonal, diag(R X).
         let dj = g.damping * j;
-        let x = match (&self.law, omega) {
-            (Law::Gauss, _) => None,
-            (_, CartesianInertia::Passive) => Some(terms.task.lambda_inv * dj),
-            (_, CartesianInertia::Matrix(om)) => {
-                Some(Cholesky::new(&om).map_err(|_| LawError::InertiaNotPositiveDefinite)?.solve_matrix(&dj))
+        let x = match omega {
+            CartesianInertia::Passive => terms.task.lambda_inv * dj,
+            CartesianInertia::Matrix(om) => {
+                Cholesky::new(&om).map_err(|_| LawError::InertiaNotPositiveDefinite)?.solve_matrix(&dj)
             }
         };
-        let cartesian = SVector::<S, N>::from_fn(|k, _| match &x {
-            Some(x) => r.row(k).dot(&x.column(k).transpose()),
-            None => j.column(k).dot(&dj.column(k)),
-        });
+        let cartesian = SVector::<S, N>::from_fn(|k, _| r.row(k).dot(&x.column(k).transpose()));
         if !null_space {
             return Ok(-cartesian);
         }
-        // The joint part's diagonal, diag(M E) − diag(R J E); Eq 20's step subtracts τ* itself
-        // (M E = D_j there), the others multiply M⁻¹ τ* back by M.
+        // The joint part's diagonal, diag(M E) − diag(R J E) (M E, not D_j: M⁻¹ is M's
+        // regularised factor where M is near singular, as in the step).
         let e = match omega_joint {
             JointInertia::Passive => terms.mass_chol.solve_matrix(&g.joint_damping),
             JointInertia::Matrix(oj) => {
                 Cholesky::new(&oj).map_err(|_| LawError::InertiaNotPositiveDefinite)?.solve_matrix(&g.joint_damping)
             }
         };
-        let me_diag = if gauss {
-            SVector::<S, N>::from_fn(|k, _| g.joint_damping[(k, k)])
-        } else {
-            SVector::<S, N>::from_fn(|k, _| m.row(k).dot(&e.column(k).transpose()))
-        };
         let je = j * e;
-        let joint = SVector::<S, N>::from_fn(|k, _| me_diag[k] - r.row(k).dot(&je.column(k).transpose()));
+        let joint = SVector::<S, N>::from_fn(|k, _| {
+            m.row(k).dot(&e.column(k).transpose()) - r.row(k).dot(&je.column(k).transpose())
+        });
         Ok(-(cartesian + joint))
+    }
+
+    /// Eq 20, whose step is `u = Jᵀ [A⁻¹ (ẍ* − J̇q̇ + J M⁻¹ τ*) − f*] − τ*`:
+    /// `diag ∂u/∂q̇ = −diag(Jᵀ D J) − diag(D_j) + diag(B M⁻¹ D_j)` with `B = Jᵀ A⁻¹ J`, both Gram
+    /// matrices from the factors the step has (no square roots, no columns of J_W⁺); diagonal
+    /// gains, the usual case, skip the products with D and D_j.
+    fn gauss_diagonal(&self, terms: &Terms<S, N>, pinv: &WeightedPinv<S, N>) -> SVector<S, N> {
+        let j = &terms.jacobian;
+        let (d, dj) = (&self.gains.damping, &self.gains.joint_damping);
+        let cartesian = if off_diagonal_zero(d) {
+            SVector::<S, N>::from_fn(|k, _| (0..6).fold(S::zero(), |acc, i| acc + d[(i, i)] * j[(i, k)] * j[(i, k)]))
+        } else {
+            SVector::<S, N>::from_fn(|k, _| j.column(k).dot(&(d * j.column(k))))
+        };
+        let mut b = SMatrix::<S, N, N>::zeros();
+        pinv.a.inverse_gram(&j.transpose(), &mut b);
+        let mut minv = SMatrix::<S, N, N>::zeros();
+        terms.mass_chol.inverse_gram(&SMatrix::<S, N, N>::identity(), &mut minv);
+        let joint = if off_diagonal_zero(dj) {
+            SVector::<S, N>::from_fn(|k, _| dj[(k, k)] * (S::one() - b.row(k).dot(&minv.column(k).transpose())))
+        } else {
+            let e = minv * dj;
+            SVector::<S, N>::from_fn(|k, _| dj[(k, k)] - b.row(k).dot(&e.column(k).transpose()))
+        };
+        -(cartesian + joint)
     }
 
     /// What a drive takes into its own loop: `d_j = fraction · max(0, −∂u_j/∂q̇_j)`, N·m·s/rad
@@ -85,4 +102,9 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
         let f = if fraction > S::zero() { fraction.min(S::one()) } else { S::zero() };
         Ok(self.velocity_gain_diagonal(terms)?.map(|gk| if -gk > S::zero() { -gk * f } else { S::zero() }))
     }
+}
+
+/// Every entry off the diagonal is exactly zero.
+fn off_diagonal_zero<S: RealField + Copy, const D: usize>(m: &SMatrix<S, D, D>) -> bool {
+    (0..D).all(|r| (0..D).all(|c| r == c || m[(r, c)] == S::zero()))
 }
