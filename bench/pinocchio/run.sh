@@ -78,7 +78,8 @@ for k, (p, a) in enumerate(rounds, 1):
           f"({p['four_calls_ns'] / a['eq20_step_ns']:.2f}x)   Eq 19 {a['eq19_step_ns']:6.0f} ns "
           f"({p['four_calls_ns'] / a['eq19_step_ns']:.2f}x)")
 med = statistics.median
-for law, key in [("eq20_step", "eq20_step_ns"), ("eq19_step", "eq19_step_ns")]:
+for law, key in [("eq20_step", "eq20_step_ns"), ("eq19_step", "eq19_step_ns"),
+                 ("eq20_step + velocity-gain diagonal", "eq20_step_with_diagonal_ns")]:
     ratio = med(p["four_calls_ns"] / a[key] for p, a in rounds)
     print(f"ratio pinocchio four calls / armbus {law} (dynamics included), median of the rounds: {ratio:.2f}x "
           f"(pinocchio median {med(p['four_calls_ns'] for p, _ in rounds):.0f} ns, armbus median {med(a[key] for _, a in rounds):.0f} ns)")

@@ -1,4 +1,4 @@
-//! The Eq 20 and Eq 19 control steps timed the way `bench/pinocchio/pinocchio_bench.cpp` times
+//! The Eq 20 and Eq 19 control steps (and Eq 20 with its velocity-gain diagonal) timed the way `bench/pinocchio/pinocchio_bench.cpp` times
 //! pinocchio's four calls: the same 64 states in turn, 200 000 calls of warm-up, then the median
 //! of 51 batches of 20 000 calls, in ns per call. `bench/pinocchio/run.sh` alternates this with the
 //! C++ in rounds, so that both sides see the same machine. Prints one JSON line.
@@ -53,5 +53,24 @@ fn main() {
         }
         ns.push(median_ns(step, 20_000, 51));
     }
-    println!("{{\"eq20_step_ns\": {:.1}, \"eq19_step_ns\": {:.1}, \"sink\": {sink}}}", ns[0], ns[1]);
+    // Eq 20 with the diagonal of its velocity gain (what a drive-local damping loop takes, issue 17).
+    let ctl = Controller::new(model, Law::Gauss, Gains::paper_sim2());
+    let mut step_with_diagonal = |i: usize| {
+        let (q, qd) = xs[i & 63];
+        let m = Measured::state(black_box(q), black_box(qd));
+        if let Ok(c) = ctl.step_in(&mut data, &mut terms, &m, &reference) {
+            sink += c.torque_nm[0];
+        }
+        if let Ok(d) = ctl.local_damping(&terms, 1.0) {
+            sink += d[0];
+        }
+    };
+    for i in 0..200_000 {
+        step_with_diagonal(i);
+    }
+    ns.push(median_ns(step_with_diagonal, 20_000, 51));
+    println!(
+        "{{\"eq20_step_ns\": {:.1}, \"eq19_step_ns\": {:.1}, \"eq20_step_with_diagonal_ns\": {:.1}, \"sink\": {sink}}}",
+        ns[0], ns[1], ns[2]
+    );
 }
