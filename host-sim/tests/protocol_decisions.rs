@@ -103,6 +103,23 @@ fn d2_an_old_sync_counter_is_stale_and_does_not_resynchronise() {
 }
 
 #[test]
+fn d2_outside_operational_a_master_started_again_is_taken_at_once() {
+    let l = Layout::r2(BusKind::Fd { brs: true });
+    let (mut d, t) = drive(2, &l);
+    // A first master cycles the drive in pre-operational up to counter 90, and stops.
+    for c in 80..=90u8 {
+        send(&mut d, t + u64::from(c) * 1000, &cycle(&l, c));
+    }
+    let e0 = param(&d, ParamId::E2eErrorCount);
+    // A new one starts again at 0: answered at once, nothing rejected.
+    let replies = send(&mut d, t + 200_000, &cycle(&l, 0));
+    assert!(matches!(replies[..], [Message::State(_, s)] if s.counter == 0), "{replies:?}");
+    let replies = send(&mut d, t + 201_000, &cycle(&l, 1));
+    assert!(matches!(replies[..], [Message::State(_, s)] if s.counter == 1), "{replies:?}");
+    assert_eq!(param(&d, ParamId::E2eErrorCount), e0);
+}
+
+#[test]
 fn d3_lost_cycles_are_a_parameter() {
     let l = Layout::r2(BusKind::Fd { brs: true });
     let (mut d, t) = drive(2, &l);

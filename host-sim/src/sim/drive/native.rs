@@ -433,7 +433,14 @@ impl SimDrive {
         // End-to-end: the SYNC's counter in sequence; later frames of a classic cycle must carry it.
         // A rejected counter is a malformed cyclic frame (§10): both counters.
         if index == 0 {
-            match self.seq.check(id, repr.counter) {
+            let mut checked = self.seq.check(id, repr.counter);
+            if matches!(checked, Err(armbus_protocol::Error::Stale { .. })) && self.state != NodeState::Operational {
+                // Outside operational no torque is applied: a counter behind the last is a master
+                // that started again, taken as it is (§4); in operational it is an old frame.
+                self.seq.reset();
+                checked = self.seq.check(id, repr.counter);
+            }
+            match checked {
                 Ok(fresh) => {
                     self.stats.lost_cycles += u64::from(fresh.lost);
                     if fresh.lost > 0 {
