@@ -167,22 +167,23 @@ mod pins {
     impl embedded_hal::digital::ErrorType for Pin {
         type Error = PinError;
     }
-    impl embedded_hal::digital::OutputPin for Pin {
-        fn set_low(&mut self) -> Result<(), PinError> {
-            self.high.set(false);
+    impl Pin {
+        /// Drives the level (a broken pin still moves, and reports the error).
+        fn drive(&mut self, high: bool) -> Result<(), PinError> {
+            self.high.set(high);
             if self.broken.get() {
                 Err(PinError)
             } else {
                 Ok(())
             }
         }
+    }
+    impl embedded_hal::digital::OutputPin for Pin {
+        fn set_low(&mut self) -> Result<(), PinError> {
+            self.drive(false)
+        }
         fn set_high(&mut self) -> Result<(), PinError> {
-            self.high.set(true);
-            if self.broken.get() {
-                Err(PinError)
-            } else {
-                Ok(())
-            }
+            self.drive(true)
         }
     }
     impl embedded_hal::digital::InputPin for Pin {

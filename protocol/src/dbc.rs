@@ -62,6 +62,32 @@ fn reserved<W: Write>(w: &mut W, field: BitField, receivers: &dyn fmt::Display) 
     writeln!(w, " SG_ Reserved : {}|{}@1+ (1,0) [0|0] \"\" {receivers}", field.start, field.len)
 }
 
+/// One value table: `VAL_ id signal value "name" … ;`.
+fn val_table<W: Write, T: fmt::Display>(
+    w: &mut W,
+    id: u16,
+    signal: &str,
+    entries: impl IntoIterator<Item = (u32, T)>,
+) -> fmt::Result {
+    write!(w, "VAL_ {id} {signal}")?;
+    for (value, name) in entries {
+        write!(w, " {value} \"{name}\"")?;
+    }
+    writeln!(w, " ;")
+}
+
+/// The emergency stop's source as named in its value table: 0 the master, else drive `j`.
+struct SourceName(u8);
+
+impl fmt::Display for SourceName {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.0 {
+            0 => f.write_str("master"),
+            j => write!(f, "drive{j}"),
+        }
+    }
+}
+
 /// Writes the DBC file for `layout`'s joints and torque scales.
 ///
 /// # Errors
@@ -203,21 +229,15 @@ it is configured decodes here at the configured scale. State frames: the CRC als
         (NodeCommand::ResetNode, "reset_node"),
     ];
     let estop = FrameId::EmergencyStop.raw();
-    write!(w, "VAL_ {estop} Reason")?;
-    for (r, name) in [
+    let reasons = [
         (acyclic::StopReason::Operator, "operator"),
         (acyclic::StopReason::MasterFault, "master_fault"),
         (acyclic::StopReason::DriveRequest, "drive_request"),
         (acyclic::StopReason::External, "external"),
-    ] {
-        write!(w, " {} \"{name}\"", r as u8)?;
-    }
-    writeln!(w, " ;")?;
-    write!(w, "VAL_ {estop} Source 0 \"master\"")?;
-    for n in layout.nodes() {
-        write!(w, " {} \"drive{}\"", n.get(), n.get())?;
-    }
-    writeln!(w, " ;")?;
+    ];
+    val_table(w, estop, "Reason", reasons.iter().map(|(r, name)| (*r as u32, *name)))?;
+    let sources = core::iter::once(0).chain(layout.nodes().map(|n| n.get()));
+    val_table(w, estop, "Source", sources.map(|s| (u32::from(s), SourceName(s))))?;
     let ops = [(param::ParamOp::Read, "read"), (param::ParamOp::Write, "write")];
     let statuses = [
         (ParamStatus::Ok, "ok"),
@@ -227,51 +247,29 @@ it is configured decodes here at the configured scale. State frames: the CRC als
         (ParamStatus::WrongState, "wrong_state"),
     ];
     for n in layout.nodes() {
-        for (id, sig) in [
-            (FrameId::State(n).raw(), "State"),
-            (FrameId::Heartbeat(n).raw(), "State"),
-            (FrameId::Fault(n).raw(), "State"),
-        ] {
-            write!(w, "VAL_ {id} {sig}")?;
-            for s in states {
-                write!(w, " {} \"{}\"", s as u8, state_name(s))?;
-            }
-            writeln!(w, " ;")?;
+        for id in [FrameId::State(n).raw(), FrameId::Heartbeat(n).raw(), FrameId::Fault(n).raw()] {
+            val_table(w, id, "State", states.iter().map(|s| (*s as u32, state_name(*s))))?;
         }
         // A fault frame always names a fault (§5.2: never 0); a heartbeat's 0 is "none".
         for (id, sig, with_none) in
             [(FrameId::Fault(n).raw(), "Code", false), (FrameId::Heartbeat(n).raw(), "Fault", true)]
         {
-            write!(w, "VAL_ {id} {sig}")?;
-            for c in FaultCode::ALL.iter().copied().filter(|c| with_none || *c != FaultCode::None) {
-                write!(w, " {} \"{}\"", c as u8, c.name())?;
-            }
-            writeln!(w, " ;")?;
+            let codes = FaultCode::ALL.iter().filter(|c| with_none || **c != FaultCode::None);
+            val_table(w, id, sig, codes.map(|c| (*c as u32, c.name())))?;
         }
         for id in [FrameId::ParamRequest(n).raw(), FrameId::ParamResponse(n).raw()] {
-            write!(w, "VAL_ {id} Op")?;
-            for (o, name) in ops {
-                write!(w, " {} \"{name}\"", o as u8)?;
-            }
-            writeln!(w, " ;")?;
+            val_table(w, id, "Op", ops.iter().map(|(o, name)| (*o as u32, *name)))?;
         }
-        write!(w, "VAL_ {} Status", FrameId::ParamResponse(n).raw())?;
-        for (st, name) in statuses {
-            write!(w, " {} \"{name}\"", st as u8)?;
-        }
-        writeln!(w, " ;")?;
+        val_table(w, FrameId::ParamResponse(n).raw(), "Status", statuses.iter().map(|(st, name)| (*st as u32, *name)))?;
         for id in [FrameId::ParamRequest(n).raw(), FrameId::ParamResponse(n).raw()] {
-            write!(w, "VAL_ {id} Index")?;
-            for p in PARAMS {
-                write!(w, " {} \"{}\"", p.id as u8, p.name)?;
-            }
-            writeln!(w, " ;")?;
+            val_table(w, id, "Index", PARAMS.iter().map(|p| (p.id as u32, p.name)))?;
         }
-        write!(w, "VAL_ {} Command", FrameId::NodeCommand(Target::Node(n)).raw())?;
-        for (c, name) in commands {
-            write!(w, " {} \"{name}\"", c as u8)?;
-        }
-        writeln!(w, " ;")?;
+        val_table(
+            w,
+            FrameId::NodeCommand(Target::Node(n)).raw(),
+            "Command",
+            commands.iter().map(|(c, name)| (*c as u32, *name)),
+        )?;
     }
     Ok(())
 }

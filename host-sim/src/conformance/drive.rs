@@ -37,7 +37,8 @@ pub const CHECK_TORQUE_LIMIT_NM: f32 = 0.5;
 /// The largest torque the checker ever commands, N·m (half the limit it sets): raw 64 at the
 /// checker's torque scale of 2⁻⁸ N·m.
 pub const CHECK_TORQUE_NM: f32 = 0.25;
-const CHECK_TORQUE_RAW: i16 = 64;
+/// [`CHECK_TORQUE_NM`] as the raw command at [`CHECK_TORQUE_LSB_EXP`] (exact: a power of two).
+const CHECK_TORQUE_RAW: i16 = (CHECK_TORQUE_NM * (1u32 << -CHECK_TORQUE_LSB_EXP) as f32) as i16;
 
 /// What the drive checker will send, said before it starts (`armbus conformance --role drive`
 /// prints it): for whoever points it at a real drive.
