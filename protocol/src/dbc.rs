@@ -10,7 +10,7 @@ use core::fmt::{self, Write};
 
 use crate::bits::BitField;
 use crate::id::{FrameId, NodeId, Target};
-use crate::layout::{fd_len, BusKind, Layout, CLASSIC_TORQUES_PER_FRAME};
+use crate::layout::{BusKind, Layout, CLASSIC_TORQUES_PER_FRAME};
 use crate::node::{FaultCode, NodeCommand, NodeState};
 use crate::params::{ParamStatus, PARAMS};
 use crate::wire::{acyclic, cycle, param, state};
@@ -51,6 +51,16 @@ fn signal<W: Write>(
     let lo = field.raw_min() as f64 * factor;
     let hi = field.raw_max() as f64 * factor;
     writeln!(w, " SG_ {name} : {}|{}@1{sign} ({factor},0) [{lo}|{hi}] \"{unit}\" {receivers}", field.start, field.len)
+}
+
+/// The damping codes cycle frame `k` of `l` carries (none without local damping).
+fn damping_signals<W: Write>(w: &mut W, l: &Layout, k: usize, all: &Layout) -> fmt::Result {
+    for j in l.frame_damping_joints(k) {
+        let n = NodeId::from_index(j).ok_or(fmt::Error)?;
+        let f = l.command_damping(n).ok_or(fmt::Error)?;
+        signal(w, format_args!("DampingCmd_J{}", n.get()), f.field, f.lsb_exp, "Nm*s/rad", &Receivers(all, Some(n)))?;
+    }
+    Ok(())
 }
 
 fn raw<W: Write>(w: &mut W, name: &str, field: BitField, receivers: &dyn fmt::Display) -> fmt::Result {
@@ -112,8 +122,17 @@ pub fn write<W: Write>(w: &mut W, layout: &Layout) -> fmt::Result {
     writeln!(w)?;
 
     // FD cycle frame.
-    let fd = Layout::new(BusKind::Fd { brs: true }, layout.torque_lsb_exps()).map_err(|_| fmt::Error)?;
-    let fd_bytes = fd_len(cycle::HEADER_LEN + 2 * layout.joints()).unwrap_or(64);
+    // Both variants of the layout, with the damping codes when it has them (§3.4).
+    let variant = |kind| {
+        let l = Layout::new(kind, layout.torque_lsb_exps()).map_err(|_| fmt::Error)?;
+        if layout.local_damping() {
+            l.with_local_damping(layout.damping_lsb_exps()).map_err(|_| fmt::Error)
+        } else {
+            Ok(l)
+        }
+    };
+    let fd = variant(BusKind::Fd { brs: true })?;
+    let fd_bytes = fd.cycle_frame_len(0);
     writeln!(w, "BO_ {} CycleFd: {fd_bytes} {master}", FrameId::CycleFd.raw())?;
     raw(w, "Crc", cycle::CRC, &all)?;
     raw(w, "Counter", cycle::COUNTER, &all)?;
@@ -121,10 +140,11 @@ pub fn write<W: Write>(w: &mut W, layout: &Layout) -> fmt::Result {
         let f = fd.command_torque(n);
         signal(w, format_args!("TorqueCmd_J{}", n.get()), f.field, f.lsb_exp, "Nm", &Receivers(layout, Some(n)))?;
     }
+    damping_signals(w, &fd, 0, layout)?;
     writeln!(w)?;
 
     // Classic cycle frames.
-    let cl = Layout::new(BusKind::Classic, layout.torque_lsb_exps()).map_err(|_| fmt::Error)?;
+    let cl = variant(BusKind::Classic)?;
     for k in 0..cl.cycle_frames() {
         let id = cl.cycle_frame_id(k).ok_or(fmt::Error)?.raw();
         writeln!(w, "BO_ {id} Cycle{k}: {} {master}", cl.cycle_frame_len(k))?;
@@ -135,6 +155,7 @@ pub fn write<W: Write>(w: &mut W, layout: &Layout) -> fmt::Result {
             let f = cl.command_torque(n);
             signal(w, format_args!("TorqueCmd_J{}", n.get()), f.field, f.lsb_exp, "Nm", &Receivers(layout, Some(n)))?;
         }
+        damping_signals(w, &cl, k, layout)?;
         writeln!(w)?;
     }
 

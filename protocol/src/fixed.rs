@@ -17,6 +17,8 @@ pub trait Real: Copy + PartialOrd + core::fmt::Debug {
     fn mul_pow2(self, exp: i32) -> Self;
     /// Rounds to the nearest integer, ties away from zero, saturating at the ends of `i64`.
     fn round_i64(self) -> i64;
+    /// Rounds toward −∞, saturating at the ends of `i64`.
+    fn floor_i64(self) -> i64;
     /// The value of an integer (exact for the field widths used here, at most 32 bits in `f64`,
     /// 24 bits in `f32`).
     fn from_i64(v: i64) -> Self;
@@ -33,6 +35,9 @@ impl Real for f32 {
     }
     fn round_i64(self) -> i64 {
         libm::roundf(self) as i64
+    }
+    fn floor_i64(self) -> i64 {
+        libm::floorf(self) as i64
     }
     fn from_i64(v: i64) -> Self {
         v as f32
@@ -51,6 +56,9 @@ impl Real for f64 {
     }
     fn round_i64(self) -> i64 {
         libm::round(self) as i64
+    }
+    fn floor_i64(self) -> i64 {
+        libm::floor(self) as i64
     }
     fn from_i64(v: i64) -> Self {
         v as f64
@@ -116,6 +124,21 @@ impl Fixed {
         Ok(Encoded { raw: raw as i32, saturated: raw != scaled })
     }
 
+    /// Encodes `value` rounding toward −∞ (never above the value, unless it lies below the range):
+    /// the damping codes, of which a drive must not get more than the law asked for (§3.4).
+    /// Saturates (flagged) at the range ends.
+    ///
+    /// # Errors
+    /// [`Error::NonFinite`] for NaN or an infinity; nothing is encoded.
+    pub fn encode_down<S: Real>(&self, value: S, what: &'static str) -> Result<Encoded, Error> {
+        if !value.finite() {
+            return Err(Error::NonFinite { field: what });
+        }
+        let scaled = value.mul_pow2(-i32::from(self.lsb_exp)).floor_i64();
+        let raw = scaled.clamp(self.field.raw_min(), self.field.raw_max());
+        Ok(Encoded { raw: raw as i32, saturated: raw != scaled })
+    }
+
     /// Decodes a raw integer, exactly.
     pub fn decode<S: Real>(&self, raw: i32) -> S {
         S::from_i64(i64::from(raw)).mul_pow2(i32::from(self.lsb_exp))
@@ -137,6 +160,16 @@ mod tests {
         assert_eq!(T.encode(f64::NAN, "t"), Err(Error::NonFinite { field: "t" }));
         assert_eq!(T.encode(f32::INFINITY, "t"), Err(Error::NonFinite { field: "t" }));
         assert_eq!(T.max(), 32767.0 / 256.0);
+    }
+
+    #[test]
+    fn encode_down_never_rounds_up() {
+        let d = Fixed::new(BitField::unsigned(0, 4), 3);
+        assert_eq!(d.encode_down(15.99f64, "d"), Ok(Encoded { raw: 1, saturated: false }));
+        assert_eq!(d.encode_down(16.0f32, "d"), Ok(Encoded { raw: 2, saturated: false }));
+        assert_eq!(d.encode_down(500.0f64, "d"), Ok(Encoded { raw: 15, saturated: true }));
+        assert_eq!(d.encode_down(-1.0f64, "d"), Ok(Encoded { raw: 0, saturated: true }));
+        assert!(d.encode_down(f64::NAN, "d").is_err());
     }
 
     #[test]

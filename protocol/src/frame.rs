@@ -246,7 +246,9 @@ impl Message {
                 }
                 let k = usize::from(index);
                 let f = CycleFrame::new_checked(data, id, layout.cycle_frame_len(k))?;
-                let repr = CycleRepr::parse(&f, id, layout.torques_in_frame(k))?;
+                let dampings = layout.frame_damping_joints(k).len();
+                let repr =
+                    CycleRepr::parse_damped(&f, id, layout.torques_in_frame(k), dampings, layout.damping_bits())?;
                 Ok(Message::Cycle { index, repr })
             }
             FrameId::State(n) => node_frame!(n, State, StateFrame, StateRepr),
@@ -295,7 +297,11 @@ impl Message {
             Message::EmergencyStop(_) => EmergencyStopFrame::<&[u8]>::LEN,
             Message::Cycle { index, repr } => {
                 let k = usize::from(*index);
-                if k >= layout.cycle_frames() || repr.torques().len() != layout.torques_in_frame(k) {
+                if k >= layout.cycle_frames()
+                    || repr.torques().len() != layout.torques_in_frame(k)
+                    || repr.dampings().len() != layout.frame_damping_joints(k).len()
+                    || (!repr.dampings().is_empty() && repr.damping_width() != layout.damping_bits())
+                {
                     return Err(Error::BadLayout);
                 }
                 layout.cycle_frame_len(k)

@@ -135,6 +135,17 @@ pub enum ParamId {
     /// Cycles lost: SYNC counters skipped by an accepted SYNC (one behind the other, §4), since
     /// boot (`u32`, read-only).
     LostCycles = 0x15,
+    /// Drive-local damping: 0 off (the cycle frames carry torques only), 1 on (they also carry each
+    /// joint's damping code and the drive runs `τ = τ_ff − d q̇` at `local_loop_hz`, §3.4) (`u32`).
+    LocalDamping = 0x16,
+    /// Exponent `e_d` of the damping LSB of this joint (`i32`): `2^e_d` N·m·s/rad on CAN FD (8-bit
+    /// code), `2^(e_d+4)` on classic CAN (4-bit code).
+    DampingLsbExp = 0x17,
+    /// Largest damping the drive's own loop takes, N·m·s/rad (`f32`): a command above it is
+    /// refused (§3.4). Set by whoever integrates the drive; the master reads it.
+    DampingMax = 0x18,
+    /// Rate of the drive's local damping loop, Hz (`u32`); the torque is held between its ticks.
+    LocalLoopHz = 0x19,
 }
 
 /// One row of the parameter table.
@@ -174,10 +185,10 @@ const fn p(
 }
 
 /// Version of this protocol, as read from [`ParamId::ProtocolVersion`].
-pub const PROTOCOL_VERSION: u32 = 2;
+pub const PROTOCOL_VERSION: u32 = 3;
 
 /// The parameter table.
-pub const PARAMS: [ParamSpec; 20] = {
+pub const PARAMS: [ParamSpec; 24] = {
     use Access::*;
     use ParamId::*;
     use ParamType::*;
@@ -203,6 +214,10 @@ pub const PARAMS: [ParamSpec; 20] = {
         p(ActiveFault, "active_fault", "", U32, ReadOnly, 0.0, 255.0, V::U32(0)),
         p(E2eErrorCount, "e2e_error_count", "frames", U32, ReadOnly, 0.0, 4.3e9, V::U32(0)),
         p(LostCycles, "lost_cycles", "cycles", U32, ReadOnly, 0.0, 4.3e9, V::U32(0)),
+        p(LocalDamping, "local_damping", "", U32, PreOperationalOnly, 0.0, 1.0, V::U32(0)),
+        p(DampingLsbExp, "damping_lsb_exp", "", I32, PreOperationalOnly, -8.0, 4.0, V::I32(-1)),
+        p(DampingMax, "damping_max", "N*m*s/rad", F32, ReadWrite, 0.0, 1.0e4, V::F32(1000.0)),
+        p(LocalLoopHz, "local_loop_hz", "Hz", U32, PreOperationalOnly, 1000.0, 100_000.0, V::U32(20_000)),
     ]
 };
 
@@ -316,14 +331,28 @@ impl ParamStore {
         }
     }
 
-    /// The rules between parameters (`docs/protocol.md` §7): `position_min < position_max`, and a
-    /// `joint_count` that leaves the drive its own slot (at least its node id).
+    /// The most joints a layout with damping codes holds on this drive's `bus_mode`.
+    fn max_damped_joints(&self) -> f64 {
+        crate::layout::max_damped_joints(self.get(ParamId::BusMode).as_f64() != 0.0) as f64
+    }
+
+    /// The rules between parameters (`docs/protocol.md` §7): `position_min < position_max`, a
+    /// `joint_count` that leaves the drive its own slot (at least its node id), and with
+    /// `local_damping` on, a `joint_count` whose cycle frames fit ([`crate::layout::max_damped_joints`]).
     fn consistent_with(&self, id: ParamId, v: ParamValue) -> bool {
         let x = v.as_f64();
         match id {
             ParamId::PositionMin => x < self.get(ParamId::PositionMax).as_f64(),
             ParamId::PositionMax => x > self.get(ParamId::PositionMin).as_f64(),
-            ParamId::JointCount => x >= self.get(ParamId::NodeIdParam).as_f64(),
+            ParamId::JointCount => {
+                x >= self.get(ParamId::NodeIdParam).as_f64()
+                    && (self.get(ParamId::LocalDamping).as_f64() == 0.0 || x <= self.max_damped_joints())
+            }
+            ParamId::LocalDamping => x == 0.0 || self.get(ParamId::JointCount).as_f64() <= self.max_damped_joints(),
+            ParamId::BusMode => {
+                self.get(ParamId::LocalDamping).as_f64() == 0.0
+                    || self.get(ParamId::JointCount).as_f64() <= crate::layout::max_damped_joints(x != 0.0) as f64
+            }
             _ => true,
         }
     }

@@ -12,12 +12,14 @@ use nalgebra::RealField;
 use super::*;
 
 /// The parameters written to each drive at bring-up, in order.
-pub(super) const CONFIG_PARAMS: usize = 8;
+pub(super) const CONFIG_PARAMS: usize = 10;
 /// The exchanges with each drive: its `protocol_version` read, then [`CONFIG_PARAMS`] writes and
-/// as many reads back.
-pub(super) const CONFIG_STEPS: usize = 1 + 2 * CONFIG_PARAMS;
+/// as many reads back, then its `damping_max` read (kept, not compared).
+pub(super) const CONFIG_STEPS: usize = 2 + 2 * CONFIG_PARAMS;
 /// The index [`Master::config_param`] gives the `protocol_version` check.
 const VERSION_CHECK: usize = CONFIG_PARAMS;
+/// The index [`Master::config_param`] gives the `damping_max` read.
+const DAMPING_MAX_READ: usize = CONFIG_PARAMS + 1;
 
 /// Step `step` of a drive's bring-up: a write or a read, and which of [`Master::config_param`].
 pub(super) const fn config_step(step: usize) -> (ParamOp, usize) {
@@ -25,8 +27,10 @@ pub(super) const fn config_step(step: usize) -> (ParamOp, usize) {
         (ParamOp::Read, VERSION_CHECK)
     } else if step <= CONFIG_PARAMS {
         (ParamOp::Write, step - 1)
-    } else {
+    } else if step <= 2 * CONFIG_PARAMS {
         (ParamOp::Read, step - 1 - CONFIG_PARAMS)
+    } else {
+        (ParamOp::Read, DAMPING_MAX_READ)
     }
 }
 
@@ -99,6 +103,14 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
             5 => (ParamId::TorqueLimit, ParamValue::F32(limit as f32)),
             6 => (ParamId::SafeDamping, ParamValue::F32(self.safe_damping.get(joint).copied().unwrap_or(1.0))),
             7 => (ParamId::CommandTiming, ParamValue::U32(u32::from(self.config.command_timing))),
+            8 => (ParamId::LocalDamping, ParamValue::U32(u32::from(self.layout.local_damping()))),
+            9 => {
+                let e = Self::node(joint)
+                    .and_then(|n| self.layout.damping_lsb_exps().get(n.index()).copied())
+                    .unwrap_or(armbus_protocol::layout::DEFAULT_DAMPING_LSB_EXP);
+                (ParamId::DampingLsbExp, ParamValue::I32(i32::from(e)))
+            }
+            DAMPING_MAX_READ => (ParamId::DampingMax, ParamValue::F32(0.0)),
             // A drive of another protocol version is not configured (its frames would not check).
             _ => (ParamId::ProtocolVersion, ParamValue::U32(armbus_protocol::params::PROTOCOL_VERSION)),
         }
@@ -140,7 +152,17 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
             self.diag.foreign_frames += 1;
             return;
         }
-        if status != ParamStatus::Ok || value != want.to_bits() {
+        if k == DAMPING_MAX_READ {
+            // The drive's own limit: kept, and every damping code is clamped below it.
+            let d = f32::from_bits(value);
+            match (status, self.damping_max.get_mut(c.joint)) {
+                (ParamStatus::Ok, Some(slot)) if d.is_finite() && d >= 0.0 => *slot = d,
+                _ => {
+                    self.safe_stop(StopReason::ConfigFailed { node: n.get(), index });
+                    return;
+                }
+            }
+        } else if status != ParamStatus::Ok || value != want.to_bits() {
             self.safe_stop(StopReason::ConfigFailed { node: n.get(), index });
             return;
         }
@@ -193,7 +215,10 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
         }
         if !self.enable_sent && all_pre {
             let m = self.measured();
-            if self.config.gain_check {
+            // With drive-local damping the modal check cannot see the drives' own loops (the fast
+            // modes are theirs): the host's exact discrete-time check (`armbus gains
+            // --local-damping on`) is the verdict there, run before the master is configured.
+            if self.config.gain_check && !self.layout.local_damping() {
                 let c = &self.controller;
                 let period: S = self.config.period().seconds();
                 let ok = matches!(

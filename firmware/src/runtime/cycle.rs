@@ -130,10 +130,19 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
         self.reply = [None; N];
         self.reply_limited = 0;
         self.reply_saturated = 0;
-        let torques = self.torque_raw;
+        let (torques, dampings) = (self.torque_raw, self.damping_raw);
+        let width = self.layout.damping_bits();
         for k in 0..self.layout.cycle_frames() {
             let slice = torques.get(self.layout.frame_joints(k)).unwrap_or(&[]);
-            if let Ok(repr) = CycleRepr::new(self.counter, slice) {
+            let codes = dampings.get(self.layout.frame_damping_joints(k)).unwrap_or(&[]);
+            let repr = CycleRepr::new(self.counter, slice).and_then(|r| {
+                if codes.is_empty() {
+                    Ok(r)
+                } else {
+                    r.with_damping(codes, width)
+                }
+            });
+            if let Ok(repr) = repr {
                 self.queue(&Message::Cycle { index: k as u8, repr });
             }
         }
@@ -243,8 +252,43 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
                 return;
             }
         };
+        // Drive-local damping: each drive gets d_j and τ_ff = τ + d_j q̇_j (d_j as the code carries
+        // it), so that at the sample drive and law agree (docs/control.md).
+        let mut tau_ff = cmd.torque_nm;
+        let mut codes = [0u8; N];
+        if self.layout.local_damping() {
+            let fraction: S = nalgebra::convert(f64::from(self.config.damping_fraction_permille) * 1e-3);
+            let d = match self.controller.local_damping(&self.terms, fraction) {
+                Ok(d) => d,
+                Err(e) => {
+                    self.diag.law_errors += 1;
+                    self.safe_stop(StopReason::Law(e));
+                    return;
+                }
+            };
+            for (j, (code, &dj)) in codes.iter_mut().zip(d.iter()).enumerate() {
+                let Some(f) = Self::node(j).and_then(|n| self.layout.command_damping(n)) else { continue };
+                let max: S = nalgebra::convert(f64::from(self.damping_max.get(j).copied().unwrap_or(0.0)));
+                let e = match f.encode_down(dj.min(max), "damping") {
+                    Ok(e) => e,
+                    Err(_) => {
+                        self.diag.law_errors += 1;
+                        self.safe_stop(StopReason::Law(LawError::NonFiniteOutput));
+                        return;
+                    }
+                };
+                if e.saturated || dj > max {
+                    self.diag.saturated_dampings += 1;
+                }
+                *code = e.raw as u8;
+                let dq: S = f.decode(e.raw);
+                if let (Some(t), Some(qd)) = (tau_ff.get_mut(j), m.qd_rad_s.get(j)) {
+                    *t += dq * *qd;
+                }
+            }
+        }
         let mut raw = [0i16; N];
-        for (j, (r, &tau)) in raw.iter_mut().zip(cmd.torque_nm.iter()).enumerate() {
+        for (j, (r, &tau)) in raw.iter_mut().zip(tau_ff.iter()).enumerate() {
             let Some(node) = Self::node(j) else { continue };
             match self.layout.command_torque(node).encode(tau, "torque") {
                 Ok(e) => {
@@ -262,6 +306,7 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
         }
         self.diag.commanded_cycles += 1;
         self.torque_raw = raw;
+        self.damping_raw = codes;
         self.last_command = Some(cmd);
     }
 }

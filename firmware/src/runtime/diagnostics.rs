@@ -34,6 +34,9 @@ pub struct Diagnostics {
     pub foreign_frames: u64,
     /// Torques that were clipped to a joint's limit.
     pub saturated_torques: u64,
+    /// Damping codes clipped to a drive's `damping_max` or to the code's range (drive-local
+    /// damping): the rest of that joint's damping stays in the bus loop.
+    pub saturated_dampings: u64,
     /// Operational replies with the `limit` bit: the drive clamped its torque (or a field).
     pub limited_replies: u64,
 }

@@ -77,6 +77,10 @@ pub struct RuntimeConfig {
     /// not what the joint gets, so the impedance it promises no longer holds. 0: never stop
     /// (the cycles are still counted).
     pub limit_timeout_us: u32,
+    /// With drive-local damping (a layout [`Layout::with_local_damping`]): the fraction of each
+    /// joint's velocity-gain diagonal handed to its drive, in thousandths, 0..=1000 (default
+    /// 1000; `docs/control.md`).
+    pub damping_fraction_permille: u16,
 }
 
 impl RuntimeConfig {
@@ -100,6 +104,7 @@ impl Default for RuntimeConfig {
             command_delay_periods: 1,
             safe_damping_time_constant_us: 10_000,
             limit_timeout_us: 100_000,
+            damping_fraction_permille: 1000,
         }
     }
 }
@@ -218,6 +223,10 @@ pub struct Master<S: RealField + Copy + Real, const N: usize> {
     last_command: Option<Command<S, N>>,
     /// Each drive's `safe_damping`, N·m·s/rad (written at bring-up).
     safe_damping: [f32; N],
+    /// The damping codes sent with the torques (drive-local damping).
+    damping_raw: [u8; N],
+    /// Each drive's `damping_max`, N·m·s/rad (read at bring-up).
+    damping_max: [f32; N],
 }
 
 fn bit(j: usize) -> u32 {
@@ -240,6 +249,8 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
         }
         let mut master = Self {
             safe_damping: [1.0; N],
+            damping_raw: [0; N],
+            damping_max: [0.0; N],
             layout,
             config,
             controller,
@@ -291,6 +302,17 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
     /// The anomaly counters.
     pub fn diagnostics(&self) -> Diagnostics {
         self.diag
+    }
+
+    /// The damping each drive was last sent, N·m·s/rad (zeros without drive-local damping).
+    pub fn damping_nm_s_rad(&self) -> [f64; N] {
+        let mut d = [0.0; N];
+        for (j, (o, raw)) in d.iter_mut().zip(self.damping_raw.iter()).enumerate() {
+            if let Some(f) = Self::node(j).and_then(|n| self.layout.command_damping(n)) {
+                *o = f.decode::<f64>(i32::from(*raw));
+            }
+        }
+        d
     }
 
     /// The last command the law produced.
@@ -368,6 +390,7 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
         rt_log!(warn, "safe stop: {} (cycle {})", "safe stop: {:?} (cycle {})", reason, self.diag.cycles);
         self.stop = Some(reason);
         self.torque_raw = [0; N];
+        self.damping_raw = [0; N];
         if self.cycling {
             self.phase = Phase::SafeStop;
             self.queue(&Message::NodeCommand(Target::All, NodeCommand::GoSafe));

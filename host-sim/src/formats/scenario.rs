@@ -115,6 +115,29 @@ pub struct DriveSpec {
     /// Seed of the measurement noise (each drive derives its own stream from it).
     #[serde(default = "default_seed")]
     pub seed: u64,
+    /// Drive-local damping (`docs/protocol.md` §3.4): the cycle frames carry each joint's damping
+    /// and the drives run `τ = τ_ff − d q̇` at `local_loop_hz`.
+    #[serde(default)]
+    pub local_damping: bool,
+    /// Rate of the drives' local damping loops, Hz (default 20 000).
+    #[serde(default = "default_local_loop_hz")]
+    pub local_loop_hz: u32,
+    /// Fraction of each joint's velocity-gain diagonal handed to its drive, 0..=1 (default 1).
+    #[serde(default = "default_damping_fraction")]
+    pub damping_fraction: f64,
+    /// The drives' `damping_max`, N·m·s/rad (absent: the protocol default).
+    pub damping_max_nm_s_rad: Option<f64>,
+    /// Cut-off of the drives' first-order velocity filter, Hz (0: none).
+    #[serde(default)]
+    pub velocity_filter_hz: f64,
+}
+
+fn default_local_loop_hz() -> u32 {
+    20_000
+}
+
+fn default_damping_fraction() -> f64 {
+    1.0
 }
 
 fn default_seed() -> u64 {
@@ -354,6 +377,8 @@ pub mod limits {
     pub const MAX_DRIVE_NM: f64 = 10_000.0;
     /// Largest noise standard deviation, rad or rad/s.
     pub const MAX_NOISE: f64 = 1_000.0;
+    /// Largest velocity filter cut-off, Hz.
+    pub const MAX_FILTER_HZ: f64 = 1.0e6;
     /// Largest |wall offset|, m.
     pub const MAX_WALL_OFFSET_M: f64 = 100.0;
     /// Stiffest wall, N/m.
@@ -376,18 +401,21 @@ pub mod limits {
 }
 
 /// The built-in scenarios: `host-sim/scenarios/<name>.toml`, included at compile time.
-const BUILT_IN_FILES: [(&str, &str); 6] = [
+const BUILT_IN_FILES: [(&str, &str); 9] = [
     ("paper-sim1", include_str!("../../scenarios/paper-sim1.toml")),
     ("paper-sim2", include_str!("../../scenarios/paper-sim2.toml")),
     ("wall-contact", include_str!("../../scenarios/wall-contact.toml")),
     ("bus-fd-1khz", include_str!("../../scenarios/bus-fd-1khz.toml")),
     ("bus-classic-500hz", include_str!("../../scenarios/bus-classic-500hz.toml")),
     ("bus-classic-100hz", include_str!("../../scenarios/bus-classic-100hz.toml")),
+    ("paper-sim1-fd-1khz", include_str!("../../scenarios/paper-sim1-fd-1khz.toml")),
+    ("paper-sim2-fd-1khz", include_str!("../../scenarios/paper-sim2-fd-1khz.toml")),
+    ("paper-sim2-classic-500hz", include_str!("../../scenarios/paper-sim2-classic-500hz.toml")),
 ];
 
 /// Names of the built-in scenarios.
-pub const BUILT_IN: [&str; 6] = {
-    let mut names = [""; 6];
+pub const BUILT_IN: [&str; 9] = {
+    let mut names = [""; 9];
     let mut i = 0;
     while i < names.len() {
         names[i] = BUILT_IN_FILES[i].0;
@@ -543,6 +571,29 @@ impl Scenario {
         for (field, v, max) in bounded {
             if !(v.is_finite() && (0.0..=max).contains(&v)) {
                 return Err(err(field, format!("must be a number in [0, {max}]")));
+            }
+        }
+        if !(d.damping_fraction.is_finite() && (0.0..=1.0).contains(&d.damping_fraction)) {
+            return Err(err("drive.damping_fraction", "must be a number in [0, 1]"));
+        }
+        if !(d.velocity_filter_hz.is_finite() && (0.0..=limits::MAX_FILTER_HZ).contains(&d.velocity_filter_hz)) {
+            return Err(err("drive.velocity_filter_hz", format!("must be a number in [0, {}]", limits::MAX_FILTER_HZ)));
+        }
+        if let Some(m) = d.damping_max_nm_s_rad {
+            if !(m.is_finite() && m > 0.0 && m <= 1.0e4) {
+                return Err(err("drive.damping_max_nm_s_rad", "must be a number in (0, 10000]"));
+            }
+        }
+        if d.local_damping {
+            if !(1_000..=100_000).contains(&d.local_loop_hz) {
+                return Err(err("drive.local_loop_hz", "must be in 1000..=100000 (the parameter's range)"));
+            }
+            let ticks = u64::from(self.control.period_us) * u64::from(d.local_loop_hz);
+            if ticks % 1_000_000 != 0 || ticks < 1_000_000 {
+                return Err(err(
+                    "drive.local_loop_hz",
+                    "must tick a whole number of times (at least once) per control period",
+                ));
             }
         }
         for (i, f) in self.faults.iter().enumerate() {

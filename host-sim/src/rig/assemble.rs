@@ -64,6 +64,9 @@ pub fn arm(urdf_path: Option<&std::path::Path>, tip: Option<&str>, fix: &[String
     }
 }
 
+/// The torque LSB exponent of every joint with drive-local damping: `2^-8` N·m, ±128 N·m.
+pub const LOCAL_DAMPING_TORQUE_LSB_EXP: i8 = -8;
+
 /// The layout of a bus kind for N joints.
 pub fn layout_for_kind(n: usize, kind: BusKind) -> Result<Layout, Error> {
     if n == 7 {
@@ -119,11 +122,19 @@ pub fn setup_on<const N: usize>(
         command_delay_periods: scenario.delay_periods(),
         command_timing: scenario.control.command_timing,
         gain_check: true,
+        damping_fraction_permille: (scenario.drive.damping_fraction * 1000.0).round() as u16,
         ..Default::default()
     };
     let kind =
         kind.unwrap_or(if scenario.bus.kind == "classic" { BusKind::Classic } else { BusKind::Fd { brs: true } });
-    let layout = layout_for_kind(N, kind)?;
+    let layout = if scenario.drive.local_damping {
+        // τ_ff = τ + d q̇ grows with the speed (d ≈ 100 N·m·s/rad moves it by 100 N·m per rad/s):
+        // every joint gets the shoulder's ±128 N·m (docs/control.md).
+        Layout::uniform(kind, N, LOCAL_DAMPING_TORQUE_LSB_EXP)?
+            .with_local_damping(&[armbus_protocol::layout::DEFAULT_DAMPING_LSB_EXP; N])?
+    } else {
+        layout_for_kind(N, kind)?
+    };
     Ok(Setup { layout, controller, reference, config, q0 })
 }
 
@@ -193,6 +204,9 @@ pub fn drive_options(s: &Scenario) -> DriveOptions {
         noise_position_rad: d.noise_position_rad,
         noise_velocity_rad_s: d.noise_velocity_rad_s,
         seed: d.seed,
+        velocity_filter_hz: d.velocity_filter_hz,
+        local_loop_hz: d.local_loop_hz,
+        damping_max_nm_s_rad: d.damping_max_nm_s_rad.unwrap_or(0.0),
     }
 }
 

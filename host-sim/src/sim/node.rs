@@ -174,9 +174,19 @@ impl<const N: usize> SimNode<N> {
             let torque = |_: f64, _: &SVector<f64, N>, qd: &SVector<f64, N>| {
                 Ok(SVector::<f64, N>::from_fn(|j, _| drives.get(j).map(|d| d.torque_at(qd[j])).unwrap_or(0.0)))
             };
-            let n = self.plant.substeps(period_s);
-            for _ in 0..n {
-                self.plant.step_rk4(period_s / n as f64, torque, &|ts| wrench(ts))?;
+            match self.local_ticks() {
+                None => {
+                    let n = self.plant.substeps(period_s);
+                    for _ in 0..n {
+                        self.plant.step_rk4(period_s / n as f64, torque, &|ts| wrench(ts))?;
+                    }
+                }
+                Some(m) => {
+                    let w = std::mem::replace(&mut self.wrench, Box::new(|_| Vector6::zeros()));
+                    let r = self.advance_local(m, &|ts| w(ts));
+                    self.wrench = w;
+                    r?;
+                }
             }
         }
         self.t_us = t + self.period_us;
@@ -192,6 +202,33 @@ impl<const N: usize> SimNode<N> {
             collect::<N>(&mut frames, j, &mut self.scratch);
         }
         Ok(frames)
+    }
+
+    /// Local-loop ticks per control period when the drives run local damping loops (the first
+    /// drive's rate; `None` when none does).
+    pub fn local_ticks(&self) -> Option<u64> {
+        let hz = self.drives.iter().find_map(|d| d.local_loop_hz())?;
+        Some((self.period_us * u64::from(hz)).div_ceil(1_000_000).max(1))
+    }
+
+    /// One period in `m` local ticks: the drives' torques held over each tick (`Plant::step_held`),
+    /// then every drive's loop ticks at the tick's end with its joint's state there.
+    fn advance_local(&mut self, m: u64, wrench: &impl Fn(f64) -> Vector6<f64>) -> Result<(), PlantError> {
+        let t = self.t_us;
+        let dt = self.period_us as f64 * 1e-6 / m as f64;
+        for i in 1..=m {
+            let qd = self.plant.qd_rad_s;
+            let tau = SVector::<f64, N>::from_fn(|j, _| self.drives.get(j).map(|d| d.torque_at(qd[j])).unwrap_or(0.0));
+            self.plant.step_held(dt, &tau, wrench)?;
+            let now = self.clock_us.unwrap_or(t) + self.period_us * i / m;
+            for j in 0..N {
+                let sense = self.sense(j);
+                if let Some(d) = self.drives.get_mut(j) {
+                    d.local_tick(now, sense, dt);
+                }
+            }
+        }
+        Ok(())
     }
 
     /// `true` once the recorder has its last row.

@@ -196,6 +196,36 @@ impl<const N: usize> Plant<N> {
         Ok(())
     }
 
+    /// One step of `dt` with the actuator torque `tau_nm` held, as a drive's local loop holds it
+    /// between its ticks: the acceleration at the step's start, integrated exactly for a constant
+    /// acceleration (`q += v dt + a dt²/2`, `v += a dt`). One dynamics evaluation a tick; the
+    /// arm's own terms (M, C q̇, g) change little over a tick of ≤ 100 µs, the torque not at all.
+    ///
+    /// # Errors
+    /// When the dynamics fail or the state stops being finite.
+    pub fn step_held(
+        &mut self,
+        dt: f64,
+        tau_nm: &SVector<f64, N>,
+        wrench: &impl Fn(f64) -> Vector6<f64>,
+    ) -> Result<(), PlantError> {
+        let (q, v) = (self.q_rad, self.qd_rad_s);
+        let (a, p) = self.stage(&q, &v, tau_nm, &wrench(self.t_s))?;
+        let q_new = q + v * dt + a * (0.5 * dt * dt);
+        let v_new = v + a * dt;
+        if !(q_new.iter().chain(v_new.iter()).all(|x| x.is_finite())) {
+            return Err(PlantError::NonFinite);
+        }
+        // The powers at the start, times the step (the torque is held; the speed moves little).
+        self.energy.actuator_work_j += p[0] * dt;
+        self.energy.external_work_j += p[1] * dt;
+        self.energy.friction_loss_j += p[2] * dt;
+        self.q_rad = q_new;
+        self.qd_rad_s = v_new;
+        self.t_s += dt;
+        Ok(())
+    }
+
     /// Number of RK4 sub-steps for a control period.
     pub fn substeps(&self, period_s: f64) -> usize {
         ((period_s / self.max_step_s) - 1e-9).ceil().max(1.0) as usize

@@ -34,6 +34,13 @@ pub struct DriveOptions {
     pub noise_velocity_rad_s: f64,
     /// Seed of the noise (mixed with the node id, so drives are independent).
     pub seed: u64,
+    /// Cut-off of the first-order filter on the drive's own velocity estimate, Hz (0: none). With
+    /// encoder counts the estimate is the encoder's difference over one local tick, filtered.
+    pub velocity_filter_hz: f64,
+    /// The drive's stored `local_loop_hz` (0: the protocol default, 20 kHz).
+    pub local_loop_hz: u32,
+    /// The drive's stored `damping_max`, N·m·s/rad (0: the protocol default).
+    pub damping_max_nm_s_rad: f64,
 }
 
 /// When a drive samples the state it sends in reply to a SYNC.

@@ -60,6 +60,40 @@ pub struct SimDrive {
     layout: Result<Layout, Error>,
     /// `|torque_limit|` of the current parameters, N·m (likewise).
     torque_limit_nm: f64,
+    /// The local damping loop (§3.4).
+    local: LocalLoop,
+}
+
+/// A drive's local damping loop: `τ = τ_ff − d v̂`, `v̂` re-estimated at every tick and the torque
+/// held between ticks (§3.4).
+#[derive(Debug, Clone, Copy, Default)]
+struct LocalLoop {
+    /// `local_damping` is on.
+    on: bool,
+    /// Ticks per second.
+    hz: u32,
+    /// `damping_max`, N·m·s/rad.
+    max: f64,
+    /// The damping applied, N·m·s/rad.
+    d: f64,
+    /// A damping received with the torque, waiting for the next SYNC (`command_timing` 1).
+    pending_d: Option<f64>,
+    /// The torque of a classic cycle whose damping code comes in a later frame: (counter, N·m).
+    partial: Option<(u8, f64)>,
+    /// The velocity estimate at the last tick, rad/s.
+    v_est: f64,
+    /// The encoder's position at the last tick (encoder differencing).
+    q_prev: Option<f64>,
+    /// Ticks run (0: nobody runs the loop; the damping then uses the last sensed speed).
+    ticks: u64,
+    /// The rounding residual of the velocity in the last two replies, `(counter, v̂ − v_sent)`:
+    /// the command of cycle k answers the reply of cycle k − 1, and its damping acts on
+    /// `v̂ − residual`, so that at that sample drive and law agree exactly (§3.4).
+    residuals: [Option<(u8, f64)>; 2],
+    /// The residual of the command being applied, rad/s.
+    residual: f64,
+    /// Likewise for a command waiting for the next SYNC.
+    pending_residual: f64,
 }
 
 impl SimDrive {
@@ -87,6 +121,7 @@ impl SimDrive {
             deferred: None,
             layout: Err(Error::BadLayout),
             torque_limit_nm: 0.0,
+            local: LocalLoop::default(),
         };
         d.power_on(now_us, params);
         d
@@ -95,9 +130,18 @@ impl SimDrive {
     fn power_on(&mut self, now_us: u64, params: &[(ParamId, ParamValue)]) {
         self.params = ParamStore::default();
         self.params.set_internal(ParamId::NodeIdParam, ParamValue::U32(u32::from(self.node.get())));
+        // What the drive's integrator stored: its loop rate and damping limit.
+        let o = self.train.options;
+        if o.local_loop_hz > 0 {
+            self.params.set_internal(ParamId::LocalLoopHz, ParamValue::U32(o.local_loop_hz));
+        }
+        if o.damping_max_nm_s_rad > 0.0 {
+            self.params.set_internal(ParamId::DampingMax, ParamValue::F32(o.damping_max_nm_s_rad as f32));
+        }
         for (id, v) in params {
             self.params.set_internal(*id, *v);
         }
+        self.local = LocalLoop::default();
         self.refresh_from_params();
         self.state = NodeState::Boot;
         self.fault = FaultCode::None;
@@ -145,6 +189,60 @@ impl SimDrive {
     fn refresh_from_params(&mut self) {
         self.layout = self.layout_from_params();
         self.torque_limit_nm = self.f32_param(ParamId::TorqueLimit).abs();
+        self.local.on = self.u32_param(ParamId::LocalDamping) == 1;
+        self.local.hz = self.u32_param(ParamId::LocalLoopHz).max(1);
+        self.local.max = self.f32_param(ParamId::DampingMax).abs();
+    }
+
+    /// The local loop's rate, Hz, when `local_damping` is on (`None` otherwise).
+    pub fn local_loop_hz(&self) -> Option<u32> {
+        self.local.on.then_some(self.local.hz)
+    }
+
+    /// The damping the drive's own loop applies, N·m·s/rad.
+    pub fn damping_nm_s_rad(&self) -> f64 {
+        if self.local.on {
+            self.local.d
+        } else {
+            0.0
+        }
+    }
+
+    /// The velocity the local loop damps: its estimate at the last tick, or (no tick run) the last
+    /// sensed speed.
+    fn damped_velocity(&self, qd: f64) -> f64 {
+        if self.local.ticks > 0 {
+            self.local.v_est
+        } else {
+            qd
+        }
+    }
+
+    /// One tick of the local loop at `now_us`, `dt_s` after the last: the torque lag advances to
+    /// now, and the velocity estimate is taken from `sense` (the speed itself with exact sensing;
+    /// with encoder counts the difference of the encoder's positions over the tick), through the
+    /// first-order filter when the drive has one. The torque `τ_ff − d v̂` then holds until the
+    /// next tick.
+    pub fn local_tick(&mut self, now_us: u64, sense: JointSense, dt_s: f64) {
+        self.update_torque(now_us);
+        self.sense = sense;
+        let o = self.train.options;
+        let raw = if o.encoder_counts_per_rev > 0 && dt_s > 0.0 {
+            let q = self.train.encoder_position(sense.q_rad);
+            let v = self.local.q_prev.map_or(0.0, |p| (q - p) / dt_s);
+            self.local.q_prev = Some(q);
+            v
+        } else {
+            sense.qd_rad_s
+        };
+        let v = if o.velocity_filter_hz > 0.0 && self.local.ticks > 0 {
+            let a = 1.0 - (-core::f64::consts::TAU * o.velocity_filter_hz * dt_s).exp();
+            self.local.v_est + a * (raw - self.local.v_est)
+        } else {
+            raw
+        };
+        self.local.v_est = if v.is_finite() { v } else { 0.0 };
+        self.local.ticks += 1;
     }
 
     fn layout_from_params(&self) -> Result<Layout, Error> {
@@ -160,7 +258,17 @@ impl SimDrive {
             ParamValue::I32(e) => e as i8,
             _ => -8,
         };
-        Layout::uniform(kind, n, exp)
+        let layout = Layout::uniform(kind, n, exp)?;
+        if self.u32_param(ParamId::LocalDamping) == 1 {
+            let e = match self.params.get(ParamId::DampingLsbExp) {
+                ParamValue::I32(e) => e as i8,
+                _ => armbus_protocol::layout::DEFAULT_DAMPING_LSB_EXP,
+            };
+            let exps = [e; armbus_protocol::id::MAX_NODES];
+            layout.with_local_damping(exps.get(..n).unwrap_or(&[]))
+        } else {
+            Ok(layout)
+        }
     }
 
     fn f32_param(&self, id: ParamId) -> f64 {
@@ -237,6 +345,9 @@ impl SimDrive {
             self.consecutive_e2e = 0;
             self.commanded_nm = 0.0;
             self.pending_nm = None;
+            self.local.d = 0.0;
+            self.local.pending_d = None;
+            self.local.partial = None;
         }
         if s == NodeState::PreOperational {
             self.fault = FaultCode::None;
@@ -304,6 +415,9 @@ impl SimDrive {
     fn target_torque_at(&self, qd: f64) -> f64 {
         let lim = self.torque_limit_nm;
         match self.state {
+            NodeState::Operational if self.local.on => {
+                (self.commanded_nm - self.local.d * (self.damped_velocity(qd) - self.local.residual)).clamp(-lim, lim)
+            }
             NodeState::Operational => self.commanded_nm.clamp(-lim, lim),
             NodeState::SafeState | NodeState::Fault => match SafeMode::from_raw(self.u32_param(ParamId::SafeMode)) {
                 Some(SafeMode::Damping) => (-self.f32_param(ParamId::SafeDamping) * qd).clamp(-lim, lim),
@@ -475,6 +589,10 @@ impl SimDrive {
             if let Some(t) = self.pending_nm.take() {
                 self.commanded_nm = t;
             }
+            if let Some(d) = self.local.pending_d.take() {
+                self.local.d = d;
+                self.local.residual = self.local.pending_residual;
+            }
             if self.train.options.latch == Latch::EndOfPeriod {
                 self.deferred = Some(repr.counter);
             } else {
@@ -496,7 +614,11 @@ impl SimDrive {
     fn reply(&mut self, layout: &Layout, counter: u8, out: &mut Vec<RawFrame>) {
         {
             let torque_fixed = layout.measured_torque(self.node);
-            let (q, qd) = self.train.measure(self.sense);
+            let (q, mut qd) = self.train.measure(self.sense);
+            if self.local.on && self.local.ticks > 0 && self.train.options.encoder_counts_per_rev > 0 {
+                // A drive that estimates its speed reports its estimate (what its loop damps).
+                qd = self.local.v_est + (qd - self.sense.qd_rad_s);
+            }
             let (st, sat) = match StateRepr::from_physical(
                 counter,
                 self.state,
@@ -511,6 +633,11 @@ impl SimDrive {
             };
             let mut st = st;
             st.limit |= sat.position || sat.velocity || sat.torque;
+            if self.local.on {
+                let sent: f64 = st.velocity_rad_s();
+                let r = self.damped_velocity(self.sense.qd_rad_s) - sent;
+                self.local.residuals = [Some((counter, if r.is_finite() { r } else { 0.0 })), self.local.residuals[0]];
+            }
             self.emit(&Message::State(self.node, st), out);
             self.stats.replies += 1;
         }
@@ -524,21 +651,67 @@ impl SimDrive {
         repr: &armbus_protocol::wire::cycle::CycleRepr,
         timing_next_sync: bool,
     ) {
-        // The command, if this frame carries this drive's slot.
-        let (frame_k, slot) = layout.cycle_slot(self.node);
-        if usize::from(index) != frame_k || self.state != NodeState::Operational {
+        if self.state != NodeState::Operational {
             return;
         }
-        let Some(raw) = repr.torques().get(slot) else { return };
-        let torque = layout.command_torque(self.node).decode::<f64>(i32::from(*raw));
+        // The torque, if this frame carries this drive's slot.
+        let (frame_k, slot) = layout.cycle_slot(self.node);
+        let torque = if usize::from(index) == frame_k {
+            let Some(raw) = repr.torques().get(slot) else { return };
+            Some(layout.command_torque(self.node).decode::<f64>(i32::from(*raw)))
+        } else {
+            None
+        };
+        if !layout.local_damping() {
+            if let Some(t) = torque {
+                self.apply_command(now_us, t, None, timing_next_sync);
+            }
+            return;
+        }
+        // With local damping the command is the torque and the damping code of one cycle; on
+        // classic CAN the code may come in a later frame than the torque (§3.4).
+        if let Some(t) = torque {
+            self.local.partial = Some((repr.counter, t));
+        }
+        let Some((dk, dslot)) = layout.damping_slot(self.node) else { return };
+        if usize::from(index) != dk {
+            return;
+        }
+        let Some(code) = repr.dampings().get(dslot) else { return };
+        let Some((counter, t)) = self.local.partial.take() else { return };
+        if counter != repr.counter {
+            return;
+        }
+        let d = layout.command_damping(self.node).map_or(0.0, |f| f.decode::<f64>(i32::from(*code)));
+        if d > self.local.max {
+            // Above what the drive's own loop takes: refused (§3.4), as a malformed frame; the
+            // previous command stands until the watchdog.
+            self.count_malformed(false);
+            return;
+        }
+        // The reply this command answers: the one to the cycle before.
+        let answered = repr.counter.wrapping_sub(1);
+        let residual = self.local.residuals.iter().flatten().find(|(c, _)| *c == answered).map_or(0.0, |(_, r)| *r);
+        self.apply_command(now_us, t, Some((d, residual)), timing_next_sync);
+    }
+
+    /// Applies a command: the torque, and with local damping `(d, residual)`.
+    fn apply_command(&mut self, now_us: u64, torque: f64, damping: Option<(f64, f64)>, timing_next_sync: bool) {
         let lim = self.torque_limit_nm;
-        self.limiting = torque.abs() > lim;
+        let d_now = damping.map_or(0.0, |(d, r)| d * (self.damped_velocity(self.sense.qd_rad_s) - r));
+        self.limiting = (torque - d_now).abs() > lim;
         self.last_command_us = now_us;
         self.stats.commands += 1;
         if timing_next_sync {
             self.pending_nm = Some(torque);
+            self.local.pending_d = damping.map(|(d, _)| d);
+            self.local.pending_residual = damping.map_or(0.0, |(_, r)| r);
         } else {
             self.commanded_nm = torque;
+            if let Some((d, r)) = damping {
+                self.local.d = d;
+                self.local.residual = r;
+            }
         }
     }
 }
