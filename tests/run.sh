@@ -38,6 +38,8 @@ step "the board example (NUCLEO-H743ZI2, FDCAN 1/5 Mbit/s, defmt, probe-rs): fmt
 step "bus budget targets (armbus budget)"
 cargo run -q -p armbus-sim -- budget --bus fd --nominal 1000000 --data 5000000 --joints 7 --rate-hz 1000 --check
 cargo run -q -p armbus-sim -- budget --bus classic --nominal 1000000 --joints 7 --rate-hz 500 --check
+cargo run -q -p armbus-sim -- budget --bus fd --nominal 1000000 --data 5000000 --joints 7 --rate-hz 1000 --local-damping --check
+cargo run -q -p armbus-sim -- budget --bus classic --nominal 1000000 --joints 7 --rate-hz 500 --local-damping --check
 if cargo run -q -p armbus-sim -- budget --bus classic --nominal 1000000 --joints 7 --rate-hz 1000 --check >/dev/null; then
   echo "classic CAN 1 kHz must be refused" >&2
   exit 1
@@ -47,6 +49,12 @@ step "gain check (armbus gains): the paper's gains need a 10 kHz loop"
 cargo run -q -p armbus-sim -- gains --scenario paper-sim2
 if cargo run -q -p armbus-sim -- gains --scenario paper-sim2 --period-us 1000 >/dev/null; then
   echo "the paper's gains at 1 kHz must be refused" >&2
+  exit 1
+fi
+cargo run -q -p armbus-sim -- gains --scenario paper-sim2-fd-1khz
+cargo run -q -p armbus-sim -- gains --scenario paper-sim2-classic-500hz
+if cargo run -q -p armbus-sim -- gains --scenario paper-sim2-fd-1khz --local-damping off >/dev/null; then
+  echo "the paper's gains at 1 kHz without drive-local damping must be refused" >&2
   exit 1
 fi
 

@@ -1,6 +1,8 @@
 //! `paper-sim2` as `armbus demo` runs it (5 s at a 10 kHz loop, RK4 at 0.1 ms, every frame
 //! encoded and decoded by the protocol crate, the firmware master, seven drives, the CSV recorder),
 //! one law per iteration, without the files (`bus.log`, plots). Goal: ≤ 0.25 s per law run.
+//! And `paper-sim2-fd-1khz` (issue 17): 5 s on the timed CAN FD bus at 1 kHz with the drives' local
+//! damping loops at 20 kHz (100 000 drive ticks, one arm step each), same goal.
 //!
 //! `cargo bench -p armbus-sim --bench paper_sim2`
 
@@ -21,6 +23,13 @@ fn run(s: &Scenario, law: &str) -> u64 {
 fn bench(c: &mut Criterion) {
     let s = Scenario::load("paper-sim2").unwrap();
     let mut g = c.benchmark_group("paper-sim2");
+    g.sample_size(10);
+    for law in ["gauss", "min-accel"] {
+        g.bench_function(law, |b| b.iter(|| run(&s, law)));
+    }
+    g.finish();
+    let s = Scenario::load("paper-sim2-fd-1khz").unwrap();
+    let mut g = c.benchmark_group("paper-sim2-fd-1khz");
     g.sample_size(10);
     for law in ["gauss", "min-accel"] {
         g.bench_function(law, |b| b.iter(|| run(&s, law)));

@@ -71,6 +71,13 @@ fn dbc_command_prints_the_committed_file() {
     assert_eq!(code, 0);
     let committed = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/armbus.dbc")).unwrap();
     assert_eq!(out, committed);
+    // With drive-local damping (protocol §3.4): the damping codes as signals, committed too.
+    let (code, out) = armbus(&["dbc", "--local-damping"]);
+    assert_eq!(code, 0);
+    let committed =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/armbus-local-damping.dbc")).unwrap();
+    assert_eq!(out, committed);
+    assert!(out.contains("BO_ 128 CycleFd: 24 Master") && out.contains("SG_ DampingCmd_J1 : 32|4@1+ (8,0) [0|120]"));
     let (code, out) = armbus(&["dbc", "--joints", "15"]);
     assert_eq!(code, 0);
     assert!(out.contains("BO_ 271 State15: 8 Drive15"));

@@ -90,3 +90,42 @@ fn without_drive_local_damping_the_paper_gains_diverge_at_1khz() {
     }
     assert!(failed, "the paper's gains at 1 kHz without drive-local damping must not run");
 }
+
+/// `paper-sim2-fd-1khz` with its `[drive]` lines replaced.
+fn variant(drive: &str) -> Scenario {
+    let text = armbus_sim::formats::scenario::built_in_text("paper-sim2-fd-1khz").unwrap();
+    Scenario::parse(&text.replace("local_damping = true\nlocal_loop_hz = 20000", drive), None).unwrap()
+}
+
+/// Does the nonlinear simulation run its 5 s without stopping or diverging?
+fn simulation_runs(s: &Scenario) -> bool {
+    let mut rig: Rig<7> = rig_for(s, &builtin_chain(), "gauss").unwrap();
+    while !rig.sim.recording_done() {
+        if rig.step().is_err() || rig.master.stop_reason().is_some() {
+            return false;
+        }
+    }
+    true
+}
+
+#[test]
+fn the_gain_checks_verdicts_are_what_the_simulation_does() {
+    use armbus_sim::reports::inspect::gains_report;
+    let settings = [
+        ("local_damping = true\nlocal_loop_hz = 20000", true),
+        ("local_damping = false", false),
+        ("local_damping = true\nlocal_loop_hz = 10000", false),
+        ("local_damping = true\nlocal_loop_hz = 10000\ndamping_fraction = 0.75", true),
+        ("local_damping = true\nlocal_loop_hz = 20000\ndamping_fraction = 0.2", false),
+    ];
+    for (drive, want) in settings {
+        let s = variant(drive);
+        let r = gains_report::<7>(&s, &builtin_chain(), None, None).unwrap();
+        let law = r["laws"].as_array().unwrap().iter().find(|l| l["law"] == "gauss").unwrap().clone();
+        let stable = law["stable"].as_bool().unwrap();
+        let runs = simulation_runs(&s);
+        eprintln!("{drive:?}: spectral radius {}, check {stable}, simulation runs {runs}", law["spectral_radius"]);
+        assert_eq!(stable, want, "{drive}: the check");
+        assert_eq!(runs, stable, "{drive}: the simulation against the check");
+    }
+}

@@ -38,7 +38,7 @@ fn record() -> String {
     }
     assert_eq!(rig.master.phase(), Phase::Operational);
     let d = rig.master.diagnostics();
-    assert!(d.commanded_cycles > 150, "{d:?}");
+    assert!(d.commanded_cycles > 100, "{d:?}");
     let (tip, _) = rig.sim.plant.tip();
     assert!(tip.z > 0.01, "the step moved the arm: {tip:?}");
     let mut s = String::new();

@@ -47,13 +47,13 @@ fn bring_up_reaches_operational() {
         }
     }
     let k = cycles_to_op.expect("operational");
-    eprintln!("operational after {k} periods (7 drives: protocol version checked, 8 parameters written and read back)");
+    eprintln!("operational after {k} periods (7 drives: protocol version checked, 10 parameters written and read back, damping_max read)");
     assert!(r.sim.drives.iter().all(|d| d.state() == NodeState::Operational));
     let d = r.master.diagnostics();
     assert_eq!((d.missing_replies, d.stale_replies, d.malformed_frames, d.law_errors), (0, 0, 0, 0));
     // Every cycle after the enable carries the law's torques.
     assert!(d.commanded_cycles + 2 >= 400 - k as u64, "{} commanded after {k}", d.commanded_cycles);
-    assert!(k < 150, "bring-up took {k} periods");
+    assert!(k < 200, "bring-up took {k} periods");
     // At rest at the reference: the arm has hardly moved (the bus quantises positions to 2⁻¹⁶ rad).
     assert!((r.sim.plant.q_rad - q0()).amax() < 1e-4, "{:?}", r.sim.plant.q_rad - q0());
 }

@@ -293,6 +293,7 @@ impl Layout {
 
     /// The joints whose damping codes cycle frame `k` carries, after its torques (empty without
     /// local damping).
+    #[inline(never)]
     pub fn frame_damping_joints(&self, k: usize) -> core::ops::Range<usize> {
         let n = self.joints();
         if self.damping_lsb_exp.is_none() || k >= self.cycle_frames() {
@@ -346,6 +347,7 @@ impl Layout {
 
     /// `(frame index, slot among the frame's damping codes)` of `node`'s damping code (`None`
     /// without local damping).
+    #[inline(never)]
     pub fn damping_slot(&self, node: NodeId) -> Option<(usize, usize)> {
         let j = node.index();
         (0..self.cycle_frames()).find_map(|k| {
@@ -363,6 +365,7 @@ impl Layout {
     /// Encoding of `node`'s damping code inside its cycle frame (`None` without local damping):
     /// unsigned, LSB `2^e_d` N·m·s/rad (FD) or `2^(e_d+4)` (classic), quantised downward by the
     /// master ([`Fixed::encode_down`]).
+    #[inline(never)]
     pub fn command_damping(&self, node: NodeId) -> Option<Fixed> {
         let exps = self.damping_lsb_exp.as_ref()?;
         let e = *exps.get(node.index())?;

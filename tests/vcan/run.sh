@@ -65,6 +65,15 @@ for k in classic fd; do
   "$ARMBUS_BIN" decode --bus $k --json "$cap" > "$OUT/armbus-$k.jsonl"
   "$VENV/bin/python" tests/vcan/dbc_check.py docs/armbus.dbc "$cap" "$OUT/armbus-$k.jsonl" || fail=1
 done
+# Drive-local damping (protocol §3.4): the damping codes of paper-sim2-fd-1khz and
+# paper-sim2-classic-500hz (their demo bus.log, in candump -L format) through docs/armbus-local-damping.dbc.
+for k in fd classic; do
+  sc=paper-sim2-fd-1khz; [ $k = classic ] && sc=paper-sim2-classic-500hz
+  "$ARMBUS_BIN" demo --scenario $sc --out "$OUT/damped" > /dev/null
+  head -n 20000 "$OUT/damped/$sc/gauss/bus.log" > "$OUT/damped-$k.log"
+  "$ARMBUS_BIN" decode --bus $k --local-damping --json "$OUT/damped-$k.log" > "$OUT/armbus-damped-$k.jsonl"
+  "$VENV/bin/python" tests/vcan/dbc_check.py docs/armbus-local-damping.dbc "$OUT/damped-$k.log" "$OUT/armbus-damped-$k.jsonl" || fail=1
+done
 # The checker must be able to fail: one signal changed must be caught.
 sed '0,/"Counter":\([0-9]\)/s//"Counter":9\1/' "$OUT/armbus-fd.jsonl" > "$OUT/mutant.jsonl"
 if "$VENV/bin/python" tests/vcan/dbc_check.py docs/armbus.dbc "$OUT/lockstep/cap-fd.log" "$OUT/mutant.jsonl" > /dev/null; then

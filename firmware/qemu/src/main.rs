@@ -184,20 +184,24 @@ fn main() -> ! {
         let ctl = Controller::new(model, law, Gains::paper_sim2());
         let mut worst = 0.0f64;
         let mut ticks_total = 0u32;
-        let mut diag_ticks = 0u32;
+        let mut damped_ticks = 0u32;
+        let mut step_in_ticks = 0u32;
         let mut terms = Terms::zeroed();
         for case in vectors::CASES.iter() {
             let m = Measured::state(SVector::from_column_slice(&case.q), SVector::from_column_slice(&case.qd));
             let mut out = None;
             let t = ticks_of(&mut cp.SYST, || out = Some(ctl.step(&mut data, &m, &reference)));
             ticks_total += t;
-            // The diagonal of the law's velocity gain at the step's terms (what a drive-local
-            // damping loop would take, issue 17), timed on its own after an untimed step that
-            // leaves its terms.
-            let _ = ctl.step_in(&mut data, &mut terms, &m, &reference);
+            // The step with the diagonal of the law's velocity gain (what the drives' local
+            // damping loops take, issue 17), as the master runs it: one factor for both.
             let mut d = None;
-            diag_ticks += ticks_of(&mut cp.SYST, || d = Some(ctl.local_damping(&terms, 1.0)));
-            if !matches!(d, Some(Ok(v)) if v.iter().all(|x| x.is_finite() && *x >= 0.0)) {
+            damped_ticks += ticks_of(&mut cp.SYST, || {
+                d = Some(ctl.step_damped_in(&mut data, &mut terms, &m, &reference, Some(1.0)))
+            });
+            step_in_ticks += ticks_of(&mut cp.SYST, || {
+                let _ = ctl.step_in(&mut data, &mut terms, &m, &reference);
+            });
+            if !matches!(d, Some(Ok((_, Some(v)))) if v.iter().all(|x| x.is_finite() && *x >= 0.0)) {
                 ok = false;
                 hprintln!("ERROR {} {}: no local damping", name, case.name);
             }
@@ -233,10 +237,11 @@ fn main() -> ! {
             ticks_total * INSNS_PER_TICK / n
         );
         hprintln!(
-            "{}: velocity-gain diagonal (local damping) {} instructions (mean, ±40); step + diagonal {}",
+            "{}: step with the velocity-gain diagonal (local damping) {} instructions (mean, ±40); the step alone {}, so the diagonal {}",
             name,
-            diag_ticks * INSNS_PER_TICK / n,
-            (ticks_total + diag_ticks) * INSNS_PER_TICK / n
+            damped_ticks * INSNS_PER_TICK / n,
+            step_in_ticks * INSNS_PER_TICK / n,
+            damped_ticks.saturating_sub(step_in_ticks) * INSNS_PER_TICK / n
         );
     }
     ok &= replay(&mut cp.SYST);

@@ -384,13 +384,36 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
         measured: &Measured<S, N>,
         reference: &Reference<S, N>,
     ) -> Result<Command<S, N>, LawError> {
+        self.step_damped_in(data, terms, measured, reference, None).map(|(c, _)| c)
+    }
+
+    /// [`Controller::step_in`], and with `fraction` the drives' share of the velocity gain's
+    /// diagonal at the same state ([`Controller::local_damping`]), from the step's own factor of
+    /// `J W⁻¹ Jᵀ` (built once for both).
+    ///
+    /// # Errors
+    /// As [`Controller::step_in`] and [`Controller::velocity_gain_diagonal`].
+    pub fn step_damped_in(
+        &self,
+        data: &mut Data<S, N>,
+        terms: &mut Terms<S, N>,
+        measured: &Measured<S, N>,
+        reference: &Reference<S, N>,
+        fraction: Option<S>,
+    ) -> Result<(Command<S, N>, Option<SVector<S, N>>), LawError> {
         if !inputs_finite(measured, reference, self.law.reads_loads()) {
             return Err(LawError::NonFiniteInput);
         }
         terms.update(&self.model, data, &measured.q_rad, &measured.qd_rad_s, self.robustness.as_ref())?;
         let terms = &*terms;
         let x_err = pose_error(&data.tip_m, &data.tip_rotation, &reference.position_m, &reference.rotation);
-        let (u, damping) = self.command(terms, measured, reference, &x_err)?;
+        let mut pinv = WeightedPinv::zeroed();
+        pinv.build(&self.law, terms, self.robustness.as_ref())?;
+        let (u, damping) = self.command_with(terms, measured, reference, &x_err, &pinv)?;
+        let local = match fraction {
+            Some(f) => Some(self.local_damping_with(terms, &pinv, f)?),
+            None => None,
+        };
         let mut eta = terms.nle_nm;
         if self.compensate_friction {
             eta += friction(&self.model, &measured.qd_rad_s);
@@ -400,7 +423,7 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
             return Err(LawError::NonFiniteOutput);
         }
         let (torque_nm, saturated) = saturate(&self.model, &tau);
-        Ok(Command {
+        let command = Command {
             torque_nm,
             saturated,
             u_nm: u,
@@ -408,7 +431,8 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
             pose_error: x_err,
             damping,
             mass_damping: terms.mass_damping,
-        })
+        };
+        Ok((command, local))
     }
 
     /// The law's command u at precomputed terms (the step without η and saturation).
@@ -419,12 +443,25 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
         reference: &Reference<S, N>,
         x_err: &Vector6<S>,
     ) -> Result<(SVector<S, N>, S), LawError> {
-        let g = &self.gains;
-        let j = &terms.jacobian;
         // The factorisation of A first: it is a chain of dependent divisions, and the impedance
-        // forces below do not depend on it, so they are computed while it completes.
+        // forces do not depend on it, so they are computed while it completes.
         let mut pinv = WeightedPinv::zeroed();
         pinv.build(&self.law, terms, self.robustness.as_ref())?;
+        self.command_with(terms, measured, reference, x_err, &pinv)
+    }
+
+    /// [`Controller::command`] with `J W⁻¹ Jᵀ` already factored.
+    #[inline(always)]
+    fn command_with(
+        &self,
+        terms: &Terms<S, N>,
+        measured: &Measured<S, N>,
+        reference: &Reference<S, N>,
+        x_err: &Vector6<S>,
+        pinv: &WeightedPinv<S, N>,
+    ) -> Result<(SVector<S, N>, S), LawError> {
+        let g = &self.gains;
+        let j = &terms.jacobian;
         let xd_err = mul_vec(j, &measured.qd_rad_s) - reference.twist;
         let f_star = mul_vec(&g.damping, &xd_err) + mul_vec(&g.stiffness, x_err);
         let q_err = measured.q_rad - reference.q_rad;

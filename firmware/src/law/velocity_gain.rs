@@ -25,47 +25,73 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
     pub fn velocity_gain_diagonal(&self, terms: &Terms<S, N>) -> Result<SVector<S, N>, LawError> {
         let mut pinv = WeightedPinv::zeroed();
         pinv.build(&self.law, terms, self.robustness.as_ref())?;
+        self.diagonal_with(terms, &pinv)
+    }
+
+    /// [`Controller::velocity_gain_diagonal`] with `J W⁻¹ Jᵀ` already factored (one copy, shared
+    /// by the step with the diagonal).
+    #[inline(never)]
+    fn diagonal_with(&self, terms: &Terms<S, N>, pinv: &WeightedPinv<S, N>) -> Result<SVector<S, N>, LawError> {
         if matches!(self.law, Law::Gauss) {
-            return Ok(self.gauss_diagonal(terms, &pinv));
-        }
-        let j = &terms.jacobian;
-        let m = &terms.mass;
-        let g = &self.gains;
-        // R = M J_W⁺, column by column.
-        let mut r = SMatrix::<S, N, 6>::zeros();
-        for i in 0..6 {
-            let e = Vector6::from_fn(|row, _| if row == i { S::one() } else { S::zero() });
-            r.set_column(i, &(m * pinv.apply(terms, &e)));
+            return Ok(self.gauss_diagonal(terms, pinv));
         }
         let (omega, null_space, omega_joint) = match &self.law {
             Law::General { omega, null_space, omega_joint, .. } => (*omega, *null_space, *omega_joint),
             _ => (CartesianInertia::Passive, true, JointInertia::Passive),
         };
-        // The Cartesian part's diagonal, diag(R X).
-        let dj = g.damping * j;
-        let x = match omega {
-            CartesianInertia::Passive => terms.task.lambda_inv * dj,
-            CartesianInertia::Matrix(om) => {
-                Cholesky::new(&om).map_err(|_| LawError::InertiaNotPositiveDefinite)?.solve_matrix(&dj)
-            }
+        let om = match omega {
+            CartesianInertia::Passive => None,
+            CartesianInertia::Matrix(om) => Some(Cholesky::new(&om).map_err(|_| LawError::InertiaNotPositiveDefinite)?),
         };
-        let cartesian = SVector::<S, N>::from_fn(|k, _| r.row(k).dot(&x.column(k).transpose()));
-        if !null_space {
-            return Ok(-cartesian);
+        let oj = match (null_space, omega_joint) {
+            (true, JointInertia::Matrix(oj)) => {
+                Some(Cholesky::new(&oj).map_err(|_| LawError::InertiaNotPositiveDefinite)?)
+            }
+            _ => None,
+        };
+        // ∂u/∂q̇ = −M (P (X − J E) + E), so diagonal entry k is −M_k · (P (x_k − J e_k) + e_k)
+        // with x_k, e_k the columns k of X and E: one J_W⁺ product per joint.
+        let mut out = SVector::<S, N>::zeros();
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = -self.generic_column(terms, pinv, k, om.as_ref(), null_space, oj.as_ref());
         }
-        // The joint part's diagonal, diag(M E) − diag(R J E) (M E, not D_j: M⁻¹ is M's
-        // regularised factor where M is near singular, as in the step).
-        let e = match omega_joint {
-            JointInertia::Passive => terms.mass_chol.solve_matrix(&g.joint_damping),
-            JointInertia::Matrix(oj) => {
-                Cholesky::new(&oj).map_err(|_| LawError::InertiaNotPositiveDefinite)?.solve_matrix(&g.joint_damping)
-            }
+        Ok(out)
+    }
+
+    /// `M_k · (P (x_k − J e_k) + e_k)` of [`Controller::diagonal_with`] for joint `k`, out of line
+    /// (one copy for every joint keeps the controller inside its flash budget, `docs/runtime.md`).
+    #[inline(never)]
+    fn generic_column(
+        &self,
+        terms: &Terms<S, N>,
+        pinv: &WeightedPinv<S, N>,
+        k: usize,
+        om: Option<&Cholesky<S, 6>>,
+        null_space: bool,
+        oj: Option<&Cholesky<S, N>>,
+    ) -> S {
+        let j = &terms.jacobian;
+        let g = &self.gains;
+        let jk: Vector6<S> = j.column(k).into_owned();
+        let djk = mul_vec(&g.damping, &jk);
+        let xk = match om {
+            None => mul_vec(&terms.task.lambda_inv, &djk),
+            Some(c) => c.solve(&djk),
         };
-        let je = j * e;
-        let joint = SVector::<S, N>::from_fn(|k, _| {
-            m.row(k).dot(&e.column(k).transpose()) - r.row(k).dot(&je.column(k).transpose())
-        });
-        Ok(-(cartesian + joint))
+        let (ek, rhs) = if null_space {
+            // E = Ω_j⁻¹ D_j (M⁻¹ through M's regularised factor where M is near singular, as in
+            // the step).
+            let bk: SVector<S, N> = g.joint_damping.column(k).into_owned();
+            let ek = match oj {
+                None => terms.mass_chol.solve(&bk),
+                Some(c) => c.solve(&bk),
+            };
+            (ek, xk - mul_vec(j, &ek))
+        } else {
+            (SVector::<S, N>::zeros(), xk)
+        };
+        let v = pinv.apply(terms, &rhs) + ek;
+        terms.mass.column(k).dot(&v)
     }
 
     /// Eq 20, whose step is `u = Jᵀ [A⁻¹ (ẍ* − J̇q̇ + J M⁻¹ τ*) − f*] − τ*`:
@@ -99,8 +125,20 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
     /// # Errors
     /// As [`Controller::velocity_gain_diagonal`].
     pub fn local_damping(&self, terms: &Terms<S, N>, fraction: S) -> Result<SVector<S, N>, LawError> {
+        let mut pinv = WeightedPinv::zeroed();
+        pinv.build(&self.law, terms, self.robustness.as_ref())?;
+        self.local_damping_with(terms, &pinv, fraction)
+    }
+
+    /// [`Controller::local_damping`] with `J W⁻¹ Jᵀ` already factored.
+    pub(super) fn local_damping_with(
+        &self,
+        terms: &Terms<S, N>,
+        pinv: &WeightedPinv<S, N>,
+        fraction: S,
+    ) -> Result<SVector<S, N>, LawError> {
         let f = if fraction > S::zero() { fraction.min(S::one()) } else { S::zero() };
-        Ok(self.velocity_gain_diagonal(terms)?.map(|gk| if -gk > S::zero() { -gk * f } else { S::zero() }))
+        Ok(self.diagonal_with(terms, pinv)?.map(|gk| if -gk > S::zero() { -gk * f } else { S::zero() }))
     }
 }
 

@@ -244,28 +244,24 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
             self.safe_stop(r);
             return;
         }
-        let cmd = match self.controller.step_in(&mut self.data, &mut self.terms, &m, &self.reference) {
-            Ok(c) => c,
-            Err(e) => {
-                self.diag.law_errors += 1;
-                self.safe_stop(StopReason::Law(e));
-                return;
-            }
-        };
-        // Drive-local damping: each drive gets d_j and τ_ff = τ + d_j q̇_j (d_j as the code carries
-        // it), so that at the sample drive and law agree (docs/control.md).
-        let mut tau_ff = cmd.torque_nm;
-        let mut codes = [0u8; N];
-        if self.layout.local_damping() {
-            let fraction: S = nalgebra::convert(f64::from(self.config.damping_fraction_permille) * 1e-3);
-            let d = match self.controller.local_damping(&self.terms, fraction) {
-                Ok(d) => d,
+        let fraction: Option<S> = self
+            .layout
+            .local_damping()
+            .then(|| nalgebra::convert(f64::from(self.config.damping_fraction_permille) * 1e-3));
+        let (cmd, local) =
+            match self.controller.step_damped_in(&mut self.data, &mut self.terms, &m, &self.reference, fraction) {
+                Ok(c) => c,
                 Err(e) => {
                     self.diag.law_errors += 1;
                     self.safe_stop(StopReason::Law(e));
                     return;
                 }
             };
+        // Drive-local damping: each drive gets d_j and τ_ff = τ + d_j q̇_j (d_j as the code carries
+        // it), so that at the sample drive and law agree (docs/control.md).
+        let mut tau_ff = cmd.torque_nm;
+        let mut codes = [0u8; N];
+        if let Some(d) = local {
             for (j, (code, &dj)) in codes.iter_mut().zip(d.iter()).enumerate() {
                 let Some(f) = Self::node(j).and_then(|n| self.layout.command_damping(n)) else { continue };
                 let max: S = nalgebra::convert(f64::from(self.damping_max.get(j).copied().unwrap_or(0.0)));

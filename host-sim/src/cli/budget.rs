@@ -47,6 +47,9 @@ pub struct Args {
     /// Exit with status 1 if the configuration does not fit.
     #[arg(long)]
     pub check: bool,
+    /// The cycle frames with each joint's damping code (drive-local damping, protocol §3.4).
+    #[arg(long)]
+    pub local_damping: bool,
 }
 
 impl Args {
@@ -64,6 +67,7 @@ impl Args {
             drive_latency_us: self.drive_latency_us,
             master_jitter_us: self.master_jitter_us,
             heartbeat_ms: self.heartbeat_ms,
+            local_damping: self.local_damping,
         };
         use armbus_protocol::timing::budget::{MAX_DATA_BPS, MAX_NOMINAL_BPS, MAX_RATE_HZ, MIN_BIT_RATE_BPS};
         use armbus_protocol::Error as E;
@@ -80,6 +84,10 @@ impl Args {
                 Error::invalid("--data", format!("{} bit/s: {MIN_BIT_RATE_BPS}..={MAX_DATA_BPS} bit/s", self.data))
             }
             E::OutOfRange { field: "heartbeat_ms" } => Error::invalid("--heartbeat-ms", "must be above 0"),
+            E::BadLayout if self.local_damping => Error::invalid(
+                "--joints",
+                format!("{}: 1..=20 on CAN FD, 1..=26 on classic with --local-damping", self.joints),
+            ),
             E::BadLayout => Error::invalid("--joints", format!("{}: 1..=31", self.joints)),
             other => Error::invalid("configuration", other.to_string()),
         })?;

@@ -13,6 +13,10 @@ pub struct Args {
     /// Number of joints; the default arm's torque scales for 7, 2^-8 N·m for every joint otherwise.
     #[arg(long, default_value_t = 7)]
     pub joints: usize,
+    /// The cycle frames with each joint's damping code (drive-local damping, protocol §3.4), as the
+    /// master sets them up (2^-8 N·m on every joint); `docs/armbus-local-damping.dbc`.
+    #[arg(long)]
+    pub local_damping: bool,
 }
 
 impl Args {
@@ -21,7 +25,12 @@ impl Args {
     /// # Errors
     /// A joint count the layout refuses.
     pub fn run(self) -> Result<ExitCode, Error> {
-        let layout = layout_for_kind(self.joints, BusKind::Fd { brs: true })?;
+        let kind = BusKind::Fd { brs: true };
+        let layout = if self.local_damping {
+            crate::rig::assemble::damped_layout_for_kind(self.joints, kind)?
+        } else {
+            layout_for_kind(self.joints, kind)?
+        };
         print!("{}", crate::reports::dbc::generate(&layout));
         Ok(ExitCode::SUCCESS)
     }

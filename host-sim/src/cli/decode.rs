@@ -22,6 +22,10 @@ pub struct Args {
     /// JSON lines with the DBC's message and signal names (for comparing with a DBC decoder).
     #[arg(long)]
     pub json: bool,
+    /// The cycle frames carry damping codes (drive-local damping, protocol §3.4; the torque scale
+    /// then 2^-8 N·m on every joint, as the master sets it).
+    #[arg(long)]
+    pub local_damping: bool,
 }
 
 impl Args {
@@ -30,7 +34,11 @@ impl Args {
     /// # Errors
     /// The file cannot be read, or the joint count has no layout.
     pub fn run(self) -> Result<ExitCode, Error> {
-        let layout = layout_for_kind(self.joints, self.bus.kind(true))?;
+        let layout = if self.local_damping {
+            crate::rig::assemble::damped_layout_for_kind(self.joints, self.bus.kind(true))?
+        } else {
+            layout_for_kind(self.joints, self.bus.kind(true))?
+        };
         let mut text = String::new();
         if self.file == "-" {
             std::io::stdin().read_to_string(&mut text).map_err(|e| Error::io("-", e))?;

@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use super::{print_json, scenario_arm};
 use crate::formats::scenario::Scenario;
-use crate::reports::inspect::{gains_report, gains_text};
+use crate::reports::inspect::{gains_report_with, gains_text, GainOverrides};
 use crate::Error;
 
 /// Gain check: is the sampled loop of a scenario's laws, gains and period stable?
@@ -19,6 +19,15 @@ pub struct Args {
     /// Command delay in periods (0: lockstep simulator, 1: bus runtime), instead of the scenario's.
     #[arg(long)]
     pub delay_periods: Option<u8>,
+    /// Drive-local damping on or off, instead of the scenario's `[drive] local_damping`.
+    #[arg(long, value_parser = ["on", "off"])]
+    pub local_damping: Option<String>,
+    /// Rate of the drives' local damping loops, Hz (1000..=100000), instead of the scenario's.
+    #[arg(long)]
+    pub local_loop_hz: Option<u32>,
+    /// Fraction of the law's velocity-gain diagonal handed to the drives (0..=1).
+    #[arg(long)]
+    pub damping_fraction: Option<f64>,
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
@@ -30,12 +39,27 @@ impl Args {
     /// # Errors
     /// The scenario or its arm.
     pub fn run(self) -> Result<ExitCode, Error> {
+        if let Some(hz) = self.local_loop_hz {
+            if !(1_000..=100_000).contains(&hz) {
+                return Err(Error::invalid("--local-loop-hz", format!("{hz} Hz: a drive takes 1000..=100000")));
+            }
+        }
+        if let Some(f) = self.damping_fraction {
+            if !(f.is_finite() && (0.0..=1.0).contains(&f)) {
+                return Err(Error::invalid("--damping-fraction", "must be a number in [0, 1]"));
+            }
+        }
+        let overrides = GainOverrides {
+            local_damping: self.local_damping.as_deref().map(|v| v == "on"),
+            local_loop_hz: self.local_loop_hz,
+            damping_fraction: self.damping_fraction,
+        };
         let s = Scenario::load(&self.scenario)?;
         let chain = scenario_arm(&s)?;
         let n = chain.len();
         let r = crate::with_joints!(
             n,
-            gains_report(&s, &chain, self.period_us, self.delay_periods),
+            gains_report_with(&s, &chain, self.period_us, self.delay_periods, &overrides),
             Err(Error::Joints(n))
         )?;
         if self.json {

@@ -113,6 +113,11 @@ pub fn describe(layout: &Layout, f: &LogFrame) -> String {
                 .map(|(k, r)| format!("J{}={:.4}", first + k + 1, node_torque(layout, first + k, *r)))
                 .collect();
             let _ = write!(s, "cycle[{index}] counter={} torque_nm {}", repr.counter, t.join(" "));
+            let d = frame_dampings(layout, usize::from(index), repr.dampings());
+            if !d.is_empty() {
+                let d: Vec<String> = d.iter().map(|(j, v)| format!("J{}={v}", j + 1)).collect();
+                let _ = write!(s, " damping_nm_s_rad {}", d.join(" "));
+            }
         }
         Message::State(n, st) => {
             let tq = st.torque_nm::<f64>(layout.measured_torque(n));
@@ -159,6 +164,18 @@ pub fn describe(layout: &Layout, f: &LogFrame) -> String {
     s
 }
 
+/// The damping codes of cycle frame `index`, decoded: `(joint index, N·m·s/rad)`.
+pub fn frame_dampings(layout: &Layout, index: usize, raw: &[u8]) -> Vec<(usize, f64)> {
+    layout
+        .frame_damping_joints(index)
+        .zip(raw)
+        .filter_map(|(j, r)| {
+            let f = NodeId::from_index(j).and_then(|n| layout.command_damping(n))?;
+            Some((j, f.decode::<f64>(i32::from(*r))))
+        })
+        .collect()
+}
+
 /// The torque commands a cycle frame carries: `(joint index, N·m)`; empty for any other frame.
 pub fn cycle_torques(layout: &Layout, f: &armbus_protocol::RawFrame) -> Vec<(usize, f64)> {
     let Ok(Message::Cycle { index, repr }) = Message::from_fd_frame(layout, f) else { return Vec::new() };
@@ -201,6 +218,9 @@ pub fn signals(layout: &Layout, f: &LogFrame) -> Option<(String, Vec<(String, f6
             let mut sig = vec![v("Crc", crc), v("Counter", f64::from(repr.counter))];
             for (k, r) in repr.torques().iter().enumerate() {
                 sig.push(v(&format!("TorqueCmd_J{}", first + k + 1), node_torque(layout, first + k, *r)));
+            }
+            for (j, d) in frame_dampings(layout, usize::from(index), repr.dampings()) {
+                sig.push(v(&format!("DampingCmd_J{}", j + 1), d));
             }
             (name, sig)
         }

@@ -9,9 +9,10 @@ use std::fmt::Write as _;
 
 use armbus_firmware::dynamics::{crba, TaskInertia};
 use armbus_firmware::kinematics::{forward_kinematics, jacobian, jdot_qd, Data};
-use armbus_firmware::law::Gains;
+use armbus_firmware::law::{Controller, Gains};
 use armbus_firmware::linalg::Cholesky;
 use armbus_firmware::stability::{check_gains_delayed, GainReport, Space, Verdict};
+use armbus_protocol::BusKind;
 use nalgebra::{SMatrix, SVector, Vector3};
 use serde_json::{json, Value};
 
@@ -134,6 +135,81 @@ pub fn gains_report<const N: usize>(
     period_us: Option<u32>,
     delay_periods: Option<u8>,
 ) -> Result<Value, Error> {
+    gains_report_with::<N>(scenario, chain, period_us, delay_periods, &GainOverrides::default())
+}
+
+/// What `armbus gains` may set instead of the scenario's `[drive]`.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct GainOverrides {
+    /// `--local-damping on|off`.
+    pub local_damping: Option<bool>,
+    /// `--local-loop-hz`.
+    pub local_loop_hz: Option<u32>,
+    /// `--damping-fraction`.
+    pub damping_fraction: Option<f64>,
+}
+
+/// The drives' loops of a scenario for the exact model, with `o` over its `[drive]`.
+pub fn drive_loop(scenario: &Scenario, o: &GainOverrides) -> crate::reports::discrete::DriveLoop {
+    let d = &scenario.drive;
+    crate::reports::discrete::DriveLoop {
+        local_damping: o.local_damping.unwrap_or(d.local_damping),
+        local_loop_hz: f64::from(o.local_loop_hz.unwrap_or(if d.local_loop_hz > 0 { d.local_loop_hz } else { 20_000 })),
+        damping_fraction: o.damping_fraction.unwrap_or(d.damping_fraction),
+        damping_max: d.damping_max_nm_s_rad.unwrap_or(1000.0),
+        encoder_counts_per_rev: d.encoder_counts_per_rev,
+        velocity_filter_hz: d.velocity_filter_hz,
+        torque_lag_s: d.torque_lag_s,
+    }
+}
+
+/// The exact model's largest spectral radius over `configs`.
+fn exact_radius<const N: usize>(
+    controller: &Controller<f64, N>,
+    configs: &[SVector<f64, N>],
+    period_s: f64,
+    delayed: bool,
+    drive: &crate::reports::discrete::DriveLoop,
+    layout: Option<&armbus_protocol::Layout>,
+) -> Result<f64, Error> {
+    let mut worst = 0.0f64;
+    for q in configs {
+        let r = crate::reports::discrete::check_at(controller, q, period_s, delayed, drive, layout)
+            .map_err(|e| ScenarioError { field: "start".into(), reason: format!("gain check impossible: {e}") })?;
+        worst = worst.max(r.spectral_radius);
+    }
+    Ok(worst)
+}
+
+/// The largest `x` in `(lo, hi]` with `stable(x)`, by bisection (assuming stability below the edge
+/// found); `lo` if none, `hi` if `hi` is stable.
+fn bisect(lo: f64, hi: f64, mut stable: impl FnMut(f64) -> bool) -> f64 {
+    if stable(hi) {
+        return hi;
+    }
+    let (mut a, mut b) = (lo, hi);
+    for _ in 0..24 {
+        let m = 0.5 * (a + b);
+        if stable(m) {
+            a = m;
+        } else {
+            b = m;
+        }
+    }
+    a
+}
+
+/// `armbus gains` with the drives' loops of `o` over the scenario's.
+///
+/// # Errors
+/// As [`gains_report`].
+pub fn gains_report_with<const N: usize>(
+    scenario: &Scenario,
+    chain: &Chain,
+    period_us: Option<u32>,
+    delay_periods: Option<u8>,
+    o: &GainOverrides,
+) -> Result<Value, Error> {
     let gravity = scenario.gravity_m_s2();
     let model = chain.model::<N>(gravity).map_err(|e| ScenarioError { field: "arm".into(), reason: e.to_string() })?;
     let gains: Gains<f64, N> = scenario.gains::<N>()?;
@@ -163,17 +239,72 @@ pub fn gains_report<const N: usize>(
         let r: GainReport<f64> = check_gains_delayed(&model, &l, &gains, period_s, delay == 1, configs.iter())
             .map_err(|e| ScenarioError { field: "start".into(), reason: format!("gain check impossible: {e:?}") })?;
         let space = |s: Space| if s == Space::Task { "task" } else { "null" };
-        let suggested = 0.9 * r.max_gain_scale;
+        // The exact discrete-time model of the loop as it runs: its verdict. With the drives' loops
+        // on, the largest period, gain scale and damping fraction come from it by bisection; off,
+        // the modal bounds stand (they are exact there for 7 joints and isotropic gains).
+        let drive = drive_loop(scenario, o);
+        let controller = Controller::new(model, l, gains);
+        let layout = if drive.local_damping {
+            let kind = if scenario.bus.kind == "classic" { BusKind::Classic } else { BusKind::Fd { brs: true } };
+            armbus_protocol::Layout::uniform(kind, N, crate::rig::assemble::LOCAL_DAMPING_TORQUE_LSB_EXP)
+                .and_then(|l| l.with_local_damping(&[armbus_protocol::layout::DEFAULT_DAMPING_LSB_EXP; N]))
+                .ok()
+        } else {
+            None
+        };
+        let delayed = delay == 1;
+        let rho = exact_radius(&controller, &configs, period_s, delayed, &drive, layout.as_ref())?;
+        let stable = rho < 1.0;
+        let radius_with = |c: &Controller<f64, N>, t: f64, d: &crate::reports::discrete::DriveLoop| {
+            exact_radius(c, &configs, t, delayed, d, layout.as_ref()).map(|r| r < 1.0).unwrap_or(false)
+        };
+        let (max_gain_scale, max_period_s, max_fraction) = if drive.local_damping {
+            let scaled = |k: f64| {
+                let mut c = controller;
+                c.gains.stiffness *= k;
+                c.gains.damping *= k;
+                c.gains.joint_stiffness *= k;
+                c.gains.joint_damping *= k;
+                c
+            };
+            let scale = bisect(0.0, 4.0, |k| radius_with(&scaled(k), period_s, &drive));
+            let tick = 1.0 / drive.local_loop_hz;
+            let period = bisect(tick, 0.1, |t| radius_with(&controller, (t / tick).round().max(1.0) * tick, &drive));
+            // Stable fractions form a band (too little leaves the bus loop too fast, too much the
+            // drives' loops): the largest, from above in steps of 0.02, then refined.
+            let at = |f: f64| {
+                let mut d = drive;
+                d.damping_fraction = f;
+                radius_with(&controller, period_s, &d)
+            };
+            let fraction = (0..=50).map(|i| 1.0 - 0.02 * f64::from(i)).find(|f| at(*f)).map(|f| {
+                if f >= 1.0 {
+                    1.0
+                } else {
+                    bisect(f, f + 0.02, at)
+                }
+            });
+            (scale, period, fraction)
+        } else {
+            (r.max_gain_scale, r.max_period_s, None)
+        };
+        let suggested = 0.9 * max_gain_scale;
         laws.push(json!({
             "law": name,
-            "stable": r.verdict == Verdict::Stable,
-            "spectral_radius": r.spectral_radius,
+            "stable": stable,
+            "spectral_radius": rho,
+            "modal_spectral_radius": r.spectral_radius,
+            "modal_stable": r.verdict == Verdict::Stable,
+            "local_damping": drive.local_damping,
+            "local_loop_hz": drive.local_loop_hz,
+            "damping_fraction": drive.damping_fraction,
+            "max_damping_fraction": max_fraction,
             "worst_mode": {"space": space(r.worst.space), "damping_rate_per_s": r.worst.damping_rate,
                 "stiffness_rate_per_s2": r.worst.stiffness_rate, "configuration": r.worst.configuration},
             "fastest_mode": {"space": space(r.fastest.space), "damping_rate_per_s": r.fastest.damping_rate,
                 "stiffness_rate_per_s2": r.fastest.stiffness_rate, "configuration": r.fastest.configuration},
-            "max_gain_scale": r.max_gain_scale,
-            "max_period_s": r.max_period_s,
+            "max_gain_scale": max_gain_scale,
+            "max_period_s": max_period_s,
             "stiffness_ok": r.stiffness_ok,
             "neutral_modes": r.neutral_modes,
             "suggested_scale": suggested,
@@ -207,7 +338,18 @@ pub fn gains_text(r: &Value) -> String {
         let stable = l["stable"].as_bool().unwrap_or(false);
         let f = |k: &str| l[k].as_f64().unwrap_or(f64::NAN);
         let _ = writeln!(out, "\n  law {}:", l["law"].as_str().unwrap_or("?"));
-        let _ = writeln!(out, "    spectral radius      {:.6}", f("spectral_radius"));
+        let _ = writeln!(out, "    spectral radius      {:.6} (exact discrete-time model)", f("spectral_radius"));
+        if l["local_damping"].as_bool() == Some(true) {
+            let _ = writeln!(
+                out,
+                "    drive-local damping  on, {:.0} Hz, fraction {:.3} (stable up to {:.3})",
+                f("local_loop_hz"),
+                f("damping_fraction"),
+                l["max_damping_fraction"].as_f64().unwrap_or(f64::NAN)
+            );
+        } else {
+            let _ = writeln!(out, "    modal bound          {:.6}", f("modal_spectral_radius"));
+        }
         let _ = writeln!(
             out,
             "    fastest mode         {} space, damping rate {:.1} 1/s (needs T < {:.1} µs)",

@@ -6,4 +6,5 @@
 
 pub mod budget;
 pub mod dbc;
+pub mod discrete;
 pub mod inspect;

@@ -67,6 +67,16 @@ pub fn arm(urdf_path: Option<&std::path::Path>, tip: Option<&str>, fix: &[String
 /// The torque LSB exponent of every joint with drive-local damping: `2^-8` N·m, ±128 N·m.
 pub const LOCAL_DAMPING_TORQUE_LSB_EXP: i8 = -8;
 
+/// The layout of a bus kind for N joints with drive-local damping, as the master sets it up
+/// ([`LOCAL_DAMPING_TORQUE_LSB_EXP`], the default damping scale).
+///
+/// # Errors
+/// A joint count the damped layout does not hold.
+pub fn damped_layout_for_kind(n: usize, kind: BusKind) -> Result<Layout, Error> {
+    let exps = [armbus_protocol::layout::DEFAULT_DAMPING_LSB_EXP; armbus_protocol::id::MAX_NODES];
+    Ok(Layout::uniform(kind, n, LOCAL_DAMPING_TORQUE_LSB_EXP)?.with_local_damping(exps.get(..n).unwrap_or(&[]))?)
+}
+
 /// The layout of a bus kind for N joints.
 pub fn layout_for_kind(n: usize, kind: BusKind) -> Result<Layout, Error> {
     if n == 7 {
@@ -130,8 +140,7 @@ pub fn setup_on<const N: usize>(
     let layout = if scenario.drive.local_damping {
         // τ_ff = τ + d q̇ grows with the speed (d ≈ 100 N·m·s/rad moves it by 100 N·m per rad/s):
         // every joint gets the shoulder's ±128 N·m (docs/control.md).
-        Layout::uniform(kind, N, LOCAL_DAMPING_TORQUE_LSB_EXP)?
-            .with_local_damping(&[armbus_protocol::layout::DEFAULT_DAMPING_LSB_EXP; N])?
+        damped_layout_for_kind(N, kind)?
     } else {
         layout_for_kind(N, kind)?
     };

@@ -250,6 +250,14 @@ pub fn layouts() -> Vec<Layout> {
             }
         }
     }
+    // With drive-local damping (§3.4): the default arm, and the largest layouts of each kind.
+    for (kind, n) in
+        [(BusKind::Fd { brs: true }, 7), (BusKind::Classic, 7), (BusKind::Fd { brs: true }, 20), (BusKind::Classic, 26)]
+    {
+        if let Ok(l) = Layout::uniform(kind, n, -8).and_then(|l| l.with_local_damping(&[-1; 31][..n])) {
+            v.push(l);
+        }
+    }
     v
 }
 
@@ -286,7 +294,9 @@ pub fn run_all(seed: u64, decoder_frames: u64, system_frames: u64, loader_inputs
         done += n;
     }
     rep.decoder_frames = done;
-    system(&mut rep, &mut rng, system_frames);
+    // Half into the native bus at 1 kHz, half into the same bus with drive-local damping (§3.4).
+    system(&mut rep, &mut rng, "bus-fd-1khz", system_frames / 2);
+    system(&mut rep, &mut rng, "paper-sim2-fd-1khz", system_frames - system_frames / 2);
     let hook = std::panic::take_hook();
     std::panic::set_hook(Box::new(|_| {}));
     loaders(&mut rep, &mut rng, loader_inputs);
@@ -294,8 +304,8 @@ pub fn run_all(seed: u64, decoder_frames: u64, system_frames: u64, loader_inputs
     rep
 }
 
-fn system(rep: &mut FuzzReport, rng: &mut SplitMix64, frames: u64) {
-    let Ok(mut s) = crate::formats::scenario::Scenario::load("bus-fd-1khz") else { return };
+fn system(rep: &mut FuzzReport, rng: &mut SplitMix64, scenario: &str, frames: u64) {
+    let Ok(mut s) = crate::formats::scenario::Scenario::load(scenario) else { return };
     s.duration_s = 1e9;
     let chain = crate::rig::assemble::builtin_chain();
     let Ok(st) = crate::rig::assemble::setup::<7>(&s, &chain, "gauss") else { return };
@@ -311,6 +321,7 @@ fn system(rep: &mut FuzzReport, rng: &mut SplitMix64, frames: u64) {
     let per_period = 20u64;
     let mut stopped_for = 0u64;
     let mut sent = 0u64;
+    let before = rep.system_frames;
     while sent < frames {
         let r = catch_unwind(AssertUnwindSafe(|| {
             for _ in 0..per_period {
@@ -357,7 +368,7 @@ fn system(rep: &mut FuzzReport, rng: &mut SplitMix64, frames: u64) {
             }
         }
     }
-    rep.system_frames = sent;
+    rep.system_frames = before + sent;
 }
 
 #[cfg(test)]

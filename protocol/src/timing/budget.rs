@@ -46,6 +46,8 @@ pub struct BudgetConfig {
     pub master_jitter_us: u32,
     /// Heartbeat period, ms.
     pub heartbeat_ms: u32,
+    /// The cycle frames carry damping codes (drive-local damping, `docs/protocol.md` §3.4).
+    pub local_damping: bool,
 }
 
 impl BudgetConfig {
@@ -60,6 +62,7 @@ impl BudgetConfig {
             compute_us: 100,
             drive_latency_us: 50,
             master_jitter_us: 10,
+            local_damping: false,
             heartbeat_ms: 100,
         }
     }
@@ -229,7 +232,11 @@ pub fn budget(config: &BudgetConfig) -> Result<Budget, Error> {
     if config.heartbeat_ms == 0 {
         return Err(Error::OutOfRange { field: "heartbeat_ms" });
     }
-    let layout = Layout::uniform(config.kind, config.joints, -8)?;
+    let mut layout = Layout::uniform(config.kind, config.joints, -8)?;
+    if config.local_damping {
+        let exps = [crate::layout::DEFAULT_DAMPING_LSB_EXP; crate::id::MAX_NODES];
+        layout = layout.with_local_damping(exps.get(..config.joints).ok_or(Error::BadLayout)?)?;
+    }
     let period_ns = 1_000_000_000u64 / u64::from(config.rate_hz);
     let tau = config.rates.nominal_bit_ns();
     let cyc_fmt = match config.kind {

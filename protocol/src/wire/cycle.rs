@@ -243,7 +243,7 @@ impl CycleRepr {
         if let Some(b) = bytes.get(first_pad..).unwrap_or(&[]).iter().find(|b| **b != 0) {
             return Err(Error::BadField { id, field: "padding", value: u32::from(*b) });
         }
-        if used_bits % 8 != 0 {
+        if !used_bits.is_multiple_of(8) {
             let last = bytes.get(used_bits / 8).copied().unwrap_or(0);
             let spare = last >> (used_bits % 8);
             if spare != 0 {
