@@ -130,3 +130,21 @@ fn real_time_pair_runs_at_the_bus_rate_and_reports_cycle_statistics() {
     );
     let _ = std::fs::remove_dir_all(&base);
 }
+
+#[test]
+fn drive_local_damping_in_lockstep_is_byte_identical_to_the_in_process_run() {
+    // paper-sim2-fd-1khz (issue 17): the paper's gains on CAN FD at 1 kHz with the drives' 20 kHz
+    // loops; the timed bus's frame times move no computation of the lockstep, so the trajectory
+    // is the one-process run's, byte for byte.
+    let base = std::env::temp_dir().join(format!("armbus-two-damped-{}", std::process::id()));
+    let mut s = Scenario::load("paper-sim2-fd-1khz").unwrap();
+    s.duration_s = 1.0;
+    let (_, ctl) = two_programs(&s, "gauss", &base.join("two"), true);
+    assert_eq!(ctl["runtime"]["phase"], "Operational", "{ctl}");
+    armbus_sim::runs::demo::run::<7>(&s, &builtin_chain(), "gauss", &base.join("one"), false).unwrap();
+    let a = std::fs::read(base.join("two/paper-sim2-fd-1khz/gauss/trajectory.csv")).unwrap();
+    let b = std::fs::read(base.join("one/paper-sim2-fd-1khz/gauss/trajectory.csv")).unwrap();
+    assert!(a.len() > 10_000);
+    assert!(a == b, "trajectory.csv differs between two programs and one");
+    let _ = std::fs::remove_dir_all(&base);
+}

@@ -21,6 +21,8 @@ case ${1:-} in
     # The whole paper-sim2 (5 s at 10 kHz), once per interface.
     pair vcanfd0 --fd paper-sim2 gauss "$O/two-fd"
     pair vcan0 "" paper-sim2 min-accel "$O/two-classic"
+    # Drive-local damping (issue 17): the paper's gains at 1 kHz on CAN FD, 5 s.
+    pair vcanfd0 --fd paper-sim2-fd-1khz gauss "$O/two-fd-damped"
     # Captures of both bus kinds with can-utils' candump, 1 s of each bus-rate scenario.
     for k in classic fd; do
       if [ $k = classic ]; then iface=vcan0; fd=""; sc=bus-classic-500hz; else iface=vcanfd0; fd=--fd; sc=bus-fd-1khz; fi

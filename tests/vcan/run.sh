@@ -3,7 +3,8 @@
 # none): `armbus sim` and `armbus control` as two processes.
 #
 #  1. paper-sim2 in lockstep, 5 s at 10 kHz, Gauss on CAN FD (vcanfd0, MTU 72) and min-accel on
-#     classic CAN (vcan0, MTU 16): trajectory.csv byte-identical to the in-process `armbus demo`;
+#     classic CAN (vcan0, MTU 16), and paper-sim2-fd-1khz (drive-local damping) on vcanfd0:
+#     trajectory.csv byte-identical to the in-process `armbus demo`;
 #  2. candump -L captures of bus-classic-500hz and bus-fd-1khz (1 s each): `armbus decode` reads
 #     them with no malformed frame, and Python cantools decodes them with docs/armbus.dbc to the
 #     same value as armbus, signal by signal (tests/vcan/dbc_check.py);
@@ -40,6 +41,7 @@ RT_SECONDS=${RT_SECONDS:-60} bash tools/vcan.sh run -t 600 -o "$OUT/realtime" --
 rp=$!
 # Meanwhile, the in-process reference runs.
 "$ARMBUS_BIN" demo --scenario paper-sim2 --out "$OUT/one" > "$OUT/one.txt"
+"$ARMBUS_BIN" demo --scenario paper-sim2-fd-1khz --out "$OUT/one" >> "$OUT/one.txt"
 lrc=0; wait $lp || lrc=$?
 rrc=0; wait $rp || rrc=$?
 cat "$OUT/lockstep.txt"
@@ -47,11 +49,11 @@ echo "vcan: VMs done in $(( $(date +%s) - t0 )) s (lockstep rc=$lrc, realtime rc
 [ $lrc = 0 ] || { echo "FAIL: lockstep part"; exit 1; }
 
 fail=0
-for pair in "gauss two-fd" "min-accel two-classic"; do
+for pair in "gauss two-fd paper-sim2" "min-accel two-classic paper-sim2" "gauss two-fd-damped paper-sim2-fd-1khz"; do
   set -- $pair
-  a="$OUT/lockstep/$2/paper-sim2/$1/trajectory.csv"; b="$OUT/one/paper-sim2/$1/trajectory.csv"
-  if cmp -s "$a" "$b"; then echo "PASS: paper-sim2/$1 over $2: trajectory.csv byte-identical to the in-process run ($(wc -l < "$a") lines)"
-  else echo "FAIL: paper-sim2/$1 over $2: trajectory.csv differs"; cmp "$a" "$b" || true; fail=1; fi
+  a="$OUT/lockstep/$2/$3/$1/trajectory.csv"; b="$OUT/one/$3/$1/trajectory.csv"
+  if cmp -s "$a" "$b"; then echo "PASS: $3/$1 over $2: trajectory.csv byte-identical to the in-process run ($(wc -l < "$a") lines)"
+  else echo "FAIL: $3/$1 over $2: trajectory.csv differs"; cmp "$a" "$b" || true; fail=1; fi
 done
 
 for k in classic fd; do
@@ -81,11 +83,11 @@ if "$VENV/bin/python" tests/vcan/dbc_check.py docs/armbus.dbc "$OUT/lockstep/cap
 else echo "PASS: dbc_check rejects a changed signal"; fi
 
 # Conformance on vcan0: the simulated drive passes every rule, the broken one fails exactly its own.
-if grep -q "^7 rules, 7 passed, 0 failed" "$OUT/lockstep/conformance-none.txt" \
-   && grep -q "^7 rules, 7 passed, 0 failed" "$OUT/lockstep/conformance-slow.txt" \
+if grep -q "^8 rules, 8 passed, 0 failed" "$OUT/lockstep/conformance-none.txt" \
+   && grep -q "^8 rules, 8 passed, 0 failed" "$OUT/lockstep/conformance-slow.txt" \
    && grep -q "^FAIL malformed-rejected" "$OUT/lockstep/conformance-accepts-bad-crc.txt" \
    && [ "$(grep -c '^FAIL' "$OUT/lockstep/conformance-accepts-bad-crc.txt")" = 1 ]; then
-  echo "PASS: drive conformance on vcan0 (simulated drive 7/7, slow drive 7/7; accepts-bad-crc fails only malformed-rejected)"
+  echo "PASS: drive conformance on vcan0 (simulated drive 8/8, slow drive 8/8; accepts-bad-crc fails only malformed-rejected)"
 else echo "FAIL: drive conformance on vcan0"; cat "$OUT/lockstep/conformance-"*.txt; fail=1; fi
 
 R=$OUT/realtime

@@ -15,7 +15,8 @@ use std::time::{Duration, Instant};
 
 use armbus_firmware::runtime::RuntimeConfig;
 use armbus_protocol::node::{FaultCode, NodeCommand, NodeState};
-use armbus_protocol::params::ParamStatus;
+use armbus_protocol::params::{ParamId, ParamStatus};
+use armbus_protocol::wire::param::ParamOp;
 use armbus_protocol::wire::acyclic::HeartbeatRepr;
 use armbus_protocol::wire::cycle::CycleRepr;
 use armbus_protocol::wire::state::StateRepr;
@@ -45,6 +46,8 @@ pub enum Quirk {
     AcceptsRefusedWrites,
     /// Ignores the emergency stop.
     IgnoresEstop,
+    /// Takes any damping: answers a `damping_max` write as done but keeps no limit (§3.4).
+    IgnoresDampingMax,
     /// Conforming but slow: every answer comes 6 ms late, a parameter answer 9 ms (§5.4 allows
     /// 10 ms), as a drive behind a slow gateway would; it passes with `--deadline-us` ≥ 6000.
     Slow,
@@ -52,7 +55,7 @@ pub enum Quirk {
 
 impl Quirk {
     /// Every broken behaviour.
-    pub const BROKEN: [Quirk; 7] = [
+    pub const BROKEN: [Quirk; 8] = [
         Quirk::NoBootHeartbeat,
         Quirk::EnablesFromSafeState,
         Quirk::SkipsReplies,
@@ -60,6 +63,7 @@ impl Quirk {
         Quirk::AcceptsBadCrc,
         Quirk::AcceptsRefusedWrites,
         Quirk::IgnoresEstop,
+        Quirk::IgnoresDampingMax,
     ];
 
     /// The check this quirk must fail.
@@ -73,6 +77,7 @@ impl Quirk {
             Quirk::AcceptsBadCrc => "malformed-rejected",
             Quirk::AcceptsRefusedWrites => "parameters",
             Quirk::IgnoresEstop => "emergency-stop",
+            Quirk::IgnoresDampingMax => "local-damping",
         }
     }
 }
@@ -88,6 +93,8 @@ pub struct QuirkDrive {
     syncs: u64,
     last_cycle: Option<RawFrame>,
     last_fed_us: u64,
+    /// [`Quirk::IgnoresDampingMax`]: the `damping_max` it claims to have (the bits written).
+    claimed_damping_max: Option<u32>,
 }
 
 /// How late the [`Quirk::Slow`] drive answers: state replies and heartbeats, µs.
@@ -105,6 +112,7 @@ impl QuirkDrive {
             syncs: 0,
             last_cycle: None,
             last_fed_us: now_us,
+            claimed_damping_max: None,
         }
     }
 
@@ -169,6 +177,18 @@ impl QuirkDrive {
             self.last_cycle = Some(f);
             self.last_fed_us = now_us;
         }
+        if self.quirk == Quirk::IgnoresDampingMax {
+            if let Ok(Message::ParamRequest(n, mut r)) = Message::from_fd_frame(&lay, &f) {
+                if n == node && r.op == ParamOp::Write && r.index == ParamId::DampingMax as u8 {
+                    // Claims the value, keeps none.
+                    self.claimed_damping_max = Some(r.value);
+                    r.value = armbus_protocol::params::ParamValue::F32(1.0e4).to_bits();
+                    if let Ok(g) = Message::ParamRequest(n, r).to_raw(&lay) {
+                        f = g;
+                    }
+                }
+            }
+        }
         let mut sent = Vec::new();
         if pass {
             self.drive.receive(now_us, &f, &mut sent);
@@ -199,6 +219,12 @@ impl QuirkDrive {
             let f = match (self.quirk, m) {
                 (Quirk::AcceptsRefusedWrites, Ok(Message::ParamResponse(n, mut r))) if r.status != ParamStatus::Ok => {
                     r.status = ParamStatus::Ok;
+                    Message::ParamResponse(n, r).to_raw(&lay).unwrap_or(f)
+                }
+                (Quirk::IgnoresDampingMax, Ok(Message::ParamResponse(n, mut r)))
+                    if r.index == ParamId::DampingMax as u8 && self.claimed_damping_max.is_some() =>
+                {
+                    r.value = self.claimed_damping_max.unwrap_or(r.value);
                     Message::ParamResponse(n, r).to_raw(&lay).unwrap_or(f)
                 }
                 _ => f,

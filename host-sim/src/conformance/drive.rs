@@ -40,6 +40,11 @@ pub const CHECK_TORQUE_NM: f32 = 0.25;
 /// [`CHECK_TORQUE_NM`] as the raw command at [`CHECK_TORQUE_LSB_EXP`] (exact: a power of two).
 const CHECK_TORQUE_RAW: i16 = (CHECK_TORQUE_NM * (1u32 << -CHECK_TORQUE_LSB_EXP) as f32) as i16;
 
+/// The damping scale the checker writes (`damping_lsb_exp`): 8 N·m·s/rad a code on classic frames.
+const CHECK_DAMPING_LSB_EXP: i32 = -1;
+/// The `damping_max` the checker writes, N·m·s/rad: code 1 is within it, code 2 above.
+const CHECK_DAMPING_MAX: f32 = 8.0;
+
 /// What the drive checker will send, said before it starts (`armbus conformance --role drive`
 /// prints it): for whoever points it at a real drive.
 pub fn plan(node: NodeId) -> String {
@@ -51,7 +56,10 @@ pub fn plan(node: NodeId) -> String {
          - enables the drive (operational) and sends cycle frames with zero torque, and five malformed \
          frames that a conforming drive rejects, each carrying {CHECK_TORQUE_NM} N·m (raw {CHECK_TORQUE_RAW}), \
          half the limit it set: a drive that applies one turns its joint with at most {CHECK_TORQUE_NM} N·m;\n\
-         - stops cycling to let the watchdog fire, sends go_safe, an emergency stop and reset_fault; \
+         - stops cycling to let the watchdog fire, sends go_safe, an emergency stop and reset_fault;\n\
+         - switches drive-local damping on (damping_max {CHECK_DAMPING_MAX} N·m·s/rad), sends cycle frames with \
+         zero torque and a damping of 8 N·m·s/rad (passive: it only resists motion, inside the torque limit), one \
+         with 16 N·m·s/rad that a conforming drive refuses, and switches it off again; \
          it ends with the drive in pre-operational.\n",
         n = node.get()
     )
@@ -69,6 +77,8 @@ struct Tester<'a, T: Transport> {
     last_cycle_sent: Duration,
     /// Keep the drive's watchdog fed while waiting for something else (in operational).
     feed: bool,
+    /// This drive's damping code in the cycle frames, when the layout has them (§3.4).
+    damping_code: u8,
 }
 
 impl<T: Transport> Tester<'_, T> {
@@ -148,13 +158,19 @@ impl<T: Transport> Tester<'_, T> {
     fn send_cycle(&mut self, torque_raw: i16) -> Result<(), Error> {
         self.counter = self.counter.wrapping_add(1);
         let (k_drive, slot) = self.layout.cycle_slot(self.node);
+        let own = self.node.index();
         for k in 0..self.layout.cycle_frames() {
             let mut t = [0i16; 3];
             if k == k_drive {
                 t[slot] = torque_raw;
             }
             let n = self.layout.torques_in_frame(k);
-            let repr = CycleRepr::new(self.counter, &t[..n])?;
+            let mut repr = CycleRepr::new(self.counter, &t[..n])?;
+            let joints = self.layout.frame_damping_joints(k);
+            if !joints.is_empty() {
+                let codes: Vec<u8> = joints.map(|j| if j == own { self.damping_code } else { 0 }).collect();
+                repr = repr.with_damping(&codes, self.layout.damping_bits())?;
+            }
             self.send(&Message::Cycle { index: k as u8, repr })?;
         }
         self.last_cycle_sent = self.bus.now();
@@ -203,6 +219,7 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
         deadline,
         last_cycle_sent: Duration::ZERO,
         feed: false,
+        damping_code: 0,
     };
     let mut out = Vec::new();
     // How long a cycle waits for its reply (the deadline, or a millisecond if shorter).
@@ -408,5 +425,59 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
         format!("state after the stop: {st:?}"),
     );
     t.command(NodeCommand::ResetFault)?;
+    let _ = t.observe()?;
+    // Pre-operational whatever the stop did (a drive that ignored it is still operational).
+    t.command(NodeCommand::Disable)?;
+    let _ = t.observe()?;
+
+    // Drive-local damping (§3.4), in pre-operational: switched on with a small damping_max, then
+    // in operational a code within it is taken and one above it refused (counted, the drive stays
+    // operational); switched off again. The checker cannot see the damping applied (a joint at
+    // rest turns no torque out of it); it sees that the frames with codes are taken and the limit
+    // is kept.
+    let on = ParamValue::U32(1).to_bits();
+    let wd_on = t.param(ParamOp::Write, ParamId::LocalDamping, on)?;
+    let we = t.param(ParamOp::Write, ParamId::DampingLsbExp, ParamValue::I32(CHECK_DAMPING_LSB_EXP).to_bits())?;
+    let max_bits = ParamValue::F32(CHECK_DAMPING_MAX).to_bits();
+    let wm = t.param(ParamOp::Write, ParamId::DampingMax, max_bits)?;
+    let rm = t.param(ParamOp::Read, ParamId::DampingMax, 0)?;
+    let configured = [wd_on, we, wm].iter().all(|x| x.is_some_and(|x| x.0 == ParamStatus::Ok))
+        && rm.is_some_and(|x| x.0 == ParamStatus::Ok && x.1 == max_bits);
+    let mut detail = format!("local_damping {wd_on:?}, damping_lsb_exp {we:?}, damping_max {wm:?} → {rm:?}");
+    let mut pass = false;
+    if configured {
+        let exps = [CHECK_DAMPING_LSB_EXP as i8; 7];
+        t.layout = Layout::r2(BusKind::Classic).with_local_damping(&exps)?;
+        // Code 1 (8 N·m·s/rad on classic, within damping_max); then one cycle with code 2 (16).
+        t.damping_code = 1;
+        t.command(NodeCommand::Enable)?;
+        let first = t.observe()?.map(|x| x.0);
+        t.feed = true;
+        let m0 = t.param(ParamOp::Read, ParamId::MalformedCount, 0)?.map(|x| x.1);
+        let within = t.observe()?.map(|x| x.0);
+        let m1 = t.param(ParamOp::Read, ParamId::MalformedCount, 0)?.map(|x| x.1);
+        t.damping_code = 2;
+        let _ = t.cycle(0, period)?;
+        t.damping_code = 1;
+        let after = t.observe()?.map(|x| x.0);
+        let m2 = t.param(ParamOp::Read, ParamId::MalformedCount, 0)?.map(|x| x.1);
+        t.feed = false;
+        let op = Some(NodeState::Operational);
+        pass = first == op && within == op && after == op && m1 == m0 && grew(m1, m2, 1);
+        detail = format!(
+            "{detail}; operational with code 1: {within:?} (malformed_count {m0:?} → {m1:?}); code 2 above damping_max: malformed_count → {m2:?}, then {after:?}"
+        );
+        t.command(NodeCommand::Disable)?;
+        let _ = t.observe()?;
+        t.damping_code = 0;
+    }
+    let off = t.param(ParamOp::Write, ParamId::LocalDamping, ParamValue::U32(0).to_bits())?;
+    push(
+        "local-damping",
+        "§3.4, §7",
+        "local_damping switched on with damping_max read back; cycle frames with damping codes taken in operational, a code above damping_max refused and counted (the drive stays operational); switched off again",
+        pass && off.is_some_and(|x| x.0 == ParamStatus::Ok),
+        format!("{detail}; local_damping off {off:?}"),
+    );
     Ok(out)
 }
