@@ -61,8 +61,9 @@ fi
 step "fuzz: 10^7 random frames into every decoder and 10^7 into a running master and drives (armbus fuzz)"
 cargo run -q -p armbus-sim -- fuzz --frames 10000000 --seed 20261213
 
-step "soak: 1 h of simulated time at bus rate under random disturbances (armbus soak)"
+step "soak: 1 h of simulated time at bus rate under random disturbances (armbus soak), and 1 h of the paper's gains with drive-local damping under impulses up to 40 N"
 cargo run -q -p armbus-sim -- soak --seconds 3600 --seed 20261213
+cargo run -q -p armbus-sim -- soak --seconds 3600 --seed 20261213 --scenario paper-sim2-fd-1khz --max-impulse-n 40
 
 step "real SocketCAN end to end (tools/vcan.sh: native vcan, else a VM): armbus sim + armbus control"
 bash tests/vcan/run.sh

@@ -58,11 +58,9 @@ fn main() {
     let mut step_with_diagonal = |i: usize| {
         let (q, qd) = xs[i & 63];
         let m = Measured::state(black_box(q), black_box(qd));
-        if let Ok(c) = ctl.step_in(&mut data, &mut terms, &m, &reference) {
-            sink += c.torque_nm[0];
-        }
-        if let Ok(d) = ctl.local_damping(&terms, 1.0) {
-            sink += d[0];
+        // As the master runs it: one factor of J W⁻¹ Jᵀ for the step and the diagonal.
+        if let Ok((c, Some(d))) = ctl.step_damped_in(&mut data, &mut terms, &m, &reference, Some(1.0)) {
+            sink += c.torque_nm[0] + d[0];
         }
     };
     for i in 0..200_000 {

@@ -16,9 +16,9 @@ use std::time::{Duration, Instant};
 use armbus_firmware::runtime::RuntimeConfig;
 use armbus_protocol::node::{FaultCode, NodeCommand, NodeState};
 use armbus_protocol::params::{ParamId, ParamStatus};
-use armbus_protocol::wire::param::ParamOp;
 use armbus_protocol::wire::acyclic::HeartbeatRepr;
 use armbus_protocol::wire::cycle::CycleRepr;
+use armbus_protocol::wire::param::ParamOp;
 use armbus_protocol::wire::state::StateRepr;
 use armbus_protocol::{BusKind, Layout, Message, NodeId, RawFrame, Target};
 

@@ -4,6 +4,8 @@
 //!
 //! The disturbance is a seeded sequence of force steps at the tool: every 0.2–2 s a new force of
 //! 0–20 N in a random direction (and, one time in four, a 0.05 s impulse of up to 20 N on top).
+//! `--scenario paper-sim2-fd-1khz --max-impulse-n 40` soaks the paper's own gains with drive-local
+//! damping (issue 17) under impulses of up to 40 N.
 
 use armbus_firmware::runtime::Phase;
 use nalgebra::{Vector3, Vector6};
@@ -53,6 +55,8 @@ struct Disturbance {
     force: Vector3<f64>,
     impulse: Option<(f64, Vector3<f64>)>,
     changes: u64,
+    max_force_n: f64,
+    max_impulse_n: f64,
 }
 
 impl Disturbance {
@@ -68,10 +72,10 @@ impl Disturbance {
 
     fn at(&mut self, t: f64) -> Vector6<f64> {
         while t >= self.next_s {
-            let mag = 20.0 * self.rng.uniform();
+            let mag = self.max_force_n * self.rng.uniform();
             self.force = self.direction() * mag;
             if self.rng.uniform() < 0.25 {
-                let d = self.direction() * 20.0 * self.rng.uniform();
+                let d = self.direction() * self.max_impulse_n * self.rng.uniform();
                 self.impulse = Some((self.next_s + 0.05, d));
             }
             self.next_s += 0.2 + 1.8 * self.rng.uniform();
@@ -94,12 +98,32 @@ impl Disturbance {
 /// # Errors
 /// Setup failures or the arm's dynamics failing (a divergence), as text.
 pub fn run(simulated_s: f64, seed: u64) -> Result<SoakReport, Error> {
+    run_on(simulated_s, seed, "bus-fd-1khz", 20.0, 20.0)
+}
+
+/// [`run`] on `scenario` (its arm, gains, bus and drives; its forces replaced by the
+/// disturbances), with force steps of up to `max_force_n` and impulses of up to `max_impulse_n`.
+///
+/// # Errors
+/// As [`run`]; a force outside (0, 1000] N.
+pub fn run_on(
+    simulated_s: f64,
+    seed: u64,
+    scenario: &str,
+    max_force_n: f64,
+    max_impulse_n: f64,
+) -> Result<SoakReport, Error> {
+    for (flag, f) in [("--max-force-n", max_force_n), ("--max-impulse-n", max_impulse_n)] {
+        if !(f.is_finite() && f > 0.0 && f <= 1000.0) {
+            return Err(Error::invalid(flag, format!("{f}: a force in (0, 1000] N")));
+        }
+    }
     let max_s = crate::formats::scenario::limits::MAX_DURATION_S;
     if !(simulated_s.is_finite() && simulated_s > 0.0 && simulated_s <= max_s) {
         return Err(Error::invalid("--seconds", format!("{simulated_s}: a number of seconds in (0, {max_s}]")));
     }
     let t_wall = std::time::Instant::now();
-    let mut s = crate::formats::scenario::Scenario::load("bus-fd-1khz")?;
+    let mut s = crate::formats::scenario::Scenario::load(scenario)?;
     s.forces.clear();
     s.duration_s = simulated_s;
     let chain = crate::rig::assemble::builtin_chain();
@@ -111,6 +135,8 @@ pub fn run(simulated_s: f64, seed: u64) -> Result<SoakReport, Error> {
         force: Vector3::zeros(),
         impulse: None,
         changes: 0,
+        max_force_n,
+        max_impulse_n,
     });
     let dist = std::sync::Arc::new(dist);
     let d2 = dist.clone();

@@ -224,7 +224,7 @@ impl SimDrive {
     /// first-order filter when the drive has one. The torque `τ_ff − d v̂` then holds until the
     /// next tick.
     pub fn local_tick(&mut self, now_us: u64, sense: JointSense, dt_s: f64) {
-        self.update_torque(now_us);
+        self.lag_now(now_us);
         self.sense = sense;
         let o = self.train.options;
         let raw = if o.encoder_counts_per_rev > 0 && dt_s > 0.0 {
@@ -402,6 +402,14 @@ impl SimDrive {
     }
 
     fn update_torque(&mut self, now_us: u64) {
+        if self.local.on && self.local.ticks > 0 {
+            // The local loop's ticks move the torque (held between them, §3.4).
+            return;
+        }
+        self.lag_now(now_us);
+    }
+
+    fn lag_now(&mut self, now_us: u64) {
         let target = self.target_torque();
         self.train.lag_to(now_us, target);
     }
@@ -615,7 +623,8 @@ impl SimDrive {
         {
             let torque_fixed = layout.measured_torque(self.node);
             let (q, mut qd) = self.train.measure(self.sense);
-            if self.local.on && self.local.ticks > 0 && self.train.options.encoder_counts_per_rev > 0 {
+            let o = &self.train.options;
+            if self.local.on && self.local.ticks > 0 && (o.encoder_counts_per_rev > 0 || o.velocity_filter_hz > 0.0) {
                 // A drive that estimates its speed reports its estimate (what its loop damps).
                 qd = self.local.v_est + (qd - self.sense.qd_rad_s);
             }
