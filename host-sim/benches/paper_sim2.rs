@@ -21,20 +21,15 @@ fn run(s: &Scenario, law: &str) -> u64 {
 }
 
 fn bench(c: &mut Criterion) {
-    let s = Scenario::load("paper-sim2").unwrap();
-    let mut g = c.benchmark_group("paper-sim2");
-    g.sample_size(10);
-    for law in ["gauss", "min-accel"] {
-        g.bench_function(law, |b| b.iter(|| run(&s, law)));
+    for name in ["paper-sim2", "paper-sim2-fd-1khz"] {
+        let s = Scenario::load(name).unwrap();
+        let mut g = c.benchmark_group(name);
+        g.sample_size(10);
+        for law in ["gauss", "min-accel"] {
+            g.bench_function(law, |b| b.iter(|| run(&s, law)));
+        }
+        g.finish();
     }
-    g.finish();
-    let s = Scenario::load("paper-sim2-fd-1khz").unwrap();
-    let mut g = c.benchmark_group("paper-sim2-fd-1khz");
-    g.sample_size(10);
-    for law in ["gauss", "min-accel"] {
-        g.bench_function(law, |b| b.iter(|| run(&s, law)));
-    }
-    g.finish();
 }
 
 criterion_group!(benches, bench);
