@@ -1,20 +1,50 @@
 //! What each drive quality allows at a 1 kHz CAN FD bus with the bus's one-period delay, on the
-//! default arm at the start pose, by the exact discrete-time gain check (`docs/control.md`, the
-//! table of drive qualities): for each damping fraction (steps of 0.05), the largest scale of the
-//! paper's gains (K = 200, B = 80, Sim 2's joint gains, all scaled together; steps of 0.01, at most
-//! 1) at which the loop is stable (spectral radius < 1), and the fractions that reach the best.
+//! default arm over the configurations Sim 2 passes through (every 0.25 s of the ideal-bus Eq 20
+//! run, 20 configurations: the margins of a real drive's loop change along the path, and the start
+//! pose alone overstates them), by the exact discrete-time gain check (`docs/control.md`, the
+//! table of drive qualities): for each damping fraction (steps of 0.1), the largest scale of the
+//! paper's gains (K = 200, B = 80, Sim 2's joint gains, all scaled together; steps of 0.02, up to
+//! one) at which the loop is stable (spectral radius < 1) at every configuration, and the
+//! fractions that reach the best. `--print-path` prints the configurations (for a `[gain_check]` table).
 //!
 //! `cargo run --release -p armbus-sim --example drive_quality`
 
 use armbus_firmware::law::{Controller, Gains, Law};
 use armbus_firmware::model::Model;
 use armbus_protocol::BusKind;
+use armbus_sim::formats::scenario::Scenario;
 use armbus_sim::reports::discrete::{check_at, DriveLoop};
-use armbus_sim::rig::assemble::damped_layout_for_kind;
+use armbus_sim::rig::assemble::{builtin_chain, damped_layout_for_kind, rig_for};
+use armbus_sim::rig::Rig;
 use nalgebra::SVector;
 
+/// The joint configurations of the ideal-bus `paper-sim2` Eq 20 run, every 0.25 s.
+pub fn sim2_path() -> Vec<SVector<f64, 7>> {
+    let s = Scenario::load("paper-sim2").expect("built-in scenario");
+    let mut rig: Rig<7> = rig_for(&s, &builtin_chain(), "gauss").expect("rig");
+    let mut path = Vec::new();
+    let mut k = 0u64;
+    while !rig.sim.recording_done() {
+        if rig.sim.t0_us.is_some() {
+            if k.is_multiple_of(2500) {
+                path.push(rig.sim.plant.q_rad);
+            }
+            k += 1;
+        }
+        rig.step().expect("step");
+    }
+    path
+}
+
 fn main() {
-    let q = SVector::<f64, 7>::from_column_slice(&[0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0]);
+    let path = sim2_path();
+    if std::env::args().any(|a| a == "--print-path") {
+        for q in &path {
+            let v: Vec<String> = q.iter().map(|x| format!("{x:.6}")).collect();
+            println!("[{}],", v.join(", "));
+        }
+        return;
+    }
     let layout = damped_layout_for_kind(7, BusKind::Fd { brs: true }).expect("layout");
     let qualities = [
         ("exact sensing, no lag", 0u32, 0.0, 0.0),
@@ -26,8 +56,8 @@ fn main() {
     println!("|---|---|---|---|");
     for (name, counts, filter, lag) in qualities {
         let mut per_fraction = Vec::new();
-        for fi in 0..=20 {
-            let fraction = f64::from(fi) * 0.05;
+        for fi in 0..=10 {
+            let fraction = f64::from(fi) * 0.1;
             let drive = DriveLoop {
                 local_damping: true,
                 local_loop_hz: 20_000.0,
@@ -38,16 +68,18 @@ fn main() {
                 ..Default::default()
             };
             let mut largest = 0.0;
-            for si in (1..=100).rev() {
-                let scale = f64::from(si) * 0.01;
+            for si in (1..=50).rev() {
+                let scale = f64::from(si) * 0.02;
                 let mut g = Gains::<f64, 7>::paper_sim2();
                 g.stiffness *= scale;
                 g.damping *= scale;
                 g.joint_stiffness *= scale;
                 g.joint_damping *= scale;
                 let ctl = Controller::new(Model::<f64, 7>::r2(), Law::Gauss, g);
-                let r = check_at(&ctl, &q, 1e-3, true, &drive, Some(&layout)).expect("check");
-                if r.spectral_radius < 1.0 {
+                let stable = path.iter().all(|q| {
+                    check_at(&ctl, q, 1e-3, true, &drive, Some(&layout)).is_ok_and(|r| r.spectral_radius < 1.0)
+                });
+                if stable {
                     largest = scale;
                     break;
                 }

@@ -129,3 +129,24 @@ fn the_gain_checks_verdicts_are_what_the_simulation_does() {
         assert_eq!(runs, stable, "{drive}: the simulation against the check");
     }
 }
+
+#[test]
+fn a_drive_with_a_17_bit_encoder_runs_the_gains_the_check_chose() {
+    // bus-fd-1khz-real-drive: 17-bit encoder differenced at 20 kHz, 2 kHz filter, 0.2 ms lag; the
+    // gains the check chose over Sim 2's path (0.8 of its largest stable scale, 0.43 × the paper's).
+    use armbus_sim::reports::inspect::gains_report;
+    let s = Scenario::load("bus-fd-1khz-real-drive").unwrap();
+    let r = gains_report::<7>(&s, &builtin_chain(), None, None).unwrap();
+    let law = &r["laws"][0];
+    assert_eq!(law["stable"], true, "{law}");
+    assert_eq!(r["configurations"], 21, "the start and Sim 2's path");
+    let mut rig: Rig<7> = rig_for(&s, &builtin_chain(), "gauss").unwrap();
+    while !rig.sim.recording_done() {
+        rig.step().unwrap();
+    }
+    assert_eq!(rig.master.stop_reason(), None);
+    let (tip, _) = rig.sim.plant.tip();
+    eprintln!("real drive: tip {tip:?} (the 8.6 N step on 86 N/m: 0.1 m up)");
+    // The encoder's quantisation noise costs accuracy, not stability: within 2 cm of the target.
+    assert!((tip - nalgebra::Vector3::new(0.55, 0.38, 0.1)).norm() < 0.02, "{tip:?}");
+}

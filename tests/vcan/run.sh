@@ -117,7 +117,7 @@ then echo "PASS: bus errors on vcan0 (baseline operational; warnings counted and
   # The committed table is one such run; lockstep makes it repeatable up to where in a period the
   # kernel delivers an injected frame, so a difference is reported, not failed.
   if cmp -s "$R/faults-socketcan.md" docs/faults-socketcan.md; then echo "  (the same table as docs/faults-socketcan.md)"
-  else echo "  (differs from docs/faults-socketcan.md:)"; diff docs/faults-socketcan.md "$R/faults-socketcan.md" | sed 's/^/    /'; fi
+  else echo "  (differs from docs/faults-socketcan.md:)"; diff docs/faults-socketcan.md "$R/faults-socketcan.md" | sed "s/^/    /" || true; fi
 else echo "FAIL: bus errors on vcan0"; cat "$R/faults-socketcan.md" "$R/faults-socketcan.err" 2>/dev/null; fail=1; fi
 
 cat "$OUT/realtime.txt" | tail -3

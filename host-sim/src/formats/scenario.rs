@@ -401,7 +401,7 @@ pub mod limits {
 }
 
 /// The built-in scenarios: `host-sim/scenarios/<name>.toml`, included at compile time.
-const BUILT_IN_FILES: [(&str, &str); 9] = [
+const BUILT_IN_FILES: [(&str, &str); 10] = [
     ("paper-sim1", include_str!("../../scenarios/paper-sim1.toml")),
     ("paper-sim2", include_str!("../../scenarios/paper-sim2.toml")),
     ("wall-contact", include_str!("../../scenarios/wall-contact.toml")),
@@ -411,11 +411,12 @@ const BUILT_IN_FILES: [(&str, &str); 9] = [
     ("paper-sim1-fd-1khz", include_str!("../../scenarios/paper-sim1-fd-1khz.toml")),
     ("paper-sim2-fd-1khz", include_str!("../../scenarios/paper-sim2-fd-1khz.toml")),
     ("paper-sim2-classic-500hz", include_str!("../../scenarios/paper-sim2-classic-500hz.toml")),
+    ("bus-fd-1khz-real-drive", include_str!("../../scenarios/bus-fd-1khz-real-drive.toml")),
 ];
 
 /// Names of the built-in scenarios.
-pub const BUILT_IN: [&str; 9] = {
-    let mut names = [""; 9];
+pub const BUILT_IN: [&str; 10] = {
+    let mut names = [""; 10];
     let mut i = 0;
     while i < names.len() {
         names[i] = BUILT_IN_FILES[i].0;

@@ -63,7 +63,9 @@ pub const CASES: [Injection; 3] = [
 /// The run's scenario, its length and when the error frames start (simulated time).
 const SCENARIO: &str = "bus-classic-100hz";
 const RUN: Duration = Duration::from_secs(4);
-const ONSET: Duration = Duration::from_secs(2);
+// Bring-up at 100 Hz takes about 2 s of the simulated clock (7 drives × 22 parameter exchanges):
+// the error frames start well inside operation.
+const ONSET: Duration = Duration::from_secs(3);
 
 /// One row of the table.
 #[derive(Debug, Clone, Serialize)]
@@ -259,8 +261,8 @@ pub fn table(iface: &str, rows: &[Row]) -> String {
          run of `{SCENARIO}` (Gauss law, 100 Hz, classic CAN, a 5 N push from 0.5 s) for {} s of simulated time, in \
          lockstep (`armbus sim` and `armbus control`'s pacing, so that the outcome does not depend on an emulated \
          machine's timing): the firmware master, the seven simulated drives and the arm, a monitor and an injector, \
-         each on its own socket on the interface. From {} s on the injector writes one error frame per control \
-         period. A virtual interface has no controller: the injector writes the error frames a controller would \
+         each on its own socket on the interface. From {} s of the simulated clock on (bring-up included, about \
+         2 s) the injector writes one error frame per control period. A virtual interface has no controller: the injector writes the error frames a controller would \
          report, and the master's socket receives them as its own controller's.\n\n\
          | fault | detected after (cycles) | state reached | largest \\|τ\\| on the bus after onset (before) (N·m) | non-finite torques | recovery |\n\
          |---|---|---|---|---|---|\n",
