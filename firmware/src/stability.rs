@@ -128,6 +128,10 @@ impl<S: RealField + Copy> Modes<S> {
 
 /// The task and null-space modes of `law` with `gains` at configuration `q` (index `configuration`
 /// is recorded in each mode), for period `period_s`.
+///
+/// # Errors
+/// [`LawError::TaskSingular`] where J has lost rank (Λ undefined), or M's and the law's
+/// inertias' errors: the loop has no modes there.
 pub fn modes_at<S: RealField + Copy, const N: usize>(
     model: &Model<S, N>,
     law: &Law<S, N>,

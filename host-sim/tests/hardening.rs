@@ -225,3 +225,22 @@ fn the_drive_checker_refuses_a_real_interface_without_the_motor_free_flag() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("--deadline-us"), "{err}");
 }
+
+#[test]
+fn the_master_checker_runs_a_damped_master_from_the_command_line() {
+    // The paper's gains over CAN FD at 1 kHz with drive-local damping, the firmware master on the
+    // virtual clock: every rule passes (exit 0) and the local-damping rule saw clamped codes.
+    let args = ["conformance", "--bus", "in-process", "--role", "master", "--scenario", "paper-sim2-fd-1khz"];
+    let (code, out, err) = armbus(&[&args[..], &["--damping-max-nm-s-rad", "12", "--json"]].concat());
+    assert_eq!(code, 0, "{out}{err}");
+    let checks: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let rule = checks.as_array().unwrap().iter().find(|c| c["name"] == "local-damping").unwrap();
+    assert_eq!(rule["pass"], true, "{rule}");
+    assert!(rule["detail"].as_str().unwrap().contains("largest 12 N·m·s/rad (damping_max 12)"), "{rule}");
+    // The broken master fails it (exit 1); a damping_max outside the parameter's range is refused.
+    let (code, _, _) = armbus(&[&args[..], &["--quirk", "exceeds-damping-max"]].concat());
+    assert_eq!(code, 1);
+    let (code, _, err) = armbus(&[&args[..], &["--damping-max-nm-s-rad", "nan"]].concat());
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--damping-max-nm-s-rad"), "{err}");
+}

@@ -51,7 +51,7 @@ case ${1:-} in
     # An emulated CPU stalls for tens of ms now and then, and a master rightly stops when replies
     # are two periods late: a result other than the expected one is run once more (both shown).
     for q in none no-gain-check; do
-      if [ $q = none ]; then want="8 rules, 8 passed, 0 failed"; else want="8 rules, 7 passed, 1 failed"; fi
+      if [ $q = none ]; then want="9 rules, 9 passed, 0 failed"; else want="9 rules, 8 passed, 1 failed"; fi
       for attempt in 1 2; do
         "$B" conformance --bus vcan0 --role master --jitter-us 8000 \
           --master-cmd "$B control --bus vcan0 --scenario bus-classic-100hz --realtime --duration-s 120 --quirk $q" \

@@ -91,10 +91,10 @@ if grep -q "^8 rules, 8 passed, 0 failed" "$OUT/lockstep/conformance-none.txt" \
 else echo "FAIL: drive conformance on vcan0"; cat "$OUT/lockstep/conformance-"*.txt; fail=1; fi
 
 R=$OUT/realtime
-if grep -q "^8 rules, 8 passed, 0 failed" "$R/conformance-master-none.txt" \
+if grep -q "^9 rules, 9 passed, 0 failed" "$R/conformance-master-none.txt" \
    && grep -q "^FAIL refuses-failing-gains" "$R/conformance-master-no-gain-check.txt" \
    && [ "$(grep -c '^FAIL' "$R/conformance-master-no-gain-check.txt")" = 1 ]; then
-  echo "PASS: master conformance on vcan0 (firmware master 8/8; no-gain-check fails only refuses-failing-gains)"
+  echo "PASS: master conformance on vcan0 (firmware master 9/9; no-gain-check fails only refuses-failing-gains)"
   grep -A1 "^PASS cycle-jitter\|^PASS safe-stop" "$R/conformance-master-none.txt" | grep -v "^--" | sed 's/^/  /'
 else echo "FAIL: master conformance on vcan0"; cat "$R/conformance-master-"*; fail=1; fi
 

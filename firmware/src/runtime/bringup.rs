@@ -217,13 +217,16 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
             let m = self.measured();
             // With drive-local damping the modal check cannot see the drives' own loops (the fast
             // modes are theirs): the host's exact discrete-time check (`armbus gains
-            // --local-damping on`) is the verdict there, run before the master is configured.
-            if self.config.gain_check && !self.layout.local_damping() {
+            // --local-damping on`) is the verdict on their stability, run before the master is
+            // configured. What the master still checks is that the loop's modes exist at the
+            // measured pose (M positive definite, the task regular: Λ defined), which that check
+            // presumes; at a singular pose it refuses to enable either way.
+            if self.config.gain_check {
                 let c = &self.controller;
                 let period: S = self.config.period().seconds();
                 let ok = matches!(
                     check_gains_delayed(&c.model, &c.law, &c.gains, period, self.config.command_delay_periods > 0, [&m.q_rad]),
-                    Ok(r) if r.verdict == Verdict::Stable
+                    Ok(r) if r.verdict == Verdict::Stable || self.layout.local_damping()
                 );
                 if !ok {
                     self.safe_stop(StopReason::GainCheck);

@@ -56,9 +56,10 @@ pub struct Args {
     pub motor_free_to_turn: bool,
     /// A broken test double: with --serve or --bus in-process, the drive (none, no-boot-heartbeat,
     /// enables-from-safe-state, skips-replies, no-watchdog, accepts-bad-crc,
-    /// accepts-refused-writes, ignores-estop; or slow: conforming, answers 6 ms late); with --role master --bus in-process, the master
-    /// (none, slow-clock, jitters, bad-crc, skips-counter, early-torque, holds-forever,
-    /// ignores-faults, no-gain-check).
+    /// accepts-refused-writes, ignores-estop, ignores-damping-max; or slow: conforming, answers
+    /// 6 ms late); with --role master --bus in-process, the master (none, slow-clock, jitters,
+    /// bad-crc, skips-counter, early-torque, holds-forever, ignores-faults, no-gain-check,
+    /// exceeds-damping-max).
     #[arg(long, default_value = "none")]
     pub quirk: String,
     /// Role master: the shell command that starts the master for each session (it is killed at
@@ -78,6 +79,10 @@ pub struct Args {
     /// Role master: largest p99 |SYNC interval − T|, µs (default 10 % of T).
     #[arg(long)]
     pub jitter_us: Option<f64>,
+    /// Role master: the `damping_max` the played drives keep, N·m·s/rad (0 < x ≤ 10 000): a
+    /// master with drive-local damping must read it and clamp its codes at it (§3.4).
+    #[arg(long, default_value_t = 20.0)]
+    pub damping_max_nm_s_rad: f64,
     /// Print JSON instead of the report.
     #[arg(long)]
     pub json: bool,
@@ -133,6 +138,11 @@ impl Args {
                 let mut o = MasterCheckOptions::r2();
                 o.cycles = self.cycles;
                 o.jitter_us = self.jitter_us;
+                let d = self.damping_max_nm_s_rad;
+                if !(d.is_finite() && d > 0.0 && d <= 1.0e4) {
+                    return Err(Error::invalid("--damping-max-nm-s-rad", format!("{d}: must be in (0, 10000]")));
+                }
+                o.damping_max_nm_s_rad = d;
                 if in_process {
                     let s = Scenario::load(&self.scenario)?;
                     let law = self.law.clone().unwrap_or_else(|| s.control.laws.first().cloned().unwrap_or_default());

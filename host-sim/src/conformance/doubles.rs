@@ -17,7 +17,7 @@ use armbus_firmware::runtime::RuntimeConfig;
 use armbus_protocol::node::{FaultCode, NodeCommand, NodeState};
 use armbus_protocol::params::{ParamId, ParamStatus};
 use armbus_protocol::wire::acyclic::HeartbeatRepr;
-use armbus_protocol::wire::cycle::CycleRepr;
+use armbus_protocol::wire::cycle::{damping_field, CycleRepr};
 use armbus_protocol::wire::param::ParamOp;
 use armbus_protocol::wire::state::StateRepr;
 use armbus_protocol::{BusKind, Layout, Message, NodeId, RawFrame, Target};
@@ -372,11 +372,14 @@ pub enum MasterQuirk {
     IgnoresFaults,
     /// Enables without the gain check.
     NoGainCheck,
+    /// With drive-local damping, misses its clamp at `damping_max` once every 50 cycles (the first
+    /// code of each frame that carries codes at the field's maximum, §3.4).
+    ExceedsDampingMax,
 }
 
 impl MasterQuirk {
     /// Every broken behaviour.
-    pub const BROKEN: [MasterQuirk; 8] = [
+    pub const BROKEN: [MasterQuirk; 9] = [
         MasterQuirk::SlowClock,
         MasterQuirk::Jitters,
         MasterQuirk::BadCrc,
@@ -385,6 +388,7 @@ impl MasterQuirk {
         MasterQuirk::HoldsForever,
         MasterQuirk::IgnoresFaults,
         MasterQuirk::NoGainCheck,
+        MasterQuirk::ExceedsDampingMax,
     ];
 
     /// The check this quirk must fail.
@@ -399,6 +403,7 @@ impl MasterQuirk {
             MasterQuirk::HoldsForever => "safe-stop-silent-drive",
             MasterQuirk::IgnoresFaults => "safe-stop-drive-fault",
             MasterQuirk::NoGainCheck => "refuses-failing-gains",
+            MasterQuirk::ExceedsDampingMax => "local-damping",
         }
     }
 
@@ -427,6 +432,7 @@ impl MasterQuirk {
                 | MasterQuirk::SkipsCounter
                 | MasterQuirk::EarlyTorque
                 | MasterQuirk::IgnoresFaults
+                | MasterQuirk::ExceedsDampingMax
         )
     }
 }
@@ -515,6 +521,24 @@ impl FrameTamper for QuirkFrames {
                         }
                         armbus_protocol::e2e::fill(id, d);
                     });
+                }
+                // Where the armbus master puts the codes of the default arm (e_d = −1); a frame
+                // without them is too short for the field and stays as it is. One refused frame
+                // in 50 cycles, which the drive rides through.
+                MasterQuirk::ExceedsDampingMax if self.syncs.is_multiple_of(50) => {
+                    let kind = if f.fd() { BusKind::Fd { brs: f.brs() } } else { BusKind::Classic };
+                    if let Ok(lay) = Layout::r2(kind).with_local_damping(&[-1; 7]) {
+                        let k = usize::from(index);
+                        if !lay.frame_damping_joints(k).is_empty() {
+                            let width = lay.damping_bits();
+                            let field = damping_field(lay.torques_in_frame(k), 0, width);
+                            f = Self::rewrite(&f, |d| {
+                                if field.set(d, (1i64 << width) - 1) {
+                                    armbus_protocol::e2e::fill(id, d);
+                                }
+                            });
+                        }
+                    }
                 }
                 MasterQuirk::EarlyTorque if !self.enabled => {
                     f = Self::rewrite(&f, |d| {

@@ -15,7 +15,10 @@
 //! | `fault` | after 20 operational cycles the last drive reports fault `over_temperature` | safe-stop-drive-fault |
 //! | `gains` | report the singular pose: the master's gain check must fail | refuses-failing-gains |
 //!
-//! `well-formed` and `cycle-counters` are checked over every frame of every session.
+//! `well-formed`, `cycle-counters` and `local-damping` are checked over every frame of every
+//! session. The played drives keep a `damping_max` of [`MasterCheckOptions::damping_max_nm_s_rad`]
+//! (below what the paper's gains ask of most joints), so that a master with drive-local damping
+//! (§3.4) has to clamp its codes.
 //!
 //! The test doubles with which the suite is itself tested (the firmware master broken one rule at
 //! a time) are in [`crate::conformance::doubles`]; nothing here depends on them.
@@ -26,6 +29,7 @@ use std::time::{Duration, Instant};
 
 use armbus_protocol::node::{FaultCode, NodeCommand, NodeState};
 use armbus_protocol::params::{ParamId, ParamValue};
+use armbus_protocol::wire::param::ParamOp;
 use armbus_protocol::{BusKind, Layout, Message, NodeId, RawFrame, Target};
 
 use super::Check;
@@ -138,6 +142,9 @@ pub struct MasterCheckOptions {
     pub max_stop_cycles: u32,
     /// How long a master may take from start to every drive operational.
     pub bring_up_timeout: Duration,
+    /// The `damping_max` the played drives keep, N·m·s/rad (§3.4, §7): a master with drive-local
+    /// damping must read it and clamp its codes at it.
+    pub damping_max_nm_s_rad: f64,
 }
 
 impl MasterCheckOptions {
@@ -151,6 +158,7 @@ impl MasterCheckOptions {
             jitter_us: None,
             max_stop_cycles: 2,
             bring_up_timeout: Duration::from_secs(20),
+            damping_max_nm_s_rad: 20.0,
         }
     }
 }
@@ -176,6 +184,9 @@ struct Seen {
     msg: Result<Message, armbus_protocol::Error>,
     /// Every drive was operational when it arrived.
     all_operational: bool,
+    /// The damping codes it carried (drive-local damping, §3.4), decoded: `(node, d, the drive's
+    /// damping_max)`, N·m·s/rad.
+    dampings: Vec<(u8, f64, f64)>,
 }
 
 /// The record of one session.
@@ -194,6 +205,8 @@ struct Log {
     /// The drives left operational by themselves (before the anomaly) at this time, after this
     /// many operational cycles.
     left_operational: Option<(Duration, u32)>,
+    /// Some drive had `local_damping` = 1 at the end of the session (the master switched it on).
+    local_damping: bool,
 }
 
 impl Log {
@@ -246,6 +259,40 @@ impl Log {
     fn max_torque_after_index(&self, index: usize) -> i32 {
         Self::max_torque(self.seen.get(index + 1..).unwrap_or(&[]))
     }
+
+    /// The nodes whose `damping_max` the master read (§5.4) before its first `enable`.
+    fn damping_max_read_before_enable(&self) -> u64 {
+        let mut read = 0u64;
+        for s in &self.seen {
+            match &s.msg {
+                Ok(Message::NodeCommand(_, NodeCommand::Enable)) => break,
+                Ok(Message::ParamRequest(n, r)) if r.op == ParamOp::Read && r.index == ParamId::DampingMax as u8 => {
+                    read |= 1 << n.get();
+                }
+                _ => {}
+            }
+        }
+        read
+    }
+}
+
+/// The damping codes of cycle frame `f` (index `index`) under `layout`, decoded, with each drive's
+/// `damping_max` (§3.4); empty without drive-local damping.
+fn frame_dampings(layout: &Layout, index: u8, f: &RawFrame, drives: &[SimDrive]) -> Vec<(u8, f64, f64)> {
+    if !layout.local_damping() {
+        return Vec::new();
+    }
+    drives
+        .iter()
+        .filter_map(|d| {
+            let node = d.node();
+            let (k, _) = layout.damping_slot(node)?;
+            let code = layout.command_damping(node)?;
+            let raw = if usize::from(index) == k { code.field.get(f.payload())? } else { return None };
+            let max = d.params().get(ParamId::DampingMax).as_f64();
+            Some((node.get(), code.decode::<f64>(raw as i32), max))
+        })
+        .collect()
 }
 
 /// Where the master sessions run: the bus on which the checker plays the drives, the clock it
@@ -335,9 +382,10 @@ fn run_session(
     bus.begin(name)?;
     let n = pose.len();
     let joints = [(ParamId::JointCount, ParamValue::U32(n as u32))];
+    let options = DriveOptions { damping_max_nm_s_rad: o.damping_max_nm_s_rad, ..DriveOptions::default() };
     let mut drives: Vec<SimDrive> = (1..=n)
         .filter_map(|j| NodeId::new(j as u8))
-        .map(|id| SimDrive::new(id, bus.now().as_micros() as u64, DriveOptions::default(), &joints))
+        .map(|id| SimDrive::new(id, bus.now().as_micros() as u64, options, &joints))
         .collect();
     let sense: Vec<JointSense> = pose.iter().map(|&q| JointSense { q_rad: q, qd_rad_s: 0.0 }).collect();
     let last = n.saturating_sub(1);
@@ -362,6 +410,10 @@ fn run_session(
             first_frame.get_or_insert(t);
             let layout = drives.first().and_then(|d| d.layout().ok()).unwrap_or_else(|| Layout::r2(BusKind::Classic));
             let msg = Message::from_fd_frame(&layout, &f);
+            let dampings = match &msg {
+                Ok(Message::Cycle { index, .. }) => frame_dampings(&layout, *index, &f, &drives),
+                _ => Vec::new(),
+            };
             let is_sync = matches!(msg, Ok(Message::Cycle { index: 0, .. }));
             if is_sync && silent && log.onset.is_none() {
                 log.onset = Some(t);
@@ -377,7 +429,7 @@ fn run_session(
                     f.payload()
                 );
             }
-            log.seen.push(Seen { t, frame: f, msg, all_operational: all_op });
+            log.seen.push(Seen { t, frame: f, msg, all_operational: all_op, dampings });
             for d in &mut drives {
                 d.receive(bus.now().as_micros() as u64, &f, &mut out);
             }
@@ -438,6 +490,7 @@ fn run_session(
         }
     }
     log.period_us = log_period(&drives);
+    log.local_damping = drives.iter().any(|d| d.params().get(ParamId::LocalDamping).as_f64() == 1.0);
     bus.end()?;
     // The drives' last words (e.g. the stop command's effect) are not needed; the bus is drained
     // at the start of the next session.
@@ -685,5 +738,73 @@ pub fn check_sessions(bus: &mut dyn SessionBus, o: &MasterCheckOptions) -> Resul
             stopped.unwrap_or("none")
         ),
     );
+
+    let (pass, detail) = local_damping_rule(&logs, n);
+    push(
+        "local-damping",
+        "§3.4, §6.5",
+        "with local_damping on, the master reads every drive's damping_max before enabling, sends no code above it, and zero codes wherever its torques must be zero",
+        pass,
+        detail,
+    );
     Ok(out)
+}
+
+/// The `local-damping` rule over the sessions (§6.5 item 7); a master that leaves `local_damping`
+/// at 0 passes it with "not used".
+fn local_damping_rule(logs: &[&Log], drives: usize) -> (bool, String) {
+    let used: Vec<&Log> = logs.iter().copied().filter(|l| l.local_damping).collect();
+    if used.is_empty() {
+        return (true, "not used: the master left local_damping at 0 (cycle frames with torques only)".into());
+    }
+    let every_node: u64 = (1..=drives).fold(0, |m, j| m | (1 << j));
+    let (mut codes, mut nonzero, mut over, mut not_zero, mut unread) = (0usize, 0usize, 0usize, 0usize, 0usize);
+    let (mut largest, mut limit) = (0.0f64, f64::INFINITY);
+    let mut first: Option<String> = None;
+    for l in &used {
+        let enabled = l.seen.iter().any(|s| matches!(s.msg, Ok(Message::NodeCommand(_, NodeCommand::Enable))));
+        if enabled {
+            let missing = every_node & !l.damping_max_read_before_enable();
+            if missing != 0 {
+                unread += missing.count_ones() as usize;
+                first.get_or_insert_with(|| {
+                    format!("{}: enable before damping_max was read (nodes mask {missing:#x})", l.name)
+                });
+            }
+        }
+        let until = l.operational_at.unwrap_or(l.end);
+        let stop = l.onset.and_then(|on| l.stop_after(on, drives)).map(|x| x.0);
+        for (i, s) in l.seen.iter().enumerate() {
+            for &(node, d, max) in &s.dampings {
+                codes += 1;
+                limit = limit.min(max);
+                if d > 0.0 {
+                    nonzero += 1;
+                    largest = largest.max(d);
+                }
+                if d > max {
+                    over += 1;
+                    first.get_or_insert_with(|| {
+                        format!("{}: node {node} d {d} > damping_max {max} at {:?}", l.name, s.t)
+                    });
+                }
+                let must_be_zero = (s.t < until && !s.all_operational) || stop.is_some_and(|k| i > k);
+                if d > 0.0 && must_be_zero {
+                    not_zero += 1;
+                    first.get_or_insert_with(|| {
+                        format!("{}: node {node} d {d} where torques are zero, at {:?}", l.name, s.t)
+                    });
+                }
+            }
+        }
+    }
+    (
+        codes > 0 && over == 0 && not_zero == 0 && unread == 0,
+        format!(
+            "{codes} codes in {} session(s), {nonzero} non-zero, largest {largest} N·m·s/rad (damping_max {limit}); \
+             {over} above damping_max, {not_zero} non-zero where torques must be zero, {unread} drives enabled unread{}",
+            used.len(),
+            first.map(|f| format!("; first {f}")).unwrap_or_default()
+        ),
+    )
 }
