@@ -1,4 +1,5 @@
-//! Runs the Eq 20 / Eq 19 step in a loop for a profiler (`valgrind --tool=callgrind`).
+//! Runs the Eq 20 / Eq 19 step (or, with `damped`, Eq 20 with its velocity-gain diagonal) in a
+//! loop for a profiler (`valgrind --tool=callgrind`): `profile_step N [eq19|damped]`.
 use std::hint::black_box;
 
 use armbus_firmware::kinematics::Data;
@@ -11,7 +12,10 @@ mod states;
 
 fn main() {
     let n: usize = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(10_000);
-    let gauss = std::env::args().nth(2).as_deref() != Some("eq19");
+    let mode = std::env::args().nth(2);
+    let gauss = mode.as_deref() != Some("eq19");
+    // `damped`: Eq 20 with the diagonal of its velocity gain (`step_damped_in`).
+    let damped = mode.as_deref() == Some("damped");
     let model = Model::<f64, 7>::r2();
     let mut data = Data::<f64, 7>::default();
     let q0 = SVector::<f64, 7>::from_column_slice(&[0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0]);
@@ -23,7 +27,12 @@ fn main() {
     let mut terms = Terms::zeroed();
     for _ in 0..n {
         let (q, qd) = states::state::<f64>(&mut next);
-        if let Ok(c) = ctl.step_in(&mut data, &mut terms, &Measured::state(black_box(q), black_box(qd)), &reference) {
+        let m = Measured::state(black_box(q), black_box(qd));
+        if damped {
+            if let Ok((c, Some(d))) = ctl.step_damped_in(&mut data, &mut terms, &m, &reference, Some(1.0)) {
+                sink += c.torque_nm[0] + d[0];
+            }
+        } else if let Ok(c) = ctl.step_in(&mut data, &mut terms, &m, &reference) {
             sink += c.torque_nm[0];
         }
     }

@@ -168,7 +168,7 @@ fn period_map<const N: usize>(
     let mut b = DMatrix::<f64>::zeros(dim, N);
     // The torque applied over the tick, as rows over (X, u): y = u − D v̂ (drive target).
     let mut ty = DMatrix::<f64>::zeros(N, dim);
-    let mut tu = DMatrix::<f64>::identity(N, N);
+    let tu = DMatrix::<f64>::identity(N, N);
     for j in 0..N {
         if local {
             let vcol = b_vh.map_or(idx(1, j), |bv| idx(bv, j));
@@ -190,9 +190,10 @@ fn period_map<const N: usize>(
     let minv = DMatrix::<f64>::from_fn(N, N, |r, c| m_inv[(r, c)]);
     let g = DMatrix::<f64>::from_fn(N, N, |r, c| gq[(r, c)]);
     let mut acc_x = &minv * &tx;
+    let minv_g = &minv * &g;
     for r in 0..N {
         for c in 0..N {
-            acc_x[(r, c)] -= (&minv * &g)[(r, c)];
+            acc_x[(r, idx(0, c))] -= minv_g[(r, c)];
         }
     }
     let acc_u = &minv * &tuu;
@@ -276,7 +277,6 @@ fn period_map<const N: usize>(
             }
         }
     }
-    let _ = &mut tu;
     // The period: m ticks with u held.
     let mut ap = DMatrix::<f64>::identity(dim, dim);
     let mut bp = DMatrix::<f64>::zeros(dim, N);

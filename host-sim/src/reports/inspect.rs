@@ -246,9 +246,8 @@ pub fn gains_report_with<const N: usize>(
         let controller = Controller::new(model, l, gains);
         let layout = if drive.local_damping {
             let kind = if scenario.bus.kind == "classic" { BusKind::Classic } else { BusKind::Fd { brs: true } };
-            armbus_protocol::Layout::uniform(kind, N, crate::rig::assemble::LOCAL_DAMPING_TORQUE_LSB_EXP)
-                .and_then(|l| l.with_local_damping(&[armbus_protocol::layout::DEFAULT_DAMPING_LSB_EXP; N]))
-                .ok()
+            // The layout the rig runs (the codes' quantisation is part of the loop).
+            Some(crate::rig::assemble::damped_layout_for_kind(N, kind)?)
         } else {
             None
         };
