@@ -38,6 +38,9 @@ step "the board example (NUCLEO-H743ZI2, FDCAN 1/5 Mbit/s, defmt, probe-rs): fmt
 step "bus budget targets (armbus budget)"
 cargo run -q -p armbus-sim -- budget --bus fd --nominal 1000000 --data 5000000 --joints 7 --rate-hz 1000 --check
 cargo run -q -p armbus-sim -- budget --bus classic --nominal 1000000 --joints 7 --rate-hz 500 --check
+# The OpenArm arm's Damiao bus (8 motors, docs/damiao.md): the rates in the README fit.
+cargo run -q -p armbus-sim -- budget --profile damiao --bus fd --joints 8 --rate-hz 565 --check
+cargo run -q -p armbus-sim -- budget --profile damiao --bus classic --joints 8 --rate-hz 272 --check
 cargo run -q -p armbus-sim -- budget --bus fd --nominal 1000000 --data 5000000 --joints 7 --rate-hz 1000 --local-damping --check
 cargo run -q -p armbus-sim -- budget --bus classic --nominal 1000000 --joints 7 --rate-hz 500 --local-damping --check
 if cargo run -q -p armbus-sim -- budget --bus classic --nominal 1000000 --joints 7 --rate-hz 1000 --check >/dev/null; then

@@ -63,6 +63,15 @@ fn bad_arguments_are_errors() {
     assert_eq!(code, 2);
     let (code, _) = armbus(&["budget", "--rate-hz", "0"]);
     assert_eq!(code, 2);
+    // A Damiao bus holds 1..=15 motors on the OpenArm id assignment, and its MIT command carries
+    // its own kd (no damping codes to add).
+    let (code, _) = armbus(&["budget", "--profile", "damiao", "--joints", "16"]);
+    assert_eq!(code, 2);
+    let (code, _) = armbus(&["budget", "--profile", "damiao", "--local-damping"]);
+    assert_eq!(code, 2);
+    let (code, out) = armbus(&["budget", "--profile", "damiao", "--joints", "8", "--rate-hz", "565", "--json"]);
+    assert_eq!(code, 0);
+    assert!(out.contains("\"profile\": \"damiao\"") && out.contains("mit_reply8"), "{out}");
 }
 
 #[test]
@@ -78,6 +87,12 @@ fn dbc_command_prints_the_committed_file() {
         std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/armbus-local-damping.dbc")).unwrap();
     assert_eq!(out, committed);
     assert!(out.contains("BO_ 128 CycleFd: 24 Master") && out.contains("SG_ DampingCmd_J1 : 32|4@1+ (8,0) [0|120]"));
+    // The Damiao profile's bus (the OpenArm arm), committed too.
+    let (code, out) = armbus(&["dbc", "--profile", "damiao"]);
+    assert_eq!(code, 0);
+    let committed = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/damiao.dbc")).unwrap();
+    assert_eq!(out, committed);
+    assert!(out.contains("BO_ 1 MitCommand_M1: 8 Master") && out.contains("BO_ 2047 RegisterRequest: 8 Master"));
     let (code, out) = armbus(&["dbc", "--joints", "15"]);
     assert_eq!(code, 0);
     assert!(out.contains("BO_ 271 State15: 8 Drive15"));

@@ -10,7 +10,15 @@ use crate::bits::BitField;
 use crate::Error;
 
 /// A scalar the codecs convert to and from: `f32` on the MCU, `f64` on the host.
-pub trait Real: Copy + PartialOrd + core::fmt::Debug {
+pub trait Real:
+    Copy
+    + PartialOrd
+    + core::fmt::Debug
+    + core::ops::Add<Output = Self>
+    + core::ops::Sub<Output = Self>
+    + core::ops::Mul<Output = Self>
+    + core::ops::Div<Output = Self>
+{
     /// `true` unless NaN or infinite.
     fn finite(self) -> bool;
     /// `self · 2^exp`, exact unless it over- or underflows.
@@ -24,6 +32,10 @@ pub trait Real: Copy + PartialOrd + core::fmt::Debug {
     fn from_i64(v: i64) -> Self;
     /// Conversion to `f64`, for reports.
     fn to_f64(self) -> f64;
+    /// The nearest value of an `f64` constant (a range end of a linear encoding).
+    fn from_f64(v: f64) -> Self;
+    /// Rounds toward zero (C's cast to an integer), saturating at the ends of `i64`.
+    fn trunc_i64(self) -> i64;
 }
 
 impl Real for f32 {
@@ -45,6 +57,12 @@ impl Real for f32 {
     fn to_f64(self) -> f64 {
         f64::from(self)
     }
+    fn from_f64(v: f64) -> Self {
+        v as f32
+    }
+    fn trunc_i64(self) -> i64 {
+        libm::truncf(self) as i64
+    }
 }
 
 impl Real for f64 {
@@ -65,6 +83,12 @@ impl Real for f64 {
     }
     fn to_f64(self) -> f64 {
         self
+    }
+    fn from_f64(v: f64) -> Self {
+        v
+    }
+    fn trunc_i64(self) -> i64 {
+        libm::trunc(self) as i64
     }
 }
 

@@ -14,6 +14,7 @@
 //! * [`timing`]: exact and worst-case frame lengths with real stuff bits, bus load, response-time
 //!   analysis, and the [`timing::budget()`] report behind `armbus budget`.
 //! * [`dbc`]: the DBC file generated from the same definitions.
+//! * [`damiao`]: a second drive profile, Damiao motors in MIT mode (the OpenArm arm's), `docs/damiao.md`.
 //!
 //! `no_std`, no allocator, no panics on any input.
 #![no_std]
@@ -21,6 +22,7 @@
 
 pub mod bits;
 pub mod crc;
+pub mod damiao;
 pub mod dbc;
 pub mod e2e;
 mod error;

@@ -76,6 +76,15 @@ for k in fd classic; do
   "$ARMBUS_BIN" decode --bus $k --local-damping --json "$OUT/damped-$k.log" > "$OUT/armbus-damped-$k.jsonl"
   "$VENV/bin/python" tests/vcan/dbc_check.py docs/armbus-local-damping.dbc "$OUT/damped-$k.log" "$OUT/armbus-damped-$k.jsonl" || fail=1
 done
+# The Damiao profile (docs/damiao.md): docs/damiao.dbc read by cantools against the golden vectors
+# of the third-party client damiao-motor (neither is armbus' Rust code), and able to fail.
+if "$VENV/bin/python" tests/vcan/damiao_dbc_check.py docs/damiao.dbc tests/data/damiao/golden.json > "$OUT/damiao-dbc.txt"; then
+  echo "PASS: $(tail -1 "$OUT/damiao-dbc.txt")"
+else echo "FAIL: $(tail -1 "$OUT/damiao-dbc.txt")"; fail=1; fi
+sed 's/\( SG_ StateTorque_M5 : 35|12@0+ (\)[0-9.]*,/\10.00489,/' docs/damiao.dbc > "$OUT/damiao-mutant.dbc"
+if "$VENV/bin/python" tests/vcan/damiao_dbc_check.py "$OUT/damiao-mutant.dbc" tests/data/damiao/golden.json > /dev/null; then
+  echo "FAIL: damiao_dbc_check accepted a changed factor"; fail=1
+else echo "PASS: damiao_dbc_check rejects a changed factor"; fi
 # The checker must be able to fail: one signal changed must be caught.
 sed '0,/"Counter":\([0-9]\)/s//"Counter":9\1/' "$OUT/armbus-fd.jsonl" > "$OUT/mutant.jsonl"
 if "$VENV/bin/python" tests/vcan/dbc_check.py docs/armbus.dbc "$OUT/lockstep/cap-fd.log" "$OUT/mutant.jsonl" > /dev/null; then

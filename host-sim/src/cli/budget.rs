@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use armbus_protocol::timing::{budget, BitRates, BudgetConfig};
 
-use super::{print_json, BusArg};
+use super::{print_json, BusArg, ProfileArg};
 use crate::reports::budget::{to_json, to_text};
 use crate::Error;
 
@@ -50,6 +50,10 @@ pub struct Args {
     /// The cycle frames with each joint's damping code (drive-local damping, protocol §3.4).
     #[arg(long)]
     pub local_damping: bool,
+    /// The drives' protocol: `damiao` budgets one MIT command and one reply per motor (`--joints`
+    /// motors, 1..=15; `docs/damiao.md` §8).
+    #[arg(long, value_enum, default_value = "armbus")]
+    pub profile: ProfileArg,
 }
 
 impl Args {
@@ -68,7 +72,19 @@ impl Args {
             master_jitter_us: self.master_jitter_us,
             heartbeat_ms: self.heartbeat_ms,
             local_damping: self.local_damping,
+            profile: match self.profile {
+                ProfileArg::Armbus => armbus_protocol::timing::budget::Profile::Armbus,
+                ProfileArg::Damiao => armbus_protocol::timing::budget::Profile::Damiao,
+            },
         };
+        if self.profile == ProfileArg::Damiao {
+            if !(1..=armbus_protocol::timing::budget::MAX_DAMIAO_MOTORS).contains(&self.joints) {
+                return Err(Error::invalid("--joints", format!("{}: a Damiao bus holds 1..=15 motors", self.joints)));
+            }
+            if self.local_damping {
+                return Err(Error::invalid("--local-damping", "the Damiao MIT command carries its kd itself"));
+            }
+        }
         use armbus_protocol::timing::budget::{MAX_DATA_BPS, MAX_NOMINAL_BPS, MAX_RATE_HZ, MIN_BIT_RATE_BPS};
         use armbus_protocol::Error as E;
         let b = budget(&cfg).map_err(|e| match e {

@@ -4,6 +4,7 @@ use std::process::ExitCode;
 
 use armbus_protocol::BusKind;
 
+use super::ProfileArg;
 use crate::rig::assemble::layout_for_kind;
 use crate::Error;
 
@@ -17,6 +18,9 @@ pub struct Args {
     /// master sets them up (2^-8 N·m on every joint); `docs/armbus-local-damping.dbc`.
     #[arg(long)]
     pub local_damping: bool,
+    /// The drives' protocol: `damiao` prints the OpenArm arm's Damiao bus (`docs/damiao.dbc`).
+    #[arg(long, value_enum, default_value = "armbus")]
+    pub profile: ProfileArg,
 }
 
 impl Args {
@@ -25,6 +29,13 @@ impl Args {
     /// # Errors
     /// A joint count the layout refuses.
     pub fn run(self) -> Result<ExitCode, Error> {
+        if self.profile == ProfileArg::Damiao {
+            let mut out = String::new();
+            armbus_protocol::damiao::dbc::write(&mut out, &armbus_protocol::damiao::OPENARM_V10)
+                .map_err(|_| Error::run("the Damiao DBC could not be written"))?;
+            print!("{out}");
+            return Ok(ExitCode::SUCCESS);
+        }
         let kind = BusKind::Fd { brs: true };
         let layout = if self.local_damping {
             crate::rig::assemble::damped_layout_for_kind(self.joints, kind)?

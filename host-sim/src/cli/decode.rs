@@ -3,7 +3,7 @@
 use std::io::Read as _;
 use std::process::ExitCode;
 
-use super::BusArg;
+use super::{BusArg, ProfileArg};
 use crate::formats::candump::{decode_log, decode_log_json};
 use crate::rig::assemble::layout_for_kind;
 use crate::Error;
@@ -26,6 +26,10 @@ pub struct Args {
     /// then 2^-8 N·m on every joint, as the master sets it).
     #[arg(long)]
     pub local_damping: bool,
+    /// The drives' protocol: `damiao` reads the frames of the OpenArm arm's Damiao motors (MIT
+    /// commands, state replies, special and register frames; `docs/damiao.md`).
+    #[arg(long, value_enum, default_value = "armbus")]
+    pub profile: ProfileArg,
 }
 
 impl Args {
@@ -45,7 +49,16 @@ impl Args {
         } else {
             text = std::fs::read_to_string(&self.file).map_err(|e| Error::io(&self.file, e))?;
         }
-        let (out, n, bad) = if self.json { decode_log_json(&layout, &text) } else { decode_log(&layout, &text) };
+        let (out, n, bad) = match (self.profile, self.json) {
+            (ProfileArg::Damiao, true) => {
+                return Err(Error::invalid("--json", "has the armbus profile's DBC names only"));
+            }
+            (ProfileArg::Damiao, false) => {
+                crate::formats::damiao::decode_log(&armbus_protocol::damiao::OPENARM_V10, &text)
+            }
+            (ProfileArg::Armbus, true) => decode_log_json(&layout, &text),
+            (ProfileArg::Armbus, false) => decode_log(&layout, &text),
+        };
         print!("{out}");
         eprintln!("armbus decode: {n} frames, {bad} malformed or unreadable lines");
         // A log with a line that does not decode is not a clean log: exit 1 (the lines are shown).

@@ -123,6 +123,16 @@ impl BusArg {
     }
 }
 
+/// A drive profile on the command line: which protocol the drives speak.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ValueEnum)]
+pub enum ProfileArg {
+    /// armbus' own joint-bus protocol (`docs/protocol.md`).
+    #[default]
+    Armbus,
+    /// Damiao motors in MIT mode, the OpenArm arm's (`docs/damiao.md`).
+    Damiao,
+}
+
 /// Exit code 0 when `ok`, else 1 (a negative verdict, not an error).
 pub fn verdict(ok: bool) -> ExitCode {
     if ok {
@@ -142,8 +152,11 @@ pub fn print_json(v: &impl Serialize) {
 /// # Errors
 /// The URDF, in the context "arm".
 pub fn scenario_arm(s: &Scenario) -> Result<Chain, Error> {
-    let chain =
-        arm(s.arm.urdf.as_deref(), s.arm.tip.as_deref(), &s.arm.fix).map_err(|e| Error::from(e).context("arm"))?;
+    let chain = match (&s.arm.builtin, &s.arm.urdf) {
+        (Some(name), None) => crate::rig::assemble::builtin_arm(name, s.arm.tip.as_deref(), &s.arm.fix),
+        _ => arm(s.arm.urdf.as_deref(), s.arm.tip.as_deref(), &s.arm.fix),
+    }
+    .map_err(|e| Error::from(e).context("arm"))?;
     let n = chain.len();
     crate::with_joints!(n, check_scenario(s, &chain), Err(Error::Joints(n)))?;
     Ok(chain)

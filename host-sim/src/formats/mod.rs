@@ -5,10 +5,12 @@
 //! * [`faults`]: the `[[fault]]` tables.
 //! * [`marker`]: the lockstep marker frames of two-program runs.
 //! * [`candump`]: candump logs, read (`armbus decode`) and written (`bus.log`).
+//! * [`damiao`]: candump logs of a Damiao bus (`armbus decode --profile damiao`).
 //! * [`fixedfmt`]: fast fixed-point decimal text for the CSV recorder.
 //! * [`plot`]: the demo's figures (PNG, SVG).
 
 pub mod candump;
+pub mod damiao;
 pub mod faults;
 pub mod fixedfmt;
 pub mod marker;

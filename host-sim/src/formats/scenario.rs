@@ -6,7 +6,7 @@
 //! duration_s = 5.0
 //!
 //! [arm]                  # built-in "r2" (default) or a URDF
-//! builtin = "r2"         # or: urdf = "path/arm.urdf", tip = "tool0", fix = ["finger_joint1"]
+//! builtin = "r2"         # or "openarm" (the OpenArm v1.0 arm); or: urdf = "path/arm.urdf", tip = "tool0", fix = ["finger_joint1"]
 //! gravity = [0.0, 0.0, 0.0]
 //!
 //! [control]
@@ -152,7 +152,7 @@ fn default_duration() -> f64 {
 #[derive(Debug, Clone, PartialEq, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct ArmSpec {
-    /// `"r2"`, the default arm.
+    /// `"r2"`, the default arm, or `"openarm"`, the OpenArm v1.0 arm.
     pub builtin: Option<String>,
     /// A URDF file (relative to the scenario file).
     pub urdf: Option<PathBuf>,
@@ -521,7 +521,12 @@ impl Scenario {
         }
         match (&self.arm.builtin, &self.arm.urdf) {
             (Some(_), Some(_)) => return Err(err("arm", "give either builtin or urdf, not both")),
-            (Some(b), None) if b != "r2" => return Err(err("arm.builtin", format!("unknown arm `{b}`; built-in: r2"))),
+            (Some(b), None) if !crate::rig::assemble::BUILT_IN_ARMS.contains(&b.as_str()) => {
+                return Err(err(
+                    "arm.builtin",
+                    format!("unknown arm `{b}`; built-in: {}", crate::rig::assemble::BUILT_IN_ARMS.join(", ")),
+                ))
+            }
             _ => {}
         }
         if self.start.q.iter().any(|x| !x.is_finite()) {

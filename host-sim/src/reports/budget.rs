@@ -12,6 +12,8 @@ fn role_name(r: &Role) -> String {
         Role::State(n) => format!("state{}", n.get()),
         Role::Heartbeat(n) => format!("heartbeat{}", n.get()),
         Role::Sporadic => "sporadic_max".into(),
+        Role::MitCommand(k) => format!("mit_command{k}"),
+        Role::MitReply(k) => format!("mit_reply{k}"),
     }
 }
 
@@ -55,6 +57,10 @@ pub fn to_json(b: &Budget) -> Value {
         "nominal_bps": c.rates.nominal_bps,
         "data_bps": c.rates.data_bps,
         "joints": c.joints,
+        "profile": match c.profile {
+            armbus_protocol::timing::budget::Profile::Armbus => "armbus",
+            armbus_protocol::timing::budget::Profile::Damiao => "damiao",
+        },
         "rate_hz": c.rate_hz,
         "period_us": b.period_us,
         "compute_us": c.compute_us,

@@ -38,6 +38,28 @@ pub fn builtin_chain() -> Chain {
     }
 }
 
+/// The OpenArm v1.0 arm's URDF (`host-sim/arms/openarm/`, Apache-2.0, Enactic).
+pub const OPENARM_URDF: &str = include_str!("../../arms/openarm/openarm_v10_arm.urdf");
+/// Its tip frame.
+pub const OPENARM_TIP: &str = "openarm_tool";
+/// The names of the built-in arms (`[arm] builtin = ...`).
+pub const BUILT_IN_ARMS: [&str; 2] = ["r2", "openarm"];
+
+/// A built-in arm by name: `r2` (the default arm) or `openarm` (the OpenArm v1.0 arm, tip
+/// `openarm_tool` unless `tip` names another frame of it; its joints may be fixed like a URDF's).
+///
+/// # Errors
+/// An unknown name, or a `tip`/`fix` the arm does not have.
+pub fn builtin_arm(name: &str, tip: Option<&str>, fix: &[String]) -> Result<Chain, UrdfError> {
+    match name {
+        "openarm" => urdf::load_str(OPENARM_URDF, Some(tip.unwrap_or(OPENARM_TIP)), fix),
+        "r2" => arm(None, tip, fix),
+        other => {
+            Err(UrdfError::BuiltIn(format!("unknown built-in arm `{other}`; built-in: {}", BUILT_IN_ARMS.join(", "))))
+        }
+    }
+}
+
 /// The arm a command names: a URDF or the built-in arm (whose tip is `tip` and whose joints
 /// `J1`..`J7` cannot be frozen: a tip or a joint to fix that it does not have is an error).
 ///

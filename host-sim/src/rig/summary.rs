@@ -94,6 +94,7 @@ fn bus_load(s: &Scenario, n: usize) -> Value {
         master_jitter_us: 10,
         heartbeat_ms: 100,
         local_damping: s.drive.local_damping,
+        profile: armbus_protocol::timing::budget::Profile::Armbus,
     };
     match budget(&cfg) {
         Ok(b) => json!({"worst_case_load": b.worst_case_load, "typical_load": b.typical_load, "feasible": b.feasible,

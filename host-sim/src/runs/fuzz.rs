@@ -28,6 +28,10 @@ pub struct FuzzReport {
     pub decoded: u64,
     /// Accepted frames that did not re-encode to the same bytes.
     pub reencode_mismatches: u64,
+    /// Of the decoder frames, those also given to the Damiao profile's decoder (on a Damiao
+    /// identifier of the OpenArm bus) that it accepted (`docs/damiao.md`; a refused one is a wrong
+    /// length or register op). Their re-encoding mismatches count in `reencode_mismatches`.
+    pub damiao_decoded: u64,
     /// Frames into the running master and drives.
     pub system_frames: u64,
     /// Control periods the system ran meanwhile.
@@ -239,6 +243,35 @@ pub fn frame_input(layouts: &[Layout], f: &RawFrame) -> (bool, u64) {
     (any, bad)
 }
 
+/// The identifiers of the OpenArm arm's Damiao bus: the send ids, the reply ids, `0x7FF`.
+fn damiao_ids() -> Vec<u16> {
+    let mut v: Vec<u16> = armbus_protocol::damiao::OPENARM_V10.iter().flat_map(|m| [m.ids.send, m.ids.reply]).collect();
+    v.push(armbus_protocol::damiao::register::REQUEST_ID);
+    v
+}
+
+/// One frame into the Damiao profile's decoder, on identifier `id` (the frame's payload, its first
+/// 8 bytes when longer, so that most reach the parsers): whether it decoded, and whether it
+/// re-encodes to other bytes (a bug). Register requests that read, save or refresh ignore their
+/// value bytes and are not compared.
+pub fn damiao_input(id: u16, f: &RawFrame) -> (bool, bool) {
+    use armbus_protocol::damiao::message::{DamiaoMessage, Expect};
+    use armbus_protocol::damiao::register::RegisterOp;
+    let motors: Vec<_> = armbus_protocol::damiao::OPENARM_V10.iter().map(|m| m.ids).collect();
+    let p = f.payload();
+    let payload = p.get(..8).unwrap_or(p);
+    let Ok(m) = DamiaoMessage::parse(&motors, id, payload, Expect::Any) else { return (false, false) };
+    let back: Option<[u8; 8]> = match m {
+        DamiaoMessage::Mit { repr, .. } => repr.emit(id).ok(),
+        DamiaoMessage::Special { command, .. } => Some(command.emit()),
+        DamiaoMessage::Feedback { repr, .. } => Some(repr.emit()),
+        DamiaoMessage::RegisterReply { repr, .. } => Some(repr.emit()),
+        DamiaoMessage::RegisterRequest(r) if r.op == RegisterOp::Write => Some(r.emit()),
+        DamiaoMessage::RegisterRequest(_) => return (true, false),
+    };
+    (true, back.map(|b| b.as_slice() != payload).unwrap_or(true))
+}
+
 /// The layouts the decoders are fuzzed with: the default arm on both bus kinds, and 1 and 31
 /// joints.
 pub fn layouts() -> Vec<Layout> {
@@ -271,23 +304,30 @@ pub fn run_all(seed: u64, decoder_frames: u64, system_frames: u64, loader_inputs
     let mut rep = FuzzReport { seed, ..Default::default() };
     let mut rng = SplitMix64::new(seed);
     let layouts = layouts();
+    let dm_ids = damiao_ids();
     let batch = 10_000u64;
     let mut done = 0;
     while done < decoder_frames {
         let n = batch.min(decoder_frames - done);
         let r = catch_unwind(AssertUnwindSafe(|| {
-            let (mut ok, mut bad) = (0u64, 0u64);
+            let (mut ok, mut bad, mut dm) = (0u64, 0u64, 0u64);
             for _ in 0..n {
-                let (any, mismatches) = frame_input(&layouts, &random_frame(&mut rng));
+                let f = random_frame(&mut rng);
+                let (any, mismatches) = frame_input(&layouts, &f);
                 ok += u64::from(any);
                 bad += mismatches;
+                let id = dm_ids.get((rng.next_u64() % dm_ids.len() as u64) as usize).copied().unwrap_or(0x7FF);
+                let (decoded, mismatch) = damiao_input(id, &f);
+                dm += u64::from(decoded);
+                bad += u64::from(mismatch);
             }
-            (ok, bad)
+            (ok, bad, dm)
         }));
         match r {
-            Ok((ok, bad)) => {
+            Ok((ok, bad, dm)) => {
                 rep.decoded += ok;
                 rep.reencode_mismatches += bad;
+                rep.damiao_decoded += dm;
             }
             Err(_) => rep.panics += 1,
         }
@@ -384,6 +424,7 @@ mod tests {
         assert_eq!(a.reencode_mismatches, 0);
         assert_eq!(a.bad_torques, 0);
         assert!(a.decoded > 50, "the generator reaches the decoders: {a:?}");
+        assert!(a.damiao_decoded > 2_000, "and the Damiao decoder: {a:?}");
         assert!(a.torques_checked > 0, "{a:?}");
     }
 }

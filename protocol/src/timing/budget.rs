@@ -48,6 +48,20 @@ pub struct BudgetConfig {
     pub heartbeat_ms: u32,
     /// The cycle frames carry damping codes (drive-local damping, `docs/protocol.md` §3.4).
     pub local_damping: bool,
+    /// The drives' protocol: armbus' own, or Damiao MIT (`docs/damiao.md` §8: one command and
+    /// one reply per motor, `joints` motors; no SYNC, no heartbeats).
+    pub profile: Profile,
+}
+
+/// Which protocol the budget's traffic follows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Profile {
+    /// armbus' joint bus (`docs/protocol.md`).
+    #[default]
+    Armbus,
+    /// Damiao motors in MIT mode on ids `1..=n`, replies on `0x11..` (the OpenArm assignment).
+    Damiao,
 }
 
 impl BudgetConfig {
@@ -64,6 +78,7 @@ impl BudgetConfig {
             master_jitter_us: 10,
             local_damping: false,
             heartbeat_ms: 100,
+            profile: Profile::Armbus,
         }
     }
 }
@@ -82,6 +97,10 @@ pub enum Role {
     Heartbeat(NodeId),
     /// The largest sporadic lower-priority frame (parameter request), counted as blocking.
     Sporadic,
+    /// Damiao: the MIT command to motor `k` (1-based).
+    MitCommand(u8),
+    /// Damiao: motor `k`'s state reply (released when its command has arrived).
+    MitReply(u8),
 }
 
 /// One frame of the budget.
@@ -126,9 +145,9 @@ impl FrameReport {
         }
     }
 
-    /// `true` for cycle and state frames.
+    /// `true` for cycle and state frames (and the Damiao commands and replies).
     pub fn is_cyclic(&self) -> bool {
-        matches!(self.role, Role::Cycle(_) | Role::State(_))
+        matches!(self.role, Role::Cycle(_) | Role::State(_) | Role::MitCommand(_) | Role::MitReply(_))
     }
 }
 
@@ -176,7 +195,9 @@ impl XorShift {
 }
 
 /// One frame stream of the model: role, identifier, payload length, format, period (ns).
-type Row = (Role, u16, usize, FrameFormat, u64);
+/// Role, identifier, payload bytes, format, period (ns), and the row whose arrival releases it
+/// (its jitter is that row's response time plus the drive latency).
+type Row = (Role, u16, usize, FrameFormat, u64, Option<usize>);
 
 const TYPICAL_SAMPLES: u32 = 64;
 
@@ -232,84 +253,79 @@ pub fn budget(config: &BudgetConfig) -> Result<Budget, Error> {
     if config.heartbeat_ms == 0 {
         return Err(Error::OutOfRange { field: "heartbeat_ms" });
     }
-    let mut layout = Layout::uniform(config.kind, config.joints, -8)?;
-    if config.local_damping {
-        let exps = [crate::layout::DEFAULT_DAMPING_LSB_EXP; crate::id::MAX_NODES];
-        layout = layout.with_local_damping(exps.get(..config.joints).ok_or(Error::BadLayout)?)?;
-    }
     let period_ns = 1_000_000_000u64 / u64::from(config.rate_hz);
     let tau = config.rates.nominal_bit_ns();
     let cyc_fmt = match config.kind {
         BusKind::Classic => FrameFormat::Classic { extended: false },
         BusKind::Fd { brs } => FrameFormat::Fd { extended: false, brs },
     };
-    let classic = FrameFormat::Classic { extended: false };
     let limit = period_ns.saturating_mul(1000);
 
     let mut rows: [Option<Row>; MAX_REPORT] = [None; MAX_REPORT];
-    let mut count = 0usize;
-    let mut push = |row: Row| {
-        if let Some(slot) = rows.get_mut(count) {
-            *slot = Some(row);
-            count += 1;
-        }
+    let count = match config.profile {
+        Profile::Armbus => armbus_rows(config, cyc_fmt, period_ns, &mut rows)?,
+        Profile::Damiao => damiao_rows(config, cyc_fmt, period_ns, &mut rows)?,
     };
-    push((Role::EmergencyStop, FrameId::EmergencyStop.raw(), 2, classic, period_ns));
-    for k in 0..layout.cycle_frames() {
-        let id = layout.cycle_frame_id(k).ok_or(Error::BadLayout)?.raw();
-        push((Role::Cycle(k as u8), id, layout.cycle_frame_len(k), cyc_fmt, period_ns));
-    }
-    for n in layout.nodes() {
-        push((Role::State(n), FrameId::State(n).raw(), 8, cyc_fmt, period_ns));
-    }
-    let hb_ns = u64::from(config.heartbeat_ms) * 1_000_000;
-    for n in layout.nodes() {
-        push((Role::Heartbeat(n), FrameId::Heartbeat(n).raw(), 2, classic, hb_ns));
-    }
-    let first = NodeId::new(1).ok_or(Error::BadLayout)?;
-    push((Role::Sporadic, FrameId::ParamRequest(first).raw(), 8, classic, hb_ns));
 
-    // Worst-case streams without jitter first, to find R of cycle frame 0.
+    // Worst-case streams without the triggered frames' jitter first, to find the response times
+    // of the frames that release them.
     let mut streams = [Stream { id: 0, c_ns: 0, t_ns: 1, j_ns: 0 }; MAX_REPORT];
     let master_j = u64::from(config.master_jitter_us) * 1000;
     for (s, row) in streams.iter_mut().zip(rows.iter()) {
-        if let Some((role, id, len, fmt, t)) = row {
+        if let Some((role, id, len, fmt, t, _)) = row {
             let c = config.rates.duration_ns(&worst_case_bits(*fmt, *len));
-            let j = if matches!(role, Role::Cycle(_)) { master_j } else { 0 };
+            let j = if matches!(role, Role::Cycle(_) | Role::MitCommand(_)) { master_j } else { 0 };
             *s = Stream { id: u32::from(*id), c_ns: c, t_ns: *t, j_ns: j };
         }
     }
-    let all = streams.get(..count).ok_or(Error::BadLayout)?;
-    // The emergency stop does not interfere with the cyclic exchange it ends.
-    let without_estop = all.get(1..).ok_or(Error::BadLayout)?;
-    let sync = without_estop.first().copied().ok_or(Error::BadLayout)?;
-    let r_sync = response_time(without_estop, &sync, tau, limit);
-    let state_j = r_sync.map(|r| r + u64::from(config.drive_latency_us) * 1000).unwrap_or(limit);
-    for (s, row) in streams.iter_mut().zip(rows.iter()).take(count) {
-        if let Some((Role::State(_), ..)) = row {
-            s.j_ns = state_j;
+    // The emergency stop (row 0 of the armbus profile) does not interfere with the cyclic
+    // exchange it ends.
+    let estop = matches!(rows.first(), Some(Some((Role::EmergencyStop, ..))));
+    let skip = usize::from(estop);
+    let mut released = [0u64; MAX_REPORT];
+    {
+        let all = streams.get(..count).ok_or(Error::BadLayout)?;
+        let cyclic = all.get(skip..).ok_or(Error::BadLayout)?;
+        for (r, row) in released.iter_mut().zip(rows.iter()).take(count) {
+            if let Some((.., Some(trigger))) = row {
+                let s = all.get(*trigger).copied().ok_or(Error::BadLayout)?;
+                *r = response_time(cyclic, &s, tau, limit)
+                    .map(|r| r + u64::from(config.drive_latency_us) * 1000)
+                    .unwrap_or(limit);
+            }
+        }
+    }
+    for ((s, row), r) in streams.iter_mut().zip(rows.iter()).zip(released).take(count) {
+        if let Some((.., Some(_))) = row {
+            s.j_ns = r;
         }
     }
     let all = streams.get(..count).ok_or(Error::BadLayout)?;
-    let without_estop = all.get(1..).ok_or(Error::BadLayout)?;
+    let without_estop = all.get(skip..).ok_or(Error::BadLayout)?;
 
     let deadline_ns = period_ns.saturating_sub(u64::from(config.compute_us) * 1000);
     let mut frames: [Option<FrameReport>; MAX_REPORT] = [None; MAX_REPORT];
     let (mut cyc_typ, mut cyc_worst, mut load_typ, mut load_worst) = (0f64, 0f64, 0f64, 0f64);
     let mut deadlines_met = true;
     for (i, (row, s)) in rows.iter().zip(all.iter()).enumerate().take(count) {
-        let Some((role, id, len, fmt, t)) = *row else { continue };
-        let cyclic = matches!(role, Role::Cycle(_) | Role::State(_));
+        let Some((role, id, len, fmt, t, _)) = *row else { continue };
+        let cyclic = matches!(role, Role::Cycle(_) | Role::State(_) | Role::MitCommand(_) | Role::MitReply(_));
         let worst = worst_case_bits(fmt, len);
-        let (tn, td) = typical(fmt, id, len, cyclic)?;
+        // The armbus cyclic frames carry a real CRC; a Damiao frame has none.
+        let crc = matches!(role, Role::Cycle(_) | Role::State(_));
+        let (tn, td) = typical(fmt, id, len, crc)?;
         let typ_ns = tn * 1e9 / f64::from(config.rates.nominal_bps)
             + match fmt {
                 FrameFormat::Fd { brs: true, .. } => td * 1e9 / f64::from(config.rates.data_bps),
                 _ => td * 1e9 / f64::from(config.rates.nominal_bps),
             };
-        let r = if i == 0 { response_time(all, s, tau, limit) } else { response_time(without_estop, s, tau, limit) };
+        let r = if estop && i == 0 {
+            response_time(all, s, tau, limit)
+        } else {
+            response_time(without_estop, s, tau, limit)
+        };
         let deadline = match role {
-            Role::Cycle(_) | Role::State(_) => Some(us(deadline_ns)),
+            Role::Cycle(_) | Role::State(_) | Role::MitCommand(_) | Role::MitReply(_) => Some(us(deadline_ns)),
             Role::Heartbeat(_) => Some(us(t)),
             _ => None,
         };
@@ -352,4 +368,80 @@ pub fn budget(config: &BudgetConfig) -> Result<Budget, Error> {
         deadlines_met,
         feasible: deadlines_met && load_worst < 1.0,
     })
+}
+
+/// The armbus profile's frames (e-stop, cycle frames, state frames, heartbeats, the sporadic
+/// blocker) into `rows`; their number.
+fn armbus_rows(
+    config: &BudgetConfig,
+    cyc_fmt: FrameFormat,
+    period_ns: u64,
+    rows: &mut [Option<Row>; MAX_REPORT],
+) -> Result<usize, Error> {
+    let mut layout = Layout::uniform(config.kind, config.joints, -8)?;
+    if config.local_damping {
+        let exps = [crate::layout::DEFAULT_DAMPING_LSB_EXP; crate::id::MAX_NODES];
+        layout = layout.with_local_damping(exps.get(..config.joints).ok_or(Error::BadLayout)?)?;
+    }
+    let classic = FrameFormat::Classic { extended: false };
+    let mut count = 0usize;
+    let mut push = |row: Row| {
+        if let Some(slot) = rows.get_mut(count) {
+            *slot = Some(row);
+            count += 1;
+        }
+    };
+    push((Role::EmergencyStop, FrameId::EmergencyStop.raw(), 2, classic, period_ns, None));
+    for k in 0..layout.cycle_frames() {
+        let id = layout.cycle_frame_id(k).ok_or(Error::BadLayout)?.raw();
+        push((Role::Cycle(k as u8), id, layout.cycle_frame_len(k), cyc_fmt, period_ns, None));
+    }
+    // A drive answers when cycle frame 0 (the SYNC, row 1) has arrived.
+    for n in layout.nodes() {
+        push((Role::State(n), FrameId::State(n).raw(), 8, cyc_fmt, period_ns, Some(1)));
+    }
+    let hb_ns = u64::from(config.heartbeat_ms) * 1_000_000;
+    for n in layout.nodes() {
+        push((Role::Heartbeat(n), FrameId::Heartbeat(n).raw(), 2, classic, hb_ns, None));
+    }
+    let first = NodeId::new(1).ok_or(Error::BadLayout)?;
+    push((Role::Sporadic, FrameId::ParamRequest(first).raw(), 8, classic, hb_ns, None));
+    Ok(count)
+}
+
+/// Most motors of the Damiao budget (send ids 1..=15, replies `0x11..=0x1F`).
+pub const MAX_DAMIAO_MOTORS: usize = 15;
+
+/// The Damiao profile's frames: per motor `k` an 8-byte MIT command on `k` and an 8-byte reply on
+/// `0x10 + k`, released when its command has arrived; a register request (`0x7FF`, classic 8
+/// bytes) as the sporadic blocker. Their number.
+fn damiao_rows(
+    config: &BudgetConfig,
+    cyc_fmt: FrameFormat,
+    period_ns: u64,
+    rows: &mut [Option<Row>; MAX_REPORT],
+) -> Result<usize, Error> {
+    let n = config.joints;
+    if !(1..=MAX_DAMIAO_MOTORS).contains(&n) || config.local_damping {
+        return Err(Error::BadLayout);
+    }
+    let mut count = 0usize;
+    for k in 1..=n {
+        if let Some(slot) = rows.get_mut(count) {
+            *slot = Some((Role::MitCommand(k as u8), k as u16, 8, cyc_fmt, period_ns, None));
+            count += 1;
+        }
+    }
+    for k in 1..=n {
+        if let Some(slot) = rows.get_mut(count) {
+            *slot = Some((Role::MitReply(k as u8), 0x10 + k as u16, 8, cyc_fmt, period_ns, Some(k - 1)));
+            count += 1;
+        }
+    }
+    if let Some(slot) = rows.get_mut(count) {
+        let hb_ns = u64::from(config.heartbeat_ms) * 1_000_000;
+        *slot = Some((Role::Sporadic, 0x7FF, 8, FrameFormat::Classic { extended: false }, hb_ns, None));
+        count += 1;
+    }
+    Ok(count)
 }

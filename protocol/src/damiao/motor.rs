@@ -1,0 +1,237 @@
+//! Damiao motor types and the ranges of their MIT-mode encodings (`docs/damiao.md` §2).
+//!
+//! An MIT frame carries each value as an unsigned code over a symmetric range: position 16 bits
+//! over ±`P_MAX` rad, velocity 12 bits over ±`V_MAX` rad/s, torque 12 bits over ±`T_MAX` N·m,
+//! `kp` 12 bits over 0..500 N·m/rad and `kd` 12 bits over 0..5 N·m·s/rad. The ranges belong to
+//! the motor type and must equal the motor's `PMAX`, `VMAX`, `TMAX` registers (21–23): a master
+//! that scales with other ranges commands another torque than it computed.
+
+use crate::fixed::Real;
+use crate::macros::code_enum;
+use crate::Error;
+
+code_enum! {
+    /// The motor types with known MIT ranges (the numbering of `openarm_can`'s `MotorType`).
+    pub enum MotorType: u8 {
+        /// DM3507.
+        Dm3507 = 0,
+        /// DM4310 (24 V), the OpenArm wrist and gripper.
+        Dm4310 = 1,
+        /// DM4310 at 48 V.
+        Dm4310V48 = 2,
+        /// DM4340, the OpenArm J3 and J4.
+        Dm4340 = 3,
+        /// DM4340 at 48 V.
+        Dm4340V48 = 4,
+        /// DM6006.
+        Dm6006 = 5,
+        /// DM8006.
+        Dm8006 = 6,
+        /// DM8009, the OpenArm J1 and J2.
+        Dm8009 = 7,
+        /// DM10010L.
+        Dm10010L = 8,
+        /// DM10010.
+        Dm10010 = 9,
+    }
+}
+
+/// The ranges of one motor type's MIT encodings (each symmetric about zero, `kp` and `kd` from 0).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MitRanges {
+    /// Position range ±`P_MAX`, rad (register 21).
+    pub p_max_rad: f64,
+    /// Velocity range ±`V_MAX`, rad/s (register 22).
+    pub v_max_rad_s: f64,
+    /// Torque range ±`T_MAX`, N·m (register 23).
+    pub t_max_nm: f64,
+    /// Stiffness range 0..`KP_MAX`, N·m/rad.
+    pub kp_max_nm_rad: f64,
+    /// Damping range 0..`KD_MAX`, N·m·s/rad.
+    pub kd_max_nm_s_rad: f64,
+}
+
+/// `KP_MAX` of every type, N·m/rad.
+pub const KP_MAX_NM_RAD: f64 = 500.0;
+/// `KD_MAX` of every type, N·m·s/rad.
+pub const KD_MAX_NM_S_RAD: f64 = 5.0;
+
+impl MotorType {
+    /// The type's MIT ranges (`docs/damiao.md` §2: `openarm_can`'s table; the DM4340's `V_MAX` is
+    /// 10 rad/s since its July 2026 change, 8 before).
+    pub const fn ranges(self) -> MitRanges {
+        let (p, v, t) = match self {
+            MotorType::Dm3507 => (12.5, 50.0, 5.0),
+            MotorType::Dm4310 => (12.5, 30.0, 10.0),
+            MotorType::Dm4310V48 => (12.5, 50.0, 10.0),
+            MotorType::Dm4340 | MotorType::Dm4340V48 => (12.5, 10.0, 28.0),
+            MotorType::Dm6006 => (12.5, 45.0, 20.0),
+            MotorType::Dm8006 => (12.5, 45.0, 40.0),
+            MotorType::Dm8009 => (12.5, 45.0, 54.0),
+            MotorType::Dm10010L => (12.5, 25.0, 200.0),
+            MotorType::Dm10010 => (12.5, 20.0, 200.0),
+        };
+        MitRanges {
+            p_max_rad: p,
+            v_max_rad_s: v,
+            t_max_nm: t,
+            kp_max_nm_rad: KP_MAX_NM_RAD,
+            kd_max_nm_s_rad: KD_MAX_NM_S_RAD,
+        }
+    }
+
+    /// The type's name as the motors' tools write it (`DM4310`, `DM4310_48V`, ...).
+    pub const fn name(self) -> &'static str {
+        match self {
+            MotorType::Dm3507 => "DM3507",
+            MotorType::Dm4310 => "DM4310",
+            MotorType::Dm4310V48 => "DM4310_48V",
+            MotorType::Dm4340 => "DM4340",
+            MotorType::Dm4340V48 => "DM4340_48V",
+            MotorType::Dm6006 => "DM6006",
+            MotorType::Dm8006 => "DM8006",
+            MotorType::Dm8009 => "DM8009",
+            MotorType::Dm10010L => "DM10010L",
+            MotorType::Dm10010 => "DM10010",
+        }
+    }
+
+    /// The type of a name (case-insensitive, as [`MotorType::name`] writes it).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.iter().copied().find(|t| t.name().eq_ignore_ascii_case(name))
+    }
+}
+
+/// The five values of an MIT command or the three of a state reply, as unsigned codes.
+pub mod bits {
+    /// Position code width.
+    pub const POSITION: u32 = 16;
+    /// Velocity code width.
+    pub const VELOCITY: u32 = 12;
+    /// Torque code width.
+    pub const TORQUE: u32 = 12;
+    /// `kp` code width.
+    pub const KP: u32 = 12;
+    /// `kd` code width.
+    pub const KD: u32 = 12;
+}
+
+/// One linear encoding: `code = trunc((clamp(x) − min) · (2^bits − 1) / (max − min))` and
+/// `x = code · (max − min) / (2^bits − 1) + min`, as the motors' reference code (the MIT
+/// cheetah's `float_to_uint`) computes them, in the scalar `S`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Linear {
+    /// Lower end.
+    pub min: f64,
+    /// Upper end.
+    pub max: f64,
+    /// Code width, bits (1..=16).
+    pub bits: u32,
+}
+
+impl Linear {
+    /// The largest code.
+    pub const fn max_code(&self) -> u16 {
+        ((1u32 << self.bits) - 1) as u16
+    }
+
+    /// The code of `x`, clamped to the range first; `saturated` when the clamp changed it.
+    ///
+    /// # Errors
+    /// [`Error::NonFinite`] for NaN or an infinity (nothing is encoded).
+    pub fn encode<S: Real>(&self, x: S, field: &'static str) -> Result<(u16, bool), Error> {
+        if !x.finite() {
+            return Err(Error::NonFinite { field });
+        }
+        let (lo, hi) = (S::from_f64(self.min), S::from_f64(self.max));
+        let clamped = if x < lo {
+            lo
+        } else if x > hi {
+            hi
+        } else {
+            x
+        };
+        let steps = S::from_i64(i64::from(self.max_code()));
+        let code = ((clamped - lo) * steps / (hi - lo)).trunc_i64();
+        Ok((code.clamp(0, i64::from(self.max_code())) as u16, clamped != x))
+    }
+
+    /// The value of `code` (only its low `bits` bits are read).
+    pub fn decode<S: Real>(&self, code: u16) -> S {
+        let (lo, hi) = (S::from_f64(self.min), S::from_f64(self.max));
+        let c = S::from_i64(i64::from(code & self.max_code()));
+        c * (hi - lo) / S::from_i64(i64::from(self.max_code())) + lo
+    }
+
+    /// The value of one code step (the encoding's resolution).
+    pub fn step(&self) -> f64 {
+        (self.max - self.min) / f64::from(self.max_code())
+    }
+}
+
+/// The encodings of one motor type: what the master and the simulated motor scale with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MitScale {
+    /// Position, rad.
+    pub position: Linear,
+    /// Velocity, rad/s.
+    pub velocity: Linear,
+    /// Torque, N·m.
+    pub torque: Linear,
+    /// Stiffness, N·m/rad.
+    pub kp: Linear,
+    /// Damping, N·m·s/rad.
+    pub kd: Linear,
+}
+
+impl MitScale {
+    /// The encodings over `r`.
+    pub const fn new(r: MitRanges) -> Self {
+        Self {
+            position: Linear { min: -r.p_max_rad, max: r.p_max_rad, bits: bits::POSITION },
+            velocity: Linear { min: -r.v_max_rad_s, max: r.v_max_rad_s, bits: bits::VELOCITY },
+            torque: Linear { min: -r.t_max_nm, max: r.t_max_nm, bits: bits::TORQUE },
+            kp: Linear { min: 0.0, max: r.kp_max_nm_rad, bits: bits::KP },
+            kd: Linear { min: 0.0, max: r.kd_max_nm_s_rad, bits: bits::KD },
+        }
+    }
+
+    /// The encodings of a motor type.
+    pub const fn of(t: MotorType) -> Self {
+        Self::new(t.ranges())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn truncation_and_range_ends() {
+        let s = MitScale::of(MotorType::Dm4310);
+        // The range ends are the code ends, and the clamp is flagged.
+        assert_eq!(s.torque.encode(10.0f64, "t"), Ok((4095, false)));
+        assert_eq!(s.torque.encode(-10.0f64, "t"), Ok((0, false)));
+        assert_eq!(s.torque.encode(11.0f64, "t"), Ok((4095, true)));
+        assert_eq!(s.torque.encode(f64::NAN, "t"), Err(Error::NonFinite { field: "t" }));
+        // Zero is not a code: 2047.5 truncates to 2047, which decodes to −step/2.
+        assert_eq!(s.torque.encode(0.0f64, "t"), Ok((2047, false)));
+        let z: f64 = s.torque.decode(2047);
+        assert!((z + s.torque.step() / 2.0).abs() < 1e-12, "{z}");
+        // Truncation, not rounding: just under a code boundary stays below it.
+        let x = s.kd.decode::<f64>(100) - 1e-9;
+        assert_eq!(s.kd.encode(x, "kd"), Ok((99, false)));
+        // Decoding reads only the code's bits.
+        assert_eq!(s.kd.decode::<f64>(0xF000), 0.0);
+    }
+
+    #[test]
+    fn names_round_trip() {
+        for t in MotorType::ALL {
+            assert_eq!(MotorType::from_name(t.name()), Some(*t));
+            assert_eq!(MotorType::from_raw(*t as u8), Some(*t));
+        }
+        assert_eq!(MotorType::from_name("dm8009"), Some(MotorType::Dm8009));
+        assert_eq!(MotorType::from_name("DM9999"), None);
+    }
+}
