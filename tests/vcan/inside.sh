@@ -33,6 +33,19 @@ case ${1:-} in
       cp "/tmp/cap-$k.log" "$O/cap-$k.log"
       echo "candump: $(wc -l < "$O/cap-$k.log") frames on $iface"
     done
+    # The Damiao profile (issue 18): the simulated OpenArm motors on vcan0, and a Damiao client
+    # nobody here wrote (damiao-motor from PyPI, python-can) finding, reading, enabling and moving
+    # them; candump captures the frames for armbus decode --profile damiao (compared in run.sh).
+    candump -L vcan0 > /tmp/cap-damiao.log & cd_pid=$!
+    "$B" conformance --profile damiao --bus vcan0 --serve 300 & sp=$!
+    sleep 1
+    timeout 240 "${ARMBUS_DAMIAO_PY:?}" tests/vcan/damiao_client.py vcan0 > "$O/damiao-client.json" 2> "$O/damiao-client.err"
+    echo "damiao client on vcan0: rc=$? ($(wc -c < "$O/damiao-client.json") bytes of JSON)"
+    # The bench-safe checks of one motor (J7) against the same served motors.
+    "$B" conformance --profile damiao --bus vcan0 --role drive --node 7 --deadline-us 20000 > "$O/conformance-damiao.txt"
+    echo "conformance vs damiao motor 7: rc=$? $(tail -1 "$O/conformance-damiao.txt")"
+    sleep 0.5; kill $sp $cd_pid 2>/dev/null; wait $sp $cd_pid 2>/dev/null
+    cp /tmp/cap-damiao.log "$O/cap-damiao.log"
     # The drive conformance suite on vcan0 against the simulated drive, a slow but correct one
     # (answers 6 ms late: must pass) and a broken one (which must fail). Reply deadline 20 ms: an
     # emulated CPU is far from real time (outliers of several ms).

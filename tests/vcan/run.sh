@@ -28,6 +28,11 @@ VENV=${ARMBUS_CANTOOLS_VENV:-$HOME/.cache/armbus-cantools}
 [ -x "$VENV/bin/python" ] && "$VENV/bin/python" -c 'import cantools' 2>/dev/null \
   || { python3 -m venv "$VENV" && "$VENV/bin/pip" install -q cantools; }
 
+# The third-party Damiao client of the Damiao profile's check (tests/vcan/damiao_client.py).
+DMVENV=${ARMBUS_DAMIAO_VENV:-$HOME/.cache/armbus-damiao}
+[ -x "$DMVENV/bin/python" ] && "$DMVENV/bin/python" -c 'import damiao_motor' 2>/dev/null \
+  || { python3 -m venv "$DMVENV" && "$DMVENV/bin/pip" install -q damiao-motor==1.0.6; }
+export ARMBUS_DAMIAO_PY=$DMVENV/bin/python
 cargo build -q -p armbus-sim
 export ARMBUS_BIN=$ROOT/target/debug/armbus
 bash tools/vcan.sh setup
@@ -76,6 +81,14 @@ for k in fd classic; do
   "$ARMBUS_BIN" decode --bus $k --local-damping --json "$OUT/damped-$k.log" > "$OUT/armbus-damped-$k.jsonl"
   "$VENV/bin/python" tests/vcan/dbc_check.py docs/armbus-local-damping.dbc "$OUT/damped-$k.log" "$OUT/armbus-damped-$k.jsonl" || fail=1
 done
+# The Damiao profile on vcan0: the third-party client's view against armbus' decoding of the same frames.
+"$ARMBUS_BIN" decode --profile damiao "$OUT/lockstep/cap-damiao.log" > "$OUT/damiao-decoded.txt" 2> "$OUT/damiao-decode.err" || true
+echo "armbus decode --profile damiao: $(tail -1 "$OUT/damiao-decode.err")"
+python3 tests/vcan/damiao_compare.py "$OUT/lockstep/damiao-client.json" "$OUT/damiao-decoded.txt" \
+  || { fail=1; tail -5 "$OUT/lockstep/damiao-client.err"; }
+if grep -q "^5 rules, 5 passed, 0 failed" "$OUT/lockstep/conformance-damiao.txt"; then
+  echo "PASS: damiao motor conformance on vcan0 (served motor 7: 5/5)"
+else echo "FAIL: damiao motor conformance on vcan0"; cat "$OUT/lockstep/conformance-damiao.txt"; fail=1; fi
 # The Damiao profile (docs/damiao.md): docs/damiao.dbc read by cantools against the golden vectors
 # of the third-party client damiao-motor (neither is armbus' Rust code), and able to fail.
 if "$VENV/bin/python" tests/vcan/damiao_dbc_check.py docs/damiao.dbc tests/data/damiao/golden.json > "$OUT/damiao-dbc.txt"; then

@@ -39,9 +39,10 @@ pub struct Args {
     /// Open a CAN FD socket (a master that cycles in CAN FD, on an FD interface).
     #[arg(long)]
     pub fd: bool,
-    /// Node id of the drive.
-    #[arg(long, default_value_t = 1)]
-    pub node: u8,
+    /// Node id of the drive (default 1); with `--profile damiao --serve`, the one motor to serve
+    /// (default: all eight).
+    #[arg(long)]
+    pub node: Option<u8>,
     /// Deadline for a state reply and every other answer of the drive, µs (protocol §3.3:
     /// T − compute = 900 µs at 1 kHz); at most 20 000 (two of the checker's 10 ms periods).
     #[arg(long, default_value_t = 900)]
@@ -86,6 +87,11 @@ pub struct Args {
     /// Print JSON instead of the report.
     #[arg(long)]
     pub json: bool,
+    /// The drives' protocol. With `damiao` and `--serve`, the simulated Damiao motors of the OpenArm
+    /// arm (send ids 1..=8, replies 0x11..=0x18; only motor `--node N` when given) on the
+    /// interface, for other software to talk to (`docs/damiao.md`).
+    #[arg(long, value_enum, default_value = "armbus")]
+    pub profile: super::ProfileArg,
 }
 
 /// A `--quirk` value of a test-double enum.
@@ -98,15 +104,83 @@ fn open(iface: &str, fd: bool) -> Result<SocketCanBus, Error> {
 }
 
 impl Args {
+    /// `--profile damiao`: serves the simulated motors, or checks one motor (`--role drive`).
+    /// `--profile damiao --role drive --node N`: the bench-safe checks of one motor of the OpenArm
+    /// bus (its ids and type from the OpenArm table).
+    fn check_damiao(&self, in_process: bool) -> Result<ExitCode, Error> {
+        if self.role == Role::Master {
+            return Err(Error::invalid(
+                "--role",
+                "master: the checks of a master on the Damiao profile are not built yet",
+            ));
+        }
+        let k = usize::from(self.node.unwrap_or(1));
+        let all = armbus_protocol::damiao::OPENARM_V10;
+        let motor =
+            *all.get(k.wrapping_sub(1)).ok_or_else(|| Error::invalid("--node", "the OpenArm bus has motors 1..=8"))?;
+        let deadline = Duration::from_micros(self.deadline_us);
+        if deadline.is_zero() || deadline > Duration::from_micros(crate::conformance::MAX_DEADLINE_US) {
+            return Err(Error::invalid(
+                "--deadline-us",
+                format!("must be 1..={} µs", crate::conformance::MAX_DEADLINE_US),
+            ));
+        }
+        let checks = if in_process {
+            crate::conformance::check_motor(&mut crate::conformance::VirtualMotorBus::new(&all), motor, deadline)?
+        } else {
+            if !self.bus.starts_with("vcan") && !self.motor_free_to_turn {
+                return Err(Error::invalid(
+                    "--bus",
+                    format!(
+                        "{} is not a virtual interface: the checker enables the motor (damping only, kd 0.2 N·m·s/rad); \
+                         make sure it is free to turn, then pass --motor-free-to-turn",
+                        self.bus
+                    ),
+                ));
+            }
+            let mut bus = open(&self.bus, self.fd)?;
+            crate::conformance::check_motor(&mut bus, motor, deadline)?
+        };
+        if self.json {
+            print_json(&checks);
+        } else {
+            print!("{}", report(&checks));
+        }
+        Ok(super::verdict(checks.iter().all(|c| c.pass)))
+    }
+
+    fn serve_damiao(&self, in_process: bool) -> Result<ExitCode, Error> {
+        let Some(secs) = self.serve else {
+            return self.check_damiao(in_process);
+        };
+        if in_process {
+            return Err(Error::invalid("--bus", "--serve needs a SocketCAN interface"));
+        }
+        let all = armbus_protocol::damiao::OPENARM_V10;
+        let motors: Vec<_> = match self.node {
+            Some(k) => vec![*all
+                .get(usize::from(k).wrapping_sub(1))
+                .ok_or_else(|| Error::invalid("--node", "the OpenArm bus has motors 1..=8"))?],
+            None => all.to_vec(),
+        };
+        let mut bus = open(&self.bus, self.fd)?;
+        crate::conformance::serve_damiao(&mut bus, &motors, Duration::from_secs(secs))?;
+        Ok(ExitCode::SUCCESS)
+    }
+
     /// Runs the checks (exit 1 on a failed rule), or serves the simulated drive.
     ///
     /// # Errors
     /// Bad arguments, the interface, or a check that could not run.
     pub fn run(self) -> Result<ExitCode, Error> {
         let in_process = self.bus == "in-process";
+        if self.profile == super::ProfileArg::Damiao {
+            return self.serve_damiao(in_process);
+        }
         let checks: Vec<Check> = match self.role {
             Role::Drive => {
-                let n = NodeId::new(self.node).ok_or_else(|| Error::invalid("--node", "must be 1..=31"))?;
+                let n =
+                    NodeId::new(self.node.unwrap_or(1)).ok_or_else(|| Error::invalid("--node", "must be 1..=31"))?;
                 let q: Quirk = quirk(&self.quirk, "drive")?;
                 let deadline = Duration::from_micros(self.deadline_us);
                 if in_process {

@@ -4,6 +4,7 @@
 //! - [`drive`]: the checker plays the master against one drive ([`check_drive`]).
 //! - [`master`]: the checker plays every drive against a master ([`check_master`]), over sessions
 //!   in which it starts and stops the master.
+//! - [`damiao`]: the Damiao profile: [`serve_damiao`] puts simulated Damiao motors on a bus.
 //! - [`doubles`]: [`QuirkDrive`], the simulated drive optionally broken (or slowed) by a
 //!   [`Quirk`], which [`serve_drive`] puts on a bus in real time and [`VirtualDriveBus`] runs on
 //!   a virtual clock; [`MasterQuirk`] breaks the firmware master, one rule at a time. The checkers do
@@ -14,11 +15,13 @@
 
 use serde::Serialize;
 
+pub mod damiao;
 pub mod doubles;
 pub mod drive;
 pub mod master;
 pub mod virtual_clock;
 
+pub use damiao::{check_motor, serve_damiao, VirtualMotorBus};
 pub use doubles::{serve_drive, MasterQuirk, Quirk, QuirkDrive, VirtualDriveBus};
 pub use drive::{check_drive, plan, CHECK_PERIOD_US, CHECK_TORQUE_LIMIT_NM, CHECK_TORQUE_NM, MAX_DEADLINE_US};
 pub use master::{check_master, check_sessions, MasterCheckOptions, MasterUnderTest, SessionBus};
