@@ -23,9 +23,13 @@
 //! enabling, the master commands `go_safe` to every drive and keeps cycling with zero torques so the
 //! drives' safe behaviour brakes the arm while their replies are still watched. Nothing on this path
 //! panics or allocates; every anomaly is counted in [`Diagnostics`].
+//!
+//! [`damiao::DamiaoMaster`] is the master on the other drive profile, Damiao motors in MIT mode
+//! (`docs/damiao.md` §14): its own state machine over the same controller.
 
 mod bringup;
 mod cycle;
+pub mod damiao;
 mod diagnostics;
 mod safety;
 

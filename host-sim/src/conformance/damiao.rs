@@ -40,12 +40,17 @@ pub struct ServedMotors {
 impl ServedMotors {
     /// `motors`, powered on at time 0, each on a free shaft.
     pub fn new(motors: &[Motor]) -> Self {
+        Self::with_inertia(motors, SERVED_INERTIA_KG_M2)
+    }
+
+    /// [`ServedMotors::new`] with shafts of another inertia, kg·m² (a large one holds them still).
+    pub fn with_inertia(motors: &[Motor], inertia_kg_m2: f64) -> Self {
         let o = DamiaoOptions::default();
         let step_us = (1e6 / o.loop_hz).max(1.0) as u64;
         Self {
             motors: motors
                 .iter()
-                .map(|m| (DamiaoMotor::new(*m, o, 0), Rotor::new(SERVED_INERTIA_KG_M2, SERVED_VISCOUS_NM_S_RAD)))
+                .map(|m| (DamiaoMotor::new(*m, o, 0), Rotor::new(inertia_kg_m2, SERVED_VISCOUS_NM_S_RAD)))
                 .collect(),
             now_us: 0,
             step_us,
@@ -84,6 +89,11 @@ impl ServedMotors {
     /// The motors and their shafts.
     pub fn motors(&self) -> &[(DamiaoMotor, Rotor)] {
         &self.motors
+    }
+
+    /// The motors and their shafts, to change (a test's fault).
+    pub fn motors_mut(&mut self) -> &mut [(DamiaoMotor, Rotor)] {
+        &mut self.motors
     }
 }
 

@@ -326,6 +326,17 @@ pub fn decode_log_json(layout: &Layout, text: &str) -> (String, usize, usize) {
 
 /// Decodes a whole log: `(text, frames, malformed or unreadable lines)`.
 pub fn decode_log(layout: &Layout, text: &str) -> (String, usize, usize) {
+    decode_lines(text, |f| {
+        let d = describe(layout, f);
+        let bad = d.contains("malformed") && marker(f).is_none();
+        (d, bad)
+    })
+}
+
+/// Every line of a candump log through `describe` (its line, and whether the frame is malformed):
+/// `(text, frames, malformed or unreadable lines)`. A line that is not a candump line is reported
+/// and counted; decoding never stops.
+pub fn decode_lines(text: &str, describe: impl Fn(&LogFrame) -> (String, bool)) -> (String, usize, usize) {
     let mut out = String::new();
     let (mut n, mut bad) = (0, 0);
     for (k, line) in text.lines().enumerate() {
@@ -334,10 +345,8 @@ pub fn decode_log(layout: &Layout, text: &str) -> (String, usize, usize) {
         }
         match parse_line(line) {
             Ok(f) => {
-                let d = describe(layout, &f);
-                if d.contains("malformed") && marker(&f).is_none() {
-                    bad += 1;
-                }
+                let (d, malformed) = describe(&f);
+                bad += usize::from(malformed);
                 n += 1;
                 out.push_str(&d);
                 out.push('\n');

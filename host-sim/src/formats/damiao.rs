@@ -10,7 +10,7 @@ use armbus_protocol::damiao::motor::MitScale;
 use armbus_protocol::damiao::register::{RegisterOp, RegisterValue};
 use armbus_protocol::damiao::Motor;
 
-use super::candump::{parse_line, LogFrame};
+use super::candump::{decode_lines, LogFrame};
 
 fn value(v: RegisterValue) -> String {
     match v {
@@ -73,27 +73,11 @@ fn feedback(head: &str, name: &str, scale: Option<MitScale>, r: &FeedbackRepr) -
 
 /// Decodes a whole log: the text, the frames read, and the lines that did not decode.
 pub fn decode_log(motors: &[Motor], text: &str) -> (String, usize, usize) {
-    let mut out = String::new();
-    let (mut n, mut bad) = (0, 0);
-    for (k, line) in text.lines().enumerate() {
-        if line.trim().is_empty() {
-            continue;
-        }
-        match parse_line(line) {
-            Ok(f) => {
-                let d = describe(motors, &f);
-                bad += usize::from(d.contains("malformed"));
-                n += 1;
-                out.push_str(&d);
-                out.push('\n');
-            }
-            Err(e) => {
-                bad += 1;
-                let _ = writeln!(out, "line {}: not a candump log line ({e}): {line}", k + 1);
-            }
-        }
-    }
-    (out, n, bad)
+    decode_lines(text, |f| {
+        let d = describe(motors, f);
+        let bad = d.contains("malformed");
+        (d, bad)
+    })
 }
 
 #[cfg(test)]

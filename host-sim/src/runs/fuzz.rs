@@ -32,6 +32,10 @@ pub struct FuzzReport {
     /// identifier of the OpenArm bus) that it accepted (`docs/damiao.md`; a refused one is a wrong
     /// length or register op). Their re-encoding mismatches count in `reencode_mismatches`.
     pub damiao_decoded: u64,
+    /// Frames into the simulated Damiao motors of the OpenArm bus (a tenth of the decoder frames),
+    /// whose held torques are checked (finite, within ±`T_MAX`) in `torques_checked` and
+    /// `bad_torques`.
+    pub damiao_motor_frames: u64,
     /// Frames into the running master and drives.
     pub system_frames: u64,
     /// Control periods the system ran meanwhile.
@@ -334,6 +338,7 @@ pub fn run_all(seed: u64, decoder_frames: u64, system_frames: u64, loader_inputs
         done += n;
     }
     rep.decoder_frames = done;
+    damiao_motors(&mut rep, &mut rng, decoder_frames / 10);
     // Half into the native bus at 1 kHz, half into the same bus with drive-local damping (§3.4).
     system(&mut rep, &mut rng, "bus-fd-1khz", system_frames / 2);
     system(&mut rep, &mut rng, "paper-sim2-fd-1khz", system_frames - system_frames / 2);
@@ -342,6 +347,66 @@ pub fn run_all(seed: u64, decoder_frames: u64, system_frames: u64, loader_inputs
     loaders(&mut rep, &mut rng, loader_inputs);
     std::panic::set_hook(hook);
     rep
+}
+
+/// `frames` random frames on the Damiao identifiers, 8 bytes (a fifth of them special frames, a
+/// fifth register writes of random registers), into the simulated motors of the OpenArm bus,
+/// 100 µs apart; after each, every motor's torque must be finite and within its ±`T_MAX`.
+fn damiao_motors(rep: &mut FuzzReport, rng: &mut SplitMix64, frames: u64) {
+    use armbus_protocol::damiao::register::{RegisterRequestRepr, RegisterValue};
+    use armbus_protocol::damiao::special::SpecialCommand;
+    let ids = damiao_ids();
+    let r = catch_unwind(AssertUnwindSafe(|| {
+        let mut served = crate::conformance::damiao::ServedMotors::new(&armbus_protocol::damiao::OPENARM_V10);
+        let (mut checked, mut bad) = (0u64, 0u64);
+        let mut out = Vec::new();
+        for k in 0..frames {
+            let x = rng.next_u64();
+            let mut payload = x.to_le_bytes();
+            let id = ids.get((x >> 56) as usize % ids.len()).copied().unwrap_or(0x7FF);
+            match rng.next_u64() % 5 {
+                0 => {
+                    let c = [
+                        SpecialCommand::Enable,
+                        SpecialCommand::Disable,
+                        SpecialCommand::ClearError,
+                        SpecialCommand::SetZero,
+                    ];
+                    payload = c.get((x % 4) as usize).copied().unwrap_or(SpecialCommand::Enable).emit();
+                }
+                1 => {
+                    let v = if x & 1 == 0 {
+                        RegisterValue::U32((x >> 8) as u32)
+                    } else {
+                        RegisterValue::F32(f32::from_bits((x >> 8) as u32))
+                    };
+                    payload = RegisterRequestRepr::write((x >> 40) as u16 % 9, (x >> 48) as u8 % 82, v).emit();
+                }
+                _ => {}
+            }
+            let id = if payload.get(2) == Some(&0x55) { 0x7FF } else { id };
+            if let Some(f) = RawFrame::new_standard(id, &payload, false, false) {
+                out.clear();
+                served.receive(&f, &mut out);
+            }
+            served.advance((k + 1) * 100);
+            for (m, _) in served.motors() {
+                checked += 1;
+                let t_max = m.scale().torque.max;
+                let tau = m.held_torque_nm();
+                bad += u64::from(!(tau.is_finite() && tau.abs() <= t_max));
+            }
+        }
+        (checked, bad)
+    }));
+    match r {
+        Ok((checked, bad)) => {
+            rep.torques_checked += checked;
+            rep.bad_torques += bad;
+        }
+        Err(_) => rep.panics += 1,
+    }
+    rep.damiao_motor_frames = frames;
 }
 
 fn system(rep: &mut FuzzReport, rng: &mut SplitMix64, scenario: &str, frames: u64) {

@@ -198,6 +198,11 @@ impl DamiaoMotor {
         self.command
     }
 
+    /// The torque it holds on the joint now, N·m.
+    pub fn held_torque_nm(&self) -> f64 {
+        self.torque_nm
+    }
+
     /// Its temperatures (MOS, rotor), °C.
     pub fn temperatures_c(&self) -> (f64, f64) {
         self.temperatures_c

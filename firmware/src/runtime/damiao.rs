@@ -1,0 +1,606 @@
+//! The bus master on the Damiao profile (`docs/damiao.md` §14): the same controller and law as
+//! [`super::Master`], over Damiao motors in MIT mode instead of armbus drives. A new state machine,
+//! not branches through the native one; sans I/O like it (frames in with
+//! [`DamiaoMaster::handle_frame`], out with [`DamiaoMaster::flush`]).
+//!
+//! ```text
+//! Configure (per motor: disable, clear error, read CTRL_MODE, PMAX, VMAX, TMAX; write TIMEOUT)
+//!    ──► Enable (per motor: enable, answered enabled) ──► Operational ──anomaly──► SafeStop ──► Stopped
+//!    └── mismatch / no answer ──► Failed (nothing enabled)
+//! ```
+//!
+//! One request per motor per cycle in bring-up. Each operational cycle: one MIT command per motor
+//! (`kp` = 0, `kd` = the law's velocity-gain diagonal clamped at `KD_MAX`, `τ_ff` = the law's torque
+//! plus `kd · q̇` minus `kd · v_des` of the code sent, so that at the sample the motor applies what
+//! the law computed), one reply each. The reply has no counter: the first reply of a motor in a
+//! cycle window is taken, a second one is counted as a duplicate. A reply missing beyond
+//! `hold_cycles`, a fault status, a motor no longer enabled, a temperature at the limit, a joint
+//! outside its limits or a law error stops: damping-only commands for `stop_cycles`, then disable.
+
+use armbus_protocol::damiao::feedback::{FeedbackRepr, MotorStatus};
+use armbus_protocol::damiao::message::{DamiaoMessage, Expect, MotorIds};
+use armbus_protocol::damiao::mit::{MitCommand, MitCommandRepr};
+use armbus_protocol::damiao::motor::MitScale;
+use armbus_protocol::damiao::register::{RegisterRequestRepr, RegisterValue, Rid, CONTROL_MODE_MIT, REQUEST_ID};
+use armbus_protocol::damiao::special::SpecialCommand;
+use armbus_protocol::damiao::Motor;
+use armbus_protocol::{fixed::Real, RawFrame};
+use heapless::Deque;
+use nalgebra::{RealField, SVector};
+
+use crate::bus::CanBus;
+use crate::kinematics::Data;
+use crate::law::{Controller, LawError, Measured, Reference, Terms};
+
+/// Settings of the Damiao master.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct DamiaoConfig {
+    /// Control period, µs.
+    pub period_us: u32,
+    /// Cycles a motor's last reply may stand in for a missing one.
+    pub hold_cycles: u8,
+    /// The `TIMEOUT` written to every motor, 50 µs units (the motor's watchdog; default 20 ms).
+    pub timeout_units: u32,
+    /// Cycles a bring-up request may wait for its answer.
+    pub answer_cycles: u8,
+    /// Fraction of the velocity-gain diagonal the motors take into their `kd`, thousandths.
+    pub damping_fraction_permille: u16,
+    /// Temperature (MOS or rotor) at which the master stops, °C.
+    pub temperature_limit_c: u8,
+    /// Cycles of damping-only commands after a stop, before the motors are disabled.
+    pub stop_cycles: u16,
+    /// The damping of the stop, thousandths of `KD_MAX`.
+    pub stop_kd_permille: u16,
+}
+
+impl Default for DamiaoConfig {
+    fn default() -> Self {
+        Self {
+            period_us: 2000,
+            hold_cycles: 1,
+            timeout_units: 400,
+            answer_cycles: 5,
+            damping_fraction_permille: 1000,
+            temperature_limit_c: 80,
+            stop_cycles: 250,
+            stop_kd_permille: 400,
+        }
+    }
+}
+
+/// Where the master is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum DamiaoPhase {
+    /// Configuring motor `motor`, step `step` of [`CONFIG_STEPS`].
+    Configure {
+        /// Motor index.
+        motor: u8,
+        /// Step.
+        step: u8,
+    },
+    /// Enabling motor `motor`.
+    Enable {
+        /// Motor index.
+        motor: u8,
+    },
+    /// The law commands the motors.
+    Operational,
+    /// Damping-only commands, this many cycles in.
+    SafeStop {
+        /// Cycles since the stop.
+        cycles: u16,
+    },
+    /// Every motor disabled after a stop; nothing more is sent.
+    Stopped,
+    /// Bring-up failed; nothing was enabled.
+    Failed,
+}
+
+/// Why the master stopped (or failed).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum DamiaoStop {
+    /// A bring-up request got no answer in time.
+    NoAnswer {
+        /// Motor index.
+        motor: u8,
+        /// The register (or 0xFF for a special frame).
+        rid: u8,
+    },
+    /// A register did not hold the expected value (a wrong scale, mode or timeout).
+    Mismatch {
+        /// Motor index.
+        motor: u8,
+        /// The register.
+        rid: u8,
+    },
+    /// A motor did not answer enable with status enabled.
+    NotEnabled {
+        /// Motor index.
+        motor: u8,
+    },
+    /// A motor's reply was missing beyond `hold_cycles`.
+    MissingReply {
+        /// Motor index.
+        motor: u8,
+    },
+    /// A motor reported a fault or an unassigned status, or left enabled.
+    MotorFault {
+        /// Motor index.
+        motor: u8,
+        /// The raw status nibble.
+        status: u8,
+    },
+    /// A motor's temperature reached the limit.
+    Temperature {
+        /// Motor index.
+        motor: u8,
+    },
+    /// A joint left its position or velocity limits.
+    Limit {
+        /// Joint index.
+        joint: u8,
+    },
+    /// The law produced no torque.
+    Law(LawError),
+    /// [`DamiaoMaster::request_stop`].
+    Requested,
+}
+
+/// What the master counted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct DamiaoDiagnostics {
+    /// Cycles started.
+    pub cycles: u32,
+    /// Operational cycles in which the law ran.
+    pub commanded_cycles: u32,
+    /// Replies missing at a cycle's end.
+    pub missing_replies: u32,
+    /// Second replies of a motor within one cycle window (dropped).
+    pub duplicate_replies: u32,
+    /// Frames that are no reply of ours (other identifiers, unparsable).
+    pub unexpected_frames: u32,
+    /// Commands whose `kd` was clamped at `KD_MAX`.
+    pub saturated_kd: u32,
+    /// Commands whose torque was clamped at `T_MAX`.
+    pub saturated_torques: u32,
+    /// Frames the bus could not take.
+    pub tx_dropped: u32,
+}
+
+/// Bring-up steps per motor: disable, clear error, read CTRL_MODE, PMAX, VMAX, TMAX, write TIMEOUT.
+pub const CONFIG_STEPS: u8 = 7;
+
+/// The Damiao master for N motors (one per joint).
+#[derive(Debug)]
+pub struct DamiaoMaster<S: RealField + Copy + Real, const N: usize> {
+    controller: Controller<S, N>,
+    reference: Reference<S, N>,
+    config: DamiaoConfig,
+    motors: [Motor; N],
+    scales: [MitScale; N],
+    data: Data<S, N>,
+    terms: Terms<S, N>,
+    phase: DamiaoPhase,
+    stop: Option<DamiaoStop>,
+    outbox: Deque<RawFrame, 32>,
+    /// This cycle's replies.
+    reply: [Option<FeedbackRepr>; N],
+    /// This cycle's register answer (bring-up).
+    answer: Option<RegisterValue>,
+    special_answer: Option<FeedbackRepr>,
+    waited: u8,
+    last_valid: [Option<(S, S)>; N],
+    held: [u8; N],
+    /// The next cycle's commands.
+    commands: [MitCommandRepr; N],
+    diag: DamiaoDiagnostics,
+}
+
+impl<S: RealField + Copy + Real, const N: usize> DamiaoMaster<S, N> {
+    /// A master for `motors` (motor `j` drives joint `j`), not yet started.
+    pub fn new(
+        controller: Controller<S, N>,
+        reference: Reference<S, N>,
+        config: DamiaoConfig,
+        motors: [Motor; N],
+    ) -> Self {
+        let scales = motors.map(|m| MitScale::of(m.kind));
+        Self {
+            controller,
+            reference,
+            config,
+            motors,
+            scales,
+            data: Data::default(),
+            terms: Terms::zeroed(),
+            phase: DamiaoPhase::Configure { motor: 0, step: 0 },
+            stop: None,
+            outbox: Deque::new(),
+            reply: [None; N],
+            answer: None,
+            special_answer: None,
+            waited: 0,
+            last_valid: [None; N],
+            held: [0; N],
+            commands: [MitCommandRepr::default(); N],
+            diag: DamiaoDiagnostics::default(),
+        }
+    }
+
+    /// Where it is.
+    pub fn phase(&self) -> DamiaoPhase {
+        self.phase
+    }
+
+    /// Why it stopped, if it did.
+    pub fn stop_reason(&self) -> Option<DamiaoStop> {
+        self.stop
+    }
+
+    /// Its counters.
+    pub fn diagnostics(&self) -> DamiaoDiagnostics {
+        self.diag
+    }
+
+    /// The last valid position and speed of each joint.
+    pub fn last_valid(&self) -> &[Option<(S, S)>; N] {
+        &self.last_valid
+    }
+
+    /// Stops as after an anomaly.
+    pub fn request_stop(&mut self) {
+        self.safe_stop(DamiaoStop::Requested);
+    }
+
+    fn queue(&mut self, id: u16, payload: &[u8]) {
+        if let Some(f) = RawFrame::new_standard(id, payload, false, false) {
+            if self.outbox.push_back(f).is_err() {
+                self.diag.tx_dropped += 1;
+            }
+        }
+    }
+
+    fn ids(&self, k: usize) -> MotorIds {
+        self.motors.get(k).map_or(MotorIds { send: 0, reply: 0 }, |m| m.ids)
+    }
+
+    /// The start of a control period at `now_us`: queues this cycle's frames.
+    pub fn start_cycle(&mut self, _now_us: u64) {
+        self.diag.cycles += 1;
+        self.reply = [None; N];
+        self.answer = None;
+        self.special_answer = None;
+        match self.phase {
+            DamiaoPhase::Configure { motor, step } => {
+                let k = usize::from(motor);
+                let send = self.ids(k).send;
+                match step {
+                    0 => self.queue(send, &SpecialCommand::Disable.emit()),
+                    1 => self.queue(send, &SpecialCommand::ClearError.emit()),
+                    _ => {
+                        if let Some(req) = self.config_request(send, step) {
+                            self.queue(REQUEST_ID, &req.emit());
+                        }
+                    }
+                }
+            }
+            DamiaoPhase::Enable { motor } => {
+                let send = self.ids(usize::from(motor)).send;
+                self.queue(send, &SpecialCommand::Enable.emit());
+            }
+            DamiaoPhase::Operational | DamiaoPhase::SafeStop { .. } => {
+                for k in 0..N {
+                    let send = self.ids(k).send;
+                    let c = self.commands.get(k).copied().unwrap_or_default();
+                    if let Ok(bytes) = c.emit(send) {
+                        self.queue(send, &bytes);
+                    }
+                }
+            }
+            DamiaoPhase::Stopped | DamiaoPhase::Failed => {}
+        }
+    }
+
+    /// The register request of bring-up step `step` (2..=6).
+    fn config_request(&self, send: u16, step: u8) -> Option<RegisterRequestRepr> {
+        Some(match step {
+            2 => RegisterRequestRepr::read(send, Rid::ControlMode as u8),
+            3 => RegisterRequestRepr::read(send, Rid::PMax as u8),
+            4 => RegisterRequestRepr::read(send, Rid::VMax as u8),
+            5 => RegisterRequestRepr::read(send, Rid::TMax as u8),
+            6 => RegisterRequestRepr::write(send, Rid::Timeout as u8, RegisterValue::U32(self.config.timeout_units)),
+            _ => return None,
+        })
+    }
+
+    /// What bring-up step `step` of motor `k` must read back.
+    fn expected(&self, k: usize, step: u8) -> Option<(u8, RegisterValue)> {
+        let r = self.motors.get(k)?.kind.ranges();
+        Some(match step {
+            2 => (Rid::ControlMode as u8, RegisterValue::U32(CONTROL_MODE_MIT)),
+            3 => (Rid::PMax as u8, RegisterValue::F32(r.p_max_rad as f32)),
+            4 => (Rid::VMax as u8, RegisterValue::F32(r.v_max_rad_s as f32)),
+            5 => (Rid::TMax as u8, RegisterValue::F32(r.t_max_nm as f32)),
+            6 => (Rid::Timeout as u8, RegisterValue::U32(self.config.timeout_units)),
+            _ => return None,
+        })
+    }
+
+    /// A frame from the bus.
+    pub fn handle_frame(&mut self, _now_us: u64, f: &RawFrame) {
+        if f.is_extended() {
+            self.diag.unexpected_frames += 1;
+            return;
+        }
+        let id = f.raw_id() as u16;
+        let Some(k) = self.motors.iter().position(|m| m.ids.reply == id) else {
+            // Our own commands echoed by a loop-back, other nodes' traffic.
+            if !(id == REQUEST_ID || self.motors.iter().any(|m| m.ids.send == id)) {
+                self.diag.unexpected_frames += 1;
+            }
+            return;
+        };
+        let configuring_register = matches!(self.phase, DamiaoPhase::Configure { step: 2..=6, .. });
+        let expect = if configuring_register { Expect::Register } else { Expect::Feedback };
+        let ids = [self.ids(k)];
+        match DamiaoMessage::parse(&ids, id, f.payload(), expect) {
+            Ok(DamiaoMessage::RegisterReply { repr, .. }) => self.answer = Some(repr.value),
+            Ok(DamiaoMessage::Feedback { repr, .. }) => match self.phase {
+                DamiaoPhase::Configure { .. } | DamiaoPhase::Enable { .. } => self.special_answer = Some(repr),
+                _ => match self.reply.get_mut(k) {
+                    Some(slot @ None) => *slot = Some(repr),
+                    Some(Some(_)) => self.diag.duplicate_replies += 1,
+                    None => {}
+                },
+            },
+            _ => self.diag.unexpected_frames += 1,
+        }
+    }
+
+    /// The end of the period at `now_us` (its deadline): checks the answers, runs the law.
+    pub fn end_cycle(&mut self, _now_us: u64) {
+        match self.phase {
+            DamiaoPhase::Configure { motor, step } => self.end_configure(motor, step),
+            DamiaoPhase::Enable { motor } => self.end_enable(motor),
+            DamiaoPhase::Operational => self.end_operational(),
+            DamiaoPhase::SafeStop { cycles } => self.end_stop(cycles),
+            DamiaoPhase::Stopped | DamiaoPhase::Failed => {}
+        }
+    }
+
+    fn fail(&mut self, why: DamiaoStop) {
+        self.stop = Some(why);
+        self.phase = DamiaoPhase::Failed;
+    }
+
+    fn waited_too_long(&mut self) -> bool {
+        self.waited = self.waited.saturating_add(1);
+        self.waited > self.config.answer_cycles
+    }
+
+    fn end_configure(&mut self, motor: u8, step: u8) {
+        let k = usize::from(motor);
+        let done = match step {
+            // Disable is answered by a state reply; clear error by nothing.
+            0 => self.special_answer.is_some(),
+            1 => true,
+            _ => self.answer.is_some(),
+        };
+        if !done {
+            if self.waited_too_long() {
+                let rid = self.expected(k, step).map_or(0xFF, |e| e.0);
+                self.fail(DamiaoStop::NoAnswer { motor, rid });
+            }
+            return;
+        }
+        self.waited = 0;
+        if let (Some((rid, want)), Some(got)) = (self.expected(k, step), self.answer) {
+            if got != want {
+                self.fail(DamiaoStop::Mismatch { motor, rid });
+                return;
+            }
+        }
+        self.phase = if step + 1 < CONFIG_STEPS {
+            DamiaoPhase::Configure { motor, step: step + 1 }
+        } else if k + 1 < N {
+            DamiaoPhase::Configure { motor: motor + 1, step: 0 }
+        } else {
+            DamiaoPhase::Enable { motor: 0 }
+        };
+    }
+
+    fn end_enable(&mut self, motor: u8) {
+        let Some(r) = self.special_answer else {
+            if self.waited_too_long() {
+                self.fail(DamiaoStop::NoAnswer { motor, rid: 0xFF });
+            }
+            return;
+        };
+        self.waited = 0;
+        if r.status() != Some(MotorStatus::Enabled) {
+            // Some motors may be enabled already: stop them as after an anomaly.
+            self.safe_stop(DamiaoStop::NotEnabled { motor });
+            return;
+        }
+        self.take(usize::from(motor), &r);
+        if usize::from(motor) + 1 < N {
+            self.phase = DamiaoPhase::Enable { motor: motor + 1 };
+        } else {
+            self.phase = DamiaoPhase::Operational;
+            // The first operational cycle commands what the law gives at the enable replies.
+            self.command();
+        }
+    }
+
+    /// A reply's position and speed as the joint's last valid state.
+    fn take(&mut self, k: usize, r: &FeedbackRepr) {
+        if let (Some(scale), Some(slot)) = (self.scales.get(k), self.last_valid.get_mut(k)) {
+            let v = r.decode::<S>(scale);
+            *slot = Some((v.position_rad, v.velocity_rad_s));
+        }
+    }
+
+    fn end_operational(&mut self) {
+        for k in 0..N {
+            let motor = u8::try_from(k).unwrap_or(u8::MAX);
+            match self.reply.get(k).copied().flatten() {
+                Some(r) => {
+                    if let Some(h) = self.held.get_mut(k) {
+                        *h = 0;
+                    }
+                    if r.status() != Some(MotorStatus::Enabled) {
+                        self.safe_stop(DamiaoStop::MotorFault { motor, status: r.status_raw });
+                        return;
+                    }
+                    if r.t_mos_c >= self.config.temperature_limit_c || r.t_rotor_c >= self.config.temperature_limit_c {
+                        self.safe_stop(DamiaoStop::Temperature { motor });
+                        return;
+                    }
+                    self.take(k, &r);
+                }
+                None => {
+                    self.diag.missing_replies += 1;
+                    let h = self.held.get_mut(k).map_or(u8::MAX, |h| {
+                        *h = h.saturating_add(1);
+                        *h
+                    });
+                    if h > self.config.hold_cycles {
+                        self.safe_stop(DamiaoStop::MissingReply { motor });
+                        return;
+                    }
+                }
+            }
+        }
+        self.command();
+    }
+
+    fn measured(&self) -> Measured<S, N> {
+        let q =
+            SVector::<S, N>::from_fn(|i, _| self.last_valid.get(i).copied().flatten().map_or_else(S::zero, |x| x.0));
+        let qd =
+            SVector::<S, N>::from_fn(|i, _| self.last_valid.get(i).copied().flatten().map_or_else(S::zero, |x| x.1));
+        Measured::state(q, qd)
+    }
+
+    /// The law at the last valid state → the next cycle's MIT commands.
+    fn command(&mut self) {
+        let m = self.measured();
+        for (j, joint) in self.controller.model.joints.iter().enumerate() {
+            let (q, qd) =
+                (m.q_rad.get(j).copied().unwrap_or_else(S::zero), m.qd_rad_s.get(j).copied().unwrap_or_else(S::zero));
+            let (lo, hi) = joint.position_limits_rad;
+            if q < lo || q > hi || qd.abs() > joint.velocity_limit_rad_s {
+                self.safe_stop(DamiaoStop::Limit { joint: u8::try_from(j).unwrap_or(u8::MAX) });
+                return;
+            }
+        }
+        let fraction = <S as Real>::from_i64(i64::from(self.config.damping_fraction_permille.min(1000)))
+            / <S as Real>::from_i64(1000);
+        let step = self.controller.step_damped_in(&mut self.data, &mut self.terms, &m, &self.reference, Some(fraction));
+        let (c, d) = match step {
+            Ok((c, Some(d))) => (c, d),
+            Ok((_, None)) => {
+                self.safe_stop(DamiaoStop::Law(LawError::NonFiniteOutput));
+                return;
+            }
+            Err(e) => {
+                self.safe_stop(DamiaoStop::Law(e));
+                return;
+            }
+        };
+        let mut next = [MitCommandRepr::default(); N];
+        for (k, slot) in next.iter_mut().enumerate() {
+            let Some(scale) = self.scales.get(k) else { continue };
+            let kd_max = <S as Real>::from_f64(scale.kd.max);
+            let want = d.get(k).copied().unwrap_or_else(S::zero);
+            let kd = if want > kd_max {
+                self.diag.saturated_kd += 1;
+                kd_max
+            } else {
+                want
+            };
+            // kd's code first: τ_ff compensates what that code and v_des's code give at the sample.
+            let Ok((kd_code, _)) = scale.kd.encode(kd, "kd") else {
+                self.safe_stop(DamiaoStop::Law(LawError::NonFiniteOutput));
+                return;
+            };
+            let kd_sent: S = scale.kd.decode(kd_code);
+            let (v_code, p_code) = (
+                scale.velocity.encode(S::zero(), "v").map_or(0, |x| x.0),
+                scale.position.encode(S::zero(), "p").map_or(0, |x| x.0),
+            );
+            let v_des: S = scale.velocity.decode(v_code);
+            let qd = m.qd_rad_s.get(k).copied().unwrap_or_else(S::zero);
+            // The law's torque here is the commanded one (after the joint's saturation).
+            let tau_law = c.torque_nm.get(k).copied().unwrap_or_else(S::zero);
+            let tau_ff = tau_law + kd_sent * qd - kd_sent * v_des;
+            let Ok((t_code, sat)) = scale.torque.encode(tau_ff, "torque") else {
+                self.safe_stop(DamiaoStop::Law(LawError::NonFiniteOutput));
+                return;
+            };
+            self.diag.saturated_torques += u32::from(sat);
+            *slot = MitCommandRepr { position: p_code, velocity: v_code, kp: 0, kd: kd_code, torque: t_code };
+        }
+        self.commands = next;
+        self.diag.commanded_cycles += 1;
+    }
+
+    fn safe_stop(&mut self, why: DamiaoStop) {
+        if matches!(self.phase, DamiaoPhase::SafeStop { .. } | DamiaoPhase::Stopped | DamiaoPhase::Failed) {
+            return;
+        }
+        self.stop = Some(why);
+        // Damping only: kp 0, τ 0, kd a fraction of KD_MAX.
+        for (c, scale) in self.commands.iter_mut().zip(self.scales.iter()) {
+            let kd: S = <S as Real>::from_f64(scale.kd.max)
+                * <S as Real>::from_i64(i64::from(self.config.stop_kd_permille.min(1000)))
+                / <S as Real>::from_i64(1000);
+            let cmd = MitCommand {
+                position_rad: S::zero(),
+                velocity_rad_s: S::zero(),
+                kp_nm_rad: S::zero(),
+                kd_nm_s_rad: kd,
+                torque_nm: S::zero(),
+            };
+            *c = MitCommandRepr::encode(scale, &cmd).map_or_else(|_| MitCommandRepr::default(), |x| x.0);
+        }
+        self.phase = DamiaoPhase::SafeStop { cycles: 0 };
+    }
+
+    fn end_stop(&mut self, cycles: u16) {
+        if cycles + 1 >= self.config.stop_cycles {
+            for k in 0..N {
+                let send = self.ids(k).send;
+                self.queue(send, &SpecialCommand::Disable.emit());
+            }
+            self.phase = DamiaoPhase::Stopped;
+        } else {
+            self.phase = DamiaoPhase::SafeStop { cycles: cycles + 1 };
+        }
+    }
+
+    /// Moves queued frames to the bus controller.
+    pub fn flush(&mut self, bus: &mut impl CanBus) {
+        while let Some(f) = self.outbox.pop_front() {
+            match bus.transmit(&f) {
+                Ok(None) => {}
+                Ok(Some(displaced)) => {
+                    if self.outbox.push_front(displaced).is_err() {
+                        self.diag.tx_dropped += 1;
+                    }
+                }
+                Err(nb::Error::WouldBlock) => {
+                    if self.outbox.push_front(f).is_err() {
+                        self.diag.tx_dropped += 1;
+                    }
+                    return;
+                }
+                Err(nb::Error::Other(_)) => self.diag.tx_dropped += 1,
+            }
+        }
+    }
+}

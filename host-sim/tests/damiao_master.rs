@@ -1,0 +1,191 @@
+//! The firmware's Damiao master (`firmware/src/runtime/damiao.rs`) against the simulated Damiao
+//! motors of the OpenArm arm (`host-sim/src/sim/drive/damiao.rs`), frames in and out on a virtual
+//! clock: the bring-up reads and checks every motor's mode and scale and writes its watchdog before
+//! enabling; each cycle one MIT command per motor with kp 0 and kd ≤ KD_MAX; a wrong scale refuses
+//! to enable; a motor fault and a silent motor stop with damping-only commands, then disable.
+//! The shafts are heavy (they hold still): the law's torques are checked as frames, not as motion.
+
+use armbus_firmware::bus::{BusError, CanBus};
+use armbus_firmware::kinematics::Data;
+use armbus_firmware::law::{Controller, Gains, Law, Reference};
+use armbus_firmware::runtime::damiao::{DamiaoConfig, DamiaoMaster, DamiaoPhase, DamiaoStop, CONFIG_STEPS};
+use armbus_protocol::damiao::mit::MitCommandRepr;
+use armbus_protocol::damiao::motor::MitScale;
+use armbus_protocol::damiao::register::{RegisterRequestRepr, RegisterValue, Rid, REQUEST_ID};
+use armbus_protocol::damiao::special::SpecialCommand;
+use armbus_protocol::damiao::{Motor, OPENARM_V10};
+use armbus_protocol::RawFrame;
+use armbus_sim::conformance::damiao::ServedMotors;
+use armbus_sim::rig::assemble::builtin_arm;
+use nalgebra::{SVector, Vector3};
+
+/// Collects what the master transmits.
+#[derive(Default)]
+struct Wire(Vec<RawFrame>);
+
+impl CanBus for Wire {
+    fn transmit(&mut self, f: &RawFrame) -> nb::Result<Option<RawFrame>, BusError> {
+        self.0.push(*f);
+        Ok(None)
+    }
+    fn receive(&mut self) -> nb::Result<RawFrame, BusError> {
+        Err(nb::Error::WouldBlock)
+    }
+}
+
+const PERIOD_US: u64 = 2000;
+
+/// The held pose, inside every joint's limits (J4's lower limit is 0: its zero code, −step/2,
+/// would be outside).
+const Q0: [f64; 7] = [0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0];
+
+/// The served motors, their heavy shafts at `Q0`.
+fn served_arm() -> ServedMotors {
+    let mut s = ServedMotors::with_inertia(&OPENARM_V10[..7], 1e4);
+    for ((_, rotor), q) in s.motors_mut().iter_mut().zip(Q0) {
+        rotor.sense.q_rad = q;
+    }
+    s
+}
+
+fn arm() -> [Motor; 7] {
+    core::array::from_fn(|k| OPENARM_V10[k])
+}
+
+fn master() -> DamiaoMaster<f64, 7> {
+    let model = builtin_arm("openarm", None, &[]).unwrap().model::<7>(Vector3::new(0.0, 0.0, -9.81)).unwrap();
+    let q0 = SVector::<f64, 7>::from_column_slice(&Q0);
+    let reference = Reference::hold(&model, &mut Data::default(), &q0);
+    let mut gains = Gains::<f64, 7>::isotropic(100.0, 20.0, 0.5);
+    gains.joint_stiffness = nalgebra::SMatrix::identity() * 5.0;
+    let ctl = Controller::new(model, Law::Gauss, gains);
+    DamiaoMaster::new(
+        ctl,
+        reference,
+        DamiaoConfig { period_us: PERIOD_US as u32, stop_cycles: 20, ..Default::default() },
+        arm(),
+    )
+}
+
+/// Runs `cycles` periods; `drop` filters the motors' answers (a silent motor). Returns every frame
+/// the master sent, by cycle.
+fn run(
+    m: &mut DamiaoMaster<f64, 7>,
+    served: &mut ServedMotors,
+    cycles: u64,
+    drop: impl Fn(&RawFrame) -> bool,
+) -> Vec<Vec<RawFrame>> {
+    let mut sent = Vec::new();
+    // Time goes on from the cycles the master has run.
+    let first = u64::from(m.diagnostics().cycles);
+    for c in first..first + cycles {
+        let t = c * PERIOD_US;
+        m.start_cycle(t);
+        let mut wire = Wire::default();
+        m.flush(&mut wire);
+        for f in &wire.0 {
+            let mut out = Vec::new();
+            served.receive(f, &mut out);
+            for r in out.iter().filter(|r| !drop(r)) {
+                m.handle_frame(t + 100, r);
+            }
+        }
+        served.advance(t + PERIOD_US);
+        m.end_cycle(t + PERIOD_US - 100);
+        sent.push(wire.0);
+    }
+    sent
+}
+
+fn mit_of(frames: &[RawFrame]) -> Vec<(u32, MitCommandRepr)> {
+    frames
+        .iter()
+        .filter(|f| (1..=7).contains(&f.raw_id()) && f.payload()[..7] != [0xFF; 7])
+        .map(|f| (f.raw_id(), MitCommandRepr::parse(f.raw_id() as u16, f.payload()).unwrap()))
+        .collect()
+}
+
+#[test]
+fn bring_up_then_mit_commands_with_the_damping_in_the_motors() {
+    let mut m = master();
+    let mut served = served_arm();
+    let bring_up = 7 * u64::from(CONFIG_STEPS) + 7;
+    let sent = run(&mut m, &mut served, bring_up + 300, |_| false);
+    assert_eq!(m.phase(), DamiaoPhase::Operational, "{:?}", m.stop_reason());
+    // The first motor's bring-up, one request a cycle: disable, clear error, the four reads, the write.
+    let first: Vec<[u8; 8]> = sent[..7].iter().map(|c| c[0].payload().try_into().unwrap()).collect();
+    assert_eq!(first[0], SpecialCommand::Disable.emit());
+    assert_eq!(first[1], SpecialCommand::ClearError.emit());
+    for (k, rid) in [(2, Rid::ControlMode), (3, Rid::PMax), (4, Rid::VMax), (5, Rid::TMax)] {
+        assert_eq!(first[k], RegisterRequestRepr::read(1, rid as u8).emit());
+    }
+    assert_eq!(first[6], RegisterRequestRepr::write(1, Rid::Timeout as u8, RegisterValue::U32(400)).emit());
+    // Every motor has its watchdog (400 × 50 µs = 20 ms) before any enable.
+    assert!(served.motors().iter().all(|(mo, _)| mo.register(Rid::Timeout as u8) == RegisterValue::U32(400)));
+    // Operational: one MIT command per motor per cycle, kp 0, kd at most KD_MAX.
+    for cycle in &sent[bring_up as usize + 1..] {
+        let c = mit_of(cycle);
+        assert_eq!(c.iter().map(|x| x.0).collect::<Vec<_>>(), (1..=7).collect::<Vec<_>>());
+        assert!(c.iter().all(|(_, r)| r.kp == 0 && r.kd <= 4095));
+    }
+    let d = m.diagnostics();
+    assert_eq!((d.missing_replies, d.duplicate_replies, d.unexpected_frames), (0, 0, 0), "{d:?}");
+    assert!(d.commanded_cycles >= 299, "{d:?}");
+    // Damping in the motors: the law's velocity-gain diagonal, some joints at KD_MAX.
+    let last = mit_of(sent.last().unwrap());
+    assert!(last.iter().any(|(_, r)| r.kd > 0), "{last:?}");
+    // The motors hold the torque they were commanded (kp 0, the shaft at rest: τ = τ_ff − kd v).
+    let (mo, _) = &served.motors()[1];
+    let s = MitScale::of(OPENARM_V10[1].kind);
+    let c = last[1].1.decode::<f64>(&s);
+    assert!((mo.held_torque_nm() - (c.torque_nm + c.kd_nm_s_rad * c.velocity_rad_s)).abs() < 1e-3);
+}
+
+#[test]
+fn a_wrong_scale_refuses_to_enable() {
+    let mut m = master();
+    let mut served = served_arm();
+    // Motor 3 (DM4340) with the older VMAX of 8 rad/s.
+    let w = RegisterRequestRepr::write(3, Rid::VMax as u8, RegisterValue::F32(8.0)).emit();
+    served.receive(&RawFrame::new_standard(REQUEST_ID, &w, false, false).unwrap(), &mut Vec::new());
+    let sent = run(&mut m, &mut served, 100, |_| false);
+    assert_eq!(m.phase(), DamiaoPhase::Failed);
+    assert_eq!(m.stop_reason(), Some(DamiaoStop::Mismatch { motor: 2, rid: Rid::VMax as u8 }));
+    let enables = sent.iter().flatten().filter(|f| f.payload() == SpecialCommand::Enable.emit()).count();
+    assert_eq!(enables, 0);
+}
+
+#[test]
+fn a_fault_and_a_silent_motor_stop_with_damping_then_disable() {
+    let bring_up = 7 * u64::from(CONFIG_STEPS) + 7;
+    // The master's own temperature limit (80 °C): motor 5 reports 85 °C.
+    let mut m = master();
+    let mut served = served_arm();
+    run(&mut m, &mut served, bring_up + 50, |_| false);
+    served.motors_mut()[4].0.set_temperatures_c(85.0, 60.0);
+    run(&mut m, &mut served, 5, |_| false);
+    assert_eq!(m.stop_reason(), Some(DamiaoStop::Temperature { motor: 4 }));
+    // The motor's own over-temperature fault (its OT_Value lowered to 70 °C, at 75 °C): status B.
+    let mut m = master();
+    let mut served = served_arm();
+    let w = RegisterRequestRepr::write(5, Rid::OverTemperature as u8, RegisterValue::F32(70.0)).emit();
+    served.receive(&RawFrame::new_standard(REQUEST_ID, &w, false, false).unwrap(), &mut Vec::new());
+    run(&mut m, &mut served, bring_up + 50, |_| false);
+    served.motors_mut()[4].0.set_temperatures_c(75.0, 60.0);
+    let sent = run(&mut m, &mut served, 40, |_| false);
+    assert_eq!(m.stop_reason(), Some(DamiaoStop::MotorFault { motor: 4, status: 0xB }));
+    assert_eq!(m.phase(), DamiaoPhase::Stopped);
+    // Damping only after the stop (kp 0, τ the zero code, kd 0.4 × KD_MAX), then a disable each.
+    let stop_cmds: Vec<_> = sent[3..15].iter().flat_map(|c| mit_of(c)).collect();
+    assert!(!stop_cmds.is_empty());
+    assert!(stop_cmds.iter().all(|(_, r)| r.kp == 0 && r.torque == 2047 && r.kd == 1638), "{stop_cmds:?}");
+    let disables = sent.iter().flatten().filter(|f| f.payload() == SpecialCommand::Disable.emit()).count();
+    assert_eq!(disables, 7);
+    // A silent motor 2: its reply missing beyond hold_cycles (1) → stop.
+    let mut m = master();
+    let mut served = served_arm();
+    run(&mut m, &mut served, bring_up + 10, |_| false);
+    run(&mut m, &mut served, 5, |f| f.raw_id() == 0x12);
+    assert_eq!(m.stop_reason(), Some(DamiaoStop::MissingReply { motor: 1 }));
+    assert!(m.diagnostics().missing_replies >= 2);
+}
