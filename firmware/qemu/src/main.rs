@@ -9,6 +9,7 @@
 #![no_main]
 
 mod common;
+mod damiao;
 mod replay;
 mod replay_types;
 mod vectors;
@@ -245,6 +246,7 @@ fn main() -> ! {
         );
     }
     ok &= replay(&mut cp.SYST);
+    ok &= damiao::damiao(&mut cp.SYST);
     let stack = stack_high_water(lo, top);
     hprintln!("stack high-water mark: {} bytes", stack);
     hprintln!("result: {}", if ok { "PASS" } else { "FAIL" });
