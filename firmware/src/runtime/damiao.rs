@@ -167,8 +167,12 @@ pub struct DamiaoDiagnostics {
     pub saturated_kd: u32,
     /// Commands whose torque was clamped at `T_MAX`.
     pub saturated_torques: u32,
-    /// Frames the bus could not take.
+    /// Frames lost because the queue was full.
     pub tx_dropped: u32,
+    /// Frames the controller displaced to send ours (queued again).
+    pub tx_displaced: u32,
+    /// Frames the controller refused.
+    pub tx_errors: u32,
 }
 
 /// Bring-up steps per motor: disable, clear error, read CTRL_MODE, PMAX, VMAX, TMAX, write TIMEOUT.
@@ -585,22 +589,9 @@ impl<S: RealField + Copy + Real, const N: usize> DamiaoMaster<S, N> {
 
     /// Moves queued frames to the bus controller.
     pub fn flush(&mut self, bus: &mut impl CanBus) {
-        while let Some(f) = self.outbox.pop_front() {
-            match bus.transmit(&f) {
-                Ok(None) => {}
-                Ok(Some(displaced)) => {
-                    if self.outbox.push_front(displaced).is_err() {
-                        self.diag.tx_dropped += 1;
-                    }
-                }
-                Err(nb::Error::WouldBlock) => {
-                    if self.outbox.push_front(f).is_err() {
-                        self.diag.tx_dropped += 1;
-                    }
-                    return;
-                }
-                Err(nb::Error::Other(_)) => self.diag.tx_dropped += 1,
-            }
-        }
+        let t = super::flush_outbox(&mut self.outbox, bus);
+        self.diag.tx_displaced += t.displaced;
+        self.diag.tx_dropped += t.dropped;
+        self.diag.tx_errors += t.errors;
     }
 }

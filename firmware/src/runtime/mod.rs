@@ -406,23 +406,45 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
     /// Moves queued frames to the controller. A displaced frame goes back to the front of the
     /// queue, so a frame of lower priority never holds up one of higher priority.
     pub fn flush(&mut self, bus: &mut impl CanBus) {
-        while let Some(f) = self.outbox.pop_front() {
-            match bus.transmit(&f) {
-                Ok(None) => {}
-                Ok(Some(displaced)) => {
-                    self.diag.tx_displaced += 1;
-                    if self.outbox.push_front(displaced).is_err() {
-                        self.diag.tx_dropped += 1;
-                    }
+        let t = flush_outbox(&mut self.outbox, bus);
+        self.diag.tx_displaced += u64::from(t.displaced);
+        self.diag.tx_dropped += u64::from(t.dropped);
+        self.diag.tx_errors += u64::from(t.errors);
+    }
+}
+
+/// What one [`flush_outbox`] counted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub(crate) struct TxCount {
+    /// Frames the controller displaced to send ours (queued again).
+    pub displaced: u32,
+    /// Frames lost because the queue was full.
+    pub dropped: u32,
+    /// Frames the controller refused.
+    pub errors: u32,
+}
+
+/// Moves `outbox` to the bus controller in order, honouring a displaced frame and stopping when
+/// the controller is full (what is left stays queued): the transmit path of both masters.
+pub(crate) fn flush_outbox<const C: usize>(outbox: &mut Deque<RawFrame, C>, bus: &mut impl CanBus) -> TxCount {
+    let mut t = TxCount::default();
+    while let Some(f) = outbox.pop_front() {
+        match bus.transmit(&f) {
+            Ok(None) => {}
+            Ok(Some(displaced)) => {
+                t.displaced += 1;
+                if outbox.push_front(displaced).is_err() {
+                    t.dropped += 1;
                 }
-                Err(nb::Error::WouldBlock) => {
-                    if self.outbox.push_front(f).is_err() {
-                        self.diag.tx_dropped += 1;
-                    }
-                    return;
-                }
-                Err(nb::Error::Other(_)) => self.diag.tx_errors += 1,
             }
+            Err(nb::Error::WouldBlock) => {
+                if outbox.push_front(f).is_err() {
+                    t.dropped += 1;
+                }
+                break;
+            }
+            Err(nb::Error::Other(_)) => t.errors += 1,
         }
     }
+    t
 }
