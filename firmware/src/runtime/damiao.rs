@@ -52,6 +52,8 @@ pub struct DamiaoConfig {
     pub stop_cycles: u16,
     /// The damping of the stop, thousandths of `KD_MAX`.
     pub stop_kd_permille: u16,
+    /// Send CAN FD frames with the bit-rate switch (the OpenArm bus); off: classic frames.
+    pub fd_brs: bool,
 }
 
 impl Default for DamiaoConfig {
@@ -65,6 +67,7 @@ impl Default for DamiaoConfig {
             temperature_limit_c: 80,
             stop_cycles: 250,
             stop_kd_permille: 400,
+            fd_brs: false,
         }
     }
 }
@@ -178,7 +181,20 @@ pub struct DamiaoDiagnostics {
 /// Bring-up steps per motor: disable, clear error, read CTRL_MODE, PMAX, VMAX, TMAX, write TIMEOUT.
 pub const CONFIG_STEPS: u8 = 7;
 
-/// The Damiao master for N motors (one per joint).
+/// A motor outside the law that holds its position with its own PD (a gripper): brought up,
+/// watched and stopped with the joints' motors, as motor index N.
+#[derive(Debug, Clone, Copy)]
+struct Held<S> {
+    motor: Motor,
+    scale: MitScale,
+    kp_nm_rad: S,
+    kd_nm_s_rad: S,
+    reply: Option<FeedbackRepr>,
+    held: u8,
+    command: MitCommandRepr,
+}
+
+/// The Damiao master for N motors (one per joint), and optionally a gripper's.
 #[derive(Debug)]
 pub struct DamiaoMaster<S: RealField + Copy + Real, const N: usize> {
     controller: Controller<S, N>,
@@ -201,6 +217,7 @@ pub struct DamiaoMaster<S: RealField + Copy + Real, const N: usize> {
     held: [u8; N],
     /// The next cycle's commands.
     commands: [MitCommandRepr; N],
+    gripper: Option<Held<S>>,
     diag: DamiaoDiagnostics,
 }
 
@@ -231,8 +248,34 @@ impl<S: RealField + Copy + Real, const N: usize> DamiaoMaster<S, N> {
             last_valid: [None; N],
             held: [0; N],
             commands: [MitCommandRepr::default(); N],
+            gripper: None,
             diag: DamiaoDiagnostics::default(),
         }
+    }
+
+    /// With a gripper's motor (index N): brought up with the others, then held where it was at
+    /// enable by the motor's own PD (`kp`, `kd`; τ_ff 0); stopped like the others.
+    #[must_use]
+    pub fn with_gripper(mut self, motor: Motor, kp_nm_rad: S, kd_nm_s_rad: S) -> Self {
+        self.gripper = Some(Held {
+            motor,
+            scale: MitScale::of(motor.kind),
+            kp_nm_rad,
+            kd_nm_s_rad,
+            reply: None,
+            held: 0,
+            command: MitCommandRepr::default(),
+        });
+        self
+    }
+
+    /// Motors brought up: N, and the gripper's.
+    fn count(&self) -> usize {
+        N + usize::from(self.gripper.is_some())
+    }
+
+    fn motor(&self, k: usize) -> Option<Motor> {
+        self.motors.get(k).copied().or_else(|| self.gripper.filter(|_| k == N).map(|g| g.motor))
     }
 
     /// Where it is.
@@ -261,7 +304,8 @@ impl<S: RealField + Copy + Real, const N: usize> DamiaoMaster<S, N> {
     }
 
     fn queue(&mut self, id: u16, payload: &[u8]) {
-        if let Some(f) = RawFrame::new_standard(id, payload, false, false) {
+        let fd = self.config.fd_brs;
+        if let Some(f) = RawFrame::new_standard(id, payload, fd, fd) {
             if self.outbox.push_back(f).is_err() {
                 self.diag.tx_dropped += 1;
             }
@@ -269,13 +313,16 @@ impl<S: RealField + Copy + Real, const N: usize> DamiaoMaster<S, N> {
     }
 
     fn ids(&self, k: usize) -> MotorIds {
-        self.motors.get(k).map_or(MotorIds { send: 0, reply: 0 }, |m| m.ids)
+        self.motor(k).map_or(MotorIds { send: 0, reply: 0 }, |m| m.ids)
     }
 
     /// The start of a control period at `now_us`: queues this cycle's frames.
     pub fn start_cycle(&mut self, _now_us: u64) {
         self.diag.cycles += 1;
         self.reply = [None; N];
+        if let Some(g) = self.gripper.as_mut() {
+            g.reply = None;
+        }
         self.answer = None;
         self.special_answer = None;
         match self.phase {
@@ -293,13 +340,21 @@ impl<S: RealField + Copy + Real, const N: usize> DamiaoMaster<S, N> {
                 }
             }
             DamiaoPhase::Enable { motor } => {
+                // The motors enabled before this one are kept fed (their watchdog runs from their
+                // enable) with damping-only commands until the law takes over.
+                for k in 0..usize::from(motor) {
+                    let send = self.ids(k).send;
+                    if let Ok(bytes) = self.damping_only(k).emit(send) {
+                        self.queue(send, &bytes);
+                    }
+                }
                 let send = self.ids(usize::from(motor)).send;
                 self.queue(send, &SpecialCommand::Enable.emit());
             }
             DamiaoPhase::Operational | DamiaoPhase::SafeStop { .. } => {
-                for k in 0..N {
+                for k in 0..self.count() {
                     let send = self.ids(k).send;
-                    let c = self.commands.get(k).copied().unwrap_or_default();
+                    let c = self.commands.get(k).copied().or(self.gripper.map(|g| g.command)).unwrap_or_default();
                     if let Ok(bytes) = c.emit(send) {
                         self.queue(send, &bytes);
                     }
@@ -323,7 +378,7 @@ impl<S: RealField + Copy + Real, const N: usize> DamiaoMaster<S, N> {
 
     /// What bring-up step `step` of motor `k` must read back.
     fn expected(&self, k: usize, step: u8) -> Option<(u8, RegisterValue)> {
-        let r = self.motors.get(k)?.kind.ranges();
+        let r = self.motor(k)?.kind.ranges();
         Some(match step {
             2 => (Rid::ControlMode as u8, RegisterValue::U32(CONTROL_MODE_MIT)),
             3 => (Rid::PMax as u8, RegisterValue::F32(r.p_max_rad as f32)),
@@ -341,9 +396,9 @@ impl<S: RealField + Copy + Real, const N: usize> DamiaoMaster<S, N> {
             return;
         }
         let id = f.raw_id() as u16;
-        let Some(k) = self.motors.iter().position(|m| m.ids.reply == id) else {
+        let Some(k) = (0..self.count()).find(|k| self.ids(*k).reply == id) else {
             // Our own commands echoed by a loop-back, other nodes' traffic.
-            if !(id == REQUEST_ID || self.motors.iter().any(|m| m.ids.send == id)) {
+            if !(id == REQUEST_ID || (0..self.count()).any(|k| self.ids(k).send == id)) {
                 self.diag.unexpected_frames += 1;
             }
             return;
@@ -352,14 +407,32 @@ impl<S: RealField + Copy + Real, const N: usize> DamiaoMaster<S, N> {
         let expect = if configuring_register { Expect::Register } else { Expect::Feedback };
         let ids = [self.ids(k)];
         match DamiaoMessage::parse(&ids, id, f.payload(), expect) {
-            Ok(DamiaoMessage::RegisterReply { repr, .. }) => self.answer = Some(repr.value),
+            Ok(DamiaoMessage::RegisterReply { repr, .. }) => {
+                if matches!(self.phase, DamiaoPhase::Configure { motor, .. } if usize::from(motor) == k) {
+                    self.answer = Some(repr.value);
+                } else {
+                    self.diag.unexpected_frames += 1;
+                }
+            }
             Ok(DamiaoMessage::Feedback { repr, .. }) => match self.phase {
-                DamiaoPhase::Configure { .. } | DamiaoPhase::Enable { .. } => self.special_answer = Some(repr),
-                _ => match self.reply.get_mut(k) {
-                    Some(slot @ None) => *slot = Some(repr),
-                    Some(Some(_)) => self.diag.duplicate_replies += 1,
-                    None => {}
-                },
+                // Only the motor being brought up answers for its step (the others' replies to
+                // their damping-only commands are not its answer).
+                DamiaoPhase::Configure { motor, .. } | DamiaoPhase::Enable { motor } => {
+                    if usize::from(motor) == k {
+                        self.special_answer = Some(repr);
+                    }
+                }
+                _ => {
+                    let slot = match self.reply.get_mut(k) {
+                        Some(slot) => Some(slot),
+                        None => self.gripper.as_mut().map(|g| &mut g.reply),
+                    };
+                    match slot {
+                        Some(slot @ None) => *slot = Some(repr),
+                        Some(Some(_)) => self.diag.duplicate_replies += 1,
+                        None => {}
+                    }
+                }
             },
             _ => self.diag.unexpected_frames += 1,
         }
@@ -410,7 +483,7 @@ impl<S: RealField + Copy + Real, const N: usize> DamiaoMaster<S, N> {
         }
         self.phase = if step + 1 < CONFIG_STEPS {
             DamiaoPhase::Configure { motor, step: step + 1 }
-        } else if k + 1 < N {
+        } else if k + 1 < self.count() {
             DamiaoPhase::Configure { motor: motor + 1, step: 0 }
         } else {
             DamiaoPhase::Enable { motor: 0 }
@@ -431,7 +504,7 @@ impl<S: RealField + Copy + Real, const N: usize> DamiaoMaster<S, N> {
             return;
         }
         self.take(usize::from(motor), &r);
-        if usize::from(motor) + 1 < N {
+        if usize::from(motor) + 1 < self.count() {
             self.phase = DamiaoPhase::Enable { motor: motor + 1 };
         } else {
             self.phase = DamiaoPhase::Operational;
@@ -443,17 +516,48 @@ impl<S: RealField + Copy + Real, const N: usize> DamiaoMaster<S, N> {
     /// A reply's position and speed as the joint's last valid state.
     fn take(&mut self, k: usize, r: &FeedbackRepr) {
         if let (Some(scale), Some(slot)) = (self.scales.get(k), self.last_valid.get_mut(k)) {
-            let v = r.decode::<S>(scale);
+            // The motor truncates: the middle of each code's step is the unbiased reading.
+            let v = r.decode_midpoint::<S>(scale);
             *slot = Some((v.position_rad, v.velocity_rad_s));
+        } else if let Some(g) = self.gripper.as_mut().filter(|_| k == N) {
+            // The gripper's enable reply: hold it there.
+            if matches!(self.phase, DamiaoPhase::Enable { .. }) {
+                let p: S = r.decode::<S>(&g.scale).position_rad;
+                let hold = MitCommand {
+                    position_rad: p,
+                    velocity_rad_s: S::zero(),
+                    kp_nm_rad: g.kp_nm_rad,
+                    kd_nm_s_rad: g.kd_nm_s_rad,
+                    torque_nm: S::zero(),
+                };
+                g.command = MitCommandRepr::encode(&g.scale, &hold).map_or_else(|_| MitCommandRepr::default(), |x| x.0);
+            }
+        }
+    }
+
+    /// Motor `k`'s reply of this cycle.
+    fn reply_of(&self, k: usize) -> Option<FeedbackRepr> {
+        match self.reply.get(k) {
+            Some(r) => *r,
+            None => self.gripper.and_then(|g| g.reply),
+        }
+    }
+
+    /// How many cycles motor `k`'s reply has been missing.
+    fn held_mut(&mut self, k: usize) -> Option<&mut u8> {
+        if k < N {
+            self.held.get_mut(k)
+        } else {
+            self.gripper.as_mut().map(|g| &mut g.held)
         }
     }
 
     fn end_operational(&mut self) {
-        for k in 0..N {
+        for k in 0..self.count() {
             let motor = u8::try_from(k).unwrap_or(u8::MAX);
-            match self.reply.get(k).copied().flatten() {
+            match self.reply_of(k) {
                 Some(r) => {
-                    if let Some(h) = self.held.get_mut(k) {
+                    if let Some(h) = self.held_mut(k) {
                         *h = 0;
                     }
                     if r.status() != Some(MotorStatus::Enabled) {
@@ -467,11 +571,11 @@ impl<S: RealField + Copy + Real, const N: usize> DamiaoMaster<S, N> {
                     self.take(k, &r);
                 }
                 None => {
-                    self.diag.missing_replies += 1;
-                    let h = self.held.get_mut(k).map_or(u8::MAX, |h| {
+                    let h = self.held_mut(k).map_or(u8::MAX, |h| {
                         *h = h.saturating_add(1);
                         *h
                     });
+                    self.diag.missing_replies += 1;
                     if h > self.config.hold_cycles {
                         self.safe_stop(DamiaoStop::MissingReply { motor });
                         return;
@@ -542,7 +646,9 @@ impl<S: RealField + Copy + Real, const N: usize> DamiaoMaster<S, N> {
             // The law's torque here is the commanded one (after the joint's saturation).
             let tau_law = c.torque_nm.get(k).copied().unwrap_or_else(S::zero);
             let tau_ff = tau_law + kd_sent * qd - kd_sent * v_des;
-            let Ok((t_code, sat)) = scale.torque.encode(tau_ff, "torque") else {
+            // Rounded, not truncated: truncation would add −½ LSB to every joint, a constant
+            // torque the weakly stiff null space drifts under.
+            let Ok((t_code, sat)) = scale.torque.encode_nearest(tau_ff, "torque") else {
                 self.safe_stop(DamiaoStop::Law(LawError::NonFiniteOutput));
                 return;
             };
@@ -553,31 +659,40 @@ impl<S: RealField + Copy + Real, const N: usize> DamiaoMaster<S, N> {
         self.diag.commanded_cycles += 1;
     }
 
+    /// A damping-only command for motor `k` (kp 0, τ 0, kd = `stop_kd_permille` of its `KD_MAX`).
+    fn damping_only(&self, k: usize) -> MitCommandRepr {
+        let Some(scale) = self.motor(k).map(|m| MitScale::of(m.kind)) else { return MitCommandRepr::default() };
+        let kd: S = <S as Real>::from_f64(scale.kd.max)
+            * <S as Real>::from_i64(i64::from(self.config.stop_kd_permille.min(1000)))
+            / <S as Real>::from_i64(1000);
+        let cmd = MitCommand {
+            position_rad: S::zero(),
+            velocity_rad_s: S::zero(),
+            kp_nm_rad: S::zero(),
+            kd_nm_s_rad: kd,
+            torque_nm: S::zero(),
+        };
+        MitCommandRepr::encode(&scale, &cmd).map_or_else(|_| MitCommandRepr::default(), |x| x.0)
+    }
+
     fn safe_stop(&mut self, why: DamiaoStop) {
         if matches!(self.phase, DamiaoPhase::SafeStop { .. } | DamiaoPhase::Stopped | DamiaoPhase::Failed) {
             return;
         }
         self.stop = Some(why);
         // Damping only: kp 0, τ 0, kd a fraction of KD_MAX.
-        for (c, scale) in self.commands.iter_mut().zip(self.scales.iter()) {
-            let kd: S = <S as Real>::from_f64(scale.kd.max)
-                * <S as Real>::from_i64(i64::from(self.config.stop_kd_permille.min(1000)))
-                / <S as Real>::from_i64(1000);
-            let cmd = MitCommand {
-                position_rad: S::zero(),
-                velocity_rad_s: S::zero(),
-                kp_nm_rad: S::zero(),
-                kd_nm_s_rad: kd,
-                torque_nm: S::zero(),
-            };
-            *c = MitCommandRepr::encode(scale, &cmd).map_or_else(|_| MitCommandRepr::default(), |x| x.0);
+        let next: [MitCommandRepr; N] = core::array::from_fn(|k| self.damping_only(k));
+        self.commands = next;
+        let grip = self.damping_only(N);
+        if let Some(g) = self.gripper.as_mut() {
+            g.command = grip;
         }
         self.phase = DamiaoPhase::SafeStop { cycles: 0 };
     }
 
     fn end_stop(&mut self, cycles: u16) {
         if cycles + 1 >= self.config.stop_cycles {
-            for k in 0..N {
+            for k in 0..self.count() {
                 let send = self.ids(k).send;
                 self.queue(send, &SpecialCommand::Disable.emit());
             }

@@ -21,7 +21,26 @@ use armbus_protocol::timing::BitRates;
 use armbus_protocol::RawFrame;
 
 use crate::sim::faults::FaultInjector;
-use crate::sim::node::SimNode;
+use crate::sim::node::{DriveFrames, SimNode};
+
+/// What sits on the drives' side of the in-process bus: the native drives ([`SimNode`]) or the
+/// Damiao motors ([`crate::sim::motors::MotorNode`]).
+pub trait BusNode {
+    /// A frame reaches every node but its sender (`from`, a node index) at `now_us`; their
+    /// answers, by node index.
+    fn receive(&mut self, now_us: u64, frame: &RawFrame, from: Option<usize>) -> DriveFrames;
+    /// The control period, µs.
+    fn period_us(&self) -> u64;
+}
+
+impl<const N: usize> BusNode for SimNode<N> {
+    fn receive(&mut self, now_us: u64, frame: &RawFrame, from: Option<usize>) -> DriveFrames {
+        SimNode::receive(self, now_us, frame, from)
+    }
+    fn period_us(&self) -> u64 {
+        self.period_us
+    }
+}
 
 /// How the bus charges time.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -67,7 +86,7 @@ pub type LoggedFrame = (u64, RawFrame);
 /// Where the bus puts frames for the master: (reception time µs, frame), in time order.
 pub type MasterInbox = VecDeque<(u64, RawFrame)>;
 
-/// The in-process bus between a master and a [`SimNode`].
+/// The in-process bus between a master and a [`BusNode`].
 #[derive(Debug, Clone)]
 pub struct InProcessBus {
     /// Ideal or timed.
@@ -146,7 +165,7 @@ impl InProcessBus {
         self.pending.len()
     }
 
-    fn deliver<const N: usize>(&mut self, at_ns: u64, p: Pending, sim: &mut SimNode<N>, master: &mut MasterInbox) {
+    fn deliver(&mut self, at_ns: u64, p: Pending, sim: &mut impl BusNode, master: &mut MasterInbox) {
         let at_us = at_ns.div_ceil(1000);
         self.stats.frames += 1;
         if let Some(log) = self.log.as_mut() {
@@ -172,7 +191,7 @@ impl InProcessBus {
 
     /// Runs the bus up to `until_us`: ideal mode delivers every frame ready by then (and the
     /// answers they cause); timed mode transmits every frame that can start before then.
-    pub fn run<const N: usize>(&mut self, until_us: u64, sim: &mut SimNode<N>, master: &mut MasterInbox) {
+    pub fn run(&mut self, until_us: u64, sim: &mut impl BusNode, master: &mut MasterInbox) {
         let until_ns = until_us * 1000;
         match self.mode {
             BusMode::Ideal => loop {
@@ -191,7 +210,7 @@ impl InProcessBus {
                 self.deliver(p.ready_ns, p, sim, master);
             },
             BusMode::Timed { rates, .. } => {
-                let babbler = self.faults.babble_id(until_us.saturating_sub(sim.period_us));
+                let babbler = self.faults.babble_id(until_us.saturating_sub(sim.period_us()));
                 loop {
                     let earliest = self.pending.iter().map(|p| p.ready_ns).min();
                     let start = match (babbler, earliest) {

@@ -6,6 +6,8 @@
 //!   and the SocketCAN adapter.
 //! * [`lockstep`]: the two sides of a run over a transport, in lockstep or in real time; the
 //!   marker frames ([`crate::formats::marker`]), [`realtime`] and the cycle statistics ([`stats`]).
+//! * [`lockstep_damiao`]: the same lockstep for the Damiao profile (the simulator plays the bus's
+//!   timing).
 
 /// The master's deadline before the end of a period, µs (protocol §3.3, `compute`): on the timed
 /// in-process bus and in real time.
@@ -13,6 +15,7 @@ pub const COMPUTE_US: u64 = 100;
 
 pub mod inproc;
 pub mod lockstep;
+pub mod lockstep_damiao;
 pub mod realtime;
 pub mod stats;
 pub mod transport;

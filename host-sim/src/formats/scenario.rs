@@ -89,7 +89,7 @@ pub struct Scenario {
 
 /// `[drive]`: non-idealities of every simulated drive, all off by default (an ideal torque
 /// source: only the protocol's own quantisation differs from the continuous model).
-#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DriveSpec {
     /// Time constant of a first-order lag from command to torque, s.
@@ -138,6 +138,27 @@ fn default_local_loop_hz() -> u32 {
 
 fn default_damping_fraction() -> f64 {
     1.0
+}
+
+/// A scenario without `[drive]` gets the same defaults as an empty `[drive]`.
+impl Default for DriveSpec {
+    fn default() -> Self {
+        Self {
+            torque_lag_s: 0.0,
+            torque_saturation_nm: None,
+            encoder_counts_per_rev: 0,
+            viscous_nm_s_rad: 0.0,
+            coulomb_nm: 0.0,
+            noise_position_rad: 0.0,
+            noise_velocity_rad_s: 0.0,
+            seed: default_seed(),
+            local_damping: false,
+            local_loop_hz: default_local_loop_hz(),
+            damping_fraction: default_damping_fraction(),
+            damping_max_nm_s_rad: None,
+            velocity_filter_hz: 0.0,
+        }
+    }
 }
 
 fn default_seed() -> u64 {
@@ -282,7 +303,24 @@ pub struct BusSpec {
     /// CAN FD data bit rate, bit/s.
     #[serde(default = "default_data")]
     pub data_bps: u32,
+    /// The drives' protocol: `armbus` (default, `docs/protocol.md`) or `damiao` (Damiao motors in
+    /// MIT mode, `docs/damiao.md`: the OpenArm v1.0 arm's motor table, joint k on motor k; the
+    /// motors' `kd` is the drive-local damping, their loop at `[drive] local_loop_hz`, default
+    /// 20 kHz; on an `fd` bus the frames are CAN FD with the bit-rate switch).
+    #[serde(default = "default_profile")]
+    pub profile: String,
+    /// With `profile = "damiao"`: one more motor after the joints', the gripper's (the OpenArm's
+    /// eighth), brought up with the others and holding its position with its own PD.
+    #[serde(default)]
+    pub gripper: bool,
 }
+
+fn default_profile() -> String {
+    "armbus".into()
+}
+
+/// The drive profiles of `[bus] profile`.
+pub const PROFILES: [&str; 2] = ["armbus", "damiao"];
 
 fn default_nominal() -> u32 {
     1_000_000
@@ -294,7 +332,13 @@ fn default_data() -> u32 {
 
 impl Default for BusSpec {
     fn default() -> Self {
-        Self { kind: "ideal".into(), nominal_bps: default_nominal(), data_bps: default_data() }
+        Self {
+            kind: "ideal".into(),
+            nominal_bps: default_nominal(),
+            data_bps: default_data(),
+            profile: default_profile(),
+            gripper: false,
+        }
     }
 }
 
@@ -302,6 +346,11 @@ impl BusSpec {
     /// `true` for the real timing (one period of command delay).
     pub fn real_timing(&self) -> bool {
         self.kind != "ideal"
+    }
+
+    /// `true` on Damiao motors (`profile = "damiao"`).
+    pub fn damiao(&self) -> bool {
+        self.profile == "damiao"
     }
 }
 
@@ -326,6 +375,12 @@ pub struct GainCheckSpec {
     /// More joint configurations to check, rad.
     #[serde(default)]
     pub configurations: Vec<Vec<f64>>,
+    /// On the Damiao profile, where `armbus demo` checks every law at the bus rate before it runs
+    /// (the exact discrete-time model with the motors' `kd` at their loop rate, the rest over the
+    /// bus): a law the check finds unstable runs with every gain scaled by 0.9 × the largest
+    /// stable scale; off (default), its run is refused.
+    #[serde(default)]
+    pub fit: bool,
 }
 
 /// A scenario that cannot be used, naming the field.
@@ -401,7 +456,7 @@ pub mod limits {
 }
 
 /// The built-in scenarios: `host-sim/scenarios/<name>.toml`, included at compile time.
-const BUILT_IN_FILES: [(&str, &str); 10] = [
+const BUILT_IN_FILES: [(&str, &str); 12] = [
     ("paper-sim1", include_str!("../../scenarios/paper-sim1.toml")),
     ("paper-sim2", include_str!("../../scenarios/paper-sim2.toml")),
     ("wall-contact", include_str!("../../scenarios/wall-contact.toml")),
@@ -412,11 +467,13 @@ const BUILT_IN_FILES: [(&str, &str); 10] = [
     ("paper-sim2-fd-1khz", include_str!("../../scenarios/paper-sim2-fd-1khz.toml")),
     ("paper-sim2-classic-500hz", include_str!("../../scenarios/paper-sim2-classic-500hz.toml")),
     ("bus-fd-1khz-real-drive", include_str!("../../scenarios/bus-fd-1khz-real-drive.toml")),
+    ("openarm-fd", include_str!("../../scenarios/openarm-fd.toml")),
+    ("openarm-classic", include_str!("../../scenarios/openarm-classic.toml")),
 ];
 
 /// Names of the built-in scenarios.
-pub const BUILT_IN: [&str; 10] = {
-    let mut names = [""; 10];
+pub const BUILT_IN: [&str; 12] = {
+    let mut names = [""; BUILT_IN_FILES.len()];
     let mut i = 0;
     while i < names.len() {
         names[i] = BUILT_IN_FILES[i].0;
@@ -501,6 +558,15 @@ impl Scenario {
         self.validate_gains()?;
         if !["ideal", "fd", "classic"].contains(&self.bus.kind.as_str()) {
             return Err(err("bus.kind", format!("unknown bus `{}`; known: ideal, fd, classic", self.bus.kind)));
+        }
+        if !PROFILES.contains(&self.bus.profile.as_str()) {
+            return Err(err(
+                "bus.profile",
+                format!("unknown profile `{}`; known: {}", self.bus.profile, PROFILES.join(", ")),
+            ));
+        }
+        if self.bus.gripper && !self.bus.damiao() {
+            return Err(err("bus.gripper", "a gripper motor needs profile = \"damiao\""));
         }
         if self.control.command_timing > 1 {
             return Err(err("control.command_timing", "must be 0 (on receipt) or 1 (at the next SYNC)"));
@@ -590,6 +656,17 @@ impl Scenario {
                 return Err(err("drive.damping_max_nm_s_rad", "must be a number in (0, 10000]"));
             }
         }
+        if self.bus.damiao() {
+            if d.local_damping {
+                return Err(err(
+                    "drive.local_damping",
+                    "with profile = \"damiao\" the motors' kd is the drive-local damping: leave local_damping out",
+                ));
+            }
+            if d.local_loop_hz != 0 && !(1_000..=100_000).contains(&d.local_loop_hz) {
+                return Err(err("drive.local_loop_hz", "must be in 1000..=100000 (the motors' MIT loop rate)"));
+            }
+        }
         if d.local_damping {
             if !(1_000..=100_000).contains(&d.local_loop_hz) {
                 return Err(err("drive.local_loop_hz", "must be in 1000..=100000 (the parameter's range)"));
@@ -652,7 +729,17 @@ impl Scenario {
 
     /// The command delay the gain check assumes, periods.
     pub fn delay_periods(&self) -> u8 {
-        self.control.delay_periods.unwrap_or(u8::from(self.bus.real_timing()))
+        // The Damiao master's commands always act a period after the replies they use.
+        self.control.delay_periods.unwrap_or(u8::from(self.bus.real_timing() || self.bus.damiao()))
+    }
+
+    /// The Damiao motors' MIT loop rate, Hz (`[drive] local_loop_hz`, default 20 kHz).
+    pub fn motor_loop_hz(&self) -> u32 {
+        if self.drive.local_loop_hz > 0 {
+            self.drive.local_loop_hz
+        } else {
+            default_local_loop_hz()
+        }
     }
 
     /// Gravity of the arm, m/s² (`arm.gravity`, default 9.81 m/s² down the world z axis).

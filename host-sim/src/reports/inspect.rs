@@ -152,6 +152,23 @@ pub struct GainOverrides {
 /// The drives' loops of a scenario for the exact model, with `o` over its `[drive]`.
 pub fn drive_loop(scenario: &Scenario, o: &GainOverrides) -> crate::reports::discrete::DriveLoop {
     let d = &scenario.drive;
+    if scenario.bus.damiao() {
+        // The motors' kd is the drive-local damping, clamped at KD_MAX (the remainder stays in the
+        // bus loop); their MIT loop at its own rate.
+        let kd_max = armbus_protocol::damiao::OPENARM_V10
+            .iter()
+            .map(|m| m.kind.ranges().kd_max_nm_s_rad)
+            .fold(f64::INFINITY, f64::min);
+        return crate::reports::discrete::DriveLoop {
+            local_damping: o.local_damping.unwrap_or(true),
+            local_loop_hz: f64::from(o.local_loop_hz.unwrap_or(scenario.motor_loop_hz())),
+            damping_fraction: o.damping_fraction.unwrap_or(d.damping_fraction),
+            damping_max: kd_max,
+            encoder_counts_per_rev: 0,
+            velocity_filter_hz: 0.0,
+            torque_lag_s: 0.0,
+        };
+    }
     crate::reports::discrete::DriveLoop {
         local_damping: o.local_damping.unwrap_or(d.local_damping),
         local_loop_hz: f64::from(o.local_loop_hz.unwrap_or(if d.local_loop_hz > 0 { d.local_loop_hz } else { 20_000 })),
@@ -244,7 +261,7 @@ pub fn gains_report_with<const N: usize>(
         // the modal bounds stand (they are exact there for 7 joints and isotropic gains).
         let drive = drive_loop(scenario, o);
         let controller = Controller::new(model, l, gains);
-        let layout = if drive.local_damping {
+        let layout = if drive.local_damping && !scenario.bus.damiao() {
             let kind = if scenario.bus.kind == "classic" { BusKind::Classic } else { BusKind::Fd { brs: true } };
             // The layout the rig runs (the codes' quantisation is part of the loop).
             Some(crate::rig::assemble::damped_layout_for_kind(N, kind)?)

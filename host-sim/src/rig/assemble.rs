@@ -263,21 +263,34 @@ fn bit_rates(s: &Scenario) -> armbus_protocol::timing::BitRates {
 
 /// Sets up a scenario's simulator side: wall, forces, sensor and drive faults, the recorder.
 pub fn configure_sim<const N: usize>(sim: &mut SimNode<N>, s: &Scenario, q0: SVector<f64, N>) {
-    if let Some(w) = &s.wall {
+    sim.plant.wall = wall_of(s);
+    sim.wrench = wrench_fn(s);
+    sim.faults = FaultInjector::new(&s.faults, N);
+    sim.recorder = Some(recorder_for(s, q0));
+}
+
+/// A scenario's `[wall]`, if any.
+pub fn wall_of(s: &Scenario) -> Option<crate::sim::plant::Wall> {
+    s.wall.as_ref().map(|w| {
         let n = Vector3::from(w.normal);
-        sim.plant.wall = Some(crate::sim::plant::Wall {
+        crate::sim::plant::Wall {
             normal: n / n.norm(),
             offset_m: w.offset_m,
             stiffness_n_m: w.stiffness_n_m,
             damping_n_s_m: w.damping_n_s_m,
-        });
-    }
+        }
+    })
+}
+
+/// A scenario's forces as the simulator's wrench ([`wrench`]).
+pub fn wrench_fn(s: &Scenario) -> crate::sim::node::WrenchFn {
     let forces = s.clone();
-    sim.wrench = Box::new(move |t| wrench(&forces, t));
-    sim.faults = FaultInjector::new(&s.faults, N);
-    let period_us = s.period().clock_us();
-    let cycles = s.period().cycles_in(s.duration_s);
-    sim.recorder = Some(Recorder::new(period_us, cycles, q0));
+    Box::new(move |t| wrench(&forces, t))
+}
+
+/// The recorder of a scenario's run from `q0`.
+pub fn recorder_for<const N: usize>(s: &Scenario, q0: SVector<f64, N>) -> Recorder<N> {
+    Recorder::new(s.period().clock_us(), s.period().cycles_in(s.duration_s), q0)
 }
 
 /// The external wrench of a scenario at time t (s since the first operational cycle).

@@ -39,7 +39,7 @@ pub struct MasterPort {
     pub inbox: MasterInbox,
     /// Everything the master saw and did, in order, when enabled (for replay on the MCU).
     pub trace: Option<Vec<MasterEvent>>,
-    now_us: u64,
+    pub(crate) now_us: u64,
 }
 
 /// One event of the master's life, for replaying it elsewhere.

@@ -35,12 +35,13 @@ pub fn sim_summary<const N: usize>(
     law_name: &str,
     chain: &Chain,
     rec: &Recorder<N>,
-    sim: &SimNode<N>,
+    faults: Vec<Value>,
     bus: Option<&InProcessBus>,
 ) -> Value {
     let last = rec.last;
     let v = |x: Option<Vec<f64>>| x.unwrap_or_default();
-    let load = bus_load(scenario, N);
+    let motors = if scenario.bus.damiao() { N + usize::from(scenario.bus.gripper) } else { N };
+    let load = bus_load(scenario, motors);
     json!({
         "scenario": scenario.name,
         "law": law_name,
@@ -72,8 +73,44 @@ pub fn sim_summary<const N: usize>(
             "joint_displacement_rad": rec.peak_joint_rad.to_vec(),
         },
         "injected": bus.map(|b| b.faults.stats),
-        "faults": sim.drives.iter().filter(|d| d.fault() != armbus_protocol::node::FaultCode::None)
-            .map(|d| json!({"node": d.node().get(), "fault": d.fault().name()})).collect::<Vec<_>>(),
+        "faults": faults,
+    })
+}
+
+/// The drives that ended in a fault (`summary.json` → `faults`): `{"node", "fault"}` each.
+pub fn drive_faults<const N: usize>(sim: &SimNode<N>) -> Vec<Value> {
+    sim.drives
+        .iter()
+        .filter(|d| d.fault() != armbus_protocol::node::FaultCode::None)
+        .map(|d| json!({"node": d.node().get(), "fault": d.fault().name()}))
+        .collect()
+}
+
+/// The Damiao motors that ended in a fault status: `{"node"` (the motor's send id)`, "fault"}`.
+pub fn motor_faults<const N: usize>(sim: &crate::sim::motors::MotorNode<N>) -> Vec<Value> {
+    sim.motors
+        .iter()
+        .filter(|m| m.status().is_fault())
+        .map(|m| json!({"node": m.motor().ids.send, "fault": format!("{:?}", m.status())}))
+        .collect()
+}
+
+/// The Damiao master's counters as JSON (`summary.json` → `runtime`; the keys the native master
+/// shares with it keep their names).
+pub fn damiao_runtime_json<const N: usize>(m: &armbus_firmware::runtime::damiao::DamiaoMaster<f64, N>) -> Value {
+    let d = m.diagnostics();
+    json!({
+        "profile": "damiao",
+        "phase": format!("{:?}", m.phase()),
+        "stop_reason": m.stop_reason().map(|s| format!("{s:?}")),
+        "cycles": d.cycles,
+        "commanded_cycles": d.commanded_cycles,
+        "missed_cycles": d.missing_replies,
+        "duplicate_replies": d.duplicate_replies,
+        "unexpected_frames": d.unexpected_frames,
+        "saturated_kd": d.saturated_kd,
+        "saturated_torques": d.saturated_torques,
+        "tx_dropped": d.tx_dropped,
     })
 }
 
@@ -94,7 +131,11 @@ fn bus_load(s: &Scenario, n: usize) -> Value {
         master_jitter_us: 10,
         heartbeat_ms: 100,
         local_damping: s.drive.local_damping,
-        profile: armbus_protocol::timing::budget::Profile::Armbus,
+        profile: if s.bus.damiao() {
+            armbus_protocol::timing::budget::Profile::Damiao
+        } else {
+            armbus_protocol::timing::budget::Profile::Armbus
+        },
     };
     match budget(&cfg) {
         Ok(b) => json!({"worst_case_load": b.worst_case_load, "typical_load": b.typical_load, "feasible": b.feasible,

@@ -24,7 +24,7 @@ use crate::bus::transport::{Transport, TransportError, TransportStats};
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;
 use crate::rig::assemble::{configure_sim, drive_options, setup, setup_on, Setup};
-use crate::rig::summary::{runtime_json, sim_summary};
+use crate::rig::summary::{drive_faults, runtime_json, sim_summary};
 use crate::sim::node::SimNode;
 use crate::sim::plant::Plant;
 use crate::Error;
@@ -167,6 +167,9 @@ pub fn simulate<T: Transport, const N: usize>(
     pace: Pace,
     options: SimOptions,
 ) -> Result<Value, Error> {
+    if scenario.bus.damiao() {
+        return simulate_damiao::<T, N>(bus, scenario, chain, law, out, pace, options);
+    }
     let Setup { controller, config, q0, .. } = setup::<N>(scenario, chain, law)?;
     let mut opts = drive_options(scenario);
     if matches!(pace, Pace::Realtime(_)) {
@@ -182,7 +185,7 @@ pub fn simulate<T: Transport, const N: usize>(
     let dir = run_dir(out, scenario, law)?;
     let rec = sim.recorder.take().ok_or_else(|| Error::run("no recorder"))?;
     std::fs::write(dir.join("trajectory.csv"), &rec.csv).map_err(|e| Error::io("trajectory.csv", e))?;
-    let mut summary = sim_summary(scenario, law, chain, &rec, &sim, None);
+    let mut summary = sim_summary(scenario, law, chain, &rec, drive_faults(&sim), None);
     if let Some(o) = summary.as_object_mut() {
         o.insert("lockstep".into(), json!(outcome));
         o.insert("transport".into(), json!(bus.stats()));
@@ -192,6 +195,81 @@ pub fn simulate<T: Transport, const N: usize>(
     std::fs::write(dir.join("sim.json"), serde_json::to_string_pretty(&summary).unwrap_or_default())
         .map_err(|e| Error::io("sim.json", e))?;
     Ok(summary)
+}
+
+/// Real time is not there yet for the Damiao profile.
+fn lockstep_only(pace: Pace) -> Result<(), Error> {
+    match pace {
+        Pace::Lockstep => Ok(()),
+        Pace::Realtime(_) => Err(Error::invalid(
+            "--realtime",
+            "the Damiao profile runs as two programs in lockstep only (real time: not yet, docs/damiao.md)",
+        )),
+    }
+}
+
+/// [`simulate`] on the Damiao profile: the OpenArm motors and the arm, the bus's timing played
+/// here ([`crate::bus::lockstep_damiao`]).
+fn simulate_damiao<T: Transport, const N: usize>(
+    bus: &mut T,
+    scenario: &Scenario,
+    chain: &Chain,
+    law: &str,
+    out: &Path,
+    pace: Pace,
+    options: SimOptions,
+) -> Result<Value, Error> {
+    lockstep_only(pace)?;
+    let mut sim = crate::rig::damiao::motor_node_for::<N>(scenario, chain)?;
+    sim.plant.max_step_s = options.max_step_s;
+    let mut model = crate::rig::assemble::bus_for(scenario, sim.motors.len());
+    let outcome = crate::bus::lockstep_damiao::serve_damiao_lockstep(bus, &mut sim, &mut model, IDLE)?;
+    let dir = run_dir(out, scenario, law)?;
+    let rec = sim.recorder.take().ok_or_else(|| Error::run("no recorder"))?;
+    std::fs::write(dir.join("trajectory.csv"), &rec.csv).map_err(|e| Error::io("trajectory.csv", e))?;
+    let mut summary = sim_summary(scenario, law, chain, &rec, crate::rig::summary::motor_faults(&sim), Some(&model));
+    if let Some(o) = summary.as_object_mut() {
+        o.insert("lockstep".into(), json!(outcome));
+        o.insert("transport".into(), json!(bus.stats()));
+        o.insert("pace".into(), json!(format!("{pace:?}")));
+    }
+    std::fs::write(dir.join("sim.json"), serde_json::to_string_pretty(&summary).unwrap_or_default())
+        .map_err(|e| Error::io("sim.json", e))?;
+    Ok(summary)
+}
+
+/// [`control`] on the Damiao profile: the firmware's Damiao master with the gains the gain check
+/// gives at the bus rate (as `armbus demo`).
+fn control_damiao<T: Transport, const N: usize>(
+    bus: &mut T,
+    scenario: &Scenario,
+    chain: &Chain,
+    law: &str,
+    out: Option<&Path>,
+    pace: Pace,
+) -> Result<Value, Error> {
+    lockstep_only(pace)?;
+    let (scale, check) = crate::runs::demo::gain_verdict::<N>(scenario, chain, law)?;
+    let mut master = crate::rig::damiao::damiao_master_for::<N>(scenario, chain, law, scale)?;
+    let period_us = scenario.period().clock_us();
+    let model = crate::rig::assemble::bus_for(scenario, 0);
+    let offset = crate::rig::damiao::deadline_us(&model, 0, period_us);
+    let o =
+        crate::bus::lockstep_damiao::control_damiao_lockstep(bus, &mut master, period_us, offset, IDLE, 10_000_000)?;
+    let report = json!({
+        "lockstep": o,
+        "scenario": scenario.name,
+        "law": law,
+        "gain_check": check,
+        "runtime": crate::rig::summary::damiao_runtime_json(&master),
+        "transport": bus.stats(),
+    });
+    if let Some(out) = out {
+        let dir = run_dir(out, scenario, law)?;
+        std::fs::write(dir.join("control.json"), serde_json::to_string_pretty(&report).unwrap_or_default())
+            .map_err(|e| Error::io("control.json", e))?;
+    }
+    Ok(report)
 }
 
 /// The firmware master of `controller`'s side for one law of a scenario, with `options`' hold and
@@ -234,6 +312,9 @@ pub fn control<T: Transport, const N: usize>(
     pace: Pace,
     options: &ControlOptions,
 ) -> Result<Value, Error> {
+    if scenario.bus.damiao() {
+        return control_damiao::<T, N>(bus, scenario, chain, law, out, pace);
+    }
     let (mut master, clock_us) = build_master::<N>(scenario, chain, law, options)?;
     let period_us = master.config().period().clock_us();
     let mut report = match pace {

@@ -16,15 +16,15 @@
 use std::io::Write as _;
 use std::path::Path;
 
-use armbus_firmware::runtime::Phase;
 use serde_json::{json, Value};
 
 use crate::formats::candump::candump_line;
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;
 use crate::rig::assemble::rig_for;
-use crate::rig::summary::{runtime_json, sim_summary};
-use crate::rig::Rig;
+use crate::rig::damiao::damiao_rig_for;
+use crate::rig::summary::sim_summary;
+use crate::rig::ScenarioRig;
 use crate::Error;
 
 /// Runs one law of a scenario and writes its folder. Returns the summary.
@@ -35,15 +35,26 @@ pub fn run<const N: usize>(
     out: &Path,
     progress: bool,
 ) -> Result<Value, Error> {
-    let mut rig = rig_for::<N>(scenario, chain, law_name)?;
-    rig.bus.log = Some(Vec::new());
-
     // Written into a partial folder that replaces `<out>/<scenario>/<law>/` only when the run is
     // complete: a failed run leaves the previous complete folder (or none), never a mix.
     let dir = out.join(&scenario.name).join(format!(".{law_name}.partial"));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-    let result = record::<N>(rig, scenario, chain, law_name, &dir, progress);
+    let result = if scenario.bus.damiao() {
+        gain_verdict::<N>(scenario, chain, law_name).and_then(|(scale, check)| {
+            let rig = damiao_rig_for::<N>(scenario, chain, law_name, scale)?;
+            let mut summary = record::<N, _>(rig, scenario, chain, law_name, &dir, progress)?;
+            if let Some(o) = summary.as_object_mut() {
+                o.insert("gain_check".into(), check);
+            }
+            std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary).unwrap_or_default())
+                .map_err(|e| Error::io("summary.json", e))?;
+            Ok(summary)
+        })
+    } else {
+        rig_for::<N>(scenario, chain, law_name)
+            .and_then(|rig| record::<N, _>(rig, scenario, chain, law_name, &dir, progress))
+    };
     let done = out.join(&scenario.name).join(law_name);
     match result {
         Ok(summary) => {
@@ -58,9 +69,43 @@ pub fn run<const N: usize>(
     }
 }
 
+/// The exact gain check of one law at the scenario's bus rate (`armbus gains`): the scale its
+/// gains run with (1 when stable; with `[gain_check] fit`, 0.9 × the largest stable scale) and
+/// the check's figures for `summary.json` → `gain_check`.
+///
+/// # Errors
+/// The law is unstable at this rate and the scenario does not let the check fit its gains.
+pub fn gain_verdict<const N: usize>(scenario: &Scenario, chain: &Chain, law_name: &str) -> Result<(f64, Value), Error> {
+    let mut one = scenario.clone();
+    one.control.laws = vec![law_name.to_string()];
+    let r = crate::reports::inspect::gains_report_with::<N>(&one, chain, None, None, &Default::default())?;
+    let l = &r["laws"][0];
+    let rho = l["spectral_radius"].as_f64().unwrap_or(f64::NAN);
+    let max_scale = l["max_gain_scale"].as_f64().unwrap_or(0.0);
+    let stable = l["stable"].as_bool() == Some(true);
+    let scale = if stable {
+        1.0
+    } else if scenario.gain_check.fit && max_scale > 0.0 {
+        0.9 * max_scale
+    } else {
+        return Err(Error::run(format!(
+            "gain check: {law_name} is unstable at {} µs on this bus (spectral radius {rho:.4}); the largest stable scale of every gain is {max_scale:.4}: lower the gains, or let the check fit them ([gain_check] fit = true)",
+            scenario.control.period_us
+        )));
+    };
+    let check = json!({
+        "spectral_radius": rho,
+        "stable": stable,
+        "max_gain_scale": max_scale,
+        "gain_scale": scale,
+        "source": "armbus gains: the exact discrete-time model at the bus rate, the motors' kd at their loop rate (clamped at KD_MAX), the rest of the velocity gain over the bus with one period of delay",
+    });
+    Ok((scale, check))
+}
+
 /// The run of [`run`], writing into `dir`.
-fn record<const N: usize>(
-    mut rig: Rig<N>,
+fn record<const N: usize, R: ScenarioRig<N>>(
+    mut rig: R,
     scenario: &Scenario,
     chain: &Chain,
     law_name: &str,
@@ -69,8 +114,9 @@ fn record<const N: usize>(
 ) -> Result<Value, Error> {
     let mut log =
         std::io::BufWriter::new(std::fs::File::create(dir.join("bus.log")).map_err(|e| Error::io("bus.log", e))?);
-    let mut write_log = |rig: &mut Rig<N>| -> Result<(), Error> {
-        if let Some(frames) = rig.bus.log.as_mut() {
+    rig.bus_mut().log = Some(Vec::new());
+    let mut write_log = |rig: &mut R| -> Result<(), Error> {
+        if let Some(frames) = rig.bus_mut().log.as_mut() {
             for (t, f) in frames.drain(..) {
                 writeln!(log, "{}", candump_line(t, "vcan0", &f)).map_err(|e| Error::io("bus.log", e))?;
             }
@@ -78,26 +124,27 @@ fn record<const N: usize>(
         Ok(())
     };
 
-    let cycles = rig.sim.recorder.as_ref().map(|r| r.cycles()).unwrap_or(0);
+    let cycles = rig.recorder().map(|r| r.cycles()).unwrap_or(0);
     let mut steps = 0u64;
     let mut last_pct = 0;
     let mut bus0_ns = None;
-    while !rig.sim.recording_done() {
-        if rig.braked() && (matches!(rig.master.phase(), Phase::SafeStop | Phase::Failed) || steps > 100_000) {
-            return Err(Error::run(format!(
-                "bring-up stopped in {:?}: {:?}",
-                rig.master.phase(),
-                rig.master.stop_reason()
-            )));
+    while !rig.recorder().is_some_and(|r| r.done()) {
+        if rig.braked() {
+            if let Some(why) = rig.bring_up_stopped() {
+                return Err(Error::run(format!("bring-up stopped in {why}")));
+            }
+            if steps > 100_000 {
+                return Err(Error::run("bring-up did not finish in 100 000 cycles"));
+            }
         }
-        let t = rig.sim.t0_us.map(|t0| (rig.t_us() - t0) as f64 * 1e-6).unwrap_or(0.0);
+        let t = rig.t0_us().map(|t0| (rig.t_us() - t0) as f64 * 1e-6).unwrap_or(0.0);
         rig.step().map_err(|e| Error::run(format!("the arm's dynamics failed at t = {t:.4} s: {e}")))?;
         if bus0_ns.is_none() && !rig.braked() {
-            bus0_ns = Some(rig.bus.stats.bus_time_ns);
+            bus0_ns = Some(rig.bus().stats.bus_time_ns);
         }
         write_log(&mut rig)?;
         steps += 1;
-        let rows = rig.sim.recorder.as_ref().map(|r| r.rows).unwrap_or(0);
+        let rows = rig.recorder().map(|r| r.rows).unwrap_or(0);
         if progress && cycles > 0 {
             let pct = (rows.saturating_mul(100) / cycles.saturating_add(1)) as usize;
             if pct >= last_pct + 5 {
@@ -109,18 +156,16 @@ fn record<const N: usize>(
     if progress {
         eprintln!();
     }
-    let rec = rig.sim.recorder.take().ok_or_else(|| Error::run("no recorder"))?;
+    let rec = rig.take_recorder().ok_or_else(|| Error::run("no recorder"))?;
     std::fs::write(dir.join("trajectory.csv"), &rec.csv).map_err(|e| Error::io("trajectory.csv", e))?;
-    let mut summary = sim_summary(scenario, law_name, chain, &rec, &rig.sim, Some(&rig.bus));
-    let d = rig.master.diagnostics();
+    let mut summary = sim_summary(scenario, law_name, chain, &rec, rig.faults_json(), Some(rig.bus()));
     if let (Some(o), Some(b0)) = (summary.get_mut("bus_load").and_then(|v| v.as_object_mut()), bus0_ns) {
         let elapsed_ns = cycles as f64 * scenario.control.period_us as f64 * 1e3;
-        o.insert("measured_load".into(), json!((rig.bus.stats.bus_time_ns - b0) as f64 / elapsed_ns.max(1.0)));
+        o.insert("measured_load".into(), json!((rig.bus().stats.bus_time_ns - b0) as f64 / elapsed_ns.max(1.0)));
     }
     if let Some(o) = summary.as_object_mut() {
         o.insert("bring_up_cycles".into(), json!(steps - rec.rows));
-        o.insert("runtime".into(), runtime_json(&rig.master));
-        let _ = d;
+        o.insert("runtime".into(), rig.runtime_json());
     }
     std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary).unwrap_or_default())
         .map_err(|e| Error::io("summary.json", e))?;

@@ -147,6 +147,16 @@ impl FeedbackRepr {
             torque_nm: scale.torque.decode(self.torque),
         }
     }
+
+    /// The state read without the truncation's bias ([`super::motor::Linear::decode_midpoint`]):
+    /// a motor truncates as it encodes, so each code stands for the half-open step above it.
+    pub fn decode_midpoint<S: Real>(&self, scale: &MitScale) -> Feedback<S> {
+        Feedback {
+            position_rad: scale.position.decode_midpoint(self.position),
+            velocity_rad_s: scale.velocity.decode_midpoint(self.velocity),
+            torque_nm: scale.torque.decode_midpoint(self.torque),
+        }
+    }
 }
 
 #[cfg(test)]

@@ -156,6 +156,42 @@ impl Linear {
         Ok((code.clamp(0, i64::from(self.max_code())) as u16, clamped != x))
     }
 
+    /// The code nearest to `x` (clamped first), `saturated` as for [`Linear::encode`]: what a
+    /// master sends to remove the truncation's bias of half a step (the motor decodes either the
+    /// same way).
+    ///
+    /// # Errors
+    /// [`Error::NonFinite`] for NaN or an infinity.
+    pub fn encode_nearest<S: Real>(&self, x: S, field: &'static str) -> Result<(u16, bool), Error> {
+        if !x.finite() {
+            return Err(Error::NonFinite { field });
+        }
+        let (lo, hi) = (S::from_f64(self.min), S::from_f64(self.max));
+        let clamped = if x < lo {
+            lo
+        } else if x > hi {
+            hi
+        } else {
+            x
+        };
+        let steps = S::from_i64(i64::from(self.max_code()));
+        let half = S::from_f64(0.5);
+        let code = ((clamped - lo) * steps / (hi - lo) + half).trunc_i64();
+        Ok((code.clamp(0, i64::from(self.max_code())) as u16, clamped != x))
+    }
+
+    /// The middle of the values that truncate to `code` (the top code: the range's end, the only
+    /// value it holds): the unbiased reading of a truncated code.
+    pub fn decode_midpoint<S: Real>(&self, code: u16) -> S {
+        let c = code & self.max_code();
+        if c == self.max_code() {
+            return self.decode(c);
+        }
+        let (lo, hi) = (S::from_f64(self.min), S::from_f64(self.max));
+        let x = S::from_i64(i64::from(c)) + S::from_f64(0.5);
+        x * (hi - lo) / S::from_i64(i64::from(self.max_code())) + lo
+    }
+
     /// The value of `code` (only its low `bits` bits are read).
     pub fn decode<S: Real>(&self, code: u16) -> S {
         let (lo, hi) = (S::from_f64(self.min), S::from_f64(self.max));
@@ -205,6 +241,37 @@ impl MitScale {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn nearest_codes_and_midpoint_readings_have_no_bias() {
+        let s = MitScale::of(MotorType::Dm8009);
+        let step = s.torque.step();
+        // 0 N·m: truncation gives 2047 (−step/2), the nearest code is 2048 (+step/2).
+        assert_eq!(s.torque.encode(0.0f64, "t"), Ok((2047, false)));
+        assert_eq!(s.torque.encode_nearest(0.0f64, "t"), Ok((2048, false)));
+        assert_eq!(s.torque.encode_nearest(54.0f64, "t"), Ok((4095, false)));
+        assert_eq!(s.torque.encode_nearest(-60.0f64, "t"), Ok((0, true)));
+        assert_eq!(s.torque.encode_nearest(f64::INFINITY, "t"), Err(Error::NonFinite { field: "t" }));
+        // Over many values the nearest code is within half a step, both ways; truncation is always
+        // below by up to a step (its mean error −step/2).
+        let (mut sum_near, mut sum_trunc) = (0.0, 0.0);
+        for i in 0..1000 {
+            let x = -20.0 + 0.0371 * f64::from(i);
+            let (n, _) = s.torque.encode_nearest(x, "t").unwrap();
+            let (t, _) = s.torque.encode(x, "t").unwrap();
+            let (dn, dt) = (s.torque.decode::<f64>(n) - x, s.torque.decode::<f64>(t) - x);
+            assert!(dn.abs() <= 0.5 * step + 1e-12 && dt <= 1e-12 && dt > -step - 1e-12);
+            // The midpoint reading of a truncated code is within half a step.
+            assert!((s.torque.decode_midpoint::<f64>(t) - x).abs() <= 0.5 * step + 1e-12);
+            sum_near += dn;
+            sum_trunc += dt;
+        }
+        assert!((sum_near / 1000.0).abs() < 0.05 * step, "{}", sum_near / 1000.0);
+        assert!((sum_trunc / 1000.0 + 0.5 * step).abs() < 0.05 * step, "{}", sum_trunc / 1000.0);
+        // The top code holds only the range's end; the midpoint of code 2047 is 0.
+        assert_eq!(s.torque.decode_midpoint::<f64>(4095), 54.0);
+        assert!(s.velocity.decode_midpoint::<f64>(2047).abs() < 1e-12);
+    }
 
     #[test]
     fn truncation_and_range_ends() {

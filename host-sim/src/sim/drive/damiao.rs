@@ -47,11 +47,19 @@ pub struct DamiaoOptions {
     pub heating_c_per_nm2: (f64, f64),
     /// Thermal time constants (MOS, rotor), s.
     pub thermal_s: (f64, f64),
+    /// Answer in CAN FD frames with the bit-rate switch (a motor on the OpenArm bus); off: classic.
+    pub fd_brs: bool,
 }
 
 impl Default for DamiaoOptions {
     fn default() -> Self {
-        Self { loop_hz: 10_000.0, ambient_c: 30.0, heating_c_per_nm2: (0.05, 0.08), thermal_s: (20.0, 120.0) }
+        Self {
+            loop_hz: 10_000.0,
+            ambient_c: 30.0,
+            heating_c_per_nm2: (0.05, 0.08),
+            thermal_s: (20.0, 120.0),
+            fd_brs: false,
+        }
     }
 }
 
@@ -227,12 +235,12 @@ impl DamiaoMotor {
         let t = |x: f64| x.clamp(0.0, 255.0) as u8;
         let temps = (t(self.temperatures_c.0), t(self.temperatures_c.1));
         let repr = FeedbackRepr::encode(&self.scale(), self.status, self.motor.ids.send, &state, temps).ok()?;
-        RawFrame::new_standard(self.motor.ids.reply, &repr.emit(), false, false)
+        RawFrame::new_standard(self.motor.ids.reply, &repr.emit(), self.options.fd_brs, self.options.fd_brs)
     }
 
     fn register_reply(&self, op: RegisterOp, rid: u8) -> Option<RawFrame> {
         let r = RegisterReplyRepr { motor: self.motor.ids.send, op, rid, value: self.registers.get(rid) };
-        RawFrame::new_standard(self.motor.ids.reply, &r.emit(), false, false)
+        RawFrame::new_standard(self.motor.ids.reply, &r.emit(), self.options.fd_brs, self.options.fd_brs)
     }
 
     /// A frame from the bus at `now_us`, the joint as the motor senses it then; what it answers goes
