@@ -233,3 +233,37 @@ fn two_programs_in_lockstep_are_byte_identical_to_the_in_process_run() {
     }
     std::fs::remove_dir_all(&base).ok();
 }
+
+#[test]
+fn real_time_over_threads_ends_with_every_motor_disabled() {
+    use armbus_protocol::damiao::feedback::MotorStatus;
+    use armbus_sim::bus::realtime_damiao::{control_damiao_realtime, serve_damiao_realtime};
+    use armbus_sim::bus::transport::pair;
+    use armbus_sim::rig::damiao::{damiao_master_for, motor_node_for};
+    use std::time::Duration;
+    // Two threads on the wall clock: whatever a busy machine does to the timing (a late cycle may
+    // stop the master early, a stalled one may let a motor's watchdog fire), the run ends with the
+    // master stopped and no motor left enabled; on an idle one the law ran and the stop was the
+    // requested one.
+    let s = Scenario::load("openarm-fd").unwrap();
+    let chain = builtin_arm("openarm", None, &[]).unwrap();
+    let mut master = damiao_master_for::<7>(&s, &chain, "gauss", 1.0, true).unwrap();
+    let (mut a, mut b) = pair();
+    let (s2, c2) = (s.clone(), chain.clone());
+    let sim = std::thread::spawn(move || {
+        let mut node = motor_node_for::<7>(&s2, &c2).unwrap();
+        let out = serve_damiao_realtime(&mut a, &mut node, Duration::from_secs(20), Duration::from_secs(2)).unwrap();
+        (out, node.motors.iter().map(|m| m.status()).collect::<Vec<_>>())
+    });
+    let stats = control_damiao_realtime(&mut b, &mut master, 1770, Duration::from_millis(1500), 300).unwrap();
+    drop(b);
+    let (out, statuses) = sim.join().unwrap();
+    eprintln!(
+        "real time over threads: {} cycles, {} missed, {:?}, {statuses:?}",
+        stats.cycles, stats.missed_cycles, stats.stop_reason
+    );
+    assert!(matches!(stats.phase.as_str(), "Stopped" | "Failed"), "{}", stats.phase);
+    assert!(statuses.iter().all(|st| *st != MotorStatus::Enabled), "{statuses:?}");
+    assert!(out.frames_in > 0 && stats.cycles > 0);
+    assert!(out.diverged_at_s.is_none(), "{:?}", out.divergence);
+}

@@ -47,6 +47,7 @@ rp=$!
 # Meanwhile, the in-process reference runs.
 "$ARMBUS_BIN" demo --scenario paper-sim2 --out "$OUT/one" > "$OUT/one.txt"
 "$ARMBUS_BIN" demo --scenario paper-sim2-fd-1khz --out "$OUT/one" >> "$OUT/one.txt"
+"$ARMBUS_BIN" demo --scenario openarm-fd --scenario openarm-classic --out "$OUT/one" >> "$OUT/one.txt"
 lrc=0; wait $lp || lrc=$?
 rrc=0; wait $rp || rrc=$?
 cat "$OUT/lockstep.txt"
@@ -54,7 +55,8 @@ echo "vcan: VMs done in $(( $(date +%s) - t0 )) s (lockstep rc=$lrc, realtime rc
 [ $lrc = 0 ] || { echo "FAIL: lockstep part"; exit 1; }
 
 fail=0
-for pair in "gauss two-fd paper-sim2" "min-accel two-classic paper-sim2" "gauss two-fd-damped paper-sim2-fd-1khz"; do
+for pair in "gauss two-fd paper-sim2" "min-accel two-classic paper-sim2" "gauss two-fd-damped paper-sim2-fd-1khz" \
+  "gauss two-openarm-fd openarm-fd" "min-accel two-openarm-classic openarm-classic"; do
   set -- $pair
   a="$OUT/lockstep/$2/$3/$1/trajectory.csv"; b="$OUT/one/$3/$1/trajectory.csv"
   if cmp -s "$a" "$b"; then echo "PASS: $3/$1 over $2: trajectory.csv byte-identical to the in-process run ($(wc -l < "$a") lines)"

@@ -54,6 +54,10 @@ pub struct DamiaoConfig {
     pub stop_kd_permille: u16,
     /// Send CAN FD frames with the bit-rate switch (the OpenArm bus); off: classic frames.
     pub fd_brs: bool,
+    /// Hold the pose the arm is in when every motor is enabled (the reference becomes that pose
+    /// and joint posture), instead of the configured reference: what a real arm, which is where it
+    /// is and not at a scenario's start pose, needs.
+    pub hold_enabled_pose: bool,
 }
 
 impl Default for DamiaoConfig {
@@ -68,6 +72,7 @@ impl Default for DamiaoConfig {
             stop_cycles: 250,
             stop_kd_permille: 400,
             fd_brs: false,
+            hold_enabled_pose: false,
         }
     }
 }
@@ -508,6 +513,10 @@ impl<S: RealField + Copy + Real, const N: usize> DamiaoMaster<S, N> {
             self.phase = DamiaoPhase::Enable { motor: motor + 1 };
         } else {
             self.phase = DamiaoPhase::Operational;
+            if self.config.hold_enabled_pose {
+                let q = self.measured().q_rad;
+                self.reference = Reference::hold(&self.controller.model, &mut self.data, &q);
+            }
             // The first operational cycle commands what the law gives at the enable replies.
             self.command();
         }

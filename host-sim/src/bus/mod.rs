@@ -6,8 +6,8 @@
 //!   and the SocketCAN adapter.
 //! * [`lockstep`]: the two sides of a run over a transport, in lockstep or in real time; the
 //!   marker frames ([`crate::formats::marker`]), [`realtime`] and the cycle statistics ([`stats`]).
-//! * [`lockstep_damiao`]: the same lockstep for the Damiao profile (the simulator plays the bus's
-//!   timing).
+//! * [`lockstep_damiao`], [`realtime_damiao`]: the same for the Damiao profile (in lockstep the
+//!   simulator plays the bus's timing).
 
 /// The master's deadline before the end of a period, µs (protocol §3.3, `compute`): on the timed
 /// in-process bus and in real time.
@@ -17,5 +17,6 @@ pub mod inproc;
 pub mod lockstep;
 pub mod lockstep_damiao;
 pub mod realtime;
+pub mod realtime_damiao;
 pub mod stats;
 pub mod transport;

@@ -29,6 +29,10 @@ pub struct Args {
     /// Break the master, to see the master conformance suite fail (real time only).
     #[arg(long, value_enum, default_value = "none")]
     pub quirk: MasterQuirk,
+    /// Damiao profile: hold the pose the arm is in when its motors are enabled, not the
+    /// scenario's start pose (for a real arm; docs/damiao.md §13).
+    #[arg(long)]
+    pub hold_enabled_pose: bool,
 }
 
 impl Args {
@@ -44,6 +48,7 @@ impl Args {
             fd: self.run.fd,
             hold_cycles: self.hold_cycles,
             tamper: self.quirk.tamper(),
+            hold_enabled_pose: self.hold_enabled_pose,
         };
         let n = chain.len();
         let v = crate::with_joints!(

@@ -113,7 +113,8 @@ impl<const N: usize> DamiaoRig<N> {
 }
 
 /// The Damiao master of one law of a scenario with its gains times `gain_scale` (and the
-/// gripper's hold if the scenario has one).
+/// gripper's hold if the scenario has one); with `hold_enabled_pose` it holds the pose the arm is
+/// in at enable, not the scenario's start pose.
 ///
 /// # Errors
 /// An arm, law or gains that do not fit N joints or the motor table.
@@ -122,6 +123,7 @@ pub fn damiao_master_for<const N: usize>(
     chain: &Chain,
     law_name: &str,
     gain_scale: f64,
+    hold_enabled_pose: bool,
 ) -> Result<DamiaoMaster<f64, N>, Error> {
     let motors = motors_for(N, scenario.bus.gripper)?;
     let model = chain.model::<N>(scenario.gravity_m_s2())?;
@@ -139,6 +141,7 @@ pub fn damiao_master_for<const N: usize>(
         period_us: scenario.control.period_us,
         damping_fraction_permille: (scenario.drive.damping_fraction * 1000.0).round() as u16,
         fd_brs: scenario.bus.kind == "fd",
+        hold_enabled_pose,
         ..Default::default()
     };
     let joint_motors: [Motor; N] = core::array::from_fn(|k| motors.get(k).copied().unwrap_or(OPENARM_V10[0]));
@@ -180,7 +183,7 @@ pub fn damiao_rig_for<const N: usize>(
     law_name: &str,
     gain_scale: f64,
 ) -> Result<DamiaoRig<N>, Error> {
-    let master = damiao_master_for::<N>(scenario, chain, law_name, gain_scale)?;
+    let master = damiao_master_for::<N>(scenario, chain, law_name, gain_scale, false)?;
     let sim = motor_node_for::<N>(scenario, chain)?;
     let bus = bus_for(scenario, sim.motors.len());
     Ok(DamiaoRig { master, sim, bus, port: MasterPort::default() })

@@ -123,11 +123,14 @@ pub struct ControlOptions {
     pub hold_cycles: u8,
     /// A broken master, for testing the conformance suite (real time only; default none).
     pub tamper: Option<Arc<dyn MasterTamper>>,
+    /// On the Damiao profile: hold the pose the arm is in at enable instead of the scenario's
+    /// start pose (a real arm).
+    pub hold_enabled_pose: bool,
 }
 
 impl Default for ControlOptions {
     fn default() -> Self {
-        Self { stats: None, fd: true, hold_cycles: 1, tamper: None }
+        Self { stats: None, fd: true, hold_cycles: 1, tamper: None, hold_enabled_pose: false }
     }
 }
 
@@ -197,17 +200,6 @@ pub fn simulate<T: Transport, const N: usize>(
     Ok(summary)
 }
 
-/// Real time is not there yet for the Damiao profile.
-fn lockstep_only(pace: Pace) -> Result<(), Error> {
-    match pace {
-        Pace::Lockstep => Ok(()),
-        Pace::Realtime(_) => Err(Error::invalid(
-            "--realtime",
-            "the Damiao profile runs as two programs in lockstep only (real time: not yet, docs/damiao.md)",
-        )),
-    }
-}
-
 /// [`simulate`] on the Damiao profile: the OpenArm motors and the arm, the bus's timing played
 /// here ([`crate::bus::lockstep_damiao`]).
 fn simulate_damiao<T: Transport, const N: usize>(
@@ -219,11 +211,15 @@ fn simulate_damiao<T: Transport, const N: usize>(
     pace: Pace,
     options: SimOptions,
 ) -> Result<Value, Error> {
-    lockstep_only(pace)?;
     let mut sim = crate::rig::damiao::motor_node_for::<N>(scenario, chain)?;
     sim.plant.max_step_s = options.max_step_s;
     let mut model = crate::rig::assemble::bus_for(scenario, sim.motors.len());
-    let outcome = crate::bus::lockstep_damiao::serve_damiao_lockstep(bus, &mut sim, &mut model, IDLE)?;
+    let outcome = match pace {
+        Pace::Lockstep => crate::bus::lockstep_damiao::serve_damiao_lockstep(bus, &mut sim, &mut model, IDLE)?,
+        Pace::Realtime(d) => {
+            crate::bus::realtime_damiao::serve_damiao_realtime(bus, &mut sim, d + IDLE, Duration::from_secs(2))?
+        }
+    };
     let dir = run_dir(out, scenario, law)?;
     let rec = sim.recorder.take().ok_or_else(|| Error::run("no recorder"))?;
     std::fs::write(dir.join("trajectory.csv"), &rec.csv).map_err(|e| Error::io("trajectory.csv", e))?;
@@ -247,23 +243,44 @@ fn control_damiao<T: Transport, const N: usize>(
     law: &str,
     out: Option<&Path>,
     pace: Pace,
+    options: &ControlOptions,
 ) -> Result<Value, Error> {
-    lockstep_only(pace)?;
     let (scale, check) = crate::runs::demo::gain_verdict::<N>(scenario, chain, law)?;
-    let mut master = crate::rig::damiao::damiao_master_for::<N>(scenario, chain, law, scale)?;
+    let mut master =
+        crate::rig::damiao::damiao_master_for::<N>(scenario, chain, law, scale, options.hold_enabled_pose)?;
     let period_us = scenario.period().clock_us();
-    let model = crate::rig::assemble::bus_for(scenario, 0);
-    let offset = crate::rig::damiao::deadline_us(&model, 0, period_us);
-    let o =
-        crate::bus::lockstep_damiao::control_damiao_lockstep(bus, &mut master, period_us, offset, IDLE, 10_000_000)?;
-    let report = json!({
-        "lockstep": o,
-        "scenario": scenario.name,
-        "law": law,
-        "gain_check": check,
-        "runtime": crate::rig::summary::damiao_runtime_json(&master),
-        "transport": bus.stats(),
-    });
+    let mut report = match pace {
+        Pace::Lockstep => {
+            let model = crate::rig::assemble::bus_for(scenario, 0);
+            let offset = crate::rig::damiao::deadline_us(&model, 0, period_us);
+            let o = crate::bus::lockstep_damiao::control_damiao_lockstep(
+                bus,
+                &mut master,
+                period_us,
+                offset,
+                IDLE,
+                10_000_000,
+            )?;
+            json!({ "lockstep": o })
+        }
+        Pace::Realtime(d) => {
+            let stop = u64::from(armbus_firmware::runtime::damiao::DamiaoConfig::default().stop_cycles) + 20;
+            let s = crate::bus::realtime_damiao::control_damiao_realtime(bus, &mut master, period_us, d, stop)?;
+            let v = json!(s);
+            if let Some(p) = &options.stats {
+                std::fs::write(p, serde_json::to_string_pretty(&v).unwrap_or_default()).map_err(|e| Error::io(p, e))?;
+            }
+            json!({ "cycle_stats": v })
+        }
+    };
+    if let Some(o) = report.as_object_mut() {
+        o.insert("scenario".into(), json!(scenario.name));
+        o.insert("law".into(), json!(law));
+        o.insert("gain_check".into(), check);
+        o.insert("runtime".into(), crate::rig::summary::damiao_runtime_json(&master));
+        o.insert("transport".into(), json!(bus.stats()));
+        o.insert("hold_enabled_pose".into(), json!(options.hold_enabled_pose));
+    }
     if let Some(out) = out {
         let dir = run_dir(out, scenario, law)?;
         std::fs::write(dir.join("control.json"), serde_json::to_string_pretty(&report).unwrap_or_default())
@@ -313,7 +330,7 @@ pub fn control<T: Transport, const N: usize>(
     options: &ControlOptions,
 ) -> Result<Value, Error> {
     if scenario.bus.damiao() {
-        return control_damiao::<T, N>(bus, scenario, chain, law, out, pace);
+        return control_damiao::<T, N>(bus, scenario, chain, law, out, pace, options);
     }
     let (mut master, clock_us) = build_master::<N>(scenario, chain, law, options)?;
     let period_us = master.config().period().clock_us();
