@@ -189,3 +189,36 @@ fn a_fault_and_a_silent_motor_stop_with_damping_then_disable() {
     assert_eq!(m.stop_reason(), Some(DamiaoStop::MissingReply { motor: 1 }));
     assert!(m.diagnostics().missing_replies >= 2);
 }
+
+/// The master conformance suite on the Damiao profile (`armbus conformance --profile damiao --role
+/// master --bus in-process`): the firmware master passes every rule, each broken master fails
+/// exactly its own.
+#[test]
+fn the_master_conformance_suite_on_the_damiao_profile() {
+    use armbus_sim::conformance::damiao_master::{check_damiao_master, DamiaoMasterPort, DamiaoMasterQuirk, Quirked};
+    use armbus_sim::formats::scenario::Scenario;
+    let (classic, fd) = (Scenario::load("openarm-classic").unwrap(), Scenario::load("openarm-fd").unwrap());
+    let chain = builtin_arm("openarm", None, &[]).unwrap();
+    let verdict = |q: DamiaoMasterQuirk| {
+        let mut make = |period_us: u64| -> Result<Box<dyn DamiaoMasterPort>, armbus_sim::Error> {
+            let s = if u64::from(fd.control.period_us) == period_us { &fd } else { &classic };
+            let m = armbus_sim::rig::damiao::damiao_master_for::<7>(s, &chain, "gauss", 1.0, true)?;
+            Ok(Box::new(Quirked::new(m, q)))
+        };
+        let checks = check_damiao_master(&mut make).unwrap();
+        assert_eq!(checks.len(), 8);
+        checks.iter().filter(|c| !c.pass).map(|c| c.name).collect::<Vec<_>>()
+    };
+    assert_eq!(verdict(DamiaoMasterQuirk::None), Vec::<&str>::new());
+    for (q, rule) in [
+        (DamiaoMasterQuirk::IgnoresScale, "refuses-wrong-scale"),
+        (DamiaoMasterQuirk::SkipsWatchdog, "watchdog-before-enable"),
+        (DamiaoMasterQuirk::StarvesInBringUp, "fed-within-timeout"),
+        (DamiaoMasterQuirk::NoDisable, "stop-damps-then-disables"),
+        (DamiaoMasterQuirk::DoubleCommand, "one-command-per-cycle"),
+        (DamiaoMasterQuirk::IgnoresFaults, "stops-on-motor-fault"),
+        (DamiaoMasterQuirk::IgnoresSilence, "stops-on-silent-motor"),
+    ] {
+        assert_eq!(verdict(q), vec![rule], "{q:?}");
+    }
+}

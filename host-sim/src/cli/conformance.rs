@@ -109,10 +109,25 @@ impl Args {
     /// bus (its ids and type from the OpenArm table).
     fn check_damiao(&self, in_process: bool) -> Result<ExitCode, Error> {
         if self.role == Role::Master {
-            return Err(Error::invalid(
-                "--role",
-                "master: the checks of a master on the Damiao profile are not built yet",
-            ));
+            if !in_process {
+                return Err(Error::invalid(
+                    "--bus",
+                    "the Damiao master checks run the firmware's master in process, on a virtual clock (--bus virtual); \
+                     a master on a SocketCAN bus is not checked on this profile yet",
+                ));
+            }
+            let q: crate::conformance::damiao_master::DamiaoMasterQuirk = quirk(&self.quirk, "damiao master")?;
+            let (classic, fd) = (Scenario::load("openarm-classic")?, Scenario::load("openarm-fd")?);
+            let chain = crate::rig::assemble::builtin_arm("openarm", None, &[])?;
+            let mut make =
+                |period_us: u64| -> Result<Box<dyn crate::conformance::damiao_master::DamiaoMasterPort>, Error> {
+                    let s = if u64::from(fd.control.period_us) == period_us { &fd } else { &classic };
+                    let m = crate::rig::damiao::damiao_master_for::<7>(s, &chain, "gauss", 1.0, true)?;
+                    Ok(Box::new(crate::conformance::damiao_master::Quirked::new(m, q)))
+                };
+            let checks = crate::conformance::damiao_master::check_damiao_master(&mut make)?;
+            print!("{}", crate::conformance::report(&checks));
+            return Ok(super::verdict(checks.iter().all(|c| c.pass)));
         }
         let k = usize::from(self.node.unwrap_or(1));
         let all = armbus_protocol::damiao::OPENARM_V10;

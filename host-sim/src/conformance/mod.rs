@@ -16,6 +16,7 @@
 use serde::Serialize;
 
 pub mod damiao;
+pub mod damiao_master;
 pub mod doubles;
 pub mod drive;
 pub mod master;
