@@ -20,7 +20,7 @@ use crate::formats::marker::Marker;
 use crate::sim::node::SimNode;
 
 /// Waits until `at` (sleeps to about 200 µs before, then spins).
-fn wait_until(at: Instant) {
+pub(crate) fn wait_until(at: Instant) {
     loop {
         let now = Instant::now();
         if now >= at {

@@ -17,26 +17,11 @@ use armbus_firmware::runtime::damiao::{DamiaoMaster, DamiaoPhase};
 use armbus_protocol::RawFrame;
 
 use crate::bus::lockstep::{send_all, LockstepError, Outbox, SimOutcome};
+use crate::bus::realtime::wait_until;
 use crate::bus::stats::{CycleStats, Percentiles};
 use crate::bus::transport::{Transport, TransportError};
 use crate::formats::marker::Marker;
 use crate::sim::motors::MotorNode;
-
-/// Waits until `at` (sleeps to about 200 µs before, then spins).
-fn wait_until(at: Instant) {
-    loop {
-        let now = Instant::now();
-        if now >= at {
-            return;
-        }
-        let left = at - now;
-        if left > Duration::from_micros(300) {
-            std::thread::sleep(left - Duration::from_micros(200));
-        } else {
-            std::hint::spin_loop();
-        }
-    }
-}
 
 fn recv<T: Transport>(bus: &mut T, timeout: Duration, bus_off: &mut u64) -> Result<Option<RawFrame>, TransportError> {
     match bus.recv(timeout) {

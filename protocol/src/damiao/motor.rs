@@ -140,20 +140,7 @@ impl Linear {
     /// # Errors
     /// [`Error::NonFinite`] for NaN or an infinity (nothing is encoded).
     pub fn encode<S: Real>(&self, x: S, field: &'static str) -> Result<(u16, bool), Error> {
-        if !x.finite() {
-            return Err(Error::NonFinite { field });
-        }
-        let (lo, hi) = (S::from_f64(self.min), S::from_f64(self.max));
-        let clamped = if x < lo {
-            lo
-        } else if x > hi {
-            hi
-        } else {
-            x
-        };
-        let steps = S::from_i64(i64::from(self.max_code()));
-        let code = ((clamped - lo) * steps / (hi - lo)).trunc_i64();
-        Ok((code.clamp(0, i64::from(self.max_code())) as u16, clamped != x))
+        self.code_of(x, S::from_f64(0.0), field)
     }
 
     /// The code nearest to `x` (clamped first), `saturated` as for [`Linear::encode`]: what a
@@ -163,6 +150,12 @@ impl Linear {
     /// # Errors
     /// [`Error::NonFinite`] for NaN or an infinity.
     pub fn encode_nearest<S: Real>(&self, x: S, field: &'static str) -> Result<(u16, bool), Error> {
+        self.code_of(x, S::from_f64(0.5), field)
+    }
+
+    /// `trunc((clamp(x) − min) · (2^bits − 1) / (max − min) + offset)`, and whether the clamp
+    /// changed `x`.
+    fn code_of<S: Real>(&self, x: S, offset: S, field: &'static str) -> Result<(u16, bool), Error> {
         if !x.finite() {
             return Err(Error::NonFinite { field });
         }
@@ -175,8 +168,7 @@ impl Linear {
             x
         };
         let steps = S::from_i64(i64::from(self.max_code()));
-        let half = S::from_f64(0.5);
-        let code = ((clamped - lo) * steps / (hi - lo) + half).trunc_i64();
+        let code = ((clamped - lo) * steps / (hi - lo) + offset).trunc_i64();
         Ok((code.clamp(0, i64::from(self.max_code())) as u16, clamped != x))
     }
 
