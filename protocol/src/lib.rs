@@ -15,12 +15,15 @@
 //!   analysis, and the [`timing::budget()`] report behind `armbus budget`.
 //! * [`dbc`]: the DBC file generated from the same definitions.
 //! * [`damiao`]: a second drive profile, Damiao motors in MIT mode (the OpenArm arm's), `docs/damiao.md`.
+//! * [`canopen`]: CANopen frames and the CiA 402 drive profile's objects and state machine (the
+//!   third profile's first part, `docs/cia402.md`).
 //!
 //! `no_std`, no allocator, no panics on any input.
 #![no_std]
 #![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing))]
 
 pub mod bits;
+pub mod canopen;
 pub mod crc;
 pub mod damiao;
 pub mod dbc;
