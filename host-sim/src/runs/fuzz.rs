@@ -36,6 +36,10 @@ pub struct FuzzReport {
     /// whose held torques are checked (finite, within ±`T_MAX`) in `torques_checked` and
     /// `bad_torques`.
     pub damiao_motor_frames: u64,
+    /// Of the decoder frames, those the CANopen decoders (`docs/cia402.md`, on the frame's
+    /// identifier's low 11 bits) accepted; their re-encoding mismatches count in
+    /// `reencode_mismatches`.
+    pub canopen_decoded: u64,
     /// Frames into the running master and drives.
     pub system_frames: u64,
     /// Control periods the system ran meanwhile.
@@ -276,6 +280,30 @@ pub fn damiao_input(id: u16, f: &RawFrame) -> (bool, bool) {
     (true, back.map(|b| b.as_slice() != payload).unwrap_or(true))
 }
 
+/// One frame into the CANopen decoders on its identifier's low 11 bits (the payload's first 8
+/// bytes): whether it decoded, and whether it re-encodes to other bytes (a bug).
+pub fn canopen_input(f: &RawFrame) -> (bool, bool) {
+    use armbus_protocol::canopen::{emcy::EmcyRepr, nmt, sdo, sync::SyncRepr, CobId, Function};
+    let p = f.payload();
+    let payload = p.get(..8).unwrap_or(p);
+    let Some(cob) = CobId::classify((f.raw_id() & 0x7FF) as u16) else { return (false, false) };
+    // An SDO's bytes past its size are not part of it: it must parse back to itself.
+    let sdo = |ok: Option<bool>| ok.map_or((false, false), |same| (true, !same));
+    let bytes = |b: Option<Vec<u8>>| b.map_or((false, false), |b| (true, b.as_slice() != payload));
+    match cob.function {
+        Function::Nmt => bytes(nmt::NmtRepr::parse(payload).map(|r| r.emit().to_vec())),
+        Function::Sync => bytes(SyncRepr::parse(payload).map(|r| {
+            let (b, n) = r.emit();
+            b.get(..n).unwrap_or(&[]).to_vec()
+        })),
+        Function::Emcy => bytes(EmcyRepr::parse(payload).map(|r| r.emit().to_vec())),
+        Function::SdoRx => sdo(sdo::SdoRequest::parse(payload).map(|r| sdo::SdoRequest::parse(&r.emit()) == Some(r))),
+        Function::SdoTx => sdo(sdo::SdoResponse::parse(payload).map(|r| sdo::SdoResponse::parse(&r.emit()) == Some(r))),
+        Function::Heartbeat => (nmt::parse_heartbeat(payload).is_some(), false),
+        Function::Tpdo(_) | Function::Rpdo(_) => (false, false),
+    }
+}
+
 /// The layouts the decoders are fuzzed with: the default arm on both bus kinds, and 1 and 31
 /// joints.
 pub fn layouts() -> Vec<Layout> {
@@ -314,7 +342,7 @@ pub fn run_all(seed: u64, decoder_frames: u64, system_frames: u64, loader_inputs
     while done < decoder_frames {
         let n = batch.min(decoder_frames - done);
         let r = catch_unwind(AssertUnwindSafe(|| {
-            let (mut ok, mut bad, mut dm) = (0u64, 0u64, 0u64);
+            let (mut ok, mut bad, mut dm, mut co) = (0u64, 0u64, 0u64, 0u64);
             for _ in 0..n {
                 let f = random_frame(&mut rng);
                 let (any, mismatches) = frame_input(&layouts, &f);
@@ -324,14 +352,18 @@ pub fn run_all(seed: u64, decoder_frames: u64, system_frames: u64, loader_inputs
                 let (decoded, mismatch) = damiao_input(id, &f);
                 dm += u64::from(decoded);
                 bad += u64::from(mismatch);
+                let (decoded, mismatch) = canopen_input(&f);
+                co += u64::from(decoded);
+                bad += u64::from(mismatch);
             }
-            (ok, bad, dm)
+            (ok, bad, dm, co)
         }));
         match r {
-            Ok((ok, bad, dm)) => {
+            Ok((ok, bad, dm, co)) => {
                 rep.decoded += ok;
                 rep.reencode_mismatches += bad;
                 rep.damiao_decoded += dm;
+                rep.canopen_decoded += co;
             }
             Err(_) => rep.panics += 1,
         }
