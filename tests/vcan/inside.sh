@@ -1,6 +1,6 @@
 #!/bin/bash
 # Runs where vcan0 (classic, MTU 16) and vcanfd0 (FD, MTU 72) exist (tools/vcan.sh run): natively
-# or inside the VM. Writes everything into $VMOUT. Part `lockstep` or `realtime`.
+# or inside the VM. Writes everything into $VMOUT. Part `lockstep`, `realtime` or `openarm`.
 set -u
 B=${ARMBUS_BIN:?ARMBUS_BIN must name the armbus binary}
 O=${VMOUT:?}
@@ -23,10 +23,6 @@ case ${1:-} in
     pair vcan0 "" paper-sim2 min-accel "$O/two-classic"
     # Drive-local damping (issue 17): the paper's gains at 1 kHz on CAN FD, 5 s.
     pair vcanfd0 --fd paper-sim2-fd-1khz gauss "$O/two-fd-damped"
-    # The OpenArm on Damiao motors (issue 18): the whole 5 s push on each bus, the simulator
-    # playing the bus's timing, the controller the firmware's Damiao master.
-    pair vcanfd0 --fd openarm-fd gauss "$O/two-openarm-fd"
-    pair vcan0 "" openarm-classic min-accel "$O/two-openarm-classic"
     # Captures of both bus kinds with can-utils' candump, 1 s of each bus-rate scenario.
     for k in classic fd; do
       if [ $k = classic ]; then iface=vcan0; fd=""; sc=bus-classic-500hz; else iface=vcanfd0; fd=--fd; sc=bus-fd-1khz; fi
@@ -95,6 +91,13 @@ case ${1:-} in
     wait $sp || fail=1
     cat "$O/rt.sim.err" "$O/rt.control.err"
     ;;
-  *) echo "usage: inside.sh lockstep|realtime" >&2; exit 2;;
+  openarm)
+    # The OpenArm on Damiao motors (issue 18): the whole 5 s push on each bus, the simulator
+    # playing the bus's timing, the controller the firmware's Damiao master. Its own VM, after the
+    # other two: its CPU load would otherwise fall on the real-time part's timing checks.
+    pair vcanfd0 --fd openarm-fd gauss "$O/two-openarm-fd"
+    pair vcan0 "" openarm-classic min-accel "$O/two-openarm-classic"
+    ;;
+  *) echo "usage: inside.sh lockstep|realtime|openarm" >&2; exit 2;;
 esac
 exit $fail

@@ -53,12 +53,17 @@ rrc=0; wait $rp || rrc=$?
 cat "$OUT/lockstep.txt"
 echo "vcan: VMs done in $(( $(date +%s) - t0 )) s (lockstep rc=$lrc, realtime rc=$rrc)"
 [ $lrc = 0 ] || { echo "FAIL: lockstep part"; exit 1; }
+# The OpenArm pairs in a third VM, alone on the machine (see inside.sh).
+orc=0; bash tools/vcan.sh run -t 900 -o "$OUT/openarm" -- bash tests/vcan/inside.sh openarm > "$OUT/openarm.txt" 2>&1 || orc=$?
+cat "$OUT/openarm.txt"
+[ $orc = 0 ] || { echo "FAIL: openarm part"; exit 1; }
 
 fail=0
-for pair in "gauss two-fd paper-sim2" "min-accel two-classic paper-sim2" "gauss two-fd-damped paper-sim2-fd-1khz" \
-  "gauss two-openarm-fd openarm-fd" "min-accel two-openarm-classic openarm-classic"; do
+for pair in "gauss two-fd paper-sim2 lockstep" "min-accel two-classic paper-sim2 lockstep" \
+  "gauss two-fd-damped paper-sim2-fd-1khz lockstep" "gauss two-openarm-fd openarm-fd openarm" \
+  "min-accel two-openarm-classic openarm-classic openarm"; do
   set -- $pair
-  a="$OUT/lockstep/$2/$3/$1/trajectory.csv"; b="$OUT/one/$3/$1/trajectory.csv"
+  a="$OUT/$4/$2/$3/$1/trajectory.csv"; b="$OUT/one/$3/$1/trajectory.csv"
   if cmp -s "$a" "$b"; then echo "PASS: $3/$1 over $2: trajectory.csv byte-identical to the in-process run ($(wc -l < "$a") lines)"
   else echo "FAIL: $3/$1 over $2: trajectory.csv differs"; cmp "$a" "$b" || true; fail=1; fi
 done
