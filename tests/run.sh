@@ -41,6 +41,8 @@ cargo run -q -p armbus-sim -- budget --bus classic --nominal 1000000 --joints 7 
 # The OpenArm arm's Damiao bus (8 motors, docs/damiao.md): the rates in the README fit.
 cargo run -q -p armbus-sim -- budget --profile damiao --bus fd --joints 8 --rate-hz 565 --check
 cargo run -q -p armbus-sim -- budget --profile damiao --bus classic --joints 8 --rate-hz 272 --check
+# CiA 402 over CANopen (docs/cia402.md §8): 7 drives on classic CAN fit at 285 Hz.
+cargo run -q -p armbus-sim -- budget --profile cia402 --bus classic --joints 7 --rate-hz 285 --check
 cargo run -q -p armbus-sim -- budget --bus fd --nominal 1000000 --data 5000000 --joints 7 --rate-hz 1000 --local-damping --check
 cargo run -q -p armbus-sim -- budget --bus classic --nominal 1000000 --joints 7 --rate-hz 500 --local-damping --check
 if cargo run -q -p armbus-sim -- budget --bus classic --nominal 1000000 --joints 7 --rate-hz 1000 --check >/dev/null; then

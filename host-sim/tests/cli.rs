@@ -97,3 +97,41 @@ fn dbc_command_prints_the_committed_file() {
     assert_eq!(code, 0);
     assert!(out.contains("BO_ 271 State15: 8 Drive15"));
 }
+
+#[test]
+fn eds_command_prints_the_committed_file() {
+    let (code, out) = armbus(&["eds"]);
+    assert_eq!(code, 0);
+    let committed = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/armbus-cia402.eds")).unwrap();
+    assert_eq!(out, committed);
+    let (code, other) = armbus(&["eds", "--rated-torque-mnm", "2500"]);
+    assert_eq!(code, 0);
+    assert!(other.contains("[6076]\nParameterName=motor rated torque\n") && other.contains("DefaultValue=2500\n"));
+    assert_eq!(armbus(&["eds", "--rated-torque-mnm", "0"]).0, 2);
+}
+
+#[test]
+fn cia402_budget_on_classic_can() {
+    // 7 drives: SYNC + RPDO1 (4 bytes) + TPDO1 (5) + TPDO2 (8) per drive; 285 Hz is the highest
+    // rate at ≤ 70 % worst case, 290 Hz is above it.
+    let j = budget_json(&["--profile", "cia402", "--bus", "classic", "--joints", "7", "--rate-hz", "285"]);
+    assert_eq!(j["profile"], "cia402");
+    let w = j["worst_case_load"].as_f64().unwrap();
+    assert!(w <= 0.70 && w > 0.68, "{w}");
+    assert_eq!(j["feasible"], true);
+    let names: Vec<&str> = j["frames"].as_array().unwrap().iter().map(|f| f["name"].as_str().unwrap()).collect();
+    assert_eq!(names[0], "sync");
+    assert!(names.contains(&"rpdo1_node7") && names.contains(&"tpdo2_node7") && names.contains(&"heartbeat7"));
+    let j = budget_json(&["--profile", "cia402", "--bus", "classic", "--joints", "7", "--rate-hz", "290"]);
+    assert!(j["worst_case_load"].as_f64().unwrap() > 0.70);
+    // The damping path's RPDO1 is 8 bytes: a lower rate.
+    let d = budget_json(&["--profile", "cia402", "--bus", "classic", "--local-damping", "--rate-hz", "285"]);
+    assert!(d["worst_case_load"].as_f64().unwrap() > w);
+    // CANopen is classic CAN; 1..=15 drives.
+    assert_eq!(armbus(&["budget", "--profile", "cia402", "--bus", "fd"]).0, 2);
+    assert_eq!(armbus(&["budget", "--profile", "cia402", "--bus", "classic", "--joints", "16"]).0, 2);
+    for n in ["1", "15"] {
+        let j = budget_json(&["--profile", "cia402", "--bus", "classic", "--joints", n, "--rate-hz", "100"]);
+        assert_eq!(j["joints"].as_u64().unwrap().to_string(), n);
+    }
+}

@@ -15,7 +15,9 @@ pair() { # iface fdflag scenario law outdir [sim args] -- two programs in lockst
   echo "$sc/$law on $iface: control rc=$crc sim rc=$src ($(tail -1 "$out.sim.err"))"
   [ $crc = 0 ] && [ $src = 0 ] || { cat "$out.sim.err" "$out.control.err"; fail=1; }
 }
-case ${1:-} in
+[ $# -gt 0 ] || { echo "usage: inside.sh lockstep|realtime|openarm|cia402 ..." >&2; exit 2; }
+for part in "$@"; do
+case $part in
   lockstep)
     ip -details link show vcan0 | head -1; ip -details link show vcanfd0 | head -1
     # The whole paper-sim2 (5 s at 10 kHz), once per interface.
@@ -98,6 +100,23 @@ case ${1:-} in
     pair vcanfd0 --fd openarm-fd gauss "$O/two-openarm-fd"
     pair vcan0 "" openarm-classic min-accel "$O/two-openarm-classic"
     ;;
-  *) echo "usage: inside.sh lockstep|realtime|openarm" >&2; exit 2;;
+  cia402)
+    # CiA 402 over CANopen (issue 19): a CANopen stack nobody here wrote (canopen from PyPI, its
+    # CiA 402 helper, python-can) loads armbus' EDS and brings the simulated drive (node 5) up by
+    # SDO, PDO mapping, NMT and the 402 state machine, commands a torque the drive applies, and
+    # sees the EMCY of a heartbeat that stops (tests/vcan/cia402_client.py); candump captures it.
+    candump -L vcan0 > /tmp/cap-cia402.log & cd_pid=$!
+    "$B" conformance --profile cia402 --bus vcan0 --serve 300 --node 5 & sp=$!
+    sleep 1
+    timeout 240 "${ARMBUS_CANOPEN_PY:?}" tests/vcan/cia402_client.py vcan0 docs/armbus-cia402.eds 5 \
+      > "$O/cia402-client.json" 2> "$O/cia402-client.err"
+    crc=$?
+    echo "cia402 client on vcan0: rc=$crc ($(tail -1 "$O/cia402-client.err"))"
+    [ $crc = 0 ] || { tail -30 "$O/cia402-client.err"; fail=1; }
+    sleep 0.5; kill $sp $cd_pid 2>/dev/null; wait $sp $cd_pid 2>/dev/null
+    cp /tmp/cap-cia402.log "$O/cap-cia402.log"
+    ;;
+  *) echo "usage: inside.sh lockstep|realtime|openarm|cia402 ..." >&2; exit 2;;
 esac
+done
 exit $fail

@@ -33,6 +33,11 @@ DMVENV=${ARMBUS_DAMIAO_VENV:-$HOME/.cache/armbus-damiao}
 [ -x "$DMVENV/bin/python" ] && "$DMVENV/bin/python" -c 'import damiao_motor' 2>/dev/null \
   || { python3 -m venv "$DMVENV" && "$DMVENV/bin/pip" install -q damiao-motor==1.0.6; }
 export ARMBUS_DAMIAO_PY=$DMVENV/bin/python
+# The third-party CANopen stack of the CiA 402 profile's check (tests/vcan/cia402_client.py).
+COVENV=${ARMBUS_CANOPEN_VENV:-$HOME/.cache/armbus-canopen}
+[ -x "$COVENV/bin/python" ] && "$COVENV/bin/python" -c 'import canopen; assert canopen.__version__ == "2.3.0"' 2>/dev/null \
+  || { python3 -m venv "$COVENV" && "$COVENV/bin/pip" install -q canopen==2.3.0 python-can; }
+export ARMBUS_CANOPEN_PY=$COVENV/bin/python
 cargo build -q -p armbus-sim
 export ARMBUS_BIN=$ROOT/target/debug/armbus
 bash tools/vcan.sh setup
@@ -53,10 +58,10 @@ rrc=0; wait $rp || rrc=$?
 cat "$OUT/lockstep.txt"
 echo "vcan: VMs done in $(( $(date +%s) - t0 )) s (lockstep rc=$lrc, realtime rc=$rrc)"
 [ $lrc = 0 ] || { echo "FAIL: lockstep part"; exit 1; }
-# The OpenArm pairs in a third VM, alone on the machine (see inside.sh).
-orc=0; bash tools/vcan.sh run -t 900 -o "$OUT/openarm" -- bash tests/vcan/inside.sh openarm > "$OUT/openarm.txt" 2>&1 || orc=$?
+# The OpenArm pairs and the CiA 402 client in a third VM, alone on the machine (see inside.sh).
+orc=0; bash tools/vcan.sh run -t 1200 -o "$OUT/openarm" -- bash tests/vcan/inside.sh openarm cia402 > "$OUT/openarm.txt" 2>&1 || orc=$?
 cat "$OUT/openarm.txt"
-[ $orc = 0 ] || { echo "FAIL: openarm part"; exit 1; }
+[ $orc = 0 ] || { echo "FAIL: openarm/cia402 part"; exit 1; }
 
 fail=0
 for pair in "gauss two-fd paper-sim2 lockstep" "min-accel two-classic paper-sim2 lockstep" \
@@ -105,6 +110,16 @@ sed 's/\( SG_ StateTorque_M5 : 35|12@0+ (\)[0-9.]*,/\10.00489,/' docs/damiao.dbc
 if "$VENV/bin/python" tests/vcan/damiao_dbc_check.py "$OUT/damiao-mutant.dbc" tests/data/damiao/golden.json > /dev/null; then
   echo "FAIL: damiao_dbc_check accepted a changed factor"; fail=1
 else echo "PASS: damiao_dbc_check rejects a changed factor"; fi
+# CiA 402 (issue 19): the third-party stack's steps (each PASS in inside.sh), and armbus decode
+# --profile cia402 of the capture: every frame the stack and the drive sent decodes.
+grep -E "^(PASS|FAIL)" "$OUT/openarm/cia402-client.err" | sed 's/^/  /'
+if [ -s "$OUT/openarm/cap-cia402.log" ]; then
+  drc=0; "$ARMBUS_BIN" decode --profile cia402 "$OUT/openarm/cap-cia402.log" > "$OUT/cia402-decoded.txt" 2> "$OUT/cia402-decode.err" || drc=$?
+  echo "armbus decode --profile cia402: $(tail -1 "$OUT/cia402-decode.err")"
+  if [ $drc = 0 ] && grep -q "TPDO1 node 5: OperationEnabled" "$OUT/cia402-decoded.txt" && grep -q "EMCY node 5: code 0x8130" "$OUT/cia402-decoded.txt"; then
+    echo "PASS: the CiA 402 capture decodes (operation enabled in TPDO1, the heartbeat EMCY)"
+  else echo "FAIL: the CiA 402 capture"; fail=1; fi
+else echo "FAIL: no CiA 402 capture"; fail=1; fi
 # The checker must be able to fail: one signal changed must be caught.
 sed '0,/"Counter":\([0-9]\)/s//"Counter":9\1/' "$OUT/armbus-fd.jsonl" > "$OUT/mutant.jsonl"
 if "$VENV/bin/python" tests/vcan/dbc_check.py docs/armbus.dbc "$OUT/lockstep/cap-fd.log" "$OUT/mutant.jsonl" > /dev/null; then

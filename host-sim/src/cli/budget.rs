@@ -51,7 +51,9 @@ pub struct Args {
     #[arg(long)]
     pub local_damping: bool,
     /// The drives' protocol: `damiao` budgets one MIT command and one reply per motor (`--joints`
-    /// motors, 1..=15; `docs/damiao.md` §8).
+    /// motors, 1..=15; `docs/damiao.md` §8); `cia402` budgets SYNC, RPDO1, TPDO1 and TPDO2 per drive
+    /// and heartbeats on classic CAN (`--joints` drives, 1..=15; with `--local-damping` the damping
+    /// path's 8-byte RPDO1; `docs/cia402.md` §8).
     #[arg(long, value_enum, default_value = "armbus")]
     pub profile: ProfileArg,
 }
@@ -75,8 +77,20 @@ impl Args {
             profile: match self.profile {
                 ProfileArg::Armbus => armbus_protocol::timing::budget::Profile::Armbus,
                 ProfileArg::Damiao => armbus_protocol::timing::budget::Profile::Damiao,
+                ProfileArg::Cia402 => armbus_protocol::timing::budget::Profile::Cia402,
             },
         };
+        if self.profile == ProfileArg::Cia402 {
+            if !(1..=armbus_protocol::timing::budget::MAX_CIA402_DRIVES).contains(&self.joints) {
+                return Err(Error::invalid(
+                    "--joints",
+                    format!("{}: the CiA 402 budget holds 1..=15 drives", self.joints),
+                ));
+            }
+            if self.bus != BusArg::Classic {
+                return Err(Error::invalid("--bus", "CANopen (CiA 301) runs on classic CAN: --bus classic"));
+            }
+        }
         if self.profile == ProfileArg::Damiao {
             if !(1..=armbus_protocol::timing::budget::MAX_DAMIAO_MOTORS).contains(&self.joints) {
                 return Err(Error::invalid("--joints", format!("{}: a Damiao bus holds 1..=15 motors", self.joints)));

@@ -89,7 +89,9 @@ pub struct Args {
     pub json: bool,
     /// The drives' protocol. With `damiao` and `--serve`, the simulated Damiao motors of the OpenArm
     /// arm (send ids 1..=8, replies 0x11..=0x18; only motor `--node N` when given) on the
-    /// interface, for other software to talk to (`docs/damiao.md`).
+    /// interface, for other software to talk to (`docs/damiao.md`). With `cia402` and `--serve`, a
+    /// simulated CiA 402 drive (node `--node N`, default 1; `docs/cia402.md`, its EDS from
+    /// `armbus eds`).
     #[arg(long, value_enum, default_value = "armbus")]
     pub profile: super::ProfileArg,
 }
@@ -183,6 +185,38 @@ impl Args {
         Ok(ExitCode::SUCCESS)
     }
 
+    /// `--profile cia402 --serve SECONDS`: simulated CiA 402 drives on the interface (node `--node
+    /// N`, default 1). The checks of this profile are not built yet.
+    fn serve_cia402(&self, in_process: bool) -> Result<ExitCode, Error> {
+        let Some(secs) = self.serve else {
+            return Err(Error::invalid(
+                "--profile",
+                "cia402: only --serve is built (the drive and master checks of this profile are not yet)",
+            ));
+        };
+        if in_process {
+            return Err(Error::invalid("--bus", "--serve needs a SocketCAN interface"));
+        }
+        if self.fd {
+            return Err(Error::invalid("--fd", "CANopen (CiA 301) runs on classic CAN"));
+        }
+        let n = self.node.unwrap_or(1);
+        if !(1..=armbus_protocol::canopen::MAX_NODE).contains(&n) {
+            return Err(Error::invalid("--node", format!("{n}: a CANopen node id is 1..=127")));
+        }
+        let mut bus = open(&self.bus, false)?;
+        crate::conformance::serve_cia402(
+            &mut bus,
+            &[n],
+            crate::sim::drive::cia402::Cia402Options {
+                boot_us: crate::conformance::cia402::SERVED_BOOT_US,
+                ..Default::default()
+            },
+            Duration::from_secs(secs),
+        )?;
+        Ok(ExitCode::SUCCESS)
+    }
+
     /// Runs the checks (exit 1 on a failed rule), or serves the simulated drive.
     ///
     /// # Errors
@@ -191,6 +225,9 @@ impl Args {
         let in_process = self.bus == "in-process";
         if self.profile == super::ProfileArg::Damiao {
             return self.serve_damiao(in_process);
+        }
+        if self.profile == super::ProfileArg::Cia402 {
+            return self.serve_cia402(in_process);
         }
         let checks: Vec<Check> = match self.role {
             Role::Drive => {

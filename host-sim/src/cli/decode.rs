@@ -56,6 +56,10 @@ impl Args {
             (ProfileArg::Damiao, false) => {
                 crate::formats::damiao::decode_log(&armbus_protocol::damiao::OPENARM_V10, &text)
             }
+            (ProfileArg::Cia402, true) => {
+                return Err(Error::invalid("--json", "has the armbus profile's DBC names only"));
+            }
+            (ProfileArg::Cia402, false) => crate::formats::canopen::decode_log(&text),
             (ProfileArg::Armbus, true) => decode_log_json(&layout, &text),
             (ProfileArg::Armbus, false) => decode_log(&layout, &text),
         };

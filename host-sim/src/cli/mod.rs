@@ -23,6 +23,7 @@ pub mod dbc;
 pub mod decode;
 pub mod demo;
 pub mod dynamics;
+pub mod eds;
 pub mod faults;
 pub mod fuzz;
 pub mod gains;
@@ -102,6 +103,9 @@ subcommands! {
     Gains(gains),
     /// Print the DBC file of the bus (the committed docs/armbus.dbc is its output for the default arm).
     Dbc(dbc),
+    /// Print the EDS (CiA 306) of the simulated CiA 402 drive (the committed docs/armbus-cia402.eds
+    /// is its output), for a CANopen tool to load.
+    Eds(eds),
 }
 
 /// A bus kind on the command line.
@@ -131,6 +135,8 @@ pub enum ProfileArg {
     Armbus,
     /// Damiao motors in MIT mode, the OpenArm arm's (`docs/damiao.md`).
     Damiao,
+    /// CiA 402 servo drives on CANopen (`docs/cia402.md`).
+    Cia402,
 }
 
 /// Exit code 0 when `ok`, else 1 (a negative verdict, not an error).

@@ -5,6 +5,7 @@
 //! - [`master`]: the checker plays every drive against a master ([`check_master`]), over sessions
 //!   in which it starts and stops the master.
 //! - [`damiao`]: the Damiao profile: [`serve_damiao`] puts simulated Damiao motors on a bus.
+//! - [`cia402`]: the CiA 402 profile: [`serve_cia402`] puts simulated CiA 402 drives on a bus.
 //! - [`doubles`]: [`QuirkDrive`], the simulated drive optionally broken (or slowed) by a
 //!   [`Quirk`], which [`serve_drive`] puts on a bus in real time and [`VirtualDriveBus`] runs on
 //!   a virtual clock; [`MasterQuirk`] breaks the firmware master, one rule at a time. The checkers do
@@ -15,6 +16,7 @@
 
 use serde::Serialize;
 
+pub mod cia402;
 pub mod damiao;
 pub mod damiao_master;
 pub mod doubles;
@@ -22,6 +24,7 @@ pub mod drive;
 pub mod master;
 pub mod virtual_clock;
 
+pub use cia402::{serve_cia402, ServedDrives};
 pub use damiao::{check_motor, serve_damiao, VirtualMotorBus};
 pub use doubles::{serve_drive, MasterQuirk, Quirk, QuirkDrive, VirtualDriveBus};
 pub use drive::{check_drive, plan, CHECK_PERIOD_US, CHECK_TORQUE_LIMIT_NM, CHECK_TORQUE_NM, MAX_DEADLINE_US};

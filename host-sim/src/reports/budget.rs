@@ -14,6 +14,9 @@ fn role_name(r: &Role) -> String {
         Role::Sporadic => "sporadic_max".into(),
         Role::MitCommand(k) => format!("mit_command{k}"),
         Role::MitReply(k) => format!("mit_reply{k}"),
+        Role::Sync => "sync".into(),
+        Role::Rpdo(k) => format!("rpdo1_node{k}"),
+        Role::Tpdo(k, p) => format!("tpdo{p}_node{k}"),
     }
 }
 
@@ -60,6 +63,7 @@ pub fn to_json(b: &Budget) -> Value {
         "profile": match c.profile {
             armbus_protocol::timing::budget::Profile::Armbus => "armbus",
             armbus_protocol::timing::budget::Profile::Damiao => "damiao",
+            armbus_protocol::timing::budget::Profile::Cia402 => "cia402",
         },
         "rate_hz": c.rate_hz,
         "period_us": b.period_us,

@@ -129,9 +129,25 @@ pub mod objects {
     pub const TORQUE_OFFSET: Object = obj(0x60B2, 0, "torque offset", I16, Rw, "‰ of 0x6076");
     /// Target velocity (CSV).
     pub const TARGET_VELOCITY: Object = obj(0x60FF, 0, "target velocity", I32, Rw, "inc/s");
+    /// Error code: the last fault's (CiA 402; 0: none).
+    pub const ERROR_CODE: Object = obj(0x603F, 0, "error code", U16, Ro, "");
+    /// Position encoder resolution: increments per [`ENCODER_REVOLUTIONS`] motor revolutions.
+    pub const ENCODER_INCREMENTS: Object = obj(0x608F, 1, "encoder increments", U32, Ro, "inc");
+    /// Position encoder resolution: motor revolutions.
+    pub const ENCODER_REVOLUTIONS: Object = obj(0x608F, 2, "motor revolutions", U32, Ro, "rev");
+    /// Supported drive modes: bit `m − 1` for mode `m` (CSP 0x80, CSV 0x100, CST 0x200).
+    pub const SUPPORTED_MODES: Object = obj(0x6502, 0, "supported drive modes", U32, Ro, "");
+    /// Store parameters, all (write the signature [`super::SAVE_SIGNATURE`], "save").
+    pub const STORE_ALL: Object = obj(0x1010, 1, "save all parameters", U32, Rw, "");
+    /// Identity: vendor id.
+    pub const VENDOR_ID: Object = obj(0x1018, 1, "vendor-ID", U32, Ro, "");
+    /// The velocity loop's proportional gain of a drive that offers the damping path
+    /// (`docs/cia402.md` §7). Manufacturer-specific: this is where armbus' simulated drive keeps it;
+    /// a real drive's is elsewhere, in its own unit.
+    pub const VELOCITY_GAIN: Object = obj(0x2000, 0, "velocity loop gain", U32, Rw, "µN·m·s/rad");
 
     /// Every object above.
-    pub const ALL: [Object; 23] = [
+    pub const ALL: [Object; 30] = [
         DEVICE_TYPE,
         ERROR_REGISTER,
         CYCLE_PERIOD,
@@ -155,11 +171,31 @@ pub mod objects {
         TORQUE_ACTUAL,
         TORQUE_OFFSET,
         TARGET_VELOCITY,
+        ERROR_CODE,
+        ENCODER_INCREMENTS,
+        ENCODER_REVOLUTIONS,
+        SUPPORTED_MODES,
+        STORE_ALL,
+        VENDOR_ID,
+        VELOCITY_GAIN,
     ];
 }
 
 /// The profile number in the low 16 bits of the device type (0x1000).
 pub const PROFILE_402: u16 = 402;
+
+/// The signature that 0x1010 (store parameters) takes: "save" as a little-endian u32.
+pub const SAVE_SIGNATURE: u32 = u32::from_le_bytes(*b"save");
+
+/// A supported-drive-modes (0x6502) bit of mode `m` (1..=32; 0 otherwise).
+pub const fn supported_mode_bit(m: Mode) -> u32 {
+    let k = m as u32;
+    if k == 0 || k > 32 {
+        0
+    } else {
+        1 << (k - 1)
+    }
+}
 
 /// A PDO mapping entry: `index << 16 | sub << 8 | bits`.
 pub const fn mapping_entry(o: &Object) -> u32 {

@@ -88,6 +88,8 @@ pub mod abort {
     pub const NO_SUBINDEX: u32 = 0x0609_0011;
     /// Value range of parameter exceeded (written too high or too low).
     pub const RANGE: u32 = 0x0609_0030;
+    /// Data cannot be transferred or stored (e.g. a store without its signature).
+    pub const TRANSFER: u32 = 0x0800_0020;
     /// Data cannot be transferred or stored because of the present device state.
     pub const DEVICE_STATE: u32 = 0x0800_0022;
 }

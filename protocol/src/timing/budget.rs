@@ -62,6 +62,9 @@ pub enum Profile {
     Armbus,
     /// Damiao motors in MIT mode on ids `1..=n`, replies on `0x11..` (the OpenArm assignment).
     Damiao,
+    /// CiA 402 drives on CANopen, nodes `1..=n` (`docs/cia402.md` §8): SYNC, one RPDO and two
+    /// TPDOs per drive, heartbeats; classic CAN only.
+    Cia402,
 }
 
 impl BudgetConfig {
@@ -101,6 +104,13 @@ pub enum Role {
     MitCommand(u8),
     /// Damiao: motor `k`'s state reply (released when its command has arrived).
     MitReply(u8),
+    /// CANopen: the SYNC, with its counter byte.
+    Sync,
+    /// CANopen: RPDO1 of node `k` (controlword + target torque; with the damping path controlword
+    /// + target velocity + torque offset).
+    Rpdo(u8),
+    /// CANopen: TPDO `p` (1, 2) of node `k`, released by the SYNC: `(k, p)`.
+    Tpdo(u8, u8),
 }
 
 /// One frame of the budget.
@@ -147,7 +157,28 @@ impl FrameReport {
 
     /// `true` for cycle and state frames (and the Damiao commands and replies).
     pub fn is_cyclic(&self) -> bool {
-        matches!(self.role, Role::Cycle(_) | Role::State(_) | Role::MitCommand(_) | Role::MitReply(_))
+        self.role.is_cyclic()
+    }
+}
+
+impl Role {
+    /// `true` for the frames of every cycle (commands, states, SYNC, PDOs).
+    pub const fn is_cyclic(&self) -> bool {
+        matches!(
+            self,
+            Self::Cycle(_)
+                | Self::State(_)
+                | Self::MitCommand(_)
+                | Self::MitReply(_)
+                | Self::Sync
+                | Self::Rpdo(_)
+                | Self::Tpdo(..)
+        )
+    }
+
+    /// `true` for the frames the master releases at the start of a cycle (its jitter applies).
+    const fn released_by_master(&self) -> bool {
+        matches!(self, Self::Cycle(_) | Self::MitCommand(_) | Self::Sync | Self::Rpdo(_))
     }
 }
 
@@ -265,6 +296,7 @@ pub fn budget(config: &BudgetConfig) -> Result<Budget, Error> {
     let count = match config.profile {
         Profile::Armbus => armbus_rows(config, cyc_fmt, period_ns, &mut rows)?,
         Profile::Damiao => damiao_rows(config, cyc_fmt, period_ns, &mut rows)?,
+        Profile::Cia402 => cia402_rows(config, period_ns, &mut rows)?,
     };
 
     // Worst-case streams without the triggered frames' jitter first, to find the response times
@@ -274,7 +306,7 @@ pub fn budget(config: &BudgetConfig) -> Result<Budget, Error> {
     for (s, row) in streams.iter_mut().zip(rows.iter()) {
         if let Some((role, id, len, fmt, t, _)) = row {
             let c = config.rates.duration_ns(&worst_case_bits(*fmt, *len));
-            let j = if matches!(role, Role::Cycle(_) | Role::MitCommand(_)) { master_j } else { 0 };
+            let j = if role.released_by_master() { master_j } else { 0 };
             *s = Stream { id: u32::from(*id), c_ns: c, t_ns: *t, j_ns: j };
         }
     }
@@ -309,7 +341,7 @@ pub fn budget(config: &BudgetConfig) -> Result<Budget, Error> {
     let mut deadlines_met = true;
     for (i, (row, s)) in rows.iter().zip(all.iter()).enumerate().take(count) {
         let Some((role, id, len, fmt, t, _)) = *row else { continue };
-        let cyclic = matches!(role, Role::Cycle(_) | Role::State(_) | Role::MitCommand(_) | Role::MitReply(_));
+        let cyclic = role.is_cyclic();
         let worst = worst_case_bits(fmt, len);
         // The armbus cyclic frames carry a real CRC; a Damiao frame has none.
         let crc = matches!(role, Role::Cycle(_) | Role::State(_));
@@ -325,7 +357,7 @@ pub fn budget(config: &BudgetConfig) -> Result<Budget, Error> {
             response_time(without_estop, s, tau, limit)
         };
         let deadline = match role {
-            Role::Cycle(_) | Role::State(_) | Role::MitCommand(_) | Role::MitReply(_) => Some(us(deadline_ns)),
+            r if r.is_cyclic() => Some(us(deadline_ns)),
             Role::Heartbeat(_) => Some(us(t)),
             _ => None,
         };
@@ -443,5 +475,45 @@ fn damiao_rows(
         *slot = Some((Role::Sporadic, 0x7FF, 8, FrameFormat::Classic { extended: false }, hb_ns, None));
         count += 1;
     }
+    Ok(count)
+}
+
+/// Most drives of the CiA 402 budget.
+pub const MAX_CIA402_DRIVES: usize = 15;
+
+/// The CiA 402 profile's frames (classic CAN only): the SYNC (0x080, 1 byte: its counter), per
+/// node `k` RPDO1 (0x200 + k: controlword + target torque, 4 bytes; with `local_damping`, the
+/// damping path's controlword + target velocity + torque offset, 8 bytes), TPDO1 (0x180 + k:
+/// statusword + torque actual + mode display, 5 bytes) and TPDO2 (0x280 + k: position + velocity
+/// actual, 8 bytes), both released by the SYNC; heartbeats (0x700 + k, 1 byte); an SDO request
+/// (0x601, 8 bytes) as the sporadic blocker. Their number.
+fn cia402_rows(config: &BudgetConfig, period_ns: u64, rows: &mut [Option<Row>; MAX_REPORT]) -> Result<usize, Error> {
+    let n = config.joints;
+    if !(1..=MAX_CIA402_DRIVES).contains(&n) || config.kind != BusKind::Classic {
+        return Err(Error::BadLayout);
+    }
+    let classic = FrameFormat::Classic { extended: false };
+    let rpdo_len = if config.local_damping { 8 } else { 4 };
+    let mut count = 0usize;
+    let mut push = |row: Row| {
+        if let Some(slot) = rows.get_mut(count) {
+            *slot = Some(row);
+            count += 1;
+        }
+    };
+    push((Role::Sync, 0x080, 1, classic, period_ns, None));
+    for k in 1..=n as u16 {
+        push((Role::Rpdo(k as u8), 0x200 + k, rpdo_len, classic, period_ns, None));
+    }
+    for k in 1..=n as u16 {
+        push((Role::Tpdo(k as u8, 1), 0x180 + k, 5, classic, period_ns, Some(0)));
+        push((Role::Tpdo(k as u8, 2), 0x280 + k, 8, classic, period_ns, Some(0)));
+    }
+    let hb_ns = u64::from(config.heartbeat_ms) * 1_000_000;
+    for k in 1..=n as u16 {
+        let node = NodeId::new(k as u8).ok_or(Error::BadLayout)?;
+        push((Role::Heartbeat(node), 0x700 + k, 1, classic, hb_ns, None));
+    }
+    push((Role::Sporadic, 0x601, 8, classic, hb_ns, None));
     Ok(count)
 }
