@@ -6,53 +6,15 @@
 //! paper's Fig. 3), the gain check refuses or fits gains the bus rate cannot carry, the frames on
 //! the bus are the profile's, and `armbus decode --profile damiao` reads the log.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
+
+use std::path::Path;
 
 use armbus_protocol::damiao::OPENARM_V10;
 use armbus_sim::formats::scenario::Scenario;
 use armbus_sim::rig::assemble::builtin_arm;
 use armbus_sim::rig::damiao::damiao_rig_for;
-use serde_json::Value;
-
-fn armbus(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_armbus")).args(args).output().unwrap()
-}
-
-fn out_dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("armbus-openarm-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
-
-struct Csv {
-    header: Vec<String>,
-    rows: Vec<Vec<f64>>,
-}
-
-impl Csv {
-    fn read(p: &Path) -> Self {
-        let text = std::fs::read_to_string(p).unwrap();
-        let mut lines = text.lines();
-        let header = lines.next().unwrap().split(',').map(String::from).collect();
-        let rows = lines.map(|l| l.split(',').map(|x| x.parse().unwrap()).collect()).collect();
-        Self { header, rows }
-    }
-    fn col(&self, name: &str) -> Vec<f64> {
-        let i = self.header.iter().position(|h| h == name).unwrap_or_else(|| panic!("no column {name}"));
-        self.rows.iter().map(|r| r[i]).collect()
-    }
-    /// The value of column `name` at the first row at or after `t` s.
-    fn at(&self, name: &str, t: f64) -> f64 {
-        let ts = self.col("t");
-        let k = ts.iter().position(|x| *x >= t - 1e-9).unwrap();
-        self.col(name)[k]
-    }
-}
-
-fn summary(dir: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
-}
+use common::{armbus, summary, Csv};
 
 /// What both OpenArm scenarios must show, per law: no stop, no missing reply, no saturated torque
 /// code, peaks inside every motor's T_MAX and V_MAX, the push's deflection, the return.
@@ -89,7 +51,7 @@ fn check_run(dir: &Path, scenario: &str, law: &str) -> Csv {
 
 #[test]
 fn openarm_fd_holds_the_pose_and_eq20_keeps_j3() {
-    let out = out_dir("fd");
+    let out = common::out_dir("openarm-fd");
     let o = armbus(&["demo", "--scenario", "openarm-fd", "--out", out.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let dir = out.join("openarm-fd");
@@ -142,7 +104,7 @@ fn openarm_fd_holds_the_pose_and_eq20_keeps_j3() {
 
 #[test]
 fn openarm_classic_fits_the_gains_the_rate_cannot_carry() {
-    let out = out_dir("classic");
+    let out = common::out_dir("openarm-classic");
     let o = armbus(&["demo", "--scenario", "openarm-classic", "--out", out.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let dir = out.join("openarm-classic");
@@ -200,7 +162,7 @@ fn the_gripper_holds_and_every_motor_is_fed_through_bring_up() {
 fn two_programs_in_lockstep_are_byte_identical_to_the_in_process_run() {
     use armbus_sim::bus::transport::pair;
     use armbus_sim::rig::twoproc::{control, simulate, ControlOptions, Pace, SimOptions};
-    let base = out_dir("two");
+    let base = common::out_dir("openarm-two");
     // Both buses (the timed FD one at 565 Hz, the classic one at 272 Hz with Eq 19's gains fitted).
     for (name, law) in [("openarm-fd", "gauss"), ("openarm-classic", "min-accel")] {
         let mut s = Scenario::load(name).unwrap();

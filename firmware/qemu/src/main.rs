@@ -8,6 +8,7 @@
 #![no_std]
 #![no_main]
 
+mod cia402;
 mod common;
 mod damiao;
 mod replay;
@@ -247,6 +248,7 @@ fn main() -> ! {
     }
     ok &= replay(&mut cp.SYST);
     ok &= damiao::damiao(&mut cp.SYST);
+    ok &= cia402::cia402(&mut cp.SYST);
     let stack = stack_high_water(lo, top);
     hprintln!("stack high-water mark: {} bytes", stack);
     hprintln!("result: {}", if ok { "PASS" } else { "FAIL" });

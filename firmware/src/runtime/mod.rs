@@ -25,9 +25,12 @@
 //! panics or allocates; every anomaly is counted in [`Diagnostics`].
 //!
 //! [`damiao::DamiaoMaster`] is the master on the other drive profile, Damiao motors in MIT mode
-//! (`docs/damiao.md` §14): its own state machine over the same controller.
+//! (`docs/damiao.md` §14): its own state machine over the same controller;
+//! [`cia402::Cia402Master`] the master on CiA 402 servo drives over CANopen (`docs/cia402.md`
+//! §11).
 
 mod bringup;
+pub mod cia402;
 mod cycle;
 pub mod damiao;
 mod diagnostics;

@@ -130,6 +130,10 @@ pub struct DriveSpec {
     /// Cut-off of the drives' first-order velocity filter, Hz (0: none).
     #[serde(default)]
     pub velocity_filter_hz: f64,
+    /// With `profile = "cia402"`: each joint's drive's rated torque (0x6076), N·m, joint order
+    /// (absent: 10 N·m each). Target torques go over the bus in per mille of it.
+    #[serde(default)]
+    pub rated_torque_nm: Vec<f64>,
 }
 
 fn default_local_loop_hz() -> u32 {
@@ -157,6 +161,7 @@ impl Default for DriveSpec {
             damping_fraction: default_damping_fraction(),
             damping_max_nm_s_rad: None,
             velocity_filter_hz: 0.0,
+            rated_torque_nm: Vec::new(),
         }
     }
 }
@@ -320,7 +325,7 @@ fn default_profile() -> String {
 }
 
 /// The drive profiles of `[bus] profile`.
-pub const PROFILES: [&str; 2] = ["armbus", "damiao"];
+pub const PROFILES: [&str; 3] = ["armbus", "damiao", "cia402"];
 
 fn default_nominal() -> u32 {
     1_000_000
@@ -351,6 +356,11 @@ impl BusSpec {
     /// `true` on Damiao motors (`profile = "damiao"`).
     pub fn damiao(&self) -> bool {
         self.profile == "damiao"
+    }
+
+    /// `true` on CiA 402 drives over CANopen (`profile = "cia402"`).
+    pub fn cia402(&self) -> bool {
+        self.profile == "cia402"
     }
 }
 
@@ -456,7 +466,7 @@ pub mod limits {
 }
 
 /// The built-in scenarios: `host-sim/scenarios/<name>.toml`, included at compile time.
-const BUILT_IN_FILES: [(&str, &str); 12] = [
+const BUILT_IN_FILES: [(&str, &str); 13] = [
     ("paper-sim1", include_str!("../../scenarios/paper-sim1.toml")),
     ("paper-sim2", include_str!("../../scenarios/paper-sim2.toml")),
     ("wall-contact", include_str!("../../scenarios/wall-contact.toml")),
@@ -469,10 +479,11 @@ const BUILT_IN_FILES: [(&str, &str); 12] = [
     ("bus-fd-1khz-real-drive", include_str!("../../scenarios/bus-fd-1khz-real-drive.toml")),
     ("openarm-fd", include_str!("../../scenarios/openarm-fd.toml")),
     ("openarm-classic", include_str!("../../scenarios/openarm-classic.toml")),
+    ("cia402-classic", include_str!("../../scenarios/cia402-classic.toml")),
 ];
 
 /// Names of the built-in scenarios.
-pub const BUILT_IN: [&str; 12] = {
+pub const BUILT_IN: [&str; 13] = {
     let mut names = [""; BUILT_IN_FILES.len()];
     let mut i = 0;
     while i < names.len() {
@@ -567,6 +578,23 @@ impl Scenario {
         }
         if self.bus.gripper && !self.bus.damiao() {
             return Err(err("bus.gripper", "a gripper motor needs profile = \"damiao\""));
+        }
+        if self.bus.cia402() {
+            if self.bus.kind != "classic" {
+                return Err(err("bus.kind", "CANopen (CiA 301) runs on classic CAN: kind = \"classic\""));
+            }
+            if self.drive.local_damping {
+                return Err(err(
+                    "drive.local_damping",
+                    "the CiA 402 damping path (CSV with the torque offset) is not built yet",
+                ));
+            }
+        }
+        for (j, r) in self.drive.rated_torque_nm.iter().enumerate() {
+            // Per mille of it goes in an INTEGER16 and 0x6076 holds mN·m in an UNSIGNED32.
+            if !(r.is_finite() && *r >= 0.001 && *r <= 1.0e6) {
+                return Err(err(&format!("drive.rated_torque_nm[{j}]"), "must be a number in [0.001, 1000000] N·m"));
+            }
         }
         if self.control.command_timing > 1 {
             return Err(err("control.command_timing", "must be 0 (on receipt) or 1 (at the next SYNC)"));

@@ -7,12 +7,15 @@
 //! * [`twoproc`]: the same split over a transport into `armbus sim` and `armbus control`.
 //! * [`damiao`]: [`damiao::DamiaoRig`], the Damiao master, the OpenArm arm's simulated motors and
 //!   the arm on the in-process bus (`[bus] profile = "damiao"`).
+//! * [`cia402`]: [`cia402::Cia402Rig`], the CiA 402 master, simulated CiA 402 drives and the arm
+//!   (`[bus] profile = "cia402"`).
 //! * [`summary`]: the parts of a run's `summary.json`.
 //!
 //! Uses [`crate::sim`], [`crate::bus`] and [`crate::formats`]; used by the runs, the conformance
 //! suite and the command line.
 
 pub mod assemble;
+pub mod cia402;
 pub mod damiao;
 pub mod inproc;
 pub mod summary;
@@ -27,7 +30,8 @@ use crate::sim::node::Recorder;
 use crate::sim::plant::PlantError;
 
 /// What a scenario's run (`armbus demo`) needs of a rig, whichever drive profile it runs:
-/// [`Rig`] (armbus drives) or [`damiao::DamiaoRig`] (Damiao motors).
+/// [`Rig`] (armbus drives), [`damiao::DamiaoRig`] (Damiao motors) or [`cia402::Cia402Rig`]
+/// (CiA 402 drives).
 pub trait ScenarioRig<const N: usize> {
     /// One control period.
     ///
@@ -129,5 +133,43 @@ impl<const N: usize> ScenarioRig<N> for damiao::DamiaoRig<N> {
     }
     fn runtime_json(&self) -> Value {
         summary::damiao_runtime_json(&self.master)
+    }
+}
+
+impl<const N: usize> ScenarioRig<N> for cia402::Cia402Rig<N> {
+    fn step(&mut self) -> Result<(), PlantError> {
+        cia402::Cia402Rig::step(self)
+    }
+    fn braked(&self) -> bool {
+        self.sim.braked()
+    }
+    fn bring_up_stopped(&self) -> Option<String> {
+        use armbus_firmware::runtime::cia402::Cia402Phase;
+        matches!(self.master.phase(), Cia402Phase::SafeStop { .. } | Cia402Phase::Stopped | Cia402Phase::Failed)
+            .then(|| format!("{:?}: {:?}", self.master.phase(), self.master.stop_reason()))
+    }
+    fn t_us(&self) -> u64 {
+        self.sim.t_us
+    }
+    fn t0_us(&self) -> Option<u64> {
+        self.sim.t0_us
+    }
+    fn recorder(&self) -> Option<&Recorder<N>> {
+        self.sim.recorder.as_ref()
+    }
+    fn take_recorder(&mut self) -> Option<Recorder<N>> {
+        self.sim.recorder.take()
+    }
+    fn bus(&self) -> &InProcessBus {
+        &self.bus
+    }
+    fn bus_mut(&mut self) -> &mut InProcessBus {
+        &mut self.bus
+    }
+    fn faults_json(&self) -> Vec<Value> {
+        summary::cia402_faults(&self.sim)
+    }
+    fn runtime_json(&self) -> Value {
+        summary::cia402_runtime_json(&self.master)
     }
 }

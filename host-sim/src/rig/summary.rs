@@ -114,6 +114,35 @@ pub fn damiao_runtime_json<const N: usize>(m: &armbus_firmware::runtime::damiao:
     })
 }
 
+/// The CiA 402 drives that ended in a fault (`summary.json` → `faults`): node and error code.
+pub fn cia402_faults<const N: usize>(sim: &crate::sim::drives402::Cia402Node<N>) -> Vec<Value> {
+    use armbus_protocol::canopen::cia402::{objects, State};
+    sim.drives
+        .iter()
+        .filter(|d| matches!(d.state(), State::Fault | State::FaultReactionActive))
+        .map(|d| json!({"node": d.node(), "fault": format!("{:#06x}", d.dictionary().value(&objects::ERROR_CODE))}))
+        .collect()
+}
+
+/// The CiA 402 master's counters as JSON (`summary.json` → `runtime`; the keys the native master
+/// shares with it keep their names).
+pub fn cia402_runtime_json<const N: usize>(m: &armbus_firmware::runtime::cia402::Cia402Master<f64, N>) -> Value {
+    let d = m.diagnostics();
+    json!({
+        "profile": "cia402",
+        "phase": format!("{:?}", m.phase()),
+        "stop_reason": m.stop_reason().map(|s| format!("{s:?}")),
+        "cycles": d.cycles,
+        "commanded_cycles": d.commanded_cycles,
+        "missed_cycles": d.missing_tpdos,
+        "duplicate_tpdos": d.duplicate_tpdos,
+        "emcy_frames": d.emcy_frames,
+        "unexpected_frames": d.unexpected_frames,
+        "saturated_torques": d.saturated_torques,
+        "tx_dropped": d.tx_dropped,
+    })
+}
+
 /// The timing model's load for a scenario's bus (None on the ideal bus).
 fn bus_load(s: &Scenario, n: usize) -> Value {
     use armbus_protocol::timing::{budget, BitRates, BudgetConfig};
@@ -133,6 +162,8 @@ fn bus_load(s: &Scenario, n: usize) -> Value {
         local_damping: s.drive.local_damping,
         profile: if s.bus.damiao() {
             armbus_protocol::timing::budget::Profile::Damiao
+        } else if s.bus.cia402() {
+            armbus_protocol::timing::budget::Profile::Cia402
         } else {
             armbus_protocol::timing::budget::Profile::Armbus
         },

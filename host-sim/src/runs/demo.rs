@@ -51,6 +51,17 @@ pub fn run<const N: usize>(
                 .map_err(|e| Error::io("summary.json", e))?;
             Ok(summary)
         })
+    } else if scenario.bus.cia402() {
+        gain_verdict::<N>(scenario, chain, law_name).and_then(|(scale, check)| {
+            let rig = crate::rig::cia402::cia402_rig_for::<N>(scenario, chain, law_name, scale)?;
+            let mut summary = record::<N, _>(rig, scenario, chain, law_name, &dir, progress)?;
+            if let Some(o) = summary.as_object_mut() {
+                o.insert("gain_check".into(), check);
+            }
+            std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary).unwrap_or_default())
+                .map_err(|e| Error::io("summary.json", e))?;
+            Ok(summary)
+        })
     } else {
         rig_for::<N>(scenario, chain, law_name)
             .and_then(|rig| record::<N, _>(rig, scenario, chain, law_name, &dir, progress))
@@ -98,7 +109,11 @@ pub fn gain_verdict<const N: usize>(scenario: &Scenario, chain: &Chain, law_name
         "stable": stable,
         "max_gain_scale": max_scale,
         "gain_scale": scale,
-        "source": "armbus gains: the exact discrete-time model at the bus rate, the motors' kd at their loop rate (clamped at KD_MAX), the rest of the velocity gain over the bus with one period of delay",
+        "source": if scenario.bus.damiao() {
+            "armbus gains: the exact discrete-time model at the bus rate, the motors' kd at their loop rate (clamped at KD_MAX), the rest of the velocity gain over the bus with one period of delay"
+        } else {
+            "armbus gains: the exact discrete-time model at the bus rate, the whole law over the bus with one period of delay (cyclic synchronous torque: no drive-local damping)"
+        },
     });
     Ok((scale, check))
 }

@@ -185,6 +185,11 @@ impl Cia402Drive {
         &self.od
     }
 
+    /// Its dictionary, to change as a drive's configuration tool (or a test's fault) would.
+    pub fn dictionary_mut(&mut self) -> &mut Dictionary {
+        &mut self.od
+    }
+
     /// What it counted.
     pub fn stats(&self) -> Cia402Stats {
         self.stats
