@@ -171,3 +171,90 @@ fn the_master_stops_on_emcy_missing_tpdos_and_a_drive_fault() {
     assert_eq!(r.master.stop_reason(), Some(Cia402Stop::MissingTpdo { node: 7 }));
     assert_eq!(r.master.diagnostics().missing_tpdos, 2);
 }
+
+#[test]
+fn two_programs_in_lockstep_are_byte_identical_to_the_in_process_run() {
+    use armbus_sim::bus::transport::pair;
+    use armbus_sim::rig::twoproc::{control, simulate, ControlOptions, Pace, SimOptions};
+    let base = out_dir("cia402-two");
+    for law in ["gauss", "min-accel"] {
+        let mut s = Scenario::load("cia402-classic").unwrap();
+        s.duration_s = 1.0;
+        let chain = builtin_arm("r2", None, &[]).unwrap();
+        let mut rig = cia402_rig_for::<7>(&s, &chain, law, 1.0).unwrap();
+        while !rig.sim.recorder.as_ref().unwrap().done() {
+            rig.step().unwrap();
+        }
+        let inproc = rig.sim.recorder.take().unwrap().csv;
+        let (mut a, mut b) = pair();
+        let (s2, c2, o2, l2) = (s.clone(), chain.clone(), base.clone(), law.to_string());
+        let sim = std::thread::spawn(move || {
+            simulate::<_, 7>(&mut a, &s2, &c2, &l2, &o2, Pace::Lockstep, SimOptions::default())
+        });
+        let ctl =
+            control::<_, 7>(&mut b, &s, &chain, law, Some(&base), Pace::Lockstep, &ControlOptions::default()).unwrap();
+        let simr = sim.join().unwrap().unwrap();
+        let two = std::fs::read_to_string(base.join("cia402-classic").join(law).join("trajectory.csv")).unwrap();
+        assert!(two.lines().count() > 200, "{law}");
+        assert!(two == inproc, "{law}: the two-program CSV differs from the in-process one");
+        assert_eq!(ctl["runtime"]["phase"], "Operational", "{ctl}");
+        assert_eq!(ctl["runtime"]["missed_cycles"], 0);
+        assert!(simr["lockstep"]["frames_in"].as_u64().unwrap() > 7 * 280);
+    }
+    std::fs::remove_dir_all(&base).ok();
+}
+
+#[test]
+fn real_time_over_threads_ends_with_every_drive_off() {
+    use armbus_sim::bus::realtime_damiao::{control_played_realtime, serve_played_realtime};
+    use armbus_sim::bus::transport::pair;
+    use armbus_sim::rig::cia402::{cia402_master_for, cia402_node_for};
+    use std::time::Duration;
+    // Two threads on the wall clock: whatever a busy machine does to the timing (a late cycle may
+    // stop the master early), the run ends with the master stopped or failed and no drive left
+    // applying torque.
+    let s = Scenario::load("cia402-classic").unwrap();
+    let chain = builtin_arm("r2", None, &[]).unwrap();
+    let mut master = cia402_master_for::<7>(&s, &chain, "gauss", 1.0).unwrap();
+    let (mut a, mut b) = pair();
+    let (s2, c2) = (s.clone(), chain.clone());
+    let sim = std::thread::spawn(move || {
+        let mut node = cia402_node_for::<7>(&s2, &c2).unwrap();
+        let out = serve_played_realtime(&mut a, &mut node, Duration::from_secs(20), Duration::from_secs(2)).unwrap();
+        (out, node.drives.iter().map(|d| (d.state(), d.torque_nm())).collect::<Vec<_>>())
+    });
+    let stats = control_played_realtime(&mut b, &mut master, 3472, Duration::from_millis(1500), 320).unwrap();
+    drop(b);
+    let (out, drives) = sim.join().unwrap();
+    eprintln!(
+        "real time over threads: {} cycles, {} missed, {:?}, {drives:?}, diverged {:?} {:?}",
+        stats.cycles, stats.missed_cycles, stats.stop_reason, out.diverged_at_s, out.divergence
+    );
+    assert!(matches!(stats.phase.as_str(), "Stopped" | "Failed"), "{}", stats.phase);
+    assert!(drives.iter().all(|(st, tau)| *st != State::OperationEnabled && *tau == 0.0), "{drives:?}");
+    assert!(out.frames_in > 0 && stats.cycles > 0);
+    assert!(out.diverged_at_s.is_none(), "{:?}", out.divergence);
+}
+
+#[test]
+fn with_hold_enabled_pose_the_arm_stays_where_it_was_at_enable() {
+    use armbus_sim::rig::cia402::cia402_master_holding;
+    // The arm 0.1 rad off the scenario's start pose in J1 (a real arm is where it is).
+    let s = Scenario::load("cia402-classic").unwrap();
+    let chain = builtin_arm("r2", None, &[]).unwrap();
+    let mut moved = Vec::new();
+    for hold in [true, false] {
+        let mut r = rig();
+        r.master = cia402_master_holding::<7>(&s, &chain, "gauss", 1.0, hold).unwrap();
+        r.sim.plant.q_rad[0] += 0.1;
+        let q_enable = r.sim.plant.q_rad;
+        until(&mut r, 400, |r| r.master.phase() == Cia402Phase::Operational);
+        // 0.25 s of operation, before the scenario's push.
+        for _ in 0..72 {
+            r.step().unwrap();
+        }
+        moved.push((r.sim.plant.q_rad - q_enable).norm());
+    }
+    assert!(moved[0] < 1e-3, "held: {moved:?}");
+    assert!(moved[1] > 0.01, "without the hold the law pulls the arm towards the start pose: {moved:?}");
+}

@@ -115,6 +115,9 @@ case $part in
     [ $crc = 0 ] || { tail -30 "$O/cia402-client.err"; fail=1; }
     sleep 0.5; kill $sp $cd_pid 2>/dev/null; wait $sp $cd_pid 2>/dev/null
     cp /tmp/cap-cia402.log "$O/cap-cia402.log"
+    # armbus' own CiA 402 master against the simulated drives as two programs: the whole 5 s of
+    # cia402-classic (Eq 20), the simulator playing the classic bus's timing (compared in run.sh).
+    pair vcan0 "" cia402-classic gauss "$O/two-cia402"
     ;;
   *) echo "usage: inside.sh lockstep|realtime|openarm|cia402 ..." >&2; exit 2;;
 esac

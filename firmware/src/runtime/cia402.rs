@@ -77,6 +77,9 @@ pub struct Cia402Config {
     pub master_node: u8,
     /// Cycles of quick stop after an anomaly, before disable voltage.
     pub stop_cycles: u16,
+    /// Hold the pose the arm is in when every drive is in operation enabled (the reference becomes
+    /// that pose and joint posture), instead of the configured reference: what a real arm needs.
+    pub hold_enabled_pose: bool,
 }
 
 impl Default for Cia402Config {
@@ -90,6 +93,7 @@ impl Default for Cia402Config {
             heartbeat_ms: 100,
             master_node: 0x7F,
             stop_cycles: 300,
+            hold_enabled_pose: false,
         }
     }
 }
@@ -361,6 +365,8 @@ pub struct Cia402Master<S: RealField + Copy + Real, const N: usize> {
     /// Per drive, computed once its encoder is read: radians per increment, per mille per N·m, the
     /// max torque in per mille (the cycle converts in `S`, without f64 on an MCU without it).
     scales: [(S, S, S); N],
+    /// When the last TPDOs were taken (an operational cycle's deadline), µs.
+    last_sample_us: Option<u64>,
     diag: Cia402Diagnostics,
 }
 
@@ -389,6 +395,7 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
             last_valid: [None; N],
             commands: [0; N],
             scales: [(S::zero(), S::zero(), S::zero()); N],
+            last_sample_us: None,
             diag: Cia402Diagnostics::default(),
         }
     }
@@ -636,12 +643,12 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
     }
 
     /// The end of the period at `now_us` (its deadline): checks the answers and TPDOs, runs the law.
-    pub fn end_cycle(&mut self, _now_us: u64) {
+    pub fn end_cycle(&mut self, now_us: u64) {
         match self.phase {
             Cia402Phase::WaitBoot { cycles } => self.end_boot(cycles),
             Cia402Phase::Configure { step } => self.end_configure(step),
             Cia402Phase::Enable { cycles } => self.end_enable(cycles),
-            Cia402Phase::Operational => self.end_operational(),
+            Cia402Phase::Operational => self.end_operational(now_us),
             Cia402Phase::SafeStop { cycles } => self.end_stop(cycles),
             Cia402Phase::Stopped | Cia402Phase::Failed => {}
         }
@@ -752,6 +759,10 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
                 self.take(k);
             }
             self.phase = Cia402Phase::Operational;
+            if self.config.hold_enabled_pose {
+                let q = self.measured().q_rad;
+                self.reference = Reference::hold(&self.controller.model, &mut self.data, &q);
+            }
             self.command();
             return;
         }
@@ -813,12 +824,19 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
         }
     }
 
-    fn end_operational(&mut self) {
+    fn end_operational(&mut self, now_us: u64) {
         if let Some(why) = self.watch() {
             self.safe_stop(why);
             return;
         }
-        let period_s = <S as Real>::from_i64(i64::from(self.config.period_us)) / <S as Real>::from_i64(1_000_000);
+        // The time since the last sample (a period, or more after a late cycle in real time).
+        let dt_us = self
+            .last_sample_us
+            .map_or(u64::from(self.config.period_us), |t| now_us.saturating_sub(t))
+            .max(u64::from(self.config.period_us))
+            .min(1_000_000_000);
+        self.last_sample_us = Some(now_us);
+        let period_s = <S as Real>::from_i64(dt_us as i64) / <S as Real>::from_i64(1_000_000);
         for k in 0..N {
             let node = self.node(k);
             let s = self.state.get(k).copied().unwrap_or_default();
@@ -828,8 +846,8 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
                         self.safe_stop(Cia402Stop::DriveState { node, statusword: sw });
                         return;
                     }
-                    // A position the joint cannot have reached in one period (twice its speed
-                    // limit, and the hold) is not this cycle's: stop.
+                    // A position the joint cannot have reached since the last sample (twice its
+                    // speed limit over the time since, and the hold) is not this cycle's: stop.
                     if let (Some(Some((q_last, _))), Some(j)) =
                         (self.last_valid.get(k), self.controller.model.joints.get(k))
                     {

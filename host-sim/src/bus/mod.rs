@@ -6,8 +6,8 @@
 //!   and the SocketCAN adapter.
 //! * [`lockstep`]: the two sides of a run over a transport, in lockstep or in real time; the
 //!   marker frames ([`crate::formats::marker`]), [`realtime`] and the cycle statistics ([`stats`]).
-//! * [`lockstep_damiao`], [`realtime_damiao`]: the same for the Damiao profile (in lockstep the
-//!   simulator plays the bus's timing).
+//! * [`lockstep_damiao`]: lockstep for the profiles whose bus the simulator plays (Damiao, CiA
+//!   402); [`realtime_damiao`]: real time on the Damiao profile.
 
 /// The master's deadline before the end of a period, µs (protocol §3.3, `compute`): on the timed
 /// in-process bus and in real time.

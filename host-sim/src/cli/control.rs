@@ -29,8 +29,8 @@ pub struct Args {
     /// Break the master, to see the master conformance suite fail (real time only).
     #[arg(long, value_enum, default_value = "none")]
     pub quirk: MasterQuirk,
-    /// Damiao profile: hold the pose the arm is in when its motors are enabled, not the
-    /// scenario's start pose (for a real arm; docs/damiao.md §13).
+    /// Damiao and CiA 402 profiles: hold the pose the arm is in when its drives are enabled, not
+    /// the scenario's start pose (for a real arm; docs/damiao.md §13, docs/cia402.md §14).
     #[arg(long)]
     pub hold_enabled_pose: bool,
 }

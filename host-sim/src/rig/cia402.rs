@@ -99,6 +99,21 @@ pub fn cia402_master_for<const N: usize>(
     law_name: &str,
     gain_scale: f64,
 ) -> Result<Cia402Master<f64, N>, Error> {
+    cia402_master_holding::<N>(scenario, chain, law_name, gain_scale, false)
+}
+
+/// [`cia402_master_for`], with `hold_enabled_pose`: it holds the pose the arm is in at enable, not
+/// the scenario's start pose (a real arm).
+///
+/// # Errors
+/// An arm, law or gains that do not fit N joints.
+pub fn cia402_master_holding<const N: usize>(
+    scenario: &Scenario,
+    chain: &Chain,
+    law_name: &str,
+    gain_scale: f64,
+    hold_enabled_pose: bool,
+) -> Result<Cia402Master<f64, N>, Error> {
     let model = chain.model::<N>(scenario.gravity_m_s2())?;
     let l = law::<N>(law_name).ok_or_else(|| Error::invalid("law", format!("unknown law {law_name}")))?;
     let mut gains = scenario.gains::<N>()?;
@@ -110,7 +125,7 @@ pub fn cia402_master_for<const N: usize>(
     check_against_arm(scenario, &model, &q0)?;
     let controller = Controller::new(model, l, gains);
     let reference = Reference::hold(&model, &mut Data::default(), &q0);
-    let config = Cia402Config { period_us: scenario.control.period_us, ..Default::default() };
+    let config = Cia402Config { period_us: scenario.control.period_us, hold_enabled_pose, ..Default::default() };
     let rated = rated_mnm::<N>(scenario)?;
     let drives: [Cia402Drive; N] = core::array::from_fn(|j| Cia402Drive {
         node: j as u8 + 1,

@@ -173,6 +173,9 @@ pub fn simulate<T: Transport, const N: usize>(
     if scenario.bus.damiao() {
         return simulate_damiao::<T, N>(bus, scenario, chain, law, out, pace, options);
     }
+    if scenario.bus.cia402() {
+        return simulate_cia402::<T, N>(bus, scenario, chain, law, out, pace, options);
+    }
     let Setup { controller, config, q0, .. } = setup::<N>(scenario, chain, law)?;
     let mut opts = drive_options(scenario);
     if matches!(pace, Pace::Realtime(_)) {
@@ -200,8 +203,44 @@ pub fn simulate<T: Transport, const N: usize>(
     Ok(summary)
 }
 
-/// [`simulate`] on the Damiao profile: the OpenArm motors and the arm, the bus's timing played
-/// here ([`crate::bus::lockstep_damiao`]).
+/// [`simulate`] on a profile whose bus the simulator plays (Damiao, CiA 402): its node `sim` and
+/// bus model `model`, in lockstep ([`crate::bus::lockstep_damiao::serve_played_lockstep`]) or in
+/// real time; then `trajectory.csv` (the recorder `take` gives) and `sim.json` (with the drives
+/// that `faults` lists).
+#[allow(clippy::too_many_arguments)]
+fn simulate_played<T: Transport, S: crate::bus::lockstep_damiao::PlayedNode, const N: usize>(
+    bus: &mut T,
+    scenario: &Scenario,
+    chain: &Chain,
+    law: &str,
+    out: &Path,
+    pace: Pace,
+    sim: &mut S,
+    model: &mut crate::bus::inproc::InProcessBus,
+    take: impl FnOnce(&mut S) -> Option<crate::sim::node::Recorder<N>>,
+    faults: impl FnOnce(&S) -> Vec<Value>,
+) -> Result<Value, Error> {
+    let outcome = match pace {
+        Pace::Lockstep => crate::bus::lockstep_damiao::serve_played_lockstep(bus, sim, model, IDLE)?,
+        Pace::Realtime(d) => {
+            crate::bus::realtime_damiao::serve_played_realtime(bus, sim, d + IDLE, Duration::from_secs(2))?
+        }
+    };
+    let dir = run_dir(out, scenario, law)?;
+    let rec = take(sim).ok_or_else(|| Error::run("no recorder"))?;
+    std::fs::write(dir.join("trajectory.csv"), &rec.csv).map_err(|e| Error::io("trajectory.csv", e))?;
+    let mut summary = sim_summary(scenario, law, chain, &rec, faults(sim), Some(model));
+    if let Some(o) = summary.as_object_mut() {
+        o.insert("lockstep".into(), json!(outcome));
+        o.insert("transport".into(), json!(bus.stats()));
+        o.insert("pace".into(), json!(format!("{pace:?}")));
+    }
+    std::fs::write(dir.join("sim.json"), serde_json::to_string_pretty(&summary).unwrap_or_default())
+        .map_err(|e| Error::io("sim.json", e))?;
+    Ok(summary)
+}
+
+/// [`simulate`] on the Damiao profile: the OpenArm motors and the arm.
 fn simulate_damiao<T: Transport, const N: usize>(
     bus: &mut T,
     scenario: &Scenario,
@@ -214,24 +253,81 @@ fn simulate_damiao<T: Transport, const N: usize>(
     let mut sim = crate::rig::damiao::motor_node_for::<N>(scenario, chain)?;
     sim.plant.max_step_s = options.max_step_s;
     let mut model = crate::rig::assemble::bus_for(scenario, sim.motors.len());
-    let outcome = match pace {
-        Pace::Lockstep => crate::bus::lockstep_damiao::serve_damiao_lockstep(bus, &mut sim, &mut model, IDLE)?,
+    let faults = |s: &crate::sim::motors::MotorNode<N>| crate::rig::summary::motor_faults(s);
+    simulate_played(bus, scenario, chain, law, out, pace, &mut sim, &mut model, |s| s.recorder.take(), faults)
+}
+
+/// [`simulate`] on the CiA 402 profile: the simulated drives and the arm.
+fn simulate_cia402<T: Transport, const N: usize>(
+    bus: &mut T,
+    scenario: &Scenario,
+    chain: &Chain,
+    law: &str,
+    out: &Path,
+    pace: Pace,
+    options: SimOptions,
+) -> Result<Value, Error> {
+    let mut sim = crate::rig::cia402::cia402_node_for::<N>(scenario, chain)?;
+    sim.plant.max_step_s = options.max_step_s;
+    let mut model = crate::rig::assemble::bus_for(scenario, sim.drives.len());
+    let faults = |s: &crate::sim::drives402::Cia402Node<N>| crate::rig::summary::cia402_faults(s);
+    simulate_played(bus, scenario, chain, law, out, pace, &mut sim, &mut model, |s| s.recorder.take(), faults)
+}
+
+/// [`control`] on the CiA 402 profile: the firmware's CiA 402 master with the gains the gain check
+/// gives at the bus rate (as `armbus demo`), in lockstep or in real time.
+fn control_cia402<T: Transport, const N: usize>(
+    bus: &mut T,
+    scenario: &Scenario,
+    chain: &Chain,
+    law: &str,
+    out: Option<&Path>,
+    pace: Pace,
+    options: &ControlOptions,
+) -> Result<Value, Error> {
+    let (scale, check) = crate::runs::demo::gain_verdict::<N>(scenario, chain, law)?;
+    let mut master =
+        crate::rig::cia402::cia402_master_holding::<N>(scenario, chain, law, scale, options.hold_enabled_pose)?;
+    let period_us = scenario.period().clock_us();
+    let run = match pace {
+        Pace::Lockstep => {
+            let model = crate::rig::assemble::bus_for(scenario, 0);
+            let offset = crate::rig::damiao::deadline_us(&model, 0, period_us);
+            let o = crate::bus::lockstep_damiao::control_played_lockstep(
+                bus,
+                &mut master,
+                period_us,
+                offset,
+                IDLE,
+                10_000_000,
+            )?;
+            ("lockstep", json!(o))
+        }
         Pace::Realtime(d) => {
-            crate::bus::realtime_damiao::serve_damiao_realtime(bus, &mut sim, d + IDLE, Duration::from_secs(2))?
+            let stop = u64::from(armbus_firmware::runtime::cia402::Cia402Config::default().stop_cycles) + 20;
+            let s = crate::bus::realtime_damiao::control_played_realtime(bus, &mut master, period_us, d, stop)?;
+            let v = json!(s);
+            if let Some(p) = &options.stats {
+                std::fs::write(p, serde_json::to_string_pretty(&v).unwrap_or_default()).map_err(|e| Error::io(p, e))?;
+            }
+            ("cycle_stats", v)
         }
     };
-    let dir = run_dir(out, scenario, law)?;
-    let rec = sim.recorder.take().ok_or_else(|| Error::run("no recorder"))?;
-    std::fs::write(dir.join("trajectory.csv"), &rec.csv).map_err(|e| Error::io("trajectory.csv", e))?;
-    let mut summary = sim_summary(scenario, law, chain, &rec, crate::rig::summary::motor_faults(&sim), Some(&model));
-    if let Some(o) = summary.as_object_mut() {
-        o.insert("lockstep".into(), json!(outcome));
-        o.insert("transport".into(), json!(bus.stats()));
-        o.insert("pace".into(), json!(format!("{pace:?}")));
+    let mut report = json!({
+        "scenario": scenario.name,
+        "law": law,
+        "gain_check": check,
+        "runtime": crate::rig::summary::cia402_runtime_json(&master),
+        "transport": bus.stats(),
+        "hold_enabled_pose": options.hold_enabled_pose,
+    });
+    report[run.0] = run.1;
+    if let Some(out) = out {
+        let dir = run_dir(out, scenario, law)?;
+        std::fs::write(dir.join("control.json"), serde_json::to_string_pretty(&report).unwrap_or_default())
+            .map_err(|e| Error::io("control.json", e))?;
     }
-    std::fs::write(dir.join("sim.json"), serde_json::to_string_pretty(&summary).unwrap_or_default())
-        .map_err(|e| Error::io("sim.json", e))?;
-    Ok(summary)
+    Ok(report)
 }
 
 /// [`control`] on the Damiao profile: the firmware's Damiao master with the gains the gain check
@@ -331,6 +427,9 @@ pub fn control<T: Transport, const N: usize>(
 ) -> Result<Value, Error> {
     if scenario.bus.damiao() {
         return control_damiao::<T, N>(bus, scenario, chain, law, out, pace, options);
+    }
+    if scenario.bus.cia402() {
+        return control_cia402::<T, N>(bus, scenario, chain, law, out, pace, options);
     }
     let (mut master, clock_us) = build_master::<N>(scenario, chain, law, options)?;
     let period_us = master.config().period().clock_us();
