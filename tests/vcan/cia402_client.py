@@ -46,6 +46,18 @@ def check(name, ok, detail=""):
     results.append((name, bool(ok), detail))
 
 
+def wait_state(want, timeout=10.0):
+    """The 402 state once it is `want`, or the last one seen after `timeout` s: the statusword comes
+    in TPDO1 at every SYNC, and the stack updates its copy after it wakes the waiting thread."""
+    end = time.time() + timeout
+    while True:
+        node.check_statusword()
+        time.sleep(0.05)
+        s = node.state
+        if s == want or time.time() > end:
+            return s
+
+
 try:
     # 1. NMT reset node, boot-up.
     node.nmt.state = "RESET"
@@ -162,14 +174,11 @@ try:
     emcy = node.emcy.wait(0x8130, timeout=30)
     out["emcy"] = None if emcy is None else {"code": emcy.code, "register": emcy.register}
     check("EMCY 0x8130 for the missing heartbeat", emcy is not None and emcy.code == 0x8130, out["emcy"])
-    node.check_statusword()
-    out["fault_state"] = node.state
+    out["fault_state"] = wait_state("FAULT")
     check("the drive is in fault", out["fault_state"] == "FAULT", out["fault_state"])
     node.sdo[0x1016][1].raw = 0
     node.controlword = 0x80
-    time.sleep(0.3)
-    node.check_statusword()
-    out["after_reset"] = node.state
+    out["after_reset"] = wait_state("SWITCH ON DISABLED")
     check("fault reset: switch on disabled", out["after_reset"] == "SWITCH ON DISABLED", out["after_reset"])
     out["error_code_after_reset"] = node.sdo[0x603F].raw
 finally:

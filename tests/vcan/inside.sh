@@ -113,6 +113,12 @@ case $part in
     crc=$?
     echo "cia402 client on vcan0: rc=$crc ($(tail -1 "$O/cia402-client.err"))"
     [ $crc = 0 ] || { tail -30 "$O/cia402-client.err"; fail=1; }
+    # The bench-safe checks of one drive (`--role drive`) against a second served drive (node 3).
+    "$B" conformance --profile cia402 --bus vcan0 --serve 120 --node 3 & sp3=$!
+    sleep 1
+    "$B" conformance --profile cia402 --bus vcan0 --role drive --node 3 --deadline-us 20000 > "$O/conformance-cia402.txt"
+    echo "conformance vs cia402 drive 3: rc=$? $(tail -1 "$O/conformance-cia402.txt")"
+    kill $sp3 2>/dev/null; wait $sp3 2>/dev/null
     sleep 0.5; kill $sp $cd_pid 2>/dev/null; wait $sp $cd_pid 2>/dev/null
     cp /tmp/cap-cia402.log "$O/cap-cia402.log"
     # armbus' own CiA 402 master against the simulated drives as two programs: the whole 5 s of

@@ -121,6 +121,9 @@ if [ -s "$OUT/openarm/cap-cia402.log" ]; then
     echo "PASS: the CiA 402 capture decodes (operation enabled in TPDO1, the heartbeat EMCY)"
   else echo "FAIL: the CiA 402 capture"; fail=1; fi
 else echo "FAIL: no CiA 402 capture"; fail=1; fi
+if grep -q "^7 rules, 7 passed, 0 failed" "$OUT/openarm/conformance-cia402.txt"; then
+  echo "PASS: cia402 drive conformance on vcan0 (served drive 3: 7/7)"
+else echo "FAIL: cia402 drive conformance on vcan0"; cat "$OUT/openarm/conformance-cia402.txt"; fail=1; fi
 # The checker must be able to fail: one signal changed must be caught.
 sed '0,/"Counter":\([0-9]\)/s//"Counter":9\1/' "$OUT/armbus-fd.jsonl" > "$OUT/mutant.jsonl"
 if "$VENV/bin/python" tests/vcan/dbc_check.py docs/armbus.dbc "$OUT/lockstep/cap-fd.log" "$OUT/mutant.jsonl" > /dev/null; then

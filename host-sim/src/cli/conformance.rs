@@ -185,24 +185,58 @@ impl Args {
         Ok(ExitCode::SUCCESS)
     }
 
-    /// `--profile cia402 --serve SECONDS`: simulated CiA 402 drives on the interface (node `--node
-    /// N`, default 1). The checks of this profile are not built yet.
+    /// `--profile cia402`: `--serve SECONDS` puts a simulated CiA 402 drive (node `--node N`,
+    /// default 1) on the interface; `--role drive --node N` runs the bench-safe checks of one drive
+    /// (`docs/cia402.md` §15), on an interface or against a simulated drive in process.
     fn serve_cia402(&self, in_process: bool) -> Result<ExitCode, Error> {
-        let Some(secs) = self.serve else {
-            return Err(Error::invalid(
-                "--profile",
-                "cia402: only --serve is built (the drive and master checks of this profile are not yet)",
-            ));
-        };
-        if in_process {
-            return Err(Error::invalid("--bus", "--serve needs a SocketCAN interface"));
+        let n = self.node.unwrap_or(1);
+        if !(1..=armbus_protocol::canopen::MAX_NODE).contains(&n) {
+            return Err(Error::invalid("--node", format!("{n}: a CANopen node id is 1..=127")));
         }
         if self.fd {
             return Err(Error::invalid("--fd", "CANopen (CiA 301) runs on classic CAN"));
         }
-        let n = self.node.unwrap_or(1);
-        if !(1..=armbus_protocol::canopen::MAX_NODE).contains(&n) {
-            return Err(Error::invalid("--node", format!("{n}: a CANopen node id is 1..=127")));
+        if self.role == Role::Master {
+            return Err(Error::invalid("--role", "cia402: the master checks of this profile are not built yet"));
+        }
+        let Some(secs) = self.serve else {
+            let deadline = Duration::from_micros(self.deadline_us);
+            if deadline.is_zero() || deadline > Duration::from_micros(crate::conformance::MAX_DEADLINE_US) {
+                return Err(Error::invalid(
+                    "--deadline-us",
+                    format!("must be 1..={} µs", crate::conformance::MAX_DEADLINE_US),
+                ));
+            }
+            let checks = if in_process {
+                crate::conformance::check_cia402_drive(
+                    &mut crate::conformance::VirtualCia402Bus::new(&[n]),
+                    n,
+                    deadline,
+                )?
+            } else {
+                if !self.bus.starts_with("vcan") && !self.motor_free_to_turn {
+                    return Err(Error::invalid(
+                        "--bus",
+                        format!(
+                            "{} is not a virtual interface: the checker enables the drive in CST at target torque 0 with \
+                             its max torque lowered to 10 per mille; make sure its motor is free to turn, then pass \
+                             --motor-free-to-turn",
+                            self.bus
+                        ),
+                    ));
+                }
+                let mut bus = open(&self.bus, false)?;
+                crate::conformance::check_cia402_drive(&mut bus, n, deadline)?
+            };
+            if self.json {
+                print_json(&checks);
+            } else {
+                print!("{}", report(&checks));
+            }
+            return Ok(super::verdict(checks.iter().all(|c| c.pass)));
+        };
+        if in_process {
+            return Err(Error::invalid("--bus", "--serve needs a SocketCAN interface"));
         }
         let mut bus = open(&self.bus, false)?;
         crate::conformance::serve_cia402(

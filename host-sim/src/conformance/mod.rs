@@ -24,7 +24,7 @@ pub mod drive;
 pub mod master;
 pub mod virtual_clock;
 
-pub use cia402::{serve_cia402, ServedDrives};
+pub use cia402::{check_cia402_drive, serve_cia402, ServedDrives, VirtualCia402Bus};
 pub use damiao::{check_motor, serve_damiao, VirtualMotorBus};
 pub use doubles::{serve_drive, MasterQuirk, Quirk, QuirkDrive, VirtualDriveBus};
 pub use drive::{check_drive, plan, CHECK_PERIOD_US, CHECK_TORQUE_LIMIT_NM, CHECK_TORQUE_NM, MAX_DEADLINE_US};
