@@ -99,6 +99,8 @@ pub trait PlayedMaster {
     fn failed(&self) -> bool;
     /// Its phase and stop reason, for a message.
     fn describe(&self) -> String;
+    /// Stops as after an anomaly (the operator's stop).
+    fn request_stop(&mut self);
 }
 
 impl<const N: usize> PlayedMaster for DamiaoMaster<f64, N> {
@@ -113,6 +115,9 @@ impl<const N: usize> PlayedMaster for DamiaoMaster<f64, N> {
     }
     fn flush(&mut self, bus: &mut Outbox) {
         DamiaoMaster::flush(self, bus);
+    }
+    fn request_stop(&mut self) {
+        DamiaoMaster::request_stop(self);
     }
     fn failed(&self) -> bool {
         matches!(self.phase(), DamiaoPhase::Failed)
@@ -134,6 +139,9 @@ impl<const N: usize> PlayedMaster for Cia402Master<f64, N> {
     }
     fn flush(&mut self, bus: &mut Outbox) {
         Cia402Master::flush(self, bus);
+    }
+    fn request_stop(&mut self) {
+        Cia402Master::request_stop(self);
     }
     fn failed(&self) -> bool {
         matches!(self.phase(), Cia402Phase::Failed)

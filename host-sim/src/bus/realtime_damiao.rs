@@ -38,8 +38,6 @@ fn recv<T: Transport>(bus: &mut T, timeout: Duration, bus_off: &mut u64) -> Resu
 
 /// What the real-time loop needs of a master beyond [`PlayedMaster`].
 pub trait RealtimeMaster: PlayedMaster {
-    /// Stops as after an anomaly.
-    fn request_stop(&mut self);
     /// `true` once it is done: stopped after a stop, or failed.
     fn finished(&self) -> bool;
     /// `true` while the law commands the drives.
@@ -53,9 +51,6 @@ pub trait RealtimeMaster: PlayedMaster {
 }
 
 impl<const N: usize> RealtimeMaster for DamiaoMaster<f64, N> {
-    fn request_stop(&mut self) {
-        DamiaoMaster::request_stop(self);
-    }
     fn finished(&self) -> bool {
         matches!(self.phase(), DamiaoPhase::Stopped | DamiaoPhase::Failed)
     }
@@ -74,9 +69,6 @@ impl<const N: usize> RealtimeMaster for DamiaoMaster<f64, N> {
 }
 
 impl<const N: usize> RealtimeMaster for Cia402Master<f64, N> {
-    fn request_stop(&mut self) {
-        Cia402Master::request_stop(self);
-    }
     fn finished(&self) -> bool {
         matches!(self.phase(), Cia402Phase::Stopped | Cia402Phase::Failed)
     }

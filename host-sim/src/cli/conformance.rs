@@ -60,7 +60,11 @@ pub struct Args {
     /// accepts-refused-writes, ignores-estop, ignores-damping-max; or slow: conforming, answers
     /// 6 ms late); with --role master --bus in-process, the master (none, slow-clock, jitters,
     /// bad-crc, skips-counter, early-torque, holds-forever, ignores-faults, no-gain-check,
-    /// exceeds-damping-max).
+    /// exceeds-damping-max; with --profile damiao: ignores-scale, skips-watchdog,
+    /// starves-in-bring-up, no-disable, double-command, ignores-faults, ignores-silence; with
+    /// --profile cia402: skips-device-type, skips-heartbeat, skips-max-torque, skips-mode-readback,
+    /// ignores-rated-torque, no-disable, drops-sync, double-command, long-rpdo, ignores-faults,
+    /// ignores-silence, ignores-heartbeat).
     #[arg(long, default_value = "none")]
     pub quirk: String,
     /// Role master: the shell command that starts the master for each session (it is killed at
@@ -68,7 +72,8 @@ pub struct Args {
     /// --duration-s 60". Without it the checker asks on the terminal.
     #[arg(long)]
     pub master_cmd: Option<String>,
-    /// Role master, in-process: the master's scenario (built-in name or TOML file).
+    /// Role master, in-process: the master's scenario (built-in name or TOML file; with `--profile
+    /// cia402` the default is `cia402-classic`).
     #[arg(long, default_value = "bus-fd-1khz")]
     pub scenario: String,
     /// Role master, in-process: the law (default: the scenario's first).
@@ -197,7 +202,7 @@ impl Args {
             return Err(Error::invalid("--fd", "CANopen (CiA 301) runs on classic CAN"));
         }
         if self.role == Role::Master {
-            return Err(Error::invalid("--role", "cia402: the master checks of this profile are not built yet"));
+            return self.check_cia402_master(in_process);
         }
         let Some(secs) = self.serve else {
             let deadline = Duration::from_micros(self.deadline_us);
@@ -249,6 +254,46 @@ impl Args {
             Duration::from_secs(secs),
         )?;
         Ok(ExitCode::SUCCESS)
+    }
+
+    /// `--profile cia402 --role master --bus in-process`: the firmware's CiA 402 master of
+    /// `--scenario` (default `cia402-classic`), broken by `--quirk` or not, against seven played
+    /// drives on a virtual clock (`docs/cia402.md` §16).
+    fn check_cia402_master(&self, in_process: bool) -> Result<ExitCode, Error> {
+        use crate::conformance::cia402_master::{check_cia402_master, Bench, Cia402MasterQuirk, Quirked, CHECK_DRIVES};
+        if !in_process {
+            return Err(Error::invalid(
+                "--bus",
+                "the CiA 402 master checks run the firmware's master in process, on a virtual clock (--bus in-process); \
+                 a master on a SocketCAN bus is not checked on this profile yet",
+            ));
+        }
+        let q: Cia402MasterQuirk = quirk(&self.quirk, "cia402 master")?;
+        // The native profile's default scenario stands for "not given".
+        let name = if self.scenario == "bus-fd-1khz" { "cia402-classic" } else { self.scenario.as_str() };
+        let s = Scenario::load(name)?;
+        if !s.bus.cia402() {
+            return Err(Error::invalid("--scenario", format!("{name} is not on the cia402 profile ([bus] profile)")));
+        }
+        let law = self.law.clone().unwrap_or_else(|| s.control.laws.first().cloned().unwrap_or_default());
+        let chain = super::scenario_arm(&s)?;
+        let start = s.start::<CHECK_DRIVES>()?;
+        let bench = Bench {
+            period_us: u64::from(s.control.period_us),
+            rated_mnm: crate::rig::cia402::rated_mnm::<CHECK_DRIVES>(&s)?,
+            pose_rad: core::array::from_fn(|j| start[j]),
+        };
+        let mut make = || -> Result<Box<dyn crate::conformance::SteppedMaster>, Error> {
+            let m = crate::rig::cia402::cia402_master_holding::<CHECK_DRIVES>(&s, &chain, &law, 1.0, true)?;
+            Ok(Box::new(Quirked::new(m, q)))
+        };
+        let checks = check_cia402_master(&bench, &mut make)?;
+        if self.json {
+            print_json(&checks);
+        } else {
+            print!("{}", report(&checks));
+        }
+        Ok(super::verdict(checks.iter().all(|c| c.pass)))
     }
 
     /// Runs the checks (exit 1 on a failed rule), or serves the simulated drive.

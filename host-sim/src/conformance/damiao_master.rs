@@ -38,34 +38,7 @@ pub const CHECK_PERIODS_US: (u64, u64) = (3677, 1770);
 pub const HELD_POSE: [f64; 8] = [0.0, 0.3, 0.0, 1.2, 0.0, 0.3, 0.0, 0.0];
 
 /// A master on the Damiao profile, stepped by the checker's clock.
-pub trait DamiaoMasterPort {
-    /// The start of a period: the frames it sends.
-    fn start_cycle(&mut self, now_us: u64) -> Vec<RawFrame>;
-    /// A frame from the bus.
-    fn handle_frame(&mut self, now_us: u64, f: &RawFrame);
-    /// Its deadline in the period.
-    fn end_cycle(&mut self, now_us: u64);
-    /// Stop (the operator's stop).
-    fn request_stop(&mut self);
-}
-
-impl<const N: usize> DamiaoMasterPort for DamiaoMaster<f64, N> {
-    fn start_cycle(&mut self, now_us: u64) -> Vec<RawFrame> {
-        DamiaoMaster::start_cycle(self, now_us);
-        let mut ob = crate::bus::lockstep::Outbox::default();
-        self.flush(&mut ob);
-        ob.0
-    }
-    fn handle_frame(&mut self, now_us: u64, f: &RawFrame) {
-        DamiaoMaster::handle_frame(self, now_us, f);
-    }
-    fn end_cycle(&mut self, now_us: u64) {
-        DamiaoMaster::end_cycle(self, now_us);
-    }
-    fn request_stop(&mut self) {
-        DamiaoMaster::request_stop(self);
-    }
-}
+pub use super::SteppedMaster as DamiaoMasterPort;
 
 /// What happens to the played motors in a session.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

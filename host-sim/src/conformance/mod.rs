@@ -14,9 +14,13 @@
 //! The suite is itself tested (`tests/conformance/`): every broken test double fails exactly its
 //! matching check.
 
+use armbus_protocol::RawFrame;
 use serde::Serialize;
 
+use crate::bus::lockstep_damiao::PlayedMaster;
+
 pub mod cia402;
+pub mod cia402_master;
 pub mod damiao;
 pub mod damiao_master;
 pub mod doubles;
@@ -30,6 +34,36 @@ pub use doubles::{serve_drive, MasterQuirk, Quirk, QuirkDrive, VirtualDriveBus};
 pub use drive::{check_drive, plan, CHECK_PERIOD_US, CHECK_TORQUE_LIMIT_NM, CHECK_TORQUE_NM, MAX_DEADLINE_US};
 pub use master::{check_master, check_sessions, MasterCheckOptions, MasterUnderTest, SessionBus};
 pub use virtual_clock::VirtualMaster;
+
+/// A master stepped by a checker's virtual clock: every played master ([`PlayedMaster`]) is one.
+pub trait SteppedMaster {
+    /// The start of a period: the frames it sends.
+    fn start_cycle(&mut self, now_us: u64) -> Vec<RawFrame>;
+    /// A frame from the bus.
+    fn handle_frame(&mut self, now_us: u64, f: &RawFrame);
+    /// Its deadline in the period.
+    fn end_cycle(&mut self, now_us: u64);
+    /// Stop (the operator's stop).
+    fn request_stop(&mut self);
+}
+
+impl<M: PlayedMaster> SteppedMaster for M {
+    fn start_cycle(&mut self, now_us: u64) -> Vec<RawFrame> {
+        PlayedMaster::start_cycle(self, now_us);
+        let mut ob = crate::bus::lockstep::Outbox::default();
+        self.flush(&mut ob);
+        ob.0
+    }
+    fn handle_frame(&mut self, now_us: u64, f: &RawFrame) {
+        PlayedMaster::handle_frame(self, now_us, f);
+    }
+    fn end_cycle(&mut self, now_us: u64) {
+        PlayedMaster::end_cycle(self, now_us);
+    }
+    fn request_stop(&mut self) {
+        PlayedMaster::request_stop(self);
+    }
+}
 
 /// One rule's result.
 #[derive(Debug, Clone, Serialize)]
