@@ -43,6 +43,8 @@ cargo run -q -p armbus-sim -- budget --profile damiao --bus fd --joints 8 --rate
 cargo run -q -p armbus-sim -- budget --profile damiao --bus classic --joints 8 --rate-hz 272 --check
 # CiA 402 over CANopen (docs/cia402.md §8): 7 drives on classic CAN fit at 285 Hz.
 cargo run -q -p armbus-sim -- budget --profile cia402 --bus classic --joints 7 --rate-hz 285 --check
+# ... and at 256 Hz with the damping path's 8-byte RPDO1 (cia402-classic-damped, docs/cia402.md §17).
+cargo run -q -p armbus-sim -- budget --profile cia402 --bus classic --joints 7 --rate-hz 256 --local-damping --check
 cargo run -q -p armbus-sim -- budget --bus fd --nominal 1000000 --data 5000000 --joints 7 --rate-hz 1000 --local-damping --check
 cargo run -q -p armbus-sim -- budget --bus classic --nominal 1000000 --joints 7 --rate-hz 500 --local-damping --check
 if cargo run -q -p armbus-sim -- budget --bus classic --nominal 1000000 --joints 7 --rate-hz 1000 --check >/dev/null; then
@@ -60,6 +62,12 @@ cargo run -q -p armbus-sim -- gains --scenario paper-sim2-fd-1khz
 cargo run -q -p armbus-sim -- gains --scenario paper-sim2-classic-500hz
 if cargo run -q -p armbus-sim -- gains --scenario paper-sim2-fd-1khz --local-damping off >/dev/null; then
   echo "the paper's gains at 1 kHz without drive-local damping must be refused" >&2
+  exit 1
+fi
+# The paper's gains on CiA 402 drives at 256 Hz: stable on the damping path, refused in CST.
+cargo run -q -p armbus-sim -- gains --scenario cia402-classic-damped
+if cargo run -q -p armbus-sim -- gains --scenario cia402-classic-damped --local-damping off >/dev/null; then
+  echo "the paper's gains at 256 Hz in cyclic synchronous torque must be refused" >&2
   exit 1
 fi
 

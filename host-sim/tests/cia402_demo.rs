@@ -49,13 +49,11 @@ fn cia402_classic_holds_the_pose_and_eq20_keeps_j3() {
         let z0 = c.at("z", 0.0);
         let dz = c.at("z", 2.2) - z0;
         assert!((dz - 0.05).abs() < 0.002, "{law}: {dz}");
-        let (x0, y0) = (c.at("x", 0.0), c.at("y", 0.0));
-        let back =
-            ((c.at("x", 4.99) - x0).powi(2) + (c.at("y", 4.99) - y0).powi(2) + (c.at("z", 4.99) - z0).powi(2)).sqrt();
+        let back = c.tip_offset_m(4.99);
         assert!(back < 1e-3, "{law}: {back}");
         // Within the drives' max torque (3000 ‰ of 40 and 10 N·m) by far.
         for (j, cap) in [(1, 120.0), (2, 120.0), (3, 120.0), (4, 120.0), (5, 30.0), (6, 30.0), (7, 30.0)] {
-            let peak = c.col(&format!("tau{j}")).iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            let peak = c.peak_torque_nm(j);
             assert!(peak < cap / 4.0, "{law}: J{j} {peak}");
         }
         j3.push((c.at("q3", 2.2) - c.at("q3", 0.0)).abs());

@@ -9,8 +9,8 @@ use armbus_sim::formats::scenario::Scenario;
 use armbus_sim::rig::assemble::builtin_arm;
 use armbus_sim::rig::cia402::{cia402_master_holding, rated_mnm};
 
-fn failed(q: Cia402MasterQuirk) -> Vec<&'static str> {
-    let s = Scenario::load("cia402-classic").unwrap();
+fn failed_on(scenario: &str, q: Cia402MasterQuirk) -> Vec<&'static str> {
+    let s = Scenario::load(scenario).unwrap();
     let chain = builtin_arm("r2", None, &[]).unwrap();
     let start = s.start::<CHECK_DRIVES>().unwrap();
     let bench = Bench {
@@ -26,9 +26,25 @@ fn failed(q: Cia402MasterQuirk) -> Vec<&'static str> {
     checks.iter().filter(|c| !c.pass).map(|c| c.name).collect()
 }
 
+fn failed(q: Cia402MasterQuirk) -> Vec<&'static str> {
+    failed_on("cia402-classic", q)
+}
+
 #[test]
 fn the_firmware_master_passes_every_rule() {
     assert_eq!(failed(Cia402MasterQuirk::None), Vec::<&str>::new());
+}
+
+/// On the damping path (CSV with the torque offset, an 8-byte RPDO1) the same rules read the
+/// drives' mapping: the master passes, a broken one fails its own rule.
+#[test]
+fn on_the_damping_path_too() {
+    use Cia402MasterQuirk as Q;
+    let on = |q| failed_on("cia402-classic-damped", q);
+    assert_eq!(on(Q::None), Vec::<&str>::new());
+    assert_eq!(on(Q::NoDisable), vec!["stop-quick-then-disable"]);
+    assert_eq!(on(Q::IgnoresFaults), vec!["stops-on-drive-fault"]);
+    assert_eq!(on(Q::SkipsModeReadback), vec!["cst-before-enable"]);
 }
 
 #[test]

@@ -124,6 +124,8 @@ case $part in
     # armbus' own CiA 402 master against the simulated drives as two programs: the whole 5 s of
     # cia402-classic (Eq 20), the simulator playing the classic bus's timing (compared in run.sh).
     pair vcan0 "" cia402-classic gauss "$O/two-cia402"
+    # The damping path (CSV with the torque offset): the paper's gains at 256 Hz, Eq 19.
+    pair vcan0 "" cia402-classic-damped min-accel "$O/two-cia402-damped"
     ;;
   *) echo "usage: inside.sh lockstep|realtime|openarm|cia402 ..." >&2; exit 2;;
 esac

@@ -53,7 +53,7 @@ rp=$!
 "$ARMBUS_BIN" demo --scenario paper-sim2 --out "$OUT/one" > "$OUT/one.txt"
 "$ARMBUS_BIN" demo --scenario paper-sim2-fd-1khz --out "$OUT/one" >> "$OUT/one.txt"
 "$ARMBUS_BIN" demo --scenario openarm-fd --scenario openarm-classic --out "$OUT/one" >> "$OUT/one.txt"
-"$ARMBUS_BIN" demo --scenario cia402-classic --out "$OUT/one" >> "$OUT/one.txt"
+"$ARMBUS_BIN" demo --scenario cia402-classic --scenario cia402-classic-damped --out "$OUT/one" >> "$OUT/one.txt"
 lrc=0; wait $lp || lrc=$?
 rrc=0; wait $rp || rrc=$?
 cat "$OUT/lockstep.txt"
@@ -67,7 +67,8 @@ cat "$OUT/openarm.txt"
 fail=0
 for pair in "gauss two-fd paper-sim2 lockstep" "min-accel two-classic paper-sim2 lockstep" \
   "gauss two-fd-damped paper-sim2-fd-1khz lockstep" "gauss two-openarm-fd openarm-fd openarm" \
-  "min-accel two-openarm-classic openarm-classic openarm" "gauss two-cia402 cia402-classic openarm"; do
+  "min-accel two-openarm-classic openarm-classic openarm" "gauss two-cia402 cia402-classic openarm" \
+  "min-accel two-cia402-damped cia402-classic-damped openarm"; do
   set -- $pair
   a="$OUT/$4/$2/$3/$1/trajectory.csv"; b="$OUT/one/$3/$1/trajectory.csv"
   if cmp -s "$a" "$b"; then echo "PASS: $3/$1 over $2: trajectory.csv byte-identical to the in-process run ($(wc -l < "$a") lines)"

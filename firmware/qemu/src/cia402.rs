@@ -3,7 +3,8 @@
 //! 402 state machine on the RPDO's controlword, TPDO1 and TPDO2 at every SYNC), then operational
 //! cycles at the held pose. Measures the instructions of an operational `end_cycle` (14 TPDOs
 //! checked, the law, seven target torques rounded to per mille) and checks that every RPDO1 of
-//! an operational cycle carries enable operation.
+//! an operational cycle carries enable operation. Then the same on the damping path (CSV: the
+//! velocity gains computed at bring-up, RPDO1 with the target velocity and the torque offset).
 
 use armbus_firmware::kinematics::Data;
 use armbus_firmware::law::{Controller, Gains, Law, Reference};
@@ -23,6 +24,8 @@ const RATED_MNM: u32 = 40_000;
 
 /// The drives' side, as small as a conforming drive can be.
 struct Drives {
+    /// The mode the drives report (0x6061): 10 CST, 9 CSV.
+    mode: u32,
     state: [State; 7],
     cw: [u16; 7],
     q_inc: [i32; 7],
@@ -51,7 +54,7 @@ impl Drives {
                             (0x6076, 0) => RATED_MNM,
                             (0x608F, 1) => 1 << 20,
                             (0x608F, 2) => 1,
-                            (0x6061, 0) => 10,
+                            (0x6061, 0) => self.mode,
                             _ => 0,
                         };
                         SdoResponse::Upload(a, SdoData::of(v, 4))
@@ -83,8 +86,13 @@ impl Drives {
     }
 }
 
-/// Runs the CiA 402 master; prints its figures; `false` on a failure.
+/// Runs the CiA 402 master in CST, then on the damping path; prints their figures; `false` on a
+/// failure.
 pub fn cia402(syst: &mut cortex_m::peripheral::SYST) -> bool {
+    run(syst, false) & run(syst, true)
+}
+
+fn run(syst: &mut cortex_m::peripheral::SYST, damping_path: bool) -> bool {
     let model = Model::<f32, 7>::r2();
     let q = [0.0, 0.0, 0.0, core::f32::consts::FRAC_PI_2, 0.0, 0.0, 0.0];
     let q0 = SVector::<f32, 7>::from_column_slice(&q);
@@ -92,9 +100,11 @@ pub fn cia402(syst: &mut cortex_m::peripheral::SYST) -> bool {
     let ctl = Controller::new(model, Law::Gauss, Gains::paper_sim2());
     let drives: [Cia402Drive; 7] =
         core::array::from_fn(|k| Cia402Drive { node: k as u8 + 1, rated_torque_mnm: RATED_MNM, peak_permille: 3000 });
-    let mut m = Cia402Master::new(ctl, reference, Cia402Config::default(), drives);
+    let config = Cia402Config { damping_path, ..Cia402Config::default() };
+    let mut m = Cia402Master::new(ctl, reference, config, drives);
     let per_rad = (1u32 << 20) as f32 / core::f32::consts::TAU;
     let mut d = Drives {
+        mode: if damping_path { 9 } else { 10 },
         state: [State::SwitchOnDisabled; 7],
         cw: [0; 7],
         q_inc: core::array::from_fn(|k| (q[k] * per_rad) as i32),
@@ -124,9 +134,11 @@ pub fn cia402(syst: &mut cortex_m::peripheral::SYST) -> bool {
             m.end_cycle(t + 3372);
         }
     }
-    let ok = m.phase() == Cia402Phase::Operational && measured > 0 && bad == 0;
+    let gains_set = !damping_path || m.velocity_gains_unm_s().iter().all(|g| *g > 0);
+    let ok = m.phase() == Cia402Phase::Operational && measured > 0 && bad == 0 && gains_set;
     hprintln!(
-        "cia402: phase {:?} after 160 cycles ({} operational, {} bad RPDOs); operational end_cycle (14 TPDOs, Eq 20, 7 per-mille torques) {} instructions (mean, ±40)",
+        "{}: phase {:?} after 160 cycles ({} operational, {} bad RPDOs); operational end_cycle (14 TPDOs, Eq 20, 7 per-mille torques) {} instructions (mean, ±40)",
+        if damping_path { "cia402 damping path" } else { "cia402" },
         m.phase(),
         measured,
         bad,

@@ -5,7 +5,7 @@
 //!
 //! ```text
 //! WaitBoot (NMT reset communication to all; every drive's boot-up message)
-//!    ──► Configure (per drive, all drives in step, one expedited SDO each: `STEPS`)
+//!    ──► Configure (per drive, all drives in step, one expedited SDO each: `STEPS`, or `STEPS_CSV`)
 //!    ──► Enable (NMT start; SYNC, RPDO1 with the controlword towards operation enabled)
 //!    ──► Operational ──anomaly──► SafeStop (quick stop) ──► Stopped (disable voltage)
 //!    └── abort / mismatch / no answer ──► Failed (nothing enabled)
@@ -27,6 +27,15 @@
 //! periods, a position that jumps further than the joint's speed limit allows in one period, a
 //! joint outside its limits or a law error stops: quick stop in RPDO1 for `stop_cycles`, then
 //! disable voltage.
+//!
+//! **The damping path** ([`Cia402Config::damping_path`], `docs/cia402.md` §17): CST has no damping
+//! term, so the drives run cyclic synchronous velocity instead, `τ = K_v (v_target − v) + offset`
+//! in their own fast loop. RPDO1 carries the controlword, the target velocity (the velocity of the
+//! drive's last TPDO2, as it came) and the law's torque in the torque offset (0x60B2): at the
+//! sample drive and law agree, and between samples the drive damps the change of speed with its
+//! velocity gain `K_v` (0x2000, written at bring-up: the law's velocity-gain diagonal at the
+//! configured reference pose, times the fraction). Bring-up checks CSV in 0x6502 and the mode
+//! display 9 instead of CST.
 
 use armbus_protocol::canopen::cia402::{
     controlword_towards, mapping_entry, objects as o, supported_mode_bit, Mode, Object, State, PROFILE_402,
@@ -80,6 +89,14 @@ pub struct Cia402Config {
     /// Hold the pose the arm is in when every drive is in operation enabled (the reference becomes
     /// that pose and joint posture), instead of the configured reference: what a real arm needs.
     pub hold_enabled_pose: bool,
+    /// The damping path (`docs/cia402.md` §17): cyclic synchronous velocity with the target
+    /// velocity at the last measured velocity and the law's torque in the torque offset (0x60B2),
+    /// the drive's velocity gain (0x2000) set at bring-up; off: cyclic synchronous torque.
+    pub damping_path: bool,
+    /// With the damping path: the fraction of each joint's velocity-gain diagonal (the law's, at
+    /// the configured reference pose, at rest) written as its drive's velocity gain, in
+    /// thousandths, 0..=1000.
+    pub damping_fraction_permille: u16,
 }
 
 impl Default for Cia402Config {
@@ -94,6 +111,8 @@ impl Default for Cia402Config {
             master_node: 0x7F,
             stop_cycles: 300,
             hold_enabled_pose: false,
+            damping_path: false,
+            damping_fraction_permille: 1000,
         }
     }
 }
@@ -265,6 +284,8 @@ enum Value {
     Period,
     /// The max torque of the joint, per mille.
     MaxTorque,
+    /// The drive's velocity gain, µN·m·s/rad (the damping path).
+    VelocityGain,
 }
 
 const fn a(index: u16, sub: u8) -> Address {
@@ -275,49 +296,120 @@ const fn w(index: u16, sub: u8, v: Value, len: u8) -> Step {
     Step::Write(a(index, sub), v, len)
 }
 
-/// The bring-up steps, for every drive in step (one SDO per drive per cycle).
-const STEPS: [Step; 34] = [
-    Step::Read(o::DEVICE_TYPE),
-    Step::Read(o::SUPPORTED_MODES),
-    Step::Read(o::RATED_TORQUE),
-    Step::Read(o::ENCODER_INCREMENTS),
-    Step::Read(o::ENCODER_REVOLUTIONS),
-    // RPDO1: controlword + target torque, applied on arrival (type 255).
-    w(0x1400, 1, Value::Cob(0x200, true), 4),
-    w(0x1600, 0, Value::Const(0), 1),
-    w(0x1600, 1, Value::Map(o::CONTROLWORD), 4),
-    w(0x1600, 2, Value::Map(o::TARGET_TORQUE), 4),
-    w(0x1600, 0, Value::Const(2), 1),
-    w(0x1400, 2, Value::Const(255), 1),
-    w(0x1400, 1, Value::Cob(0x200, false), 4),
-    // TPDO1: statusword + torque actual + mode display, every SYNC.
-    w(0x1800, 1, Value::Cob(0x180, true), 4),
-    w(0x1A00, 0, Value::Const(0), 1),
-    w(0x1A00, 1, Value::Map(o::STATUSWORD), 4),
-    w(0x1A00, 2, Value::Map(o::TORQUE_ACTUAL), 4),
-    w(0x1A00, 3, Value::Map(o::MODES_DISPLAY), 4),
-    w(0x1A00, 0, Value::Const(3), 1),
-    w(0x1800, 2, Value::Const(1), 1),
-    w(0x1800, 1, Value::Cob(0x180, false), 4),
-    // TPDO2: position + velocity actual, every SYNC.
-    w(0x1801, 1, Value::Cob(0x280, true), 4),
-    w(0x1A01, 0, Value::Const(0), 1),
-    w(0x1A01, 1, Value::Map(o::POSITION_ACTUAL), 4),
-    w(0x1A01, 2, Value::Map(o::VELOCITY_ACTUAL), 4),
-    w(0x1A01, 0, Value::Const(2), 1),
-    w(0x1801, 2, Value::Const(1), 1),
-    w(0x1801, 1, Value::Cob(0x280, false), 4),
-    w(0x1017, 0, Value::Heartbeat, 2),
-    w(0x1016, 1, Value::Consumer, 4),
-    w(0x1006, 0, Value::Period, 4),
-    w(0x6072, 0, Value::MaxTorque, 2),
-    w(0x6071, 0, Value::Const(0), 2),
-    w(0x6060, 0, Value::Const(Mode::CyclicTorque as u32), 1),
-    Step::Read(o::MODES_DISPLAY),
-];
+/// The first bring-up steps of both paths: the checks.
+macro_rules! checks {
+    () => {
+        [
+            Step::Read(o::DEVICE_TYPE),
+            Step::Read(o::SUPPORTED_MODES),
+            Step::Read(o::RATED_TORQUE),
+            Step::Read(o::ENCODER_INCREMENTS),
+            Step::Read(o::ENCODER_REVOLUTIONS),
+        ]
+    };
+}
 
-/// Number of bring-up steps.
+/// The TPDOs and the watchdogs, the same on both paths.
+macro_rules! tpdos_and_heartbeats {
+    () => {
+        [
+            // TPDO1: statusword + torque actual + mode display, every SYNC.
+            w(0x1800, 1, Value::Cob(0x180, true), 4),
+            w(0x1A00, 0, Value::Const(0), 1),
+            w(0x1A00, 1, Value::Map(o::STATUSWORD), 4),
+            w(0x1A00, 2, Value::Map(o::TORQUE_ACTUAL), 4),
+            w(0x1A00, 3, Value::Map(o::MODES_DISPLAY), 4),
+            w(0x1A00, 0, Value::Const(3), 1),
+            w(0x1800, 2, Value::Const(1), 1),
+            w(0x1800, 1, Value::Cob(0x180, false), 4),
+            // TPDO2: position + velocity actual, every SYNC.
+            w(0x1801, 1, Value::Cob(0x280, true), 4),
+            w(0x1A01, 0, Value::Const(0), 1),
+            w(0x1A01, 1, Value::Map(o::POSITION_ACTUAL), 4),
+            w(0x1A01, 2, Value::Map(o::VELOCITY_ACTUAL), 4),
+            w(0x1A01, 0, Value::Const(2), 1),
+            w(0x1801, 2, Value::Const(1), 1),
+            w(0x1801, 1, Value::Cob(0x280, false), 4),
+            w(0x1017, 0, Value::Heartbeat, 2),
+            w(0x1016, 1, Value::Consumer, 4),
+            w(0x1006, 0, Value::Period, 4),
+            w(0x6072, 0, Value::MaxTorque, 2),
+        ]
+    };
+}
+
+/// The bring-up steps in cyclic synchronous torque, for every drive in step (one SDO per drive
+/// per cycle).
+const STEPS: [Step; 34] = concat_steps(
+    &checks!(),
+    &[
+        // RPDO1: controlword + target torque, applied on arrival (type 255).
+        w(0x1400, 1, Value::Cob(0x200, true), 4),
+        w(0x1600, 0, Value::Const(0), 1),
+        w(0x1600, 1, Value::Map(o::CONTROLWORD), 4),
+        w(0x1600, 2, Value::Map(o::TARGET_TORQUE), 4),
+        w(0x1600, 0, Value::Const(2), 1),
+        w(0x1400, 2, Value::Const(255), 1),
+        w(0x1400, 1, Value::Cob(0x200, false), 4),
+    ],
+    &tpdos_and_heartbeats!(),
+    &[
+        w(0x6071, 0, Value::Const(0), 2),
+        w(0x6060, 0, Value::Const(Mode::CyclicTorque as u32), 1),
+        Step::Read(o::MODES_DISPLAY),
+    ],
+);
+
+/// The bring-up steps of the damping path (cyclic synchronous velocity with the torque offset).
+const STEPS_CSV: [Step; 37] = concat_steps(
+    &checks!(),
+    &[
+        // RPDO1: controlword + target velocity + torque offset, applied on arrival (type 255).
+        w(0x1400, 1, Value::Cob(0x200, true), 4),
+        w(0x1600, 0, Value::Const(0), 1),
+        w(0x1600, 1, Value::Map(o::CONTROLWORD), 4),
+        w(0x1600, 2, Value::Map(o::TARGET_VELOCITY), 4),
+        w(0x1600, 3, Value::Map(o::TORQUE_OFFSET), 4),
+        w(0x1600, 0, Value::Const(3), 1),
+        w(0x1400, 2, Value::Const(255), 1),
+        w(0x1400, 1, Value::Cob(0x200, false), 4),
+    ],
+    &tpdos_and_heartbeats!(),
+    &[
+        w(o::VELOCITY_GAIN.index, o::VELOCITY_GAIN.sub, Value::VelocityGain, 4),
+        w(0x60B2, 0, Value::Const(0), 2),
+        w(0x60FF, 0, Value::Const(0), 4),
+        w(0x6060, 0, Value::Const(Mode::CyclicVelocity as u32), 1),
+        Step::Read(o::MODES_DISPLAY),
+    ],
+);
+
+/// `a`, `b`, `c`, `d` one after the other, at compile time (a wrong length does not compile).
+#[allow(clippy::indexing_slicing)] // evaluated by the compiler only: an index out of range does not build
+const fn concat_steps<const L: usize>(a: &[Step], b: &[Step], c: &[Step], d: &[Step]) -> [Step; L] {
+    let mut out = [Step::Read(o::DEVICE_TYPE); L];
+    let mut i = 0;
+    let parts = [a, b, c, d];
+    let mut p = 0;
+    while p < parts.len() {
+        let part = parts[p];
+        let mut k = 0;
+        while k < part.len() {
+            out[i] = part[k];
+            i += 1;
+            k += 1;
+        }
+        p += 1;
+    }
+    assert!(i == L, "the bring-up steps do not fill the list");
+    out
+}
+
+/// Number of bring-up steps in cyclic synchronous torque.
 pub const CONFIG_STEPS: u8 = STEPS.len() as u8;
+
+/// Number of bring-up steps on the damping path.
+pub const CONFIG_STEPS_CSV: u8 = STEPS_CSV.len() as u8;
 
 /// What the master keeps of one drive.
 #[derive(Debug, Clone, Copy, Default)]
@@ -332,6 +424,8 @@ struct DriveState {
     tpdo1: Option<(u16, i16)>,
     /// This cycle's TPDO2: position, velocity (increments).
     tpdo2: Option<(i32, i32)>,
+    /// The velocity of the last TPDO2 taken, increments/s: the damping path's target velocity.
+    velocity_inc_s: i32,
     statusword: u16,
     prev_cw: u16,
     /// Radians per increment (from 0x608F).
@@ -341,6 +435,32 @@ struct DriveState {
     heartbeat_age: u32,
     emcy: Option<u16>,
     held: u8,
+}
+
+/// The damping path's velocity gains, µN·m·s/rad: the law's velocity-gain diagonal at the
+/// reference's joint posture, at rest, times `fraction_permille` / 1000, rounded down (0 where the
+/// law gives none).
+fn velocity_gains<S: RealField + Copy + Real, const N: usize>(
+    controller: &Controller<S, N>,
+    reference: &Reference<S, N>,
+    fraction_permille: u16,
+) -> Result<[u32; N], LawError> {
+    let mut data = KinData::default();
+    let terms = Terms::compute(
+        &controller.model,
+        &mut data,
+        &reference.q_rad,
+        &SVector::<S, N>::zeros(),
+        controller.robustness.as_ref(),
+    )?;
+    let f = <S as Real>::from_f64(f64::from(fraction_permille.min(1000)) * 1e-3);
+    let d = controller.local_damping(&terms, f)?;
+    let mut out = [0u32; N];
+    for (o, dj) in out.iter_mut().zip(d.iter()) {
+        let x = <S as Real>::to_f64(*dj) * 1e6;
+        *o = if x.is_finite() && x > 0.0 { x.min(f64::from(u32::MAX)) as u32 } else { 0 };
+    }
+    Ok(out)
 }
 
 /// The CiA 402 master for N drives (one per joint).
@@ -360,8 +480,11 @@ pub struct Cia402Master<S: RealField + Copy + Real, const N: usize> {
     sync_counter: u8,
     heartbeat_cycles: u32,
     last_valid: [Option<(S, S)>; N],
-    /// The next cycle's target torques, per mille.
+    /// The next cycle's target torques (torque offsets on the damping path), per mille.
     commands: [i16; N],
+    /// The drives' velocity gains on the damping path, µN·m·s/rad (the law's diagonal at the
+    /// configured reference, times the fraction), or why there are none.
+    velocity_gains: Result<[u32; N], LawError>,
     /// Per drive, computed once its encoder is read: radians per increment, per mille per N·m, the
     /// max torque in per mille (the cycle converts in `S`, without f64 on an MCU without it).
     scales: [(S, S, S); N],
@@ -378,7 +501,13 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
         config: Cia402Config,
         drives: [Cia402Drive; N],
     ) -> Self {
+        let velocity_gains = if config.damping_path {
+            velocity_gains(&controller, &reference, config.damping_fraction_permille)
+        } else {
+            Ok([0; N])
+        };
         Self {
+            velocity_gains,
             controller,
             reference,
             config,
@@ -435,6 +564,29 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
         self.diag
     }
 
+    /// On the damping path, the velocity gains it writes to the drives (0x2000), µN·m·s/rad; all
+    /// 0 in cyclic synchronous torque.
+    pub fn velocity_gains_unm_s(&self) -> [u32; N] {
+        self.velocity_gains.unwrap_or([0; N])
+    }
+
+    fn steps(&self) -> &'static [Step] {
+        if self.config.damping_path {
+            &STEPS_CSV
+        } else {
+            &STEPS
+        }
+    }
+
+    /// The mode it runs the drives in.
+    fn mode(&self) -> Mode {
+        if self.config.damping_path {
+            Mode::CyclicVelocity
+        } else {
+            Mode::CyclicTorque
+        }
+    }
+
     /// The last valid position and speed of each joint.
     pub fn last_valid(&self) -> &[Option<(S, S)>; N] {
         &self.last_valid
@@ -482,21 +634,29 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
             }
             Value::Period => self.config.period_us,
             Value::MaxTorque => u32::from(self.max_torque_permille(k)),
+            Value::VelocityGain => self.velocity_gains.ok().and_then(|g| g.get(k).copied()).unwrap_or(0),
         }
     }
 
     fn request(&self, k: usize, step: u8) -> Option<SdoRequest> {
-        Some(match STEPS.get(usize::from(step))? {
+        Some(match self.steps().get(usize::from(step))? {
             Step::Read(obj) => SdoRequest::Upload(a(obj.index, obj.sub)),
             Step::Write(at, v, len) => SdoRequest::Download(*at, Data::of(self.value(k, *v), *len)),
         })
     }
 
-    fn rpdo1(&mut self, k: usize, cw: u16, torque_permille: i16) {
+    /// Drive `k`'s RPDO1: the controlword and the torque (the torque offset and the target
+    /// velocity on the damping path).
+    fn rpdo1(&mut self, k: usize, cw: u16, torque_permille: i16, velocity_inc_s: i32) {
         let [c0, c1] = cw.to_le_bytes();
         let [t0, t1] = torque_permille.to_le_bytes();
         let id = 0x200 + u16::from(self.node(k));
-        self.queue(id, &[c0, c1, t0, t1]);
+        if self.config.damping_path {
+            let [v0, v1, v2, v3] = velocity_inc_s.to_le_bytes();
+            self.queue(id, &[c0, c1, v0, v1, v2, v3, t0, t1]);
+        } else {
+            self.queue(id, &[c0, c1, t0, t1]);
+        }
         if let Some(s) = self.state.get_mut(k) {
             s.prev_cw = cw;
         }
@@ -548,20 +708,21 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
                     let s = self.state.get(k).copied().unwrap_or_default();
                     let state = State::from_statusword(s.statusword).unwrap_or(State::NotReadyToSwitchOn);
                     let cw = controlword_towards(state, State::OperationEnabled, s.prev_cw).unwrap_or(s.prev_cw);
-                    self.rpdo1(k, cw, 0);
+                    self.rpdo1(k, cw, 0, 0);
                 }
             }
             Cia402Phase::Operational => {
                 self.sync();
                 for k in 0..N {
                     let t = self.commands.get(k).copied().unwrap_or(0);
-                    self.rpdo1(k, 0x000F, t);
+                    let v = self.state.get(k).map_or(0, |s| s.velocity_inc_s);
+                    self.rpdo1(k, 0x000F, t, v);
                 }
             }
             Cia402Phase::SafeStop { .. } => {
                 self.sync();
                 for k in 0..N {
-                    self.rpdo1(k, armbus_protocol::canopen::cia402::command::QUICK_STOP, 0);
+                    self.rpdo1(k, armbus_protocol::canopen::cia402::command::QUICK_STOP, 0, 0);
                 }
             }
             Cia402Phase::Stopped => self.sync(),
@@ -660,6 +821,10 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
     }
 
     fn end_boot(&mut self, cycles: u16) {
+        if let Err(e) = self.velocity_gains {
+            self.fail(Cia402Stop::Law(e));
+            return;
+        }
         if self.state.iter().all(|s| s.booted) {
             self.phase = Cia402Phase::Configure { step: 0 };
             return;
@@ -673,7 +838,7 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
     }
 
     fn end_configure(&mut self, step: u8) {
-        let Some(want) = STEPS.get(usize::from(step)).copied() else { return };
+        let Some(want) = self.steps().get(usize::from(step)).copied() else { return };
         let addr = match want {
             Step::Read(obj) => a(obj.index, obj.sub),
             Step::Write(at, ..) => at,
@@ -712,7 +877,7 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
                 }
             }
         }
-        if step + 1 < CONFIG_STEPS {
+        if usize::from(step) + 1 < self.steps().len() {
             self.phase = Cia402Phase::Configure { step: step + 1 };
         } else {
             self.compute_scales();
@@ -727,10 +892,11 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
     /// Checks a value read at bring-up (and keeps the encoder's resolution).
     fn accept(&mut self, k: usize, obj: &Object, v: u32) -> bool {
         let rated = self.drives.get(k).map_or(0, |d| d.rated_torque_mnm);
+        let mode = self.mode();
         let Some(s) = self.state.get_mut(k) else { return false };
         match (obj.index, obj.sub) {
             (0x1000, 0) => v & 0xFFFF == u32::from(PROFILE_402),
-            (0x6502, 0) => v & supported_mode_bit(Mode::CyclicTorque) != 0,
+            (0x6502, 0) => v & supported_mode_bit(mode) != 0,
             (0x6076, 0) => v == rated && v > 0,
             (0x608F, 1) => {
                 s.increments = v;
@@ -740,7 +906,7 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
                 s.revolutions = v;
                 v > 0
             }
-            (0x6061, 0) => v as u8 == Mode::CyclicTorque as u8,
+            (0x6061, 0) => v as u8 == mode as u8,
             _ => true,
         }
     }
@@ -819,6 +985,9 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
     fn take(&mut self, k: usize) {
         let r = self.rad_per_inc(k);
         let Some((p, v)) = self.state.get(k).and_then(|s| s.tpdo2) else { return };
+        if let Some(s) = self.state.get_mut(k) {
+            s.velocity_inc_s = v;
+        }
         if let Some(slot) = self.last_valid.get_mut(k) {
             *slot = Some((<S as Real>::from_i64(i64::from(p)) * r, <S as Real>::from_i64(i64::from(v)) * r));
         }
@@ -937,7 +1106,7 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
     fn end_stop(&mut self, cycles: u16) {
         if cycles + 1 >= self.config.stop_cycles {
             for k in 0..N {
-                self.rpdo1(k, armbus_protocol::canopen::cia402::command::DISABLE_VOLTAGE, 0);
+                self.rpdo1(k, armbus_protocol::canopen::cia402::command::DISABLE_VOLTAGE, 0, 0);
             }
             self.phase = Cia402Phase::Stopped;
         } else {

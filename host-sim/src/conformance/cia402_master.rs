@@ -70,8 +70,8 @@ struct Record {
     sent: Vec<Vec<RawFrame>>,
     operational_at: Option<usize>,
     event_at: Option<usize>,
-    /// Per drive: the bytes its RPDO1 mapping holds at the session's end.
-    rpdo1_bytes: [usize; CHECK_DRIVES],
+    /// Per drive: its RPDO1 mapping at the session's end.
+    rpdo1: [Rpdo1Map; CHECK_DRIVES],
     /// Per drive: its producer heartbeat time at the session's end, ms.
     heartbeat_ms: [u32; CHECK_DRIVES],
 }
@@ -87,13 +87,65 @@ fn sdo(f: &RawFrame) -> Option<(u8, SdoRequest)> {
     SdoRequest::parse(f.payload()).map(|r| (n, r))
 }
 
-/// An RPDO1 to a node: (node, controlword, target torque ‰).
+/// Where a drive's RPDO1 mapping puts the objects the rules read: byte offsets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Rpdo1Map {
+    /// Its length, bytes.
+    bytes: usize,
+    controlword: Option<usize>,
+    /// The target torque (CST) or the torque offset (the damping path).
+    torque: Option<usize>,
+    target_velocity: Option<usize>,
+}
+
+impl Default for Rpdo1Map {
+    /// The default mapping (CiA 402's and the simulated drive's): controlword + target torque.
+    fn default() -> Self {
+        Self { bytes: 4, controlword: Some(0), torque: Some(2), target_velocity: None }
+    }
+}
+
+impl Rpdo1Map {
+    /// The mapping in a drive's dictionary.
+    fn of(od: &crate::sim::drive::cia402::dictionary::Dictionary) -> Self {
+        let n = od.get(Address { index: 0x1600, sub: 0 }).min(8) as u8;
+        let mut m = Self { bytes: 0, controlword: None, torque: None, target_velocity: None };
+        for sub in 1..=n {
+            let e = od.get(Address { index: 0x1600, sub });
+            let at = Some(m.bytes);
+            match (e >> 16) as u16 {
+                0x6040 => m.controlword = at,
+                0x6071 | 0x60B2 => m.torque = at,
+                0x60FF => m.target_velocity = at,
+                _ => {}
+            }
+            m.bytes += (e & 0xFF) as usize / 8;
+        }
+        m
+    }
+}
+
+/// An RPDO1 to a node: (node, controlword, target torque ‰) as the default mapping has them
+/// (the suite's broken masters, around a master whose mapping puts the controlword first).
 fn rpdo1(f: &RawFrame) -> Option<(u8, u16, i16)> {
     let n = node_of(f, Function::Rpdo(1))?;
     let d = f.payload();
     let cw = u16::from_le_bytes([*d.first()?, *d.get(1)?]);
     let t = i16::from_le_bytes([*d.get(2)?, *d.get(3)?]);
     Some((n, cw, t))
+}
+
+/// An RPDO1 to a node as its drive's mapping in `rec` reads it: (node, controlword, torque ‰,
+/// target velocity in increments/s, 0 where not mapped).
+fn rpdo1_in(rec: &Record, f: &RawFrame) -> Option<(u8, u16, i16, i32)> {
+    let n = node_of(f, Function::Rpdo(1))?;
+    let m = rec.rpdo1.get(usize::from(n).wrapping_sub(1))?;
+    let d = f.payload();
+    let bytes = |at: usize, len: usize| d.get(at..at + len);
+    let cw = bytes(m.controlword?, 2).map(|b| u16::from_le_bytes([b[0], b[1]]))?;
+    let t = m.torque.and_then(|at| bytes(at, 2)).map_or(0, |b| i16::from_le_bytes([b[0], b[1]]));
+    let v = m.target_velocity.and_then(|at| bytes(at, 4)).map_or(0, |b| i32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+    Some((n, cw, t, v))
 }
 
 /// An NMT start of `node` (addressed to it or to all).
@@ -139,7 +191,7 @@ fn run(master: &mut dyn SteppedMaster, bench: &Bench, session: Session, cycles: 
         sent: Vec::new(),
         operational_at: None,
         event_at: None,
-        rpdo1_bytes: [0; CHECK_DRIVES],
+        rpdo1: [Rpdo1Map::default(); CHECK_DRIVES],
         heartbeat_ms: [0; CHECK_DRIVES],
     };
     // What the played drives send, filtered by the session's event.
@@ -199,8 +251,7 @@ fn run(master: &mut dyn SteppedMaster, bench: &Bench, session: Session, cycles: 
     }
     for (k, (d, _)) in served.drives().iter().enumerate().take(CHECK_DRIVES) {
         let od = d.dictionary();
-        let n = od.get(Address { index: 0x1600, sub: 0 }).min(8) as u8;
-        rec.rpdo1_bytes[k] = (1..=n).map(|s| (od.get(Address { index: 0x1600, sub: s }) & 0xFF) as usize / 8).sum();
+        rec.rpdo1[k] = Rpdo1Map::of(od);
         rec.heartbeat_ms[k] = od.get(addr(&o::PRODUCER_HEARTBEAT));
     }
     rec
@@ -237,8 +288,8 @@ fn written(rs: &[SdoRequest], a: Address) -> Option<u32> {
 }
 
 /// An RPDO1 to `node` with a controlword that enables operation.
-fn enables(f: &RawFrame, node: u8) -> bool {
-    rpdo1(f).is_some_and(|(n, cw, _)| n == node && Command::of(cw) == Command::EnableOperation)
+fn enables(rec: &Record, f: &RawFrame, node: u8) -> bool {
+    rpdo1_in(rec, f).is_some_and(|(n, cw, ..)| n == node && Command::of(cw) == Command::EnableOperation)
 }
 
 fn nodes() -> impl Iterator<Item = u8> {
@@ -269,11 +320,13 @@ fn bring_up_rules(rec: &Record, period_us: u64, master_node: &mut Option<u8>, ch
             }
             _ => unwatched.push(n),
         }
-        let pre_enable = requests_before(rec, n, |f| enables(f, n));
+        let pre_enable = requests_before(rec, n, |f| enables(rec, f, n));
         if !written(&pre_enable, addr(&o::MAX_TORQUE)).is_some_and(|v| (1..=3000).contains(&v)) {
             unlimited.push(n);
         }
-        let cst = written(&pre_enable, addr(&o::MODES_OF_OPERATION)) == Some(10);
+        // CST, or CSV on the damping path (§17).
+        let mode = written(&pre_enable, addr(&o::MODES_OF_OPERATION));
+        let cst = matches!(mode, Some(9 | 10));
         let readback = pre_enable.iter().rposition(|r| *r == SdoRequest::Upload(addr(&o::MODES_DISPLAY)));
         let mode_at = pre_enable
             .iter()
@@ -327,7 +380,8 @@ fn bring_up_rules(rec: &Record, period_us: u64, master_node: &mut Option<u8>, ch
     ));
     checks.push(check(
         "cst-before-enable",
-        "before the first enable operation, set CST (0x6060 = 10) and read the mode display (0x6061) back",
+        "before the first enable operation, set CST (0x6060 = 10; CSV, 9, on the damping path) and read the mode \
+         display (0x6061) back",
         unmoded.is_empty(),
         if unmoded.is_empty() { "all 7 drives".into() } else { format!("mode not set and read: {}", list(&unmoded)) },
     ));
@@ -361,7 +415,7 @@ pub fn check_cia402_master(
     all.push(("stop", stop));
     let mismatch = run(make()?.as_mut(), bench, Session::Mismatch, 150);
     let started = flat(&mismatch).filter(|(_, f)| nodes().any(|n| starts(f, n))).count();
-    let enabled = flat(&mismatch).filter(|(_, f)| nodes().any(|n| enables(f, n))).count();
+    let enabled = flat(&mismatch).filter(|(_, f)| nodes().any(|n| enables(&mismatch, f, n))).count();
     checks.push(check(
         "refuses-wrong-drive",
         "a drive whose rated torque (0x6076) is not the configured one: no NMT start, no drive enabled",
@@ -433,7 +487,7 @@ fn every_session_rules(all: &[(&str, Record)], bench: &Bench) -> Vec<Check> {
                 other => gaps.push(format!("{name} cycle {c}: {} SYNCs", other.len())),
             }
             let mut n = [0u8; CHECK_DRIVES];
-            for (node, _, _) in frames.iter().filter_map(rpdo1) {
+            for node in frames.iter().filter_map(|f| node_of(f, Function::Rpdo(1))) {
                 if let Some(x) = n.get_mut(usize::from(node).wrapping_sub(1)) {
                     *x += 1;
                 }
@@ -444,7 +498,7 @@ fn every_session_rules(all: &[(&str, Record)], bench: &Bench) -> Vec<Check> {
         }
         for (c, f) in flat(r) {
             if let Some(node) = node_of(f, Function::Rpdo(1)) {
-                let want = r.rpdo1_bytes.get(usize::from(node).wrapping_sub(1)).copied().unwrap_or(0);
+                let want = r.rpdo1.get(usize::from(node).wrapping_sub(1)).map_or(0, |m| m.bytes);
                 if want > 0 && f.payload().len() != want {
                     lengths.push(format!("{name} cycle {c}: drive {node} {} bytes, mapped {want}", f.payload().len()));
                 }
@@ -492,13 +546,15 @@ fn stop_rule(r: &Record, name: &'static str, rule: &'static str, within: Option<
     let mut bad = None;
     let mut disabled = [None::<usize>; CHECK_DRIVES];
     for (c, frames) in r.sent.iter().enumerate().skip(from) {
-        for (node, cw, t) in frames.iter().filter_map(rpdo1) {
+        for (node, cw, t, v) in frames.iter().filter_map(|f| rpdo1_in(r, f)) {
             let k = usize::from(node).wrapping_sub(1);
             let stopping = matches!(Command::of(cw), Command::QuickStop | Command::DisableVoltage);
             if disabled.get(k).copied().flatten().is_some() && cw != DISABLE_VOLTAGE {
                 bad = bad.or(Some(format!("cycle {c}: controlword {cw:#06x} to drive {node} after its disable")));
-            } else if !stopping || t != 0 {
-                bad = bad.or(Some(format!("cycle {c}: drive {node} controlword {cw:#06x}, target torque {t} ‰")));
+            } else if !stopping || t != 0 || v != 0 {
+                bad = bad.or(Some(format!(
+                    "cycle {c}: drive {node} controlword {cw:#06x}, torque {t} ‰, target velocity {v} inc/s"
+                )));
             }
             if Command::of(cw) == Command::DisableVoltage {
                 if let Some(d) = disabled.get_mut(k) {
@@ -546,7 +602,8 @@ pub enum Cia402MasterQuirk {
     DropsSync,
     /// Sends every RPDO1 twice (fails one-rpdo-per-period).
     DoubleCommand,
-    /// Sends every RPDO1 with two bytes more than mapped (fails rpdo-length).
+    /// Sends every RPDO1 with two bytes more than mapped (fails rpdo-length; in CST only: the
+    /// damping path's RPDO1 has 8 bytes already).
     LongRpdo,
     /// Sees every statusword as operation enabled and no EMCY (fails stops-on-drive-fault).
     IgnoresFaults,
@@ -605,6 +662,7 @@ impl<const N: usize> SteppedMaster for Quirked<N> {
             SdoRequest::Download(a, _) => Some(SdoResponse::Download(*a)),
             _ => None,
         };
+        let mode = if self.master.config().damping_path { 9 } else { 10 };
         match self.quirk {
             Q::SkipsDeviceType => self.forge(
                 now_us,
@@ -625,7 +683,7 @@ impl<const N: usize> SteppedMaster for Quirked<N> {
                 now_us,
                 &mut frames,
                 |r| *r == SdoRequest::Upload(addr(&o::MODES_DISPLAY)),
-                |_| Some(SdoResponse::Upload(addr(&o::MODES_DISPLAY), Data::of(10, 1))),
+                |_| Some(SdoResponse::Upload(addr(&o::MODES_DISPLAY), Data::of(mode, 1))),
             ),
             Q::NoDisable => frames.retain(|f| rpdo1(f).is_none_or(|(_, cw, _)| cw != DISABLE_VOLTAGE)),
             Q::DropsSync => {

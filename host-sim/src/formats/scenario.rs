@@ -466,7 +466,7 @@ pub mod limits {
 }
 
 /// The built-in scenarios: `host-sim/scenarios/<name>.toml`, included at compile time.
-const BUILT_IN_FILES: [(&str, &str); 13] = [
+const BUILT_IN_FILES: [(&str, &str); 14] = [
     ("paper-sim1", include_str!("../../scenarios/paper-sim1.toml")),
     ("paper-sim2", include_str!("../../scenarios/paper-sim2.toml")),
     ("wall-contact", include_str!("../../scenarios/wall-contact.toml")),
@@ -480,10 +480,11 @@ const BUILT_IN_FILES: [(&str, &str); 13] = [
     ("openarm-fd", include_str!("../../scenarios/openarm-fd.toml")),
     ("openarm-classic", include_str!("../../scenarios/openarm-classic.toml")),
     ("cia402-classic", include_str!("../../scenarios/cia402-classic.toml")),
+    ("cia402-classic-damped", include_str!("../../scenarios/cia402-classic-damped.toml")),
 ];
 
 /// Names of the built-in scenarios.
-pub const BUILT_IN: [&str; 13] = {
+pub const BUILT_IN: [&str; 14] = {
     let mut names = [""; BUILT_IN_FILES.len()];
     let mut i = 0;
     while i < names.len() {
@@ -579,16 +580,8 @@ impl Scenario {
         if self.bus.gripper && !self.bus.damiao() {
             return Err(err("bus.gripper", "a gripper motor needs profile = \"damiao\""));
         }
-        if self.bus.cia402() {
-            if self.bus.kind != "classic" {
-                return Err(err("bus.kind", "CANopen (CiA 301) runs on classic CAN: kind = \"classic\""));
-            }
-            if self.drive.local_damping {
-                return Err(err(
-                    "drive.local_damping",
-                    "the CiA 402 damping path (CSV with the torque offset) is not built yet",
-                ));
-            }
+        if self.bus.cia402() && self.bus.kind != "classic" {
+            return Err(err("bus.kind", "CANopen (CiA 301) runs on classic CAN: kind = \"classic\""));
         }
         for (j, r) in self.drive.rated_torque_nm.iter().enumerate() {
             // Per mille of it goes in an INTEGER16 and 0x6076 holds mN·m in an UNSIGNED32.

@@ -37,6 +37,11 @@ pub struct DriveLoop {
     pub velocity_filter_hz: f64,
     /// Torque lag time constant, s (0: none).
     pub torque_lag_s: f64,
+    /// The drives' damping is set once, at bring-up, from the law's diagonal at the first
+    /// configuration checked (the start pose), in µN·m·s/rad rounded down (the CiA 402 damping
+    /// path's velocity gain, `docs/cia402.md` §17); off: the master sends it each cycle from the
+    /// diagonal at the present state (the native profile, the Damiao motors' kd).
+    pub fixed_at_start: bool,
 }
 
 impl Default for DriveLoop {
@@ -49,6 +54,7 @@ impl Default for DriveLoop {
             encoder_counts_per_rev: 0,
             velocity_filter_hz: 0.0,
             torque_lag_s: 0.0,
+            fixed_at_start: false,
         }
     }
 }
@@ -77,6 +83,23 @@ pub fn check_at<const N: usize>(
     delayed: bool,
     drive: &DriveLoop,
     layout: Option<&Layout>,
+) -> Result<DiscreteCheck, String> {
+    check_at_fixed(controller, q, period_s, delayed, drive, layout, q)
+}
+
+/// [`check_at`] with the drives' damping, when [`DriveLoop::fixed_at_start`], from the law's
+/// diagonal at `start` (where the master computed it) instead of at `q`.
+///
+/// # Errors
+/// As [`check_at`], and a law that fails at `start`.
+pub fn check_at_fixed<const N: usize>(
+    controller: &Controller<f64, N>,
+    q: &SVector<f64, N>,
+    period_s: f64,
+    delayed: bool,
+    drive: &DriveLoop,
+    layout: Option<&Layout>,
+    start: &SVector<f64, N>,
 ) -> Result<DiscreteCheck, String> {
     let model = &controller.model;
     let mut data = Data::default();
@@ -112,7 +135,15 @@ pub fn check_at<const N: usize>(
         Terms::compute(model, &mut data, q, &zero, controller.robustness.as_ref()).map_err(|e| format!("{e:?}"))?;
     let diagonal = controller.local_damping(&terms, 1.0).map_err(|e| format!("{e:?}"))?;
     let mut d = SVector::<f64, N>::zeros();
-    if drive.local_damping {
+    if drive.local_damping && drive.fixed_at_start {
+        let mut at_start = Data::default();
+        let t0 = Terms::compute(model, &mut at_start, start, &zero, controller.robustness.as_ref())
+            .map_err(|e| format!("{e:?}"))?;
+        let d0 = controller.local_damping(&t0, drive.damping_fraction.clamp(0.0, 1.0)).map_err(|e| format!("{e:?}"))?;
+        for j in 0..N {
+            d[j] = ((d0[j].min(drive.damping_max) * 1e6).floor() * 1e-6).max(0.0);
+        }
+    } else if drive.local_damping {
         for j in 0..N {
             let want = (diagonal[j] * drive.damping_fraction.clamp(0.0, 1.0)).min(drive.damping_max);
             d[j] = match layout.and_then(|l| NodeId::from_index(j).and_then(|n| l.command_damping(n))) {

@@ -167,6 +167,19 @@ pub fn drive_loop(scenario: &Scenario, o: &GainOverrides) -> crate::reports::dis
             encoder_counts_per_rev: 0,
             velocity_filter_hz: 0.0,
             torque_lag_s: 0.0,
+            fixed_at_start: false,
+        };
+    }
+    if scenario.bus.cia402() {
+        // The damping path: CSV, the drives' velocity gain (0x2000) fixed at bring-up from the
+        // law's diagonal at the start pose; their loop at its own rate, the exact speed.
+        return crate::reports::discrete::DriveLoop {
+            local_damping: o.local_damping.unwrap_or(d.local_damping),
+            local_loop_hz: f64::from(o.local_loop_hz.unwrap_or(scenario.motor_loop_hz())),
+            damping_fraction: o.damping_fraction.unwrap_or(d.damping_fraction),
+            damping_max: f64::from(u32::MAX) * 1e-6,
+            fixed_at_start: true,
+            ..Default::default()
         };
     }
     crate::reports::discrete::DriveLoop {
@@ -177,6 +190,7 @@ pub fn drive_loop(scenario: &Scenario, o: &GainOverrides) -> crate::reports::dis
         encoder_counts_per_rev: d.encoder_counts_per_rev,
         velocity_filter_hz: d.velocity_filter_hz,
         torque_lag_s: d.torque_lag_s,
+        fixed_at_start: false,
     }
 }
 
@@ -190,8 +204,9 @@ fn exact_radius<const N: usize>(
     layout: Option<&armbus_protocol::Layout>,
 ) -> Result<f64, Error> {
     let mut worst = 0.0f64;
+    let Some(start) = configs.first() else { return Ok(worst) };
     for q in configs {
-        let r = crate::reports::discrete::check_at(controller, q, period_s, delayed, drive, layout)
+        let r = crate::reports::discrete::check_at_fixed(controller, q, period_s, delayed, drive, layout, start)
             .map_err(|e| ScenarioError { field: "start".into(), reason: format!("gain check impossible: {e}") })?;
         worst = worst.max(r.spectral_radius);
     }
@@ -261,7 +276,7 @@ pub fn gains_report_with<const N: usize>(
         // the modal bounds stand (they are exact there for 7 joints and isotropic gains).
         let drive = drive_loop(scenario, o);
         let controller = Controller::new(model, l, gains);
-        let layout = if drive.local_damping && !scenario.bus.damiao() {
+        let layout = if drive.local_damping && !scenario.bus.damiao() && !scenario.bus.cia402() {
             let kind = if scenario.bus.kind == "classic" { BusKind::Classic } else { BusKind::Fd { brs: true } };
             // The layout the rig runs (the codes' quantisation is part of the loop).
             Some(crate::rig::assemble::damped_layout_for_kind(N, kind)?)
@@ -312,6 +327,7 @@ pub fn gains_report_with<const N: usize>(
             "modal_spectral_radius": r.spectral_radius,
             "modal_stable": r.verdict == Verdict::Stable,
             "local_damping": drive.local_damping,
+            "damping_fixed_at_start": drive.local_damping && drive.fixed_at_start,
             "local_loop_hz": drive.local_loop_hz,
             "damping_fraction": drive.damping_fraction,
             "max_damping_fraction": max_fraction,
@@ -358,10 +374,15 @@ pub fn gains_text(r: &Value) -> String {
         if l["local_damping"].as_bool() == Some(true) {
             let _ = writeln!(
                 out,
-                "    drive-local damping  on, {:.0} Hz, fraction {:.3} (stable up to {:.3})",
+                "    drive-local damping  on, {:.0} Hz, fraction {:.3} (stable up to {:.3}){}",
                 f("local_loop_hz"),
                 f("damping_fraction"),
-                l["max_damping_fraction"].as_f64().unwrap_or(f64::NAN)
+                l["max_damping_fraction"].as_f64().unwrap_or(f64::NAN),
+                if l["damping_fixed_at_start"].as_bool() == Some(true) {
+                    "; the drives' velocity gain fixed at bring-up from the start pose (CiA 402 CSV)"
+                } else {
+                    ""
+                }
             );
         } else {
             let _ = writeln!(out, "    modal bound          {:.6}", f("modal_spectral_radius"));

@@ -125,7 +125,13 @@ pub fn cia402_master_holding<const N: usize>(
     check_against_arm(scenario, &model, &q0)?;
     let controller = Controller::new(model, l, gains);
     let reference = Reference::hold(&model, &mut Data::default(), &q0);
-    let config = Cia402Config { period_us: scenario.control.period_us, hold_enabled_pose, ..Default::default() };
+    let config = Cia402Config {
+        period_us: scenario.control.period_us,
+        hold_enabled_pose,
+        damping_path: scenario.drive.local_damping,
+        damping_fraction_permille: (scenario.drive.damping_fraction.clamp(0.0, 1.0) * 1000.0).round() as u16,
+        ..Default::default()
+    };
     let rated = rated_mnm::<N>(scenario)?;
     let drives: [Cia402Drive; N] = core::array::from_fn(|j| Cia402Drive {
         node: j as u8 + 1,

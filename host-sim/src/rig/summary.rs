@@ -140,6 +140,8 @@ pub fn cia402_runtime_json<const N: usize>(m: &armbus_firmware::runtime::cia402:
         "unexpected_frames": d.unexpected_frames,
         "saturated_torques": d.saturated_torques,
         "tx_dropped": d.tx_dropped,
+        "damping_path": m.config().damping_path,
+        "velocity_gains_nm_s_rad": m.velocity_gains_unm_s().iter().map(|g| f64::from(*g) * 1e-6).collect::<Vec<_>>(),
     })
 }
 

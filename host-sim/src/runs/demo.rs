@@ -111,6 +111,8 @@ pub fn gain_verdict<const N: usize>(scenario: &Scenario, chain: &Chain, law_name
         "gain_scale": scale,
         "source": if scenario.bus.damiao() {
             "armbus gains: the exact discrete-time model at the bus rate, the motors' kd at their loop rate (clamped at KD_MAX), the rest of the velocity gain over the bus with one period of delay"
+        } else if scenario.drive.local_damping {
+            "armbus gains: the exact discrete-time model at the bus rate, the drives' velocity loops (CSV, the velocity gain 0x2000 fixed at bring-up from the law's diagonal at the start pose) at their loop rate, the law's torque in the torque offset over the bus with one period of delay"
         } else {
             "armbus gains: the exact discrete-time model at the bus rate, the whole law over the bus with one period of delay (cyclic synchronous torque: no drive-local damping)"
         },

@@ -54,4 +54,14 @@ impl Csv {
         let k = ts.iter().position(|x| *x >= t - 1e-9).unwrap();
         self.col(name)[k]
     }
+
+    /// How far the tool is at `t` from where it was at 0, m.
+    pub fn tip_offset_m(&self, t: f64) -> f64 {
+        ["x", "y", "z"].iter().map(|k| (self.at(k, t) - self.at(k, 0.0)).powi(2)).sum::<f64>().sqrt()
+    }
+
+    /// The largest |τ| of joint `j` (1-based) over the run, N·m.
+    pub fn peak_torque_nm(&self, j: usize) -> f64 {
+        self.col(&format!("tau{j}")).iter().fold(0.0f64, |m, x| m.max(x.abs()))
+    }
 }
