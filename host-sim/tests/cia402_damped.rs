@@ -91,11 +91,28 @@ fn bring_up_puts_the_drives_in_csv_with_the_law_s_velocity_gains() {
 
 #[test]
 fn the_same_gains_in_cst_go_unstable() {
-    // What the gain check refuses (spectral radius 7.5): run anyway, the drives in CST.
+    // What the gain check refuses (spectral radius 7.5): the drives in CST.
     let mut s = Scenario::load("cia402-classic-damped").unwrap();
     s.drive.local_damping = false;
     let chain = builtin_arm("r2", None, &[]).unwrap();
+    // The master itself refuses them before the 402 walk: its gain check at the measured pose.
     let mut r = cia402_rig_for::<7>(&s, &chain, "gauss", 1.0).unwrap();
+    for _ in 0..100 {
+        r.step().unwrap();
+    }
+    use armbus_firmware::runtime::cia402::{Cia402Config, Cia402Master, Cia402Phase as P};
+    assert_eq!(r.master.phase(), P::Failed);
+    assert_eq!(r.master.stop_reason(), Some(armbus_firmware::runtime::cia402::Cia402Stop::GainCheck));
+    assert!(r.sim.braked(), "nothing was enabled");
+    // Without that check, they run.
+    let mut r = cia402_rig_for::<7>(&s, &chain, "gauss", 1.0).unwrap();
+    let m = &r.master;
+    r.master = Cia402Master::new(
+        *m.controller(),
+        *m.reference(),
+        Cia402Config { gain_check: false, ..m.config() },
+        m.drives(),
+    );
     let mut failed = false;
     for _ in 0..1500 {
         if r.step().is_err() {

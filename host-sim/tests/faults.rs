@@ -42,3 +42,49 @@ fn campaign_meets_the_goals_and_docs_are_current() {
     assert!(have == want, "docs/faults.md is stale: cargo run -p armbus-sim -- faults --out docs/faults.md");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The campaign on the CiA 402 profile (`armbus faults --profile cia402`): `docs/faults-cia402.md`
+/// is what the command produces; every fault CANopen lets the master see is detected within 2
+/// cycles and ends with the drives out of their torque states and the arm held; the two that
+/// CANopen's PDOs cannot show (a bit flipped past the CAN CRC, a repeated TPDO2) are detected late
+/// but stop in the end; duplicates are ridden through.
+#[test]
+fn cia402_campaign_meets_what_canopen_allows_and_docs_are_current() {
+    use armbus_sim::runs::campaign_cia402;
+    let (cases, outs) = campaign_cia402::run_all();
+    assert_eq!(cases.len(), 12);
+    for (c, o) in cases.iter().zip(&outs) {
+        let o = o.as_ref().unwrap_or_else(|e| panic!("{}: {e}", c.name));
+        eprintln!(
+            "{}: detected after {:?} by {}; {} {:?}",
+            o.fault, o.detected_after_cycles, o.detected_by, o.master_phase, o.stop_reason
+        );
+        assert_eq!(o.non_finite_torques, 0);
+        if c.name.starts_with("duplication") {
+            assert_eq!(o.master_phase, "Operational", "{}", o.fault);
+            continue;
+        }
+        assert_ne!(o.master_phase, "Operational", "{}: still operational", o.fault);
+        assert!(!o.drive_states.contains("OperationEnabled"), "{}: {}", o.fault, o.drive_states);
+        let d = o.detected_after_cycles.expect("detected");
+        if c.name.starts_with("corruption") || c.name.starts_with("stale") {
+            continue;
+        }
+        assert!(d <= 2, "{}: detected after {d} cycles", o.fault);
+        assert!(o.max_torque_on_bus_nm < 120.0, "{}: {}", o.fault, o.max_torque_on_bus_nm);
+        let held = o.max_speed_after_stop.expect("measured after the stop");
+        assert!(held < 0.1, "{}: {held} of a velocity limit after the stop", o.fault);
+    }
+    let dir = std::env::temp_dir().join(format!("armbus-faults-cia402-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("faults-cia402.md");
+    campaign_cia402::write_doc(&path, &table(&outs, &cases)).unwrap();
+    let want = std::fs::read_to_string(&path).unwrap();
+    let have =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/faults-cia402.md")).unwrap_or_default();
+    assert!(
+        have == want,
+        "docs/faults-cia402.md is stale: cargo run -p armbus-sim -- faults --profile cia402 --out docs/faults-cia402.md"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

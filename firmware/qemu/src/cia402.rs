@@ -3,8 +3,9 @@
 //! 402 state machine on the RPDO's controlword, TPDO1 and TPDO2 at every SYNC), then operational
 //! cycles at the held pose. Measures the instructions of an operational `end_cycle` (14 TPDOs
 //! checked, the law, seven target torques rounded to per mille) and checks that every RPDO1 of
-//! an operational cycle carries enable operation. Then the same on the damping path (CSV: the
-//! velocity gains computed at bring-up, RPDO1 with the target velocity and the torque offset).
+//! an operational cycle carries enable operation; bring-up includes the gain check at the measured
+//! pose. In CST with cia402-classic's gains, then on the damping path (CSV: the velocity gains
+//! computed at bring-up, RPDO1 with the target velocity and the torque offset) with the paper's.
 
 use armbus_firmware::kinematics::Data;
 use armbus_firmware::law::{Controller, Gains, Law, Reference};
@@ -16,7 +17,7 @@ use armbus_protocol::canopen::sdo::{Data as SdoData, SdoRequest, SdoResponse};
 use armbus_protocol::canopen::{CobId, Function};
 use armbus_protocol::RawFrame;
 use cortex_m_semihosting::hprintln;
-use nalgebra::SVector;
+use nalgebra::{Matrix6, SVector, Vector6};
 
 use crate::{ticks_of, Capture, INSNS_PER_TICK};
 
@@ -97,10 +98,22 @@ fn run(syst: &mut cortex_m::peripheral::SYST, damping_path: bool) -> bool {
     let q = [0.0, 0.0, 0.0, core::f32::consts::FRAC_PI_2, 0.0, 0.0, 0.0];
     let q0 = SVector::<f32, 7>::from_column_slice(&q);
     let reference = Reference::hold(&model, &mut Data::default(), &q0);
-    let ctl = Controller::new(model, Law::Gauss, Gains::paper_sim2());
+    // The paper's gains need the damping path at this period (the master's gain check refuses
+    // them in CST); in CST, cia402-classic's gains.
+    let gains = if damping_path {
+        Gains::paper_sim2()
+    } else {
+        let mut g = Gains::isotropic(200.0, 40.0, 0.25);
+        g.stiffness = Matrix6::from_diagonal(&Vector6::new(200.0, 200.0, 200.0, 10.0, 10.0, 10.0));
+        g.damping = Matrix6::from_diagonal(&Vector6::new(40.0, 40.0, 40.0, 0.25, 0.25, 0.25));
+        g.joint_stiffness[(2, 2)] = 10.0;
+        g.joint_damping[(2, 2)] = 0.5;
+        g
+    };
+    let ctl = Controller::new(model, Law::Gauss, gains);
     let drives: [Cia402Drive; 7] =
         core::array::from_fn(|k| Cia402Drive { node: k as u8 + 1, rated_torque_mnm: RATED_MNM, peak_permille: 3000 });
-    let config = Cia402Config { damping_path, ..Cia402Config::default() };
+    let config = Cia402Config { damping_path, period_us: 3472, ..Cia402Config::default() };
     let mut m = Cia402Master::new(ctl, reference, config, drives);
     let per_rad = (1u32 << 20) as f32 / core::f32::consts::TAU;
     let mut d = Drives {

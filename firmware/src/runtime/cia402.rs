@@ -52,6 +52,7 @@ use nalgebra::{RealField, SVector};
 use crate::bus::CanBus;
 use crate::kinematics::Data as KinData;
 use crate::law::{Controller, LawError, Measured, Reference, Terms};
+use crate::stability::{check_gains_delayed, Verdict};
 
 /// One drive of the CiA 402 bus.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -97,6 +98,11 @@ pub struct Cia402Config {
     /// the configured reference pose, at rest) written as its drive's velocity gain, in
     /// thousandths, 0..=1000.
     pub damping_fraction_permille: u16,
+    /// Before the 402 walk, check the gains at the measured pose (`stability::check_gains_delayed`
+    /// with the one period of command delay; on the damping path only that the loop's modes exist
+    /// there, the host's exact check being the verdict) and run the law once: a failure refuses to
+    /// enable ([`Cia402Stop::GainCheck`], [`Cia402Stop::Law`]).
+    pub gain_check: bool,
 }
 
 impl Default for Cia402Config {
@@ -113,6 +119,7 @@ impl Default for Cia402Config {
             hold_enabled_pose: false,
             damping_path: false,
             damping_fraction_permille: 1000,
+            gain_check: true,
         }
     }
 }
@@ -229,6 +236,8 @@ pub enum Cia402Stop {
     },
     /// The law produced no torque.
     Law(LawError),
+    /// The gains are not stable at the measured pose and this period (checked before the 402 walk).
+    GainCheck,
     /// [`Cia402Master::request_stop`].
     Requested,
 }
@@ -490,6 +499,8 @@ pub struct Cia402Master<S: RealField + Copy + Real, const N: usize> {
     scales: [(S, S, S); N],
     /// When the last TPDOs were taken (an operational cycle's deadline), µs.
     last_sample_us: Option<u64>,
+    /// The gains were checked and the law ran at the measured pose: the 402 walk may go on.
+    walk: bool,
     diag: Cia402Diagnostics,
 }
 
@@ -525,6 +536,7 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
             commands: [0; N],
             scales: [(S::zero(), S::zero(), S::zero()); N],
             last_sample_us: None,
+            walk: false,
             diag: Cia402Diagnostics::default(),
         }
     }
@@ -707,7 +719,12 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
                 for k in 0..N {
                     let s = self.state.get(k).copied().unwrap_or_default();
                     let state = State::from_statusword(s.statusword).unwrap_or(State::NotReadyToSwitchOn);
-                    let cw = controlword_towards(state, State::OperationEnabled, s.prev_cw).unwrap_or(s.prev_cw);
+                    // Until the gains are checked at the measured pose, the drives stay disabled.
+                    let cw = if self.walk {
+                        controlword_towards(state, State::OperationEnabled, s.prev_cw).unwrap_or(s.prev_cw)
+                    } else {
+                        armbus_protocol::canopen::cia402::command::DISABLE_VOLTAGE
+                    };
                     self.rpdo1(k, cw, 0, 0);
                 }
             }
@@ -916,6 +933,25 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
             self.safe_stop(why);
             return;
         }
+        if !self.walk {
+            // The first cycle with every drive's TPDO2: the measured pose.
+            if self.state.iter().all(|s| s.tpdo2.is_some()) {
+                for k in 0..N {
+                    self.take(k);
+                }
+                if let Err(why) = self.check_at_measured() {
+                    self.fail(why);
+                    return;
+                }
+                self.walk = true;
+            }
+            if cycles >= self.config.enable_cycles {
+                self.fail(Cia402Stop::NotEnabled { node: self.node(0) });
+                return;
+            }
+            self.phase = Cia402Phase::Enable { cycles: cycles + 1 };
+            return;
+        }
         let all = self
             .state
             .iter()
@@ -942,6 +978,29 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
             return;
         }
         self.phase = Cia402Phase::Enable { cycles: cycles + 1 };
+    }
+
+    /// The gain check and one step of the law at the measured pose, before any drive is enabled.
+    fn check_at_measured(&mut self) -> Result<(), Cia402Stop> {
+        if !self.config.gain_check {
+            return Ok(());
+        }
+        let m = self.measured();
+        let c = &self.controller;
+        let period = <S as Real>::from_i64(i64::from(self.config.period_us)) / <S as Real>::from_i64(1_000_000);
+        let stable = matches!(
+            check_gains_delayed(&c.model, &c.law, &c.gains, period, true, [&m.q_rad]),
+            Ok(r) if r.verdict == Verdict::Stable || self.config.damping_path
+        );
+        if !stable {
+            return Err(Cia402Stop::GainCheck);
+        }
+        let reference = if self.config.hold_enabled_pose {
+            Reference::hold(&self.controller.model, &mut self.data, &m.q_rad)
+        } else {
+            self.reference
+        };
+        self.controller.step_in(&mut self.data, &mut self.terms, &m, &reference).map(|_| ()).map_err(Cia402Stop::Law)
     }
 
     /// EMCY and heartbeats: the reason to stop, if any.

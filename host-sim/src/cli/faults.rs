@@ -22,6 +22,10 @@ pub struct Args {
     /// docs/faults-socketcan.md.
     #[arg(long)]
     pub socketcan: Option<String>,
+    /// The drives' protocol: `armbus` (the native campaign, `docs/faults.md`) or `cia402` (the
+    /// same fault classes on `cia402-classic`, `docs/faults-cia402.md`).
+    #[arg(long, value_enum, default_value = "armbus")]
+    pub profile: super::ProfileArg,
 }
 
 impl Args {
@@ -32,6 +36,9 @@ impl Args {
     pub fn run(self) -> Result<ExitCode, Error> {
         let t0 = std::time::Instant::now();
         let table = match &self.socketcan {
+            Some(_) if self.profile != super::ProfileArg::Armbus => {
+                return Err(Error::invalid("--socketcan", "the bus-error campaign runs on the armbus profile"));
+            }
             Some(iface) => {
                 let rows = buserrors::run_all(iface)?;
                 let table = buserrors::table(iface, &rows);
@@ -42,7 +49,16 @@ impl Args {
                 table
             }
             None => {
-                let (cases, outs) = campaign::run_all();
+                let (cases, outs) = match self.profile {
+                    super::ProfileArg::Armbus => campaign::run_all(),
+                    super::ProfileArg::Cia402 => crate::runs::campaign_cia402::run_all(),
+                    super::ProfileArg::Damiao => {
+                        return Err(Error::invalid(
+                            "--profile",
+                            "the fault campaign runs on the armbus and cia402 profiles (not on Damiao motors yet)",
+                        ))
+                    }
+                };
                 let table = campaign::table(&outs, &cases);
                 if self.json {
                     let v: Vec<serde_json::Value> = outs
@@ -64,6 +80,9 @@ impl Args {
         if let Some(p) = &self.out {
             match &self.socketcan {
                 Some(_) => std::fs::write(p, &table).map_err(|e| Error::io(p, e))?,
+                None if self.profile == super::ProfileArg::Cia402 => {
+                    crate::runs::campaign_cia402::write_doc(p, &table)?
+                }
                 None => campaign::write_doc(p, &table)?,
             }
         }

@@ -173,6 +173,8 @@ pub fn cia402_rig_for<const N: usize>(
 ) -> Result<Cia402Rig<N>, Error> {
     let master = cia402_master_for::<N>(scenario, chain, law_name, gain_scale)?;
     let sim = cia402_node_for::<N>(scenario, chain)?;
-    let bus = bus_for(scenario, sim.drives.len());
+    let mut bus = bus_for(scenario, sim.drives.len());
+    // A stale fault repeats a drive's TPDO2 (position and velocity: CANopen has no counter on it).
+    bus.faults.state_id_base = 0x280;
     Ok(Cia402Rig { master, sim, bus, port: MasterPort::default() })
 }

@@ -71,7 +71,28 @@ pub struct Outcome {
     pub max_speed_after_stop: Option<f64>,
 }
 
-fn spec(kind: &str) -> FaultSpec {
+/// The rate faults on the bus, 0.5 s each from the onset: drop, corruption, delay by 1.5 periods
+/// (`delay_us`), duplication (shared with the CiA 402 campaign).
+pub fn bus_cases(delay_us: u64) -> Vec<Case> {
+    let c = |name, faults: Vec<FaultSpec>| Case { name, faults, start: None, socketcan_only: false };
+    let d = |mut f: FaultSpec| {
+        f.duration_s = Some(0.5);
+        f
+    };
+    vec![
+        c("frame drop 1 %", vec![d(FaultSpec { rate: Some(0.01), ..spec("drop") })]),
+        c("frame drop 10 %", vec![d(FaultSpec { rate: Some(0.10), ..spec("drop") })]),
+        c("corruption 1 % (bit flip past the CAN CRC)", vec![d(FaultSpec { rate: Some(0.01), ..spec("corrupt") })]),
+        c(
+            "delay 1 % by 1.5 periods",
+            vec![d(FaultSpec { rate: Some(0.01), delay_us: Some(delay_us), ..spec("delay") })],
+        ),
+        c("duplication 5 %", vec![d(FaultSpec { rate: Some(0.05), ..spec("duplicate") })]),
+    ]
+}
+
+/// A fault of `kind` at the onset, seeded.
+pub fn spec(kind: &str) -> FaultSpec {
     FaultSpec { t_s: ONSET_S, seed: 20261213, ..FaultSpec::new(kind) }
 }
 
@@ -82,18 +103,8 @@ pub fn cases() -> Vec<Case> {
         f.duration_s = Some(s);
         f
     };
-    vec![
-        c("frame drop 1 %", vec![d(FaultSpec { rate: Some(0.01), ..spec("drop") }, 0.5)]),
-        c("frame drop 10 %", vec![d(FaultSpec { rate: Some(0.10), ..spec("drop") }, 0.5)]),
-        c(
-            "corruption 1 % (bit flip past the CAN CRC)",
-            vec![d(FaultSpec { rate: Some(0.01), ..spec("corrupt") }, 0.5)],
-        ),
-        c(
-            "delay 1 % by 1.5 periods",
-            vec![d(FaultSpec { rate: Some(0.01), delay_us: Some(1500), ..spec("delay") }, 0.5)],
-        ),
-        c("duplication 5 %", vec![d(FaultSpec { rate: Some(0.05), ..spec("duplicate") }, 0.5)]),
+    let mut all = bus_cases(1500);
+    all.extend([
         c("stale counter (drive 3 repeats its state)", vec![d(FaultSpec { node: Some(3), ..spec("stale") }, 0.5)]),
         c("babbling node on 0x001", vec![d(FaultSpec { id: Some(0x001), ..spec("babble") }, 0.5)]),
         c("drive 4 goes silent", vec![FaultSpec { node: Some(4), ..spec("silent") }]),
@@ -107,7 +118,8 @@ pub fn cases() -> Vec<Case> {
             socketcan_only: false,
         },
         Case { name: "error frames and bus-off", faults: Vec::new(), start: None, socketcan_only: true },
-    ]
+    ]);
+    all
 }
 
 fn anomalies(d: &Diagnostics) -> [(u64, &'static str); 5] {
@@ -156,7 +168,7 @@ pub fn run(case: &Case) -> Result<Outcome, Error> {
                 max_tau: 0.0,
                 non_finite: 0,
                 cycles: 0,
-                max_speed_after_stop: Some(speed_fraction(&rig)),
+                max_speed_after_stop: Some(speed_fraction(&rig.sim.plant)),
             };
             return Ok(outcome(case, &rig, m));
         }
@@ -197,7 +209,7 @@ pub fn run(case: &Case) -> Result<Outcome, Error> {
         }
         before = now.map(|a| a.0);
         if rig.master.phase() != Phase::Operational {
-            let s = speed_fraction(&rig);
+            let s = speed_fraction(&rig.sim.plant);
             after_stop = Some(after_stop.map_or(s, |m: f64| m.max(s)));
         }
 
@@ -227,13 +239,11 @@ pub fn run(case: &Case) -> Result<Outcome, Error> {
 }
 
 /// The largest |q̇_j| / velocity limit_j of the arm now.
-fn speed_fraction(rig: &Rig<7>) -> f64 {
-    let model = &rig.sim.plant.model;
-    rig.sim
-        .plant
+pub fn speed_fraction<const N: usize>(plant: &crate::sim::plant::Plant<N>) -> f64 {
+    plant
         .qd_rad_s
         .iter()
-        .zip(model.joints.iter())
+        .zip(plant.model.joints.iter())
         .map(|(qd, j)| qd.abs() / j.velocity_limit_rad_s)
         .fold(0.0, f64::max)
 }

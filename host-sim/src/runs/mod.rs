@@ -2,12 +2,15 @@
 //!
 //! * [`demo`]: `armbus demo`: a scenario's laws on the in-process rig, with CSV, log and figures.
 //! * [`campaign`]: `armbus faults`: every fault class in a bus-rate run, the table of `docs/faults.md`.
+//! * [`campaign_cia402`]: `armbus faults --profile cia402`: the same on the CiA 402 profile,
+//!   `docs/faults-cia402.md`.
 //! * [`buserrors`]: `armbus faults --socketcan`: error frames and bus-off on a real interface.
 //! * [`fuzz`]: `armbus fuzz`: random frames into every decoder and a running system.
 //! * [`soak`]: `armbus soak`: a long run at bus rate under random disturbances.
 
 pub mod buserrors;
 pub mod campaign;
+pub mod campaign_cia402;
 pub mod demo;
 pub mod fuzz;
 pub mod soak;

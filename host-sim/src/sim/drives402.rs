@@ -10,8 +10,15 @@
 //! Scenario time 0 is the first period in which every drive is in operation enabled; until then
 //! brakes hold the arm.
 //!
-//! Sensor faults of a scenario apply (the drives report what the faulty sensor gives); drive
-//! faults are armbus' own codes and do not apply to these drives.
+//! Sensor faults of a scenario apply (the drives report what the faulty sensor gives, and their
+//! encoder monitoring faults on a reading no encoder gives); drive faults are armbus' own codes and
+//! do not apply to these drives.
+//!
+//! **Holding brakes**, as the joints of an industrial arm have and CiA 402 drives work them: once
+//! the arm is released, a joint whose drive leaves its torque states (operation enabled, quick
+//! stop active, fault reaction active: after a quick stop, a disable or a fault) is held where it
+//! is, at rest. The simulation keeps such a joint's position and zeroes its speed after each step
+//! of the others (the coupling forces it puts on them are those of a joint at rest).
 
 use armbus_protocol::canopen::cia402::State;
 use armbus_protocol::RawFrame;
@@ -105,8 +112,15 @@ impl<const N: usize> Cia402Node<N> {
             }
             if !self.brakes {
                 self.plant.t_s = self.scenario_s(now);
+                let held = self.plant.q_rad;
                 let w = &self.wrench;
                 self.plant.step_held((end - now) as f64 * 1e-6, &tau, &|ts| w(ts))?;
+                for (j, d) in self.drives.iter().enumerate().take(N) {
+                    if !d.state().torque() {
+                        self.plant.q_rad[j] = held[j];
+                        self.plant.qd_rad_s[j] = 0.0;
+                    }
+                }
             }
             self.plant_us = end;
         }

@@ -46,6 +46,10 @@ pub struct FaultInjector {
     pub stats: FaultStats,
     /// Time origin: the first operational cycle, µs (faults are inactive before it).
     pub t0_us: Option<u64>,
+    /// The identifier of drive j's state frame is this + j + 1, the one a stale fault repeats:
+    /// 0x100 on the native profile (its state reply), 0x280 on CiA 402 (TPDO2: position and
+    /// velocity).
+    pub state_id_base: u32,
 }
 
 impl FaultInjector {
@@ -56,6 +60,7 @@ impl FaultInjector {
             last_state: vec![None; joints],
             stats: FaultStats::default(),
             t0_us: None,
+            state_id_base: 0x100,
         }
     }
 
@@ -88,7 +93,7 @@ impl FaultInjector {
         let mut f = frame;
         if let Some(j) = from {
             let node = j + 1;
-            let is_state = !f.is_extended() && f.raw_id() == 0x100 + node as u32;
+            let is_state = !f.is_extended() && f.raw_id() == self.state_id_base + node as u32;
             if self.active(t_us, "silent").any(|i| self.faults[i].0.node == Some(node as u8)) {
                 self.stats.dropped += 1;
                 return Vec::new();

@@ -52,6 +52,8 @@ pub mod code {
     pub const OVER_TEMPERATURE: u16 = 0x4210;
     /// Heartbeat (or node guarding) error: the drive lost its master.
     pub const HEARTBEAT: u16 = 0x8130;
+    /// Incremental sensor 1 fault (CiA 402): the drive's encoder gives no valid reading.
+    pub const ENCODER: u16 = 0x7305;
     /// A PDO not processed because of its length.
     pub const PDO_LENGTH: u16 = 0x8210;
     /// An RPDO timeout (the SYNC-driven command did not come).

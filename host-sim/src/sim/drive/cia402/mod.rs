@@ -38,6 +38,13 @@ use super::JointSense;
 /// Below this speed a quick stop has come to rest, rad/s.
 pub const STOPPED_RAD_S: f64 = 0.01;
 
+/// The largest position the drive's encoder monitoring takes as a reading, rad (a thousand
+/// radians: beyond any joint's travel).
+pub const MAX_READING_RAD: f64 = 1.0e3;
+
+/// The largest speed it takes as a reading, rad/s.
+pub const MAX_READING_RAD_S: f64 = 1.0e4;
+
 /// Settings of a simulated drive.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Cia402Options {
@@ -311,6 +318,15 @@ impl Cia402Drive {
         }
         let period_us = (1e6 / self.options.loop_hz.max(1.0)).max(1.0) as u64;
         self.next_tick_us = now_us - (now_us - self.next_tick_us) % period_us + period_us;
+        // Encoder monitoring, as a real drive's: a reading no encoder gives (not finite, or beyond
+        // any joint's travel or speed) is a sensor fault, and the torque goes off.
+        let plausible = sense.q_rad.is_finite()
+            && sense.qd_rad_s.is_finite()
+            && sense.q_rad.abs() <= MAX_READING_RAD
+            && sense.qd_rad_s.abs() <= MAX_READING_RAD_S;
+        if !plausible && self.state != State::Fault && self.nmt != Nmt::Initialising {
+            self.fault(code::ENCODER);
+        }
         let rated = self.rated_mnm();
         let max_nm = permille_to_nm(i16::try_from(self.od.value(&o::MAX_TORQUE)).unwrap_or(i16::MAX), rated);
         let offset_nm = permille_to_nm(self.od.value(&o::TORQUE_OFFSET) as i16, rated);
