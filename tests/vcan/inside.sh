@@ -62,17 +62,22 @@ case $part in
   realtime)
     # The master conformance suite on vcan0: the firmware master (armbus control in real time,
     # 100 Hz, a fresh process per session) conforms, and a broken one fails exactly its rule.
-    # Jitter budget 8 ms: an emulated CPU (p99 measured 0.7-3.2 ms, outliers near a period).
-    # An emulated CPU stalls for tens of ms now and then, and a master rightly stops when replies
-    # are two periods late: a result other than the expected one is run once more (both shown).
+    # Jitter budget 8 ms: an emulated CPU (p99 measured 0.7-3.2 ms, outliers near a period, and
+    # 10.1 ms in one CI run while the other VM ran beside it). The emulated CPU's timing is a
+    # trend, not a claim: cycle-jitter is reported here but not judged (tests/vcan/run.sh; the
+    # rule itself is judged on the virtual clock in tests/conformance/master.rs, where the broken
+    # masters slow-clock and jitters fail it). An emulated CPU stalls for tens of ms now and then,
+    # and a master rightly stops when replies are two periods late: a result other than the
+    # expected one is run once more (both shown).
     for q in none no-gain-check; do
-      if [ $q = none ]; then want="9 rules, 9 passed, 0 failed"; else want="9 rules, 8 passed, 1 failed"; fi
+      if [ $q = none ]; then want=""; else want="refuses-failing-gains"; fi
       for attempt in 1 2; do
         "$B" conformance --bus vcan0 --role master --jitter-us 8000 \
           --master-cmd "$B control --bus vcan0 --scenario bus-classic-100hz --realtime --duration-s 120 --quirk $q" \
           > "$O/conformance-master-$q.txt" 2> "$O/conformance-master-$q.err"
         echo "conformance vs master ($q), attempt $attempt: rc=$? $(tail -1 "$O/conformance-master-$q.txt")"
-        [ "$(tail -1 "$O/conformance-master-$q.txt")" = "$want" ] && break
+        failed=$(grep "^FAIL" "$O/conformance-master-$q.txt" | awk '$2 != "cycle-jitter" {print $2}' | tr '\n' ' ' | sed 's/ $//')
+        [ "$(tail -1 "$O/conformance-master-$q.txt" | cut -c1-8)" = "9 rules," ] && [ "$failed" = "$want" ] && break
         grep -A1 "^FAIL" "$O/conformance-master-$q.txt"
       done
     done
