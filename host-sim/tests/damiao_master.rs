@@ -36,13 +36,18 @@ impl CanBus for Wire {
 const PERIOD_US: u64 = 2000;
 
 /// The held pose, inside every joint's limits (J4's lower limit is 0: its zero code, −step/2,
-/// would be outside).
-const Q0: [f64; 7] = [0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0];
+/// would be outside) and away from the shoulder's singularity (J1 and J3 share an axis at q2 = 0).
+const Q0: [f64; 7] = [0.0, 0.3, 0.0, 0.5, 0.0, 0.0, 0.0];
 
 /// The served motors, their heavy shafts at `Q0`.
 fn served_arm() -> ServedMotors {
+    served_at(Q0)
+}
+
+/// The served motors, their heavy shafts at `q`.
+fn served_at(q: [f64; 7]) -> ServedMotors {
     let mut s = ServedMotors::with_inertia(&OPENARM_V10[..7], 1e4);
-    for ((_, rotor), q) in s.motors_mut().iter_mut().zip(Q0) {
+    for ((_, rotor), q) in s.motors_mut().iter_mut().zip(q) {
         rotor.sense.q_rad = q;
     }
     s
@@ -221,4 +226,23 @@ fn the_master_conformance_suite_on_the_damiao_profile() {
     ] {
         assert_eq!(verdict(q), vec![rule], "{q:?}");
     }
+}
+
+/// At the shoulder's singularity (q2 = 0: J1 and J3 on one axis) the master refuses before any
+/// enable: the gain check at the pose of the disable replies, where the law would run its damped
+/// least squares (`runtime::check_before_enable`).
+#[test]
+fn a_singular_pose_is_refused_before_any_enable() {
+    let mut m = master();
+    let mut served = served_at([0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0]);
+    let sent = run(&mut m, &mut served, 7 * u64::from(CONFIG_STEPS) + 20, |_| false);
+    assert_eq!(m.phase(), DamiaoPhase::Failed);
+    assert_eq!(m.stop_reason(), Some(DamiaoStop::GainCheck));
+    let enables = sent.iter().flatten().filter(|f| f.payload() == SpecialCommand::Enable.emit()).count();
+    assert_eq!(enables, 0);
+    // The same master at a regular pose brings every motor up.
+    let mut m = master();
+    let mut served = served_arm();
+    run(&mut m, &mut served, 7 * u64::from(CONFIG_STEPS) + 20, |_| false);
+    assert_eq!(m.phase(), DamiaoPhase::Operational, "{:?}", m.stop_reason());
 }

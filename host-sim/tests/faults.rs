@@ -88,3 +88,62 @@ fn cia402_campaign_meets_what_canopen_allows_and_docs_are_current() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The campaign on the Damiao profile (`armbus faults --profile damiao`): `docs/faults-damiao.md`
+/// is what the command produces; every fault the replies show is detected within 1 cycle and ends
+/// with no motor enabled; while the stop damps, the joints stay well below their speed limits
+/// (unless the bus itself is starved, or a motor without its sensor is limp); a repeated reply is
+/// not seen (no counter); delays and duplicates are ridden through; the singular pose is refused
+/// before any motor is enabled.
+#[test]
+fn damiao_campaign_meets_what_the_mit_protocol_allows_and_docs_are_current() {
+    use armbus_sim::runs::campaign_damiao;
+    let (cases, outs) = campaign_damiao::run_all();
+    assert_eq!(cases.len(), 12);
+    for (c, o) in cases.iter().zip(&outs) {
+        let o = o.as_ref().unwrap_or_else(|e| panic!("{}: {e}", c.name));
+        eprintln!(
+            "{}: detected after {:?} by {}; {} {:?}; {:?}",
+            o.fault, o.detected_after_cycles, o.detected_by, o.master_phase, o.stop_reason, o.max_speed_after_stop
+        );
+        assert_eq!(o.non_finite_torques, 0);
+        if c.name.starts_with("duplication") || c.name.starts_with("delay") || c.name.starts_with("stale") {
+            assert_eq!(o.master_phase, "Operational", "{}", o.fault);
+            continue;
+        }
+        assert!(!o.drive_states.contains("Enabled"), "{}: {}", o.fault, o.drive_states);
+        if c.name.starts_with("singular") {
+            // Refused before any enable (the gain check at the pose of the disable replies).
+            assert_eq!((o.master_phase.as_str(), o.stop_reason.as_deref()), ("Failed", Some("GainCheck")));
+            continue;
+        }
+        assert_eq!(o.master_phase, "Stopped", "{}: {}", o.fault, o.master_phase);
+        let d = o.detected_after_cycles.expect("detected");
+        assert!(d <= 1, "{}: detected after {d} cycles", o.fault);
+        assert!(o.max_torque_on_bus_nm < 10.0, "{}: {}", o.fault, o.max_torque_on_bus_nm);
+        let damped = o.max_speed_after_stop.expect("measured while the stop damps");
+        let allowed = if c.name.starts_with("babbling") {
+            f64::INFINITY
+        } else if c.name.contains("NaN") {
+            1.05
+        } else {
+            0.35
+        };
+        assert!(damped < allowed, "{}: {damped} of a velocity limit while the stop damps", o.fault);
+        assert!(o.recovery.contains("falls"), "{}: {}", o.fault, o.recovery);
+    }
+    let stale = outs.iter().zip(&cases).find(|(_, c)| c.name.starts_with("stale")).map(|(o, _)| o);
+    assert_eq!(stale.and_then(|o| o.as_ref().ok()).map(|o| o.detected_after_cycles), Some(None));
+    let dir = std::env::temp_dir().join(format!("armbus-faults-damiao-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("faults-damiao.md");
+    campaign_damiao::write_doc(&path, &table(&outs, &cases)).unwrap();
+    let want = std::fs::read_to_string(&path).unwrap();
+    let have =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/faults-damiao.md")).unwrap_or_default();
+    assert!(
+        have == want,
+        "docs/faults-damiao.md is stale: cargo run -p armbus-sim -- faults --profile damiao --out docs/faults-damiao.md"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

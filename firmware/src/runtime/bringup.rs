@@ -2,7 +2,6 @@
 //! (`docs/protocol.md` §6.4), then the gain check and the enable (`Configure` and `Enable` of
 //! [`Master`]).
 
-use crate::stability::{check_gains_delayed, Verdict};
 use armbus_protocol::node::{NodeCommand, NodeState};
 use armbus_protocol::params::{ParamId, ParamStatus, ParamValue};
 use armbus_protocol::wire::param::{ParamOp, ParamRequestRepr};
@@ -215,32 +214,25 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
         }
         if !self.enable_sent && all_pre {
             let m = self.measured();
-            // With drive-local damping the modal check cannot see the drives' own loops (the fast
-            // modes are theirs): the host's exact discrete-time check (`armbus gains
-            // --local-damping on`) is the verdict on their stability, run before the master is
-            // configured. What the master still checks is that the loop's modes exist at the
-            // measured pose (M positive definite, the task regular: Λ defined), which that check
-            // presumes; at a singular pose it refuses to enable either way.
-            if self.config.gain_check {
-                let c = &self.controller;
-                let period: S = self.config.period().seconds();
-                let ok = matches!(
-                    check_gains_delayed(&c.model, &c.law, &c.gains, period, self.config.command_delay_periods > 0, [&m.q_rad]),
-                    Ok(r) if r.verdict == Verdict::Stable || self.layout.local_damping()
-                );
-                if !ok {
+            // With drive-local damping the master checks only that the loop's modes exist
+            // (`check_before_enable`); the host's exact check is the verdict on the drives' loops.
+            let how = EnableCheck {
+                period_us: self.config.period_us,
+                delayed: self.config.command_delay_periods > 0,
+                local_damping: self.layout.local_damping(),
+                gain_check: self.config.gain_check,
+                hold_measured_pose: false,
+            };
+            match check_before_enable(&self.controller, &mut self.data, &mut self.terms, &m, &self.reference, &how) {
+                Ok(()) => {}
+                Err(Refusal::GainCheck) => {
                     self.safe_stop(StopReason::GainCheck);
                     return;
                 }
-            }
-            // The law once at the measured state before the drives are enabled: an error here (M
-            // not positive definite, a non-finite result) would stop the first operational cycle,
-            // so it refuses the enable instead. On a host it also brings the law's code and data
-            // into memory before the first cycle that has a deadline (an emulated or loaded
-            // machine otherwise stalls that cycle on the page faults).
-            if let Err(e) = self.controller.step_in(&mut self.data, &mut self.terms, &m, &self.reference) {
-                self.safe_stop(StopReason::Law(e));
-                return;
+                Err(Refusal::Law(e)) => {
+                    self.safe_stop(StopReason::Law(e));
+                    return;
+                }
             }
             self.queue(&Message::NodeCommand(Target::All, NodeCommand::Enable));
             self.enable_sent = true;

@@ -52,7 +52,6 @@ use nalgebra::{RealField, SVector};
 use crate::bus::CanBus;
 use crate::kinematics::Data as KinData;
 use crate::law::{Controller, LawError, Measured, Reference, Terms};
-use crate::stability::{check_gains_delayed, Verdict};
 
 /// One drive of the CiA 402 bus.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -982,25 +981,18 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
 
     /// The gain check and one step of the law at the measured pose, before any drive is enabled.
     fn check_at_measured(&mut self) -> Result<(), Cia402Stop> {
-        if !self.config.gain_check {
-            return Ok(());
-        }
-        let m = self.measured();
-        let c = &self.controller;
-        let period = <S as Real>::from_i64(i64::from(self.config.period_us)) / <S as Real>::from_i64(1_000_000);
-        let stable = matches!(
-            check_gains_delayed(&c.model, &c.law, &c.gains, period, true, [&m.q_rad]),
-            Ok(r) if r.verdict == Verdict::Stable || self.config.damping_path
-        );
-        if !stable {
-            return Err(Cia402Stop::GainCheck);
-        }
-        let reference = if self.config.hold_enabled_pose {
-            Reference::hold(&self.controller.model, &mut self.data, &m.q_rad)
-        } else {
-            self.reference
+        let how = super::EnableCheck {
+            period_us: self.config.period_us,
+            delayed: true,
+            local_damping: self.config.damping_path,
+            gain_check: self.config.gain_check,
+            hold_measured_pose: self.config.hold_enabled_pose,
         };
-        self.controller.step_in(&mut self.data, &mut self.terms, &m, &reference).map(|_| ()).map_err(Cia402Stop::Law)
+        let (c, m) = (&self.controller, self.measured());
+        super::check_before_enable(c, &mut self.data, &mut self.terms, &m, &self.reference, &how).map_err(|r| match r {
+            super::Refusal::GainCheck => Cia402Stop::GainCheck,
+            super::Refusal::Law(e) => Cia402Stop::Law(e),
+        })
     }
 
     /// EMCY and heartbeats: the reason to stop, if any.

@@ -58,6 +58,11 @@ pub struct DamiaoConfig {
     /// and joint posture), instead of the configured reference: what a real arm, which is where it
     /// is and not at a scenario's start pose, needs.
     pub hold_enabled_pose: bool,
+    /// Before the first enable, check the gains at the pose the motors' disable replies give
+    /// (the modes of the loop must exist there: the motors' `kd` is drive-local damping, which the
+    /// host's exact check judges) and run the law once there; refuse to enable otherwise
+    /// ([`DamiaoStop::GainCheck`], [`DamiaoStop::Law`]).
+    pub gain_check: bool,
 }
 
 impl Default for DamiaoConfig {
@@ -73,6 +78,7 @@ impl Default for DamiaoConfig {
             stop_kd_permille: 400,
             fd_brs: false,
             hold_enabled_pose: false,
+            gain_check: true,
         }
     }
 }
@@ -153,6 +159,8 @@ pub enum DamiaoStop {
     },
     /// The law produced no torque.
     Law(LawError),
+    /// The gain check failed at the measured pose before enabling (nothing was enabled).
+    GainCheck,
     /// [`DamiaoMaster::request_stop`].
     Requested,
 }
@@ -223,6 +231,10 @@ pub struct DamiaoMaster<S: RealField + Copy + Real, const N: usize> {
     /// The next cycle's commands.
     commands: [MitCommandRepr; N],
     gripper: Option<Held<S>>,
+    /// Motors whose last reply was at an end of the frame's position or velocity range (bit k:
+    /// motor k): no reading. After a stop they are disabled at once, not damped: their own loop
+    /// would damp the bad reading.
+    unreadable: u16,
     diag: DamiaoDiagnostics,
 }
 
@@ -254,6 +266,7 @@ impl<S: RealField + Copy + Real, const N: usize> DamiaoMaster<S, N> {
             held: [0; N],
             commands: [MitCommandRepr::default(); N],
             gripper: None,
+            unreadable: 0,
             diag: DamiaoDiagnostics::default(),
         }
     }
@@ -357,8 +370,13 @@ impl<S: RealField + Copy + Real, const N: usize> DamiaoMaster<S, N> {
                 self.queue(send, &SpecialCommand::Enable.emit());
             }
             DamiaoPhase::Operational | DamiaoPhase::SafeStop { .. } => {
+                let stopping = matches!(self.phase, DamiaoPhase::SafeStop { .. });
                 for k in 0..self.count() {
                     let send = self.ids(k).send;
+                    if stopping && self.unreadable & (1 << k) != 0 {
+                        self.queue(send, &SpecialCommand::Disable.emit());
+                        continue;
+                    }
                     let c = self.commands.get(k).copied().or(self.gripper.map(|g| g.command)).unwrap_or_default();
                     if let Ok(bytes) = c.emit(send) {
                         self.queue(send, &bytes);
@@ -486,13 +504,38 @@ impl<S: RealField + Copy + Real, const N: usize> DamiaoMaster<S, N> {
                 return;
             }
         }
+        if let (0, Some(r)) = (step, self.special_answer) {
+            // The disable reply: where the joint is before anything is enabled.
+            self.take(k, &r);
+        }
         self.phase = if step + 1 < CONFIG_STEPS {
             DamiaoPhase::Configure { motor, step: step + 1 }
         } else if k + 1 < self.count() {
             DamiaoPhase::Configure { motor: motor + 1, step: 0 }
         } else {
+            if let Err(why) = self.check_at_measured() {
+                self.fail(why);
+                return;
+            }
             DamiaoPhase::Enable { motor: 0 }
         };
+    }
+
+    /// The checks before the first enable at the pose of the disable replies
+    /// ([`DamiaoConfig::gain_check`]).
+    fn check_at_measured(&mut self) -> Result<(), DamiaoStop> {
+        let how = super::EnableCheck {
+            period_us: self.config.period_us,
+            delayed: true,
+            local_damping: true,
+            gain_check: self.config.gain_check,
+            hold_measured_pose: self.config.hold_enabled_pose,
+        };
+        let (c, m) = (&self.controller, self.measured());
+        super::check_before_enable(c, &mut self.data, &mut self.terms, &m, &self.reference, &how).map_err(|r| match r {
+            super::Refusal::GainCheck => DamiaoStop::GainCheck,
+            super::Refusal::Law(e) => DamiaoStop::Law(e),
+        })
     }
 
     fn end_enable(&mut self, motor: u8) {
@@ -576,6 +619,11 @@ impl<S: RealField + Copy + Real, const N: usize> DamiaoMaster<S, N> {
                     if r.t_mos_c >= self.config.temperature_limit_c || r.t_rotor_c >= self.config.temperature_limit_c {
                         self.safe_stop(DamiaoStop::Temperature { motor });
                         return;
+                    }
+                    // A position or velocity at an end of the frame's range (±PMAX, ±VMAX, far
+                    // outside every joint's limits) is no reading: the limit check below stops.
+                    if matches!(r.position, 0 | 0xFFFF) || matches!(r.velocity, 0 | 0xFFF) {
+                        self.unreadable |= 1 << k;
                     }
                     self.take(k, &r);
                 }

@@ -22,8 +22,9 @@ pub struct Args {
     /// docs/faults-socketcan.md.
     #[arg(long)]
     pub socketcan: Option<String>,
-    /// The drives' protocol: `armbus` (the native campaign, `docs/faults.md`) or `cia402` (the
-    /// same fault classes on `cia402-classic`, `docs/faults-cia402.md`).
+    /// The drives' protocol: `armbus` (the native campaign, `docs/faults.md`), `cia402` (the
+    /// same fault classes on `cia402-classic`, `docs/faults-cia402.md`) or `damiao` (on
+    /// `openarm-fd`, `docs/faults-damiao.md`).
     #[arg(long, value_enum, default_value = "armbus")]
     pub profile: super::ProfileArg,
 }
@@ -52,12 +53,7 @@ impl Args {
                 let (cases, outs) = match self.profile {
                     super::ProfileArg::Armbus => campaign::run_all(),
                     super::ProfileArg::Cia402 => crate::runs::campaign_cia402::run_all(),
-                    super::ProfileArg::Damiao => {
-                        return Err(Error::invalid(
-                            "--profile",
-                            "the fault campaign runs on the armbus and cia402 profiles (not on Damiao motors yet)",
-                        ))
-                    }
+                    super::ProfileArg::Damiao => crate::runs::campaign_damiao::run_all(),
                 };
                 let table = campaign::table(&outs, &cases);
                 if self.json {
@@ -82,6 +78,9 @@ impl Args {
                 Some(_) => std::fs::write(p, &table).map_err(|e| Error::io(p, e))?,
                 None if self.profile == super::ProfileArg::Cia402 => {
                     crate::runs::campaign_cia402::write_doc(p, &table)?
+                }
+                None if self.profile == super::ProfileArg::Damiao => {
+                    crate::runs::campaign_damiao::write_doc(p, &table)?
                 }
                 None => campaign::write_doc(p, &table)?,
             }

@@ -185,7 +185,9 @@ pub fn damiao_rig_for<const N: usize>(
 ) -> Result<DamiaoRig<N>, Error> {
     let master = damiao_master_for::<N>(scenario, chain, law_name, gain_scale, false)?;
     let sim = motor_node_for::<N>(scenario, chain)?;
-    let bus = bus_for(scenario, sim.motors.len());
+    let mut bus = bus_for(scenario, sim.motors.len());
+    // A stale fault repeats motor j's state reply, 0x11 + j (`docs/damiao.md`).
+    bus.faults.state_id_base = 0x10;
     Ok(DamiaoRig { master, sim, bus, port: MasterPort::default() })
 }
 

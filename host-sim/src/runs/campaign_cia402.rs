@@ -12,12 +12,16 @@
 
 use armbus_firmware::runtime::cia402::{Cia402Diagnostics, Cia402Phase};
 use armbus_protocol::canopen::{CobId, Function};
+use armbus_protocol::RawFrame;
 
-use super::campaign::{bus_cases, spec, speed_fraction, Case, Outcome, ONSET_S, RUN_S};
+use super::campaign::{bus_cases, spec, Case, Outcome, ONSET_S, RUN_S};
+use super::played::{self, PlayedRig, Stage};
+use crate::bus::inproc::InProcessBus;
 use crate::formats::faults::FaultSpec;
 use crate::formats::scenario::Scenario;
 use crate::rig::assemble::builtin_chain;
 use crate::rig::cia402::{cia402_rig_for, Cia402Rig};
+use crate::sim::plant::{Plant, PlantError};
 use crate::Error;
 
 /// The scenario the campaign runs.
@@ -77,16 +81,65 @@ pub fn cases() -> Vec<Cia402Case> {
     all
 }
 
-fn anomalies(d: &Cia402Diagnostics) -> [(u64, &'static str); 3] {
-    [
-        (u64::from(d.missing_tpdos), "missing TPDO"),
-        (u64::from(d.emcy_frames), "EMCY"),
-        (u64::from(d.unexpected_frames), "unexpected frame"),
-    ]
+/// A CiA 402 rig over the CANopen bus, as the campaign's runner reads it.
+struct Played {
+    rig: Cia402Rig<7>,
+    /// Each drive's rated torque (0x6076), N·m, by node − 1.
+    rated_nm: Vec<f64>,
 }
 
-fn operational(rig: &Cia402Rig<7>) -> bool {
-    rig.master.phase() == Cia402Phase::Operational
+impl PlayedRig for Played {
+    fn step(&mut self) -> Result<(), PlantError> {
+        self.rig.step()
+    }
+    fn braked(&self) -> bool {
+        self.rig.sim.braked()
+    }
+    fn stage(&self) -> Stage {
+        match self.rig.master.phase() {
+            Cia402Phase::WaitBoot { .. } | Cia402Phase::Configure { .. } | Cia402Phase::Enable { .. } => Stage::BringUp,
+            Cia402Phase::Operational => Stage::Operational,
+            Cia402Phase::SafeStop { .. } => Stage::Stopping,
+            _ => Stage::Off,
+        }
+    }
+    fn t_us(&self) -> u64 {
+        self.rig.sim.t_us
+    }
+    fn t0_us(&self) -> Option<u64> {
+        self.rig.sim.t0_us
+    }
+    fn drive_fault(&mut self, j: usize) {
+        if let Some(d) = self.rig.sim.drives.get_mut(j) {
+            d.fault(DRIVE_FAULT_CODE);
+        }
+    }
+    fn anomalies(&self) -> [(u64, &'static str); 3] {
+        let d: Cia402Diagnostics = self.rig.master.diagnostics();
+        [
+            (u64::from(d.missing_tpdos), "missing TPDO"),
+            (u64::from(d.emcy_frames), "EMCY"),
+            (u64::from(d.unexpected_frames), "unexpected frame"),
+        ]
+    }
+    fn stop_reason(&self) -> String {
+        format!("{:?}", self.rig.master.stop_reason())
+    }
+    fn plant(&self) -> &Plant<7> {
+        &self.rig.sim.plant
+    }
+    fn bus(&mut self) -> &mut InProcessBus {
+        &mut self.rig.bus
+    }
+    fn torque_nm(&self, f: &RawFrame) -> Option<f64> {
+        // RPDO1's target torque, per mille of the drive's rated torque.
+        let c = CobId::classify(f.raw_id() as u16)?;
+        if c.function != Function::Rpdo(1) || f.is_extended() {
+            return None;
+        }
+        let (b, r) = (f.payload().get(2..4)?, self.rated_nm.get(usize::from(c.node).wrapping_sub(1))?);
+        Some(f64::from(i16::from_le_bytes([b[0], b[1]])) * r * 1e-3)
+    }
 }
 
 /// Runs one case.
@@ -104,135 +157,25 @@ pub fn run(case: &Cia402Case) -> Result<Outcome, Error> {
     let mut rig = cia402_rig_for::<7>(&s, &chain, "gauss", 1.0)?;
     rig.sim.recorder = None;
     rig.bus.log = Some(Vec::new());
-    let period_us = s.period().clock_us();
-    let rated: Vec<f64> = rig.master.drives().iter().map(|d| f64::from(d.rated_torque_mnm) * 1e-3).collect();
-    let mut steps = 0;
-    while rig.sim.braked() {
-        if steps > 10_000
-            || !matches!(
-                rig.master.phase(),
-                Cia402Phase::WaitBoot { .. } | Cia402Phase::Configure { .. } | Cia402Phase::Enable { .. }
-            )
-        {
-            let why = format!("refused before enabling: {:?}", rig.master.stop_reason());
-            return Ok(outcome(case, &rig, Some(0), why, 0.0, 0, Some(speed_fraction(&rig.sim.plant))));
+    let rated_nm = rig.master.drives().iter().map(|d| f64::from(d.rated_torque_mnm) * 1e-3).collect();
+    let mut p = Played { rig, rated_nm };
+    // The simulated joints' brakes hold a joint once its drive is off: that is still the stop.
+    let m = played::run(&mut p, &case.case, case.drive_fault, s.period().clock_us(), true)?;
+    let rig = &p.rig;
+    let drive_states = played::count_states(rig.sim.drives.iter().map(|d| format!("{:?}", d.state())));
+    let recovery = match rig.master.phase() {
+        Cia402Phase::Operational => {
+            format!("rode through ({} missing TPDOs held)", rig.master.diagnostics().missing_tpdos)
         }
-        rig.step()?;
-        steps += 1;
-    }
-    let t0 = rig.sim.t0_us.unwrap_or(0);
-    let onset_us = t0 + (ONSET_S * 1e6) as u64;
-    let cycles = (RUN_S * 1e6 / period_us as f64) as u64;
-    let node_fault = case.drive_fault.is_some()
-        || case.case.start.is_some()
-        || case
-            .case
-            .faults
-            .iter()
-            .any(|f| matches!(f.kind.as_str(), "silent" | "sensor-nan" | "sensor-extreme" | "babble" | "stale"));
-    let (mut first_effect, mut detected): (Option<u64>, Option<(u64, String)>) = (None, None);
-    let mut max_tau = 0.0f64;
-    let mut before = anomalies(&rig.master.diagnostics()).map(|a| a.0);
-    let mut after_stop: Option<f64> = None;
-    let mut faulted = false;
-    for k in 0..cycles {
-        let t = rig.sim.t_us;
-        if let (Some(j), false) = (case.drive_fault, faulted) {
-            if t >= onset_us {
-                if let Some(d) = rig.sim.drives.get_mut(j) {
-                    d.fault(DRIVE_FAULT_CODE);
-                }
-                faulted = true;
-            }
-        }
-        if let Err(e) = rig.step() {
-            detected.get_or_insert((k, format!("the arm's dynamics failed: {e}")));
-            break;
-        }
-        let injected = {
-            let i = &rig.bus.faults.stats;
-            i.dropped + i.corrupted + i.delayed + i.duplicated + i.stale + i.babbled
-        };
-        if (if node_fault { t >= onset_us } else { injected > 0 }) && first_effect.is_none() {
-            first_effect = Some(k);
-        }
-        let now = anomalies(&rig.master.diagnostics());
-        if let (Some(_), None) = (first_effect, &detected) {
-            let counted = now.iter().zip(before.iter()).find(|((n, _), b)| n > *b).map(|((_, what), _)| *what);
-            if let Some(what) = counted {
-                detected = Some((k, what.to_string()));
-            } else if !operational(&rig) {
-                detected = Some((k, format!("{:?}", rig.master.stop_reason())));
-            }
-        }
-        before = now.map(|a| a.0);
-        if !operational(&rig) {
-            let f = speed_fraction(&rig.sim.plant);
-            after_stop = Some(after_stop.map_or(f, |m: f64| m.max(f)));
-        }
-        for (tf, f) in rig.bus.log.as_mut().map(std::mem::take).unwrap_or_default() {
-            let Some(c) = CobId::classify(f.raw_id() as u16) else { continue };
-            if tf < onset_us || c.function != Function::Rpdo(1) || f.is_extended() {
-                continue;
-            }
-            if let (Some(b), Some(r)) = (f.payload().get(2..4), rated.get(usize::from(c.node).wrapping_sub(1))) {
-                let permille = i16::from_le_bytes([b[0], b[1]]);
-                max_tau = max_tau.max((f64::from(permille) * r * 1e-3).abs());
-            }
-        }
-    }
-    let latency = match (first_effect, &detected) {
-        (Some(f), Some((d, _))) => Some(d.saturating_sub(f) + 1),
-        _ => None,
+        Cia402Phase::Failed => "refused before enabling (nothing enabled)".into(),
+        _ => "quick stop, then disable voltage (§11)".into(),
     };
-    let by = detected.map(|d| d.1).unwrap_or_else(|| "—".into());
-    Ok(outcome(case, &rig, latency, by, max_tau, cycles, after_stop))
-}
-
-fn outcome(
-    case: &Cia402Case,
-    rig: &Cia402Rig<7>,
-    latency: Option<u64>,
-    by: String,
-    max_tau: f64,
-    cycles: u64,
-    max_speed_after_stop: Option<f64>,
-) -> Outcome {
-    let mut states: Vec<(String, usize)> = Vec::new();
-    for d in &rig.sim.drives {
-        let s = format!("{:?}", d.state());
-        match states.iter_mut().find(|(n, _)| *n == s) {
-            Some((_, c)) => *c += 1,
-            None => states.push((s, 1)),
-        }
-    }
-    let drive_states = states.iter().map(|(s, c)| format!("{c} × {s}")).collect::<Vec<_>>().join(", ");
-    let d = rig.master.diagnostics();
-    let recovery = if operational(rig) {
-        format!("rode through ({} missing TPDOs held)", d.missing_tpdos)
-    } else if rig.master.phase() == Cia402Phase::Failed {
-        "refused before enabling (nothing enabled)".into()
-    } else {
-        "quick stop, then disable voltage (§11)".into()
+    let phase = match rig.master.phase() {
+        Cia402Phase::SafeStop { .. } => "SafeStop".into(),
+        p => format!("{p:?}"),
     };
-    Outcome {
-        fault: case.case.name.into(),
-        detected_after_cycles: latency,
-        detected_by: by,
-        master_phase: match rig.master.phase() {
-            Cia402Phase::SafeStop { .. } => "SafeStop".into(),
-            p => format!("{p:?}"),
-        },
-        stop_reason: rig.master.stop_reason().map(|r| format!("{r:?}")),
-        drive_states,
-        max_torque_on_bus_nm: max_tau,
-        // Target torques go over the bus as per-mille integers: a non-finite value cannot.
-        non_finite_torques: 0,
-        recovery,
-        injected: rig.bus.faults.stats,
-        cycles,
-        max_speed_after_stop,
-    }
+    let reason = rig.master.stop_reason().map(|r| format!("{r:?}"));
+    Ok(played::outcome(&case.case, m, phase, reason, drive_states, recovery, &rig.bus))
 }
 
 /// Runs every case.

@@ -48,7 +48,7 @@ pub struct FaultInjector {
     pub t0_us: Option<u64>,
     /// The identifier of drive j's state frame is this + j + 1, the one a stale fault repeats:
     /// 0x100 on the native profile (its state reply), 0x280 on CiA 402 (TPDO2: position and
-    /// velocity).
+    /// velocity), 0x10 on Damiao motors (the state reply of the OpenArm table's ids).
     pub state_id_base: u32,
 }
 
