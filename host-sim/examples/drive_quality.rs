@@ -77,7 +77,7 @@ fn main() {
                 g.joint_damping *= scale;
                 let ctl = Controller::new(Model::<f64, 7>::r2(), Law::Gauss, g);
                 let stable = path.iter().all(|q| {
-                    check_at(&ctl, q, 1e-3, true, &drive, Some(&layout)).is_ok_and(|r| r.spectral_radius < 1.0)
+                    check_at(&ctl, q, 1e-3, 1.0, &drive, Some(&layout)).is_ok_and(|r| r.spectral_radius < 1.0)
                 });
                 if stable {
                     largest = scale;

@@ -131,9 +131,15 @@ fn gains_verdicts_and_exit_codes() {
     assert_eq!(j["delay_periods"], 1);
     let t = j["laws"][0]["max_period_s"].as_f64().unwrap();
     assert!((t - 70.5e-6).abs() < 1e-6, "{t}");
-    let (code, _, err) = armbus(&["gains", "--scenario", "paper-sim2", "--delay-periods", "2"]);
+    // The exact model takes up to 3 whole periods (and an extra delay in µs); beyond, a refusal.
+    let (code, out, _) = armbus(&["gains", "--scenario", "paper-sim2", "--delay-periods", "2", "--json"]);
+    assert_eq!(code, 1, "{out}");
+    let (code, _, err) = armbus(&["gains", "--scenario", "paper-sim2", "--delay-periods", "4"]);
     assert_eq!(code, 2);
-    assert!(err.contains("0 or 1"), "{err}");
+    assert!(err.contains("0..=3"), "{err}");
+    let (code, _, err) = armbus(&["gains", "--scenario", "paper-sim2", "--extra-delay-us=-5"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("--extra-delay-us"), "{err}");
     let (code, _, err) = armbus(&["gains", "--scenario", "no-such"]);
     assert_eq!(code, 2);
     assert!(err.contains("built-in scenarios are paper-sim1, paper-sim2"), "{err}");

@@ -16,9 +16,16 @@ pub struct Args {
     /// Check at this control period instead of the scenario's, µs.
     #[arg(long)]
     pub period_us: Option<u32>,
-    /// Command delay in periods (0: lockstep simulator, 1: bus runtime), instead of the scenario's.
+    /// Command delay in periods (0: lockstep simulator, 1: bus runtime; up to 3 in the exact
+    /// model, the modal check counts one), instead of the scenario's.
     #[arg(long)]
     pub delay_periods: Option<u8>,
+    /// Delay beyond the whole periods from a sample to its command taking effect, µs (what a
+    /// real-time loop adds: the drive's sample at the SYNC's arrival, the command's release, the
+    /// threads' scheduling; `--stats` of `armbus control --realtime` measures it), in the exact
+    /// discrete-time model.
+    #[arg(long)]
+    pub extra_delay_us: Option<f64>,
     /// Drive-local damping on or off, instead of the scenario's `[drive] local_damping`.
     #[arg(long, value_parser = ["on", "off"])]
     pub local_damping: Option<String>,
@@ -53,6 +60,7 @@ impl Args {
             local_damping: self.local_damping.as_deref().map(|v| v == "on"),
             local_loop_hz: self.local_loop_hz,
             damping_fraction: self.damping_fraction,
+            extra_delay_us: self.extra_delay_us,
         };
         let s = Scenario::load(&self.scenario)?;
         let chain = scenario_arm(&s)?;

@@ -2,9 +2,12 @@
 //! drives' loops"): the arm linearised at rest at a configuration, the drives' local damping loops
 //! tick by tick (torque held between ticks, as the simulated drive and a real one hold it; the
 //! velocity estimate from the exact speed or the encoder's difference, through the first-order
-//! filter; the torque lag), the master's command zero-order held over the bus period, and the
-//! optional one-period delay. Its spectral radius is the largest eigenvalue magnitude of the map of
-//! one bus period.
+//! filter; the torque lag), the master's command zero-order held over the bus period, and its
+//! delay from the sample to the command taking effect: whole periods (one on a real bus, none in
+//! the lockstep simulator) and a fraction of a period (what a real-time loop adds: the drive
+//! samples when the SYNC reaches it, the command leaves at the next release, the threads are
+//! scheduled), the period split at the tick where the new command takes over. Its spectral radius
+//! is the largest eigenvalue magnitude of the map of one bus period.
 //!
 //! The law's own linearisation (`∂τ/∂q`, `∂τ/∂q̇` at rest) comes from central differences of the
 //! f64 law on the host; the MCU never differentiates. The drive damping `d` is the one the master
@@ -19,6 +22,13 @@ use nalgebra::{DMatrix, SMatrix, SVector};
 
 /// Eigenvalues this close to 1 in magnitude are the neutral drift of a direction without stiffness.
 pub const NEUTRAL_TOLERANCE: f64 = 1e-6;
+
+/// The longest command delay the model takes, periods.
+pub const MAX_DELAY_PERIODS: f64 = 4.0;
+
+/// Ticks a period of a loop without drive-local damping is split into when the delay has a
+/// fraction of a period (the plant's step is exact for a held torque up to its second order).
+pub const FRACTION_TICKS: usize = 64;
 
 /// What the drives do with their local loops, for the model.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -72,7 +82,8 @@ pub struct DiscreteCheck {
 }
 
 /// The linearised closed loop of `controller` at rest at `q` for bus period `period_s` (command
-/// delay `delayed`), drives `drive` with codes of `layout` (`None`: unquantised damping).
+/// delay `delay_periods` periods, ≥ 0, fractions included), drives `drive` with codes of `layout`
+/// (`None`: unquantised damping).
 ///
 /// # Errors
 /// A law or dynamics evaluation that fails at `q` (a text saying which).
@@ -80,11 +91,11 @@ pub fn check_at<const N: usize>(
     controller: &Controller<f64, N>,
     q: &SVector<f64, N>,
     period_s: f64,
-    delayed: bool,
+    delay_periods: f64,
     drive: &DriveLoop,
     layout: Option<&Layout>,
 ) -> Result<DiscreteCheck, String> {
-    check_at_fixed(controller, q, period_s, delayed, drive, layout, q)
+    check_at_fixed(controller, q, period_s, delay_periods, drive, layout, q)
 }
 
 /// [`check_at`] with the drives' damping, when [`DriveLoop::fixed_at_start`], from the law's
@@ -96,7 +107,7 @@ pub fn check_at_fixed<const N: usize>(
     controller: &Controller<f64, N>,
     q: &SVector<f64, N>,
     period_s: f64,
-    delayed: bool,
+    delay_periods: f64,
     drive: &DriveLoop,
     layout: Option<&Layout>,
     start: &SVector<f64, N>,
@@ -152,7 +163,7 @@ pub fn check_at_fixed<const N: usize>(
             };
         }
     }
-    let spectral_radius = period_map(&kq, &dv, &gq, &m_inv, &d, period_s, delayed, drive)?;
+    let spectral_radius = period_map(&kq, &dv, &gq, &m_inv, &d, period_s, delay_periods, drive)?;
     Ok(DiscreteCheck {
         spectral_radius,
         damping: d.iter().copied().collect(),
@@ -169,19 +180,35 @@ fn period_map<const N: usize>(
     m_inv: &SMatrix<f64, N, N>,
     d: &SVector<f64, N>,
     period_s: f64,
-    delayed: bool,
+    delay_periods: f64,
     drive: &DriveLoop,
 ) -> Result<f64, String> {
     if !(period_s.is_finite() && period_s > 0.0) {
         return Err("the period must be positive".into());
     }
+    if !(delay_periods.is_finite() && (0.0..=MAX_DELAY_PERIODS).contains(&delay_periods)) {
+        return Err(format!("the command delay must be 0..={MAX_DELAY_PERIODS} periods"));
+    }
     let local = drive.local_damping;
-    let ticks = if local { ((period_s * drive.local_loop_hz).round() as usize).max(1) } else { 1 };
+    // Whole periods of delay, and the fraction of one: the ticks of a period before the new
+    // command takes over (a bus loop alone is split into FRACTION_TICKS ticks for it).
+    let whole = delay_periods.floor();
+    let fraction = delay_periods - whole;
+    let ticks = if local {
+        ((period_s * drive.local_loop_hz).round() as usize).max(1)
+    } else if fraction > 0.0 {
+        FRACTION_TICKS
+    } else {
+        1
+    };
+    let split = (fraction * ticks as f64).round() as usize;
+    let (whole, split) = if split >= ticks { (whole as usize + 1, 0) } else { (whole as usize, split) };
     let dt = period_s / ticks as f64;
     let est = local && (drive.encoder_counts_per_rev > 0 || drive.velocity_filter_hz > 0.0);
     let enc = local && drive.encoder_counts_per_rev > 0;
     let lag = drive.torque_lag_s > 0.0;
-    // State blocks, N each: δq, v, then v̂, q_prev, the lagged torque, the delayed command.
+    // State blocks, N each: δq, v, then v̂, q_prev, the lagged torque (the delayed commands are
+    // the period map's, below).
     let mut next = 2;
     let mut block = |on: bool| {
         if on {
@@ -191,7 +218,7 @@ fn period_map<const N: usize>(
             None
         }
     };
-    let (b_vh, b_qp, b_lag, b_del) = (block(est), block(enc), block(lag), block(delayed));
+    let (b_vh, b_qp, b_lag) = (block(est), block(enc), block(lag));
     let dim = next * N;
     let idx = |b: usize, j: usize| b * N + j;
     // One tick with the bus command u held: X' = A X + B u.
@@ -258,12 +285,6 @@ fn period_map<const N: usize>(
             }
         }
     }
-    // The delayed command holds itself over the ticks.
-    if let Some(bd) = b_del {
-        for j in 0..N {
-            a[(idx(bd, j), idx(bd, j))] = 1.0;
-        }
-    }
     // The estimator at the tick's end, from the new state (rows over X_new).
     if let Some(bv) = b_vh {
         let alpha = if drive.velocity_filter_hz > 0.0 {
@@ -308,13 +329,16 @@ fn period_map<const N: usize>(
             }
         }
     }
-    // The period: m ticks with u held.
-    let mut ap = DMatrix::<f64>::identity(dim, dim);
-    let mut bp = DMatrix::<f64>::zeros(dim, N);
-    for _ in 0..ticks {
-        bp = &a * &bp + &b;
-        ap = &a * &ap;
-    }
+    // `ticks` of a period with u held: X' = A^ticks X + B_ticks u (B_j = Σ_{i<j} A^i B).
+    let held = |n: usize| {
+        let mut ap = DMatrix::<f64>::identity(dim, dim);
+        let mut bp = DMatrix::<f64>::zeros(dim, N);
+        for _ in 0..n {
+            bp = &a * &bp + &b;
+            ap = &a * &ap;
+        }
+        (ap, bp)
+    };
     // The master's command from the sample: τ_ff = −Kq δq + (law's ∂τ/∂q̇ + D) q̇_meas, q̇_meas the
     // drive's estimate when it has one.
     let mut l = DMatrix::<f64>::zeros(N, dim);
@@ -325,23 +349,38 @@ fn period_map<const N: usize>(
             l[(r, vcol)] += dv[(r, c)] + if r == c { d[r] } else { 0.0 };
         }
     }
-    let closed = match b_del {
-        None => &ap + &bp * &l,
-        Some(bd) => {
-            // u over this period is the delayed block; the block becomes L X at the period's end.
-            let mut sel = DMatrix::<f64>::zeros(N, dim);
+    // The full state: X, then the commands of the last `history` samples (h_1 the last one).
+    // Over a period the command of `whole + 1` samples ago acts for `split` ticks, then the one of
+    // `whole` samples ago (this sample's when `whole` is 0).
+    let history = whole + usize::from(split > 0);
+    let full = dim + history * N;
+    let h = |i: usize| dim + (i - 1) * N;
+    let select = |samples_ago: usize| -> DMatrix<f64> {
+        let mut sel = DMatrix::<f64>::zeros(N, full);
+        if samples_ago == 0 {
+            sel.view_mut((0, 0), (N, dim)).copy_from(&l);
+        } else {
             for j in 0..N {
-                sel[(j, idx(bd, j))] = 1.0;
+                sel[(j, h(samples_ago) + j)] = 1.0;
             }
-            let mut c = &ap + &bp * &sel;
-            for j in 0..N {
-                for k in 0..dim {
-                    c[(idx(bd, j), k)] = l[(j, k)];
-                }
-            }
-            c
         }
+        sel
     };
+    let mut px = DMatrix::<f64>::zeros(dim, full);
+    px.view_mut((0, 0), (dim, dim)).copy_from(&DMatrix::<f64>::identity(dim, dim));
+    let (a_first, b_first) = held(split);
+    let (a_rest, b_rest) = held(ticks - split);
+    let mut x_next = &a_rest * &a_first * &px + &b_rest * select(whole);
+    if split > 0 {
+        x_next += &a_rest * &b_first * select(whole + 1);
+    }
+    let mut closed = DMatrix::<f64>::zeros(full, full);
+    closed.view_mut((0, 0), (dim, full)).copy_from(&x_next);
+    for i in 1..=history {
+        // h_1' = L X, h_i' = h_{i−1}.
+        let row = if i == 1 { select(0) } else { select(i - 1) };
+        closed.view_mut((h(i), 0), (N, full)).copy_from(&row);
+    }
     let eig = closed.complex_eigenvalues();
     // A free direction (no stiffness: the null space of Sim 1) has the neutral eigenvalue 1 of a
     // position that integrates a damped speed: stable in speed, as the modal check counts it.

@@ -147,6 +147,9 @@ pub struct GainOverrides {
     pub local_loop_hz: Option<u32>,
     /// `--damping-fraction`.
     pub damping_fraction: Option<f64>,
+    /// `--extra-delay-us`: delay beyond the whole periods, µs (the exact model's; the modal check
+    /// takes whole periods only).
+    pub extra_delay_us: Option<f64>,
 }
 
 /// The drives' loops of a scenario for the exact model, with `o` over its `[drive]`.
@@ -194,19 +197,20 @@ pub fn drive_loop(scenario: &Scenario, o: &GainOverrides) -> crate::reports::dis
     }
 }
 
-/// The exact model's largest spectral radius over `configs`.
+/// The exact model's largest spectral radius over `configs`, the command delayed by `delay_s`.
 fn exact_radius<const N: usize>(
     controller: &Controller<f64, N>,
     configs: &[SVector<f64, N>],
     period_s: f64,
-    delayed: bool,
+    delay_s: f64,
     drive: &crate::reports::discrete::DriveLoop,
     layout: Option<&armbus_protocol::Layout>,
 ) -> Result<f64, Error> {
     let mut worst = 0.0f64;
     let Some(start) = configs.first() else { return Ok(worst) };
     for q in configs {
-        let r = crate::reports::discrete::check_at_fixed(controller, q, period_s, delayed, drive, layout, start)
+        let delay = delay_s / period_s;
+        let r = crate::reports::discrete::check_at_fixed(controller, q, period_s, delay, drive, layout, start)
             .map_err(|e| ScenarioError { field: "start".into(), reason: format!("gain check impossible: {e}") })?;
         worst = worst.max(r.spectral_radius);
     }
@@ -262,13 +266,24 @@ pub fn gains_report_with<const N: usize>(
         .map(|p| armbus_firmware::period::Period::from_us(p).seconds_f64())
         .unwrap_or_else(|| scenario.period_s());
     let delay = delay_periods.unwrap_or(scenario.delay_periods());
-    if delay > 1 {
-        return Err(Error::invalid("--delay-periods", "must be 0 or 1"));
+    if delay > 3 {
+        return Err(Error::invalid("--delay-periods", "must be 0..=3 (a scenario's runtime: 0 or 1)"));
     }
+    let extra_us = o.extra_delay_us.unwrap_or(0.0);
+    let max = crate::reports::discrete::MAX_DELAY_PERIODS - f64::from(delay);
+    if !(extra_us.is_finite() && extra_us >= 0.0 && extra_us * 1e-6 <= max * period_s) {
+        return Err(Error::invalid(
+            "--extra-delay-us",
+            format!("{extra_us} µs: must be 0..={:.0} µs ({max} periods) at this period", max * period_s * 1e6),
+        ));
+    }
+    // From the sample to the command taking effect, s (the exact model's; the modal check below
+    // counts the whole period only).
+    let delay_s = f64::from(delay) * period_s + extra_us * 1e-6;
     let mut laws = Vec::new();
     for name in &scenario.control.laws {
         let l = law::<N>(name).ok_or_else(|| ScenarioError { field: "control.laws".into(), reason: name.clone() })?;
-        let r: GainReport<f64> = check_gains_delayed(&model, &l, &gains, period_s, delay == 1, configs.iter())
+        let r: GainReport<f64> = check_gains_delayed(&model, &l, &gains, period_s, delay >= 1, configs.iter())
             .map_err(|e| ScenarioError { field: "start".into(), reason: format!("gain check impossible: {e:?}") })?;
         let space = |s: Space| if s == Space::Task { "task" } else { "null" };
         // The exact discrete-time model of the loop as it runs: its verdict. With the drives' loops
@@ -283,13 +298,15 @@ pub fn gains_report_with<const N: usize>(
         } else {
             None
         };
-        let delayed = delay == 1;
-        let rho = exact_radius(&controller, &configs, period_s, delayed, &drive, layout.as_ref())?;
+        let rho = exact_radius(&controller, &configs, period_s, delay_s, &drive, layout.as_ref())?;
         let stable = rho < 1.0;
+        // At another period the delay keeps its whole periods and its extra time.
         let radius_with = |c: &Controller<f64, N>, t: f64, d: &crate::reports::discrete::DriveLoop| {
-            exact_radius(c, &configs, t, delayed, d, layout.as_ref()).map(|r| r < 1.0).unwrap_or(false)
+            let delay_t = f64::from(delay) * t + extra_us * 1e-6;
+            exact_radius(c, &configs, t, delay_t, d, layout.as_ref()).map(|r| r < 1.0).unwrap_or(false)
         };
-        let (max_gain_scale, max_period_s, max_fraction) = if drive.local_damping {
+        // With an extra delay the modal bounds (whole periods only) do not hold: bisection too.
+        let (max_gain_scale, max_period_s, max_fraction) = if drive.local_damping || extra_us > 0.0 {
             let scaled = |k: f64| {
                 let mut c = controller;
                 c.gains.stiffness *= k;
@@ -299,7 +316,7 @@ pub fn gains_report_with<const N: usize>(
                 c
             };
             let scale = bisect(0.0, 4.0, |k| radius_with(&scaled(k), period_s, &drive));
-            let tick = 1.0 / drive.local_loop_hz;
+            let tick = if drive.local_damping { 1.0 / drive.local_loop_hz } else { 1e-5 };
             let period = bisect(tick, 0.1, |t| radius_with(&controller, (t / tick).round().max(1.0) * tick, &drive));
             // Stable fractions form a band (too little leaves the bus loop too fast, too much the
             // drives' loops): the largest, from above in steps of 0.02, then refined.
@@ -308,13 +325,11 @@ pub fn gains_report_with<const N: usize>(
                 d.damping_fraction = f;
                 radius_with(&controller, period_s, &d)
             };
-            let fraction = (0..=50).map(|i| 1.0 - 0.02 * f64::from(i)).find(|f| at(*f)).map(|f| {
-                if f >= 1.0 {
-                    1.0
-                } else {
-                    bisect(f, f + 0.02, at)
-                }
-            });
+            let fraction = (0..=50)
+                .filter(|_| drive.local_damping)
+                .map(|i| 1.0 - 0.02 * f64::from(i))
+                .find(|f| at(*f))
+                .map(|f| if f >= 1.0 { 1.0 } else { bisect(f, f + 0.02, at) });
             (scale, period, fraction)
         } else {
             (r.max_gain_scale, r.max_period_s, None)
@@ -348,6 +363,7 @@ pub fn gains_report_with<const N: usize>(
         "scenario": scenario.name,
         "period_s": period_s,
         "delay_periods": delay,
+        "extra_delay_us": extra_us,
         "configurations": configs.len(),
         "laws": laws,
     }))
@@ -359,11 +375,15 @@ pub fn gains_text(r: &Value) -> String {
     let period = r["period_s"].as_f64().unwrap_or(0.0);
     let _ = writeln!(
         out,
-        "gain check: scenario {}, period {:.1} µs ({:.0} Hz), command delay {} period(s), {} configuration(s)",
+        "gain check: scenario {}, period {:.1} µs ({:.0} Hz), command delay {} period(s){}, {} configuration(s)",
         r["scenario"].as_str().unwrap_or("?"),
         period * 1e6,
         1.0 / period,
         r["delay_periods"],
+        match r["extra_delay_us"].as_f64() {
+            Some(us) if us > 0.0 => format!(" + {us:.0} µs"),
+            _ => String::new(),
+        },
         r["configurations"]
     );
     for l in r["laws"].as_array().into_iter().flatten() {
