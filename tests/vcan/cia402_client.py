@@ -46,6 +46,19 @@ def check(name, ok, detail=""):
     results.append((name, bool(ok), detail))
 
 
+def read_again(var, tries=3):
+    """`var.raw`, asked again when the stack saw no response. In one CI run on the emulated VM the
+    stack reported "No SDO response received" for 0x603F although the capture has the drive's
+    answer 1.1 ms after the request: its listener thread did not hand it over within 5 s. The
+    drive's answers are checked in the capture (tests/vcan/run.sh), not by this retry."""
+    for k in range(tries):
+        try:
+            return var.raw
+        except canopen.SdoCommunicationError:
+            if k + 1 == tries:
+                raise
+
+
 def wait_state(want, timeout=10.0):
     """The 402 state once it is `want`, or the last one seen after `timeout` s: the statusword comes
     in TPDO1 at every SYNC, and the stack updates its copy after it wakes the waiting thread."""
@@ -180,7 +193,7 @@ try:
     node.controlword = 0x80
     out["after_reset"] = wait_state("SWITCH ON DISABLED")
     check("fault reset: switch on disabled", out["after_reset"] == "SWITCH ON DISABLED", out["after_reset"])
-    out["error_code_after_reset"] = node.sdo[0x603F].raw
+    out["error_code_after_reset"] = read_again(node.sdo[0x603F])
 finally:
     try:
         net.sync.stop()

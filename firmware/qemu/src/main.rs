@@ -11,6 +11,7 @@
 mod cia402;
 mod common;
 mod damiao;
+mod measure;
 mod replay;
 mod replay_types;
 mod vectors;
@@ -19,39 +20,10 @@ use armbus_firmware::kinematics::Data;
 use armbus_firmware::law::{Controller, Gains, Law, Measured, Reference, Terms};
 use armbus_firmware::model::Model;
 use common::{halt, paint_stack, stack_high_water};
-use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hprintln};
+use measure::{start_systick, ticks_of, Capture, INSNS_PER_TICK};
 use nalgebra::SVector;
-
-/// Instructions per SysTick tick expected under `-icount shift=0` on mps2 (25 MHz SysTick, 1 GHz
-/// virtual); checked at start-up against a loop of known length.
-const INSNS_PER_TICK: u32 = 40;
-
-fn ticks_of(syst: &mut cortex_m::peripheral::SYST, f: impl FnOnce()) -> u32 {
-    syst.clear_current();
-    let start = cortex_m::peripheral::SYST::get_current();
-    f();
-    let end = cortex_m::peripheral::SYST::get_current();
-    // SysTick counts down from the reload value.
-    start.wrapping_sub(end) & 0x00FF_FFFF
-}
-
-/// The controller's side of an in-memory bus: what the master transmits.
-struct Capture(heapless::Deque<armbus_protocol::RawFrame, 64>);
-
-impl armbus_firmware::bus::CanBus for Capture {
-    fn transmit(
-        &mut self,
-        frame: &armbus_protocol::RawFrame,
-    ) -> nb::Result<Option<armbus_protocol::RawFrame>, armbus_firmware::bus::BusError> {
-        self.0.push_back(*frame).map_err(|_| nb::Error::WouldBlock)?;
-        Ok(None)
-    }
-    fn receive(&mut self) -> nb::Result<armbus_protocol::RawFrame, armbus_firmware::bus::BusError> {
-        Err(nb::Error::WouldBlock)
-    }
-}
 
 /// Replays the frames the host's f64 master received into an f32 master here and checks that it
 /// sends the same frames: identical except the cycle frames' torques, which must agree within
@@ -156,10 +128,7 @@ fn main() -> ! {
         debug::exit(debug::EXIT_FAILURE);
         halt()
     });
-    cp.SYST.set_clock_source(SystClkSource::Core);
-    cp.SYST.set_reload(0x00FF_FFFF);
-    cp.SYST.clear_current();
-    cp.SYST.enable_counter();
+    start_systick(&mut cp.SYST);
 
     // Calibration: 2 instructions per iteration (subs, bne).
     let n = 100_000u32;

@@ -270,7 +270,8 @@ pub struct Cia402Diagnostics {
 /// One bring-up step: read an object (and check it), or write a value.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Step {
-    Read(Object),
+    /// Read an object (a reference: the steps' tables stay small in flash).
+    Read(&'static Object),
     /// Write the value the master computes for the object and node.
     Write(Address, Value, u8),
 }
@@ -283,7 +284,7 @@ enum Value {
     /// A COB-ID base + node, with the invalid bit or not.
     Cob(u16, bool),
     /// A mapping entry.
-    Map(Object),
+    Map(&'static Object),
     /// The drive's heartbeat period.
     Heartbeat,
     /// The consumer heartbeat of the master (three master periods).
@@ -305,119 +306,102 @@ const fn w(index: u16, sub: u8, v: Value, len: u8) -> Step {
 }
 
 /// The first bring-up steps of both paths: the checks.
-macro_rules! checks {
-    () => {
-        [
-            Step::Read(o::DEVICE_TYPE),
-            Step::Read(o::SUPPORTED_MODES),
-            Step::Read(o::RATED_TORQUE),
-            Step::Read(o::ENCODER_INCREMENTS),
-            Step::Read(o::ENCODER_REVOLUTIONS),
-        ]
-    };
-}
+static CHECKS: [Step; 5] = [
+    Step::Read(&o::DEVICE_TYPE),
+    Step::Read(&o::SUPPORTED_MODES),
+    Step::Read(&o::RATED_TORQUE),
+    Step::Read(&o::ENCODER_INCREMENTS),
+    Step::Read(&o::ENCODER_REVOLUTIONS),
+];
+
+/// RPDO1 in cyclic synchronous torque: controlword + target torque, applied on arrival (type 255).
+static RPDO_CST: [Step; 7] = [
+    w(0x1400, 1, Value::Cob(0x200, true), 4),
+    w(0x1600, 0, Value::Const(0), 1),
+    w(0x1600, 1, Value::Map(&o::CONTROLWORD), 4),
+    w(0x1600, 2, Value::Map(&o::TARGET_TORQUE), 4),
+    w(0x1600, 0, Value::Const(2), 1),
+    w(0x1400, 2, Value::Const(255), 1),
+    w(0x1400, 1, Value::Cob(0x200, false), 4),
+];
+
+/// RPDO1 on the damping path: controlword + target velocity + torque offset, applied on arrival.
+static RPDO_CSV: [Step; 8] = [
+    w(0x1400, 1, Value::Cob(0x200, true), 4),
+    w(0x1600, 0, Value::Const(0), 1),
+    w(0x1600, 1, Value::Map(&o::CONTROLWORD), 4),
+    w(0x1600, 2, Value::Map(&o::TARGET_VELOCITY), 4),
+    w(0x1600, 3, Value::Map(&o::TORQUE_OFFSET), 4),
+    w(0x1600, 0, Value::Const(3), 1),
+    w(0x1400, 2, Value::Const(255), 1),
+    w(0x1400, 1, Value::Cob(0x200, false), 4),
+];
 
 /// The TPDOs and the watchdogs, the same on both paths.
-macro_rules! tpdos_and_heartbeats {
-    () => {
-        [
-            // TPDO1: statusword + torque actual + mode display, every SYNC.
-            w(0x1800, 1, Value::Cob(0x180, true), 4),
-            w(0x1A00, 0, Value::Const(0), 1),
-            w(0x1A00, 1, Value::Map(o::STATUSWORD), 4),
-            w(0x1A00, 2, Value::Map(o::TORQUE_ACTUAL), 4),
-            w(0x1A00, 3, Value::Map(o::MODES_DISPLAY), 4),
-            w(0x1A00, 0, Value::Const(3), 1),
-            w(0x1800, 2, Value::Const(1), 1),
-            w(0x1800, 1, Value::Cob(0x180, false), 4),
-            // TPDO2: position + velocity actual, every SYNC.
-            w(0x1801, 1, Value::Cob(0x280, true), 4),
-            w(0x1A01, 0, Value::Const(0), 1),
-            w(0x1A01, 1, Value::Map(o::POSITION_ACTUAL), 4),
-            w(0x1A01, 2, Value::Map(o::VELOCITY_ACTUAL), 4),
-            w(0x1A01, 0, Value::Const(2), 1),
-            w(0x1801, 2, Value::Const(1), 1),
-            w(0x1801, 1, Value::Cob(0x280, false), 4),
-            w(0x1017, 0, Value::Heartbeat, 2),
-            w(0x1016, 1, Value::Consumer, 4),
-            w(0x1006, 0, Value::Period, 4),
-            w(0x6072, 0, Value::MaxTorque, 2),
-        ]
-    };
-}
+static TPDOS: [Step; 19] = [
+    // TPDO1: statusword + torque actual + mode display, every SYNC.
+    w(0x1800, 1, Value::Cob(0x180, true), 4),
+    w(0x1A00, 0, Value::Const(0), 1),
+    w(0x1A00, 1, Value::Map(&o::STATUSWORD), 4),
+    w(0x1A00, 2, Value::Map(&o::TORQUE_ACTUAL), 4),
+    w(0x1A00, 3, Value::Map(&o::MODES_DISPLAY), 4),
+    w(0x1A00, 0, Value::Const(3), 1),
+    w(0x1800, 2, Value::Const(1), 1),
+    w(0x1800, 1, Value::Cob(0x180, false), 4),
+    // TPDO2: position + velocity actual, every SYNC.
+    w(0x1801, 1, Value::Cob(0x280, true), 4),
+    w(0x1A01, 0, Value::Const(0), 1),
+    w(0x1A01, 1, Value::Map(&o::POSITION_ACTUAL), 4),
+    w(0x1A01, 2, Value::Map(&o::VELOCITY_ACTUAL), 4),
+    w(0x1A01, 0, Value::Const(2), 1),
+    w(0x1801, 2, Value::Const(1), 1),
+    w(0x1801, 1, Value::Cob(0x280, false), 4),
+    w(0x1017, 0, Value::Heartbeat, 2),
+    w(0x1016, 1, Value::Consumer, 4),
+    w(0x1006, 0, Value::Period, 4),
+    w(0x6072, 0, Value::MaxTorque, 2),
+];
+
+/// The last steps in cyclic synchronous torque: target torque 0, the mode, read back.
+static TAIL_CST: [Step; 3] = [
+    w(0x6071, 0, Value::Const(0), 2),
+    w(0x6060, 0, Value::Const(Mode::CyclicTorque as u32), 1),
+    Step::Read(&o::MODES_DISPLAY),
+];
+
+/// The last steps of the damping path: the velocity gain, zero offset and velocity, the mode.
+static TAIL_CSV: [Step; 5] = [
+    w(o::VELOCITY_GAIN.index, o::VELOCITY_GAIN.sub, Value::VelocityGain, 4),
+    w(0x60B2, 0, Value::Const(0), 2),
+    w(0x60FF, 0, Value::Const(0), 4),
+    w(0x6060, 0, Value::Const(Mode::CyclicVelocity as u32), 1),
+    Step::Read(&o::MODES_DISPLAY),
+];
 
 /// The bring-up steps in cyclic synchronous torque, for every drive in step (one SDO per drive
-/// per cycle).
-const STEPS: [Step; 34] = concat_steps(
-    &checks!(),
-    &[
-        // RPDO1: controlword + target torque, applied on arrival (type 255).
-        w(0x1400, 1, Value::Cob(0x200, true), 4),
-        w(0x1600, 0, Value::Const(0), 1),
-        w(0x1600, 1, Value::Map(o::CONTROLWORD), 4),
-        w(0x1600, 2, Value::Map(o::TARGET_TORQUE), 4),
-        w(0x1600, 0, Value::Const(2), 1),
-        w(0x1400, 2, Value::Const(255), 1),
-        w(0x1400, 1, Value::Cob(0x200, false), 4),
-    ],
-    &tpdos_and_heartbeats!(),
-    &[
-        w(0x6071, 0, Value::Const(0), 2),
-        w(0x6060, 0, Value::Const(Mode::CyclicTorque as u32), 1),
-        Step::Read(o::MODES_DISPLAY),
-    ],
-);
+/// per cycle), as the parts both paths share.
+static STEPS: [&[Step]; 4] = [&CHECKS, &RPDO_CST, &TPDOS, &TAIL_CST];
 
 /// The bring-up steps of the damping path (cyclic synchronous velocity with the torque offset).
-const STEPS_CSV: [Step; 37] = concat_steps(
-    &checks!(),
-    &[
-        // RPDO1: controlword + target velocity + torque offset, applied on arrival (type 255).
-        w(0x1400, 1, Value::Cob(0x200, true), 4),
-        w(0x1600, 0, Value::Const(0), 1),
-        w(0x1600, 1, Value::Map(o::CONTROLWORD), 4),
-        w(0x1600, 2, Value::Map(o::TARGET_VELOCITY), 4),
-        w(0x1600, 3, Value::Map(o::TORQUE_OFFSET), 4),
-        w(0x1600, 0, Value::Const(3), 1),
-        w(0x1400, 2, Value::Const(255), 1),
-        w(0x1400, 1, Value::Cob(0x200, false), 4),
-    ],
-    &tpdos_and_heartbeats!(),
-    &[
-        w(o::VELOCITY_GAIN.index, o::VELOCITY_GAIN.sub, Value::VelocityGain, 4),
-        w(0x60B2, 0, Value::Const(0), 2),
-        w(0x60FF, 0, Value::Const(0), 4),
-        w(0x6060, 0, Value::Const(Mode::CyclicVelocity as u32), 1),
-        Step::Read(o::MODES_DISPLAY),
-    ],
-);
+static STEPS_CSV: [&[Step]; 4] = [&CHECKS, &RPDO_CSV, &TPDOS, &TAIL_CSV];
 
-/// `a`, `b`, `c`, `d` one after the other, at compile time (a wrong length does not compile).
-#[allow(clippy::indexing_slicing)] // evaluated by the compiler only: an index out of range does not build
-const fn concat_steps<const L: usize>(a: &[Step], b: &[Step], c: &[Step], d: &[Step]) -> [Step; L] {
-    let mut out = [Step::Read(o::DEVICE_TYPE); L];
-    let mut i = 0;
-    let parts = [a, b, c, d];
-    let mut p = 0;
-    while p < parts.len() {
-        let part = parts[p];
-        let mut k = 0;
-        while k < part.len() {
-            out[i] = part[k];
-            i += 1;
-            k += 1;
+/// Step `i` of the parts `parts`, one after the other.
+fn step_of(parts: &[&[Step]], i: usize) -> Option<Step> {
+    let mut i = i;
+    for p in parts {
+        match p.get(i) {
+            Some(s) => return Some(*s),
+            None => i -= p.len(),
         }
-        p += 1;
     }
-    assert!(i == L, "the bring-up steps do not fill the list");
-    out
+    None
 }
 
 /// Number of bring-up steps in cyclic synchronous torque.
-pub const CONFIG_STEPS: u8 = STEPS.len() as u8;
+pub const CONFIG_STEPS: u8 = (CHECKS.len() + RPDO_CST.len() + TPDOS.len() + TAIL_CST.len()) as u8;
 
 /// Number of bring-up steps on the damping path.
-pub const CONFIG_STEPS_CSV: u8 = STEPS_CSV.len() as u8;
+pub const CONFIG_STEPS_CSV: u8 = (CHECKS.len() + RPDO_CSV.len() + TPDOS.len() + TAIL_CSV.len()) as u8;
 
 /// What the master keeps of one drive.
 #[derive(Debug, Clone, Copy, Default)]
@@ -461,12 +445,13 @@ fn velocity_gains<S: RealField + Copy + Real, const N: usize>(
         &SVector::<S, N>::zeros(),
         controller.robustness.as_ref(),
     )?;
-    let f = <S as Real>::from_f64(f64::from(fraction_permille.min(1000)) * 1e-3);
+    // In S throughout: no f64 (soft-float on an MCU without it) in the master.
+    let f = <S as Real>::from_i64(i64::from(fraction_permille.min(1000))) / <S as Real>::from_i64(1000);
     let d = controller.local_damping(&terms, f)?;
     let mut out = [0u32; N];
     for (o, dj) in out.iter_mut().zip(d.iter()) {
-        let x = <S as Real>::to_f64(*dj) * 1e6;
-        *o = if x.is_finite() && x > 0.0 { x.min(f64::from(u32::MAX)) as u32 } else { 0 };
+        let x = *dj * <S as Real>::from_i64(1_000_000);
+        *o = if x.is_finite() && x > S::zero() { u32::try_from(x.trunc_i64()).unwrap_or(u32::MAX) } else { 0 };
     }
     Ok(out)
 }
@@ -581,11 +566,17 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
         self.velocity_gains.unwrap_or([0; N])
     }
 
-    fn steps(&self) -> &'static [Step] {
+    /// Bring-up step `i` of the master's path.
+    fn step(&self, i: u8) -> Option<Step> {
+        step_of(if self.config.damping_path { &STEPS_CSV } else { &STEPS }, usize::from(i))
+    }
+
+    /// Number of bring-up steps of the master's path.
+    fn steps(&self) -> u8 {
         if self.config.damping_path {
-            &STEPS_CSV
+            CONFIG_STEPS_CSV
         } else {
-            &STEPS
+            CONFIG_STEPS
         }
     }
 
@@ -625,9 +616,10 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
     fn max_torque_permille(&self, k: usize) -> u16 {
         let (rated, peak) = self.drives.get(k).map_or((1, 1), |d| (d.rated_torque_mnm.max(1), d.peak_permille.max(1)));
         let limit = self.controller.model.joints.get(k).map_or_else(S::zero, |j| j.torque_limit_nm);
-        let pm = <S as Real>::to_f64(limit) * 1e6 / f64::from(rated);
-        if pm.is_finite() && pm >= 1.0 {
-            pm.min(f64::from(peak)).min(f64::from(i16::MAX as u16)) as u16
+        let pm = limit * <S as Real>::from_i64(1_000_000) / <S as Real>::from_i64(i64::from(rated));
+        if pm.is_finite() && pm >= S::one() {
+            let cap = i64::from(peak.min(i16::MAX as u16));
+            u16::try_from(pm.trunc_i64().min(cap)).unwrap_or(1)
         } else {
             1
         }
@@ -638,7 +630,7 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
         match v {
             Value::Const(x) => x,
             Value::Cob(base, invalid) => (u32::from(base) + node) | if invalid { 0x8000_0000 } else { 0 },
-            Value::Map(obj) => mapping_entry(&obj),
+            Value::Map(obj) => mapping_entry(obj),
             Value::Heartbeat => u32::from(self.config.heartbeat_ms),
             Value::Consumer => {
                 (u32::from(self.config.master_node) << 16) | (u32::from(self.config.heartbeat_ms) * 3).min(0xFFFF)
@@ -650,9 +642,9 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
     }
 
     fn request(&self, k: usize, step: u8) -> Option<SdoRequest> {
-        Some(match self.steps().get(usize::from(step))? {
+        Some(match self.step(step)? {
             Step::Read(obj) => SdoRequest::Upload(a(obj.index, obj.sub)),
-            Step::Write(at, v, len) => SdoRequest::Download(*at, Data::of(self.value(k, *v), *len)),
+            Step::Write(at, v, len) => SdoRequest::Download(at, Data::of(self.value(k, v), len)),
         })
     }
 
@@ -854,7 +846,7 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
     }
 
     fn end_configure(&mut self, step: u8) {
-        let Some(want) = self.steps().get(usize::from(step)).copied() else { return };
+        let Some(want) = self.step(step) else { return };
         let addr = match want {
             Step::Read(obj) => a(obj.index, obj.sub),
             Step::Write(at, ..) => at,
@@ -882,7 +874,7 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
                 }
                 (Step::Write(..), Some(SdoResponse::Download(at))) if at == addr => {}
                 (Step::Read(obj), Some(SdoResponse::Upload(at, v))) if at == addr => {
-                    if !self.accept(k, &obj, v.value()) {
+                    if !self.accept(k, obj, v.value()) {
                         self.fail(mismatch);
                         return;
                     }
@@ -893,7 +885,7 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
                 }
             }
         }
-        if usize::from(step) + 1 < self.steps().len() {
+        if step + 1 < self.steps() {
             self.phase = Cia402Phase::Configure { step: step + 1 };
         } else {
             self.compute_scales();
@@ -1020,12 +1012,14 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
         for k in 0..N {
             let s = self.state.get(k).copied().unwrap_or_default();
             let rated = self.drives.get(k).map_or(1, |d| d.rated_torque_mnm.max(1));
-            let rad = core::f64::consts::TAU * f64::from(s.revolutions.max(1)) / f64::from(s.increments.max(1));
+            let rad = <S as Real>::from_f64(core::f64::consts::TAU)
+                * <S as Real>::from_i64(i64::from(s.revolutions.max(1)))
+                / <S as Real>::from_i64(i64::from(s.increments.max(1)));
             let max = self.max_torque_permille(k);
             if let Some(slot) = self.scales.get_mut(k) {
                 *slot = (
-                    <S as Real>::from_f64(rad),
-                    <S as Real>::from_f64(1e6 / f64::from(rated)),
+                    rad,
+                    <S as Real>::from_i64(1_000_000) / <S as Real>::from_i64(i64::from(rated)),
                     <S as Real>::from_i64(i64::from(max)),
                 );
             }
