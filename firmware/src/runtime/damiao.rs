@@ -234,7 +234,7 @@ pub struct DamiaoMaster<S: RealField + Copy + Real, const N: usize> {
     /// Motors whose last reply was at an end of the frame's position or velocity range (bit k:
     /// motor k): no reading. After a stop they are disabled at once, not damped: their own loop
     /// would damp the bad reading.
-    unreadable: u16,
+    unreadable: u32,
     diag: DamiaoDiagnostics,
 }
 
@@ -373,7 +373,7 @@ impl<S: RealField + Copy + Real, const N: usize> DamiaoMaster<S, N> {
                 let stopping = matches!(self.phase, DamiaoPhase::SafeStop { .. });
                 for k in 0..self.count() {
                     let send = self.ids(k).send;
-                    if stopping && self.unreadable & (1 << k) != 0 {
+                    if stopping && self.unreadable & super::bit(k) != 0 {
                         self.queue(send, &SpecialCommand::Disable.emit());
                         continue;
                     }
@@ -623,7 +623,7 @@ impl<S: RealField + Copy + Real, const N: usize> DamiaoMaster<S, N> {
                     // A position or velocity at an end of the frame's range (±PMAX, ±VMAX, far
                     // outside every joint's limits) is no reading: the limit check below stops.
                     if matches!(r.position, 0 | 0xFFFF) || matches!(r.velocity, 0 | 0xFFF) {
-                        self.unreadable |= 1 << k;
+                        self.unreadable |= super::bit(k);
                     }
                     self.take(k, &r);
                 }

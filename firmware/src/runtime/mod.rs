@@ -236,7 +236,8 @@ pub struct Master<S: RealField + Copy + Real, const N: usize> {
     damping_max: [f32; N],
 }
 
-fn bit(j: usize) -> u32 {
+/// Bit `j` of a 32-bit set of drives (`j` taken mod 32: no shift overflow on any index).
+pub(crate) fn bit(j: usize) -> u32 {
     1u32 << (j & 31)
 }
 

@@ -73,8 +73,6 @@ pub struct Measured {
     pub while_stopping: Option<f64>,
     /// The largest |q̇|/limit once the drives are off after a stop ([`Stage::Off`]).
     pub when_off: Option<f64>,
-    /// Bring-up did not reach operational (nothing enabled).
-    pub refused: bool,
 }
 
 /// Runs `case` on `rig` (built for it) with control period `period_us`; `drive_fault` is the drive
@@ -97,7 +95,6 @@ pub fn run<R: PlayedRig>(
                 latency: Some(0),
                 by: format!("refused before enabling: {}", rig.stop_reason()),
                 while_stopping: Some(speed_fraction(rig.plant())),
-                refused: true,
                 ..Default::default()
             });
         }
