@@ -142,17 +142,53 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
         self.d.iter().fold(S::max_value().unwrap_or_else(S::one), |m, &d| m.min(d))
     }
 
+    /// The pivots `d_k` of `A = L̃ D L̃ᵀ`.
+    pub fn pivots(&self) -> &[S; D] {
+        &self.d
+    }
+
+    /// `1 / d_k`.
+    pub fn inverse_pivots(&self) -> &[S; D] {
+        &self.inv_d
+    }
+
+    /// `L̃ x` (unit diagonal).
+    #[inline]
+    pub fn unit_mul(&self, x: &[S; D]) -> [S; D] {
+        let mut out = *x;
+        unrolled_for!(i in 0..D => {
+            out[i] += dot(&self.l[i][..i], &x[..i]);
+        });
+        out
+    }
+
     /// `L̃ y = b` in place (unit diagonal).
     #[inline]
-    fn unit_forward(&self, b: &mut [S; D]) {
+    pub fn unit_forward(&self, b: &mut [S; D]) {
         unrolled_for!(i in 0..D => {
             b[i] -= dot(&self.l[i][..i], &b[..i]);
         });
     }
 
+    /// `L̃ Y = B` in place for a block of rows (row i of B is `rows[i]`, C entries): each step
+    /// subtracts whole rows, C entries at once.
+    #[inline]
+    pub fn unit_forward_rows<const C: usize>(&self, rows: &mut [[S; C]; D]) {
+        for i in 1..D {
+            let (done, rest) = rows.split_at_mut(i);
+            if let Some(row) = rest.first_mut() {
+                for (xk, &lik) in done.iter().zip(&self.l[i][..i]) {
+                    for (r, &v) in row.iter_mut().zip(xk) {
+                        *r -= lik * v;
+                    }
+                }
+            }
+        }
+    }
+
     /// `L̃ᵀ x = y` in place (column-oriented: row i of L̃ is column i of L̃ᵀ).
     #[inline]
-    fn unit_backward(&self, b: &mut [S; D]) {
+    pub fn unit_backward(&self, b: &mut [S; D]) {
         unrolled_for!(i in (0..D).rev() => {
             let x = b[i];
             for (bk, &lik) in b[..i].iter_mut().zip(&self.l[i][..i]) {
@@ -177,7 +213,18 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
     /// `G = X̃ᵀ D⁻¹ X̃ = Σ_i X̃_iᵀ X̃_i / d_i`, one row of X̃ at a time (each row's C entries at once),
     /// over the upper triangle.
     pub fn inverse_gram<const C: usize>(&self, bt: &SMatrix<S, C, D>, gram: &mut SMatrix<S, C, C>) {
-        let mut rows = [[S::zero(); C]; D];
+        self.inverse_gram_rows(bt, gram, &mut [[S::zero(); C]; D]);
+    }
+
+    /// [`Cholesky::inverse_gram`], keeping the rows of `X̃ = L̃⁻¹ Bᵀ` in `rows` (row i of X̃ is
+    /// `rows[i]`): with them `G = X̃ᵀ D⁻¹ X̃` can be used again without a solve.
+    #[inline(always)]
+    pub fn inverse_gram_rows<const C: usize>(
+        &self,
+        bt: &SMatrix<S, C, D>,
+        gram: &mut SMatrix<S, C, C>,
+        rows: &mut [[S; C]; D],
+    ) {
         let mut upper = [[S::zero(); C]; C];
         unrolled_for!(i in 0..D => {
             let mut row: [S; C] = core::array::from_fn(|c| bt[(c, i)]);

@@ -115,3 +115,42 @@ fn the_paper_gains_ask_a_joint_for_a_rate_no_bus_loop_can_sample() {
     assert!(d.iter().all(|x| *x > 0.0), "every joint is damped: {d:?}");
     assert!((rate.max() - 14_184.0).abs() < 15.0, "the fastest joint's rate {} 1/s", rate.max());
 }
+
+#[test]
+fn near_a_singularity_the_diagonal_is_still_the_laws_own_velocity_gain() {
+    // Where the damped least squares is active, Eq 20's diagonal cannot use J's null line (A is
+    // Λ⁻¹ + λ² I there) and takes its general path: it must still be the damped law's own gain.
+    let model = Model::<f64, 7>::r2();
+    let mut rng = Rng(20261220);
+    let mut damped = 0;
+    for gains in [Gains::<f64, 7>::paper_sim2(), {
+        let mut g = Gains::paper_sim2();
+        g.damping = spd(&mut rng, 10.0);
+        g.joint_damping = spd(&mut rng, 0.5);
+        g
+    }] {
+        let ctl = Controller::new(model, Law::Gauss, gains);
+        for k in 0..20 {
+            // The straight elbow (J4 → 0), approached.
+            let q = SVector::<f64, 7>::from_fn(|i, _| if i == 3 { 1e-3 * k as f64 } else { 0.4 * rng.f() });
+            let qd = SVector::<f64, 7>::from_fn(|_, _| rng.f());
+            let terms = Terms::compute(&model, &mut Data::default(), &q, &qd, ctl.robustness.as_ref()).unwrap();
+            let reference = Reference::hold(&model, &mut Data::default(), &(q * 0.9));
+            let m = Measured::state(q, qd);
+            let x_err = Vector6::from_fn(|_, _| rng.f() * 0.01);
+            let (u0, lambda2) = ctl.command(&terms, &m, &reference, &x_err).unwrap();
+            if lambda2 > 0.0 {
+                damped += 1;
+            }
+            let diag = ctl.velocity_gain_diagonal(&terms).unwrap();
+            for j in 0..7 {
+                let mut mj = m;
+                mj.qd_rad_s[j] += 1.0;
+                let column = ctl.command(&terms, &mj, &reference, &x_err).unwrap().0 - u0;
+                let err = (column[j] - diag[j]).abs() / column.amax().max(1.0);
+                assert!(err < 1e-8, "q4 = {}: ∂u_{j}/∂q̇_{j} {} vs analytic {} (rel {err:e})", q[3], column[j], diag[j]);
+            }
+        }
+    }
+    assert!(damped >= 10, "the damped least squares was active at {damped} of 40 poses");
+}

@@ -214,6 +214,28 @@ fn main() -> ! {
             step_in_ticks * INSNS_PER_TICK / n,
             damped_ticks.saturating_sub(step_in_ticks) * INSNS_PER_TICK / n
         );
+        // Near a singularity (the straight elbow, J4 = 0.001) the damped least squares is on and
+        // Eq 20's diagonal takes its general path instead of J's null line: the worst case.
+        let q = SVector::<f32, 7>::from_column_slice(&[0.1, 0.2, 0.0, 0.001, 0.3, 0.2, 0.1]);
+        let m = Measured::state(q, SVector::from_element(0.1));
+        let mut d = None;
+        let near =
+            ticks_of(&mut cp.SYST, || d = Some(ctl.step_damped_in(&mut data, &mut terms, &m, &reference, Some(1.0))));
+        let alone = ticks_of(&mut cp.SYST, || {
+            let _ = ctl.step_in(&mut data, &mut terms, &m, &reference);
+        });
+        match d {
+            Some(Ok((c, Some(v)))) if c.damping > 0.0 && v.iter().all(|x| x.is_finite() && *x >= 0.0) => hprintln!(
+                "{}: near a singularity (damped least squares on) the step with the diagonal {} instructions (±40); the step alone {}",
+                name,
+                near * INSNS_PER_TICK,
+                alone * INSNS_PER_TICK
+            ),
+            _ => {
+                ok = false;
+                hprintln!("ERROR {}: no damped step with local damping near the singularity", name);
+            }
+        }
     }
     ok &= replay(&mut cp.SYST);
     ok &= damiao::damiao(&mut cp.SYST);

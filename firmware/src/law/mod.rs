@@ -56,6 +56,7 @@ mod velocity_gain;
 pub use robust::Robustness;
 use robust::WeightedPinv;
 pub use terms::Terms;
+use velocity_gain::NullLine;
 
 use nalgebra::{Matrix3, Matrix6, RealField, SMatrix, SVector, Vector3, Vector6};
 
@@ -409,9 +410,15 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
         let x_err = pose_error(&data.tip_m, &data.tip_rotation, &reference.position_m, &reference.rotation);
         let mut pinv = WeightedPinv::zeroed();
         pinv.build(&self.law, terms, self.robustness.as_ref())?;
-        let (u, damping) = self.command_with(terms, measured, reference, &x_err, &pinv)?;
+        // With the diagonal, Eq 20's null line (where J has one) serves the step too.
+        let line = if fraction.is_some() { self.null_line(terms, &pinv) } else { None };
+        let forces = self.impedance_forces(terms, measured, reference, &x_err);
+        let (u, damping) = match &line {
+            Some(l) => (gauss_on_line(terms, reference, &pinv, l, &forces), pinv.damping),
+            None => self.command_with(terms, measured, reference, &forces, &pinv)?,
+        };
         let local = match fraction {
-            Some(f) => Some(self.local_damping_with(terms, &pinv, f)?),
+            Some(f) => Some(self.local_damping_with(terms, &pinv, line.as_ref(), f)?),
             None => None,
         };
         let mut eta = terms.nle_nm;
@@ -447,7 +454,26 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
         // forces do not depend on it, so they are computed while it completes.
         let mut pinv = WeightedPinv::zeroed();
         pinv.build(&self.law, terms, self.robustness.as_ref())?;
-        self.command_with(terms, measured, reference, x_err, &pinv)
+        let forces = self.impedance_forces(terms, measured, reference, x_err);
+        self.command_with(terms, measured, reference, &forces, &pinv)
+    }
+
+    /// The impedance forces `f* = B ẋ̃ + K x̃` and `τ* = B_j (q̇ − q̇*) + K_j q̃`.
+    #[inline(always)]
+    fn impedance_forces(
+        &self,
+        terms: &Terms<S, N>,
+        measured: &Measured<S, N>,
+        reference: &Reference<S, N>,
+        x_err: &Vector6<S>,
+    ) -> (Vector6<S>, SVector<S, N>) {
+        let g = &self.gains;
+        let xd_err = mul_vec(&terms.jacobian, &measured.qd_rad_s) - reference.twist;
+        let f_star = mul_vec(&g.damping, &xd_err) + mul_vec(&g.stiffness, x_err);
+        let q_err = measured.q_rad - reference.q_rad;
+        let tau_star =
+            mul_vec(&g.joint_damping, &(measured.qd_rad_s - reference.qd_rad_s)) + mul_vec(&g.joint_stiffness, &q_err);
+        (f_star, tau_star)
     }
 
     /// [`Controller::command`] with `J W⁻¹ Jᵀ` already factored.
@@ -457,16 +483,11 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
         terms: &Terms<S, N>,
         measured: &Measured<S, N>,
         reference: &Reference<S, N>,
-        x_err: &Vector6<S>,
+        (f_star, tau_star): &(Vector6<S>, SVector<S, N>),
         pinv: &WeightedPinv<S, N>,
     ) -> Result<(SVector<S, N>, S), LawError> {
-        let g = &self.gains;
+        let (f_star, tau_star) = (*f_star, *tau_star);
         let j = &terms.jacobian;
-        let xd_err = mul_vec(j, &measured.qd_rad_s) - reference.twist;
-        let f_star = mul_vec(&g.damping, &xd_err) + mul_vec(&g.stiffness, x_err);
-        let q_err = measured.q_rad - reference.q_rad;
-        let tau_star =
-            mul_vec(&g.joint_damping, &(measured.qd_rad_s - reference.qd_rad_s)) + mul_vec(&g.joint_stiffness, &q_err);
         let m = &terms.mass;
         match &self.law {
             Law::MinAcceleration => {
@@ -517,6 +538,21 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
             }
         }
     }
+}
+
+/// Eq 20 where J's null space is a line: `u = Jᵀ [A⁻¹ (ẍ* − J̇q̇) − f*] − N_Mᵀ τ*`, with
+/// `N_Mᵀ τ* = M v (vᵀ τ*) / (vᵀ M v)` from the line instead of `τ* − Jᵀ A⁻¹ J M⁻¹ τ*` (the same
+/// command: no solve with M, no product with J).
+#[inline(always)]
+fn gauss_on_line<S: RealField + Copy, const N: usize>(
+    terms: &Terms<S, N>,
+    reference: &Reference<S, N>,
+    pinv: &WeightedPinv<S, N>,
+    line: &NullLine<S, N>,
+    (f_star, tau_star): &(Vector6<S>, SVector<S, N>),
+) -> SVector<S, N> {
+    let lam = pinv.a.solve_by_inverse(&pinv.a_inv, &(reference.acceleration - terms.jdot_qd));
+    tr_mul_vec(&terms.jacobian, &(lam - f_star)) - line.project_transposed(tau_star)
 }
 
 /// Every input the law reads is finite: the state and the references, and the measured wrench and

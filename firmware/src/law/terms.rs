@@ -1,5 +1,5 @@
 //! The terms of the arm at one state that every law reads: kinematics, J, J̇q̇, M and its factor,
-//! C q̇ + g, Λ⁻¹ (assembled in place, once per step).
+//! C q̇ + g, Λ⁻¹ and the rows it is formed from (assembled in place, once per step).
 
 use nalgebra::{RealField, SMatrix, SVector, Vector6};
 
@@ -23,6 +23,9 @@ pub struct Terms<S: RealField + Copy, const N: usize> {
     pub mass_chol: Cholesky<S, N>,
     /// Λ⁻¹.
     pub task: TaskInertia<S>,
+    /// The rows of `X̃ = L̃⁻¹ Jᵀ` (N×6, L̃ the unit factor of M, so that `Λ⁻¹ = X̃ᵀ D⁻¹ X̃`), kept
+    /// from forming Λ⁻¹ for the velocity-gain diagonal.
+    pub unit_solved_jt: [[S; 6]; N],
     /// C q̇ + g.
     pub nle_nm: SVector<S, N>,
     /// The regularisation μ added to M for its solves (0 unless M is near singular).
@@ -52,6 +55,7 @@ impl<S: RealField + Copy, const N: usize> Terms<S, N> {
             mass: SMatrix::zeros(),
             mass_chol: Cholesky::zeroed(),
             task: TaskInertia::zeroed(),
+            unit_solved_jt: [[S::zero(); 6]; N],
             nle_nm: SVector::zeros(),
             mass_damping: S::zero(),
         }
@@ -97,7 +101,7 @@ impl<S: RealField + Copy, const N: usize> Terms<S, N> {
                 }
             }
         }
-        self.task.update(&self.mass_chol, &self.jacobian);
+        self.mass_chol.inverse_gram_rows(&self.jacobian, &mut self.task.lambda_inv, &mut self.unit_solved_jt);
         (self.nle_nm, self.jdot_qd) = nonlinear_effects_and_jdot_qd(model, data, qd);
         Ok(())
     }

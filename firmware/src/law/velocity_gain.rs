@@ -25,15 +25,29 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
     pub fn velocity_gain_diagonal(&self, terms: &Terms<S, N>) -> Result<SVector<S, N>, LawError> {
         let mut pinv = WeightedPinv::zeroed();
         pinv.build(&self.law, terms, self.robustness.as_ref())?;
-        self.diagonal_with(terms, &pinv)
+        self.diagonal_with(terms, &pinv, self.null_line(terms, &pinv).as_ref())
+    }
+
+    /// Eq 20's [`NullLine`] at `terms`, where it has one (`None` for the other laws).
+    #[inline(always)]
+    pub(super) fn null_line(&self, terms: &Terms<S, N>, pinv: &WeightedPinv<S, N>) -> Option<NullLine<S, N>> {
+        match self.law {
+            Law::Gauss => null_line(terms, pinv),
+            _ => None,
+        }
     }
 
     /// [`Controller::velocity_gain_diagonal`] with `J W⁻¹ Jᵀ` already factored (one copy, shared
-    /// by the step with the diagonal).
+    /// by the step with the diagonal) and Eq 20's null line where it has one.
     #[inline(never)]
-    fn diagonal_with(&self, terms: &Terms<S, N>, pinv: &WeightedPinv<S, N>) -> Result<SVector<S, N>, LawError> {
+    fn diagonal_with(
+        &self,
+        terms: &Terms<S, N>,
+        pinv: &WeightedPinv<S, N>,
+        line: Option<&NullLine<S, N>>,
+    ) -> Result<SVector<S, N>, LawError> {
         if matches!(self.law, Law::Gauss) {
-            return Ok(self.gauss_diagonal(terms, pinv));
+            return Ok(self.gauss_diagonal(terms, pinv, line));
         }
         let (omega, null_space, omega_joint) = match &self.law {
             Law::General { omega, null_space, omega_joint, .. } => (*omega, *null_space, *omega_joint),
@@ -95,10 +109,17 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
     }
 
     /// Eq 20, whose step is `u = Jᵀ [A⁻¹ (ẍ* − J̇q̇ + J M⁻¹ τ*) − f*] − τ*`:
-    /// `diag ∂u/∂q̇ = −diag(Jᵀ D J) − diag(D_j) + diag(B M⁻¹ D_j)` with `B = Jᵀ A⁻¹ J`, both Gram
-    /// matrices from the factors the step has (no square roots, no columns of J_W⁺); diagonal
-    /// gains, the usual case, skip the products with D and D_j.
-    fn gauss_diagonal(&self, terms: &Terms<S, N>, pinv: &WeightedPinv<S, N>) -> SVector<S, N> {
+    /// `diag ∂u/∂q̇ = −diag(Jᵀ D J) − diag(N_Mᵀ D_j)` with `N_Mᵀ = I − Jᵀ A⁻¹ J M⁻¹`. Where J's null
+    /// space is a line ([`null_line`]: seven joints, no damped least squares), `N_Mᵀ` is of rank
+    /// one and its diagonal costs O(N²); elsewhere (another N, or near a singularity, where A is
+    /// damped) [`gauss_joint_general`]. Diagonal gains, the usual case, skip the products with D
+    /// and D_j.
+    fn gauss_diagonal(
+        &self,
+        terms: &Terms<S, N>,
+        pinv: &WeightedPinv<S, N>,
+        line: Option<&NullLine<S, N>>,
+    ) -> SVector<S, N> {
         let j = &terms.jacobian;
         let (d, dj) = (&self.gains.damping, &self.gains.joint_damping);
         let cartesian = if off_diagonal_zero(d) {
@@ -106,15 +127,9 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
         } else {
             SVector::<S, N>::from_fn(|k, _| j.column(k).dot(&(d * j.column(k))))
         };
-        let mut b = SMatrix::<S, N, N>::zeros();
-        pinv.a.inverse_gram(&j.transpose(), &mut b);
-        let mut minv = SMatrix::<S, N, N>::zeros();
-        terms.mass_chol.inverse_gram(&SMatrix::<S, N, N>::identity(), &mut minv);
-        let joint = if off_diagonal_zero(dj) {
-            SVector::<S, N>::from_fn(|k, _| dj[(k, k)] * (S::one() - b.row(k).dot(&minv.column(k).transpose())))
-        } else {
-            let e = minv * dj;
-            SVector::<S, N>::from_fn(|k, _| dj[(k, k)] - b.row(k).dot(&e.column(k).transpose()))
+        let joint = match line {
+            Some(line) => line.joint_diagonal(dj, off_diagonal_zero(dj)),
+            None => gauss_joint_general(terms, pinv, dj),
         };
         -(cartesian + joint)
     }
@@ -127,22 +142,240 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
     pub fn local_damping(&self, terms: &Terms<S, N>, fraction: S) -> Result<SVector<S, N>, LawError> {
         let mut pinv = WeightedPinv::zeroed();
         pinv.build(&self.law, terms, self.robustness.as_ref())?;
-        self.local_damping_with(terms, &pinv, fraction)
+        self.local_damping_with(terms, &pinv, self.null_line(terms, &pinv).as_ref(), fraction)
     }
 
-    /// [`Controller::local_damping`] with `J W⁻¹ Jᵀ` already factored.
+    /// [`Controller::local_damping`] with `J W⁻¹ Jᵀ` already factored and Eq 20's null line.
     pub(super) fn local_damping_with(
         &self,
         terms: &Terms<S, N>,
         pinv: &WeightedPinv<S, N>,
+        line: Option<&NullLine<S, N>>,
         fraction: S,
     ) -> Result<SVector<S, N>, LawError> {
         let f = if fraction > S::zero() { fraction.min(S::one()) } else { S::zero() };
-        Ok(self.diagonal_with(terms, pinv)?.map(|gk| if -gk > S::zero() { -gk * f } else { S::zero() }))
+        Ok(self.diagonal_with(terms, pinv, line)?.map(|gk| if -gk > S::zero() { -gk * f } else { S::zero() }))
     }
+}
+
+/// The null space of J when it is one line: `v` with `J v = 0`, `M v` and `vᵀ M v` (M as factored,
+/// regularised where it is near singular). Then `N_Mᵀ = I − Jᵀ Λ J M⁻¹ = M v vᵀ / (vᵀ M v)`: Eq 20's
+/// joint term needs no N×N products.
+pub(super) struct NullLine<S: RealField + Copy, const N: usize> {
+    v: [S; N],
+    mv: [S; N],
+    /// `1 / (vᵀ M v)`.
+    inv_vmv: S,
+}
+
+impl<S: RealField + Copy, const N: usize> NullLine<S, N> {
+    /// `N_Mᵀ τ = M v (vᵀ τ) / (vᵀ M v)` (Eq 20's `τ* − Jᵀ Λ J M⁻¹ τ*`).
+    pub(super) fn project_transposed(&self, tau: &SVector<S, N>) -> SVector<S, N> {
+        let vt = self.v.iter().zip(tau.iter()).fold(S::zero(), |acc, (&a, &b)| acc + a * b) * self.inv_vmv;
+        SVector::<S, N>::from_fn(|k, _| self.mv[k] * vt)
+    }
+
+    /// `diag(N_Mᵀ D_j)`: `(M v)_k (vᵀ D_j)_k / (vᵀ M v)`; `diagonal`: D_j has no entry off its
+    /// diagonal.
+    fn joint_diagonal(&self, dj: &SMatrix<S, N, N>, diagonal: bool) -> SVector<S, N> {
+        let inv = self.inv_vmv;
+        SVector::<S, N>::from_fn(|k, _| {
+            let vd = if diagonal {
+                self.v[k] * dj[(k, k)]
+            } else {
+                (0..N).fold(S::zero(), |acc, i| acc + self.v[i] * dj[(i, k)])
+            };
+            self.mv[k] * vd * inv
+        })
+    }
+}
+
+/// [`NullLine`] from the terms' `X̃ = L̃⁻¹ Jᵀ` and the factor `L̃_A D_A L̃_Aᵀ` of
+/// `A = Λ⁻¹ = X̃ᵀ D⁻¹ X̃`, when N = 7 and A is exact (no damped least squares: J has full rank and
+/// its null space is a line).
+///
+/// With `v = L̃⁻ᵀ p`, `J v = X̃ᵀ p`: p is the line orthogonal to X̃'s six columns, and `M v = L̃ D p`,
+/// `vᵀ M v = pᵀ D p`. p is a column of the D-weighted projector onto that line,
+/// `P = I − D⁻¹ X̃ A⁻¹ X̃ᵀ = p pᵀ D / (pᵀ D p)`: with `Y = L̃_A⁻¹ X̃ᵀ` (6×N, computed by rows, one
+/// entry per joint at once), `P_ki = δ_ki − (Yᵀ D_A⁻¹ Y)_ki / d_k`. P's diagonal sums to 1, so the
+/// column of its largest diagonal entry (at least 1/N) is taken; `None` (the general path) when
+/// rounding leaves it below `1/(2N)` or not finite.
+#[inline(never)]
+fn null_line<S: RealField + Copy, const N: usize>(
+    terms: &Terms<S, N>,
+    pinv: &WeightedPinv<S, N>,
+) -> Option<NullLine<S, N>> {
+    if N != 7 || pinv.damping != S::zero() {
+        return None;
+    }
+    let m = &terms.mass_chol;
+    let (inv_da, inv_dm) = (pinv.a.inverse_pivots(), m.inverse_pivots());
+    let y = task_rows(terms, pinv);
+    let mut q = [S::zero(); N];
+    for (yr, &inv) in y.iter().zip(inv_da) {
+        for (qk, &yrk) in q.iter_mut().zip(yr) {
+            *qk += yrk * yrk * inv;
+        }
+    }
+    let (mut best, mut best_p) = (0, S::zero());
+    for (k, (&qk, &inv)) in q.iter().zip(inv_dm).enumerate() {
+        let pkk = S::one() - qk * inv;
+        if pkk > best_p {
+            (best, best_p) = (k, pkk);
+        }
+    }
+    let floor: S = nalgebra::convert(0.5 / N as f64);
+    if !(best_p >= floor) || !best_p.is_finite() {
+        return None;
+    }
+    let mut s = [S::zero(); N];
+    for (yr, &inv) in y.iter().zip(inv_da) {
+        let w = yr[best] * inv;
+        for (sk, &yrk) in s.iter_mut().zip(yr) {
+            *sk += w * yrk;
+        }
+    }
+    let mut p: [S; N] = core::array::from_fn(|k| -s[k] * inv_dm[k]);
+    p[best] = best_p;
+    let dp: [S; N] = core::array::from_fn(|k| p[k] * m.pivots()[k]);
+    let vmv = p.iter().zip(&dp).fold(S::zero(), |acc, (&x, &y)| acc + x * y);
+    let mut v = p;
+    m.unit_backward(&mut v);
+    let mv = m.unit_mul(&dp);
+    (vmv > S::zero() && vmv.is_finite()).then(|| NullLine { v, mv, inv_vmv: S::one() / vmv })
+}
+
+/// `Y = L̃_A⁻¹ X̃ᵀ` (6×N, by rows: one entry per joint at once) from the terms' `X̃ = L̃⁻¹ Jᵀ` and
+/// the factor `L̃_A D_A L̃_Aᵀ` of `A = X̃ᵀ D⁻¹ X̃` (damped or not): `Y D⁻¹ Yᵀ = D_A`. One copy for
+/// both of Eq 20's paths (flash).
+#[inline(never)]
+fn task_rows<S: RealField + Copy, const N: usize>(terms: &Terms<S, N>, pinv: &WeightedPinv<S, N>) -> [[S; N]; 6] {
+    let x = &terms.unit_solved_jt;
+    let mut y: [[S; N]; 6] = core::array::from_fn(|r| core::array::from_fn(|k| x[k][r]));
+    pinv.a.unit_forward_rows(&mut y);
+    y
+}
+
+/// `diag(N_Mᵀ D_j)` of Eq 20 for any N and a damped A: with `J = X̃ᵀ L̃ᵀ` and
+/// `J M⁻¹ = X̃ᵀ D⁻¹ L̃⁻¹`, `Jᵀ A⁻¹ J M⁻¹ = Tᵀ D_A⁻¹ W` for `T = Y L̃ᵀ` and `W = Y D⁻¹ L̃⁻¹`
+/// ([`task_rows`]' Y), so `(N_Mᵀ D_j)_kk = (D_j)_kk − Σ_r T_rk (W_r D_j)_k / d_A,r`: a product and
+/// a substitution with M's unit factor per row of Y, no N×N matrix. Out of line, and the same
+/// code for a diagonal D_j: it runs only near a singularity (flash, `docs/runtime.md`).
+#[inline(never)]
+fn gauss_joint_general<S: RealField + Copy, const N: usize>(
+    terms: &Terms<S, N>,
+    pinv: &WeightedPinv<S, N>,
+    dj: &SMatrix<S, N, N>,
+) -> SVector<S, N> {
+    let m = &terms.mass_chol;
+    let (inv_da, inv_dm) = (pinv.a.inverse_pivots(), m.inverse_pivots());
+    let mut out = SVector::<S, N>::from_fn(|k, _| dj[(k, k)]);
+    for (yr, &inv) in task_rows(terms, pinv).iter().zip(inv_da) {
+        let t = m.unit_mul(yr);
+        let mut w: [S; N] = core::array::from_fn(|k| yr[k] * inv_dm[k]);
+        m.unit_backward(&mut w);
+        for (k, o) in out.iter_mut().enumerate() {
+            let wd = (0..N).fold(S::zero(), |acc, i| acc + w[i] * dj[(i, k)]);
+            *o -= t[k] * wd * inv;
+        }
+    }
+    out
 }
 
 /// Every entry off the diagonal is exactly zero.
 fn off_diagonal_zero<S: RealField + Copy, const D: usize>(m: &SMatrix<S, D, D>) -> bool {
     (0..D).all(|r| (0..D).all(|c| r == c || m[(r, c)] == S::zero()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::Data;
+    use crate::model::Model;
+
+    /// States of the default arm, J4 away from the straight elbow, and the law's terms there.
+    fn states() -> impl Iterator<Item = (SVector<f64, 7>, SVector<f64, 7>)> {
+        let mut x: u64 = 0x2545_f491_4f6c_dd1d;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        (0..400).map(move |_| {
+            let q = SVector::<f64, 7>::from_fn(|i, _| if i == 3 { 1.2 + 0.3 * next() } else { 2.5 * next() });
+            (q, SVector::<f64, 7>::from_fn(|_, _| next()))
+        })
+    }
+
+    fn gains_with_full_dj() -> Gains<f64, 7> {
+        let mut g = Gains::paper_sim2();
+        g.joint_damping[(1, 4)] = 0.3;
+        g.joint_damping[(4, 1)] = 0.3;
+        g
+    }
+
+    #[test]
+    fn the_null_line_and_the_general_path_give_the_same_diagonal_and_step() {
+        let model = Model::<f64, 7>::r2();
+        let mut data = Data::default();
+        let (mut lines, mut worst_d, mut worst_u) = (0, 0.0f64, 0.0f64);
+        for gains in [Gains::paper_sim2(), gains_with_full_dj()] {
+            let ctl = Controller::new(model, Law::Gauss, gains);
+            let reference = Reference::hold(&model, &mut data, &SVector::from_element(0.3));
+            for (q, qd) in states() {
+                let terms = Terms::compute(&model, &mut data, &q, &qd, ctl.robustness.as_ref()).unwrap();
+                let mut pinv = WeightedPinv::zeroed();
+                pinv.build(&ctl.law, &terms, ctl.robustness.as_ref()).unwrap();
+                let Some(line) = ctl.null_line(&terms, &pinv) else {
+                    assert!(pinv.damping > 0.0, "no line away from a singularity at {q:?}");
+                    continue;
+                };
+                lines += 1;
+                // The line's v is in J's null space.
+                let v = SVector::<f64, 7>::from_column_slice(&line.v);
+                assert!((terms.jacobian * v).norm() <= 1e-12 * v.norm());
+                let fast = ctl.gauss_diagonal(&terms, &pinv, Some(&line));
+                let general = ctl.gauss_diagonal(&terms, &pinv, None);
+                let scale = general.amax().max(1.0);
+                worst_d = worst_d.max((fast - general).amax() / scale);
+                forward_kinematics(&model, &mut data, &q);
+                let x_err = pose_error(&data.tip_m, &data.tip_rotation, &reference.position_m, &reference.rotation);
+                let m = Measured::state(q, qd);
+                let forces = ctl.impedance_forces(&terms, &m, &reference, &x_err);
+                let on_line = gauss_on_line(&terms, &reference, &pinv, &line, &forces);
+                let (u, _) = ctl.command_with(&terms, &m, &reference, &forces, &pinv).unwrap();
+                worst_u = worst_u.max((on_line - u).amax() / u.amax().max(1.0));
+            }
+        }
+        assert!(lines > 700, "the line was found at {lines} of 800 states");
+        assert!(worst_d < 1e-10, "diagonal: largest relative difference {worst_d:e}");
+        assert!(worst_u < 1e-10, "step: largest relative difference {worst_u:e}");
+    }
+
+    #[test]
+    fn near_a_singularity_the_diagonal_takes_the_general_path() {
+        // The straight arm (J4 = 0) is singular: the damped least squares is active, A is not
+        // Λ⁻¹ and N_Mᵀ is not of rank one; no line, and the step with the diagonal still runs.
+        let model = Model::<f64, 7>::r2();
+        let mut data = Data::default();
+        let ctl = Controller::new(model, Law::Gauss, Gains::paper_sim2());
+        let q = SVector::<f64, 7>::from_column_slice(&[0.1, 0.2, 0.0, 0.0, 0.3, 0.2, 0.1]);
+        let terms = Terms::compute(&model, &mut data, &q, &SVector::zeros(), ctl.robustness.as_ref()).unwrap();
+        let mut pinv = WeightedPinv::zeroed();
+        pinv.build(&ctl.law, &terms, ctl.robustness.as_ref()).unwrap();
+        assert!(pinv.damping > 0.0);
+        assert!(ctl.null_line(&terms, &pinv).is_none());
+        let reference = Reference::hold(&model, &mut data, &q);
+        let (c, d) = ctl
+            .step_damped_in(
+                &mut data,
+                &mut Terms::zeroed(),
+                &Measured::state(q, SVector::zeros()),
+                &reference,
+                Some(1.0),
+            )
+            .unwrap();
+        assert!(c.damping > 0.0 && d.is_some_and(|d| d.iter().all(|x| x.is_finite() && *x >= 0.0)));
+    }
 }
