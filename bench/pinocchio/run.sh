@@ -25,6 +25,7 @@ prefix="$("$venv/bin/python" -c 'import cmeel, os; print(os.path.join(os.path.di
 # The definitions of pinocchio's CMake config (pinocchioTargets.cmake); no -march=native (it breaks
 # Eigen's ABI against the shipped library).
 bin="$root/target/pinocchio_bench"
+mkdir -p "$root/target"
 g++ -std=c++17 -O3 -DNDEBUG \
     -DBOOST_MPL_LIMIT_LIST_SIZE=30 -DBOOST_MPL_LIMIT_VECTOR_SIZE=30 -DBOOST_MPL_CFG_NO_PREPROCESSED_HEADERS \
     -DBOOST_FUSION_INVOKE_MAX_ARITY=12 -DPINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION -DPINOCCHIO_WITH_URDFDOM \

@@ -258,9 +258,21 @@ impl<S: RealField + Copy> TaskInertia<S> {
     }
 
     /// Recomputes `self` in place from a factored M and the Jacobian, in one pass over the rows
-    /// of X̃; only the upper triangle of the symmetric `Λ⁻¹` is summed (21 of 36 entries).
+    /// of X̃ ([`Cholesky::inverse_gram`]: symmetric to the last bit).
     pub fn update<const N: usize>(&mut self, m_chol: &Cholesky<S, N>, jac: &SMatrix<S, 6, N>) {
         m_chol.inverse_gram(jac, &mut self.lambda_inv);
+    }
+
+    /// [`TaskInertia::update`], keeping the rows of `X̃ = L̃⁻¹ Jᵀ` in `rows` (row i of X̃ is
+    /// `rows[i]`; what the laws' terms keep for Eq 20's velocity-gain diagonal).
+    #[inline(always)]
+    pub fn update_keeping_rows<const N: usize>(
+        &mut self,
+        m_chol: &Cholesky<S, N>,
+        jac: &SMatrix<S, 6, N>,
+        rows: &mut [[S; 6]; N],
+    ) {
+        m_chol.inverse_gram_rows(jac, &mut self.lambda_inv, rows);
     }
 
     /// `Λ`, or an error when J has lost rank (Λ⁻¹ singular).

@@ -211,7 +211,7 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
     /// The Gram matrix `G = B A⁻¹ Bᵀ` of a block given transposed as a Jacobian is
     /// (`J M⁻¹ Jᵀ`), into `gram`: with `X̃ = L̃⁻¹ Bᵀ` (the unit factor: no square roots),
     /// `G = X̃ᵀ D⁻¹ X̃ = Σ_i X̃_iᵀ X̃_i / d_i`, one row of X̃ at a time (each row's C entries at once),
-    /// over the upper triangle.
+    /// the sums of the upper triangle mirrored into the lower (G is symmetric to the last bit).
     pub fn inverse_gram<const C: usize>(&self, bt: &SMatrix<S, C, D>, gram: &mut SMatrix<S, C, C>) {
         self.inverse_gram_rows(bt, gram, &mut [[S::zero(); C]; D]);
     }
@@ -225,7 +225,10 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
         gram: &mut SMatrix<S, C, C>,
         rows: &mut [[S; C]; D],
     ) {
-        let mut upper = [[S::zero(); C]; C];
+        // All of G, a column at a time (each column's C entries at once): the upper triangle
+        // alone has fewer products, but on slices of every length, and was slower. The upper
+        // triangle's sums are mirrored (as before), so G is symmetric to the last bit.
+        let mut columns = [[S::zero(); C]; C];
         unrolled_for!(i in 0..D => {
             let mut row: [S; C] = core::array::from_fn(|c| bt[(c, i)]);
             for (xk, &lik) in rows[..i].iter().zip(&self.l[i][..i]) {
@@ -234,15 +237,15 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
                 }
             }
             let inv = self.inv_d[i];
-            for (a, ua) in upper.iter_mut().enumerate() {
-                let ra = row[a] * inv;
-                for (g, &rb) in ua[a..].iter_mut().zip(&row[a..]) {
+            for (column, &ra) in columns.iter_mut().zip(&row) {
+                let ra = ra * inv;
+                for (g, &rb) in column.iter_mut().zip(&row) {
                     *g += ra * rb;
                 }
             }
             rows[i] = row;
         });
-        *gram = SMatrix::from_fn(|r, c| if r <= c { upper[r][c] } else { upper[c][r] });
+        *gram = SMatrix::from_fn(|r, c| if r <= c { columns[r][c] } else { columns[c][r] });
     }
 
     /// `A⁻¹ b`.

@@ -141,7 +141,9 @@ pub fn modes_at<S: RealField + Copy, const N: usize>(
     configuration: usize,
 ) -> Result<Modes<S>, LawError> {
     let mut data = Data::<S, N>::default();
-    let terms = Terms::compute(model, &mut data, q, &SVector::zeros(), None)?;
+    // Filled in place: `Terms::compute`'s returned value would be a second copy in this frame.
+    let mut terms = Terms::zeroed();
+    terms.update(model, &mut data, q, &SVector::zeros(), None)?;
     let mut out = Modes { modes: [None; 32], len: 0 };
     let make = |space, b: S, k: S| Mode {
         space,

@@ -14,8 +14,12 @@
 //!   `f32` the first four of each);
 //! * the quadrant `n mod 4` picks `±sin r` or `±cos r`, by arithmetic rather than a branch.
 //!
-//! Accurate to about one unit in the last place for `|x| ≤ 10⁵` (f64) or `|x| ≤ 100` (f32);
-//! when an angle is beyond that or not finite, the scalar's own `sin_cos` answers for all.
+//! Accurate to about one unit in the last place for `|x| ≤ 10⁵` (f64) or `|x| ≤ 100` (f32).
+//! When an angle is beyond that, every angle is first reduced to `x mod 2π̂` (the exact float
+//! remainder by 2π̂, the float nearest 2π): that is the angle `x − k(2π̂ − 2π)`, within one unit in
+//! the last place of `x` itself, so the result is the sine and cosine of an angle that rounds to
+//! the input. No call leaves the firmware (libm's `sincosf`, with its table for huge arguments,
+//! was 6.8 KiB of the controller's flash). A non-finite angle gives NaN.
 
 // Every index below is a loop counter bounded by the const length of the arrays it indexes.
 #![allow(clippy::indexing_slicing)]
@@ -66,9 +70,13 @@ pub fn sin_cos_all<S: RealField + Copy, const N: usize>(x: &[S; N]) -> ([S; N], 
     let (half, quarter, one, two) = (c(0.5), c(0.25), S::one(), c(2.0));
     // `!(|x| <= limit)` is also true for NaN. One test for all: a branch per angle would let the
     // compiler sink each angle's arithmetic into its own branch, one angle at a time.
-    if x.iter().any(|&xi| !(xi.abs() <= limit)) {
-        return scalar(x);
-    }
+    let reduced;
+    let x = if x.iter().any(|&xi| !(xi.abs() <= limit)) {
+        reduced = reduce(x);
+        &reduced
+    } else {
+        x
+    };
     // Each step is one pass over all N angles, so that N independent chains of arithmetic are in
     // flight at once (and neighbouring angles can share a vector register), rather than one angle
     // at a time with each step waiting for the last.
@@ -155,12 +163,13 @@ pub fn angle_upper_half<S: RealField + Copy>(y: S, x: S) -> S {
     }
 }
 
-/// Every angle through the scalar's own `sin_cos` (the rare path: an angle out of range).
+/// Every angle as `x mod 2π̂`, in `(−2π̂, 2π̂)` (the rare path: an angle out of range; see the
+/// module docs). The remainder of floats is exact; NaN and ±∞ give NaN.
 #[cold]
 #[inline(never)]
-fn scalar<S: RealField + Copy, const N: usize>(x: &[S; N]) -> ([S; N], [S; N]) {
-    let sc = x.map(|xi| xi.sin_cos());
-    (sc.map(|p| p.0), sc.map(|p| p.1))
+fn reduce<S: RealField + Copy, const N: usize>(x: &[S; N]) -> [S; N] {
+    let two_pi: S = nalgebra::convert(core::f64::consts::TAU);
+    x.map(|xi| xi % two_pi)
 }
 
 #[cfg(test)]
@@ -226,16 +235,29 @@ mod tests {
     }
 
     #[test]
-    fn out_of_range_and_non_finite_fall_back() {
+    fn out_of_range_angles_are_reduced_within_an_ulp_of_the_input_and_non_finite_ones_give_nan() {
         let a = [1e6, -3e7, f64::NAN, f64::INFINITY, 0.5, 1e300, -1e5 - 1.0];
         let (s, c) = sin_cos_all(&a);
-        for i in [0, 1, 5, 6] {
-            assert_eq!((s[i], c[i]), a[i].sin_cos(), "{}", a[i]);
+        // The angle used is within one ulp of the input: sin and cos move by at most that much.
+        for i in [0, 1, 6] {
+            let (ws, wc) = a[i].sin_cos();
+            let tol = a[i].abs() * f64::EPSILON + 4.0 * f64::EPSILON;
+            assert!((s[i] - ws).abs() <= tol && (c[i] - wc).abs() <= tol, "{}: {} {} vs {ws} {wc}", a[i], s[i], c[i]);
         }
+        // Each is the kernel's answer for the exact remainder.
+        for i in [0, 1, 5, 6] {
+            let r = a[i] % core::f64::consts::TAU;
+            assert!(r.abs() < core::f64::consts::TAU);
+            let (rs, rc) = r.sin_cos();
+            assert!((s[i] - rs).abs() <= 4.0 * f64::EPSILON && (c[i] - rc).abs() <= 4.0 * f64::EPSILON, "{}", a[i]);
+        }
+        // The angles in range are unchanged by the others' reduction.
         assert!((s[4] - 0.5f64.sin()).abs() < 1e-16 && (c[4] - 0.5f64.cos()).abs() < 1e-16);
         assert!(s[2].is_nan() && c[2].is_nan() && s[3].is_nan() && c[3].is_nan());
-        let (s, c) = sin_cos_all(&[1e3f32, f32::NAN]);
-        assert_eq!((s[0], c[0]), 1e3f32.sin_cos());
-        assert!(s[1].is_nan() && c[1].is_nan());
+        let (s, c) = sin_cos_all(&[1e3f32, f32::NAN, -f32::INFINITY, f32::MAX]);
+        let (ws, wc) = f64::from(1e3f32).sin_cos();
+        assert!((f64::from(s[0]) - ws).abs() <= 1e-4 && (f64::from(c[0]) - wc).abs() <= 1e-4);
+        assert!(s[1].is_nan() && c[1].is_nan() && s[2].is_nan() && c[2].is_nan());
+        assert!(s[3].is_finite() && c[3].is_finite() && (s[3] * s[3] + c[3] * c[3] - 1.0).abs() < 1e-6);
     }
 }

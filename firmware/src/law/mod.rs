@@ -406,19 +406,19 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
             return Err(LawError::NonFiniteInput);
         }
         terms.update(&self.model, data, &measured.q_rad, &measured.qd_rad_s, self.robustness.as_ref())?;
-        let terms = &*terms;
         let x_err = pose_error(&data.tip_m, &data.tip_rotation, &reference.position_m, &reference.rotation);
-        let mut pinv = WeightedPinv::zeroed();
-        pinv.build(&self.law, terms, self.robustness.as_ref())?;
+        terms.pinv.build(&self.law, &terms.jacobian, &terms.task.lambda_inv, self.robustness.as_ref())?;
+        let terms = &*terms;
+        let pinv = &terms.pinv;
         // With the diagonal, Eq 20's null line (where J has one) serves the step too.
-        let line = if fraction.is_some() { self.null_line(terms, &pinv) } else { None };
+        let line = if fraction.is_some() { self.null_line(terms, pinv) } else { None };
         let forces = self.impedance_forces(terms, measured, reference, &x_err);
         let (u, damping) = match &line {
-            Some(l) => (gauss_on_line(terms, reference, &pinv, l, &forces), pinv.damping),
-            None => self.command_with(terms, measured, reference, &forces, &pinv)?,
+            Some(l) => (gauss_on_line(terms, reference, pinv, l, &forces), pinv.damping),
+            None => self.command_with(terms, measured, reference, &forces, pinv)?,
         };
         let local = match fraction {
-            Some(f) => Some(self.local_damping_with(terms, &pinv, line.as_ref(), f)?),
+            Some(f) => Some(self.local_damping_with(terms, pinv, line.as_ref(), f)?),
             None => None,
         };
         let mut eta = terms.nle_nm;
@@ -453,7 +453,7 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
         // The factorisation of A first: it is a chain of dependent divisions, and the impedance
         // forces do not depend on it, so they are computed while it completes.
         let mut pinv = WeightedPinv::zeroed();
-        pinv.build(&self.law, terms, self.robustness.as_ref())?;
+        pinv.build(&self.law, &terms.jacobian, &terms.task.lambda_inv, self.robustness.as_ref())?;
         let forces = self.impedance_forces(terms, measured, reference, x_err);
         self.command_with(terms, measured, reference, &forces, &pinv)
     }

@@ -58,12 +58,14 @@ fn fade<S: RealField + Copy>(sigma: S, threshold: S, max: S) -> S {
 }
 
 /// `Y = W⁻¹ Jᵀ`, explicitly or (W = M) through the factor of M.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) enum WeightedJt<S: RealField + Copy, const N: usize> {
     Explicit(SMatrix<S, N, 6>),
     Inertia,
 }
 
 /// The factored `A = J W⁻¹ Jᵀ (+ λ² I)` and `Y = W⁻¹ Jᵀ`: `J_W⁺ b = Y A⁻¹ b`.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) struct WeightedPinv<S: RealField + Copy, const N: usize> {
     pub(super) y: WeightedJt<S, N>,
     pub(super) a: Cholesky<S, 6>,
@@ -81,12 +83,13 @@ impl<S: RealField + Copy, const N: usize> WeightedPinv<S, N> {
     }
 
     /// Factors `A = J W⁻¹ Jᵀ` (damped near a singularity) into `self`, with `Y = W⁻¹ Jᵀ` when W is
-    /// not M. In place: the factor is not moved or copied.
+    /// not M, from J and (W = M) `Λ⁻¹ = J M⁻¹ Jᵀ`. In place: the factor is not moved or copied.
     #[inline(always)]
     pub(super) fn build(
         &mut self,
         law: &Law<S, N>,
-        terms: &Terms<S, N>,
+        jacobian: &SMatrix<S, 6, N>,
+        lambda_inv: &Matrix6<S>,
         robust: Option<&Robustness<S>>,
     ) -> Result<(), LawError> {
         // The law's W, matched by reference (`Law::weighting` would copy an N×N matrix).
@@ -97,20 +100,20 @@ impl<S: RealField + Copy, const N: usize> WeightedPinv<S, N> {
         };
         self.damping = match weighting {
             Weighting::Identity => {
-                let jt = terms.jacobian.transpose();
-                let a = terms.jacobian * jt;
+                let jt = jacobian.transpose();
+                let a = jacobian * jt;
                 self.y = WeightedJt::Explicit(jt);
                 factor_task(&mut self.a, &mut self.a_inv, &a, robust)?
             }
             // A = Λ⁻¹, factored where it lies; W⁻¹Jᵀ = M⁻¹Jᵀ is applied through M's factor.
             Weighting::Inertia => {
                 self.y = WeightedJt::Inertia;
-                factor_task(&mut self.a, &mut self.a_inv, &terms.task.lambda_inv, robust)?
+                factor_task(&mut self.a, &mut self.a_inv, lambda_inv, robust)?
             }
             Weighting::Matrix(w) => {
                 let wc = Cholesky::new(w).map_err(|_| LawError::InertiaNotPositiveDefinite)?;
-                let y = wc.solve_matrix(&terms.jacobian.transpose());
-                let a = terms.jacobian * y;
+                let y = wc.solve_matrix(&jacobian.transpose());
+                let a = jacobian * y;
                 self.y = WeightedJt::Explicit(y);
                 factor_task(
                     &mut self.a,

@@ -30,6 +30,9 @@ pub struct Terms<S: RealField + Copy, const N: usize> {
     pub nle_nm: SVector<S, N>,
     /// The regularisation μ added to M for its solves (0 unless M is near singular).
     pub mass_damping: S,
+    /// The step's factor of `J W⁻¹ Jᵀ` (its law's W), kept here so that a cyclic caller's step
+    /// does not clear a new one each time (written by every step before it is read).
+    pub(super) pinv: WeightedPinv<S, N>,
 }
 
 impl<S: RealField + Copy, const N: usize> Terms<S, N> {
@@ -58,6 +61,7 @@ impl<S: RealField + Copy, const N: usize> Terms<S, N> {
             unit_solved_jt: [[S::zero(); 6]; N],
             nle_nm: SVector::zeros(),
             mass_damping: S::zero(),
+            pinv: WeightedPinv::zeroed(),
         }
     }
 
@@ -101,7 +105,7 @@ impl<S: RealField + Copy, const N: usize> Terms<S, N> {
                 }
             }
         }
-        self.mass_chol.inverse_gram_rows(&self.jacobian, &mut self.task.lambda_inv, &mut self.unit_solved_jt);
+        self.task.update_keeping_rows(&self.mass_chol, &self.jacobian, &mut self.unit_solved_jt);
         (self.nle_nm, self.jdot_qd) = nonlinear_effects_and_jdot_qd(model, data, qd);
         Ok(())
     }

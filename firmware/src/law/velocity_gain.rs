@@ -24,7 +24,7 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
     /// would give them at the same terms.
     pub fn velocity_gain_diagonal(&self, terms: &Terms<S, N>) -> Result<SVector<S, N>, LawError> {
         let mut pinv = WeightedPinv::zeroed();
-        pinv.build(&self.law, terms, self.robustness.as_ref())?;
+        pinv.build(&self.law, &terms.jacobian, &terms.task.lambda_inv, self.robustness.as_ref())?;
         self.diagonal_with(terms, &pinv, self.null_line(terms, &pinv).as_ref())
     }
 
@@ -32,7 +32,7 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
     #[inline(always)]
     pub(super) fn null_line(&self, terms: &Terms<S, N>, pinv: &WeightedPinv<S, N>) -> Option<NullLine<S, N>> {
         match self.law {
-            Law::Gauss => null_line(terms, pinv),
+            Law::Gauss => gauss_null_line(terms, pinv),
             _ => None,
         }
     }
@@ -110,7 +110,7 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
 
     /// Eq 20, whose step is `u = Jᵀ [A⁻¹ (ẍ* − J̇q̇ + J M⁻¹ τ*) − f*] − τ*`:
     /// `diag ∂u/∂q̇ = −diag(Jᵀ D J) − diag(N_Mᵀ D_j)` with `N_Mᵀ = I − Jᵀ A⁻¹ J M⁻¹`. Where J's null
-    /// space is a line ([`null_line`]: seven joints, no damped least squares), `N_Mᵀ` is of rank
+    /// space is a line ([`gauss_null_line`]: seven joints, no damped least squares), `N_Mᵀ` is of rank
     /// one and its diagonal costs O(N²); elsewhere (another N, or near a singularity, where A is
     /// damped) [`gauss_joint_general`]. Diagonal gains, the usual case, skip the products with D
     /// and D_j.
@@ -141,7 +141,7 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
     /// As [`Controller::velocity_gain_diagonal`].
     pub fn local_damping(&self, terms: &Terms<S, N>, fraction: S) -> Result<SVector<S, N>, LawError> {
         let mut pinv = WeightedPinv::zeroed();
-        pinv.build(&self.law, terms, self.robustness.as_ref())?;
+        pinv.build(&self.law, &terms.jacobian, &terms.task.lambda_inv, self.robustness.as_ref())?;
         self.local_damping_with(terms, &pinv, self.null_line(terms, &pinv).as_ref(), fraction)
     }
 
@@ -201,7 +201,7 @@ impl<S: RealField + Copy, const N: usize> NullLine<S, N> {
 /// column of its largest diagonal entry (at least 1/N) is taken; `None` (the general path) when
 /// rounding leaves it below `1/(2N)` or not finite.
 #[inline(never)]
-fn null_line<S: RealField + Copy, const N: usize>(
+fn gauss_null_line<S: RealField + Copy, const N: usize>(
     terms: &Terms<S, N>,
     pinv: &WeightedPinv<S, N>,
 ) -> Option<NullLine<S, N>> {
@@ -326,7 +326,7 @@ mod tests {
             for (q, qd) in states() {
                 let terms = Terms::compute(&model, &mut data, &q, &qd, ctl.robustness.as_ref()).unwrap();
                 let mut pinv = WeightedPinv::zeroed();
-                pinv.build(&ctl.law, &terms, ctl.robustness.as_ref()).unwrap();
+                pinv.build(&ctl.law, &terms.jacobian, &terms.task.lambda_inv, ctl.robustness.as_ref()).unwrap();
                 let Some(line) = ctl.null_line(&terms, &pinv) else {
                     assert!(pinv.damping > 0.0, "no line away from a singularity at {q:?}");
                     continue;
@@ -363,7 +363,7 @@ mod tests {
         let q = SVector::<f64, 7>::from_column_slice(&[0.1, 0.2, 0.0, 0.0, 0.3, 0.2, 0.1]);
         let terms = Terms::compute(&model, &mut data, &q, &SVector::zeros(), ctl.robustness.as_ref()).unwrap();
         let mut pinv = WeightedPinv::zeroed();
-        pinv.build(&ctl.law, &terms, ctl.robustness.as_ref()).unwrap();
+        pinv.build(&ctl.law, &terms.jacobian, &terms.task.lambda_inv, ctl.robustness.as_ref()).unwrap();
         assert!(pinv.damping > 0.0);
         assert!(ctl.null_line(&terms, &pinv).is_none());
         let reference = Reference::hold(&model, &mut data, &q);

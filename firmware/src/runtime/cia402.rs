@@ -438,7 +438,9 @@ fn velocity_gains<S: RealField + Copy + Real, const N: usize>(
     fraction_permille: u16,
 ) -> Result<[u32; N], LawError> {
     let mut data = KinData::default();
-    let terms = Terms::compute(
+    // Filled in place (a returned value would be a second copy on the stack).
+    let mut terms = Terms::zeroed();
+    terms.update(
         &controller.model,
         &mut data,
         &reference.q_rad,
