@@ -46,17 +46,33 @@ def check(name, ok, detail=""):
     results.append((name, bool(ok), detail))
 
 
-def read_again(var, tries=3):
-    """`var.raw`, asked again when the stack saw no response. In one CI run on the emulated VM the
-    stack reported "No SDO response received" for 0x603F although the capture has the drive's
-    answer 1.1 ms after the request: its listener thread did not hand it over within 5 s. The
-    drive's answers are checked in the capture (tests/vcan/run.sh), not by this retry."""
+def sdo_again(var, action, tries=3):
+    """`action(var)` (an SDO upload or download), asked again when the stack saw no response. In
+    CI runs on the emulated VM the stack reported "No SDO response received" for a read of 0x603F
+    (the capture has the drive's answer 1.1 ms after the request: the stack's listener thread did
+    not hand it over within 5 s) and once for a write of 0x1016:1. The drive's answers are checked
+    in the capture (tests/vcan/run.sh), not by this retry; every retry is reported on stderr. An
+    abort (`SdoAbortedError`, not a `SdoCommunicationError`) is an answer and is not asked again."""
     for k in range(tries):
         try:
-            return var.raw
+            return action(var)
         except canopen.SdoCommunicationError:
             if k + 1 == tries:
                 raise
+            print("cia402 client: no SDO response seen for 0x%04X:%d (try %d of %d), asked again"
+                  % (var.od.index, var.od.subindex, k + 1, tries), file=sys.stderr)
+
+
+def read_again(var):
+    """`var.raw`, through `sdo_again`."""
+    return sdo_again(var, lambda v: v.raw)
+
+
+def write_again(var, value):
+    """`var.raw = value` (an idempotent download), through `sdo_again`."""
+    def write(v):
+        v.raw = value
+    sdo_again(var, write)
 
 
 def wait_state(want, timeout=10.0):
@@ -78,13 +94,13 @@ try:
     check("boot-up after NMT reset node", True)
 
     # 2. SDO.
-    out["device_type"] = node.sdo[0x1000].raw
-    out["rated_torque_mnm"] = node.sdo[0x6076].raw
-    out["supported_modes"] = node.sdo[0x6502].raw
+    out["device_type"] = read_again(node.sdo[0x1000])
+    out["rated_torque_mnm"] = read_again(node.sdo[0x6076])
+    out["supported_modes"] = read_again(node.sdo[0x6502])
     check("device type: profile 402", out["device_type"] & 0xFFFF == 402, hex(out["device_type"]))
     check("supported modes include CST", out["supported_modes"] & 0x200, hex(out["supported_modes"]))
-    node.sdo[0x6072].raw = 500
-    out["max_torque_permille"] = node.sdo[0x6072].raw
+    write_again(node.sdo[0x6072], 500)
+    out["max_torque_permille"] = read_again(node.sdo[0x6072])
     check("max torque written and read back", out["max_torque_permille"] == 500, out["max_torque_permille"])
     try:
         node.sdo[0x6041].raw = 0
@@ -94,7 +110,7 @@ try:
     check("write to the statusword aborted 0x06010002", out["read_only_abort"] == 0x06010002, out["read_only_abort"])
 
     # 3. Heartbeat.
-    node.sdo[0x1017].raw = 100
+    write_again(node.sdo[0x1017], 100)
     out["heartbeat_state"] = node.nmt.wait_for_heartbeat(timeout=20)
     check("heartbeat received", out["heartbeat_state"] == "PRE-OPERATIONAL", out["heartbeat_state"])
 
@@ -182,14 +198,14 @@ try:
     node.rpdo[1].transmit()
 
     # 7. A heartbeat that stops: EMCY 0x8130 and fault, then fault reset.
-    node.sdo[0x1016][1].raw = (0x7F << 16) | 300
+    write_again(node.sdo[0x1016][1], (0x7F << 16) | 300)
     net.send_message(0x77F, [0x05])
     emcy = node.emcy.wait(0x8130, timeout=30)
     out["emcy"] = None if emcy is None else {"code": emcy.code, "register": emcy.register}
     check("EMCY 0x8130 for the missing heartbeat", emcy is not None and emcy.code == 0x8130, out["emcy"])
     out["fault_state"] = wait_state("FAULT")
     check("the drive is in fault", out["fault_state"] == "FAULT", out["fault_state"])
-    node.sdo[0x1016][1].raw = 0
+    write_again(node.sdo[0x1016][1], 0)
     node.controlword = 0x80
     out["after_reset"] = wait_state("SWITCH ON DISABLED")
     check("fault reset: switch on disabled", out["after_reset"] == "SWITCH ON DISABLED", out["after_reset"])
