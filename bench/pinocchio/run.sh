@@ -69,6 +69,18 @@ for law in ["eq20_step", "eq19_step"]:
 PY
 python3 - "$pairs" <<'PY'
 import json, statistics, sys
+# The ratios differ from one processor to the next (3.34x on a Zen 1, 3.13x on a Zen 3 for the same
+# code): a figure is quoted with the machine it was measured on.
+cpu = {}
+try:
+    with open("/proc/cpuinfo") as f:
+        for line in f:
+            k, _, v = line.partition(":")
+            cpu.setdefault(k.strip(), v.strip())
+except OSError:
+    pass
+print(f"machine: {cpu.get('model name', '?')}, family {cpu.get('cpu family', '?')} model {cpu.get('model', '?')}; "
+      f"both sides built for baseline x86-64 (SSE2)")
 rounds = []
 for line in sys.argv[1].strip().splitlines():
     pin_part, ours_part = line.split("} {")
@@ -77,7 +89,8 @@ print(f"paired rounds (same method both sides, alternating, one CPU): {len(round
 for k, (p, a) in enumerate(rounds, 1):
     print(f"  round {k}: pinocchio four calls {p['four_calls_ns']:7.0f} ns   armbus Eq 20 {a['eq20_step_ns']:6.0f} ns "
           f"({p['four_calls_ns'] / a['eq20_step_ns']:.2f}x)   Eq 19 {a['eq19_step_ns']:6.0f} ns "
-          f"({p['four_calls_ns'] / a['eq19_step_ns']:.2f}x)")
+          f"({p['four_calls_ns'] / a['eq19_step_ns']:.2f}x)   Eq 20 + diagonal {a['eq20_step_with_diagonal_ns']:6.0f} ns "
+          f"({p['four_calls_ns'] / a['eq20_step_with_diagonal_ns']:.2f}x)")
 med = statistics.median
 for law, key in [("eq20_step", "eq20_step_ns"), ("eq19_step", "eq19_step_ns"),
                  ("eq20_step + velocity-gain diagonal", "eq20_step_with_diagonal_ns")]:

@@ -51,7 +51,8 @@ def sdo_again(var, action, tries=3):
     CI runs on the emulated VM the stack reported "No SDO response received" for a read of 0x603F
     (the capture has the drive's answer 1.1 ms after the request: the stack's listener thread did
     not hand it over within 5 s) and once for a write of 0x1016:1. The drive's answers are checked
-    in the capture (tests/vcan/run.sh), not by this retry; every retry is reported on stderr. An
+    on the bus, not by this retry: tests/vcan/sdo_pairs.py (run from run.sh) pairs every request in
+    the capture with the drive's answer of its kind and object. Every retry is reported on stderr. An
     abort (`SdoAbortedError`, not a `SdoCommunicationError`) is an answer and is not asked again."""
     for k in range(tries):
         try:

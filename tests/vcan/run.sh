@@ -122,6 +122,18 @@ if [ -s "$OUT/openarm/cap-cia402.log" ]; then
     echo "PASS: the CiA 402 capture decodes (operation enabled in TPDO1, the heartbeat EMCY)"
   else echo "FAIL: the CiA 402 capture"; fail=1; fi
 else echo "FAIL: no CiA 402 capture"; fail=1; fi
+# Every SDO request in that capture answered by the drive as due, paired on the bus
+# (tests/vcan/sdo_pairs.py): the client's retries (cia402_client.py) cannot hide a drive that
+# does not answer. The check must be able to fail: the capture without the first answer to node 5.
+if [ -s "$OUT/openarm/cap-cia402.log" ] && python3 tests/vcan/sdo_pairs.py "$OUT/openarm/cap-cia402.log" > "$OUT/sdo-pairs.txt" \
+   && grep -q "^PASS: SDO node 5:" "$OUT/sdo-pairs.txt"; then
+  sed 's/^/  /' "$OUT/sdo-pairs.txt"
+  echo "PASS: every SDO request in the CiA 402 capture answered as due"
+else echo "FAIL: SDO requests and answers in the CiA 402 capture"; cat "$OUT/sdo-pairs.txt" 2>/dev/null; fail=1; fi
+sed '0,/ 585#/{/ 585#/d}' "$OUT/openarm/cap-cia402.log" > "$OUT/sdo-mutant.log" 2>/dev/null || true
+if python3 tests/vcan/sdo_pairs.py "$OUT/sdo-mutant.log" 5 > /dev/null 2>&1; then
+  echo "FAIL: sdo_pairs accepted a capture with an answer removed"; fail=1
+else echo "PASS: sdo_pairs rejects a capture with an answer removed"; fi
 if grep -q "^7 rules, 7 passed, 0 failed" "$OUT/openarm/conformance-cia402.txt"; then
   echo "PASS: cia402 drive conformance on vcan0 (served drive 3: 7/7)"
 else echo "FAIL: cia402 drive conformance on vcan0"; cat "$OUT/openarm/conformance-cia402.txt"; fail=1; fi
