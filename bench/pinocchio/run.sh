@@ -69,8 +69,8 @@ for law in ["eq20_step", "eq19_step"]:
 PY
 python3 - "$pairs" <<'PY'
 import json, statistics, sys
-# The ratios differ from one processor to the next (3.34x on a Zen 1, 3.13x on a Zen 3 for the same
-# code): a figure is quoted with the machine it was measured on.
+# The ratios differ from one processor to the next for the same code (docs/control.md): a figure
+# is quoted with the machine it was measured on.
 cpu = {}
 try:
     with open("/proc/cpuinfo") as f:
