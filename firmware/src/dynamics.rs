@@ -66,7 +66,7 @@ fn newton_euler<S: RealField + Copy, const N: usize>(
         }
         w += wz;
         p_prev = data.origin_m[i];
-        if model.joints[i].body.has_inertia() {
+        if data.has_inertia[i] {
             let r = data.com_m[i] - data.origin_m[i];
             let ac = a - gravity_m_s2 + alpha.cross(&r) + w.cross(&w.cross(&r));
             let m = model.joints[i].body.mass_kg;
@@ -132,7 +132,7 @@ pub fn crba_in<S: RealField + Copy, const N: usize>(model: &Model<S, N>, data: &
         (S::zero(), S::zero(), S::zero(), S::zero(), S::zero(), S::zero());
     unrolled_for!(j in (0..N).rev() => {
         let b = &model.joints[j].body;
-        if b.has_inertia() {
+        if data.has_inertia[j] {
             let (c, mb, ic) = (data.com_m[j], b.mass_kg, &data.inertia_kgm2[j]);
             let mc = c * mb;
             mass += mb;

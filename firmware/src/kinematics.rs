@@ -39,6 +39,9 @@ pub struct Data<S: RealField + Copy, const N: usize> {
     pub tip_m: Vector3<S>,
     /// Tool frame rotation.
     pub tip_rotation: Matrix3<S>,
+    /// For each body, whether it has inertia ([`Body::has_inertia`]), as the forward kinematics
+    /// found it: the dynamics read this instead of testing the model's ten numbers again.
+    pub has_inertia: [bool; N],
 }
 
 impl<S: RealField + Copy, const N: usize> Default for Data<S, N> {
@@ -50,6 +53,7 @@ impl<S: RealField + Copy, const N: usize> Default for Data<S, N> {
             inertia_kgm2: [Matrix3::zeros(); N],
             tip_m: Vector3::zeros(),
             tip_rotation: Matrix3::identity(),
+            has_inertia: [false; N],
         }
     }
 }
@@ -195,7 +199,8 @@ pub fn forward_kinematics<S: RealField + Copy, const N: usize>(
         data.origin_m[i] = p;
         let b = &j.body;
         // A body without inertia is skipped by every reader (its entries are not written).
-        if b.has_inertia() {
+        data.has_inertia[i] = b.has_inertia();
+        if data.has_inertia[i] {
             data.com_m[i] = p + r * b.com_m;
             data.inertia_kgm2[i] = rotate_inertia(&r, &b.inertia_kgm2);
         }

@@ -237,9 +237,9 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
                 }
             }
             let inv = self.inv_d[i];
-            for (column, &ra) in columns.iter_mut().zip(&row) {
+            for (a, (column, &ra)) in columns.iter_mut().zip(&row).enumerate() {
                 let ra = ra * inv;
-                for (g, &rb) in column.iter_mut().zip(&row) {
+                for (g, &rb) in column[a..].iter_mut().zip(&row[a..]) {
                     *g += ra * rb;
                 }
             }
@@ -372,6 +372,23 @@ pub fn tr_mul_vec<S: RealField + Copy, const R: usize, const C: usize>(
     out.into()
 }
 
+/// `true` when every entry off the diagonal is exactly zero (a NaN or an infinity there is not).
+/// Branch-free: the magnitudes off the diagonal summed (in one partial sum per row, so that a
+/// column's rows share vector registers) and one compare; a sum of magnitudes is 0 only when each
+/// is.
+#[inline]
+pub fn is_diagonal<S: RealField + Copy, const D: usize>(m: &SMatrix<S, D, D>) -> bool {
+    let mut acc = [S::zero(); D];
+    for c in 0..D {
+        for (r, a) in acc.iter_mut().enumerate() {
+            if r != c {
+                *a += m[(r, c)].abs();
+            }
+        }
+    }
+    acc.iter().fold(S::zero(), |s, &a| s + a) == S::zero()
+}
+
 /// `true` when every element is finite.
 #[inline]
 pub fn all_finite<S: RealField + Copy, const R: usize, const C: usize>(m: &SMatrix<S, R, C>) -> bool {
@@ -384,7 +401,7 @@ pub fn all_finite<S: RealField + Copy, const R: usize, const C: usize>(m: &SMatr
 #[inline]
 pub fn non_finite_sum<S: RealField + Copy, const R: usize, const C: usize>(m: &SMatrix<S, R, C>) -> S {
     let mut acc = [S::zero(); 4];
-    for (k, &x) in m.iter().enumerate() {
+    for (k, &x) in m.as_slice().iter().enumerate() {
         // `x − x` on purpose: 0 or NaN, the test itself.
         #[allow(clippy::eq_op)]
         let zero_if_finite = x - x;
@@ -466,6 +483,27 @@ pub fn symmetric_eigen<S: RealField + Copy, const D: usize>(
 mod tests {
     use super::*;
     use nalgebra::{Matrix3, Vector3};
+
+    #[test]
+    fn is_diagonal_looks_at_every_entry_off_the_diagonal_and_nothing_else() {
+        let mut m = SMatrix::<f64, 6, 6>::identity() * 80.0;
+        m[(3, 3)] = f64::NAN;
+        m[(4, 4)] = 0.0;
+        assert!(is_diagonal(&m), "the diagonal itself is not tested");
+        for (r, c) in (0..6).flat_map(|r| (0..6).map(move |c| (r, c))).filter(|(r, c)| r != c) {
+            for x in [1e-300, -1e-300, f64::MIN_POSITIVE / 4.0, 2.0, f64::INFINITY, f64::NEG_INFINITY, f64::NAN] {
+                let mut n = m;
+                n[(r, c)] = x;
+                assert!(!is_diagonal(&n), "{x:e} at ({r}, {c})");
+            }
+            let mut n = m;
+            n[(r, c)] = -0.0;
+            assert!(is_diagonal(&n), "-0 at ({r}, {c})");
+        }
+        // Every entry off the diagonal at f64::MAX: the sum overflows to +inf, not to zero.
+        let full = SMatrix::<f64, 7, 7>::from_fn(|r, c| if r == c { 1.0 } else { f64::MAX });
+        assert!(!is_diagonal(&full));
+    }
 
     #[test]
     fn solves_a_positive_definite_system() {

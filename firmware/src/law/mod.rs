@@ -62,7 +62,7 @@ use nalgebra::{Matrix3, Matrix6, RealField, SMatrix, SVector, Vector3, Vector6};
 
 use crate::dynamics::friction;
 use crate::kinematics::{forward_kinematics, Data};
-use crate::linalg::{all_finite, mul_vec, non_finite_sum, tr_mul_vec, Cholesky};
+use crate::linalg::{all_finite, is_diagonal, mul_vec, non_finite_sum, tr_mul_vec, Cholesky};
 use crate::model::Model;
 pub use crate::pose::pose_error;
 
@@ -113,6 +113,27 @@ impl<S: RealField + Copy, const N: usize> Gains<S, N> {
             joint_stiffness: self.joint_stiffness * s,
             joint_damping: self.joint_damping * s,
         }
+    }
+}
+
+/// Whether the damping gains B and B_j have no entry off their diagonal (the paper's have none):
+/// their products, in the impedance forces and in the velocity gain's diagonal, are then taken
+/// entry by entry. Found once per step by [`Gains::shape`] (the gains are public fields, so nothing
+/// is cached between steps). The stiffnesses are not tested: a test costs about what their one
+/// product does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct GainShape {
+    /// B is diagonal.
+    pub(crate) damping: bool,
+    /// B_j is diagonal.
+    pub(crate) joint_damping: bool,
+}
+
+impl<S: RealField + Copy, const N: usize> Gains<S, N> {
+    /// The [`GainShape`] of these gains (two branch-free tests).
+    #[inline(always)]
+    pub(crate) fn shape(&self) -> GainShape {
+        GainShape { damping: is_diagonal(&self.damping), joint_damping: is_diagonal(&self.joint_damping) }
     }
 }
 
@@ -412,13 +433,14 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
         let pinv = &terms.pinv;
         // With the diagonal, Eq 20's null line (where J has one) serves the step too.
         let line = if fraction.is_some() { self.null_line(terms, pinv) } else { None };
-        let forces = self.impedance_forces(terms, measured, reference, &x_err);
+        let shape = self.gains.shape();
+        let forces = self.impedance_forces(terms, measured, reference, &x_err, &shape);
         let (u, damping) = match &line {
             Some(l) => (gauss_on_line(terms, reference, pinv, l, &forces), pinv.damping),
             None => self.command_with(terms, measured, reference, &forces, pinv)?,
         };
         let local = match fraction {
-            Some(f) => Some(self.local_damping_with(terms, pinv, line.as_ref(), f)?),
+            Some(f) => Some(self.local_damping_with(terms, pinv, line.as_ref(), &shape, f)?),
             None => None,
         };
         let mut eta = terms.nle_nm;
@@ -454,11 +476,12 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
         // forces do not depend on it, so they are computed while it completes.
         let mut pinv = WeightedPinv::zeroed();
         pinv.build(&self.law, &terms.jacobian, &terms.task.lambda_inv, self.robustness.as_ref())?;
-        let forces = self.impedance_forces(terms, measured, reference, x_err);
+        let forces = self.impedance_forces(terms, measured, reference, x_err, &self.gains.shape());
         self.command_with(terms, measured, reference, &forces, &pinv)
     }
 
-    /// The impedance forces `f* = B ẋ̃ + K x̃` and `τ* = B_j (q̇ − q̇*) + K_j q̃`.
+    /// The impedance forces `f* = B ẋ̃ + K x̃` and `τ* = B_j (q̇ − q̇*) + K_j q̃`; the products with
+    /// a diagonal B or B_j (`shape`) entry by entry (the same numbers: the zeros add nothing).
     #[inline(always)]
     fn impedance_forces(
         &self,
@@ -466,13 +489,24 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
         measured: &Measured<S, N>,
         reference: &Reference<S, N>,
         x_err: &Vector6<S>,
+        shape: &GainShape,
     ) -> (Vector6<S>, SVector<S, N>) {
         let g = &self.gains;
         let xd_err = mul_vec(&terms.jacobian, &measured.qd_rad_s) - reference.twist;
-        let f_star = mul_vec(&g.damping, &xd_err) + mul_vec(&g.stiffness, x_err);
+        let b_xd = if shape.damping {
+            Vector6::from_fn(|r, _| g.damping[(r, r)] * xd_err[r])
+        } else {
+            mul_vec(&g.damping, &xd_err)
+        };
+        let f_star = b_xd + mul_vec(&g.stiffness, x_err);
         let q_err = measured.q_rad - reference.q_rad;
-        let tau_star =
-            mul_vec(&g.joint_damping, &(measured.qd_rad_s - reference.qd_rad_s)) + mul_vec(&g.joint_stiffness, &q_err);
+        let qd_err = measured.qd_rad_s - reference.qd_rad_s;
+        let b_qd = if shape.joint_damping {
+            SVector::<S, N>::from_fn(|r, _| g.joint_damping[(r, r)] * qd_err[r])
+        } else {
+            mul_vec(&g.joint_damping, &qd_err)
+        };
+        let tau_star = b_qd + mul_vec(&g.joint_stiffness, &q_err);
         (f_star, tau_star)
     }
 

@@ -25,7 +25,7 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
     pub fn velocity_gain_diagonal(&self, terms: &Terms<S, N>) -> Result<SVector<S, N>, LawError> {
         let mut pinv = WeightedPinv::zeroed();
         pinv.build(&self.law, &terms.jacobian, &terms.task.lambda_inv, self.robustness.as_ref())?;
-        self.diagonal_with(terms, &pinv, self.null_line(terms, &pinv).as_ref())
+        self.diagonal_with(terms, &pinv, self.null_line(terms, &pinv).as_ref(), &self.gains.shape())
     }
 
     /// Eq 20's [`NullLine`] at `terms`, where it has one (`None` for the other laws).
@@ -45,9 +45,10 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
         terms: &Terms<S, N>,
         pinv: &WeightedPinv<S, N>,
         line: Option<&NullLine<S, N>>,
+        shape: &GainShape,
     ) -> Result<SVector<S, N>, LawError> {
         if matches!(self.law, Law::Gauss) {
-            return Ok(self.gauss_diagonal(terms, pinv, line));
+            return Ok(self.gauss_diagonal(terms, pinv, line, shape));
         }
         let (omega, null_space, omega_joint) = match &self.law {
             Law::General { omega, null_space, omega_joint, .. } => (*omega, *null_space, *omega_joint),
@@ -119,16 +120,17 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
         terms: &Terms<S, N>,
         pinv: &WeightedPinv<S, N>,
         line: Option<&NullLine<S, N>>,
+        shape: &GainShape,
     ) -> SVector<S, N> {
         let j = &terms.jacobian;
         let (d, dj) = (&self.gains.damping, &self.gains.joint_damping);
-        let cartesian = if off_diagonal_zero(d) {
+        let cartesian = if shape.damping {
             SVector::<S, N>::from_fn(|k, _| (0..6).fold(S::zero(), |acc, i| acc + d[(i, i)] * j[(i, k)] * j[(i, k)]))
         } else {
             SVector::<S, N>::from_fn(|k, _| j.column(k).dot(&(d * j.column(k))))
         };
         let joint = match line {
-            Some(line) => line.joint_diagonal(dj, off_diagonal_zero(dj)),
+            Some(line) => line.joint_diagonal(dj, shape.joint_damping),
             None => gauss_joint_general(terms, pinv, dj),
         };
         -(cartesian + joint)
@@ -142,7 +144,7 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
     pub fn local_damping(&self, terms: &Terms<S, N>, fraction: S) -> Result<SVector<S, N>, LawError> {
         let mut pinv = WeightedPinv::zeroed();
         pinv.build(&self.law, &terms.jacobian, &terms.task.lambda_inv, self.robustness.as_ref())?;
-        self.local_damping_with(terms, &pinv, self.null_line(terms, &pinv).as_ref(), fraction)
+        self.local_damping_with(terms, &pinv, self.null_line(terms, &pinv).as_ref(), &self.gains.shape(), fraction)
     }
 
     /// [`Controller::local_damping`] with `J W⁻¹ Jᵀ` already factored and Eq 20's null line.
@@ -151,10 +153,11 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
         terms: &Terms<S, N>,
         pinv: &WeightedPinv<S, N>,
         line: Option<&NullLine<S, N>>,
+        shape: &GainShape,
         fraction: S,
     ) -> Result<SVector<S, N>, LawError> {
         let f = if fraction > S::zero() { fraction.min(S::one()) } else { S::zero() };
-        Ok(self.diagonal_with(terms, pinv, line)?.map(|gk| if -gk > S::zero() { -gk * f } else { S::zero() }))
+        Ok(self.diagonal_with(terms, pinv, line, shape)?.map(|gk| if -gk > S::zero() { -gk * f } else { S::zero() }))
     }
 }
 
@@ -282,11 +285,6 @@ fn gauss_joint_general<S: RealField + Copy, const N: usize>(
     out
 }
 
-/// Every entry off the diagonal is exactly zero.
-fn off_diagonal_zero<S: RealField + Copy, const D: usize>(m: &SMatrix<S, D, D>) -> bool {
-    (0..D).all(|r| (0..D).all(|c| r == c || m[(r, c)] == S::zero()))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -335,14 +333,15 @@ mod tests {
                 // The line's v is in J's null space.
                 let v = SVector::<f64, 7>::from_column_slice(&line.v);
                 assert!((terms.jacobian * v).norm() <= 1e-12 * v.norm());
-                let fast = ctl.gauss_diagonal(&terms, &pinv, Some(&line));
-                let general = ctl.gauss_diagonal(&terms, &pinv, None);
+                let shape = ctl.gains.shape();
+                let fast = ctl.gauss_diagonal(&terms, &pinv, Some(&line), &shape);
+                let general = ctl.gauss_diagonal(&terms, &pinv, None, &shape);
                 let scale = general.amax().max(1.0);
                 worst_d = worst_d.max((fast - general).amax() / scale);
                 forward_kinematics(&model, &mut data, &q);
                 let x_err = pose_error(&data.tip_m, &data.tip_rotation, &reference.position_m, &reference.rotation);
                 let m = Measured::state(q, qd);
-                let forces = ctl.impedance_forces(&terms, &m, &reference, &x_err);
+                let forces = ctl.impedance_forces(&terms, &m, &reference, &x_err, &shape);
                 let on_line = gauss_on_line(&terms, &reference, &pinv, &line, &forces);
                 let (u, _) = ctl.command_with(&terms, &m, &reference, &forces, &pinv).unwrap();
                 worst_u = worst_u.max((on_line - u).amax() / u.amax().max(1.0));
@@ -351,6 +350,39 @@ mod tests {
         assert!(lines > 700, "the line was found at {lines} of 800 states");
         assert!(worst_d < 1e-10, "diagonal: largest relative difference {worst_d:e}");
         assert!(worst_u < 1e-10, "step: largest relative difference {worst_u:e}");
+    }
+
+    #[test]
+    fn diagonal_damping_gains_take_the_entry_by_entry_products_with_the_dense_numbers() {
+        let model = Model::<f64, 7>::r2();
+        let mut data = Data::default();
+        let dense = GainShape { damping: false, joint_damping: false };
+        let mut full_dj = gains_with_full_dj();
+        full_dj.stiffness[(0, 1)] = 3.0;
+        full_dj.stiffness[(1, 0)] = 3.0;
+        for (gains, want) in [
+            (Gains::paper_sim2(), GainShape { damping: true, joint_damping: true }),
+            (full_dj, GainShape { damping: true, joint_damping: false }),
+        ] {
+            let ctl = Controller::new(model, Law::Gauss, gains);
+            let shape = ctl.gains.shape();
+            assert_eq!(shape, want);
+            let reference = Reference::hold(&model, &mut data, &SVector::from_element(0.3));
+            for (q, qd) in states().take(100) {
+                let terms = Terms::compute(&model, &mut data, &q, &qd, ctl.robustness.as_ref()).unwrap();
+                let x_err = pose_error(&data.tip_m, &data.tip_rotation, &reference.position_m, &reference.rotation);
+                let m = Measured::state(q, qd);
+                // The zeros off the diagonal add nothing: the same forces to the last bit.
+                let forces = ctl.impedance_forces(&terms, &m, &reference, &x_err, &shape);
+                assert_eq!(forces, ctl.impedance_forces(&terms, &m, &reference, &x_err, &dense));
+                let mut pinv = WeightedPinv::zeroed();
+                pinv.build(&ctl.law, &terms.jacobian, &terms.task.lambda_inv, ctl.robustness.as_ref()).unwrap();
+                let line = ctl.null_line(&terms, &pinv);
+                let fast = ctl.gauss_diagonal(&terms, &pinv, line.as_ref(), &shape);
+                let general = ctl.gauss_diagonal(&terms, &pinv, line.as_ref(), &dense);
+                assert!((fast - general).amax() <= 1e-13 * general.amax(), "{fast} {general}");
+            }
+        }
     }
 
     #[test]
