@@ -397,17 +397,18 @@ pub fn all_finite<S: RealField + Copy, const R: usize, const C: usize>(m: &SMatr
 
 /// `Σ (x − x)` over the elements: `x − x` is 0 for a finite x and NaN for an infinite or NaN one,
 /// and a NaN survives any sum, so the sum is 0 exactly when every element is finite. Branch-free
-/// (a test per element would be a compare and a branch each), in four independent partial sums.
+/// (a test per element would be a compare and a branch each), in two independent partial sums (a
+/// vector register's two lanes).
 #[inline]
 pub fn non_finite_sum<S: RealField + Copy, const R: usize, const C: usize>(m: &SMatrix<S, R, C>) -> S {
-    let mut acc = [S::zero(); 4];
+    let mut acc = [S::zero(); 2];
     for (k, &x) in m.as_slice().iter().enumerate() {
         // `x − x` on purpose: 0 or NaN, the test itself.
         #[allow(clippy::eq_op)]
         let zero_if_finite = x - x;
-        acc[k % 4] += zero_if_finite;
+        acc[k % 2] += zero_if_finite;
     }
-    (acc[0] + acc[1]) + (acc[2] + acc[3])
+    acc[0] + acc[1]
 }
 
 /// Eigen-decomposition of a symmetric matrix by cyclic Jacobi rotations: `(values, vectors)` with

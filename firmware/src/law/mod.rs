@@ -475,7 +475,7 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
         // The factorisation of A first: it is a chain of dependent divisions, and the impedance
         // forces do not depend on it, so they are computed while it completes.
         let mut pinv = WeightedPinv::zeroed();
-        pinv.build(&self.law, &terms.jacobian, &terms.task.lambda_inv, self.robustness.as_ref())?;
+        self.factor_task_into(terms, &mut pinv)?;
         let forces = self.impedance_forces(terms, measured, reference, x_err, &self.gains.shape());
         self.command_with(terms, measured, reference, &forces, &pinv)
     }

@@ -136,6 +136,16 @@ impl<S: RealField + Copy, const N: usize> WeightedPinv<S, N> {
     }
 }
 
+impl<S: RealField + Copy, const N: usize> Controller<S, N> {
+    /// This law's `J W⁻¹ Jᵀ` at `terms`, factored into `pinv` ([`WeightedPinv::build`] with the
+    /// law, the terms' J and Λ⁻¹ and the robustness), for the callers off the cyclic path. The step
+    /// builds its own into `terms.pinv`, where it lies.
+    #[inline(always)]
+    pub(super) fn factor_task_into(&self, terms: &Terms<S, N>, pinv: &mut WeightedPinv<S, N>) -> Result<(), LawError> {
+        pinv.build(&self.law, &terms.jacobian, &terms.task.lambda_inv, self.robustness.as_ref())
+    }
+}
+
 /// Factors `A = J W⁻¹ Jᵀ` into `chol`, damped to `A + λ² I` near a singularity when `robust` is
 /// given (see [`Robustness`]), and inverts its unit factor into `inv`; returns λ².
 #[inline(always)]

@@ -24,7 +24,7 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
     /// would give them at the same terms.
     pub fn velocity_gain_diagonal(&self, terms: &Terms<S, N>) -> Result<SVector<S, N>, LawError> {
         let mut pinv = WeightedPinv::zeroed();
-        pinv.build(&self.law, &terms.jacobian, &terms.task.lambda_inv, self.robustness.as_ref())?;
+        self.factor_task_into(terms, &mut pinv)?;
         self.diagonal_with(terms, &pinv, self.null_line(terms, &pinv).as_ref(), &self.gains.shape())
     }
 
@@ -143,7 +143,7 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
     /// As [`Controller::velocity_gain_diagonal`].
     pub fn local_damping(&self, terms: &Terms<S, N>, fraction: S) -> Result<SVector<S, N>, LawError> {
         let mut pinv = WeightedPinv::zeroed();
-        pinv.build(&self.law, &terms.jacobian, &terms.task.lambda_inv, self.robustness.as_ref())?;
+        self.factor_task_into(terms, &mut pinv)?;
         self.local_damping_with(terms, &pinv, self.null_line(terms, &pinv).as_ref(), &self.gains.shape(), fraction)
     }
 
@@ -324,7 +324,7 @@ mod tests {
             for (q, qd) in states() {
                 let terms = Terms::compute(&model, &mut data, &q, &qd, ctl.robustness.as_ref()).unwrap();
                 let mut pinv = WeightedPinv::zeroed();
-                pinv.build(&ctl.law, &terms.jacobian, &terms.task.lambda_inv, ctl.robustness.as_ref()).unwrap();
+                ctl.factor_task_into(&terms, &mut pinv).unwrap();
                 let Some(line) = ctl.null_line(&terms, &pinv) else {
                     assert!(pinv.damping > 0.0, "no line away from a singularity at {q:?}");
                     continue;
@@ -376,7 +376,7 @@ mod tests {
                 let forces = ctl.impedance_forces(&terms, &m, &reference, &x_err, &shape);
                 assert_eq!(forces, ctl.impedance_forces(&terms, &m, &reference, &x_err, &dense));
                 let mut pinv = WeightedPinv::zeroed();
-                pinv.build(&ctl.law, &terms.jacobian, &terms.task.lambda_inv, ctl.robustness.as_ref()).unwrap();
+                ctl.factor_task_into(&terms, &mut pinv).unwrap();
                 let line = ctl.null_line(&terms, &pinv);
                 let fast = ctl.gauss_diagonal(&terms, &pinv, line.as_ref(), &shape);
                 let general = ctl.gauss_diagonal(&terms, &pinv, line.as_ref(), &dense);
@@ -395,7 +395,7 @@ mod tests {
         let q = SVector::<f64, 7>::from_column_slice(&[0.1, 0.2, 0.0, 0.0, 0.3, 0.2, 0.1]);
         let terms = Terms::compute(&model, &mut data, &q, &SVector::zeros(), ctl.robustness.as_ref()).unwrap();
         let mut pinv = WeightedPinv::zeroed();
-        pinv.build(&ctl.law, &terms.jacobian, &terms.task.lambda_inv, ctl.robustness.as_ref()).unwrap();
+        ctl.factor_task_into(&terms, &mut pinv).unwrap();
         assert!(pinv.damping > 0.0);
         assert!(ctl.null_line(&terms, &pinv).is_none());
         let reference = Reference::hold(&model, &mut data, &q);
