@@ -171,9 +171,14 @@ impl<T: Transport> Tester<'_, T> {
                 let codes: Vec<u8> = joints.map(|j| if j == own { self.damping_code } else { 0 }).collect();
                 repr = repr.with_damping(&codes, self.layout.damping_bits())?;
             }
+            if k == k_drive {
+                // The watchdog is timed from here: before the frame that feeds it goes out, so the
+                // time to send it and the cycle's other frames (and any stall of this process
+                // after the send) cannot make a conforming drive's watchdog look early.
+                self.last_cycle_sent = self.bus.now();
+            }
             self.send(&Message::Cycle { index: k as u8, repr })?;
         }
-        self.last_cycle_sent = self.bus.now();
         Ok(())
     }
 
@@ -390,8 +395,9 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
     );
 
     // Watchdog: stop cycling in operational; safe state with fault watchdog within watchdog_cycles + 1.
-    // Its clock runs from the last cycle frame sent (not from the reply to it, which may come up
-    // to the deadline later); the fault frame may take the deadline to arrive.
+    // Its clock runs from the last cycle frame sent (from just before the frame carrying this
+    // drive's torque went out; not from the reply to it, which may come up to the deadline later);
+    // the fault frame may take the deadline to arrive.
     t.feed = false;
     let was = t.observe()?.map(|x| x.0);
     let p = Duration::from_micros(u64::from(CHECK_PERIOD_US));
