@@ -389,6 +389,21 @@ pub fn is_diagonal<S: RealField + Copy, const D: usize>(m: &SMatrix<S, D, D>) ->
     acc.iter().fold(S::zero(), |s, &a| s + a) == S::zero()
 }
 
+/// `m v`, entry by entry when `diagonal` says that `m` has nothing off its diagonal (found by
+/// [`is_diagonal`]): the same numbers as [`mul_vec`], whose products with the zeros add nothing.
+#[inline(always)]
+pub fn mul_vec_diagonal_if<S: RealField + Copy, const D: usize>(
+    m: &SMatrix<S, D, D>,
+    v: &SVector<S, D>,
+    diagonal: bool,
+) -> SVector<S, D> {
+    if diagonal {
+        SVector::<S, D>::from_fn(|r, _| m[(r, r)] * v[r])
+    } else {
+        mul_vec(m, v)
+    }
+}
+
 /// `true` when every element is finite.
 #[inline]
 pub fn all_finite<S: RealField + Copy, const R: usize, const C: usize>(m: &SMatrix<S, R, C>) -> bool {

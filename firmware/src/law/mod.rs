@@ -62,7 +62,7 @@ use nalgebra::{Matrix3, Matrix6, RealField, SMatrix, SVector, Vector3, Vector6};
 
 use crate::dynamics::friction;
 use crate::kinematics::{forward_kinematics, Data};
-use crate::linalg::{all_finite, is_diagonal, mul_vec, non_finite_sum, tr_mul_vec, Cholesky};
+use crate::linalg::{all_finite, is_diagonal, mul_vec, mul_vec_diagonal_if, non_finite_sum, tr_mul_vec, Cholesky};
 use crate::model::Model;
 pub use crate::pose::pose_error;
 
@@ -493,20 +493,11 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
     ) -> (Vector6<S>, SVector<S, N>) {
         let g = &self.gains;
         let xd_err = mul_vec(&terms.jacobian, &measured.qd_rad_s) - reference.twist;
-        let b_xd = if shape.damping {
-            Vector6::from_fn(|r, _| g.damping[(r, r)] * xd_err[r])
-        } else {
-            mul_vec(&g.damping, &xd_err)
-        };
-        let f_star = b_xd + mul_vec(&g.stiffness, x_err);
+        let f_star = mul_vec_diagonal_if(&g.damping, &xd_err, shape.damping) + mul_vec(&g.stiffness, x_err);
         let q_err = measured.q_rad - reference.q_rad;
         let qd_err = measured.qd_rad_s - reference.qd_rad_s;
-        let b_qd = if shape.joint_damping {
-            SVector::<S, N>::from_fn(|r, _| g.joint_damping[(r, r)] * qd_err[r])
-        } else {
-            mul_vec(&g.joint_damping, &qd_err)
-        };
-        let tau_star = b_qd + mul_vec(&g.joint_stiffness, &q_err);
+        let tau_star =
+            mul_vec_diagonal_if(&g.joint_damping, &qd_err, shape.joint_damping) + mul_vec(&g.joint_stiffness, &q_err);
         (f_star, tau_star)
     }
 
