@@ -42,13 +42,25 @@ cargo bench -q -p armbus-firmware --bench control_step -- 'f64/eq' >/dev/null 2>
 # The paired comparison: the same method on both sides (median of 51 batches of 20 000 calls over
 # the same 64 states), in alternating rounds on one CPU, so that a noisy neighbour slows both.
 cargo build -q --release -p armbus-firmware --example step_timing
+# Each round runs fresh copies of both programs (and of pinocchio's two libraries, found first on
+# LD_LIBRARY_PATH: the bench's RUNPATH yields to it): the same binary's time depends on which
+# physical pages its code landed on, by up to 15 % on these machines (docs/control.md), and a
+# file once read stays on the same pages for every later run. New copies draw new pages.
 pin_cpu=""; command -v taskset >/dev/null && pin_cpu="taskset -c 0"
 rounds="${ARMBUS_ROUNDS:-5}"
+pin_lib="$(dirname "$(ldd "$bin" | awk '/libpinocchio_default/ {print $3}')")"
+copies="$(mktemp -d)"
+trap 'rm -rf "$copies"' EXIT
 pairs=""
-for _ in $(seq "$rounds"); do
-    p="$($pin_cpu "$bin" "$root/tests/data/r2-arm/r2_arm.urdf" tip --four-only)"
-    a="$($pin_cpu "$root/target/release/examples/step_timing")"
+for k in $(seq "$rounds"); do
+    mkdir "$copies/$k"
+    cp "$bin" "$copies/$k/pinocchio_bench"
+    cp "$pin_lib/libpinocchio_default.so" "$pin_lib/libpinocchio_parsers.so" "$copies/$k/"
+    cp "$root/target/release/examples/step_timing" "$copies/$k/step_timing"
+    p="$(LD_LIBRARY_PATH="$copies/$k:$pin_lib" $pin_cpu "$copies/$k/pinocchio_bench" "$root/tests/data/r2-arm/r2_arm.urdf" tip --four-only)"
+    a="$($pin_cpu "$copies/$k/step_timing")"
     pairs="$pairs$p $a"$'\n'
+    rm -rf "${copies:?}/$k"
 done
 python3 - "$pin_json" <<'PY'
 import json, sys

@@ -47,6 +47,10 @@ fn newton_euler<S: RealField + Copy, const N: usize>(
 ) -> (SVector<S, N>, Vector6<S>) {
     let mut force = [Vector3::zeros(); N];
     let mut moment = [Vector3::zeros(); N];
+    // The offset of each joint's origin from the one before and whether it is non-zero, kept for
+    // the backward pass (which would otherwise form and test them again).
+    let mut offset = [Vector3::zeros(); N];
+    let mut moved = [false; N];
     let mut w = Vector3::zeros();
     let mut alpha = Vector3::zeros();
     let mut a = Vector3::zeros();
@@ -55,7 +59,9 @@ fn newton_euler<S: RealField + Copy, const N: usize>(
     unrolled_for!(i in 0..N => {
         let d = data.origin_m[i] - p_prev;
         // Joints often share an origin (a spherical shoulder or wrist): nothing to carry then.
-        if d != zero {
+        moved[i] = d != zero;
+        offset[i] = d;
+        if moved[i] {
             a += alpha.cross(&d) + w.cross(&w.cross(&d));
         }
         let z = data.axis[i];
@@ -78,18 +84,22 @@ fn newton_euler<S: RealField + Copy, const N: usize>(
     let d = data.tip_m - p_prev;
     let tip = a + alpha.cross(&d) + w.cross(&w.cross(&d));
     let mut tau = SVector::<S, N>::zeros();
-    let mut f_next = Vector3::zeros();
-    let mut n_next = Vector3::zeros();
+    let mut f = Vector3::zeros();
+    let mut n = Vector3::zeros();
     unrolled_for!(i in (0..N).rev() => {
-        let d_next = if i + 1 < N { data.origin_m[i + 1] - data.origin_m[i] } else { zero };
-        let f = force[i] + f_next;
-        let mut n = moment[i] + n_next;
-        if d_next != zero {
-            n += d_next.cross(&f_next);
+        // f_i = F_i + f_{i+1}, n_i = (N_i + n_{i+1}) + d_{i+1} × f_{i+1} (in that order); a body
+        // without inertia adds nothing.
+        let carried = i + 1 < N && moved[i + 1];
+        if data.has_inertia[i] {
+            n += moment[i];
+            if carried {
+                n += offset[i + 1].cross(&f);
+            }
+            f += force[i];
+        } else if carried {
+            n += offset[i + 1].cross(&f);
         }
         tau[i] = data.axis[i].dot(&n);
-        f_next = f;
-        n_next = n;
     });
     (tau, Vector6::new(tip.x, tip.y, tip.z, alpha.x, alpha.y, alpha.z))
 }

@@ -225,10 +225,9 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
         gram: &mut SMatrix<S, C, C>,
         rows: &mut [[S; C]; D],
     ) {
-        // All of G, a column at a time (each column's C entries at once): the upper triangle
-        // alone has fewer products, but on slices of every length, and was slower. The upper
-        // triangle's sums are mirrored (as before), so G is symmetric to the last bit.
-        let mut columns = [[S::zero(); C]; C];
+        // First X̃ by forward substitution (each row's C entries at once), then the upper triangle
+        // of G a row at a time, its sums over X̃'s rows kept in registers (accumulating into an
+        // array across the substitution stored and reloaded every entry once per row of X̃).
         unrolled_for!(i in 0..D => {
             let mut row: [S; C] = core::array::from_fn(|c| bt[(c, i)]);
             for (xk, &lik) in rows[..i].iter().zip(&self.l[i][..i]) {
@@ -236,14 +235,18 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
                     *r -= lik * v;
                 }
             }
-            let inv = self.inv_d[i];
-            for (a, (column, &ra)) in columns.iter_mut().zip(&row).enumerate() {
-                let ra = ra * inv;
-                for (g, &rb) in column[a..].iter_mut().zip(&row[a..]) {
+            rows[i] = row;
+        });
+        let mut columns = [[S::zero(); C]; C];
+        unrolled_for!(a in 0..C => {
+            let mut sums = [S::zero(); C];
+            for (row, &inv) in rows.iter().zip(&self.inv_d) {
+                let ra = row[a] * inv;
+                for (g, &rb) in sums[a..].iter_mut().zip(&row[a..]) {
                     *g += ra * rb;
                 }
             }
-            rows[i] = row;
+            columns[a] = sums;
         });
         *gram = SMatrix::from_fn(|r, c| if r <= c { columns[r][c] } else { columns[c][r] });
     }
