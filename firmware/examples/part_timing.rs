@@ -8,7 +8,6 @@
 //! `cargo run --release -p armbus-firmware --example part_timing` (pin it to one CPU with
 //! `taskset -c 0` on a shared machine).
 use std::hint::black_box;
-use std::time::Instant;
 
 use armbus_firmware::dynamics::{crba_in, nonlinear_effects_and_jdot_qd, TaskInertia};
 use armbus_firmware::kinematics::{forward_kinematics, jacobian_in, Data};
@@ -20,24 +19,9 @@ use nalgebra::{SMatrix, SVector};
 
 #[path = "common/states.rs"]
 mod states;
-
-/// Median ns per call of `f` over `batches` batches of `batch` calls, after a warm-up.
-fn median_ns(mut f: impl FnMut(usize), batch: usize, batches: usize) -> f64 {
-    for i in 0..100_000 {
-        f(i);
-    }
-    let mut t: Vec<f64> = (0..batches)
-        .map(|_| {
-            let t0 = Instant::now();
-            for i in 0..batch {
-                f(i);
-            }
-            t0.elapsed().as_nanos() as f64 / batch as f64
-        })
-        .collect();
-    t.sort_by(f64::total_cmp);
-    t[t.len() / 2]
-}
+#[path = "common/timing.rs"]
+mod timing;
+use timing::median_ns;
 
 /// The cumulative levels, in order.
 const LEVELS: [&str; 12] = [
@@ -72,68 +56,67 @@ fn main() {
     let mut terms = Terms::zeroed();
     let mut sink = 0.0;
     for (level, name) in LEVELS.iter().enumerate() {
-        let ns = median_ns(
-            |i| {
-                let (q, qd) = xs[i & 63];
-                let (q, qd) = (black_box(q), black_box(qd));
-                match level {
-                    0..=6 => {
-                        forward_kinematics(&model, &mut data, &q);
-                        sink += data.tip_m.x;
-                        if level >= 1 {
-                            jacobian_in(&data, &mut jac);
-                            sink += jac[(0, 3)];
-                        }
-                        if level >= 2 {
-                            crba_in(&model, &data, &mut m);
-                            sink += m[(1, 1)];
-                        }
-                        if level >= 3 && chol.factor(&m, default_tolerance()).is_ok() {
-                            sink += chol.pivots()[6];
-                        }
-                        if level >= 4 {
-                            sink += chol.smallest_eigenvalue_quick_bound();
-                        }
-                        if level >= 5 {
-                            task.update_keeping_rows(&chol, &jac, &mut rows);
-                            sink += task.lambda_inv[(5, 5)];
-                        }
-                        if level >= 6 {
-                            let (nle, jdqd) = nonlinear_effects_and_jdot_qd(&model, &data, &qd);
-                            sink += nle[0] + jdqd[0];
-                        }
+        let mut part = |i: usize| {
+            let (q, qd) = xs[i & 63];
+            let (q, qd) = (black_box(q), black_box(qd));
+            match level {
+                0..=6 => {
+                    forward_kinematics(&model, &mut data, &q);
+                    sink += data.tip_m.x;
+                    if level >= 1 {
+                        jacobian_in(&data, &mut jac);
+                        sink += jac[(0, 3)];
                     }
-                    7..=9 => {
-                        if terms.update(&model, &mut data, &q, &qd, ctl.robustness.as_ref()).is_ok() {
-                            sink += terms.mass[(0, 0)];
-                        }
-                        if level >= 8 {
-                            let e =
-                                pose_error(&data.tip_m, &data.tip_rotation, &reference.position_m, &reference.rotation);
-                            sink += e[3];
-                        }
-                        if level >= 9 && a.factor(&terms.task.lambda_inv, default_tolerance()).is_ok() {
-                            sink += a.invert_unit(&mut a_inv);
-                        }
+                    if level >= 2 {
+                        crba_in(&model, &data, &mut m);
+                        sink += m[(1, 1)];
                     }
-                    10 => {
-                        if let Ok(c) = ctl.step_in(&mut data, &mut terms, &Measured::state(q, qd), &reference) {
-                            sink += c.torque_nm[0];
-                        }
+                    if level >= 3 && chol.factor(&m, default_tolerance()).is_ok() {
+                        sink += chol.pivots()[6];
                     }
-                    _ => {
-                        let measured = Measured::state(q, qd);
-                        if let Ok((c, Some(d))) =
-                            ctl.step_damped_in(&mut data, &mut terms, &measured, &reference, Some(1.0))
-                        {
-                            sink += c.torque_nm[0] + d[0];
-                        }
+                    if level >= 4 {
+                        sink += chol.smallest_eigenvalue_quick_bound();
+                    }
+                    if level >= 5 {
+                        task.update_keeping_rows(&chol, &jac, &mut rows);
+                        sink += task.lambda_inv[(5, 5)];
+                    }
+                    if level >= 6 {
+                        let (nle, jdqd) = nonlinear_effects_and_jdot_qd(&model, &data, &qd);
+                        sink += nle[0] + jdqd[0];
                     }
                 }
-            },
-            20_000,
-            31,
-        );
+                7..=9 => {
+                    if terms.update(&model, &mut data, &q, &qd, ctl.robustness.as_ref()).is_ok() {
+                        sink += terms.mass[(0, 0)];
+                    }
+                    if level >= 8 {
+                        let e = pose_error(&data.tip_m, &data.tip_rotation, &reference.position_m, &reference.rotation);
+                        sink += e[3];
+                    }
+                    if level >= 9 && a.factor(&terms.task.lambda_inv, default_tolerance()).is_ok() {
+                        sink += a.invert_unit(&mut a_inv);
+                    }
+                }
+                10 => {
+                    if let Ok(c) = ctl.step_in(&mut data, &mut terms, &Measured::state(q, qd), &reference) {
+                        sink += c.torque_nm[0];
+                    }
+                }
+                _ => {
+                    let measured = Measured::state(q, qd);
+                    if let Ok((c, Some(d))) =
+                        ctl.step_damped_in(&mut data, &mut terms, &measured, &reference, Some(1.0))
+                    {
+                        sink += c.torque_nm[0] + d[0];
+                    }
+                }
+            }
+        };
+        for i in 0..100_000 {
+            part(i);
+        }
+        let ns = median_ns(part, 20_000, 31);
         println!("{ns:7.1} ns  {name}");
     }
     println!("(sink {sink})");

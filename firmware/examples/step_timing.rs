@@ -5,7 +5,6 @@
 //!
 //! `cargo run --release -p armbus-firmware --example step_timing`
 use std::hint::black_box;
-use std::time::Instant;
 
 use armbus_firmware::kinematics::Data;
 use armbus_firmware::law::{Controller, Gains, Law, Measured, Reference, Terms};
@@ -14,21 +13,9 @@ use nalgebra::SVector;
 
 #[path = "common/states.rs"]
 mod states;
-
-/// Median ns per call of `f` over `batches` batches of `batch` calls.
-fn median_ns(mut f: impl FnMut(usize), batch: usize, batches: usize) -> f64 {
-    let mut t: Vec<f64> = (0..batches)
-        .map(|_| {
-            let t0 = Instant::now();
-            for i in 0..batch {
-                f(i);
-            }
-            t0.elapsed().as_nanos() as f64 / batch as f64
-        })
-        .collect();
-    t.sort_by(f64::total_cmp);
-    t[t.len() / 2]
-}
+#[path = "common/timing.rs"]
+mod timing;
+use timing::median_ns;
 
 fn main() {
     let model = Model::<f64, 7>::r2();
