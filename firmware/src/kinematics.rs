@@ -172,22 +172,90 @@ fn is_identity<S: RealField + Copy>(m: &Matrix3<S>) -> bool {
         & (m.m32 == zero)
 }
 
+/// What the forward kinematics tests of each joint, found once from a model (pinocchio has them as
+/// its joint types): whether the origin is translated, whether it is rotated, which principal axis
+/// `±e_k` the joint turns about (if any), and whether its body has inertia.
+///
+/// A [`Controller`](crate::law::Controller) finds its model's structure when it is built (and when
+/// its model is replaced), so that its step does not test the model's numbers again (≈ 500
+/// instructions per step on the host); [`forward_kinematics`] finds it at each call.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Structure<const N: usize> {
+    joints: [JointShape; N],
+}
+
+/// One joint of a [`Structure`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct JointShape {
+    /// The origin translation is not zero.
+    translated: bool,
+    /// The origin rotation is not the identity.
+    rotated: bool,
+    /// `Some(k)` when the axis is `±e_k` (a byte: a controller keeps N of these in each copy).
+    principal: Option<u8>,
+    /// The body has inertia ([`Body::has_inertia`]).
+    inertia: bool,
+}
+
+impl<const N: usize> Structure<N> {
+    /// The structure of `model`.
+    pub(crate) fn of<S: RealField + Copy>(model: &Model<S, N>) -> Self {
+        let zero = S::zero();
+        Self {
+            joints: core::array::from_fn(|i| {
+                let j = &model.joints[i];
+                let t = &j.origin_translation_m;
+                JointShape {
+                    // `&` rather than `&&`: all compares at once and one branch.
+                    translated: !((t.x == zero) & (t.y == zero) & (t.z == zero)),
+                    rotated: !is_identity(&j.origin_rotation),
+                    principal: principal_axis(&j.axis).map(|(k, _)| k as u8),
+                    inertia: j.body.has_inertia(),
+                }
+            }),
+        }
+    }
+}
+
 /// Places every frame for configuration `q`.
 ///
 /// The common URDF cases cost less: a zero translation or an identity origin rotation is
 /// skipped, and a principal joint axis `±e_k` gives the world axis as `±` column k of the frame.
+/// The model's structure (which of these cases each joint is) is found at each call; a
+/// [`Controller`](crate::law::Controller) finds it once.
 pub fn forward_kinematics<S: RealField + Copy, const N: usize>(
     model: &Model<S, N>,
+    data: &mut Data<S, N>,
+    q: &SVector<S, N>,
+) {
+    forward_kinematics_with(model, &Structure::of(model), data, q);
+}
+
+/// [`forward_kinematics`] with the model's [`Structure`] found beforehand (`structure` must be
+/// `Structure::of(model)`; a [`Controller`](crate::law::Controller) keeps it so). Out of line: one
+/// copy for both (flash).
+#[inline(never)]
+pub(crate) fn forward_kinematics_with<S: RealField + Copy, const N: usize>(
+    model: &Model<S, N>,
+    structure: &Structure<N>,
     data: &mut Data<S, N>,
     q: &SVector<S, N>,
 ) {
     let (sin, cos) = sin_cos_all(&(*q).into());
     let mut r = Matrix3::identity();
     let mut p = Vector3::zeros();
-    for (i, j) in model.joints.iter().enumerate() {
-        to_joint_origin(&mut r, &mut p, j);
-        match principal_axis(&j.axis) {
-            Some((k, sign)) => {
+    for (i, (j, shape)) in model.joints.iter().zip(&structure.joints).enumerate() {
+        if shape.translated {
+            p += r * j.origin_translation_m;
+        }
+        if shape.rotated {
+            r *= j.origin_rotation;
+        }
+        match shape.principal {
+            // The axis is exactly ±e_k: its component k is the sign.
+            Some(k) => {
+                let k = usize::from(k);
+                let sign = j.axis[k];
                 data.axis[i] = r.column(k) * sign;
                 rotate_about_principal(&mut r, k, sign, sin[i], cos[i]);
             }
@@ -199,8 +267,8 @@ pub fn forward_kinematics<S: RealField + Copy, const N: usize>(
         data.origin_m[i] = p;
         let b = &j.body;
         // A body without inertia is skipped by every reader (its entries are not written).
-        data.has_inertia[i] = b.has_inertia();
-        if data.has_inertia[i] {
+        data.has_inertia[i] = shape.inertia;
+        if shape.inertia {
             data.com_m[i] = p + r * b.com_m;
             data.inertia_kgm2[i] = rotate_inertia(&r, &b.inertia_kgm2);
         }
@@ -277,6 +345,52 @@ mod tests {
             let (p, r) = tool_pose(&model, &q);
             assert!((p - data.tip_m).norm() < 1e-15 && (r - data.tip_rotation).norm() < 1e-15);
         }
+    }
+
+    /// A model with every case the structure tells apart: translated and rotated origins, axes
+    /// along ±x, ±y, ±z and a general one, bodies with and without inertia (one of them a rotor
+    /// with inertia and no mass).
+    fn mixed_model() -> Model<f64, 7> {
+        let mut model = Model::<f64, 7>::r2();
+        model.joints[1].origin_rotation = axis_angle(&Vector3::new(0.2, -0.4, 0.9).normalize(), 0.6);
+        model.joints[2].axis = Vector3::new(0.0, 0.6, 0.8);
+        model.joints[3].axis = -Vector3::x();
+        model.joints[3].origin_translation_m = Vector3::new(0.01, -0.02, 0.03);
+        model.joints[5].body.inertia_kgm2 = Matrix3::from_diagonal(&Vector3::new(1e-4, 2e-4, 3e-4));
+        model.joints[6].origin_rotation = axis_angle(&Vector3::z(), -1.1);
+        model
+    }
+
+    #[test]
+    fn the_structure_found_once_gives_the_same_frames_to_the_last_bit() {
+        for model in [Model::<f64, 7>::r2(), mixed_model()] {
+            let structure = Structure::of(&model);
+            for k in 0..20 {
+                let q = SVector::<f64, 7>::from_fn(|i, _| ((i + 5 * k) as f64 * 0.77).sin() * 2.5);
+                let mut found = Data::default();
+                forward_kinematics_with(&model, &structure, &mut found, &q);
+                let mut each_call = Data::default();
+                forward_kinematics(&model, &mut each_call, &q);
+                assert_eq!(found, each_call, "{k}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_structure_tells_every_case_apart() {
+        let s = Structure::of(&mixed_model());
+        let j = |i: usize| s.joints[i];
+        assert_eq!(j(0).principal, Some(1));
+        assert_eq!(j(1).principal, Some(2));
+        assert!(j(1).rotated && !j(1).translated);
+        assert_eq!(j(2).principal, None);
+        assert!(j(2).translated && !j(2).rotated);
+        assert_eq!(j(3).principal, Some(0));
+        assert!(j(3).translated);
+        assert_eq!(j(6).principal, Some(0));
+        assert!(j(6).rotated);
+        let inertia: [bool; 7] = core::array::from_fn(|i| j(i).inertia);
+        assert_eq!(inertia, [false, true, false, false, true, true, true]);
     }
 
     #[test]

@@ -154,3 +154,27 @@ fn singular_mass_matrix_is_an_error() {
     let ctl = Controller::new(model, Law::Gauss, Gains::paper_sim2());
     assert!(ctl.step(&mut data, &Measured::state(q2, SVector::zeros()), &reference).is_ok());
 }
+
+/// `Controller::set_model` finds the new model's structure (translated origins, here moved from
+/// J2 to J3): its step is the step of a controller built with that model, to the last bit, and not
+/// the old model's.
+#[test]
+fn set_model_finds_the_new_models_structure() {
+    let mut moved = Model::<f64, 7>::r2();
+    moved.joints[2].origin_translation_m = Vector3::zeros();
+    moved.joints[3].origin_translation_m = Vector3::new(0.0, 0.38, 0.0);
+    moved.joints[4].axis = Vector3::new(0.0, 0.6, 0.8);
+    let mut ctl = Controller::new(Model::<f64, 7>::r2(), Law::Gauss, Gains::paper_sim2());
+    let q = SVector::<f64, 7>::from_column_slice(&[0.3, -0.5, 0.2, 1.3, -0.4, 0.6, 0.1]);
+    let qd = SVector::<f64, 7>::from_column_slice(&[0.1, -0.2, 0.3, -0.1, 0.2, -0.3, 0.4]);
+    let mut data = Data::default();
+    let reference = Reference::hold(&moved, &mut data, &SVector::zeros());
+    let measured = Measured::state(q, qd);
+    let before = ctl.step(&mut data, &measured, &reference).unwrap();
+    ctl.set_model(moved);
+    assert_eq!(ctl.model(), &moved);
+    let after = ctl.step(&mut data, &measured, &reference).unwrap();
+    let fresh = Controller::new(moved, Law::Gauss, Gains::paper_sim2()).step(&mut data, &measured, &reference).unwrap();
+    assert_eq!(after, fresh);
+    assert!((after.torque_nm - before.torque_nm).norm() > 1e-3, "{:?} {:?}", after.torque_nm, before.torque_nm);
+}

@@ -41,7 +41,7 @@ fn garbage_frames_and_values_never_put_a_bad_torque_on_the_bus() {
     }
     let q0 = SVector::<f64, 7>::from_column_slice(&[0.0, 0.0, 0.0, 1.5, 0.0, 0.0, 0.0]);
     let ctl = Controller::new(model, Law::Gauss, Gains::isotropic(50.0, 0.2, 0.05));
-    let reference = Reference::hold(&ctl.model, &mut Data::default(), &q0);
+    let reference = Reference::hold(ctl.model(), &mut Data::default(), &q0);
     let config = RuntimeConfig { command_delay_periods: 1, hold_cycles: 3, ..Default::default() };
     let mut rng = Rng(20261213);
     let mut checked = 0u64;

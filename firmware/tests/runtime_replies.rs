@@ -47,7 +47,7 @@ impl Bench {
         }
         let q0 = SVector::<f64, 7>::from_column_slice(&[0.0, 0.0, 0.0, 1.5, 0.0, 0.0, 0.0]);
         let ctl = Controller::new(model, Law::Gauss, Gains::isotropic(50.0, 0.2, 0.05));
-        let reference = Reference::hold(&ctl.model, &mut Data::default(), &q0);
+        let reference = Reference::hold(ctl.model(), &mut Data::default(), &q0);
         let config = RuntimeConfig { gain_check: false, ..Default::default() };
         Self {
             layout,

@@ -31,7 +31,7 @@ fn force_at(step_s: f64) -> impl Fn(f64) -> Vector6<f64> {
 
 fn rig(law: Law<f64, 7>, gains: Gains<f64, 7>, period_us: u32, delay: u8, latch: Latch) -> Rig<7> {
     let ctl = Controller::new(model(), law, gains);
-    let reference = Reference::hold(&ctl.model, &mut Data::default(), &q0());
+    let reference = Reference::hold(ctl.model(), &mut Data::default(), &q0());
     let config = RuntimeConfig { period_us, command_delay_periods: delay, ..Default::default() };
     Rig::new(Layout::r2(BusKind::Fd { brs: true }), ctl, reference, config, q0(), latch).unwrap()
 }
@@ -78,8 +78,8 @@ fn paper_sim2_through_the_bus_matches_the_direct_loop() {
         r.sim.wrench = Box::new(force_at(0.3));
         // The direct loop, started from the same state at the same time.
         let ctl = Controller::new(model(), law, Gains::paper_sim2());
-        let reference = Reference::hold(&ctl.model, &mut Data::default(), &q0());
-        let mut p = Plant::new(ctl.model, q0());
+        let reference = Reference::hold(ctl.model(), &mut Data::default(), &q0());
+        let mut p = Plant::new(*ctl.model(), q0());
         let mut data = Data::default();
         let mut max_dz: f64 = 0.0;
         let mut max_dq3: f64 = 0.0;

@@ -31,7 +31,7 @@ fn controller(law: Law<f64, 7>) -> (Controller<f64, 7>, Reference<f64, 7>) {
     let mut model = Model::<f64, 7>::r2();
     model.gravity_m_s2 = Vector3::zeros();
     let ctl = Controller::new(model, law, Gains::paper_sim2());
-    let reference = Reference::hold(&ctl.model, &mut Data::default(), &q0());
+    let reference = Reference::hold(ctl.model(), &mut Data::default(), &q0());
     (ctl, reference)
 }
 
@@ -48,7 +48,7 @@ fn sampled_with(
     force: &impl Fn(f64) -> Vector6<f64>,
 ) -> (Trace, Option<f64>) {
     let mut held = SVector::<f64, 7>::zeros();
-    let mut plant = Plant::new(ctl.model, q0());
+    let mut plant = Plant::new(*ctl.model(), q0());
     let mut data = Data::default();
     let mut trace = Trace::new();
     let cycles = (duration_s / period_s).round() as usize;
@@ -83,7 +83,7 @@ fn sampled_with(
 
 fn continuous(law: Law<f64, 7>, duration_s: f64) -> Trace {
     let (ctl, reference) = controller(law);
-    let mut plant = Plant::new(ctl.model, q0());
+    let mut plant = Plant::new(*ctl.model(), q0());
     let mut data = Data::default();
     let dt = 2e-5;
     let mut trace = Trace::new();
@@ -114,8 +114,8 @@ fn continuous(law: Law<f64, 7>, duration_s: f64) -> Trace {
 fn gain_check_says_unstable_at_1khz_and_stable_at_10khz() {
     let (ctl, _) = controller(Law::Gauss);
     for law in [Law::Gauss, Law::MinAcceleration] {
-        let slow = check_gains(&ctl.model, &law, &ctl.gains, 1e-3, [&q0()]).unwrap();
-        let fast = check_gains(&ctl.model, &law, &ctl.gains, 1e-4, [&q0()]).unwrap();
+        let slow = check_gains(ctl.model(), &law, &ctl.gains, 1e-3, [&q0()]).unwrap();
+        let fast = check_gains(ctl.model(), &law, &ctl.gains, 1e-4, [&q0()]).unwrap();
         assert_eq!((slow.verdict, fast.verdict), (Verdict::Unstable, Verdict::Stable));
     }
 }
@@ -160,7 +160,7 @@ fn paper_sim2_diverges_at_1khz_and_matches_continuous_at_10khz() {
 fn one_period_delay_check_matches_the_delayed_simulation() {
     use armbus_firmware::stability::check_gains_delayed;
     let (ctl, reference) = controller(Law::Gauss);
-    let r = check_gains_delayed(&ctl.model, &Law::Gauss, &ctl.gains, 1e-4, true, [&q0()]).unwrap();
+    let r = check_gains_delayed(ctl.model(), &Law::Gauss, &ctl.gains, 1e-4, true, [&q0()]).unwrap();
     assert_eq!(r.verdict, Verdict::Unstable);
     let push = |t: f64| force(t) + Vector6::new(0.0, 0.0, 0.0, if t >= STEP_S - 1e-12 { 0.05 } else { 0.0 }, 0.0, 0.0);
     let (_, diverged) = sampled_with((ctl, reference), 1e-4, 0.4, true, &push);
@@ -171,11 +171,11 @@ fn one_period_delay_check_matches_the_delayed_simulation() {
     // undelayed 10 kHz run), every 10 ms.
     let (path, _) = sampled(Law::Gauss, 1e-4, 0.8);
     let configs: Vec<SVector<f64, 7>> = path.iter().step_by(10).map(|x| x.3).collect();
-    let over_path = check_gains_delayed(&ctl.model, &Law::Gauss, &ctl.gains, 1e-4, true, configs.iter()).unwrap();
+    let over_path = check_gains_delayed(ctl.model(), &Law::Gauss, &ctl.gains, 1e-4, true, configs.iter()).unwrap();
     assert!(over_path.max_gain_scale < r.max_gain_scale, "the start pose is not the worst");
     let mut slow = ctl;
     slow.gains = ctl.gains.scaled(0.9 * over_path.max_gain_scale);
-    let ok = check_gains_delayed(&slow.model, &Law::Gauss, &slow.gains, 1e-4, true, configs.iter()).unwrap();
+    let ok = check_gains_delayed(slow.model(), &Law::Gauss, &slow.gains, 1e-4, true, configs.iter()).unwrap();
     assert_eq!(ok.verdict, Verdict::Stable);
     let (trace, diverged) = sampled_with((slow, reference), 1e-4, 0.8, true, &push);
     eprintln!(

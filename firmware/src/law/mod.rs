@@ -61,7 +61,7 @@ use velocity_gain::NullLine;
 use nalgebra::{Matrix3, Matrix6, RealField, SMatrix, SVector, Vector3, Vector6};
 
 use crate::dynamics::friction;
-use crate::kinematics::{forward_kinematics, Data};
+use crate::kinematics::{forward_kinematics, Data, Structure};
 use crate::linalg::{all_finite, is_diagonal, mul_vec, mul_vec_diagonal_if, non_finite_sum, tr_mul_vec, Cholesky};
 use crate::model::Model;
 pub use crate::pose::pose_error;
@@ -367,8 +367,10 @@ pub struct Command<S: RealField + Copy, const N: usize> {
 /// of [`Controller::step`] is one evaluation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Controller<S: RealField + Copy, const N: usize> {
-    /// The arm.
-    pub model: Model<S, N>,
+    /// The arm ([`Controller::model`]; private, so that its structure below is always its own).
+    model: Model<S, N>,
+    /// The model's structure for the forward kinematics, found when the model is set.
+    structure: Structure<N>,
     /// The law.
     pub law: Law<S, N>,
     /// The gains.
@@ -381,9 +383,23 @@ pub struct Controller<S: RealField + Copy, const N: usize> {
 
 impl<S: RealField + Copy, const N: usize> Controller<S, N> {
     /// A controller with singularity robustness on and friction compensation on.
+    // Always inlined: built in place in the caller's (the runtime's) own copy. Otherwise the MCU's
+    // `main` kept a second copy of the controller, 2.4 KB of its stack (`docs/control.md`).
+    #[inline(always)]
     pub fn new(model: Model<S, N>, law: Law<S, N>, gains: Gains<S, N>) -> Self {
         let robustness = Some(Robustness::default_for(&law.weighting()));
-        Self { model, law, gains, robustness, compensate_friction: true }
+        Self { structure: Structure::of(&model), model, law, gains, robustness, compensate_friction: true }
+    }
+
+    /// The arm.
+    pub fn model(&self) -> &Model<S, N> {
+        &self.model
+    }
+
+    /// Replaces the arm (its structure is found again).
+    pub fn set_model(&mut self, model: Model<S, N>) {
+        self.structure = Structure::of(&model);
+        self.model = model;
     }
 
     /// One control step: the actuator torques for the measured state and the references.
@@ -426,7 +442,14 @@ impl<S: RealField + Copy, const N: usize> Controller<S, N> {
         if !inputs_finite(measured, reference, self.law.reads_loads()) {
             return Err(LawError::NonFiniteInput);
         }
-        terms.update(&self.model, data, &measured.q_rad, &measured.qd_rad_s, self.robustness.as_ref())?;
+        terms.update_with(
+            &self.model,
+            &self.structure,
+            data,
+            &measured.q_rad,
+            &measured.qd_rad_s,
+            self.robustness.as_ref(),
+        )?;
         let x_err = pose_error(&data.tip_m, &data.tip_rotation, &reference.position_m, &reference.rotation);
         terms.pinv.build(&self.law, &terms.jacobian, &terms.task.lambda_inv, self.robustness.as_ref())?;
         let terms = &*terms;

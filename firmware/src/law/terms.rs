@@ -4,7 +4,7 @@
 use nalgebra::{RealField, SMatrix, SVector, Vector6};
 
 use crate::dynamics::{crba_in, nonlinear_effects_and_jdot_qd, TaskInertia};
-use crate::kinematics::{forward_kinematics, jacobian_in, Data};
+use crate::kinematics::{forward_kinematics_with, jacobian_in, Data, Structure};
 use crate::linalg::{default_tolerance, Cholesky, NotPositiveDefinite};
 use crate::model::Model;
 
@@ -75,8 +75,23 @@ impl<S: RealField + Copy, const N: usize> Terms<S, N> {
         qd: &SVector<S, N>,
         robust: Option<&Robustness<S>>,
     ) -> Result<(), LawError> {
+        self.update_with(model, &Structure::of(model), data, q, qd, robust)
+    }
+
+    /// [`Terms::update`] with the model's structure found beforehand (`Structure::of(model)`, as
+    /// the controller keeps it). Out of line: one copy for both (flash).
+    #[inline(never)]
+    pub(crate) fn update_with(
+        &mut self,
+        model: &Model<S, N>,
+        structure: &Structure<N>,
+        data: &mut Data<S, N>,
+        q: &SVector<S, N>,
+        qd: &SVector<S, N>,
+        robust: Option<&Robustness<S>>,
+    ) -> Result<(), LawError> {
         let refuse = |NotPositiveDefinite { pivot }| LawError::MassNotPositiveDefinite { pivot };
-        forward_kinematics(model, data, q);
+        forward_kinematics_with(model, structure, data, q);
         jacobian_in(data, &mut self.jacobian);
         crba_in(model, data, &mut self.mass);
         let exact = self.mass_chol.factor(&self.mass, default_tolerance());

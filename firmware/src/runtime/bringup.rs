@@ -61,8 +61,8 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
         }
         // In the master's own workspace (overwritten by the first law step): no second `Data` on
         // the MCU's stack.
-        crate::kinematics::forward_kinematics(&self.controller.model, &mut self.data, &self.reference.q_rad);
-        let m = crate::dynamics::crba(&self.controller.model, &self.data);
+        crate::kinematics::forward_kinematics(self.controller.model(), &mut self.data, &self.reference.q_rad);
+        let m = crate::dynamics::crba(self.controller.model(), &self.data);
         let tau_s = f64::from(tau_us) * 1e-6;
         let (lo, hi) =
             armbus_protocol::params::spec(ParamId::SafeDamping as u8).map_or((0.0, 1.0e3), |s| (s.min, s.max));
@@ -87,7 +87,7 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
         let node_exp = Self::node(joint).map(|n| self.layout.torque_lsb_exp(n)).unwrap_or(-8);
         let limit = self
             .controller
-            .model
+            .model()
             .joints
             .get(joint)
             .map(|j| j.torque_limit_nm.to_f64())

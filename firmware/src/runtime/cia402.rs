@@ -441,7 +441,7 @@ fn velocity_gains<S: RealField + Copy + Real, const N: usize>(
     // Filled in place (a returned value would be a second copy on the stack).
     let mut terms = Terms::zeroed();
     terms.update(
-        &controller.model,
+        controller.model(),
         &mut data,
         &reference.q_rad,
         &SVector::<S, N>::zeros(),
@@ -617,7 +617,7 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
     /// at the drive's peak, rounded down, at least 1).
     fn max_torque_permille(&self, k: usize) -> u16 {
         let (rated, peak) = self.drives.get(k).map_or((1, 1), |d| (d.rated_torque_mnm.max(1), d.peak_permille.max(1)));
-        let limit = self.controller.model.joints.get(k).map_or_else(S::zero, |j| j.torque_limit_nm);
+        let limit = self.controller.model().joints.get(k).map_or_else(S::zero, |j| j.torque_limit_nm);
         let pm = limit * <S as Real>::from_i64(1_000_000) / <S as Real>::from_i64(i64::from(rated));
         if pm.is_finite() && pm >= S::one() {
             let cap = i64::from(peak.min(i16::MAX as u16));
@@ -956,7 +956,7 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
             self.phase = Cia402Phase::Operational;
             if self.config.hold_enabled_pose {
                 let q = self.measured().q_rad;
-                self.reference = Reference::hold(&self.controller.model, &mut self.data, &q);
+                self.reference = Reference::hold(self.controller.model(), &mut self.data, &q);
             }
             self.command();
             return;
@@ -1065,7 +1065,7 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
                     // A position the joint cannot have reached since the last sample (twice its
                     // speed limit over the time since, and the hold) is not this cycle's: stop.
                     if let (Some(Some((q_last, _))), Some(j)) =
-                        (self.last_valid.get(k), self.controller.model.joints.get(k))
+                        (self.last_valid.get(k), self.controller.model().joints.get(k))
                     {
                         let q = <S as Real>::from_i64(i64::from(p)) * self.rad_per_inc(k);
                         let most =
@@ -1108,7 +1108,7 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402Master<S, N> {
     /// The law at the last valid state → the next cycle's target torques.
     fn command(&mut self) {
         let m = self.measured();
-        for (j, joint) in self.controller.model.joints.iter().enumerate() {
+        for (j, joint) in self.controller.model().joints.iter().enumerate() {
             let (q, qd) =
                 (m.q_rad.get(j).copied().unwrap_or_else(S::zero), m.qd_rad_s.get(j).copied().unwrap_or_else(S::zero));
             let (lo, hi) = joint.position_limits_rad;

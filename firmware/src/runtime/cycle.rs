@@ -228,7 +228,7 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
             }
         }
         let m = self.measured();
-        let joints = self.controller.model.joints.iter().zip(m.q_rad.iter().zip(m.qd_rad_s.iter()));
+        let joints = self.controller.model().joints.iter().zip(m.q_rad.iter().zip(m.qd_rad_s.iter()));
         for (j, (joint, (&q, &qd))) in joints.enumerate() {
             let (lo, hi) = joint.position_limits_rad;
             // A field at the end of its range reads "at least this far": beyond any limit it can

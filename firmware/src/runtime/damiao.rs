@@ -558,7 +558,7 @@ impl<S: RealField + Copy + Real, const N: usize> DamiaoMaster<S, N> {
             self.phase = DamiaoPhase::Operational;
             if self.config.hold_enabled_pose {
                 let q = self.measured().q_rad;
-                self.reference = Reference::hold(&self.controller.model, &mut self.data, &q);
+                self.reference = Reference::hold(self.controller.model(), &mut self.data, &q);
             }
             // The first operational cycle commands what the law gives at the enable replies.
             self.command();
@@ -654,7 +654,7 @@ impl<S: RealField + Copy + Real, const N: usize> DamiaoMaster<S, N> {
     /// The law at the last valid state → the next cycle's MIT commands.
     fn command(&mut self) {
         let m = self.measured();
-        for (j, joint) in self.controller.model.joints.iter().enumerate() {
+        for (j, joint) in self.controller.model().joints.iter().enumerate() {
             let (q, qd) =
                 (m.q_rad.get(j).copied().unwrap_or_else(S::zero), m.qd_rad_s.get(j).copied().unwrap_or_else(S::zero));
             let (lo, hi) = joint.position_limits_rad;

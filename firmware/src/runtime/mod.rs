@@ -498,7 +498,7 @@ pub(crate) fn check_before_enable<S: RealField + Copy + Real, const N: usize>(
     if how.gain_check {
         let period_s = <S as Real>::from_i64(i64::from(how.period_us)) / <S as Real>::from_i64(1_000_000);
         let ok = matches!(
-            crate::stability::check_gains_delayed(&c.model, &c.law, &c.gains, period_s, how.delayed, [&m.q_rad]),
+            crate::stability::check_gains_delayed(c.model(), &c.law, &c.gains, period_s, how.delayed, [&m.q_rad]),
             Ok(r) if r.verdict == crate::stability::Verdict::Stable || how.local_damping
         );
         if !ok {
@@ -507,7 +507,7 @@ pub(crate) fn check_before_enable<S: RealField + Copy + Real, const N: usize>(
     }
     let held;
     let reference = if how.hold_measured_pose {
-        held = Reference::hold(&c.model, data, &m.q_rad);
+        held = Reference::hold(c.model(), data, &m.q_rad);
         &held
     } else {
         reference

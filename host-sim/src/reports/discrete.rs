@@ -112,7 +112,7 @@ pub fn check_at_fixed<const N: usize>(
     layout: Option<&Layout>,
     start: &SVector<f64, N>,
 ) -> Result<DiscreteCheck, String> {
-    let model = &controller.model;
+    let model = controller.model();
     let mut data = Data::default();
     let reference = Reference::hold(model, &mut data, q);
     let law = |qq: &SVector<f64, N>, qd: &SVector<f64, N>| -> Result<SVector<f64, N>, String> {

@@ -130,7 +130,7 @@ impl<const N: usize> Rig<N> {
         q0: SVector<f64, N>,
         options: DriveOptions,
     ) -> Result<Self, armbus_protocol::Error> {
-        let plant = Plant::new(controller.model, q0);
+        let plant = Plant::new(*controller.model(), q0);
         let master = Master::new(layout, controller, reference, config)?;
         Ok(Self {
             master,

@@ -181,7 +181,7 @@ pub fn simulate<T: Transport, const N: usize>(
     if matches!(pace, Pace::Realtime(_)) {
         opts.latch = crate::sim::drive::Latch::OnSync;
     }
-    let mut sim = SimNode::new(Plant::new(controller.model, q0), opts, config.period().clock_us());
+    let mut sim = SimNode::new(Plant::new(*controller.model(), q0), opts, config.period().clock_us());
     configure_sim(&mut sim, scenario, q0);
     sim.plant.max_step_s = options.max_step_s;
     let outcome = match pace {

@@ -447,7 +447,7 @@ fn system(rep: &mut FuzzReport, rng: &mut SplitMix64, scenario: &str, frames: u6
     let chain = crate::rig::assemble::builtin_chain();
     let Ok(st) = crate::rig::assemble::setup::<7>(&s, &chain, "gauss") else { return };
     let layout = st.layout;
-    let limits: Vec<f64> = st.controller.model.joints.iter().map(|j| j.torque_limit_nm).collect();
+    let limits: Vec<f64> = st.controller.model().joints.iter().map(|j| j.torque_limit_nm).collect();
     let make = || {
         let mut rig: crate::rig::Rig<7> = crate::rig::assemble::rig_for(&s, &chain, "gauss").ok()?;
         rig.sim.recorder = None;
