@@ -142,21 +142,6 @@ fn post_rotate_sin_cos<S: RealField + Copy>(r: &mut Matrix3<S>, axis: &Vector3<S
     }
 }
 
-/// Moves the frame `(r, p)` of the parent to joint `j`'s origin, before its rotation. A zero
-/// translation or an identity origin rotation (most URDF joints) is skipped.
-#[inline]
-fn to_joint_origin<S: RealField + Copy>(r: &mut Matrix3<S>, p: &mut Vector3<S>, j: &Joint<S>) {
-    let t = &j.origin_translation_m;
-    let zero = S::zero();
-    // `&` rather than `&&`: all compares at once and one branch, not a branch per element.
-    if !((t.x == zero) & (t.y == zero) & (t.z == zero)) {
-        *p += *r * t;
-    }
-    if !is_identity(&j.origin_rotation) {
-        *r *= j.origin_rotation;
-    }
-}
-
 /// `m == I`, element by element, with one branch.
 #[inline]
 fn is_identity<S: RealField + Copy>(m: &Matrix3<S>) -> bool {
@@ -217,6 +202,20 @@ impl<const N: usize> Structure<N> {
     }
 }
 
+impl JointShape {
+    /// Moves the frame `(r, p)` of the parent to joint `j`'s origin, before its rotation; a zero
+    /// translation or an identity origin rotation (most URDF joints) is skipped.
+    #[inline(always)]
+    fn move_to_origin<S: RealField + Copy>(&self, r: &mut Matrix3<S>, p: &mut Vector3<S>, j: &Joint<S>) {
+        if self.translated {
+            *p += *r * j.origin_translation_m;
+        }
+        if self.rotated {
+            *r *= j.origin_rotation;
+        }
+    }
+}
+
 /// Places every frame for configuration `q`.
 ///
 /// The common URDF cases cost less: a zero translation or an identity origin rotation is
@@ -245,12 +244,7 @@ pub(crate) fn forward_kinematics_with<S: RealField + Copy, const N: usize>(
     let mut r = Matrix3::identity();
     let mut p = Vector3::zeros();
     for (i, (j, shape)) in model.joints.iter().zip(&structure.joints).enumerate() {
-        if shape.translated {
-            p += r * j.origin_translation_m;
-        }
-        if shape.rotated {
-            r *= j.origin_rotation;
-        }
+        shape.move_to_origin(&mut r, &mut p, j);
         match shape.principal {
             // The axis is exactly ±e_k: its component k is the sign.
             Some(k) => {
@@ -287,8 +281,9 @@ pub fn tool_pose<S: RealField + Copy, const N: usize>(
     let (sin, cos) = sin_cos_all(&(*q).into());
     let mut r = Matrix3::identity();
     let mut p = Vector3::zeros();
-    for ((j, &s), &c) in model.joints.iter().zip(sin.iter()).zip(cos.iter()) {
-        to_joint_origin(&mut r, &mut p, j);
+    let structure = Structure::of(model);
+    for (((j, shape), &s), &c) in model.joints.iter().zip(&structure.joints).zip(sin.iter()).zip(cos.iter()) {
+        shape.move_to_origin(&mut r, &mut p, j);
         post_rotate_sin_cos(&mut r, &j.axis, s, c);
     }
     (p + r * model.tip_translation_m, r * model.tip_rotation)

@@ -225,9 +225,9 @@ impl<S: RealField + Copy, const D: usize> Cholesky<S, D> {
         gram: &mut SMatrix<S, C, C>,
         rows: &mut [[S; C]; D],
     ) {
-        // First X̃ by forward substitution (each row's C entries at once), then the upper triangle
-        // of G a row at a time, its sums over X̃'s rows kept in registers (accumulating into an
-        // array across the substitution stored and reloaded every entry once per row of X̃).
+        // First all of X̃ by forward substitution (each row's C entries at once), then the upper
+        // triangle of G a row at a time, each row's sums over X̃'s rows kept in registers. (Summing
+        // during the substitution kept the 21 sums in an array, stored and reloaded per row of X̃.)
         unrolled_for!(i in 0..D => {
             let mut row: [S; C] = core::array::from_fn(|c| bt[(c, i)]);
             for (xk, &lik) in rows[..i].iter().zip(&self.l[i][..i]) {
