@@ -1,9 +1,12 @@
 // pinocchio's C++ on the same URDF as armbus' criterion bench: CRBA + non-linear effects + frame
 // Jacobian + classical acceleration of the tip (the four calls the Eq 20 step needs), median of
-// batches, ns per call. Built and run by bench/pinocchio/run.sh.
+// batches, ns per call. Built and run by bench/pinocchio/run.sh. With `--calls N`, the four calls
+// N times over the same states and nothing timed, for bench/pinocchio/instructions.sh to count
+// the instructions under callgrind.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <random>
 #include <string>
 #include <vector>
@@ -32,10 +35,19 @@ template <class F> double median_ns(F&& f, int batch, int batches) {
 
 int main(int argc, char** argv) {
   if (argc < 3) {
-    std::fprintf(stderr, "usage: %s URDF TIP_FRAME [--four-only]\n", argv[0]);
+    std::fprintf(stderr, "usage: %s URDF TIP_FRAME [--four-only | --calls N]\n", argv[0]);
     return 2;
   }
   const bool four_only = argc > 3 && std::string(argv[3]) == "--four-only";
+  long calls = -1;
+  if (argc > 3 && std::string(argv[3]) == "--calls") {
+    char* end = nullptr;
+    calls = argc > 4 ? std::strtol(argv[4], &end, 10) : -1;
+    if (calls < 0 || end == argv[4] || *end != '\0') {
+      std::fprintf(stderr, "--calls: not a count: %s\n", argc > 4 ? argv[4] : "(none)");
+      return 2;
+    }
+  }
   pin::Model model;
   pin::urdf::buildModel(argv[1], model);
   pin::Data data(model);
@@ -74,6 +86,11 @@ int main(int argc, char** argv) {
     pin::forwardKinematics(model, data, qs[i & 63], vs[i & 63], zero);
     sink += pin::getFrameClassicalAcceleration(model, data, fid, pin::LOCAL_WORLD_ALIGNED).linear()[0];
   };
+  if (calls >= 0) {  // a count for callgrind: no warm-up, no clock
+    for (long i = 0; i < calls; ++i) four(static_cast<int>(i & 63));
+    std::printf("{\"calls\": %ld, \"sink\": %g}\n", calls, sink);
+    return 0;
+  }
   for (int i = 0; i < 200000; ++i) four(i);  // warm up
   const int batch = 20000, batches = 51;
   if (four_only) {  // one round of the paired comparison in run.sh

@@ -3,7 +3,8 @@
 # Jacobian + classical acceleration on the same URDF, in one session: criterion's medians of every
 # part next to pinocchio's, then the headline ratio from paired rounds (the same median-of-batches
 # method on both sides, alternated on one CPU; ARMBUS_ROUNDS, default 5). Needs network access to
-# PyPI and Debian (first run only).
+# PyPI and Debian (first run only). instructions.sh counts both sides' instructions per call
+# instead (callgrind), which the machine and its load do not move.
 #
 #   bash bench/pinocchio/run.sh            # venv in ${ARMBUS_PYENV:-/tmp/armbus-pin}
 set -euo pipefail
@@ -11,28 +12,7 @@ here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
 venv="${ARMBUS_PYENV:-/tmp/armbus-pin}"
 
-if ! dpkg -s liburdfdom-headers-dev >/dev/null 2>&1; then
-    sudo_cmd=""; [ "$(id -u)" -ne 0 ] && sudo_cmd="sudo"
-    $sudo_cmd apt-get install -y -q liburdfdom-headers-dev g++ >/dev/null
-fi
-if [ ! -x "$venv/bin/python" ]; then
-    python3 -m venv "$venv"
-fi
-"$venv/bin/pip" install -q "pin==4.1.0" cmeel-eigen
-prefix="$("$venv/bin/python" -c 'import cmeel, os; print(os.path.join(os.path.dirname(cmeel.__file__), "..", "cmeel.prefix"))' 2>/dev/null || true)"
-[ -d "$prefix/include/pinocchio" ] || prefix="$(ls -d "$venv"/lib/python3*/site-packages/cmeel.prefix)"
-
-# The definitions of pinocchio's CMake config (pinocchioTargets.cmake); no -march=native (it breaks
-# Eigen's ABI against the shipped library).
-bin="$root/target/pinocchio_bench"
-mkdir -p "$root/target"
-g++ -std=c++17 -O3 -DNDEBUG \
-    -DBOOST_MPL_LIMIT_LIST_SIZE=30 -DBOOST_MPL_LIMIT_VECTOR_SIZE=30 -DBOOST_MPL_CFG_NO_PREPROCESSED_HEADERS \
-    -DBOOST_FUSION_INVOKE_MAX_ARITY=12 -DPINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION -DPINOCCHIO_WITH_URDFDOM \
-    -DPINOCCHIO_URDFDOM_HEADERS_MAJOR_VERSION=3 -DPINOCCHIO_URDFDOM_HEADERS_MINOR_VERSION=0 \
-    -DPINOCCHIO_URDFDOM_HEADERS_PATCH_VERSION=0 \
-    -I"$prefix/include" -I"$prefix/include/eigen3" "$here/pinocchio_bench.cpp" -o "$bin" \
-    -L"$prefix/lib" -Wl,-rpath,"$prefix/lib" -lpinocchio_default -lpinocchio_parsers -lurdfdom_model
+. "$here/build.sh"  # sets bin
 
 cd "$root"
 cargo bench -q -p armbus-firmware --bench control_step >/dev/null 2>&1

@@ -1,5 +1,7 @@
-//! Runs the Eq 20 / Eq 19 step (or, with `damped`, Eq 20 with its velocity-gain diagonal) in a
-//! loop for a profiler (`valgrind --tool=callgrind`): `profile_step N [eq19|damped]`.
+//! Runs the Eq 20 / Eq 19 step (or, with `damped`, Eq 20 with its velocity-gain diagonal) N times
+//! over the 64 states in turn, as `step_timing` and pinocchio's side do, for a profiler or an
+//! instruction count (`valgrind --tool=callgrind`, `bench/pinocchio/instructions.sh`):
+//! `profile_step N [eq20|eq19|damped]`.
 use std::hint::black_box;
 
 use armbus_firmware::kinematics::Data;
@@ -22,11 +24,11 @@ fn main() {
     let reference = Reference::hold(&model, &mut data, &q0);
     let law = if gauss { Law::Gauss } else { Law::MinAcceleration };
     let ctl = Controller::new(model, law, Gains::paper_sim2());
-    let mut next = states::uniform();
+    let xs = states::states::<f64>();
     let mut sink = 0.0;
     let mut terms = Terms::zeroed();
-    for _ in 0..n {
-        let (q, qd) = states::state::<f64>(&mut next);
+    for i in 0..n {
+        let (q, qd) = xs[i & 63];
         let m = Measured::state(black_box(q), black_box(qd));
         if damped {
             if let Ok((c, Some(d))) = ctl.step_damped_in(&mut data, &mut terms, &m, &reference, Some(1.0)) {
