@@ -1,11 +1,14 @@
 #!/usr/bin/env bash
 # Builds pinocchio's side of the comparison (pinocchio_bench.cpp against pinocchio's shipped wheel)
 # into $root/target/pinocchio_bench, installing what it needs on the first run: sourced by run.sh
-# and instructions.sh after they set `here`, `root` and `venv`; sets `bin`.
-if ! dpkg -s liburdfdom-headers-dev >/dev/null 2>&1; then
-    sudo_cmd=""; [ "$(id -u)" -ne 0 ] && sudo_cmd="sudo"
-    $sudo_cmd apt-get install -y -q liburdfdom-headers-dev g++ >/dev/null
-fi
+# and instructions.sh after they set `here`, `root` and `venv`; sets `bin` and defines `apt_install`.
+# Debian packages, through sudo when not root.
+apt_install() {
+    local sudo_cmd=""
+    [ "$(id -u)" -ne 0 ] && sudo_cmd="sudo"
+    $sudo_cmd apt-get install -y -q "$@" >/dev/null
+}
+dpkg -s liburdfdom-headers-dev >/dev/null 2>&1 || apt_install liburdfdom-headers-dev g++
 if [ ! -x "$venv/bin/python" ]; then
     python3 -m venv "$venv"
 fi

@@ -14,12 +14,9 @@ here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
 venv="${ARMBUS_PYENV:-/tmp/armbus-pin}"
 
-. "$here/build.sh"  # sets bin
+. "$here/build.sh"  # sets bin, defines apt_install
 
-if ! command -v valgrind >/dev/null; then
-    sudo_cmd=""; [ "$(id -u)" -ne 0 ] && sudo_cmd="sudo"
-    $sudo_cmd apt-get install -y -q valgrind >/dev/null
-fi
+command -v valgrind >/dev/null || apt_install valgrind
 cd "$root"
 cargo build -q --release -p armbus-firmware --example profile_step
 ours="$root/target/release/examples/profile_step"
@@ -33,7 +30,7 @@ collected() {
     out="$(valgrind --tool=callgrind --callgrind-out-file=/dev/null "$@" 2>&1 >/dev/null)"
     awk '/Collected :/ {print $4}' <<<"$out"
 }
-# Instructions per call of a command that takes its call count as the argument after `--`.
+# Instructions per call of a command whose call count stands as `--calls-here--` in its arguments.
 per_call() {
     local a b
     a="$(collected "${@/--calls-here--/$n1}")"

@@ -6,7 +6,7 @@
 use nalgebra::{RealField, SVector};
 
 /// A xorshift64 generator of uniform numbers in [−1, 1).
-pub fn uniform() -> impl FnMut() -> f64 {
+fn uniform() -> impl FnMut() -> f64 {
     let mut x: u64 = 0x9e3779b97f4a7c15;
     move || {
         x ^= x << 13;
@@ -17,14 +17,13 @@ pub fn uniform() -> impl FnMut() -> f64 {
 }
 
 /// One state `(q, q̇)` from the generator.
-pub fn state<S: RealField + Copy>(next: &mut impl FnMut() -> f64) -> (SVector<S, 7>, SVector<S, 7>) {
+fn state<S: RealField + Copy>(next: &mut impl FnMut() -> f64) -> (SVector<S, 7>, SVector<S, 7>) {
     let q = SVector::<S, 7>::from_fn(|i, _| nalgebra::convert(if i == 3 { 1.2 + 0.3 * next() } else { next() }));
     let qd = SVector::<S, 7>::from_fn(|_, _| nalgebra::convert(next()));
     (q, qd)
 }
 
 /// The 64 states.
-#[allow(dead_code)]
 pub fn states<S: RealField + Copy>() -> Vec<(SVector<S, 7>, SVector<S, 7>)> {
     let mut next = uniform();
     (0..64).map(|_| state(&mut next)).collect()
