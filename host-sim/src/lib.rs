@@ -16,8 +16,10 @@
 //!   lockstep and real time over a transport, the cycle statistics.
 //! * [`rig`]: the whole system: [`rig::assemble`] (scenario → rig), the in-process [`rig::Rig`],
 //!   and `armbus sim` / `armbus control` ([`rig::twoproc`]).
-//! * [`conformance`]: the drive and master checks against `docs/protocol.md`; the broken test
-//!   doubles live in [`conformance::doubles`], which nothing on a production path imports.
+//! * [`conformance`]: the conformance framework, written once for every profile: the rules and their
+//!   report, the served drives, the virtual clock, the sessions of a master, the broken doubles.
+//! * [`profiles`]: one folder per drive profile (native, Damiao, CiA 402) with its own parts: its
+//!   conformance rules, served drives and broken doubles (which nothing on a production path imports).
 //! * [`runs`]: the demo, the fault campaigns, fuzz and soak: they assemble rigs and report.
 //! * [`reports`]: budget, DBC, dynamics and gains: computed before anything moves.
 //! * [`error`]: the crate's one error type, [`Error`].
@@ -30,6 +32,7 @@ pub mod cli;
 pub mod conformance;
 pub mod error;
 pub mod formats;
+pub mod profiles;
 pub mod reports;
 pub mod rig;
 pub mod runs;

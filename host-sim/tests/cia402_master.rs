@@ -3,9 +3,9 @@
 //! every rule against seven played drives on a virtual clock, and each of the suite's broken
 //! masters fails exactly its own rule.
 
-use armbus_sim::conformance::cia402_master::{check_cia402_master, Bench, Cia402MasterQuirk, Quirked, CHECK_DRIVES};
 use armbus_sim::conformance::SteppedMaster;
 use armbus_sim::formats::scenario::Scenario;
+use armbus_sim::profiles::cia402::conformance::{check_cia402_master, Bench, Cia402MasterQuirk, Quirked, CHECK_DRIVES};
 use armbus_sim::rig::assemble::builtin_arm;
 use armbus_sim::rig::cia402::{cia402_master_holding, rated_mnm};
 

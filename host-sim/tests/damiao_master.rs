@@ -15,7 +15,7 @@ use armbus_protocol::damiao::register::{RegisterRequestRepr, RegisterValue, Rid,
 use armbus_protocol::damiao::special::SpecialCommand;
 use armbus_protocol::damiao::{Motor, OPENARM_V10};
 use armbus_protocol::RawFrame;
-use armbus_sim::conformance::damiao::ServedMotors;
+use armbus_sim::profiles::damiao::conformance::ServedMotors;
 use armbus_sim::rig::assemble::builtin_arm;
 use nalgebra::{SVector, Vector3};
 
@@ -200,8 +200,10 @@ fn a_fault_and_a_silent_motor_stop_with_damping_then_disable() {
 /// exactly its own.
 #[test]
 fn the_master_conformance_suite_on_the_damiao_profile() {
-    use armbus_sim::conformance::damiao_master::{check_damiao_master, DamiaoMasterPort, DamiaoMasterQuirk, Quirked};
     use armbus_sim::formats::scenario::Scenario;
+    use armbus_sim::profiles::damiao::conformance::{
+        check_damiao_master, DamiaoMasterPort, DamiaoMasterQuirk, Quirked,
+    };
     let (classic, fd) = (Scenario::load("openarm-classic").unwrap(), Scenario::load("openarm-fd").unwrap());
     let chain = builtin_arm("openarm", None, &[]).unwrap();
     let verdict = |q: DamiaoMasterQuirk| {

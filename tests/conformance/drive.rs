@@ -8,7 +8,8 @@ use std::time::Duration;
 
 use armbus_protocol::NodeId;
 use armbus_sim::bus::transport::pair;
-use armbus_sim::conformance::{check_drive, report, serve_drive, Quirk, VirtualDriveBus, MAX_DEADLINE_US};
+use armbus_sim::conformance::{report, MAX_DEADLINE_US};
+use armbus_sim::profiles::native::conformance::{check_drive, serve_drive, Quirk, VirtualDriveBus};
 
 fn run_with(quirk: Quirk, deadline: Duration) -> Vec<armbus_sim::conformance::Check> {
     let node = NodeId::new(5).unwrap();
@@ -123,8 +124,11 @@ fn the_checker_never_sends_a_torque_above_the_limit_it_set_and_only_after_it_too
                     let raw = i16::from_le_bytes([slot[0], slot[1]]);
                     // At the checker's scale 2^-8 N·m: never above the torque it announces, half its limit.
                     let nm = f32::from(raw) / 256.0;
-                    assert!(nm.abs() <= armbus_sim::conformance::CHECK_TORQUE_NM, "{quirk:?}: {nm} N·m (raw {raw})");
-                    assert!(nm.abs() <= armbus_sim::conformance::CHECK_TORQUE_LIMIT_NM / 2.0);
+                    assert!(
+                        nm.abs() <= armbus_sim::profiles::native::conformance::CHECK_TORQUE_NM,
+                        "{quirk:?}: {nm} N·m (raw {raw})"
+                    );
+                    assert!(nm.abs() <= armbus_sim::profiles::native::conformance::CHECK_TORQUE_LIMIT_NM / 2.0);
                     if raw != 0 && first_torque.is_none() {
                         first_torque = Some(k);
                     }

@@ -4,8 +4,9 @@
 //! doing, so there is no tolerance to widen and no retry. The wall-clock versions of the same checks
 //! run on SocketCAN in `tests/vcan/`.
 
-use armbus_sim::conformance::{check_sessions, report, Check, MasterCheckOptions, MasterQuirk, VirtualMaster};
+use armbus_sim::conformance::{report, Check};
 use armbus_sim::formats::scenario::Scenario;
+use armbus_sim::profiles::native::conformance::{check_sessions, MasterCheckOptions, MasterQuirk, VirtualMaster};
 
 fn run(quirk: MasterQuirk) -> Vec<Check> {
     run_on("bus-classic-100hz", quirk)

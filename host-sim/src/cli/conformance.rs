@@ -9,12 +9,16 @@ use clap::ValueEnum;
 
 use super::print_json;
 use crate::bus::transport::SocketCanBus;
-use crate::conformance::master::{CommandMaster, PromptedMaster};
 use crate::conformance::{
-    check_drive, check_master, check_sessions, plan, report, serve_drive, Check, MasterCheckOptions, MasterQuirk,
-    Quirk, VirtualDriveBus, VirtualMaster,
+    parse_quirk as quirk, report, Check, CommandMaster, PromptedMaster, SteppedMaster, MAX_DEADLINE_US,
 };
 use crate::formats::scenario::Scenario;
+use crate::profiles::cia402::conformance as cia402;
+use crate::profiles::damiao::conformance as damiao;
+use crate::profiles::native::conformance::{
+    check_drive, check_master, check_sessions, plan, serve_drive, MasterCheckOptions, MasterQuirk, Quirk,
+    VirtualDriveBus, VirtualMaster,
+};
 use crate::Error;
 
 /// What is under test.
@@ -101,74 +105,90 @@ pub struct Args {
     pub profile: super::ProfileArg,
 }
 
-/// A `--quirk` value of a test-double enum.
-fn quirk<Q: ValueEnum>(s: &str, of: &str) -> Result<Q, Error> {
-    Q::from_str(s, false).map_err(|_| Error::invalid("--quirk", format!("unknown {of} quirk `{s}`")))
-}
-
 fn open(iface: &str, fd: bool) -> Result<SocketCanBus, Error> {
     SocketCanBus::open(iface, fd).map_err(|e| Error::from(e).context(iface))
 }
 
 impl Args {
+    /// The report (or JSON with `--json`), and the exit code: 1 on a failed rule.
+    fn finish(&self, checks: &[Check]) -> ExitCode {
+        if self.json {
+            print_json(&checks);
+        } else {
+            print!("{}", report(checks));
+        }
+        super::verdict(checks.iter().all(|c| c.pass))
+    }
+
+    /// `--deadline-us` for a profile's drive checker: 1..=[`MAX_DEADLINE_US`].
+    fn deadline(&self) -> Result<Duration, Error> {
+        let deadline = Duration::from_micros(self.deadline_us);
+        if deadline.is_zero() || deadline > Duration::from_micros(MAX_DEADLINE_US) {
+            return Err(Error::invalid("--deadline-us", format!("must be 1..={MAX_DEADLINE_US} µs")));
+        }
+        Ok(deadline)
+    }
+
+    /// Refuses a drive check on an interface that is not virtual without `--motor-free-to-turn`;
+    /// `what` says what the checker does to the motor.
+    fn free_to_turn(&self, what: &str) -> Result<(), Error> {
+        if self.bus.starts_with("vcan") || self.motor_free_to_turn {
+            return Ok(());
+        }
+        Err(Error::invalid(
+            "--bus",
+            format!("{} is not a virtual interface: {what}, then pass --motor-free-to-turn", self.bus),
+        ))
+    }
+
+    /// A profile whose master checks run in process only.
+    fn master_in_process(in_process: bool, profile: &str, flag: &str) -> Result<(), Error> {
+        if in_process {
+            return Ok(());
+        }
+        Err(Error::invalid(
+            "--bus",
+            format!(
+                "the {profile} master checks run the firmware's master in process, on a virtual clock (--bus {flag}); \
+                 a master on a SocketCAN bus is not checked on this profile yet"
+            ),
+        ))
+    }
+
     /// `--profile damiao`: serves the simulated motors, or checks one motor (`--role drive`).
     /// `--profile damiao --role drive --node N`: the bench-safe checks of one motor of the OpenArm
     /// bus (its ids and type from the OpenArm table).
     fn check_damiao(&self, in_process: bool) -> Result<ExitCode, Error> {
         if self.role == Role::Master {
-            if !in_process {
-                return Err(Error::invalid(
-                    "--bus",
-                    "the Damiao master checks run the firmware's master in process, on a virtual clock (--bus virtual); \
-                     a master on a SocketCAN bus is not checked on this profile yet",
-                ));
-            }
-            let q: crate::conformance::damiao_master::DamiaoMasterQuirk = quirk(&self.quirk, "damiao master")?;
+            Self::master_in_process(in_process, "Damiao", "virtual")?;
+            let q: damiao::DamiaoMasterQuirk = quirk(&self.quirk, "damiao master")?;
             let (classic, fd) = (Scenario::load("openarm-classic")?, Scenario::load("openarm-fd")?);
             let chain = crate::rig::assemble::builtin_arm("openarm", None, &[])?;
-            let mut make =
-                |period_us: u64| -> Result<Box<dyn crate::conformance::damiao_master::DamiaoMasterPort>, Error> {
-                    let s = if u64::from(fd.control.period_us) == period_us { &fd } else { &classic };
-                    let m = crate::rig::damiao::damiao_master_for::<7>(s, &chain, "gauss", 1.0, true)?;
-                    Ok(Box::new(crate::conformance::damiao_master::Quirked::new(m, q)))
-                };
-            let checks = crate::conformance::damiao_master::check_damiao_master(&mut make)?;
-            print!("{}", crate::conformance::report(&checks));
+            let mut make = |period_us: u64| -> Result<Box<dyn damiao::DamiaoMasterPort>, Error> {
+                let s = if u64::from(fd.control.period_us) == period_us { &fd } else { &classic };
+                let m = crate::rig::damiao::damiao_master_for::<7>(s, &chain, "gauss", 1.0, true)?;
+                Ok(Box::new(damiao::Quirked::new(m, q)))
+            };
+            let checks = damiao::check_damiao_master(&mut make)?;
+            // The report whatever `--json` says (as it has always been on this profile).
+            print!("{}", report(&checks));
             return Ok(super::verdict(checks.iter().all(|c| c.pass)));
         }
         let k = usize::from(self.node.unwrap_or(1));
         let all = armbus_protocol::damiao::OPENARM_V10;
         let motor =
             *all.get(k.wrapping_sub(1)).ok_or_else(|| Error::invalid("--node", "the OpenArm bus has motors 1..=8"))?;
-        let deadline = Duration::from_micros(self.deadline_us);
-        if deadline.is_zero() || deadline > Duration::from_micros(crate::conformance::MAX_DEADLINE_US) {
-            return Err(Error::invalid(
-                "--deadline-us",
-                format!("must be 1..={} µs", crate::conformance::MAX_DEADLINE_US),
-            ));
-        }
+        let deadline = self.deadline()?;
         let checks = if in_process {
-            crate::conformance::check_motor(&mut crate::conformance::VirtualMotorBus::new(&all), motor, deadline)?
+            damiao::check_motor(&mut damiao::VirtualMotorBus::new(&all), motor, deadline)?
         } else {
-            if !self.bus.starts_with("vcan") && !self.motor_free_to_turn {
-                return Err(Error::invalid(
-                    "--bus",
-                    format!(
-                        "{} is not a virtual interface: the checker enables the motor (damping only, kd 0.2 N·m·s/rad); \
-                         make sure it is free to turn, then pass --motor-free-to-turn",
-                        self.bus
-                    ),
-                ));
-            }
+            self.free_to_turn(
+                "the checker enables the motor (damping only, kd 0.2 N·m·s/rad); make sure it is free to turn",
+            )?;
             let mut bus = open(&self.bus, self.fd)?;
-            crate::conformance::check_motor(&mut bus, motor, deadline)?
+            damiao::check_motor(&mut bus, motor, deadline)?
         };
-        if self.json {
-            print_json(&checks);
-        } else {
-            print!("{}", report(&checks));
-        }
-        Ok(super::verdict(checks.iter().all(|c| c.pass)))
+        Ok(self.finish(&checks))
     }
 
     fn serve_damiao(&self, in_process: bool) -> Result<ExitCode, Error> {
@@ -186,7 +206,7 @@ impl Args {
             None => all.to_vec(),
         };
         let mut bus = open(&self.bus, self.fd)?;
-        crate::conformance::serve_damiao(&mut bus, &motors, Duration::from_secs(secs))?;
+        damiao::serve_damiao(&mut bus, &motors, Duration::from_secs(secs))?;
         Ok(ExitCode::SUCCESS)
     }
 
@@ -205,54 +225,26 @@ impl Args {
             return self.check_cia402_master(in_process);
         }
         let Some(secs) = self.serve else {
-            let deadline = Duration::from_micros(self.deadline_us);
-            if deadline.is_zero() || deadline > Duration::from_micros(crate::conformance::MAX_DEADLINE_US) {
-                return Err(Error::invalid(
-                    "--deadline-us",
-                    format!("must be 1..={} µs", crate::conformance::MAX_DEADLINE_US),
-                ));
-            }
+            let deadline = self.deadline()?;
             let checks = if in_process {
-                crate::conformance::check_cia402_drive(
-                    &mut crate::conformance::VirtualCia402Bus::new(&[n]),
-                    n,
-                    deadline,
-                )?
+                cia402::check_cia402_drive(&mut cia402::VirtualCia402Bus::new(&[n]), n, deadline)?
             } else {
-                if !self.bus.starts_with("vcan") && !self.motor_free_to_turn {
-                    return Err(Error::invalid(
-                        "--bus",
-                        format!(
-                            "{} is not a virtual interface: the checker enables the drive in CST at target torque 0 with \
-                             its max torque lowered to 10 per mille; make sure its motor is free to turn, then pass \
-                             --motor-free-to-turn",
-                            self.bus
-                        ),
-                    ));
-                }
+                self.free_to_turn(
+                    "the checker enables the drive in CST at target torque 0 with its max torque lowered to 10 per \
+                     mille; make sure its motor is free to turn",
+                )?;
                 let mut bus = open(&self.bus, false)?;
-                crate::conformance::check_cia402_drive(&mut bus, n, deadline)?
+                cia402::check_cia402_drive(&mut bus, n, deadline)?
             };
-            if self.json {
-                print_json(&checks);
-            } else {
-                print!("{}", report(&checks));
-            }
-            return Ok(super::verdict(checks.iter().all(|c| c.pass)));
+            return Ok(self.finish(&checks));
         };
         if in_process {
             return Err(Error::invalid("--bus", "--serve needs a SocketCAN interface"));
         }
         let mut bus = open(&self.bus, false)?;
-        crate::conformance::serve_cia402(
-            &mut bus,
-            &[n],
-            crate::sim::drive::cia402::Cia402Options {
-                boot_us: crate::conformance::cia402::SERVED_BOOT_US,
-                ..Default::default()
-            },
-            Duration::from_secs(secs),
-        )?;
+        let options =
+            crate::sim::drive::cia402::Cia402Options { boot_us: cia402::SERVED_BOOT_US, ..Default::default() };
+        cia402::serve_cia402(&mut bus, &[n], options, Duration::from_secs(secs))?;
         Ok(ExitCode::SUCCESS)
     }
 
@@ -260,14 +252,8 @@ impl Args {
     /// `--scenario` (default `cia402-classic`), broken by `--quirk` or not, against seven played
     /// drives on a virtual clock (`docs/cia402.md` §16).
     fn check_cia402_master(&self, in_process: bool) -> Result<ExitCode, Error> {
-        use crate::conformance::cia402_master::{check_cia402_master, Bench, Cia402MasterQuirk, Quirked, CHECK_DRIVES};
-        if !in_process {
-            return Err(Error::invalid(
-                "--bus",
-                "the CiA 402 master checks run the firmware's master in process, on a virtual clock (--bus in-process); \
-                 a master on a SocketCAN bus is not checked on this profile yet",
-            ));
-        }
+        use cia402::{check_cia402_master, Bench, Cia402MasterQuirk, Quirked, CHECK_DRIVES};
+        Self::master_in_process(in_process, "CiA 402", "in-process")?;
         let q: Cia402MasterQuirk = quirk(&self.quirk, "cia402 master")?;
         // The native profile's default scenario stands for "not given".
         let name = if self.scenario == "bus-fd-1khz" { "cia402-classic" } else { self.scenario.as_str() };
@@ -283,17 +269,12 @@ impl Args {
             rated_mnm: crate::rig::cia402::rated_mnm::<CHECK_DRIVES>(&s)?,
             pose_rad: core::array::from_fn(|j| start[j]),
         };
-        let mut make = || -> Result<Box<dyn crate::conformance::SteppedMaster>, Error> {
+        let mut make = || -> Result<Box<dyn SteppedMaster>, Error> {
             let m = crate::rig::cia402::cia402_master_holding::<CHECK_DRIVES>(&s, &chain, &law, 1.0, true)?;
             Ok(Box::new(Quirked::new(m, q)))
         };
         let checks = check_cia402_master(&bench, &mut make)?;
-        if self.json {
-            print_json(&checks);
-        } else {
-            print!("{}", report(&checks));
-        }
-        Ok(super::verdict(checks.iter().all(|c| c.pass)))
+        Ok(self.finish(&checks))
     }
 
     /// Runs the checks (exit 1 on a failed rule), or serves the simulated drive.
@@ -318,16 +299,10 @@ impl Args {
                     // The simulated drive on a virtual clock: the verdicts do not depend on the load.
                     check_drive(&mut VirtualDriveBus::new(n, q), n, deadline)?
                 } else {
-                    let virtual_if = self.bus.starts_with("vcan");
-                    if self.serve.is_none() && !virtual_if && !self.motor_free_to_turn {
-                        return Err(Error::invalid(
-                            "--bus",
-                            format!(
-                                "{} is not a virtual interface: the checker enables the drive and sends torques; \
-                                 make sure its motor is free to turn, then pass --motor-free-to-turn",
-                                self.bus
-                            ),
-                        ));
+                    if self.serve.is_none() {
+                        self.free_to_turn(
+                            "the checker enables the drive and sends torques; make sure its motor is free to turn",
+                        )?;
                     }
                     let mut bus = open(&self.bus, self.fd)?;
                     if let Some(secs) = self.serve {
@@ -360,7 +335,7 @@ impl Args {
                         ));
                     }
                     let mut bus = open(&self.bus, self.fd)?;
-                    eprint!("{}", crate::conformance::master::plan(&o));
+                    eprint!("{}", crate::profiles::native::conformance::master::plan(&o));
                     match &self.master_cmd {
                         Some(cmd) => check_master(&mut bus, &mut CommandMaster::new(cmd), &o)?,
                         None => {
@@ -371,11 +346,6 @@ impl Args {
                 }
             }
         };
-        if self.json {
-            print_json(&checks);
-        } else {
-            print!("{}", report(&checks));
-        }
-        Ok(super::verdict(checks.iter().all(|c| c.pass)))
+        Ok(self.finish(&checks))
     }
 }

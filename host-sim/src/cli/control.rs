@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use super::print_json;
 use super::sim::{TwoProgram, TwoProgramArgs};
-use crate::conformance::MasterQuirk;
+use crate::profiles::native::conformance::MasterQuirk;
 use crate::rig::twoproc::{control, ControlOptions};
 use crate::Error;
 

@@ -1,41 +1,44 @@
-//! Protocol conformance: `armbus conformance --bus IFACE --role drive|master`. Each rule reports
-//! pass or fail with the section of `docs/protocol.md` it checks.
+//! Protocol conformance, written once for every drive profile: `armbus conformance --bus IFACE
+//! --role drive|master [--profile P]`. Each rule reports pass or fail with the section of the
+//! profile's document it checks.
 //!
-//! - [`drive`]: the checker plays the master against one drive ([`check_drive`]).
-//! - [`master`]: the checker plays every drive against a master ([`check_master`]), over sessions
-//!   in which it starts and stops the master.
-//! - [`damiao`]: the Damiao profile: [`serve_damiao`] puts simulated Damiao motors on a bus.
-//! - [`cia402`]: the CiA 402 profile: [`serve_cia402`] puts simulated CiA 402 drives on a bus.
-//! - [`doubles`]: [`QuirkDrive`], the simulated drive optionally broken (or slowed) by a
-//!   [`Quirk`], which [`serve_drive`] puts on a bus in real time and [`VirtualDriveBus`] runs on
-//!   a virtual clock; [`MasterQuirk`] breaks the firmware master, one rule at a time. The checkers do
-//!   not depend on them.
+//! What is here does not know a profile; a profile's own parts (its rules, the drives it serves, the
+//! scripts the checker plays, its broken doubles) are in `crate::profiles::<name>::conformance`.
 //!
-//! The suite is itself tested (`tests/conformance/`): every broken test double fails exactly its
-//! matching check.
+//! - [`Check`] and [`report`]: one rule's result, the report as text; [`Rules`] collects them.
+//! - [`served`]: a simulated drive that a bus is served with ([`ServedDrive`]), the real-time serve
+//!   loop ([`serve`]) and the same drive on a virtual clock ([`VirtualBus`]).
+//! - [`played`]: the checker playing a profile's drives against a master stepped by its clock
+//!   ([`SteppedMaster`]), one scripted session at a time ([`Script`], [`play`]).
+//! - [`session`]: a master under test started and stopped per session on a real bus
+//!   ([`MasterUnderTest`], [`SessionBus`], [`WallClock`]).
+//! - [`probe`]: what every drive checker does on its bus: a frame out, the answers within a window.
+//! - [`doubles`]: what every broken test double says of itself ([`Double`]): the rule it must fail.
+//!
+//! In: frames from a [`crate::bus::transport::Transport`] or a stepped master; out: [`Check`]s.
+//! The suite is itself tested (`tests/conformance/`, `host-sim/tests/*_master.rs`): every broken
+//! test double fails exactly its matching check.
 
 use armbus_protocol::RawFrame;
 use serde::Serialize;
 
-use crate::bus::lockstep_damiao::PlayedMaster;
-
-pub mod cia402;
-pub mod cia402_master;
-pub mod damiao;
-pub mod damiao_master;
 pub mod doubles;
-pub mod drive;
-pub mod master;
-pub mod virtual_clock;
+pub mod played;
+pub mod probe;
+pub mod served;
+pub mod session;
 
-pub use cia402::{check_cia402_drive, serve_cia402, ServedDrives, VirtualCia402Bus};
-pub use damiao::{check_motor, serve_damiao, VirtualMotorBus};
-pub use doubles::{serve_drive, MasterQuirk, Quirk, QuirkDrive, VirtualDriveBus};
-pub use drive::{check_drive, plan, CHECK_PERIOD_US, CHECK_TORQUE_LIMIT_NM, CHECK_TORQUE_NM, MAX_DEADLINE_US};
-pub use master::{check_master, check_sessions, MasterCheckOptions, MasterUnderTest, SessionBus};
-pub use virtual_clock::VirtualMaster;
+pub use doubles::{parse_quirk, Double};
+pub use played::{play, Record, Script};
+pub use served::{serve, ServedDrive, Step, VirtualBus};
+pub use session::{CommandMaster, MasterUnderTest, PromptedMaster, SessionBus, WallClock};
 
-/// A master stepped by a checker's virtual clock: every played master ([`PlayedMaster`]) is one.
+/// The longest reply deadline a drive checker accepts, µs: two of the native checker's 10 ms
+/// periods, so that a frame every deadline still feeds a drive's watchdog with a period to spare.
+pub const MAX_DEADLINE_US: u64 = 20_000;
+
+/// A master stepped by a checker's virtual clock: the start of each period, the frames of the bus,
+/// its deadline in the period, and the operator's stop.
 pub trait SteppedMaster {
     /// The start of a period: the frames it sends.
     fn start_cycle(&mut self, now_us: u64) -> Vec<RawFrame>;
@@ -45,24 +48,6 @@ pub trait SteppedMaster {
     fn end_cycle(&mut self, now_us: u64);
     /// Stop (the operator's stop).
     fn request_stop(&mut self);
-}
-
-impl<M: PlayedMaster> SteppedMaster for M {
-    fn start_cycle(&mut self, now_us: u64) -> Vec<RawFrame> {
-        PlayedMaster::start_cycle(self, now_us);
-        let mut ob = crate::bus::lockstep::Outbox::default();
-        self.flush(&mut ob);
-        ob.0
-    }
-    fn handle_frame(&mut self, now_us: u64, f: &RawFrame) {
-        PlayedMaster::handle_frame(self, now_us, f);
-    }
-    fn end_cycle(&mut self, now_us: u64) {
-        PlayedMaster::end_cycle(self, now_us);
-    }
-    fn request_stop(&mut self) {
-        PlayedMaster::request_stop(self);
-    }
 }
 
 /// One rule's result.
@@ -78,6 +63,29 @@ pub struct Check {
     pub pass: bool,
     /// What was seen.
     pub detail: String,
+}
+
+impl Check {
+    /// A rule's result.
+    pub fn new(name: &'static str, section: &'static str, rule: &'static str, pass: bool, detail: String) -> Self {
+        Self { name, section, rule, pass, detail }
+    }
+}
+
+/// The rules' results in the order they are checked.
+#[derive(Debug, Default)]
+pub struct Rules(pub Vec<Check>);
+
+impl Rules {
+    /// Adds one rule's result.
+    pub fn push(&mut self, name: &'static str, section: &'static str, rule: &'static str, pass: bool, detail: String) {
+        self.0.push(Check::new(name, section, rule, pass, detail));
+    }
+}
+
+/// The names of the rules that failed.
+pub fn failed(checks: &[Check]) -> Vec<&'static str> {
+    checks.iter().filter(|c| !c.pass).map(|c| c.name).collect()
 }
 
 /// The report as text: one line per rule.

@@ -389,7 +389,7 @@ fn damiao_motors(rep: &mut FuzzReport, rng: &mut SplitMix64, frames: u64) {
     use armbus_protocol::damiao::special::SpecialCommand;
     let ids = damiao_ids();
     let r = catch_unwind(AssertUnwindSafe(|| {
-        let mut served = crate::conformance::damiao::ServedMotors::new(&armbus_protocol::damiao::OPENARM_V10);
+        let mut served = crate::profiles::damiao::conformance::ServedMotors::new(&armbus_protocol::damiao::OPENARM_V10);
         let (mut checked, mut bad) = (0u64, 0u64);
         let mut out = Vec::new();
         for k in 0..frames {

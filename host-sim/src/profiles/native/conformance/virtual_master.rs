@@ -16,8 +16,8 @@ use std::time::Duration;
 use armbus_firmware::runtime::Master;
 use armbus_protocol::RawFrame;
 
-use super::master::SessionBus;
 use crate::bus::lockstep::Outbox;
+use crate::conformance::SessionBus;
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;
 use crate::rig::twoproc::{build_master, ControlOptions, FrameTamper, MasterTamper};
@@ -115,7 +115,7 @@ pub struct VirtualMaster {
 
 impl VirtualMaster {
     /// The master of `scenario` with `law`, broken by `tamper` if given (one of
-    /// [`crate::conformance::doubles`]).
+    /// [`super::doubles`]).
     ///
     /// # Errors
     /// The scenario's arm cannot be loaded.

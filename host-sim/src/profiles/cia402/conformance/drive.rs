@@ -1,170 +1,14 @@
-//! The CiA 402 profile's side of `armbus conformance` (`docs/cia402.md`): [`serve_cia402`] puts
-//! simulated CiA 402 drives ([`Cia402Drive`], each turning a free [`Rotor`]) on a transport in
-//! real time, so that other software (a CANopen master, a CANopen tool with the drive's EDS) can
-//! talk to them: `armbus conformance --profile cia402 --bus IFACE --serve SECONDS --node N`.
-//! [`ServedDrives`] is the same, sans I/O, for a test on a virtual clock. [`check_cia402_drive`]
-//! runs the bench-safe checks of one drive (`--role drive --node N`), on a SocketCAN bus or, in
-//! one process, against a served drive on a virtual clock ([`VirtualCia402Bus`]).
+//! The bench-safe checks of one CiA 402 drive (`armbus conformance --profile cia402 --role drive
+//! --node N`, `docs/cia402.md` §15): [`check_cia402_drive`], on a SocketCAN bus or, in one process,
+//! against a served drive on a virtual clock ([`super::VirtualCia402Bus`]).
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use armbus_protocol::canopen::sdo::{Address, Data, SdoRequest, SdoResponse};
 use armbus_protocol::RawFrame;
 
-use super::Check;
-use crate::bus::transport::{Transport, TransportError};
-use crate::sim::drive::cia402::{Cia402Drive, Cia402Options};
-use crate::sim::drive::damiao::Rotor;
-
-/// The served shaft: 1 kg·m² (a link on the output), so that 1 N·m accelerates it at 1 rad/s².
-pub const SERVED_INERTIA_KG_M2: f64 = 1.0;
-/// Its viscous friction, N·m·s/rad: 1 N·m holds it at 2 rad/s.
-pub const SERVED_VISCOUS_NM_S_RAD: f64 = 0.5;
-
-/// How long a served drive takes to boot (at power-on and after an NMT reset), µs: as a real drive,
-/// long enough for a master to be listening for the boot-up message after it sent the reset.
-pub const SERVED_BOOT_US: u64 = 500_000;
-
-/// The drives and their shafts: frames in ([`ServedDrives::receive`]), time passing
-/// ([`ServedDrives::advance`]), frames out.
-pub struct ServedDrives {
-    drives: Vec<(Cia402Drive, Rotor)>,
-    now_us: u64,
-    step_us: u64,
-}
-
-impl ServedDrives {
-    /// Most drive ticks one [`ServedDrives::advance`] runs: a machine that cannot keep up lets the
-    /// shafts' time run slower than the wall clock instead of answering late.
-    pub const MAX_TICKS_PER_ADVANCE: u64 = 20;
-
-    /// Drives `nodes` (1..=127), powered on at time 0 with `options`, each on a free shaft.
-    pub fn new(nodes: &[u8], options: Cia402Options) -> Self {
-        let step_us = (1e6 / options.loop_hz.max(1.0)).max(1.0) as u64;
-        Self {
-            drives: nodes
-                .iter()
-                .map(|n| (Cia402Drive::new(*n, options, 0), Rotor::new(SERVED_INERTIA_KG_M2, SERVED_VISCOUS_NM_S_RAD)))
-                .collect(),
-            now_us: 0,
-            step_us,
-        }
-    }
-
-    /// Advances every drive and shaft to `now_us`, one drive tick at a time (at most
-    /// [`ServedDrives::MAX_TICKS_PER_ADVANCE`]; the rest of the time is skipped); the drives'
-    /// time-driven frames (boot-up, heartbeats, EMCY) to `out`.
-    pub fn advance(&mut self, now_us: u64, out: &mut Vec<RawFrame>) {
-        let behind = now_us.saturating_sub(self.now_us);
-        let most = self.step_us * Self::MAX_TICKS_PER_ADVANCE;
-        if behind > most {
-            self.now_us = now_us - most;
-        }
-        while self.now_us + self.step_us <= now_us {
-            self.now_us += self.step_us;
-            let dt = self.step_us as f64 * 1e-6;
-            for (d, r) in &mut self.drives {
-                d.poll(self.now_us, r.sense, out);
-                let tau = d.torque(self.now_us, r.sense);
-                r.step(tau, dt);
-            }
-        }
-    }
-
-    /// A frame from the bus at the present time; the answers to `out`.
-    pub fn receive(&mut self, f: &RawFrame, out: &mut Vec<RawFrame>) {
-        for (d, r) in &mut self.drives {
-            d.receive(self.now_us, f, r.sense, out);
-        }
-    }
-
-    /// The drives and their shafts.
-    pub fn drives(&self) -> &[(Cia402Drive, Rotor)] {
-        &self.drives
-    }
-
-    /// The drives and their shafts, to change (a test's fault).
-    pub fn drives_mut(&mut self) -> &mut [(Cia402Drive, Rotor)] {
-        &mut self.drives
-    }
-}
-
-/// Serves drives `nodes` on `bus` in real time for `stop` (or until the transport closes).
-///
-/// # Errors
-/// A transport failure.
-pub fn serve_cia402<T: Transport>(
-    bus: &mut T,
-    nodes: &[u8],
-    options: Cia402Options,
-    stop: Duration,
-) -> Result<(), TransportError> {
-    let start = Instant::now();
-    let mut served = ServedDrives::new(nodes, options);
-    let mut out = Vec::new();
-    while start.elapsed() < stop {
-        let got = match bus.recv(Duration::from_micros(200)) {
-            Err(TransportError::Closed) => return Ok(()),
-            other => other?,
-        };
-        served.advance(start.elapsed().as_micros() as u64, &mut out);
-        if let Some(f) = got {
-            served.receive(&f, &mut out);
-        }
-        for f in out.drain(..) {
-            match bus.send(&f) {
-                Err(TransportError::Closed) => return Ok(()),
-                other => other?,
-            }
-        }
-    }
-    Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use armbus_protocol::canopen::cia402::State;
-    use armbus_protocol::canopen::nmt::{NmtCommand, NmtRepr};
-    use armbus_protocol::canopen::sdo::{Address, Data, SdoRequest};
-
-    fn f(id: u16, b: &[u8]) -> RawFrame {
-        RawFrame::new_standard(id, b, false, false).unwrap()
-    }
-
-    #[test]
-    fn a_served_drive_boots_takes_a_torque_and_turns_its_shaft() {
-        let mut s = ServedDrives::new(&[3], Cia402Options::default());
-        let mut out = Vec::new();
-        s.advance(2_000, &mut out);
-        assert_eq!(out, vec![f(0x703, &[0])]);
-        let mut t = 2_000;
-        let mut step = |s: &mut ServedDrives, frame: Option<RawFrame>, out: &mut Vec<RawFrame>| {
-            t += 1_000;
-            s.advance(t, out);
-            if let Some(fr) = frame {
-                s.receive(&fr, out);
-            }
-        };
-        let sdo = |a: u16, v: u32, len: u8| {
-            f(0x603, &SdoRequest::Download(Address { index: a, sub: 0 }, Data::of(v, len)).emit())
-        };
-        out.clear();
-        step(&mut s, Some(sdo(0x6060, 10, 1)), &mut out);
-        assert_eq!(out.len(), 1, "{out:?}");
-        step(&mut s, Some(f(0, &NmtRepr { command: NmtCommand::Start, node: 3 }.emit())), &mut out);
-        for cw in [0x06u16, 0x07, 0x0F] {
-            step(&mut s, Some(f(0x203, &[cw as u8, 0, 100, 0])), &mut out);
-        }
-        assert_eq!(s.drives()[0].0.state(), State::OperationEnabled);
-        // 100 ‰ of 10 N·m for 1 s on 1 kg·m² with 0.5 N·m·s/rad: 2 (1 − e^{−0.5}) = 0.787 rad/s.
-        for _ in 0..1000 {
-            step(&mut s, None, &mut out);
-        }
-        let v = s.drives()[0].1.sense.qd_rad_s;
-        assert!((v - 2.0 * (1.0 - (-0.5f64).exp())).abs() < 0.01, "{v}");
-    }
-}
+use crate::bus::transport::Transport;
+use crate::conformance::{probe, Check, Rules};
 
 /// The checker's own node id for the heartbeat it sends in the EMCY check (0x700 + id).
 pub const CHECKER_NODE: u8 = 0x7E;
@@ -188,51 +32,34 @@ struct DriveTester<'a, T: Transport> {
 
 impl<T: Transport> DriveTester<'_, T> {
     fn send(&mut self, id: u16, payload: &[u8]) -> Result<(), crate::Error> {
-        let f = RawFrame::new_standard(id, payload, false, false).ok_or_else(|| crate::Error::run("frame"))?;
-        Ok(self.bus.send(&f)?)
+        probe::send_standard(self.bus, id, payload)
     }
 
-    fn of_node(&self, f: &RawFrame) -> bool {
-        !f.is_extended() && (f.raw_id() & 0x7F) as u8 == self.node && f.raw_id() >= 0x80
+    /// A frame of node `node`'s (not the master's to it).
+    fn of_node(f: &RawFrame, node: u8) -> bool {
+        !f.is_extended() && (f.raw_id() & 0x7F) as u8 == node && f.raw_id() >= 0x80
     }
 
     /// The node's frames within `window`, each with its time since the start of the window.
     fn collect(&mut self, window: Duration) -> Result<Vec<(Duration, RawFrame)>, crate::Error> {
-        let t0 = self.bus.now();
-        let mut got = Vec::new();
-        loop {
-            let left = (t0 + window).saturating_sub(self.bus.now());
-            if left.is_zero() {
-                return Ok(got);
-            }
-            if let Some(f) = self.bus.recv(left)? {
-                if self.of_node(&f) {
-                    got.push((self.bus.now().saturating_sub(t0), f));
-                }
-            }
-        }
+        let node = self.node;
+        probe::collect(self.bus, window, |f| Self::of_node(f, node))
     }
 
     /// An SDO request and its response within the deadline.
     fn sdo(&mut self, r: SdoRequest) -> Result<Option<SdoResponse>, crate::Error> {
         self.send(0x600 + u16::from(self.node), &r.emit())?;
-        let t0 = self.bus.now();
-        loop {
-            let left = (t0 + self.deadline).saturating_sub(self.bus.now());
-            if left.is_zero() {
-                return Ok(None);
+        let (node, seen) = (self.node, &mut self.seen);
+        let got = probe::wait(self.bus, self.deadline, |_, now, f| {
+            if !f.is_extended() && f.raw_id() == 0x580 + u32::from(node) {
+                return Some(SdoResponse::parse(f.payload()));
             }
-            match self.bus.recv(left)? {
-                Some(f) if !f.is_extended() && f.raw_id() == 0x580 + u32::from(self.node) => {
-                    return Ok(SdoResponse::parse(f.payload()));
-                }
-                Some(f) if self.of_node(&f) => {
-                    let at = self.bus.now();
-                    self.seen.push((at, f));
-                }
-                _ => {}
+            if Self::of_node(&f, node) {
+                seen.push((now, f));
             }
-        }
+            None
+        })?;
+        Ok(got.flatten())
     }
 
     fn read(&mut self, index: u16, sub: u8) -> Result<Result<u32, u32>, crate::Error> {
@@ -260,26 +87,18 @@ impl<T: Transport> DriveTester<'_, T> {
     /// A SYNC, and the node's TPDO1 and TPDO2 within the deadline (their latencies).
     fn sync(&mut self) -> Result<(Timed, Timed), crate::Error> {
         self.send(0x080, &[])?;
-        let t0 = self.bus.now();
+        let (node, seen) = (self.node, &mut self.seen);
         let (mut t1, mut t2) = (None, None);
-        loop {
-            let left = (t0 + self.deadline).saturating_sub(self.bus.now());
-            if left.is_zero() || (t1.is_some() && t2.is_some()) {
-                return Ok((t1, t2));
+        probe::wait(self.bus, self.deadline, |at, now, f| {
+            match f.raw_id() {
+                id if !f.is_extended() && id == 0x180 + u32::from(node) && t1.is_none() => t1 = Some((at, f)),
+                id if !f.is_extended() && id == 0x280 + u32::from(node) && t2.is_none() => t2 = Some((at, f)),
+                _ if Self::of_node(&f, node) => seen.push((now, f)),
+                _ => {}
             }
-            if let Some(f) = self.bus.recv(left)? {
-                let at = self.bus.now().saturating_sub(t0);
-                match f.raw_id() {
-                    id if !f.is_extended() && id == 0x180 + u32::from(self.node) && t1.is_none() => t1 = Some((at, f)),
-                    id if !f.is_extended() && id == 0x280 + u32::from(self.node) && t2.is_none() => t2 = Some((at, f)),
-                    _ if self.of_node(&f) => {
-                        let now = self.bus.now();
-                        self.seen.push((now, f));
-                    }
-                    _ => {}
-                }
-            }
-        }
+            (t1.is_some() && t2.is_some()).then_some(())
+        })?;
+        Ok((t1, t2))
     }
 
     /// The statusword of a TPDO1 (statusword first, as the checker maps it).
@@ -345,8 +164,7 @@ pub fn check_cia402_drive<T: Transport>(bus: &mut T, node: u8, deadline: Duratio
     use armbus_protocol::canopen::nmt::NmtCommand;
     use armbus_protocol::canopen::sdo::abort;
     let mut t = DriveTester { bus, node, deadline, seen: Vec::new() };
-    let mut out = Vec::new();
-    let mut push = |name, section, rule, pass, detail: String| out.push(Check { name, section, rule, pass, detail });
+    let mut rules = Rules::default();
     t.nmt(NmtCommand::PreOperational)?;
     t.collect(Duration::from_millis(20))?;
 
@@ -356,7 +174,7 @@ pub fn check_cia402_drive<T: Transport>(bus: &mut T, node: u8, deadline: Duratio
     let rated = t.read(0x6076, 0)?;
     let enc = (t.read(0x608F, 1)?, t.read(0x608F, 2)?);
     let cst = supported_mode_bit(Mode::CyclicTorque);
-    push(
+    rules.push(
         "identity",
         "§3, §11",
         "device type 0x1000 says profile 402; 0x6502 offers CST; 0x6076 rated torque and 0x608F encoder resolution are readable and not 0",
@@ -372,7 +190,7 @@ pub fn check_cia402_drive<T: Transport>(bus: &mut T, node: u8, deadline: Duratio
     let ro = t.write(0x6041, 0, 0, 2)?;
     let missing = t.read(0x1234, 0)?;
     let size = t.write(0x6040, 0, 0, 4)?;
-    push(
+    rules.push(
         "object-access",
         "§2, §3",
         "a write to the statusword is aborted read-only (0x06010002), a read of an object it lacks is aborted (0x0602xxxx), a 4-byte write to the 2-byte controlword is aborted (0x0607xxxx)",
@@ -395,7 +213,7 @@ pub fn check_cia402_drive<T: Transport>(bus: &mut T, node: u8, deadline: Duratio
             back.push(format!("{index:04X}.{sub}"));
         }
     }
-    push(
+    rules.push(
         "pdo-mapping",
         "§2, §11",
         "the master's mapping is accepted by CiA 301's sequence and reads back: RPDO1 controlword + target torque (255), TPDO1 statusword + torque actual + mode display (1), TPDO2 position + velocity (1)",
@@ -420,7 +238,7 @@ pub fn check_cia402_drive<T: Transport>(bus: &mut T, node: u8, deadline: Duratio
     let mut iv: Vec<f64> = beats.windows(2).map(|w| (w[1] - w[0]).as_secs_f64() * 1e3).collect();
     iv.sort_by(f64::total_cmp);
     let median = iv.get(iv.len() / 2).copied().unwrap_or(f64::NAN);
-    push(
+    rules.push(
         "heartbeat-period",
         "§2, §7",
         "0x1017 = 100 ms is taken and heartbeats come at that period (median within ±10 %)",
@@ -447,7 +265,7 @@ pub fn check_cia402_drive<T: Transport>(bus: &mut T, node: u8, deadline: Duratio
         t.collect(Duration::from_millis(CHECK_SYNC_MS))?;
     }
     lat.sort_by(f64::total_cmp);
-    push(
+    rules.push(
         "sync-tpdo-timing",
         "§5, §8",
         "in operational every SYNC is answered by TPDO1 and TPDO2 within the deadline",
@@ -478,7 +296,7 @@ pub fn check_cia402_drive<T: Transport>(bus: &mut T, node: u8, deadline: Duratio
         path.push((cw, want, got));
     }
     let walked = path.iter().all(|(_, w, g)| Some(*w) == *g);
-    push(
+    rules.push(
         "state-machine",
         "§4",
         "with target torque 0 and max torque 10 ‰: disable voltage, shutdown, switch on, enable operation reach their states (statusword in TPDO1), disable operation and disable voltage go back; torque actual stays within the max torque",
@@ -509,7 +327,7 @@ pub fn check_cia402_drive<T: Transport>(bus: &mut T, node: u8, deadline: Duratio
     t.rpdo1(0)?;
     let reset_state = t.state_after(command::FAULT_RESET)?.0;
     let final_state = t.state_after(command::DISABLE_VOLTAGE)?.0;
-    push(
+    rules.push(
         "emcy-heartbeat-loss",
         "§7",
         "consumer heartbeat 0x1016.1 watching the checker (100 ms); one heartbeat, then none: an EMCY of the 0x81xx class (0x8130 heartbeat) within 400 ms; a fault reset brings it back to switch on disabled",
@@ -524,79 +342,13 @@ pub fn check_cia402_drive<T: Transport>(bus: &mut T, node: u8, deadline: Duratio
     let _ = t.write(0x6072, 0, mt_before, 2)?;
     let _ = t.write(0x1017, 0, hb_before, 2)?;
     t.nmt(NmtCommand::PreOperational)?;
-    Ok(out)
-}
-
-/// The served drives on a virtual clock, for [`check_cia402_drive`] in one process (`--bus
-/// in-process`): a frame reaches the drives at once, their answers come at once, and time passes
-/// (in the drives' ticks) only while the checker waits.
-pub struct VirtualCia402Bus {
-    served: ServedDrives,
-    now_us: u64,
-    pending: std::collections::VecDeque<RawFrame>,
-    stats: crate::bus::transport::TransportStats,
-}
-
-impl VirtualCia402Bus {
-    /// Drives `nodes`, booted.
-    pub fn new(nodes: &[u8]) -> Self {
-        let mut b = Self {
-            served: ServedDrives::new(nodes, Cia402Options::default()),
-            now_us: 0,
-            pending: Default::default(),
-            stats: Default::default(),
-        };
-        let mut out = Vec::new();
-        b.served.advance(Cia402Options::default().boot_us + 1_000, &mut out);
-        b.now_us = Cia402Options::default().boot_us + 1_000;
-        b
-    }
-
-    /// The drives (to break one for a test).
-    pub fn served_mut(&mut self) -> &mut ServedDrives {
-        &mut self.served
-    }
-}
-
-impl Transport for VirtualCia402Bus {
-    fn send(&mut self, frame: &RawFrame) -> Result<(), TransportError> {
-        let mut out = Vec::new();
-        self.served.receive(frame, &mut out);
-        self.pending.extend(out);
-        self.stats.sent += 1;
-        Ok(())
-    }
-
-    fn recv(&mut self, timeout: Duration) -> Result<Option<RawFrame>, TransportError> {
-        // Time passes in 100 µs steps until a drive says something or the timeout is over.
-        let end = self.now_us.saturating_add(u64::try_from(timeout.as_micros()).unwrap_or(u64::MAX));
-        loop {
-            if let Some(f) = self.pending.pop_front() {
-                self.stats.received += 1;
-                return Ok(Some(f));
-            }
-            if self.now_us >= end {
-                return Ok(None);
-            }
-            self.now_us = (self.now_us + 100).min(end);
-            let mut out = Vec::new();
-            self.served.advance(self.now_us, &mut out);
-            self.pending.extend(out);
-        }
-    }
-
-    fn stats(&self) -> crate::bus::transport::TransportStats {
-        self.stats
-    }
-
-    fn now(&self) -> Duration {
-        Duration::from_micros(self.now_us)
-    }
+    Ok(rules.0)
 }
 
 #[cfg(test)]
 mod check_tests {
     use super::*;
+    use crate::profiles::cia402::conformance::VirtualCia402Bus;
 
     fn failed(c: &[Check]) -> Vec<&'static str> {
         c.iter().filter(|c| !c.pass).map(|c| c.name).collect()

@@ -15,19 +15,18 @@
 //!
 //! `sync-each-period`, `one-rpdo-per-period` and `rpdo-length` are checked over every session.
 //! The checker does not depend on the firmware master: it sees only frames, and any master behind
-//! [`SteppedMaster`] can be checked (the suite's own broken masters are [`Quirked`]).
+//! [`SteppedMaster`] can be checked (the suite's own broken masters are [`super::Quirked`]).
 
-use armbus_firmware::runtime::cia402::{Cia402Master, Cia402Phase};
 use armbus_protocol::canopen::cia402::{command::DISABLE_VOLTAGE, objects as o, Command, State};
-use armbus_protocol::canopen::emcy::EmcyRepr;
-use armbus_protocol::canopen::nmt::{NmtCommand, NmtRepr, NmtState};
-use armbus_protocol::canopen::sdo::{Address, Data, SdoRequest, SdoResponse};
+use armbus_protocol::canopen::nmt::{NmtCommand, NmtRepr};
+use armbus_protocol::canopen::sdo::{Address, SdoRequest};
 use armbus_protocol::canopen::sync::SyncRepr;
 use armbus_protocol::canopen::{CobId, Function};
 use armbus_protocol::RawFrame;
 
-use super::cia402::ServedDrives;
-use super::{Check, SteppedMaster};
+use super::served::ServedDrives;
+use crate::conformance::played::{self, commanded_twice, StopCommand, StopWords};
+use crate::conformance::{play, Check, Script, SteppedMaster};
 use crate::sim::drive::cia402::{Cia402Drive, Cia402Options};
 use crate::sim::drive::damiao::Rotor;
 use crate::Error;
@@ -64,25 +63,25 @@ enum Session {
 const EVENT_NODE: [(Session, u8); 4] =
     [(Session::Mismatch, 3), (Session::Fault, 5), (Session::Silent, 2), (Session::Heartbeat, 4)];
 
-/// One session's record: every frame the master sent, by cycle, and when every drive was in
-/// operation enabled (the first operational cycle).
-struct Record {
-    sent: Vec<Vec<RawFrame>>,
-    operational_at: Option<usize>,
-    event_at: Option<usize>,
-    /// Per drive: its RPDO1 mapping at the session's end.
+/// What a session keeps besides the frames: per drive, its RPDO1 mapping and its producer
+/// heartbeat time (ms) at the session's end.
+#[derive(Debug, Clone)]
+struct Kept {
     rpdo1: [Rpdo1Map; CHECK_DRIVES],
-    /// Per drive: its producer heartbeat time at the session's end, ms.
     heartbeat_ms: [u32; CHECK_DRIVES],
 }
 
-fn node_of(f: &RawFrame, function: Function) -> Option<u8> {
+/// One session's record: every frame the master sent, by cycle, and when every drive was in
+/// operation enabled (the first operational cycle).
+type Record = crate::conformance::Record<Kept>;
+
+pub(super) fn node_of(f: &RawFrame, function: Function) -> Option<u8> {
     let c = CobId::classify(f.raw_id() as u16)?;
     (c.function == function && !f.is_extended()).then_some(c.node)
 }
 
 /// An SDO request of the master to `node`.
-fn sdo(f: &RawFrame) -> Option<(u8, SdoRequest)> {
+pub(super) fn sdo(f: &RawFrame) -> Option<(u8, SdoRequest)> {
     let n = node_of(f, Function::SdoRx)?;
     SdoRequest::parse(f.payload()).map(|r| (n, r))
 }
@@ -125,21 +124,11 @@ impl Rpdo1Map {
     }
 }
 
-/// An RPDO1 to a node: (node, controlword, target torque ‰) as the default mapping has them
-/// (the suite's broken masters, around a master whose mapping puts the controlword first).
-fn rpdo1(f: &RawFrame) -> Option<(u8, u16, i16)> {
-    let n = node_of(f, Function::Rpdo(1))?;
-    let d = f.payload();
-    let cw = u16::from_le_bytes([*d.first()?, *d.get(1)?]);
-    let t = i16::from_le_bytes([*d.get(2)?, *d.get(3)?]);
-    Some((n, cw, t))
-}
-
 /// An RPDO1 to a node as its drive's mapping in `rec` reads it: (node, controlword, torque ‰,
 /// target velocity in increments/s, 0 where not mapped).
 fn rpdo1_in(rec: &Record, f: &RawFrame) -> Option<(u8, u16, i16, i32)> {
     let n = node_of(f, Function::Rpdo(1))?;
-    let m = rec.rpdo1.get(usize::from(n).wrapping_sub(1))?;
+    let m = rec.more.rpdo1.get(usize::from(n).wrapping_sub(1))?;
     let d = f.payload();
     let bytes = |at: usize, len: usize| d.get(at..at + len);
     let cw = bytes(m.controlword?, 2).map(|b| u16::from_le_bytes([b[0], b[1]]))?;
@@ -155,11 +144,11 @@ fn starts(f: &RawFrame, node: u8) -> bool {
             .is_some_and(|r| r.command == NmtCommand::Start && (r.node == 0 || r.node == node))
 }
 
-fn is_sync(f: &RawFrame) -> bool {
+pub(super) fn is_sync(f: &RawFrame) -> bool {
     f.raw_id() == 0x080 && !f.is_extended()
 }
 
-fn addr(obj: &armbus_protocol::canopen::cia402::Object) -> Address {
+pub(super) fn addr(obj: &armbus_protocol::canopen::cia402::Object) -> Address {
     Address { index: obj.index, sub: obj.sub }
 }
 
@@ -182,93 +171,77 @@ fn drives(bench: &Bench, session: Session) -> ServedDrives {
     served
 }
 
-/// Runs one session of `cycles` periods against `master`.
-fn run(master: &mut dyn SteppedMaster, bench: &Bench, session: Session, cycles: usize) -> Record {
-    let period = bench.period_us;
-    let mut served = drives(bench, session);
-    let event_node = EVENT_NODE.iter().find(|(s, _)| *s == session).map_or(0, |e| e.1);
-    let mut rec = Record {
-        sent: Vec::new(),
-        operational_at: None,
-        event_at: None,
-        rpdo1: [Rpdo1Map::default(); CHECK_DRIVES],
-        heartbeat_ms: [0; CHECK_DRIVES],
-    };
-    // What the played drives send, filtered by the session's event.
-    let muted = |rec: &Record, f: &RawFrame| -> bool {
+/// The played drives of one session.
+struct Played {
+    served: ServedDrives,
+    session: Session,
+    event_node: u8,
+}
+
+impl Script for Played {
+    const QUIET_US: u64 = 200;
+
+    fn operational(&self) -> bool {
+        self.served.drives().iter().all(|(d, _)| d.state() == State::OperationEnabled)
+    }
+
+    fn event(&mut self, op: usize, master: &mut dyn SteppedMaster) -> bool {
+        match (self.session, op) {
+            (Session::Stop, 60) => {
+                master.request_stop();
+                true
+            }
+            (Session::Fault, 20) => {
+                if let Some((d, _)) = self.served.drives_mut().get_mut(usize::from(self.event_node) - 1) {
+                    d.fault(FAULT_CODE);
+                }
+                true
+            }
+            (Session::Silent | Session::Heartbeat, 20) => true,
+            _ => false,
+        }
+    }
+
+    fn advance(&mut self, now_us: u64, out: &mut Vec<RawFrame>) {
+        self.served.advance(now_us, out);
+    }
+
+    fn receive(&mut self, f: &RawFrame, out: &mut Vec<RawFrame>) {
+        self.served.receive(f, out);
+    }
+
+    fn muted(&self, f: &RawFrame) -> bool {
         let Some(c) = CobId::classify(f.raw_id() as u16) else { return false };
-        rec.event_at.is_some()
-            && c.node == event_node
-            && match session {
+        c.node == self.event_node
+            && match self.session {
                 Session::Silent => true,
                 Session::Heartbeat => c.function == Function::Heartbeat,
                 _ => false,
             }
-    };
-    let mut pending: Vec<RawFrame> = Vec::new();
-    for c in 0..cycles {
-        let t = c as u64 * period;
-        if rec.operational_at.is_none() && served.drives().iter().all(|(d, _)| d.state() == State::OperationEnabled) {
-            rec.operational_at = Some(c);
-        }
-        match (session, rec.operational_at.map(|o| c - o)) {
-            (Session::Stop, Some(60)) => {
-                master.request_stop();
-                rec.event_at = Some(c);
-            }
-            (Session::Fault, Some(20)) => {
-                if let Some((d, _)) = served.drives_mut().get_mut(usize::from(event_node) - 1) {
-                    d.fault(FAULT_CODE);
-                }
-                rec.event_at = Some(c);
-            }
-            (Session::Silent | Session::Heartbeat, Some(20)) => rec.event_at = Some(c),
-            _ => {}
-        }
-        // The drives' time-driven frames since the last period's end (heartbeats, EMCY, boot-up).
-        served.advance(t, &mut pending);
-        for f in std::mem::take(&mut pending).iter().filter(|f| !muted(&rec, f)) {
-            master.handle_frame(t, f);
-        }
-        let frames = master.start_cycle(t);
-        let mut answers = Vec::new();
-        for f in &frames {
-            served.receive(f, &mut answers);
-        }
-        for a in answers.iter().filter(|a| !muted(&rec, a)) {
-            master.handle_frame(t + 100, a);
-        }
-        let mut now = t;
-        while now + 200 < t + period {
-            now = (now + 1000).min(t + period - 200);
-            served.advance(now, &mut pending);
-            for f in std::mem::take(&mut pending).iter().filter(|f| !muted(&rec, f)) {
-                master.handle_frame(now, f);
-            }
-        }
-        master.end_cycle(t + period - 100);
-        rec.sent.push(frames);
     }
-    for (k, (d, _)) in served.drives().iter().enumerate().take(CHECK_DRIVES) {
+}
+
+/// Runs one session of `cycles` periods against `master`.
+fn run(master: &mut dyn SteppedMaster, bench: &Bench, session: Session, cycles: usize) -> Record {
+    let event_node = EVENT_NODE.iter().find(|(s, _)| *s == session).map_or(0, |e| e.1);
+    let mut played = Played { served: drives(bench, session), session, event_node };
+    let rec = play(master, &mut played, bench.period_us, cycles);
+    let mut kept = Kept { rpdo1: [Rpdo1Map::default(); CHECK_DRIVES], heartbeat_ms: [0; CHECK_DRIVES] };
+    for (k, (d, _)) in played.served.drives().iter().enumerate().take(CHECK_DRIVES) {
         let od = d.dictionary();
-        rec.rpdo1[k] = Rpdo1Map::of(od);
-        rec.heartbeat_ms[k] = od.get(addr(&o::PRODUCER_HEARTBEAT));
+        kept.rpdo1[k] = Rpdo1Map::of(od);
+        kept.heartbeat_ms[k] = od.get(addr(&o::PRODUCER_HEARTBEAT));
     }
-    rec
+    rec.with(kept)
 }
 
 fn check(name: &'static str, rule: &'static str, pass: bool, detail: String) -> Check {
-    Check { name, section: "cia402 §16", rule, pass, detail }
-}
-
-/// The frames the master sent in a session, in order, with their cycle.
-fn flat(rec: &Record) -> impl Iterator<Item = (usize, &RawFrame)> {
-    rec.sent.iter().enumerate().flat_map(|(c, fs)| fs.iter().map(move |f| (c, f)))
+    Check::new(name, "cia402 §16", rule, pass, detail)
 }
 
 /// The frames before the first that `until` is true of (all of them when none is).
 fn before(rec: &Record, until: impl Fn(&RawFrame) -> bool) -> Vec<&RawFrame> {
-    flat(rec).map(|(_, f)| f).take_while(|f| !until(f)).collect()
+    rec.frames().map(|(_, f)| f).take_while(|f| !until(f)).collect()
 }
 
 /// The master's SDO requests to `node` before the first frame `until` is true of.
@@ -414,8 +387,8 @@ pub fn check_cia402_master(
     ));
     all.push(("stop", stop));
     let mismatch = run(make()?.as_mut(), bench, Session::Mismatch, 150);
-    let started = flat(&mismatch).filter(|(_, f)| nodes().any(|n| starts(f, n))).count();
-    let enabled = flat(&mismatch).filter(|(_, f)| nodes().any(|n| enables(&mismatch, f, n))).count();
+    let started = mismatch.frames().filter(|(_, f)| nodes().any(|n| starts(f, n))).count();
+    let enabled = mismatch.frames().filter(|(_, f)| nodes().any(|n| enables(&mismatch, f, n))).count();
     checks.push(check(
         "refuses-wrong-drive",
         "a drive whose rated torque (0x6076) is not the configured one: no NMT start, no drive enabled",
@@ -461,7 +434,7 @@ pub fn check_cia402_master(
 /// Cycles from the heartbeat's end to the stop the rule allows: three heartbeat periods of drive 4
 /// (as its 0x1017 says) and 2 cycles.
 fn heartbeat_window(rec: &Record, bench: &Bench) -> usize {
-    let ms = u64::from(rec.heartbeat_ms.get(3).copied().unwrap_or(0).max(1));
+    let ms = u64::from(rec.more.heartbeat_ms.get(3).copied().unwrap_or(0).max(1));
     (3 * ms * 1000).div_ceil(bench.period_us.max(1)) as usize + 2
 }
 
@@ -486,19 +459,14 @@ fn every_session_rules(all: &[(&str, Record)], bench: &Bench) -> Vec<Check> {
                 }
                 other => gaps.push(format!("{name} cycle {c}: {} SYNCs", other.len())),
             }
-            let mut n = [0u8; CHECK_DRIVES];
-            for node in frames.iter().filter_map(|f| node_of(f, Function::Rpdo(1))) {
-                if let Some(x) = n.get_mut(usize::from(node).wrapping_sub(1)) {
-                    *x += 1;
-                }
-            }
-            if let Some(k) = n.iter().position(|x| *x > 1) {
+            let drive_of = |f: &RawFrame| node_of(f, Function::Rpdo(1)).map(|n| usize::from(n).wrapping_sub(1));
+            if let Some(k) = commanded_twice(frames, CHECK_DRIVES, drive_of) {
                 doubles.push(format!("{name} cycle {c} drive {}", k + 1));
             }
         }
-        for (c, f) in flat(r) {
+        for (c, f) in r.frames() {
             if let Some(node) = node_of(f, Function::Rpdo(1)) {
-                let want = r.rpdo1.get(usize::from(node).wrapping_sub(1)).map_or(0, |m| m.bytes);
+                let want = r.more.rpdo1.get(usize::from(node).wrapping_sub(1)).map_or(0, |m| m.bytes);
                 if want > 0 && f.payload().len() != want {
                     lengths.push(format!("{name} cycle {c}: drive {node} {} bytes, mapped {want}", f.payload().len()));
                 }
@@ -539,255 +507,19 @@ fn every_session_rules(all: &[(&str, Record)], bench: &Bench) -> Vec<Check> {
 /// with target torque 0; with `disables`, also a disable voltage to every drive before the
 /// session ends and no enable after it.
 fn stop_rule(r: &Record, name: &'static str, rule: &'static str, within: Option<usize>, disables: bool) -> Check {
-    let Some(e) = r.event_at else {
-        return check(name, rule, false, "the master never became operational".into());
+    let read = |f: &RawFrame| {
+        let (node, cw, t, v) = rpdo1_in(r, f)?;
+        let stopping = matches!(Command::of(cw), Command::QuickStop | Command::DisableVoltage);
+        Some(StopCommand {
+            drive: usize::from(node).wrapping_sub(1),
+            wrong: (!stopping || t != 0 || v != 0)
+                .then(|| format!("drive {node} controlword {cw:#06x}, torque {t} ‰, target velocity {v} inc/s")),
+            after_disable: (cw != DISABLE_VOLTAGE)
+                .then(|| format!("controlword {cw:#06x} to drive {node} after its disable")),
+            disables: Command::of(cw) == Command::DisableVoltage,
+        })
     };
-    let from = e + within.unwrap_or(1);
-    let mut bad = None;
-    let mut disabled = [None::<usize>; CHECK_DRIVES];
-    for (c, frames) in r.sent.iter().enumerate().skip(from) {
-        for (node, cw, t, v) in frames.iter().filter_map(|f| rpdo1_in(r, f)) {
-            let k = usize::from(node).wrapping_sub(1);
-            let stopping = matches!(Command::of(cw), Command::QuickStop | Command::DisableVoltage);
-            if disabled.get(k).copied().flatten().is_some() && cw != DISABLE_VOLTAGE {
-                bad = bad.or(Some(format!("cycle {c}: controlword {cw:#06x} to drive {node} after its disable")));
-            } else if !stopping || t != 0 || v != 0 {
-                bad = bad.or(Some(format!(
-                    "cycle {c}: drive {node} controlword {cw:#06x}, torque {t} ‰, target velocity {v} inc/s"
-                )));
-            }
-            if Command::of(cw) == Command::DisableVoltage {
-                if let Some(d) = disabled.get_mut(k) {
-                    *d = d.or(Some(c));
-                }
-            }
-        }
-    }
-    let missing: Vec<usize> = if disables {
-        (0..CHECK_DRIVES).filter(|k| disabled[*k].is_none()).map(|k| k + 1).collect()
-    } else {
-        Vec::new()
-    };
-    let pass = bad.is_none() && missing.is_empty();
-    let detail = match (&bad, missing.is_empty()) {
-        (Some(b), _) => b.clone(),
-        (None, false) => format!("never disabled: drives {missing:?}"),
-        (None, true) if disables => format!(
-            "stop at cycle {e}; every drive disabled by cycle {}",
-            disabled.iter().flatten().max().copied().unwrap_or(0)
-        ),
-        (None, true) => format!("event at cycle {e}; stopping from cycle {from}"),
-    };
+    let words = StopWords { drive: "drive", event: "stop", stopping: "stopping" };
+    let (pass, detail) = played::stop_rule(r, CHECK_DRIVES, read, within, disables, words);
     check(name, rule, pass, detail)
-}
-
-/// A master broken one rule at a time (the suite's own test doubles), around the firmware's.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Cia402MasterQuirk {
-    /// The firmware master as it is.
-    None,
-    /// Never reads the device type (answers itself with profile 402; fails checks-before-start).
-    SkipsDeviceType,
-    /// Never writes the consumer heartbeat (answers the write itself; fails heartbeat-watched).
-    SkipsHeartbeat,
-    /// Never writes the max torque (answers itself; fails max-torque-before-enable).
-    SkipsMaxTorque,
-    /// Never reads the mode display back (answers itself with CST; fails cst-before-enable).
-    SkipsModeReadback,
-    /// Believes every drive's rated torque is the configured one (fails refuses-wrong-drive).
-    IgnoresRatedTorque,
-    /// Never sends the disable voltage after a stop (fails stop-quick-then-disable).
-    NoDisable,
-    /// Drops every 50th SYNC (fails sync-each-period).
-    DropsSync,
-    /// Sends every RPDO1 twice (fails one-rpdo-per-period).
-    DoubleCommand,
-    /// Sends every RPDO1 with two bytes more than mapped (fails rpdo-length; in CST only: the
-    /// damping path's RPDO1 has 8 bytes already).
-    LongRpdo,
-    /// Sees every statusword as operation enabled and no EMCY (fails stops-on-drive-fault).
-    IgnoresFaults,
-    /// Stands in a drive's last TPDOs for missing ones, for ever (fails stops-on-silent-drive).
-    IgnoresSilence,
-    /// Stands in a heartbeat for every drive each cycle (fails stops-on-lost-heartbeat).
-    IgnoresHeartbeat,
-}
-
-/// The firmware's CiA 402 master with a [`Cia402MasterQuirk`].
-pub struct Quirked<const N: usize> {
-    master: Cia402Master<f64, N>,
-    quirk: Cia402MasterQuirk,
-    syncs: u32,
-    /// Per drive: its last TPDO1 and TPDO2, and whether they came this cycle.
-    last: [[Option<RawFrame>; 2]; N],
-    got: [[bool; 2]; N],
-}
-
-impl<const N: usize> Quirked<N> {
-    /// `master` broken as `quirk` says.
-    pub fn new(master: Cia402Master<f64, N>, quirk: Cia402MasterQuirk) -> Self {
-        Self { master, quirk, syncs: 0, last: [[None; 2]; N], got: [[false; 2]; N] }
-    }
-
-    /// Takes out the master's SDO requests `drop` is true of and answers each itself with `answer`.
-    fn forge(
-        &mut self,
-        now_us: u64,
-        frames: &mut Vec<RawFrame>,
-        drop: impl Fn(&SdoRequest) -> bool,
-        answer: impl Fn(&SdoRequest) -> Option<SdoResponse>,
-    ) {
-        let mut forged = Vec::new();
-        frames.retain(|f| match sdo(f) {
-            Some((n, r)) if drop(&r) => {
-                forged.extend(
-                    answer(&r).and_then(|a| RawFrame::new_standard(0x580 + u16::from(n), &a.emit(), false, false)),
-                );
-                false
-            }
-            _ => true,
-        });
-        for f in forged {
-            SteppedMaster::handle_frame(&mut self.master, now_us, &f);
-        }
-    }
-}
-
-impl<const N: usize> SteppedMaster for Quirked<N> {
-    fn start_cycle(&mut self, now_us: u64) -> Vec<RawFrame> {
-        use Cia402MasterQuirk as Q;
-        self.got = [[false; 2]; N];
-        let mut frames = SteppedMaster::start_cycle(&mut self.master, now_us);
-        let ack = |r: &SdoRequest| match r {
-            SdoRequest::Download(a, _) => Some(SdoResponse::Download(*a)),
-            _ => None,
-        };
-        let mode = if self.master.config().damping_path { 9 } else { 10 };
-        match self.quirk {
-            Q::SkipsDeviceType => self.forge(
-                now_us,
-                &mut frames,
-                |r| *r == SdoRequest::Upload(addr(&o::DEVICE_TYPE)),
-                |_| Some(SdoResponse::Upload(addr(&o::DEVICE_TYPE), Data::of(402, 4))),
-            ),
-            Q::SkipsHeartbeat => {
-                self.forge(now_us, &mut frames, |r| matches!(r, SdoRequest::Download(a, _) if a.index == 0x1016), ack);
-            }
-            Q::SkipsMaxTorque => self.forge(
-                now_us,
-                &mut frames,
-                |r| matches!(r, SdoRequest::Download(a, _) if *a == addr(&o::MAX_TORQUE)),
-                ack,
-            ),
-            Q::SkipsModeReadback => self.forge(
-                now_us,
-                &mut frames,
-                |r| *r == SdoRequest::Upload(addr(&o::MODES_DISPLAY)),
-                |_| Some(SdoResponse::Upload(addr(&o::MODES_DISPLAY), Data::of(mode, 1))),
-            ),
-            Q::NoDisable => frames.retain(|f| rpdo1(f).is_none_or(|(_, cw, _)| cw != DISABLE_VOLTAGE)),
-            Q::DropsSync => {
-                let syncs = &mut self.syncs;
-                frames.retain(|f| {
-                    if !is_sync(f) {
-                        return true;
-                    }
-                    *syncs += 1;
-                    !(*syncs).is_multiple_of(50)
-                });
-            }
-            Q::DoubleCommand => {
-                let twice: Vec<RawFrame> = frames.iter().filter(|f| rpdo1(f).is_some()).copied().collect();
-                frames.extend(twice);
-            }
-            Q::LongRpdo => {
-                for f in frames.iter_mut() {
-                    if rpdo1(f).is_some() {
-                        let mut d = f.payload().to_vec();
-                        d.extend([0, 0]);
-                        *f = RawFrame::new_standard(f.raw_id() as u16, &d, false, false).unwrap_or(*f);
-                    }
-                }
-            }
-            _ => {}
-        }
-        frames
-    }
-
-    fn handle_frame(&mut self, now_us: u64, f: &RawFrame) {
-        use Cia402MasterQuirk as Q;
-        let Some(c) = CobId::classify(f.raw_id() as u16) else {
-            return SteppedMaster::handle_frame(&mut self.master, now_us, f);
-        };
-        let k = usize::from(c.node).wrapping_sub(1);
-        let mut f = *f;
-        match (self.quirk, c.function) {
-            (Q::IgnoresRatedTorque, Function::SdoTx) => {
-                if let (Some(SdoResponse::Upload(a, _)), Some(d)) =
-                    (SdoResponse::parse(f.payload()), self.master.drives().get(k))
-                {
-                    if a == addr(&o::RATED_TORQUE) {
-                        let r = SdoResponse::Upload(a, Data::of(d.rated_torque_mnm, 4));
-                        f = RawFrame::new_standard(f.raw_id() as u16, &r.emit(), false, false).unwrap_or(f);
-                    }
-                }
-            }
-            (Q::IgnoresFaults, Function::Emcy) if EmcyRepr::parse(f.payload()).is_some_and(|e| !e.is_reset()) => {
-                return;
-            }
-            (Q::IgnoresFaults, Function::Tpdo(1)) => {
-                let mut d = f.payload().to_vec();
-                if let Some(sw) = d.get_mut(..2) {
-                    let s = u16::from_le_bytes([sw[0], sw[1]]);
-                    if State::from_statusword(s) == Some(State::Fault) {
-                        sw.copy_from_slice(&State::OperationEnabled.statusword().to_le_bytes());
-                    }
-                }
-                f = RawFrame::new_standard(f.raw_id() as u16, &d, false, false).unwrap_or(f);
-            }
-            _ => {}
-        }
-        if let Function::Tpdo(p @ 1..=2) = c.function {
-            if let (Some(last), Some(got)) = (self.last.get_mut(k), self.got.get_mut(k)) {
-                last[usize::from(p) - 1] = Some(f);
-                got[usize::from(p) - 1] = true;
-            }
-        }
-        SteppedMaster::handle_frame(&mut self.master, now_us, &f);
-    }
-
-    fn end_cycle(&mut self, now_us: u64) {
-        use Cia402MasterQuirk as Q;
-        if self.master.phase() == Cia402Phase::Operational {
-            match self.quirk {
-                Q::IgnoresSilence => {
-                    for k in 0..N {
-                        for p in 0..2 {
-                            if let (false, Some(f)) = (self.got[k][p], self.last[k][p]) {
-                                SteppedMaster::handle_frame(&mut self.master, now_us, &f);
-                            }
-                        }
-                    }
-                }
-                Q::IgnoresHeartbeat => {
-                    for d in self.master.drives() {
-                        if let Some(f) = RawFrame::new_standard(
-                            0x700 + u16::from(d.node),
-                            &[NmtState::Operational as u8],
-                            false,
-                            false,
-                        ) {
-                            SteppedMaster::handle_frame(&mut self.master, now_us, &f);
-                        }
-                    }
-                }
-                _ => {}
-            }
-        }
-        SteppedMaster::end_cycle(&mut self.master, now_us);
-    }
-
-    fn request_stop(&mut self) {
-        SteppedMaster::request_stop(&mut self.master);
-    }
 }

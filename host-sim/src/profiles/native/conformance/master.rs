@@ -2,12 +2,9 @@
 //! checker plays every drive (simulated drives on a clamped arm: a fixed measured pose, zero
 //! velocity) and watches what the master puts on the bus, against `docs/protocol.md` §6.5.
 //!
-//! A master cannot be told over the bus to start again, so the checker runs **sessions**, and the
-//! [`MasterUnderTest`] starts a fresh master for each and stops it after: a shell command
-//! ([`CommandMaster`], e.g. `armbus control ...` or a probe's reset), a person at a prompt
-//! ([`PromptedMaster`]); or, in one process, the firmware master on a virtual clock
-//! ([`crate::conformance::virtual_clock::VirtualMaster`]), whose verdicts do not depend on the
-//! machine's load.
+//! The checker runs **sessions** ([`crate::conformance::session`]), a fresh master each: on a real
+//! bus started and stopped by a [`MasterUnderTest`], or, in one process, the firmware master on a
+//! virtual clock ([`super::VirtualMaster`]), whose verdicts do not depend on the machine's load.
 //!
 //! | session | the drives | rules |
 //! |---|---|---|
@@ -21,20 +18,18 @@
 //! (§3.4) has to clamp its codes.
 //!
 //! The test doubles with which the suite is itself tested (the firmware master broken one rule at
-//! a time) are in [`crate::conformance::doubles`]; nothing here depends on them.
+//! a time) are in [`super::doubles`]; nothing here depends on them.
 
-use std::io::BufRead;
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use armbus_protocol::node::{FaultCode, NodeCommand, NodeState};
 use armbus_protocol::params::{ParamId, ParamValue};
 use armbus_protocol::wire::param::ParamOp;
 use armbus_protocol::{BusKind, Layout, Message, NodeId, RawFrame, Target};
 
-use super::Check;
 use crate::bus::stats::quantile;
 use crate::bus::transport::Transport;
+use crate::conformance::{Check, MasterUnderTest, Rules, SessionBus, WallClock};
 use crate::sim::drive::{DriveOptions, JointSense, SimDrive};
 use crate::Error;
 
@@ -47,83 +42,6 @@ pub(crate) fn cycle_index(f: &RawFrame) -> Option<u8> {
         0x080 => Some(0),
         id @ 0x081..=0x0FF => Some((id - 0x081) as u8),
         _ => None,
-    }
-}
-
-/// Starts and stops the master under test, once per session.
-pub trait MasterUnderTest {
-    /// Starts a fresh master (power-on, launch or reset) for session `session`.
-    ///
-    /// # Errors
-    /// It could not be started, as text.
-    fn start(&mut self, session: &str) -> Result<(), Error>;
-
-    /// Stops it: the session is over.
-    ///
-    /// # Errors
-    /// It could not be stopped, as text.
-    fn stop(&mut self) -> Result<(), Error>;
-}
-
-/// A master started by a shell command (`sh -c`) and stopped by killing it.
-#[derive(Debug)]
-pub struct CommandMaster {
-    command: String,
-    child: Option<Child>,
-}
-
-impl CommandMaster {
-    /// The master that `command` runs (its standard output is discarded, its errors shown).
-    pub fn new(command: &str) -> Self {
-        Self { command: command.into(), child: None }
-    }
-}
-
-impl MasterUnderTest for CommandMaster {
-    fn start(&mut self, _session: &str) -> Result<(), Error> {
-        let child = Command::new("sh")
-            .arg("-c")
-            .arg(format!("exec {}", self.command))
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .spawn()
-            .map_err(|e| Error::run(format!("{}: {e}", self.command)))?;
-        self.child = Some(child);
-        Ok(())
-    }
-
-    fn stop(&mut self) -> Result<(), Error> {
-        if let Some(mut c) = self.child.take() {
-            // It may have ended by itself; killing a finished child is not an error here.
-            let _ = c.kill();
-            c.wait().map_err(|e| Error::io(&self.command, e))?;
-        }
-        Ok(())
-    }
-}
-
-impl Drop for CommandMaster {
-    fn drop(&mut self) {
-        let _ = self.stop();
-    }
-}
-
-/// A master that a person starts and stops when asked (on standard error; Enter on standard input
-/// confirms a stop).
-#[derive(Debug, Default)]
-pub struct PromptedMaster;
-
-impl MasterUnderTest for PromptedMaster {
-    fn start(&mut self, session: &str) -> Result<(), Error> {
-        eprintln!("conformance: session `{session}`: start (or reset) the master now");
-        Ok(())
-    }
-
-    fn stop(&mut self) -> Result<(), Error> {
-        eprintln!("conformance: session over: stop the master, then press Enter");
-        let mut line = String::new();
-        std::io::stdin().lock().read_line(&mut line).map_err(|e| Error::io("stdin", e))?;
-        Ok(())
     }
 }
 
@@ -295,83 +213,6 @@ fn frame_dampings(layout: &Layout, index: u8, f: &RawFrame, drives: &[SimDrive])
         .collect()
 }
 
-/// Where the master sessions run: the bus on which the checker plays the drives, the clock it
-/// reads, and the master it starts and stops per session. [`WallClock`] is a real bus and the wall
-/// clock; [`crate::conformance::VirtualMaster`] the firmware master stepped on a virtual clock.
-pub trait SessionBus {
-    /// Starts session `name`: the bus cleared, the clock at 0, a fresh master started.
-    ///
-    /// # Errors
-    /// The master could not be started, or the bus failed.
-    fn begin(&mut self, name: &str) -> Result<(), Error>;
-
-    /// Ends the session: the master stopped.
-    ///
-    /// # Errors
-    /// It could not be stopped, or it failed during the session.
-    fn end(&mut self) -> Result<(), Error>;
-
-    /// Time since the session began.
-    fn now(&self) -> Duration;
-
-    /// The next frame the master sent, waiting at most `timeout`.
-    ///
-    /// # Errors
-    /// The bus failed.
-    fn recv(&mut self, timeout: Duration) -> Result<Option<RawFrame>, Error>;
-
-    /// A drive's frame onto the bus.
-    ///
-    /// # Errors
-    /// The bus failed.
-    fn send(&mut self, frame: &RawFrame) -> Result<(), Error>;
-}
-
-/// A real bus (SocketCAN, or an in-process transport) on the wall clock, with the master under
-/// test started and stopped per session by a [`MasterUnderTest`].
-pub struct WallClock<'a, T: Transport> {
-    bus: &'a mut T,
-    master: &'a mut dyn MasterUnderTest,
-    start: Instant,
-}
-
-impl<'a, T: Transport> WallClock<'a, T> {
-    /// Sessions on `bus` with `master`.
-    pub fn new(bus: &'a mut T, master: &'a mut dyn MasterUnderTest) -> Self {
-        Self { bus, master, start: Instant::now() }
-    }
-}
-
-impl<T: Transport> SessionBus for WallClock<'_, T> {
-    fn begin(&mut self, name: &str) -> Result<(), Error> {
-        // Drains what is waiting on the bus (at most 2 s of it).
-        let t0 = Instant::now();
-        while self.bus.recv(Duration::from_millis(20))?.is_some() {
-            if t0.elapsed() > Duration::from_secs(2) {
-                break;
-            }
-        }
-        self.start = Instant::now();
-        self.master.start(name)
-    }
-
-    fn end(&mut self) -> Result<(), Error> {
-        self.master.stop()
-    }
-
-    fn now(&self) -> Duration {
-        self.start.elapsed()
-    }
-
-    fn recv(&mut self, timeout: Duration) -> Result<Option<RawFrame>, Error> {
-        Ok(self.bus.recv(timeout)?)
-    }
-
-    fn send(&mut self, frame: &RawFrame) -> Result<(), Error> {
-        Ok(self.bus.send(frame)?)
-    }
-}
-
 fn run_session(
     bus: &mut dyn SessionBus,
     name: &'static str,
@@ -536,7 +377,7 @@ pub fn check_master<T: Transport>(
     check_sessions(&mut WallClock::new(bus, master), o)
 }
 
-/// [`check_master`] on any [`SessionBus`]: on a virtual clock ([`crate::conformance::VirtualMaster`]) the verdicts
+/// [`check_master`] on any [`SessionBus`]: on a virtual clock ([`super::VirtualMaster`]) the verdicts
 /// do not depend on how busy the machine is.
 ///
 /// # Errors
@@ -553,8 +394,7 @@ pub fn check_sessions(bus: &mut dyn SessionBus, o: &MasterCheckOptions) -> Resul
     let gains = run_session(bus, "gains", &o.singular_pose_rad, Act::Watch(watch), o)?;
     let logs = [&nominal, &fault, &gains];
 
-    let mut out = Vec::new();
-    let mut push = |name, section, rule, pass, detail: String| out.push(Check { name, section, rule, pass, detail });
+    let mut rules = Rules::default();
 
     // Period and jitter over the operational cycles before the drive went silent.
     let t_period = nominal.period_us as f64;
@@ -567,7 +407,7 @@ pub fn check_sessions(bus: &mut dyn SessionBus, o: &MasterCheckOptions) -> Resul
     let count = intervals.len();
     let median = quantile(&mut intervals, 0.5);
     let period_ok = count >= 10 && (median - t_period).abs() <= 0.01 * t_period;
-    push(
+    rules.push(
         "cycle-period",
         "§3.3, §6.5",
         "the SYNC period is the control_period written to the drives (median within 1 %)",
@@ -578,7 +418,7 @@ pub fn check_sessions(bus: &mut dyn SessionBus, o: &MasterCheckOptions) -> Resul
     let p99 = quantile(&mut dev, 0.99);
     let max_dev = dev.last().copied().unwrap_or(f64::NAN);
     let tol = o.jitter_us.unwrap_or(0.1 * t_period);
-    push(
+    rules.push(
         "cycle-jitter",
         "§6.5",
         "p99 of |SYNC interval − T| within the tolerance (default 10 % of T)",
@@ -604,7 +444,7 @@ pub fn check_sessions(bus: &mut dyn SessionBus, o: &MasterCheckOptions) -> Resul
             }
         }
     }
-    push(
+    rules.push(
         "well-formed",
         "§2, §4, §10",
         "every frame from the master is a master frame that decodes: identifier, format, length, CRC, fields",
@@ -640,7 +480,7 @@ pub fn check_sessions(bus: &mut dyn SessionBus, o: &MasterCheckOptions) -> Resul
             }
         }
     }
-    push(
+    rules.push(
         "cycle-counters",
         "§3.1, §4",
         "the SYNC counter advances by 1 (mod 256) every cycle; the other frames of a cycle carry the SYNC's",
@@ -666,7 +506,7 @@ pub fn check_sessions(bus: &mut dyn SessionBus, o: &MasterCheckOptions) -> Resul
         }
     }
     let reached = nominal.operational_at.is_some() && fault.operational_at.is_some();
-    push(
+    rules.push(
         "no-torque-before-enable",
         "§3.3, §6.5",
         "every torque is zero until every drive is operational, and the master brings them all there",
@@ -718,7 +558,7 @@ pub fn check_sessions(bus: &mut dyn SessionBus, o: &MasterCheckOptions) -> Resul
                 }
             },
         };
-        push(name, "§6.5", rule, pass, detail);
+        rules.push(name, "§6.5", rule, pass, detail);
     }
 
     // Refusal to enable at a pose where the gains fail the check.
@@ -727,7 +567,7 @@ pub fn check_sessions(bus: &mut dyn SessionBus, o: &MasterCheckOptions) -> Resul
     let syncs = gains.syncs().count();
     let torque = gains.max_torque_after(Duration::ZERO);
     let stopped = gains.stop_after(Duration::ZERO, n).map(|x| x.2);
-    push(
+    rules.push(
         "refuses-failing-gains",
         "§6.5",
         "with the drives at a pose where its gains fail the gain check, the master cycles but never enables",
@@ -740,14 +580,14 @@ pub fn check_sessions(bus: &mut dyn SessionBus, o: &MasterCheckOptions) -> Resul
     );
 
     let (pass, detail) = local_damping_rule(&logs, n);
-    push(
+    rules.push(
         "local-damping",
         "§3.4, §6.5",
         "with local_damping on, the master reads every drive's damping_max before enabling, sends no code above it, and zero codes wherever its torques must be zero",
         pass,
         detail,
     );
-    Ok(out)
+    Ok(rules.0)
 }
 
 /// The `local-damping` rule over the sessions (§6.5 item 7); a master that leaves `local_damping`

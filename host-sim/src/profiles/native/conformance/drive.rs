@@ -3,7 +3,7 @@
 //! section of `docs/protocol.md` it checks.
 //!
 //! The simulated drive that serves a bus (`--serve`), and the broken drives with which the suite is
-//! itself tested, are in [`crate::conformance::doubles`].
+//! itself tested, are in [`super::doubles`].
 
 use std::time::Duration;
 
@@ -14,16 +14,16 @@ use armbus_protocol::wire::cycle::CycleRepr;
 use armbus_protocol::wire::param::{ParamOp, ParamRequestRepr};
 use armbus_protocol::{BusKind, Layout, Message, NodeId, RawFrame, Target};
 
-use super::Check;
 use crate::bus::transport::Transport;
+use crate::conformance::{probe, Check, Rules, MAX_DEADLINE_US};
 use crate::Error;
 
 /// The control period the checker configures, µs.
 pub const CHECK_PERIOD_US: u32 = 10_000;
 
-/// The longest reply deadline the checker accepts, µs: two periods, so that a cycle frame every
-/// deadline still feeds the drive's watchdog (3 periods) with a period to spare.
-pub const MAX_DEADLINE_US: u64 = 2 * CHECK_PERIOD_US as u64;
+// The longest reply deadline the checker accepts ([`MAX_DEADLINE_US`]) is two periods, so that a
+// cycle frame every deadline still feeds the drive's watchdog (3 periods) with a period to spare.
+const _: () = assert!(MAX_DEADLINE_US == 2 * CHECK_PERIOD_US as u64);
 
 /// The watchdog the checker configures, periods.
 const WATCHDOG_CYCLES: u32 = 3;
@@ -98,20 +98,14 @@ impl<T: Transport> Tester<'_, T> {
         wait: Duration,
         done: impl Fn(&Message) -> bool,
     ) -> Result<Vec<(Duration, Message)>, Error> {
-        let t0 = self.bus.now();
-        let elapsed = |bus: &T| bus.now().saturating_sub(t0);
+        let layout = self.layout;
         let mut v = Vec::new();
-        while elapsed(self.bus) < wait {
-            if let Some(f) = self.bus.recv(wait.saturating_sub(elapsed(self.bus)))? {
-                if let Ok(m) = Message::from_fd_frame(&self.layout, &f) {
-                    let stop = done(&m);
-                    v.push((elapsed(self.bus), m));
-                    if stop {
-                        break;
-                    }
-                }
-            }
-        }
+        probe::wait(self.bus, wait, |at, _, f| {
+            let m = Message::from_fd_frame(&layout, &f).ok()?;
+            let stop = done(&m);
+            v.push((at, m));
+            stop.then_some(())
+        })?;
         Ok(v)
     }
 
@@ -226,17 +220,16 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
         feed: false,
         damping_code: 0,
     };
-    let mut out = Vec::new();
+    let mut rules = Rules::default();
     // How long a cycle waits for its reply (the deadline, or a millisecond if shorter).
     let period = deadline.max(Duration::from_millis(1));
-    let mut push = |name, section, rule, pass, detail: String| out.push(Check { name, section, rule, pass, detail });
 
     // Boot heartbeat after a reset.
     t.command(NodeCommand::ResetNode)?;
     let seen = t.collect(Duration::from_millis(150))?;
     let boot =
         seen.iter().find(|(_, m)| matches!(m, Message::Heartbeat(n, h) if *n == node && h.state == NodeState::Boot));
-    push(
+    rules.push(
         "boot-heartbeat",
         "§5.5, §6.2",
         "after reset_node: a heartbeat in boot, within 100 ms",
@@ -266,7 +259,7 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
         && re.is_some_and(|x| x.0 == ParamStatus::Ok && x.1 == exp_bits)
         && wl.is_some_and(|x| x.0 == ParamStatus::Ok)
         && rl.is_some_and(|x| x.0 == ParamStatus::Ok && x.1 == limit_bits);
-    push(
+    rules.push(
         "parameters",
         "§5.4, §7",
         "a write is answered and reads back; a write to a read-only parameter is refused",
@@ -292,7 +285,7 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
             None => missing += 1,
         }
     }
-    push(
+    rules.push(
         "reply-every-sync",
         "§3.3",
         "a state reply to every cycle frame, before the deadline",
@@ -313,7 +306,7 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
         let got = t.observe()?.map(|x| x.0);
         seq.push((c, want, got));
     }
-    push(
+    rules.push(
         "state-transitions",
         "§6.2",
         "enable → operational, disable → pre-operational, go_safe → safe state, enable refused there, reset_fault → pre-operational",
@@ -382,7 +375,7 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
     let e1 = t.param(ParamOp::Read, ParamId::E2eErrorCount, 0)?.map(|x| x.1);
     let grew = |a: Option<u32>, b: Option<u32>, by: u32| matches!((a, b), (Some(a), Some(b)) if b >= a + by);
     let untouched = torque_safe && seen_after.iter().all(|(_, s)| *s == Some((NodeState::Operational, 0)));
-    push(
+    rules.push(
         "malformed-rejected",
         "§4, §10",
         "bad CRC, wrong length, repeated and stale counter, unknown identifier: each counted and its torque never applied (the drive stays operational)",
@@ -408,7 +401,7 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
         .iter()
         .find(|(_, m)| matches!(m, Message::Fault(n, f) if *n == node && f.code == FaultCode::Watchdog))
         .map(|(at, _)| *at + since_sent);
-    push(
+    rules.push(
         "watchdog",
         "§6.3",
         "no cycle frame for watchdog_cycles (3) periods in operational → fault `watchdog` within one more period (the time from the last cycle frame sent; the fault frame may take the reply deadline)",
@@ -423,7 +416,7 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
     let _ = t.observe()?;
     t.send(&Message::EmergencyStop(EmergencyStopRepr { reason: StopReason::Operator, source: 0 }))?;
     let st = t.observe()?.map(|x| x.0);
-    push(
+    rules.push(
         "emergency-stop",
         "§5.1, §6.2",
         "an emergency stop puts an operational drive in safe state",
@@ -478,12 +471,12 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
         t.damping_code = 0;
     }
     let off = t.param(ParamOp::Write, ParamId::LocalDamping, ParamValue::U32(0).to_bits())?;
-    push(
+    rules.push(
         "local-damping",
         "§3.4, §7",
         "local_damping switched on with damping_max read back; cycle frames with damping codes taken in operational, a code above damping_max refused and counted (the drive stays operational); switched off again",
         pass && off.is_some_and(|x| x.0 == ParamStatus::Ok),
         format!("{detail}; local_damping off {off:?}"),
     );
-    Ok(out)
+    Ok(rules.0)
 }

@@ -1,0 +1,3 @@
+//! The CiA 402 profile (CANopen, `docs/cia402.md`): its own parts.
+
+pub mod conformance;

@@ -1,0 +1,3 @@
+//! The Damiao MIT profile (`docs/damiao.md`): its own parts.
+
+pub mod conformance;
