@@ -348,11 +348,8 @@ pub fn check_cia402_drive<T: Transport>(bus: &mut T, node: u8, deadline: Duratio
 #[cfg(test)]
 mod check_tests {
     use super::*;
+    use crate::conformance::failed;
     use crate::profiles::cia402::conformance::VirtualCia402Bus;
-
-    fn failed(c: &[Check]) -> Vec<&'static str> {
-        c.iter().filter(|c| !c.pass).map(|c| c.name).collect()
-    }
 
     #[test]
     fn the_served_drive_passes_and_a_broken_one_fails_its_rule() {

@@ -237,13 +237,9 @@ pub fn check_motor<T: Transport>(bus: &mut T, motor: Motor, deadline: Duration) 
 #[cfg(test)]
 mod check_tests {
     use super::*;
-    use crate::conformance::report;
+    use crate::conformance::{failed, report};
     use crate::profiles::damiao::conformance::VirtualMotorBus;
     use armbus_protocol::damiao::OPENARM_V10;
-
-    fn failed(c: &[Check]) -> Vec<&'static str> {
-        c.iter().filter(|c| !c.pass).map(|c| c.name).collect()
-    }
 
     #[test]
     fn the_served_motor_passes_and_a_wrong_scale_fails_its_rule() {
