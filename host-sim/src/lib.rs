@@ -20,6 +20,8 @@
 //!   doubles live in [`conformance::doubles`], which nothing on a production path imports.
 //! * [`runs`]: the demo, the fault campaigns, fuzz and soak: they assemble rigs and report.
 //! * [`reports`]: budget, DBC, dynamics and gains: computed before anything moves.
+//! * [`profiles`]: the registry of the drive profiles ([`profiles::Profile`], the CLI's
+//!   `--profile`), and one folder per profile with what is its own (campaign cases, formats).
 //! * [`error`]: the crate's one error type, [`Error`].
 //!
 //! The firmware crate (`armbus-firmware`) provides the master and the laws; the protocol crate
@@ -30,6 +32,7 @@ pub mod cli;
 pub mod conformance;
 pub mod error;
 pub mod formats;
+pub mod profiles;
 pub mod reports;
 pub mod rig;
 pub mod runs;

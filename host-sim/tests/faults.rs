@@ -2,7 +2,8 @@
 //! produces, and the goals hold — detection within 2 cycles, the safe state whenever the fault is
 //! not ridden through, never a non-finite torque on the bus.
 
-use armbus_sim::runs::campaign::{run_all, table, write_doc};
+use armbus_sim::profiles::native::campaign::{run_all, write_doc};
+use armbus_sim::runs::campaign::table;
 
 #[test]
 fn campaign_meets_the_goals_and_docs_are_current() {
@@ -50,7 +51,7 @@ fn campaign_meets_the_goals_and_docs_are_current() {
 /// but stop in the end; duplicates are ridden through.
 #[test]
 fn cia402_campaign_meets_what_canopen_allows_and_docs_are_current() {
-    use armbus_sim::runs::campaign_cia402;
+    use armbus_sim::profiles::cia402::campaign as campaign_cia402;
     let (cases, outs) = campaign_cia402::run_all();
     assert_eq!(cases.len(), 12);
     for (c, o) in cases.iter().zip(&outs) {
@@ -97,7 +98,7 @@ fn cia402_campaign_meets_what_canopen_allows_and_docs_are_current() {
 /// before any motor is enabled.
 #[test]
 fn damiao_campaign_meets_what_the_mit_protocol_allows_and_docs_are_current() {
-    use armbus_sim::runs::campaign_damiao;
+    use armbus_sim::profiles::damiao::campaign as campaign_damiao;
     let (cases, outs) = campaign_damiao::run_all();
     assert_eq!(cases.len(), 12);
     for (c, o) in cases.iter().zip(&outs) {

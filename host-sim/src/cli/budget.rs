@@ -74,31 +74,9 @@ impl Args {
             master_jitter_us: self.master_jitter_us,
             heartbeat_ms: self.heartbeat_ms,
             local_damping: self.local_damping,
-            profile: match self.profile {
-                ProfileArg::Armbus => armbus_protocol::timing::budget::Profile::Armbus,
-                ProfileArg::Damiao => armbus_protocol::timing::budget::Profile::Damiao,
-                ProfileArg::Cia402 => armbus_protocol::timing::budget::Profile::Cia402,
-            },
+            profile: self.profile.budget_profile(),
         };
-        if self.profile == ProfileArg::Cia402 {
-            if !(1..=armbus_protocol::timing::budget::MAX_CIA402_DRIVES).contains(&self.joints) {
-                return Err(Error::invalid(
-                    "--joints",
-                    format!("{}: the CiA 402 budget holds 1..=15 drives", self.joints),
-                ));
-            }
-            if self.bus != BusArg::Classic {
-                return Err(Error::invalid("--bus", "CANopen (CiA 301) runs on classic CAN: --bus classic"));
-            }
-        }
-        if self.profile == ProfileArg::Damiao {
-            if !(1..=armbus_protocol::timing::budget::MAX_DAMIAO_MOTORS).contains(&self.joints) {
-                return Err(Error::invalid("--joints", format!("{}: a Damiao bus holds 1..=15 motors", self.joints)));
-            }
-            if self.local_damping {
-                return Err(Error::invalid("--local-damping", "the Damiao MIT command carries its kd itself"));
-            }
-        }
+        self.profile.check_budget(self.joints, self.bus == BusArg::Classic, self.local_damping)?;
         use armbus_protocol::timing::budget::{MAX_DATA_BPS, MAX_NOMINAL_BPS, MAX_RATE_HZ, MIN_BIT_RATE_BPS};
         use armbus_protocol::Error as E;
         let b = budget(&cfg).map_err(|e| match e {

@@ -29,11 +29,8 @@ impl Args {
     /// # Errors
     /// A joint count the layout refuses.
     pub fn run(self) -> Result<ExitCode, Error> {
-        if self.profile == ProfileArg::Damiao {
-            let mut out = String::new();
-            armbus_protocol::damiao::dbc::write(&mut out, &armbus_protocol::damiao::OPENARM_V10)
-                .map_err(|_| Error::run("the Damiao DBC could not be written"))?;
-            print!("{out}");
+        if let Some(out) = self.profile.dbc() {
+            print!("{}", out?);
             return Ok(ExitCode::SUCCESS);
         }
         let kind = BusKind::Fd { brs: true };

@@ -4,7 +4,6 @@ use std::io::Read as _;
 use std::process::ExitCode;
 
 use super::{BusArg, ProfileArg};
-use crate::formats::candump::{decode_log, decode_log_json};
 use crate::rig::assemble::layout_for_kind;
 use crate::Error;
 
@@ -49,20 +48,7 @@ impl Args {
         } else {
             text = std::fs::read_to_string(&self.file).map_err(|e| Error::io(&self.file, e))?;
         }
-        let (out, n, bad) = match (self.profile, self.json) {
-            (ProfileArg::Damiao, true) => {
-                return Err(Error::invalid("--json", "has the armbus profile's DBC names only"));
-            }
-            (ProfileArg::Damiao, false) => {
-                crate::formats::damiao::decode_log(&armbus_protocol::damiao::OPENARM_V10, &text)
-            }
-            (ProfileArg::Cia402, true) => {
-                return Err(Error::invalid("--json", "has the armbus profile's DBC names only"));
-            }
-            (ProfileArg::Cia402, false) => crate::formats::canopen::decode_log(&text),
-            (ProfileArg::Armbus, true) => decode_log_json(&layout, &text),
-            (ProfileArg::Armbus, false) => decode_log(&layout, &text),
-        };
+        let (out, n, bad) = self.profile.decode_log(&layout, &text, self.json)?;
         print!("{out}");
         eprintln!("armbus decode: {n} frames, {bad} malformed or unreadable lines");
         // A log with a line that does not decode is not a clean log: exit 1 (the lines are shown).

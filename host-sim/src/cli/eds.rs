@@ -8,7 +8,7 @@ use crate::Error;
 #[derive(clap::Args)]
 pub struct Args {
     /// The drive's rated torque (0x6076's default), mN·m; 1..=4 294 967 295.
-    #[arg(long, default_value_t = crate::sim::drive::cia402::Cia402Options::default().rated_torque_mnm)]
+    #[arg(long, default_value_t = crate::profiles::eds_default_rated_torque_mnm())]
     pub rated_torque_mnm: u32,
 }
 
@@ -21,7 +21,7 @@ impl Args {
         if self.rated_torque_mnm == 0 {
             return Err(Error::invalid("--rated-torque-mnm", "must be at least 1 mN·m"));
         }
-        print!("{}", crate::reports::eds::generate(self.rated_torque_mnm));
+        print!("{}", crate::profiles::eds(self.rated_torque_mnm));
         Ok(ExitCode::SUCCESS)
     }
 }

@@ -37,7 +37,7 @@ impl Args {
     pub fn run(self) -> Result<ExitCode, Error> {
         let t0 = std::time::Instant::now();
         let table = match &self.socketcan {
-            Some(_) if self.profile != super::ProfileArg::Armbus => {
+            Some(_) if self.profile != super::ProfileArg::default() => {
                 return Err(Error::invalid("--socketcan", "the bus-error campaign runs on the armbus profile"));
             }
             Some(iface) => {
@@ -50,11 +50,7 @@ impl Args {
                 table
             }
             None => {
-                let (cases, outs) = match self.profile {
-                    super::ProfileArg::Armbus => campaign::run_all(),
-                    super::ProfileArg::Cia402 => crate::runs::campaign_cia402::run_all(),
-                    super::ProfileArg::Damiao => crate::runs::campaign_damiao::run_all(),
-                };
+                let (cases, outs) = self.profile.run_campaign();
                 let table = campaign::table(&outs, &cases);
                 if self.json {
                     let v: Vec<serde_json::Value> = outs
@@ -76,13 +72,7 @@ impl Args {
         if let Some(p) = &self.out {
             match &self.socketcan {
                 Some(_) => std::fs::write(p, &table).map_err(|e| Error::io(p, e))?,
-                None if self.profile == super::ProfileArg::Cia402 => {
-                    crate::runs::campaign_cia402::write_doc(p, &table)?
-                }
-                None if self.profile == super::ProfileArg::Damiao => {
-                    crate::runs::campaign_damiao::write_doc(p, &table)?
-                }
-                None => campaign::write_doc(p, &table)?,
+                None => self.profile.write_campaign_doc(p, &table)?,
             }
         }
         Ok(ExitCode::SUCCESS)

@@ -11,11 +11,6 @@ use armbus_protocol::BusKind;
 use clap::{Parser, Subcommand, ValueEnum};
 use serde::Serialize;
 
-use crate::formats::scenario::Scenario;
-use crate::formats::urdf::Chain;
-use crate::rig::assemble::{arm, check_scenario};
-use crate::Error;
-
 pub mod budget;
 pub mod conformance;
 pub mod control;
@@ -127,17 +122,8 @@ impl BusArg {
     }
 }
 
-/// A drive profile on the command line: which protocol the drives speak.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ValueEnum)]
-pub enum ProfileArg {
-    /// armbus' own joint-bus protocol (`docs/protocol.md`).
-    #[default]
-    Armbus,
-    /// Damiao motors in MIT mode, the OpenArm arm's (`docs/damiao.md`).
-    Damiao,
-    /// CiA 402 servo drives on CANopen (`docs/cia402.md`).
-    Cia402,
-}
+/// A drive profile on the command line: the registry's [`crate::profiles::Profile`].
+pub use crate::profiles::Profile as ProfileArg;
 
 /// Exit code 0 when `ok`, else 1 (a negative verdict, not an error).
 pub fn verdict(ok: bool) -> ExitCode {
@@ -153,17 +139,4 @@ pub fn print_json(v: &impl Serialize) {
     println!("{}", serde_json::to_string_pretty(v).unwrap_or_default());
 }
 
-/// The arm of a scenario.
-///
-/// # Errors
-/// The URDF, in the context "arm".
-pub fn scenario_arm(s: &Scenario) -> Result<Chain, Error> {
-    let chain = match (&s.arm.builtin, &s.arm.urdf) {
-        (Some(name), None) => crate::rig::assemble::builtin_arm(name, s.arm.tip.as_deref(), &s.arm.fix),
-        _ => arm(s.arm.urdf.as_deref(), s.arm.tip.as_deref(), &s.arm.fix),
-    }
-    .map_err(|e| Error::from(e).context("arm"))?;
-    let n = chain.len();
-    crate::with_joints!(n, check_scenario(s, &chain), Err(Error::Joints(n)))?;
-    Ok(chain)
-}
+pub use crate::runs::scenario_arm;

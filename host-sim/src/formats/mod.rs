@@ -5,14 +5,10 @@
 //! * [`faults`]: the `[[fault]]` tables.
 //! * [`marker`]: the lockstep marker frames of two-program runs.
 //! * [`candump`]: candump logs, read (`armbus decode`) and written (`bus.log`).
-//! * [`damiao`]: candump logs of a Damiao bus (`armbus decode --profile damiao`).
-//! * [`canopen`]: candump logs of a CANopen bus (`armbus decode --profile cia402`).
 //! * [`fixedfmt`]: fast fixed-point decimal text for the CSV recorder.
 //! * [`plot`]: the demo's figures (PNG, SVG).
 
 pub mod candump;
-pub mod canopen;
-pub mod damiao;
 pub mod faults;
 pub mod fixedfmt;
 pub mod marker;

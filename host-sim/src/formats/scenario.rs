@@ -608,10 +608,10 @@ impl Scenario {
         }
         match (&self.arm.builtin, &self.arm.urdf) {
             (Some(_), Some(_)) => return Err(err("arm", "give either builtin or urdf, not both")),
-            (Some(b), None) if !crate::rig::assemble::BUILT_IN_ARMS.contains(&b.as_str()) => {
+            (Some(b), None) if !crate::formats::urdf::BUILT_IN_ARMS.contains(&b.as_str()) => {
                 return Err(err(
                     "arm.builtin",
-                    format!("unknown arm `{b}`; built-in: {}", crate::rig::assemble::BUILT_IN_ARMS.join(", ")),
+                    format!("unknown arm `{b}`; built-in: {}", crate::formats::urdf::BUILT_IN_ARMS.join(", ")),
                 ))
             }
             _ => {}

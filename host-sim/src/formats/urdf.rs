@@ -21,6 +21,9 @@ use armbus_firmware::model::{Body, Friction, Joint, Model};
 use nalgebra::{Matrix3, Rotation3, Vector3};
 use urdf_rs::{JointType, Pose, Robot};
 
+/// The names of the built-in arms (`[arm] builtin = ...`; the rig builds them).
+pub const BUILT_IN_ARMS: [&str; 2] = ["r2", "openarm"];
+
 /// What the loader cannot take.
 #[derive(Debug, Clone, PartialEq)]
 pub enum UrdfError {

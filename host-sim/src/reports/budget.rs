@@ -60,11 +60,8 @@ pub fn to_json(b: &Budget) -> Value {
         "nominal_bps": c.rates.nominal_bps,
         "data_bps": c.rates.data_bps,
         "joints": c.joints,
-        "profile": match c.profile {
-            armbus_protocol::timing::budget::Profile::Armbus => "armbus",
-            armbus_protocol::timing::budget::Profile::Damiao => "damiao",
-            armbus_protocol::timing::budget::Profile::Cia402 => "cia402",
-        },
+        // As the command line spells it: the variant's name in lower case.
+        "profile": format!("{:?}", c.profile).to_lowercase(),
         "rate_hz": c.rate_hz,
         "period_us": b.period_us,
         "compute_us": c.compute_us,

@@ -20,6 +20,8 @@ use armbus_firmware::law::{Controller, Measured, Reference, Terms};
 use armbus_protocol::{Layout, NodeId};
 use nalgebra::{DMatrix, SMatrix, SVector};
 
+use crate::Error;
+
 /// Eigenvalues this close to 1 in magnitude are the neutral drift of a direction without stiffness.
 pub const NEUTRAL_TOLERANCE: f64 = 1e-6;
 
@@ -48,9 +50,9 @@ pub struct DriveLoop {
     /// Torque lag time constant, s (0: none).
     pub torque_lag_s: f64,
     /// The drives' damping is set once, at bring-up, from the law's diagonal at the first
-    /// configuration checked (the start pose), in µN·m·s/rad rounded down (the CiA 402 damping
-    /// path's velocity gain, `docs/cia402.md` §17); off: the master sends it each cycle from the
-    /// diagonal at the present state (the native profile, the Damiao motors' kd).
+    /// configuration checked (the start pose), in µN·m·s/rad rounded down (a drive whose velocity
+    /// gain is a parameter written at bring-up); off: the master sends it each cycle from the
+    /// diagonal at the present state (a damping code or a gain in every command).
     pub fixed_at_start: bool,
 }
 
@@ -86,7 +88,7 @@ pub struct DiscreteCheck {
 /// (`None`: unquantised damping).
 ///
 /// # Errors
-/// A law or dynamics evaluation that fails at `q` (a text saying which).
+/// A law or dynamics evaluation that fails at `q` ([`Error::Run`] saying which).
 pub fn check_at<const N: usize>(
     controller: &Controller<f64, N>,
     q: &SVector<f64, N>,
@@ -94,7 +96,7 @@ pub fn check_at<const N: usize>(
     delay_periods: f64,
     drive: &DriveLoop,
     layout: Option<&Layout>,
-) -> Result<DiscreteCheck, String> {
+) -> Result<DiscreteCheck, Error> {
     check_at_fixed(controller, q, period_s, delay_periods, drive, layout, q)
 }
 
@@ -111,13 +113,12 @@ pub fn check_at_fixed<const N: usize>(
     drive: &DriveLoop,
     layout: Option<&Layout>,
     start: &SVector<f64, N>,
-) -> Result<DiscreteCheck, String> {
+) -> Result<DiscreteCheck, Error> {
     let model = controller.model();
     let mut data = Data::default();
     let reference = Reference::hold(model, &mut data, q);
-    let law = |qq: &SVector<f64, N>, qd: &SVector<f64, N>| -> Result<SVector<f64, N>, String> {
-        let c =
-            controller.step(&mut data.clone(), &Measured::state(*qq, *qd), &reference).map_err(|e| format!("{e:?}"))?;
+    let law = |qq: &SVector<f64, N>, qd: &SVector<f64, N>| -> Result<SVector<f64, N>, Error> {
+        let c = controller.step(&mut data.clone(), &Measured::state(*qq, *qd), &reference).map_err(evaluation)?;
         Ok(c.u_nm + c.eta_nm)
     };
     // ∂τ/∂q and ∂τ/∂q̇ of the law at rest, and the plant's ∂g/∂q, by central differences.
@@ -140,17 +141,16 @@ pub fn check_at_fixed<const N: usize>(
     }
     forward_kinematics(model, &mut data, q);
     let m = dynamics::crba(model, &data);
-    let m_inv = m.try_inverse().ok_or("M is singular")?;
+    let m_inv = m.try_inverse().ok_or_else(|| Error::run("M is singular"))?;
     // The damping the master sends.
-    let terms =
-        Terms::compute(model, &mut data, q, &zero, controller.robustness.as_ref()).map_err(|e| format!("{e:?}"))?;
-    let diagonal = controller.local_damping(&terms, 1.0).map_err(|e| format!("{e:?}"))?;
+    let terms = Terms::compute(model, &mut data, q, &zero, controller.robustness.as_ref()).map_err(evaluation)?;
+    let diagonal = controller.local_damping(&terms, 1.0).map_err(evaluation)?;
     let mut d = SVector::<f64, N>::zeros();
     if drive.local_damping && drive.fixed_at_start {
         let mut at_start = Data::default();
-        let t0 = Terms::compute(model, &mut at_start, start, &zero, controller.robustness.as_ref())
-            .map_err(|e| format!("{e:?}"))?;
-        let d0 = controller.local_damping(&t0, drive.damping_fraction.clamp(0.0, 1.0)).map_err(|e| format!("{e:?}"))?;
+        let t0 =
+            Terms::compute(model, &mut at_start, start, &zero, controller.robustness.as_ref()).map_err(evaluation)?;
+        let d0 = controller.local_damping(&t0, drive.damping_fraction.clamp(0.0, 1.0)).map_err(evaluation)?;
         for j in 0..N {
             d[j] = ((d0[j].min(drive.damping_max) * 1e6).floor() * 1e-6).max(0.0);
         }
@@ -171,6 +171,11 @@ pub fn check_at_fixed<const N: usize>(
     })
 }
 
+/// A law or dynamics evaluation that failed, as the run error naming it.
+fn evaluation(e: impl std::fmt::Debug) -> Error {
+    Error::run(format!("{e:?}"))
+}
+
 /// Spectral radius of one bus period of the linear loop.
 #[allow(clippy::too_many_arguments)]
 fn period_map<const N: usize>(
@@ -182,12 +187,12 @@ fn period_map<const N: usize>(
     period_s: f64,
     delay_periods: f64,
     drive: &DriveLoop,
-) -> Result<f64, String> {
+) -> Result<f64, Error> {
     if !(period_s.is_finite() && period_s > 0.0) {
-        return Err("the period must be positive".into());
+        return Err(Error::run("the period must be positive"));
     }
     if !(delay_periods.is_finite() && (0.0..=MAX_DELAY_PERIODS).contains(&delay_periods)) {
-        return Err(format!("the command delay must be 0..={MAX_DELAY_PERIODS} periods"));
+        return Err(Error::run(format!("the command delay must be 0..={MAX_DELAY_PERIODS} periods")));
     }
     let local = drive.local_damping;
     // Whole periods of delay, and the fraction of one: the ticks of a period before the new
@@ -392,6 +397,6 @@ fn period_map<const N: usize>(
     if rho.is_finite() {
         Ok(rho)
     } else {
-        Err("the period map has no finite eigenvalues".into())
+        Err(Error::run("the period map has no finite eigenvalues"))
     }
 }

@@ -2,11 +2,9 @@
 //!
 //! * [`budget`]: `armbus budget` as text or JSON.
 //! * [`dbc`]: `armbus dbc`.
-//! * [`eds`]: `armbus eds`, the simulated CiA 402 drive's EDS.
 //! * [`inspect`]: `armbus dynamics` and `armbus gains`.
 
 pub mod budget;
 pub mod dbc;
 pub mod discrete;
-pub mod eds;
 pub mod inspect;

@@ -42,8 +42,8 @@ pub fn builtin_chain() -> Chain {
 pub const OPENARM_URDF: &str = include_str!("../../arms/openarm/openarm_v10_arm.urdf");
 /// Its tip frame.
 pub const OPENARM_TIP: &str = "openarm_tool";
-/// The names of the built-in arms (`[arm] builtin = ...`).
-pub const BUILT_IN_ARMS: [&str; 2] = ["r2", "openarm"];
+/// The names of the built-in arms (`[arm] builtin = ...`), kept with the arm format below the rig.
+pub use crate::formats::urdf::BUILT_IN_ARMS;
 
 /// A built-in arm by name: `r2` (the default arm) or `openarm` (the OpenArm v1.0 arm, tip
 /// `openarm_tool` unless `tip` names another frame of it; its joints may be fixed like a URDF's).

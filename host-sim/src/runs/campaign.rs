@@ -1,26 +1,27 @@
 //! The fault campaign (`armbus faults`): every fault class of [`crate::sim::faults`] injected into a
-//! bus-rate run (the `bus-fd-1khz` scenario on the timed in-process bus: firmware master, seven
-//! drives, the arm), one run per class, and what the system did — the table of `docs/faults.md`.
+//! bus-rate run of a profile, one run per class, and what the system did — the tables of
+//! `docs/faults*.md`. One runner for every profile: a profile gives its cases, its rig (as a
+//! [`CampaignRig`]: what its master and drives are doing) and the text around its table, as a
+//! [`Campaign`]; the cases of each profile are in `crate::profiles::<name>::campaign`.
 //!
-//! For each run: the fault starts `ONSET_S` after the first operational cycle; **detection** is the
-//! first cycle at or after the fault's first effect in which the master counts an anomaly (missing
-//! or stale reply, malformed frame, law error, drive fault) or leaves operational; the **state
-//! reached** is the master's phase and the drives' states at the end; the **largest torque** is
-//! the largest |command| decoded from the cycle frames on the bus after the onset; **non-finite**
-//! counts commands on the bus and in the master that are not finite numbers; **recovery** says
-//! whether the run rode the fault through (the hold of `hold_cycles`) or ended in the safe stop.
+//! For each run: the fault starts [`ONSET_S`] after the first operational cycle; **detection** is
+//! the first cycle at or after the fault's first effect (its onset for a node's fault, else the
+//! first frame the injector touched) in which the master counts an anomaly or leaves operational;
+//! the **state reached** is the master's phase and the drives' states at the end; the **largest
+//! torque** is the largest |command| decoded from the master's frames on the bus after the onset;
+//! **non-finite** counts commands on the bus and in the master that are not finite numbers;
+//! **recovery** says how the run ended, in the profile's words; the last column is the largest
+//! joint speed over its limit while the stop commands the drives.
 
 use std::fmt::Write as _;
 
-use armbus_firmware::runtime::{Diagnostics, Phase};
+use armbus_protocol::RawFrame;
 use serde::Serialize;
 
+use crate::bus::inproc::InProcessBus;
 use crate::formats::faults::FaultSpec;
-use crate::formats::scenario::Scenario;
-use crate::rig::assemble::builtin_chain;
-use crate::rig::assemble::{layout_for_kind, rig_for};
-use crate::rig::Rig;
 use crate::sim::faults::FaultStats;
+use crate::sim::plant::{Plant, PlantError};
 use crate::Error;
 
 /// Fault onset after the first operational cycle, s.
@@ -39,6 +40,16 @@ pub struct Case {
     pub start: Option<[f64; 7]>,
     /// Simulated on the SocketCAN transport only (not in process): reported as not run here.
     pub socketcan_only: bool,
+    /// A drive (0-based) that has the profile's own kind of drive fault at the onset
+    /// ([`CampaignRig::drive_fault`]), beside the injected `faults`.
+    pub drive_fault: Option<usize>,
+}
+
+impl Case {
+    /// A case of `faults` from the scenario's start.
+    pub fn of(name: &'static str, faults: Vec<FaultSpec>) -> Self {
+        Self { name, faults, start: None, socketcan_only: false, drive_fault: None }
+    }
 }
 
 /// What one case did.
@@ -72,13 +83,10 @@ pub struct Outcome {
 }
 
 /// The rate faults on the bus, 0.5 s each from the onset: drop, corruption, delay by 1.5 periods
-/// (`delay_us`), duplication (shared with the CiA 402 campaign).
+/// (`delay_us`), duplication: the first rows of every profile's campaign.
 pub fn bus_cases(delay_us: u64) -> Vec<Case> {
-    let c = |name, faults: Vec<FaultSpec>| Case { name, faults, start: None, socketcan_only: false };
-    let d = |mut f: FaultSpec| {
-        f.duration_s = Some(0.5);
-        f
-    };
+    let c = Case::of;
+    let d = |f: FaultSpec| lasting(f, 0.5);
     vec![
         c("frame drop 1 %", vec![d(FaultSpec { rate: Some(0.01), ..spec("drop") })]),
         c("frame drop 10 %", vec![d(FaultSpec { rate: Some(0.10), ..spec("drop") })]),
@@ -91,155 +99,264 @@ pub fn bus_cases(delay_us: u64) -> Vec<Case> {
     ]
 }
 
+/// `f`, ending `s` seconds after its start.
+pub fn lasting(mut f: FaultSpec, s: f64) -> FaultSpec {
+    f.duration_s = Some(s);
+    f
+}
+
 /// A fault of `kind` at the onset, seeded.
 pub fn spec(kind: &str) -> FaultSpec {
     FaultSpec { t_s: ONSET_S, seed: 20261213, ..FaultSpec::new(kind) }
 }
 
-/// The campaign's cases: every class the issue lists.
-pub fn cases() -> Vec<Case> {
-    let c = |name, faults: Vec<FaultSpec>| Case { name, faults, start: None, socketcan_only: false };
-    let d = |mut f: FaultSpec, s: f64| {
-        f.duration_s = Some(s);
-        f
-    };
-    let mut all = bus_cases(1500);
-    all.extend([
-        c("stale counter (drive 3 repeats its state)", vec![d(FaultSpec { node: Some(3), ..spec("stale") }, 0.5)]),
-        c("babbling node on 0x001", vec![d(FaultSpec { id: Some(0x001), ..spec("babble") }, 0.5)]),
-        c("drive 4 goes silent", vec![FaultSpec { node: Some(4), ..spec("silent") }]),
-        c("drive 2 fault (over-temperature)", vec![FaultSpec { node: Some(2), code: Some(6), ..spec("drive-fault") }]),
-        c("drive 5 sensor reads NaN", vec![FaultSpec { node: Some(5), ..spec("sensor-nan") }]),
-        c("drive 6 sensor reads ±1e6", vec![FaultSpec { node: Some(6), ..spec("sensor-extreme") }]),
-        Case {
-            name: "singular configuration (elbow straight, 20 N push)",
-            faults: Vec::new(),
-            start: Some([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
-            socketcan_only: false,
-        },
-        Case { name: "error frames and bus-off", faults: Vec::new(), start: None, socketcan_only: true },
-    ]);
-    all
+/// Where a profile's master is, as the campaign reads it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    /// Bringing the drives up (nothing commanded yet).
+    BringUp,
+    /// The law commands the drives.
+    Operational,
+    /// The stop is commanding the drives' safe behaviour (a safe state, a quick stop, damping).
+    Stopping,
+    /// The stop is over: the drives are off (disabled), or bring-up failed.
+    Off,
 }
 
-fn anomalies(d: &Diagnostics) -> [(u64, &'static str); 5] {
-    [
-        (d.missing_replies, "missing reply"),
-        (d.stale_replies, "stale reply"),
-        (d.malformed_frames, "malformed frame"),
-        (d.law_errors, "law error"),
-        (d.drive_faults, "drive fault frame"),
-    ]
+/// What the campaign needs of a profile's rig.
+pub trait CampaignRig {
+    /// The drives hold the arm once off (brakes): the speed there counts as the stop's.
+    const HELD_WHEN_OFF: bool;
+    /// One control period.
+    ///
+    /// # Errors
+    /// When the arm's dynamics fail.
+    fn step(&mut self) -> Result<(), PlantError>;
+    /// `true` while the brakes hold the arm (not every drive enabled yet).
+    fn braked(&self) -> bool;
+    /// The master's stage.
+    fn stage(&self) -> Stage;
+    /// Simulated time at the start of the present period, µs.
+    fn t_us(&self) -> u64;
+    /// The first period with every drive enabled, µs.
+    fn t0_us(&self) -> Option<u64>;
+    /// Drive `j` (0-based) has its own fault now (the profile's kind of drive fault).
+    fn drive_fault(&mut self, _j: usize) {}
+    /// The master's anomaly counters, each with what it counts.
+    fn anomalies(&self) -> Vec<(u64, &'static str)>;
+    /// Why the master stopped, as text.
+    fn stop_reason(&self) -> String;
+    /// The arm.
+    fn plant(&self) -> &Plant<7>;
+    /// The bus.
+    fn bus(&mut self) -> &mut InProcessBus;
+    /// Each torque a master's frame commands, N·m, given to `each`.
+    fn torques(&self, f: &RawFrame, each: &mut dyn FnMut(f64));
+    /// Non-finite torques in the master's last command (0 where the profile's codes cannot be).
+    fn non_finite_commands(&self) -> u64 {
+        0
+    }
+    /// After bring-up was refused: let the stop's commands reach the drives.
+    ///
+    /// # Errors
+    /// When the arm's dynamics fail.
+    fn after_refusal(&mut self) -> Result<(), PlantError> {
+        Ok(())
+    }
+    /// How the run ended, in the profile's words.
+    fn ending(&self, m: &Measured, period_us: u64) -> Ending;
 }
 
+/// How a run ended, in the profile's words (the table's state and recovery columns).
+#[derive(Debug, Clone)]
+pub struct Ending {
+    /// The master's phase.
+    pub master_phase: String,
+    /// Why it stopped.
+    pub stop_reason: Option<String>,
+    /// The drives' states ([`count_states`]).
+    pub drive_states: String,
+    /// Ride-through or which stop.
+    pub recovery: String,
+}
+
+/// A profile's fault campaign: its cases, the rig of a case, the text around its table.
+pub trait Campaign {
+    /// The profile's rig, as the runner reads it.
+    type Rig: CampaignRig;
+    /// The cases, in the table's order.
+    fn cases(&self) -> Vec<Case>;
+    /// The rig of `case`, ready to run, and its control period, µs.
+    ///
+    /// # Errors
+    /// Setup failures.
+    fn rig(&self, case: &Case) -> Result<(Self::Rig, u64), Error>;
+    /// Writes the campaign's document: how the table was made, then the table.
+    ///
+    /// # Errors
+    /// The file cannot be written.
+    fn write_doc(&self, path: &std::path::Path, table: &str) -> Result<(), Error>;
+}
+
+/// What one run measured.
+#[derive(Debug, Clone, Default)]
+pub struct Measured {
+    /// Cycles from the first effect to the detection (1: the same cycle); `None`: not detected.
+    pub latency: Option<u64>,
+    /// What the master noticed first.
+    pub by: String,
+    /// The largest |torque| commanded on the bus after the onset, N·m.
+    pub max_tau: f64,
+    /// Non-finite torque commands on the bus and in the master's output.
+    pub non_finite: u64,
+    /// Cycles run after the first operational one.
+    pub cycles: u64,
+    /// The largest |q̇|/limit while the stop commands ([`Stage::Stopping`], or once off where
+    /// the drives hold the arm).
+    pub while_stopping: Option<f64>,
+    /// The largest |q̇|/limit once the drives are off after a stop ([`Stage::Off`]), where they
+    /// do not hold the arm.
+    pub when_off: Option<f64>,
+}
+
+/// The injector's touches so far.
 fn injected_total(s: &FaultStats) -> u64 {
     s.dropped + s.corrupted + s.delayed + s.duplicated + s.stale + s.babbled
 }
 
-/// Runs one case.
+/// Runs `case` of `campaign`.
 ///
 /// # Errors
-/// Setup failures, as text.
-pub fn run(case: &Case) -> Result<Outcome, Error> {
-    let mut s = Scenario::load("bus-fd-1khz")?;
-    s.duration_s = RUN_S;
-    s.faults = case.faults.clone();
-    if let Some(q) = case.start {
-        s.start.q = q.to_vec();
-    }
-    let chain = builtin_chain();
-    let mut rig: Rig<7> = rig_for(&s, &chain, "gauss")?;
-    let layout = layout_for_kind(7, armbus_protocol::BusKind::Fd { brs: true })?;
-    rig.sim.recorder = None;
-    rig.bus.log = Some(Vec::new());
-    let period_us = s.period().clock_us();
+/// Setup failures, or the arm's dynamics failing during bring-up.
+pub fn run<C: Campaign>(campaign: &C, case: &Case) -> Result<Outcome, Error> {
+    let (mut rig, period_us) = campaign.rig(case)?;
+    let m = measure(&mut rig, case, period_us)?;
+    let end = rig.ending(&m, period_us);
+    Ok(Outcome {
+        fault: case.name.into(),
+        detected_after_cycles: m.latency,
+        detected_by: m.by,
+        master_phase: end.master_phase,
+        stop_reason: end.stop_reason,
+        drive_states: end.drive_states,
+        max_torque_on_bus_nm: m.max_tau,
+        non_finite_torques: m.non_finite,
+        recovery: end.recovery,
+        injected: rig.bus().faults.stats,
+        cycles: m.cycles,
+        max_speed_after_stop: m.while_stopping,
+    })
+}
 
+/// Runs every case of `campaign`: the cases, and what each did (a SocketCAN-only case: not run).
+pub fn run_all<C: Campaign>(campaign: &C) -> (Vec<Case>, Vec<Result<Outcome, Error>>) {
+    let cases = campaign.cases();
+    let outs = cases
+        .iter()
+        .map(|c| {
+            if c.socketcan_only {
+                Err(Error::run(
+                    "SocketCAN only (a CAN controller's reports): run on vcan0 by `armbus faults --socketcan vcan0`, \
+                     table in docs/faults-socketcan.md",
+                ))
+            } else {
+                run(campaign, c)
+            }
+        })
+        .collect();
+    (cases, outs)
+}
+
+/// Runs `case` on `rig` (built for it) with control period `period_us`.
+///
+/// # Errors
+/// The arm's dynamics failed during bring-up.
+pub fn measure<R: CampaignRig>(rig: &mut R, case: &Case, period_us: u64) -> Result<Measured, Error> {
     let mut steps = 0;
     while rig.braked() {
-        if steps > 10_000 || matches!(rig.master.phase(), Phase::Failed | Phase::SafeStop) {
-            let why = format!("refused before enabling: {:?}", rig.master.stop_reason());
-            // Let the go-safe command reach the drives.
-            for _ in 0..3 {
-                rig.step()?;
-            }
-            let m = Measured {
+        if steps > 10_000 || !matches!(rig.stage(), Stage::BringUp | Stage::Operational) {
+            let by = format!("refused before enabling: {}", rig.stop_reason());
+            rig.after_refusal()?;
+            return Ok(Measured {
                 latency: Some(0),
-                by: why,
-                max_tau: 0.0,
-                non_finite: 0,
-                cycles: 0,
-                max_speed_after_stop: Some(speed_fraction(&rig.sim.plant)),
-            };
-            return Ok(outcome(case, &rig, m));
+                by,
+                while_stopping: Some(speed_fraction(rig.plant())),
+                ..Default::default()
+            });
         }
         rig.step()?;
         steps += 1;
     }
-    let t0 = rig.sim.t0_us.unwrap_or(0);
-    let onset_us = t0 + (ONSET_S * 1e6) as u64;
+    let onset_us = rig.t0_us().unwrap_or(0) + (ONSET_S * 1e6) as u64;
     let cycles = (RUN_S * 1e6 / period_us as f64) as u64;
-    let node_fault = case.faults.iter().any(|f| {
-        matches!(f.kind.as_str(), "silent" | "drive-fault" | "sensor-nan" | "sensor-extreme" | "babble" | "stale")
-    }) || case.start.is_some();
-    let mut first_effect: Option<u64> = None;
-    let mut detected: Option<(u64, String)> = None;
-    let mut max_tau = 0.0f64;
-    let mut non_finite = 0u64;
-    let mut before = anomalies(&rig.master.diagnostics()).map(|a| a.0);
-    let mut after_stop: Option<f64> = None;
+    let node_fault = case.drive_fault.is_some()
+        || case.start.is_some()
+        || case.faults.iter().any(|f| {
+            matches!(f.kind.as_str(), "silent" | "drive-fault" | "sensor-nan" | "sensor-extreme" | "babble" | "stale")
+        });
+    let mut m = Measured { cycles, ..Default::default() };
+    let (mut first_effect, mut detected): (Option<u64>, Option<(u64, String)>) = (None, None);
+    let mut before: Vec<u64> = rig.anomalies().iter().map(|a| a.0).collect();
+    let mut faulted = false;
     for k in 0..cycles {
         let t = rig.t_us();
+        if let (Some(j), false) = (case.drive_fault, faulted) {
+            if t >= onset_us {
+                rig.drive_fault(j);
+                faulted = true;
+            }
+        }
         if let Err(e) = rig.step() {
             detected.get_or_insert((k, format!("the arm's dynamics failed: {e}")));
             break;
         }
-        let effect_now = if node_fault { t >= onset_us } else { injected_total(&rig.bus.faults.stats) > 0 };
-        if effect_now && first_effect.is_none() {
+        let injected = injected_total(&rig.bus().faults.stats);
+        if (if node_fault { t >= onset_us } else { injected > 0 }) && first_effect.is_none() {
             first_effect = Some(k);
         }
-        let now = anomalies(&rig.master.diagnostics());
+        let now = rig.anomalies();
         if let (Some(_), None) = (first_effect, &detected) {
-            let left = !matches!(rig.master.phase(), Phase::Operational);
             let counted = now.iter().zip(before.iter()).find(|((n, _), b)| n > *b).map(|((_, what), _)| *what);
             if let Some(what) = counted {
                 detected = Some((k, what.to_string()));
-            } else if left {
-                detected = Some((k, format!("{:?}", rig.master.stop_reason())));
+            } else if rig.stage() != Stage::Operational {
+                detected = Some((k, rig.stop_reason()));
             }
         }
-        before = now.map(|a| a.0);
-        if rig.master.phase() != Phase::Operational {
-            let s = speed_fraction(&rig.sim.plant);
-            after_stop = Some(after_stop.map_or(s, |m: f64| m.max(s)));
+        before = now.iter().map(|a| a.0).collect();
+        let f = speed_fraction(rig.plant());
+        let slot = match rig.stage() {
+            Stage::Stopping => Some(&mut m.while_stopping),
+            Stage::Off if R::HELD_WHEN_OFF => Some(&mut m.while_stopping),
+            Stage::Off => Some(&mut m.when_off),
+            Stage::BringUp | Stage::Operational => None,
+        };
+        if let Some(slot) = slot {
+            *slot = Some(slot.map_or(f, |x: f64| x.max(f)));
         }
-
-        if let Some(c) = rig.master.last_command() {
-            non_finite += c.torque_nm.iter().filter(|x| !x.is_finite()).count() as u64;
-        }
-        for (tf, f) in rig.bus.log.as_mut().map(std::mem::take).unwrap_or_default() {
-            if tf < onset_us {
-                continue;
-            }
-            for (_, tau) in crate::formats::candump::cycle_torques(&layout, &f) {
-                if tau.is_finite() {
-                    max_tau = max_tau.max(tau.abs());
-                } else {
-                    non_finite += 1;
-                }
+        m.non_finite += rig.non_finite_commands();
+        for (tf, f) in rig.bus().log.as_mut().map(std::mem::take).unwrap_or_default() {
+            if tf >= onset_us {
+                rig.torques(&f, &mut |tau| {
+                    if tau.is_finite() {
+                        m.max_tau = m.max_tau.max(tau.abs());
+                    } else {
+                        m.non_finite += 1;
+                    }
+                });
             }
         }
     }
-    let latency = match (first_effect, &detected) {
+    m.latency = match (first_effect, &detected) {
         (Some(f), Some((d, _))) => Some(d.saturating_sub(f) + 1),
         _ => None,
     };
-    let by = detected.map(|d| d.1).unwrap_or_else(|| "—".into());
-    let m = Measured { latency, by, max_tau, non_finite, cycles, max_speed_after_stop: after_stop };
-    Ok(outcome(case, &rig, m))
+    m.by = detected.map(|d| d.1).unwrap_or_else(|| "—".into());
+    Ok(m)
 }
 
 /// The largest |q̇_j| / velocity limit_j of the arm now.
-pub fn speed_fraction<const N: usize>(plant: &crate::sim::plant::Plant<N>) -> f64 {
+pub fn speed_fraction<const N: usize>(plant: &Plant<N>) -> f64 {
     plant
         .qd_rad_s
         .iter()
@@ -248,51 +365,16 @@ pub fn speed_fraction<const N: usize>(plant: &crate::sim::plant::Plant<N>) -> f6
         .fold(0.0, f64::max)
 }
 
-/// What a run measured, for [`outcome`].
-struct Measured {
-    latency: Option<u64>,
-    by: String,
-    max_tau: f64,
-    non_finite: u64,
-    cycles: u64,
-    max_speed_after_stop: Option<f64>,
-}
-
-fn outcome(case: &Case, rig: &Rig<7>, m: Measured) -> Outcome {
-    let Measured { latency, by, max_tau, non_finite, cycles, max_speed_after_stop } = m;
-    let mut states: Vec<(String, usize)> = Vec::new();
-    for d in &rig.sim.drives {
-        let s = if d.fault() == armbus_protocol::node::FaultCode::None {
-            format!("{:?}", d.state())
-        } else {
-            format!("{:?} ({})", d.state(), d.fault().name())
-        };
-        match states.iter_mut().find(|(n, _)| *n == s) {
+/// `n × state` for each state among `states`, in the order they first appear.
+pub fn count_states(states: impl IntoIterator<Item = String>) -> String {
+    let mut seen: Vec<(String, usize)> = Vec::new();
+    for s in states {
+        match seen.iter_mut().find(|(n, _)| *n == s) {
             Some((_, c)) => *c += 1,
-            None => states.push((s, 1)),
+            None => seen.push((s, 1)),
         }
     }
-    let drive_states = states.iter().map(|(s, c)| format!("{c} × {s}")).collect::<Vec<_>>().join(", ");
-    let d = rig.master.diagnostics();
-    let recovery = if rig.master.phase() == Phase::Operational {
-        format!("rode through ({} held states)", d.held_states)
-    } else {
-        "safe stop; drives hold safe state until an operator reset (§6.2)".into()
-    };
-    Outcome {
-        fault: case.name.into(),
-        detected_after_cycles: latency,
-        detected_by: by,
-        master_phase: format!("{:?}", rig.master.phase()),
-        stop_reason: rig.master.stop_reason().map(|r| format!("{r:?}")),
-        drive_states,
-        max_torque_on_bus_nm: max_tau,
-        non_finite_torques: non_finite,
-        recovery,
-        injected: rig.bus.faults.stats,
-        cycles,
-        max_speed_after_stop,
-    }
+    seen.iter().map(|(s, c)| format!("{c} × {s}")).collect::<Vec<_>>().join(", ")
 }
 
 /// The campaign as a Markdown table (the body of `docs/faults.md`).
@@ -326,46 +408,4 @@ pub fn table(outcomes: &[Result<Outcome, Error>], cases: &[Case]) -> String {
         }
     }
     s
-}
-
-/// Runs every case.
-pub fn run_all() -> (Vec<Case>, Vec<Result<Outcome, Error>>) {
-    let cases = cases();
-    let outs = cases
-        .iter()
-        .map(|c| {
-            if c.socketcan_only {
-                Err(Error::run(
-                    "SocketCAN only (a CAN controller's reports): run on vcan0 by `armbus faults --socketcan vcan0`, \
-                     table in docs/faults-socketcan.md",
-                ))
-            } else {
-                run(c)
-            }
-        })
-        .collect();
-    (cases, outs)
-}
-
-/// Writes `docs/faults.md`: a header saying how the table was made, then the table.
-///
-/// # Errors
-/// The file cannot be written.
-pub fn write_doc(path: &std::path::Path, table: &str) -> Result<(), Error> {
-    let text = format!(
-        "# Fault campaign\n\n\
-         Produced by `armbus faults --out docs/faults.md` (do not edit by hand; `tests/faults.rs` checks \
-         that this file is what the command prints). Each row is one run of `bus-fd-1khz` (Gauss law, \
-         1 kHz, CAN FD 1/5 Mbit/s on the timed in-process bus, firmware master, seven simulated drives, \
-         the arm), the fault from {ONSET_S} s after the first operational cycle (0.5 s long for the \
-         rate faults, the babbler and the stale counter; to the end for the others), {RUN_S} s in all. \
-         Seeded (seed 20261213): the same table every time. Definitions in `host-sim/src/runs/campaign.rs`; \
-         the runtime's reactions in `docs/runtime.md`. The last column is the largest joint speed, as a \
-         fraction of that joint's velocity limit, from the moment the master left operational to the \
-         end: the drives' safe damping, sized by the master from the arm's inertia at the held pose \
-         (`safe_damping = M_jj(q*) / 10 ms`, docs/runtime.md), holds the arm under the scenario's \
-         20 N push (with the drives' old fixed 1 N·m·s/rad, five of the seven reached their velocity \
-         limit after the stop).\n\n{table}"
-    );
-    std::fs::write(path, text).map_err(|e| Error::io(path, e))
 }

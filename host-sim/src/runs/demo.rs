@@ -40,21 +40,23 @@ pub fn run<const N: usize>(
     let dir = out.join(&scenario.name).join(format!(".{law_name}.partial"));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-    let result = if scenario.bus.damiao() {
+    let result = if scenario.bus.damiao() || scenario.bus.cia402() {
+        // The played profiles run each law only after its gain check at the bus rate.
         gain_verdict::<N>(scenario, chain, law_name).and_then(|(scale, check)| {
-            let rig = damiao_rig_for::<N>(scenario, chain, law_name, scale)?;
-            let mut summary = record::<N, _>(rig, scenario, chain, law_name, &dir, progress)?;
-            if let Some(o) = summary.as_object_mut() {
-                o.insert("gain_check".into(), check);
-            }
-            std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary).unwrap_or_default())
-                .map_err(|e| Error::io("summary.json", e))?;
-            Ok(summary)
-        })
-    } else if scenario.bus.cia402() {
-        gain_verdict::<N>(scenario, chain, law_name).and_then(|(scale, check)| {
-            let rig = crate::rig::cia402::cia402_rig_for::<N>(scenario, chain, law_name, scale)?;
-            let mut summary = record::<N, _>(rig, scenario, chain, law_name, &dir, progress)?;
+            let summary = if scenario.bus.damiao() {
+                record::<N, _>(
+                    damiao_rig_for::<N>(scenario, chain, law_name, scale)?,
+                    scenario,
+                    chain,
+                    law_name,
+                    &dir,
+                    progress,
+                )
+            } else {
+                let rig = crate::rig::cia402::cia402_rig_for::<N>(scenario, chain, law_name, scale)?;
+                record::<N, _>(rig, scenario, chain, law_name, &dir, progress)
+            };
+            let mut summary = summary?;
             if let Some(o) = summary.as_object_mut() {
                 o.insert("gain_check".into(), check);
             }

@@ -1,5 +1,5 @@
 //! The fault campaign on the CiA 402 profile (`armbus faults --profile cia402`, `docs/faults-cia402.md`):
-//! the native campaign's fault classes ([`super::campaign`]) injected into `cia402-classic` (the
+//! the native campaign's fault classes ([`crate::runs::campaign`], whose runner runs these too) injected into `cia402-classic` (the
 //! firmware's CiA 402 master, seven simulated CiA 402 drives, the arm, CANopen on the timed
 //! in-process bus at 288 Hz), one run per class, with the CiA 402 drive's own fault (an EMCY and
 //! the statusword's fault bit) for the native drive fault. The same columns as the native table.
@@ -14,13 +14,15 @@ use armbus_firmware::runtime::cia402::{Cia402Diagnostics, Cia402Phase};
 use armbus_protocol::canopen::{CobId, Function};
 use armbus_protocol::RawFrame;
 
-use super::campaign::{bus_cases, spec, Case, Outcome, ONSET_S, RUN_S};
-use super::played::{self, PlayedRig, Stage};
 use crate::bus::inproc::InProcessBus;
 use crate::formats::faults::FaultSpec;
 use crate::formats::scenario::Scenario;
 use crate::rig::assemble::builtin_chain;
 use crate::rig::cia402::{cia402_rig_for, Cia402Rig};
+use crate::runs::campaign::{
+    bus_cases, count_states, lasting, spec, Campaign, CampaignRig, Case, Ending, Measured, Outcome, Stage, ONSET_S,
+    RUN_S,
+};
 use crate::sim::plant::{Plant, PlantError};
 use crate::Error;
 
@@ -30,65 +32,34 @@ pub const SCENARIO: &str = "cia402-classic";
 /// The EMCY code of the injected drive fault: excess temperature of the device (CiA 301 Table 21).
 pub const DRIVE_FAULT_CODE: u16 = armbus_protocol::canopen::emcy::code::OVER_TEMPERATURE;
 
-/// One case: the native campaign's [`Case`], and on this profile the drive (0-based) that faults
-/// with [`DRIVE_FAULT_CODE`] at the onset.
-#[derive(Debug, Clone)]
-pub struct Cia402Case {
-    /// The faults of the scenario, or the start pose.
-    pub case: Case,
-    /// A drive's own fault at the onset (EMCY, statusword fault).
-    pub drive_fault: Option<usize>,
-}
-
 /// The campaign's cases.
-pub fn cases() -> Vec<Cia402Case> {
-    let c = |name, faults: Vec<FaultSpec>| Cia402Case {
-        case: Case { name, faults, start: None, socketcan_only: false },
-        drive_fault: None,
-    };
-    let d = |mut f: FaultSpec, s: f64| {
-        f.duration_s = Some(s);
-        f
-    };
+pub fn cases() -> Vec<Case> {
+    let c = Case::of;
+    let d = lasting;
     // 1.5 periods of 3 472 µs.
-    let mut all: Vec<Cia402Case> =
-        bus_cases(5208).into_iter().map(|case| Cia402Case { case, drive_fault: None }).collect();
+    let mut all = bus_cases(5208);
     all.extend([
         c("stale TPDO2 (drive 3 repeats its position)", vec![d(FaultSpec { node: Some(3), ..spec("stale") }, 0.5)]),
         c("babbling node on 0x001", vec![d(FaultSpec { id: Some(0x001), ..spec("babble") }, 0.5)]),
         c("drive 4 goes silent", vec![FaultSpec { node: Some(4), ..spec("silent") }]),
-        Cia402Case {
-            case: Case {
-                name: "drive 2 fault (EMCY 0x4210, over-temperature)",
-                faults: Vec::new(),
-                start: None,
-                socketcan_only: false,
-            },
-            drive_fault: Some(1),
-        },
+        Case { drive_fault: Some(1), ..c("drive 2 fault (EMCY 0x4210, over-temperature)", Vec::new()) },
         c("drive 5 sensor reads NaN", vec![FaultSpec { node: Some(5), ..spec("sensor-nan") }]),
         c("drive 6 sensor reads ±1e6", vec![FaultSpec { node: Some(6), ..spec("sensor-extreme") }]),
-        Cia402Case {
-            case: Case {
-                name: "singular configuration (elbow straight, 10 N push)",
-                faults: Vec::new(),
-                start: Some([0.0; 7]),
-                socketcan_only: false,
-            },
-            drive_fault: None,
-        },
+        Case { start: Some([0.0; 7]), ..c("singular configuration (elbow straight, 10 N push)", Vec::new()) },
     ]);
     all
 }
 
 /// A CiA 402 rig over the CANopen bus, as the campaign's runner reads it.
-struct Played {
+pub struct CaseRig {
     rig: Cia402Rig<7>,
     /// Each drive's rated torque (0x6076), N·m, by node − 1.
     rated_nm: Vec<f64>,
 }
 
-impl PlayedRig for Played {
+impl CampaignRig for CaseRig {
+    // The simulated joints' brakes hold a joint once its drive is off: that is still the stop.
+    const HELD_WHEN_OFF: bool = true;
     fn step(&mut self) -> Result<(), PlantError> {
         self.rig.step()
     }
@@ -114,9 +85,9 @@ impl PlayedRig for Played {
             d.fault(DRIVE_FAULT_CODE);
         }
     }
-    fn anomalies(&self) -> [(u64, &'static str); 3] {
+    fn anomalies(&self) -> Vec<(u64, &'static str)> {
         let d: Cia402Diagnostics = self.rig.master.diagnostics();
-        [
+        vec![
             (u64::from(d.missing_tpdos), "missing TPDO"),
             (u64::from(d.emcy_frames), "EMCY"),
             (u64::from(d.unexpected_frames), "unexpected frame"),
@@ -131,6 +102,18 @@ impl PlayedRig for Played {
     fn bus(&mut self) -> &mut InProcessBus {
         &mut self.rig.bus
     }
+    fn torques(&self, f: &RawFrame, each: &mut dyn FnMut(f64)) {
+        if let Some(tau) = self.torque_nm(f) {
+            each(tau);
+        }
+    }
+    fn ending(&self, m: &Measured, period_us: u64) -> Ending {
+        self.end(m, period_us)
+    }
+}
+
+impl CaseRig {
+    /// The torque a master's frame commands, N·m (`None`: no torque command).
     fn torque_nm(&self, f: &RawFrame) -> Option<f64> {
         // RPDO1's target torque, per mille of the drive's rated torque.
         let c = CobId::classify(f.raw_id() as u16)?;
@@ -142,47 +125,57 @@ impl PlayedRig for Played {
     }
 }
 
-/// Runs one case.
-///
-/// # Errors
-/// Setup failures.
-pub fn run(case: &Cia402Case) -> Result<Outcome, Error> {
-    let mut s = Scenario::load(SCENARIO)?;
-    s.duration_s = RUN_S;
-    s.faults = case.case.faults.clone();
-    if let Some(q) = case.case.start {
-        s.start.q = q.to_vec();
+impl CaseRig {
+    /// How the run ended: the master's phase, the drives' states, the stop's words.
+    fn end(&self, _: &Measured, _: u64) -> Ending {
+        let rig = &self.rig;
+        let drive_states = count_states(rig.sim.drives.iter().map(|d| format!("{:?}", d.state())));
+        let recovery = match rig.master.phase() {
+            Cia402Phase::Operational => {
+                format!("rode through ({} missing TPDOs held)", rig.master.diagnostics().missing_tpdos)
+            }
+            Cia402Phase::Failed => "refused before enabling (nothing enabled)".into(),
+            _ => "quick stop, then disable voltage (§11)".into(),
+        };
+        let master_phase = match rig.master.phase() {
+            Cia402Phase::SafeStop { .. } => "SafeStop".into(),
+            p => format!("{p:?}"),
+        };
+        Ending { master_phase, stop_reason: rig.master.stop_reason().map(|r| format!("{r:?}")), drive_states, recovery }
     }
-    let chain = builtin_chain();
-    let mut rig = cia402_rig_for::<7>(&s, &chain, "gauss", 1.0)?;
-    rig.sim.recorder = None;
-    rig.bus.log = Some(Vec::new());
-    let rated_nm = rig.master.drives().iter().map(|d| f64::from(d.rated_torque_mnm) * 1e-3).collect();
-    let mut p = Played { rig, rated_nm };
-    // The simulated joints' brakes hold a joint once its drive is off: that is still the stop.
-    let m = played::run(&mut p, &case.case, case.drive_fault, s.period().clock_us(), true)?;
-    let rig = &p.rig;
-    let drive_states = played::count_states(rig.sim.drives.iter().map(|d| format!("{:?}", d.state())));
-    let recovery = match rig.master.phase() {
-        Cia402Phase::Operational => {
-            format!("rode through ({} missing TPDOs held)", rig.master.diagnostics().missing_tpdos)
+}
+
+/// The CiA 402 profile's campaign.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Cia402Campaign;
+
+impl Campaign for Cia402Campaign {
+    type Rig = CaseRig;
+    fn cases(&self) -> Vec<Case> {
+        cases()
+    }
+    fn rig(&self, case: &Case) -> Result<(CaseRig, u64), Error> {
+        let mut s = Scenario::load(SCENARIO)?;
+        s.duration_s = RUN_S;
+        s.faults = case.faults.clone();
+        if let Some(q) = case.start {
+            s.start.q = q.to_vec();
         }
-        Cia402Phase::Failed => "refused before enabling (nothing enabled)".into(),
-        _ => "quick stop, then disable voltage (§11)".into(),
-    };
-    let phase = match rig.master.phase() {
-        Cia402Phase::SafeStop { .. } => "SafeStop".into(),
-        p => format!("{p:?}"),
-    };
-    let reason = rig.master.stop_reason().map(|r| format!("{r:?}"));
-    Ok(played::outcome(&case.case, m, phase, reason, drive_states, recovery, &rig.bus))
+        let chain = builtin_chain();
+        let mut rig = cia402_rig_for::<7>(&s, &chain, "gauss", 1.0)?;
+        rig.sim.recorder = None;
+        rig.bus.log = Some(Vec::new());
+        let rated_nm = rig.master.drives().iter().map(|d| f64::from(d.rated_torque_mnm) * 1e-3).collect();
+        Ok((CaseRig { rig, rated_nm }, s.period().clock_us()))
+    }
+    fn write_doc(&self, path: &std::path::Path, table: &str) -> Result<(), Error> {
+        write_doc(path, table)
+    }
 }
 
 /// Runs every case.
 pub fn run_all() -> (Vec<Case>, Vec<Result<Outcome, Error>>) {
-    let cases = cases();
-    let outs = cases.iter().map(run).collect();
-    (cases.into_iter().map(|c| c.case).collect(), outs)
+    crate::runs::campaign::run_all(&Cia402Campaign)
 }
 
 /// Writes `docs/faults-cia402.md`: how the table was made, then the table.
@@ -199,7 +192,7 @@ pub fn write_doc(path: &std::path::Path, table: &str) -> Result<(), Error> {
          first operational cycle (0.5 s long for the rate faults, the babbler and the stale TPDO; to the end for \
          the others), {RUN_S} s in all. Seeded (seed 20261213): the same table every time. The drive fault is the \
          CiA 402 drive's own: an EMCY and the statusword's fault bit. Definitions in \
-         `host-sim/src/runs/campaign_cia402.rs`; the master's reactions in `docs/cia402.md` §11; what CANopen \
+         `host-sim/src/profiles/cia402/campaign.rs`; the master's reactions in `docs/cia402.md` §11; what CANopen \
          cannot show the master (a bit flipped in a PDO's data, a repeated TPDO) in §5 and below the table. The \
          largest torque is decoded from the RPDO1 target torques on the bus (per mille of each drive's rated \
          torque); they are integers, so none can be non-finite. The simulated joints have holding brakes that \

@@ -10,7 +10,7 @@ use armbus_protocol::damiao::motor::MitScale;
 use armbus_protocol::damiao::register::{RegisterOp, RegisterValue};
 use armbus_protocol::damiao::Motor;
 
-use super::candump::{decode_lines, LogFrame};
+use crate::formats::candump::{decode_lines, LogFrame};
 
 fn value(v: RegisterValue) -> String {
     match v {

@@ -1,5 +1,5 @@
 //! The fault campaign on the Damiao profile (`armbus faults --profile damiao`,
-//! `docs/faults-damiao.md`): the native campaign's fault classes ([`super::campaign`]) injected
+//! `docs/faults-damiao.md`): the native campaign's fault classes ([`crate::runs::campaign`], whose runner runs these too) injected
 //! into `openarm-fd` (the firmware's Damiao master, the eight simulated motors of the OpenArm arm,
 //! the arm with gravity, MIT frames on CAN FD at 1/5 Mbit/s on the timed in-process bus at
 //! 565 Hz), one run per class, with the motor's own over-temperature for the native drive fault.
@@ -17,12 +17,14 @@ use armbus_protocol::damiao::special::SpecialCommand;
 
 use armbus_protocol::RawFrame;
 
-use super::campaign::{bus_cases, spec, Case, Outcome, ONSET_S, RUN_S};
-use super::played::{self, PlayedRig, Stage};
 use crate::bus::inproc::InProcessBus;
 use crate::formats::faults::FaultSpec;
 use crate::formats::scenario::Scenario;
 use crate::rig::damiao::{damiao_rig_for, DamiaoRig};
+use crate::runs::campaign::{
+    bus_cases, count_states, lasting, spec, Campaign, CampaignRig, Case, Ending, Measured, Outcome, Stage, ONSET_S,
+    RUN_S,
+};
 use crate::sim::plant::{Plant, PlantError};
 use crate::Error;
 
@@ -33,65 +35,37 @@ pub const SCENARIO: &str = "openarm-fd";
 /// register (100 °C in the simulated motors) and the master's limit (80 °C).
 pub const OVER_TEMPERATURE_C: f64 = 120.0;
 
-/// One case: the native campaign's [`Case`], and on this profile the motor (0-based) whose MOS
-/// temperature jumps to [`OVER_TEMPERATURE_C`] at the onset.
-#[derive(Debug, Clone)]
-pub struct DamiaoCase {
-    /// The faults of the scenario, or the start pose.
-    pub case: Case,
-    /// A motor's own fault at the onset (over-temperature).
-    pub motor_fault: Option<usize>,
-}
-
 /// The campaign's cases.
-pub fn cases() -> Vec<DamiaoCase> {
-    let c = |name, faults: Vec<FaultSpec>| DamiaoCase {
-        case: Case { name, faults, start: None, socketcan_only: false },
-        motor_fault: None,
-    };
-    let d = |mut f: FaultSpec, s: f64| {
-        f.duration_s = Some(s);
-        f
-    };
+pub fn cases() -> Vec<Case> {
+    let c = Case::of;
+    let d = lasting;
     // 1.5 periods of 1 770 µs.
-    let mut all: Vec<DamiaoCase> =
-        bus_cases(2655).into_iter().map(|case| DamiaoCase { case, motor_fault: None }).collect();
+    let mut all = bus_cases(2655);
     all.extend([
         c("stale reply (motor 3 repeats its state)", vec![d(FaultSpec { node: Some(3), ..spec("stale") }, 0.5)]),
         c("babbling node on 0x000", vec![d(FaultSpec { id: Some(0x000), ..spec("babble") }, 0.5)]),
         c("motor 4 goes silent", vec![FaultSpec { node: Some(4), ..spec("silent") }]),
-        DamiaoCase {
-            case: Case {
-                name: "motor 2 over-temperature (MOS 120 °C)",
-                faults: Vec::new(),
-                start: None,
-                socketcan_only: false,
-            },
-            motor_fault: Some(1),
-        },
+        Case { drive_fault: Some(1), ..c("motor 2 over-temperature (MOS 120 °C)", Vec::new()) },
         c("motor 5 sensor reads NaN", vec![FaultSpec { node: Some(5), ..spec("sensor-nan") }]),
         c("motor 6 sensor reads ±1e6", vec![FaultSpec { node: Some(6), ..spec("sensor-extreme") }]),
-        DamiaoCase {
-            case: Case {
-                name: "singular configuration (q = 0: J1 and J3 on one axis), 10 N push",
-                faults: Vec::new(),
-                start: Some([0.0; 7]),
-                socketcan_only: false,
-            },
-            motor_fault: None,
+        Case {
+            start: Some([0.0; 7]),
+            ..c("singular configuration (q = 0: J1 and J3 on one axis), 10 N push", Vec::new())
         },
     ]);
     all
 }
 
 /// A Damiao rig, as the campaign's runner reads it.
-struct Played {
+pub struct CaseRig {
     rig: DamiaoRig<7>,
     /// Each motor's MIT scale, by its command identifier.
     scales: Vec<(u16, MitScale)>,
 }
 
-impl PlayedRig for Played {
+impl CampaignRig for CaseRig {
+    // The motors have no brake: once disabled they do not hold the arm (`when_off`).
+    const HELD_WHEN_OFF: bool = false;
     fn step(&mut self) -> Result<(), PlantError> {
         self.rig.step()
     }
@@ -117,9 +91,9 @@ impl PlayedRig for Played {
             m.set_temperatures_c(OVER_TEMPERATURE_C, 60.0);
         }
     }
-    fn anomalies(&self) -> [(u64, &'static str); 3] {
+    fn anomalies(&self) -> Vec<(u64, &'static str)> {
         let d: DamiaoDiagnostics = self.rig.master.diagnostics();
-        [
+        vec![
             (u64::from(d.missing_replies), "missing reply"),
             (u64::from(d.duplicate_replies), "second reply in a cycle"),
             (u64::from(d.unexpected_frames), "unexpected frame"),
@@ -134,6 +108,18 @@ impl PlayedRig for Played {
     fn bus(&mut self) -> &mut InProcessBus {
         &mut self.rig.bus
     }
+    fn torques(&self, f: &RawFrame, each: &mut dyn FnMut(f64)) {
+        if let Some(tau) = self.torque_nm(f) {
+            each(tau);
+        }
+    }
+    fn ending(&self, m: &Measured, period_us: u64) -> Ending {
+        self.end(m, period_us)
+    }
+}
+
+impl CaseRig {
+    /// The torque a master's frame commands, N·m (`None`: no torque command).
     fn torque_nm(&self, f: &RawFrame) -> Option<f64> {
         let (_, scale) = self.scales.iter().find(|(id, _)| u32::from(*id) == f.raw_id() && !f.is_extended())?;
         // Enable, disable and clear error share the identifier and carry no torque.
@@ -144,52 +130,61 @@ impl PlayedRig for Played {
     }
 }
 
-/// Runs one case.
-///
-/// # Errors
-/// Setup failures.
-pub fn run(case: &DamiaoCase) -> Result<Outcome, Error> {
-    let mut s = Scenario::load(SCENARIO)?;
-    s.duration_s = RUN_S;
-    s.faults = case.case.faults.clone();
-    if let Some(q) = case.case.start {
-        s.start.q = q.to_vec();
+impl CaseRig {
+    /// How the run ended: the master's phase, the motors' states, the stop's words.
+    fn end(&self, m: &Measured, period_us: u64) -> Ending {
+        let rig = &self.rig;
+        let drive_states = count_states(rig.sim.motors.iter().map(|m| format!("{:?}", m.status())));
+        let recovery = match (rig.master.phase(), m.when_off) {
+            (DamiaoPhase::Operational, _) => {
+                format!("rode through ({} missing replies held)", rig.master.diagnostics().missing_replies)
+            }
+            (DamiaoPhase::Failed, _) => "refused before enabling (nothing enabled)".into(),
+            (_, Some(f)) => format!(
+                "damping-only commands for {:.2} s, then disable: no brake holds the arm, which falls (largest \\|q̇\\|/limit after the disable {f:.2})",
+                f64::from(DamiaoConfig::default().stop_cycles) * period_us as f64 * 1e-6
+            ),
+            (_, None) => "damping-only commands, then disable (docs/damiao.md §14)".into(),
+        };
+        let master_phase = match rig.master.phase() {
+            DamiaoPhase::SafeStop { .. } => "SafeStop".into(),
+            p => format!("{p:?}"),
+        };
+        Ending { master_phase, stop_reason: rig.master.stop_reason().map(|r| format!("{r:?}")), drive_states, recovery }
     }
-    let chain = crate::cli::scenario_arm(&s)?;
-    let mut rig = damiao_rig_for::<7>(&s, &chain, "gauss", 1.0)?;
-    rig.sim.recorder = None;
-    rig.bus.log = Some(Vec::new());
-    let period_us = s.period().clock_us();
-    let scales = rig.sim.motors.iter().map(|m| (m.motor().ids.send, m.scale())).collect();
-    let mut p = Played { rig, scales };
-    // The motors have no brake: once disabled they do not hold the arm (`when_off`).
-    let m = played::run(&mut p, &case.case, case.motor_fault, period_us, false)?;
-    let rig = &p.rig;
-    let drive_states = played::count_states(rig.sim.motors.iter().map(|m| format!("{:?}", m.status())));
-    let recovery = match (rig.master.phase(), m.when_off) {
-        (DamiaoPhase::Operational, _) => {
-            format!("rode through ({} missing replies held)", rig.master.diagnostics().missing_replies)
+}
+
+/// The Damiao profile's campaign.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct DamiaoCampaign;
+
+impl Campaign for DamiaoCampaign {
+    type Rig = CaseRig;
+    fn cases(&self) -> Vec<Case> {
+        cases()
+    }
+    fn rig(&self, case: &Case) -> Result<(CaseRig, u64), Error> {
+        let mut s = Scenario::load(SCENARIO)?;
+        s.duration_s = RUN_S;
+        s.faults = case.faults.clone();
+        if let Some(q) = case.start {
+            s.start.q = q.to_vec();
         }
-        (DamiaoPhase::Failed, _) => "refused before enabling (nothing enabled)".into(),
-        (_, Some(f)) => format!(
-            "damping-only commands for {:.2} s, then disable: no brake holds the arm, which falls (largest \\|q̇\\|/limit after the disable {f:.2})",
-            f64::from(DamiaoConfig::default().stop_cycles) * period_us as f64 * 1e-6
-        ),
-        (_, None) => "damping-only commands, then disable (docs/damiao.md §14)".into(),
-    };
-    let phase = match rig.master.phase() {
-        DamiaoPhase::SafeStop { .. } => "SafeStop".into(),
-        p => format!("{p:?}"),
-    };
-    let reason = rig.master.stop_reason().map(|r| format!("{r:?}"));
-    Ok(played::outcome(&case.case, m, phase, reason, drive_states, recovery, &rig.bus))
+        let chain = crate::runs::scenario_arm(&s)?;
+        let mut rig = damiao_rig_for::<7>(&s, &chain, "gauss", 1.0)?;
+        rig.sim.recorder = None;
+        rig.bus.log = Some(Vec::new());
+        let scales = rig.sim.motors.iter().map(|m| (m.motor().ids.send, m.scale())).collect();
+        Ok((CaseRig { rig, scales }, s.period().clock_us()))
+    }
+    fn write_doc(&self, path: &std::path::Path, table: &str) -> Result<(), Error> {
+        write_doc(path, table)
+    }
 }
 
 /// Runs every case.
 pub fn run_all() -> (Vec<Case>, Vec<Result<Outcome, Error>>) {
-    let cases = cases();
-    let outs = cases.iter().map(run).collect();
-    (cases.into_iter().map(|c| c.case).collect(), outs)
+    crate::runs::campaign::run_all(&DamiaoCampaign)
 }
 
 /// Writes `docs/faults-damiao.md`: how the table was made, then the table.
@@ -208,7 +203,7 @@ pub fn write_doc(path: &std::path::Path, table: &str) -> Result<(), Error> {
          for the rate faults, the babbler and the stale reply; to the end for the others), {RUN_S} s in all. \
          Seeded (seed 20261213): the same table every time. The motor fault is the motor's own: its MOS \
          temperature set to {OVER_TEMPERATURE_C} °C, above its over-temperature register (100 °C) and the \
-         master's limit (80 °C). Definitions in `host-sim/src/runs/campaign_damiao.rs`; the master's reactions \
+         master's limit (80 °C). Definitions in `host-sim/src/profiles/damiao/campaign.rs`; the master's reactions \
          in `docs/damiao.md` §14 and §17. The largest torque is decoded from the MIT commands on the bus (12-bit codes, \
          so none can be non-finite). The last column is the largest joint speed over its limit while the \
          master's stop commands damping only ({stop_s:.2} s); what follows its disable is in the recovery \

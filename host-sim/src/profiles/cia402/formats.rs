@@ -12,7 +12,7 @@ use armbus_protocol::canopen::sdo::{Address, SdoRequest, SdoResponse};
 use armbus_protocol::canopen::sync::SyncRepr;
 use armbus_protocol::canopen::{CobId, Function};
 
-use super::candump::{decode_lines, LogFrame};
+use crate::formats::candump::{decode_lines, LogFrame};
 
 fn object(a: Address) -> String {
     ALL.iter()

@@ -1,0 +1,27 @@
+//! The CiA 402 profile (servo drives on CANopen, `docs/cia402.md`): what of it is its own here.
+//! In: the registry's calls ([`super::Profile`]); out: its campaign, its decoder, its budget's
+//! limits and the simulated drive's EDS.
+//!
+//! * [`campaign`]: its fault campaign's cases and rig (`armbus faults --profile cia402`).
+//! * [`formats`]: candump logs of a CANopen bus (`armbus decode --profile cia402`).
+//! * [`eds`]: `armbus eds`, the simulated CiA 402 drive's EDS.
+
+use crate::Error;
+
+pub mod campaign;
+pub mod eds;
+pub mod formats;
+
+/// The CiA 402 budget holds 1..=15 drives, on classic CAN.
+///
+/// # Errors
+/// Naming the flag.
+pub fn check_budget(joints: usize, classic: bool) -> Result<(), Error> {
+    if !(1..=armbus_protocol::timing::budget::MAX_CIA402_DRIVES).contains(&joints) {
+        return Err(Error::invalid("--joints", format!("{joints}: the CiA 402 budget holds 1..=15 drives")));
+    }
+    if !classic {
+        return Err(Error::invalid("--bus", "CANopen (CiA 301) runs on classic CAN: --bus classic"));
+    }
+    Ok(())
+}

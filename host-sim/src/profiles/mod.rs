@@ -1,0 +1,145 @@
+//! The drive profiles, listed in one place: [`Profile`] (the CLI's `--profile` values) and one
+//! folder per profile with what is its own — its fault campaign's cases (`campaign.rs`), its file
+//! formats (`formats.rs`), and so on.
+//!
+//! In: a profile named on the command line or in a scenario. Out: the profile's parts, through the
+//! dispatch helpers of [`Profile`], so that the wings that use them name no profile. The wings
+//! below (`formats`, `sim`, `bus`, `rig`, `runs`) do not import this module; the scenario format
+//! keeps the names of `[bus] profile` itself ([`crate::formats::scenario::PROFILES`], checked
+//! against [`Profile::ALL`] by a test here).
+
+use armbus_protocol::Layout;
+
+use crate::runs::campaign::{self, Case, Outcome};
+use crate::Error;
+
+pub mod cia402;
+pub mod damiao;
+pub mod native;
+
+/// A drive profile on the command line: which protocol the drives speak.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum Profile {
+    /// armbus' own joint-bus protocol (`docs/protocol.md`).
+    #[default]
+    Armbus,
+    /// Damiao motors in MIT mode, the OpenArm arm's (`docs/damiao.md`).
+    Damiao,
+    /// CiA 402 servo drives on CANopen (`docs/cia402.md`).
+    Cia402,
+}
+
+impl Profile {
+    /// Every profile, in the order of the command line's help.
+    pub const ALL: [Self; 3] = [Self::Armbus, Self::Damiao, Self::Cia402];
+
+    /// The profile's name, as typed (`--profile`, `[bus] profile`).
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Armbus => "armbus",
+            Self::Damiao => "damiao",
+            Self::Cia402 => "cia402",
+        }
+    }
+
+    /// The profile named `name` (`[bus] profile`).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|p| p.name() == name)
+    }
+
+    /// Runs the profile's fault campaign: its cases and what each did.
+    pub fn run_campaign(self) -> (Vec<Case>, Vec<Result<Outcome, Error>>) {
+        match self {
+            Self::Armbus => campaign::run_all(&native::campaign::NativeCampaign),
+            Self::Damiao => campaign::run_all(&damiao::campaign::DamiaoCampaign),
+            Self::Cia402 => campaign::run_all(&cia402::campaign::Cia402Campaign),
+        }
+    }
+
+    /// Writes the profile's fault campaign document (`docs/faults*.md`) around `table`.
+    ///
+    /// # Errors
+    /// The file cannot be written.
+    pub fn write_campaign_doc(self, path: &std::path::Path, table: &str) -> Result<(), Error> {
+        use campaign::Campaign as _;
+        match self {
+            Self::Armbus => native::campaign::NativeCampaign.write_doc(path, table),
+            Self::Damiao => damiao::campaign::DamiaoCampaign.write_doc(path, table),
+            Self::Cia402 => cia402::campaign::Cia402Campaign.write_doc(path, table),
+        }
+    }
+
+    /// A candump log decoded on this profile's bus (`layout`: the native bus's frames): the text,
+    /// the frames read and the lines that did not decode.
+    ///
+    /// # Errors
+    /// `--json` on a profile without DBC names.
+    pub fn decode_log(self, layout: &Layout, text: &str, json: bool) -> Result<(String, usize, usize), Error> {
+        match (self, json) {
+            (Self::Armbus, _) => Ok(native::decode_log(layout, text, json)),
+            (_, true) => Err(Error::invalid("--json", "has the armbus profile's DBC names only")),
+            (Self::Damiao, false) => Ok(damiao::decode_log(text)),
+            (Self::Cia402, false) => Ok(cia402::formats::decode_log(text)),
+        }
+    }
+
+    /// The timing model's profile, for the bus budget.
+    pub const fn budget_profile(self) -> armbus_protocol::timing::budget::Profile {
+        match self {
+            Self::Armbus => armbus_protocol::timing::budget::Profile::Armbus,
+            Self::Damiao => armbus_protocol::timing::budget::Profile::Damiao,
+            Self::Cia402 => armbus_protocol::timing::budget::Profile::Cia402,
+        }
+    }
+
+    /// What the profile's bus budget refuses before the timing model sees it: `joints` drives,
+    /// a classic bus or not, drive-local damping or not.
+    ///
+    /// # Errors
+    /// A flag the profile cannot take, naming it.
+    pub fn check_budget(self, joints: usize, classic: bool, local_damping: bool) -> Result<(), Error> {
+        match self {
+            Self::Armbus => Ok(()),
+            Self::Damiao => damiao::check_budget(joints, local_damping),
+            Self::Cia402 => cia402::check_budget(joints, classic),
+        }
+    }
+
+    /// The profile's own DBC (`None`: the native bus's, from its layout).
+    ///
+    /// # Errors
+    /// The DBC cannot be written.
+    pub fn dbc(self) -> Option<Result<String, Error>> {
+        match self {
+            Self::Damiao => Some(damiao::dbc()),
+            Self::Armbus | Self::Cia402 => None,
+        }
+    }
+}
+
+/// The EDS (CiA 306) of the simulated CiA 402 drive with rated torque `rated_torque_mnm`
+/// (`armbus eds`).
+pub fn eds(rated_torque_mnm: u32) -> String {
+    cia402::eds::generate(rated_torque_mnm)
+}
+
+/// The simulated CiA 402 drive's rated torque by default (0x6076), mN·m.
+pub fn eds_default_rated_torque_mnm() -> u32 {
+    crate::sim::drive::cia402::Cia402Options::default().rated_torque_mnm
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_scenario_format_knows_the_same_profiles() {
+        let names: Vec<&str> = Profile::ALL.iter().map(|p| p.name()).collect();
+        assert_eq!(names, crate::formats::scenario::PROFILES);
+        for p in Profile::ALL {
+            assert_eq!(Profile::from_name(p.name()), Some(p));
+            let typed = <Profile as clap::ValueEnum>::to_possible_value(&p).map(|v| v.get_name().to_string());
+            assert_eq!(typed.as_deref(), Some(p.name()));
+        }
+    }
+}

@@ -1,0 +1,19 @@
+//! The native profile (armbus' own joint-bus protocol, `docs/protocol.md`): what of it is its own
+//! here. In: the registry's calls ([`super::Profile`]); out: its campaign and its decoder.
+//!
+//! * [`campaign`]: its fault campaign's cases and rig (`armbus faults`, `docs/faults.md`).
+
+use armbus_protocol::Layout;
+
+use crate::formats::candump;
+
+pub mod campaign;
+
+/// A candump log of the native bus of `layout`, as text or (`json`) JSON lines.
+pub fn decode_log(layout: &Layout, text: &str, json: bool) -> (String, usize, usize) {
+    if json {
+        candump::decode_log_json(layout, text)
+    } else {
+        candump::decode_log(layout, text)
+    }
+}
