@@ -20,6 +20,8 @@ use serde::Serialize;
 
 use crate::bus::inproc::InProcessBus;
 use crate::formats::faults::FaultSpec;
+use crate::formats::scenario::Scenario;
+use crate::rig::ScenarioRig;
 use crate::sim::faults::FaultStats;
 use crate::sim::plant::{Plant, PlantError};
 use crate::Error;
@@ -123,23 +125,42 @@ pub enum Stage {
     Off,
 }
 
-/// What the campaign needs of a profile's rig.
+/// What the campaign needs of a profile's rig: the rig itself (a [`ScenarioRig`], which steps
+/// it and tells its time and bus), and what its master and drives are doing.
 pub trait CampaignRig {
     /// The drives hold the arm once off (brakes): the speed there counts as the stop's.
     const HELD_WHEN_OFF: bool;
+    /// The rig.
+    type Inner: ScenarioRig<7>;
+    /// The rig.
+    fn inner(&self) -> &Self::Inner;
+    /// The rig, to step it.
+    fn inner_mut(&mut self) -> &mut Self::Inner;
     /// One control period.
     ///
     /// # Errors
     /// When the arm's dynamics fail.
-    fn step(&mut self) -> Result<(), PlantError>;
+    fn step(&mut self) -> Result<(), PlantError> {
+        self.inner_mut().step()
+    }
     /// `true` while the brakes hold the arm (not every drive enabled yet).
-    fn braked(&self) -> bool;
+    fn braked(&self) -> bool {
+        self.inner().braked()
+    }
+    /// Simulated time at the start of the present period, µs.
+    fn t_us(&self) -> u64 {
+        self.inner().t_us()
+    }
+    /// The first period with every drive enabled, µs.
+    fn t0_us(&self) -> Option<u64> {
+        self.inner().t0_us()
+    }
+    /// The bus.
+    fn bus(&mut self) -> &mut InProcessBus {
+        self.inner_mut().bus_mut()
+    }
     /// The master's stage.
     fn stage(&self) -> Stage;
-    /// Simulated time at the start of the present period, µs.
-    fn t_us(&self) -> u64;
-    /// The first period with every drive enabled, µs.
-    fn t0_us(&self) -> Option<u64>;
     /// Drive `j` (0-based) has its own fault now (the profile's kind of drive fault).
     fn drive_fault(&mut self, _j: usize) {}
     /// The master's anomaly counters, each with what it counts.
@@ -148,8 +169,6 @@ pub trait CampaignRig {
     fn stop_reason(&self) -> String;
     /// The arm.
     fn plant(&self) -> &Plant<7>;
-    /// The bus.
-    fn bus(&mut self) -> &mut InProcessBus;
     /// Each torque a master's frame commands, N·m, given to `each`.
     fn torques(&self, f: &RawFrame, each: &mut dyn FnMut(f64));
     /// Non-finite torques in the master's last command (0 where the profile's codes cannot be).
@@ -217,6 +236,20 @@ pub struct Measured {
     /// The largest |q̇|/limit once the drives are off after a stop ([`Stage::Off`]), where they
     /// do not hold the arm.
     pub when_off: Option<f64>,
+}
+
+/// The scenario `name` as a case runs it: [`RUN_S`] long, with the case's faults and start.
+///
+/// # Errors
+/// The scenario's.
+pub fn scenario(name: &str, case: &Case) -> Result<Scenario, Error> {
+    let mut s = Scenario::load(name)?;
+    s.duration_s = RUN_S;
+    s.faults = case.faults.clone();
+    if let Some(q) = case.start {
+        s.start.q = q.to_vec();
+    }
+    Ok(s)
 }
 
 /// The injector's touches so far.

@@ -14,16 +14,14 @@ use armbus_firmware::runtime::cia402::{Cia402Diagnostics, Cia402Phase};
 use armbus_protocol::canopen::{CobId, Function};
 use armbus_protocol::RawFrame;
 
-use crate::bus::inproc::InProcessBus;
 use crate::formats::faults::FaultSpec;
-use crate::formats::scenario::Scenario;
 use crate::rig::assemble::builtin_chain;
 use crate::rig::cia402::{cia402_rig_for, Cia402Rig};
 use crate::runs::campaign::{
-    bus_cases, count_states, lasting, spec, Campaign, CampaignRig, Case, Ending, Measured, Outcome, Stage, ONSET_S,
-    RUN_S,
+    self, bus_cases, count_states, lasting, spec, Campaign, CampaignRig, Case, Ending, Measured, Outcome, Stage,
+    ONSET_S, RUN_S,
 };
-use crate::sim::plant::{Plant, PlantError};
+use crate::sim::plant::Plant;
 use crate::Error;
 
 /// The scenario the campaign runs.
@@ -60,11 +58,12 @@ pub struct CaseRig {
 impl CampaignRig for CaseRig {
     // The simulated joints' brakes hold a joint once its drive is off: that is still the stop.
     const HELD_WHEN_OFF: bool = true;
-    fn step(&mut self) -> Result<(), PlantError> {
-        self.rig.step()
+    type Inner = Cia402Rig<7>;
+    fn inner(&self) -> &Cia402Rig<7> {
+        &self.rig
     }
-    fn braked(&self) -> bool {
-        self.rig.sim.braked()
+    fn inner_mut(&mut self) -> &mut Cia402Rig<7> {
+        &mut self.rig
     }
     fn stage(&self) -> Stage {
         match self.rig.master.phase() {
@@ -73,12 +72,6 @@ impl CampaignRig for CaseRig {
             Cia402Phase::SafeStop { .. } => Stage::Stopping,
             _ => Stage::Off,
         }
-    }
-    fn t_us(&self) -> u64 {
-        self.rig.sim.t_us
-    }
-    fn t0_us(&self) -> Option<u64> {
-        self.rig.sim.t0_us
     }
     fn drive_fault(&mut self, j: usize) {
         if let Some(d) = self.rig.sim.drives.get_mut(j) {
@@ -98,9 +91,6 @@ impl CampaignRig for CaseRig {
     }
     fn plant(&self) -> &Plant<7> {
         &self.rig.sim.plant
-    }
-    fn bus(&mut self) -> &mut InProcessBus {
-        &mut self.rig.bus
     }
     fn torques(&self, f: &RawFrame, each: &mut dyn FnMut(f64)) {
         if let Some(tau) = self.torque_nm(f) {
@@ -155,12 +145,7 @@ impl Campaign for Cia402Campaign {
         cases()
     }
     fn rig(&self, case: &Case) -> Result<(CaseRig, u64), Error> {
-        let mut s = Scenario::load(SCENARIO)?;
-        s.duration_s = RUN_S;
-        s.faults = case.faults.clone();
-        if let Some(q) = case.start {
-            s.start.q = q.to_vec();
-        }
+        let s = campaign::scenario(SCENARIO, case)?;
         let chain = builtin_chain();
         let mut rig = cia402_rig_for::<7>(&s, &chain, "gauss", 1.0)?;
         rig.sim.recorder = None;

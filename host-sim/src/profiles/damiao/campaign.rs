@@ -17,15 +17,13 @@ use armbus_protocol::damiao::special::SpecialCommand;
 
 use armbus_protocol::RawFrame;
 
-use crate::bus::inproc::InProcessBus;
 use crate::formats::faults::FaultSpec;
-use crate::formats::scenario::Scenario;
 use crate::rig::damiao::{damiao_rig_for, DamiaoRig};
 use crate::runs::campaign::{
-    bus_cases, count_states, lasting, spec, Campaign, CampaignRig, Case, Ending, Measured, Outcome, Stage, ONSET_S,
-    RUN_S,
+    self, bus_cases, count_states, lasting, spec, Campaign, CampaignRig, Case, Ending, Measured, Outcome, Stage,
+    ONSET_S, RUN_S,
 };
-use crate::sim::plant::{Plant, PlantError};
+use crate::sim::plant::Plant;
 use crate::Error;
 
 /// The scenario the campaign runs.
@@ -66,11 +64,12 @@ pub struct CaseRig {
 impl CampaignRig for CaseRig {
     // The motors have no brake: once disabled they do not hold the arm (`when_off`).
     const HELD_WHEN_OFF: bool = false;
-    fn step(&mut self) -> Result<(), PlantError> {
-        self.rig.step()
+    type Inner = DamiaoRig<7>;
+    fn inner(&self) -> &DamiaoRig<7> {
+        &self.rig
     }
-    fn braked(&self) -> bool {
-        self.rig.braked()
+    fn inner_mut(&mut self) -> &mut DamiaoRig<7> {
+        &mut self.rig
     }
     fn stage(&self) -> Stage {
         match self.rig.master.phase() {
@@ -79,12 +78,6 @@ impl CampaignRig for CaseRig {
             DamiaoPhase::SafeStop { .. } => Stage::Stopping,
             DamiaoPhase::Stopped | DamiaoPhase::Failed => Stage::Off,
         }
-    }
-    fn t_us(&self) -> u64 {
-        self.rig.t_us()
-    }
-    fn t0_us(&self) -> Option<u64> {
-        self.rig.sim.t0_us
     }
     fn drive_fault(&mut self, j: usize) {
         if let Some(m) = self.rig.sim.motors.get_mut(j) {
@@ -104,9 +97,6 @@ impl CampaignRig for CaseRig {
     }
     fn plant(&self) -> &Plant<7> {
         &self.rig.sim.plant
-    }
-    fn bus(&mut self) -> &mut InProcessBus {
-        &mut self.rig.bus
     }
     fn torques(&self, f: &RawFrame, each: &mut dyn FnMut(f64)) {
         if let Some(tau) = self.torque_nm(f) {
@@ -164,12 +154,7 @@ impl Campaign for DamiaoCampaign {
         cases()
     }
     fn rig(&self, case: &Case) -> Result<(CaseRig, u64), Error> {
-        let mut s = Scenario::load(SCENARIO)?;
-        s.duration_s = RUN_S;
-        s.faults = case.faults.clone();
-        if let Some(q) = case.start {
-            s.start.q = q.to_vec();
-        }
+        let s = campaign::scenario(SCENARIO, case)?;
         let chain = crate::runs::scenario_arm(&s)?;
         let mut rig = damiao_rig_for::<7>(&s, &chain, "gauss", 1.0)?;
         rig.sim.recorder = None;

@@ -6,14 +6,12 @@
 use armbus_firmware::runtime::{Diagnostics, Phase};
 use armbus_protocol::{Layout, RawFrame};
 
-use crate::bus::inproc::InProcessBus;
 use crate::formats::faults::FaultSpec;
-use crate::formats::scenario::Scenario;
 use crate::rig::assemble::builtin_chain;
 use crate::rig::assemble::{layout_for_kind, rig_for};
 use crate::rig::Rig;
 use crate::runs::campaign::{
-    bus_cases, count_states, lasting, spec, Campaign, CampaignRig, Case, Ending, Measured, Stage, ONSET_S, RUN_S,
+    self, bus_cases, count_states, lasting, spec, Campaign, CampaignRig, Case, Ending, Measured, Stage, ONSET_S, RUN_S,
 };
 use crate::sim::plant::{Plant, PlantError};
 use crate::Error;
@@ -58,11 +56,12 @@ pub struct CaseRig {
 impl CampaignRig for CaseRig {
     // Every phase but operational commands the drives' safe state, which holds the arm.
     const HELD_WHEN_OFF: bool = true;
-    fn step(&mut self) -> Result<(), PlantError> {
-        self.rig.step()
+    type Inner = Rig<7>;
+    fn inner(&self) -> &Rig<7> {
+        &self.rig
     }
-    fn braked(&self) -> bool {
-        self.rig.braked()
+    fn inner_mut(&mut self) -> &mut Rig<7> {
+        &mut self.rig
     }
     fn stage(&self) -> Stage {
         match self.rig.master.phase() {
@@ -71,12 +70,6 @@ impl CampaignRig for CaseRig {
             Phase::SafeStop => Stage::Stopping,
             Phase::Failed => Stage::Off,
         }
-    }
-    fn t_us(&self) -> u64 {
-        self.rig.t_us()
-    }
-    fn t0_us(&self) -> Option<u64> {
-        self.rig.sim.t0_us
     }
     fn anomalies(&self) -> Vec<(u64, &'static str)> {
         let d: Diagnostics = self.rig.master.diagnostics();
@@ -93,9 +86,6 @@ impl CampaignRig for CaseRig {
     }
     fn plant(&self) -> &Plant<7> {
         &self.rig.sim.plant
-    }
-    fn bus(&mut self) -> &mut InProcessBus {
-        &mut self.rig.bus
     }
     fn torques(&self, f: &RawFrame, each: &mut dyn FnMut(f64)) {
         for (_, tau) in crate::formats::candump::cycle_torques(&self.layout, f) {
@@ -141,12 +131,7 @@ impl Campaign for NativeCampaign {
         cases()
     }
     fn rig(&self, case: &Case) -> Result<(CaseRig, u64), Error> {
-        let mut s = Scenario::load(SCENARIO)?;
-        s.duration_s = RUN_S;
-        s.faults = case.faults.clone();
-        if let Some(q) = case.start {
-            s.start.q = q.to_vec();
-        }
+        let s = campaign::scenario(SCENARIO, case)?;
         let chain = builtin_chain();
         let mut rig: Rig<7> = rig_for(&s, &chain, "gauss")?;
         let layout = layout_for_kind(7, armbus_protocol::BusKind::Fd { brs: true })?;
