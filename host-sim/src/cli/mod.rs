@@ -2,7 +2,7 @@
 //! next to its `run`. `main.rs` parses [`Cli`] and calls [`Command::run`].
 //!
 //! A subcommand's `run` returns its exit code (0, or 1 for a negative verdict: unstable gains, a
-//! failed rule, a configuration that does not fit) or an [`Error`], which is printed as
+//! failed rule, a configuration that does not fit) or an [`Error`](crate::Error), which is printed as
 //! `armbus <command>: <error>` with exit code 2.
 
 use std::process::ExitCode;

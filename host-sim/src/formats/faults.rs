@@ -33,7 +33,7 @@
 use armbus_protocol::node::FaultCode;
 use serde::Deserialize;
 
-use crate::formats::scenario::ScenarioError;
+use crate::formats::field::{limits, ScenarioError};
 
 /// The fault kinds a scenario may name.
 pub const FAULT_KINDS: [&str; 10] = [
@@ -101,7 +101,7 @@ impl FaultSpec {
         if !FAULT_KINDS.contains(&self.kind.as_str()) {
             return Err(err("kind", format!("unknown fault `{}`; known: {}", self.kind, FAULT_KINDS.join(", "))));
         }
-        let max_s = crate::formats::scenario::limits::MAX_DURATION_S;
+        let max_s = limits::MAX_DURATION_S;
         if !(self.t_s.is_finite() && (0.0..=max_s).contains(&self.t_s)) {
             return Err(err("t_s", format!("must be a time in [0, {max_s}] s")));
         }
@@ -121,7 +121,7 @@ impl FaultSpec {
             None if per_node => return Err(err("node", format!("a `{}` fault needs a node", self.kind))),
             _ => {}
         }
-        let max_delay = crate::formats::scenario::limits::MAX_FAULT_DELAY_US;
+        let max_delay = limits::MAX_FAULT_DELAY_US;
         match self.delay_us {
             None if self.kind == "delay" => return Err(err("delay_us", "a `delay` fault needs delay_us".into())),
             Some(d) if d > max_delay => return Err(err("delay_us", format!("must be at most {max_delay} µs"))),

@@ -3,6 +3,7 @@
 //! * [`scenario`]: scenario files (TOML), and the built-in scenarios (`host-sim/scenarios/`).
 //! * [`urdf`]: URDF → a serial chain of the firmware's model.
 //! * [`faults`]: the `[[fault]]` tables.
+//! * [`field`]: a field that cannot be used ([`field::ScenarioError`]), and the limits of the values.
 //! * [`marker`]: the lockstep marker frames of two-program runs.
 //! * [`candump`]: candump logs, read (`armbus decode`) and written (`bus.log`).
 //! * [`fixedfmt`]: fast fixed-point decimal text for the CSV recorder.
@@ -10,6 +11,7 @@
 
 pub mod candump;
 pub mod faults;
+pub mod field;
 pub mod fixedfmt;
 pub mod marker;
 pub mod plot;
