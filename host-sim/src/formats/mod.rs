@@ -3,17 +3,15 @@
 //! * [`scenario`]: scenario files (TOML), and the built-in scenarios (`host-sim/scenarios/`).
 //! * [`urdf`]: URDF → a serial chain of the firmware's model.
 //! * [`faults`]: the `[[fault]]` tables.
+//! * [`field`]: a field that cannot be used ([`field::ScenarioError`]), and the limits of the values.
 //! * [`marker`]: the lockstep marker frames of two-program runs.
 //! * [`candump`]: candump logs, read (`armbus decode`) and written (`bus.log`).
-//! * [`damiao`]: candump logs of a Damiao bus (`armbus decode --profile damiao`).
-//! * [`canopen`]: candump logs of a CANopen bus (`armbus decode --profile cia402`).
 //! * [`fixedfmt`]: fast fixed-point decimal text for the CSV recorder.
 //! * [`plot`]: the demo's figures (PNG, SVG).
 
 pub mod candump;
-pub mod canopen;
-pub mod damiao;
 pub mod faults;
+pub mod field;
 pub mod fixedfmt;
 pub mod marker;
 pub mod plot;

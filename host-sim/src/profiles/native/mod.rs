@@ -1,3 +1,21 @@
-//! The native profile (the armbus protocol, `docs/protocol.md`): its own parts.
+//! The native profile (armbus' own joint-bus protocol, `docs/protocol.md`): what of it is its own
+//! here. In: the registry's calls ([`super::Profile`]); out: its campaign and its decoder.
+//!
+//! * [`campaign`]: its fault campaign's cases and rig (`armbus faults`, `docs/faults.md`).
+//! * [`conformance`]: its conformance rules (the drive and master checks) and broken doubles (`armbus conformance`).
 
+use armbus_protocol::Layout;
+
+use crate::formats::candump;
+
+pub mod campaign;
 pub mod conformance;
+
+/// A candump log of the native bus of `layout`, as text or (`json`) JSON lines.
+pub fn decode_log(layout: &Layout, text: &str, json: bool) -> (String, usize, usize) {
+    if json {
+        candump::decode_log_json(layout, text)
+    } else {
+        candump::decode_log(layout, text)
+    }
+}
