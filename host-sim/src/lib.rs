@@ -14,6 +14,9 @@
 //!   simulator node, the fault injection, the seeded generator.
 //! * [`bus`]: how frames travel: the in-process bus, the transports (in-process pair, SocketCAN),
 //!   lockstep and real time over a transport, the cycle statistics.
+//! * [`profiles`]: one folder per drive profile (native, Damiao, CiA 402): its simulated drive,
+//!   the bus specifics it plays, its rig glue. Built on the wings below; used by the runs and the
+//!   command line.
 //! * [`rig`]: the whole system: [`rig::assemble`] (scenario → rig), the in-process [`rig::Rig`],
 //!   and `armbus sim` / `armbus control` ([`rig::twoproc`]).
 //! * [`conformance`]: the drive and master checks against `docs/protocol.md`; the broken test
@@ -30,6 +33,7 @@ pub mod cli;
 pub mod conformance;
 pub mod error;
 pub mod formats;
+pub mod profiles;
 pub mod reports;
 pub mod rig;
 pub mod runs;

@@ -13,7 +13,7 @@ use armbus_protocol::canopen::cia402::{objects, Mode};
 use armbus_protocol::canopen::sdo::Address;
 use armbus_sim::formats::scenario::Scenario;
 use armbus_sim::rig::assemble::builtin_arm;
-use armbus_sim::rig::cia402::cia402_rig_for;
+use armbus_sim::profiles::cia402::rig::cia402_rig_for;
 use common::{armbus, out_dir, summary, Csv};
 
 #[test]

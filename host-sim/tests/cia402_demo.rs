@@ -14,7 +14,7 @@ use armbus_protocol::canopen::cia402::{objects, State};
 use armbus_protocol::canopen::sdo::abort;
 use armbus_sim::formats::scenario::Scenario;
 use armbus_sim::rig::assemble::builtin_arm;
-use armbus_sim::rig::cia402::{cia402_rig_for, Cia402Rig};
+use armbus_sim::profiles::cia402::rig::{cia402_rig_for, Cia402Rig};
 use common::{armbus, out_dir, summary, Csv};
 
 fn run(out: &std::path::Path) {
@@ -124,7 +124,7 @@ fn bring_up_refuses_a_wrong_rated_torque_and_a_drive_without_cst() {
     r.master = {
         let s = Scenario::load("cia402-classic").unwrap();
         let chain = builtin_arm("r2", None, &[]).unwrap();
-        let mut m = armbus_sim::rig::cia402::cia402_master_for::<7>(&s, &chain, "gauss", 1.0).unwrap();
+        let mut m = armbus_sim::profiles::cia402::rig::cia402_master_for::<7>(&s, &chain, "gauss", 1.0).unwrap();
         // Told the drives peak at 5000 ‰: the model's 1000 N·m limit becomes 5000 ‰, above 3000.
         m = armbus_firmware::runtime::cia402::Cia402Master::new(
             *m.controller(),
@@ -204,9 +204,9 @@ fn two_programs_in_lockstep_are_byte_identical_to_the_in_process_run() {
 
 #[test]
 fn real_time_over_threads_ends_with_every_drive_off() {
-    use armbus_sim::bus::realtime_damiao::{control_played_realtime, serve_played_realtime};
+    use armbus_sim::bus::realtime::{control_played_realtime, serve_played_realtime};
     use armbus_sim::bus::transport::pair;
-    use armbus_sim::rig::cia402::{cia402_master_for, cia402_node_for};
+    use armbus_sim::profiles::cia402::rig::{cia402_master_for, cia402_node_for};
     use std::time::Duration;
     // Two threads on the wall clock: whatever a busy machine does to the timing (a late cycle may
     // stop the master early), the run ends with the master stopped or failed and no drive left
@@ -236,7 +236,7 @@ fn real_time_over_threads_ends_with_every_drive_off() {
 
 #[test]
 fn with_hold_enabled_pose_the_arm_stays_where_it_was_at_enable() {
-    use armbus_sim::rig::cia402::cia402_master_holding;
+    use armbus_sim::profiles::cia402::rig::cia402_master_holding;
     // The arm 0.1 rad off the scenario's start pose in J1 (a real arm is where it is).
     let s = Scenario::load("cia402-classic").unwrap();
     let chain = builtin_arm("r2", None, &[]).unwrap();

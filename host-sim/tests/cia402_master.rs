@@ -7,7 +7,7 @@ use armbus_sim::conformance::cia402_master::{check_cia402_master, Bench, Cia402M
 use armbus_sim::conformance::SteppedMaster;
 use armbus_sim::formats::scenario::Scenario;
 use armbus_sim::rig::assemble::builtin_arm;
-use armbus_sim::rig::cia402::{cia402_master_holding, rated_mnm};
+use armbus_sim::profiles::cia402::rig::{cia402_master_holding, rated_mnm};
 
 fn failed_on(scenario: &str, q: Cia402MasterQuirk) -> Vec<&'static str> {
     let s = Scenario::load(scenario).unwrap();

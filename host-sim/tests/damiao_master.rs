@@ -207,7 +207,7 @@ fn the_master_conformance_suite_on_the_damiao_profile() {
     let verdict = |q: DamiaoMasterQuirk| {
         let mut make = |period_us: u64| -> Result<Box<dyn DamiaoMasterPort>, armbus_sim::Error> {
             let s = if u64::from(fd.control.period_us) == period_us { &fd } else { &classic };
-            let m = armbus_sim::rig::damiao::damiao_master_for::<7>(s, &chain, "gauss", 1.0, true)?;
+            let m = armbus_sim::profiles::damiao::rig::damiao_master_for::<7>(s, &chain, "gauss", 1.0, true)?;
             Ok(Box::new(Quirked::new(m, q)))
         };
         let checks = check_damiao_master(&mut make).unwrap();

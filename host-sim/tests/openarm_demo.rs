@@ -13,7 +13,7 @@ use std::path::Path;
 use armbus_protocol::damiao::OPENARM_V10;
 use armbus_sim::formats::scenario::Scenario;
 use armbus_sim::rig::assemble::builtin_arm;
-use armbus_sim::rig::damiao::damiao_rig_for;
+use armbus_sim::profiles::damiao::rig::damiao_rig_for;
 use common::{armbus, summary, Csv};
 
 /// What both OpenArm scenarios must show, per law: no stop, no missing reply, no saturated torque
@@ -147,11 +147,11 @@ fn the_gripper_holds_and_every_motor_is_fed_through_bring_up() {
         rig.step().unwrap();
     }
     assert!(
-        rig.sim.motors.iter().all(|m| !m.status().is_fault()),
+        rig.sim.drives.iter().all(|m| !m.status().is_fault()),
         "{:?}",
-        rig.sim.motors.iter().map(|m| m.status()).collect::<Vec<_>>()
+        rig.sim.drives.iter().map(|m| m.status()).collect::<Vec<_>>()
     );
-    assert_eq!(rig.sim.motors.len(), 8);
+    assert_eq!(rig.sim.drives.len(), 8);
     // The gripper's shaft stayed where it was enabled (its PD: kp 5, kd 0.1).
     let g = rig.sim.gripper.unwrap();
     assert!(g.sense.q_rad.abs() < 1e-3 && g.sense.qd_rad_s.abs() < 1e-2, "{:?}", g.sense);
@@ -199,9 +199,9 @@ fn two_programs_in_lockstep_are_byte_identical_to_the_in_process_run() {
 #[test]
 fn real_time_over_threads_ends_with_every_motor_disabled() {
     use armbus_protocol::damiao::feedback::MotorStatus;
-    use armbus_sim::bus::realtime_damiao::{control_damiao_realtime, serve_damiao_realtime};
+    use armbus_sim::bus::realtime::{control_played_realtime, serve_played_realtime};
     use armbus_sim::bus::transport::pair;
-    use armbus_sim::rig::damiao::{damiao_master_for, motor_node_for};
+    use armbus_sim::profiles::damiao::rig::{damiao_master_for, motor_node_for};
     use std::time::Duration;
     // Two threads on the wall clock: whatever a busy machine does to the timing (a late cycle may
     // stop the master early, a stalled one may let a motor's watchdog fire), the run ends with the
@@ -214,10 +214,10 @@ fn real_time_over_threads_ends_with_every_motor_disabled() {
     let (s2, c2) = (s.clone(), chain.clone());
     let sim = std::thread::spawn(move || {
         let mut node = motor_node_for::<7>(&s2, &c2).unwrap();
-        let out = serve_damiao_realtime(&mut a, &mut node, Duration::from_secs(20), Duration::from_secs(2)).unwrap();
-        (out, node.motors.iter().map(|m| m.status()).collect::<Vec<_>>())
+        let out = serve_played_realtime(&mut a, &mut node, Duration::from_secs(20), Duration::from_secs(2)).unwrap();
+        (out, node.drives.iter().map(|m| m.status()).collect::<Vec<_>>())
     });
-    let stats = control_damiao_realtime(&mut b, &mut master, 1770, Duration::from_millis(1500), 300).unwrap();
+    let stats = control_played_realtime(&mut b, &mut master, 1770, Duration::from_millis(1500), 300).unwrap();
     drop(b);
     let (out, statuses) = sim.join().unwrap();
     eprintln!(

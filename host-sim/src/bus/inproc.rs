@@ -21,26 +21,7 @@ use armbus_protocol::timing::BitRates;
 use armbus_protocol::RawFrame;
 
 use crate::sim::faults::FaultInjector;
-use crate::sim::node::{DriveFrames, SimNode};
-
-/// What sits on the drives' side of the in-process bus: the native drives ([`SimNode`]) or the
-/// Damiao motors ([`crate::sim::motors::MotorNode`]).
-pub trait BusNode {
-    /// A frame reaches every node but its sender (`from`, a node index) at `now_us`; their
-    /// answers, by node index.
-    fn receive(&mut self, now_us: u64, frame: &RawFrame, from: Option<usize>) -> DriveFrames;
-    /// The control period, µs.
-    fn period_us(&self) -> u64;
-}
-
-impl<const N: usize> BusNode for SimNode<N> {
-    fn receive(&mut self, now_us: u64, frame: &RawFrame, from: Option<usize>) -> DriveFrames {
-        SimNode::receive(self, now_us, frame, from)
-    }
-    fn period_us(&self) -> u64 {
-        self.period_us
-    }
-}
+use crate::sim::node::SimulatedNode;
 
 /// How the bus charges time.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -86,7 +67,7 @@ pub type LoggedFrame = (u64, RawFrame);
 /// Where the bus puts frames for the master: (reception time µs, frame), in time order.
 pub type MasterInbox = VecDeque<(u64, RawFrame)>;
 
-/// The in-process bus between a master and a [`BusNode`].
+/// The in-process bus between a master and a [`SimulatedNode`].
 #[derive(Debug, Clone)]
 pub struct InProcessBus {
     /// Ideal or timed.
@@ -165,7 +146,7 @@ impl InProcessBus {
         self.pending.len()
     }
 
-    fn deliver(&mut self, at_ns: u64, p: Pending, sim: &mut impl BusNode, master: &mut MasterInbox) {
+    fn deliver<const N: usize>(&mut self, at_ns: u64, p: Pending, sim: &mut impl SimulatedNode<N>, master: &mut MasterInbox) {
         let at_us = at_ns.div_ceil(1000);
         self.stats.frames += 1;
         if let Some(log) = self.log.as_mut() {
@@ -191,7 +172,7 @@ impl InProcessBus {
 
     /// Runs the bus up to `until_us`: ideal mode delivers every frame ready by then (and the
     /// answers they cause); timed mode transmits every frame that can start before then.
-    pub fn run(&mut self, until_us: u64, sim: &mut impl BusNode, master: &mut MasterInbox) {
+    pub fn run<const N: usize>(&mut self, until_us: u64, sim: &mut impl SimulatedNode<N>, master: &mut MasterInbox) {
         let until_ns = until_us * 1000;
         match self.mode {
             BusMode::Ideal => loop {
@@ -251,5 +232,15 @@ impl InProcessBus {
                 self.period_busy_ns = 0;
             }
         }
+    }
+}
+
+/// The master's deadline in the period starting at `t_us`: [`crate::bus::COMPUTE_US`] before its
+/// end on the timed bus, its end on the ideal one.
+pub fn deadline_us(bus: &InProcessBus, t_us: u64, period_us: u64) -> u64 {
+    if bus.timed() {
+        t_us + period_us - crate::bus::COMPUTE_US.min(period_us / 2)
+    } else {
+        t_us + period_us
     }
 }

@@ -4,10 +4,12 @@
 //!   ([`crate::sim::faults`]).
 //! * [`transport`]: the [`transport::Transport`] trait of two-program runs, its in-process pair
 //!   and the SocketCAN adapter.
-//! * [`lockstep`]: the two sides of a run over a transport, in lockstep or in real time; the
-//!   marker frames ([`crate::formats::marker`]), [`realtime`] and the cycle statistics ([`stats`]).
-//! * [`lockstep_damiao`]: lockstep for the profiles whose bus the simulator plays (Damiao, CiA
-//!   402); [`realtime_damiao`]: real time on the Damiao profile.
+//! * [`master`]: [`master::HostMaster`], the firmware master as the loops and rigs drive it (one
+//!   implementation per profile, in `crate::profiles`).
+//! * [`lockstep`]: the two sides of a run over a transport in lockstep, with the marker frames
+//!   ([`crate::formats::marker`]): armbus' drives, and any bus the simulator plays
+//!   ([`crate::sim::node::SimulatedNode`]); [`realtime`]: the same in real time; [`stats`]: the
+//!   cycle statistics.
 
 /// The master's deadline before the end of a period, µs (protocol §3.3, `compute`): on the timed
 /// in-process bus and in real time.
@@ -15,8 +17,7 @@ pub const COMPUTE_US: u64 = 100;
 
 pub mod inproc;
 pub mod lockstep;
-pub mod lockstep_damiao;
+pub mod master;
 pub mod realtime;
-pub mod realtime_damiao;
 pub mod stats;
 pub mod transport;

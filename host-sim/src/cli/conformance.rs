@@ -129,7 +129,7 @@ impl Args {
             let mut make =
                 |period_us: u64| -> Result<Box<dyn crate::conformance::damiao_master::DamiaoMasterPort>, Error> {
                     let s = if u64::from(fd.control.period_us) == period_us { &fd } else { &classic };
-                    let m = crate::rig::damiao::damiao_master_for::<7>(s, &chain, "gauss", 1.0, true)?;
+                    let m = crate::profiles::damiao::rig::damiao_master_for::<7>(s, &chain, "gauss", 1.0, true)?;
                     Ok(Box::new(crate::conformance::damiao_master::Quirked::new(m, q)))
                 };
             let checks = crate::conformance::damiao_master::check_damiao_master(&mut make)?;
@@ -247,7 +247,7 @@ impl Args {
         crate::conformance::serve_cia402(
             &mut bus,
             &[n],
-            crate::sim::drive::cia402::Cia402Options {
+            crate::profiles::cia402::drive::Cia402Options {
                 boot_us: crate::conformance::cia402::SERVED_BOOT_US,
                 ..Default::default()
             },
@@ -280,11 +280,11 @@ impl Args {
         let start = s.start::<CHECK_DRIVES>()?;
         let bench = Bench {
             period_us: u64::from(s.control.period_us),
-            rated_mnm: crate::rig::cia402::rated_mnm::<CHECK_DRIVES>(&s)?,
+            rated_mnm: crate::profiles::cia402::rig::rated_mnm::<CHECK_DRIVES>(&s)?,
             pose_rad: core::array::from_fn(|j| start[j]),
         };
         let mut make = || -> Result<Box<dyn crate::conformance::SteppedMaster>, Error> {
-            let m = crate::rig::cia402::cia402_master_holding::<CHECK_DRIVES>(&s, &chain, &law, 1.0, true)?;
+            let m = crate::profiles::cia402::rig::cia402_master_holding::<CHECK_DRIVES>(&s, &chain, &law, 1.0, true)?;
             Ok(Box::new(Quirked::new(m, q)))
         };
         let checks = check_cia402_master(&bench, &mut make)?;

@@ -8,7 +8,7 @@ use crate::Error;
 #[derive(clap::Args)]
 pub struct Args {
     /// The drive's rated torque (0x6076's default), mN·m; 1..=4 294 967 295.
-    #[arg(long, default_value_t = crate::sim::drive::cia402::Cia402Options::default().rated_torque_mnm)]
+    #[arg(long, default_value_t = crate::profiles::cia402::drive::Cia402Options::default().rated_torque_mnm)]
     pub rated_torque_mnm: u32,
 }
 

@@ -13,8 +13,8 @@ use armbus_protocol::RawFrame;
 
 use super::Check;
 use crate::bus::transport::{Transport, TransportError};
-use crate::sim::drive::cia402::{Cia402Drive, Cia402Options};
-use crate::sim::drive::damiao::Rotor;
+use crate::profiles::cia402::drive::{Cia402Drive, Cia402Options};
+use crate::sim::drive::train::Rotor;
 
 /// The served shaft: 1 kg·m² (a link on the output), so that 1 N·m accelerates it at 1 rad/s².
 pub const SERVED_INERTIA_KG_M2: f64 = 1.0;
@@ -611,7 +611,7 @@ mod check_tests {
         // Restored: max torque and heartbeat as they were, pre-operational, switch on disabled.
         let d = &bus.served_mut().drives()[0].0;
         assert_eq!(d.dictionary().value(&armbus_protocol::canopen::cia402::objects::MAX_TORQUE), 1000);
-        assert_eq!(d.nmt(), crate::sim::drive::cia402::Nmt::PreOperational);
+        assert_eq!(d.nmt(), crate::profiles::cia402::drive::Nmt::PreOperational);
         assert_eq!(d.state(), armbus_protocol::canopen::cia402::State::SwitchOnDisabled);
         // A drive without CST fails identity (and the state machine: mode 10 refused).
         let mut bus = VirtualCia402Bus::new(&[4]);

@@ -1,6 +1,6 @@
 //! Conformance of a bus master on the CiA 402 profile (`armbus conformance --profile cia402 --role
 //! master`, `docs/cia402.md` §16): the checker plays seven simulated CiA 402 drives (the drives of
-//! [`crate::sim::drive::cia402`], nodes 1..=7, on heavy shafts that hold still at the scenario's
+//! [`crate::profiles::cia402::drive`], nodes 1..=7, on heavy shafts that hold still at the scenario's
 //! start pose) on a virtual clock and watches what the master sends, session by session; a fresh
 //! master each session.
 //!
@@ -28,8 +28,8 @@ use armbus_protocol::RawFrame;
 
 use super::cia402::ServedDrives;
 use super::{Check, SteppedMaster};
-use crate::sim::drive::cia402::{Cia402Drive, Cia402Options};
-use crate::sim::drive::damiao::Rotor;
+use crate::profiles::cia402::drive::{Cia402Drive, Cia402Options};
+use crate::sim::drive::train::Rotor;
 use crate::Error;
 
 /// The drives the checker plays: nodes 1..=7 (joint j on node j + 1).
@@ -107,7 +107,7 @@ impl Default for Rpdo1Map {
 
 impl Rpdo1Map {
     /// The mapping in a drive's dictionary.
-    fn of(od: &crate::sim::drive::cia402::dictionary::Dictionary) -> Self {
+    fn of(od: &crate::profiles::cia402::drive::dictionary::Dictionary) -> Self {
         let n = od.get(Address { index: 0x1600, sub: 0 }).min(8) as u8;
         let mut m = Self { bytes: 0, controlword: None, torque: None, target_velocity: None };
         for sub in 1..=n {

@@ -1,5 +1,5 @@
 //! The Damiao profile's side of `armbus conformance` (`docs/damiao.md`): [`serve_damiao`] puts
-//! simulated Damiao motors ([`crate::sim::drive::damiao::DamiaoMotor`], each turning a free
+//! simulated Damiao motors ([`crate::profiles::damiao::motor::DamiaoMotor`], each turning a free
 //! [`Rotor`]) on a transport in real time, so that other software can talk to them
 //! (`armbus conformance --profile damiao --bus IFACE --serve SECONDS [--node N]`).
 //! [`check_motor`] runs the bench-safe checks of one motor (`--role drive --node N`), on a
@@ -21,7 +21,8 @@ use armbus_protocol::RawFrame;
 
 use super::Check;
 use crate::bus::transport::{Transport, TransportError};
-use crate::sim::drive::damiao::{DamiaoMotor, DamiaoOptions, Rotor};
+use crate::profiles::damiao::motor::{DamiaoMotor, DamiaoOptions};
+use crate::sim::drive::train::Rotor;
 use crate::Error;
 
 /// The served shaft: 0.01 kg·m² (a small link on the output) and 0.01 N·m·s/rad of friction.

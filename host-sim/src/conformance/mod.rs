@@ -17,7 +17,7 @@
 use armbus_protocol::RawFrame;
 use serde::Serialize;
 
-use crate::bus::lockstep_damiao::PlayedMaster;
+use crate::bus::master::HostMaster as PlayedMaster;
 
 pub mod cia402;
 pub mod cia402_master;

@@ -1,12 +1,12 @@
 //! `armbus eds`: the EDS (CiA 306 electronic data sheet) of armbus' simulated CiA 402 drive, written
-//! from the dictionary the drive itself keeps (`sim::drive::cia402::dictionary::groups`), as the
+//! from the dictionary the drive itself keeps (`profiles::cia402::drive::dictionary::groups`), as the
 //! DBC is written from the frame layout. The committed `docs/armbus-cia402.eds` is its output.
 
 use std::fmt::Write;
 
 use armbus_protocol::canopen::cia402::{Access, DataType};
 
-use crate::sim::drive::cia402::dictionary::{groups, Default, Group, Kind, PDOS, PRODUCT_CODE, VENDOR_ID};
+use crate::profiles::cia402::drive::dictionary::{groups, Default, Group, Kind, PDOS, PRODUCT_CODE, VENDOR_ID};
 
 /// CiA 306 data type codes.
 const fn type_code(ty: DataType) -> u16 {
@@ -37,7 +37,7 @@ fn default_text(d: Default) -> String {
     }
 }
 
-fn entry_lines(s: &mut String, name: &str, e: &crate::sim::drive::cia402::dictionary::Entry) {
+fn entry_lines(s: &mut String, name: &str, e: &crate::profiles::cia402::drive::dictionary::Entry) {
     let access = match e.access {
         Access::Ro => "ro",
         Access::Rw => "rw",

@@ -196,6 +196,31 @@ pub fn check_against_arm<const N: usize>(
     Ok(())
 }
 
+/// The controller of one law of a scenario with its gains times `gain_scale`, checked against the
+/// arm, and the reference holding the start pose (the masters of the profiles the simulator plays).
+///
+/// # Errors
+/// An arm, law, gains or start pose that do not fit N joints.
+pub fn scaled_controller<const N: usize>(
+    scenario: &Scenario,
+    chain: &Chain,
+    law_name: &str,
+    gain_scale: f64,
+) -> Result<(Controller<f64, N>, Reference<f64, N>), Error> {
+    let model = chain.model::<N>(scenario.gravity_m_s2())?;
+    let l = law::<N>(law_name).ok_or_else(|| Error::invalid("law", format!("unknown law {law_name}")))?;
+    let mut gains = scenario.gains::<N>()?;
+    gains.stiffness *= gain_scale;
+    gains.damping *= gain_scale;
+    gains.joint_stiffness *= gain_scale;
+    gains.joint_damping *= gain_scale;
+    let q0 = scenario.start::<N>()?;
+    check_against_arm(scenario, &model, &q0)?;
+    let controller = Controller::new(model, l, gains);
+    let reference = Reference::hold(&model, &mut Data::default(), &q0);
+    Ok((controller, reference))
+}
+
 /// Checks a scenario against its arm before anything runs (see [`check_against_arm`]).
 ///
 /// # Errors

@@ -86,64 +86,7 @@ pub fn drive_faults<const N: usize>(sim: &SimNode<N>) -> Vec<Value> {
         .collect()
 }
 
-/// The Damiao motors that ended in a fault status: `{"node"` (the motor's send id)`, "fault"}`.
-pub fn motor_faults<const N: usize>(sim: &crate::sim::motors::MotorNode<N>) -> Vec<Value> {
-    sim.motors
-        .iter()
-        .filter(|m| m.status().is_fault())
-        .map(|m| json!({"node": m.motor().ids.send, "fault": format!("{:?}", m.status())}))
-        .collect()
-}
 
-/// The Damiao master's counters as JSON (`summary.json` → `runtime`; the keys the native master
-/// shares with it keep their names).
-pub fn damiao_runtime_json<const N: usize>(m: &armbus_firmware::runtime::damiao::DamiaoMaster<f64, N>) -> Value {
-    let d = m.diagnostics();
-    json!({
-        "profile": "damiao",
-        "phase": format!("{:?}", m.phase()),
-        "stop_reason": m.stop_reason().map(|s| format!("{s:?}")),
-        "cycles": d.cycles,
-        "commanded_cycles": d.commanded_cycles,
-        "missed_cycles": d.missing_replies,
-        "duplicate_replies": d.duplicate_replies,
-        "unexpected_frames": d.unexpected_frames,
-        "saturated_kd": d.saturated_kd,
-        "saturated_torques": d.saturated_torques,
-        "tx_dropped": d.tx_dropped,
-    })
-}
-
-/// The CiA 402 drives that ended in a fault (`summary.json` → `faults`): node and error code.
-pub fn cia402_faults<const N: usize>(sim: &crate::sim::drives402::Cia402Node<N>) -> Vec<Value> {
-    use armbus_protocol::canopen::cia402::{objects, State};
-    sim.drives
-        .iter()
-        .filter(|d| matches!(d.state(), State::Fault | State::FaultReactionActive))
-        .map(|d| json!({"node": d.node(), "fault": format!("{:#06x}", d.dictionary().value(&objects::ERROR_CODE))}))
-        .collect()
-}
-
-/// The CiA 402 master's counters as JSON (`summary.json` → `runtime`; the keys the native master
-/// shares with it keep their names).
-pub fn cia402_runtime_json<const N: usize>(m: &armbus_firmware::runtime::cia402::Cia402Master<f64, N>) -> Value {
-    let d = m.diagnostics();
-    json!({
-        "profile": "cia402",
-        "phase": format!("{:?}", m.phase()),
-        "stop_reason": m.stop_reason().map(|s| format!("{s:?}")),
-        "cycles": d.cycles,
-        "commanded_cycles": d.commanded_cycles,
-        "missed_cycles": d.missing_tpdos,
-        "duplicate_tpdos": d.duplicate_tpdos,
-        "emcy_frames": d.emcy_frames,
-        "unexpected_frames": d.unexpected_frames,
-        "saturated_torques": d.saturated_torques,
-        "tx_dropped": d.tx_dropped,
-        "damping_path": m.config().damping_path,
-        "velocity_gains_nm_s_rad": m.velocity_gains_unm_s().iter().map(|g| f64::from(*g) * 1e-6).collect::<Vec<_>>(),
-    })
-}
 
 /// The timing model's load for a scenario's bus (None on the ideal bus).
 fn bus_load(s: &Scenario, n: usize) -> Value {

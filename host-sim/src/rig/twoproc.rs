@@ -23,9 +23,12 @@ use armbus_protocol::RawFrame;
 use crate::bus::transport::{Transport, TransportError, TransportStats};
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;
+use crate::profiles::cia402::rig::Cia402;
+use crate::profiles::damiao::rig::Damiao;
 use crate::rig::assemble::{configure_sim, drive_options, setup, setup_on, Setup};
+use crate::rig::profile::HostProfile;
 use crate::rig::summary::{drive_faults, runtime_json, sim_summary};
-use crate::sim::node::SimNode;
+use crate::sim::node::{SimNode, SimulatedNode};
 use crate::sim::plant::Plant;
 use crate::Error;
 
@@ -171,10 +174,10 @@ pub fn simulate<T: Transport, const N: usize>(
     options: SimOptions,
 ) -> Result<Value, Error> {
     if scenario.bus.damiao() {
-        return simulate_damiao::<T, N>(bus, scenario, chain, law, out, pace, options);
+        return simulate_played::<Damiao, T, N>(bus, scenario, chain, law, out, pace, options);
     }
     if scenario.bus.cia402() {
-        return simulate_cia402::<T, N>(bus, scenario, chain, law, out, pace, options);
+        return simulate_played::<Cia402, T, N>(bus, scenario, chain, law, out, pace, options);
     }
     let Setup { controller, config, q0, .. } = setup::<N>(scenario, chain, law)?;
     let mut opts = drive_options(scenario);
@@ -203,33 +206,31 @@ pub fn simulate<T: Transport, const N: usize>(
     Ok(summary)
 }
 
-/// [`simulate`] on a profile whose bus the simulator plays (Damiao, CiA 402): its node `sim` and
-/// bus model `model`, in lockstep ([`crate::bus::lockstep_damiao::serve_played_lockstep`]) or in
-/// real time; then `trajectory.csv` (the recorder `take` gives) and `sim.json` (with the drives
-/// that `faults` lists).
-#[allow(clippy::too_many_arguments)]
-fn simulate_played<T: Transport, S: crate::bus::lockstep_damiao::PlayedNode, const N: usize>(
+/// [`simulate`] on a profile whose bus the simulator plays (`P`): its node and its bus model, in
+/// lockstep ([`crate::bus::lockstep::serve_played_lockstep`]) or in real time; then
+/// `trajectory.csv` and `sim.json` (with the drives that ended in a fault).
+fn simulate_played<P: HostProfile<N>, T: Transport, const N: usize>(
     bus: &mut T,
     scenario: &Scenario,
     chain: &Chain,
     law: &str,
     out: &Path,
     pace: Pace,
-    sim: &mut S,
-    model: &mut crate::bus::inproc::InProcessBus,
-    take: impl FnOnce(&mut S) -> Option<crate::sim::node::Recorder<N>>,
-    faults: impl FnOnce(&S) -> Vec<Value>,
+    options: SimOptions,
 ) -> Result<Value, Error> {
+    let mut sim = P::node_for(scenario, chain)?;
+    sim.plant_mut().max_step_s = options.max_step_s;
+    let mut model = crate::rig::assemble::bus_for(scenario, P::drives(&sim));
     let outcome = match pace {
-        Pace::Lockstep => crate::bus::lockstep_damiao::serve_played_lockstep(bus, sim, model, IDLE)?,
+        Pace::Lockstep => crate::bus::lockstep::serve_played_lockstep(bus, &mut sim, &mut model, IDLE)?,
         Pace::Realtime(d) => {
-            crate::bus::realtime_damiao::serve_played_realtime(bus, sim, d + IDLE, Duration::from_secs(2))?
+            crate::bus::realtime::serve_played_realtime(bus, &mut sim, d + IDLE, Duration::from_secs(2))?
         }
     };
     let dir = run_dir(out, scenario, law)?;
-    let rec = take(sim).ok_or_else(|| Error::run("no recorder"))?;
+    let rec = sim.take_recorder().ok_or_else(|| Error::run("no recorder"))?;
     std::fs::write(dir.join("trajectory.csv"), &rec.csv).map_err(|e| Error::io("trajectory.csv", e))?;
-    let mut summary = sim_summary(scenario, law, chain, &rec, faults(sim), Some(model));
+    let mut summary = sim_summary(scenario, law, chain, &rec, P::faults_json(&sim), Some(&model));
     if let Some(o) = summary.as_object_mut() {
         o.insert("lockstep".into(), json!(outcome));
         o.insert("transport".into(), json!(bus.stats()));
@@ -240,43 +241,9 @@ fn simulate_played<T: Transport, S: crate::bus::lockstep_damiao::PlayedNode, con
     Ok(summary)
 }
 
-/// [`simulate`] on the Damiao profile: the OpenArm motors and the arm.
-fn simulate_damiao<T: Transport, const N: usize>(
-    bus: &mut T,
-    scenario: &Scenario,
-    chain: &Chain,
-    law: &str,
-    out: &Path,
-    pace: Pace,
-    options: SimOptions,
-) -> Result<Value, Error> {
-    let mut sim = crate::rig::damiao::motor_node_for::<N>(scenario, chain)?;
-    sim.plant.max_step_s = options.max_step_s;
-    let mut model = crate::rig::assemble::bus_for(scenario, sim.motors.len());
-    let faults = |s: &crate::sim::motors::MotorNode<N>| crate::rig::summary::motor_faults(s);
-    simulate_played(bus, scenario, chain, law, out, pace, &mut sim, &mut model, |s| s.recorder.take(), faults)
-}
-
-/// [`simulate`] on the CiA 402 profile: the simulated drives and the arm.
-fn simulate_cia402<T: Transport, const N: usize>(
-    bus: &mut T,
-    scenario: &Scenario,
-    chain: &Chain,
-    law: &str,
-    out: &Path,
-    pace: Pace,
-    options: SimOptions,
-) -> Result<Value, Error> {
-    let mut sim = crate::rig::cia402::cia402_node_for::<N>(scenario, chain)?;
-    sim.plant.max_step_s = options.max_step_s;
-    let mut model = crate::rig::assemble::bus_for(scenario, sim.drives.len());
-    let faults = |s: &crate::sim::drives402::Cia402Node<N>| crate::rig::summary::cia402_faults(s);
-    simulate_played(bus, scenario, chain, law, out, pace, &mut sim, &mut model, |s| s.recorder.take(), faults)
-}
-
-/// [`control`] on the CiA 402 profile: the firmware's CiA 402 master with the gains the gain check
-/// gives at the bus rate (as `armbus demo`), in lockstep or in real time.
-fn control_cia402<T: Transport, const N: usize>(
+/// [`control`] on a profile whose bus the simulator plays (`P`): its firmware master with the gains
+/// the gain check gives at the bus rate (as `armbus demo`), in lockstep or in real time.
+fn control_played<P: HostProfile<N>, T: Transport, const N: usize>(
     bus: &mut T,
     scenario: &Scenario,
     chain: &Chain,
@@ -286,14 +253,13 @@ fn control_cia402<T: Transport, const N: usize>(
     options: &ControlOptions,
 ) -> Result<Value, Error> {
     let (scale, check) = crate::runs::demo::gain_verdict::<N>(scenario, chain, law)?;
-    let mut master =
-        crate::rig::cia402::cia402_master_holding::<N>(scenario, chain, law, scale, options.hold_enabled_pose)?;
+    let mut master = P::master_for(scenario, chain, law, scale, options.hold_enabled_pose)?;
     let period_us = scenario.period().clock_us();
     let run = match pace {
         Pace::Lockstep => {
             let model = crate::rig::assemble::bus_for(scenario, 0);
-            let offset = crate::rig::damiao::deadline_us(&model, 0, period_us);
-            let o = crate::bus::lockstep_damiao::control_played_lockstep(
+            let offset = crate::bus::inproc::deadline_us(&model, 0, period_us);
+            let o = crate::bus::lockstep::control_played_lockstep(
                 bus,
                 &mut master,
                 period_us,
@@ -304,8 +270,8 @@ fn control_cia402<T: Transport, const N: usize>(
             ("lockstep", json!(o))
         }
         Pace::Realtime(d) => {
-            let stop = u64::from(armbus_firmware::runtime::cia402::Cia402Config::default().stop_cycles) + 20;
-            let s = crate::bus::realtime_damiao::control_played_realtime(bus, &mut master, period_us, d, stop)?;
+            let stop = P::stop_cycles() + 20;
+            let s = crate::bus::realtime::control_played_realtime(bus, &mut master, period_us, d, stop)?;
             let v = json!(s);
             if let Some(p) = &options.stats {
                 std::fs::write(p, serde_json::to_string_pretty(&v).unwrap_or_default()).map_err(|e| Error::io(p, e))?;
@@ -317,66 +283,11 @@ fn control_cia402<T: Transport, const N: usize>(
         "scenario": scenario.name,
         "law": law,
         "gain_check": check,
-        "runtime": crate::rig::summary::cia402_runtime_json(&master),
+        "runtime": P::runtime_json(&master),
         "transport": bus.stats(),
         "hold_enabled_pose": options.hold_enabled_pose,
     });
     report[run.0] = run.1;
-    if let Some(out) = out {
-        let dir = run_dir(out, scenario, law)?;
-        std::fs::write(dir.join("control.json"), serde_json::to_string_pretty(&report).unwrap_or_default())
-            .map_err(|e| Error::io("control.json", e))?;
-    }
-    Ok(report)
-}
-
-/// [`control`] on the Damiao profile: the firmware's Damiao master with the gains the gain check
-/// gives at the bus rate (as `armbus demo`).
-fn control_damiao<T: Transport, const N: usize>(
-    bus: &mut T,
-    scenario: &Scenario,
-    chain: &Chain,
-    law: &str,
-    out: Option<&Path>,
-    pace: Pace,
-    options: &ControlOptions,
-) -> Result<Value, Error> {
-    let (scale, check) = crate::runs::demo::gain_verdict::<N>(scenario, chain, law)?;
-    let mut master =
-        crate::rig::damiao::damiao_master_for::<N>(scenario, chain, law, scale, options.hold_enabled_pose)?;
-    let period_us = scenario.period().clock_us();
-    let mut report = match pace {
-        Pace::Lockstep => {
-            let model = crate::rig::assemble::bus_for(scenario, 0);
-            let offset = crate::rig::damiao::deadline_us(&model, 0, period_us);
-            let o = crate::bus::lockstep_damiao::control_damiao_lockstep(
-                bus,
-                &mut master,
-                period_us,
-                offset,
-                IDLE,
-                10_000_000,
-            )?;
-            json!({ "lockstep": o })
-        }
-        Pace::Realtime(d) => {
-            let stop = u64::from(armbus_firmware::runtime::damiao::DamiaoConfig::default().stop_cycles) + 20;
-            let s = crate::bus::realtime_damiao::control_damiao_realtime(bus, &mut master, period_us, d, stop)?;
-            let v = json!(s);
-            if let Some(p) = &options.stats {
-                std::fs::write(p, serde_json::to_string_pretty(&v).unwrap_or_default()).map_err(|e| Error::io(p, e))?;
-            }
-            json!({ "cycle_stats": v })
-        }
-    };
-    if let Some(o) = report.as_object_mut() {
-        o.insert("scenario".into(), json!(scenario.name));
-        o.insert("law".into(), json!(law));
-        o.insert("gain_check".into(), check);
-        o.insert("runtime".into(), crate::rig::summary::damiao_runtime_json(&master));
-        o.insert("transport".into(), json!(bus.stats()));
-        o.insert("hold_enabled_pose".into(), json!(options.hold_enabled_pose));
-    }
     if let Some(out) = out {
         let dir = run_dir(out, scenario, law)?;
         std::fs::write(dir.join("control.json"), serde_json::to_string_pretty(&report).unwrap_or_default())
@@ -426,10 +337,10 @@ pub fn control<T: Transport, const N: usize>(
     options: &ControlOptions,
 ) -> Result<Value, Error> {
     if scenario.bus.damiao() {
-        return control_damiao::<T, N>(bus, scenario, chain, law, out, pace, options);
+        return control_played::<Damiao, T, N>(bus, scenario, chain, law, out, pace, options);
     }
     if scenario.bus.cia402() {
-        return control_cia402::<T, N>(bus, scenario, chain, law, out, pace, options);
+        return control_played::<Cia402, T, N>(bus, scenario, chain, law, out, pace, options);
     }
     let (mut master, clock_us) = build_master::<N>(scenario, chain, law, options)?;
     let period_us = master.config().period().clock_us();

@@ -20,7 +20,7 @@ use crate::bus::inproc::InProcessBus;
 use crate::formats::faults::FaultSpec;
 use crate::formats::scenario::Scenario;
 use crate::rig::assemble::builtin_chain;
-use crate::rig::cia402::{cia402_rig_for, Cia402Rig};
+use crate::profiles::cia402::rig::{cia402_rig_for, Cia402Rig};
 use crate::sim::plant::{Plant, PlantError};
 use crate::Error;
 

@@ -22,7 +22,7 @@ use super::played::{self, PlayedRig, Stage};
 use crate::bus::inproc::InProcessBus;
 use crate::formats::faults::FaultSpec;
 use crate::formats::scenario::Scenario;
-use crate::rig::damiao::{damiao_rig_for, DamiaoRig};
+use crate::profiles::damiao::rig::{damiao_rig_for, DamiaoRig};
 use crate::sim::plant::{Plant, PlantError};
 use crate::Error;
 
@@ -113,7 +113,7 @@ impl PlayedRig for Played {
         self.rig.sim.t0_us
     }
     fn drive_fault(&mut self, j: usize) {
-        if let Some(m) = self.rig.sim.motors.get_mut(j) {
+        if let Some(m) = self.rig.sim.drives.get_mut(j) {
             m.set_temperatures_c(OVER_TEMPERATURE_C, 60.0);
         }
     }
@@ -160,12 +160,12 @@ pub fn run(case: &DamiaoCase) -> Result<Outcome, Error> {
     rig.sim.recorder = None;
     rig.bus.log = Some(Vec::new());
     let period_us = s.period().clock_us();
-    let scales = rig.sim.motors.iter().map(|m| (m.motor().ids.send, m.scale())).collect();
+    let scales = rig.sim.drives.iter().map(|m| (m.motor().ids.send, m.scale())).collect();
     let mut p = Played { rig, scales };
     // The motors have no brake: once disabled they do not hold the arm (`when_off`).
     let m = played::run(&mut p, &case.case, case.motor_fault, period_us, false)?;
     let rig = &p.rig;
-    let drive_states = played::count_states(rig.sim.motors.iter().map(|m| format!("{:?}", m.status())));
+    let drive_states = played::count_states(rig.sim.drives.iter().map(|m| format!("{:?}", m.status())));
     let recovery = match (rig.master.phase(), m.when_off) {
         (DamiaoPhase::Operational, _) => {
             format!("rode through ({} missing replies held)", rig.master.diagnostics().missing_replies)

@@ -22,7 +22,7 @@ use crate::formats::candump::candump_line;
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;
 use crate::rig::assemble::rig_for;
-use crate::rig::damiao::damiao_rig_for;
+use crate::profiles::damiao::rig::damiao_rig_for;
 use crate::rig::summary::sim_summary;
 use crate::rig::ScenarioRig;
 use crate::Error;
@@ -53,7 +53,7 @@ pub fn run<const N: usize>(
         })
     } else if scenario.bus.cia402() {
         gain_verdict::<N>(scenario, chain, law_name).and_then(|(scale, check)| {
-            let rig = crate::rig::cia402::cia402_rig_for::<N>(scenario, chain, law_name, scale)?;
+            let rig = crate::profiles::cia402::rig::cia402_rig_for::<N>(scenario, chain, law_name, scale)?;
             let mut summary = record::<N, _>(rig, scenario, chain, law_name, &dir, progress)?;
             if let Some(o) = summary.as_object_mut() {
                 o.insert("gain_check".into(), check);

@@ -2,16 +2,18 @@
 //!
 //! * [`plant`]: the arm's rigid-body dynamics, integrated by RK4 (torques in, joint state out).
 //! * [`drive`]: a simulated joint drive (frames in, frames and a joint torque out).
-//! * [`node`]: the simulator node: every drive and the arm behind one bus port, and the recorder.
-//! * [`motors`]: the same for Damiao motors (the OpenArm arm's, in MIT mode).
-//! * [`drives402`]: the same for CiA 402 drives on CANopen.
+//! * [`node`]: [`node::SimulatedNode`], the simulator's side of a bus whatever the profile (frames
+//!   in, frames out, the arm moved a period at a time); [`node::SimNode`], armbus' drives and the
+//!   arm; the recorder.
+//! * [`ticked`]: [`ticked::TickedNode`], the same for drives that act on a frame as it arrives and
+//!   tick their own loop ([`ticked::TickedDrive`]: the Damiao and CiA 402 profiles implement it, in
+//!   `crate::profiles`).
 //! * [`faults`]: the scenario's faults injected into frames and sensors.
 //! * [`rand`]: the seeded generator of noise, faults, fuzz and soak.
 
 pub mod drive;
-pub mod drives402;
 pub mod faults;
-pub mod motors;
 pub mod node;
 pub mod plant;
 pub mod rand;
+pub mod ticked;

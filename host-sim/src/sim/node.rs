@@ -34,6 +34,42 @@ pub type DriveFrames = Vec<(usize, RawFrame)>;
 /// A wrench at the tool as a function of scenario time (s since the first operational cycle).
 pub type WrenchFn = Box<dyn Fn(f64) -> Vector6<f64> + Send>;
 
+/// The simulator's side of a bus, whatever the drive profile: N simulated drives (or motors) and
+/// the arm, advanced one control period at a time. The in-process bus ([`crate::bus::inproc`]), the
+/// two-program loops ([`crate::bus::lockstep`], [`crate::bus::realtime`]) and the rigs drive it
+/// through this trait; [`SimNode`] (armbus' drives) and [`crate::sim::ticked::TickedNode`] (drives
+/// that act on a frame as it arrives) implement it.
+pub trait SimulatedNode<const N: usize> {
+    /// Step 1, the start of a period: the drives' timers and time-driven frames, the brakes (a row
+    /// of the recording on ticked nodes).
+    fn poll(&mut self) -> DriveFrames;
+    /// Step 2: a frame reaches every drive but its sender (`from`, a drive index) at `now_us`;
+    /// their answers, by drive index.
+    fn receive(&mut self, now_us: u64, frame: &RawFrame, from: Option<usize>) -> DriveFrames;
+    /// Step 3: moves the arm to the period's end; the replies deferred to it (none on ticked
+    /// nodes).
+    ///
+    /// # Errors
+    /// When the arm's dynamics fail.
+    fn advance(&mut self) -> Result<DriveFrames, PlantError>;
+    /// The control period, µs.
+    fn period_us(&self) -> u64;
+    /// Simulated time at the present period's start, µs.
+    fn t_us(&self) -> u64;
+    /// Scenario time 0, µs, once the arm is released.
+    fn t0_us(&self) -> Option<u64>;
+    /// `true` while the brakes hold the arm.
+    fn braked(&self) -> bool;
+    /// `true` once the recorder has its last row.
+    fn recording_done(&self) -> bool;
+    /// The trajectory recorder.
+    fn recorder(&self) -> Option<&Recorder<N>>;
+    /// Takes the recorder out (at the run's end).
+    fn take_recorder(&mut self) -> Option<Recorder<N>>;
+    /// The arm.
+    fn plant_mut(&mut self) -> &mut Plant<N>;
+}
+
 /// N drives and the arm.
 pub struct SimNode<const N: usize> {
     /// The drives, joint 1 first.
@@ -234,6 +270,42 @@ impl<const N: usize> SimNode<N> {
     /// `true` once the recorder has its last row.
     pub fn recording_done(&self) -> bool {
         self.recorder.as_ref().is_some_and(|r| r.done())
+    }
+}
+
+impl<const N: usize> SimulatedNode<N> for SimNode<N> {
+    fn poll(&mut self) -> DriveFrames {
+        SimNode::poll(self)
+    }
+    fn receive(&mut self, now_us: u64, frame: &RawFrame, from: Option<usize>) -> DriveFrames {
+        SimNode::receive(self, now_us, frame, from)
+    }
+    fn advance(&mut self) -> Result<DriveFrames, PlantError> {
+        SimNode::advance(self)
+    }
+    fn period_us(&self) -> u64 {
+        self.period_us
+    }
+    fn t_us(&self) -> u64 {
+        self.t_us
+    }
+    fn t0_us(&self) -> Option<u64> {
+        self.t0_us
+    }
+    fn braked(&self) -> bool {
+        self.brakes
+    }
+    fn recording_done(&self) -> bool {
+        SimNode::recording_done(self)
+    }
+    fn recorder(&self) -> Option<&Recorder<N>> {
+        self.recorder.as_ref()
+    }
+    fn take_recorder(&mut self) -> Option<Recorder<N>> {
+        self.recorder.take()
+    }
+    fn plant_mut(&mut self) -> &mut Plant<N> {
+        &mut self.plant
     }
 }
 

@@ -1,14 +1,13 @@
 //! Simulated joint drives: frames in, frames and a joint torque out.
 //!
-//! A drive profile is one module here, a state machine over time that speaks one protocol:
-//! [`native`], armbus' own (`docs/protocol.md`); [`damiao`], a Damiao motor in MIT mode
-//! (`docs/damiao.md`); [`cia402`], a CiA 402 servo drive on CANopen (`docs/cia402.md`). What every profile shares is in this module and in
-//! [`train`]: the options ([`DriveOptions`]), what the drive senses of its joint ([`JointSense`]), and
-//! the drive train's physics ([`train::DriveTrain`]: torque lag, power-stage saturation, friction,
-//! encoder quantisation, seeded measurement noise). By default a drive is an ideal torque source.
+//! A simulated drive is a state machine over time that speaks one protocol: [`native`], armbus'
+//! own (`docs/protocol.md`); the other profiles' drives live in their folders (`crate::profiles`).
+//! What every profile shares is in this module and in [`train`]: the options ([`DriveOptions`]),
+//! what the drive senses of its joint ([`JointSense`]), the drive train's physics
+//! ([`train::DriveTrain`]: torque lag, power-stage saturation, friction, encoder quantisation,
+//! seeded measurement noise) and a free shaft ([`train::Rotor`]). By default a drive is an ideal
+//! torque source.
 
-pub mod cia402;
-pub mod damiao;
 pub mod native;
 pub mod train;
 

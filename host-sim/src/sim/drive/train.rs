@@ -76,3 +76,29 @@ impl DriveTrain {
         (q, qd)
     }
 }
+
+/// A shaft without an arm (a gripper's, a served drive's): a rotor of inertia `inertia_kg_m2` with
+/// viscous friction, integrated at its drive's ticks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rotor {
+    /// Inertia, kg·m².
+    pub inertia_kg_m2: f64,
+    /// Viscous friction, N·m·s/rad.
+    pub viscous_nm_s_rad: f64,
+    /// The shaft.
+    pub sense: JointSense,
+}
+
+impl Rotor {
+    /// At rest at 0 rad.
+    pub fn new(inertia_kg_m2: f64, viscous_nm_s_rad: f64) -> Self {
+        Self { inertia_kg_m2, viscous_nm_s_rad, sense: JointSense { q_rad: 0.0, qd_rad_s: 0.0 } }
+    }
+
+    /// One step of `dt_s` under `torque_nm` (semi-implicit Euler).
+    pub fn step(&mut self, torque_nm: f64, dt_s: f64) {
+        let acc = (torque_nm - self.viscous_nm_s_rad * self.sense.qd_rad_s) / self.inertia_kg_m2.max(1e-9);
+        self.sense.qd_rad_s += acc * dt_s;
+        self.sense.q_rad += self.sense.qd_rad_s * dt_s;
+    }
+}

@@ -1,5 +1,5 @@
 //! A simulated Damiao motor in MIT mode (`docs/damiao.md`): frames in, state replies and a joint
-//! torque out, as [`super::native::SimDrive`] is for armbus' own protocol.
+//! torque out, as [`crate::sim::drive::SimDrive`] is for armbus' own protocol.
 //!
 //! What it does, as the real motor does it (what is the simulation's own choice is said so):
 //!
@@ -31,7 +31,7 @@ use armbus_protocol::damiao::special::SpecialCommand;
 use armbus_protocol::damiao::Motor;
 use armbus_protocol::RawFrame;
 
-use super::JointSense;
+use crate::sim::drive::JointSense;
 
 /// How long a motor may sit at ±`T_MAX` before it reports overload, s (the simulation's choice).
 pub const OVERLOAD_S: f64 = 1.0;
@@ -389,37 +389,12 @@ impl DamiaoMotor {
     }
 }
 
-/// A shaft without an arm for a served motor (`armbus conformance --profile damiao --serve`): a
-/// rotor of inertia `inertia_kg_m2` with viscous friction, integrated at the motor's ticks.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Rotor {
-    /// Inertia, kg·m².
-    pub inertia_kg_m2: f64,
-    /// Viscous friction, N·m·s/rad.
-    pub viscous_nm_s_rad: f64,
-    /// The shaft.
-    pub sense: JointSense,
-}
-
-impl Rotor {
-    /// At rest at 0 rad.
-    pub fn new(inertia_kg_m2: f64, viscous_nm_s_rad: f64) -> Self {
-        Self { inertia_kg_m2, viscous_nm_s_rad, sense: JointSense { q_rad: 0.0, qd_rad_s: 0.0 } }
-    }
-
-    /// One step of `dt_s` under `torque_nm` (semi-implicit Euler).
-    pub fn step(&mut self, torque_nm: f64, dt_s: f64) {
-        let acc = (torque_nm - self.viscous_nm_s_rad * self.sense.qd_rad_s) / self.inertia_kg_m2.max(1e-9);
-        self.sense.qd_rad_s += acc * dt_s;
-        self.sense.q_rad += self.sense.qd_rad_s * dt_s;
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use armbus_protocol::damiao::mit::MitCommandRepr;
     use armbus_protocol::damiao::OPENARM_V10;
+    use crate::sim::drive::train::Rotor;
 
     const STILL: JointSense = JointSense { q_rad: 0.25, qd_rad_s: 0.0 };
 

@@ -1,6 +1,6 @@
 //! A simulated CiA 402 servo drive on CANopen (`docs/cia402.md`): frames in, frames and a joint
-//! torque out, as [`super::native::SimDrive`] is for armbus' own protocol and
-//! [`super::damiao::DamiaoMotor`] for a Damiao motor.
+//! torque out, as [`crate::sim::drive::SimDrive`] is for armbus' own protocol and
+//! [`crate::profiles::damiao::motor::DamiaoMotor`] for a Damiao motor.
 //!
 //! * [`dictionary`]: its object dictionary, one definition for the drive and its EDS.
 //! * NMT: initialising → boot-up → pre-operational; start, stop, pre-operational, reset node
@@ -33,7 +33,7 @@ use armbus_protocol::canopen::{CobId, Function};
 use armbus_protocol::RawFrame;
 
 use self::dictionary::{Dictionary, INCREMENTS_PER_REV, MAPPING_ENTRIES, PDOS};
-use super::JointSense;
+use crate::sim::drive::JointSense;
 
 /// Below this speed a quick stop has come to rest, rad/s.
 pub const STOPPED_RAD_S: f64 = 0.01;

@@ -1,0 +1,185 @@
+//! The CiA 402 profile put together (`docs/cia402.md`): the firmware's [`Cia402Master`], simulated
+//! CiA 402 drives on nodes 1..=N ([`Cia402Node`]) and the arm, on the in-process bus, in lockstep:
+//! [`Cia402Rig`], a [`PlayedRig`] of [`Cia402`] (its period in [`crate::rig::played`]).
+//!
+//! One period at time t: the drives' time-driven frames (heartbeats) and a row of the recording;
+//! the master reads what is left, starts the cycle (SYNC, one RPDO1 per drive, its heartbeat; or a
+//! bring-up SDO per drive) and puts its frames on the bus, where they and the drives' answers (the
+//! TPDOs after the SYNC) are arbitrated and timed; the arm moves to t + T; at its deadline
+//! (t + T − 100 µs) the master reads the TPDOs that have arrived and runs the law; its RPDOs go out
+//! after the next SYNC.
+
+use armbus_firmware::runtime::cia402::{Cia402Config, Cia402Drive, Cia402Master};
+use serde_json::{json, Value};
+
+use super::drive::dictionary::PEAK_PERMILLE;
+use super::drive::Cia402Options;
+use super::node::{cia402_node, Cia402Node};
+use crate::formats::scenario::Scenario;
+use crate::formats::urdf::Chain;
+use crate::rig::assemble::{check_against_arm, recorder_for, scaled_controller, wall_of, wrench_fn};
+use crate::rig::played::{played_rig_for, PlayedRig};
+use crate::rig::profile::HostProfile;
+use crate::sim::faults::FaultInjector;
+use crate::sim::plant::Plant;
+use crate::Error;
+
+/// A drive's rated torque where the scenario gives none, N·m.
+pub const DEFAULT_RATED_NM: f64 = 10.0;
+
+/// The CiA 402 profile, as the host assembles it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Cia402;
+
+/// Master, drives and arm.
+pub type Cia402Rig<const N: usize> = PlayedRig<Cia402, N>;
+
+/// The rated torque of each joint's drive, mN·m (`[drive] rated_torque_nm`, default 10 N·m).
+///
+/// # Errors
+/// A list of another length than the arm's joints.
+pub fn rated_mnm<const N: usize>(scenario: &Scenario) -> Result<[u32; N], Error> {
+    let r = &scenario.drive.rated_torque_nm;
+    if !r.is_empty() && r.len() != N {
+        return Err(Error::invalid("drive.rated_torque_nm", format!("{} values for {N} joints", r.len())));
+    }
+    Ok(core::array::from_fn(|j| (r.get(j).copied().unwrap_or(DEFAULT_RATED_NM) * 1000.0).round() as u32))
+}
+
+/// The CiA 402 master of one law of a scenario with its gains times `gain_scale`.
+///
+/// # Errors
+/// An arm, law or gains that do not fit N joints.
+pub fn cia402_master_for<const N: usize>(
+    scenario: &Scenario,
+    chain: &Chain,
+    law_name: &str,
+    gain_scale: f64,
+) -> Result<Cia402Master<f64, N>, Error> {
+    cia402_master_holding::<N>(scenario, chain, law_name, gain_scale, false)
+}
+
+/// [`cia402_master_for`], with `hold_enabled_pose`: it holds the pose the arm is in at enable, not
+/// the scenario's start pose (a real arm).
+///
+/// # Errors
+/// An arm, law or gains that do not fit N joints.
+pub fn cia402_master_holding<const N: usize>(
+    scenario: &Scenario,
+    chain: &Chain,
+    law_name: &str,
+    gain_scale: f64,
+    hold_enabled_pose: bool,
+) -> Result<Cia402Master<f64, N>, Error> {
+    let (controller, reference) = scaled_controller::<N>(scenario, chain, law_name, gain_scale)?;
+    let config = Cia402Config {
+        period_us: scenario.control.period_us,
+        hold_enabled_pose,
+        damping_path: scenario.drive.local_damping,
+        damping_fraction_permille: (scenario.drive.damping_fraction.clamp(0.0, 1.0) * 1000.0).round() as u16,
+        ..Default::default()
+    };
+    let rated = rated_mnm::<N>(scenario)?;
+    let drives: [Cia402Drive; N] = core::array::from_fn(|j| Cia402Drive {
+        node: j as u8 + 1,
+        rated_torque_mnm: rated[j],
+        peak_permille: PEAK_PERMILLE,
+    });
+    Ok(Cia402Master::new(controller, reference, config, drives))
+}
+
+/// The simulated drives of a scenario on the CiA 402 profile and the arm at its start pose, with
+/// its wall, forces, sensor faults and recorder.
+///
+/// # Errors
+/// An arm or start pose that does not fit N joints.
+pub fn cia402_node_for<const N: usize>(scenario: &Scenario, chain: &Chain) -> Result<Cia402Node<N>, Error> {
+    let model = chain.model::<N>(scenario.gravity_m_s2())?;
+    let q0 = scenario.start::<N>()?;
+    check_against_arm(scenario, &model, &q0)?;
+    let options = Cia402Options { loop_hz: f64::from(scenario.motor_loop_hz()), ..Default::default() };
+    let mut sim =
+        cia402_node(Plant::new(model, q0), &rated_mnm::<N>(scenario)?, options, scenario.period().clock_us());
+    sim.plant.wall = wall_of(scenario);
+    sim.wrench = wrench_fn(scenario);
+    sim.faults = FaultInjector::new(&scenario.faults, N);
+    sim.recorder = Some(recorder_for(scenario, q0));
+    Ok(sim)
+}
+
+/// A rig ready to run one law of a scenario on the CiA 402 profile with its gains times
+/// `gain_scale`.
+///
+/// # Errors
+/// An arm, law or gains that do not fit N joints.
+pub fn cia402_rig_for<const N: usize>(
+    scenario: &Scenario,
+    chain: &Chain,
+    law_name: &str,
+    gain_scale: f64,
+) -> Result<Cia402Rig<N>, Error> {
+    played_rig_for::<Cia402, N>(scenario, chain, law_name, gain_scale)
+}
+
+/// The CiA 402 drives that ended in a fault (`summary.json` → `faults`): node and error code.
+pub fn cia402_faults<const N: usize>(sim: &Cia402Node<N>) -> Vec<Value> {
+    use armbus_protocol::canopen::cia402::{objects, State};
+    sim.drives
+        .iter()
+        .filter(|d| matches!(d.state(), State::Fault | State::FaultReactionActive))
+        .map(|d| json!({"node": d.node(), "fault": format!("{:#06x}", d.dictionary().value(&objects::ERROR_CODE))}))
+        .collect()
+}
+
+/// The CiA 402 master's counters as JSON (`summary.json` → `runtime`; the keys the native master
+/// shares with it keep their names).
+pub fn cia402_runtime_json<const N: usize>(m: &Cia402Master<f64, N>) -> Value {
+    let d = m.diagnostics();
+    json!({
+        "profile": "cia402",
+        "phase": format!("{:?}", m.phase()),
+        "stop_reason": m.stop_reason().map(|s| format!("{s:?}")),
+        "cycles": d.cycles,
+        "commanded_cycles": d.commanded_cycles,
+        "missed_cycles": d.missing_tpdos,
+        "duplicate_tpdos": d.duplicate_tpdos,
+        "emcy_frames": d.emcy_frames,
+        "unexpected_frames": d.unexpected_frames,
+        "saturated_torques": d.saturated_torques,
+        "tx_dropped": d.tx_dropped,
+        "damping_path": m.config().damping_path,
+        "velocity_gains_nm_s_rad": m.velocity_gains_unm_s().iter().map(|g| f64::from(*g) * 1e-6).collect::<Vec<_>>(),
+    })
+}
+
+impl<const N: usize> HostProfile<N> for Cia402 {
+    type Master = Cia402Master<f64, N>;
+    type Node = Cia402Node<N>;
+    // A stale fault repeats a drive's TPDO2 (position and velocity: CANopen has no counter on it).
+    const STALE_ID_BASE: u32 = 0x280;
+
+    fn master_for(
+        scenario: &Scenario,
+        chain: &Chain,
+        law_name: &str,
+        gain_scale: f64,
+        hold_enabled_pose: bool,
+    ) -> Result<Self::Master, Error> {
+        cia402_master_holding::<N>(scenario, chain, law_name, gain_scale, hold_enabled_pose)
+    }
+    fn node_for(scenario: &Scenario, chain: &Chain) -> Result<Self::Node, Error> {
+        cia402_node_for::<N>(scenario, chain)
+    }
+    fn stop_cycles() -> u64 {
+        u64::from(Cia402Config::default().stop_cycles)
+    }
+    fn drives(node: &Self::Node) -> usize {
+        node.drives.len()
+    }
+    fn faults_json(node: &Self::Node) -> Vec<Value> {
+        cia402_faults(node)
+    }
+    fn runtime_json(master: &Self::Master) -> Value {
+        cia402_runtime_json(master)
+    }
+}

@@ -1,0 +1,50 @@
+//! What the rig assembly needs of a drive profile whose bus the simulator plays
+//! ([`HostProfile`]): its firmware master and simulated node for a scenario, and their parts of
+//! `summary.json`. One implementation per profile, in its folder (`crate::profiles`); the rig
+//! ([`crate::rig::played`]) and the two-program runs are written once over it.
+
+use serde_json::Value;
+
+use crate::bus::master::HostMaster;
+use crate::formats::scenario::Scenario;
+use crate::formats::urdf::Chain;
+use crate::sim::node::SimulatedNode;
+use crate::Error;
+
+/// A drive profile as the host assembles it, for N joints.
+pub trait HostProfile<const N: usize> {
+    /// The firmware master.
+    type Master: HostMaster;
+    /// The simulator's node: the drives and the arm.
+    type Node: SimulatedNode<N>;
+    /// The first identifier of the drives' state replies, less one (the bus's stale-frame fault
+    /// repeats the reply of drive j on `STALE_ID_BASE + j + 1`).
+    const STALE_ID_BASE: u32;
+
+    /// The master of one law of a scenario with its gains times `gain_scale`; with
+    /// `hold_enabled_pose` it holds the pose the arm is in at enable, not the start pose.
+    ///
+    /// # Errors
+    /// An arm, law or gains that do not fit N joints or the profile.
+    fn master_for(
+        scenario: &Scenario,
+        chain: &Chain,
+        law_name: &str,
+        gain_scale: f64,
+        hold_enabled_pose: bool,
+    ) -> Result<Self::Master, Error>;
+    /// The simulated drives of a scenario and the arm at its start pose, with its wall, forces,
+    /// sensor faults and recorder.
+    ///
+    /// # Errors
+    /// An arm or start pose that does not fit N joints or the profile.
+    fn node_for(scenario: &Scenario, chain: &Chain) -> Result<Self::Node, Error>;
+    /// The periods the master's stop takes (its configuration's default `stop_cycles`).
+    fn stop_cycles() -> u64;
+    /// The node's drive count (the bus's nodes).
+    fn drives(node: &Self::Node) -> usize;
+    /// The drives that ended in a fault (`summary.json` → `faults`).
+    fn faults_json(node: &Self::Node) -> Vec<Value>;
+    /// The master's counters (`summary.json` → `runtime`).
+    fn runtime_json(master: &Self::Master) -> Value;
+}
