@@ -12,8 +12,8 @@ mod common;
 use armbus_protocol::canopen::cia402::{objects, Mode};
 use armbus_protocol::canopen::sdo::Address;
 use armbus_sim::formats::scenario::Scenario;
-use armbus_sim::rig::assemble::builtin_arm;
 use armbus_sim::profiles::cia402::rig::cia402_rig_for;
+use armbus_sim::rig::assemble::builtin_arm;
 use common::{armbus, out_dir, summary, Csv};
 
 #[test]

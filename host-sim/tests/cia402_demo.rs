@@ -13,8 +13,8 @@ use armbus_firmware::runtime::cia402::{Cia402Phase, Cia402Stop};
 use armbus_protocol::canopen::cia402::{objects, State};
 use armbus_protocol::canopen::sdo::abort;
 use armbus_sim::formats::scenario::Scenario;
-use armbus_sim::rig::assemble::builtin_arm;
 use armbus_sim::profiles::cia402::rig::{cia402_rig_for, Cia402Rig};
+use armbus_sim::rig::assemble::builtin_arm;
 use common::{armbus, out_dir, summary, Csv};
 
 fn run(out: &std::path::Path) {

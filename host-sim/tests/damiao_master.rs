@@ -1,5 +1,5 @@
 //! The firmware's Damiao master (`firmware/src/runtime/damiao.rs`) against the simulated Damiao
-//! motors of the OpenArm arm (`host-sim/src/sim/drive/damiao.rs`), frames in and out on a virtual
+//! motors of the OpenArm arm (`host-sim/src/profiles/damiao/motor.rs`), frames in and out on a virtual
 //! clock: the bring-up reads and checks every motor's mode and scale and writes its watchdog before
 //! enabling; each cycle one MIT command per motor with kp 0 and kd ≤ KD_MAX; a wrong scale refuses
 //! to enable; a motor fault and a silent motor stop with damping-only commands, then disable.

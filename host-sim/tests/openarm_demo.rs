@@ -12,8 +12,8 @@ use std::path::Path;
 
 use armbus_protocol::damiao::OPENARM_V10;
 use armbus_sim::formats::scenario::Scenario;
-use armbus_sim::rig::assemble::builtin_arm;
 use armbus_sim::profiles::damiao::rig::damiao_rig_for;
+use armbus_sim::rig::assemble::builtin_arm;
 use common::{armbus, summary, Csv};
 
 /// What both OpenArm scenarios must show, per law: no stop, no missing reply, no saturated torque

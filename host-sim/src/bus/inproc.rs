@@ -146,7 +146,13 @@ impl InProcessBus {
         self.pending.len()
     }
 
-    fn deliver<const N: usize>(&mut self, at_ns: u64, p: Pending, sim: &mut impl SimulatedNode<N>, master: &mut MasterInbox) {
+    fn deliver<const N: usize>(
+        &mut self,
+        at_ns: u64,
+        p: Pending,
+        sim: &mut impl SimulatedNode<N>,
+        master: &mut MasterInbox,
+    ) {
         let at_us = at_ns.div_ceil(1000);
         self.stats.frames += 1;
         if let Some(log) = self.log.as_mut() {

@@ -32,9 +32,63 @@ pub trait HostMaster {
     /// Its stop reason, for the statistics (`{:?}`).
     fn stop_name(&self) -> Option<String>;
     /// Its phase and stop reason, for a message: `phase (reason)`.
-    fn describe(&self) -> String {
-        format!("{} ({})", self.phase_name(), self.stop_name().map_or_else(|| "None".to_string(), |s| format!("Some({s})")))
-    }
+    fn describe(&self) -> String;
     /// Why it can no longer bring the drives up (it stopped or failed), if so: `phase: reason`.
     fn bring_up_stopped(&self) -> Option<String>;
 }
+
+/// Implements [`HostMaster`] for the firmware master `$master<f64, N>` from its own methods
+/// (`start_cycle`, `handle_frame`, `end_cycle`, `flush`, `request_stop`, `phase`, `stop_reason`,
+/// `diagnostics`): `$failed`, `$finished`, `$operational` and `$stopped` are the patterns of its
+/// phase enum for failed, done, commanding and no longer bringing up; `$missing` its diagnostics'
+/// count of missing answers. (A firmware master generic over its profile takes one blanket
+/// implementation instead.)
+macro_rules! impl_host_master {
+    ($master:ident, failed: $failed:pat, finished: $finished:pat, operational: $operational:pat,
+     stopped: $stopped:pat, missing: |$d:ident| $missing:expr) => {
+        impl<const N: usize> $crate::bus::master::HostMaster for $master<f64, N> {
+            fn start_cycle(&mut self, now_us: u64) {
+                $master::start_cycle(self, now_us);
+            }
+            fn handle_frame(&mut self, now_us: u64, f: &armbus_protocol::RawFrame) {
+                $master::handle_frame(self, now_us, f);
+            }
+            fn end_cycle(&mut self, now_us: u64) {
+                $master::end_cycle(self, now_us);
+            }
+            fn flush<B: armbus_firmware::bus::CanBus>(&mut self, bus: &mut B) {
+                $master::flush(self, bus);
+            }
+            fn request_stop(&mut self) {
+                $master::request_stop(self);
+            }
+            fn failed(&self) -> bool {
+                matches!(self.phase(), $failed)
+            }
+            fn finished(&self) -> bool {
+                matches!(self.phase(), $finished)
+            }
+            fn operational(&self) -> bool {
+                matches!(self.phase(), $operational)
+            }
+            fn missing(&self) -> u32 {
+                let $d = self.diagnostics();
+                $missing
+            }
+            fn phase_name(&self) -> String {
+                format!("{:?}", self.phase())
+            }
+            fn stop_name(&self) -> Option<String> {
+                self.stop_reason().map(|s| format!("{s:?}"))
+            }
+            fn describe(&self) -> String {
+                format!("{:?} ({:?})", self.phase(), self.stop_reason())
+            }
+            fn bring_up_stopped(&self) -> Option<String> {
+                matches!(self.phase(), $stopped).then(|| format!("{:?}: {:?}", self.phase(), self.stop_reason()))
+            }
+        }
+    };
+}
+
+pub(crate) use impl_host_master;

@@ -7,7 +7,7 @@
 //! * [`twoproc`]: the same split over a transport into `armbus sim` and `armbus control`.
 //! * [`profile`]: [`profile::HostProfile`], what the assembly needs of a profile whose bus the
 //!   simulator plays (implemented in each profile's folder, `crate::profiles`).
-//! * [`played`]: [`played::PlayedRig`], such a profile's master, simulated drives and the arm on
+//! * [`played`]: [`played::ProfileRig`], such a profile's master, simulated drives and the arm on
 //!   the in-process bus, in lockstep.
 //! * [`summary`]: the parts of a run's `summary.json`.
 //!
@@ -30,7 +30,7 @@ use crate::sim::node::Recorder;
 use crate::sim::plant::PlantError;
 
 /// What a scenario's run (`armbus demo`) needs of a rig, whichever drive profile it runs: [`Rig`]
-/// (armbus drives) or [`played::PlayedRig`] (a profile whose bus the simulator plays).
+/// (armbus drives) or [`played::ProfileRig`] (a profile whose bus the simulator plays).
 pub trait ScenarioRig<const N: usize> {
     /// One control period.
     ///

@@ -1,8 +1,8 @@
-//! A profile whose bus the simulator plays put together ([`PlayedRig`]): the profile's firmware
+//! A profile whose bus the simulator plays put together ([`ProfileRig`]): the profile's firmware
 //! master, its simulated drives ([`HostProfile::Node`]) and the arm, on the in-process bus, in
 //! lockstep, as [`super::Rig`] is for armbus' own drives.
 //!
-//! One period of [`PlayedRig::step`] at time t:
+//! One period of [`ProfileRig::step`] at time t:
 //!
 //! 1. the node's period begins ([`SimulatedNode::poll`]: the drives' time-driven frames, the
 //!    brakes, a row of the recording);
@@ -32,7 +32,7 @@ use crate::sim::plant::PlantError;
 use crate::Error;
 
 /// Master, drives and arm of profile `P`.
-pub struct PlayedRig<P: HostProfile<N>, const N: usize> {
+pub struct ProfileRig<P: HostProfile<N>, const N: usize> {
     /// The bus master.
     pub master: P::Master,
     /// The drives and the arm.
@@ -43,7 +43,7 @@ pub struct PlayedRig<P: HostProfile<N>, const N: usize> {
     pub port: MasterPort,
 }
 
-impl<P: HostProfile<N>, const N: usize> PlayedRig<P, N> {
+impl<P: HostProfile<N>, const N: usize> ProfileRig<P, N> {
     /// Simulated time, µs.
     pub fn t_us(&self) -> u64 {
         self.sim.t_us()
@@ -93,22 +93,22 @@ impl<P: HostProfile<N>, const N: usize> PlayedRig<P, N> {
 ///
 /// # Errors
 /// An arm, law or gains that do not fit N joints or the profile.
-pub fn played_rig_for<P: HostProfile<N>, const N: usize>(
+pub fn profile_rig_for<P: HostProfile<N>, const N: usize>(
     scenario: &Scenario,
     chain: &Chain,
     law_name: &str,
     gain_scale: f64,
-) -> Result<PlayedRig<P, N>, Error> {
+) -> Result<ProfileRig<P, N>, Error> {
     let master = P::master_for(scenario, chain, law_name, gain_scale, false)?;
     let sim = P::node_for(scenario, chain)?;
     let mut bus = bus_for(scenario, P::drives(&sim));
     bus.faults.state_id_base = P::STALE_ID_BASE;
-    Ok(PlayedRig { master, sim, bus, port: MasterPort::default() })
+    Ok(ProfileRig { master, sim, bus, port: MasterPort::default() })
 }
 
-impl<P: HostProfile<N>, const N: usize> ScenarioRig<N> for PlayedRig<P, N> {
+impl<P: HostProfile<N>, const N: usize> ScenarioRig<N> for ProfileRig<P, N> {
     fn step(&mut self) -> Result<(), PlantError> {
-        PlayedRig::step(self)
+        ProfileRig::step(self)
     }
     fn braked(&self) -> bool {
         self.sim.braked()

@@ -86,8 +86,6 @@ pub fn drive_faults<const N: usize>(sim: &SimNode<N>) -> Vec<Value> {
         .collect()
 }
 
-
-
 /// The timing model's load for a scenario's bus (None on the ideal bus).
 fn bus_load(s: &Scenario, n: usize) -> Value {
     use armbus_protocol::timing::{budget, BitRates, BudgetConfig};

@@ -259,14 +259,8 @@ fn control_played<P: HostProfile<N>, T: Transport, const N: usize>(
         Pace::Lockstep => {
             let model = crate::rig::assemble::bus_for(scenario, 0);
             let offset = crate::bus::inproc::deadline_us(&model, 0, period_us);
-            let o = crate::bus::lockstep::control_played_lockstep(
-                bus,
-                &mut master,
-                period_us,
-                offset,
-                IDLE,
-                10_000_000,
-            )?;
+            let o =
+                crate::bus::lockstep::control_played_lockstep(bus, &mut master, period_us, offset, IDLE, 10_000_000)?;
             ("lockstep", json!(o))
         }
         Pace::Realtime(d) => {

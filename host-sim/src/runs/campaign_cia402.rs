@@ -19,8 +19,8 @@ use super::played::{self, PlayedRig, Stage};
 use crate::bus::inproc::InProcessBus;
 use crate::formats::faults::FaultSpec;
 use crate::formats::scenario::Scenario;
-use crate::rig::assemble::builtin_chain;
 use crate::profiles::cia402::rig::{cia402_rig_for, Cia402Rig};
+use crate::rig::assemble::builtin_chain;
 use crate::sim::plant::{Plant, PlantError};
 use crate::Error;
 

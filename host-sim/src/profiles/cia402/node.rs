@@ -43,7 +43,12 @@ impl TickedDrive for Cia402Drive {
 
 /// Drives on nodes 1..=N with rated torques `rated_mnm` (joint order), powered on at 0 with
 /// `options`, the arm at rest in `plant`.
-pub fn cia402_node<const N: usize>(plant: Plant<N>, rated_mnm: &[u32; N], options: Cia402Options, period_us: u64) -> Cia402Node<N> {
+pub fn cia402_node<const N: usize>(
+    plant: Plant<N>,
+    rated_mnm: &[u32; N],
+    options: Cia402Options,
+    period_us: u64,
+) -> Cia402Node<N> {
     let drives = rated_mnm
         .iter()
         .enumerate()

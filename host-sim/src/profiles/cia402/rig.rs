@@ -1,6 +1,6 @@
 //! The CiA 402 profile put together (`docs/cia402.md`): the firmware's [`Cia402Master`], simulated
 //! CiA 402 drives on nodes 1..=N ([`Cia402Node`]) and the arm, on the in-process bus, in lockstep:
-//! [`Cia402Rig`], a [`PlayedRig`] of [`Cia402`] (its period in [`crate::rig::played`]).
+//! [`Cia402Rig`], a [`ProfileRig`] of [`Cia402`] (its period in [`crate::rig::played`]).
 //!
 //! One period at time t: the drives' time-driven frames (heartbeats) and a row of the recording;
 //! the master reads what is left, starts the cycle (SYNC, one RPDO1 per drive, its heartbeat; or a
@@ -18,7 +18,7 @@ use super::node::{cia402_node, Cia402Node};
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;
 use crate::rig::assemble::{check_against_arm, recorder_for, scaled_controller, wall_of, wrench_fn};
-use crate::rig::played::{played_rig_for, PlayedRig};
+use crate::rig::played::{profile_rig_for, ProfileRig};
 use crate::rig::profile::HostProfile;
 use crate::sim::faults::FaultInjector;
 use crate::sim::plant::Plant;
@@ -32,7 +32,7 @@ pub const DEFAULT_RATED_NM: f64 = 10.0;
 pub struct Cia402;
 
 /// Master, drives and arm.
-pub type Cia402Rig<const N: usize> = PlayedRig<Cia402, N>;
+pub type Cia402Rig<const N: usize> = ProfileRig<Cia402, N>;
 
 /// The rated torque of each joint's drive, mN·m (`[drive] rated_torque_nm`, default 10 N·m).
 ///
@@ -98,8 +98,7 @@ pub fn cia402_node_for<const N: usize>(scenario: &Scenario, chain: &Chain) -> Re
     let q0 = scenario.start::<N>()?;
     check_against_arm(scenario, &model, &q0)?;
     let options = Cia402Options { loop_hz: f64::from(scenario.motor_loop_hz()), ..Default::default() };
-    let mut sim =
-        cia402_node(Plant::new(model, q0), &rated_mnm::<N>(scenario)?, options, scenario.period().clock_us());
+    let mut sim = cia402_node(Plant::new(model, q0), &rated_mnm::<N>(scenario)?, options, scenario.period().clock_us());
     sim.plant.wall = wall_of(scenario);
     sim.wrench = wrench_fn(scenario);
     sim.faults = FaultInjector::new(&scenario.faults, N);
@@ -118,7 +117,7 @@ pub fn cia402_rig_for<const N: usize>(
     law_name: &str,
     gain_scale: f64,
 ) -> Result<Cia402Rig<N>, Error> {
-    played_rig_for::<Cia402, N>(scenario, chain, law_name, gain_scale)
+    profile_rig_for::<Cia402, N>(scenario, chain, law_name, gain_scale)
 }
 
 /// The CiA 402 drives that ended in a fault (`summary.json` → `faults`): node and error code.

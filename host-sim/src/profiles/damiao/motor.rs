@@ -392,9 +392,9 @@ impl DamiaoMotor {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::drive::train::Rotor;
     use armbus_protocol::damiao::mit::MitCommandRepr;
     use armbus_protocol::damiao::OPENARM_V10;
-    use crate::sim::drive::train::Rotor;
 
     const STILL: JointSense = JointSense { q_rad: 0.25, qd_rad_s: 0.0 };
 

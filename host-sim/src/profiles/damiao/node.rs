@@ -37,7 +37,12 @@ impl TickedDrive for DamiaoMotor {
 
 /// The motors `motors` (joint 1 first; one more than N: the last is the gripper's), powered on at
 /// 0 with `options`, the arm at rest in `plant`.
-pub fn motor_node<const N: usize>(plant: Plant<N>, motors: &[Motor], options: DamiaoOptions, period_us: u64) -> MotorNode<N> {
+pub fn motor_node<const N: usize>(
+    plant: Plant<N>,
+    motors: &[Motor],
+    options: DamiaoOptions,
+    period_us: u64,
+) -> MotorNode<N> {
     let motors: Vec<DamiaoMotor> = motors.iter().take(N + 1).map(|m| DamiaoMotor::new(*m, options, 0)).collect();
     let gripper = (motors.len() > N).then(|| Rotor::new(GRIPPER_SHAFT.0, GRIPPER_SHAFT.1));
     TickedNode::from_drives(plant, motors, gripper, options.loop_hz, period_us)

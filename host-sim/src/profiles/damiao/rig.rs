@@ -1,6 +1,6 @@
 //! The Damiao profile put together (`docs/damiao.md`): the firmware's [`DamiaoMaster`], the
 //! simulated motors of the OpenArm arm ([`MotorNode`]) and the arm, on the in-process bus, in
-//! lockstep: [`DamiaoRig`], a [`PlayedRig`] of [`Damiao`] (its period in [`crate::rig::played`]).
+//! lockstep: [`DamiaoRig`], a [`ProfileRig`] of [`Damiao`] (its period in [`crate::rig::played`]).
 //! On the ideal bus all of a period's traffic happens at t; a command acts one period after the
 //! replies it was computed from, on either bus.
 
@@ -13,7 +13,7 @@ use super::node::{motor_node, MotorNode};
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;
 use crate::rig::assemble::{check_against_arm, recorder_for, scaled_controller, wall_of, wrench_fn};
-use crate::rig::played::{played_rig_for, PlayedRig};
+use crate::rig::played::{profile_rig_for, ProfileRig};
 use crate::rig::profile::HostProfile;
 use crate::sim::faults::FaultInjector;
 use crate::sim::plant::Plant;
@@ -27,7 +27,7 @@ pub const GRIPPER_HOLD: (f64, f64) = (5.0, 0.1);
 pub struct Damiao;
 
 /// Master, motors and arm.
-pub type DamiaoRig<const N: usize> = PlayedRig<Damiao, N>;
+pub type DamiaoRig<const N: usize> = ProfileRig<Damiao, N>;
 
 /// The motors of N joints on the Damiao profile: the OpenArm v1.0 table's first N, then with a
 /// gripper its eighth.
@@ -112,7 +112,7 @@ pub fn damiao_rig_for<const N: usize>(
     law_name: &str,
     gain_scale: f64,
 ) -> Result<DamiaoRig<N>, Error> {
-    played_rig_for::<Damiao, N>(scenario, chain, law_name, gain_scale)
+    profile_rig_for::<Damiao, N>(scenario, chain, law_name, gain_scale)
 }
 
 /// The Damiao motors that ended in a fault status: `{"node"` (the motor's send id)`, "fault"}`.
