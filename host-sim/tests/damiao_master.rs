@@ -1,5 +1,5 @@
 //! The firmware's Damiao master (`firmware/src/runtime/damiao.rs`) against the simulated Damiao
-//! motors of the OpenArm arm (`host-sim/src/sim/drive/damiao.rs`), frames in and out on a virtual
+//! motors of the OpenArm arm (`host-sim/src/profiles/damiao/motor.rs`), frames in and out on a virtual
 //! clock: the bring-up reads and checks every motor's mode and scale and writes its watchdog before
 //! enabling; each cycle one MIT command per motor with kp 0 and kd ≤ KD_MAX; a wrong scale refuses
 //! to enable; a motor fault and a silent motor stop with damping-only commands, then disable.
@@ -209,7 +209,7 @@ fn the_master_conformance_suite_on_the_damiao_profile() {
     let verdict = |q: DamiaoMasterQuirk| {
         let mut make = |period_us: u64| -> Result<Box<dyn DamiaoMasterPort>, armbus_sim::Error> {
             let s = if u64::from(fd.control.period_us) == period_us { &fd } else { &classic };
-            let m = armbus_sim::rig::damiao::damiao_master_for::<7>(s, &chain, "gauss", 1.0, true)?;
+            let m = armbus_sim::profiles::damiao::rig::damiao_master_for::<7>(s, &chain, "gauss", 1.0, true)?;
             Ok(Box::new(Quirked::new(m, q)))
         };
         let checks = check_damiao_master(&mut make).unwrap();

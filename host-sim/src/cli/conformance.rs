@@ -166,7 +166,7 @@ impl Args {
             let chain = crate::rig::assemble::builtin_arm("openarm", None, &[])?;
             let mut make = |period_us: u64| -> Result<Box<dyn damiao::DamiaoMasterPort>, Error> {
                 let s = if u64::from(fd.control.period_us) == period_us { &fd } else { &classic };
-                let m = crate::rig::damiao::damiao_master_for::<7>(s, &chain, "gauss", 1.0, true)?;
+                let m = crate::profiles::damiao::rig::damiao_master_for::<7>(s, &chain, "gauss", 1.0, true)?;
                 Ok(Box::new(damiao::Quirked::new(m, q)))
             };
             let checks = damiao::check_damiao_master(&mut make)?;
@@ -243,7 +243,7 @@ impl Args {
         }
         let mut bus = open(&self.bus, false)?;
         let options =
-            crate::sim::drive::cia402::Cia402Options { boot_us: cia402::SERVED_BOOT_US, ..Default::default() };
+            crate::profiles::cia402::drive::Cia402Options { boot_us: cia402::SERVED_BOOT_US, ..Default::default() };
         cia402::serve_cia402(&mut bus, &[n], options, Duration::from_secs(secs))?;
         Ok(ExitCode::SUCCESS)
     }
@@ -266,11 +266,11 @@ impl Args {
         let start = s.start::<CHECK_DRIVES>()?;
         let bench = Bench {
             period_us: u64::from(s.control.period_us),
-            rated_mnm: crate::rig::cia402::rated_mnm::<CHECK_DRIVES>(&s)?,
+            rated_mnm: crate::profiles::cia402::rig::rated_mnm::<CHECK_DRIVES>(&s)?,
             pose_rad: core::array::from_fn(|j| start[j]),
         };
         let mut make = || -> Result<Box<dyn SteppedMaster>, Error> {
-            let m = crate::rig::cia402::cia402_master_holding::<CHECK_DRIVES>(&s, &chain, &law, 1.0, true)?;
+            let m = crate::profiles::cia402::rig::cia402_master_holding::<CHECK_DRIVES>(&s, &chain, &law, 1.0, true)?;
             Ok(Box::new(Quirked::new(m, q)))
         };
         let checks = check_cia402_master(&bench, &mut make)?;

@@ -19,6 +19,7 @@
 //! The suite is itself tested (`tests/conformance/`, `host-sim/tests/*_master.rs`): every broken
 //! test double fails exactly its matching check.
 
+use crate::bus::master::HostMaster;
 use armbus_protocol::RawFrame;
 use serde::Serialize;
 
@@ -104,4 +105,24 @@ pub fn report(checks: &[Check]) -> String {
     let failed = checks.iter().filter(|c| !c.pass).count();
     s.push_str(&format!("{} rules, {} passed, {failed} failed\n", checks.len(), checks.len() - failed));
     s
+}
+
+/// Every master the host's loops drive ([`HostMaster`]: the firmware's masters of every
+/// profile) is stepped by the checker's clock.
+impl<M: HostMaster> SteppedMaster for M {
+    fn start_cycle(&mut self, now_us: u64) -> Vec<RawFrame> {
+        HostMaster::start_cycle(self, now_us);
+        let mut ob = crate::bus::lockstep::Outbox::default();
+        self.flush(&mut ob);
+        ob.0
+    }
+    fn handle_frame(&mut self, now_us: u64, f: &RawFrame) {
+        HostMaster::handle_frame(self, now_us, f);
+    }
+    fn end_cycle(&mut self, now_us: u64) {
+        HostMaster::end_cycle(self, now_us);
+    }
+    fn request_stop(&mut self) {
+        HostMaster::request_stop(self);
+    }
 }

@@ -1,7 +1,9 @@
 //! The drive profiles, listed in one place: [`Profile`] (the CLI's `--profile` values) and one
 //! folder per profile with what is its own — its fault campaign's cases (`campaign.rs`), its file
 //! formats (`formats.rs`), its conformance rules, served drives and broken doubles
-//! (`conformance/`), and so on; what every profile shares is written once elsewhere (e.g.
+//! (`conformance/`), its simulated drive or motor and how the simulator's node plays it
+//! ([`crate::sim::ticked::TickedDrive`]), its firmware master as the host drives it
+//! ([`crate::bus::master::HostMaster`]) and its rig glue ([`crate::rig::profile::HostProfile`]); what every profile shares is written once elsewhere (e.g.
 //! [`crate::conformance`], [`crate::runs::campaign`]) and generic over the profile.
 //!
 //! In: a profile named on the command line or in a scenario. Out: the profile's parts, through the
@@ -127,7 +129,7 @@ pub fn eds(rated_torque_mnm: u32) -> String {
 
 /// The simulated CiA 402 drive's rated torque by default (0x6076), mN·m.
 pub fn eds_default_rated_torque_mnm() -> u32 {
-    crate::sim::drive::cia402::Cia402Options::default().rated_torque_mnm
+    crate::profiles::cia402::drive::Cia402Options::default().rated_torque_mnm
 }
 
 #[cfg(test)]

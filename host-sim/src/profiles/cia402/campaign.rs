@@ -15,8 +15,8 @@ use armbus_protocol::canopen::{CobId, Function};
 use armbus_protocol::RawFrame;
 
 use crate::formats::faults::FaultSpec;
+use crate::profiles::cia402::rig::{cia402_rig_for, Cia402Rig};
 use crate::rig::assemble::builtin_chain;
-use crate::rig::cia402::{cia402_rig_for, Cia402Rig};
 use crate::runs::campaign::{
     self, bus_cases, count_states, lasting, spec, Campaign, CampaignRig, Case, Ending, Measured, Outcome, Stage,
     ONSET_S, RUN_S,

@@ -6,13 +6,21 @@
 //! * [`conformance`]: its conformance rules, served drives and broken doubles (`armbus conformance`).
 //! * [`formats`]: candump logs of a CANopen bus (`armbus decode --profile cia402`).
 //! * [`eds`]: `armbus eds`, the simulated CiA 402 drive's EDS.
+//! * [`drive`]: a simulated CiA 402 drive and its object dictionary.
+//! * [`node`]: [`node::Cia402Node`], the drives and the arm on the simulator's side.
+//! * [`master`]: the firmware's `Cia402Master` as the host's loops drive it.
+//! * [`rig`]: a scenario on this profile put together ([`rig::Cia402Rig`]).
 
 use crate::Error;
 
 pub mod campaign;
 pub mod conformance;
+pub mod drive;
 pub mod eds;
 pub mod formats;
+pub mod master;
+pub mod node;
+pub mod rig;
 
 /// The CiA 402 budget holds 1..=15 drives, on classic CAN.
 ///

@@ -18,7 +18,7 @@ use armbus_protocol::damiao::special::SpecialCommand;
 use armbus_protocol::RawFrame;
 
 use crate::formats::faults::FaultSpec;
-use crate::rig::damiao::{damiao_rig_for, DamiaoRig};
+use crate::profiles::damiao::rig::{damiao_rig_for, DamiaoRig};
 use crate::runs::campaign::{
     self, bus_cases, count_states, lasting, spec, Campaign, CampaignRig, Case, Ending, Measured, Outcome, Stage,
     ONSET_S, RUN_S,
@@ -80,7 +80,7 @@ impl CampaignRig for CaseRig {
         }
     }
     fn drive_fault(&mut self, j: usize) {
-        if let Some(m) = self.rig.sim.motors.get_mut(j) {
+        if let Some(m) = self.rig.sim.drives.get_mut(j) {
             m.set_temperatures_c(OVER_TEMPERATURE_C, 60.0);
         }
     }
@@ -124,7 +124,7 @@ impl CaseRig {
     /// How the run ended: the master's phase, the motors' states, the stop's words.
     fn end(&self, m: &Measured, period_us: u64) -> Ending {
         let rig = &self.rig;
-        let drive_states = count_states(rig.sim.motors.iter().map(|m| format!("{:?}", m.status())));
+        let drive_states = count_states(rig.sim.drives.iter().map(|m| format!("{:?}", m.status())));
         let recovery = match (rig.master.phase(), m.when_off) {
             (DamiaoPhase::Operational, _) => {
                 format!("rode through ({} missing replies held)", rig.master.diagnostics().missing_replies)
@@ -159,7 +159,7 @@ impl Campaign for DamiaoCampaign {
         let mut rig = damiao_rig_for::<7>(&s, &chain, "gauss", 1.0)?;
         rig.sim.recorder = None;
         rig.bus.log = Some(Vec::new());
-        let scales = rig.sim.motors.iter().map(|m| (m.motor().ids.send, m.scale())).collect();
+        let scales = rig.sim.drives.iter().map(|m| (m.motor().ids.send, m.scale())).collect();
         Ok((CaseRig { rig, scales }, s.period().clock_us()))
     }
     fn write_doc(&self, path: &std::path::Path, table: &str) -> Result<(), Error> {

@@ -5,12 +5,20 @@
 //! * [`campaign`]: its fault campaign's cases and rig (`armbus faults --profile damiao`).
 //! * [`conformance`]: its conformance rules, served motors and broken doubles (`armbus conformance`).
 //! * [`formats`]: candump logs of a Damiao bus (`armbus decode --profile damiao`).
+//! * [`motor`]: a simulated Damiao motor in MIT mode (frames in, state replies and a torque out).
+//! * [`node`]: [`node::MotorNode`], the motors and the arm on the simulator's side.
+//! * [`master`]: the firmware's `DamiaoMaster` as the host's loops drive it.
+//! * [`rig`]: a scenario on this profile put together ([`rig::DamiaoRig`]).
 
 use crate::Error;
 
 pub mod campaign;
 pub mod conformance;
 pub mod formats;
+pub mod master;
+pub mod motor;
+pub mod node;
+pub mod rig;
 
 /// A candump log of the OpenArm arm's Damiao bus.
 pub fn decode_log(text: &str) -> (String, usize, usize) {

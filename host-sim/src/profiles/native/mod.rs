@@ -3,6 +3,7 @@
 //!
 //! * [`campaign`]: its fault campaign's cases and rig (`armbus faults`, `docs/faults.md`).
 //! * [`conformance`]: its conformance rules (the drive and master checks) and broken doubles (`armbus conformance`).
+//! * [`master`]: the firmware's native `Master` as the host's loops drive it.
 
 use armbus_protocol::Layout;
 
@@ -10,6 +11,7 @@ use crate::formats::candump;
 
 pub mod campaign;
 pub mod conformance;
+pub mod master;
 
 /// A candump log of the native bus of `layout`, as text or (`json`) JSON lines.
 pub fn decode_log(layout: &Layout, text: &str, json: bool) -> (String, usize, usize) {

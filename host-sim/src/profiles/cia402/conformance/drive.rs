@@ -360,7 +360,7 @@ mod check_tests {
         // Restored: max torque and heartbeat as they were, pre-operational, switch on disabled.
         let d = &bus.served_mut().drives()[0].0;
         assert_eq!(d.dictionary().value(&armbus_protocol::canopen::cia402::objects::MAX_TORQUE), 1000);
-        assert_eq!(d.nmt(), crate::sim::drive::cia402::Nmt::PreOperational);
+        assert_eq!(d.nmt(), crate::profiles::cia402::drive::Nmt::PreOperational);
         assert_eq!(d.state(), armbus_protocol::canopen::cia402::State::SwitchOnDisabled);
         // A drive without CST fails identity (and the state machine: mode 10 refused).
         let mut bus = VirtualCia402Bus::new(&[4]);

@@ -27,8 +27,8 @@ use armbus_protocol::RawFrame;
 use super::served::ServedDrives;
 use crate::conformance::played::{self, commanded_twice, StopCommand, StopWords};
 use crate::conformance::{play, Check, Script, SteppedMaster};
-use crate::sim::drive::cia402::{Cia402Drive, Cia402Options};
-use crate::sim::drive::damiao::Rotor;
+use crate::profiles::cia402::drive::{Cia402Drive, Cia402Options};
+use crate::sim::drive::train::Rotor;
 use crate::Error;
 
 /// The drives the checker plays: nodes 1..=7 (joint j on node j + 1).
@@ -106,7 +106,7 @@ impl Default for Rpdo1Map {
 
 impl Rpdo1Map {
     /// The mapping in a drive's dictionary.
-    fn of(od: &crate::sim::drive::cia402::dictionary::Dictionary) -> Self {
+    fn of(od: &crate::profiles::cia402::drive::dictionary::Dictionary) -> Self {
         let n = od.get(Address { index: 0x1600, sub: 0 }).min(8) as u8;
         let mut m = Self { bytes: 0, controlword: None, torque: None, target_velocity: None };
         for sub in 1..=n {

@@ -11,8 +11,8 @@ use armbus_protocol::RawFrame;
 
 use crate::bus::transport::{Transport, TransportError};
 use crate::conformance::{serve, ServedDrive, Step, VirtualBus};
-use crate::sim::drive::cia402::{Cia402Drive, Cia402Options};
-use crate::sim::drive::damiao::Rotor;
+use crate::profiles::cia402::drive::{Cia402Drive, Cia402Options};
+use crate::sim::drive::train::Rotor;
 
 /// The served shaft: 1 kg·m² (a link on the output), so that 1 N·m accelerates it at 1 rad/s².
 pub const SERVED_INERTIA_KG_M2: f64 = 1.0;

@@ -1,5 +1,5 @@
 //! The Damiao motors the conformance suite serves (`docs/damiao.md`): [`ServedMotors`], simulated
-//! Damiao motors ([`crate::sim::drive::damiao::DamiaoMotor`], each turning a free [`Rotor`]) sans
+//! Damiao motors ([`crate::profiles::damiao::motor::DamiaoMotor`], each turning a free [`Rotor`]) sans
 //! I/O, a [`ServedDrive`]; [`serve_damiao`] puts them on a transport in real time, so that other
 //! software can talk to them (`armbus conformance --profile damiao --bus IFACE --serve SECONDS
 //! [--node N]`), and [`VirtualMotorBus`] on a virtual clock.
@@ -11,7 +11,8 @@ use armbus_protocol::RawFrame;
 
 use crate::bus::transport::{Transport, TransportError};
 use crate::conformance::{serve, ServedDrive, Step, VirtualBus};
-use crate::sim::drive::damiao::{DamiaoMotor, DamiaoOptions, Rotor};
+use crate::profiles::damiao::motor::{DamiaoMotor, DamiaoOptions};
+use crate::sim::drive::train::Rotor;
 
 /// The served shaft: 0.01 kg·m² (a small link on the output) and 0.01 N·m·s/rad of friction.
 pub const SERVED_INERTIA_KG_M2: f64 = 0.01;
