@@ -1,6 +1,6 @@
 //! Conformance of a bus master on the CiA 402 profile (`armbus conformance --profile cia402 --role
 //! master`, `docs/cia402.md` §16): the checker plays seven simulated CiA 402 drives (the drives of
-//! [`crate::sim::drive::cia402`], nodes 1..=7, on heavy shafts that hold still at the scenario's
+//! [`crate::profiles::cia402::drive`], nodes 1..=7, on heavy shafts that hold still at the scenario's
 //! start pose) on a virtual clock and watches what the master sends, session by session; a fresh
 //! master each session.
 //!

@@ -1,6 +1,6 @@
 //! Conformance of a bus master on the Damiao profile (`armbus conformance --profile damiao --role
 //! master`, `docs/damiao.md` §16): the checker plays the OpenArm's eight motors (the simulated
-//! motors of [`crate::sim::drive::damiao`] on heavy shafts that hold still) on a virtual clock and
+//! motors of [`crate::profiles::damiao::motor`] on heavy shafts that hold still) on a virtual clock and
 //! watches what the master sends, session by session; a fresh master each session.
 //!
 //! | session | period | the motors | rules |
