@@ -12,7 +12,11 @@
 //! * [`stability`]: the discrete-time gain check.
 //! * [`trig`]: `sin` and `cos` of all joint angles at once; `atan2` in the upper half plane.
 //! * [`bus`]: the hardware boundary (CAN / CAN FD controller, clock) as small traits.
-//! * [`runtime`]: the bus master: bring-up, cycle, anomaly handling, safe stop.
+//! * [`runtime`]: the bus master: bring-up, cycle, anomaly handling, safe stop. The parts every
+//!   drive profile shares are written once in `runtime/` (phases, the law step and its checks,
+//!   holds, the stop's sequence, the safety pins, the transmit path); what a profile does on its
+//!   bus (bring-up steps, command encoding, reply decoding, how a stop is commanded) is in its
+//!   folder `runtime/profiles/<name>/` (native, Damiao MIT, CiA 402).
 #![no_std]
 // `!(x > y)` is used on purpose: unlike `x <= y` it is true when x is NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]

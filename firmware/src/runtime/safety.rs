@@ -3,7 +3,8 @@
 //! act on the arm.
 //!
 //! The platform calls [`SafetyIo::poll`] once per control period, before
-//! [`Master::start_cycle`]: a pressed input is an emergency stop ([`Master::emergency_stop_input`]);
+//! [`BusMaster::start_cycle`]: a pressed input is an emergency stop
+//! ([`BusMaster::emergency_stop_input`]), on any profile's master;
 //! once the master has stopped (safe stop or failed bring-up) the output is engaged and stays
 //! engaged, whatever happens on the bus, until the board is reset. The output is driven to its
 //! engaged level at construction too (a brake holds until the master is running) and released
@@ -13,7 +14,9 @@ use armbus_protocol::fixed::Real;
 use embedded_hal::digital::{InputPin, OutputPin};
 use nalgebra::RealField;
 
-use super::{Master, Phase};
+use super::master::BusMaster;
+use super::profile::Profile;
+use super::vocabulary::Stage;
 
 /// Which level of a pin means "active" (brake engaged, emergency stop pressed).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -82,16 +85,19 @@ impl<B: OutputPin, E: InputPin> SafetyIo<B, E> {
         })
     }
 
-    /// Once per period, before [`Master::start_cycle`]: a pressed input stops the master; a
+    /// Once per period, before [`BusMaster::start_cycle`]: a pressed input stops the master; a
     /// stopped master engages the output for good; a master in operation releases it.
-    pub fn poll<S: RealField + Copy + Real, const N: usize>(&mut self, master: &mut Master<S, N>) -> SafetyState {
+    pub fn poll<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize>(
+        &mut self,
+        master: &mut BusMaster<P, S, N>,
+    ) -> SafetyState {
         self.state.estop_pressed = self.pressed();
         let errors_before = self.state.pin_errors;
         if self.state.estop_pressed {
             master.emergency_stop_input();
         }
-        let stopped = matches!(master.phase(), Phase::SafeStop | Phase::Failed);
-        let engage = stopped || self.state.engaged && master.phase() != Phase::Operational;
+        let stopped = matches!(master.stage(), Stage::Stopping { .. } | Stage::Stopped | Stage::Failed);
+        let engage = stopped || self.state.engaged && master.stage() != Stage::Operational;
         if engage != self.state.engaged || stopped {
             self.drive_output(engage);
         }

@@ -1,6 +1,6 @@
 //! Bring-up: every drive's protocol version checked, its configuration written and read back
 //! (`docs/protocol.md` §6.4), then the gain check and the enable (`Configure` and `Enable` of
-//! [`Master`]).
+//! the native [`super::Master`]).
 
 use armbus_protocol::node::{NodeCommand, NodeState};
 use armbus_protocol::params::{ParamId, ParamStatus, ParamValue};
@@ -8,19 +8,23 @@ use armbus_protocol::wire::param::{ParamOp, ParamRequestRepr};
 use armbus_protocol::{fixed::Real, Message, NodeId, Target};
 use nalgebra::RealField;
 
-use super::*;
+use crate::runtime::check::EnableCheck;
+use crate::runtime::shared::Core;
+use crate::runtime::vocabulary::{bit, BringUp};
+
+use super::{node, Native, Phase, Queue, StopReason};
 
 /// The parameters written to each drive at bring-up, in order.
 pub(super) const CONFIG_PARAMS: usize = 10;
 /// The exchanges with each drive: its `protocol_version` read, then [`CONFIG_PARAMS`] writes and
 /// as many reads back, then its `damping_max` read (kept, not compared).
 pub(super) const CONFIG_STEPS: usize = 2 + 2 * CONFIG_PARAMS;
-/// The index [`Master::config_param`] gives the `protocol_version` check.
+/// The index [`Native::config_param`] gives the `protocol_version` check.
 const VERSION_CHECK: usize = CONFIG_PARAMS;
-/// The index [`Master::config_param`] gives the `damping_max` read.
+/// The index [`Native::config_param`] gives the `damping_max` read.
 const DAMPING_MAX_READ: usize = CONFIG_PARAMS + 1;
 
-/// Step `step` of a drive's bring-up: a write or a read, and which of [`Master::config_param`].
+/// Step `step` of a drive's bring-up: a write or a read, and which of [`Native::config_param`].
 pub(super) const fn config_step(step: usize) -> (ParamOp, usize) {
     if step == 0 {
         (ParamOp::Read, VERSION_CHECK)
@@ -39,7 +43,7 @@ pub(super) struct ConfigCursor {
     pub(super) step: usize,
     /// When the pending request was (at the latest) put on the bus.
     pub(super) sent_at: Option<u64>,
-    /// The pending request has been through a [`Master::start_cycle`] (the latest it is flushed);
+    /// The pending request has been through a `start_cycle` (the latest it is flushed);
     /// until then its timeout has not started.
     pub(super) on_wire: bool,
 }
@@ -49,20 +53,54 @@ pub(super) struct ConfigCursor {
 /// this keeps a factor of 4 (`d ≤ M / (2 Δ)`).
 const MAX_SAFE_DAMPING_PER_INERTIA: f64 = 5_000.0;
 
-impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
+impl<S: RealField + Copy + Real, const N: usize> Native<S, N> {
+    /// The start of a period in `WaitBoot` and `Configure`: every drive booted, the parameter
+    /// request's timeout.
+    pub(super) fn bringup_begin(
+        &mut self,
+        core: &mut Core<S, N, Queue>,
+        now_us: u64,
+        started: u64,
+    ) -> Result<(), StopReason> {
+        if self.bring == Phase::WaitBoot {
+            let all = if N >= 32 { u32::MAX } else { (1u32 << N) - 1 };
+            if self.booted & all == all {
+                rt_log!(info, "all {} drives booted: configuring", "all {} drives booted: configuring", N);
+                self.bring = Phase::Configure;
+                self.send_config_request(core, now_us);
+            } else if now_us.saturating_sub(started) > self.config.boot_timeout_us {
+                return Err(StopReason::BootTimeout { missing: all & !self.booted });
+            }
+            return Ok(());
+        }
+        if let Some(t) = self.cursor.sent_at {
+            // A request queued while handling a frame waits for the platform's next flush, at the
+            // latest the one after this call: its timeout runs from here.
+            if !self.cursor.on_wire {
+                self.cursor.on_wire = true;
+                self.cursor.sent_at = Some(now_us.max(t));
+            } else if now_us.saturating_sub(t) > self.config.param_timeout_us {
+                let (id, _) = self.config_param(core, self.cursor.joint, config_step(self.cursor.step).1);
+                let node = u8::try_from(self.cursor.joint + 1).unwrap_or(0);
+                return Err(StopReason::ConfigFailed { node, index: id as u8 });
+            }
+        }
+        Ok(())
+    }
+
     /// Sizes every drive's `safe_damping` from the model at the held pose `q*`:
     /// `d_j = M_jj(q*) / τ` (τ = `safe_damping_time_constant_us`), below
     /// [`MAX_SAFE_DAMPING_PER_INERTIA`]` · M_jj`, within the parameter's range, and on a 1/64
     /// N·m·s/rad grid (so that an f32 and an f64 master write the same value).
-    pub(super) fn size_safe_damping(&mut self) {
+    pub(super) fn size_safe_damping(&mut self, core: &mut Core<S, N, Queue>) {
         let tau_us = self.config.safe_damping_time_constant_us;
         if tau_us == 0 {
             return;
         }
         // In the master's own workspace (overwritten by the first law step): no second `Data` on
         // the MCU's stack.
-        crate::kinematics::forward_kinematics(self.controller.model(), &mut self.data, &self.reference.q_rad);
-        let m = crate::dynamics::crba(self.controller.model(), &self.data);
+        crate::kinematics::forward_kinematics(core.controller.model(), &mut core.data, &core.reference.q_rad);
+        let m = crate::dynamics::crba(core.controller.model(), &core.data);
         let tau_s = f64::from(tau_us) * 1e-6;
         let (lo, hi) =
             armbus_protocol::params::spec(ParamId::SafeDamping as u8).map_or((0.0, 1.0e3), |s| (s.min, s.max));
@@ -78,14 +116,9 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
         }
     }
 
-    /// Each drive's `safe_damping` as written at bring-up, N·m·s/rad.
-    pub fn safe_damping(&self) -> [f32; N] {
-        self.safe_damping
-    }
-
-    pub(super) fn config_param(&self, joint: usize, k: usize) -> (ParamId, ParamValue) {
-        let node_exp = Self::node(joint).map(|n| self.layout.torque_lsb_exp(n)).unwrap_or(-8);
-        let limit = self
+    pub(super) fn config_param(&self, core: &Core<S, N, Queue>, joint: usize, k: usize) -> (ParamId, ParamValue) {
+        let node_exp = node(joint).map(|n| self.layout.torque_lsb_exp(n)).unwrap_or(-8);
+        let limit = core
             .controller
             .model()
             .joints
@@ -104,7 +137,7 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
             7 => (ParamId::CommandTiming, ParamValue::U32(u32::from(self.config.command_timing))),
             8 => (ParamId::LocalDamping, ParamValue::U32(u32::from(self.layout.local_damping()))),
             9 => {
-                let e = Self::node(joint)
+                let e = node(joint)
                     .and_then(|n| self.layout.damping_lsb_exps().get(n.index()).copied())
                     .unwrap_or(armbus_protocol::layout::DEFAULT_DAMPING_LSB_EXP);
                 (ParamId::DampingLsbExp, ParamValue::I32(i32::from(e)))
@@ -115,55 +148,53 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
         }
     }
 
-    pub(super) fn send_config_request(&mut self, now_us: u64) {
+    pub(super) fn send_config_request(&mut self, core: &mut Core<S, N, Queue>, now_us: u64) {
         let c = self.cursor;
-        let Some(node) = Self::node(c.joint) else { return };
+        let Some(node) = node(c.joint) else { return };
         let (op, k) = config_step(c.step);
-        let (id, value) = self.config_param(c.joint, k);
+        let (id, value) = self.config_param(core, c.joint, k);
         let write = op == ParamOp::Write;
         let req = ParamRequestRepr {
             op: if write { ParamOp::Write } else { ParamOp::Read },
             index: id as u8,
             value: if write { value.to_bits() } else { 0 },
         };
-        self.queue(&Message::ParamRequest(node, req));
+        Self::queue(core, &self.layout, &Message::ParamRequest(node, req));
         self.cursor.sent_at = Some(now_us);
         self.cursor.on_wire = false;
     }
 
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn on_param_response(
         &mut self,
+        core: &mut Core<S, N, Queue>,
         now_us: u64,
         n: NodeId,
         op: ParamOp,
         index: u8,
         status: ParamStatus,
         value: u32,
-    ) {
-        if self.phase != Phase::Configure || self.cursor.sent_at.is_none() {
+    ) -> Option<StopReason> {
+        if self.phase(core.stage) != Phase::Configure || self.cursor.sent_at.is_none() {
             self.diag.foreign_frames += 1;
-            return;
+            return None;
         }
         let c = self.cursor;
         let (want_op, k) = config_step(c.step);
-        let (id, want) = self.config_param(c.joint, k);
+        let (id, want) = self.config_param(core, c.joint, k);
         if usize::from(n.get()) != c.joint + 1 || index != id as u8 || op != want_op {
             self.diag.foreign_frames += 1;
-            return;
+            return None;
         }
         if k == DAMPING_MAX_READ {
             // The drive's own limit: kept, and every damping code is clamped below it.
             let d = f32::from_bits(value);
             match (status, self.damping_max.get_mut(c.joint)) {
                 (ParamStatus::Ok, Some(slot)) if d.is_finite() && d >= 0.0 => *slot = d,
-                _ => {
-                    self.safe_stop(StopReason::ConfigFailed { node: n.get(), index });
-                    return;
-                }
+                _ => return Some(StopReason::ConfigFailed { node: n.get(), index }),
             }
         } else if status != ParamStatus::Ok || value != want.to_bits() {
-            self.safe_stop(StopReason::ConfigFailed { node: n.get(), index });
-            return;
+            return Some(StopReason::ConfigFailed { node: n.get(), index });
         }
         self.cursor.step += 1;
         self.cursor.sent_at = None;
@@ -173,47 +204,39 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
         }
         if self.cursor.joint == N {
             rt_log!(info, "drives configured and read back: enabling", "drives configured and read back: enabling");
-            self.phase = Phase::Enable;
+            self.bring = Phase::Enable;
         } else {
-            self.send_config_request(now_us);
+            self.send_config_request(core, now_us);
         }
+        None
     }
 
     /// Takes the replies of an enabling cycle: no torque is commanded yet, so a missing reply is
     /// counted and waited for (up to `enable_timeout_cycles`), not a stop. `true` once every drive
     /// has answered at least once.
-    pub(super) fn take_enable_replies(&mut self) -> bool {
+    pub(super) fn take_enable_replies(&mut self, core: &mut Core<S, N, Queue>) -> bool {
         for j in 0..N {
             let reply = self.reply.get(j).copied().flatten();
-            let (Some(valid), Some(have)) = (self.last_valid.get_mut(j), self.have_valid.get_mut(j)) else {
-                continue;
-            };
+            let Some(valid) = core.last_valid.get_mut(j) else { continue };
             match reply {
-                Some(r) => {
-                    *valid = r;
-                    *have = true;
-                }
-                None => self.diag.missing_replies += 1,
+                Some(r) => *valid = Some(r),
+                None => core.counts.missing_replies += 1,
             }
         }
-        self.have_valid.iter().all(|h| *h)
+        core.last_valid.iter().all(Option::is_some)
     }
 
-    pub(super) fn end_enable_cycle(&mut self) {
-        if !self.take_enable_replies() {
-            self.enable_timeout_tick();
-            return;
+    pub(super) fn end_enable_cycle(&mut self, core: &mut Core<S, N, Queue>) -> BringUp<StopReason> {
+        if !self.take_enable_replies(core) {
+            return self.enable_timeout_tick();
         }
         let all_pre = self.drive_state.iter().all(|s| *s == NodeState::PreOperational);
         let all_op = self.drive_state.iter().all(|s| *s == NodeState::Operational);
         if all_op && self.enable_sent {
             rt_log!(info, "all drives operational", "all drives operational");
-            self.phase = Phase::Operational;
-            self.end_operational_cycle();
-            return;
+            return BringUp::Operational { hold_pose: false, check_replies: true };
         }
         if !self.enable_sent && all_pre {
-            let m = self.measured();
             // With drive-local damping the master checks only that the loop's modes exist
             // (`check_before_enable`); the host's exact check is the verdict on the drives' loops.
             let how = EnableCheck {
@@ -223,27 +246,19 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
                 gain_check: self.config.gain_check,
                 hold_measured_pose: false,
             };
-            match check_before_enable(&self.controller, &mut self.data, &mut self.terms, &m, &self.reference, &how) {
-                Ok(()) => {}
-                Err(Refusal::GainCheck) => {
-                    self.safe_stop(StopReason::GainCheck);
-                    return;
-                }
-                Err(Refusal::Law(e)) => {
-                    self.safe_stop(StopReason::Law(e));
-                    return;
-                }
+            if let Err(a) = core.check_at_measured(&how) {
+                return BringUp::Stop(crate::runtime::profile::Profile::stop_for(self, a));
             }
-            self.queue(&Message::NodeCommand(Target::All, NodeCommand::Enable));
+            Self::queue(core, &self.layout, &Message::NodeCommand(Target::All, NodeCommand::Enable));
             self.enable_sent = true;
             // The timeout now counts the wait for every drive to report operational.
             self.enable_cycles = 0;
-            return;
+            return BringUp::Stay;
         }
-        self.enable_timeout_tick();
+        self.enable_timeout_tick()
     }
 
-    pub(super) fn enable_timeout_tick(&mut self) {
+    pub(super) fn enable_timeout_tick(&mut self) -> BringUp<StopReason> {
         self.enable_cycles = self.enable_cycles.saturating_add(1);
         if self.enable_cycles > self.config.enable_timeout_cycles {
             let mut missing = 0;
@@ -252,7 +267,8 @@ impl<S: RealField + Copy + Real, const N: usize> Master<S, N> {
                     missing |= bit(j);
                 }
             }
-            self.safe_stop(StopReason::EnableTimeout { missing });
+            return BringUp::Stop(StopReason::EnableTimeout { missing });
         }
+        BringUp::Stay
     }
 }

@@ -1,0 +1,244 @@
+//! The one master every profile runs in ([`BusMaster`]): the stages, the hold, the limits and the
+//! law step before the profile encodes, the stop's sequence, the frame queue. In: frames and the
+//! platform's clock; out: frames, through the profile ([`Profile`]) for all that is its bus's own.
+
+use armbus_protocol::fixed::Real;
+use armbus_protocol::RawFrame;
+use nalgebra::RealField;
+
+use crate::bus::CanBus;
+use crate::law::{Controller, Reference};
+
+use super::check::outside_limits;
+use super::profile::Profile;
+use super::shared::Core;
+use super::vocabulary::{Anomaly, BringUp, Reply, Stage};
+
+/// A bus master for N joints on the profile `P`.
+#[derive(Debug)]
+pub struct BusMaster<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> {
+    pub(crate) core: Core<S, N, P::Queue>,
+    pub(crate) profile: P,
+    pub(crate) stop: Option<P::Stop>,
+}
+
+impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, S, N> {
+    /// A master in bring-up.
+    pub(crate) fn with_profile(
+        controller: Controller<S, N>,
+        reference: Reference<S, N>,
+        profile: P,
+        outbox: P::Queue,
+    ) -> Self {
+        Self { core: Core::new(controller, reference, outbox), profile, stop: None }
+    }
+
+    /// Where it is.
+    pub fn phase(&self) -> P::Phase {
+        self.profile.phase_of(self.core.stage)
+    }
+
+    /// Where it is, as every profile shares it.
+    pub fn stage(&self) -> Stage {
+        self.core.stage
+    }
+
+    /// Why it stopped, if it did.
+    pub fn stop_reason(&self) -> Option<P::Stop> {
+        self.stop
+    }
+
+    /// Its counters.
+    pub fn diagnostics(&self) -> P::Diagnostics {
+        self.profile.diagnostics(&self.core)
+    }
+
+    /// Stops as after an anomaly.
+    pub fn request_stop(&mut self) {
+        let why = self.profile.stop_for(Anomaly::Requested);
+        self.safe_stop(why);
+    }
+
+    /// The board's emergency-stop input was pressed (`SafetyIo`): the profile's emergency-stop
+    /// frame, if it has one, goes on the bus and the master stops as on any anomaly (in bring-up,
+    /// before any torque, it fails instead).
+    pub fn emergency_stop_input(&mut self) {
+        if matches!(self.core.stage, Stage::Stopping { .. } | Stage::Stopped | Stage::Failed) {
+            return;
+        }
+        self.profile.emergency_stop_frame(&mut self.core);
+        let why = self.profile.stop_for(Anomaly::EmergencyStopInput);
+        self.safe_stop(why);
+    }
+
+    /// The stop: the profile's stop commands, or a failure if nothing is enabled yet.
+    pub(crate) fn safe_stop(&mut self, why: P::Stop) {
+        if matches!(self.core.stage, Stage::Stopping { .. } | Stage::Stopped | Stage::Failed) {
+            return;
+        }
+        self.stop = Some(why);
+        self.core.stage =
+            if self.profile.enter_stop(&mut self.core, &why) { Stage::Stopping { cycles: 0 } } else { Stage::Failed };
+    }
+
+    /// Bring-up failed: nothing more is sent.
+    fn fail(&mut self, why: P::Stop) {
+        self.stop = Some(why);
+        self.core.stage = Stage::Failed;
+    }
+
+    /// Handles one received frame.
+    pub fn handle_frame(&mut self, now_us: u64, frame: &RawFrame) {
+        if let Some(why) = self.profile.handle_frame(&mut self.core, now_us, frame) {
+            self.safe_stop(why);
+        }
+    }
+
+    /// Reads every frame waiting in the controller.
+    pub fn receive_all(&mut self, now_us: u64, bus: &mut impl CanBus) {
+        for _ in 0..256 {
+            match bus.receive() {
+                Ok(f) => self.handle_frame(now_us, &f),
+                Err(_) => return,
+            }
+        }
+    }
+
+    /// The start of a control period at `now_us`: queues this period's frames.
+    pub fn start_cycle(&mut self, now_us: u64) {
+        match self.profile.begin_cycle(&mut self.core, now_us) {
+            Ok(true) => {}
+            Ok(false) => return,
+            Err(why) => {
+                self.safe_stop(why);
+                return;
+            }
+        }
+        match self.core.stage {
+            Stage::BringUp => self.profile.bringup_start(&mut self.core, now_us),
+            Stage::Operational => self.profile.send_commands(&mut self.core),
+            Stage::Stopping { .. } => self.profile.send_stop(&mut self.core),
+            Stage::Stopped => self.profile.send_stopped(&mut self.core),
+            Stage::Failed => {}
+        }
+    }
+
+    /// The deadline of the period at `now_us`: bring-up's checks, or the replies checked, the law
+    /// run and the next commands encoded; in a stop, its sequence.
+    pub fn end_cycle(&mut self, now_us: u64) {
+        if !self.profile.closes_cycle() {
+            return;
+        }
+        match self.core.stage {
+            Stage::BringUp => match self.profile.bringup_end(&mut self.core, now_us) {
+                BringUp::Stay => {}
+                BringUp::Fail(why) => self.fail(why),
+                BringUp::Stop(why) => self.safe_stop(why),
+                BringUp::Operational { hold_pose, check_replies } => {
+                    self.core.stage = Stage::Operational;
+                    if hold_pose {
+                        self.core.hold_pose();
+                    }
+                    if check_replies {
+                        self.end_operational(now_us);
+                    } else {
+                        self.command();
+                    }
+                }
+            },
+            Stage::Operational => self.end_operational(now_us),
+            Stage::Stopping { cycles } => {
+                if let Some(n) = self.profile.stop_cycles() {
+                    if cycles + 1 >= n {
+                        self.profile.send_final(&mut self.core);
+                        self.core.stage = Stage::Stopped;
+                    } else {
+                        self.core.stage = Stage::Stopping { cycles: cycles + 1 };
+                    }
+                }
+            }
+            Stage::Stopped | Stage::Failed => {}
+        }
+    }
+
+    /// An operational deadline: every joint's reply (held for at most `hold_cycles` deadlines when
+    /// missing), then the law.
+    fn end_operational(&mut self, now_us: u64) {
+        if let Err(why) = self.profile.check_replies_before(&mut self.core, now_us) {
+            self.safe_stop(why);
+            return;
+        }
+        let hold = self.profile.hold_cycles();
+        for j in 0..N {
+            match self.profile.joint_reply(&mut self.core, j) {
+                Reply::State(q, qd) => {
+                    if let (Some(v), Some(h)) = (self.core.last_valid.get_mut(j), self.core.held.get_mut(j)) {
+                        *v = Some((q, qd));
+                        *h = 0;
+                    }
+                }
+                Reply::Missing => {
+                    self.core.counts.missing_replies += 1;
+                    let have = self.core.last_valid.get(j).is_some_and(Option::is_some);
+                    match self.core.held.get_mut(j) {
+                        Some(h) if have && *h < hold => {
+                            *h += 1;
+                            self.core.counts.held_states += 1;
+                        }
+                        _ => {
+                            let why = self.profile.stop_for(Anomaly::MissingReply { joint: j as u8 });
+                            self.safe_stop(why);
+                            return;
+                        }
+                    }
+                }
+                Reply::Stop(why) => {
+                    self.safe_stop(why);
+                    return;
+                }
+            }
+        }
+        if let Err(why) = self.profile.check_replies_after(&mut self.core) {
+            self.safe_stop(why);
+            return;
+        }
+        self.command();
+    }
+
+    /// The limits, the law at the last valid states, and the profile's encoding of its command.
+    fn command(&mut self) {
+        let m = self.core.measured();
+        if let Some(joint) = outside_limits(self.core.controller.model(), &m, self.profile.at_range_end()) {
+            self.core.counts.limit_violations += 1;
+            let why = self.profile.stop_for(Anomaly::Limit { joint });
+            self.safe_stop(why);
+            return;
+        }
+        if let Err(why) = self.profile.check_before_law(&mut self.core) {
+            self.safe_stop(why);
+            return;
+        }
+        let fraction = self.profile.damping_fraction();
+        let c = &mut self.core;
+        let (cmd, local) = match c.controller.step_damped_in(&mut c.data, &mut c.terms, &m, &c.reference, fraction) {
+            Ok(x) => x,
+            Err(e) => {
+                self.core.counts.law_errors += 1;
+                let why = self.profile.stop_for(Anomaly::Law(e));
+                self.safe_stop(why);
+                return;
+            }
+        };
+        if let Err(why) = self.profile.encode(&mut self.core, cmd, local, &m) {
+            self.safe_stop(why);
+            return;
+        }
+        self.core.counts.commanded_cycles += 1;
+    }
+
+    /// Moves queued frames to the controller, honouring a displaced frame (it goes back to the
+    /// front of the queue, so a frame of lower priority never holds up one of higher priority).
+    pub fn flush(&mut self, bus: &mut impl CanBus) {
+        self.core.flush(bus);
+    }
+}

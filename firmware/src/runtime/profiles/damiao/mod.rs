@@ -1,0 +1,749 @@
+//! The bus master on the Damiao profile (`docs/damiao.md` §14): the same controller and law as
+//! [`crate::runtime::Master`], over Damiao motors in MIT mode instead of armbus drives. A new state machine,
+//! not branches through the native one; sans I/O like it (frames in with
+//! [`DamiaoMaster::handle_frame`], out with [`DamiaoMaster::flush`]).
+//!
+//! ```text
+//! Configure (per motor: disable, clear error, read CTRL_MODE, PMAX, VMAX, TMAX; write TIMEOUT)
+//!    ──► Enable (per motor: enable, answered enabled) ──► Operational ──anomaly──► SafeStop ──► Stopped
+//!    └── mismatch / no answer ──► Failed (nothing enabled)
+//! ```
+//!
+//! One request per motor per cycle in bring-up. Each operational cycle: one MIT command per motor
+//! (`kp` = 0, `kd` = the law's velocity-gain diagonal clamped at `KD_MAX`, `τ_ff` = the law's torque
+//! plus `kd · q̇` minus `kd · v_des` of the code sent, so that at the sample the motor applies what
+//! the law computed), one reply each. The reply has no counter: the first reply of a motor in a
+//! cycle window is taken, a second one is counted as a duplicate. A reply missing beyond
+//! `hold_cycles`, a fault status, a motor no longer enabled, a temperature at the limit, a joint
+//! outside its limits or a law error stops: damping-only commands for `stop_cycles`, then disable.
+
+use armbus_protocol::damiao::feedback::{FeedbackRepr, MotorStatus};
+use armbus_protocol::damiao::message::{DamiaoMessage, Expect, MotorIds};
+use armbus_protocol::damiao::mit::{MitCommand, MitCommandRepr};
+use armbus_protocol::damiao::motor::MitScale;
+use armbus_protocol::damiao::register::{RegisterRequestRepr, RegisterValue, Rid, CONTROL_MODE_MIT, REQUEST_ID};
+use armbus_protocol::damiao::special::SpecialCommand;
+use armbus_protocol::damiao::Motor;
+use armbus_protocol::{fixed::Real, RawFrame};
+use nalgebra::{RealField, SVector};
+
+use crate::law::{Command, Controller, LawError, Measured, Reference};
+use crate::runtime::check::EnableCheck;
+use crate::runtime::master::BusMaster;
+use crate::runtime::profile::Profile;
+use crate::runtime::shared::{Core, FrameQueue};
+use crate::runtime::vocabulary::{bit, Anomaly, BringUp, Reply, Stage};
+
+/// Settings of the Damiao master.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct DamiaoConfig {
+    /// Control period, µs.
+    pub period_us: u32,
+    /// Cycles a motor's last reply may stand in for a missing one.
+    pub hold_cycles: u8,
+    /// The `TIMEOUT` written to every motor, 50 µs units (the motor's watchdog; default 20 ms).
+    pub timeout_units: u32,
+    /// Cycles a bring-up request may wait for its answer.
+    pub answer_cycles: u8,
+    /// Fraction of the velocity-gain diagonal the motors take into their `kd`, thousandths.
+    pub damping_fraction_permille: u16,
+    /// Temperature (MOS or rotor) at which the master stops, °C.
+    pub temperature_limit_c: u8,
+    /// Cycles of damping-only commands after a stop, before the motors are disabled.
+    pub stop_cycles: u16,
+    /// The damping of the stop, thousandths of `KD_MAX`.
+    pub stop_kd_permille: u16,
+    /// Send CAN FD frames with the bit-rate switch (the OpenArm bus); off: classic frames.
+    pub fd_brs: bool,
+    /// Hold the pose the arm is in when every motor is enabled (the reference becomes that pose
+    /// and joint posture), instead of the configured reference: what a real arm, which is where it
+    /// is and not at a scenario's start pose, needs.
+    pub hold_enabled_pose: bool,
+    /// Before the first enable, check the gains at the pose the motors' disable replies give
+    /// (the modes of the loop must exist there: the motors' `kd` is drive-local damping, which the
+    /// host's exact check judges) and run the law once there; refuse to enable otherwise
+    /// ([`DamiaoStop::GainCheck`], [`DamiaoStop::Law`]).
+    pub gain_check: bool,
+}
+
+impl Default for DamiaoConfig {
+    fn default() -> Self {
+        Self {
+            period_us: 2000,
+            hold_cycles: 1,
+            timeout_units: 400,
+            answer_cycles: 5,
+            damping_fraction_permille: 1000,
+            temperature_limit_c: 80,
+            stop_cycles: 250,
+            stop_kd_permille: 400,
+            fd_brs: false,
+            hold_enabled_pose: false,
+            gain_check: true,
+        }
+    }
+}
+
+/// Where the master is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum DamiaoPhase {
+    /// Configuring motor `motor`, step `step` of [`CONFIG_STEPS`].
+    Configure {
+        /// Motor index.
+        motor: u8,
+        /// Step.
+        step: u8,
+    },
+    /// Enabling motor `motor`.
+    Enable {
+        /// Motor index.
+        motor: u8,
+    },
+    /// The law commands the motors.
+    Operational,
+    /// Damping-only commands, this many cycles in.
+    SafeStop {
+        /// Cycles since the stop.
+        cycles: u16,
+    },
+    /// Every motor disabled after a stop; nothing more is sent.
+    Stopped,
+    /// Bring-up failed; nothing was enabled.
+    Failed,
+}
+
+/// Why the master stopped (or failed).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum DamiaoStop {
+    /// A bring-up request got no answer in time.
+    NoAnswer {
+        /// Motor index.
+        motor: u8,
+        /// The register (or 0xFF for a special frame).
+        rid: u8,
+    },
+    /// A register did not hold the expected value (a wrong scale, mode or timeout).
+    Mismatch {
+        /// Motor index.
+        motor: u8,
+        /// The register.
+        rid: u8,
+    },
+    /// A motor did not answer enable with status enabled.
+    NotEnabled {
+        /// Motor index.
+        motor: u8,
+    },
+    /// A motor's reply was missing beyond `hold_cycles`.
+    MissingReply {
+        /// Motor index.
+        motor: u8,
+    },
+    /// A motor reported a fault or an unassigned status, or left enabled.
+    MotorFault {
+        /// Motor index.
+        motor: u8,
+        /// The raw status nibble.
+        status: u8,
+    },
+    /// A motor's temperature reached the limit.
+    Temperature {
+        /// Motor index.
+        motor: u8,
+    },
+    /// A joint left its position or velocity limits.
+    Limit {
+        /// Joint index.
+        joint: u8,
+    },
+    /// The law produced no torque.
+    Law(LawError),
+    /// The gain check failed at the measured pose before enabling (nothing was enabled).
+    GainCheck,
+    /// [`DamiaoMaster::request_stop`].
+    Requested,
+}
+
+/// What the master counted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct DamiaoDiagnostics {
+    /// Cycles started.
+    pub cycles: u32,
+    /// Operational cycles in which the law ran.
+    pub commanded_cycles: u32,
+    /// Replies missing at a cycle's end.
+    pub missing_replies: u32,
+    /// Second replies of a motor within one cycle window (dropped).
+    pub duplicate_replies: u32,
+    /// Frames that are no reply of ours (other identifiers, unparsable).
+    pub unexpected_frames: u32,
+    /// Commands whose `kd` was clamped at `KD_MAX`.
+    pub saturated_kd: u32,
+    /// Commands whose torque was clamped at `T_MAX`.
+    pub saturated_torques: u32,
+    /// Frames lost because the queue was full.
+    pub tx_dropped: u32,
+    /// Frames the controller displaced to send ours (queued again).
+    pub tx_displaced: u32,
+    /// Frames the controller refused.
+    pub tx_errors: u32,
+}
+
+/// Bring-up steps per motor: disable, clear error, read CTRL_MODE, PMAX, VMAX, TMAX, write TIMEOUT.
+pub const CONFIG_STEPS: u8 = 7;
+
+/// A motor outside the law that holds its position with its own PD (a gripper): brought up,
+/// watched and stopped with the joints' motors, as motor index N.
+#[derive(Debug, Clone, Copy)]
+struct Held<S> {
+    motor: Motor,
+    scale: MitScale,
+    kp_nm_rad: S,
+    kd_nm_s_rad: S,
+    reply: Option<FeedbackRepr>,
+    held: u8,
+    command: MitCommandRepr,
+}
+
+/// The Damiao profile's part of the master ([`DamiaoMaster`]): the motors and their scales, the
+/// bring-up position, this cycle's replies and answers, the next MIT commands, the gripper.
+#[derive(Debug)]
+pub struct Damiao<S: RealField + Copy + Real, const N: usize> {
+    config: DamiaoConfig,
+    motors: [Motor; N],
+    scales: [MitScale; N],
+    /// Where bring-up is (`Configure` or `Enable`).
+    bring: DamiaoPhase,
+    /// This cycle's replies.
+    reply: [Option<FeedbackRepr>; N],
+    /// This cycle's register answer (bring-up).
+    answer: Option<RegisterValue>,
+    special_answer: Option<FeedbackRepr>,
+    waited: u8,
+    /// The next cycle's commands.
+    commands: [MitCommandRepr; N],
+    gripper: Option<Held<S>>,
+    /// Motors whose last reply was at an end of the frame's position or velocity range (bit k:
+    /// motor k): no reading. After a stop they are disabled at once, not damped: their own loop
+    /// would damp the bad reading.
+    unreadable: u32,
+    /// The profile's own counters (the shared ones are the core's).
+    diag: DamiaoDiagnostics,
+}
+
+/// The Damiao master for N motors (one per joint), and optionally a gripper's.
+pub type DamiaoMaster<S, const N: usize> = BusMaster<Damiao<S, N>, S, N>;
+
+/// The Damiao master's frame queue.
+type Queue = FrameQueue<32>;
+
+impl<S: RealField + Copy + Real, const N: usize> BusMaster<Damiao<S, N>, S, N> {
+    /// A master for `motors` (motor `j` drives joint `j`), not yet started.
+    pub fn new(
+        controller: Controller<S, N>,
+        reference: Reference<S, N>,
+        config: DamiaoConfig,
+        motors: [Motor; N],
+    ) -> Self {
+        let scales = motors.map(|m| MitScale::of(m.kind));
+        let profile = Damiao {
+            config,
+            motors,
+            scales,
+            bring: DamiaoPhase::Configure { motor: 0, step: 0 },
+            reply: [None; N],
+            answer: None,
+            special_answer: None,
+            waited: 0,
+            commands: [MitCommandRepr::default(); N],
+            gripper: None,
+            unreadable: 0,
+            diag: DamiaoDiagnostics::default(),
+        };
+        Self::with_profile(controller, reference, profile, Queue::new())
+    }
+
+    /// With a gripper's motor (index N): brought up with the others, then held where it was at
+    /// enable by the motor's own PD (`kp`, `kd`; τ_ff 0); stopped like the others.
+    #[must_use]
+    pub fn with_gripper(mut self, motor: Motor, kp_nm_rad: S, kd_nm_s_rad: S) -> Self {
+        self.profile.gripper = Some(Held {
+            motor,
+            scale: MitScale::of(motor.kind),
+            kp_nm_rad,
+            kd_nm_s_rad,
+            reply: None,
+            held: 0,
+            command: MitCommandRepr::default(),
+        });
+        self
+    }
+
+    /// The last valid position and speed of each joint.
+    pub fn last_valid(&self) -> &[Option<(S, S)>; N] {
+        &self.core.last_valid
+    }
+}
+
+impl<S: RealField + Copy + Real, const N: usize> Damiao<S, N> {
+    /// Motors brought up: N, and the gripper's.
+    fn count(&self) -> usize {
+        N + usize::from(self.gripper.is_some())
+    }
+
+    fn motor(&self, k: usize) -> Option<Motor> {
+        self.motors.get(k).copied().or_else(|| self.gripper.filter(|_| k == N).map(|g| g.motor))
+    }
+
+    fn queue(&self, core: &mut Core<S, N, Queue>, id: u16, payload: &[u8]) {
+        let fd = self.config.fd_brs;
+        if let Some(f) = RawFrame::new_standard(id, payload, fd, fd) {
+            core.push(f);
+        }
+    }
+
+    fn ids(&self, k: usize) -> MotorIds {
+        self.motor(k).map_or(MotorIds { send: 0, reply: 0 }, |m| m.ids)
+    }
+
+    /// The register request of bring-up step `step` (2..=6).
+    fn config_request(&self, send: u16, step: u8) -> Option<RegisterRequestRepr> {
+        Some(match step {
+            2 => RegisterRequestRepr::read(send, Rid::ControlMode as u8),
+            3 => RegisterRequestRepr::read(send, Rid::PMax as u8),
+            4 => RegisterRequestRepr::read(send, Rid::VMax as u8),
+            5 => RegisterRequestRepr::read(send, Rid::TMax as u8),
+            6 => RegisterRequestRepr::write(send, Rid::Timeout as u8, RegisterValue::U32(self.config.timeout_units)),
+            _ => return None,
+        })
+    }
+
+    /// What bring-up step `step` of motor `k` must read back.
+    fn expected(&self, k: usize, step: u8) -> Option<(u8, RegisterValue)> {
+        let r = self.motor(k)?.kind.ranges();
+        Some(match step {
+            2 => (Rid::ControlMode as u8, RegisterValue::U32(CONTROL_MODE_MIT)),
+            3 => (Rid::PMax as u8, RegisterValue::F32(r.p_max_rad as f32)),
+            4 => (Rid::VMax as u8, RegisterValue::F32(r.v_max_rad_s as f32)),
+            5 => (Rid::TMax as u8, RegisterValue::F32(r.t_max_nm as f32)),
+            6 => (Rid::Timeout as u8, RegisterValue::U32(self.config.timeout_units)),
+            _ => return None,
+        })
+    }
+
+    fn waited_too_long(&mut self) -> bool {
+        self.waited = self.waited.saturating_add(1);
+        self.waited > self.config.answer_cycles
+    }
+
+    fn end_configure(&mut self, core: &mut Core<S, N, Queue>, motor: u8, step: u8) -> BringUp<DamiaoStop> {
+        let k = usize::from(motor);
+        let done = match step {
+            // Disable is answered by a state reply; clear error by nothing.
+            0 => self.special_answer.is_some(),
+            1 => true,
+            _ => self.answer.is_some(),
+        };
+        if !done {
+            if self.waited_too_long() {
+                let rid = self.expected(k, step).map_or(0xFF, |e| e.0);
+                return BringUp::Fail(DamiaoStop::NoAnswer { motor, rid });
+            }
+            return BringUp::Stay;
+        }
+        self.waited = 0;
+        if let (Some((rid, want)), Some(got)) = (self.expected(k, step), self.answer) {
+            if got != want {
+                return BringUp::Fail(DamiaoStop::Mismatch { motor, rid });
+            }
+        }
+        if let (0, Some(r)) = (step, self.special_answer) {
+            // The disable reply: where the joint is before anything is enabled.
+            self.take(core, k, &r);
+        }
+        self.bring = if step + 1 < CONFIG_STEPS {
+            DamiaoPhase::Configure { motor, step: step + 1 }
+        } else if k + 1 < self.count() {
+            DamiaoPhase::Configure { motor: motor + 1, step: 0 }
+        } else {
+            // The checks before the first enable at the pose of the disable replies
+            // ([`DamiaoConfig::gain_check`]).
+            let how = EnableCheck {
+                period_us: self.config.period_us,
+                delayed: true,
+                local_damping: true,
+                gain_check: self.config.gain_check,
+                hold_measured_pose: self.config.hold_enabled_pose,
+            };
+            if let Err(a) = core.check_at_measured(&how) {
+                return BringUp::Fail(self.stop_for(a));
+            }
+            DamiaoPhase::Enable { motor: 0 }
+        };
+        BringUp::Stay
+    }
+
+    fn end_enable(&mut self, core: &mut Core<S, N, Queue>, motor: u8) -> BringUp<DamiaoStop> {
+        let Some(r) = self.special_answer else {
+            if self.waited_too_long() {
+                return BringUp::Fail(DamiaoStop::NoAnswer { motor, rid: 0xFF });
+            }
+            return BringUp::Stay;
+        };
+        self.waited = 0;
+        if r.status() != Some(MotorStatus::Enabled) {
+            // Some motors may be enabled already: stop them as after an anomaly.
+            return BringUp::Stop(DamiaoStop::NotEnabled { motor });
+        }
+        let k = usize::from(motor);
+        self.take(core, k, &r);
+        if let Some(g) = self.gripper.as_mut().filter(|_| k == N) {
+            // The gripper's enable reply: hold it there.
+            let p: S = r.decode::<S>(&g.scale).position_rad;
+            let hold = MitCommand {
+                position_rad: p,
+                velocity_rad_s: S::zero(),
+                kp_nm_rad: g.kp_nm_rad,
+                kd_nm_s_rad: g.kd_nm_s_rad,
+                torque_nm: S::zero(),
+            };
+            g.command = MitCommandRepr::encode(&g.scale, &hold).map_or_else(|_| MitCommandRepr::default(), |x| x.0);
+        }
+        if k + 1 < self.count() {
+            self.bring = DamiaoPhase::Enable { motor: motor + 1 };
+            BringUp::Stay
+        } else {
+            // The first operational cycle commands what the law gives at the enable replies.
+            BringUp::Operational { hold_pose: self.config.hold_enabled_pose, check_replies: false }
+        }
+    }
+
+    /// Motor `k`'s reply as its joint's state (the motor truncates: the middle of each code's
+    /// step is the unbiased reading).
+    #[inline]
+    fn decode(&self, k: usize, r: &FeedbackRepr) -> Option<(S, S)> {
+        let v = r.decode_midpoint::<S>(self.scales.get(k)?);
+        Some((v.position_rad, v.velocity_rad_s))
+    }
+
+    /// A bring-up reply's position and speed as the joint's last valid state.
+    fn take(&self, core: &mut Core<S, N, Queue>, k: usize, r: &FeedbackRepr) {
+        if let (Some(v), Some(slot)) = (self.decode(k, r), core.last_valid.get_mut(k)) {
+            *slot = Some(v);
+        }
+    }
+
+    /// The checks of motor `k`'s operational reply: a fault, the temperature, a reading at the end
+    /// of the frame's range (no reading: the limit check stops).
+    #[inline]
+    fn check_reply(&mut self, k: usize, r: &FeedbackRepr) -> Result<(), DamiaoStop> {
+        let motor = u8::try_from(k).unwrap_or(u8::MAX);
+        if r.status() != Some(MotorStatus::Enabled) {
+            return Err(DamiaoStop::MotorFault { motor, status: r.status_raw });
+        }
+        if r.t_mos_c >= self.config.temperature_limit_c || r.t_rotor_c >= self.config.temperature_limit_c {
+            return Err(DamiaoStop::Temperature { motor });
+        }
+        // A position or velocity at an end of the frame's range (±PMAX, ±VMAX, far outside every
+        // joint's limits) is no reading: the limit check stops.
+        if matches!(r.position, 0 | 0xFFFF) || matches!(r.velocity, 0 | 0xFFF) {
+            self.unreadable |= bit(k);
+        }
+        Ok(())
+    }
+
+    /// A damping-only command for motor `k` (kp 0, τ 0, kd = `stop_kd_permille` of its `KD_MAX`).
+    fn damping_only(&self, k: usize) -> MitCommandRepr {
+        let Some(scale) = self.motor(k).map(|m| MitScale::of(m.kind)) else { return MitCommandRepr::default() };
+        let kd: S = <S as Real>::from_f64(scale.kd.max)
+            * <S as Real>::from_i64(i64::from(self.config.stop_kd_permille.min(1000)))
+            / <S as Real>::from_i64(1000);
+        let cmd = MitCommand {
+            position_rad: S::zero(),
+            velocity_rad_s: S::zero(),
+            kp_nm_rad: S::zero(),
+            kd_nm_s_rad: kd,
+            torque_nm: S::zero(),
+        };
+        MitCommandRepr::encode(&scale, &cmd).map_or_else(|_| MitCommandRepr::default(), |x| x.0)
+    }
+
+    /// Every motor's command (in a stop, a motor without a reading is disabled instead).
+    fn send(&self, core: &mut Core<S, N, Queue>, stopping: bool) {
+        for k in 0..self.count() {
+            let send = self.ids(k).send;
+            if stopping && self.unreadable & bit(k) != 0 {
+                self.queue(core, send, &SpecialCommand::Disable.emit());
+                continue;
+            }
+            let c = self.commands.get(k).copied().or(self.gripper.map(|g| g.command)).unwrap_or_default();
+            if let Ok(bytes) = c.emit(send) {
+                self.queue(core, send, &bytes);
+            }
+        }
+    }
+}
+
+impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Damiao<S, N> {
+    type Queue = Queue;
+    type Phase = DamiaoPhase;
+    type Stop = DamiaoStop;
+    type Diagnostics = DamiaoDiagnostics;
+
+    fn phase_of(&self, stage: Stage) -> DamiaoPhase {
+        match stage {
+            Stage::BringUp => self.bring,
+            Stage::Operational => DamiaoPhase::Operational,
+            Stage::Stopping { cycles } => DamiaoPhase::SafeStop { cycles },
+            Stage::Stopped => DamiaoPhase::Stopped,
+            Stage::Failed => DamiaoPhase::Failed,
+        }
+    }
+
+    fn stop_for(&self, anomaly: Anomaly) -> DamiaoStop {
+        match anomaly {
+            Anomaly::MissingReply { joint } => DamiaoStop::MissingReply { motor: joint },
+            Anomaly::Limit { joint } => DamiaoStop::Limit { joint },
+            Anomaly::Law(e) => DamiaoStop::Law(e),
+            Anomaly::GainCheck => DamiaoStop::GainCheck,
+            Anomaly::Requested | Anomaly::EmergencyStopInput => DamiaoStop::Requested,
+        }
+    }
+
+    fn diagnostics(&self, core: &Core<S, N, Queue>) -> DamiaoDiagnostics {
+        let c = core.counts;
+        DamiaoDiagnostics {
+            commanded_cycles: c.commanded_cycles as u32,
+            missing_replies: c.missing_replies as u32,
+            tx_dropped: c.tx_dropped as u32,
+            tx_displaced: c.tx_displaced as u32,
+            tx_errors: c.tx_errors as u32,
+            ..self.diag
+        }
+    }
+
+    fn hold_cycles(&self) -> u8 {
+        self.config.hold_cycles
+    }
+
+    fn stop_cycles(&self) -> Option<u16> {
+        Some(self.config.stop_cycles)
+    }
+
+    fn damping_fraction(&self) -> Option<S> {
+        Some(
+            <S as Real>::from_i64(i64::from(self.config.damping_fraction_permille.min(1000)))
+                / <S as Real>::from_i64(1000),
+        )
+    }
+
+    fn handle_frame(&mut self, core: &mut Core<S, N, Queue>, _now_us: u64, f: &RawFrame) -> Option<DamiaoStop> {
+        if f.is_extended() {
+            self.diag.unexpected_frames += 1;
+            return None;
+        }
+        let id = f.raw_id() as u16;
+        let Some(k) = (0..self.count()).find(|k| self.ids(*k).reply == id) else {
+            // Our own commands echoed by a loop-back, other nodes' traffic.
+            if !(id == REQUEST_ID || (0..self.count()).any(|k| self.ids(k).send == id)) {
+                self.diag.unexpected_frames += 1;
+            }
+            return None;
+        };
+        let phase = self.phase_of(core.stage);
+        let configuring_register = matches!(phase, DamiaoPhase::Configure { step: 2..=6, .. });
+        let expect = if configuring_register { Expect::Register } else { Expect::Feedback };
+        let ids = [self.ids(k)];
+        match DamiaoMessage::parse(&ids, id, f.payload(), expect) {
+            Ok(DamiaoMessage::RegisterReply { repr, .. }) => {
+                if matches!(phase, DamiaoPhase::Configure { motor, .. } if usize::from(motor) == k) {
+                    self.answer = Some(repr.value);
+                } else {
+                    self.diag.unexpected_frames += 1;
+                }
+            }
+            Ok(DamiaoMessage::Feedback { repr, .. }) => match phase {
+                // Only the motor being brought up answers for its step (the others' replies to
+                // their damping-only commands are not its answer).
+                DamiaoPhase::Configure { motor, .. } | DamiaoPhase::Enable { motor } => {
+                    if usize::from(motor) == k {
+                        self.special_answer = Some(repr);
+                    }
+                }
+                _ => {
+                    let slot = match self.reply.get_mut(k) {
+                        Some(slot) => Some(slot),
+                        None => self.gripper.as_mut().map(|g| &mut g.reply),
+                    };
+                    match slot {
+                        Some(slot @ None) => *slot = Some(repr),
+                        Some(Some(_)) => self.diag.duplicate_replies += 1,
+                        None => {}
+                    }
+                }
+            },
+            _ => self.diag.unexpected_frames += 1,
+        }
+        None
+    }
+
+    fn begin_cycle(&mut self, _core: &mut Core<S, N, Queue>, _now_us: u64) -> Result<bool, DamiaoStop> {
+        self.diag.cycles += 1;
+        self.reply = [None; N];
+        if let Some(g) = self.gripper.as_mut() {
+            g.reply = None;
+        }
+        self.answer = None;
+        self.special_answer = None;
+        Ok(true)
+    }
+
+    fn bringup_start(&mut self, core: &mut Core<S, N, Queue>, _now_us: u64) {
+        match self.bring {
+            DamiaoPhase::Configure { motor, step } => {
+                let send = self.ids(usize::from(motor)).send;
+                match step {
+                    0 => self.queue(core, send, &SpecialCommand::Disable.emit()),
+                    1 => self.queue(core, send, &SpecialCommand::ClearError.emit()),
+                    _ => {
+                        if let Some(req) = self.config_request(send, step) {
+                            self.queue(core, REQUEST_ID, &req.emit());
+                        }
+                    }
+                }
+            }
+            DamiaoPhase::Enable { motor } => {
+                // The motors enabled before this one are kept fed (their watchdog runs from their
+                // enable) with damping-only commands until the law takes over.
+                for k in 0..usize::from(motor) {
+                    let send = self.ids(k).send;
+                    if let Ok(bytes) = self.damping_only(k).emit(send) {
+                        self.queue(core, send, &bytes);
+                    }
+                }
+                let send = self.ids(usize::from(motor)).send;
+                self.queue(core, send, &SpecialCommand::Enable.emit());
+            }
+            _ => {}
+        }
+    }
+
+    fn bringup_end(&mut self, core: &mut Core<S, N, Queue>, _now_us: u64) -> BringUp<DamiaoStop> {
+        match self.bring {
+            DamiaoPhase::Configure { motor, step } => self.end_configure(core, motor, step),
+            DamiaoPhase::Enable { motor } => self.end_enable(core, motor),
+            _ => BringUp::Stay,
+        }
+    }
+
+    fn send_commands(&mut self, core: &mut Core<S, N, Queue>) {
+        self.send(core, false);
+    }
+
+    fn send_stop(&mut self, core: &mut Core<S, N, Queue>) {
+        self.send(core, true);
+    }
+
+    #[inline]
+    fn joint_reply(&mut self, _core: &mut Core<S, N, Queue>, j: usize) -> Reply<S, DamiaoStop> {
+        let Some(r) = self.reply.get(j).copied().flatten() else { return Reply::Missing };
+        if let Err(why) = self.check_reply(j, &r) {
+            return Reply::Stop(why);
+        }
+        match self.decode(j, &r) {
+            Some((q, qd)) => Reply::State(q, qd),
+            None => Reply::Missing,
+        }
+    }
+
+    /// The gripper's reply, watched and held like a joint's.
+    fn check_replies_after(&mut self, core: &mut Core<S, N, Queue>) -> Result<(), DamiaoStop> {
+        let Some(g) = self.gripper else { return Ok(()) };
+        match g.reply {
+            Some(r) => {
+                if let Some(g) = self.gripper.as_mut() {
+                    g.held = 0;
+                }
+                self.check_reply(N, &r)
+            }
+            None => {
+                let h = g.held.saturating_add(1);
+                if let Some(g) = self.gripper.as_mut() {
+                    g.held = h;
+                }
+                core.counts.missing_replies += 1;
+                if h > self.config.hold_cycles {
+                    return Err(DamiaoStop::MissingReply { motor: u8::try_from(N).unwrap_or(u8::MAX) });
+                }
+                Ok(())
+            }
+        }
+    }
+
+    fn encode(
+        &mut self,
+        _core: &mut Core<S, N, Queue>,
+        c: Command<S, N>,
+        local: Option<SVector<S, N>>,
+        m: &Measured<S, N>,
+    ) -> Result<(), DamiaoStop> {
+        let Some(d) = local else { return Err(DamiaoStop::Law(LawError::NonFiniteOutput)) };
+        let mut next = [MitCommandRepr::default(); N];
+        for (k, slot) in next.iter_mut().enumerate() {
+            let Some(scale) = self.scales.get(k) else { continue };
+            let kd_max = <S as Real>::from_f64(scale.kd.max);
+            let want = d.get(k).copied().unwrap_or_else(S::zero);
+            let kd = if want > kd_max {
+                self.diag.saturated_kd += 1;
+                kd_max
+            } else {
+                want
+            };
+            // kd's code first: τ_ff compensates what that code and v_des's code give at the sample.
+            let Ok((kd_code, _)) = scale.kd.encode(kd, "kd") else {
+                return Err(DamiaoStop::Law(LawError::NonFiniteOutput));
+            };
+            let kd_sent: S = scale.kd.decode(kd_code);
+            let (v_code, p_code) = (
+                scale.velocity.encode(S::zero(), "v").map_or(0, |x| x.0),
+                scale.position.encode(S::zero(), "p").map_or(0, |x| x.0),
+            );
+            let v_des: S = scale.velocity.decode(v_code);
+            let qd = m.qd_rad_s.get(k).copied().unwrap_or_else(S::zero);
+            // The law's torque here is the commanded one (after the joint's saturation).
+            let tau_law = c.torque_nm.get(k).copied().unwrap_or_else(S::zero);
+            let tau_ff = tau_law + kd_sent * qd - kd_sent * v_des;
+            // Rounded, not truncated: truncation would add −½ LSB to every joint, a constant
+            // torque the weakly stiff null space drifts under.
+            let Ok((t_code, sat)) = scale.torque.encode_nearest(tau_ff, "torque") else {
+                return Err(DamiaoStop::Law(LawError::NonFiniteOutput));
+            };
+            self.diag.saturated_torques += u32::from(sat);
+            *slot = MitCommandRepr { position: p_code, velocity: v_code, kp: 0, kd: kd_code, torque: t_code };
+        }
+        self.commands = next;
+        Ok(())
+    }
+
+    fn enter_stop(&mut self, _core: &mut Core<S, N, Queue>, _why: &DamiaoStop) -> bool {
+        // Damping only: kp 0, τ 0, kd a fraction of KD_MAX.
+        let next: [MitCommandRepr; N] = core::array::from_fn(|k| self.damping_only(k));
+        self.commands = next;
+        let grip = self.damping_only(N);
+        if let Some(g) = self.gripper.as_mut() {
+            g.command = grip;
+        }
+        true
+    }
+
+    fn send_final(&mut self, core: &mut Core<S, N, Queue>) {
+        for k in 0..self.count() {
+            let send = self.ids(k).send;
+            self.queue(core, send, &SpecialCommand::Disable.emit());
+        }
+    }
+}

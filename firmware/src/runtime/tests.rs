@@ -1,0 +1,206 @@
+//! The shared runtime over a toy profile: the hold and then the stop's sequence, the safety pins,
+//! the gain check's refusal at bring-up. The toy's drives answer with whatever the test puts in
+//! `replies`; its stop reasons are the shared anomalies themselves.
+
+use armbus_protocol::RawFrame;
+use embedded_hal::digital::{ErrorType, InputPin, OutputPin};
+use nalgebra::SVector;
+
+use super::check::EnableCheck;
+use super::*;
+use crate::kinematics::Data;
+use crate::law::{Command, Controller, Gains, Law, Measured, Reference};
+use crate::model::Model;
+
+/// A profile of nothing but the seam: frames counted, not built.
+#[derive(Debug, Default)]
+struct Toy {
+    replies: [Option<(f64, f64)>; 7],
+    gain_check: bool,
+    encoded: u32,
+    stop_frames: u32,
+    finals: u32,
+}
+
+impl Profile<f64, 7> for Toy {
+    type Queue = FrameQueue<4>;
+    type Phase = Stage;
+    type Stop = Anomaly;
+    type Diagnostics = Counts;
+
+    fn phase_of(&self, stage: Stage) -> Stage {
+        stage
+    }
+    fn stop_for(&self, anomaly: Anomaly) -> Anomaly {
+        anomaly
+    }
+    fn diagnostics(&self, core: &Core<f64, 7, Self::Queue>) -> Counts {
+        core.counts
+    }
+    fn hold_cycles(&self) -> u8 {
+        1
+    }
+    fn stop_cycles(&self) -> Option<u16> {
+        Some(3)
+    }
+    fn damping_fraction(&self) -> Option<f64> {
+        None
+    }
+    fn handle_frame(&mut self, _: &mut Core<f64, 7, Self::Queue>, _: u64, _: &RawFrame) -> Option<Anomaly> {
+        None
+    }
+    fn begin_cycle(&mut self, _: &mut Core<f64, 7, Self::Queue>, _: u64) -> Result<bool, Anomaly> {
+        Ok(true)
+    }
+    fn bringup_start(&mut self, _: &mut Core<f64, 7, Self::Queue>, _: u64) {}
+    fn bringup_end(&mut self, core: &mut Core<f64, 7, Self::Queue>, _: u64) -> BringUp<Anomaly> {
+        core.last_valid = self.replies;
+        let how = EnableCheck {
+            period_us: 1000,
+            delayed: true,
+            local_damping: false,
+            gain_check: self.gain_check,
+            hold_measured_pose: false,
+        };
+        match core.check_at_measured(&how) {
+            Ok(()) => BringUp::Operational { hold_pose: false, check_replies: true },
+            Err(a) => BringUp::Fail(a),
+        }
+    }
+    fn send_commands(&mut self, _: &mut Core<f64, 7, Self::Queue>) {}
+    fn send_stop(&mut self, _: &mut Core<f64, 7, Self::Queue>) {
+        self.stop_frames += 1;
+    }
+    fn joint_reply(&mut self, _: &mut Core<f64, 7, Self::Queue>, j: usize) -> Reply<f64, Anomaly> {
+        match self.replies.get(j).copied().flatten() {
+            Some((q, qd)) => Reply::State(q, qd),
+            None => Reply::Missing,
+        }
+    }
+    fn encode(
+        &mut self,
+        _: &mut Core<f64, 7, Self::Queue>,
+        _: Command<f64, 7>,
+        _: Option<SVector<f64, 7>>,
+        _: &Measured<f64, 7>,
+    ) -> Result<(), Anomaly> {
+        self.encoded += 1;
+        Ok(())
+    }
+    fn enter_stop(&mut self, _: &mut Core<f64, 7, Self::Queue>, _: &Anomaly) -> bool {
+        true
+    }
+    fn send_final(&mut self, _: &mut Core<f64, 7, Self::Queue>) {
+        self.finals += 1;
+    }
+}
+
+const Q0: [f64; 7] = [0.0, 0.0, 0.0, 1.5, 0.0, 0.0, 0.0];
+
+fn toy(stiffness: f64, damping: f64, gain_check: bool) -> BusMaster<Toy, f64, 7> {
+    let q0 = SVector::<f64, 7>::from_column_slice(&Q0);
+    let ctl = Controller::new(Model::<f64, 7>::r2(), Law::Gauss, Gains::isotropic(stiffness, damping, 0.05));
+    let reference = Reference::hold(ctl.model(), &mut Data::default(), &q0);
+    let mut profile = Toy { gain_check, ..Toy::default() };
+    for (r, q) in profile.replies.iter_mut().zip(Q0) {
+        *r = Some((q, 0.0));
+    }
+    BusMaster::with_profile(ctl, reference, profile, FrameQueue::new())
+}
+
+fn cycle(m: &mut BusMaster<Toy, f64, 7>, t: u64) {
+    m.start_cycle(t);
+    m.end_cycle(t + 500);
+}
+
+#[test]
+fn a_missing_reply_is_held_then_stops_and_the_stop_runs_its_cycles() {
+    let mut m = toy(50.0, 0.2, false);
+    cycle(&mut m, 0);
+    assert_eq!(m.stage(), Stage::Operational);
+    cycle(&mut m, 1000);
+    assert_eq!(m.profile.encoded, 2);
+    m.profile.replies[2] = None;
+    cycle(&mut m, 2000);
+    assert_eq!(m.stage(), Stage::Operational, "one missing reply is held");
+    assert_eq!((m.diagnostics().held_states, m.diagnostics().missing_replies), (1, 1));
+    assert_eq!(m.profile.encoded, 3);
+    cycle(&mut m, 3000);
+    assert_eq!(m.stop_reason(), Some(Anomaly::MissingReply { joint: 2 }));
+    assert_eq!(m.stage(), Stage::Stopping { cycles: 0 });
+    for t in 4..7 {
+        cycle(&mut m, t * 1000);
+    }
+    assert_eq!(m.stage(), Stage::Stopped);
+    assert_eq!((m.profile.stop_frames, m.profile.finals), (3, 1));
+    assert_eq!(m.diagnostics().commanded_cycles, 3);
+}
+
+#[test]
+fn a_joint_outside_its_limits_stops() {
+    let mut m = toy(50.0, 0.2, false);
+    cycle(&mut m, 0);
+    m.profile.replies[1] = Some((0.0, 1.0e3));
+    cycle(&mut m, 1000);
+    assert_eq!(m.stop_reason(), Some(Anomaly::Limit { joint: 1 }));
+    assert_eq!(m.diagnostics().limit_violations, 1);
+}
+
+#[test]
+fn the_gain_check_refuses_to_enable() {
+    let mut m = toy(1.0e7, 1.0e5, true);
+    cycle(&mut m, 0);
+    assert_eq!(m.stage(), Stage::Failed);
+    assert_eq!(m.stop_reason(), Some(Anomaly::GainCheck));
+    assert_eq!(m.profile.encoded, 0);
+    let mut ok = toy(50.0, 0.2, true);
+    cycle(&mut ok, 0);
+    assert_eq!(ok.stage(), Stage::Operational);
+}
+
+/// A pin that reads or records a level.
+#[derive(Debug, Default)]
+struct Pin {
+    high: bool,
+}
+
+impl ErrorType for Pin {
+    type Error = core::convert::Infallible;
+}
+
+impl InputPin for Pin {
+    fn is_high(&mut self) -> Result<bool, Self::Error> {
+        Ok(self.high)
+    }
+    fn is_low(&mut self) -> Result<bool, Self::Error> {
+        Ok(!self.high)
+    }
+}
+
+impl OutputPin for Pin {
+    fn set_low(&mut self) -> Result<(), Self::Error> {
+        self.high = false;
+        Ok(())
+    }
+    fn set_high(&mut self) -> Result<(), Self::Error> {
+        self.high = true;
+        Ok(())
+    }
+}
+
+#[test]
+fn the_emergency_stop_input_stops_any_profile_and_engages_the_brake() {
+    let mut m = toy(50.0, 0.2, false);
+    let mut io = SafetyIo::new(Some((Pin::default(), ActiveLevel::High)), Some((Pin::default(), ActiveLevel::High)));
+    assert!(io.state().engaged, "engaged until the master runs");
+    cycle(&mut m, 0);
+    assert!(!io.poll(&mut m).engaged, "released in operation");
+    assert!(!io.poll(&mut m).engaged);
+    let mut pressed =
+        SafetyIo::new(Some((Pin::default(), ActiveLevel::High)), Some((Pin { high: true }, ActiveLevel::High)));
+    let s = pressed.poll(&mut m);
+    assert!(s.estop_pressed && s.engaged);
+    assert_eq!(m.stop_reason(), Some(Anomaly::EmergencyStopInput));
+    assert_eq!(m.stage(), Stage::Stopping { cycles: 0 });
+    assert!(io.poll(&mut m).engaged, "a stopped master keeps the brake engaged");
+}
