@@ -11,7 +11,7 @@ use crate::law::{Controller, Reference};
 
 use super::check::outside_limits;
 use super::profile::Profile;
-use super::shared::Core;
+use super::shared::{Core, Sequence};
 use super::vocabulary::{Anomaly, BringUp, Reply, Stage};
 
 /// A bus master for N joints on the profile `P`.
@@ -29,8 +29,9 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
         reference: Reference<S, N>,
         profile: P,
         outbox: P::Queue,
+        sequence: Sequence,
     ) -> Self {
-        Self { core: Core::new(controller, reference, outbox), profile, stop: None }
+        Self { core: Core::new(controller, reference, outbox, sequence), profile, stop: None }
     }
 
     /// Where it is.
@@ -148,7 +149,7 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
             },
             Stage::Operational => self.end_operational(now_us),
             Stage::Stopping { cycles } => {
-                if let Some(n) = self.profile.stop_cycles() {
+                if let Some(n) = self.core.sequence.stop_cycles {
                     if cycles + 1 >= n {
                         self.profile.send_final(&mut self.core);
                         self.core.stage = Stage::Stopped;
@@ -168,7 +169,7 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
             self.safe_stop(why);
             return;
         }
-        let hold = self.profile.hold_cycles();
+        let hold = self.core.sequence.hold_cycles;
         for j in 0..N {
             match self.profile.joint_reply(&mut self.core, j) {
                 Reply::State(q, qd) => {

@@ -33,5 +33,5 @@ pub use profile::Profile;
 pub use profiles::native::{Diagnostics, Master, Native, Phase, RuntimeConfig, StopReason};
 pub use profiles::{cia402, damiao};
 pub use safety::{ActiveLevel, SafetyIo, SafetyState};
-pub use shared::{Core, Counts, FrameQueue, Outbox, TxCount};
+pub use shared::{Core, Counts, FrameQueue, Outbox, Sequence, TxCount};
 pub use vocabulary::{Anomaly, BringUp, Reply, Stage};

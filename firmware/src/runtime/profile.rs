@@ -10,7 +10,7 @@
 //! [`Profile::check_replies_before`], [`Profile::joint_reply`] for each joint (the hold is the
 //! master's), [`Profile::check_replies_after`], the limits with [`Profile::at_range_end`],
 //! [`Profile::check_before_law`], the law with [`Profile::damping_fraction`], and
-//! [`Profile::encode`]. A stop: [`Profile::enter_stop`], then [`Profile::stop_cycles`] deadlines of
+//! [`Profile::encode`]. A stop: [`Profile::enter_stop`], then [`Sequence::stop_cycles`] deadlines of
 //! [`Profile::send_stop`], then [`Profile::send_final`].
 
 use armbus_protocol::fixed::Real;
@@ -19,6 +19,8 @@ use nalgebra::{RealField, SVector};
 
 use crate::law::{Command, Measured};
 
+#[cfg(doc)]
+use super::shared::Sequence;
 use super::shared::{Core, Outbox};
 use super::vocabulary::{Anomaly, BringUp, Reply, Stage};
 
@@ -39,10 +41,6 @@ pub trait Profile<S: RealField + Copy + Real, const N: usize>: Sized {
     fn stop_for(&self, anomaly: Anomaly) -> Self::Stop;
     /// The counters: the profile's own with the shared ones.
     fn diagnostics(&self, core: &Core<S, N, Self::Queue>) -> Self::Diagnostics;
-    /// Deadlines a joint's last valid state may stand in for a missing reply.
-    fn hold_cycles(&self) -> u8;
-    /// Deadlines of [`Profile::send_stop`] before [`Profile::send_final`]; `None`: the stop lasts.
-    fn stop_cycles(&self) -> Option<u16>;
     /// The drives' share of the law's velocity-gain diagonal (drive-local damping), if any.
     fn damping_fraction(&self) -> Option<S>;
 

@@ -110,6 +110,15 @@ pub struct Counts {
     pub tx_errors: u64,
 }
 
+/// How long the shared runtime holds a missing reply and runs a stop, as a profile's settings say.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Sequence {
+    /// Deadlines a joint's last valid state may stand in for a missing reply.
+    pub hold_cycles: u8,
+    /// Deadlines of the stop's commands before its final frames; `None`: the stop lasts.
+    pub stop_cycles: Option<u16>,
+}
+
 /// What every master holds whatever its profile: the controller and its workspace, the stage, the
 /// joints' last valid states and holds, the counters and the frames to send.
 #[derive(Debug)]
@@ -126,11 +135,12 @@ pub struct Core<S: RealField + Copy + Real, const N: usize, Q> {
     pub(crate) held: [u8; N],
     pub(crate) counts: Counts,
     pub(crate) outbox: Q,
+    pub(crate) sequence: Sequence,
 }
 
 impl<S: RealField + Copy + Real, const N: usize, Q: Outbox> Core<S, N, Q> {
     /// A core in bring-up, with no joint state yet.
-    pub(crate) fn new(controller: Controller<S, N>, reference: Reference<S, N>, outbox: Q) -> Self {
+    pub(crate) fn new(controller: Controller<S, N>, reference: Reference<S, N>, outbox: Q, sequence: Sequence) -> Self {
         Self {
             controller,
             reference,
@@ -141,6 +151,7 @@ impl<S: RealField + Copy + Real, const N: usize, Q: Outbox> Core<S, N, Q> {
             held: [0; N],
             counts: Counts::default(),
             outbox,
+            sequence,
         }
     }
 

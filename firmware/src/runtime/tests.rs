@@ -37,12 +37,6 @@ impl Profile<f64, 7> for Toy {
     fn diagnostics(&self, core: &Core<f64, 7, Self::Queue>) -> Counts {
         core.counts
     }
-    fn hold_cycles(&self) -> u8 {
-        1
-    }
-    fn stop_cycles(&self) -> Option<u16> {
-        Some(3)
-    }
     fn damping_fraction(&self) -> Option<f64> {
         None
     }
@@ -105,7 +99,13 @@ fn toy(stiffness: f64, damping: f64, gain_check: bool) -> BusMaster<Toy, f64, 7>
     for (r, q) in profile.replies.iter_mut().zip(Q0) {
         *r = Some((q, 0.0));
     }
-    BusMaster::with_profile(ctl, reference, profile, FrameQueue::new())
+    BusMaster::with_profile(
+        ctl,
+        reference,
+        profile,
+        FrameQueue::new(),
+        Sequence { hold_cycles: 1, stop_cycles: Some(3) },
+    )
 }
 
 fn cycle(m: &mut BusMaster<Toy, f64, 7>, t: u64) {

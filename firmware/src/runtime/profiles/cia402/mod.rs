@@ -50,7 +50,7 @@ use crate::kinematics::Data as KinData;
 use crate::law::{Command, Controller, LawError, Measured, Reference, Terms};
 use crate::runtime::master::BusMaster;
 use crate::runtime::profile::Profile;
-use crate::runtime::shared::{Core, FrameQueue};
+use crate::runtime::shared::{Core, FrameQueue, Sequence};
 use crate::runtime::vocabulary::{Anomaly, BringUp, Reply, Stage};
 
 mod bringup;
@@ -391,7 +391,15 @@ impl<S: RealField + Copy + Real, const N: usize> BusMaster<Cia402<S, N>, S, N> {
             walk: false,
             diag: Cia402Diagnostics::default(),
         };
-        Self::with_profile(controller, reference, profile, Queue::new())
+        // Quick stop for `stop_cycles`, then disable voltage.
+        let stop_cycles = Some(config.stop_cycles);
+        Self::with_profile(
+            controller,
+            reference,
+            profile,
+            Queue::new(),
+            Sequence { hold_cycles: config.hold_cycles, stop_cycles },
+        )
     }
 
     /// Its controller.
@@ -545,14 +553,6 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Cia402<S, N> 
             tx_errors: c.tx_errors as u32,
             ..self.diag
         }
-    }
-
-    fn hold_cycles(&self) -> u8 {
-        self.config.hold_cycles
-    }
-
-    fn stop_cycles(&self) -> Option<u16> {
-        Some(self.config.stop_cycles)
     }
 
     fn damping_fraction(&self) -> Option<S> {

@@ -31,7 +31,7 @@ use crate::law::{Command, Controller, LawError, Measured, Reference};
 use crate::runtime::check::EnableCheck;
 use crate::runtime::master::BusMaster;
 use crate::runtime::profile::Profile;
-use crate::runtime::shared::{Core, FrameQueue};
+use crate::runtime::shared::{Core, FrameQueue, Sequence};
 use crate::runtime::vocabulary::{bit, Anomaly, BringUp, Reply, Stage};
 
 /// Settings of the Damiao master.
@@ -264,7 +264,8 @@ impl<S: RealField + Copy + Real, const N: usize> BusMaster<Damiao<S, N>, S, N> {
             unreadable: 0,
             diag: DamiaoDiagnostics::default(),
         };
-        Self::with_profile(controller, reference, profile, Queue::new())
+        let sequence = Sequence { hold_cycles: config.hold_cycles, stop_cycles: Some(config.stop_cycles) };
+        Self::with_profile(controller, reference, profile, Queue::new(), sequence)
     }
 
     /// With a gripper's motor (index N): brought up with the others, then held where it was at
@@ -524,14 +525,6 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Damiao<S, N> 
             tx_errors: c.tx_errors as u32,
             ..self.diag
         }
-    }
-
-    fn hold_cycles(&self) -> u8 {
-        self.config.hold_cycles
-    }
-
-    fn stop_cycles(&self) -> Option<u16> {
-        Some(self.config.stop_cycles)
     }
 
     fn damping_fraction(&self) -> Option<S> {

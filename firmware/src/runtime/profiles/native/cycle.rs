@@ -101,14 +101,6 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Native<S, N> 
         }
     }
 
-    fn hold_cycles(&self) -> u8 {
-        self.config.hold_cycles
-    }
-
-    fn stop_cycles(&self) -> Option<u16> {
-        None
-    }
-
     fn damping_fraction(&self) -> Option<S> {
         self.layout.local_damping().then(|| nalgebra::convert(f64::from(self.config.damping_fraction_permille) * 1e-3))
     }

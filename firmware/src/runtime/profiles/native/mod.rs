@@ -41,7 +41,7 @@ use nalgebra::RealField;
 use crate::law::{Command, Controller, LawError, Reference};
 use crate::period::Period;
 use crate::runtime::master::BusMaster;
-use crate::runtime::shared::{Core, FrameQueue};
+use crate::runtime::shared::{Core, FrameQueue, Sequence};
 use crate::runtime::vocabulary::Stage;
 
 use bringup::ConfigCursor;
@@ -268,7 +268,9 @@ impl<S: RealField + Copy + Real, const N: usize> BusMaster<Native<S, N>, S, N> {
             diag: Diagnostics::default(),
             last_command: None,
         };
-        let mut master = Self::with_profile(controller, reference, profile, Queue::new());
+        // The native stop lasts: zero torques and the drives' safe state until a reset.
+        let sequence = Sequence { hold_cycles: config.hold_cycles, stop_cycles: None };
+        let mut master = Self::with_profile(controller, reference, profile, Queue::new(), sequence);
         master.profile.size_safe_damping(&mut master.core);
         Ok(master)
     }
