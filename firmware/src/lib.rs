@@ -24,13 +24,14 @@
 
 /// The runtime's log lines: through defmt (feature `defmt`, the MCU), the `log` facade (feature
 /// `log`, the host), or nowhere. Two format strings, because defmt's `{}` takes `defmt::Format`
-/// and log's `{:?}` takes `Debug`.
+/// and log's `{:?}` takes `Debug`. The log target is named (`target: "…"` after the crate's
+/// name): it reaches the host's outputs, so it stays what it was when the runtime was one folder.
 macro_rules! rt_log {
-    ($level:ident, $defmt:literal, $log:literal $(, $arg:expr)* $(,)?) => {{
+    (target: $target:literal, $level:ident, $defmt:literal, $log:literal $(, $arg:expr)* $(,)?) => {{
         #[cfg(feature = "defmt")]
         defmt::$level!($defmt $(, $arg)*);
         #[cfg(feature = "log")]
-        log::$level!($log $(, $arg)*);
+        log::$level!(target: concat!("armbus_firmware::", $target), $log $(, $arg)*);
         #[cfg(not(any(feature = "defmt", feature = "log")))]
         {
             $(let _ = &$arg;)*

@@ -28,8 +28,9 @@ pub(crate) fn outside_limits<S: RealField + Copy + Real, const N: usize>(
     m: &Measured<S, N>,
     saturated: u32,
 ) -> Option<u8> {
-    let joints = model.joints.iter().zip(m.q_rad.iter().zip(m.qd_rad_s.iter()));
-    for (j, (joint, (&q, &qd))) in joints.enumerate() {
+    for (j, joint) in model.joints.iter().enumerate() {
+        let (q, qd) =
+            (m.q_rad.get(j).copied().unwrap_or_else(S::zero), m.qd_rad_s.get(j).copied().unwrap_or_else(S::zero));
         let (lo, hi) = joint.position_limits_rad;
         if saturated & bit(j) != 0 || q < lo || q > hi || qd.abs() > joint.velocity_limit_rad_s {
             return Some(u8::try_from(j).unwrap_or(u8::MAX));

@@ -72,7 +72,10 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
         self.safe_stop(why);
     }
 
-    /// The stop: the profile's stop commands, or a failure if nothing is enabled yet.
+    /// The stop: the profile's stop commands, or a failure if nothing is enabled yet. Cold, and
+    /// kept out of line: the cycle's hot path does not carry the stop's code.
+    #[cold]
+    #[inline(never)]
     pub(crate) fn safe_stop(&mut self, why: P::Stop) {
         if matches!(self.core.stage, Stage::Stopping { .. } | Stage::Stopped | Stage::Failed) {
             return;
@@ -179,18 +182,8 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
                     }
                 }
                 Reply::Missing => {
-                    self.core.counts.missing_replies += 1;
-                    let have = self.core.last_valid.get(j).is_some_and(Option::is_some);
-                    match self.core.held.get_mut(j) {
-                        Some(h) if have && *h < hold => {
-                            *h += 1;
-                            self.core.counts.held_states += 1;
-                        }
-                        _ => {
-                            let why = self.profile.stop_for(Anomaly::MissingReply { joint: j as u8 });
-                            self.safe_stop(why);
-                            return;
-                        }
+                    if !self.hold(j, hold) {
+                        return;
                     }
                 }
                 Reply::Stop(why) => {
@@ -204,6 +197,27 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
             return;
         }
         self.command();
+    }
+
+    /// Joint `j`'s reply is missing: its last valid state stands in for at most `hold` deadlines
+    /// in a row, then the master stops (`false`). Out of line: the rare path.
+    #[cold]
+    #[inline(never)]
+    fn hold(&mut self, j: usize, hold: u8) -> bool {
+        self.core.counts.missing_replies += 1;
+        let have = self.core.last_valid.get(j).is_some_and(Option::is_some);
+        match self.core.held.get_mut(j) {
+            Some(h) if have && *h < hold => {
+                *h += 1;
+                self.core.counts.held_states += 1;
+                true
+            }
+            _ => {
+                let why = self.profile.stop_for(Anomaly::MissingReply { joint: j as u8 });
+                self.safe_stop(why);
+                false
+            }
+        }
     }
 
     /// The limits, the law at the last valid states, and the profile's encoding of its command.
@@ -230,7 +244,7 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
                 return;
             }
         };
-        if let Err(why) = self.profile.encode(&mut self.core, cmd, local, &m) {
+        if let Err(why) = self.profile.encode(&mut self.core, &cmd, local.as_ref(), &m) {
             self.safe_stop(why);
             return;
         }

@@ -101,8 +101,8 @@ pub trait Profile<S: RealField + Copy + Real, const N: usize>: Sized {
     fn encode(
         &mut self,
         core: &mut Core<S, N, Self::Queue>,
-        command: Command<S, N>,
-        local: Option<SVector<S, N>>,
+        command: &Command<S, N>,
+        local: Option<&SVector<S, N>>,
         m: &Measured<S, N>,
     ) -> Result<(), Self::Stop>;
 

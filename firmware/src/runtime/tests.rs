@@ -74,8 +74,8 @@ impl Profile<f64, 7> for Toy {
     fn encode(
         &mut self,
         _: &mut Core<f64, 7, Self::Queue>,
-        _: Command<f64, 7>,
-        _: Option<SVector<f64, 7>>,
+        _: &Command<f64, 7>,
+        _: Option<&SVector<f64, 7>>,
         _: &Measured<f64, 7>,
     ) -> Result<(), Anomaly> {
         self.encoded += 1;

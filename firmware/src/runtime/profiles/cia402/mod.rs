@@ -726,8 +726,8 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Cia402<S, N> 
     fn encode(
         &mut self,
         _core: &mut Core<S, N, Queue>,
-        c: Command<S, N>,
-        _local: Option<SVector<S, N>>,
+        c: &Command<S, N>,
+        _local: Option<&SVector<S, N>>,
         _m: &Measured<S, N>,
     ) -> Result<(), Cia402Stop> {
         let mut next = [0i16; N];

@@ -216,6 +216,9 @@ pub struct Damiao<S: RealField + Copy + Real, const N: usize> {
     config: DamiaoConfig,
     motors: [Motor; N],
     scales: [MitScale; N],
+    /// Each motor's `v_des` as the code of 0 in its scale gives it (the same every cycle:
+    /// decoded once, when the law takes over).
+    v_des: [S; N],
     /// Where bring-up is (`Configure` or `Enable`).
     bring: DamiaoPhase,
     /// This cycle's replies.
@@ -232,7 +235,17 @@ pub struct Damiao<S: RealField + Copy + Real, const N: usize> {
     /// would damp the bad reading.
     unreadable: u32,
     /// The profile's own counters (the shared ones are the core's).
-    diag: DamiaoDiagnostics,
+    diag: Own,
+}
+
+/// The Damiao profile's own counters ([`DamiaoDiagnostics`] without the shared ones).
+#[derive(Debug, Clone, Copy, Default)]
+struct Own {
+    cycles: u32,
+    duplicate_replies: u32,
+    unexpected_frames: u32,
+    saturated_kd: u32,
+    saturated_torques: u32,
 }
 
 /// The Damiao master for N motors (one per joint), and optionally a gripper's.
@@ -254,6 +267,7 @@ impl<S: RealField + Copy + Real, const N: usize> BusMaster<Damiao<S, N>, S, N> {
             config,
             motors,
             scales,
+            v_des: [S::zero(); N],
             bring: DamiaoPhase::Configure { motor: 0, step: 0 },
             reply: [None; N],
             answer: None,
@@ -262,7 +276,7 @@ impl<S: RealField + Copy + Real, const N: usize> BusMaster<Damiao<S, N>, S, N> {
             commands: [MitCommandRepr::default(); N],
             gripper: None,
             unreadable: 0,
-            diag: DamiaoDiagnostics::default(),
+            diag: Own::default(),
         };
         let sequence = Sequence { hold_cycles: config.hold_cycles, stop_cycles: Some(config.stop_cycles) };
         Self::with_profile(controller, reference, profile, Queue::new(), sequence)
@@ -418,14 +432,23 @@ impl<S: RealField + Copy + Real, const N: usize> Damiao<S, N> {
             self.bring = DamiaoPhase::Enable { motor: motor + 1 };
             BringUp::Stay
         } else {
+            self.decode_v_des();
             // The first operational cycle commands what the law gives at the enable replies.
             BringUp::Operational { hold_pose: self.config.hold_enabled_pose, check_replies: false }
         }
     }
 
+    /// Each motor's `v_des` from the code of 0 (out of line: not on the stack of bring-up's checks).
+    #[inline(never)]
+    fn decode_v_des(&mut self) {
+        for (v, scale) in self.v_des.iter_mut().zip(self.scales.iter()) {
+            *v = scale.velocity.decode(scale.velocity.encode(S::zero(), "v").map_or(0, |x| x.0));
+        }
+    }
+
     /// Motor `k`'s reply as its joint's state (the motor truncates: the middle of each code's
     /// step is the unbiased reading).
-    #[inline]
+    #[inline(always)]
     fn decode(&self, k: usize, r: &FeedbackRepr) -> Option<(S, S)> {
         let v = r.decode_midpoint::<S>(self.scales.get(k)?);
         Some((v.position_rad, v.velocity_rad_s))
@@ -440,7 +463,7 @@ impl<S: RealField + Copy + Real, const N: usize> Damiao<S, N> {
 
     /// The checks of motor `k`'s operational reply: a fault, the temperature, a reading at the end
     /// of the frame's range (no reading: the limit check stops).
-    #[inline]
+    #[inline(always)]
     fn check_reply(&mut self, k: usize, r: &FeedbackRepr) -> Result<(), DamiaoStop> {
         let motor = u8::try_from(k).unwrap_or(u8::MAX);
         if r.status() != Some(MotorStatus::Enabled) {
@@ -516,14 +539,18 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Damiao<S, N> 
     }
 
     fn diagnostics(&self, core: &Core<S, N, Queue>) -> DamiaoDiagnostics {
-        let c = core.counts;
+        let (c, d) = (core.counts, self.diag);
         DamiaoDiagnostics {
+            cycles: d.cycles,
             commanded_cycles: c.commanded_cycles as u32,
             missing_replies: c.missing_replies as u32,
+            duplicate_replies: d.duplicate_replies,
+            unexpected_frames: d.unexpected_frames,
+            saturated_kd: d.saturated_kd,
+            saturated_torques: d.saturated_torques,
             tx_dropped: c.tx_dropped as u32,
             tx_displaced: c.tx_displaced as u32,
             tx_errors: c.tx_errors as u32,
-            ..self.diag
         }
     }
 
@@ -641,7 +668,7 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Damiao<S, N> 
         self.send(core, true);
     }
 
-    #[inline]
+    #[inline(always)]
     fn joint_reply(&mut self, _core: &mut Core<S, N, Queue>, j: usize) -> Reply<S, DamiaoStop> {
         let Some(r) = self.reply.get(j).copied().flatten() else { return Reply::Missing };
         if let Err(why) = self.check_reply(j, &r) {
@@ -655,8 +682,8 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Damiao<S, N> 
 
     /// The gripper's reply, watched and held like a joint's.
     fn check_replies_after(&mut self, core: &mut Core<S, N, Queue>) -> Result<(), DamiaoStop> {
-        let Some(g) = self.gripper else { return Ok(()) };
-        match g.reply {
+        let Some(reply) = self.gripper.as_ref().map(|g| g.reply) else { return Ok(()) };
+        match reply {
             Some(r) => {
                 if let Some(g) = self.gripper.as_mut() {
                     g.held = 0;
@@ -664,10 +691,10 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Damiao<S, N> 
                 self.check_reply(N, &r)
             }
             None => {
-                let h = g.held.saturating_add(1);
-                if let Some(g) = self.gripper.as_mut() {
-                    g.held = h;
-                }
+                let h = self.gripper.as_mut().map_or(u8::MAX, |g| {
+                    g.held = g.held.saturating_add(1);
+                    g.held
+                });
                 core.counts.missing_replies += 1;
                 if h > self.config.hold_cycles {
                     return Err(DamiaoStop::MissingReply { motor: u8::try_from(N).unwrap_or(u8::MAX) });
@@ -680,8 +707,8 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Damiao<S, N> 
     fn encode(
         &mut self,
         _core: &mut Core<S, N, Queue>,
-        c: Command<S, N>,
-        local: Option<SVector<S, N>>,
+        c: &Command<S, N>,
+        local: Option<&SVector<S, N>>,
         m: &Measured<S, N>,
     ) -> Result<(), DamiaoStop> {
         let Some(d) = local else { return Err(DamiaoStop::Law(LawError::NonFiniteOutput)) };
@@ -705,7 +732,7 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Damiao<S, N> 
                 scale.velocity.encode(S::zero(), "v").map_or(0, |x| x.0),
                 scale.position.encode(S::zero(), "p").map_or(0, |x| x.0),
             );
-            let v_des: S = scale.velocity.decode(v_code);
+            let v_des = self.v_des.get(k).copied().unwrap_or_else(S::zero);
             let qd = m.qd_rad_s.get(k).copied().unwrap_or_else(S::zero);
             // The law's torque here is the commanded one (after the joint's saturation).
             let tau_law = c.torque_nm.get(k).copied().unwrap_or_else(S::zero);

@@ -65,7 +65,7 @@ impl<S: RealField + Copy + Real, const N: usize> Native<S, N> {
         if self.bring == Phase::WaitBoot {
             let all = if N >= 32 { u32::MAX } else { (1u32 << N) - 1 };
             if self.booted & all == all {
-                rt_log!(info, "all {} drives booted: configuring", "all {} drives booted: configuring", N);
+                rt_log!(target: "runtime::cycle", info, "all {} drives booted: configuring", "all {} drives booted: configuring", N);
                 self.bring = Phase::Configure;
                 self.send_config_request(core, now_us);
             } else if now_us.saturating_sub(started) > self.config.boot_timeout_us {
@@ -203,7 +203,7 @@ impl<S: RealField + Copy + Real, const N: usize> Native<S, N> {
             self.cursor.joint += 1;
         }
         if self.cursor.joint == N {
-            rt_log!(info, "drives configured and read back: enabling", "drives configured and read back: enabling");
+            rt_log!(target: "runtime::bringup", info, "drives configured and read back: enabling", "drives configured and read back: enabling");
             self.bring = Phase::Enable;
         } else {
             self.send_config_request(core, now_us);
@@ -233,7 +233,7 @@ impl<S: RealField + Copy + Real, const N: usize> Native<S, N> {
         let all_pre = self.drive_state.iter().all(|s| *s == NodeState::PreOperational);
         let all_op = self.drive_state.iter().all(|s| *s == NodeState::Operational);
         if all_op && self.enable_sent {
-            rt_log!(info, "all drives operational", "all drives operational");
+            rt_log!(target: "runtime::bringup", info, "all drives operational", "all drives operational");
             return BringUp::Operational { hold_pose: false, check_replies: true };
         }
         if !self.enable_sent && all_pre {

@@ -239,8 +239,8 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Native<S, N> 
     fn encode(
         &mut self,
         core: &mut Core<S, N, Queue>,
-        cmd: Command<S, N>,
-        local: Option<SVector<S, N>>,
+        cmd: &Command<S, N>,
+        local: Option<&SVector<S, N>>,
         m: &Measured<S, N>,
     ) -> Result<(), StopReason> {
         // Drive-local damping: each drive gets d_j and τ_ff = τ + d_j q̇_j (d_j as the code carries
@@ -286,12 +286,12 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Native<S, N> 
         }
         self.torque_raw = raw;
         self.damping_raw = codes;
-        self.last_command = Some(cmd);
+        self.last_command = Some(*cmd);
         Ok(())
     }
 
     fn enter_stop(&mut self, core: &mut Core<S, N, Queue>, why: &StopReason) -> bool {
-        rt_log!(warn, "safe stop: {} (cycle {})", "safe stop: {:?} (cycle {})", why, self.diag.cycles);
+        rt_log!(target: "runtime", warn, "safe stop: {} (cycle {})", "safe stop: {:?} (cycle {})", why, self.diag.cycles);
         self.torque_raw = [0; N];
         self.damping_raw = [0; N];
         if self.cycling {
