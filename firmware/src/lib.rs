@@ -12,7 +12,11 @@
 //! * [`stability`]: the discrete-time gain check.
 //! * [`trig`]: `sin` and `cos` of all joint angles at once; `atan2` in the upper half plane.
 //! * [`bus`]: the hardware boundary (CAN / CAN FD controller, clock) as small traits.
-//! * [`runtime`]: the bus master: bring-up, cycle, anomaly handling, safe stop.
+//! * [`runtime`]: the bus master: bring-up, cycle, anomaly handling, safe stop. The parts every
+//!   drive profile shares are written once in `runtime/` (phases, the law step and its checks,
+//!   holds, the stop's sequence, the safety pins, the transmit path); what a profile does on its
+//!   bus (bring-up steps, command encoding, reply decoding, how a stop is commanded) is in its
+//!   folder `runtime/profiles/<name>/` (native, Damiao MIT, CiA 402).
 #![no_std]
 // `!(x > y)` is used on purpose: unlike `x <= y` it is true when x is NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -20,13 +24,14 @@
 
 /// The runtime's log lines: through defmt (feature `defmt`, the MCU), the `log` facade (feature
 /// `log`, the host), or nowhere. Two format strings, because defmt's `{}` takes `defmt::Format`
-/// and log's `{:?}` takes `Debug`.
+/// and log's `{:?}` takes `Debug`. The log target is named (`target: "…"` after the crate's
+/// name): it reaches the host's outputs, so it stays what it was when the runtime was one folder.
 macro_rules! rt_log {
-    ($level:ident, $defmt:literal, $log:literal $(, $arg:expr)* $(,)?) => {{
+    (target: $target:literal, $level:ident, $defmt:literal, $log:literal $(, $arg:expr)* $(,)?) => {{
         #[cfg(feature = "defmt")]
         defmt::$level!($defmt $(, $arg)*);
         #[cfg(feature = "log")]
-        log::$level!($log $(, $arg)*);
+        log::$level!(target: concat!("armbus_firmware::", $target), $log $(, $arg)*);
         #[cfg(not(any(feature = "defmt", feature = "log")))]
         {
             $(let _ = &$arg;)*
