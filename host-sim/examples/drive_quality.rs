@@ -13,7 +13,7 @@ use armbus_firmware::law::{Controller, Gains, Law};
 use armbus_firmware::model::Model;
 use armbus_protocol::BusKind;
 use armbus_sim::formats::scenario::Scenario;
-use armbus_sim::reports::discrete::{check_at, DriveLoop};
+use armbus_sim::reports::discrete::{check_at_fixed, DriveLoop};
 use armbus_sim::rig::assemble::{builtin_chain, damped_layout_for_kind, rig_for};
 use armbus_sim::rig::Rig;
 use nalgebra::SVector;
@@ -77,7 +77,7 @@ fn main() {
                 g.joint_damping *= scale;
                 let ctl = Controller::new(Model::<f64, 7>::r2(), Law::Gauss, g);
                 let stable = path.iter().all(|q| {
-                    check_at(&ctl, q, 1e-3, 1.0, &drive, Some(&layout)).is_ok_and(|r| r.spectral_radius < 1.0)
+                    check_at_fixed(&ctl, q, 1e-3, 1.0, &drive, Some(&layout), q).is_ok_and(|r| r.spectral_radius < 1.0)
                 });
                 if stable {
                     largest = scale;

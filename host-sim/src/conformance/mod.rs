@@ -31,7 +31,7 @@ pub mod session;
 
 pub use doubles::{parse_quirk, Double};
 pub use played::{play, Record, Script};
-pub use served::{serve, ServedDrive, Step, VirtualBus};
+pub use served::{serve, ServedDrive, Shafts, Step, VirtualBus};
 pub use session::{CommandMaster, MasterUnderTest, PromptedMaster, SessionBus, WallClock};
 
 /// The longest reply deadline a drive checker accepts, µs: two of the native checker's 10 ms

@@ -9,6 +9,8 @@ use std::time::{Duration, Instant};
 use armbus_protocol::RawFrame;
 
 use crate::bus::transport::{Transport, TransportError, TransportStats};
+use crate::sim::drive::train::Rotor;
+use crate::sim::ticked::TickedDrive;
 
 /// How a [`VirtualBus`] lets time pass while the checker waits and nothing is due.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -157,5 +159,62 @@ impl<D: ServedDrive> Transport for VirtualBus<D> {
 
     fn now(&self) -> Duration {
         Duration::from_micros(self.now_us)
+    }
+}
+
+/// Served drives, each turning a free shaft, ticked at their own loop rate: the time-driven part
+/// every profile's served drives share. Frames in ([`Shafts::receive`]), time passing
+/// ([`Shafts::advance`]), frames out.
+pub struct Shafts<D> {
+    drives: Vec<(D, Rotor)>,
+    now_us: u64,
+    step_us: u64,
+}
+
+impl<D: TickedDrive> Shafts<D> {
+    /// Most drive ticks one [`Shafts::advance`] runs: a machine that cannot keep up (an emulated
+    /// CPU) lets the shafts' time run slower than the wall clock instead of answering late.
+    pub const MAX_TICKS_PER_ADVANCE: u64 = 20;
+
+    /// `drives` on their shafts at time 0, ticked every `step_us` µs.
+    pub fn new(drives: Vec<(D, Rotor)>, step_us: u64) -> Self {
+        Self { drives, now_us: 0, step_us }
+    }
+
+    /// Advances every drive and shaft to `now_us`, one drive tick at a time (at most
+    /// [`Shafts::MAX_TICKS_PER_ADVANCE`]; the rest of the time is skipped); the drives'
+    /// time-driven frames (boot-up, heartbeats, emergencies) to `out`.
+    pub fn advance(&mut self, now_us: u64, out: &mut Vec<RawFrame>) {
+        let behind = now_us.saturating_sub(self.now_us);
+        let most = self.step_us * Self::MAX_TICKS_PER_ADVANCE;
+        if behind > most {
+            self.now_us = now_us - most;
+        }
+        while self.now_us + self.step_us <= now_us {
+            self.now_us += self.step_us;
+            let dt = self.step_us as f64 * 1e-6;
+            for (d, r) in &mut self.drives {
+                d.poll(self.now_us, r.sense, out);
+                let tau = d.torque(self.now_us, r.sense);
+                r.step(tau, dt);
+            }
+        }
+    }
+
+    /// A frame from the bus at the present time; the answers to `out`.
+    pub fn receive(&mut self, f: &RawFrame, out: &mut Vec<RawFrame>) {
+        for (d, r) in &mut self.drives {
+            d.receive(self.now_us, f, r.sense, out);
+        }
+    }
+
+    /// The drives and their shafts.
+    pub fn drives(&self) -> &[(D, Rotor)] {
+        &self.drives
+    }
+
+    /// The drives and their shafts, to change (a test's fault).
+    pub fn drives_mut(&mut self) -> &mut [(D, Rotor)] {
+        &mut self.drives
     }
 }

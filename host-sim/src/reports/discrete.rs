@@ -85,26 +85,12 @@ pub struct DiscreteCheck {
 
 /// The linearised closed loop of `controller` at rest at `q` for bus period `period_s` (command
 /// delay `delay_periods` periods, ≥ 0, fractions included), drives `drive` with codes of `layout`
-/// (`None`: unquantised damping).
+/// (`None`: unquantised damping); the drives' damping, when [`DriveLoop::fixed_at_start`], from
+/// the law's diagonal at `start` (where the master computed it; `q` itself for a damping computed
+/// where the loop is checked).
 ///
 /// # Errors
-/// A law or dynamics evaluation that fails at `q` ([`Error::Run`] saying which).
-pub fn check_at<const N: usize>(
-    controller: &Controller<f64, N>,
-    q: &SVector<f64, N>,
-    period_s: f64,
-    delay_periods: f64,
-    drive: &DriveLoop,
-    layout: Option<&Layout>,
-) -> Result<DiscreteCheck, Error> {
-    check_at_fixed(controller, q, period_s, delay_periods, drive, layout, q)
-}
-
-/// [`check_at`] with the drives' damping, when [`DriveLoop::fixed_at_start`], from the law's
-/// diagonal at `start` (where the master computed it) instead of at `q`.
-///
-/// # Errors
-/// As [`check_at`], and a law that fails at `start`.
+/// A law or dynamics evaluation that fails at `q` or `start` ([`Error::Run`] saying which).
 pub fn check_at_fixed<const N: usize>(
     controller: &Controller<f64, N>,
     q: &SVector<f64, N>,

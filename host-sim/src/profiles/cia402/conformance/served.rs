@@ -10,7 +10,7 @@ use std::time::Duration;
 use armbus_protocol::RawFrame;
 
 use crate::bus::transport::{Transport, TransportError};
-use crate::conformance::{serve, ServedDrive, Step, VirtualBus};
+use crate::conformance::{serve, ServedDrive, Shafts, Step, VirtualBus};
 use crate::profiles::cia402::drive::{Cia402Drive, Cia402Options};
 use crate::sim::drive::train::Rotor;
 
@@ -23,67 +23,45 @@ pub const SERVED_VISCOUS_NM_S_RAD: f64 = 0.5;
 /// long enough for a master to be listening for the boot-up message after it sent the reset.
 pub const SERVED_BOOT_US: u64 = 500_000;
 
-/// The drives and their shafts: frames in ([`ServedDrives::receive`]), time passing
+/// The drives and their shafts ([`Shafts`]): frames in ([`ServedDrives::receive`]), time passing
 /// ([`ServedDrives::advance`]), frames out.
 pub struct ServedDrives {
-    drives: Vec<(Cia402Drive, Rotor)>,
-    now_us: u64,
-    step_us: u64,
+    shafts: Shafts<Cia402Drive>,
 }
 
 impl ServedDrives {
-    /// Most drive ticks one [`ServedDrives::advance`] runs: a machine that cannot keep up lets the
-    /// shafts' time run slower than the wall clock instead of answering late.
-    pub const MAX_TICKS_PER_ADVANCE: u64 = 20;
+    /// Most drive ticks one [`ServedDrives::advance`] runs ([`Shafts::MAX_TICKS_PER_ADVANCE`]).
+    pub const MAX_TICKS_PER_ADVANCE: u64 = Shafts::<Cia402Drive>::MAX_TICKS_PER_ADVANCE;
 
     /// Drives `nodes` (1..=127), powered on at time 0 with `options`, each on a free shaft.
     pub fn new(nodes: &[u8], options: Cia402Options) -> Self {
         let step_us = (1e6 / options.loop_hz.max(1.0)).max(1.0) as u64;
-        Self {
-            drives: nodes
-                .iter()
-                .map(|n| (Cia402Drive::new(*n, options, 0), Rotor::new(SERVED_INERTIA_KG_M2, SERVED_VISCOUS_NM_S_RAD)))
-                .collect(),
-            now_us: 0,
-            step_us,
-        }
+        let drives = nodes
+            .iter()
+            .map(|n| (Cia402Drive::new(*n, options, 0), Rotor::new(SERVED_INERTIA_KG_M2, SERVED_VISCOUS_NM_S_RAD)))
+            .collect();
+        Self { shafts: Shafts::new(drives, step_us) }
     }
 
-    /// Advances every drive and shaft to `now_us`, one drive tick at a time (at most
-    /// [`ServedDrives::MAX_TICKS_PER_ADVANCE`]; the rest of the time is skipped); the drives'
-    /// time-driven frames (boot-up, heartbeats, EMCY) to `out`.
+    /// Advances every drive and shaft to `now_us` ([`Shafts::advance`]); the drives' time-driven
+    /// frames (boot-up, heartbeats, EMCY) to `out`.
     pub fn advance(&mut self, now_us: u64, out: &mut Vec<RawFrame>) {
-        let behind = now_us.saturating_sub(self.now_us);
-        let most = self.step_us * Self::MAX_TICKS_PER_ADVANCE;
-        if behind > most {
-            self.now_us = now_us - most;
-        }
-        while self.now_us + self.step_us <= now_us {
-            self.now_us += self.step_us;
-            let dt = self.step_us as f64 * 1e-6;
-            for (d, r) in &mut self.drives {
-                d.poll(self.now_us, r.sense, out);
-                let tau = d.torque(self.now_us, r.sense);
-                r.step(tau, dt);
-            }
-        }
+        self.shafts.advance(now_us, out);
     }
 
     /// A frame from the bus at the present time; the answers to `out`.
     pub fn receive(&mut self, f: &RawFrame, out: &mut Vec<RawFrame>) {
-        for (d, r) in &mut self.drives {
-            d.receive(self.now_us, f, r.sense, out);
-        }
+        self.shafts.receive(f, out);
     }
 
     /// The drives and their shafts.
     pub fn drives(&self) -> &[(Cia402Drive, Rotor)] {
-        &self.drives
+        self.shafts.drives()
     }
 
     /// The drives and their shafts, to change (a test's fault).
     pub fn drives_mut(&mut self) -> &mut [(Cia402Drive, Rotor)] {
-        &mut self.drives
+        self.shafts.drives_mut()
     }
 }
 

@@ -10,7 +10,7 @@ use armbus_protocol::damiao::Motor;
 use armbus_protocol::RawFrame;
 
 use crate::bus::transport::{Transport, TransportError};
-use crate::conformance::{serve, ServedDrive, Step, VirtualBus};
+use crate::conformance::{serve, ServedDrive, Shafts, Step, VirtualBus};
 use crate::profiles::damiao::motor::{DamiaoMotor, DamiaoOptions};
 use crate::sim::drive::train::Rotor;
 
@@ -19,12 +19,10 @@ pub const SERVED_INERTIA_KG_M2: f64 = 0.01;
 /// Its viscous friction, N·m·s/rad.
 pub const SERVED_VISCOUS_NM_S_RAD: f64 = 0.01;
 
-/// The motors and their shafts, sans I/O: frames in ([`ServedMotors::receive`]), time passing
-/// ([`ServedMotors::advance`]), frames out.
+/// The motors and their shafts ([`Shafts`]), sans I/O: frames in ([`ServedMotors::receive`]),
+/// time passing ([`ServedMotors::advance`]), frames out.
 pub struct ServedMotors {
-    motors: Vec<(DamiaoMotor, Rotor)>,
-    now_us: u64,
-    step_us: u64,
+    shafts: Shafts<DamiaoMotor>,
 }
 
 impl ServedMotors {
@@ -37,53 +35,35 @@ impl ServedMotors {
     pub fn with_inertia(motors: &[Motor], inertia_kg_m2: f64) -> Self {
         let o = DamiaoOptions::default();
         let step_us = (1e6 / o.loop_hz).max(1.0) as u64;
-        Self {
-            motors: motors
-                .iter()
-                .map(|m| (DamiaoMotor::new(*m, o, 0), Rotor::new(inertia_kg_m2, SERVED_VISCOUS_NM_S_RAD)))
-                .collect(),
-            now_us: 0,
-            step_us,
-        }
+        let drives = motors
+            .iter()
+            .map(|m| (DamiaoMotor::new(*m, o, 0), Rotor::new(inertia_kg_m2, SERVED_VISCOUS_NM_S_RAD)))
+            .collect();
+        Self { shafts: Shafts::new(drives, step_us) }
     }
 
-    /// Most motor ticks one [`ServedMotors::advance`] runs: a machine that cannot keep up (an
-    /// emulated CPU) lets the shafts' time run slower than the wall clock instead of answering late.
-    pub const MAX_TICKS_PER_ADVANCE: u64 = 20;
+    /// Most motor ticks one [`ServedMotors::advance`] runs ([`Shafts::MAX_TICKS_PER_ADVANCE`]).
+    pub const MAX_TICKS_PER_ADVANCE: u64 = Shafts::<DamiaoMotor>::MAX_TICKS_PER_ADVANCE;
 
-    /// Advances every motor and shaft to `now_us`, one motor tick at a time (at most
-    /// [`ServedMotors::MAX_TICKS_PER_ADVANCE`]; the rest of the time is skipped).
+    /// Advances every motor and shaft to `now_us` ([`Shafts::advance`]; the motors send nothing
+    /// of their own accord).
     pub fn advance(&mut self, now_us: u64) {
-        let behind = now_us.saturating_sub(self.now_us);
-        let most = self.step_us * Self::MAX_TICKS_PER_ADVANCE;
-        if behind > most {
-            self.now_us = now_us - most;
-        }
-        while self.now_us + self.step_us <= now_us {
-            self.now_us += self.step_us;
-            let dt = self.step_us as f64 * 1e-6;
-            for (m, r) in &mut self.motors {
-                let tau = m.torque(self.now_us, r.sense);
-                r.step(tau, dt);
-            }
-        }
+        self.shafts.advance(now_us, &mut Vec::new());
     }
 
     /// A frame from the bus at the present time; the answers to `out`.
     pub fn receive(&mut self, f: &RawFrame, out: &mut Vec<RawFrame>) {
-        for (m, r) in &mut self.motors {
-            m.receive(self.now_us, f, r.sense, out);
-        }
+        self.shafts.receive(f, out);
     }
 
     /// The motors and their shafts.
     pub fn motors(&self) -> &[(DamiaoMotor, Rotor)] {
-        &self.motors
+        self.shafts.drives()
     }
 
     /// The motors and their shafts, to change (a test's fault).
     pub fn motors_mut(&mut self) -> &mut [(DamiaoMotor, Rotor)] {
-        &mut self.motors
+        self.shafts.drives_mut()
     }
 }
 
