@@ -158,10 +158,28 @@ fn two_programs_in_lockstep_are_byte_identical_on_the_damping_path() {
     let (mut a, mut b) = pair();
     let (s2, c2, o2) = (s.clone(), chain.clone(), base.clone());
     let sim = std::thread::spawn(move || {
-        simulate::<_, 7>(&mut a, &s2, &c2, "min-accel", &o2, Pace::Lockstep, SimOptions::default())
+        simulate::<_, 7>(
+            &armbus_sim::profiles::Registry,
+            &mut a,
+            &s2,
+            &c2,
+            "min-accel",
+            &o2,
+            Pace::Lockstep,
+            SimOptions::default(),
+        )
     });
-    let ctl = control::<_, 7>(&mut b, &s, &chain, "min-accel", Some(&base), Pace::Lockstep, &ControlOptions::default())
-        .unwrap();
+    let ctl = control::<_, 7>(
+        &armbus_sim::profiles::Registry,
+        &mut b,
+        &s,
+        &chain,
+        "min-accel",
+        Some(&base),
+        Pace::Lockstep,
+        &ControlOptions::default(),
+    )
+    .unwrap();
     sim.join().unwrap().unwrap();
     let two = std::fs::read_to_string(base.join("cia402-classic-damped/min-accel/trajectory.csv")).unwrap();
     assert!(two.lines().count() > 200);

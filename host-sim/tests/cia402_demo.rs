@@ -187,10 +187,28 @@ fn two_programs_in_lockstep_are_byte_identical_to_the_in_process_run() {
         let (mut a, mut b) = pair();
         let (s2, c2, o2, l2) = (s.clone(), chain.clone(), base.clone(), law.to_string());
         let sim = std::thread::spawn(move || {
-            simulate::<_, 7>(&mut a, &s2, &c2, &l2, &o2, Pace::Lockstep, SimOptions::default())
+            simulate::<_, 7>(
+                &armbus_sim::profiles::Registry,
+                &mut a,
+                &s2,
+                &c2,
+                &l2,
+                &o2,
+                Pace::Lockstep,
+                SimOptions::default(),
+            )
         });
-        let ctl =
-            control::<_, 7>(&mut b, &s, &chain, law, Some(&base), Pace::Lockstep, &ControlOptions::default()).unwrap();
+        let ctl = control::<_, 7>(
+            &armbus_sim::profiles::Registry,
+            &mut b,
+            &s,
+            &chain,
+            law,
+            Some(&base),
+            Pace::Lockstep,
+            &ControlOptions::default(),
+        )
+        .unwrap();
         let simr = sim.join().unwrap().unwrap();
         let two = std::fs::read_to_string(base.join("cia402-classic").join(law).join("trajectory.csv")).unwrap();
         assert!(two.lines().count() > 200, "{law}");

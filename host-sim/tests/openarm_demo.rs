@@ -169,7 +169,9 @@ fn two_programs_in_lockstep_are_byte_identical_to_the_in_process_run() {
         s.duration_s = 1.0;
         let chain = builtin_arm("openarm", None, &[]).unwrap();
         let mut rig = damiao_rig_for::<7>(&s, &chain, law, {
-            let v = armbus_sim::runs::demo::gain_verdict::<7>(&s, &chain, law).unwrap();
+            let v =
+                armbus_sim::runs::demo::gain_verdict::<armbus_sim::profiles::damiao::rig::Damiao, 7>(&s, &chain, law)
+                    .unwrap();
             v.0
         })
         .unwrap();
@@ -180,10 +182,28 @@ fn two_programs_in_lockstep_are_byte_identical_to_the_in_process_run() {
         let (mut a, mut b) = pair();
         let (s2, c2, o2, l2) = (s.clone(), chain.clone(), base.clone(), law.to_string());
         let sim = std::thread::spawn(move || {
-            simulate::<_, 7>(&mut a, &s2, &c2, &l2, &o2, Pace::Lockstep, SimOptions::default())
+            simulate::<_, 7>(
+                &armbus_sim::profiles::Registry,
+                &mut a,
+                &s2,
+                &c2,
+                &l2,
+                &o2,
+                Pace::Lockstep,
+                SimOptions::default(),
+            )
         });
-        let ctl =
-            control::<_, 7>(&mut b, &s, &chain, law, Some(&base), Pace::Lockstep, &ControlOptions::default()).unwrap();
+        let ctl = control::<_, 7>(
+            &armbus_sim::profiles::Registry,
+            &mut b,
+            &s,
+            &chain,
+            law,
+            Some(&base),
+            Pace::Lockstep,
+            &ControlOptions::default(),
+        )
+        .unwrap();
         let simr = sim.join().unwrap().unwrap();
         let two = std::fs::read_to_string(base.join(name).join(law).join("trajectory.csv")).unwrap();
         assert!(two.lines().count() > 200, "{name}");

@@ -14,9 +14,20 @@ fn two_programs(scenario: &Scenario, law: &str, out: &Path, fd: bool) -> (serde_
     let (mut a, mut b) = pair();
     let (s2, c2, o2) = (scenario.clone(), chain.clone(), out.to_path_buf());
     let l2 = law.to_string();
-    let sim =
-        std::thread::spawn(move || simulate::<_, 7>(&mut a, &s2, &c2, &l2, &o2, Pace::Lockstep, SimOptions::default()));
+    let sim = std::thread::spawn(move || {
+        simulate::<_, 7>(
+            &armbus_sim::profiles::Registry,
+            &mut a,
+            &s2,
+            &c2,
+            &l2,
+            &o2,
+            Pace::Lockstep,
+            SimOptions::default(),
+        )
+    });
     let ctl = control::<_, 7>(
+        &armbus_sim::profiles::Registry,
         &mut b,
         scenario,
         &chain,
@@ -39,7 +50,15 @@ fn lockstep_over_a_transport_is_byte_identical_to_the_in_process_run() {
         let t = std::time::Instant::now();
         let (sim, ctl) = two_programs(&s, law, &base.join("two"), fd);
         let two_s = t.elapsed().as_secs_f64();
-        armbus_sim::runs::demo::run::<7>(&s, &builtin_chain(), law, &base.join("one"), false).unwrap();
+        armbus_sim::runs::demo::run::<7>(
+            &armbus_sim::profiles::Registry,
+            &s,
+            &builtin_chain(),
+            law,
+            &base.join("one"),
+            false,
+        )
+        .unwrap();
         let a = std::fs::read(base.join("two/paper-sim2").join(law).join("trajectory.csv")).unwrap();
         let b = std::fs::read(base.join("one/paper-sim2").join(law).join("trajectory.csv")).unwrap();
         eprintln!(
@@ -78,11 +97,21 @@ fn real_time_pair_runs_at_the_bus_rate_and_reports_cycle_statistics() {
     let (s2, c2, o2) = (s.clone(), chain.clone(), base.clone());
     let d = std::time::Duration::from_secs(2);
     let sim = std::thread::spawn(move || {
-        simulate::<_, 7>(&mut a, &s2, &c2, "gauss", &o2, Pace::Realtime(d), SimOptions::default())
+        simulate::<_, 7>(
+            &armbus_sim::profiles::Registry,
+            &mut a,
+            &s2,
+            &c2,
+            "gauss",
+            &o2,
+            Pace::Realtime(d),
+            SimOptions::default(),
+        )
     });
     std::fs::create_dir_all(&base).unwrap();
     let stats = base.join("stats.json");
     let ctl = control::<_, 7>(
+        &armbus_sim::profiles::Registry,
         &mut b,
         &s,
         &chain,
@@ -141,7 +170,15 @@ fn drive_local_damping_in_lockstep_is_byte_identical_to_the_in_process_run() {
     s.duration_s = 1.0;
     let (_, ctl) = two_programs(&s, "gauss", &base.join("two"), true);
     assert_eq!(ctl["runtime"]["phase"], "Operational", "{ctl}");
-    armbus_sim::runs::demo::run::<7>(&s, &builtin_chain(), "gauss", &base.join("one"), false).unwrap();
+    armbus_sim::runs::demo::run::<7>(
+        &armbus_sim::profiles::Registry,
+        &s,
+        &builtin_chain(),
+        "gauss",
+        &base.join("one"),
+        false,
+    )
+    .unwrap();
     let a = std::fs::read(base.join("two/paper-sim2-fd-1khz/gauss/trajectory.csv")).unwrap();
     let b = std::fs::read(base.join("one/paper-sim2-fd-1khz/gauss/trajectory.csv")).unwrap();
     assert!(a.len() > 10_000);

@@ -53,7 +53,7 @@ impl Args {
         let n = chain.len();
         let v = crate::with_joints!(
             n,
-            control::<_>(&mut bus, &scenario, &chain, &law, self.out.as_deref(), pace, &o),
+            control::<_>(&crate::profiles::Registry, &mut bus, &scenario, &chain, &law, self.out.as_deref(), pace, &o),
             Err(Error::Joints(n))
         )?;
         eprintln!(

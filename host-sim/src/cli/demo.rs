@@ -52,7 +52,11 @@ impl Args {
             for law in &s.control.laws {
                 let t0 = std::time::Instant::now();
                 let n = chain.len();
-                match crate::with_joints!(n, run(&s, &chain, law, &self.out, progress), Err(Error::Joints(n))) {
+                match crate::with_joints!(
+                    n,
+                    run(&crate::profiles::Registry, &s, &chain, law, &self.out, progress),
+                    Err(Error::Joints(n))
+                ) {
                     Ok(summary) => {
                         let stop = &summary["runtime"]["stop_reason"];
                         if !stop.is_null() && !s.expect_safe_stop {

@@ -41,7 +41,7 @@ impl Args {
                 return Err(Error::invalid("--socketcan", "the bus-error campaign runs on the armbus profile"));
             }
             Some(iface) => {
-                let rows = buserrors::run_all(iface)?;
+                let rows = buserrors::run_all(crate::profiles::Registry, iface)?;
                 let table = buserrors::table(iface, &rows);
                 if self.json {
                     print_json(&rows);

@@ -109,7 +109,7 @@ impl Args {
         let n = chain.len();
         crate::with_joints!(
             n,
-            simulate::<_>(&mut bus, &scenario, &chain, &law, &self.out, pace, o),
+            simulate::<_>(&crate::profiles::Registry, &mut bus, &scenario, &chain, &law, &self.out, pace, o),
             Err(Error::Joints(n))
         )?;
         eprintln!(

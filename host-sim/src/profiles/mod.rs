@@ -14,6 +14,7 @@
 
 use armbus_protocol::Layout;
 
+use crate::rig::profile::{OnProfile, Profiles};
 use crate::runs::campaign::{self, Case, Outcome};
 use crate::Error;
 
@@ -49,6 +50,16 @@ impl Profile {
     /// The profile named `name` (`[bus] profile`).
     pub fn from_name(name: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|p| p.name() == name)
+    }
+
+    /// `run` on this profile: its native path, or its played path with the profile's
+    /// [`crate::rig::profile::HostProfile`].
+    pub fn on<const N: usize, R: OnProfile<N>>(self, run: R) -> R::Out {
+        match self {
+            Self::Armbus => run.native(),
+            Self::Damiao => run.played::<damiao::rig::Damiao>(),
+            Self::Cia402 => run.played::<cia402::rig::Cia402>(),
+        }
     }
 
     /// Runs the profile's fault campaign: its cases and what each did.
@@ -118,6 +129,17 @@ impl Profile {
             Self::Damiao => Some(damiao::dbc()),
             Self::Armbus | Self::Cia402 => None,
         }
+    }
+}
+
+/// The registry handed down to the lower wings ([`crate::rig::profile::Profiles`]): it runs an
+/// [`OnProfile`] on the profile a scenario names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Registry;
+
+impl Profiles for Registry {
+    fn on<const N: usize, R: OnProfile<N>>(&self, profile: &str, run: R) -> R::Out {
+        Profile::from_name(profile).unwrap_or_default().on(run)
     }
 }
 

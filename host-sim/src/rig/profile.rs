@@ -47,4 +47,27 @@ pub trait HostProfile<const N: usize> {
     fn faults_json(node: &Self::Node) -> Vec<Value>;
     /// The master's counters (`summary.json` → `runtime`).
     fn runtime_json(master: &Self::Master) -> Value;
+    /// How the gain check at the bus rate models the profile's loop (`summary.json` →
+    /// `gain_check` → `source`).
+    fn gain_check_source(scenario: &Scenario) -> &'static str;
+}
+
+/// A run written once in a lower wing that takes a different path on each drive profile: the
+/// registry (`crate::profiles::Profile::on`) picks the path, so that the run names no profile.
+pub trait OnProfile<const N: usize> {
+    /// What the run gives back.
+    type Out;
+    /// The run on armbus' own drives.
+    fn native(self) -> Self::Out;
+    /// The run on a profile whose bus the simulator plays.
+    fn played<P: HostProfile<N>>(self) -> Self::Out;
+}
+
+/// The drive profiles as the lower wings see them: the registry (`crate::profiles::Registry`)
+/// implements it and the command line hands it down, so that a run here picks its path by the
+/// scenario's `[bus] profile` without naming a profile (and without importing the registry).
+pub trait Profiles {
+    /// `run` on the profile named `profile` (`[bus] profile`; a name the registry does not know
+    /// takes armbus' own drives).
+    fn on<const N: usize, R: OnProfile<N>>(&self, profile: &str, run: R) -> R::Out;
 }

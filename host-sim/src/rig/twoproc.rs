@@ -23,10 +23,8 @@ use armbus_protocol::RawFrame;
 use crate::bus::transport::{Transport, TransportError, TransportStats};
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;
-use crate::profiles::cia402::rig::Cia402;
-use crate::profiles::damiao::rig::Damiao;
 use crate::rig::assemble::{configure_sim, drive_options, setup, setup_on, Setup};
-use crate::rig::profile::HostProfile;
+use crate::rig::profile::{HostProfile, OnProfile, Profiles};
 use crate::rig::summary::{drive_faults, runtime_json, sim_summary};
 use crate::sim::node::{SimNode, SimulatedNode};
 use crate::sim::plant::Plant;
@@ -126,8 +124,8 @@ pub struct ControlOptions {
     pub hold_cycles: u8,
     /// A broken master, for testing the conformance suite (real time only; default none).
     pub tamper: Option<Arc<dyn MasterTamper>>,
-    /// On the Damiao profile: hold the pose the arm is in at enable instead of the scenario's
-    /// start pose (a real arm).
+    /// On a profile whose bus the simulator plays: hold the pose the arm is in at enable instead
+    /// of the scenario's start pose (a real arm).
     pub hold_enabled_pose: bool,
 }
 
@@ -160,11 +158,14 @@ fn run_dir(out: &Path, scenario: &Scenario, law: &str) -> Result<PathBuf, Error>
     Ok(dir)
 }
 
-/// The simulator's side: drives and arm on `bus`. Returns `sim.json`'s content.
+/// The simulator's side: drives and arm on `bus`, on the scenario's profile (which `profiles`
+/// picks). Returns `sim.json`'s content.
 ///
 /// # Errors
 /// Setup, transport, lockstep or file errors, as text.
+#[allow(clippy::too_many_arguments)]
 pub fn simulate<T: Transport, const N: usize>(
+    profiles: &impl Profiles,
     bus: &mut T,
     scenario: &Scenario,
     chain: &Chain,
@@ -173,12 +174,42 @@ pub fn simulate<T: Transport, const N: usize>(
     pace: Pace,
     options: SimOptions,
 ) -> Result<Value, Error> {
-    if scenario.bus.damiao() {
-        return simulate_played::<Damiao, T, N>(bus, scenario, chain, law, out, pace, options);
+    profiles.on::<N, _>(&scenario.bus.profile, Simulate { bus, scenario, chain, law, out, pace, options })
+}
+
+/// The arguments of [`simulate`], for the profile's path.
+struct Simulate<'a, T> {
+    bus: &'a mut T,
+    scenario: &'a Scenario,
+    chain: &'a Chain,
+    law: &'a str,
+    out: &'a Path,
+    pace: Pace,
+    options: SimOptions,
+}
+
+impl<T: Transport, const N: usize> OnProfile<N> for Simulate<'_, T> {
+    type Out = Result<Value, Error>;
+    fn native(self) -> Self::Out {
+        let Self { bus, scenario, chain, law, out, pace, options } = self;
+        simulate_native::<T, N>(bus, scenario, chain, law, out, pace, options)
     }
-    if scenario.bus.cia402() {
-        return simulate_played::<Cia402, T, N>(bus, scenario, chain, law, out, pace, options);
+    fn played<P: HostProfile<N>>(self) -> Self::Out {
+        let Self { bus, scenario, chain, law, out, pace, options } = self;
+        simulate_played::<P, T, N>(bus, scenario, chain, law, out, pace, options)
     }
+}
+
+/// [`simulate`] on armbus' own drives.
+fn simulate_native<T: Transport, const N: usize>(
+    bus: &mut T,
+    scenario: &Scenario,
+    chain: &Chain,
+    law: &str,
+    out: &Path,
+    pace: Pace,
+    options: SimOptions,
+) -> Result<Value, Error> {
     let Setup { controller, config, q0, .. } = setup::<N>(scenario, chain, law)?;
     let mut opts = drive_options(scenario);
     if matches!(pace, Pace::Realtime(_)) {
@@ -252,7 +283,7 @@ fn control_played<P: HostProfile<N>, T: Transport, const N: usize>(
     pace: Pace,
     options: &ControlOptions,
 ) -> Result<Value, Error> {
-    let (scale, check) = crate::runs::demo::gain_verdict::<N>(scenario, chain, law)?;
+    let (scale, check) = crate::runs::demo::gain_verdict::<P, N>(scenario, chain, law)?;
     let mut master = P::master_for(scenario, chain, law, scale, options.hold_enabled_pose)?;
     let period_us = scenario.period().clock_us();
     let run = match pace {
@@ -319,9 +350,13 @@ pub fn build_master<const N: usize>(
 /// format of its own) then uses the FD layout, otherwise the classic one; the drives follow the
 /// master's `bus_mode` parameter. Either gives the same values on the bus, so the same run.
 ///
+/// The scenario's profile is the one `profiles` picks.
+///
 /// # Errors
 /// Setup, transport, lockstep or file errors, as text.
+#[allow(clippy::too_many_arguments)]
 pub fn control<T: Transport, const N: usize>(
+    profiles: &impl Profiles,
     bus: &mut T,
     scenario: &Scenario,
     chain: &Chain,
@@ -330,12 +365,42 @@ pub fn control<T: Transport, const N: usize>(
     pace: Pace,
     options: &ControlOptions,
 ) -> Result<Value, Error> {
-    if scenario.bus.damiao() {
-        return control_played::<Damiao, T, N>(bus, scenario, chain, law, out, pace, options);
+    profiles.on::<N, _>(&scenario.bus.profile, Control { bus, scenario, chain, law, out, pace, options })
+}
+
+/// The arguments of [`control`], for the profile's path.
+struct Control<'a, T> {
+    bus: &'a mut T,
+    scenario: &'a Scenario,
+    chain: &'a Chain,
+    law: &'a str,
+    out: Option<&'a Path>,
+    pace: Pace,
+    options: &'a ControlOptions,
+}
+
+impl<T: Transport, const N: usize> OnProfile<N> for Control<'_, T> {
+    type Out = Result<Value, Error>;
+    fn native(self) -> Self::Out {
+        let Self { bus, scenario, chain, law, out, pace, options } = self;
+        control_native::<T, N>(bus, scenario, chain, law, out, pace, options)
     }
-    if scenario.bus.cia402() {
-        return control_played::<Cia402, T, N>(bus, scenario, chain, law, out, pace, options);
+    fn played<P: HostProfile<N>>(self) -> Self::Out {
+        let Self { bus, scenario, chain, law, out, pace, options } = self;
+        control_played::<P, T, N>(bus, scenario, chain, law, out, pace, options)
     }
+}
+
+/// [`control`] on armbus' own drives.
+fn control_native<T: Transport, const N: usize>(
+    bus: &mut T,
+    scenario: &Scenario,
+    chain: &Chain,
+    law: &str,
+    out: Option<&Path>,
+    pace: Pace,
+    options: &ControlOptions,
+) -> Result<Value, Error> {
     let (mut master, clock_us) = build_master::<N>(scenario, chain, law, options)?;
     let period_us = master.config().period().clock_us();
     let mut report = match pace {

@@ -24,6 +24,7 @@ use armbus_protocol::RawFrame;
 use crate::bus::transport::{SocketCanBus, Transport, TransportError};
 use crate::formats::marker::Marker;
 use crate::formats::scenario::Scenario;
+use crate::rig::profile::Profiles;
 use crate::rig::twoproc::{control, simulate, ControlOptions, Pace, SimOptions};
 use crate::Error;
 
@@ -140,11 +141,11 @@ fn monitor(
     Ok(rec)
 }
 
-/// Runs one case on `iface` (classic CAN).
+/// Runs one case on `iface` (classic CAN), the scenario's profile picked by `profiles`.
 ///
 /// # Errors
 /// An interface that cannot be opened, a side that fails, as text.
-pub fn run_case(iface: &str, case: Injection) -> Result<Row, Error> {
+pub fn run_case(profiles: impl Profiles + Copy + Send + 'static, iface: &str, case: Injection) -> Result<Row, Error> {
     let mut scenario = Scenario::load(SCENARIO)?;
     scenario.duration_s = RUN.as_secs_f64();
     let chain = crate::rig::assemble::builtin_chain();
@@ -162,11 +163,11 @@ pub fn run_case(iface: &str, case: Injection) -> Result<Row, Error> {
     let mut sim_bus = open()?;
     let (s2, c2, o2) = (scenario.clone(), chain.clone(), out.clone());
     let sim = std::thread::spawn(move || {
-        simulate::<_, 7>(&mut sim_bus, &s2, &c2, law, &o2, Pace::Lockstep, SimOptions::default())
+        simulate::<_, 7>(&profiles, &mut sim_bus, &s2, &c2, law, &o2, Pace::Lockstep, SimOptions::default())
     });
     let mut bus = open()?;
     let opts = ControlOptions { fd: false, ..Default::default() };
-    let report = control::<_, 7>(&mut bus, &scenario, &chain, law, None, Pace::Lockstep, &opts);
+    let report = control::<_, 7>(&profiles, &mut bus, &scenario, &chain, law, None, Pace::Lockstep, &opts);
     let sim_result = sim.join().map_err(|_| Error::run("simulator panicked"))?;
     std::thread::sleep(Duration::from_millis(100));
     stop.store(true, Ordering::Relaxed);
@@ -249,8 +250,8 @@ fn row(case: Injection, report: &Value, rec: &Record) -> Row {
 ///
 /// # Errors
 /// As [`run_case`].
-pub fn run_all(iface: &str) -> Result<Vec<Row>, Error> {
-    CASES.iter().map(|c| run_case(iface, *c)).collect()
+pub fn run_all(profiles: impl Profiles + Copy + Send + 'static, iface: &str) -> Result<Vec<Row>, Error> {
+    CASES.iter().map(|c| run_case(profiles, iface, *c)).collect()
 }
 
 /// The table (markdown), with how it was made.

@@ -21,14 +21,17 @@ use serde_json::{json, Value};
 use crate::formats::candump::candump_line;
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;
-use crate::profiles::damiao::rig::damiao_rig_for;
 use crate::rig::assemble::rig_for;
+use crate::rig::played::profile_rig_for;
+use crate::rig::profile::{HostProfile, OnProfile, Profiles};
 use crate::rig::summary::sim_summary;
 use crate::rig::ScenarioRig;
 use crate::Error;
 
-/// Runs one law of a scenario and writes its folder. Returns the summary.
+/// Runs one law of a scenario on its profile (which `profiles` picks) and writes its folder.
+/// Returns the summary.
 pub fn run<const N: usize>(
+    profiles: &impl Profiles,
     scenario: &Scenario,
     chain: &Chain,
     law_name: &str,
@@ -40,34 +43,7 @@ pub fn run<const N: usize>(
     let dir = out.join(&scenario.name).join(format!(".{law_name}.partial"));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-    let result = if scenario.bus.damiao() || scenario.bus.cia402() {
-        // The played profiles run each law only after its gain check at the bus rate.
-        gain_verdict::<N>(scenario, chain, law_name).and_then(|(scale, check)| {
-            let summary = if scenario.bus.damiao() {
-                record::<N, _>(
-                    damiao_rig_for::<N>(scenario, chain, law_name, scale)?,
-                    scenario,
-                    chain,
-                    law_name,
-                    &dir,
-                    progress,
-                )
-            } else {
-                let rig = crate::profiles::cia402::rig::cia402_rig_for::<N>(scenario, chain, law_name, scale)?;
-                record::<N, _>(rig, scenario, chain, law_name, &dir, progress)
-            };
-            let mut summary = summary?;
-            if let Some(o) = summary.as_object_mut() {
-                o.insert("gain_check".into(), check);
-            }
-            std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary).unwrap_or_default())
-                .map_err(|e| Error::io("summary.json", e))?;
-            Ok(summary)
-        })
-    } else {
-        rig_for::<N>(scenario, chain, law_name)
-            .and_then(|rig| record::<N, _>(rig, scenario, chain, law_name, &dir, progress))
-    };
+    let result = profiles.on::<N, _>(&scenario.bus.profile, DemoRun { scenario, chain, law_name, dir: &dir, progress });
     let done = out.join(&scenario.name).join(law_name);
     match result {
         Ok(summary) => {
@@ -82,13 +58,52 @@ pub fn run<const N: usize>(
     }
 }
 
+/// The run of [`run`] on one profile, into `dir`.
+struct DemoRun<'a> {
+    scenario: &'a Scenario,
+    chain: &'a Chain,
+    law_name: &'a str,
+    dir: &'a Path,
+    progress: bool,
+}
+
+impl<const N: usize> OnProfile<N> for DemoRun<'_> {
+    type Out = Result<Value, Error>;
+
+    fn native(self) -> Self::Out {
+        let Self { scenario, chain, law_name, dir, progress } = self;
+        rig_for::<N>(scenario, chain, law_name)
+            .and_then(|rig| record::<N, _>(rig, scenario, chain, law_name, dir, progress))
+    }
+
+    fn played<P: HostProfile<N>>(self) -> Self::Out {
+        let Self { scenario, chain, law_name, dir, progress } = self;
+        // The played profiles run each law only after its gain check at the bus rate.
+        gain_verdict::<P, N>(scenario, chain, law_name).and_then(|(scale, check)| {
+            let rig = profile_rig_for::<P, N>(scenario, chain, law_name, scale)?;
+            let mut summary = record::<N, _>(rig, scenario, chain, law_name, dir, progress)?;
+            if let Some(o) = summary.as_object_mut() {
+                o.insert("gain_check".into(), check);
+            }
+            std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary).unwrap_or_default())
+                .map_err(|e| Error::io("summary.json", e))?;
+            Ok(summary)
+        })
+    }
+}
+
 /// The exact gain check of one law at the scenario's bus rate (`armbus gains`): the scale its
 /// gains run with (1 when stable; with `[gain_check] fit`, 0.9 × the largest stable scale) and
-/// the check's figures for `summary.json` → `gain_check`.
+/// the check's figures for `summary.json` → `gain_check` (on profile `P`, whose loop the check
+/// models as [`HostProfile::gain_check_source`] says).
 ///
 /// # Errors
 /// The law is unstable at this rate and the scenario does not let the check fit its gains.
-pub fn gain_verdict<const N: usize>(scenario: &Scenario, chain: &Chain, law_name: &str) -> Result<(f64, Value), Error> {
+pub fn gain_verdict<P: HostProfile<N>, const N: usize>(
+    scenario: &Scenario,
+    chain: &Chain,
+    law_name: &str,
+) -> Result<(f64, Value), Error> {
     let mut one = scenario.clone();
     one.control.laws = vec![law_name.to_string()];
     let r = crate::reports::inspect::gains_report_with::<N>(&one, chain, None, None, &Default::default())?;
@@ -111,13 +126,7 @@ pub fn gain_verdict<const N: usize>(scenario: &Scenario, chain: &Chain, law_name
         "stable": stable,
         "max_gain_scale": max_scale,
         "gain_scale": scale,
-        "source": if scenario.bus.damiao() {
-            "armbus gains: the exact discrete-time model at the bus rate, the motors' kd at their loop rate (clamped at KD_MAX), the rest of the velocity gain over the bus with one period of delay"
-        } else if scenario.drive.local_damping {
-            "armbus gains: the exact discrete-time model at the bus rate, the drives' velocity loops (CSV, the velocity gain 0x2000 fixed at bring-up from the law's diagonal at the start pose) at their loop rate, the law's torque in the torque offset over the bus with one period of delay"
-        } else {
-            "armbus gains: the exact discrete-time model at the bus rate, the whole law over the bus with one period of delay (cyclic synchronous torque: no drive-local damping)"
-        },
+        "source": P::gain_check_source(scenario),
     });
     Ok((scale, check))
 }

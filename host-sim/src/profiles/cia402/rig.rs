@@ -181,4 +181,11 @@ impl<const N: usize> HostProfile<N> for Cia402 {
     fn runtime_json(master: &Self::Master) -> Value {
         cia402_runtime_json(master)
     }
+    fn gain_check_source(scenario: &Scenario) -> &'static str {
+        if scenario.drive.local_damping {
+            "armbus gains: the exact discrete-time model at the bus rate, the drives' velocity loops (CSV, the velocity gain 0x2000 fixed at bring-up from the law's diagonal at the start pose) at their loop rate, the law's torque in the torque offset over the bus with one period of delay"
+        } else {
+            "armbus gains: the exact discrete-time model at the bus rate, the whole law over the bus with one period of delay (cyclic synchronous torque: no drive-local damping)"
+        }
+    }
 }

@@ -173,4 +173,7 @@ impl<const N: usize> HostProfile<N> for Damiao {
     fn runtime_json(master: &Self::Master) -> Value {
         damiao_runtime_json(master)
     }
+    fn gain_check_source(_: &Scenario) -> &'static str {
+        "armbus gains: the exact discrete-time model at the bus rate, the motors' kd at their loop rate (clamped at KD_MAX), the rest of the velocity gain over the bus with one period of delay"
+    }
 }
