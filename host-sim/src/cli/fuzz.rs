@@ -27,7 +27,8 @@ impl Args {
     /// None today; the signature is the subcommands' own.
     pub fn run(self) -> Result<ExitCode, Error> {
         let t0 = std::time::Instant::now();
-        let r = crate::runs::fuzz::run_all(self.seed, self.frames, self.frames, self.loader_inputs);
+        let r =
+            crate::runs::fuzz::run_all(&crate::profiles::FUZZ, self.seed, self.frames, self.frames, self.loader_inputs);
         print_json(&r);
         eprintln!(
             "armbus fuzz: {} + {} frames and {} loader inputs in {:.1} s",

@@ -143,6 +143,14 @@ impl Profiles for Registry {
     }
 }
 
+/// The profiles' parts of `armbus fuzz`: the Damiao decoder and motors, the CANopen decoders.
+pub const FUZZ: crate::runs::fuzz::ProfileFuzz = crate::runs::fuzz::ProfileFuzz {
+    ids: damiao::fuzz::damiao_ids,
+    on_id: damiao::fuzz::damiao_input,
+    on_frame: cia402::fuzz::canopen_input,
+    motors: damiao::fuzz::damiao_motors,
+};
+
 /// The EDS (CiA 306) of the simulated CiA 402 drive with rated torque `rated_torque_mnm`
 /// (`armbus eds`).
 pub fn eds(rated_torque_mnm: u32) -> String {

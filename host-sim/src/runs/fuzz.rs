@@ -251,59 +251,6 @@ pub fn frame_input(layouts: &[Layout], f: &RawFrame) -> (bool, u64) {
     (any, bad)
 }
 
-/// The identifiers of the OpenArm arm's Damiao bus: the send ids, the reply ids, `0x7FF`.
-fn damiao_ids() -> Vec<u16> {
-    let mut v: Vec<u16> = armbus_protocol::damiao::OPENARM_V10.iter().flat_map(|m| [m.ids.send, m.ids.reply]).collect();
-    v.push(armbus_protocol::damiao::register::REQUEST_ID);
-    v
-}
-
-/// One frame into the Damiao profile's decoder, on identifier `id` (the frame's payload, its first
-/// 8 bytes when longer, so that most reach the parsers): whether it decoded, and whether it
-/// re-encodes to other bytes (a bug). Register requests that read, save or refresh ignore their
-/// value bytes and are not compared.
-pub fn damiao_input(id: u16, f: &RawFrame) -> (bool, bool) {
-    use armbus_protocol::damiao::message::{DamiaoMessage, Expect};
-    use armbus_protocol::damiao::register::RegisterOp;
-    let motors: Vec<_> = armbus_protocol::damiao::OPENARM_V10.iter().map(|m| m.ids).collect();
-    let p = f.payload();
-    let payload = p.get(..8).unwrap_or(p);
-    let Ok(m) = DamiaoMessage::parse(&motors, id, payload, Expect::Any) else { return (false, false) };
-    let back: Option<[u8; 8]> = match m {
-        DamiaoMessage::Mit { repr, .. } => repr.emit(id).ok(),
-        DamiaoMessage::Special { command, .. } => Some(command.emit()),
-        DamiaoMessage::Feedback { repr, .. } => Some(repr.emit()),
-        DamiaoMessage::RegisterReply { repr, .. } => Some(repr.emit()),
-        DamiaoMessage::RegisterRequest(r) if r.op == RegisterOp::Write => Some(r.emit()),
-        DamiaoMessage::RegisterRequest(_) => return (true, false),
-    };
-    (true, back.map(|b| b.as_slice() != payload).unwrap_or(true))
-}
-
-/// One frame into the CANopen decoders on its identifier's low 11 bits (the payload's first 8
-/// bytes): whether it decoded, and whether it re-encodes to other bytes (a bug).
-pub fn canopen_input(f: &RawFrame) -> (bool, bool) {
-    use armbus_protocol::canopen::{emcy::EmcyRepr, nmt, sdo, sync::SyncRepr, CobId, Function};
-    let p = f.payload();
-    let payload = p.get(..8).unwrap_or(p);
-    let Some(cob) = CobId::classify((f.raw_id() & 0x7FF) as u16) else { return (false, false) };
-    // An SDO's bytes past its size are not part of it: it must parse back to itself.
-    let sdo = |ok: Option<bool>| ok.map_or((false, false), |same| (true, !same));
-    let bytes = |b: Option<Vec<u8>>| b.map_or((false, false), |b| (true, b.as_slice() != payload));
-    match cob.function {
-        Function::Nmt => bytes(nmt::NmtRepr::parse(payload).map(|r| r.emit().to_vec())),
-        Function::Sync => bytes(SyncRepr::parse(payload).map(|r| {
-            let (b, n) = r.emit();
-            b.get(..n).unwrap_or(&[]).to_vec()
-        })),
-        Function::Emcy => bytes(EmcyRepr::parse(payload).map(|r| r.emit().to_vec())),
-        Function::SdoRx => sdo(sdo::SdoRequest::parse(payload).map(|r| sdo::SdoRequest::parse(&r.emit()) == Some(r))),
-        Function::SdoTx => sdo(sdo::SdoResponse::parse(payload).map(|r| sdo::SdoResponse::parse(&r.emit()) == Some(r))),
-        Function::Heartbeat => (nmt::parse_heartbeat(payload).is_some(), false),
-        Function::Tpdo(_) | Function::Rpdo(_) => (false, false),
-    }
-}
-
 /// The layouts the decoders are fuzzed with: the default arm on both bus kinds, and 1 and 31
 /// joints.
 pub fn layouts() -> Vec<Layout> {
@@ -326,17 +273,42 @@ pub fn layouts() -> Vec<Layout> {
     v
 }
 
+/// The profiles' decoders and simulated motors a fuzz run feeds besides the native ones: a
+/// function table each profile's folder fills its part of and the registry hands down
+/// (`crate::profiles::FUZZ`). The report's keys say which profile each part is today.
+#[derive(Debug, Clone, Copy)]
+pub struct ProfileFuzz {
+    /// The identifiers of the bus whose decoder reads a frame by its identifier
+    /// ([`Self::on_id`]) and whose motors [`Self::motors`] feeds.
+    pub ids: fn() -> Vec<u16>,
+    /// One frame on one of [`Self::ids`] into that decoder: whether it decoded, and whether it
+    /// re-encodes to other bytes (`damiao_decoded`).
+    pub on_id: fn(u16, &RawFrame) -> (bool, bool),
+    /// One frame into the decoders that read it by its identifier's function code: whether it
+    /// decoded, and whether it re-encodes to other bytes (`canopen_decoded`).
+    pub on_frame: fn(&RawFrame) -> (bool, bool),
+    /// `frames` random frames on the identifiers given into simulated motors: the torques
+    /// checked and the bad ones (`damiao_motor_frames`).
+    pub motors: fn(&mut SplitMix64, &[u16], u64) -> (u64, u64),
+}
+
 /// Runs `decoder_frames` frames into the decoders and `system_frames` into a running system.
-pub fn run(seed: u64, decoder_frames: u64, system_frames: u64) -> FuzzReport {
-    run_all(seed, decoder_frames, system_frames, 0)
+pub fn run(table: &ProfileFuzz, seed: u64, decoder_frames: u64, system_frames: u64) -> FuzzReport {
+    run_all(table, seed, decoder_frames, system_frames, 0)
 }
 
 /// [`run`], then `loader_inputs` inputs into the scenario and URDF loaders ([`loaders`]).
-pub fn run_all(seed: u64, decoder_frames: u64, system_frames: u64, loader_inputs: u64) -> FuzzReport {
+pub fn run_all(
+    table: &ProfileFuzz,
+    seed: u64,
+    decoder_frames: u64,
+    system_frames: u64,
+    loader_inputs: u64,
+) -> FuzzReport {
     let mut rep = FuzzReport { seed, ..Default::default() };
     let mut rng = SplitMix64::new(seed);
     let layouts = layouts();
-    let dm_ids = damiao_ids();
+    let dm_ids = (table.ids)();
     let batch = 10_000u64;
     let mut done = 0;
     while done < decoder_frames {
@@ -349,10 +321,10 @@ pub fn run_all(seed: u64, decoder_frames: u64, system_frames: u64, loader_inputs
                 ok += u64::from(any);
                 bad += mismatches;
                 let id = dm_ids.get((rng.next_u64() % dm_ids.len() as u64) as usize).copied().unwrap_or(0x7FF);
-                let (decoded, mismatch) = damiao_input(id, &f);
+                let (decoded, mismatch) = (table.on_id)(id, &f);
                 dm += u64::from(decoded);
                 bad += u64::from(mismatch);
-                let (decoded, mismatch) = canopen_input(&f);
+                let (decoded, mismatch) = (table.on_frame)(&f);
                 co += u64::from(decoded);
                 bad += u64::from(mismatch);
             }
@@ -370,7 +342,7 @@ pub fn run_all(seed: u64, decoder_frames: u64, system_frames: u64, loader_inputs
         done += n;
     }
     rep.decoder_frames = done;
-    damiao_motors(&mut rep, &mut rng, decoder_frames / 10);
+    motors(&mut rep, &mut rng, table, decoder_frames / 10);
     // Half into the native bus at 1 kHz, half into the same bus with drive-local damping (§3.4).
     system(&mut rep, &mut rng, "bus-fd-1khz", system_frames / 2);
     system(&mut rep, &mut rng, "paper-sim2-fd-1khz", system_frames - system_frames / 2);
@@ -381,56 +353,11 @@ pub fn run_all(seed: u64, decoder_frames: u64, system_frames: u64, loader_inputs
     rep
 }
 
-/// `frames` random frames on the Damiao identifiers, 8 bytes (a fifth of them special frames, a
-/// fifth register writes of random registers), into the simulated motors of the OpenArm bus,
-/// 100 µs apart; after each, every motor's torque must be finite and within its ±`T_MAX`.
-fn damiao_motors(rep: &mut FuzzReport, rng: &mut SplitMix64, frames: u64) {
-    use armbus_protocol::damiao::register::{RegisterRequestRepr, RegisterValue};
-    use armbus_protocol::damiao::special::SpecialCommand;
-    let ids = damiao_ids();
-    let r = catch_unwind(AssertUnwindSafe(|| {
-        let mut served = crate::profiles::damiao::conformance::ServedMotors::new(&armbus_protocol::damiao::OPENARM_V10);
-        let (mut checked, mut bad) = (0u64, 0u64);
-        let mut out = Vec::new();
-        for k in 0..frames {
-            let x = rng.next_u64();
-            let mut payload = x.to_le_bytes();
-            let id = ids.get((x >> 56) as usize % ids.len()).copied().unwrap_or(0x7FF);
-            match rng.next_u64() % 5 {
-                0 => {
-                    let c = [
-                        SpecialCommand::Enable,
-                        SpecialCommand::Disable,
-                        SpecialCommand::ClearError,
-                        SpecialCommand::SetZero,
-                    ];
-                    payload = c.get((x % 4) as usize).copied().unwrap_or(SpecialCommand::Enable).emit();
-                }
-                1 => {
-                    let v = if x & 1 == 0 {
-                        RegisterValue::U32((x >> 8) as u32)
-                    } else {
-                        RegisterValue::F32(f32::from_bits((x >> 8) as u32))
-                    };
-                    payload = RegisterRequestRepr::write((x >> 40) as u16 % 9, (x >> 48) as u8 % 82, v).emit();
-                }
-                _ => {}
-            }
-            let id = if payload.get(2) == Some(&0x55) { 0x7FF } else { id };
-            if let Some(f) = RawFrame::new_standard(id, &payload, false, false) {
-                out.clear();
-                served.receive(&f, &mut out);
-            }
-            served.advance((k + 1) * 100);
-            for (m, _) in served.motors() {
-                checked += 1;
-                let t_max = m.scale().torque.max;
-                let tau = m.held_torque_nm();
-                bad += u64::from(!(tau.is_finite() && tau.abs() <= t_max));
-            }
-        }
-        (checked, bad)
-    }));
+/// `frames` random frames into the simulated motors of [`ProfileFuzz::motors`], counted in
+/// `torques_checked`, `bad_torques` and `damiao_motor_frames`.
+fn motors(rep: &mut FuzzReport, rng: &mut SplitMix64, table: &ProfileFuzz, frames: u64) {
+    let ids = (table.ids)();
+    let r = catch_unwind(AssertUnwindSafe(|| (table.motors)(rng, &ids, frames)));
     match r {
         Ok((checked, bad)) => {
             rep.torques_checked += checked;
@@ -514,8 +441,8 @@ mod tests {
 
     #[test]
     fn a_short_run_is_clean_and_reproducible() {
-        let a = run(7, 20_000, 20_000);
-        let b = run(7, 20_000, 20_000);
+        let a = run(&crate::profiles::FUZZ, 7, 20_000, 20_000);
+        let b = run(&crate::profiles::FUZZ, 7, 20_000, 20_000);
         assert_eq!(a, b, "seeded");
         assert_eq!(a.panics, 0);
         assert_eq!(a.reencode_mismatches, 0);

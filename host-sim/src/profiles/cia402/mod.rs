@@ -5,6 +5,7 @@
 //! * [`campaign`]: its fault campaign's cases and rig (`armbus faults --profile cia402`).
 //! * [`conformance`]: its conformance rules, served drives and broken doubles (`armbus conformance`).
 //! * [`formats`]: candump logs of a CANopen bus (`armbus decode --profile cia402`).
+//! * [`fuzz`]: the CANopen decoders under `armbus fuzz`.
 //! * [`eds`]: `armbus eds`, the simulated CiA 402 drive's EDS.
 //! * [`drive`]: a simulated CiA 402 drive and its object dictionary.
 //! * [`node`]: [`node::Cia402Node`], the drives and the arm on the simulator's side.
@@ -18,6 +19,7 @@ pub mod conformance;
 pub mod drive;
 pub mod eds;
 pub mod formats;
+pub mod fuzz;
 pub mod master;
 pub mod node;
 pub mod rig;

@@ -5,6 +5,7 @@
 //! * [`campaign`]: its fault campaign's cases and rig (`armbus faults --profile damiao`).
 //! * [`conformance`]: its conformance rules, served motors and broken doubles (`armbus conformance`).
 //! * [`formats`]: candump logs of a Damiao bus (`armbus decode --profile damiao`).
+//! * [`fuzz`]: its decoder and simulated motors under `armbus fuzz`.
 //! * [`motor`]: a simulated Damiao motor in MIT mode (frames in, state replies and a torque out).
 //! * [`node`]: [`node::MotorNode`], the motors and the arm on the simulator's side.
 //! * [`master`]: the firmware's `DamiaoMaster` as the host's loops drive it.
@@ -15,6 +16,7 @@ use crate::Error;
 pub mod campaign;
 pub mod conformance;
 pub mod formats;
+pub mod fuzz;
 pub mod master;
 pub mod motor;
 pub mod node;
