@@ -53,7 +53,8 @@ use crate::bus::master::HostMaster;
 use crate::bus::stats::Percentiles;
 use crate::bus::transport::{Transport, TransportError};
 use crate::formats::marker::Marker;
-use crate::sim::node::{DriveFrames, SimNode, SimulatedNode};
+use crate::profiles::native::node::SimNode;
+use crate::sim::node::{DriveFrames, SimulatedNode};
 use crate::sim::plant::PlantError;
 
 /// Why a two-program run stopped early.

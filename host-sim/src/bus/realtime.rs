@@ -34,7 +34,8 @@ use crate::bus::master::HostMaster;
 use crate::bus::stats::{CycleStats, Percentiles};
 use crate::bus::transport::{Transport, TransportError};
 use crate::formats::marker::Marker;
-use crate::sim::node::{SimNode, SimulatedNode};
+use crate::profiles::native::node::SimNode;
+use crate::sim::node::SimulatedNode;
 
 /// Waits until `at` (sleeps to about 200 µs before, then spins).
 pub(crate) fn wait_until(at: Instant) {

@@ -17,10 +17,11 @@ use nalgebra::{SVector, Vector3, Vector6};
 use crate::bus::inproc::{BusMode, InProcessBus};
 use crate::formats::scenario::{law, Scenario};
 use crate::formats::urdf::{self, Chain, UrdfError};
+use crate::profiles::native::node::SimNode;
 use crate::rig::Rig;
 use crate::sim::drive::{DriveOptions, Latch};
 use crate::sim::faults::FaultInjector;
-use crate::sim::node::{Recorder, SimNode};
+use crate::sim::node::Recorder;
 use crate::Error;
 
 pub use crate::MAX_JOINTS;

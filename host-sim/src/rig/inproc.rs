@@ -26,8 +26,8 @@ use armbus_protocol::{Layout, RawFrame};
 use nalgebra::SVector;
 
 use crate::bus::inproc::{BusMode, InProcessBus, MasterInbox};
+use crate::profiles::native::node::SimNode;
 use crate::sim::drive::{DriveOptions, Latch};
-use crate::sim::node::SimNode;
 use crate::sim::plant::{Plant, PlantError};
 
 /// The master's side of the in-process bus.

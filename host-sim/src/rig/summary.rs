@@ -8,7 +8,8 @@ use serde_json::{json, Value};
 use crate::bus::inproc::InProcessBus;
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;
-use crate::sim::node::{Recorder, SimNode};
+use crate::profiles::native::node::SimNode;
+use crate::sim::node::Recorder;
 
 /// The master's counters as JSON (`summary.json` → `runtime`).
 pub fn runtime_json<const N: usize>(m: &armbus_firmware::runtime::Master<f64, N>) -> Value {

@@ -25,10 +25,11 @@ use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;
 use crate::profiles::cia402::rig::Cia402;
 use crate::profiles::damiao::rig::Damiao;
+use crate::profiles::native::node::SimNode;
 use crate::rig::assemble::{configure_sim, drive_options, setup, setup_on, Setup};
 use crate::rig::profile::HostProfile;
 use crate::rig::summary::{drive_faults, runtime_json, sim_summary};
-use crate::sim::node::{SimNode, SimulatedNode};
+use crate::sim::node::SimulatedNode;
 use crate::sim::plant::Plant;
 use crate::Error;
 

@@ -1,10 +1,10 @@
 //! The simulated side of the bus: the arm and its joint drives.
 //!
 //! * [`plant`]: the arm's rigid-body dynamics, integrated by RK4 (torques in, joint state out).
-//! * [`drive`]: a simulated joint drive (frames in, frames and a joint torque out).
+//! * [`drive`]: what every simulated joint drive shares (options, the drive train's physics); each
+//!   profile's drive is in its folder (`crate::profiles`).
 //! * [`node`]: [`node::SimulatedNode`], the simulator's side of a bus whatever the profile (frames
-//!   in, frames out, the arm moved a period at a time); [`node::SimNode`], armbus' drives and the
-//!   arm; the recorder.
+//!   in, frames out, the arm moved a period at a time); the recorder.
 //! * [`ticked`]: [`ticked::TickedNode`], the same for drives that act on a frame as it arrives and
 //!   tick their own loop ([`ticked::TickedDrive`]: the Damiao and CiA 402 profiles implement it, in
 //!   `crate::profiles`).

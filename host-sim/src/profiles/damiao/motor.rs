@@ -1,5 +1,5 @@
 //! A simulated Damiao motor in MIT mode (`docs/damiao.md`): frames in, state replies and a joint
-//! torque out, as [`crate::sim::drive::SimDrive`] is for armbus' own protocol.
+//! torque out, as [`crate::profiles::native::drive::SimDrive`] is for armbus' own protocol.
 //!
 //! What it does, as the real motor does it (what is the simulation's own choice is said so):
 //!

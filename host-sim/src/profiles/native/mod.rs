@@ -3,6 +3,8 @@
 //!
 //! * [`campaign`]: its fault campaign's cases and rig (`armbus faults`, `docs/faults.md`).
 //! * [`conformance`]: its conformance rules (the drive and master checks) and broken doubles (`armbus conformance`).
+//! * [`drive`]: a simulated armbus drive ([`drive::SimDrive`]).
+//! * [`node`]: [`node::SimNode`], the drives and the arm on the simulator's side.
 //! * [`master`]: the firmware's native `Master` as the host's loops drive it.
 
 use armbus_protocol::Layout;
@@ -11,7 +13,9 @@ use crate::formats::candump;
 
 pub mod campaign;
 pub mod conformance;
+pub mod drive;
 pub mod master;
+pub mod node;
 
 /// A candump log of the native bus of `layout`, as text or (`json`) JSON lines.
 pub fn decode_log(layout: &Layout, text: &str, json: bool) -> (String, usize, usize) {

@@ -1,17 +1,14 @@
 //! Simulated joint drives: frames in, frames and a joint torque out.
 //!
-//! A simulated drive is a state machine over time that speaks one protocol: [`native`], armbus'
-//! own (`docs/protocol.md`); the other profiles' drives live in their folders (`crate::profiles`).
+//! A simulated drive is a state machine over time that speaks one protocol; each profile's drive
+//! lives in its folder (`crate::profiles`: armbus' own, `docs/protocol.md`, in `profiles/native`).
 //! What every profile shares is in this module and in [`train`]: the options ([`DriveOptions`]),
 //! what the drive senses of its joint ([`JointSense`]), the drive train's physics
 //! ([`train::DriveTrain`]: torque lag, power-stage saturation, friction, encoder quantisation,
 //! seeded measurement noise) and a free shaft ([`train::Rotor`]). By default a drive is an ideal
 //! torque source.
 
-pub mod native;
 pub mod train;
-
-pub use native::{DriveStats, SimDrive};
 
 /// Optional non-idealities, all off by default.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -52,7 +49,7 @@ pub enum Latch {
     /// period later.
     #[default]
     OnSync,
-    /// At the end of the period ([`SimDrive::reply_deferred`]): the lockstep simulator's collapsed
+    /// At the end of the period (the native drive's `SimDrive::reply_deferred`): the lockstep simulator's collapsed
     /// delay, so that the command computed from a state acts at once, as in a continuous-time loop.
     EndOfPeriod,
 }

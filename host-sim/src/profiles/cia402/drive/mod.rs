@@ -1,5 +1,5 @@
 //! A simulated CiA 402 servo drive on CANopen (`docs/cia402.md`): frames in, frames and a joint
-//! torque out, as [`crate::sim::drive::SimDrive`] is for armbus' own protocol and
+//! torque out, as [`crate::profiles::native::drive::SimDrive`] is for armbus' own protocol and
 //! [`crate::profiles::damiao::motor::DamiaoMotor`] for a Damiao motor.
 //!
 //! * [`dictionary`]: its object dictionary, one definition for the drive and its EDS.

@@ -25,8 +25,9 @@ use armbus_protocol::{BusKind, Layout, Message, NodeId, RawFrame, Target};
 use super::master::cycle_index;
 use crate::bus::transport::{Transport, TransportError};
 use crate::conformance::{serve, Double, ServedDrive, Step, VirtualBus};
+use crate::profiles::native::drive::SimDrive;
 use crate::rig::twoproc::{FrameTamper, MasterTamper};
-use crate::sim::drive::{DriveOptions, JointSense, SimDrive};
+use crate::sim::drive::{DriveOptions, JointSense};
 
 /// A deliberately broken drive behaviour (for testing the suite).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

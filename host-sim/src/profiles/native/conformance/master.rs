@@ -30,7 +30,8 @@ use armbus_protocol::{BusKind, Layout, Message, NodeId, RawFrame, Target};
 use crate::bus::stats::quantile;
 use crate::bus::transport::Transport;
 use crate::conformance::{Check, MasterUnderTest, Rules, SessionBus, WallClock};
-use crate::sim::drive::{DriveOptions, JointSense, SimDrive};
+use crate::profiles::native::drive::SimDrive;
+use crate::sim::drive::{DriveOptions, JointSense};
 use crate::Error;
 
 /// Whether `f` is a cycle frame, and its index in the cycle (0: the SYNC).

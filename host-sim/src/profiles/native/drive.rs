@@ -16,8 +16,8 @@ use armbus_protocol::wire::param::{ParamOp, ParamResponseRepr};
 use armbus_protocol::wire::state::StateRepr;
 use armbus_protocol::{e2e::SequenceChecker, BusKind, Error, FrameId, Layout, Message, NodeId, RawFrame, Target};
 
-use super::train::DriveTrain;
-use super::{DriveOptions, JointSense, Latch};
+use crate::sim::drive::train::DriveTrain;
+use crate::sim::drive::{DriveOptions, JointSense, Latch};
 
 /// Counters of what the drive saw (beyond the parameters `malformed_count` and `e2e_error_count`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
