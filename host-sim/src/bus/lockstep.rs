@@ -40,11 +40,18 @@
 //! One pair of functions for every such profile ([`serve_played_lockstep`],
 //! [`control_played_lockstep`]), over [`SimulatedNode`] (the simulator's node) and [`HostMaster`]
 //! (the firmware master).
+//!
+//! # One controller's side
+//!
+//! [`control_played_lockstep`] is the controller's side of both: a master's own ways are its
+//! [`HostMaster`] items (when it reads a period's replies, [`HostMaster::REPLIES_AT_PERIOD_START`];
+//! what it does on bus-off, [`HostMaster::bus_off`]; how it says why a run failed,
+//! [`HostMaster::run_failure`]). The native master reads its replies at its period's end, so its
+//! deadline offset is the period.
 
 use std::time::Duration;
 
 use armbus_firmware::bus::{BusError, CanBus};
-use armbus_firmware::runtime::{Master, Phase};
 use armbus_protocol::RawFrame;
 use serde::Serialize;
 
@@ -53,7 +60,6 @@ use crate::bus::master::HostMaster;
 use crate::bus::stats::Percentiles;
 use crate::bus::transport::{Transport, TransportError};
 use crate::formats::marker::Marker;
-use crate::profiles::native::node::SimNode;
 use crate::sim::node::{DriveFrames, SimulatedNode};
 use crate::sim::plant::PlantError;
 
@@ -111,7 +117,7 @@ impl From<PlantError> for LockstepError {
 /// frame for the wire, in order. Of what a drive sends, the other drives act only on an emergency
 /// stop (the rest is ignored by §6.2's table), so only that is delivered here: the same outcome,
 /// without parsing every reply six times.
-fn spread<const N: usize>(sim: &mut SimNode<N>, now_us: u64, frames: DriveFrames) -> Vec<RawFrame> {
+fn spread<S: SimulatedNode<N>, const N: usize>(sim: &mut S, now_us: u64, frames: DriveFrames) -> Vec<RawFrame> {
     let mut queue: std::collections::VecDeque<(usize, RawFrame)> = frames.into_iter().collect();
     let mut wire = Vec::new();
     while let Some((from, f)) = queue.pop_front() {
@@ -154,9 +160,9 @@ pub struct SimOutcome {
 ///
 /// # Errors
 /// A transport failure, a silent controller for `idle`, markers out of step, the arm's dynamics.
-pub fn serve_lockstep<T: Transport, const N: usize>(
+pub fn serve_lockstep<T: Transport, S: SimulatedNode<N>, const N: usize>(
     bus: &mut T,
-    sim: &mut SimNode<N>,
+    sim: &mut S,
     idle: Duration,
 ) -> Result<SimOutcome, LockstepError> {
     let mut out = SimOutcome::default();
@@ -181,28 +187,28 @@ pub fn serve_lockstep<T: Transport, const N: usize>(
             Some((Marker::Hello, _, _)) if !started => {
                 started = true;
                 let polled = sim.poll();
-                let mut w = spread(sim, sim.t_us, polled);
-                w.push(Marker::SimPolled.frame(sim.t_us, u8::from(sim.recording_done())));
+                let mut w = spread(sim, sim.t_us(), polled);
+                w.push(Marker::SimPolled.frame(sim.t_us(), u8::from(sim.recording_done())));
                 w
             }
             Some((Marker::MasterDone, t, _)) if started => {
-                if t != sim.t_us {
-                    return Err(LockstepError::OutOfStep { marker: "master-done", got_us: t, want_us: sim.t_us });
+                if t != sim.t_us() {
+                    return Err(LockstepError::OutOfStep { marker: "master-done", got_us: t, want_us: sim.t_us() });
                 }
                 let replies = sim.advance()?;
                 out.periods += 1;
-                let mut w = spread(sim, sim.t_us, replies);
-                w.push(Marker::SimReplied.frame(sim.t_us, 0));
+                let mut w = spread(sim, sim.t_us(), replies);
+                w.push(Marker::SimReplied.frame(sim.t_us(), 0));
                 let polled = sim.poll();
-                w.extend(spread(sim, sim.t_us, polled));
-                w.push(Marker::SimPolled.frame(sim.t_us, u8::from(sim.recording_done())));
+                w.extend(spread(sim, sim.t_us(), polled));
+                w.push(Marker::SimPolled.frame(sim.t_us(), u8::from(sim.recording_done())));
                 w
             }
             Some((Marker::Bye, _, _)) => return Ok(out),
             Some(_) => Vec::new(),
             None if started => {
                 out.frames_in += 1;
-                let answers = sim.receive(sim.t_us, &f, None);
+                let answers = sim.receive(sim.t_us(), &f, None);
                 spread_answers(sim, answers)
             }
             None => Vec::new(),
@@ -212,7 +218,7 @@ pub fn serve_lockstep<T: Transport, const N: usize>(
     }
 }
 
-pub(crate) fn spread_answers<const N: usize>(sim: &mut SimNode<N>, answers: DriveFrames) -> Vec<RawFrame> {
+pub(crate) fn spread_answers<S: SimulatedNode<N>, const N: usize>(sim: &mut S, answers: DriveFrames) -> Vec<RawFrame> {
     let now = sim.now_us();
     spread(sim, now, answers)
 }
@@ -239,94 +245,6 @@ pub struct ControlOutcome {
     pub periods: u64,
     /// Frames received that were neither protocol frames for the master nor markers.
     pub foreign_frames: u64,
-}
-
-fn read_until<T: Transport, const N: usize>(
-    bus: &mut T,
-    master: &mut Master<f64, N>,
-    now_us: u64,
-    want: Marker,
-    want_us: u64,
-    idle: Duration,
-) -> Result<u8, LockstepError> {
-    loop {
-        let got = match bus.recv(idle) {
-            // The controller went bus-off: the master stops (and the run goes on).
-            Err(TransportError::BusOff) => {
-                master.bus_off();
-                continue;
-            }
-            other => other?,
-        };
-        let f = got.ok_or(LockstepError::Timeout("waiting for the simulator"))?;
-        match Marker::parse(&f) {
-            Some((m, t, flags)) if m == want => {
-                if t != want_us {
-                    return Err(LockstepError::OutOfStep { marker: m.name(), got_us: t, want_us });
-                }
-                return Ok(flags);
-            }
-            Some(_) => {}
-            None => master.handle_frame(now_us, &f),
-        }
-    }
-}
-
-/// The controller's side of a lockstep run with period `period_us`: runs until the simulator
-/// reports its recording complete (or `max_bring_up` periods pass without the arm released).
-///
-/// # Errors
-/// A transport failure, a silent simulator for `idle`, markers out of step, a bring-up that
-/// never finishes.
-pub fn control_lockstep<T: Transport, const N: usize>(
-    bus: &mut T,
-    master: &mut Master<f64, N>,
-    period_us: u64,
-    idle: Duration,
-    max_periods: u64,
-) -> Result<ControlOutcome, LockstepError> {
-    let mut out = ControlOutcome::default();
-    let mut t = 0u64;
-    // Hello until the simulator answers: it may not have its socket open yet (a frame sent before
-    // a receiver exists is gone). The simulator answers only the first.
-    let since = std::time::Instant::now();
-    loop {
-        bus.send(&Marker::Hello.frame(0, 0))?;
-        match read_until(bus, master, t, Marker::SimPolled, t, Duration::from_millis(200)) {
-            Ok(_) => break,
-            Err(LockstepError::Timeout(_)) if since.elapsed() < idle => {}
-            Err(e) => return Err(e),
-        }
-    }
-    loop {
-        master.start_cycle(t);
-        let mut ob = Outbox::default();
-        master.flush(&mut ob);
-        send_all(bus, &ob.0)?;
-        bus.send(&Marker::MasterDone.frame(t, 0))?;
-        read_until(bus, master, t, Marker::SimReplied, t + period_us, idle)?;
-        master.end_cycle(t + period_us);
-        t += period_us;
-        out.periods += 1;
-        let flags = read_until(bus, master, t, Marker::SimPolled, t, idle)?;
-        if flags & 1 != 0 {
-            bus.send(&Marker::Bye.frame(t, 0))?;
-            return Ok(out);
-        }
-        if out.periods >= max_periods {
-            bus.send(&Marker::Bye.frame(t, 0))?;
-            return Err(LockstepError::BringUp(format!(
-                "{} periods without a complete run; master in {:?} ({:?})",
-                out.periods,
-                master.phase(),
-                master.stop_reason()
-            )));
-        }
-        if matches!(master.phase(), Phase::Failed) {
-            bus.send(&Marker::Bye.frame(t, 0))?;
-            return Err(LockstepError::BringUp(format!("master failed: {:?}", master.stop_reason())));
-        }
-    }
 }
 
 /// The simulator's side: serves the drives and the arm until the controller says `bye`.
@@ -427,7 +345,11 @@ fn read_until_played<T: Transport, M: HostMaster>(
 ) -> Result<u8, LockstepError> {
     loop {
         let got = match bus.recv(idle) {
-            Err(TransportError::BusOff) => continue,
+            // The controller went bus-off: the master does what it does then (and the run goes on).
+            Err(TransportError::BusOff) => {
+                master.bus_off();
+                continue;
+            }
             other => other?,
         };
         let f = got.ok_or(LockstepError::Timeout("waiting for the simulator"))?;
@@ -477,24 +399,22 @@ pub fn control_played_lockstep<T: Transport, M: HostMaster>(
         send_all(bus, &ob.0)?;
         bus.send(&Marker::MasterDone.frame(t, 0))?;
         let deadline = t + deadline_offset_us;
-        read_until_played(bus, master, deadline, Marker::SimReplied, t + period_us, idle)?;
+        let replies_at = if M::REPLIES_AT_PERIOD_START { t } else { deadline };
+        read_until_played(bus, master, replies_at, Marker::SimReplied, t + period_us, idle)?;
         master.end_cycle(deadline);
         t += period_us;
         out.periods += 1;
         let flags = read_until_played(bus, master, t, Marker::SimPolled, t, idle)?;
         let failed = master.failed();
-        if flags & 1 != 0 || failed || out.periods >= max_periods {
+        let exhausted = out.periods >= max_periods;
+        if flags & 1 != 0 || failed || exhausted {
             bus.send(&Marker::Bye.frame(t, 0))?;
         }
         if flags & 1 != 0 {
             return Ok(out);
         }
-        if failed || out.periods >= max_periods {
-            return Err(LockstepError::BringUp(format!(
-                "after {} periods the master is in {}",
-                out.periods,
-                master.describe()
-            )));
+        if failed || exhausted {
+            return Err(LockstepError::BringUp(master.run_failure(out.periods, exhausted)));
         }
     }
 }

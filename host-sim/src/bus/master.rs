@@ -35,17 +35,34 @@ pub trait HostMaster {
     fn describe(&self) -> String;
     /// Why it can no longer bring the drives up (it stopped or failed), if so: `phase: reason`.
     fn bring_up_stopped(&self) -> Option<String>;
+
+    /// `true`: the frames that arrive before the simulator's `sim-replied` marker are handed over
+    /// at the period's start, as the master saw them on the in-process bus (the native master
+    /// reads a period's replies at its end, stamped with the cycle they answer); `false`: at the
+    /// master's deadline into the period.
+    const REPLIES_AT_PERIOD_START: bool = false;
+
+    /// The CAN controller went bus-off (a transport reports it): what the master does (nothing by
+    /// default; the native master stops).
+    fn bus_off(&mut self) {}
+
+    /// Why a two-program run stopped before the recording was complete, after `periods` periods
+    /// (`exhausted`: the run's period budget is used up; otherwise the master failed).
+    fn run_failure(&self, periods: u64, exhausted: bool) -> String {
+        let _ = exhausted;
+        format!("after {periods} periods the master is in {}", self.describe())
+    }
 }
 
 /// Implements [`HostMaster`] for the firmware master `$master<f64, N>` from its own methods
 /// (`start_cycle`, `handle_frame`, `end_cycle`, `flush`, `request_stop`, `phase`, `stop_reason`,
 /// `diagnostics`): `$failed`, `$finished`, `$operational` and `$stopped` are the patterns of its
 /// phase enum for failed, done, commanding and no longer bringing up; `$missing` its diagnostics'
-/// count of missing answers. (A firmware master generic over its profile takes one blanket
+/// count of missing answers; `own: { .. }` the trait's provided items it overrides. (A firmware master generic over its profile takes one blanket
 /// implementation instead.)
 macro_rules! impl_host_master {
     ($master:ident, failed: $failed:pat, finished: $finished:pat, operational: $operational:pat,
-     stopped: $stopped:pat, missing: |$d:ident| $missing:expr) => {
+     stopped: $stopped:pat, missing: |$d:ident| $missing:expr $(, own: { $($own:item)* })?) => {
         impl<const N: usize> $crate::bus::master::HostMaster for $master<f64, N> {
             fn start_cycle(&mut self, now_us: u64) {
                 $master::start_cycle(self, now_us);
@@ -87,6 +104,7 @@ macro_rules! impl_host_master {
             fn bring_up_stopped(&self) -> Option<String> {
                 matches!(self.phase(), $stopped).then(|| format!("{:?}: {:?}", self.phase(), self.stop_reason()))
             }
+            $($($own)*)?
         }
     };
 }

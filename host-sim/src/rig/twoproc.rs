@@ -16,7 +16,7 @@ use serde_json::{json, Value};
 
 use armbus_protocol::BusKind;
 
-use crate::bus::lockstep::{control_lockstep, serve_lockstep};
+use crate::bus::lockstep::serve_lockstep;
 use crate::bus::realtime::{control_realtime, serve_realtime};
 use armbus_protocol::RawFrame;
 
@@ -341,7 +341,14 @@ pub fn control<T: Transport, const N: usize>(
     let period_us = master.config().period().clock_us();
     let mut report = match pace {
         Pace::Lockstep => {
-            let o = control_lockstep(bus, &mut master, period_us, IDLE, 10_000_000)?;
+            let o = crate::bus::lockstep::control_played_lockstep(
+                bus,
+                &mut master,
+                period_us,
+                period_us,
+                IDLE,
+                10_000_000,
+            )?;
             json!({ "lockstep": o })
         }
         Pace::Realtime(d) => {

@@ -40,6 +40,12 @@ pub trait SimulatedNode<const N: usize> {
     fn period_us(&self) -> u64;
     /// Simulated time at the present period's start, µs.
     fn t_us(&self) -> u64;
+    /// The drives' present, µs: the time their answers to a master's frame are stamped with
+    /// (the simulated time at the period's start; a node that follows a wall clock in real time
+    /// overrides it).
+    fn now_us(&self) -> u64 {
+        self.t_us()
+    }
     /// Scenario time 0, µs, once the arm is released.
     fn t0_us(&self) -> Option<u64>;
     /// `true` while the brakes hold the arm.

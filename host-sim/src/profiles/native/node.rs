@@ -248,6 +248,9 @@ impl<const N: usize> SimulatedNode<N> for SimNode<N> {
     fn t_us(&self) -> u64 {
         self.t_us
     }
+    fn now_us(&self) -> u64 {
+        SimNode::now_us(self)
+    }
     fn t0_us(&self) -> Option<u64> {
         self.t0_us
     }
