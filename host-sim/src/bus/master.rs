@@ -46,6 +46,12 @@ pub trait HostMaster {
     /// default; the native master stops).
     fn bus_off(&mut self) {}
 
+    /// `true` once every drive answered the present period (the native master counts its
+    /// replies; `false` by default: a master that cannot tell waits for its deadline).
+    fn all_replied(&self) -> bool {
+        false
+    }
+
     /// Why a two-program run stopped before the recording was complete, after `periods` periods
     /// (`exhausted`: the run's period budget is used up; otherwise the master failed).
     fn run_failure(&self, periods: u64, exhausted: bool) -> String {

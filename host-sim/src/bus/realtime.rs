@@ -20,13 +20,17 @@
 //! (damping-only commands, or quick stop, for `stop_cycles`, then disable) and runs until every
 //! drive is off: a real arm is left braked, then off, never with a torque held.
 //!
+//! [`control_realtime`] and [`serve_realtime`] run over the same traits as these
+//! ([`HostMaster`], [`SimulatedNode`]): a master that counts its replies ends a period's wait
+//! early ([`HostMaster::all_replied`]), a node whose drives' timers follow the wall clock takes it
+//! ([`SimulatedNode::set_clock_us`]).
+//!
 //! The simulator ([`serve_played_realtime`]): the drives answer each frame the moment it arrives,
 //! the arm moved to that moment first; between frames the arm moves with the wall clock, period by
 //! period (the recording's rows), and the drives' own frames of each period (heartbeats) go out.
 
 use std::time::{Duration, Instant};
 
-use armbus_firmware::runtime::Master;
 use armbus_protocol::RawFrame;
 
 use crate::bus::lockstep::{send_all, spread_answers, LockstepError, Outbox, SimOutcome};
@@ -34,7 +38,6 @@ use crate::bus::master::HostMaster;
 use crate::bus::stats::{CycleStats, Percentiles};
 use crate::bus::transport::{Transport, TransportError};
 use crate::formats::marker::Marker;
-use crate::profiles::native::node::SimNode;
 use crate::sim::node::SimulatedNode;
 
 /// Waits until `at` (sleeps to about 200 µs before, then spins).
@@ -54,10 +57,10 @@ pub(crate) fn wait_until(at: Instant) {
 }
 
 /// The next frame in real time. A bus-off report does not end the run: the master makes its safe
-/// stop ([`Master::bus_off`]) and the loop goes on (sends fail until the controller is back).
-fn recv_rt<T: Transport, const N: usize>(
+/// stop ([`HostMaster::bus_off`]) and the loop goes on (sends fail until the controller is back).
+fn recv_rt<T: Transport, M: HostMaster>(
     bus: &mut T,
-    master: &mut Master<f64, N>,
+    master: &mut M,
     timeout: Duration,
     bus_off: &mut u64,
 ) -> Result<Option<RawFrame>, TransportError> {
@@ -72,7 +75,7 @@ fn recv_rt<T: Transport, const N: usize>(
 }
 
 /// Sends what the master has queued.
-fn flush_now<T: Transport, const N: usize>(bus: &mut T, master: &mut Master<f64, N>) -> Result<(), TransportError> {
+fn flush_now<T: Transport, M: HostMaster>(bus: &mut T, master: &mut M) -> Result<(), TransportError> {
     let mut ob = Outbox::default();
     master.flush(&mut ob);
     send_all(bus, &ob.0)
@@ -82,9 +85,9 @@ fn flush_now<T: Transport, const N: usize>(bus: &mut T, master: &mut Master<f64,
 ///
 /// # Errors
 /// A transport failure.
-pub fn control_realtime<T: Transport, const N: usize>(
+pub fn control_realtime<T: Transport, M: HostMaster>(
     bus: &mut T,
-    master: &mut Master<f64, N>,
+    master: &mut M,
     period_us: u64,
     duration: Duration,
 ) -> Result<CycleStats, LockstepError> {
@@ -122,7 +125,7 @@ pub fn control_realtime<T: Transport, const N: usize>(
         let deadline = release + period - compute;
         let mut last_reply = None;
         loop {
-            if cycling && master.replies_received() == N {
+            if cycling && master.all_replied() {
                 break;
             }
             let left = deadline.saturating_duration_since(Instant::now());
@@ -139,7 +142,7 @@ pub fn control_realtime<T: Transport, const N: usize>(
                 flush_now(bus, master)?;
             }
         }
-        if cycling && master.replies_received() < N {
+        if cycling && !master.all_replied() {
             missed += 1;
         }
         master.end_cycle(us(Instant::now()));
@@ -170,8 +173,8 @@ pub fn control_realtime<T: Transport, const N: usize>(
         cycle_period_jitter_us: Percentiles::of(&mut jitter),
         reply_latency_us: Percentiles::of(&mut reply_lat),
         command_latency_us: Percentiles::of(&mut cmd_lat),
-        phase: format!("{:?}", master.phase()),
-        stop_reason: master.stop_reason().map(|s| format!("{s:?}")),
+        phase: master.phase_name(),
+        stop_reason: master.stop_name(),
         bus_off_reports: bus_off,
         transport: bus.stats(),
     })
@@ -180,14 +183,15 @@ pub fn control_realtime<T: Transport, const N: usize>(
 /// One period of the arm in real time. An arm whose dynamics fail (a loop made unstable by
 /// lateness diverges) stays where it was: the run goes on, so the controller's reaction is seen,
 /// and the time is reported.
-fn advance_rt<const N: usize>(sim: &mut SimNode<N>, out: &mut SimOutcome) -> Result<(), LockstepError> {
+fn advance_rt<S: SimulatedNode<N>, const N: usize>(sim: &mut S, out: &mut SimOutcome) -> Result<(), LockstepError> {
     if out.diverged_at_s.is_some() {
         return Ok(());
     }
     match sim.advance() {
         Ok(_) => out.periods += 1,
         Err(e) => {
-            out.diverged_at_s = Some(sim.t0_us.map(|t0| sim.t_us.saturating_sub(t0)).unwrap_or(sim.t_us) as f64 * 1e-6);
+            out.diverged_at_s =
+                Some(sim.t0_us().map(|t0| sim.t_us().saturating_sub(t0)).unwrap_or(sim.t_us()) as f64 * 1e-6);
             out.divergence = Some(format!("{e}"));
         }
     }
@@ -199,9 +203,9 @@ fn advance_rt<const N: usize>(sim: &mut SimNode<N>, out: &mut SimOutcome) -> Res
 ///
 /// # Errors
 /// A transport failure or the arm's dynamics.
-pub fn serve_realtime<T: Transport, const N: usize>(
+pub fn serve_realtime<T: Transport, S: SimulatedNode<N>, const N: usize>(
     bus: &mut T,
-    sim: &mut SimNode<N>,
+    sim: &mut S,
     duration: Duration,
     idle: Duration,
 ) -> Result<SimOutcome, LockstepError> {
@@ -213,7 +217,7 @@ pub fn serve_realtime<T: Transport, const N: usize>(
     let mut owe = false;
     let (mut drive_us, mut send_us, mut advance_us) = (Vec::new(), Vec::new(), Vec::new());
     while start.elapsed() < duration {
-        sim.clock_us = Some(start.elapsed().as_micros() as u64);
+        sim.set_clock_us(start.elapsed().as_micros() as u64);
         if Instant::now() >= next_poll {
             let polled = sim.poll();
             let w = spread_answers(sim, polled);
@@ -244,7 +248,7 @@ pub fn serve_realtime<T: Transport, const N: usize>(
             continue;
         }
         out.frames_in += 1;
-        sim.clock_us = Some(start.elapsed().as_micros() as u64);
+        sim.set_clock_us(start.elapsed().as_micros() as u64);
         last_frame = Instant::now();
         let id = if f.is_extended() { u32::MAX } else { f.raw_id() };
         let is_sync = id == 0x080 || id == 0x081;

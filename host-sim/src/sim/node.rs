@@ -46,6 +46,11 @@ pub trait SimulatedNode<const N: usize> {
     fn now_us(&self) -> u64 {
         self.t_us()
     }
+    /// In real time: the wall clock now, µs, which a node whose drives' timers follow it takes
+    /// (the native node); others ignore it.
+    fn set_clock_us(&mut self, clock_us: u64) {
+        let _ = clock_us;
+    }
     /// Scenario time 0, µs, once the arm is released.
     fn t0_us(&self) -> Option<u64>;
     /// `true` while the brakes hold the arm.

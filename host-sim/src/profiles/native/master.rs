@@ -16,6 +16,9 @@ own: {
     fn bus_off(&mut self) {
         Master::bus_off(self);
     }
+    fn all_replied(&self) -> bool {
+        self.replies_received() == N
+    }
     fn run_failure(&self, periods: u64, exhausted: bool) -> String {
         if exhausted {
             format!("{periods} periods without a complete run; master in {:?} ({:?})", self.phase(), self.stop_reason())

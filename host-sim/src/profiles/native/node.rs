@@ -251,6 +251,9 @@ impl<const N: usize> SimulatedNode<N> for SimNode<N> {
     fn now_us(&self) -> u64 {
         SimNode::now_us(self)
     }
+    fn set_clock_us(&mut self, clock_us: u64) {
+        self.clock_us = Some(clock_us);
+    }
     fn t0_us(&self) -> Option<u64> {
         self.t0_us
     }
