@@ -10,7 +10,7 @@
 //!   dispatches. Reads flags, calls the wings below, prints, returns the exit code.
 //! * [`formats`]: what is read and written: scenario files (and the built-in scenarios), fault
 //!   tables, URDF, candump logs, the lockstep markers, the CSV's fixed-point text, figures. Text in, typed values out.
-//! * [`sim`]: the simulated side: the plant, the drives (one module per drive profile), the
+//! * [`sim`]: the simulated side: the plant, what every drive shares (each profile's drive is in its folder), the
 //!   simulator node, the fault injection, the seeded generator.
 //! * [`bus`]: how frames travel: the in-process bus, the transports (in-process pair, SocketCAN),
 //!   lockstep and real time over a transport, the cycle statistics.
