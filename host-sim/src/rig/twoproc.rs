@@ -16,17 +16,18 @@ use serde_json::{json, Value};
 
 use armbus_protocol::BusKind;
 
-use crate::bus::lockstep::{control_lockstep, serve_lockstep};
+use crate::bus::lockstep::serve_lockstep;
 use crate::bus::realtime::{control_realtime, serve_realtime};
 use armbus_protocol::RawFrame;
 
 use crate::bus::transport::{Transport, TransportError, TransportStats};
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;
+use crate::profiles::native::node::SimNode;
 use crate::rig::assemble::{configure_sim, drive_options, setup, setup_on, Setup};
 use crate::rig::profile::{HostProfile, OnProfile, Profiles};
 use crate::rig::summary::{drive_faults, runtime_json, sim_summary};
-use crate::sim::node::{SimNode, SimulatedNode};
+use crate::sim::node::SimulatedNode;
 use crate::sim::plant::Plant;
 use crate::Error;
 
@@ -405,7 +406,14 @@ fn control_native<T: Transport, const N: usize>(
     let period_us = master.config().period().clock_us();
     let mut report = match pace {
         Pace::Lockstep => {
-            let o = control_lockstep(bus, &mut master, period_us, IDLE, 10_000_000)?;
+            let o = crate::bus::lockstep::control_played_lockstep(
+                bus,
+                &mut master,
+                period_us,
+                period_us,
+                IDLE,
+                10_000_000,
+            )?;
             json!({ "lockstep": o })
         }
         Pace::Realtime(d) => {
