@@ -4,7 +4,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-step() { printf '\n==> %s\n' "$*"; }
+# Each step's header says when it starts (seconds since this script started): where CI's time goes.
+step() { printf '\n==> %s  [at %d s]\n' "$*" "$SECONDS"; }
 
 step "toolchain: rustfmt, clippy, thumbv7em-none-eabihf"
 rustup component add rustfmt clippy >/dev/null 2>&1 || true
@@ -71,12 +72,26 @@ if cargo run -q -p armbus-sim -- gains --scenario cia402-classic-damped --local-
   exit 1
 fi
 
-step "fuzz: 10^7 random frames into every decoder and 10^7 into a running master and drives (armbus fuzz)"
-cargo run -q -p armbus-sim -- fuzz --frames 10000000 --seed 20261213
-
-step "soak: 1 h of simulated time at bus rate under random disturbances (armbus soak), and 1 h of the paper's gains with drive-local damping under impulses up to 40 N"
-cargo run -q -p armbus-sim -- soak --seconds 3600 --seed 20261213
-cargo run -q -p armbus-sim -- soak --seconds 3600 --seed 20261213 --scenario paper-sim2-fd-1khz --max-impulse-n 40
+step "fuzz: 10^7 random frames into every decoder and 10^7 into a running master and drives (armbus fuzz); soak: 1 h of simulated time at bus rate under random disturbances (armbus soak), and 1 h of the paper's gains with drive-local damping under impulses up to 40 N"
+# Three single-threaded runs of the one binary, the longest soak beside the other two (2 cores);
+# each one's output is printed whole, in this order, and each one's exit status is judged.
+cargo build -q -p armbus-sim
+ARMBUS=target/debug/armbus
+LONG=target/long-runs; rm -rf "$LONG"; mkdir -p "$LONG"
+"$ARMBUS" soak --seconds 3600 --seed 20261213 > "$LONG/soak.txt" 2>&1 & soak_pid=$!
+{ rc=0; "$ARMBUS" fuzz --frames 10000000 --seed 20261213 > "$LONG/fuzz.txt" 2>&1 || rc=$?; echo $rc > "$LONG/fuzz.rc"
+  rc=0; "$ARMBUS" soak --seconds 3600 --seed 20261213 --scenario paper-sim2-fd-1khz --max-impulse-n 40 > "$LONG/soak-damped.txt" 2>&1 || rc=$?
+  echo $rc > "$LONG/soak-damped.rc"; } &
+rest_pid=$!
+soak_rc=0; wait $soak_pid || soak_rc=$?
+wait $rest_pid || true
+long_fail=0
+for r in "fuzz:$(cat "$LONG/fuzz.rc")" "soak:$soak_rc" "soak-damped:$(cat "$LONG/soak-damped.rc")"; do
+  name=${r%%:*}; rc=${r#*:}
+  echo "--- armbus ${name}: exit status $rc"; cat "$LONG/$name.txt"
+  [ "$rc" = 0 ] || long_fail=1
+done
+[ $long_fail = 0 ] || { echo "FAIL: fuzz or soak" >&2; exit 1; }
 
 step "real SocketCAN end to end (tools/vcan.sh: native vcan, else a VM): armbus sim + armbus control"
 bash tests/vcan/run.sh
