@@ -197,6 +197,10 @@ pub fn check_against_arm<const N: usize>(
     Ok(())
 }
 
+/// The controller of one law of a scenario and the reference holding its start pose, as the
+/// masters of the profiles the simulator plays take them ([`scaled_controller`]).
+pub type ScaledLaw<const N: usize> = (Controller<f64, N>, Reference<f64, N>);
+
 /// The controller of one law of a scenario with its gains times `gain_scale`, checked against the
 /// arm, and the reference holding the start pose (the masters of the profiles the simulator plays).
 ///
@@ -207,7 +211,7 @@ pub fn scaled_controller<const N: usize>(
     chain: &Chain,
     law_name: &str,
     gain_scale: f64,
-) -> Result<(Controller<f64, N>, Reference<f64, N>), Error> {
+) -> Result<ScaledLaw<N>, Error> {
     let model = chain.model::<N>(scenario.gravity_m_s2())?;
     let l = law::<N>(law_name).ok_or_else(|| Error::invalid("law", format!("unknown law {law_name}")))?;
     let mut gains = scenario.gains::<N>()?;

@@ -1,28 +1,69 @@
 //! What the rig assembly needs of a drive profile whose bus the simulator plays
 //! ([`HostProfile`]): its firmware master and simulated node for a scenario, and their parts of
 //! `summary.json`. One implementation per profile, in its folder (`crate::profiles`); the rig
-//! ([`crate::rig::played`]) and the two-program runs are written once over it.
+//! ([`crate::rig::played`]) and the two-program runs are written once over it, and so is how a
+//! master and a node are built from a scenario (the provided items, over [`PlayedNode`]).
 
+use nalgebra::SVector;
 use serde_json::Value;
 
 use crate::bus::master::HostMaster;
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;
+use crate::rig::assemble::{check_against_arm, recorder_for, scaled_controller, wall_of, wrench_fn, ScaledLaw};
+use crate::sim::faults::FaultInjector;
 use crate::sim::node::SimulatedNode;
+use crate::sim::plant::Plant;
+use crate::sim::ticked::{TickedDrive, TickedNode};
 use crate::Error;
 
-/// A drive profile as the host assembles it, for N joints.
+/// A drive profile as the host assembles it, for N joints: what is the profile's own (its master
+/// over a scenario's law, its drives around the arm, its parts of `summary.json`); how a master and
+/// a node are built from a scenario is written once here, in the provided items.
 pub trait HostProfile<const N: usize> {
     /// The firmware master.
     type Master: HostMaster;
     /// The simulator's node: the drives and the arm.
-    type Node: SimulatedNode<N>;
+    type Node: SimulatedNode<N> + PlayedNode<N>;
     /// The first identifier of the drives' state replies, less one (the bus's stale-frame fault
     /// repeats the reply of drive j on `STALE_ID_BASE + j + 1`).
     const STALE_ID_BASE: u32;
 
+    /// What the profile refuses of a scenario before anything is built (an arm it has no drives
+    /// for); nothing by default.
+    ///
+    /// # Errors
+    /// A scenario the profile cannot drive.
+    fn fits(scenario: &Scenario) -> Result<(), Error> {
+        let _ = scenario;
+        Ok(())
+    }
+    /// The master of a scenario over `law`, one of its laws with its controller and reference
+    /// ([`scaled_controller`]); with `hold_enabled_pose` it holds the pose the arm is in at
+    /// enable, not the start pose.
+    ///
+    /// # Errors
+    /// A scenario whose drives do not fit N joints or the profile.
+    fn master_over(scenario: &Scenario, law: ScaledLaw<N>, hold_enabled_pose: bool) -> Result<Self::Master, Error>;
+    /// The simulated drives of a scenario around the arm `plant`, at its start pose (the
+    /// scenario's wall, forces, sensor faults and recorder are set after, by [`Self::node_for`]).
+    ///
+    /// # Errors
+    /// A scenario whose drives do not fit N joints or the profile.
+    fn node_around(scenario: &Scenario, plant: Plant<N>) -> Result<Self::Node, Error>;
+    /// The periods the master's stop takes (its configuration's default `stop_cycles`).
+    fn stop_cycles() -> u64;
+    /// The drives that ended in a fault (`summary.json` → `faults`).
+    fn faults_json(node: &Self::Node) -> Vec<Value>;
+    /// The master's counters (`summary.json` → `runtime`).
+    fn runtime_json(master: &Self::Master) -> Value;
+    /// How the gain check at the bus rate models the profile's loop (`summary.json` →
+    /// `gain_check` → `source`).
+    fn gain_check_source(scenario: &Scenario) -> &'static str;
+
     /// The master of one law of a scenario with its gains times `gain_scale`; with
-    /// `hold_enabled_pose` it holds the pose the arm is in at enable, not the start pose.
+    /// `hold_enabled_pose` it holds the pose the arm is in at enable, not the start pose:
+    /// [`Self::fits`], [`scaled_controller`], [`Self::master_over`].
     ///
     /// # Errors
     /// An arm, law or gains that do not fit N joints or the profile.
@@ -32,24 +73,57 @@ pub trait HostProfile<const N: usize> {
         law_name: &str,
         gain_scale: f64,
         hold_enabled_pose: bool,
-    ) -> Result<Self::Master, Error>;
+    ) -> Result<Self::Master, Error> {
+        Self::fits(scenario)?;
+        let law = scaled_controller::<N>(scenario, chain, law_name, gain_scale)?;
+        Self::master_over(scenario, law, hold_enabled_pose)
+    }
     /// The simulated drives of a scenario and the arm at its start pose, with its wall, forces,
-    /// sensor faults and recorder.
+    /// sensor faults and recorder: [`Self::fits`], the arm checked against the scenario,
+    /// [`Self::node_around`], [`PlayedNode::surround`].
     ///
     /// # Errors
     /// An arm or start pose that does not fit N joints or the profile.
-    fn node_for(scenario: &Scenario, chain: &Chain) -> Result<Self::Node, Error>;
-    /// The periods the master's stop takes (its configuration's default `stop_cycles`).
-    fn stop_cycles() -> u64;
+    fn node_for(scenario: &Scenario, chain: &Chain) -> Result<Self::Node, Error> {
+        Self::fits(scenario)?;
+        let model = chain.model::<N>(scenario.gravity_m_s2())?;
+        let q0 = scenario.start::<N>()?;
+        check_against_arm(scenario, &model, &q0)?;
+        let mut node = Self::node_around(scenario, Plant::new(model, q0))?;
+        node.surround(scenario, q0);
+        Ok(node)
+    }
     /// The node's drive count (the bus's nodes).
-    fn drives(node: &Self::Node) -> usize;
-    /// The drives that ended in a fault (`summary.json` → `faults`).
-    fn faults_json(node: &Self::Node) -> Vec<Value>;
-    /// The master's counters (`summary.json` → `runtime`).
-    fn runtime_json(master: &Self::Master) -> Value;
-    /// How the gain check at the bus rate models the profile's loop (`summary.json` →
-    /// `gain_check` → `source`).
-    fn gain_check_source(scenario: &Scenario) -> &'static str;
+    fn drives(node: &Self::Node) -> usize {
+        node.drive_count()
+    }
+}
+
+/// What the host needs of a played profile's node beside its steps ([`SimulatedNode`]): its
+/// drive count, its arm, and a scenario's surroundings.
+pub trait PlayedNode<const N: usize> {
+    /// Its drives (the joints', then a gripper's if any).
+    fn drive_count(&self) -> usize;
+    /// The arm.
+    fn plant(&self) -> &Plant<N>;
+    /// Takes a scenario's surroundings: the arm's wall, the forces at the tool, the sensor faults
+    /// and the recorder of a run from `q0`.
+    fn surround(&mut self, scenario: &Scenario, q0: SVector<f64, N>);
+}
+
+impl<D: TickedDrive, const N: usize> PlayedNode<N> for TickedNode<D, N> {
+    fn drive_count(&self) -> usize {
+        self.drives.len()
+    }
+    fn plant(&self) -> &Plant<N> {
+        &self.plant
+    }
+    fn surround(&mut self, scenario: &Scenario, q0: SVector<f64, N>) {
+        self.plant.wall = wall_of(scenario);
+        self.wrench = wrench_fn(scenario);
+        self.faults = FaultInjector::new(&scenario.faults, N);
+        self.recorder = Some(recorder_for(scenario, q0));
+    }
 }
 
 /// A run written once in a lower wing that takes a different path on each drive profile: the

@@ -17,10 +17,9 @@ use super::drive::Cia402Options;
 use super::node::{cia402_node, Cia402Node};
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;
-use crate::rig::assemble::{check_against_arm, recorder_for, scaled_controller, wall_of, wrench_fn};
+use crate::rig::assemble::ScaledLaw;
 use crate::rig::played::{profile_rig_for, ProfileRig};
 use crate::rig::profile::HostProfile;
-use crate::sim::faults::FaultInjector;
 use crate::sim::plant::Plant;
 use crate::Error;
 
@@ -60,7 +59,7 @@ pub fn cia402_master_for<const N: usize>(
 }
 
 /// [`cia402_master_for`], with `hold_enabled_pose`: it holds the pose the arm is in at enable, not
-/// the scenario's start pose (a real arm).
+/// the scenario's start pose (a real arm) ([`HostProfile::master_for`]).
 ///
 /// # Errors
 /// An arm, law or gains that do not fit N joints.
@@ -71,39 +70,16 @@ pub fn cia402_master_holding<const N: usize>(
     gain_scale: f64,
     hold_enabled_pose: bool,
 ) -> Result<Cia402Master<f64, N>, Error> {
-    let (controller, reference) = scaled_controller::<N>(scenario, chain, law_name, gain_scale)?;
-    let config = Cia402Config {
-        period_us: scenario.control.period_us,
-        hold_enabled_pose,
-        damping_path: scenario.drive.local_damping,
-        damping_fraction_permille: (scenario.drive.damping_fraction.clamp(0.0, 1.0) * 1000.0).round() as u16,
-        ..Default::default()
-    };
-    let rated = rated_mnm::<N>(scenario)?;
-    let drives: [Cia402Drive; N] = core::array::from_fn(|j| Cia402Drive {
-        node: j as u8 + 1,
-        rated_torque_mnm: rated[j],
-        peak_permille: PEAK_PERMILLE,
-    });
-    Ok(Cia402Master::new(controller, reference, config, drives))
+    <Cia402 as HostProfile<N>>::master_for(scenario, chain, law_name, gain_scale, hold_enabled_pose)
 }
 
 /// The simulated drives of a scenario on the CiA 402 profile and the arm at its start pose, with
-/// its wall, forces, sensor faults and recorder.
+/// its wall, forces, sensor faults and recorder ([`HostProfile::node_for`]).
 ///
 /// # Errors
 /// An arm or start pose that does not fit N joints.
 pub fn cia402_node_for<const N: usize>(scenario: &Scenario, chain: &Chain) -> Result<Cia402Node<N>, Error> {
-    let model = chain.model::<N>(scenario.gravity_m_s2())?;
-    let q0 = scenario.start::<N>()?;
-    check_against_arm(scenario, &model, &q0)?;
-    let options = Cia402Options { loop_hz: f64::from(scenario.motor_loop_hz()), ..Default::default() };
-    let mut sim = cia402_node(Plant::new(model, q0), &rated_mnm::<N>(scenario)?, options, scenario.period().clock_us());
-    sim.plant.wall = wall_of(scenario);
-    sim.wrench = wrench_fn(scenario);
-    sim.faults = FaultInjector::new(&scenario.faults, N);
-    sim.recorder = Some(recorder_for(scenario, q0));
-    Ok(sim)
+    <Cia402 as HostProfile<N>>::node_for(scenario, chain)
 }
 
 /// A rig ready to run one law of a scenario on the CiA 402 profile with its gains times
@@ -157,23 +133,29 @@ impl<const N: usize> HostProfile<N> for Cia402 {
     // A stale fault repeats a drive's TPDO2 (position and velocity: CANopen has no counter on it).
     const STALE_ID_BASE: u32 = 0x280;
 
-    fn master_for(
-        scenario: &Scenario,
-        chain: &Chain,
-        law_name: &str,
-        gain_scale: f64,
-        hold_enabled_pose: bool,
-    ) -> Result<Self::Master, Error> {
-        cia402_master_holding::<N>(scenario, chain, law_name, gain_scale, hold_enabled_pose)
+    fn master_over(scenario: &Scenario, law: ScaledLaw<N>, hold_enabled_pose: bool) -> Result<Self::Master, Error> {
+        let (controller, reference) = law;
+        let config = Cia402Config {
+            period_us: scenario.control.period_us,
+            hold_enabled_pose,
+            damping_path: scenario.drive.local_damping,
+            damping_fraction_permille: (scenario.drive.damping_fraction.clamp(0.0, 1.0) * 1000.0).round() as u16,
+            ..Default::default()
+        };
+        let rated = rated_mnm::<N>(scenario)?;
+        let drives: [Cia402Drive; N] = core::array::from_fn(|j| Cia402Drive {
+            node: j as u8 + 1,
+            rated_torque_mnm: rated[j],
+            peak_permille: PEAK_PERMILLE,
+        });
+        Ok(Cia402Master::new(controller, reference, config, drives))
     }
-    fn node_for(scenario: &Scenario, chain: &Chain) -> Result<Self::Node, Error> {
-        cia402_node_for::<N>(scenario, chain)
+    fn node_around(scenario: &Scenario, plant: Plant<N>) -> Result<Self::Node, Error> {
+        let options = Cia402Options { loop_hz: f64::from(scenario.motor_loop_hz()), ..Default::default() };
+        Ok(cia402_node(plant, &rated_mnm::<N>(scenario)?, options, scenario.period().clock_us()))
     }
     fn stop_cycles() -> u64 {
         u64::from(Cia402Config::default().stop_cycles)
-    }
-    fn drives(node: &Self::Node) -> usize {
-        node.drives.len()
     }
     fn faults_json(node: &Self::Node) -> Vec<Value> {
         cia402_faults(node)

@@ -12,10 +12,9 @@ use super::motor::DamiaoOptions;
 use super::node::{motor_node, MotorNode};
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;
-use crate::rig::assemble::{check_against_arm, recorder_for, scaled_controller, wall_of, wrench_fn};
+use crate::rig::assemble::ScaledLaw;
 use crate::rig::played::{profile_rig_for, ProfileRig};
 use crate::rig::profile::HostProfile;
-use crate::sim::faults::FaultInjector;
 use crate::sim::plant::Plant;
 use crate::Error;
 
@@ -53,7 +52,7 @@ pub fn motors_for(n: usize, gripper: bool) -> Result<Vec<Motor>, Error> {
 
 /// The Damiao master of one law of a scenario with its gains times `gain_scale` (and the
 /// gripper's hold if the scenario has one); with `hold_enabled_pose` it holds the pose the arm is
-/// in at enable, not the scenario's start pose.
+/// in at enable, not the scenario's start pose ([`HostProfile::master_for`]).
 ///
 /// # Errors
 /// An arm, law or gains that do not fit N joints or the motor table.
@@ -64,41 +63,16 @@ pub fn damiao_master_for<const N: usize>(
     gain_scale: f64,
     hold_enabled_pose: bool,
 ) -> Result<DamiaoMaster<f64, N>, Error> {
-    let motors = motors_for(N, scenario.bus.gripper)?;
-    let (controller, reference) = scaled_controller::<N>(scenario, chain, law_name, gain_scale)?;
-    let config = DamiaoConfig {
-        period_us: scenario.control.period_us,
-        damping_fraction_permille: (scenario.drive.damping_fraction * 1000.0).round() as u16,
-        fd_brs: scenario.bus.kind == "fd",
-        hold_enabled_pose,
-        ..Default::default()
-    };
-    let joint_motors: [Motor; N] = core::array::from_fn(|k| motors.get(k).copied().unwrap_or(OPENARM_V10[0]));
-    let mut master = DamiaoMaster::new(controller, reference, config, joint_motors);
-    if let Some(g) = motors.get(N) {
-        master = master.with_gripper(*g, GRIPPER_HOLD.0, GRIPPER_HOLD.1);
-    }
-    Ok(master)
+    <Damiao as HostProfile<N>>::master_for(scenario, chain, law_name, gain_scale, hold_enabled_pose)
 }
 
 /// The simulated motors of a scenario on the Damiao profile and the arm at its start pose, with
-/// its wall, forces, sensor faults and recorder.
+/// its wall, forces, sensor faults and recorder ([`HostProfile::node_for`]).
 ///
 /// # Errors
 /// An arm or start pose that does not fit N joints or the motor table.
 pub fn motor_node_for<const N: usize>(scenario: &Scenario, chain: &Chain) -> Result<MotorNode<N>, Error> {
-    let motors = motors_for(N, scenario.bus.gripper)?;
-    let model = chain.model::<N>(scenario.gravity_m_s2())?;
-    let q0 = scenario.start::<N>()?;
-    check_against_arm(scenario, &model, &q0)?;
-    let fd = scenario.bus.kind == "fd";
-    let options = DamiaoOptions { loop_hz: f64::from(scenario.motor_loop_hz()), fd_brs: fd, ..Default::default() };
-    let mut sim = motor_node(Plant::new(model, q0), &motors, options, scenario.period().clock_us());
-    sim.plant.wall = wall_of(scenario);
-    sim.wrench = wrench_fn(scenario);
-    sim.faults = FaultInjector::new(&scenario.faults, N);
-    sim.recorder = Some(recorder_for(scenario, q0));
-    Ok(sim)
+    <Damiao as HostProfile<N>>::node_for(scenario, chain)
 }
 
 /// A rig ready to run one law of a scenario on the Damiao profile with its gains times
@@ -149,23 +123,34 @@ impl<const N: usize> HostProfile<N> for Damiao {
     // A stale fault repeats motor j's state reply, 0x11 + j (`docs/damiao.md`).
     const STALE_ID_BASE: u32 = 0x10;
 
-    fn master_for(
-        scenario: &Scenario,
-        chain: &Chain,
-        law_name: &str,
-        gain_scale: f64,
-        hold_enabled_pose: bool,
-    ) -> Result<Self::Master, Error> {
-        damiao_master_for::<N>(scenario, chain, law_name, gain_scale, hold_enabled_pose)
+    fn fits(scenario: &Scenario) -> Result<(), Error> {
+        motors_for(N, scenario.bus.gripper).map(drop)
     }
-    fn node_for(scenario: &Scenario, chain: &Chain) -> Result<Self::Node, Error> {
-        motor_node_for::<N>(scenario, chain)
+    fn master_over(scenario: &Scenario, law: ScaledLaw<N>, hold_enabled_pose: bool) -> Result<Self::Master, Error> {
+        let motors = motors_for(N, scenario.bus.gripper)?;
+        let (controller, reference) = law;
+        let config = DamiaoConfig {
+            period_us: scenario.control.period_us,
+            damping_fraction_permille: (scenario.drive.damping_fraction * 1000.0).round() as u16,
+            fd_brs: scenario.bus.kind == "fd",
+            hold_enabled_pose,
+            ..Default::default()
+        };
+        let joint_motors: [Motor; N] = core::array::from_fn(|k| motors.get(k).copied().unwrap_or(OPENARM_V10[0]));
+        let mut master = DamiaoMaster::new(controller, reference, config, joint_motors);
+        if let Some(g) = motors.get(N) {
+            master = master.with_gripper(*g, GRIPPER_HOLD.0, GRIPPER_HOLD.1);
+        }
+        Ok(master)
+    }
+    fn node_around(scenario: &Scenario, plant: Plant<N>) -> Result<Self::Node, Error> {
+        let motors = motors_for(N, scenario.bus.gripper)?;
+        let fd = scenario.bus.kind == "fd";
+        let options = DamiaoOptions { loop_hz: f64::from(scenario.motor_loop_hz()), fd_brs: fd, ..Default::default() };
+        Ok(motor_node(plant, &motors, options, scenario.period().clock_us()))
     }
     fn stop_cycles() -> u64 {
         u64::from(DamiaoConfig::default().stop_cycles)
-    }
-    fn drives(node: &Self::Node) -> usize {
-        node.drives.len()
     }
     fn faults_json(node: &Self::Node) -> Vec<Value> {
         motor_faults(node)
