@@ -19,10 +19,14 @@ use armbus_protocol::RawFrame;
 use serde::Serialize;
 
 use crate::bus::inproc::InProcessBus;
+use crate::bus::master::HostMaster;
 use crate::formats::faults::FaultSpec;
 use crate::formats::scenario::Scenario;
-use crate::rig::ScenarioRig;
+use crate::rig::played::{profile_rig_for, ProfileRig};
+use crate::rig::profile::{HostProfile, PlayedNode};
+use crate::rig::{Rig, ScenarioRig};
 use crate::sim::faults::FaultStats;
+use crate::sim::node::SimulatedNode;
 use crate::sim::plant::{Plant, PlantError};
 use crate::Error;
 
@@ -125,13 +129,43 @@ pub enum Stage {
     Off,
 }
 
+/// What the campaign reads of a rig beside its steps: its master and its arm.
+pub trait RigParts {
+    /// The master.
+    type Master: HostMaster;
+    /// The master.
+    fn master(&self) -> &Self::Master;
+    /// The arm.
+    fn plant(&self) -> &Plant<7>;
+}
+
+impl RigParts for Rig<7> {
+    type Master = armbus_firmware::runtime::Master<f64, 7>;
+    fn master(&self) -> &Self::Master {
+        &self.master
+    }
+    fn plant(&self) -> &Plant<7> {
+        &self.sim.plant
+    }
+}
+
+impl<P: HostProfile<7>> RigParts for ProfileRig<P, 7> {
+    type Master = P::Master;
+    fn master(&self) -> &Self::Master {
+        &self.master
+    }
+    fn plant(&self) -> &Plant<7> {
+        PlayedNode::plant(&self.sim)
+    }
+}
+
 /// What the campaign needs of a profile's rig: the rig itself (a [`ScenarioRig`], which steps
-/// it and tells its time and bus), and what its master and drives are doing.
+/// it and tells its time and bus, and its [`RigParts`]), and what its master and drives are doing.
 pub trait CampaignRig {
     /// The drives hold the arm once off (brakes): the speed there counts as the stop's.
     const HELD_WHEN_OFF: bool;
     /// The rig.
-    type Inner: ScenarioRig<7>;
+    type Inner: ScenarioRig<7> + RigParts;
     /// The rig.
     fn inner(&self) -> &Self::Inner;
     /// The rig, to step it.
@@ -165,10 +199,17 @@ pub trait CampaignRig {
     fn drive_fault(&mut self, _j: usize) {}
     /// The master's anomaly counters, each with what it counts.
     fn anomalies(&self) -> Vec<(u64, &'static str)>;
-    /// Why the master stopped, as text.
-    fn stop_reason(&self) -> String;
+    /// Why the master stopped, as text (`Some(reason)` or `None`).
+    fn stop_reason(&self) -> String {
+        match self.inner().master().stop_name() {
+            Some(r) => format!("Some({r})"),
+            None => "None".into(),
+        }
+    }
     /// The arm.
-    fn plant(&self) -> &Plant<7>;
+    fn plant(&self) -> &Plant<7> {
+        self.inner().plant()
+    }
     /// Each torque a master's frame commands, N·m, given to `each`.
     fn torques(&self, f: &RawFrame, each: &mut dyn FnMut(f64));
     /// Non-finite torques in the master's last command (0 where the profile's codes cannot be).
@@ -182,8 +223,24 @@ pub trait CampaignRig {
     fn after_refusal(&mut self) -> Result<(), PlantError> {
         Ok(())
     }
-    /// How the run ended, in the profile's words.
-    fn ending(&self, m: &Measured, period_us: u64) -> Ending;
+    /// The master's phase at the end, as the table says it.
+    fn master_phase(&self) -> String {
+        self.inner().master().phase_name()
+    }
+    /// The drives' states at the end ([`count_states`]).
+    fn drive_states(&self) -> String;
+    /// How the run ended, ride-through or which stop, in the profile's words.
+    fn recovery(&self, m: &Measured, period_us: u64) -> String;
+    /// How the run ended, in the profile's words: [`Self::master_phase`], the master's stop
+    /// reason, [`Self::drive_states`], [`Self::recovery`].
+    fn ending(&self, m: &Measured, period_us: u64) -> Ending {
+        Ending {
+            master_phase: self.master_phase(),
+            stop_reason: self.inner().master().stop_name(),
+            drive_states: self.drive_states(),
+            recovery: self.recovery(m, period_us),
+        }
+    }
 }
 
 /// How a run ended, in the profile's words (the table's state and recovery columns).
@@ -215,6 +272,107 @@ pub trait Campaign {
     /// # Errors
     /// The file cannot be written.
     fn write_doc(&self, path: &std::path::Path, table: &str) -> Result<(), Error>;
+}
+
+/// A profile's fault campaign on a bus the simulator plays ([`HostProfile`]): what is its own —
+/// its scenario and cases, how its master's stage and anomalies read, its drives' own fault, how a
+/// master's frame commands torque, its words for how a run ended, the text around its table. The
+/// rig the runner reads ([`PlayedRig`]) and the [`Campaign`] are written once over it.
+pub trait PlayedCampaign {
+    /// The profile.
+    type Profile: HostProfile<7>;
+    /// What decodes the torques of the master's frames (each drive's scale), read off the rig.
+    type Decoder;
+    /// The scenario the campaign runs.
+    const SCENARIO: &'static str;
+    /// The drives hold the arm once off ([`CampaignRig::HELD_WHEN_OFF`]).
+    const HELD_WHEN_OFF: bool;
+    /// The cases, in the table's order ([`Campaign::cases`]).
+    fn cases() -> Vec<Case>;
+    /// Writes the campaign's document ([`Campaign::write_doc`]).
+    ///
+    /// # Errors
+    /// The file cannot be written.
+    fn write_doc(path: &std::path::Path, table: &str) -> Result<(), Error>;
+    /// The decoder of a rig just built.
+    fn decoder(rig: &ProfileRig<Self::Profile, 7>) -> Self::Decoder;
+    /// The torque a master's frame commands, N·m (`None`: no torque command).
+    fn torque_nm(decoder: &Self::Decoder, f: &RawFrame) -> Option<f64>;
+    /// The master's stage ([`CampaignRig::stage`]).
+    fn stage(rig: &ProfileRig<Self::Profile, 7>) -> Stage;
+    /// Drive `j` (0-based) has its own fault now ([`CampaignRig::drive_fault`]).
+    fn drive_fault(rig: &mut ProfileRig<Self::Profile, 7>, j: usize);
+    /// The master's anomaly counters ([`CampaignRig::anomalies`]).
+    fn anomalies(rig: &ProfileRig<Self::Profile, 7>) -> Vec<(u64, &'static str)>;
+    /// The master's phase at the end ([`CampaignRig::master_phase`]).
+    fn master_phase(rig: &ProfileRig<Self::Profile, 7>) -> String;
+    /// The drives' states at the end ([`CampaignRig::drive_states`]).
+    fn drive_states(rig: &ProfileRig<Self::Profile, 7>) -> String;
+    /// How the run ended ([`CampaignRig::recovery`]).
+    fn recovery(rig: &ProfileRig<Self::Profile, 7>, m: &Measured, period_us: u64) -> String;
+}
+
+/// The rig of a case on a profile the simulator plays, as the runner reads it: the profile's
+/// [`ProfileRig`] and what decodes its master's torques.
+pub struct PlayedRig<C: PlayedCampaign> {
+    rig: ProfileRig<C::Profile, 7>,
+    decoder: C::Decoder,
+}
+
+impl<C: PlayedCampaign> CampaignRig for PlayedRig<C> {
+    const HELD_WHEN_OFF: bool = C::HELD_WHEN_OFF;
+    type Inner = ProfileRig<C::Profile, 7>;
+    fn inner(&self) -> &Self::Inner {
+        &self.rig
+    }
+    fn inner_mut(&mut self) -> &mut Self::Inner {
+        &mut self.rig
+    }
+    fn stage(&self) -> Stage {
+        C::stage(&self.rig)
+    }
+    fn drive_fault(&mut self, j: usize) {
+        C::drive_fault(&mut self.rig, j);
+    }
+    fn anomalies(&self) -> Vec<(u64, &'static str)> {
+        C::anomalies(&self.rig)
+    }
+    fn torques(&self, f: &RawFrame, each: &mut dyn FnMut(f64)) {
+        if let Some(tau) = C::torque_nm(&self.decoder, f) {
+            each(tau);
+        }
+    }
+    fn master_phase(&self) -> String {
+        C::master_phase(&self.rig)
+    }
+    fn drive_states(&self) -> String {
+        C::drive_states(&self.rig)
+    }
+    fn recovery(&self, m: &Measured, period_us: u64) -> String {
+        C::recovery(&self.rig, m, period_us)
+    }
+}
+
+/// The campaign of a profile the simulator plays: its cases, and the rig of a case: the profile's
+/// rig of the scenario as the case runs it ([`scenario`]) on its arm, the Gauss law at its gains,
+/// without the recorder, the bus logging its frames.
+impl<C: PlayedCampaign> Campaign for C {
+    type Rig = PlayedRig<C>;
+    fn cases(&self) -> Vec<Case> {
+        <C as PlayedCampaign>::cases()
+    }
+    fn rig(&self, case: &Case) -> Result<(PlayedRig<C>, u64), Error> {
+        let s = scenario(C::SCENARIO, case)?;
+        let chain = crate::runs::scenario_arm(&s)?;
+        let mut rig = profile_rig_for::<C::Profile, 7>(&s, &chain, "gauss", 1.0)?;
+        drop(rig.sim.take_recorder());
+        rig.bus.log = Some(Vec::new());
+        let decoder = C::decoder(&rig);
+        Ok((PlayedRig { rig, decoder }, s.period().clock_us()))
+    }
+    fn write_doc(&self, path: &std::path::Path, table: &str) -> Result<(), Error> {
+        <C as PlayedCampaign>::write_doc(path, table)
+    }
 }
 
 /// What one run measured.

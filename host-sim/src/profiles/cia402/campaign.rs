@@ -15,13 +15,10 @@ use armbus_protocol::canopen::{CobId, Function};
 use armbus_protocol::RawFrame;
 
 use crate::formats::faults::FaultSpec;
-use crate::profiles::cia402::rig::{cia402_rig_for, Cia402Rig};
-use crate::rig::assemble::builtin_chain;
+use crate::profiles::cia402::rig::{Cia402, Cia402Rig};
 use crate::runs::campaign::{
-    self, bus_cases, count_states, lasting, spec, Campaign, CampaignRig, Case, Ending, Measured, Outcome, Stage,
-    ONSET_S, RUN_S,
+    bus_cases, count_states, lasting, spec, Case, Measured, Outcome, PlayedCampaign, Stage, ONSET_S, RUN_S,
 };
-use crate::sim::plant::Plant;
 use crate::Error;
 
 /// The scenario the campaign runs.
@@ -48,113 +45,74 @@ pub fn cases() -> Vec<Case> {
     all
 }
 
-/// A CiA 402 rig over the CANopen bus, as the campaign's runner reads it.
-pub struct CaseRig {
-    rig: Cia402Rig<7>,
-    /// Each drive's rated torque (0x6076), N·m, by node − 1.
-    rated_nm: Vec<f64>,
-}
+/// The CiA 402 profile's campaign.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Cia402Campaign;
 
-impl CampaignRig for CaseRig {
+impl PlayedCampaign for Cia402Campaign {
+    type Profile = Cia402;
+    /// Each drive's rated torque (0x6076), N·m, by node − 1.
+    type Decoder = Vec<f64>;
+    const SCENARIO: &'static str = SCENARIO;
     // The simulated joints' brakes hold a joint once its drive is off: that is still the stop.
     const HELD_WHEN_OFF: bool = true;
-    type Inner = Cia402Rig<7>;
-    fn inner(&self) -> &Cia402Rig<7> {
-        &self.rig
+    fn cases() -> Vec<Case> {
+        cases()
     }
-    fn inner_mut(&mut self) -> &mut Cia402Rig<7> {
-        &mut self.rig
+    fn write_doc(path: &std::path::Path, table: &str) -> Result<(), Error> {
+        write_doc(path, table)
     }
-    fn stage(&self) -> Stage {
-        match self.rig.master.phase() {
+    fn decoder(rig: &Cia402Rig<7>) -> Self::Decoder {
+        rig.master.drives().iter().map(|d| f64::from(d.rated_torque_mnm) * 1e-3).collect()
+    }
+    fn torque_nm(rated_nm: &Self::Decoder, f: &RawFrame) -> Option<f64> {
+        // RPDO1's target torque, per mille of the drive's rated torque.
+        let c = CobId::classify(f.raw_id() as u16)?;
+        if c.function != Function::Rpdo(1) || f.is_extended() {
+            return None;
+        }
+        let (b, r) = (f.payload().get(2..4)?, rated_nm.get(usize::from(c.node).wrapping_sub(1))?);
+        Some(f64::from(i16::from_le_bytes([b[0], b[1]])) * r * 1e-3)
+    }
+    fn stage(rig: &Cia402Rig<7>) -> Stage {
+        match rig.master.phase() {
             Cia402Phase::WaitBoot { .. } | Cia402Phase::Configure { .. } | Cia402Phase::Enable { .. } => Stage::BringUp,
             Cia402Phase::Operational => Stage::Operational,
             Cia402Phase::SafeStop { .. } => Stage::Stopping,
             _ => Stage::Off,
         }
     }
-    fn drive_fault(&mut self, j: usize) {
-        if let Some(d) = self.rig.sim.drives.get_mut(j) {
+    fn drive_fault(rig: &mut Cia402Rig<7>, j: usize) {
+        if let Some(d) = rig.sim.drives.get_mut(j) {
             d.fault(DRIVE_FAULT_CODE);
         }
     }
-    fn anomalies(&self) -> Vec<(u64, &'static str)> {
-        let d: Cia402Diagnostics = self.rig.master.diagnostics();
+    fn anomalies(rig: &Cia402Rig<7>) -> Vec<(u64, &'static str)> {
+        let d: Cia402Diagnostics = rig.master.diagnostics();
         vec![
             (u64::from(d.missing_tpdos), "missing TPDO"),
             (u64::from(d.emcy_frames), "EMCY"),
             (u64::from(d.unexpected_frames), "unexpected frame"),
         ]
     }
-    fn stop_reason(&self) -> String {
-        format!("{:?}", self.rig.master.stop_reason())
-    }
-    fn plant(&self) -> &Plant<7> {
-        &self.rig.sim.plant
-    }
-    fn torques(&self, f: &RawFrame, each: &mut dyn FnMut(f64)) {
-        if let Some(tau) = self.torque_nm(f) {
-            each(tau);
+    fn master_phase(rig: &Cia402Rig<7>) -> String {
+        match rig.master.phase() {
+            Cia402Phase::SafeStop { .. } => "SafeStop".into(),
+            p => format!("{p:?}"),
         }
     }
-    fn ending(&self, m: &Measured, period_us: u64) -> Ending {
-        self.end(m, period_us)
+    fn drive_states(rig: &Cia402Rig<7>) -> String {
+        count_states(rig.sim.drives.iter().map(|d| format!("{:?}", d.state())))
     }
-}
-
-impl CaseRig {
-    /// The torque a master's frame commands, N·m (`None`: no torque command).
-    fn torque_nm(&self, f: &RawFrame) -> Option<f64> {
-        // RPDO1's target torque, per mille of the drive's rated torque.
-        let c = CobId::classify(f.raw_id() as u16)?;
-        if c.function != Function::Rpdo(1) || f.is_extended() {
-            return None;
-        }
-        let (b, r) = (f.payload().get(2..4)?, self.rated_nm.get(usize::from(c.node).wrapping_sub(1))?);
-        Some(f64::from(i16::from_le_bytes([b[0], b[1]])) * r * 1e-3)
-    }
-}
-
-impl CaseRig {
-    /// How the run ended: the master's phase, the drives' states, the stop's words.
-    fn end(&self, _: &Measured, _: u64) -> Ending {
-        let rig = &self.rig;
-        let drive_states = count_states(rig.sim.drives.iter().map(|d| format!("{:?}", d.state())));
-        let recovery = match rig.master.phase() {
+    /// The stop's words: a quick stop, then disable voltage.
+    fn recovery(rig: &Cia402Rig<7>, _: &Measured, _: u64) -> String {
+        match rig.master.phase() {
             Cia402Phase::Operational => {
                 format!("rode through ({} missing TPDOs held)", rig.master.diagnostics().missing_tpdos)
             }
             Cia402Phase::Failed => "refused before enabling (nothing enabled)".into(),
             _ => "quick stop, then disable voltage (§11)".into(),
-        };
-        let master_phase = match rig.master.phase() {
-            Cia402Phase::SafeStop { .. } => "SafeStop".into(),
-            p => format!("{p:?}"),
-        };
-        Ending { master_phase, stop_reason: rig.master.stop_reason().map(|r| format!("{r:?}")), drive_states, recovery }
-    }
-}
-
-/// The CiA 402 profile's campaign.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Cia402Campaign;
-
-impl Campaign for Cia402Campaign {
-    type Rig = CaseRig;
-    fn cases(&self) -> Vec<Case> {
-        cases()
-    }
-    fn rig(&self, case: &Case) -> Result<(CaseRig, u64), Error> {
-        let s = campaign::scenario(SCENARIO, case)?;
-        let chain = builtin_chain();
-        let mut rig = cia402_rig_for::<7>(&s, &chain, "gauss", 1.0)?;
-        rig.sim.recorder = None;
-        rig.bus.log = Some(Vec::new());
-        let rated_nm = rig.master.drives().iter().map(|d| f64::from(d.rated_torque_mnm) * 1e-3).collect();
-        Ok((CaseRig { rig, rated_nm }, s.period().clock_us()))
-    }
-    fn write_doc(&self, path: &std::path::Path, table: &str) -> Result<(), Error> {
-        write_doc(path, table)
+        }
     }
 }
 

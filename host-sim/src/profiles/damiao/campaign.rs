@@ -18,12 +18,10 @@ use armbus_protocol::damiao::special::SpecialCommand;
 use armbus_protocol::RawFrame;
 
 use crate::formats::faults::FaultSpec;
-use crate::profiles::damiao::rig::{damiao_rig_for, DamiaoRig};
+use crate::profiles::damiao::rig::{Damiao, DamiaoRig};
 use crate::runs::campaign::{
-    self, bus_cases, count_states, lasting, spec, Campaign, CampaignRig, Case, Ending, Measured, Outcome, Stage,
-    ONSET_S, RUN_S,
+    bus_cases, count_states, lasting, spec, Case, Measured, Outcome, PlayedCampaign, Stage, ONSET_S, RUN_S,
 };
-use crate::sim::plant::Plant;
 use crate::Error;
 
 /// The scenario the campaign runs.
@@ -54,78 +52,67 @@ pub fn cases() -> Vec<Case> {
     all
 }
 
-/// A Damiao rig, as the campaign's runner reads it.
-pub struct CaseRig {
-    rig: DamiaoRig<7>,
-    /// Each motor's MIT scale, by its command identifier.
-    scales: Vec<(u16, MitScale)>,
-}
+/// The Damiao profile's campaign.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct DamiaoCampaign;
 
-impl CampaignRig for CaseRig {
+impl PlayedCampaign for DamiaoCampaign {
+    type Profile = Damiao;
+    /// Each motor's MIT scale, by its command identifier.
+    type Decoder = Vec<(u16, MitScale)>;
+    const SCENARIO: &'static str = SCENARIO;
     // The motors have no brake: once disabled they do not hold the arm (`when_off`).
     const HELD_WHEN_OFF: bool = false;
-    type Inner = DamiaoRig<7>;
-    fn inner(&self) -> &DamiaoRig<7> {
-        &self.rig
+    fn cases() -> Vec<Case> {
+        cases()
     }
-    fn inner_mut(&mut self) -> &mut DamiaoRig<7> {
-        &mut self.rig
+    fn write_doc(path: &std::path::Path, table: &str) -> Result<(), Error> {
+        write_doc(path, table)
     }
-    fn stage(&self) -> Stage {
-        match self.rig.master.phase() {
-            DamiaoPhase::Configure { .. } | DamiaoPhase::Enable { .. } => Stage::BringUp,
-            DamiaoPhase::Operational => Stage::Operational,
-            DamiaoPhase::SafeStop { .. } => Stage::Stopping,
-            DamiaoPhase::Stopped | DamiaoPhase::Failed => Stage::Off,
-        }
+    fn decoder(rig: &DamiaoRig<7>) -> Self::Decoder {
+        rig.sim.drives.iter().map(|m| (m.motor().ids.send, m.scale())).collect()
     }
-    fn drive_fault(&mut self, j: usize) {
-        if let Some(m) = self.rig.sim.drives.get_mut(j) {
-            m.set_temperatures_c(OVER_TEMPERATURE_C, 60.0);
-        }
-    }
-    fn anomalies(&self) -> Vec<(u64, &'static str)> {
-        let d: DamiaoDiagnostics = self.rig.master.diagnostics();
-        vec![
-            (u64::from(d.missing_replies), "missing reply"),
-            (u64::from(d.duplicate_replies), "second reply in a cycle"),
-            (u64::from(d.unexpected_frames), "unexpected frame"),
-        ]
-    }
-    fn stop_reason(&self) -> String {
-        format!("{:?}", self.rig.master.stop_reason())
-    }
-    fn plant(&self) -> &Plant<7> {
-        &self.rig.sim.plant
-    }
-    fn torques(&self, f: &RawFrame, each: &mut dyn FnMut(f64)) {
-        if let Some(tau) = self.torque_nm(f) {
-            each(tau);
-        }
-    }
-    fn ending(&self, m: &Measured, period_us: u64) -> Ending {
-        self.end(m, period_us)
-    }
-}
-
-impl CaseRig {
-    /// The torque a master's frame commands, N·m (`None`: no torque command).
-    fn torque_nm(&self, f: &RawFrame) -> Option<f64> {
-        let (_, scale) = self.scales.iter().find(|(id, _)| u32::from(*id) == f.raw_id() && !f.is_extended())?;
+    fn torque_nm(scales: &Self::Decoder, f: &RawFrame) -> Option<f64> {
+        let (_, scale) = scales.iter().find(|(id, _)| u32::from(*id) == f.raw_id() && !f.is_extended())?;
         // Enable, disable and clear error share the identifier and carry no torque.
         if SpecialCommand::parse(f.payload()).is_some() {
             return None;
         }
         MitCommandRepr::parse(f.raw_id() as u16, f.payload()).ok().map(|c| c.decode::<f64>(scale).torque_nm)
     }
-}
-
-impl CaseRig {
-    /// How the run ended: the master's phase, the motors' states, the stop's words.
-    fn end(&self, m: &Measured, period_us: u64) -> Ending {
-        let rig = &self.rig;
-        let drive_states = count_states(rig.sim.drives.iter().map(|m| format!("{:?}", m.status())));
-        let recovery = match (rig.master.phase(), m.when_off) {
+    fn stage(rig: &DamiaoRig<7>) -> Stage {
+        match rig.master.phase() {
+            DamiaoPhase::Configure { .. } | DamiaoPhase::Enable { .. } => Stage::BringUp,
+            DamiaoPhase::Operational => Stage::Operational,
+            DamiaoPhase::SafeStop { .. } => Stage::Stopping,
+            DamiaoPhase::Stopped | DamiaoPhase::Failed => Stage::Off,
+        }
+    }
+    fn drive_fault(rig: &mut DamiaoRig<7>, j: usize) {
+        if let Some(m) = rig.sim.drives.get_mut(j) {
+            m.set_temperatures_c(OVER_TEMPERATURE_C, 60.0);
+        }
+    }
+    fn anomalies(rig: &DamiaoRig<7>) -> Vec<(u64, &'static str)> {
+        let d: DamiaoDiagnostics = rig.master.diagnostics();
+        vec![
+            (u64::from(d.missing_replies), "missing reply"),
+            (u64::from(d.duplicate_replies), "second reply in a cycle"),
+            (u64::from(d.unexpected_frames), "unexpected frame"),
+        ]
+    }
+    fn master_phase(rig: &DamiaoRig<7>) -> String {
+        match rig.master.phase() {
+            DamiaoPhase::SafeStop { .. } => "SafeStop".into(),
+            p => format!("{p:?}"),
+        }
+    }
+    fn drive_states(rig: &DamiaoRig<7>) -> String {
+        count_states(rig.sim.drives.iter().map(|m| format!("{:?}", m.status())))
+    }
+    /// The stop's words: damping only, then disable, and how far the arm fell after it.
+    fn recovery(rig: &DamiaoRig<7>, m: &Measured, period_us: u64) -> String {
+        match (rig.master.phase(), m.when_off) {
             (DamiaoPhase::Operational, _) => {
                 format!("rode through ({} missing replies held)", rig.master.diagnostics().missing_replies)
             }
@@ -135,35 +122,7 @@ impl CaseRig {
                 f64::from(DamiaoConfig::default().stop_cycles) * period_us as f64 * 1e-6
             ),
             (_, None) => "damping-only commands, then disable (docs/damiao.md §14)".into(),
-        };
-        let master_phase = match rig.master.phase() {
-            DamiaoPhase::SafeStop { .. } => "SafeStop".into(),
-            p => format!("{p:?}"),
-        };
-        Ending { master_phase, stop_reason: rig.master.stop_reason().map(|r| format!("{r:?}")), drive_states, recovery }
-    }
-}
-
-/// The Damiao profile's campaign.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct DamiaoCampaign;
-
-impl Campaign for DamiaoCampaign {
-    type Rig = CaseRig;
-    fn cases(&self) -> Vec<Case> {
-        cases()
-    }
-    fn rig(&self, case: &Case) -> Result<(CaseRig, u64), Error> {
-        let s = campaign::scenario(SCENARIO, case)?;
-        let chain = crate::runs::scenario_arm(&s)?;
-        let mut rig = damiao_rig_for::<7>(&s, &chain, "gauss", 1.0)?;
-        rig.sim.recorder = None;
-        rig.bus.log = Some(Vec::new());
-        let scales = rig.sim.drives.iter().map(|m| (m.motor().ids.send, m.scale())).collect();
-        Ok((CaseRig { rig, scales }, s.period().clock_us()))
-    }
-    fn write_doc(&self, path: &std::path::Path, table: &str) -> Result<(), Error> {
-        write_doc(path, table)
+        }
     }
 }
 

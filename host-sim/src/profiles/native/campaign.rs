@@ -11,9 +11,9 @@ use crate::rig::assemble::builtin_chain;
 use crate::rig::assemble::{layout_for_kind, rig_for};
 use crate::rig::Rig;
 use crate::runs::campaign::{
-    self, bus_cases, count_states, lasting, spec, Campaign, CampaignRig, Case, Ending, Measured, Stage, ONSET_S, RUN_S,
+    self, bus_cases, count_states, lasting, spec, Campaign, CampaignRig, Case, Measured, Stage, ONSET_S, RUN_S,
 };
-use crate::sim::plant::{Plant, PlantError};
+use crate::sim::plant::PlantError;
 use crate::Error;
 
 /// The scenario the campaign runs.
@@ -81,12 +81,6 @@ impl CampaignRig for CaseRig {
             (d.drive_faults, "drive fault frame"),
         ]
     }
-    fn stop_reason(&self) -> String {
-        format!("{:?}", self.rig.master.stop_reason())
-    }
-    fn plant(&self) -> &Plant<7> {
-        &self.rig.sim.plant
-    }
     fn torques(&self, f: &RawFrame, each: &mut dyn FnMut(f64)) {
         for (_, tau) in crate::formats::candump::cycle_torques(&self.layout, f) {
             each(tau);
@@ -102,25 +96,20 @@ impl CampaignRig for CaseRig {
         }
         Ok(())
     }
-    fn ending(&self, _: &Measured, _: u64) -> Ending {
-        let rig = &self.rig;
-        let drive_states = count_states(rig.sim.drives.iter().map(|d| {
+    fn drive_states(&self) -> String {
+        count_states(self.rig.sim.drives.iter().map(|d| {
             if d.fault() == armbus_protocol::node::FaultCode::None {
                 format!("{:?}", d.state())
             } else {
                 format!("{:?} ({})", d.state(), d.fault().name())
             }
-        }));
-        let recovery = if rig.master.phase() == Phase::Operational {
-            format!("rode through ({} held states)", rig.master.diagnostics().held_states)
+        }))
+    }
+    fn recovery(&self, _: &Measured, _: u64) -> String {
+        if self.rig.master.phase() == Phase::Operational {
+            format!("rode through ({} held states)", self.rig.master.diagnostics().held_states)
         } else {
             "safe stop; drives hold safe state until an operator reset (§6.2)".into()
-        };
-        Ending {
-            master_phase: format!("{:?}", rig.master.phase()),
-            stop_reason: rig.master.stop_reason().map(|r| format!("{r:?}")),
-            drive_states,
-            recovery,
         }
     }
 }
