@@ -2,7 +2,9 @@
 //! bus-rate run of a profile, one run per class, and what the system did — the tables of
 //! `docs/faults*.md`. One runner for every profile: a profile gives its cases, its rig (as a
 //! [`CampaignRig`]: what its master and drives are doing) and the text around its table, as a
-//! [`Campaign`]; the cases of each profile are in `crate::profiles::<name>::campaign`.
+//! [`Campaign`]; the cases of each profile are in `crate::profiles::<name>::campaign`. A profile
+//! the simulator plays gives only what is its own ([`PlayedCampaign`]): its rig ([`PlayedRig`],
+//! over [`ProfileRig`]) and its [`Campaign`] are written here once.
 //!
 //! For each run: the fault starts [`ONSET_S`] after the first operational cycle; **detection** is
 //! the first cycle at or after the fault's first effect (its onset for a node's fault, else the
