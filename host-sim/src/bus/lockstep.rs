@@ -37,9 +37,12 @@
 //! in-process run's frames in its order at the same points of its cycle, and the simulator's
 //! `trajectory.csv` is byte-identical to `armbus demo`'s.
 //!
-//! One pair of functions for every such profile ([`serve_played_lockstep`],
-//! [`control_played_lockstep`]), over [`SimulatedNode`] (the simulator's node) and [`HostMaster`]
-//! (the firmware master).
+//! # One loop on each side
+//!
+//! [`serve_lockstep`] is the simulator's side of both, over [`SimulatedNode`] (the simulator's
+//! node) and a [`LockstepBus`]: [`Played`] (the profiles whose bus the simulator plays, on its
+//! model) or [`Direct`] (armbus' own drives: their frames straight out, the frames they act on
+//! among themselves delivered in the simulator).
 //!
 //! # One controller's side
 //!
@@ -114,15 +117,14 @@ impl From<PlantError> for LockstepError {
 }
 
 /// Delivers drive frames among the drives, as the in-process ideal bus does, and returns every
-/// frame for the wire, in order. Of what a drive sends, the other drives act only on an emergency
-/// stop (the rest is ignored by §6.2's table), so only that is delivered here: the same outcome,
-/// without parsing every reply six times.
+/// frame for the wire, in order. Only the frames the other drives act on ([`SimulatedNode::relays`])
+/// are delivered: the same outcome, without parsing every reply six times.
 fn spread<S: SimulatedNode<N>, const N: usize>(sim: &mut S, now_us: u64, frames: DriveFrames) -> Vec<RawFrame> {
     let mut queue: std::collections::VecDeque<(usize, RawFrame)> = frames.into_iter().collect();
     let mut wire = Vec::new();
     while let Some((from, f)) = queue.pop_front() {
         wire.push(f);
-        if !f.is_extended() && f.raw_id() == 0x000 {
+        if sim.relays(&f) {
             queue.extend(sim.receive(now_us, &f, Some(from)));
         }
     }
@@ -156,68 +158,6 @@ pub struct SimOutcome {
     pub bus_off_reports: u64,
 }
 
-/// The simulator's side of a lockstep run: serves until the controller says `bye`.
-///
-/// # Errors
-/// A transport failure, a silent controller for `idle`, markers out of step, the arm's dynamics.
-pub fn serve_lockstep<T: Transport, S: SimulatedNode<N>, const N: usize>(
-    bus: &mut T,
-    sim: &mut S,
-    idle: Duration,
-) -> Result<SimOutcome, LockstepError> {
-    let mut out = SimOutcome::default();
-    let mut started = false;
-    loop {
-        let got = match bus.recv(idle) {
-            // The drives' host lost the bus for a while: they cannot send, their watchdogs run.
-            Err(TransportError::BusOff) => {
-                out.bus_off_reports += 1;
-                continue;
-            }
-            other => other?,
-        };
-        let Some(f) = got else {
-            return Err(LockstepError::Timeout(if started {
-                "waiting for the controller"
-            } else {
-                "waiting for the controller's hello"
-            }));
-        };
-        let wire = match Marker::parse(&f) {
-            Some((Marker::Hello, _, _)) if !started => {
-                started = true;
-                let polled = sim.poll();
-                let mut w = spread(sim, sim.t_us(), polled);
-                w.push(Marker::SimPolled.frame(sim.t_us(), u8::from(sim.recording_done())));
-                w
-            }
-            Some((Marker::MasterDone, t, _)) if started => {
-                if t != sim.t_us() {
-                    return Err(LockstepError::OutOfStep { marker: "master-done", got_us: t, want_us: sim.t_us() });
-                }
-                let replies = sim.advance()?;
-                out.periods += 1;
-                let mut w = spread(sim, sim.t_us(), replies);
-                w.push(Marker::SimReplied.frame(sim.t_us(), 0));
-                let polled = sim.poll();
-                w.extend(spread(sim, sim.t_us(), polled));
-                w.push(Marker::SimPolled.frame(sim.t_us(), u8::from(sim.recording_done())));
-                w
-            }
-            Some((Marker::Bye, _, _)) => return Ok(out),
-            Some(_) => Vec::new(),
-            None if started => {
-                out.frames_in += 1;
-                let answers = sim.receive(sim.t_us(), &f, None);
-                spread_answers(sim, answers)
-            }
-            None => Vec::new(),
-        };
-        out.frames_out += wire.len() as u64;
-        send_all(bus, &wire)?;
-    }
-}
-
 pub(crate) fn spread_answers<S: SimulatedNode<N>, const N: usize>(sim: &mut S, answers: DriveFrames) -> Vec<RawFrame> {
     let now = sim.now_us();
     spread(sim, now, answers)
@@ -247,25 +187,116 @@ pub struct ControlOutcome {
     pub foreign_frames: u64,
 }
 
-/// The simulator's side: serves the drives and the arm until the controller says `bye`.
+/// The simulator's bus in a lockstep run ([`serve_lockstep`]): what becomes of the master's frames
+/// and the drives' between the markers. [`Played`]: the simulator plays them on its model of the
+/// scenario's bus; [`Direct`]: they go straight out.
+pub trait LockstepBus<S: SimulatedNode<N>, const N: usize> {
+    /// The start of a period (at `hello`, and after `sim-replied`): the drives' poll; the frames
+    /// that go out before `sim-polled`.
+    fn poll(&mut self, sim: &mut S) -> Vec<RawFrame>;
+    /// A frame of the master's during a period: the frames that go out now.
+    fn frame(&mut self, sim: &mut S, f: RawFrame) -> Vec<RawFrame>;
+    /// `master-done` at `t`: the period's frames played and the arm moved to t + T; the frames that
+    /// go out before `sim-replied` and those that go out after it.
+    ///
+    /// # Errors
+    /// When the arm's dynamics fail.
+    fn period(&mut self, sim: &mut S, t: u64) -> Result<(Vec<RawFrame>, Vec<RawFrame>), PlantError>;
+}
+
+/// No bus model: every frame goes out as it is made, the master's frames reach the drives as they
+/// arrive, the replies deferred to a period's end go out at its end; of what a drive sends, the
+/// frames its fellows act on ([`SimulatedNode::relays`]) are delivered among them here.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Direct;
+
+impl<S: SimulatedNode<N>, const N: usize> LockstepBus<S, N> for Direct {
+    fn poll(&mut self, sim: &mut S) -> Vec<RawFrame> {
+        let polled = sim.poll();
+        spread(sim, sim.t_us(), polled)
+    }
+    fn frame(&mut self, sim: &mut S, f: RawFrame) -> Vec<RawFrame> {
+        let answers = sim.receive(sim.t_us(), &f, None);
+        spread_answers(sim, answers)
+    }
+    fn period(&mut self, sim: &mut S, _t: u64) -> Result<(Vec<RawFrame>, Vec<RawFrame>), PlantError> {
+        let replies = sim.advance()?;
+        Ok((spread(sim, sim.t_us(), replies), Vec::new()))
+    }
+}
+
+/// The simulator plays the bus on its model of the scenario's ([`InProcessBus`]; see the module
+/// docs): the master's frames of a period and the drives' own are played at `master-done`.
+pub struct Played<'a> {
+    model: &'a mut InProcessBus,
+    /// The master's frames of the present period.
+    pending: Vec<RawFrame>,
+    /// The drives' own frames of the coming period (from its poll).
+    polled: DriveFrames,
+    /// Answers delivered after their period's end, for the next.
+    carried: MasterInbox,
+}
+
+impl<'a> Played<'a> {
+    /// Plays the frames on `model`.
+    pub fn new(model: &'a mut InProcessBus) -> Self {
+        Self { model, pending: Vec::new(), polled: Vec::new(), carried: MasterInbox::new() }
+    }
+}
+
+impl<S: SimulatedNode<N>, const N: usize> LockstepBus<S, N> for Played<'_> {
+    fn poll(&mut self, sim: &mut S) -> Vec<RawFrame> {
+        self.model.faults.t0_us = sim.t0_us();
+        self.polled = sim.poll();
+        Vec::new()
+    }
+    fn frame(&mut self, _sim: &mut S, f: RawFrame) -> Vec<RawFrame> {
+        self.pending.push(f);
+        Vec::new()
+    }
+    fn period(&mut self, sim: &mut S, t: u64) -> Result<(Vec<RawFrame>, Vec<RawFrame>), PlantError> {
+        let period = sim.period_us();
+        let model = &mut *self.model;
+        for (j, f) in self.polled.drain(..) {
+            model.send(t, Some(j), f);
+        }
+        for f in self.pending.drain(..) {
+            model.send(t, None, f);
+        }
+        let mut inbox = std::mem::take(&mut self.carried);
+        model.run(if model.timed() { t + period } else { t }, sim, &mut inbox);
+        sim.advance()?;
+        let deadline = deadline_us(model, t, period);
+        let mut w: Vec<RawFrame> = Vec::new();
+        let mut after: Vec<RawFrame> = Vec::new();
+        for (at, f) in inbox {
+            if at <= deadline {
+                w.push(f);
+            } else if at <= t + period {
+                after.push(f);
+            } else {
+                self.carried.push_back((at, f));
+            }
+        }
+        Ok((w, after))
+    }
+}
+
+/// The simulator's side: serves the drives and the arm on `model` until the controller says `bye`.
 ///
 /// # Errors
 /// A transport failure, a silent controller for `idle`, markers out of step, the arm's dynamics.
-pub fn serve_played_lockstep<T: Transport, S: SimulatedNode<N>, const N: usize>(
+pub fn serve_lockstep<T: Transport, S: SimulatedNode<N>, B: LockstepBus<S, N>, const N: usize>(
     bus: &mut T,
     sim: &mut S,
-    model: &mut InProcessBus,
+    model: &mut B,
     idle: Duration,
 ) -> Result<SimOutcome, LockstepError> {
     let mut out = SimOutcome::default();
     let mut started = false;
-    let mut pending: Vec<RawFrame> = Vec::new();
-    // The drives' own frames of the coming period (from its poll).
-    let mut polled: DriveFrames = Vec::new();
-    // Answers delivered after their period's end, for the next.
-    let mut carried = MasterInbox::new();
     loop {
         let got = match bus.recv(idle) {
+            // The drives' host lost the bus for a while: they cannot send, their watchdogs run.
             Err(TransportError::BusOff) => {
                 out.bus_off_reports += 1;
                 continue;
@@ -282,41 +313,20 @@ pub fn serve_played_lockstep<T: Transport, S: SimulatedNode<N>, const N: usize>(
         let wire = match Marker::parse(&f) {
             Some((Marker::Hello, _, _)) if !started => {
                 started = true;
-                model.faults.t0_us = sim.t0_us();
-                polled = sim.poll();
-                vec![Marker::SimPolled.frame(sim.t_us(), u8::from(sim.recording_done()))]
+                let mut w = model.poll(sim);
+                w.push(Marker::SimPolled.frame(sim.t_us(), u8::from(sim.recording_done())));
+                w
             }
             Some((Marker::MasterDone, t, _)) if started => {
                 if t != sim.t_us() {
                     return Err(LockstepError::OutOfStep { marker: "master-done", got_us: t, want_us: sim.t_us() });
                 }
                 let period = sim.period_us();
-                for (j, f) in polled.drain(..) {
-                    model.send(t, Some(j), f);
-                }
-                for f in pending.drain(..) {
-                    model.send(t, None, f);
-                }
-                let mut inbox = std::mem::take(&mut carried);
-                model.run(if model.timed() { t + period } else { t }, sim, &mut inbox);
-                sim.advance()?;
+                let (mut w, after) = model.period(sim, t)?;
                 out.periods += 1;
-                let deadline = deadline_us(model, t, period);
-                let mut w: Vec<RawFrame> = Vec::new();
-                let mut after: Vec<RawFrame> = Vec::new();
-                for (at, f) in inbox {
-                    if at <= deadline {
-                        w.push(f);
-                    } else if at <= t + period {
-                        after.push(f);
-                    } else {
-                        carried.push_back((at, f));
-                    }
-                }
                 w.push(Marker::SimReplied.frame(t + period, 0));
                 w.extend(after);
-                model.faults.t0_us = sim.t0_us();
-                polled = sim.poll();
+                w.extend(model.poll(sim));
                 w.push(Marker::SimPolled.frame(sim.t_us(), u8::from(sim.recording_done())));
                 w
             }
@@ -324,8 +334,7 @@ pub fn serve_played_lockstep<T: Transport, S: SimulatedNode<N>, const N: usize>(
             Some(_) => Vec::new(),
             None if started => {
                 out.frames_in += 1;
-                pending.push(f);
-                Vec::new()
+                model.frame(sim, f)
             }
             None => Vec::new(),
         };

@@ -52,6 +52,41 @@ pub trait HostMaster {
         false
     }
 
+    /// `true` when its frames of a period, `sent`, run a cycle that commands the drives (the
+    /// real-time loop measures those: jitter, latencies, missed replies). By default while it is
+    /// operational; the native master: when they hold its cycle-start frame.
+    fn runs_cycle(&self, sent: &[RawFrame]) -> bool {
+        let _ = sent;
+        self.operational()
+    }
+
+    /// `true` for a frame that is a drive's state reply (the last of a cycle's times the reply
+    /// latency in real time); none by default.
+    fn is_reply(&self, f: &RawFrame) -> bool {
+        let _ = f;
+        false
+    }
+
+    /// `true`: in real time, what handling a frame queued goes out at once, not with the next
+    /// period's frames (the native master: its next parameter request at bring-up, its stop on a
+    /// fault frame); `false` by default.
+    const FLUSH_EACH_FRAME: bool = false;
+
+    /// `true` (the default): when a real-time run's duration is over, the master stops as after an
+    /// anomaly and runs until it is done (a real arm left braked, then off, never with a torque
+    /// held); `false`: the run just ends there (the native master, whose drives' watchdogs stop
+    /// them).
+    const STOP_AT_END: bool = true;
+
+    /// `true` when the real-time period that just ended missed replies: `cycling`, whether it ran a
+    /// cycle ([`HostMaster::runs_cycle`]); `replied`, whether [`HostMaster::all_replied`] held at the
+    /// deadline; `missing_before`, [`HostMaster::missing`] at the period's start. By default when
+    /// its count of missing answers grew; the native master: a cycle without every reply.
+    fn missed_replies(&self, cycling: bool, replied: bool, missing_before: u32) -> bool {
+        let _ = (cycling, replied);
+        self.missing() > missing_before
+    }
+
     /// Why a two-program run stopped before the recording was complete, after `periods` periods
     /// (`exhausted`: the run's period budget is used up; otherwise the master failed).
     fn run_failure(&self, periods: u64, exhausted: bool) -> String {

@@ -7,9 +7,10 @@
 //! * [`master`]: [`master::HostMaster`], the firmware master as the loops and rigs drive it (one
 //!   implementation per profile, in `crate::profiles`).
 //! * [`lockstep`]: the two sides of a run over a transport in lockstep, with the marker frames
-//!   ([`crate::formats::marker`]): armbus' drives, and any bus the simulator plays
-//!   ([`crate::sim::node::SimulatedNode`]); [`realtime`]: the same in real time; [`stats`]: the
-//!   cycle statistics.
+//!   ([`crate::formats::marker`]), one loop each over [`master::HostMaster`] and
+//!   [`crate::sim::node::SimulatedNode`], whatever the profile (the simulator plays the bus, or
+//!   its drives' frames go straight out: [`lockstep::LockstepBus`]); [`realtime`]: the same in
+//!   real time; [`stats`]: the cycle statistics.
 
 /// The master's deadline before the end of a period, µs (protocol §3.3, `compute`): on the timed
 /// in-process bus and in real time.

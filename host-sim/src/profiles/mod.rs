@@ -14,7 +14,11 @@
 
 use armbus_protocol::Layout;
 
-use crate::rig::profile::{OnProfile, Profiles};
+use serde_json::Value;
+
+use crate::formats::scenario::Scenario;
+use crate::formats::urdf::Chain;
+use crate::rig::profile::{HostProfile, OnProfile, Profiles};
 use crate::runs::campaign::{self, Case, Outcome};
 use crate::Error;
 
@@ -140,6 +144,15 @@ pub struct Registry;
 impl Profiles for Registry {
     fn on<const N: usize, R: OnProfile<N>>(&self, profile: &str, run: R) -> R::Out {
         Profile::from_name(profile).unwrap_or_default().on(run)
+    }
+
+    fn gain_verdict<P: HostProfile<N>, const N: usize>(
+        &self,
+        scenario: &Scenario,
+        chain: &Chain,
+        law_name: &str,
+    ) -> Result<(f64, Value), Error> {
+        crate::runs::demo::gain_verdict::<P, N>(scenario, chain, law_name)
     }
 }
 

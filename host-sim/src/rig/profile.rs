@@ -70,4 +70,17 @@ pub trait Profiles {
     /// `run` on the profile named `profile` (`[bus] profile`; a name the registry does not know
     /// takes armbus' own drives).
     fn on<const N: usize, R: OnProfile<N>>(&self, profile: &str, run: R) -> R::Out;
+
+    /// The gain check of one law of a scenario at its bus rate on profile `P` (`armbus gains`):
+    /// the scale its gains run with and the check's figures for `gain_check`. The registry hands
+    /// down the runs' check (`crate::runs::demo::gain_verdict`), which the rig may not import.
+    ///
+    /// # Errors
+    /// The law is unstable at this rate and the scenario does not let the check fit its gains.
+    fn gain_verdict<P: HostProfile<N>, const N: usize>(
+        &self,
+        scenario: &Scenario,
+        chain: &Chain,
+        law_name: &str,
+    ) -> Result<(f64, Value), Error>;
 }

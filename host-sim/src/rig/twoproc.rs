@@ -16,7 +16,7 @@ use serde_json::{json, Value};
 
 use armbus_protocol::BusKind;
 
-use crate::bus::lockstep::serve_lockstep;
+use crate::bus::lockstep::{serve_lockstep, Direct, Played};
 use crate::bus::realtime::{control_realtime, serve_realtime};
 use armbus_protocol::RawFrame;
 
@@ -192,25 +192,16 @@ struct Simulate<'a, T> {
 impl<T: Transport, const N: usize> OnProfile<N> for Simulate<'_, T> {
     type Out = Result<Value, Error>;
     fn native(self) -> Self::Out {
-        let Self { bus, scenario, chain, law, out, pace, options } = self;
-        simulate_native::<T, N>(bus, scenario, chain, law, out, pace, options)
+        simulate_native::<T, N>(self)
     }
     fn played<P: HostProfile<N>>(self) -> Self::Out {
-        let Self { bus, scenario, chain, law, out, pace, options } = self;
-        simulate_played::<P, T, N>(bus, scenario, chain, law, out, pace, options)
+        simulate_played::<P, T, N>(self)
     }
 }
 
 /// [`simulate`] on armbus' own drives.
-fn simulate_native<T: Transport, const N: usize>(
-    bus: &mut T,
-    scenario: &Scenario,
-    chain: &Chain,
-    law: &str,
-    out: &Path,
-    pace: Pace,
-    options: SimOptions,
-) -> Result<Value, Error> {
+fn simulate_native<T: Transport, const N: usize>(run: Simulate<'_, T>) -> Result<Value, Error> {
+    let Simulate { bus, scenario, chain, law, out, pace, options } = run;
     let Setup { controller, config, q0, .. } = setup::<N>(scenario, chain, law)?;
     let mut opts = drive_options(scenario);
     if matches!(pace, Pace::Realtime(_)) {
@@ -220,7 +211,7 @@ fn simulate_native<T: Transport, const N: usize>(
     configure_sim(&mut sim, scenario, q0);
     sim.plant.max_step_s = options.max_step_s;
     let outcome = match pace {
-        Pace::Lockstep => serve_lockstep(bus, &mut sim, IDLE),
+        Pace::Lockstep => serve_lockstep(bus, &mut sim, &mut Direct, IDLE),
         Pace::Realtime(d) => serve_realtime(bus, &mut sim, d + IDLE, Duration::from_secs(2)),
     }?;
     let dir = run_dir(out, scenario, law)?;
@@ -239,25 +230,16 @@ fn simulate_native<T: Transport, const N: usize>(
 }
 
 /// [`simulate`] on a profile whose bus the simulator plays (`P`): its node and its bus model, in
-/// lockstep ([`crate::bus::lockstep::serve_played_lockstep`]) or in real time; then
+/// lockstep ([`serve_lockstep`] on [`Played`]) or in real time; then
 /// `trajectory.csv` and `sim.json` (with the drives that ended in a fault).
-fn simulate_played<P: HostProfile<N>, T: Transport, const N: usize>(
-    bus: &mut T,
-    scenario: &Scenario,
-    chain: &Chain,
-    law: &str,
-    out: &Path,
-    pace: Pace,
-    options: SimOptions,
-) -> Result<Value, Error> {
+fn simulate_played<P: HostProfile<N>, T: Transport, const N: usize>(run: Simulate<'_, T>) -> Result<Value, Error> {
+    let Simulate { bus, scenario, chain, law, out, pace, options } = run;
     let mut sim = P::node_for(scenario, chain)?;
     sim.plant_mut().max_step_s = options.max_step_s;
     let mut model = crate::rig::assemble::bus_for(scenario, P::drives(&sim));
     let outcome = match pace {
-        Pace::Lockstep => crate::bus::lockstep::serve_played_lockstep(bus, &mut sim, &mut model, IDLE)?,
-        Pace::Realtime(d) => {
-            crate::bus::realtime::serve_played_realtime(bus, &mut sim, d + IDLE, Duration::from_secs(2))?
-        }
+        Pace::Lockstep => serve_lockstep(bus, &mut sim, &mut Played::new(&mut model), IDLE)?,
+        Pace::Realtime(d) => serve_realtime(bus, &mut sim, d + IDLE, Duration::from_secs(2))?,
     };
     let dir = run_dir(out, scenario, law)?;
     let rec = sim.take_recorder().ok_or_else(|| Error::run("no recorder"))?;
@@ -274,17 +256,13 @@ fn simulate_played<P: HostProfile<N>, T: Transport, const N: usize>(
 }
 
 /// [`control`] on a profile whose bus the simulator plays (`P`): its firmware master with the gains
-/// the gain check gives at the bus rate (as `armbus demo`), in lockstep or in real time.
-fn control_played<P: HostProfile<N>, T: Transport, const N: usize>(
-    bus: &mut T,
-    scenario: &Scenario,
-    chain: &Chain,
-    law: &str,
-    out: Option<&Path>,
-    pace: Pace,
-    options: &ControlOptions,
+/// the gain check gives at the bus rate (`(scale, check)`, as `armbus demo`), in lockstep or in
+/// real time.
+fn control_played<P: HostProfile<N>, Pr, T: Transport, const N: usize>(
+    run: Control<'_, Pr, T>,
+    (scale, check): (f64, Value),
 ) -> Result<Value, Error> {
-    let (scale, check) = crate::runs::demo::gain_verdict::<P, N>(scenario, chain, law)?;
+    let Control { bus, scenario, chain, law, out, pace, options, .. } = run;
     let mut master = P::master_for(scenario, chain, law, scale, options.hold_enabled_pose)?;
     let period_us = scenario.period().clock_us();
     let run = match pace {
@@ -297,7 +275,7 @@ fn control_played<P: HostProfile<N>, T: Transport, const N: usize>(
         }
         Pace::Realtime(d) => {
             let stop = P::stop_cycles() + 20;
-            let s = crate::bus::realtime::control_played_realtime(bus, &mut master, period_us, d, stop)?;
+            let s = control_realtime(bus, &mut master, period_us, d, stop)?;
             let v = json!(s);
             if let Some(p) = &options.stats {
                 std::fs::write(p, serde_json::to_string_pretty(&v).unwrap_or_default()).map_err(|e| Error::io(p, e))?;
@@ -366,11 +344,12 @@ pub fn control<T: Transport, const N: usize>(
     pace: Pace,
     options: &ControlOptions,
 ) -> Result<Value, Error> {
-    profiles.on::<N, _>(&scenario.bus.profile, Control { bus, scenario, chain, law, out, pace, options })
+    profiles.on::<N, _>(&scenario.bus.profile, Control { profiles, bus, scenario, chain, law, out, pace, options })
 }
 
 /// The arguments of [`control`], for the profile's path.
-struct Control<'a, T> {
+struct Control<'a, Pr, T> {
+    profiles: &'a Pr,
     bus: &'a mut T,
     scenario: &'a Scenario,
     chain: &'a Chain,
@@ -380,28 +359,20 @@ struct Control<'a, T> {
     options: &'a ControlOptions,
 }
 
-impl<T: Transport, const N: usize> OnProfile<N> for Control<'_, T> {
+impl<Pr: Profiles, T: Transport, const N: usize> OnProfile<N> for Control<'_, Pr, T> {
     type Out = Result<Value, Error>;
     fn native(self) -> Self::Out {
-        let Self { bus, scenario, chain, law, out, pace, options } = self;
-        control_native::<T, N>(bus, scenario, chain, law, out, pace, options)
+        control_native::<Pr, T, N>(self)
     }
     fn played<P: HostProfile<N>>(self) -> Self::Out {
-        let Self { bus, scenario, chain, law, out, pace, options } = self;
-        control_played::<P, T, N>(bus, scenario, chain, law, out, pace, options)
+        let gain = self.profiles.gain_verdict::<P, N>(self.scenario, self.chain, self.law)?;
+        control_played::<P, _, _, N>(self, gain)
     }
 }
 
 /// [`control`] on armbus' own drives.
-fn control_native<T: Transport, const N: usize>(
-    bus: &mut T,
-    scenario: &Scenario,
-    chain: &Chain,
-    law: &str,
-    out: Option<&Path>,
-    pace: Pace,
-    options: &ControlOptions,
-) -> Result<Value, Error> {
+fn control_native<Pr, T: Transport, const N: usize>(run: Control<'_, Pr, T>) -> Result<Value, Error> {
+    let Control { bus, scenario, chain, law, out, pace, options, .. } = run;
     let (mut master, clock_us) = build_master::<N>(scenario, chain, law, options)?;
     let period_us = master.config().period().clock_us();
     let mut report = match pace {
@@ -418,8 +389,8 @@ fn control_native<T: Transport, const N: usize>(
         }
         Pace::Realtime(d) => {
             let s = match options.tamper.as_ref().and_then(|t| t.frames(clock_us)) {
-                Some(frames) => control_realtime(&mut TamperedTransport::new(bus, frames), &mut master, clock_us, d),
-                None => control_realtime(bus, &mut master, clock_us, d),
+                Some(frames) => control_realtime(&mut TamperedTransport::new(bus, frames), &mut master, clock_us, d, 0),
+                None => control_realtime(bus, &mut master, clock_us, d, 0),
             }?;
             let v = json!(s);
             if let Some(p) = &options.stats {

@@ -18,6 +18,16 @@ pub type DriveFrames = Vec<(usize, RawFrame)>;
 /// A wrench at the tool as a function of scenario time (s since the first operational cycle).
 pub type WrenchFn = Box<dyn Fn(f64) -> Vector6<f64> + Send>;
 
+/// Where a frame of the master's stands in its cycle, for a node that does not play the bus
+/// ([`SimulatedNode::cycle_mark`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CycleMark {
+    /// It starts a cycle (the drives latch and reply).
+    pub starts: bool,
+    /// It is the cycle's last frame (its commands are in: the arm moves one period).
+    pub ends: bool,
+}
+
 /// The simulator's side of a bus, whatever the drive profile: N simulated drives (or motors) and
 /// the arm, advanced one control period at a time. The in-process bus ([`crate::bus::inproc`]), the
 /// two-program loops ([`crate::bus::lockstep`], [`crate::bus::realtime`]) and the rigs drive it
@@ -51,6 +61,26 @@ pub trait SimulatedNode<const N: usize> {
     fn set_clock_us(&mut self, clock_us: u64) {
         let _ = clock_us;
     }
+    /// `true` (the default): its drives act on a frame the moment it arrives, so the simulator
+    /// plays the bus for them on its model of the scenario's bus (in lockstep
+    /// [`crate::bus::lockstep::Played`]), and in real time the arm follows the wall clock. `false`
+    /// (the native node): its drives' frames go straight out (in lockstep
+    /// [`crate::bus::lockstep::Direct`]), and in real time the master's cycle frames move the arm
+    /// ([`SimulatedNode::cycle_mark`]).
+    const PLAYS_BUS: bool = true;
+    /// On a node that does not play the bus, in real time: where the master's frame `frame`
+    /// stands in its cycle; nowhere by default.
+    fn cycle_mark(&self, frame: &RawFrame) -> CycleMark {
+        let _ = frame;
+        CycleMark::default()
+    }
+    /// `true` for a frame a drive sent that its fellows act on, which the simulator delivers among
+    /// them itself when no bus model plays the frames ([`crate::bus::lockstep::Direct`], real time;
+    /// the native profile's emergency stop); none by default.
+    fn relays(&self, frame: &RawFrame) -> bool {
+        let _ = frame;
+        false
+    }
     /// Scenario time 0, µs, once the arm is released.
     fn t0_us(&self) -> Option<u64>;
     /// `true` while the brakes hold the arm.
@@ -64,6 +94,41 @@ pub trait SimulatedNode<const N: usize> {
     /// The arm.
     fn plant_mut(&mut self) -> &mut Plant<N>;
 }
+
+/// The [`SimulatedNode`] items every node answers from its own fields of these names: `period_us`,
+/// `t_us`, `t0_us`, `brakes` (`true` while they hold the arm), `recorder` (an
+/// `Option<Recorder<N>>`) and `plant`. Invoked inside a node's `impl SimulatedNode<N>`, whose
+/// const parameter is `N`.
+macro_rules! node_fields {
+    () => {
+        fn period_us(&self) -> u64 {
+            self.period_us
+        }
+        fn t_us(&self) -> u64 {
+            self.t_us
+        }
+        fn t0_us(&self) -> Option<u64> {
+            self.t0_us
+        }
+        fn braked(&self) -> bool {
+            self.brakes
+        }
+        fn recording_done(&self) -> bool {
+            self.recorder.as_ref().is_some_and(|r| r.done())
+        }
+        fn recorder(&self) -> Option<&$crate::sim::node::Recorder<N>> {
+            self.recorder.as_ref()
+        }
+        fn take_recorder(&mut self) -> Option<$crate::sim::node::Recorder<N>> {
+            self.recorder.take()
+        }
+        fn plant_mut(&mut self) -> &mut $crate::sim::plant::Plant<N> {
+            &mut self.plant
+        }
+    };
+}
+
+pub(crate) use node_fields;
 
 /// The state at the last recorded row.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -234,6 +234,7 @@ impl<D: TickedDrive, const N: usize> TickedNode<D, N> {
 }
 
 impl<D: TickedDrive, const N: usize> SimulatedNode<N> for TickedNode<D, N> {
+    crate::sim::node::node_fields!();
     fn poll(&mut self) -> DriveFrames {
         TickedNode::poll(self)
     }
@@ -242,29 +243,5 @@ impl<D: TickedDrive, const N: usize> SimulatedNode<N> for TickedNode<D, N> {
     }
     fn advance(&mut self) -> Result<DriveFrames, PlantError> {
         TickedNode::advance(self).map(|()| Vec::new())
-    }
-    fn period_us(&self) -> u64 {
-        self.period_us
-    }
-    fn t_us(&self) -> u64 {
-        self.t_us
-    }
-    fn t0_us(&self) -> Option<u64> {
-        self.t0_us
-    }
-    fn braked(&self) -> bool {
-        self.brakes
-    }
-    fn recording_done(&self) -> bool {
-        TickedNode::recording_done(self)
-    }
-    fn recorder(&self) -> Option<&Recorder<N>> {
-        self.recorder.as_ref()
-    }
-    fn take_recorder(&mut self) -> Option<Recorder<N>> {
-        self.recorder.take()
-    }
-    fn plant_mut(&mut self) -> &mut Plant<N> {
-        &mut self.plant
     }
 }

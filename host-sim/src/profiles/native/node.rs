@@ -26,7 +26,7 @@ use nalgebra::{SVector, Vector6};
 use super::drive::SimDrive;
 use crate::sim::drive::{DriveOptions, JointSense};
 use crate::sim::faults::{FaultInjector, SensorFault};
-use crate::sim::node::{DriveFrames, Recorder, SimulatedNode, WrenchFn};
+use crate::sim::node::{CycleMark, DriveFrames, Recorder, SimulatedNode, WrenchFn};
 use crate::sim::plant::{Plant, PlantError};
 
 /// N drives and the arm.
@@ -233,6 +233,7 @@ impl<const N: usize> SimNode<N> {
 }
 
 impl<const N: usize> SimulatedNode<N> for SimNode<N> {
+    crate::sim::node::node_fields!();
     fn poll(&mut self) -> DriveFrames {
         SimNode::poll(self)
     }
@@ -242,34 +243,22 @@ impl<const N: usize> SimulatedNode<N> for SimNode<N> {
     fn advance(&mut self) -> Result<DriveFrames, PlantError> {
         SimNode::advance(self)
     }
-    fn period_us(&self) -> u64 {
-        self.period_us
-    }
-    fn t_us(&self) -> u64 {
-        self.t_us
-    }
     fn now_us(&self) -> u64 {
         SimNode::now_us(self)
     }
     fn set_clock_us(&mut self, clock_us: u64) {
         self.clock_us = Some(clock_us);
     }
-    fn t0_us(&self) -> Option<u64> {
-        self.t0_us
+    const PLAYS_BUS: bool = false;
+    fn cycle_mark(&self, frame: &RawFrame) -> CycleMark {
+        // A cycle starts with SYNC (0x080) or its first torque frame (0x081); its last frame is
+        // SYNC alone, or the last of the torque frames (three joints each).
+        let id = if frame.is_extended() { u32::MAX } else { frame.raw_id() };
+        CycleMark { starts: id == 0x080 || id == 0x081, ends: id == 0x080 || id == 0x081 + (N as u32).div_ceil(3) - 1 }
     }
-    fn braked(&self) -> bool {
-        self.brakes
-    }
-    fn recording_done(&self) -> bool {
-        SimNode::recording_done(self)
-    }
-    fn recorder(&self) -> Option<&Recorder<N>> {
-        self.recorder.as_ref()
-    }
-    fn take_recorder(&mut self) -> Option<Recorder<N>> {
-        self.recorder.take()
-    }
-    fn plant_mut(&mut self) -> &mut Plant<N> {
-        &mut self.plant
+    fn relays(&self, frame: &RawFrame) -> bool {
+        // Of what a drive sends, the others act only on an emergency stop (the rest is ignored by
+        // §6.2's table).
+        !frame.is_extended() && frame.raw_id() == 0x000
     }
 }
