@@ -96,13 +96,11 @@ fn advance_rt<S: SimulatedNode<N>, const N: usize>(sim: &mut S, out: &mut SimOut
 /// [`serve_realtime`] on a node that does not play the bus: SYNC-driven; the drives' timers
 /// follow the wall clock (polled every millisecond).
 fn serve_by_cycle<T: Transport, S: SimulatedNode<N>, const N: usize>(
-    bus: &mut T,
-    sim: &mut S,
-    until: Instant,
-    idle: Duration,
-    out: &mut SimOutcome,
-) -> Result<(), LockstepError> {
+    run: Serve<'_, T, S>,
+) -> Result<SimOutcome, LockstepError> {
+    let Serve { bus, sim, until, idle } = run;
     let start = Instant::now();
+    let mut out = SimOutcome::default();
     let mut next_poll = Instant::now();
     let mut synced = false;
     let mut last_frame = Instant::now();
@@ -121,7 +119,7 @@ fn serve_by_cycle<T: Transport, S: SimulatedNode<N>, const N: usize>(
             }
             next_poll += Duration::from_millis(1);
         }
-        let f = match read(bus, Duration::from_micros(500), out)? {
+        let f = match read(bus, Duration::from_micros(500), &mut out)? {
             Read::Frame(f) => f,
             Read::Closed => break,
             Read::Skip => continue,
@@ -139,7 +137,7 @@ fn serve_by_cycle<T: Transport, S: SimulatedNode<N>, const N: usize>(
             synced = true;
             if owe {
                 // The rest of the last cycle never came: the arm still moves one period.
-                advance_rt(sim, out)?;
+                advance_rt(sim, &mut out)?;
             }
             owe = true;
         }
@@ -161,7 +159,7 @@ fn serve_by_cycle<T: Transport, S: SimulatedNode<N>, const N: usize>(
             // after letting the controller (on one CPU, at the same priority) read the replies.
             std::thread::yield_now();
             let t_adv = Instant::now();
-            advance_rt(sim, out)?;
+            advance_rt(sim, &mut out)?;
             advance_us.push(t_adv.elapsed().as_secs_f64() * 1e6);
             owe = false;
         }
@@ -169,7 +167,7 @@ fn serve_by_cycle<T: Transport, S: SimulatedNode<N>, const N: usize>(
     out.sync_handling_us = Some(Percentiles::of(&mut drive_us));
     out.reply_send_us = Some(Percentiles::of(&mut send_us));
     out.advance_us = Some(Percentiles::of(&mut advance_us));
-    Ok(())
+    Ok(out)
 }
 
 /// Hands a frame from the bus to the master at `now_us`, unless it is a lockstep marker.
@@ -320,14 +318,21 @@ pub fn serve_realtime<T: Transport, S: SimulatedNode<N>, const N: usize>(
     duration: Duration,
     idle: Duration,
 ) -> Result<SimOutcome, LockstepError> {
-    let until = Instant::now() + duration;
-    let mut out = SimOutcome::default();
+    let run = Serve { bus, sim, until: Instant::now() + duration, idle };
     if S::PLAYS_BUS {
-        serve_by_clock(bus, sim, until, idle, &mut out)?;
+        serve_by_clock(run)
     } else {
-        serve_by_cycle(bus, sim, until, idle, &mut out)?;
+        serve_by_cycle(run)
     }
-    Ok(out)
+}
+
+/// A real-time run of the simulator, for its pacing ([`serve_realtime`]): the transport, the node,
+/// when the run ends, and how long a silence (once the controller has begun) ends it early.
+struct Serve<'a, T, S> {
+    bus: &'a mut T,
+    sim: &'a mut S,
+    until: Instant,
+    idle: Duration,
 }
 
 /// [`serve_realtime`] by the name the profiles whose bus the simulator plays first had.
@@ -366,13 +371,11 @@ fn read<T: Transport>(bus: &mut T, timeout: Duration, out: &mut SimOutcome) -> R
 
 /// [`serve_realtime`] on a node that plays the bus.
 fn serve_by_clock<T: Transport, S: SimulatedNode<N>, const N: usize>(
-    bus: &mut T,
-    sim: &mut S,
-    until: Instant,
-    idle: Duration,
-    out: &mut SimOutcome,
-) -> Result<(), LockstepError> {
+    run: Serve<'_, T, S>,
+) -> Result<SimOutcome, LockstepError> {
+    let Serve { bus, sim, until, idle } = run;
     let start = Instant::now();
+    let mut out = SimOutcome::default();
     let mut last_frame: Option<Instant> = None;
     let mut handling = Vec::new();
     let own = |frames: crate::sim::node::DriveFrames| frames.into_iter().map(|(_, f)| f).collect::<Vec<_>>();
@@ -389,7 +392,7 @@ fn serve_by_clock<T: Transport, S: SimulatedNode<N>, const N: usize>(
             out.periods += 1;
             send_or_gone(bus, &own(sim.poll()))?;
         }
-        let f = match read(bus, Duration::from_micros(200), out)? {
+        let f = match read(bus, Duration::from_micros(200), &mut out)? {
             Read::Frame(f) => f,
             Read::Closed => break,
             Read::Skip => continue,
@@ -410,7 +413,7 @@ fn serve_by_clock<T: Transport, S: SimulatedNode<N>, const N: usize>(
         handling.push(t_rx.elapsed().as_secs_f64() * 1e6);
     }
     out.sync_handling_us = Some(Percentiles::of(&mut handling));
-    Ok(())
+    Ok(out)
 }
 
 /// Sends `frames`; a closed transport is not an error here: the controller is gone, and what it
