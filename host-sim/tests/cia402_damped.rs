@@ -14,7 +14,7 @@ use armbus_protocol::canopen::sdo::Address;
 use armbus_sim::formats::scenario::Scenario;
 use armbus_sim::profiles::cia402::rig::cia402_rig_for;
 use armbus_sim::rig::assemble::builtin_arm;
-use common::{armbus, out_dir, summary, Csv};
+use common::{armbus, check_push_and_return, lockstep_pair, out_dir, scenario_1s, summary, Csv};
 
 #[test]
 fn the_papers_gains_hold_the_pose_over_a_256_hz_canopen_bus() {
@@ -44,16 +44,7 @@ fn the_papers_gains_hold_the_pose_over_a_256_hz_canopen_bus() {
         assert!(load["worst_case_load"].as_f64().unwrap() <= 0.70, "{load}");
         let c = Csv::read(&dir.join("trajectory.csv"));
         // 20 N up against K_z = 200 N/m: 100 mm at steady state, then back.
-        let z0 = c.at("z", 0.0);
-        let dz = c.at("z", 2.2) - z0;
-        assert!((dz - 0.10).abs() < 0.004, "{law}: {dz}");
-        let back = c.tip_offset_m(4.99);
-        assert!(back < 1e-3, "{law}: {back}");
-        for (j, cap) in [(1, 120.0), (2, 120.0), (3, 120.0), (4, 120.0), (5, 30.0), (6, 30.0), (7, 30.0)] {
-            let peak = c.peak_torque_nm(j);
-            assert!(peak < cap / 2.0, "{law}: J{j} {peak}");
-        }
-        j3.push((c.at("q3", 2.2) - c.at("q3", 0.0)).abs());
+        j3.push(check_push_and_return(&c, law, 0.10, 0.004, 2.0));
         // Every RPDO1 is 8 bytes: controlword, target velocity, torque offset.
         let log = std::fs::read_to_string(dir.join("bus.log")).unwrap();
         let rpdo: Vec<&str> =
@@ -144,43 +135,16 @@ fn the_same_gains_in_cst_go_unstable() {
 /// the in-process run.
 #[test]
 fn two_programs_in_lockstep_are_byte_identical_on_the_damping_path() {
-    use armbus_sim::bus::transport::pair;
-    use armbus_sim::rig::twoproc::{control, simulate, ControlOptions, Pace, SimOptions};
+    use armbus_sim::rig::twoproc::ControlOptions;
     let base = out_dir("cia402-damped-two");
-    let mut s = Scenario::load("cia402-classic-damped").unwrap();
-    s.duration_s = 1.0;
+    let s = scenario_1s("cia402-classic-damped");
     let chain = builtin_arm("r2", None, &[]).unwrap();
     let mut rig = cia402_rig_for::<7>(&s, &chain, "min-accel", 1.0).unwrap();
     while !rig.sim.recorder.as_ref().unwrap().done() {
         rig.step().unwrap();
     }
     let inproc = rig.sim.recorder.take().unwrap().csv;
-    let (mut a, mut b) = pair();
-    let (s2, c2, o2) = (s.clone(), chain.clone(), base.clone());
-    let sim = std::thread::spawn(move || {
-        simulate::<_, 7>(
-            &armbus_sim::profiles::Registry,
-            &mut a,
-            &s2,
-            &c2,
-            "min-accel",
-            &o2,
-            Pace::Lockstep,
-            SimOptions::default(),
-        )
-    });
-    let ctl = control::<_, 7>(
-        &armbus_sim::profiles::Registry,
-        &mut b,
-        &s,
-        &chain,
-        "min-accel",
-        Some(&base),
-        Pace::Lockstep,
-        &ControlOptions::default(),
-    )
-    .unwrap();
-    sim.join().unwrap().unwrap();
+    let (_, ctl) = lockstep_pair(&s, &chain, "min-accel", &base, &ControlOptions::default());
     let two = std::fs::read_to_string(base.join("cia402-classic-damped/min-accel/trajectory.csv")).unwrap();
     assert!(two.lines().count() > 200);
     assert!(two == inproc, "the two-program CSV differs from the in-process one");

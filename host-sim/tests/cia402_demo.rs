@@ -15,7 +15,7 @@ use armbus_protocol::canopen::sdo::abort;
 use armbus_sim::formats::scenario::Scenario;
 use armbus_sim::profiles::cia402::rig::{cia402_rig_for, Cia402Rig};
 use armbus_sim::rig::assemble::builtin_arm;
-use common::{armbus, out_dir, summary, Csv};
+use common::{armbus, check_push_and_return, lockstep_pair, out_dir, scenario_1s, summary, Csv};
 
 fn run(out: &std::path::Path) {
     let o = armbus(&["demo", "--scenario", "cia402-classic", "--out", out.to_str().unwrap()]);
@@ -45,18 +45,9 @@ fn cia402_classic_holds_the_pose_and_eq20_keeps_j3() {
         assert!(load["worst_case_load"].as_f64().unwrap() <= 0.70, "{load}");
         assert!(load["measured_load"].as_f64().unwrap() <= load["worst_case_load"].as_f64().unwrap());
         let c = Csv::read(&dir.join("trajectory.csv"));
-        // 10 N up against K_z = 200 N/m: 50 mm at steady state, then back.
-        let z0 = c.at("z", 0.0);
-        let dz = c.at("z", 2.2) - z0;
-        assert!((dz - 0.05).abs() < 0.002, "{law}: {dz}");
-        let back = c.tip_offset_m(4.99);
-        assert!(back < 1e-3, "{law}: {back}");
-        // Within the drives' max torque (3000 ‰ of 40 and 10 N·m) by far.
-        for (j, cap) in [(1, 120.0), (2, 120.0), (3, 120.0), (4, 120.0), (5, 30.0), (6, 30.0), (7, 30.0)] {
-            let peak = c.peak_torque_nm(j);
-            assert!(peak < cap / 4.0, "{law}: J{j} {peak}");
-        }
-        j3.push((c.at("q3", 2.2) - c.at("q3", 0.0)).abs());
+        // 10 N up against K_z = 200 N/m: 50 mm at steady state, then back; within the drives' max
+        // torque (3000 ‰ of 40 and 10 N·m) by far.
+        j3.push(check_push_and_return(&c, law, 0.05, 0.002, 4.0));
     }
     // The paper's Fig. 3: Eq 19 (min-accel) keeps J3 off under the push, Eq 20 (gauss) returns it.
     assert!(j3[0] > 5e-3 && j3[1] < 1e-3, "{j3:?}");
@@ -172,44 +163,17 @@ fn the_master_stops_on_emcy_missing_tpdos_and_a_drive_fault() {
 
 #[test]
 fn two_programs_in_lockstep_are_byte_identical_to_the_in_process_run() {
-    use armbus_sim::bus::transport::pair;
-    use armbus_sim::rig::twoproc::{control, simulate, ControlOptions, Pace, SimOptions};
+    use armbus_sim::rig::twoproc::ControlOptions;
     let base = out_dir("cia402-two");
     for law in ["gauss", "min-accel"] {
-        let mut s = Scenario::load("cia402-classic").unwrap();
-        s.duration_s = 1.0;
+        let s = scenario_1s("cia402-classic");
         let chain = builtin_arm("r2", None, &[]).unwrap();
         let mut rig = cia402_rig_for::<7>(&s, &chain, law, 1.0).unwrap();
         while !rig.sim.recorder.as_ref().unwrap().done() {
             rig.step().unwrap();
         }
         let inproc = rig.sim.recorder.take().unwrap().csv;
-        let (mut a, mut b) = pair();
-        let (s2, c2, o2, l2) = (s.clone(), chain.clone(), base.clone(), law.to_string());
-        let sim = std::thread::spawn(move || {
-            simulate::<_, 7>(
-                &armbus_sim::profiles::Registry,
-                &mut a,
-                &s2,
-                &c2,
-                &l2,
-                &o2,
-                Pace::Lockstep,
-                SimOptions::default(),
-            )
-        });
-        let ctl = control::<_, 7>(
-            &armbus_sim::profiles::Registry,
-            &mut b,
-            &s,
-            &chain,
-            law,
-            Some(&base),
-            Pace::Lockstep,
-            &ControlOptions::default(),
-        )
-        .unwrap();
-        let simr = sim.join().unwrap().unwrap();
+        let (simr, ctl) = lockstep_pair(&s, &chain, law, &base, &ControlOptions::default());
         let two = std::fs::read_to_string(base.join("cia402-classic").join(law).join("trajectory.csv")).unwrap();
         assert!(two.lines().count() > 200, "{law}");
         assert!(two == inproc, "{law}: the two-program CSV differs from the in-process one");

@@ -14,7 +14,7 @@ use armbus_protocol::damiao::OPENARM_V10;
 use armbus_sim::formats::scenario::Scenario;
 use armbus_sim::profiles::damiao::rig::damiao_rig_for;
 use armbus_sim::rig::assemble::builtin_arm;
-use common::{armbus, summary, Csv};
+use common::{armbus, lockstep_pair, scenario_1s, summary, Csv};
 
 /// What both OpenArm scenarios must show, per law: no stop, no missing reply, no saturated torque
 /// code, peaks inside every motor's T_MAX and V_MAX, the push's deflection, the return.
@@ -160,13 +160,11 @@ fn the_gripper_holds_and_every_motor_is_fed_through_bring_up() {
 
 #[test]
 fn two_programs_in_lockstep_are_byte_identical_to_the_in_process_run() {
-    use armbus_sim::bus::transport::pair;
-    use armbus_sim::rig::twoproc::{control, simulate, ControlOptions, Pace, SimOptions};
+    use armbus_sim::rig::twoproc::ControlOptions;
     let base = common::out_dir("openarm-two");
     // Both buses (the timed FD one at 565 Hz, the classic one at 272 Hz with Eq 19's gains fitted).
     for (name, law) in [("openarm-fd", "gauss"), ("openarm-classic", "min-accel")] {
-        let mut s = Scenario::load(name).unwrap();
-        s.duration_s = 1.0;
+        let s = scenario_1s(name);
         let chain = builtin_arm("openarm", None, &[]).unwrap();
         let mut rig = damiao_rig_for::<7>(&s, &chain, law, {
             let v =
@@ -179,32 +177,7 @@ fn two_programs_in_lockstep_are_byte_identical_to_the_in_process_run() {
             rig.step().unwrap();
         }
         let inproc = rig.sim.recorder.take().unwrap().csv;
-        let (mut a, mut b) = pair();
-        let (s2, c2, o2, l2) = (s.clone(), chain.clone(), base.clone(), law.to_string());
-        let sim = std::thread::spawn(move || {
-            simulate::<_, 7>(
-                &armbus_sim::profiles::Registry,
-                &mut a,
-                &s2,
-                &c2,
-                &l2,
-                &o2,
-                Pace::Lockstep,
-                SimOptions::default(),
-            )
-        });
-        let ctl = control::<_, 7>(
-            &armbus_sim::profiles::Registry,
-            &mut b,
-            &s,
-            &chain,
-            law,
-            Some(&base),
-            Pace::Lockstep,
-            &ControlOptions::default(),
-        )
-        .unwrap();
-        let simr = sim.join().unwrap().unwrap();
+        let (simr, ctl) = lockstep_pair(&s, &chain, law, &base, &ControlOptions::default());
         let two = std::fs::read_to_string(base.join(name).join(law).join("trajectory.csv")).unwrap();
         assert!(two.lines().count() > 200, "{name}");
         assert!(two == inproc, "{name}/{law}: the two-program CSV differs from the in-process one");

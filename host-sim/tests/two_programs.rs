@@ -2,65 +2,37 @@
 //! transport; `tests/vcan.sh` runs the same binaries on a real `vcan0`): the lockstep run gives the
 //! byte-identical `trajectory.csv` of the one-process `armbus demo`.
 
+mod common;
+
 use std::path::Path;
 
-use armbus_sim::bus::transport::pair;
 use armbus_sim::formats::scenario::Scenario;
 use armbus_sim::rig::assemble::builtin_chain;
-use armbus_sim::rig::twoproc::{control, simulate, ControlOptions, Pace, SimOptions};
+use armbus_sim::rig::twoproc::{ControlOptions, Pace};
+use common::{lockstep_pair, pair_run, scenario_1s};
 
 fn two_programs(scenario: &Scenario, law: &str, out: &Path, fd: bool) -> (serde_json::Value, serde_json::Value) {
-    let chain = builtin_chain();
-    let (mut a, mut b) = pair();
-    let (s2, c2, o2) = (scenario.clone(), chain.clone(), out.to_path_buf());
-    let l2 = law.to_string();
-    let sim = std::thread::spawn(move || {
-        simulate::<_, 7>(
-            &armbus_sim::profiles::Registry,
-            &mut a,
-            &s2,
-            &c2,
-            &l2,
-            &o2,
-            Pace::Lockstep,
-            SimOptions::default(),
-        )
-    });
-    let ctl = control::<_, 7>(
-        &armbus_sim::profiles::Registry,
-        &mut b,
-        scenario,
-        &chain,
-        law,
-        Some(out),
-        Pace::Lockstep,
-        &ControlOptions { fd, ..Default::default() },
-    )
-    .unwrap();
-    (sim.join().unwrap().unwrap(), ctl)
+    lockstep_pair(scenario, &builtin_chain(), law, out, &ControlOptions { fd, ..Default::default() })
+}
+
+/// The one-process `armbus demo` run of `scenario` with `law` below `out`: its `trajectory.csv`.
+fn one_program(scenario: &Scenario, law: &str, out: &Path) -> Vec<u8> {
+    armbus_sim::runs::demo::run::<7>(&armbus_sim::profiles::Registry, scenario, &builtin_chain(), law, out, false)
+        .unwrap();
+    std::fs::read(out.join(&scenario.name).join(law).join("trajectory.csv")).unwrap()
 }
 
 #[test]
 fn lockstep_over_a_transport_is_byte_identical_to_the_in_process_run() {
     let base = std::env::temp_dir().join(format!("armbus-two-{}", std::process::id()));
-    let mut s = Scenario::load("paper-sim2").unwrap();
-    s.duration_s = 1.0;
+    let s = scenario_1s("paper-sim2");
     // Gauss on CAN FD frames, min-accel on classic ones (the ideal bus has no format of its own).
     for (law, fd) in [("gauss", true), ("min-accel", false)] {
         let t = std::time::Instant::now();
         let (sim, ctl) = two_programs(&s, law, &base.join("two"), fd);
         let two_s = t.elapsed().as_secs_f64();
-        armbus_sim::runs::demo::run::<7>(
-            &armbus_sim::profiles::Registry,
-            &s,
-            &builtin_chain(),
-            law,
-            &base.join("one"),
-            false,
-        )
-        .unwrap();
+        let b = one_program(&s, law, &base.join("one"));
         let a = std::fs::read(base.join("two/paper-sim2").join(law).join("trajectory.csv")).unwrap();
-        let b = std::fs::read(base.join("one/paper-sim2").join(law).join("trajectory.csv")).unwrap();
         eprintln!(
             "{law} (fd: {fd}): {} rows, {} periods over the transport in {two_s:.2} s; runtime {}",
             a.iter().filter(|&&c| c == b'\n').count() - 1,
@@ -78,8 +50,7 @@ fn lockstep_over_a_transport_is_byte_identical_to_the_in_process_run() {
 #[test]
 fn the_classic_bus_scenario_runs_in_lockstep_too() {
     let base = std::env::temp_dir().join(format!("armbus-two-classic-{}", std::process::id()));
-    let mut s = Scenario::load("bus-classic-500hz").unwrap();
-    s.duration_s = 1.0;
+    let s = scenario_1s("bus-classic-500hz");
     let (sim, ctl) = two_programs(&s, "gauss", &base, false);
     assert_eq!(ctl["runtime"]["phase"], "Operational", "{ctl}");
     let z = sim["final"]["tip_position"][2].as_f64().unwrap();
@@ -92,37 +63,18 @@ fn the_classic_bus_scenario_runs_in_lockstep_too() {
 fn real_time_pair_runs_at_the_bus_rate_and_reports_cycle_statistics() {
     let base = std::env::temp_dir().join(format!("armbus-rt-{}", std::process::id()));
     let s = Scenario::load("bus-fd-1khz").unwrap();
-    let chain = builtin_chain();
-    let (mut a, mut b) = pair();
-    let (s2, c2, o2) = (s.clone(), chain.clone(), base.clone());
     let d = std::time::Duration::from_secs(2);
-    let sim = std::thread::spawn(move || {
-        simulate::<_, 7>(
-            &armbus_sim::profiles::Registry,
-            &mut a,
-            &s2,
-            &c2,
-            "gauss",
-            &o2,
-            Pace::Realtime(d),
-            SimOptions::default(),
-        )
-    });
     std::fs::create_dir_all(&base).unwrap();
     let stats = base.join("stats.json");
-    let ctl = control::<_, 7>(
-        &armbus_sim::profiles::Registry,
-        &mut b,
+    let (simr, ctl) = pair_run(
         &s,
-        &chain,
+        &builtin_chain(),
         "gauss",
+        &base,
         None,
         Pace::Realtime(d),
         &ControlOptions { stats: Some(stats.clone()), fd: true, hold_cycles: 5, ..Default::default() },
-    )
-    .unwrap();
-    drop(b);
-    let simr = sim.join().unwrap().unwrap();
+    );
     let st: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
     eprintln!("real time over threads: {}", serde_json::to_string(&st).unwrap());
     // What a loaded test machine cannot change: the statistics are written and consistent, the loop
@@ -166,21 +118,11 @@ fn drive_local_damping_in_lockstep_is_byte_identical_to_the_in_process_run() {
     // loops; the timed bus's frame times move no computation of the lockstep, so the trajectory
     // is the one-process run's, byte for byte.
     let base = std::env::temp_dir().join(format!("armbus-two-damped-{}", std::process::id()));
-    let mut s = Scenario::load("paper-sim2-fd-1khz").unwrap();
-    s.duration_s = 1.0;
+    let s = scenario_1s("paper-sim2-fd-1khz");
     let (_, ctl) = two_programs(&s, "gauss", &base.join("two"), true);
     assert_eq!(ctl["runtime"]["phase"], "Operational", "{ctl}");
-    armbus_sim::runs::demo::run::<7>(
-        &armbus_sim::profiles::Registry,
-        &s,
-        &builtin_chain(),
-        "gauss",
-        &base.join("one"),
-        false,
-    )
-    .unwrap();
+    let b = one_program(&s, "gauss", &base.join("one"));
     let a = std::fs::read(base.join("two/paper-sim2-fd-1khz/gauss/trajectory.csv")).unwrap();
-    let b = std::fs::read(base.join("one/paper-sim2-fd-1khz/gauss/trajectory.csv")).unwrap();
     assert!(a.len() > 10_000);
     assert!(a == b, "trajectory.csv differs between two programs and one");
     let _ = std::fs::remove_dir_all(&base);

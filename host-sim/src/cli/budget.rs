@@ -4,12 +4,13 @@ use std::process::ExitCode;
 
 use armbus_protocol::timing::{budget, BitRates, BudgetConfig};
 
-use super::{print_json, BusArg, ProfileArg};
+use super::{print_json, BusArg, DriveArgs};
 use crate::reports::budget::{to_json, to_text};
 use crate::Error;
 
 /// Bus budget: each frame's bits and duration, load, worst-case response times, verdict.
 #[derive(clap::Args)]
+#[command(mut_arg("local_damping", |a| a.help(LOCAL_DAMPING_HELP)), mut_arg("profile", |a| a.help(PROFILE_HELP)))]
 pub struct Args {
     /// Bus kind.
     #[arg(long, value_enum, default_value = "fd")]
@@ -47,16 +48,20 @@ pub struct Args {
     /// Exit with status 1 if the configuration does not fit.
     #[arg(long)]
     pub check: bool,
-    /// The cycle frames with each joint's damping code (drive-local damping, protocol §3.4).
-    #[arg(long)]
-    pub local_damping: bool,
-    /// The drives' protocol: `damiao` budgets one MIT command and one reply per motor (`--joints`
-    /// motors, 1..=15; `docs/damiao.md` §8); `cia402` budgets SYNC, RPDO1, TPDO1 and TPDO2 per drive
-    /// and heartbeats on classic CAN (`--joints` drives, 1..=15; with `--local-damping` the damping
-    /// path's 8-byte RPDO1; `docs/cia402.md` §8).
-    #[arg(long, value_enum, default_value = "armbus")]
-    pub profile: ProfileArg,
+    /// The drives' protocol and the damping codes.
+    #[command(flatten)]
+    pub drive: DriveArgs,
 }
+
+/// `--local-damping`'s help.
+const LOCAL_DAMPING_HELP: &str = "The cycle frames with each joint's damping code (drive-local damping, protocol §3.4)";
+
+/// `--profile`'s help.
+const PROFILE_HELP: &str =
+    "The drives' protocol: `damiao` budgets one MIT command and one reply per motor (`--joints` \
+    motors, 1..=15; `docs/damiao.md` §8); `cia402` budgets SYNC, RPDO1, TPDO1 and TPDO2 per drive and heartbeats on \
+    classic CAN (`--joints` drives, 1..=15; with `--local-damping` the damping path's 8-byte RPDO1; `docs/cia402.md` \
+    §8)";
 
 impl Args {
     /// Prints the budget; exit 1 with `--check` when it does not fit.
@@ -73,10 +78,10 @@ impl Args {
             drive_latency_us: self.drive_latency_us,
             master_jitter_us: self.master_jitter_us,
             heartbeat_ms: self.heartbeat_ms,
-            local_damping: self.local_damping,
-            profile: self.profile.budget_profile(),
+            local_damping: self.drive.local_damping,
+            profile: self.drive.profile.budget_profile(),
         };
-        self.profile.check_budget(self.joints, self.bus == BusArg::Classic, self.local_damping)?;
+        self.drive.profile.check_budget(self.joints, self.bus == BusArg::Classic, self.drive.local_damping)?;
         use armbus_protocol::timing::budget::{MAX_DATA_BPS, MAX_NOMINAL_BPS, MAX_RATE_HZ, MIN_BIT_RATE_BPS};
         use armbus_protocol::Error as E;
         let b = budget(&cfg).map_err(|e| match e {
@@ -92,7 +97,7 @@ impl Args {
                 Error::invalid("--data", format!("{} bit/s: {MIN_BIT_RATE_BPS}..={MAX_DATA_BPS} bit/s", self.data))
             }
             E::OutOfRange { field: "heartbeat_ms" } => Error::invalid("--heartbeat-ms", "must be above 0"),
-            E::BadLayout if self.local_damping => Error::invalid(
+            E::BadLayout if self.drive.local_damping => Error::invalid(
                 "--joints",
                 format!("{}: 1..=20 on CAN FD, 1..=26 on classic with --local-damping", self.joints),
             ),

@@ -125,6 +125,35 @@ impl BusArg {
 /// A drive profile on the command line: the registry's [`crate::profiles::Profile`].
 pub use crate::profiles::Profile as ProfileArg;
 
+/// The drive flags `budget`, `dbc` and `decode` share: the drives' protocol (`--profile`) and
+/// whether the cycle frames carry each joint's damping code (`--local-damping`). Flattened into each
+/// command's arguments, after its own; each command words their help for itself
+/// (`#[command(mut_arg(..))]`).
+#[derive(clap::Args)]
+pub struct DriveArgs {
+    /// The cycle frames with each joint's damping code (drive-local damping, protocol §3.4).
+    #[arg(long)]
+    pub local_damping: bool,
+    /// The drives' protocol.
+    #[arg(long, value_enum, default_value = "armbus")]
+    pub profile: ProfileArg,
+}
+
+impl DriveArgs {
+    /// The native layout of `joints` joints on `kind`: with each joint's damping code under
+    /// `--local-damping`.
+    ///
+    /// # Errors
+    /// A joint count the layout refuses.
+    pub fn layout(&self, joints: usize, kind: BusKind) -> Result<armbus_protocol::Layout, crate::Error> {
+        if self.local_damping {
+            crate::rig::assemble::damped_layout_for_kind(joints, kind)
+        } else {
+            crate::rig::assemble::layout_for_kind(joints, kind)
+        }
+    }
+}
+
 /// Exit code 0 when `ok`, else 1 (a negative verdict, not an error).
 pub fn verdict(ok: bool) -> ExitCode {
     if ok {
