@@ -120,7 +120,7 @@ impl VirtualMaster {
     /// # Errors
     /// The scenario's arm cannot be loaded.
     pub fn new(scenario: Scenario, law: &str, tamper: Option<Arc<dyn MasterTamper>>) -> Result<Self, Error> {
-        let chain = crate::cli::scenario_arm(&scenario)?;
+        let chain = crate::runs::scenario_arm(&scenario)?;
         let options = ControlOptions { fd: scenario.bus.kind == "fd", tamper, ..Default::default() };
         Ok(Self { scenario, chain, law: law.into(), options, run: None })
     }
