@@ -4,6 +4,10 @@
 #![no_std]
 #![no_main]
 
+#[path = "../footprint_main.rs"]
+#[macro_use]
+mod footprint_main;
+
 #[path = "../cia402.rs"]
 mod cia402;
 #[path = "../common.rs"]
@@ -11,18 +15,4 @@ mod common;
 #[path = "../measure.rs"]
 mod measure;
 
-use common::{halt, paint_stack, stack_high_water};
-use cortex_m_rt::entry;
-use cortex_m_semihosting::{debug, hprintln};
-use measure::{start_systick, ticks_of, Capture, INSNS_PER_TICK};
-
-#[entry]
-fn main() -> ! {
-    let (lo, top) = paint_stack();
-    let Some(mut cp) = cortex_m::Peripherals::take() else { halt() };
-    start_systick(&mut cp.SYST);
-    let ok = cia402::cia402(&mut cp.SYST);
-    hprintln!("footprint_cia402: stack high-water mark {} bytes", stack_high_water(lo, top));
-    debug::exit(if ok { debug::EXIT_SUCCESS } else { debug::EXIT_FAILURE });
-    halt()
-}
+footprint_main!(cia402::cia402, "footprint_cia402: stack high-water mark {} bytes");
