@@ -258,7 +258,7 @@ impl Args {
         // The native profile's default scenario stands for "not given".
         let name = if self.scenario == "bus-fd-1khz" { "cia402-classic" } else { self.scenario.as_str() };
         let s = Scenario::load(name)?;
-        if !s.bus.cia402() {
+        if s.bus.profile != "cia402" {
             return Err(Error::invalid("--scenario", format!("{name} is not on the cia402 profile ([bus] profile)")));
         }
         let law = self.law.clone().unwrap_or_else(|| s.control.laws.first().cloned().unwrap_or_default());

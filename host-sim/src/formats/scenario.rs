@@ -130,7 +130,7 @@ pub struct DriveSpec {
     /// Cut-off of the drives' first-order velocity filter, Hz (0: none).
     #[serde(default)]
     pub velocity_filter_hz: f64,
-    /// With `profile = "cia402"`: each joint's drive's rated torque (0x6076), N·m, joint order
+    /// On drives that take a rated torque (0x6076): each joint's drive's, N·m, joint order
     /// (absent: 10 N·m each). Target torques go over the bus in per mille of it.
     #[serde(default)]
     pub rated_torque_nm: Vec<f64>,
@@ -308,14 +308,13 @@ pub struct BusSpec {
     /// CAN FD data bit rate, bit/s.
     #[serde(default = "default_data")]
     pub data_bps: u32,
-    /// The drives' protocol: `armbus` (default, `docs/protocol.md`) or `damiao` (Damiao motors in
-    /// MIT mode, `docs/damiao.md`: the OpenArm v1.0 arm's motor table, joint k on motor k; the
-    /// motors' `kd` is the drive-local damping, their loop at `[drive] local_loop_hz`, default
-    /// 20 kHz; on an `fd` bus the frames are CAN FD with the bit-rate switch).
+    /// The drives' protocol: one of [`PROFILES`] (default `armbus`, `docs/protocol.md`); what the
+    /// format checks of each is its row of [`PROFILE_RULES`], the rest is the profile's own
+    /// (`docs/profiles.md`).
     #[serde(default = "default_profile")]
     pub profile: String,
-    /// With `profile = "damiao"`: one more motor after the joints', the gripper's (the OpenArm's
-    /// eighth), brought up with the others and holding its position with its own PD.
+    /// On a profile that carries one ([`ProfileRules::gripper`]): one more motor after the joints',
+    /// the gripper's, brought up with the others and holding its position with its own PD.
     #[serde(default)]
     pub gripper: bool,
 }
@@ -324,8 +323,78 @@ fn default_profile() -> String {
     "armbus".into()
 }
 
+/// What the scenario format, and the wings below the profiles' registry, know of a drive profile:
+/// its name, its bus budget and the checks of its `[bus]` and `[drive]`. One row per profile in
+/// [`PROFILE_RULES`], the format's one list of the profiles (the registry checks it against its
+/// own, `crate::profiles::Profile::ALL`).
+#[derive(Debug, Clone, Copy)]
+pub struct ProfileRules {
+    /// The name of `[bus] profile`.
+    pub name: &'static str,
+    /// The timing model's profile (`bus_load` of a run, `armbus budget`).
+    pub budget: armbus_protocol::timing::budget::Profile,
+    /// `[bus] gripper` may add a motor.
+    pub gripper: bool,
+    /// Only on classic CAN: what a `[bus] kind` other than `classic` is told.
+    pub classic_only: Option<&'static str>,
+    /// How the drives damp (the gain check's drive loop, the `[drive]` checks).
+    pub drive: DriveRule,
+}
+
+/// How a profile's drives damp: what the gain check models and which `[drive]` settings apply.
+#[derive(Debug, Clone, Copy)]
+pub enum DriveRule {
+    /// As `[drive]` says (drive-local damping on `local_damping`).
+    Written,
+    /// The motors' own `kd` is the drive-local damping, always on, clamped at `kd_max()` N·m·s/rad,
+    /// their loop at [`Scenario::motor_loop_hz`]; the commands always act a period after the
+    /// replies they use. `[drive] local_damping` is refused with `refusal`.
+    MotorKd {
+        /// The smallest `kd` limit of the motors, N·m·s/rad.
+        kd_max: fn() -> f64,
+        /// What a `[drive] local_damping` is told.
+        refusal: &'static str,
+    },
+    /// The drives' velocity gain is set at bring-up from the law's diagonal at the start pose
+    /// (an UNSIGNED32 in µN·m·s/rad), their loop at [`Scenario::motor_loop_hz`], the exact speed.
+    GainAtBringUp,
+}
+
+/// The smallest `kd` limit of the OpenArm v1.0 arm's motors, N·m·s/rad.
+fn openarm_kd_max() -> f64 {
+    armbus_protocol::damiao::OPENARM_V10.iter().map(|m| m.kind.ranges().kd_max_nm_s_rad).fold(f64::INFINITY, f64::min)
+}
+
+/// The drive profiles' rules, in the order of [`PROFILES`].
+pub const PROFILE_RULES: [ProfileRules; 3] = [
+    ProfileRules {
+        name: "armbus",
+        budget: armbus_protocol::timing::budget::Profile::Armbus,
+        gripper: false,
+        classic_only: None,
+        drive: DriveRule::Written,
+    },
+    ProfileRules {
+        name: "damiao",
+        budget: armbus_protocol::timing::budget::Profile::Damiao,
+        gripper: true,
+        classic_only: None,
+        drive: DriveRule::MotorKd {
+            kd_max: openarm_kd_max,
+            refusal: "with profile = \"damiao\" the motors' kd is the drive-local damping: leave local_damping out",
+        },
+    },
+    ProfileRules {
+        name: "cia402",
+        budget: armbus_protocol::timing::budget::Profile::Cia402,
+        gripper: false,
+        classic_only: Some("CANopen (CiA 301) runs on classic CAN: kind = \"classic\""),
+        drive: DriveRule::GainAtBringUp,
+    },
+];
+
 /// The drive profiles of `[bus] profile`.
-pub const PROFILES: [&str; 3] = ["armbus", "damiao", "cia402"];
+pub const PROFILES: [&str; 3] = [PROFILE_RULES[0].name, PROFILE_RULES[1].name, PROFILE_RULES[2].name];
 
 fn default_nominal() -> u32 {
     1_000_000
@@ -353,14 +422,16 @@ impl BusSpec {
         self.kind != "ideal"
     }
 
-    /// `true` on Damiao motors (`profile = "damiao"`).
-    pub fn damiao(&self) -> bool {
-        self.profile == "damiao"
+    /// The rules of the profile this bus names (an unknown name, which loading refuses: the
+    /// default profile's).
+    pub fn rules(&self) -> &'static ProfileRules {
+        PROFILE_RULES.iter().find(|r| r.name == self.profile).unwrap_or(&PROFILE_RULES[0])
     }
 
-    /// `true` on CiA 402 drives over CANopen (`profile = "cia402"`).
-    pub fn cia402(&self) -> bool {
-        self.profile == "cia402"
+    /// The motors on this bus for `joints` joints: one more with a gripper, on a profile that
+    /// carries one.
+    pub fn motors(&self, joints: usize) -> usize {
+        joints + usize::from(self.gripper && self.rules().gripper)
     }
 }
 
@@ -385,9 +456,9 @@ pub struct GainCheckSpec {
     /// More joint configurations to check, rad.
     #[serde(default)]
     pub configurations: Vec<Vec<f64>>,
-    /// On the Damiao profile, where `armbus demo` checks every law at the bus rate before it runs
-    /// (the exact discrete-time model with the motors' `kd` at their loop rate, the rest over the
-    /// bus): a law the check finds unstable runs with every gain scaled by 0.9 × the largest
+    /// On a profile whose motors' `kd` is the damping ([`DriveRule::MotorKd`]), where `armbus demo`
+    /// checks every law at the bus rate before it runs (the exact discrete-time model with the
+    /// motors' `kd` at their loop rate, the rest over the bus): a law the check finds unstable runs with every gain scaled by 0.9 × the largest
     /// stable scale; off (default), its run is refused.
     #[serde(default)]
     pub fit: bool,
@@ -508,11 +579,13 @@ impl Scenario {
                 format!("unknown profile `{}`; known: {}", self.bus.profile, PROFILES.join(", ")),
             ));
         }
-        if self.bus.gripper && !self.bus.damiao() {
-            return Err(err("bus.gripper", "a gripper motor needs profile = \"damiao\""));
+        let rules = self.bus.rules();
+        if self.bus.gripper && !rules.gripper {
+            let with: Vec<&str> = PROFILE_RULES.iter().filter(|r| r.gripper).map(|r| r.name).collect();
+            return Err(err("bus.gripper", format!("a gripper motor needs profile = \"{}\"", with.join("\" or \""))));
         }
-        if self.bus.cia402() && self.bus.kind != "classic" {
-            return Err(err("bus.kind", "CANopen (CiA 301) runs on classic CAN: kind = \"classic\""));
+        if let Some(why) = rules.classic_only.filter(|_| self.bus.kind != "classic") {
+            return Err(err("bus.kind", why));
         }
         for (j, r) in self.drive.rated_torque_nm.iter().enumerate() {
             // Per mille of it goes in an INTEGER16 and 0x6076 holds mN·m in an UNSIGNED32.
@@ -608,12 +681,9 @@ impl Scenario {
                 return Err(err("drive.damping_max_nm_s_rad", "must be a number in (0, 10000]"));
             }
         }
-        if self.bus.damiao() {
+        if let DriveRule::MotorKd { refusal, .. } = self.bus.rules().drive {
             if d.local_damping {
-                return Err(err(
-                    "drive.local_damping",
-                    "with profile = \"damiao\" the motors' kd is the drive-local damping: leave local_damping out",
-                ));
+                return Err(err("drive.local_damping", refusal));
             }
             if d.local_loop_hz != 0 && !(1_000..=100_000).contains(&d.local_loop_hz) {
                 return Err(err("drive.local_loop_hz", "must be in 1000..=100000 (the motors' MIT loop rate)"));
@@ -681,11 +751,12 @@ impl Scenario {
 
     /// The command delay the gain check assumes, periods.
     pub fn delay_periods(&self) -> u8 {
-        // The Damiao master's commands always act a period after the replies they use.
-        self.control.delay_periods.unwrap_or(u8::from(self.bus.real_timing() || self.bus.damiao()))
+        // A motor-kd profile's master's commands always act a period after the replies they use.
+        let motor_kd = matches!(self.bus.rules().drive, DriveRule::MotorKd { .. });
+        self.control.delay_periods.unwrap_or(u8::from(self.bus.real_timing() || motor_kd))
     }
 
-    /// The Damiao motors' MIT loop rate, Hz (`[drive] local_loop_hz`, default 20 kHz).
+    /// The drives' own loop rate, Hz (`[drive] local_loop_hz`, default 20 kHz).
     pub fn motor_loop_hz(&self) -> u32 {
         if self.drive.local_loop_hz > 0 {
             self.drive.local_loop_hz

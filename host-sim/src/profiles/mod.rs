@@ -149,6 +149,11 @@ pub const FUZZ: crate::runs::fuzz::ProfileFuzz = crate::runs::fuzz::ProfileFuzz 
     on_id: damiao::fuzz::damiao_input,
     on_frame: cia402::fuzz::canopen_input,
     motors: damiao::fuzz::damiao_motors,
+    keys: crate::runs::fuzz::FuzzKeys {
+        id_decoded: damiao::fuzz::DECODED_KEY,
+        motor_frames: damiao::fuzz::MOTOR_FRAMES_KEY,
+        function_decoded: cia402::fuzz::DECODED_KEY,
+    },
 };
 
 /// The EDS (CiA 306) of the simulated CiA 402 drive with rated torque `rated_torque_mnm`

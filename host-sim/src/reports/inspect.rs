@@ -16,7 +16,7 @@ use armbus_protocol::BusKind;
 use nalgebra::{SMatrix, SVector, Vector3};
 use serde_json::{json, Value};
 
-use crate::formats::scenario::{law, Scenario, ScenarioError};
+use crate::formats::scenario::{law, DriveRule, Scenario, ScenarioError};
 use crate::formats::urdf::Chain;
 use crate::Error;
 
@@ -155,25 +155,22 @@ pub struct GainOverrides {
 /// The drives' loops of a scenario for the exact model, with `o` over its `[drive]`.
 pub fn drive_loop(scenario: &Scenario, o: &GainOverrides) -> crate::reports::discrete::DriveLoop {
     let d = &scenario.drive;
-    if scenario.bus.damiao() {
+    let rule = scenario.bus.rules().drive;
+    if let DriveRule::MotorKd { kd_max, .. } = rule {
         // The motors' kd is the drive-local damping, clamped at KD_MAX (the remainder stays in the
-        // bus loop); their MIT loop at its own rate.
-        let kd_max = armbus_protocol::damiao::OPENARM_V10
-            .iter()
-            .map(|m| m.kind.ranges().kd_max_nm_s_rad)
-            .fold(f64::INFINITY, f64::min);
+        // bus loop); their loop at its own rate.
         return crate::reports::discrete::DriveLoop {
             local_damping: o.local_damping.unwrap_or(true),
             local_loop_hz: f64::from(o.local_loop_hz.unwrap_or(scenario.motor_loop_hz())),
             damping_fraction: o.damping_fraction.unwrap_or(d.damping_fraction),
-            damping_max: kd_max,
+            damping_max: kd_max(),
             encoder_counts_per_rev: 0,
             velocity_filter_hz: 0.0,
             torque_lag_s: 0.0,
             fixed_at_start: false,
         };
     }
-    if scenario.bus.cia402() {
+    if matches!(rule, DriveRule::GainAtBringUp) {
         // The damping path: CSV, the drives' velocity gain (0x2000) fixed at bring-up from the
         // law's diagonal at the start pose; their loop at its own rate, the exact speed.
         return crate::reports::discrete::DriveLoop {
@@ -291,7 +288,7 @@ pub fn gains_report_with<const N: usize>(
         // the modal bounds stand (they are exact there for 7 joints and isotropic gains).
         let drive = drive_loop(scenario, o);
         let controller = Controller::new(model, l, gains);
-        let layout = if drive.local_damping && !scenario.bus.damiao() && !scenario.bus.cia402() {
+        let layout = if drive.local_damping && matches!(scenario.bus.rules().drive, DriveRule::Written) {
             let kind = if scenario.bus.kind == "classic" { BusKind::Classic } else { BusKind::Fd { brs: true } };
             // The layout the rig runs (the codes' quantisation is part of the loop).
             Some(crate::rig::assemble::damped_layout_for_kind(N, kind)?)

@@ -41,7 +41,7 @@ pub fn sim_summary<const N: usize>(
 ) -> Value {
     let last = rec.last;
     let v = |x: Option<Vec<f64>>| x.unwrap_or_default();
-    let motors = if scenario.bus.damiao() { N + usize::from(scenario.bus.gripper) } else { N };
+    let motors = scenario.bus.motors(N);
     let load = bus_load(scenario, motors);
     json!({
         "scenario": scenario.name,
@@ -104,13 +104,7 @@ fn bus_load(s: &Scenario, n: usize) -> Value {
         master_jitter_us: 10,
         heartbeat_ms: 100,
         local_damping: s.drive.local_damping,
-        profile: if s.bus.damiao() {
-            armbus_protocol::timing::budget::Profile::Damiao
-        } else if s.bus.cia402() {
-            armbus_protocol::timing::budget::Profile::Cia402
-        } else {
-            armbus_protocol::timing::budget::Profile::Armbus
-        },
+        profile: s.bus.rules().budget,
     };
     match budget(&cfg) {
         Ok(b) => json!({"worst_case_load": b.worst_case_load, "typical_load": b.typical_load, "feasible": b.feasible,

@@ -17,8 +17,9 @@ use serde::Serialize;
 
 use crate::sim::rand::SplitMix64;
 
-/// What a fuzz run did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+/// What a fuzz run did. Its JSON names the profiles' counts by the keys of the profiles' fuzz
+/// table ([`ProfileFuzz::keys`]), in this order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct FuzzReport {
     /// The seed.
     pub seed: u64,
@@ -28,18 +29,18 @@ pub struct FuzzReport {
     pub decoded: u64,
     /// Accepted frames that did not re-encode to the same bytes.
     pub reencode_mismatches: u64,
-    /// Of the decoder frames, those also given to the Damiao profile's decoder (on a Damiao
-    /// identifier of the OpenArm bus) that it accepted (`docs/damiao.md`; a refused one is a wrong
-    /// length or register op). Their re-encoding mismatches count in `reencode_mismatches`.
-    pub damiao_decoded: u64,
-    /// Frames into the simulated Damiao motors of the OpenArm bus (a tenth of the decoder frames),
-    /// whose held torques are checked (finite, within ±`T_MAX`) in `torques_checked` and
-    /// `bad_torques`.
-    pub damiao_motor_frames: u64,
-    /// Of the decoder frames, those the CANopen decoders (`docs/cia402.md`, on the frame's
-    /// identifier's low 11 bits) accepted; their re-encoding mismatches count in
-    /// `reencode_mismatches`.
-    pub canopen_decoded: u64,
+    /// Of the decoder frames, those also given to the decoder that reads a frame by its identifier
+    /// ([`ProfileFuzz::on_id`], on one of [`ProfileFuzz::ids`]) that it accepted (a refused one is
+    /// a wrong length or op). Their re-encoding mismatches count in `reencode_mismatches`.
+    pub id_decoded: u64,
+    /// Frames into the profile's simulated motors ([`ProfileFuzz::motors`], a tenth of the decoder
+    /// frames), whose held torques are checked (finite, within their limit) in `torques_checked`
+    /// and `bad_torques`.
+    pub motor_frames: u64,
+    /// Of the decoder frames, those the decoders that read a frame by its identifier's function
+    /// code ([`ProfileFuzz::on_frame`], on the identifier's low 11 bits) accepted; their
+    /// re-encoding mismatches count in `reencode_mismatches`.
+    pub function_decoded: u64,
     /// Frames into the running master and drives.
     pub system_frames: u64,
     /// Control periods the system ran meanwhile.
@@ -56,6 +57,48 @@ pub struct FuzzReport {
     pub loader_accepted: u64,
     /// Panics caught in the loaders.
     pub loader_panics: u64,
+    /// The JSON keys of [`Self::id_decoded`], [`Self::motor_frames`] and [`Self::function_decoded`].
+    pub keys: FuzzKeys,
+}
+
+/// The JSON keys of a fuzz report's profile counts (each profile's fuzz part names its own).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FuzzKeys {
+    /// Of [`FuzzReport::id_decoded`].
+    pub id_decoded: &'static str,
+    /// Of [`FuzzReport::motor_frames`].
+    pub motor_frames: &'static str,
+    /// Of [`FuzzReport::function_decoded`].
+    pub function_decoded: &'static str,
+}
+
+impl Default for FuzzKeys {
+    fn default() -> Self {
+        Self { id_decoded: "id_decoded", motor_frames: "motor_frames", function_decoded: "function_decoded" }
+    }
+}
+
+impl Serialize for FuzzReport {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct as _;
+        let mut st = s.serialize_struct("FuzzReport", 15)?;
+        st.serialize_field("seed", &self.seed)?;
+        st.serialize_field("decoder_frames", &self.decoder_frames)?;
+        st.serialize_field("decoded", &self.decoded)?;
+        st.serialize_field("reencode_mismatches", &self.reencode_mismatches)?;
+        st.serialize_field(self.keys.id_decoded, &self.id_decoded)?;
+        st.serialize_field(self.keys.motor_frames, &self.motor_frames)?;
+        st.serialize_field(self.keys.function_decoded, &self.function_decoded)?;
+        st.serialize_field("system_frames", &self.system_frames)?;
+        st.serialize_field("system_periods", &self.system_periods)?;
+        st.serialize_field("torques_checked", &self.torques_checked)?;
+        st.serialize_field("bad_torques", &self.bad_torques)?;
+        st.serialize_field("panics", &self.panics)?;
+        st.serialize_field("loader_inputs", &self.loader_inputs)?;
+        st.serialize_field("loader_accepted", &self.loader_accepted)?;
+        st.serialize_field("loader_panics", &self.loader_panics)?;
+        st.end()
+    }
 }
 
 /// The valid files the loader inputs are mutations of: every built-in scenario and the URDFs in
@@ -275,21 +318,23 @@ pub fn layouts() -> Vec<Layout> {
 
 /// The profiles' decoders and simulated motors a fuzz run feeds besides the native ones: a
 /// function table each profile's folder fills its part of and the registry hands down
-/// (`crate::profiles::FUZZ`). The report's keys say which profile each part is today.
+/// (`crate::profiles::FUZZ`), with the report's keys for each part.
 #[derive(Debug, Clone, Copy)]
 pub struct ProfileFuzz {
     /// The identifiers of the bus whose decoder reads a frame by its identifier
     /// ([`Self::on_id`]) and whose motors [`Self::motors`] feeds.
     pub ids: fn() -> Vec<u16>,
     /// One frame on one of [`Self::ids`] into that decoder: whether it decoded, and whether it
-    /// re-encodes to other bytes (`damiao_decoded`).
+    /// re-encodes to other bytes ([`FuzzReport::id_decoded`]).
     pub on_id: fn(u16, &RawFrame) -> (bool, bool),
     /// One frame into the decoders that read it by its identifier's function code: whether it
-    /// decoded, and whether it re-encodes to other bytes (`canopen_decoded`).
+    /// decoded, and whether it re-encodes to other bytes ([`FuzzReport::function_decoded`]).
     pub on_frame: fn(&RawFrame) -> (bool, bool),
     /// `frames` random frames on the identifiers given into simulated motors: the torques
-    /// checked and the bad ones (`damiao_motor_frames`).
+    /// checked and the bad ones ([`FuzzReport::motor_frames`]).
     pub motors: fn(&mut SplitMix64, &[u16], u64) -> (u64, u64),
+    /// The report's keys of these parts.
+    pub keys: FuzzKeys,
 }
 
 /// Runs `decoder_frames` frames into the decoders and `system_frames` into a running system.
@@ -305,7 +350,7 @@ pub fn run_all(
     system_frames: u64,
     loader_inputs: u64,
 ) -> FuzzReport {
-    let mut rep = FuzzReport { seed, ..Default::default() };
+    let mut rep = FuzzReport { seed, keys: table.keys, ..Default::default() };
     let mut rng = SplitMix64::new(seed);
     let layouts = layouts();
     let dm_ids = (table.ids)();
@@ -334,8 +379,8 @@ pub fn run_all(
             Ok((ok, bad, dm, co)) => {
                 rep.decoded += ok;
                 rep.reencode_mismatches += bad;
-                rep.damiao_decoded += dm;
-                rep.canopen_decoded += co;
+                rep.id_decoded += dm;
+                rep.function_decoded += co;
             }
             Err(_) => rep.panics += 1,
         }
@@ -354,7 +399,7 @@ pub fn run_all(
 }
 
 /// `frames` random frames into the simulated motors of [`ProfileFuzz::motors`], counted in
-/// `torques_checked`, `bad_torques` and `damiao_motor_frames`.
+/// `torques_checked`, `bad_torques` and [`FuzzReport::motor_frames`].
 fn motors(rep: &mut FuzzReport, rng: &mut SplitMix64, table: &ProfileFuzz, frames: u64) {
     let ids = (table.ids)();
     let r = catch_unwind(AssertUnwindSafe(|| (table.motors)(rng, &ids, frames)));
@@ -365,7 +410,7 @@ fn motors(rep: &mut FuzzReport, rng: &mut SplitMix64, table: &ProfileFuzz, frame
         }
         Err(_) => rep.panics += 1,
     }
-    rep.damiao_motor_frames = frames;
+    rep.motor_frames = frames;
 }
 
 fn system(rep: &mut FuzzReport, rng: &mut SplitMix64, scenario: &str, frames: u64) {
@@ -448,7 +493,7 @@ mod tests {
         assert_eq!(a.reencode_mismatches, 0);
         assert_eq!(a.bad_torques, 0);
         assert!(a.decoded > 50, "the generator reaches the decoders: {a:?}");
-        assert!(a.damiao_decoded > 2_000, "and the Damiao decoder: {a:?}");
+        assert!(a.id_decoded > 2_000, "and the by-identifier decoder: {a:?}");
         assert!(a.torques_checked > 0, "{a:?}");
     }
 }

@@ -3,6 +3,9 @@
 
 use armbus_protocol::RawFrame;
 
+/// The fuzz report's key of the frames the CANopen decoders accepted.
+pub const DECODED_KEY: &str = "canopen_decoded";
+
 /// One frame into the CANopen decoders on its identifier's low 11 bits (the payload's first 8
 /// bytes): whether it decoded, and whether it re-encodes to other bytes (a bug).
 pub fn canopen_input(f: &RawFrame) -> (bool, bool) {

@@ -6,6 +6,12 @@ use armbus_protocol::RawFrame;
 
 use crate::sim::rand::SplitMix64;
 
+/// The fuzz report's key of the frames this profile's decoder accepted.
+pub const DECODED_KEY: &str = "damiao_decoded";
+
+/// The fuzz report's key of the frames into this profile's simulated motors.
+pub const MOTOR_FRAMES_KEY: &str = "damiao_motor_frames";
+
 /// The identifiers of the OpenArm arm's Damiao bus: the send ids, the reply ids, `0x7FF`.
 pub fn damiao_ids() -> Vec<u16> {
     let mut v: Vec<u16> = armbus_protocol::damiao::OPENARM_V10.iter().flat_map(|m| [m.ids.send, m.ids.reply]).collect();
