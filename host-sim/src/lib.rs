@@ -4,29 +4,31 @@
 //! buses and transports, and the runs built from them. Every subcommand is a library function, so
 //! that tests call exactly what users run.
 //!
-//! The wings, and what flows between them:
+//! The wings, from the top down (a wing imports only wings below it), and what flows between them:
 //!
 //! * [`cli`]: one file per subcommand (its arguments and its `run`); `main.rs` only parses and
 //!   dispatches. Reads flags, calls the wings below, prints, returns the exit code.
-//! * [`formats`]: what is read and written: scenario files (and the built-in scenarios), fault
-//!   tables, URDF, candump logs, the lockstep markers, the CSV's fixed-point text, figures. Text in, typed values out.
-//! * [`sim`]: the simulated side: the plant, what every drive shares (each profile's drive is in its folder), the
-//!   simulator node, the fault injection, the seeded generator.
-//! * [`bus`]: how frames travel: the in-process bus, the transports (in-process pair, SocketCAN),
-//!   lockstep and real time over a transport, the cycle statistics.
-//! * [`profiles`]: one folder per drive profile (native, Damiao, CiA 402): its simulated drive,
-//!   the bus specifics it plays, its rig glue. Built on the wings below; used by the runs and the
-//!   command line.
-//! * [`rig`]: the whole system: [`rig::assemble`] (scenario → rig), the in-process [`rig::Rig`],
-//!   and `armbus sim` / `armbus control` ([`rig::twoproc`]).
+//! * [`profiles`]: the registry of the drive profiles ([`profiles::Profile`], the CLI's
+//!   `--profile` values, [`profiles::Registry`]) and one folder per profile with all that is its
+//!   own: its simulated drive or motor and node, its master as the loops drive it, its rig glue,
+//!   its campaign cases, its conformance rules, served drives and broken doubles, its file formats
+//!   and fuzz inputs. Built on the wings below, which name no profile.
+//! * [`runs`]: the demo, the fault campaign runner, fuzz and soak: they assemble rigs and report.
+//! * [`reports`]: budget, DBC, dynamics and gains: computed before anything moves.
+//! * [`rig`]: the whole system: [`rig::assemble`] (scenario → rig), the in-process rigs
+//!   ([`rig::Rig`] and [`rig::played::ProfileRig`] over [`rig::profile::HostProfile`]), and
+//!   `armbus sim` / `armbus control` ([`rig::twoproc`]).
 //! * [`conformance`]: the conformance framework, written once for every profile: the rules and their
 //!   report, the served drives, the virtual clock, the sessions of a master, the broken doubles.
-//! * [`profiles`]: one folder per drive profile (native, Damiao, CiA 402) with its own parts: its
-//!   conformance rules, served drives and broken doubles (which nothing on a production path imports).
-//! * [`runs`]: the demo, the fault campaigns, fuzz and soak: they assemble rigs and report.
-//! * [`reports`]: budget, DBC, dynamics and gains: computed before anything moves.
-//! * [`profiles`]: the registry of the drive profiles ([`profiles::Profile`], the CLI's
-//!   `--profile`), and one folder per profile with what is its own (campaign cases, formats).
+//! * [`bus`]: how frames travel: the in-process bus, the transports (in-process pair, SocketCAN),
+//!   one lockstep and one real-time loop over a transport, the master's side of them
+//!   ([`bus::master::HostMaster`]), the cycle statistics.
+//! * [`sim`]: the simulated side: the plant (with the joints' end stops), what every drive shares,
+//!   the simulator's side of a bus ([`sim::node::SimulatedNode`], [`sim::ticked::TickedNode`]),
+//!   the fault injection, the seeded generator.
+//! * [`formats`]: what is read and written: scenario files (and the built-in scenarios), fault
+//!   tables, URDF, candump logs, the lockstep markers, the CSV's fixed-point text, figures. Text in,
+//!   typed values out.
 //! * [`error`]: the crate's one error type, [`Error`].
 //!
 //! The firmware crate (`armbus-firmware`) provides the master and the laws; the protocol crate

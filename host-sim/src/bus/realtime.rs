@@ -13,7 +13,7 @@
 //!
 //! The simulator ([`serve_realtime`]), on a node that plays the bus
 //! ([`SimulatedNode::PLAYS_BUS`], [`crate::sim::ticked::TickedNode`]: the master on the wall clock
-//! against the simulated drives, or against real ones, an OpenArm or CiA 402 drives on `can0`):
+//! against the simulated drives, or against real ones on `can0`):
 //! the drives answer each frame the moment it arrives, the arm moved to that moment first; between
 //! frames the arm moves with the wall clock, period by period (the recording's rows), and the
 //! drives' own frames of each period (heartbeats) go out. On a node that does not (the native

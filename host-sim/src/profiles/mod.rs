@@ -194,4 +194,18 @@ mod tests {
             assert_eq!(typed.as_deref(), Some(p.name()));
         }
     }
+
+    /// `armbus fuzz` over the registry's table: every profile's decoders and a running master.
+    #[test]
+    fn a_short_fuzz_run_is_clean_and_reproducible() {
+        let a = crate::runs::fuzz::run(&FUZZ, 7, 20_000, 20_000);
+        let b = crate::runs::fuzz::run(&FUZZ, 7, 20_000, 20_000);
+        assert_eq!(a, b, "seeded");
+        assert_eq!(a.panics, 0);
+        assert_eq!(a.reencode_mismatches, 0);
+        assert_eq!(a.bad_torques, 0);
+        assert!(a.decoded > 50, "the generator reaches the decoders: {a:?}");
+        assert!(a.id_decoded > 2_000, "and the by-identifier decoder: {a:?}");
+        assert!(a.torques_checked > 0, "{a:?}");
+    }
 }

@@ -479,21 +479,3 @@ fn system(rep: &mut FuzzReport, rng: &mut SplitMix64, scenario: &str, frames: u6
     }
     rep.system_frames = before + sent;
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_short_run_is_clean_and_reproducible() {
-        let a = run(&crate::profiles::FUZZ, 7, 20_000, 20_000);
-        let b = run(&crate::profiles::FUZZ, 7, 20_000, 20_000);
-        assert_eq!(a, b, "seeded");
-        assert_eq!(a.panics, 0);
-        assert_eq!(a.reencode_mismatches, 0);
-        assert_eq!(a.bad_torques, 0);
-        assert!(a.decoded > 50, "the generator reaches the decoders: {a:?}");
-        assert!(a.id_decoded > 2_000, "and the by-identifier decoder: {a:?}");
-        assert!(a.torques_checked > 0, "{a:?}");
-    }
-}

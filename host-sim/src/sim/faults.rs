@@ -46,9 +46,8 @@ pub struct FaultInjector {
     pub stats: FaultStats,
     /// Time origin: the first operational cycle, µs (faults are inactive before it).
     pub t0_us: Option<u64>,
-    /// The identifier of drive j's state frame is this + j + 1, the one a stale fault repeats:
-    /// 0x100 on the native profile (its state reply), 0x280 on CiA 402 (TPDO2: position and
-    /// velocity), 0x10 on Damiao motors (the state reply of the OpenArm table's ids).
+    /// The identifier of drive j's state frame is this + j + 1, the one a stale fault repeats (each
+    /// profile's node sets its own state reply's base).
     pub state_id_base: u32,
 }
 

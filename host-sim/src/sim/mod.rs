@@ -6,7 +6,7 @@
 //! * [`node`]: [`node::SimulatedNode`], the simulator's side of a bus whatever the profile (frames
 //!   in, frames out, the arm moved a period at a time); the recorder.
 //! * [`ticked`]: [`ticked::TickedNode`], the same for drives that act on a frame as it arrives and
-//!   tick their own loop ([`ticked::TickedDrive`]: the Damiao and CiA 402 profiles implement it, in
+//!   tick their own loop ([`ticked::TickedDrive`]: the ticked profiles implement it, in
 //!   `crate::profiles`).
 //! * [`faults`]: the scenario's faults injected into frames and sensors.
 //! * [`rand`]: the seeded generator of noise, faults, fuzz and soak.

@@ -1,5 +1,5 @@
 //! The simulator's side of a bus whose drives act on a frame the moment it arrives and run their
-//! own loop between frames (the Damiao and CiA 402 profiles): [`TickedNode`], a simulated drive per
+//! own loop between frames (the ticked profiles, `crate::profiles`): [`TickedNode`], a simulated drive per
 //! joint ([`TickedDrive`], one implementation per profile in `crate::profiles`), optionally a
 //! gripper's drive on its own shaft ([`Rotor`]), and the arm.
 //!
