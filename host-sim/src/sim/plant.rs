@@ -5,7 +5,8 @@
 //! algorithm independent of the control laws. [`Plant::advance_held`] applies a torque held
 //! constant over a control period, split into as many sub-steps as keep each at or below
 //! [`Plant::max_step_s`] (0.1 ms by default: one at 10 kHz, ten at 1 kHz). The external wrench is a
-//! function of time, evaluated at every RK4 stage.
+//! function of time, evaluated at every RK4 stage. Each joint with position limits meets a
+//! mechanical end stop past them ([`EndStops`]), as a real arm's joints do.
 
 use armbus_firmware::dynamics::forward_dynamics_in;
 use armbus_firmware::kinematics::{forward_kinematics, jacobian, Data};
@@ -59,8 +60,75 @@ impl Wall {
     }
 }
 
+/// The joints' mechanical end stops: past a position limit a joint meets a stiff, damped stop,
+/// `τ = −max(0, k δ + c δ̇)` with δ the depth past the limit (it pushes back, never pulls).
+///
+/// [`EndStops::sized_for`] gives every joint the same bumper, whatever the arm: natural frequency
+/// [`EndStops::NATURAL_FREQUENCY_RAD_S`] (500 rad/s, 80 Hz) and damping ratio 1 for the joint's own
+/// inertia `M_jj` at the start pose, `k = M_jj ω²`, `c = 2 M_jj ω`. For the default arm's J2 (M₂₂
+/// ≈ 3.3 kg·m² stretched out) that is 8·10⁵ N·m/rad, 0.07 mrad deep under its gravity load.
+/// Joints without limits (continuous) have no stop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EndStops<const N: usize> {
+    /// Stiffness per joint, N·m/rad.
+    pub stiffness_nm_rad: [f64; N],
+    /// Damping per joint, N·m·s/rad.
+    pub damping_nm_s_rad: [f64; N],
+}
+
+impl<const N: usize> EndStops<N> {
+    /// The bumper's natural frequency for the joint's own inertia, rad/s.
+    pub const NATURAL_FREQUENCY_RAD_S: f64 = 500.0;
+    /// The smallest joint inertia a stop is sized for, kg·m² (a joint that moves next to nothing).
+    pub const MIN_INERTIA_KGM2: f64 = 1e-4;
+
+    /// The default stops for `model` at pose `q_rad` (see the type's documentation).
+    pub fn sized_for(model: &Model<f64, N>, q_rad: &SVector<f64, N>) -> Self {
+        let mut data = Data::default();
+        forward_kinematics(model, &mut data, q_rad);
+        let m = armbus_firmware::dynamics::crba(model, &data);
+        let w = Self::NATURAL_FREQUENCY_RAD_S;
+        let inertia = |j: usize| {
+            let i = m[(j, j)];
+            if i.is_finite() {
+                i.max(Self::MIN_INERTIA_KGM2)
+            } else {
+                Self::MIN_INERTIA_KGM2
+            }
+        };
+        Self {
+            stiffness_nm_rad: core::array::from_fn(|j| inertia(j) * w * w),
+            damping_nm_s_rad: core::array::from_fn(|j| 2.0 * inertia(j) * w),
+        }
+    }
+
+    /// The stops' torque at `q`, `q̇`, or `None` while every joint is inside its limits.
+    pub fn torque_nm(
+        &self,
+        model: &Model<f64, N>,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+    ) -> Option<SVector<f64, N>> {
+        let mut tau: Option<SVector<f64, N>> = None;
+        for (j, joint) in model.joints.iter().enumerate() {
+            let (lo, hi) = joint.position_limits_rad;
+            // Depth past the limit and speed into the stop, both positive into it.
+            let (depth, into, sign) = if q[j] > hi {
+                (q[j] - hi, qd[j], -1.0)
+            } else if q[j] < lo {
+                (lo - q[j], -qd[j], 1.0)
+            } else {
+                continue;
+            };
+            let push = (self.stiffness_nm_rad[j] * depth + self.damping_nm_s_rad[j] * into).max(0.0);
+            tau.get_or_insert_with(SVector::zeros)[j] = sign * push;
+        }
+        tau
+    }
+}
+
 /// Energy bookkeeping since the plant was made: at any time
-/// `kinetic + potential − initial ≈ actuator_work + external_work − friction_loss`.
+/// `kinetic + potential − initial ≈ actuator_work + external_work − friction_loss + end_stop_work`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Energy {
     /// Work of the actuator torques, J.
@@ -69,6 +137,9 @@ pub struct Energy {
     pub external_work_j: f64,
     /// Energy dissipated by the model's joint friction, J.
     pub friction_loss_j: f64,
+    /// Work of the joints' end stops, J (≤ 0 once a joint has left its stop: they store and
+    /// dissipate, never supply).
+    pub end_stop_work_j: f64,
 }
 
 /// The simulated arm.
@@ -89,6 +160,8 @@ pub struct Plant<const N: usize> {
     pub max_step_s: f64,
     /// An optional wall the tool can touch.
     pub wall: Option<Wall>,
+    /// The joints' end stops (`None`: the joints pass their limits freely).
+    pub end_stops: Option<EndStops<N>>,
     /// Work done so far.
     pub energy: Energy,
     /// The last external wrench at the tool (scripted plus wall), for logs.
@@ -96,9 +169,11 @@ pub struct Plant<const N: usize> {
 }
 
 impl<const N: usize> Plant<N> {
-    /// At rest at `q_rad`, time 0, sub-steps of at most 0.1 ms.
+    /// At rest at `q_rad`, time 0, sub-steps of at most 0.1 ms, the end stops
+    /// [`EndStops::sized_for`] the arm at `q_rad`.
     pub fn new(model: Model<f64, N>, q_rad: SVector<f64, N>) -> Self {
         Self {
+            end_stops: Some(EndStops::sized_for(&model, &q_rad)),
             model,
             data: Data::default(),
             chol: Cholesky::zeroed(),
@@ -123,14 +198,14 @@ impl<const N: usize> Plant<N> {
         Ok(self.stage(q, qd, tau_nm, wrench)?.0)
     }
 
-    /// `q̈` and the powers (actuator, external, friction) at one state.
+    /// `q̈` and the powers (actuator, external, friction, end stops) at one state.
     fn stage(
         &mut self,
         q: &SVector<f64, N>,
         qd: &SVector<f64, N>,
         tau_nm: &SVector<f64, N>,
         wrench: &Vector6<f64>,
-    ) -> Result<(SVector<f64, N>, [f64; 3]), PlantError> {
+    ) -> Result<(SVector<f64, N>, [f64; 4]), PlantError> {
         forward_kinematics(&self.model, &mut self.data, q);
         // The Jacobian only when a wrench or a wall acts (most of a free run has neither).
         let jac = (self.wall.is_some() || *wrench != Vector6::zeros()).then(|| jacobian(&self.data));
@@ -144,10 +219,17 @@ impl<const N: usize> Plant<N> {
         }
         self.last_wrench = w;
         let ext = jac.map_or_else(SVector::zeros, |j| j.transpose() * w);
-        let qdd = forward_dynamics_in(&self.model, &self.data, &mut self.chol, qd, &(tau_nm + ext))
+        // The end stops only while a joint is past a limit (a free run adds nothing, not even 0).
+        let stop = self.end_stops.as_ref().and_then(|s| s.torque_nm(&self.model, q, qd));
+        let mut applied = tau_nm + ext;
+        if let Some(stop) = &stop {
+            applied += stop;
+        }
+        let qdd = forward_dynamics_in(&self.model, &self.data, &mut self.chol, qd, &applied)
             .map_err(|_| PlantError::SingularMass)?;
         let fric = armbus_firmware::dynamics::friction(&self.model, qd);
-        Ok((qdd, [tau_nm.dot(qd), ext.dot(qd), fric.dot(qd)]))
+        let stop_power = stop.map_or(0.0, |s| s.dot(qd));
+        Ok((qdd, [tau_nm.dot(qd), ext.dot(qd), fric.dot(qd), stop_power]))
     }
 
     /// Kinetic and potential energy at the current state, J.
@@ -185,6 +267,7 @@ impl<const N: usize> Plant<N> {
         self.energy.actuator_work_j += work(0);
         self.energy.external_work_j += work(1);
         self.energy.friction_loss_j += work(2);
+        self.energy.end_stop_work_j += work(3);
         let q_new = q + (v + v2 * 2.0 + v3 * 2.0 + v4) * (dt / 6.0);
         let v_new = v + (a1 + a2 * 2.0 + a3 * 2.0 + a4) * (dt / 6.0);
         if !(q_new.iter().chain(v_new.iter()).all(|x| x.is_finite())) {
@@ -220,6 +303,7 @@ impl<const N: usize> Plant<N> {
         self.energy.actuator_work_j += p[0] * dt;
         self.energy.external_work_j += p[1] * dt;
         self.energy.friction_loss_j += p[2] * dt;
+        self.energy.end_stop_work_j += p[3] * dt;
         self.q_rad = q_new;
         self.qd_rad_s = v_new;
         self.t_s += dt;
@@ -309,6 +393,88 @@ mod tests {
         assert!(tip.z > 0.05 && tip.z < 0.06, "held at the wall: {tip:?}");
     }
 
+    /// The OpenArm v1.0 arm (7 joints, real position limits), gravity on.
+    fn openarm() -> Model<f64, 7> {
+        let chain = crate::formats::urdf::load_str(
+            include_str!("../../arms/openarm/openarm_v10_arm.urdf"),
+            Some("openarm_tool"),
+            &[],
+        )
+        .unwrap();
+        chain.model::<7>(Vector3::new(0.0, 0.0, -9.81)).unwrap()
+    }
+
+    /// An arm let go with no torque at all falls onto its end stops (as it would with a dead
+    /// drive): frictionless, it hits them at full speed; with viscous friction it creeps onto
+    /// them. Either way no joint goes more than a few degrees past a limit, the stops take energy
+    /// out, and the books close with their work.
+    #[test]
+    fn a_falling_arm_is_caught_by_its_end_stops() {
+        for viscous in [0.0, 2.0] {
+            let mut model = openarm();
+            for j in &mut model.joints {
+                j.friction.viscous_nm_s_rad = viscous;
+            }
+            let q0 = SVector::<f64, 7>::from_column_slice(&[0.0, 0.2, 0.0, 0.3, 0.0, 0.0, 0.0]);
+            let mut p = Plant::new(model, q0);
+            let (k0, u0) = p.kinetic_potential_j();
+            let zero = SVector::zeros();
+            let past = |p: &Plant<7>| {
+                (0..7)
+                    .map(|j| {
+                        let (lo, hi) = p.model.joints[j].position_limits_rad;
+                        (p.q_rad[j] - hi).max(lo - p.q_rad[j]).max(0.0)
+                    })
+                    .fold(0.0, f64::max)
+            };
+            let (mut deepest_rad, mut fastest_rad_s) = (0.0_f64, 0.0_f64);
+            for _ in 0..4000 {
+                p.advance_held(1e-3, &zero, &|_| Vector6::zeros()).unwrap();
+                deepest_rad = deepest_rad.max(past(&p));
+                fastest_rad_s = fastest_rad_s.max(p.qd_rad_s.amax());
+            }
+            eprintln!(
+                "OpenArm let go, viscous friction {viscous} N·m·s/rad: up to {fastest_rad_s:.1} rad/s, \
+                 deepest {:.2} mrad past a limit",
+                deepest_rad * 1e3
+            );
+            assert!(p.energy.end_stop_work_j < 0.0, "the arm reached a stop and the stop took energy out");
+            assert!(deepest_rad < 0.05, "no joint goes far past its limit: {deepest_rad} rad");
+            let (k1, u1) = p.kinetic_potential_j();
+            let e = p.energy;
+            let lhs = (k1 + u1) - (k0 + u0);
+            let rhs = e.actuator_work_j + e.external_work_j - e.friction_loss_j + e.end_stop_work_j;
+            let scale = e.friction_loss_j.abs() + e.end_stop_work_j.abs() + lhs.abs();
+            // Within 1 %: the stop's damper switches on at contact, a kink RK4 steps across.
+            assert!((lhs - rhs).abs() < 1e-2 * scale.max(1.0), "ΔE {lhs} vs work {rhs} ({e:?})");
+        }
+    }
+
+    /// A joint pressed into its stop with a steady torque sits at the depth `τ / k`; the stop
+    /// pushes only while the joint is past the limit, and never pulls it back in.
+    #[test]
+    fn the_stop_pushes_back_in_proportion_and_never_pulls() {
+        let model = openarm();
+        let stops = EndStops::sized_for(&model, &SVector::zeros());
+        let (_, hi) = model.joints[3].position_limits_rad;
+        let mut q = SVector::<f64, 7>::zeros();
+        let qd = SVector::zeros();
+        assert_eq!(stops.torque_nm(&model, &q, &qd), None, "inside the limits: no stop");
+        q[3] = hi + 1e-3;
+        let tau = stops.torque_nm(&model, &q, &qd).unwrap();
+        assert!((tau[3] + stops.stiffness_nm_rad[3] * 1e-3).abs() < 1e-9, "{tau:?}");
+        assert_eq!(tau.iter().filter(|t| **t != 0.0).count(), 1, "only the joint past its limit");
+        // Leaving the stop fast: the damper would pull; the stop lets go instead.
+        let mut leaving = SVector::<f64, 7>::zeros();
+        leaving[3] = -10.0;
+        assert_eq!(stops.torque_nm(&model, &q, &leaving).unwrap()[3], 0.0);
+        // The default arm's J2, stretched out: stiff enough to hold its gravity load within 1 mrad.
+        let r2 = Model::<f64, 7>::r2();
+        let s2 = EndStops::sized_for(&r2, &SVector::zeros());
+        assert!(s2.stiffness_nm_rad[1] > 59.0 / 1e-3, "{:?}", s2.stiffness_nm_rad);
+        assert!(s2.stiffness_nm_rad.iter().chain(&s2.damping_nm_s_rad).all(|x| x.is_finite() && *x > 0.0));
+    }
+
     #[test]
     fn wall_pushes_only_inside_and_never_pulls() {
         let w = Wall { normal: Vector3::new(1.0, 0.0, 0.0), offset_m: 0.5, stiffness_n_m: 1000.0, damping_n_s_m: 10.0 };
@@ -325,6 +491,8 @@ mod tests {
         let model = Model::<f64, 7>::r2();
         let q0 = SVector::<f64, 7>::from_column_slice(&[0.3, 0.2, -0.4, 1.2, 0.5, -0.3, 0.2]);
         let mut p = Plant::new(model, q0);
+        // The integrator alone: the wrist spins past ±2π within the half second.
+        p.end_stops = None;
         let energy = |p: &mut Plant<7>| {
             let (k, u) = p.kinetic_potential_j();
             k + u
