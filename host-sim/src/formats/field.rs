@@ -34,6 +34,9 @@ pub mod limits {
     pub const NAME_MAX_LEN: usize = 64;
     /// Largest |gravity| component, m/s².
     pub const MAX_GRAVITY_M_S2: f64 = 100.0;
+    /// Highest natural frequency of the simulated joints' end stops, rad/s (ω·dt ≤ 0.5 at the
+    /// plant's 0.1 ms steps).
+    pub const MAX_END_STOP_FREQUENCY_RAD_S: f64 = 5_000.0;
     /// Slowest bit rate, bit/s.
     pub const MIN_BIT_RATE_BPS: u32 = 10_000;
     /// Fastest nominal (arbitration) bit rate, bit/s (ISO 11898-1).

@@ -8,6 +8,8 @@
 //! [arm]                  # built-in "r2" (default) or a URDF
 //! builtin = "r2"         # or "openarm" (the OpenArm v1.0 arm); or: urdf = "path/arm.urdf", tip = "tool0", fix = ["finger_joint1"]
 //! gravity = [0.0, 0.0, 0.0]
+//! end_stops = true       # the simulated joints' end stops past their limits (default); false: none
+//! end_stop_frequency_rad_s = 500.0   # their stiffness, as a natural frequency (default 500)
 //!
 //! [control]
 //! period_us = 100
@@ -189,6 +191,12 @@ pub struct ArmSpec {
     pub fix: Vec<String>,
     /// Gravity, m/s² (default 0, 0, −9.81).
     pub gravity: Option<[f64; 3]>,
+    /// The simulated joints' mechanical end stops past their position limits (default `true`;
+    /// `docs/control.md`, "The simulated joints' end stops").
+    pub end_stops: Option<bool>,
+    /// The end stops' natural frequency for each joint's own inertia, rad/s (default 500; at most
+    /// [`limits::MAX_END_STOP_FREQUENCY_RAD_S`], which the plant's 0.1 ms steps integrate).
+    pub end_stop_frequency_rad_s: Option<f64>,
 }
 
 /// `[control]`.
@@ -545,6 +553,17 @@ impl Scenario {
         }
         if !(self.duration_s.is_finite() && self.duration_s > 0.0 && self.duration_s <= MAX_DURATION_S) {
             return Err(err("duration_s", format!("must be a number of seconds in (0, {MAX_DURATION_S}]")));
+        }
+        if let Some(w) = self.arm.end_stop_frequency_rad_s {
+            if !(w.is_finite() && w > 0.0 && w <= MAX_END_STOP_FREQUENCY_RAD_S) {
+                return Err(err(
+                    "arm.end_stop_frequency_rad_s",
+                    format!("must be a frequency in (0, {MAX_END_STOP_FREQUENCY_RAD_S}] rad/s"),
+                ));
+            }
+            if self.arm.end_stops == Some(false) {
+                return Err(err("arm.end_stop_frequency_rad_s", "the end stops are off (end_stops = false)"));
+            }
         }
         let (lo, hi) = period_range_us();
         if !(lo..=hi).contains(&self.control.period_us) {
@@ -933,6 +952,38 @@ mod tests {
             (f("impulse", Some(0.01), None).factor(1.005), f("impulse", Some(0.01), None).factor(1.02)),
             (1.0, 0.0)
         );
+    }
+
+    /// `[arm] end_stops` and `end_stop_frequency_rad_s` reach the plant; absurd ones are refused
+    /// with the field named.
+    #[test]
+    fn end_stops_are_set_and_checked() {
+        use crate::rig::assemble::set_end_stops;
+        use crate::sim::plant::{EndStops, Plant};
+        let with = |extra: &str| PAPER_SIM2.replacen("[arm]", &format!("[arm]\n{extra}"), 1);
+        let q0 = nalgebra::SVector::<f64, 7>::from_column_slice(&[0.0, 0.5, 0.0, 1.0, 0.0, 0.5, 0.0]);
+        let model = armbus_firmware::model::Model::<f64, 7>::r2();
+        let plant_for = |text: &str| {
+            let s = Scenario::parse(text, None).unwrap();
+            let mut p = Plant::new(model, q0);
+            set_end_stops(&mut p, &s, &q0);
+            p.end_stops
+        };
+        assert_eq!(plant_for(PAPER_SIM2), Some(EndStops::sized_for(&model, &q0)), "on by default");
+        assert_eq!(plant_for(&with("end_stops = false")), None);
+        let soft = plant_for(&with("end_stop_frequency_rad_s = 100.0")).unwrap();
+        let default = EndStops::sized_for(&model, &q0);
+        assert!(
+            (soft.stiffness_nm_rad[1] * 25.0 - default.stiffness_nm_rad[1]).abs() < 1e-6 * default.stiffness_nm_rad[1]
+        );
+        for bad in
+            ["end_stop_frequency_rad_s = 0.0", "end_stop_frequency_rad_s = 1e9", "end_stop_frequency_rad_s = nan"]
+        {
+            let e = Scenario::parse(&with(bad), None).unwrap_err();
+            assert!(e.to_string().contains("arm.end_stop_frequency_rad_s"), "{bad}: {e}");
+        }
+        let e = Scenario::parse(&with("end_stops = false\nend_stop_frequency_rad_s = 100.0"), None).unwrap_err();
+        assert!(e.to_string().contains("end stops are off"), "{e}");
     }
 
     #[test]

@@ -291,12 +291,25 @@ fn bit_rates(s: &Scenario) -> armbus_protocol::timing::BitRates {
     armbus_protocol::timing::BitRates { nominal_bps: s.bus.nominal_bps, data_bps: s.bus.data_bps }
 }
 
-/// Sets up a scenario's simulator side: wall, forces, sensor and drive faults, the recorder.
+/// Sets up a scenario's simulator side: wall, end stops, forces, sensor and drive faults, the
+/// recorder.
 pub fn configure_sim<const N: usize>(sim: &mut SimNode<N>, s: &Scenario, q0: SVector<f64, N>) {
     sim.plant.wall = wall_of(s);
+    set_end_stops(&mut sim.plant, s, &q0);
     sim.wrench = wrench_fn(s);
     sim.faults = FaultInjector::new(&s.faults, N);
     sim.recorder = Some(recorder_for(s, q0));
+}
+
+/// A scenario's `[arm] end_stops` and `end_stop_frequency_rad_s` on a plant at its start pose
+/// `q0` (nothing said: the plant's default stops stay).
+pub fn set_end_stops<const N: usize>(plant: &mut crate::sim::plant::Plant<N>, s: &Scenario, q0: &SVector<f64, N>) {
+    use crate::sim::plant::EndStops;
+    if s.arm.end_stops == Some(false) {
+        plant.end_stops = None;
+    } else if let Some(w) = s.arm.end_stop_frequency_rad_s {
+        plant.end_stops = Some(EndStops::with_frequency(&plant.model, q0, w));
+    }
 }
 
 /// A scenario's `[wall]`, if any.

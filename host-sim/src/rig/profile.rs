@@ -10,7 +10,9 @@ use serde_json::Value;
 use crate::bus::master::HostMaster;
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;
-use crate::rig::assemble::{check_against_arm, recorder_for, scaled_controller, wall_of, wrench_fn, ScaledLaw};
+use crate::rig::assemble::{
+    check_against_arm, recorder_for, scaled_controller, set_end_stops, wall_of, wrench_fn, ScaledLaw,
+};
 use crate::sim::faults::FaultInjector;
 use crate::sim::node::SimulatedNode;
 use crate::sim::plant::Plant;
@@ -120,6 +122,7 @@ impl<D: TickedDrive, const N: usize> PlayedNode<N> for TickedNode<D, N> {
     }
     fn surround(&mut self, scenario: &Scenario, q0: SVector<f64, N>) {
         self.plant.wall = wall_of(scenario);
+        set_end_stops(&mut self.plant, scenario, &q0);
         self.wrench = wrench_fn(scenario);
         self.faults = FaultInjector::new(&scenario.faults, N);
         self.recorder = Some(recorder_for(scenario, q0));

@@ -84,10 +84,16 @@ impl<const N: usize> EndStops<N> {
 
     /// The default stops for `model` at pose `q_rad` (see the type's documentation).
     pub fn sized_for(model: &Model<f64, N>, q_rad: &SVector<f64, N>) -> Self {
+        Self::with_frequency(model, q_rad, Self::NATURAL_FREQUENCY_RAD_S)
+    }
+
+    /// Stops of natural frequency `w_rad_s` and damping ratio 1 for each joint's own inertia at
+    /// pose `q_rad`.
+    pub fn with_frequency(model: &Model<f64, N>, q_rad: &SVector<f64, N>, w_rad_s: f64) -> Self {
         let mut data = Data::default();
         forward_kinematics(model, &mut data, q_rad);
         let m = armbus_firmware::dynamics::crba(model, &data);
-        let w = Self::NATURAL_FREQUENCY_RAD_S;
+        let w = w_rad_s;
         let inertia = |j: usize| {
             let i = m[(j, j)];
             if i.is_finite() {
