@@ -128,7 +128,10 @@ fn damiao_campaign_meets_what_the_mit_protocol_allows_and_docs_are_current() {
         } else if c.name.contains("NaN") {
             1.05
         } else {
-            0.35
+            // The arm falls onto its joints' end stops while the stop damps (docs/control.md);
+            // the knock of a stop moves the joints next to it (0.42 of a limit for motor 6's
+            // sensor at ±1e6, 0.31 before the stops).
+            0.45
         };
         assert!(damped < allowed, "{}: {damped} of a velocity limit while the stop damps", o.fault);
         assert!(o.recovery.contains("falls"), "{}: {}", o.fault, o.recovery);
