@@ -12,7 +12,7 @@ use crate::law::{Controller, Reference};
 use super::check::outside_limits;
 use super::profile::Profile;
 use super::shared::{Core, Sequence};
-use super::vocabulary::{Anomaly, BringUp, Reply, Stage};
+use super::vocabulary::{Anomaly, BringUp, Reply, Stage, StopCategory, StopClass, StopPolicy};
 
 /// A bus master for N joints on the profile `P`.
 #[derive(Debug)]
@@ -54,10 +54,27 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
         self.profile.diagnostics(&self.core)
     }
 
+    /// Which stop category each class of stop runs ([`StopPolicy`]); for the stops that follow.
+    /// The default is today's: SS1 for every class. In this step every category still runs the
+    /// SS1 sequence ([`BusMaster::stop_category`] reports what runs).
+    pub fn set_stop_policy(&mut self, policy: StopPolicy) {
+        self.core.stop_policy = policy;
+    }
+
+    /// The stop policy in force.
+    pub fn stop_policy(&self) -> StopPolicy {
+        self.core.stop_policy
+    }
+
+    /// The category of the current stop, as it runs (`None` before any stop, and after a
+    /// bring-up failure: nothing was enabled).
+    pub fn stop_category(&self) -> Option<StopCategory> {
+        self.core.stop_category
+    }
+
     /// Stops as after an anomaly.
     pub fn request_stop(&mut self) {
-        let why = self.profile.stop_for(Anomaly::Requested);
-        self.safe_stop(why);
+        self.stop_on(Anomaly::Requested);
     }
 
     /// The board's emergency-stop input was pressed (`SafetyIo`): the profile's emergency-stop
@@ -68,27 +85,49 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
             return;
         }
         self.profile.emergency_stop_frame(&mut self.core);
-        let why = self.profile.stop_for(Anomaly::EmergencyStopInput);
-        self.safe_stop(why);
+        self.stop_on(Anomaly::EmergencyStopInput);
     }
 
-    /// The stop: the profile's stop commands, or a failure if nothing is enabled yet. Cold, and
-    /// kept out of line: the cycle's hot path does not carry the stop's code.
+    /// The stop for an anomaly the shared runtime found: the profile's reason for it, of the
+    /// anomaly's class ([`StopClass::of`]).
+    #[cold]
+    #[inline(never)]
+    fn stop_on(&mut self, anomaly: Anomaly) {
+        let why = self.profile.stop_for(anomaly);
+        self.stop_as(why, StopClass::of(&anomaly));
+    }
+
+    /// The stop for a reason the profile found itself ([`StopClass::DriveFault`]).
     #[cold]
     #[inline(never)]
     pub(crate) fn safe_stop(&mut self, why: P::Stop) {
+        self.stop_as(why, StopClass::DriveFault);
+    }
+
+    /// The stop: the profile's stop commands, or a failure if nothing is enabled yet; its category
+    /// from the policy for `class`. Cold, and kept out of line: the cycle's hot path does not
+    /// carry the stop's code.
+    #[cold]
+    #[inline(never)]
+    fn stop_as(&mut self, why: P::Stop, class: StopClass) {
         if matches!(self.core.stage, Stage::Stopping { .. } | Stage::Stopped | Stage::Failed) {
             return;
         }
         self.stop = Some(why);
-        self.core.stage =
-            if self.profile.enter_stop(&mut self.core, &why) { Stage::Stopping { cycles: 0 } } else { Stage::Failed };
+        if self.profile.enter_stop(&mut self.core, &why) {
+            self.core.stage = Stage::Stopping { cycles: 0 };
+            self.core.stop_category = Some(self.core.stop_policy.category_for(class).enacted());
+        } else {
+            self.core.stage = Stage::Failed;
+            self.core.stop_category = None;
+        }
     }
 
     /// Bring-up failed: nothing more is sent.
     fn fail(&mut self, why: P::Stop) {
         self.stop = Some(why);
         self.core.stage = Stage::Failed;
+        self.core.stop_category = None;
     }
 
     /// Handles one received frame.
@@ -213,8 +252,7 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
                 true
             }
             _ => {
-                let why = self.profile.stop_for(Anomaly::MissingReply { joint: j as u8 });
-                self.safe_stop(why);
+                self.stop_on(Anomaly::MissingReply { joint: j as u8 });
                 false
             }
         }
@@ -225,8 +263,7 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
         let m = self.core.measured();
         if let Some(joint) = outside_limits(self.core.controller.model(), &m, self.profile.at_range_end()) {
             self.core.counts.limit_violations += 1;
-            let why = self.profile.stop_for(Anomaly::Limit { joint });
-            self.safe_stop(why);
+            self.stop_on(Anomaly::Limit { joint });
             return;
         }
         if let Err(why) = self.profile.check_before_law(&mut self.core) {
@@ -239,8 +276,7 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
             Ok(x) => x,
             Err(e) => {
                 self.core.counts.law_errors += 1;
-                let why = self.profile.stop_for(Anomaly::Law(e));
-                self.safe_stop(why);
+                self.stop_on(Anomaly::Law(e));
                 return;
             }
         };

@@ -8,7 +8,7 @@
 //! reasons and counters as the host reads them. What does not, written once here: the stages and
 //! the stop's sequence, the hold of a missing reply, the joint limits and the law step, the gain
 //! check at bring-up (`master.rs`, `check.rs`), the counters and the frame queue (`shared.rs`),
-//! the safety pins (`safety.rs`). Layers, lowest first: `vocabulary.rs`, `check.rs`, `shared.rs`,
+//! the safety pins (`safety.rs`), the stop policy (`vocabulary.rs`) and the hold's torque (`hold.rs`). Layers, lowest first: `vocabulary.rs`, `check.rs`, `shared.rs`,
 //! `profile.rs`, `master.rs`, `profiles/`, `safety.rs`.
 //!
 //! * [`Master`]: the native profile, armbus drives (`docs/protocol.md` §3, §6.4).
@@ -19,6 +19,7 @@
 //! platform calls `start_cycle`, `handle_frame`, `end_cycle` and `flush`.
 
 mod check;
+mod hold;
 mod master;
 mod profile;
 mod profiles;
@@ -28,10 +29,11 @@ mod shared;
 mod tests;
 mod vocabulary;
 
+pub use hold::{hold_torque, HoldGains, HOLD_DAMPING_RATIO, HOLD_NATURAL_FREQUENCY_RAD_S};
 pub use master::BusMaster;
 pub use profile::Profile;
 pub use profiles::native::{Diagnostics, Master, Native, Phase, RuntimeConfig, StopReason};
 pub use profiles::{cia402, damiao};
 pub use safety::{ActiveLevel, SafetyIo, SafetyState};
 pub use shared::{Core, Counts, FrameQueue, Outbox, Sequence, TxCount};
-pub use vocabulary::{Anomaly, BringUp, Reply, Stage};
+pub use vocabulary::{Anomaly, BringUp, Reply, Stage, StopCategory, StopClass, StopPolicy};

@@ -13,7 +13,7 @@ use crate::kinematics::Data;
 use crate::law::{Controller, Measured, Reference, Terms};
 
 use super::check::{check_before_enable, measured, EnableCheck, Refusal};
-use super::vocabulary::{Anomaly, Stage};
+use super::vocabulary::{Anomaly, Stage, StopCategory, StopPolicy};
 
 /// What one flush of the frame queue counted ([`Outbox::flush`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -136,6 +136,11 @@ pub struct Core<S: RealField + Copy + Real, const N: usize, Q> {
     pub(crate) counts: Counts,
     pub(crate) outbox: Q,
     pub(crate) sequence: Sequence,
+    /// Which stop category each class of stop runs (beside [`Sequence`]: every profile's master
+    /// has it, the default today's SS1).
+    pub(crate) stop_policy: StopPolicy,
+    /// The category of the current stop (`None` before any, or after a bring-up failure).
+    pub(crate) stop_category: Option<StopCategory>,
 }
 
 impl<S: RealField + Copy + Real, const N: usize, Q: Outbox> Core<S, N, Q> {
@@ -152,6 +157,8 @@ impl<S: RealField + Copy + Real, const N: usize, Q: Outbox> Core<S, N, Q> {
             counts: Counts::default(),
             outbox,
             sequence,
+            stop_policy: StopPolicy::default(),
+            stop_category: None,
         }
     }
 

@@ -204,3 +204,71 @@ fn the_emergency_stop_input_stops_any_profile_and_engages_the_brake() {
     assert_eq!(m.stage(), Stage::Stopping { cycles: 0 });
     assert!(io.poll(&mut m).engaged, "a stopped master keeps the brake engaged");
 }
+
+#[test]
+fn the_default_stop_policy_is_ss1_for_every_class_and_reports_it() {
+    let p = StopPolicy::default();
+    for class in [
+        StopClass::MissingReply,
+        StopClass::Limit,
+        StopClass::Law,
+        StopClass::DriveFault,
+        StopClass::Requested,
+        StopClass::EmergencyStopInput,
+    ] {
+        assert_eq!(p.category_for(class), StopCategory::StopThenTorqueOff);
+    }
+    let mut m = toy(50.0, 0.2, false);
+    assert_eq!(m.stop_policy(), p);
+    cycle(&mut m, 0);
+    assert_eq!(m.stop_category(), None, "no stop yet");
+    m.profile.replies[2] = None;
+    cycle(&mut m, 1000);
+    cycle(&mut m, 2000);
+    assert_eq!(m.stop_reason(), Some(Anomaly::MissingReply { joint: 2 }));
+    assert_eq!(m.stop_category(), Some(StopCategory::StopThenTorqueOff));
+}
+
+#[test]
+fn the_policy_looks_up_each_class_and_an_emergency_stop_never_holds() {
+    let p = StopPolicy::brakeless_arm();
+    assert_eq!(p.category_for(StopClass::of(&Anomaly::MissingReply { joint: 2 })), StopCategory::StopThenHold);
+    assert_eq!(p.category_for(StopClass::of(&Anomaly::Limit { joint: 0 })), StopCategory::StopThenHold);
+    assert_eq!(p.category_for(StopClass::DriveFault), StopCategory::StopThenHold);
+    assert_eq!(p.category_for(StopClass::of(&Anomaly::Requested)), StopCategory::StopThenTorqueOff);
+    assert_eq!(p.category_for(StopClass::of(&Anomaly::GainCheck)), StopCategory::StopThenTorqueOff);
+    let all_hold = StopPolicy::uniform(StopCategory::StopThenHold);
+    assert_eq!(all_hold.category_for(StopClass::EmergencyStopInput), StopCategory::StopThenTorqueOff);
+    assert_eq!(all_hold.category_for(StopClass::Law), StopCategory::StopThenHold);
+    let off = StopPolicy { limit: StopCategory::TorqueOff, ..StopPolicy::default() };
+    assert_eq!(off.category_for(StopClass::Limit), StopCategory::TorqueOff);
+    assert_eq!(off.category_for(StopClass::MissingReply), StopCategory::StopThenTorqueOff);
+}
+
+#[test]
+fn a_policy_changes_nothing_yet_every_stop_runs_ss1() {
+    for policy in [StopPolicy::brakeless_arm(), StopPolicy::uniform(StopCategory::TorqueOff)] {
+        let mut m = toy(50.0, 0.2, false);
+        m.set_stop_policy(policy);
+        assert_eq!(m.stop_policy(), policy);
+        cycle(&mut m, 0);
+        m.profile.replies[2] = None;
+        cycle(&mut m, 1000);
+        cycle(&mut m, 2000);
+        assert_eq!(m.stage(), Stage::Stopping { cycles: 0 });
+        assert_eq!(m.stop_category(), Some(StopCategory::StopThenTorqueOff), "what runs is reported");
+        for t in 3..6 {
+            cycle(&mut m, t * 1000);
+        }
+        assert_eq!(m.stage(), Stage::Stopped);
+        assert_eq!((m.profile.stop_frames, m.profile.finals), (3, 1));
+    }
+}
+
+#[test]
+fn a_bring_up_failure_has_no_stop_category() {
+    let mut m = toy(1.0e7, 1.0e5, true);
+    cycle(&mut m, 0);
+    assert_eq!(m.stage(), Stage::Failed);
+    assert_eq!(m.stop_category(), None);
+}

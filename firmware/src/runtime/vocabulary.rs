@@ -48,6 +48,134 @@ pub enum Anomaly {
     EmergencyStopInput,
 }
 
+/// How a master stops, after IEC 60204-1's stop categories and IEC 61800-5-2's safety functions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum StopCategory {
+    /// Category 0, STO: torque off at once (a brakeless arm falls under gravity).
+    TorqueOff,
+    /// Category 1, SS1: the profile's stop (drive-local damping) for the sequence's cycles, then
+    /// torque off. Every stop today.
+    StopThenTorqueOff,
+    /// Category 2, SS2: stop, then hold the arm where it stopped with torque on (gravity
+    /// compensated) until an operator resets: for a brakeless arm.
+    StopThenHold,
+}
+
+impl StopCategory {
+    /// The category the shared runtime runs for this one. In this step only the SS1 sequence
+    /// exists: a [`StopCategory::TorqueOff`] or [`StopCategory::StopThenHold`] selected by a
+    /// [`StopPolicy`] still runs (and is reported as) [`StopCategory::StopThenTorqueOff`].
+    pub(crate) const fn enacted(self) -> Self {
+        match self {
+            Self::TorqueOff | Self::StopThenTorqueOff | Self::StopThenHold => Self::StopThenTorqueOff,
+        }
+    }
+}
+
+/// The classes of what makes a master stop, as a [`StopPolicy`] tells them apart.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum StopClass {
+    /// A joint's reply missing beyond the hold (a silent or lost drive).
+    MissingReply,
+    /// A joint outside its position or velocity limits (or its field's range: nonsense read).
+    Limit,
+    /// The law produced no torque (or its gain check refused at bring-up).
+    Law,
+    /// A stop the profile found itself: a drive's fault, its bus's watchdogs, a command that could
+    /// not be encoded, a bus-off.
+    DriveFault,
+    /// The host asked for a stop.
+    Requested,
+    /// The board's emergency-stop input.
+    EmergencyStopInput,
+}
+
+impl StopClass {
+    /// The class of an anomaly the shared runtime found.
+    pub const fn of(anomaly: &Anomaly) -> Self {
+        match anomaly {
+            Anomaly::MissingReply { .. } => Self::MissingReply,
+            Anomaly::Limit { .. } => Self::Limit,
+            Anomaly::Law(_) | Anomaly::GainCheck => Self::Law,
+            Anomaly::Requested => Self::Requested,
+            Anomaly::EmergencyStopInput => Self::EmergencyStopInput,
+        }
+    }
+}
+
+/// Which [`StopCategory`] a master runs for each [`StopClass`]. The default is today's
+/// behaviour: [`StopCategory::StopThenTorqueOff`] (SS1) for every class.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct StopPolicy {
+    /// For [`StopClass::MissingReply`].
+    pub missing_reply: StopCategory,
+    /// For [`StopClass::Limit`].
+    pub limit: StopCategory,
+    /// For [`StopClass::Law`].
+    pub law: StopCategory,
+    /// For [`StopClass::DriveFault`].
+    pub drive_fault: StopCategory,
+    /// For [`StopClass::Requested`].
+    pub requested: StopCategory,
+    /// For [`StopClass::EmergencyStopInput`]: an emergency stop is category 0 or 1 (IEC 60204-1
+    /// 9.2.5.4.2), so [`StopCategory::StopThenHold`] here is looked up as
+    /// [`StopCategory::StopThenTorqueOff`].
+    pub emergency_stop_input: StopCategory,
+}
+
+impl StopPolicy {
+    /// The same category for every class (the emergency-stop input's rule still applies).
+    pub const fn uniform(category: StopCategory) -> Self {
+        Self {
+            missing_reply: category,
+            limit: category,
+            law: category,
+            drive_fault: category,
+            requested: category,
+            emergency_stop_input: category,
+        }
+    }
+
+    /// For a brakeless arm: SS2 where one drive is lost, silent, faulted or reads nonsense
+    /// (missing reply, limit, drive fault); SS1 for a law error, a requested stop (the operator
+    /// lowers the arm) and the emergency-stop input.
+    pub const fn brakeless_arm() -> Self {
+        Self {
+            missing_reply: StopCategory::StopThenHold,
+            limit: StopCategory::StopThenHold,
+            law: StopCategory::StopThenTorqueOff,
+            drive_fault: StopCategory::StopThenHold,
+            requested: StopCategory::StopThenTorqueOff,
+            emergency_stop_input: StopCategory::StopThenTorqueOff,
+        }
+    }
+
+    /// The category for `class`.
+    pub const fn category_for(&self, class: StopClass) -> StopCategory {
+        match class {
+            StopClass::MissingReply => self.missing_reply,
+            StopClass::Limit => self.limit,
+            StopClass::Law => self.law,
+            StopClass::DriveFault => self.drive_fault,
+            StopClass::Requested => self.requested,
+            StopClass::EmergencyStopInput => match self.emergency_stop_input {
+                StopCategory::StopThenHold => StopCategory::StopThenTorqueOff,
+                c => c,
+            },
+        }
+    }
+}
+
+impl Default for StopPolicy {
+    /// Today's behaviour: SS1 for every class.
+    fn default() -> Self {
+        Self::uniform(StopCategory::StopThenTorqueOff)
+    }
+}
+
 /// What one bring-up step decided.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum BringUp<Stop> {

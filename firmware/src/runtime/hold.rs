@@ -1,0 +1,225 @@
+//! The hold of a stop of category 2 (SS2), written once: the torque that keeps the arm where it
+//! stopped, `τ = g(q) + K (q_hold − q) − D q̇`, each joint clamped to the model's torque limit
+//! ([`hold_torque`]), with gains sized from the arm at the pose ([`HoldGains::sized_for`]). Pure:
+//! no state, no profile; the master feeds it the last valid states.
+
+use nalgebra::{RealField, SVector};
+
+use crate::dynamics::{crba, gravity};
+use crate::kinematics::{forward_kinematics, Data};
+use crate::law::LawError;
+use crate::linalg::all_finite;
+use crate::model::Model;
+
+/// The natural frequency [`HoldGains::for_arm`] sizes the hold for, rad/s: stiff enough that the
+/// arm sags little when the gravity model is off, well below the control rate (1 kHz: ω·T = 0.02),
+/// so neither the bus's delay nor the drives' bandwidth matters.
+pub const HOLD_NATURAL_FREQUENCY_RAD_S: f64 = 20.0;
+
+/// The damping ratio [`HoldGains::for_arm`] sizes the hold for: critical, no overshoot.
+pub const HOLD_DAMPING_RATIO: f64 = 1.0;
+
+/// Per-joint gains of the hold: a diagonal spring and damper.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HoldGains<S: RealField + Copy, const N: usize> {
+    /// Each joint's stiffness, N·m/rad.
+    pub stiffness_nm_rad: SVector<S, N>,
+    /// Each joint's damping, N·m·s/rad.
+    pub damping_nm_s_rad: SVector<S, N>,
+}
+
+impl<S: RealField + Copy, const N: usize> HoldGains<S, N> {
+    /// Gains sized from the arm at the pose `q_rad`: joint `j` alone, the others held, is a mass
+    /// `M_jj(q)` (the mass matrix's diagonal, kg·m²) on a spring, so `K_j = M_jj ω²` and
+    /// `D_j = 2 ζ ω M_jj` give it the natural frequency `natural_frequency_rad_s` (ω) and the
+    /// damping ratio `damping_ratio` (ζ). `data` is the kinematics' workspace (overwritten).
+    ///
+    /// # Errors
+    /// [`LawError::NonFiniteInput`] for a non-finite pose, frequency or ratio;
+    /// [`LawError::NonFiniteOutput`] if the gains come out non-finite.
+    pub fn sized_for(
+        model: &Model<S, N>,
+        data: &mut Data<S, N>,
+        q_rad: &SVector<S, N>,
+        natural_frequency_rad_s: S,
+        damping_ratio: S,
+    ) -> Result<Self, LawError> {
+        if !all_finite(q_rad) || !natural_frequency_rad_s.is_finite() || !damping_ratio.is_finite() {
+            return Err(LawError::NonFiniteInput);
+        }
+        forward_kinematics(model, data, q_rad);
+        let m = crba(model, data);
+        let w = natural_frequency_rad_s;
+        let two: S = nalgebra::convert(2.0);
+        let diagonal = m.diagonal();
+        let gains =
+            Self { stiffness_nm_rad: diagonal * (w * w), damping_nm_s_rad: diagonal * (two * damping_ratio * w) };
+        if all_finite(&gains.stiffness_nm_rad) && all_finite(&gains.damping_nm_s_rad) {
+            Ok(gains)
+        } else {
+            Err(LawError::NonFiniteOutput)
+        }
+    }
+
+    /// [`HoldGains::sized_for`] at [`HOLD_NATURAL_FREQUENCY_RAD_S`] and [`HOLD_DAMPING_RATIO`].
+    ///
+    /// # Errors
+    /// As [`HoldGains::sized_for`].
+    pub fn for_arm(model: &Model<S, N>, data: &mut Data<S, N>, q_rad: &SVector<S, N>) -> Result<Self, LawError> {
+        Self::sized_for(
+            model,
+            data,
+            q_rad,
+            nalgebra::convert(HOLD_NATURAL_FREQUENCY_RAD_S),
+            nalgebra::convert(HOLD_DAMPING_RATIO),
+        )
+    }
+}
+
+/// The hold's torque at the state `q_rad`, `qd_rad_s` toward `q_hold_rad`:
+/// `τ = g(q) + K (q_hold − q) − D q̇`, gravity from the model's dynamics at `q`, each joint clamped
+/// to `±torque_limit_nm`. `data` is the kinematics' workspace (overwritten).
+///
+/// # Errors
+/// [`LawError::NonFiniteInput`] for a non-finite position, speed, hold pose or gain (or a NaN or
+/// negative torque limit in the model);
+/// [`LawError::NonFiniteOutput`] if the torque comes out non-finite (never a NaN torque).
+pub fn hold_torque<S: RealField + Copy, const N: usize>(
+    model: &Model<S, N>,
+    data: &mut Data<S, N>,
+    q_hold_rad: &SVector<S, N>,
+    q_rad: &SVector<S, N>,
+    qd_rad_s: &SVector<S, N>,
+    gains: &HoldGains<S, N>,
+) -> Result<SVector<S, N>, LawError> {
+    if !(all_finite(q_hold_rad)
+        && all_finite(q_rad)
+        && all_finite(qd_rad_s)
+        && all_finite(&gains.stiffness_nm_rad)
+        && all_finite(&gains.damping_nm_s_rad))
+    {
+        return Err(LawError::NonFiniteInput);
+    }
+    forward_kinematics(model, data, q_rad);
+    let spring = gains.stiffness_nm_rad.component_mul(&(q_hold_rad - q_rad));
+    let damper = gains.damping_nm_s_rad.component_mul(qd_rad_s);
+    let mut tau = gravity(model, data) + spring - damper;
+    for (t, joint) in tau.iter_mut().zip(model.joints.iter()) {
+        let limit = joint.torque_limit_nm;
+        if !(limit >= S::zero()) {
+            // A NaN or negative limit: no torque this joint could be trusted with.
+            return Err(LawError::NonFiniteInput);
+        }
+        *t = t.min(limit).max(-limit);
+    }
+    if all_finite(&tau) {
+        Ok(tau)
+    } else {
+        Err(LawError::NonFiniteOutput)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const Q: [f64; 7] = [0.1, -0.4, 0.2, 1.5, -0.3, 0.6, 0.2];
+
+    fn at_rest() -> (Model<f64, 7>, SVector<f64, 7>) {
+        (Model::r2(), SVector::from_column_slice(&Q))
+    }
+
+    #[test]
+    fn at_the_hold_pose_and_at_rest_the_torque_is_gravity() {
+        let (model, q) = at_rest();
+        let mut data = Data::default();
+        let gains = HoldGains::for_arm(&model, &mut data, &q).unwrap();
+        let tau = hold_torque(&model, &mut data, &q, &q, &SVector::zeros(), &gains).unwrap();
+        forward_kinematics(&model, &mut data, &q);
+        let g = gravity(&model, &data);
+        assert!((tau - g).amax() < 1e-12, "{tau} vs {g}");
+        assert!(g.amax() > 1.0, "the pose loads the arm");
+    }
+
+    #[test]
+    fn the_spring_pulls_toward_the_hold_pose_and_the_damper_brakes() {
+        let (model, q) = at_rest();
+        let mut data = Data::default();
+        let gains = HoldGains::for_arm(&model, &mut data, &q).unwrap();
+        forward_kinematics(&model, &mut data, &q);
+        let g = gravity(&model, &data);
+        let mut q_hold = q;
+        q_hold[3] += 0.01;
+        let mut qd = SVector::zeros();
+        qd[1] = 0.5;
+        let tau = hold_torque(&model, &mut data, &q_hold, &q, &qd, &gains).unwrap();
+        let expected = g[3] + gains.stiffness_nm_rad[3] * 0.01;
+        assert!((tau[3] - expected).abs() < 1e-12);
+        assert!((tau[1] - (g[1] - gains.damping_nm_s_rad[1] * 0.5)).abs() < 1e-12);
+        assert!((tau[0] - g[0]).abs() < 1e-12);
+    }
+
+    #[test]
+    fn gains_are_sized_from_the_mass_matrix_for_20_rad_s_critically_damped() {
+        let (model, q) = at_rest();
+        let mut data = Data::default();
+        let gains = HoldGains::for_arm(&model, &mut data, &q).unwrap();
+        forward_kinematics(&model, &mut data, &q);
+        let m = crba(&model, &data);
+        for j in 0..7 {
+            assert!(m[(j, j)] > 0.0);
+            assert!((gains.stiffness_nm_rad[j] - 400.0 * m[(j, j)]).abs() < 1e-9);
+            assert!((gains.damping_nm_s_rad[j] - 40.0 * m[(j, j)]).abs() < 1e-9);
+            // ω = √(K/M), ζ = D / (2 √(K M)).
+            let w = (gains.stiffness_nm_rad[j] / m[(j, j)]).sqrt();
+            let zeta = gains.damping_nm_s_rad[j] / (2.0 * (gains.stiffness_nm_rad[j] * m[(j, j)]).sqrt());
+            assert!((w - 20.0).abs() < 1e-9 && (zeta - 1.0).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn each_joint_is_clamped_to_its_torque_limit() {
+        let (mut model, q) = at_rest();
+        for joint in &mut model.joints {
+            joint.torque_limit_nm = 2.0;
+        }
+        let mut data = Data::default();
+        let gains = HoldGains::for_arm(&model, &mut data, &q).unwrap();
+        let q_hold = q.add_scalar(1.0);
+        let tau = hold_torque(&model, &mut data, &q_hold, &q, &SVector::zeros(), &gains).unwrap();
+        assert!(tau.amax() <= 2.0);
+        assert_eq!(tau[3], 2.0);
+        let tau = hold_torque(&model, &mut data, &q, &q_hold, &SVector::zeros(), &gains).unwrap();
+        assert_eq!(tau[3], -2.0);
+    }
+
+    #[test]
+    fn a_non_finite_input_is_an_error_never_a_nan_torque() {
+        let (model, q) = at_rest();
+        let mut data = Data::default();
+        let gains = HoldGains::for_arm(&model, &mut data, &q).unwrap();
+        let zero = SVector::<f64, 7>::zeros();
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let mut x = q;
+            x[2] = bad;
+            assert_eq!(hold_torque(&model, &mut data, &x, &q, &zero, &gains), Err(LawError::NonFiniteInput));
+            assert_eq!(hold_torque(&model, &mut data, &q, &x, &zero, &gains), Err(LawError::NonFiniteInput));
+            assert_eq!(hold_torque(&model, &mut data, &q, &q, &x, &gains), Err(LawError::NonFiniteInput));
+            let mut g = gains;
+            g.stiffness_nm_rad[4] = bad;
+            assert_eq!(hold_torque(&model, &mut data, &q, &q, &zero, &g), Err(LawError::NonFiniteInput));
+            let mut g = gains;
+            g.damping_nm_s_rad[4] = bad;
+            assert_eq!(hold_torque(&model, &mut data, &q, &q, &zero, &g), Err(LawError::NonFiniteInput));
+            assert_eq!(HoldGains::for_arm(&model, &mut data, &x), Err(LawError::NonFiniteInput));
+            assert_eq!(HoldGains::sized_for(&model, &mut data, &q, bad, 1.0), Err(LawError::NonFiniteInput));
+        }
+        let mut broken = model;
+        broken.joints[1].torque_limit_nm = f64::NAN;
+        assert_eq!(
+            hold_torque(&broken, &mut data, &q, &q, &zero, &gains),
+            Err(LawError::NonFiniteInput),
+            "a NaN limit gives an error, not a NaN torque"
+        );
+    }
+}
