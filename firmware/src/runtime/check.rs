@@ -21,14 +21,19 @@ pub(crate) fn measured<S: RealField + Copy + Real, const N: usize>(state: impl F
 }
 
 /// The first joint outside its position or velocity limits at `m`, or whose drive reported a field
-/// at the end of its range (bit `j` of `saturated`: "at least this far", beyond any limit).
+/// at the end of its range (bit `j` of `saturated`: "at least this far", beyond any limit); the
+/// joints of `ignored` (bit `j`) are not checked.
 #[inline(always)]
 pub(crate) fn outside_limits<S: RealField + Copy + Real, const N: usize>(
     model: &Model<S, N>,
     m: &Measured<S, N>,
     saturated: u32,
+    ignored: u32,
 ) -> Option<u8> {
     for (j, joint) in model.joints.iter().enumerate() {
+        if ignored & bit(j) != 0 {
+            continue;
+        }
         let (q, qd) =
             (m.q_rad.get(j).copied().unwrap_or_else(S::zero), m.qd_rad_s.get(j).copied().unwrap_or_else(S::zero));
         let (lo, hi) = joint.position_limits_rad;

@@ -19,6 +19,17 @@ pub const HOLD_NATURAL_FREQUENCY_RAD_S: f64 = 20.0;
 /// The damping ratio [`HoldGains::for_arm`] sizes the hold for: critical, no overshoot.
 pub const HOLD_DAMPING_RATIO: f64 = 1.0;
 
+/// What a master latched when it entered the hold ([`super::Stage::Holding`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Latched<S: RealField + Copy, const N: usize> {
+    /// The affected joint.
+    pub(crate) joint: usize,
+    /// The pose held: every joint's last valid position at the stop, rad.
+    pub(crate) q_hold_rad: SVector<S, N>,
+    /// The gains, sized at that pose ([`HoldGains::for_arm`]).
+    pub(crate) gains: HoldGains<S, N>,
+}
+
 /// Per-joint gains of the hold: a diagonal spring and damper.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HoldGains<S: RealField + Copy, const N: usize> {

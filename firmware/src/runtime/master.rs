@@ -7,12 +7,13 @@ use armbus_protocol::RawFrame;
 use nalgebra::RealField;
 
 use crate::bus::CanBus;
-use crate::law::{Controller, Reference};
+use crate::law::{Command, Controller, Reference};
 
 use super::check::outside_limits;
+use super::hold::{hold_torque, HoldGains, Latched};
 use super::profile::Profile;
 use super::shared::{Core, Sequence};
-use super::vocabulary::{Anomaly, BringUp, Reply, Stage, StopCategory, StopClass, StopPolicy};
+use super::vocabulary::{bit, Anomaly, BringUp, Reply, Stage, StopCategory, StopClass, StopPolicy};
 
 /// A bus master for N joints on the profile `P`.
 #[derive(Debug)]
@@ -55,8 +56,9 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
     }
 
     /// Which stop category each class of stop runs ([`StopPolicy`]); for the stops that follow.
-    /// The default is today's: SS1 for every class. In this step every category still runs the
-    /// SS1 sequence ([`BusMaster::stop_category`] reports what runs).
+    /// The default is today's: SS1 for every class. [`StopCategory::StopThenHold`] runs where the
+    /// anomaly names its joint in operation, otherwise SS1; [`StopCategory::TorqueOff`] runs SS1
+    /// for now ([`BusMaster::stop_category`] reports what runs).
     pub fn set_stop_policy(&mut self, policy: StopPolicy) {
         self.core.stop_policy = policy;
     }
@@ -72,7 +74,8 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
         self.core.stop_category
     }
 
-    /// Stops as after an anomaly.
+    /// Stops as after an anomaly; in [`Stage::Holding`], the operator's end of the hold: the SS1
+    /// sequence (the arm is lowered by the drives' stop).
     pub fn request_stop(&mut self) {
         self.stop_on(Anomaly::Requested);
     }
@@ -94,32 +97,159 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
     #[inline(never)]
     fn stop_on(&mut self, anomaly: Anomaly) {
         let why = self.profile.stop_for(anomaly);
-        self.stop_as(why, StopClass::of(&anomaly));
+        let joint = match anomaly {
+            Anomaly::MissingReply { joint } | Anomaly::Limit { joint } => Some(joint),
+            _ => None,
+        };
+        self.stop_as(why, StopClass::of(&anomaly), joint);
     }
 
     /// The stop for a reason the profile found itself ([`StopClass::DriveFault`]).
     #[cold]
     #[inline(never)]
     pub(crate) fn safe_stop(&mut self, why: P::Stop) {
-        self.stop_as(why, StopClass::DriveFault);
+        self.stop_as(why, StopClass::DriveFault, None);
     }
 
-    /// The stop: the profile's stop commands, or a failure if nothing is enabled yet; its category
-    /// from the policy for `class`. Cold, and kept out of line: the cycle's hot path does not
-    /// carry the stop's code.
+    /// The stop: its category from the policy for `class`. SS2 ([`Stage::Holding`]) when the
+    /// policy says so, the master is operational and the anomaly names `joint`; otherwise (and
+    /// always from the hold) the profile's stop commands (SS1), or a failure if nothing is enabled
+    /// yet. Cold, and kept out of line: the cycle's hot path does not carry the stop's code.
     #[cold]
     #[inline(never)]
-    fn stop_as(&mut self, why: P::Stop, class: StopClass) {
+    fn stop_as(&mut self, why: P::Stop, class: StopClass, joint: Option<u8>) {
         if matches!(self.core.stage, Stage::Stopping { .. } | Stage::Stopped | Stage::Failed) {
             return;
         }
+        if self.core.stage == Stage::Operational
+            && self.core.stop_policy.category_for(class) == StopCategory::StopThenHold
+        {
+            if let Some(j) = joint {
+                if self.enter_hold(j) {
+                    self.stop = Some(why);
+                    return;
+                }
+            }
+        }
         self.stop = Some(why);
+        self.core.latched = None;
         if self.profile.enter_stop(&mut self.core, &why) {
             self.core.stage = Stage::Stopping { cycles: 0 };
-            self.core.stop_category = Some(self.core.stop_policy.category_for(class).enacted());
+            self.core.stop_category = Some(StopCategory::StopThenTorqueOff);
         } else {
             self.core.stage = Stage::Failed;
             self.core.stop_category = None;
+        }
+    }
+
+    /// SS2 for joint `j`: latches every joint's last valid position as the pose to hold and the
+    /// gains sized there, and commands the hold at once. `false` (SS1 instead) when a joint has no
+    /// valid state yet or the gains cannot be sized.
+    fn enter_hold(&mut self, j: u8) -> bool {
+        let joint = usize::from(j);
+        if joint >= N || self.core.last_valid.iter().any(Option::is_none) {
+            return false;
+        }
+        let q_hold_rad = self.core.measured().q_rad;
+        let c = &mut self.core;
+        let Ok(gains) = HoldGains::for_arm(c.controller.model(), &mut c.data, &q_hold_rad) else {
+            return false;
+        };
+        c.latched = Some(Latched { joint, q_hold_rad, gains });
+        c.stage = Stage::Holding { joint: j };
+        c.stop_category = Some(StopCategory::StopThenHold);
+        self.command_hold();
+        true
+    }
+
+    /// A deadline in the hold: the healthy joints' replies (held as in operation; the affected
+    /// joint's is read but not used, its last valid state stays), then the hold's command. Any
+    /// anomaly runs SS1.
+    fn end_holding(&mut self, now_us: u64, affected: usize) {
+        if let Err(why) = self.profile.check_replies_before(&mut self.core, now_us) {
+            self.safe_stop(why);
+            return;
+        }
+        let hold = self.core.sequence.hold_cycles;
+        for j in 0..N {
+            let reply = self.profile.joint_reply(&mut self.core, j);
+            if j == affected {
+                continue;
+            }
+            match reply {
+                Reply::State(q, qd) => {
+                    if let (Some(v), Some(h)) = (self.core.last_valid.get_mut(j), self.core.held.get_mut(j)) {
+                        *v = Some((q, qd));
+                        *h = 0;
+                    }
+                }
+                Reply::Missing => {
+                    if !self.hold(j, hold) {
+                        return;
+                    }
+                }
+                Reply::Stop(why) => {
+                    self.safe_stop(why);
+                    return;
+                }
+            }
+        }
+        if let Err(why) = self.profile.check_replies_after(&mut self.core) {
+            self.safe_stop(why);
+            return;
+        }
+        self.command_hold();
+    }
+
+    /// The hold's command ([`hold_torque`]) at the last valid states, the affected joint taken at
+    /// its latched position and at rest (its reading is not trusted) and given zero torque; the
+    /// healthy joints' limits checked first. Encoded by the profile as a law's command (no
+    /// drive-local damping): `torque_nm` = `u_nm` = the hold's torque, the rest zero.
+    fn command_hold(&mut self) {
+        let Some(l) = self.core.latched else {
+            return;
+        };
+        let mut m = self.core.measured();
+        let model = self.core.controller.model();
+        if let Some(joint) = outside_limits(model, &m, self.profile.at_range_end(), bit(l.joint)) {
+            self.core.counts.limit_violations += 1;
+            self.stop_on(Anomaly::Limit { joint });
+            return;
+        }
+        if let (Some(q), Some(qd), Some(qh)) =
+            (m.q_rad.get_mut(l.joint), m.qd_rad_s.get_mut(l.joint), l.q_hold_rad.get(l.joint))
+        {
+            *q = *qh;
+            *qd = S::zero();
+        }
+        let c = &mut self.core;
+        let mut tau =
+            match hold_torque(c.controller.model(), &mut c.data, &l.q_hold_rad, &m.q_rad, &m.qd_rad_s, &l.gains) {
+                Ok(t) => t,
+                Err(e) => {
+                    self.core.counts.law_errors += 1;
+                    self.stop_on(Anomaly::Law(e));
+                    return;
+                }
+            };
+        if let Some(t) = tau.get_mut(l.joint) {
+            *t = S::zero();
+        }
+        let mut saturated = [false; N];
+        for ((s, t), joint) in saturated.iter_mut().zip(tau.iter()).zip(c.controller.model().joints.iter()) {
+            *s = t.abs() >= joint.torque_limit_nm;
+        }
+        let cmd = Command {
+            torque_nm: tau,
+            saturated,
+            u_nm: tau,
+            eta_nm: nalgebra::SVector::zeros(),
+            pose_error: nalgebra::Vector6::zeros(),
+            damping: S::zero(),
+            mass_damping: S::zero(),
+        };
+        if let Err(why) = self.profile.encode(&mut self.core, &cmd, None, &m) {
+            self.safe_stop(why);
         }
     }
 
@@ -159,7 +289,7 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
         }
         match self.core.stage {
             Stage::BringUp => self.profile.bringup_start(&mut self.core, now_us),
-            Stage::Operational => self.profile.send_commands(&mut self.core),
+            Stage::Operational | Stage::Holding { .. } => self.profile.send_commands(&mut self.core),
             Stage::Stopping { .. } => self.profile.send_stop(&mut self.core),
             Stage::Stopped => self.profile.send_stopped(&mut self.core),
             Stage::Failed => {}
@@ -190,6 +320,7 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
                 }
             },
             Stage::Operational => self.end_operational(now_us),
+            Stage::Holding { joint } => self.end_holding(now_us, usize::from(joint)),
             Stage::Stopping { cycles } => {
                 if let Some(n) = self.core.sequence.stop_cycles {
                     if cycles + 1 >= n {
@@ -261,7 +392,7 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
     /// The limits, the law at the last valid states, and the profile's encoding of its command.
     fn command(&mut self) {
         let m = self.core.measured();
-        if let Some(joint) = outside_limits(self.core.controller.model(), &m, self.profile.at_range_end()) {
+        if let Some(joint) = outside_limits(self.core.controller.model(), &m, self.profile.at_range_end(), 0) {
             self.core.counts.limit_violations += 1;
             self.stop_on(Anomaly::Limit { joint });
             return;

@@ -13,6 +13,7 @@ use crate::kinematics::Data;
 use crate::law::{Controller, Measured, Reference, Terms};
 
 use super::check::{check_before_enable, measured, EnableCheck, Refusal};
+use super::hold::Latched;
 use super::vocabulary::{Anomaly, Stage, StopCategory, StopPolicy};
 
 /// What one flush of the frame queue counted ([`Outbox::flush`]).
@@ -141,6 +142,8 @@ pub struct Core<S: RealField + Copy + Real, const N: usize, Q> {
     pub(crate) stop_policy: StopPolicy,
     /// The category of the current stop (`None` before any, or after a bring-up failure).
     pub(crate) stop_category: Option<StopCategory>,
+    /// The hold's latched pose and gains, in [`Stage::Holding`].
+    pub(crate) latched: Option<Latched<S, N>>,
 }
 
 impl<S: RealField + Copy + Real, const N: usize, Q: Outbox> Core<S, N, Q> {
@@ -159,6 +162,7 @@ impl<S: RealField + Copy + Real, const N: usize, Q: Outbox> Core<S, N, Q> {
             sequence,
             stop_policy: StopPolicy::default(),
             stop_category: None,
+            latched: None,
         }
     }
 

@@ -18,6 +18,8 @@ struct Toy {
     replies: [Option<(f64, f64)>; 7],
     gain_check: bool,
     encoded: u32,
+    /// The last command's torques and whether it came with drive-local damping.
+    torque_nm: Option<(SVector<f64, 7>, bool)>,
     stop_frames: u32,
     finals: u32,
 }
@@ -74,11 +76,12 @@ impl Profile<f64, 7> for Toy {
     fn encode(
         &mut self,
         _: &mut Core<f64, 7, Self::Queue>,
-        _: &Command<f64, 7>,
-        _: Option<&SVector<f64, 7>>,
+        command: &Command<f64, 7>,
+        local: Option<&SVector<f64, 7>>,
         _: &Measured<f64, 7>,
     ) -> Result<(), Anomaly> {
         self.encoded += 1;
+        self.torque_nm = Some((command.torque_nm, local.is_some()));
         Ok(())
     }
     fn enter_stop(&mut self, _: &mut Core<f64, 7, Self::Queue>, _: &Anomaly) -> bool {
@@ -246,8 +249,9 @@ fn the_policy_looks_up_each_class_and_an_emergency_stop_never_holds() {
 }
 
 #[test]
-fn a_policy_changes_nothing_yet_every_stop_runs_ss1() {
-    for policy in [StopPolicy::brakeless_arm(), StopPolicy::uniform(StopCategory::TorqueOff)] {
+fn torque_off_runs_ss1_for_now_and_a_hold_elsewhere_changes_nothing_here() {
+    let ss1_on_missing = StopPolicy { missing_reply: StopCategory::StopThenTorqueOff, ..StopPolicy::brakeless_arm() };
+    for policy in [ss1_on_missing, StopPolicy::uniform(StopCategory::TorqueOff)] {
         let mut m = toy(50.0, 0.2, false);
         m.set_stop_policy(policy);
         assert_eq!(m.stop_policy(), policy);
@@ -271,4 +275,133 @@ fn a_bring_up_failure_has_no_stop_category() {
     cycle(&mut m, 0);
     assert_eq!(m.stage(), Stage::Failed);
     assert_eq!(m.stop_category(), None);
+}
+
+/// The toy under the brakeless arm's policy, two operational cycles in, then joint 2 silent until
+/// the master holds.
+fn holding_after_joint_2_is_lost() -> BusMaster<Toy, f64, 7> {
+    let mut m = toy(50.0, 0.2, false);
+    m.set_stop_policy(StopPolicy::brakeless_arm());
+    cycle(&mut m, 0);
+    cycle(&mut m, 1000);
+    m.profile.replies[2] = None;
+    cycle(&mut m, 2000);
+    assert_eq!(m.stage(), Stage::Operational, "one missing reply is held");
+    cycle(&mut m, 3000);
+    m
+}
+
+/// The hold's torque, computed apart from the master: toward `Q0`, joint 2 at `Q0` at rest and
+/// given zero torque.
+fn expected_hold_nm(q: &SVector<f64, 7>, qd: &SVector<f64, 7>) -> SVector<f64, 7> {
+    let model = Model::<f64, 7>::r2();
+    let mut data = Data::default();
+    let q_hold = SVector::<f64, 7>::from_column_slice(&Q0);
+    let gains = HoldGains::for_arm(&model, &mut data, &q_hold).unwrap();
+    let (mut q, mut qd) = (*q, *qd);
+    q[2] = Q0[2];
+    qd[2] = 0.0;
+    let mut tau = hold_torque(&model, &mut data, &q_hold, &q, &qd, &gains).unwrap();
+    tau[2] = 0.0;
+    tau
+}
+
+#[test]
+fn under_the_hold_policy_a_lost_joint_makes_the_healthy_joints_hold_until_an_operator_stops() {
+    let mut m = holding_after_joint_2_is_lost();
+    assert_eq!(m.stage(), Stage::Holding { joint: 2 });
+    assert_eq!(m.stop_reason(), Some(Anomaly::MissingReply { joint: 2 }));
+    assert_eq!(m.stop_category(), Some(StopCategory::StopThenHold));
+    assert_eq!(m.profile.stop_frames, 0, "no drive-local stop");
+    let q0 = SVector::<f64, 7>::from_column_slice(&Q0);
+    let (tau, local) = m.profile.torque_nm.unwrap();
+    assert!(!local);
+    let g = expected_hold_nm(&q0, &SVector::zeros());
+    assert!((tau - g).amax() < 1e-9, "at the latched pose: gravity ({tau} vs {g})");
+    assert!(g.amax() > 1.0, "the pose loads the arm");
+
+    // The arm sags at joint 3 and moves at joint 1: the spring pulls back, the damper brakes.
+    m.profile.replies[3] = Some((Q0[3] - 0.01, 0.0));
+    m.profile.replies[1] = Some((Q0[1], 0.2));
+    m.profile.replies[2] = Some((1.0e3, 1.0e3)); // the lost drive reads nonsense: not used
+    cycle(&mut m, 4000);
+    let mut q = q0;
+    q[3] -= 0.01;
+    let mut qd = SVector::<f64, 7>::zeros();
+    qd[1] = 0.2;
+    let expected = expected_hold_nm(&q, &qd);
+    let (tau, _) = m.profile.torque_nm.unwrap();
+    assert!((tau - expected).amax() < 1e-9, "{tau} vs {expected}");
+    assert!(tau[3] > g[3] + 0.1 && tau[1] < g[1] - 0.1);
+    assert_eq!(tau[2], 0.0, "the affected joint: zero torque");
+
+    m.profile.replies[2] = None;
+    for t in 5..1005 {
+        cycle(&mut m, t * 1000);
+        assert_eq!(m.stage(), Stage::Holding { joint: 2 });
+    }
+    assert_eq!((m.profile.stop_frames, m.profile.finals), (0, 0));
+    assert_eq!(m.stop_category(), Some(StopCategory::StopThenHold));
+
+    m.request_stop();
+    assert_eq!(m.stage(), Stage::Stopping { cycles: 0 }, "the operator lowers the arm: SS1");
+    assert_eq!(m.stop_reason(), Some(Anomaly::Requested));
+    assert_eq!(m.stop_category(), Some(StopCategory::StopThenTorqueOff));
+    for t in 1005..1008 {
+        cycle(&mut m, t * 1000);
+    }
+    assert_eq!(m.stage(), Stage::Stopped);
+    assert_eq!((m.profile.stop_frames, m.profile.finals), (3, 1));
+}
+
+#[test]
+fn in_the_hold_a_further_anomaly_on_a_healthy_joint_runs_ss1() {
+    let mut m = holding_after_joint_2_is_lost();
+    assert_eq!(m.stage(), Stage::Holding { joint: 2 });
+    m.profile.replies[4] = None;
+    cycle(&mut m, 4000);
+    assert_eq!(m.stage(), Stage::Holding { joint: 2 }, "held as in operation");
+    cycle(&mut m, 5000);
+    assert_eq!(m.stage(), Stage::Stopping { cycles: 0 });
+    assert_eq!(m.stop_reason(), Some(Anomaly::MissingReply { joint: 4 }));
+    assert_eq!(m.stop_category(), Some(StopCategory::StopThenTorqueOff));
+
+    let mut m = holding_after_joint_2_is_lost();
+    m.profile.replies[5] = Some((0.0, 1.0e3));
+    cycle(&mut m, 4000);
+    assert_eq!(m.stop_reason(), Some(Anomaly::Limit { joint: 5 }));
+    assert_eq!(m.stage(), Stage::Stopping { cycles: 0 });
+
+    let mut m = holding_after_joint_2_is_lost();
+    m.emergency_stop_input();
+    assert_eq!(m.stop_reason(), Some(Anomaly::EmergencyStopInput));
+    assert_eq!(m.stop_category(), Some(StopCategory::StopThenTorqueOff));
+}
+
+#[test]
+fn under_the_hold_policy_a_joint_outside_its_limits_is_the_affected_one() {
+    let mut m = toy(50.0, 0.2, false);
+    m.set_stop_policy(StopPolicy::brakeless_arm());
+    cycle(&mut m, 0);
+    m.profile.replies[1] = Some((0.0, 1.0e3));
+    cycle(&mut m, 1000);
+    assert_eq!(m.stage(), Stage::Holding { joint: 1 });
+    assert_eq!(m.stop_reason(), Some(Anomaly::Limit { joint: 1 }));
+    for t in 2..100 {
+        cycle(&mut m, t * 1000);
+    }
+    assert_eq!(m.stage(), Stage::Holding { joint: 1 }, "its readings no longer stop anything");
+    let (tau, _) = m.profile.torque_nm.unwrap();
+    assert_eq!(tau[1], 0.0);
+    assert!(tau.iter().all(|t| t.is_finite()));
+}
+
+#[test]
+fn the_hold_is_not_entered_in_bring_up_nor_by_a_requested_stop() {
+    let mut m = toy(50.0, 0.2, false);
+    m.set_stop_policy(StopPolicy::uniform(StopCategory::StopThenHold));
+    cycle(&mut m, 0);
+    m.request_stop();
+    assert_eq!(m.stage(), Stage::Stopping { cycles: 0 }, "a requested stop names no joint: SS1");
+    assert_eq!(m.stop_category(), Some(StopCategory::StopThenTorqueOff));
 }

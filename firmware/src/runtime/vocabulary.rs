@@ -19,6 +19,13 @@ pub enum Stage {
     },
     /// The stop's sequence ran out (`Profile::stop_cycles`) and the final frames went out.
     Stopped,
+    /// A stop of category 2 (SS2, [`StopCategory::StopThenHold`]): the healthy joints hold the
+    /// pose latched at the stop, gravity compensated; `joint`'s drive gets zero torque. Until an
+    /// operator's stop (`BusMaster::request_stop`) or a further anomaly, which run SS1.
+    Holding {
+        /// The affected joint (0-based).
+        joint: u8,
+    },
     /// Bring-up failed before any torque.
     Failed,
 }
@@ -52,25 +59,16 @@ pub enum Anomaly {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum StopCategory {
-    /// Category 0, STO: torque off at once (a brakeless arm falls under gravity).
+    /// Category 0, STO: torque off at once (a brakeless arm falls under gravity). Not run yet: a
+    /// policy that selects it runs [`StopCategory::StopThenTorqueOff`].
     TorqueOff,
     /// Category 1, SS1: the profile's stop (drive-local damping) for the sequence's cycles, then
     /// torque off. Every stop today.
     StopThenTorqueOff,
     /// Category 2, SS2: stop, then hold the arm where it stopped with torque on (gravity
-    /// compensated) until an operator resets: for a brakeless arm.
+    /// compensated) until an operator resets: for a brakeless arm ([`Stage::Holding`]). Run when
+    /// the anomaly names its joint (a missing reply, a limit) in operation; otherwise SS1.
     StopThenHold,
-}
-
-impl StopCategory {
-    /// The category the shared runtime runs for this one. In this step only the SS1 sequence
-    /// exists: a [`StopCategory::TorqueOff`] or [`StopCategory::StopThenHold`] selected by a
-    /// [`StopPolicy`] still runs (and is reported as) [`StopCategory::StopThenTorqueOff`].
-    pub(crate) const fn enacted(self) -> Self {
-        match self {
-            Self::TorqueOff | Self::StopThenTorqueOff | Self::StopThenHold => Self::StopThenTorqueOff,
-        }
-    }
 }
 
 /// The classes of what makes a master stop, as a [`StopPolicy`] tells them apart.

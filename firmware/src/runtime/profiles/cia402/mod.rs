@@ -528,6 +528,7 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Cia402<S, N> 
             Stage::BringUp => self.bring,
             Stage::Operational => Cia402Phase::Operational,
             Stage::Stopping { cycles } => Cia402Phase::SafeStop { cycles },
+            Stage::Holding { .. } => Cia402Phase::SafeStop { cycles: 0 },
             Stage::Stopped => Cia402Phase::Stopped,
             Stage::Failed => Cia402Phase::Failed,
         }

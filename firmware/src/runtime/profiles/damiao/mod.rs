@@ -523,6 +523,7 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Damiao<S, N> 
             Stage::BringUp => self.bring,
             Stage::Operational => DamiaoPhase::Operational,
             Stage::Stopping { cycles } => DamiaoPhase::SafeStop { cycles },
+            Stage::Holding { .. } => DamiaoPhase::SafeStop { cycles: 0 },
             Stage::Stopped => DamiaoPhase::Stopped,
             Stage::Failed => DamiaoPhase::Failed,
         }

@@ -350,7 +350,7 @@ impl<S: RealField + Copy + Real, const N: usize> Native<S, N> {
         match stage {
             Stage::BringUp => self.bring,
             Stage::Operational => Phase::Operational,
-            Stage::Stopping { .. } | Stage::Stopped => Phase::SafeStop,
+            Stage::Stopping { .. } | Stage::Holding { .. } | Stage::Stopped => Phase::SafeStop,
             Stage::Failed => Phase::Failed,
         }
     }
