@@ -121,17 +121,15 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
         if matches!(self.core.stage, Stage::Stopping { .. } | Stage::Stopped | Stage::Failed) {
             return;
         }
+        self.stop = Some(why);
         if self.core.stage == Stage::Operational
             && self.core.stop_policy.category_for(class) == StopCategory::StopThenHold
         {
-            if let Some(j) = joint {
-                if self.enter_hold(j) {
-                    self.stop = Some(why);
-                    return;
-                }
+            // The hold's first command may itself stop (SS1, with its own reason).
+            if joint.is_some_and(|j| self.enter_hold(j)) {
+                return;
             }
         }
-        self.stop = Some(why);
         self.core.latched = None;
         if self.profile.enter_stop(&mut self.core, &why) {
             self.core.stage = Stage::Stopping { cycles: 0 };
@@ -203,8 +201,9 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
 
     /// The hold's command ([`hold_torque`]) at the last valid states, the affected joint taken at
     /// its latched position and at rest (its reading is not trusted) and given zero torque; the
-    /// healthy joints' limits checked first. Encoded by the profile as a law's command (no
-    /// drive-local damping): `torque_nm` = `u_nm` = the hold's torque, the rest zero.
+    /// healthy joints' limits checked first. Encoded by the profile as a law's command, with zero
+    /// drive-local damping where the profile has it: `torque_nm` = `u_nm` = the hold's torque, the
+    /// rest zero.
     fn command_hold(&mut self) {
         let Some(l) = self.core.latched else {
             return;
@@ -248,7 +247,11 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
             damping: S::zero(),
             mass_damping: S::zero(),
         };
-        if let Err(why) = self.profile.encode(&mut self.core, &cmd, None, &m) {
+        // A profile with drive-local damping gets zero local damping: the hold's damper is in
+        // the torque.
+        let no_damping = nalgebra::SVector::<S, N>::zeros();
+        let local = self.profile.damping_fraction().map(|_| &no_damping);
+        if let Err(why) = self.profile.encode(&mut self.core, &cmd, local, &m) {
             self.safe_stop(why);
         }
     }

@@ -18,8 +18,10 @@ struct Toy {
     replies: [Option<(f64, f64)>; 7],
     gain_check: bool,
     encoded: u32,
-    /// The last command's torques and whether it came with drive-local damping.
-    torque_nm: Option<(SVector<f64, 7>, bool)>,
+    /// The drives' share of the velocity gain (drive-local damping), if any.
+    fraction: Option<f64>,
+    /// The last command's torques and its drive-local damping.
+    torque_nm: Option<(SVector<f64, 7>, Option<SVector<f64, 7>>)>,
     stop_frames: u32,
     finals: u32,
 }
@@ -40,7 +42,7 @@ impl Profile<f64, 7> for Toy {
         core.counts
     }
     fn damping_fraction(&self) -> Option<f64> {
-        None
+        self.fraction
     }
     fn handle_frame(&mut self, _: &mut Core<f64, 7, Self::Queue>, _: u64, _: &RawFrame) -> Option<Anomaly> {
         None
@@ -81,7 +83,7 @@ impl Profile<f64, 7> for Toy {
         _: &Measured<f64, 7>,
     ) -> Result<(), Anomaly> {
         self.encoded += 1;
-        self.torque_nm = Some((command.torque_nm, local.is_some()));
+        self.torque_nm = Some((command.torque_nm, local.copied()));
         Ok(())
     }
     fn enter_stop(&mut self, _: &mut Core<f64, 7, Self::Queue>, _: &Anomaly) -> bool {
@@ -315,7 +317,7 @@ fn under_the_hold_policy_a_lost_joint_makes_the_healthy_joints_hold_until_an_ope
     assert_eq!(m.profile.stop_frames, 0, "no drive-local stop");
     let q0 = SVector::<f64, 7>::from_column_slice(&Q0);
     let (tau, local) = m.profile.torque_nm.unwrap();
-    assert!(!local);
+    assert_eq!(local, None);
     let g = expected_hold_nm(&q0, &SVector::zeros());
     assert!((tau - g).amax() < 1e-9, "at the latched pose: gravity ({tau} vs {g})");
     assert!(g.amax() > 1.0, "the pose loads the arm");
@@ -404,4 +406,40 @@ fn the_hold_is_not_entered_in_bring_up_nor_by_a_requested_stop() {
     m.request_stop();
     assert_eq!(m.stage(), Stage::Stopping { cycles: 0 }, "a requested stop names no joint: SS1");
     assert_eq!(m.stop_category(), Some(StopCategory::StopThenTorqueOff));
+}
+
+#[test]
+fn a_hold_whose_first_command_finds_a_healthy_joint_outside_its_limits_runs_ss1_with_that_reason() {
+    let mut m = toy(50.0, 0.2, false);
+    m.set_stop_policy(StopPolicy::brakeless_arm());
+    cycle(&mut m, 0);
+    m.profile.replies[2] = None;
+    cycle(&mut m, 1000);
+    m.profile.replies[1] = Some((0.0, 1.0e3));
+    cycle(&mut m, 2000);
+    assert_eq!(m.stage(), Stage::Stopping { cycles: 0 });
+    assert_eq!(m.stop_reason(), Some(Anomaly::Limit { joint: 1 }));
+    assert_eq!(m.stop_category(), Some(StopCategory::StopThenTorqueOff));
+}
+
+#[test]
+fn a_profile_with_drive_local_damping_gets_none_in_the_hold() {
+    let mut m = toy(50.0, 0.2, false);
+    m.profile.fraction = Some(0.5);
+    m.set_stop_policy(StopPolicy::brakeless_arm());
+    cycle(&mut m, 0);
+    m.profile.replies[1] = Some((Q0[1], 0.3));
+    cycle(&mut m, 1000);
+    let (_, local) = m.profile.torque_nm.unwrap();
+    assert!(local.unwrap().amax() > 0.0, "in operation the drives damp");
+    m.profile.replies[2] = None;
+    cycle(&mut m, 2000);
+    cycle(&mut m, 3000);
+    assert_eq!(m.stage(), Stage::Holding { joint: 2 });
+    let (tau, local) = m.profile.torque_nm.unwrap();
+    assert_eq!(local, Some(SVector::zeros()), "the hold's damper is in the torque");
+    let mut qd = SVector::<f64, 7>::zeros();
+    qd[1] = 0.3;
+    let expected = expected_hold_nm(&SVector::from_column_slice(&Q0), &qd);
+    assert!((tau - expected).amax() < 1e-9);
 }
