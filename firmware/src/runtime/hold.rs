@@ -233,4 +233,20 @@ mod tests {
             "a NaN limit gives an error, not a NaN torque"
         );
     }
+
+    #[test]
+    fn the_f32_hold_matches_the_f64_one() {
+        let (model, q) = at_rest();
+        let mut data = Data::default();
+        let gains = HoldGains::for_arm(&model, &mut data, &q).unwrap();
+        let q_hold = q.add_scalar(0.01);
+        let qd = SVector::<f64, 7>::repeat(0.1);
+        let tau = hold_torque(&model, &mut data, &q_hold, &q, &qd, &gains).unwrap();
+        let model32 = Model::<f32, 7>::r2();
+        let mut data32 = Data::default();
+        let (q32, q_hold32, qd32) = (q.cast::<f32>(), q_hold.cast::<f32>(), qd.cast::<f32>());
+        let gains32 = HoldGains::for_arm(&model32, &mut data32, &q32).unwrap();
+        let tau32 = hold_torque(&model32, &mut data32, &q_hold32, &q32, &qd32, &gains32).unwrap();
+        assert!((tau32.cast::<f64>() - tau).amax() < 1e-3 * (1.0 + tau.amax()), "{tau32} vs {tau}");
+    }
 }

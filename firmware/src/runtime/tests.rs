@@ -423,7 +423,7 @@ fn a_hold_whose_first_command_finds_a_healthy_joint_outside_its_limits_runs_ss1_
 }
 
 #[test]
-fn a_profile_with_drive_local_damping_gets_none_in_the_hold() {
+fn a_profile_with_drive_local_damping_gets_zero_local_damping_in_the_hold() {
     let mut m = toy(50.0, 0.2, false);
     m.profile.fraction = Some(0.5);
     m.set_stop_policy(StopPolicy::brakeless_arm());
