@@ -201,9 +201,11 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
 
     /// The hold's command ([`hold_torque`]) at the last valid states, the affected joint taken at
     /// its latched position and at rest (its reading is not trusted) and given zero torque; the
-    /// healthy joints' limits checked first. Encoded by the profile as a law's command, with zero
-    /// drive-local damping where the profile has it: `torque_nm` = `u_nm` = the hold's torque, the
-    /// rest zero.
+    /// healthy joints' limits checked first. Encoded by the profile as a law's command:
+    /// `torque_nm` = `u_nm` = the hold's torque, the rest zero. Where the profile has drive-local
+    /// damping, the hold's damper runs in the drives' own loops (as the law's does: a damper
+    /// sampled at the bus rate is unstable on the arm's fast modes) and the bus carries gravity and
+    /// the spring; otherwise the damper is in the torque.
     fn command_hold(&mut self) {
         let Some(l) = self.core.latched else {
             return;
@@ -222,15 +224,20 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
             *qd = S::zero();
         }
         let c = &mut self.core;
-        let mut tau =
-            match hold_torque(c.controller.model(), &mut c.data, &l.q_hold_rad, &m.q_rad, &m.qd_rad_s, &l.gains) {
-                Ok(t) => t,
-                Err(e) => {
-                    self.core.counts.law_errors += 1;
-                    self.stop_on(Anomaly::Law(e));
-                    return;
-                }
-            };
+        let in_drives = self.profile.damping_fraction().is_some();
+        let mut gains = l.gains;
+        if in_drives {
+            gains.damping_nm_s_rad = nalgebra::SVector::zeros();
+        }
+        let mut tau = match hold_torque(c.controller.model(), &mut c.data, &l.q_hold_rad, &m.q_rad, &m.qd_rad_s, &gains)
+        {
+            Ok(t) => t,
+            Err(e) => {
+                self.core.counts.law_errors += 1;
+                self.stop_on(Anomaly::Law(e));
+                return;
+            }
+        };
         if let Some(t) = tau.get_mut(l.joint) {
             *t = S::zero();
         }
@@ -247,10 +254,7 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
             damping: S::zero(),
             mass_damping: S::zero(),
         };
-        // A profile with drive-local damping gets zero local damping: the hold's damper is in
-        // the torque.
-        let no_damping = nalgebra::SVector::<S, N>::zeros();
-        let local = self.profile.damping_fraction().map(|_| &no_damping);
+        let local = in_drives.then_some(&l.gains.damping_nm_s_rad);
         if let Err(why) = self.profile.encode(&mut self.core, &cmd, local, &m) {
             self.safe_stop(why);
         }

@@ -33,6 +33,11 @@ pub trait HostMaster {
     fn stop_name(&self) -> Option<String>;
     /// Its phase and stop reason, for a message: `phase (reason)`.
     fn describe(&self) -> String;
+    /// Which stop category it runs for which class of fault (`[stop]` of a scenario).
+    fn set_stop_policy(&mut self, policy: armbus_firmware::runtime::StopPolicy);
+    /// The category of the stop it runs, if it stopped (`summary.json` → `runtime` →
+    /// `stop_category`).
+    fn stop_category(&self) -> Option<armbus_firmware::runtime::StopCategory>;
     /// Why it can no longer bring the drives up (it stopped or failed), if so: `phase: reason`.
     fn bring_up_stopped(&self) -> Option<String>;
 
@@ -141,6 +146,12 @@ macro_rules! impl_host_master {
             }
             fn describe(&self) -> String {
                 format!("{:?} ({:?})", self.phase(), self.stop_reason())
+            }
+            fn set_stop_policy(&mut self, policy: armbus_firmware::runtime::StopPolicy) {
+                $master::set_stop_policy(self, policy);
+            }
+            fn stop_category(&self) -> Option<armbus_firmware::runtime::StopCategory> {
+                $master::stop_category(self)
             }
             fn bring_up_stopped(&self) -> Option<String> {
                 matches!(self.phase(), $stopped).then(|| format!("{:?}: {:?}", self.phase(), self.stop_reason()))

@@ -87,6 +87,79 @@ pub struct Scenario {
     /// Faults injected on the in-process bus and in the drives.
     #[serde(default, rename = "fault")]
     pub faults: Vec<crate::formats::faults::FaultSpec>,
+    /// `[stop]`: the stop category per fault class (default SS1 for every class).
+    #[serde(default)]
+    pub stop: StopSpec,
+}
+
+/// `[stop]`: which stop category (IEC 60204-1 / IEC 61800-5-2) the master runs for each class of
+/// fault, each `"SS1"` (the profile's stop, then torque off: the default), `"SS2"` (stop, then
+/// hold the arm where it stopped, gravity compensated: for a brakeless arm) or `"STO"` (torque off;
+/// run as SS1 for now). `docs/runtime.md`, "Stop categories and the hold".
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct StopSpec {
+    /// A drive's reply missing beyond the hold (a silent or lost drive).
+    pub missing_reply: Option<String>,
+    /// A joint outside its limits, or a reply at the end of its range (nonsense read).
+    pub limit: Option<String>,
+    /// The law produced no torque.
+    pub law: Option<String>,
+    /// A stop the profile found itself (a drive's fault, its bus's watchdogs, a bus-off).
+    pub drive_fault: Option<String>,
+    /// The operator's stop.
+    pub requested: Option<String>,
+    /// The board's emergency-stop input (an emergency stop is category 0 or 1: `"SS2"` is refused).
+    pub emergency_stop_input: Option<String>,
+}
+
+/// A stop category by its name in `[stop]`.
+fn stop_category(name: &str) -> Option<armbus_firmware::runtime::StopCategory> {
+    use armbus_firmware::runtime::StopCategory;
+    match name {
+        "STO" => Some(StopCategory::TorqueOff),
+        "SS1" => Some(StopCategory::StopThenTorqueOff),
+        "SS2" => Some(StopCategory::StopThenHold),
+        _ => None,
+    }
+}
+
+/// A stop category's name in `[stop]` (and in `summary.json`'s `stop_category`).
+pub fn stop_category_name(c: armbus_firmware::runtime::StopCategory) -> &'static str {
+    use armbus_firmware::runtime::StopCategory;
+    match c {
+        StopCategory::TorqueOff => "STO",
+        StopCategory::StopThenTorqueOff => "SS1",
+        StopCategory::StopThenHold => "SS2",
+    }
+}
+
+impl StopSpec {
+    /// The fields, by their names in `[stop]`.
+    fn fields(&self) -> [(&'static str, &Option<String>); 6] {
+        [
+            ("missing_reply", &self.missing_reply),
+            ("limit", &self.limit),
+            ("law", &self.law),
+            ("drive_fault", &self.drive_fault),
+            ("requested", &self.requested),
+            ("emergency_stop_input", &self.emergency_stop_input),
+        ]
+    }
+
+    /// The master's stop policy (every class not named: SS1, as before `[stop]` existed).
+    pub fn policy(&self) -> armbus_firmware::runtime::StopPolicy {
+        use armbus_firmware::runtime::StopCategory;
+        let get = |v: &Option<String>| v.as_deref().and_then(stop_category).unwrap_or(StopCategory::StopThenTorqueOff);
+        armbus_firmware::runtime::StopPolicy {
+            missing_reply: get(&self.missing_reply),
+            limit: get(&self.limit),
+            law: get(&self.law),
+            drive_fault: get(&self.drive_fault),
+            requested: get(&self.requested),
+            emergency_stop_input: get(&self.emergency_stop_input),
+        }
+    }
 }
 
 /// `[drive]`: non-idealities of every simulated drive, all off by default (an ideal torque
@@ -553,6 +626,22 @@ impl Scenario {
         }
         if !(self.duration_s.is_finite() && self.duration_s > 0.0 && self.duration_s <= MAX_DURATION_S) {
             return Err(err("duration_s", format!("must be a number of seconds in (0, {MAX_DURATION_S}]")));
+        }
+        for (key, value) in self.stop.fields() {
+            if let Some(v) = value {
+                if stop_category(v).is_none() {
+                    return Err(err(
+                        &format!("stop.{key}"),
+                        format!("`{v}` is not a stop category: \"SS1\", \"SS2\" or \"STO\""),
+                    ));
+                }
+            }
+        }
+        if self.stop.emergency_stop_input.as_deref() == Some("SS2") {
+            return Err(err(
+                "stop.emergency_stop_input",
+                "an emergency stop is category 0 or 1 (IEC 60204-1): \"SS1\" or \"STO\"",
+            ));
         }
         if let Some(w) = self.arm.end_stop_frequency_rad_s {
             if !(w.is_finite() && w > 0.0 && w <= MAX_END_STOP_FREQUENCY_RAD_S) {

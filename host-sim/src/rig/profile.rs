@@ -78,7 +78,9 @@ pub trait HostProfile<const N: usize> {
     ) -> Result<Self::Master, Error> {
         Self::fits(scenario)?;
         let law = scaled_controller::<N>(scenario, chain, law_name, gain_scale)?;
-        Self::master_over(scenario, law, hold_enabled_pose)
+        let mut master = Self::master_over(scenario, law, hold_enabled_pose)?;
+        master.set_stop_policy(scenario.stop.policy());
+        Ok(master)
     }
     /// The simulated drives of a scenario and the arm at its start pose, with its wall, forces,
     /// sensor faults and recorder: [`Self::fits`], the arm checked against the scenario,

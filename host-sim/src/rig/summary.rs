@@ -17,6 +17,7 @@ pub fn runtime_json<const N: usize>(m: &armbus_firmware::runtime::Master<f64, N>
     json!({
         "phase": format!("{:?}", m.phase()),
         "stop_reason": m.stop_reason().map(|s| format!("{s:?}")),
+        "stop_category": m.stop_category().map(crate::formats::scenario::stop_category_name),
         "cycles": d.cycles,
         "commanded_cycles": d.commanded_cycles,
         "missed_cycles": d.missing_replies,

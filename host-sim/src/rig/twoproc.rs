@@ -319,7 +319,9 @@ pub fn build_master<const N: usize>(
         Some(t) => t.configure(&mut config),
         None => config.period().clock_us(),
     };
-    Ok((Master::new(layout, controller, reference, config)?, clock_us))
+    let mut master = Master::new(layout, controller, reference, config)?;
+    master.set_stop_policy(scenario.stop.policy());
+    Ok((master, clock_us))
 }
 
 /// The controller's side: the firmware bus master on `bus`. Returns `control.json`'s content

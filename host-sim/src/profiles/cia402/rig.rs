@@ -114,6 +114,7 @@ pub fn cia402_runtime_json<const N: usize>(m: &Cia402Master<f64, N>) -> Value {
         "profile": "cia402",
         "phase": format!("{:?}", m.phase()),
         "stop_reason": m.stop_reason().map(|s| format!("{s:?}")),
+        "stop_category": m.stop_category().map(crate::formats::scenario::stop_category_name),
         "cycles": d.cycles,
         "commanded_cycles": d.commanded_cycles,
         "missed_cycles": d.missing_tpdos,
