@@ -21,6 +21,9 @@ cargo clippy -p armbus-protocol -p armbus-firmware --all-targets --features defm
 step "cargo test --workspace"
 mkdir -p target
 cargo test --workspace 2>&1 | tee target/test-output.log
+# The `armbus` binary this test build made (the workspace's features): every later step runs it, so
+# none rebuilds armbus-sim alone with a different feature set (~110 s).
+ARMBUS=$PWD/target/debug/armbus
 
 step "cargo doc (warnings are errors)"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps
@@ -37,37 +40,37 @@ step "the board example (NUCLEO-H743ZI2, FDCAN 1/5 Mbit/s, defmt, probe-rs): fmt
   && echo "board example built: firmware/boards/nucleo-h743zi/target/thumbv7em-none-eabihf/release/armbus-nucleo-h743zi")
 
 step "bus budget targets (armbus budget)"
-cargo run -q -p armbus-sim -- budget --bus fd --nominal 1000000 --data 5000000 --joints 7 --rate-hz 1000 --check
-cargo run -q -p armbus-sim -- budget --bus classic --nominal 1000000 --joints 7 --rate-hz 500 --check
+"$ARMBUS" budget --bus fd --nominal 1000000 --data 5000000 --joints 7 --rate-hz 1000 --check
+"$ARMBUS" budget --bus classic --nominal 1000000 --joints 7 --rate-hz 500 --check
 # The OpenArm arm's Damiao bus (8 motors, docs/damiao.md): the rates in the README fit.
-cargo run -q -p armbus-sim -- budget --profile damiao --bus fd --joints 8 --rate-hz 565 --check
-cargo run -q -p armbus-sim -- budget --profile damiao --bus classic --joints 8 --rate-hz 272 --check
+"$ARMBUS" budget --profile damiao --bus fd --joints 8 --rate-hz 565 --check
+"$ARMBUS" budget --profile damiao --bus classic --joints 8 --rate-hz 272 --check
 # CiA 402 over CANopen (docs/cia402.md §8): 7 drives on classic CAN fit at 285 Hz.
-cargo run -q -p armbus-sim -- budget --profile cia402 --bus classic --joints 7 --rate-hz 285 --check
+"$ARMBUS" budget --profile cia402 --bus classic --joints 7 --rate-hz 285 --check
 # ... and at 256 Hz with the damping path's 8-byte RPDO1 (cia402-classic-damped, docs/cia402.md §17).
-cargo run -q -p armbus-sim -- budget --profile cia402 --bus classic --joints 7 --rate-hz 256 --local-damping --check
-cargo run -q -p armbus-sim -- budget --bus fd --nominal 1000000 --data 5000000 --joints 7 --rate-hz 1000 --local-damping --check
-cargo run -q -p armbus-sim -- budget --bus classic --nominal 1000000 --joints 7 --rate-hz 500 --local-damping --check
-if cargo run -q -p armbus-sim -- budget --bus classic --nominal 1000000 --joints 7 --rate-hz 1000 --check >/dev/null; then
+"$ARMBUS" budget --profile cia402 --bus classic --joints 7 --rate-hz 256 --local-damping --check
+"$ARMBUS" budget --bus fd --nominal 1000000 --data 5000000 --joints 7 --rate-hz 1000 --local-damping --check
+"$ARMBUS" budget --bus classic --nominal 1000000 --joints 7 --rate-hz 500 --local-damping --check
+if "$ARMBUS" budget --bus classic --nominal 1000000 --joints 7 --rate-hz 1000 --check >/dev/null; then
   echo "classic CAN 1 kHz must be refused" >&2
   exit 1
 fi
 
 step "gain check (armbus gains): the paper's gains need a 10 kHz loop"
-cargo run -q -p armbus-sim -- gains --scenario paper-sim2
-if cargo run -q -p armbus-sim -- gains --scenario paper-sim2 --period-us 1000 >/dev/null; then
+"$ARMBUS" gains --scenario paper-sim2
+if "$ARMBUS" gains --scenario paper-sim2 --period-us 1000 >/dev/null; then
   echo "the paper's gains at 1 kHz must be refused" >&2
   exit 1
 fi
-cargo run -q -p armbus-sim -- gains --scenario paper-sim2-fd-1khz
-cargo run -q -p armbus-sim -- gains --scenario paper-sim2-classic-500hz
-if cargo run -q -p armbus-sim -- gains --scenario paper-sim2-fd-1khz --local-damping off >/dev/null; then
+"$ARMBUS" gains --scenario paper-sim2-fd-1khz
+"$ARMBUS" gains --scenario paper-sim2-classic-500hz
+if "$ARMBUS" gains --scenario paper-sim2-fd-1khz --local-damping off >/dev/null; then
   echo "the paper's gains at 1 kHz without drive-local damping must be refused" >&2
   exit 1
 fi
 # The paper's gains on CiA 402 drives at 256 Hz: stable on the damping path, refused in CST.
-cargo run -q -p armbus-sim -- gains --scenario cia402-classic-damped
-if cargo run -q -p armbus-sim -- gains --scenario cia402-classic-damped --local-damping off >/dev/null; then
+"$ARMBUS" gains --scenario cia402-classic-damped
+if "$ARMBUS" gains --scenario cia402-classic-damped --local-damping off >/dev/null; then
   echo "the paper's gains at 256 Hz in cyclic synchronous torque must be refused" >&2
   exit 1
 fi
@@ -75,8 +78,6 @@ fi
 step "fuzz: 10^7 random frames into every decoder and 10^7 into a running master and drives (armbus fuzz); soak: 1 h of simulated time at bus rate under random disturbances (armbus soak), and 1 h of the paper's gains with drive-local damping under impulses up to 40 N"
 # Three single-threaded runs of the one binary, the longest soak beside the other two (2 cores);
 # each one's output is printed whole, in this order, and each one's exit status is judged.
-cargo build -q -p armbus-sim
-ARMBUS=target/debug/armbus
 LONG=target/long-runs; rm -rf "$LONG"; mkdir -p "$LONG"
 "$ARMBUS" soak --seconds 3600 --seed 20261213 > "$LONG/soak.txt" 2>&1 & soak_pid=$!
 { rc=0; "$ARMBUS" fuzz --frames 10000000 --seed 20261213 > "$LONG/fuzz.txt" 2>&1 || rc=$?; echo $rc > "$LONG/fuzz.rc"
@@ -94,7 +95,7 @@ done
 [ $long_fail = 0 ] || { echo "FAIL: fuzz or soak" >&2; exit 1; }
 
 step "real SocketCAN end to end (tools/vcan.sh: native vcan, else a VM): armbus sim + armbus control"
-bash tests/vcan/run.sh
+ARMBUS_BIN=$ARMBUS bash tests/vcan/run.sh
 
 echo
 # One closing line over every test binary, for CI: "N passed, N failed".

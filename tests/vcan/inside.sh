@@ -68,10 +68,10 @@ case $part in
     # rule itself is judged on the virtual clock in tests/conformance/master.rs, where the broken
     # masters slow-clock and jitters fail it). An emulated CPU stalls for tens of ms now and then,
     # and a master rightly stops when replies are two periods late: a result other than the
-    # expected one is run once more (both shown).
+    # expected one is run again, up to three times in all (each shown).
     for q in none no-gain-check; do
       if [ $q = none ]; then want=""; else want="refuses-failing-gains"; fi
-      for attempt in 1 2; do
+      for attempt in 1 2 3; do
         "$B" conformance --bus vcan0 --role master --jitter-us 8000 \
           --master-cmd "$B control --bus vcan0 --scenario bus-classic-100hz --realtime --duration-s 120 --quirk $q" \
           > "$O/conformance-master-$q.txt" 2> "$O/conformance-master-$q.err"

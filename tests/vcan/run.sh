@@ -38,8 +38,9 @@ COVENV=${ARMBUS_CANOPEN_VENV:-$HOME/.cache/armbus-canopen}
 [ -x "$COVENV/bin/python" ] && "$COVENV/bin/python" -c 'import canopen; assert canopen.__version__ == "2.3.0"' 2>/dev/null \
   || { python3 -m venv "$COVENV" && "$COVENV/bin/pip" install -q canopen==2.3.0 python-can; }
 export ARMBUS_CANOPEN_PY=$COVENV/bin/python
-cargo build -q -p armbus-sim
-export ARMBUS_BIN=$ROOT/target/debug/armbus
+# tests/run.sh passes the binary its test build made; alone, this script builds it.
+if [ -z "${ARMBUS_BIN:-}" ]; then cargo build -q -p armbus-sim; ARMBUS_BIN=$ROOT/target/debug/armbus; fi
+export ARMBUS_BIN
 bash tools/vcan.sh setup
 echo "vcan: $(bash tools/vcan.sh mode) SocketCAN"
 
