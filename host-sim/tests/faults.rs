@@ -1,9 +1,49 @@
 //! The fault campaign (`armbus faults`): the committed `docs/faults.md` is what the command
 //! produces, and the goals hold — detection within 2 cycles, the safe state whenever the fault is
-//! not ridden through, never a non-finite torque on the bus.
+//! not ridden through, never a non-finite torque on the bus. Each profile's campaign also runs
+//! under gravity (`armbus_sim::runs::gravity`, the docs' second table): every case runs, with the
+//! master gone too, and is measured 10 s past its stop.
 
-use armbus_sim::profiles::native::campaign::{run_all, write_doc};
-use armbus_sim::runs::campaign::table;
+use armbus_sim::profiles::native::campaign::{run_all, run_all_under_gravity, write_doc};
+use armbus_sim::runs::campaign::{table, Case, Outcome};
+use armbus_sim::runs::gravity::{self, AFTER_STOP_S};
+use armbus_sim::Error;
+
+/// The campaign under gravity: its table, after checking that every case ran, that a stop with
+/// the master alive reports its category, and that each stop was measured for 10 s.
+fn under_gravity(cases: &[Case], outs: &[Result<Outcome, Error>]) -> String {
+    assert!(cases.last().is_some_and(|c| c.master_gone), "the master gone is the last case");
+    for (c, o) in cases.iter().zip(outs) {
+        let o = o.as_ref().unwrap_or_else(|e| panic!("under gravity, {}: {e}", c.name));
+        if o.detected_by.starts_with("refused") {
+            continue;
+        }
+        let a = o.under_gravity.unwrap_or_else(|| panic!("under gravity, {}: not measured", c.name));
+        eprintln!("under gravity, {}: {:?} {:?}", o.fault, o.stop_categories, a);
+        assert_eq!(o.non_finite_torques, 0, "under gravity, {}", o.fault);
+        let stopped = c.master_gone || (o.master_phase != "Operational" && !o.detected_by.starts_with("refused"));
+        if stopped {
+            assert!(c.master_gone || o.stop_category.is_some(), "under gravity, {}: no stop category", o.fault);
+            let sag =
+                a.sag_10s_mm.unwrap_or_else(|| panic!("under gravity, {}: not {AFTER_STOP_S} s past the stop", c.name));
+            assert!(sag.is_finite() && a.max_past_limit_rad.is_finite(), "under gravity, {}: {a:?}", o.fault);
+        }
+    }
+    gravity::table(outs, cases)
+}
+
+/// `write` puts the campaign's document into a file; it must be `docs/{name}`, which `command`
+/// writes.
+fn doc_is_current(name: &str, command: &str, write: impl FnOnce(&std::path::Path)) {
+    let dir = std::env::temp_dir().join(format!("armbus-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(name);
+    write(&path);
+    let want = std::fs::read_to_string(&path).unwrap();
+    let have = std::fs::read_to_string(format!("{}/../docs/{name}", env!("CARGO_MANIFEST_DIR"))).unwrap_or_default();
+    assert!(have == want, "docs/{name} is stale: cargo run -p armbus-sim -- {command}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
 
 #[test]
 fn campaign_meets_the_goals_and_docs_are_current() {
@@ -34,14 +74,11 @@ fn campaign_meets_the_goals_and_docs_are_current() {
             assert!(!o.drive_states.contains("velocity_limit"), "{}: {}", o.fault, o.drive_states);
         }
     }
-    let dir = std::env::temp_dir().join(format!("armbus-faults-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("faults.md");
-    write_doc(&path, &table(&outs, &cases)).unwrap();
-    let want = std::fs::read_to_string(&path).unwrap();
-    let have = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/faults.md")).unwrap_or_default();
-    assert!(have == want, "docs/faults.md is stale: cargo run -p armbus-sim -- faults --out docs/faults.md");
-    let _ = std::fs::remove_dir_all(&dir);
+    let (g_cases, g_outs) = run_all_under_gravity();
+    let g_table = under_gravity(&g_cases, &g_outs);
+    doc_is_current("faults.md", "faults --out docs/faults.md", |p| {
+        write_doc(p, &table(&outs, &cases), &g_table).unwrap();
+    });
 }
 
 /// The campaign on the CiA 402 profile (`armbus faults --profile cia402`): `docs/faults-cia402.md`
@@ -76,18 +113,11 @@ fn cia402_campaign_meets_what_canopen_allows_and_docs_are_current() {
         let held = o.max_speed_after_stop.expect("measured after the stop");
         assert!(held < 0.1, "{}: {held} of a velocity limit after the stop", o.fault);
     }
-    let dir = std::env::temp_dir().join(format!("armbus-faults-cia402-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("faults-cia402.md");
-    campaign_cia402::write_doc(&path, &table(&outs, &cases)).unwrap();
-    let want = std::fs::read_to_string(&path).unwrap();
-    let have =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/faults-cia402.md")).unwrap_or_default();
-    assert!(
-        have == want,
-        "docs/faults-cia402.md is stale: cargo run -p armbus-sim -- faults --profile cia402 --out docs/faults-cia402.md"
-    );
-    let _ = std::fs::remove_dir_all(&dir);
+    let (g_cases, g_outs) = campaign_cia402::run_all_under_gravity();
+    let g_table = under_gravity(&g_cases, &g_outs);
+    doc_is_current("faults-cia402.md", "faults --profile cia402 --out docs/faults-cia402.md", |p| {
+        campaign_cia402::write_doc(p, &table(&outs, &cases), &g_table).unwrap();
+    });
 }
 
 /// The campaign on the Damiao profile (`armbus faults --profile damiao`): `docs/faults-damiao.md`
@@ -138,16 +168,9 @@ fn damiao_campaign_meets_what_the_mit_protocol_allows_and_docs_are_current() {
     }
     let stale = outs.iter().zip(&cases).find(|(_, c)| c.name.starts_with("stale")).map(|(o, _)| o);
     assert_eq!(stale.and_then(|o| o.as_ref().ok()).map(|o| o.detected_after_cycles), Some(None));
-    let dir = std::env::temp_dir().join(format!("armbus-faults-damiao-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("faults-damiao.md");
-    campaign_damiao::write_doc(&path, &table(&outs, &cases)).unwrap();
-    let want = std::fs::read_to_string(&path).unwrap();
-    let have =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/faults-damiao.md")).unwrap_or_default();
-    assert!(
-        have == want,
-        "docs/faults-damiao.md is stale: cargo run -p armbus-sim -- faults --profile damiao --out docs/faults-damiao.md"
-    );
-    let _ = std::fs::remove_dir_all(&dir);
+    let (g_cases, g_outs) = campaign_damiao::run_all_under_gravity();
+    let g_table = under_gravity(&g_cases, &g_outs);
+    doc_is_current("faults-damiao.md", "faults --profile damiao --out docs/faults-damiao.md", |p| {
+        campaign_damiao::write_doc(p, &table(&outs, &cases), &g_table).unwrap();
+    });
 }

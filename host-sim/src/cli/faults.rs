@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use super::print_json;
-use crate::runs::{buserrors, campaign};
+use crate::runs::{buserrors, campaign, gravity};
 use crate::Error;
 
 /// The fault campaign: every fault class injected into a bus-rate run.
@@ -30,12 +30,14 @@ pub struct Args {
 }
 
 impl Args {
-    /// Runs the campaign and prints its table (or JSON).
+    /// Runs the campaign, then the same under gravity, and prints their tables (or the first
+    /// one's JSON, as before the campaign under gravity).
     ///
     /// # Errors
     /// A case that could not run on the interface, or the table could not be written.
     pub fn run(self) -> Result<ExitCode, Error> {
         let t0 = std::time::Instant::now();
+        let mut gravity_table = String::new();
         let table = match &self.socketcan {
             Some(_) if self.profile != super::ProfileArg::default() => {
                 return Err(Error::invalid("--socketcan", "the bus-error campaign runs on the armbus profile"));
@@ -62,17 +64,27 @@ impl Args {
                         .collect();
                     print_json(&v);
                 }
-                eprintln!("armbus faults: {} cases in {:.1} s", cases.len(), t0.elapsed().as_secs_f64());
+                let (g_cases, g_outs) = self.profile.run_campaign_under_gravity();
+                gravity_table = gravity::table(&g_outs, &g_cases);
+                eprintln!(
+                    "armbus faults: {} cases and {} under gravity in {:.1} s",
+                    cases.len(),
+                    g_cases.len(),
+                    t0.elapsed().as_secs_f64()
+                );
                 table
             }
         };
         if !self.json {
             print!("{table}");
+            if !gravity_table.is_empty() {
+                print!("\nUnder gravity:\n\n{gravity_table}");
+            }
         }
         if let Some(p) = &self.out {
             match &self.socketcan {
                 Some(_) => std::fs::write(p, &table).map_err(|e| Error::io(p, e))?,
-                None => self.profile.write_campaign_doc(p, &table)?,
+                None => self.profile.write_campaign_doc(p, &table, &gravity_table)?,
             }
         }
         Ok(ExitCode::SUCCESS)

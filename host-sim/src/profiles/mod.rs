@@ -75,16 +75,27 @@ impl Profile {
         }
     }
 
-    /// Writes the profile's fault campaign document (`docs/faults*.md`) around `table`.
+    /// Runs the profile's fault campaign under gravity (`crate::runs::gravity`).
+    pub fn run_campaign_under_gravity(self) -> (Vec<Case>, Vec<Result<Outcome, Error>>) {
+        use crate::runs::gravity::run_all;
+        match self {
+            Self::Armbus => run_all(&native::campaign::NativeCampaign),
+            Self::Damiao => run_all(&damiao::campaign::DamiaoCampaign),
+            Self::Cia402 => run_all(&cia402::campaign::Cia402Campaign),
+        }
+    }
+
+    /// Writes the profile's fault campaign document (`docs/faults*.md`) around `table` and the
+    /// table under gravity, `gravity_table`.
     ///
     /// # Errors
     /// The file cannot be written.
-    pub fn write_campaign_doc(self, path: &std::path::Path, table: &str) -> Result<(), Error> {
+    pub fn write_campaign_doc(self, path: &std::path::Path, table: &str, gravity_table: &str) -> Result<(), Error> {
         use campaign::Campaign as _;
         match self {
-            Self::Armbus => native::campaign::NativeCampaign.write_doc(path, table),
-            Self::Damiao => damiao::campaign::DamiaoCampaign.write_doc(path, table),
-            Self::Cia402 => cia402::campaign::Cia402Campaign.write_doc(path, table),
+            Self::Armbus => native::campaign::NativeCampaign.write_doc(path, table, gravity_table),
+            Self::Damiao => damiao::campaign::DamiaoCampaign.write_doc(path, table, gravity_table),
+            Self::Cia402 => cia402::campaign::Cia402Campaign.write_doc(path, table, gravity_table),
         }
     }
 

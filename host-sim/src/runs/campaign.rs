@@ -21,12 +21,15 @@ use armbus_protocol::RawFrame;
 use serde::Serialize;
 
 use crate::bus::inproc::InProcessBus;
+use crate::bus::inproc::MasterInbox;
 use crate::bus::master::HostMaster;
 use crate::formats::faults::FaultSpec;
-use crate::formats::scenario::Scenario;
+use crate::formats::scenario::{stop_category_name, Scenario};
 use crate::rig::played::{profile_rig_for, ProfileRig};
 use crate::rig::profile::{HostProfile, PlayedNode};
 use crate::rig::{Rig, ScenarioRig};
+pub use crate::runs::gravity::AfterStop;
+use crate::runs::gravity::{AfterStopProbe, UnderGravity, AFTER_STOP_S};
 use crate::sim::faults::FaultStats;
 use crate::sim::node::SimulatedNode;
 use crate::sim::plant::{Plant, PlantError};
@@ -51,12 +54,26 @@ pub struct Case {
     /// A drive (0-based) that has the profile's own kind of drive fault at the onset
     /// ([`CampaignRig::drive_fault`]), beside the injected `faults`.
     pub drive_fault: Option<usize>,
+    /// The campaign under gravity ([`crate::runs::gravity`]): gravity on, no push, its stop
+    /// categories, and the run lasts [`crate::runs::gravity::AFTER_STOP_S`] past the stop.
+    pub under_gravity: Option<UnderGravity>,
+    /// The master stops answering at the onset (its process died): from then on it neither
+    /// reads nor sends, while the drives and the arm run on ([`step_without_master`]).
+    pub master_gone: bool,
 }
 
 impl Case {
     /// A case of `faults` from the scenario's start.
     pub fn of(name: &'static str, faults: Vec<FaultSpec>) -> Self {
-        Self { name, faults, start: None, socketcan_only: false, drive_fault: None }
+        Self {
+            name,
+            faults,
+            start: None,
+            socketcan_only: false,
+            drive_fault: None,
+            under_gravity: None,
+            master_gone: false,
+        }
     }
 }
 
@@ -88,6 +105,13 @@ pub struct Outcome {
     /// After the master left operational: the largest |q̇_j| / velocity limit_j of any joint
     /// (`None` while it rode through). Below 1: every drive held its joint in its safe state.
     pub max_speed_after_stop: Option<f64>,
+    /// The category of the stop the master ran at the end (`"SS1"`, `"SS2"`, `"STO"`; `None`: no
+    /// stop).
+    pub stop_category: Option<String>,
+    /// Every category it ran, in order (`["SS2", "SS1"]`: the hold, then a further anomaly's stop).
+    pub stop_categories: Vec<String>,
+    /// Under gravity ([`Case::under_gravity`]): the tool's sag and the joints after the stop.
+    pub under_gravity: Option<AfterStop>,
 }
 
 /// The rate faults on the bus, 0.5 s each from the onset: drop, corruption, delay by 1.5 periods
@@ -131,34 +155,74 @@ pub enum Stage {
     Off,
 }
 
-/// What the campaign reads of a rig beside its steps: its master and its arm.
+/// What the campaign reads of a rig beside its steps: its master and its arm; and its drives,
+/// bus and master's inbox, to run them without the master ([`step_without_master`]).
 pub trait RigParts {
     /// The master.
     type Master: HostMaster;
+    /// The drives and the arm.
+    type Node: SimulatedNode<7>;
     /// The master.
     fn master(&self) -> &Self::Master;
     /// The arm.
     fn plant(&self) -> &Plant<7>;
+    /// The drives and the arm, the bus, and what the bus delivers to the master.
+    fn without_master(&mut self) -> (&mut Self::Node, &mut InProcessBus, &mut MasterInbox);
 }
 
 impl RigParts for Rig<7> {
     type Master = armbus_firmware::runtime::Master<f64, 7>;
+    type Node = crate::profiles::native::node::SimNode<7>;
     fn master(&self) -> &Self::Master {
         &self.master
     }
     fn plant(&self) -> &Plant<7> {
         &self.sim.plant
     }
+    fn without_master(&mut self) -> (&mut Self::Node, &mut InProcessBus, &mut MasterInbox) {
+        (&mut self.sim, &mut self.bus, &mut self.port.inbox)
+    }
 }
 
 impl<P: HostProfile<7>> RigParts for ProfileRig<P, 7> {
     type Master = P::Master;
+    type Node = P::Node;
     fn master(&self) -> &Self::Master {
         &self.master
     }
     fn plant(&self) -> &Plant<7> {
         PlayedNode::plant(&self.sim)
     }
+    fn without_master(&mut self) -> (&mut Self::Node, &mut InProcessBus, &mut MasterInbox) {
+        (&mut self.sim, &mut self.bus, &mut self.port.inbox)
+    }
+}
+
+/// One control period of `rig` without its master, as when the master's process has died: the
+/// drives' timers run (their watchdogs), their frames go on the bus, the arm moves to the period's
+/// end and the drives reply; nothing reaches the master (what arrives for it is discarded) and it
+/// sends nothing. The same for every profile.
+///
+/// # Errors
+/// When the arm's dynamics fail.
+pub fn step_without_master<R: RigParts>(rig: &mut R) -> Result<(), PlantError> {
+    let (sim, bus, inbox) = rig.without_master();
+    let (t, period) = (sim.t_us(), sim.period_us());
+    bus.faults.t0_us = sim.t0_us();
+    for (j, f) in sim.poll() {
+        bus.send(t, Some(j), f);
+    }
+    bus.run(if bus.timed() { t + period } else { t }, sim, inbox);
+    let replies = sim.advance()?;
+    let t1 = sim.t_us();
+    for (j, f) in replies {
+        bus.send(t1, Some(j), f);
+    }
+    if !bus.timed() {
+        bus.run(t1, sim, inbox);
+    }
+    inbox.clear();
+    Ok(())
 }
 
 /// What the campaign needs of a profile's rig: the rig itself (a [`ScenarioRig`], which steps
@@ -178,6 +242,13 @@ pub trait CampaignRig {
     /// When the arm's dynamics fail.
     fn step(&mut self) -> Result<(), PlantError> {
         self.inner_mut().step()
+    }
+    /// One control period with the master gone ([`step_without_master`]).
+    ///
+    /// # Errors
+    /// When the arm's dynamics fail.
+    fn step_without_master(&mut self) -> Result<(), PlantError> {
+        step_without_master(self.inner_mut())
     }
     /// `true` while the brakes hold the arm (not every drive enabled yet).
     fn braked(&self) -> bool {
@@ -269,11 +340,14 @@ pub trait Campaign {
     /// # Errors
     /// Setup failures.
     fn rig(&self, case: &Case) -> Result<(Self::Rig, u64), Error>;
-    /// Writes the campaign's document: how the table was made, then the table.
+    /// How its cases run under gravity ([`crate::runs::gravity`]).
+    fn under_gravity(&self) -> UnderGravity;
+    /// Writes the campaign's document: how the table was made, then the table, then the
+    /// campaign under gravity ([`crate::runs::gravity::doc_section`] around `gravity_table`).
     ///
     /// # Errors
     /// The file cannot be written.
-    fn write_doc(&self, path: &std::path::Path, table: &str) -> Result<(), Error>;
+    fn write_doc(&self, path: &std::path::Path, table: &str, gravity_table: &str) -> Result<(), Error>;
 }
 
 /// A profile's fault campaign on a bus the simulator plays ([`HostProfile`]): what is its own —
@@ -291,11 +365,13 @@ pub trait PlayedCampaign {
     const HELD_WHEN_OFF: bool;
     /// The cases, in the table's order ([`Campaign::cases`]).
     fn cases() -> Vec<Case>;
+    /// How its cases run under gravity ([`Campaign::under_gravity`]).
+    fn under_gravity() -> UnderGravity;
     /// Writes the campaign's document ([`Campaign::write_doc`]).
     ///
     /// # Errors
     /// The file cannot be written.
-    fn write_doc(path: &std::path::Path, table: &str) -> Result<(), Error>;
+    fn write_doc(path: &std::path::Path, table: &str, gravity_table: &str) -> Result<(), Error>;
     /// The decoder of a rig just built.
     fn decoder(rig: &ProfileRig<Self::Profile, 7>) -> Self::Decoder;
     /// The torque a master's frame commands, N·m (`None`: no torque command).
@@ -372,8 +448,11 @@ impl<C: PlayedCampaign> Campaign for C {
         let decoder = C::decoder(&rig);
         Ok((PlayedRig { rig, decoder }, s.period().clock_us()))
     }
-    fn write_doc(&self, path: &std::path::Path, table: &str) -> Result<(), Error> {
-        <C as PlayedCampaign>::write_doc(path, table)
+    fn under_gravity(&self) -> UnderGravity {
+        <C as PlayedCampaign>::under_gravity()
+    }
+    fn write_doc(&self, path: &std::path::Path, table: &str, gravity_table: &str) -> Result<(), Error> {
+        <C as PlayedCampaign>::write_doc(path, table, gravity_table)
     }
 }
 
@@ -396,6 +475,10 @@ pub struct Measured {
     /// The largest |q̇|/limit once the drives are off after a stop ([`Stage::Off`]), where they
     /// do not hold the arm.
     pub when_off: Option<f64>,
+    /// Under gravity: the tool and the joints after the stop.
+    pub after_stop: Option<AfterStop>,
+    /// Every stop category the master ran, in order.
+    pub stop_categories: Vec<String>,
 }
 
 /// The scenario `name` as a case runs it: [`RUN_S`] long, with the case's faults and start.
@@ -408,6 +491,12 @@ pub fn scenario(name: &str, case: &Case) -> Result<Scenario, Error> {
     s.faults = case.faults.clone();
     if let Some(q) = case.start {
         s.start.q = q.to_vec();
+    }
+    if let Some(how) = &case.under_gravity {
+        s.arm.gravity = Some(crate::runs::gravity::GRAVITY_M_S2);
+        s.forces.clear();
+        s.stop = how.stop.clone();
+        s.duration_s = RUN_S + AFTER_STOP_S;
     }
     Ok(s)
 }
@@ -438,6 +527,9 @@ pub fn run<C: Campaign>(campaign: &C, case: &Case) -> Result<Outcome, Error> {
         injected: rig.bus().faults.stats,
         cycles: m.cycles,
         max_speed_after_stop: m.while_stopping,
+        stop_category: rig.inner().master().stop_category().map(|c| stop_category_name(c).to_string()),
+        stop_categories: m.stop_categories,
+        under_gravity: m.after_stop,
     })
 }
 
@@ -483,6 +575,7 @@ pub fn measure<R: CampaignRig>(rig: &mut R, case: &Case, period_us: u64) -> Resu
     let onset_us = rig.t0_us().unwrap_or(0) + (ONSET_S * 1e6) as u64;
     let cycles = (RUN_S * 1e6 / period_us as f64) as u64;
     let node_fault = case.drive_fault.is_some()
+        || case.master_gone
         || case.start.is_some()
         || case.faults.iter().any(|f| {
             matches!(f.kind.as_str(), "silent" | "drive-fault" | "sensor-nan" | "sensor-extreme" | "babble" | "stale")
@@ -491,7 +584,9 @@ pub fn measure<R: CampaignRig>(rig: &mut R, case: &Case, period_us: u64) -> Resu
     let (mut first_effect, mut detected): (Option<u64>, Option<(u64, String)>) = (None, None);
     let mut before: Vec<u64> = rig.anomalies().iter().map(|a| a.0).collect();
     let mut faulted = false;
-    for k in 0..cycles {
+    let mut probe = case.under_gravity.as_ref().map(|_| AfterStopProbe::default());
+    let (mut k, mut end) = (0, cycles);
+    while k < end {
         let t = rig.t_us();
         if let (Some(j), false) = (case.drive_fault, faulted) {
             if t >= onset_us {
@@ -499,9 +594,17 @@ pub fn measure<R: CampaignRig>(rig: &mut R, case: &Case, period_us: u64) -> Resu
                 faulted = true;
             }
         }
-        if let Err(e) = rig.step() {
+        let gone = case.master_gone && t >= onset_us;
+        let stepped = if gone { rig.step_without_master() } else { rig.step() };
+        if let Err(e) = stepped {
             detected.get_or_insert((k, format!("the arm's dynamics failed: {e}")));
             break;
+        }
+        if let Some(p) = probe.as_mut() {
+            let stopped = gone || !matches!(rig.stage(), Stage::BringUp | Stage::Operational);
+            if p.observe(rig.t_us(), stopped, rig.plant()) {
+                end = k + 2 + (AFTER_STOP_S * 1e6 / period_us as f64).ceil() as u64;
+            }
         }
         let injected = injected_total(&rig.bus().faults.stats);
         if (if node_fault { t >= onset_us } else { injected > 0 }) && first_effect.is_none() {
@@ -517,6 +620,11 @@ pub fn measure<R: CampaignRig>(rig: &mut R, case: &Case, period_us: u64) -> Resu
             }
         }
         before = now.iter().map(|a| a.0).collect();
+        if let Some(c) = rig.inner().master().stop_category().map(stop_category_name) {
+            if m.stop_categories.last().is_none_or(|l| l != c) {
+                m.stop_categories.push(c.to_string());
+            }
+        }
         let f = speed_fraction(rig.plant());
         let slot = match rig.stage() {
             Stage::Stopping => Some(&mut m.while_stopping),
@@ -539,7 +647,10 @@ pub fn measure<R: CampaignRig>(rig: &mut R, case: &Case, period_us: u64) -> Resu
                 });
             }
         }
+        k += 1;
     }
+    m.cycles = end;
+    m.after_stop = probe.map(|p| p.figures());
     m.latency = match (first_effect, &detected) {
         (Some(f), Some((d, _))) => Some(d.saturating_sub(f) + 1),
         _ => None,

@@ -19,6 +19,7 @@ use crate::profiles::cia402::rig::{Cia402, Cia402Rig};
 use crate::runs::campaign::{
     bus_cases, count_states, lasting, spec, Case, Measured, Outcome, PlayedCampaign, Stage, ONSET_S, RUN_S,
 };
+use crate::runs::gravity::UnderGravity;
 use crate::Error;
 
 /// The scenario the campaign runs.
@@ -59,8 +60,11 @@ impl PlayedCampaign for Cia402Campaign {
     fn cases() -> Vec<Case> {
         cases()
     }
-    fn write_doc(path: &std::path::Path, table: &str) -> Result<(), Error> {
-        write_doc(path, table)
+    fn under_gravity() -> UnderGravity {
+        under_gravity()
+    }
+    fn write_doc(path: &std::path::Path, table: &str, gravity_table: &str) -> Result<(), Error> {
+        write_doc(path, table, gravity_table)
     }
     fn decoder(rig: &Cia402Rig<7>) -> Self::Decoder {
         rig.master.drives().iter().map(|d| f64::from(d.rated_torque_mnm) * 1e-3).collect()
@@ -116,16 +120,27 @@ impl PlayedCampaign for Cia402Campaign {
     }
 }
 
+/// Under gravity: the simulated joints have holding brakes (SS1, then the brakes); with the
+/// master gone, issue 38 asks the brakes to hold the tool within 1 mm.
+pub fn under_gravity() -> UnderGravity {
+    UnderGravity::braked(Some(1.0))
+}
+
 /// Runs every case.
 pub fn run_all() -> (Vec<Case>, Vec<Result<Outcome, Error>>) {
     crate::runs::campaign::run_all(&Cia402Campaign)
+}
+
+/// Runs every case under gravity ([`crate::runs::gravity`]).
+pub fn run_all_under_gravity() -> (Vec<Case>, Vec<Result<Outcome, Error>>) {
+    crate::runs::gravity::run_all(&Cia402Campaign)
 }
 
 /// Writes `docs/faults-cia402.md`: how the table was made, then the table.
 ///
 /// # Errors
 /// The file cannot be written.
-pub fn write_doc(path: &std::path::Path, table: &str) -> Result<(), Error> {
+pub fn write_doc(path: &std::path::Path, table: &str, gravity_table: &str) -> Result<(), Error> {
     let text = format!(
         "# Fault campaign on the CiA 402 profile\n\n\
          Produced by `armbus faults --profile cia402 --out docs/faults-cia402.md` (do not edit by hand; \
@@ -150,7 +165,8 @@ pub fn write_doc(path: &std::path::Path, table: &str) -> Result<(), Error> {
          - **Stale TPDO2**: CANopen has no counter on a PDO, and a repeated position and velocity is what a \
          joint at rest sends. The master cannot tell; the law acts on the frozen joint until a joint leaves \
          its limits. Against both, a drive would have to put a counter or a time stamp (0x1013) into its \
-         TPDOs, which CiA 402 does not ask of it: not built.\n"
+         TPDOs, which CiA 402 does not ask of it: not built.\n\n{}",
+        crate::runs::gravity::doc_section(SCENARIO, &under_gravity(), gravity_table)
     );
     std::fs::write(path, text).map_err(|e| Error::io(path, e))
 }

@@ -22,6 +22,7 @@ use crate::profiles::damiao::rig::{Damiao, DamiaoRig};
 use crate::runs::campaign::{
     bus_cases, count_states, lasting, spec, Case, Measured, Outcome, PlayedCampaign, Stage, ONSET_S, RUN_S,
 };
+use crate::runs::gravity::UnderGravity;
 use crate::Error;
 
 /// The scenario the campaign runs.
@@ -66,8 +67,11 @@ impl PlayedCampaign for DamiaoCampaign {
     fn cases() -> Vec<Case> {
         cases()
     }
-    fn write_doc(path: &std::path::Path, table: &str) -> Result<(), Error> {
-        write_doc(path, table)
+    fn under_gravity() -> UnderGravity {
+        under_gravity()
+    }
+    fn write_doc(path: &std::path::Path, table: &str, gravity_table: &str) -> Result<(), Error> {
+        write_doc(path, table, gravity_table)
     }
     fn decoder(rig: &DamiaoRig<7>) -> Self::Decoder {
         rig.sim.drives.iter().map(|m| (m.motor().ids.send, m.scale())).collect()
@@ -126,16 +130,27 @@ impl PlayedCampaign for DamiaoCampaign {
     }
 }
 
+/// Under gravity: the motors have no brake (SS2); with the master gone, what the motors allow
+/// (measured).
+pub fn under_gravity() -> UnderGravity {
+    UnderGravity::brakeless(None)
+}
+
 /// Runs every case.
 pub fn run_all() -> (Vec<Case>, Vec<Result<Outcome, Error>>) {
     crate::runs::campaign::run_all(&DamiaoCampaign)
+}
+
+/// Runs every case under gravity ([`crate::runs::gravity`]).
+pub fn run_all_under_gravity() -> (Vec<Case>, Vec<Result<Outcome, Error>>) {
+    crate::runs::gravity::run_all(&DamiaoCampaign)
 }
 
 /// Writes `docs/faults-damiao.md`: how the table was made, then the table.
 ///
 /// # Errors
 /// The file cannot be written.
-pub fn write_doc(path: &std::path::Path, table: &str) -> Result<(), Error> {
+pub fn write_doc(path: &std::path::Path, table: &str, gravity_table: &str) -> Result<(), Error> {
     let stop_s = f64::from(DamiaoConfig::default().stop_cycles) * 1770e-6;
     let text = format!(
         "# Fault campaign on the Damiao profile\n\n\
@@ -168,7 +183,8 @@ pub fn write_doc(path: &std::path::Path, table: &str) -> Result<(), Error> {
          - **A babbler at the highest priority (0x000) starves the bus**: the stop's commands do not get through \
          either, the motors' own watchdog (TIMEOUT, 20 ms) disables them, and the arm falls.\n\
          - **One lost reply is held, two in a row stop** (`hold_cycles` = 1): with eight motors and two frames \
-         each per cycle, a drop rate of 1 % stops the arm within 0.5 s.\n"
+         each per cycle, a drop rate of 1 % stops the arm within 0.5 s.\n\n{}",
+        crate::runs::gravity::doc_section(SCENARIO, &under_gravity(), gravity_table)
     );
     std::fs::write(path, text).map_err(|e| Error::io(path, e))
 }

@@ -13,6 +13,7 @@ use crate::rig::Rig;
 use crate::runs::campaign::{
     self, bus_cases, count_states, lasting, spec, Campaign, CampaignRig, Case, Measured, Stage, ONSET_S, RUN_S,
 };
+use crate::runs::gravity::UnderGravity;
 use crate::sim::plant::PlantError;
 use crate::Error;
 
@@ -128,9 +129,18 @@ impl Campaign for NativeCampaign {
         rig.bus.log = Some(Vec::new());
         Ok((CaseRig { rig, layout }, s.period().clock_us()))
     }
-    fn write_doc(&self, path: &std::path::Path, table: &str) -> Result<(), Error> {
-        write_doc(path, table)
+    fn under_gravity(&self) -> UnderGravity {
+        under_gravity()
     }
+    fn write_doc(&self, path: &std::path::Path, table: &str, gravity_table: &str) -> Result<(), Error> {
+        write_doc(path, table, gravity_table)
+    }
+}
+
+/// Under gravity: the default arm has no brakes (SS2); with the master gone, issue 38 asks the
+/// native drives to hold the tool within 10 mm for 10 s.
+pub fn under_gravity() -> UnderGravity {
+    UnderGravity::brakeless(Some(10.0))
 }
 
 /// Runs every case.
@@ -138,11 +148,17 @@ pub fn run_all() -> (Vec<Case>, Vec<Result<crate::runs::campaign::Outcome, Error
     crate::runs::campaign::run_all(&NativeCampaign)
 }
 
-/// Writes `docs/faults.md`: a header saying how the table was made, then the table.
+/// Runs every case under gravity ([`crate::runs::gravity`]).
+pub fn run_all_under_gravity() -> (Vec<Case>, Vec<Result<crate::runs::campaign::Outcome, Error>>) {
+    crate::runs::gravity::run_all(&NativeCampaign)
+}
+
+/// Writes `docs/faults.md`: a header saying how the table was made, then the table, then the
+/// campaign under gravity (`gravity_table`).
 ///
 /// # Errors
 /// The file cannot be written.
-pub fn write_doc(path: &std::path::Path, table: &str) -> Result<(), Error> {
+pub fn write_doc(path: &std::path::Path, table: &str, gravity_table: &str) -> Result<(), Error> {
     let text = format!(
         "# Fault campaign\n\n\
          Produced by `armbus faults --out docs/faults.md` (do not edit by hand; `tests/faults.rs` checks \
@@ -156,7 +172,8 @@ pub fn write_doc(path: &std::path::Path, table: &str) -> Result<(), Error> {
          end: the drives' safe damping, sized by the master from the arm's inertia at the held pose \
          (`safe_damping = M_jj(q*) / 10 ms`, docs/runtime.md), holds the arm under the scenario's \
          20 N push (with the drives' old fixed 1 N·m·s/rad, five of the seven reached their velocity \
-         limit after the stop).\n\n{table}"
+         limit after the stop).\n\n{table}\n{}",
+        crate::runs::gravity::doc_section(SCENARIO, &under_gravity(), gravity_table)
     );
     std::fs::write(path, text).map_err(|e| Error::io(path, e))
 }
