@@ -28,8 +28,9 @@ use crate::formats::scenario::{stop_category_name, Scenario};
 use crate::rig::played::{profile_rig_for, ProfileRig};
 use crate::rig::profile::{HostProfile, PlayedNode};
 use crate::rig::{Rig, ScenarioRig};
-pub use crate::runs::gravity::AfterStop;
-use crate::runs::gravity::{AfterStopProbe, UnderGravity, AFTER_STOP_S};
+pub use crate::runs::after_stop::speed_fraction;
+pub use crate::runs::after_stop::AfterStop;
+use crate::runs::after_stop::{AfterStopProbe, UnderGravity, AFTER_STOP_S, GRAVITY_M_S2};
 use crate::sim::faults::FaultStats;
 use crate::sim::node::SimulatedNode;
 use crate::sim::plant::{Plant, PlantError};
@@ -54,8 +55,8 @@ pub struct Case {
     /// A drive (0-based) that has the profile's own kind of drive fault at the onset
     /// ([`CampaignRig::drive_fault`]), beside the injected `faults`.
     pub drive_fault: Option<usize>,
-    /// The campaign under gravity ([`crate::runs::gravity`]): gravity on, no push, its stop
-    /// categories, and the run lasts [`crate::runs::gravity::AFTER_STOP_S`] past the stop.
+    /// The campaign under gravity ([`crate::runs::gravity`], [`crate::runs::after_stop`]): gravity on, no push, its stop
+    /// categories, and the run lasts [`crate::runs::after_stop::AFTER_STOP_S`] past the stop.
     pub under_gravity: Option<UnderGravity>,
     /// The master stops answering at the onset (its process died): from then on it neither
     /// reads nor sends, while the drives and the arm run on ([`step_without_master`]).
@@ -155,58 +156,61 @@ pub enum Stage {
     Off,
 }
 
-/// What the campaign reads of a rig beside its steps: its master and its arm; and its drives,
-/// bus and master's inbox, to run them without the master ([`step_without_master`]).
+/// What the campaign reads of a rig beside its steps: its master and its arm; and a period of
+/// its drives and arm without the master ([`step_without_master`]).
 pub trait RigParts {
     /// The master.
     type Master: HostMaster;
-    /// The drives and the arm.
-    type Node: SimulatedNode<7>;
     /// The master.
     fn master(&self) -> &Self::Master;
     /// The arm.
     fn plant(&self) -> &Plant<7>;
-    /// The drives and the arm, the bus, and what the bus delivers to the master.
-    fn without_master(&mut self) -> (&mut Self::Node, &mut InProcessBus, &mut MasterInbox);
+    /// One control period with the master gone ([`step_without_master`] on its drives, bus and
+    /// the master's inbox).
+    ///
+    /// # Errors
+    /// When the arm's dynamics fail.
+    fn step_drives_only(&mut self) -> Result<(), PlantError>;
 }
 
 impl RigParts for Rig<7> {
     type Master = armbus_firmware::runtime::Master<f64, 7>;
-    type Node = crate::profiles::native::node::SimNode<7>;
     fn master(&self) -> &Self::Master {
         &self.master
     }
     fn plant(&self) -> &Plant<7> {
         &self.sim.plant
     }
-    fn without_master(&mut self) -> (&mut Self::Node, &mut InProcessBus, &mut MasterInbox) {
-        (&mut self.sim, &mut self.bus, &mut self.port.inbox)
+    fn step_drives_only(&mut self) -> Result<(), PlantError> {
+        step_without_master(&mut self.sim, &mut self.bus, &mut self.port.inbox)
     }
 }
 
 impl<P: HostProfile<7>> RigParts for ProfileRig<P, 7> {
     type Master = P::Master;
-    type Node = P::Node;
     fn master(&self) -> &Self::Master {
         &self.master
     }
     fn plant(&self) -> &Plant<7> {
         PlayedNode::plant(&self.sim)
     }
-    fn without_master(&mut self) -> (&mut Self::Node, &mut InProcessBus, &mut MasterInbox) {
-        (&mut self.sim, &mut self.bus, &mut self.port.inbox)
+    fn step_drives_only(&mut self) -> Result<(), PlantError> {
+        step_without_master(&mut self.sim, &mut self.bus, &mut self.port.inbox)
     }
 }
 
-/// One control period of `rig` without its master, as when the master's process has died: the
-/// drives' timers run (their watchdogs), their frames go on the bus, the arm moves to the period's
-/// end and the drives reply; nothing reaches the master (what arrives for it is discarded) and it
-/// sends nothing. The same for every profile.
+/// One control period of the drives and arm `sim` on `bus` without their master, as when the
+/// master's process has died: the drives' timers run (their watchdogs), their frames go on the
+/// bus, the arm moves to the period's end and the drives reply; nothing reaches the master (what
+/// arrives for it, `inbox`, is discarded) and it sends nothing. The same for every profile.
 ///
 /// # Errors
 /// When the arm's dynamics fail.
-pub fn step_without_master<R: RigParts>(rig: &mut R) -> Result<(), PlantError> {
-    let (sim, bus, inbox) = rig.without_master();
+pub fn step_without_master<S: SimulatedNode<7>>(
+    sim: &mut S,
+    bus: &mut InProcessBus,
+    inbox: &mut MasterInbox,
+) -> Result<(), PlantError> {
     let (t, period) = (sim.t_us(), sim.period_us());
     bus.faults.t0_us = sim.t0_us();
     for (j, f) in sim.poll() {
@@ -248,7 +252,7 @@ pub trait CampaignRig {
     /// # Errors
     /// When the arm's dynamics fail.
     fn step_without_master(&mut self) -> Result<(), PlantError> {
-        step_without_master(self.inner_mut())
+        self.inner_mut().step_drives_only()
     }
     /// `true` while the brakes hold the arm (not every drive enabled yet).
     fn braked(&self) -> bool {
@@ -493,7 +497,7 @@ pub fn scenario(name: &str, case: &Case) -> Result<Scenario, Error> {
         s.start.q = q.to_vec();
     }
     if let Some(how) = &case.under_gravity {
-        s.arm.gravity = Some(crate::runs::gravity::GRAVITY_M_S2);
+        s.arm.gravity = Some(GRAVITY_M_S2);
         s.forces.clear();
         s.stop = how.stop.clone();
         s.duration_s = RUN_S + AFTER_STOP_S;
@@ -657,16 +661,6 @@ pub fn measure<R: CampaignRig>(rig: &mut R, case: &Case, period_us: u64) -> Resu
     };
     m.by = detected.map(|d| d.1).unwrap_or_else(|| "—".into());
     Ok(m)
-}
-
-/// The largest |q̇_j| / velocity limit_j of the arm now.
-pub fn speed_fraction<const N: usize>(plant: &Plant<N>) -> f64 {
-    plant
-        .qd_rad_s
-        .iter()
-        .zip(plant.model.joints.iter())
-        .map(|(qd, j)| qd.abs() / j.velocity_limit_rad_s)
-        .fold(0.0, f64::max)
 }
 
 /// `n × state` for each state among `states`, in the order they first appear.

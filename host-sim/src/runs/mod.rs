@@ -5,11 +5,13 @@
 //!   of `docs/faults*.md`: the one runner, generic over a profile's [`campaign::Campaign`] (each
 //!   profile's cases are in its folder, `crate::profiles::<name>::campaign`).
 //! * [`gravity`]: the same campaigns under gravity, with the master gone too: the tool's sag and
-//!   the joints after the stop (the second table of `docs/faults*.md`).
+//!   the joints after the stop (the second table of `docs/faults*.md`); [`after_stop`]: what
+//!   such a run measures.
 //! * [`buserrors`]: `armbus faults --socketcan`: error frames and bus-off on a real interface.
 //! * [`fuzz`]: `armbus fuzz`: random frames into every decoder and a running system.
 //! * [`soak`]: `armbus soak`: a long run at bus rate under random disturbances.
 
+pub mod after_stop;
 pub mod buserrors;
 pub mod campaign;
 pub mod demo;
