@@ -153,3 +153,36 @@ pub fn speed_fraction<const N: usize>(plant: &Plant<N>) -> f64 {
         .map(|(qd, j)| qd.abs() / j.velocity_limit_rad_s)
         .fold(0.0, f64::max)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A joint past its limit counts by how far; the sag counts from where the tool was at the
+    /// stop, the speeds from [`REST_AFTER_S`] after it; an arm held still meets every goal.
+    #[test]
+    fn the_probe_measures_from_the_stop_and_the_goals_name_what_is_missed() {
+        let model = armbus_firmware::model::Model::<f64, 7>::r2();
+        let q = nalgebra::SVector::<f64, 7>::from([0.0, 0.0, 0.0, 1.5707963267948966, 0.0, 0.0, 0.0]);
+        let mut plant = Plant::new(model, q);
+        assert_eq!(past_limit_rad(&plant), 0.0);
+        let mut probe = AfterStopProbe::default();
+        assert!(!probe.observe(1_000, false, &plant), "no stop yet");
+        assert!(probe.observe(2_000, true, &plant), "the stop's first period");
+        for k in 1..=(AFTER_STOP_S * 1e3) as u64 {
+            assert!(!probe.observe(2_000 + k * 1_000, true, &plant));
+        }
+        let held = probe.figures();
+        assert_eq!((held.sag_1s_mm, held.sag_10s_mm, held.max_speed_after_rest), (Some(0.0), Some(0.0), Some(0.0)));
+        assert!(held.missed_goals(SAG_GOAL_MM).is_empty(), "{:?}", held.missed_goals(SAG_GOAL_MM));
+
+        let hi = plant.model.joints[1].position_limits_rad.1;
+        plant.q_rad[1] = hi + 0.25;
+        assert!((past_limit_rad(&plant) - 0.25).abs() < 1e-12);
+        let fallen =
+            AfterStop { sag_10s_mm: Some(12.0), max_past_limit_rad: 0.25, max_speed_after_rest: Some(0.2), ..held };
+        let missed = fallen.missed_goals(SAG_GOAL_MM);
+        assert_eq!(missed.len(), 3, "{missed:?}");
+        assert!(missed[0].contains("12.0 mm") && missed[1].contains("0.250 rad") && missed[2].contains("0.200"));
+    }
+}
