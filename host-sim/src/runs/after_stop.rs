@@ -163,7 +163,7 @@ mod tests {
     #[test]
     fn the_probe_measures_from_the_stop_and_the_goals_name_what_is_missed() {
         let model = armbus_firmware::model::Model::<f64, 7>::r2();
-        let q = nalgebra::SVector::<f64, 7>::from([0.0, 0.0, 0.0, 1.5707963267948966, 0.0, 0.0, 0.0]);
+        let q = nalgebra::SVector::<f64, 7>::from([0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0]);
         let mut plant = Plant::new(model, q);
         assert_eq!(past_limit_rad(&plant), 0.0);
         let mut probe = AfterStopProbe::default();
