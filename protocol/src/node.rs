@@ -99,8 +99,10 @@ code_enum! {
     pub enum SafeMode: u32 {
         /// Zero motor torque: the joint is free (it falls under gravity).
         ZeroTorque = 0,
-        /// Joint damping only, `τ = −d · q̇` with `d` = parameter `safe_damping`, limited by
-        /// `torque_limit`.
+        /// Joint damping, `τ = −d · q̇` with `d` = parameter `safe_damping`, limited by
+        /// `torque_limit`; with `safe_stiffness` `k` > 0 a position hold around the position `q_e`
+        /// latched on entry, `τ = τ_ff + k (q_e − q) − d · q̇` (`τ_ff` the last command taken in
+        /// operational), limited by `torque_limit` (`docs/protocol.md` §6.3).
         Damping = 1,
     }
 }
@@ -130,6 +132,9 @@ code_enum! {
         Bus = 9,
         /// Any other internal error. State: `Fault`.
         Internal = 10,
+        /// In safe state or fault the joint moved more than `standstill_window` from the
+        /// position latched on entry (standstill monitoring, §6.3). State: `Fault`, torque off.
+        Standstill = 11,
     }
 }
 
@@ -149,6 +154,7 @@ impl FaultCode {
             EndToEnd => "end_to_end",
             Bus => "bus",
             Internal => "internal",
+            Standstill => "standstill",
         }
     }
 
@@ -184,6 +190,9 @@ mod tests {
         assert_eq!(Fault.on_emergency_stop(), Fault);
         assert_eq!(Operational.on_watchdog_expired(), SafeState);
         assert_eq!(PreOperational.on_watchdog_expired(), PreOperational);
+        assert_eq!(FaultCode::Standstill.resulting_state(SafeState), Fault);
+        assert_eq!(FaultCode::from_raw(11), Some(FaultCode::Standstill));
+        assert_eq!(FaultCode::from_raw(12), None);
         for v in 0..=255u8 {
             if let Some(s) = NodeState::from_raw(v) {
                 assert_eq!(s as u8, v);

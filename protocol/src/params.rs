@@ -146,6 +146,14 @@ pub enum ParamId {
     DampingMax = 0x18,
     /// Rate of the drive's local damping loop, Hz (`u32`); the torque is held between its ticks.
     LocalLoopHz = 0x19,
+    /// Stiffness of the safe state's position hold, N·m/rad (`f32`): with `safe_mode` 1 and a
+    /// value above 0 the safe behaviour is `τ = τ_ff + k (q_e − q) − d q̇` around the position
+    /// `q_e` latched on entry (§6.3); 0, the default, is damping only.
+    SafeStiffness = 0x1A,
+    /// Standstill window of the safe state, rad (`f32`): a joint that moves further than this
+    /// from the position latched on entry puts the drive in fault `standstill` with the torque
+    /// off (§6.3); 0, the default, monitors nothing.
+    StandstillWindow = 0x1B,
 }
 
 /// One row of the parameter table.
@@ -188,7 +196,7 @@ const fn p(
 pub const PROTOCOL_VERSION: u32 = 3;
 
 /// The parameter table.
-pub const PARAMS: [ParamSpec; 24] = {
+pub const PARAMS: [ParamSpec; 26] = {
     use Access::*;
     use ParamId::*;
     use ParamType::*;
@@ -218,6 +226,8 @@ pub const PARAMS: [ParamSpec; 24] = {
         p(DampingLsbExp, "damping_lsb_exp", "", I32, PreOperationalOnly, -8.0, 4.0, V::I32(-1)),
         p(DampingMax, "damping_max", "N*m*s/rad", F32, ReadWrite, 0.0, 1.0e4, V::F32(1000.0)),
         p(LocalLoopHz, "local_loop_hz", "Hz", U32, PreOperationalOnly, 1000.0, 100_000.0, V::U32(20_000)),
+        p(SafeStiffness, "safe_stiffness", "N*m/rad", F32, ReadWrite, 0.0, 1.0e5, V::F32(0.0)),
+        p(StandstillWindow, "standstill_window", "rad", F32, ReadWrite, 0.0, 8.0, V::F32(0.0)),
     ]
 };
 
@@ -395,5 +405,20 @@ mod tests {
         assert_eq!(st.get(ParamId::TorqueLimit), ParamValue::F32(2.5));
         assert_eq!(st.write(0x02, (-12i32) as u32, pre).0, ParamStatus::Ok);
         assert_eq!(st.get(ParamId::TorqueLsbExp), ParamValue::I32(-12));
+    }
+
+    #[test]
+    fn the_safe_hold_is_off_by_default_and_writable_in_operation() {
+        let mut st = ParamStore::default();
+        assert_eq!(st.get(ParamId::SafeStiffness), ParamValue::F32(0.0));
+        assert_eq!(st.get(ParamId::StandstillWindow), ParamValue::F32(0.0));
+        let op = NodeState::Operational;
+        assert_eq!(st.write(0x1A, 1500.0f32.to_bits(), op), (ParamStatus::Ok, 1500.0f32.to_bits()));
+        assert_eq!(st.write(0x1A, (-1.0f32).to_bits(), op).0, ParamStatus::OutOfRange);
+        assert_eq!(st.write(0x1A, 2.0e5f32.to_bits(), op).0, ParamStatus::OutOfRange);
+        assert_eq!(st.write(0x1B, 0.05f32.to_bits(), NodeState::SafeState), (ParamStatus::Ok, 0.05f32.to_bits()));
+        assert_eq!(st.write(0x1B, 9.0f32.to_bits(), op).0, ParamStatus::OutOfRange);
+        assert_eq!(st.write(0x1B, f32::INFINITY.to_bits(), op).0, ParamStatus::OutOfRange);
+        assert_eq!(st.write(0x1B, 0.1f32.to_bits(), NodeState::Boot).0, ParamStatus::WrongState);
     }
 }

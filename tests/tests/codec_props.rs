@@ -42,10 +42,10 @@ fn message(l: Layout) -> impl Strategy<Value = (Layout, Message)> {
     let estop = (1u8..=4, 0u8..=31).prop_map(|(r, s)| {
         Message::EmergencyStop(EmergencyStopRepr { reason: StopReason::from_raw(r).unwrap(), source: s })
     });
-    let hb = (node.clone(), node_state(), 0u8..=10).prop_map(|(n, s, f)| {
+    let hb = (node.clone(), node_state(), 0u8..=11).prop_map(|(n, s, f)| {
         Message::Heartbeat(n, HeartbeatRepr { state: s, fault: FaultCode::from_raw(f).unwrap() })
     });
-    let fault = (node.clone(), node_state(), 1u8..=10, any::<u16>()).prop_map(|(n, s, f, d)| {
+    let fault = (node.clone(), node_state(), 1u8..=11, any::<u16>()).prop_map(|(n, s, f, d)| {
         Message::Fault(n, FaultRepr { code: FaultCode::from_raw(f).unwrap(), state: s, detail: d })
     });
     let cmd = (prop::option::of(node.clone()), 1u8..=5).prop_map(|(n, c)| {

@@ -102,6 +102,14 @@ fn acyclic() {
         false,
         Message::Fault(n(2), FaultRepr { code: FaultCode::Watchdog, state: NodeState::SafeState, detail: 3 }),
     );
+    // Node 4 left its standstill window in safe state, 52 mrad from the latched position (§6.3).
+    golden(
+        &l,
+        0x184,
+        &[0x0B, 0x04, 0x34, 0x00],
+        false,
+        Message::Fault(n(4), FaultRepr { code: FaultCode::Standstill, state: NodeState::Fault, detail: 52 }),
+    );
     golden(&l, 0x200, &[0x01], false, Message::NodeCommand(Target::All, NodeCommand::Enable));
     golden(&l, 0x207, &[0x04], false, Message::NodeCommand(Target::Node(n(7)), NodeCommand::GoSafe));
     // Write torque_limit = 2.5 N·m (f32 0x40200000) to node 1, and the drive's answer.

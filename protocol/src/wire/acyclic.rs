@@ -229,4 +229,17 @@ mod tests {
         // An unknown state byte is refused.
         assert!(FaultRepr::parse(&FaultFrame::new_checked(&[0x01, 0x09, 0, 0][..], 0x182).unwrap(), 0x182).is_err());
     }
+
+    #[test]
+    fn standstill_fault_bytes() {
+        // Node 4 left its standstill window in safe state: code 11, state 4 (fault), 52 mrad away.
+        let b = [0x0B, 0x04, 0x34, 0x00];
+        let r = FaultRepr::parse(&FaultFrame::new_checked(&b[..], 0x184).unwrap(), 0x184).unwrap();
+        assert_eq!(r, FaultRepr { code: FaultCode::Standstill, state: NodeState::Fault, detail: 52 });
+        let mut out = [0u8; 4];
+        r.emit(&mut FaultFrame::new_unchecked(&mut out[..]));
+        assert_eq!(out, b);
+        // The first code past the table is refused.
+        assert!(FaultRepr::parse(&FaultFrame::new_checked(&[0x0C, 0x04, 0, 0][..], 0x184).unwrap(), 0x184).is_err());
+    }
 }

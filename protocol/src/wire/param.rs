@@ -159,6 +159,25 @@ mod tests {
     }
 
     #[test]
+    fn safe_hold_parameter_bytes() {
+        // Write safe_stiffness (index 0x1A) = 1500 N·m/rad (f32 0x44BB8000) to node 2, and
+        // standstill_window (0x1B) = 0.05 rad (f32 0x3D4CCCCD).
+        for (index, value, bytes) in [
+            (0x1A, 0x44BB_8000, [0x02, 0x1A, 0x00, 0x00, 0x00, 0x80, 0xBB, 0x44]),
+            (0x1B, 0x3D4C_CCCD, [0x02, 0x1B, 0x00, 0x00, 0xCD, 0xCC, 0x4C, 0x3D]),
+        ] {
+            let r =
+                ParamRequestRepr::parse(&ParamRequestFrame::new_checked(&bytes[..], 0x282).unwrap(), 0x282).unwrap();
+            assert_eq!(r, ParamRequestRepr { op: ParamOp::Write, index, value });
+            let mut out = [0u8; 8];
+            r.emit(&mut ParamRequestFrame::new_unchecked(&mut out[..]));
+            assert_eq!(out, bytes);
+        }
+        assert_eq!(f32::from_bits(0x44BB_8000), 1500.0);
+        assert_eq!(0.05f32.to_bits(), 0x3D4C_CCCD);
+    }
+
+    #[test]
     fn response_bytes() {
         // Refused: watchdog_cycles (index 3) out of range; the response carries the unchanged 3.
         let b = [0x02, 0x03, 0x03, 0x00, 0x03, 0x00, 0x00, 0x00];

@@ -2,7 +2,8 @@
 //! exactly: the state machine (§6), the
 //! cycle (§3: latch on SYNC, reply, apply the torque on receipt or at the next SYNC), end-to-end
 //! checks (§4), the emergency stop, fault frames, node commands, parameter access (§5, §7), the
-//! heartbeat, the watchdog and the safe behaviour (§6.3), and the malformed-frame rules (§10).
+//! heartbeat, the watchdog and the safe behaviour (§6.3: damping, or the position hold around
+//! the position latched on entry with standstill monitoring), and the malformed-frame rules (§10).
 //!
 //! The drive is a pure state machine over time: [`SimDrive::receive`] takes a frame at a time
 //! `now_us`, [`SimDrive::poll`] advances its timers (boot, heartbeat, watchdog, limits); both push
@@ -62,6 +63,14 @@ pub struct SimDrive {
     torque_limit_nm: f64,
     /// The local damping loop (§3.4).
     local: LocalLoop,
+    /// The feedforward of the last command taken, N·m: the commanded torque, or with local
+    /// damping the law's own torque `τ_ff − d v_sent` (§6.3).
+    feedforward_nm: f64,
+    /// Likewise for a command waiting for the next SYNC.
+    pending_feedforward_nm: Option<f64>,
+    /// What the safe state's hold latched on entry: `(q_e, τ_ff)` (rad, N·m); `None` outside
+    /// safe state and fault, or when the position read was not a number.
+    latch: Option<(f64, f64)>,
 }
 
 /// A drive's local damping loop: `τ = τ_ff − d v̂`, `v̂` re-estimated at every tick and the torque
@@ -86,10 +95,10 @@ struct LocalLoop {
     q_prev: Option<f64>,
     /// Ticks run (0: nobody runs the loop; the damping then uses the last sensed speed).
     ticks: u64,
-    /// The rounding residual of the velocity in the last two replies, `(counter, v̂ − v_sent)`:
-    /// the command of cycle k answers the reply of cycle k − 1, and its damping acts on
+    /// The rounding residual of the velocity in the last two replies, `(counter, v̂ − v_sent,
+    /// v_sent)`: the command of cycle k answers the reply of cycle k − 1, and its damping acts on
     /// `v̂ − residual`, so that at that sample drive and law agree exactly (§3.4).
-    residuals: [Option<(u8, f64)>; 2],
+    residuals: [Option<(u8, f64, f64)>; 2],
     /// The residual of the command being applied, rad/s.
     residual: f64,
     /// Likewise for a command waiting for the next SYNC.
@@ -122,6 +131,9 @@ impl SimDrive {
             layout: Err(Error::BadLayout),
             torque_limit_nm: 0.0,
             local: LocalLoop::default(),
+            feedforward_nm: 0.0,
+            pending_feedforward_nm: None,
+            latch: None,
         };
         d.power_on(now_us, params);
         d
@@ -152,6 +164,9 @@ impl SimDrive {
         self.consecutive_e2e = 0;
         self.commanded_nm = 0.0;
         self.pending_nm = None;
+        self.feedforward_nm = 0.0;
+        self.pending_feedforward_nm = None;
+        self.latch = None;
     }
 
     /// Node id.
@@ -318,10 +333,12 @@ impl SimDrive {
             self.seq.reset();
             self.frame_counter = [None; 16];
         }
+        self.latch_on_entry(next);
         self.state = next;
         self.fault = code;
         self.params.set_internal(ParamId::ActiveFault, ParamValue::U32(code as u32));
         self.pending_nm = None;
+        self.pending_feedforward_nm = None;
         self.emit(&Message::Fault(self.node, FaultRepr { code, state: self.state, detail }), out);
     }
 
@@ -333,11 +350,31 @@ impl SimDrive {
         }
     }
 
+    /// Entering safe state or fault from a state without safe behaviour: the hold latches the
+    /// joint's position and the last command's feedforward (§6.3); leaving them drops the latch.
+    fn latch_on_entry(&mut self, next: NodeState) {
+        if !next.applies_safe_behaviour() {
+            self.latch = None;
+        } else if !self.state.applies_safe_behaviour() {
+            let q = self.sense.q_rad;
+            let ff = if self.state == NodeState::Operational { self.feedforward_nm } else { 0.0 };
+            self.latch = q.is_finite().then_some((q, ff));
+        }
+    }
+
+    /// Where the hold keeps the joint, rad, while a position is latched (the standstill
+    /// window's centre).
+    pub fn latched_position_rad(&self) -> Option<f64> {
+        self.latch.map(|(q, _)| q)
+    }
+
     fn set_state(&mut self, s: NodeState) {
+        self.latch_on_entry(s);
         if self.state == NodeState::Operational && s != NodeState::Operational {
             self.seq.reset();
             self.frame_counter = [None; 16];
             self.pending_nm = None;
+            self.pending_feedforward_nm = None;
         }
         if s == NodeState::Operational && self.state != NodeState::Operational {
             self.seq.reset();
@@ -345,6 +382,8 @@ impl SimDrive {
             self.consecutive_e2e = 0;
             self.commanded_nm = 0.0;
             self.pending_nm = None;
+            self.feedforward_nm = 0.0;
+            self.pending_feedforward_nm = None;
             self.local.d = 0.0;
             self.local.pending_d = None;
             self.local.partial = None;
@@ -399,6 +438,23 @@ impl SimDrive {
                 self.enter_fault(FaultCode::VelocityLimit, 0, out);
             }
         }
+        self.monitor_standstill(sense.q_rad, out);
+    }
+
+    /// Standstill monitoring (§6.3): in safe state and fault (not `encoder`, not `standstill`),
+    /// a joint further than `standstill_window` from the latched position puts the drive in
+    /// fault `standstill`, torque off.
+    fn monitor_standstill(&mut self, q: f64, out: &mut Vec<RawFrame>) {
+        let window = self.f32_param(ParamId::StandstillWindow);
+        let watched = self.state.applies_safe_behaviour()
+            && !matches!(self.fault, FaultCode::Standstill | FaultCode::Encoder)
+            && window > 0.0;
+        let Some(q_e) = self.latched_position_rad().filter(|_| watched) else { return };
+        let away = (q - q_e).abs();
+        if away > window {
+            let mrad = (away * 1e3).min(f64::from(u16::MAX)) as u16;
+            self.enter_fault(FaultCode::Standstill, mrad, out);
+        }
     }
 
     fn update_torque(&mut self, now_us: u64) {
@@ -427,11 +483,27 @@ impl SimDrive {
                 (self.commanded_nm - self.local.d * (self.damped_velocity(qd) - self.local.residual)).clamp(-lim, lim)
             }
             NodeState::Operational => self.commanded_nm.clamp(-lim, lim),
-            NodeState::SafeState | NodeState::Fault => match SafeMode::from_raw(self.u32_param(ParamId::SafeMode)) {
-                Some(SafeMode::Damping) => (-self.f32_param(ParamId::SafeDamping) * qd).clamp(-lim, lim),
-                _ => 0.0,
-            },
+            NodeState::SafeState | NodeState::Fault => self.safe_torque_at(qd),
             NodeState::Boot | NodeState::PreOperational => 0.0,
+        }
+    }
+
+    /// The safe behaviour (§6.3) at joint speed `qd` (the position is the last sensed): zero
+    /// torque, damping, or with `safe_stiffness` > 0 the hold `τ_ff + k (q_e − q) − d q̇`; zero
+    /// torque after a standstill fault.
+    fn safe_torque_at(&self, qd: f64) -> f64 {
+        let lim = self.torque_limit_nm;
+        if self.fault == FaultCode::Standstill {
+            return 0.0;
+        }
+        if SafeMode::from_raw(self.u32_param(ParamId::SafeMode)) != Some(SafeMode::Damping) {
+            return 0.0;
+        }
+        let d = self.f32_param(ParamId::SafeDamping);
+        let k = self.f32_param(ParamId::SafeStiffness);
+        match self.latch.filter(|_| k > 0.0 && self.fault != FaultCode::Encoder) {
+            Some((q_e, ff)) => (ff + k * (q_e - self.sense.q_rad) - d * qd).clamp(-lim, lim),
+            None => (-d * qd).clamp(-lim, lim),
         }
     }
 
@@ -597,6 +669,9 @@ impl SimDrive {
             if let Some(t) = self.pending_nm.take() {
                 self.commanded_nm = t;
             }
+            if let Some(ff) = self.pending_feedforward_nm.take() {
+                self.feedforward_nm = ff;
+            }
             if let Some(d) = self.local.pending_d.take() {
                 self.local.d = d;
                 self.local.residual = self.local.pending_residual;
@@ -645,7 +720,8 @@ impl SimDrive {
             if self.local.on {
                 let sent: f64 = st.velocity_rad_s();
                 let r = self.damped_velocity(self.sense.qd_rad_s) - sent;
-                self.local.residuals = [Some((counter, if r.is_finite() { r } else { 0.0 })), self.local.residuals[0]];
+                let r = if r.is_finite() { r } else { 0.0 };
+                self.local.residuals = [Some((counter, r, sent)), self.local.residuals[0]];
             }
             self.emit(&Message::State(self.node, st), out);
             self.stats.replies += 1;
@@ -700,24 +776,34 @@ impl SimDrive {
         }
         // The reply this command answers: the one to the cycle before.
         let answered = repr.counter.wrapping_sub(1);
-        let residual = self.local.residuals.iter().flatten().find(|(c, _)| *c == answered).map_or(0.0, |(_, r)| *r);
-        self.apply_command(now_us, t, Some((d, residual)), timing_next_sync);
+        let (residual, v_sent) = self
+            .local
+            .residuals
+            .iter()
+            .flatten()
+            .find(|(c, ..)| *c == answered)
+            .map_or((0.0, 0.0), |(_, r, v)| (*r, *v));
+        self.apply_command(now_us, t, Some((d, residual, v_sent)), timing_next_sync);
     }
 
-    /// Applies a command: the torque, and with local damping `(d, residual)`.
-    fn apply_command(&mut self, now_us: u64, torque: f64, damping: Option<(f64, f64)>, timing_next_sync: bool) {
+    /// Applies a command: the torque, and with local damping `(d, residual, v_sent)` (the
+    /// velocity of the reply it answers, for the law's own torque `τ_ff − d v_sent`, §6.3).
+    fn apply_command(&mut self, now_us: u64, torque: f64, damping: Option<(f64, f64, f64)>, timing_next_sync: bool) {
         let lim = self.torque_limit_nm;
-        let d_now = damping.map_or(0.0, |(d, r)| d * (self.damped_velocity(self.sense.qd_rad_s) - r));
+        let d_now = damping.map_or(0.0, |(d, r, _)| d * (self.damped_velocity(self.sense.qd_rad_s) - r));
+        let feedforward = damping.map_or(torque, |(d, _, v_sent)| torque - d * v_sent);
         self.limiting = (torque - d_now).abs() > lim;
         self.last_command_us = now_us;
         self.stats.commands += 1;
         if timing_next_sync {
             self.pending_nm = Some(torque);
-            self.local.pending_d = damping.map(|(d, _)| d);
-            self.local.pending_residual = damping.map_or(0.0, |(_, r)| r);
+            self.pending_feedforward_nm = Some(feedforward);
+            self.local.pending_d = damping.map(|(d, ..)| d);
+            self.local.pending_residual = damping.map_or(0.0, |(_, r, _)| r);
         } else {
             self.commanded_nm = torque;
-            if let Some((d, r)) = damping {
+            self.feedforward_nm = feedforward;
+            if let Some((d, r, _)) = damping {
                 self.local.d = d;
                 self.local.residual = r;
             }
@@ -890,6 +976,74 @@ mod tests {
         assert_eq!(d.state(), NodeState::SafeState);
         command(&mut d, &l, t, NodeCommand::ResetFault);
         assert_eq!((d.state(), d.fault()), (NodeState::PreOperational, FaultCode::None));
+    }
+
+    /// Writes parameter `id` = `v` as the master would, and checks the answer.
+    fn write(d: &mut SimDrive, l: &Layout, t: u64, id: ParamId, v: ParamValue) {
+        let req = ParamRequestRepr { op: ParamOp::Write, index: id as u8, value: v.to_bits() };
+        let mut out = Vec::new();
+        d.receive(t, &Message::ParamRequest(d.node(), req).to_raw(l).unwrap(), &mut out);
+        match msgs(l, &out).as_slice() {
+            [Message::ParamResponse(_, r)] => assert_eq!(r.status, ParamStatus::Ok, "{id:?}"),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn the_safe_state_holds_the_latched_position_with_the_last_feedforward() {
+        let l = fd();
+        let mut d = drive(1, &l);
+        let mut t = boot(&mut d, &l);
+        write(&mut d, &l, t, ParamId::SafeStiffness, ParamValue::F32(100.0));
+        write(&mut d, &l, t, ParamId::SafeDamping, ParamValue::F32(4.0));
+        write(&mut d, &l, t, ParamId::StandstillWindow, ParamValue::F32(0.05));
+        command(&mut d, &l, t, NodeCommand::Enable);
+        let mut out = Vec::new();
+        let at = |q_rad: f64, qd_rad_s: f64| JointSense { q_rad, qd_rad_s };
+        d.poll(t, at(0.5, 0.0), &mut out);
+        d.receive(t, &cycle(&l, 0, &[3.0; 7])[0], &mut out);
+        for _ in 0..3 {
+            t += T;
+            d.poll(t, at(0.5, 0.0), &mut out);
+        }
+        assert_eq!((d.state(), d.latched_position_rad()), (NodeState::SafeState, Some(0.5)));
+        // At the latched position the hold gives the last command's torque (what held the joint).
+        assert_eq!(d.torque_nm(), 3.0);
+        // Displaced by 0.01 rad and moving: the stiffness pulls back, the damping resists.
+        d.poll(t + T, at(0.51, 0.5), &mut out);
+        assert!((d.torque_nm() - (3.0 - 100.0 * 0.01 - 4.0 * 0.5)).abs() < 1e-9, "{}", d.torque_nm());
+        // go_safe and an emergency stop keep the latch.
+        command(&mut d, &l, t + T, NodeCommand::GoSafe);
+        assert_eq!(d.latched_position_rad(), Some(0.5));
+        // Out of the standstill window: fault standstill, torque off, until reset_fault.
+        out.clear();
+        d.poll(t + 2 * T, at(0.5 - 0.06, 0.0), &mut out);
+        assert_eq!((d.state(), d.fault()), (NodeState::Fault, FaultCode::Standstill));
+        assert!(msgs(&l, &out).contains(&Message::Fault(
+            node(1),
+            FaultRepr { code: FaultCode::Standstill, state: NodeState::Fault, detail: 60 }
+        )));
+        assert_eq!(d.torque_nm(), 0.0);
+        command(&mut d, &l, t + 2 * T, NodeCommand::ResetFault);
+        assert_eq!((d.state(), d.latched_position_rad(), d.torque_nm()), (NodeState::PreOperational, None, 0.0));
+    }
+
+    #[test]
+    fn without_stiffness_the_safe_state_damps_only_and_with_a_window_still_watches() {
+        let l = fd();
+        let mut d = drive(1, &l);
+        let mut t = boot(&mut d, &l);
+        write(&mut d, &l, t, ParamId::StandstillWindow, ParamValue::F32(0.05));
+        command(&mut d, &l, t, NodeCommand::Enable);
+        let mut out = Vec::new();
+        d.receive(t, &cycle(&l, 0, &[3.0; 7])[0], &mut out);
+        command(&mut d, &l, t, NodeCommand::GoSafe);
+        t += T;
+        d.poll(t, JointSense { q_rad: 0.04, qd_rad_s: 2.0 }, &mut out);
+        // Today's damping, no feedforward.
+        assert_eq!((d.state(), d.torque_nm()), (NodeState::SafeState, -2.0));
+        d.poll(t + T, JointSense { q_rad: 0.06, qd_rad_s: 2.0 }, &mut out);
+        assert_eq!((d.state(), d.fault(), d.torque_nm()), (NodeState::Fault, FaultCode::Standstill, 0.0));
     }
 
     #[test]
