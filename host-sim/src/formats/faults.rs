@@ -24,6 +24,7 @@
 //! | `stale` | drive `node` repeats its previous state frame instead of the fresh one (a stuck sender) |
 //! | `babble` | a node floods identifier `id` (default `0x001`, above every cyclic frame) back to back |
 //! | `silent` | drive `node` sends nothing (its frames are lost) |
+//! | `master-silent` | the master sends nothing (its frames are lost, as when its process dies): the drives' watchdogs fire and their safe states take over |
 //! | `drive-fault` | drive `node` detects an internal fault (`code`, default over-temperature) |
 //! | `sensor-nan` | drive `node`'s position and speed read NaN |
 //! | `sensor-extreme` | drive `node`'s position and speed read ±1e6 |
@@ -36,7 +37,7 @@ use serde::Deserialize;
 use crate::formats::field::{limits, ScenarioError};
 
 /// The fault kinds a scenario may name.
-pub const FAULT_KINDS: [&str; 10] = [
+pub const FAULT_KINDS: [&str; 11] = [
     "drop",
     "corrupt",
     "delay",
@@ -47,6 +48,7 @@ pub const FAULT_KINDS: [&str; 10] = [
     "drive-fault",
     "sensor-nan",
     "sensor-extreme",
+    "master-silent",
 ];
 
 /// `[[fault]]`: one injected fault.
@@ -132,7 +134,7 @@ impl FaultSpec {
         }
         if let Some(c) = self.code {
             if FaultCode::from_raw(c).is_none_or(|f| f == FaultCode::None) {
-                return Err(err("code", "must be a fault code 1..=10 of docs/protocol.md §5.2".into()));
+                return Err(err("code", "must be a fault code 1..=11 of docs/protocol.md §5.2".into()));
             }
         }
         Ok(())

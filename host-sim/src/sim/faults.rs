@@ -90,6 +90,10 @@ impl FaultInjector {
     /// through the faults: returns the copies that reach the bus, each with its extra delay (µs).
     pub fn on_send(&mut self, t_us: u64, from: Option<usize>, frame: RawFrame) -> Vec<(u64, RawFrame)> {
         let mut f = frame;
+        if from.is_none() && self.active(t_us, "master-silent").next().is_some() {
+            self.stats.dropped += 1;
+            return Vec::new();
+        }
         if let Some(j) = from {
             let node = j + 1;
             let is_state = !f.is_extended() && f.raw_id() == self.state_id_base + node as u32;
@@ -224,6 +228,13 @@ mod tests {
         s.t0_us = Some(0);
         assert!(s.on_send(0, Some(1), frame(0x102)).is_empty());
         assert_eq!(s.on_send(0, Some(0), frame(0x101)).len(), 1);
+
+        let mut m = FaultInjector::new(&[FaultSpec { t_s: 0.001, ..FaultSpec::new("master-silent") }], 7);
+        m.t0_us = Some(0);
+        assert!(FaultSpec::new("master-silent").validate().is_ok(), "no node, no rate");
+        assert_eq!(m.on_send(0, None, frame(0x80)).len(), 1, "before its start");
+        assert!(m.on_send(1000, None, frame(0x80)).is_empty(), "the master's frames are lost");
+        assert_eq!(m.on_send(1000, Some(0), frame(0x101)).len(), 1, "the drives' are not");
 
         let mut st = FaultInjector::new(&[FaultSpec { t_s: 0.001, ..spec("stale", 0.0) }], 7);
         st.t0_us = Some(0);
