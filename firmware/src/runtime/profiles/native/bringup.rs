@@ -10,28 +10,34 @@ use nalgebra::RealField;
 
 use crate::runtime::check::EnableCheck;
 use crate::runtime::shared::Core;
-use crate::runtime::vocabulary::{bit, BringUp};
+use crate::runtime::vocabulary::{bit, BringUp, StopCategory};
 
 use super::{node, Native, Phase, Queue, StopReason};
 
-/// The parameters written to each drive at bring-up, in order.
+/// The parameters written to each drive at bring-up, in order, without the safe state's hold.
 pub(super) const CONFIG_PARAMS: usize = 10;
-/// The exchanges with each drive: its `protocol_version` read, then [`CONFIG_PARAMS`] writes and
-/// as many reads back, then its `damping_max` read (kept, not compared).
-pub(super) const CONFIG_STEPS: usize = 2 + 2 * CONFIG_PARAMS;
+/// With the hold: [`CONFIG_PARAMS`], then `safe_stiffness` and `standstill_window`.
+pub(super) const CONFIG_PARAMS_HOLD: usize = CONFIG_PARAMS + 2;
 /// The index [`Native::config_param`] gives the `protocol_version` check.
-const VERSION_CHECK: usize = CONFIG_PARAMS;
+const VERSION_CHECK: usize = CONFIG_PARAMS_HOLD;
 /// The index [`Native::config_param`] gives the `damping_max` read.
-const DAMPING_MAX_READ: usize = CONFIG_PARAMS + 1;
+const DAMPING_MAX_READ: usize = CONFIG_PARAMS_HOLD + 1;
 
-/// Step `step` of a drive's bring-up: a write or a read, and which of [`Native::config_param`].
-pub(super) const fn config_step(step: usize) -> (ParamOp, usize) {
+/// The exchanges with each drive when `params` parameters are written: its `protocol_version`
+/// read, then the writes and as many reads back, then its `damping_max` read (kept, not compared).
+pub(super) const fn config_steps(params: usize) -> usize {
+    2 + 2 * params
+}
+
+/// Step `step` of a drive's bring-up when `params` parameters are written: a write or a read,
+/// and which of [`Native::config_param`].
+pub(super) const fn config_step(step: usize, params: usize) -> (ParamOp, usize) {
     if step == 0 {
         (ParamOp::Read, VERSION_CHECK)
-    } else if step <= CONFIG_PARAMS {
+    } else if step <= params {
         (ParamOp::Write, step - 1)
-    } else if step <= 2 * CONFIG_PARAMS {
-        (ParamOp::Read, step - 1 - CONFIG_PARAMS)
+    } else if step <= 2 * params {
+        (ParamOp::Read, step - 1 - params)
     } else {
         (ParamOp::Read, DAMPING_MAX_READ)
     }
@@ -80,7 +86,7 @@ impl<S: RealField + Copy + Real, const N: usize> Native<S, N> {
                 self.cursor.on_wire = true;
                 self.cursor.sent_at = Some(now_us.max(t));
             } else if now_us.saturating_sub(t) > self.config.param_timeout_us {
-                let (id, _) = self.config_param(core, self.cursor.joint, config_step(self.cursor.step).1);
+                let (id, _) = self.config_param(core, self.cursor.joint, self.step(core).1);
                 let node = u8::try_from(self.cursor.joint + 1).unwrap_or(0);
                 return Err(StopReason::ConfigFailed { node, index: id as u8 });
             }
@@ -88,10 +94,40 @@ impl<S: RealField + Copy + Real, const N: usize> Native<S, N> {
         Ok(())
     }
 
+    /// The safe state's position hold is written at bring-up: the stop policy holds the arm (SS2
+    /// for some class of stop; the emergency-stop input never holds) and the safe damping is
+    /// sized from the model.
+    pub(super) fn writes_safe_hold(&self, core: &Core<S, N, Queue>) -> bool {
+        let p = core.stop_policy;
+        let holds = [p.missing_reply, p.limit, p.law, p.drive_fault, p.requested].contains(&StopCategory::StopThenHold);
+        holds && self.config.safe_damping_time_constant_us > 0
+    }
+
+    /// The `standstill_window` written with the hold, rad.
+    pub(super) fn standstill_window_rad(&self) -> f32 {
+        f32::from(self.config.standstill_window_mrad) / 1000.0
+    }
+
+    /// The parameters written to each drive.
+    fn config_params(&self, core: &Core<S, N, Queue>) -> usize {
+        if self.writes_safe_hold(core) {
+            CONFIG_PARAMS_HOLD
+        } else {
+            CONFIG_PARAMS
+        }
+    }
+
+    /// The current step of the bring-up (see [`config_step`]).
+    fn step(&self, core: &Core<S, N, Queue>) -> (ParamOp, usize) {
+        config_step(self.cursor.step, self.config_params(core))
+    }
+
     /// Sizes every drive's `safe_damping` from the model at the held pose `q*`:
     /// `d_j = M_jj(q*) / τ` (τ = `safe_damping_time_constant_us`), below
     /// [`MAX_SAFE_DAMPING_PER_INERTIA`]` · M_jj`, within the parameter's range, and on a 1/64
-    /// N·m·s/rad grid (so that an f32 and an f64 master write the same value).
+    /// N·m·s/rad grid (so that an f32 and an f64 master write the same value); and the stiffness
+    /// of the safe state's hold for which that damping is critical, `k_j = d_j² / (4 M_jj)`
+    /// (ω = `d_j / (2 M_jj)`, 50 rad/s for τ = 10 ms), within its range, on a 1/64 N·m/rad grid.
     pub(super) fn size_safe_damping(&mut self, core: &mut Core<S, N, Queue>) {
         let tau_us = self.config.safe_damping_time_constant_us;
         if tau_us == 0 {
@@ -104,7 +140,9 @@ impl<S: RealField + Copy + Real, const N: usize> Native<S, N> {
         let tau_s = f64::from(tau_us) * 1e-6;
         let (lo, hi) =
             armbus_protocol::params::spec(ParamId::SafeDamping as u8).map_or((0.0, 1.0e3), |s| (s.min, s.max));
-        for (j, d) in self.safe_damping.iter_mut().enumerate() {
+        let (k_lo, k_hi) =
+            armbus_protocol::params::spec(ParamId::SafeStiffness as u8).map_or((0.0, 1.0e5), |s| (s.min, s.max));
+        for (j, (d, k)) in self.safe_damping.iter_mut().zip(self.safe_stiffness.iter_mut()).enumerate() {
             let mjj = m.get((j, j)).map_or(0.0, |x| x.to_f64());
             if !(mjj.is_finite() && mjj > 0.0) {
                 continue;
@@ -113,6 +151,9 @@ impl<S: RealField + Copy + Real, const N: usize> Native<S, N> {
             // want ≥ 0: rounding half up by the saturating cast.
             let steps = (want * 64.0 + 0.5) as u32;
             *d = (f64::from(steps.max(1)) / 64.0) as f32;
+            let dj = f64::from(*d);
+            let stiffness = (dj * dj / (4.0 * mjj)).clamp(k_lo, k_hi);
+            *k = (f64::from((stiffness * 64.0 + 0.5) as u32) / 64.0) as f32;
         }
     }
 
@@ -142,6 +183,8 @@ impl<S: RealField + Copy + Real, const N: usize> Native<S, N> {
                     .unwrap_or(armbus_protocol::layout::DEFAULT_DAMPING_LSB_EXP);
                 (ParamId::DampingLsbExp, ParamValue::I32(i32::from(e)))
             }
+            10 => (ParamId::SafeStiffness, ParamValue::F32(self.safe_stiffness.get(joint).copied().unwrap_or(0.0))),
+            11 => (ParamId::StandstillWindow, ParamValue::F32(self.standstill_window_rad())),
             DAMPING_MAX_READ => (ParamId::DampingMax, ParamValue::F32(0.0)),
             // A drive of another protocol version is not configured (its frames would not check).
             _ => (ParamId::ProtocolVersion, ParamValue::U32(armbus_protocol::params::PROTOCOL_VERSION)),
@@ -151,7 +194,7 @@ impl<S: RealField + Copy + Real, const N: usize> Native<S, N> {
     pub(super) fn send_config_request(&mut self, core: &mut Core<S, N, Queue>, now_us: u64) {
         let c = self.cursor;
         let Some(node) = node(c.joint) else { return };
-        let (op, k) = config_step(c.step);
+        let (op, k) = self.step(core);
         let (id, value) = self.config_param(core, c.joint, k);
         let write = op == ParamOp::Write;
         let req = ParamRequestRepr {
@@ -180,7 +223,7 @@ impl<S: RealField + Copy + Real, const N: usize> Native<S, N> {
             return None;
         }
         let c = self.cursor;
-        let (want_op, k) = config_step(c.step);
+        let (want_op, k) = self.step(core);
         let (id, want) = self.config_param(core, c.joint, k);
         if usize::from(n.get()) != c.joint + 1 || index != id as u8 || op != want_op {
             self.diag.foreign_frames += 1;
@@ -198,7 +241,7 @@ impl<S: RealField + Copy + Real, const N: usize> Native<S, N> {
         }
         self.cursor.step += 1;
         self.cursor.sent_at = None;
-        if self.cursor.step == CONFIG_STEPS {
+        if self.cursor.step == config_steps(self.config_params(core)) {
             self.cursor.step = 0;
             self.cursor.joint += 1;
         }

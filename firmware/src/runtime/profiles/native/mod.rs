@@ -74,6 +74,12 @@ pub struct RuntimeConfig {
     /// `M_jj(q*) / τ` (its inertia at the held pose, so that after a stop every joint's speed
     /// decays in τ), within what a drive's own loop stabilises; 0 leaves the drives' default.
     pub safe_damping_time_constant_us: u32,
+    /// The drives' standstill window, mrad (`standstill_window`, `docs/protocol.md` §6.3),
+    /// written with the safe state's position hold: only when the stop policy holds the arm
+    /// (SS2 for some class of stop) and `safe_damping_time_constant_us` > 0. Then each drive also
+    /// gets `safe_stiffness` `k_j = d_j² / (4 M_jj)`, the stiffness for which its `safe_damping`
+    /// `d_j` is critical (`docs/runtime.md`). 0: the hold without standstill monitoring.
+    pub standstill_window_mrad: u16,
     /// How long a drive may keep reporting `limit` (its torque clamped to its `torque_limit`,
     /// §3.2) in consecutive operational cycles before the master stops, µs: the law's torque is
     /// not what the joint gets, so the impedance it promises no longer holds. 0: never stop
@@ -105,6 +111,7 @@ impl Default for RuntimeConfig {
             gain_check: true,
             command_delay_periods: 1,
             safe_damping_time_constant_us: 10_000,
+            standstill_window_mrad: 50,
             limit_timeout_us: 100_000,
             damping_fraction_permille: 1000,
         }
@@ -218,6 +225,8 @@ pub struct Native<S: RealField + Copy + Real, const N: usize> {
     last_command: Option<Command<S, N>>,
     /// Each drive's `safe_damping`, N·m·s/rad (written at bring-up).
     safe_damping: [f32; N],
+    /// Each drive's `safe_stiffness`, N·m/rad (written at bring-up with the hold; 0 without).
+    safe_stiffness: [f32; N],
     /// The damping codes sent with the torques (drive-local damping).
     damping_raw: [u8; N],
     /// Each drive's `damping_max`, N·m·s/rad (read at bring-up).
@@ -246,6 +255,7 @@ impl<S: RealField + Copy + Real, const N: usize> BusMaster<Native<S, N>, S, N> {
         }
         let profile = Native {
             safe_damping: [1.0; N],
+            safe_stiffness: [0.0; N],
             damping_raw: [0; N],
             damping_max: [0.0; N],
             layout,
@@ -320,6 +330,15 @@ impl<S: RealField + Copy + Real, const N: usize> BusMaster<Native<S, N>, S, N> {
     /// Each drive's `safe_damping` as written at bring-up, N·m·s/rad.
     pub fn safe_damping(&self) -> [f32; N] {
         self.profile.safe_damping
+    }
+
+    /// Each drive's `safe_stiffness` for the safe state's position hold, N·m/rad, and the
+    /// `standstill_window`, rad: what bring-up writes when the stop policy holds the arm (`None`
+    /// otherwise: the drives keep their defaults, damping only, `docs/protocol.md` §6.3).
+    pub fn safe_hold(&self) -> Option<([f32; N], f32)> {
+        self.profile
+            .writes_safe_hold(&self.core)
+            .then(|| (self.profile.safe_stiffness, self.profile.standstill_window_rad()))
     }
 
     /// The platform's CAN controller reported bus-off: a safe stop. Nothing the master sends gets

@@ -1,0 +1,63 @@
+//! The master gone under gravity (docs/protocol.md §6.3, docs/runtime.md "Stop categories"): the
+//! default arm on native drives, every frame of the master lost from t = 1 s (`kind =
+//! "master-silent"`, as when its process dies). The drives' watchdogs fire and their safe states
+//! take over: with the hold the master configured at bring-up (its stop policy holds the arm,
+//! SS2) they keep the tool up; with damping only (no `[stop]`, SS1 everywhere) the arm sinks.
+//! Lockstep on the virtual clock.
+
+mod common;
+
+use armbus_sim::formats::scenario::Scenario;
+use common::{out_dir, summary, Csv};
+
+/// When the master's frames stop, s.
+const GONE_S: f64 = 1.0;
+
+/// `paper-sim2-fd-1khz` with gravity and without its push, 11.5 s long, the master silent from
+/// [`GONE_S`], with `stop` as its `[stop]` table (empty: none).
+fn master_gone_under_gravity(stop: &str) -> Scenario {
+    let text = armbus_sim::formats::scenario::built_in_text("paper-sim2-fd-1khz").expect("built in");
+    let text = text.replace("gravity = [0.0, 0.0, 0.0]", "gravity = [0.0, 0.0, -9.81]");
+    let text = text.replace("duration_s = 5.0", "duration_s = 11.5");
+    let cut = text.find("[[force]]").unwrap_or(text.len());
+    let text = format!("{}[[fault]]\nkind = \"master-silent\"\nt_s = {GONE_S}\n{stop}", &text[..cut]);
+    Scenario::parse(&text, None).expect("the scenario loads")
+}
+
+/// The tool's distance (m) from where it was at [`GONE_S`], 1 s and 10 s later, and the run's
+/// summary.
+fn displacement(stop: &str, tag: &str) -> (f64, f64, serde_json::Value) {
+    let s = master_gone_under_gravity(stop);
+    let out = out_dir(&format!("master-gone-{tag}"));
+    let chain = armbus_sim::runs::scenario_arm(&s).expect("the arm");
+    armbus_sim::runs::demo::run::<7>(&armbus_sim::profiles::Registry, &s, &chain, "gauss", &out, false)
+        .expect("the run");
+    let dir = out.join(&s.name).join("gauss");
+    let csv = Csv::read(&dir.join("trajectory.csv"));
+    let from = |t: f64| ["x", "y", "z"].iter().map(|k| (csv.at(k, t) - csv.at(k, GONE_S)).powi(2)).sum::<f64>().sqrt();
+    let r = (from(GONE_S + 1.0), from(GONE_S + 10.0), summary(&dir));
+    let _ = std::fs::remove_dir_all(&out);
+    r
+}
+
+#[test]
+fn with_the_master_gone_the_drives_hold_the_tool_within_10_mm_for_10_s() {
+    let hold = "[stop]\nmissing_reply = \"SS2\"\nlimit = \"SS2\"\ndrive_fault = \"SS2\"\n";
+    let (hold_1s, hold_10s, hold_summary) = displacement(hold, "ss2");
+    let (damp_1s, damp_10s, _) = displacement("", "ss1");
+    eprintln!(
+        "master silent from {GONE_S} s under gravity: drives' hold {:.3} / {:.3} mm, damping only {:.1} / {:.1} mm, \
+         1 s / 10 s after",
+        hold_1s * 1e3,
+        hold_10s * 1e3,
+        damp_1s * 1e3,
+        damp_10s * 1e3
+    );
+    assert!(
+        hold_1s < 0.010 && hold_10s < 0.010,
+        "the drives' hold keeps the tool within 10 mm: {hold_1s} m, {hold_10s} m"
+    );
+    assert!(damp_1s > 0.1, "damping alone lets the arm fall: {damp_1s} m");
+    // The master saw its drives go quiet (their replies stop with its SYNCs): it stopped too.
+    assert!(hold_summary["runtime"]["stop_reason"].is_string(), "{}", hold_summary["runtime"]);
+}
