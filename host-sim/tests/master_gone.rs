@@ -61,3 +61,34 @@ fn with_the_master_gone_the_drives_hold_the_tool_within_10_mm_for_10_s() {
     // The master saw its drives go quiet (their replies stop with its SYNCs): it stopped too.
     assert!(hold_summary["runtime"]["stop_reason"].is_string(), "{}", hold_summary["runtime"]);
 }
+
+#[test]
+fn the_hold_is_written_and_read_back_only_when_the_stop_policy_holds() {
+    use armbus_firmware::runtime::Phase;
+    use armbus_protocol::params::{ParamId, ParamValue};
+    for (stop, holds) in [("[stop]\nmissing_reply = \"SS2\"\n", true), ("", false)] {
+        let s = master_gone_under_gravity(stop);
+        let chain = armbus_sim::runs::scenario_arm(&s).expect("the arm");
+        let mut r = armbus_sim::rig::assemble::rig_for::<7>(&s, &chain, "gauss").expect("the rig");
+        let (d, hold) = (r.master.safe_damping(), r.master.safe_hold());
+        assert_eq!(hold.is_some(), holds, "{stop:?}");
+        while r.master.phase() != Phase::Operational {
+            r.step().unwrap();
+            assert!(r.t_us() < 1_000_000, "brought up within a second");
+        }
+        let (k, window) = hold.unwrap_or(([0.0; 7], 0.0));
+        if holds {
+            eprintln!("safe stiffness at the start pose, N·m/rad: {k:?}; standstill window {window} rad");
+            assert_eq!(window, 0.05);
+            // The stiffness for which the written damping is critical: ω = d / (2 M) = 50 rad/s.
+            for (j, (kj, dj)) in k.iter().zip(d).enumerate() {
+                let omega = 2.0 * f64::from(*kj) / f64::from(dj);
+                assert!((omega - 50.0).abs() < 0.5, "joint {}: k {kj}, d {dj}: ω {omega}", j + 1);
+            }
+        }
+        for (drive, kj) in r.sim.drives.iter().zip(k) {
+            assert_eq!(drive.params().get(ParamId::SafeStiffness), ParamValue::F32(kj));
+            assert_eq!(drive.params().get(ParamId::StandstillWindow), ParamValue::F32(window));
+        }
+    }
+}

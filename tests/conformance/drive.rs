@@ -59,7 +59,7 @@ fn the_checks_run_on_the_wall_clock_too() {
     // Only what load cannot change is asserted here (every rule ran; the parameter exchanges,
     // which allow a second per answer, went through); the verdicts are the virtual clock's,
     // the wall-clock ones are the SocketCAN run's (`tests/vcan/`).
-    assert_eq!(checks.len(), 8, "{}", report(&checks));
+    assert_eq!(checks.len(), 9, "{}", report(&checks));
     assert!(checks.iter().all(|c| !c.detail.is_empty()));
     assert!(checks.iter().any(|c| c.name == "parameters" && c.pass), "{}", report(&checks));
 }

@@ -50,6 +50,9 @@ pub enum Quirk {
     IgnoresEstop,
     /// Takes any damping: answers a `damping_max` write as done but keeps no limit (§3.4).
     IgnoresDampingMax,
+    /// Its safe state only damps (as before the hold, §6.3): answers a `safe_stiffness` write as
+    /// done but keeps 0, so there is neither stiffness nor feedforward.
+    OnlyDamps,
     /// Conforming but slow: every answer comes 6 ms late, a parameter answer 9 ms (§5.4 allows
     /// 10 ms), as a drive behind a slow gateway would; it passes with `--deadline-us` ≥ 6000.
     Slow,
@@ -57,7 +60,7 @@ pub enum Quirk {
 
 impl Quirk {
     /// Every broken behaviour.
-    pub const BROKEN: [Quirk; 8] = [
+    pub const BROKEN: [Quirk; 9] = [
         Quirk::NoBootHeartbeat,
         Quirk::EnablesFromSafeState,
         Quirk::SkipsReplies,
@@ -66,6 +69,7 @@ impl Quirk {
         Quirk::AcceptsRefusedWrites,
         Quirk::IgnoresEstop,
         Quirk::IgnoresDampingMax,
+        Quirk::OnlyDamps,
     ];
 
     /// The check this quirk must fail.
@@ -80,6 +84,17 @@ impl Quirk {
             Quirk::AcceptsRefusedWrites => "parameters",
             Quirk::IgnoresEstop => "emergency-stop",
             Quirk::IgnoresDampingMax => "local-damping",
+            Quirk::OnlyDamps => "safe-hold",
+        }
+    }
+
+    /// The parameter this quirk claims to take but replaces, and the value it keeps instead.
+    fn claims(self) -> Option<(ParamId, armbus_protocol::params::ParamValue)> {
+        use armbus_protocol::params::ParamValue;
+        match self {
+            Quirk::IgnoresDampingMax => Some((ParamId::DampingMax, ParamValue::F32(1.0e4))),
+            Quirk::OnlyDamps => Some((ParamId::SafeStiffness, ParamValue::F32(0.0))),
+            _ => None,
         }
     }
 }
@@ -96,8 +111,8 @@ pub struct QuirkDrive {
     syncs: u64,
     last_cycle: Option<RawFrame>,
     last_fed_us: u64,
-    /// [`Quirk::IgnoresDampingMax`]: the `damping_max` it claims to have (the bits written).
-    claimed_damping_max: Option<u32>,
+    /// [`Quirk::claims`]: the value it claims to have of its parameter (the bits written).
+    claimed: Option<u32>,
 }
 
 /// How late the [`Quirk::Slow`] drive answers: state replies and heartbeats, µs.
@@ -115,7 +130,7 @@ impl QuirkDrive {
             syncs: 0,
             last_cycle: None,
             last_fed_us: now_us,
-            claimed_damping_max: None,
+            claimed: None,
         }
     }
 
@@ -180,12 +195,12 @@ impl QuirkDrive {
             self.last_cycle = Some(f);
             self.last_fed_us = now_us;
         }
-        if self.quirk == Quirk::IgnoresDampingMax {
+        if let Some((id, kept)) = self.quirk.claims() {
             if let Ok(Message::ParamRequest(n, mut r)) = Message::from_fd_frame(&lay, &f) {
-                if n == node && r.op == ParamOp::Write && r.index == ParamId::DampingMax as u8 {
-                    // Claims the value, keeps none.
-                    self.claimed_damping_max = Some(r.value);
-                    r.value = armbus_protocol::params::ParamValue::F32(1.0e4).to_bits();
+                if n == node && r.op == ParamOp::Write && r.index == id as u8 {
+                    // Claims the value, keeps its own.
+                    self.claimed = Some(r.value);
+                    r.value = kept.to_bits();
                     if let Ok(g) = Message::ParamRequest(n, r).to_raw(&lay) {
                         f = g;
                     }
@@ -224,10 +239,10 @@ impl QuirkDrive {
                     r.status = ParamStatus::Ok;
                     Message::ParamResponse(n, r).to_raw(&lay).unwrap_or(f)
                 }
-                (Quirk::IgnoresDampingMax, Ok(Message::ParamResponse(n, mut r)))
-                    if r.index == ParamId::DampingMax as u8 && self.claimed_damping_max.is_some() =>
+                (q, Ok(Message::ParamResponse(n, mut r)))
+                    if q.claims().is_some_and(|(id, _)| r.index == id as u8) && self.claimed.is_some() =>
                 {
-                    r.value = self.claimed_damping_max.unwrap_or(r.value);
+                    r.value = self.claimed.unwrap_or(r.value);
                     Message::ParamResponse(n, r).to_raw(&lay).unwrap_or(f)
                 }
                 _ => f,

@@ -40,6 +40,12 @@ pub const CHECK_TORQUE_NM: f32 = 0.25;
 /// [`CHECK_TORQUE_NM`] as the raw command at [`CHECK_TORQUE_LSB_EXP`] (exact: a power of two).
 const CHECK_TORQUE_RAW: i16 = (CHECK_TORQUE_NM * (1u32 << -CHECK_TORQUE_LSB_EXP) as f32) as i16;
 
+/// The stiffness of the safe state's hold the checker writes (`safe_stiffness`), N·m/rad.
+const CHECK_STIFFNESS: f32 = 2.0;
+/// The standstill window the checker writes (`standstill_window`), rad: wide, so that a joint
+/// free to turn under the hold's feedforward (0.25 N·m against 2 N·m/rad) stays inside it.
+const CHECK_STANDSTILL_WINDOW: f32 = 0.5;
+
 /// The damping scale the checker writes (`damping_lsb_exp`): 8 N·m·s/rad a code on classic frames.
 const CHECK_DAMPING_LSB_EXP: i32 = -1;
 /// The `damping_max` the checker writes, N·m·s/rad: code 1 is within it, code 2 above.
@@ -57,6 +63,10 @@ pub fn plan(node: NodeId) -> String {
          frames that a conforming drive rejects, each carrying {CHECK_TORQUE_NM} N·m (raw {CHECK_TORQUE_RAW}), \
          half the limit it set: a drive that applies one turns its joint with at most {CHECK_TORQUE_NM} N·m;\n\
          - stops cycling to let the watchdog fire, sends go_safe, an emergency stop and reset_fault;\n\
+         - writes safe_stiffness {CHECK_STIFFNESS} N·m/rad and standstill_window {CHECK_STANDSTILL_WINDOW} rad, \
+         enables the drive, sends five cycle frames of {CHECK_TORQUE_NM} N·m and stops cycling: the watchdog \
+         fires and the drive's safe state holds with that torque as its feedforward (at most the limit it set); \
+         reset_fault, and both parameters back to 0;\n\
          - switches drive-local damping on (damping_max {CHECK_DAMPING_MAX} N·m·s/rad), sends cycle frames with \
          zero torque and a damping of 8 N·m·s/rad (passive: it only resists motion, inside the torque limit), one \
          with 16 N·m·s/rad that a conforming drive refuses, and switches it off again; \
@@ -194,6 +204,110 @@ impl<T: Transport> Tester<'_, T> {
         }
         Ok(None)
     }
+}
+
+/// The safe state's position hold (§6.3), from pre-operational back to it: `safe_stiffness` and
+/// `standstill_window` written and read back; operational with [`CHECK_TORQUE_NM`] for five
+/// cycles (only if the small torque limit took); the checker stops cycling, the watchdog fires,
+/// and the checker cycles again to watch the safe state. Each of its replies must show the hold's
+/// torque `τ_ff + k (q_e − q) − d q̇` within the torque limit, from the reply's own position and
+/// speed, `q_e` the last operational reply's position and `d` the default `safe_damping` (1): on a
+/// joint that does not turn that is the feedforward itself, which a drive that only damps (today's
+/// safe state, the stiffness ignored) does not give. Tolerance: one LSB of the measured torque
+/// (1/16 N·m) plus the stiffness over the motion between that reply and the latch.
+fn safe_hold<T: Transport>(
+    t: &mut Tester<'_, T>,
+    rules: &mut Rules,
+    torque_safe: bool,
+    period: Duration,
+) -> Result<(), Error> {
+    let node = t.node;
+    let (k_bits, w_bits) =
+        (ParamValue::F32(CHECK_STIFFNESS).to_bits(), ParamValue::F32(CHECK_STANDSTILL_WINDOW).to_bits());
+    let wk = t.param(ParamOp::Write, ParamId::SafeStiffness, k_bits)?;
+    let rk = t.param(ParamOp::Read, ParamId::SafeStiffness, 0)?;
+    let ww = t.param(ParamOp::Write, ParamId::StandstillWindow, w_bits)?;
+    let rw = t.param(ParamOp::Read, ParamId::StandstillWindow, 0)?;
+    let ok = |x: Option<(ParamStatus, u32)>, bits: u32| x.is_some_and(|x| x.0 == ParamStatus::Ok && x.1 == bits);
+    let configured = ok(wk, k_bits) && ok(rk, k_bits) && ok(ww, w_bits) && ok(rw, w_bits);
+    let mut detail = format!("safe_stiffness {wk:?} → {rk:?}, standstill_window {ww:?} → {rw:?}");
+    let mut pass = false;
+    if configured && torque_safe {
+        let own = |v: &[(Duration, Message)], c: u8| {
+            v.iter().find_map(|(_, m)| match m {
+                Message::State(n, s) if *n == node && s.counter == c => Some(*s),
+                _ => None,
+            })
+        };
+        t.command(NodeCommand::Enable)?;
+        let _ = t.observe()?;
+        let mut last = None;
+        for _ in 0..5 {
+            let v = t.cycle(CHECK_TORQUE_RAW, period)?;
+            last = own(&v, t.counter).or(last);
+        }
+        // No cycle frame: the watchdog fires (§6.3).
+        let p = Duration::from_micros(u64::from(CHECK_PERIOD_US));
+        let fired = t
+            .collect_until(
+                p * (WATCHDOG_CYCLES + 2) + t.deadline,
+                |m| matches!(m, Message::Fault(n, f) if *n == node && f.code == FaultCode::Watchdog),
+            )?
+            .iter()
+            .any(|(_, m)| matches!(m, Message::Fault(n, f) if *n == node && f.code == FaultCode::Watchdog));
+        if !fired {
+            // The watchdog rule reports that; the hold is judged after a go_safe instead (§6.3:
+            // the same latch on any entry into safe state).
+            t.command(NodeCommand::GoSafe)?;
+        }
+        let mut held = Vec::new();
+        for _ in 0..10 {
+            let v = t.cycle(0, period)?;
+            if let Some(s) = own(&v, t.counter) {
+                held.push(s);
+            }
+        }
+        let (k, d, lim, lsb) = (f64::from(CHECK_STIFFNESS), 1.0, f64::from(CHECK_TORQUE_LIMIT_NM), 1.0 / 16.0);
+        let ff = f64::from(CHECK_TORQUE_NM);
+        let q_e = last.map(|s| s.position_rad::<f64>());
+        // How far the joint moved from that reply to the latch, at most: its speed then over the
+        // watchdog's time and one more period.
+        let drift = last.map_or(0.0, |s| s.velocity_rad_s::<f64>().abs() * (p * (WATCHDOG_CYCLES + 1)).as_secs_f64());
+        let errors: Vec<f64> = held
+            .iter()
+            .map(|s| {
+                let (q, qd) = (s.position_rad::<f64>(), s.velocity_rad_s::<f64>());
+                let want = (ff + k * (q_e.unwrap_or(q) - q) - d * qd).clamp(-lim, lim);
+                (f64::from(s.torque_raw) * lsb - want).abs()
+            })
+            .collect();
+        let worst = errors.iter().fold(0.0f64, |a, e| a.max(*e));
+        let in_safe = held.iter().all(|s| s.state == NodeState::SafeState);
+        pass = q_e.is_some() && held.len() >= 5 && in_safe && worst <= lsb + k * drift + 1e-9;
+        detail = format!(
+            "{detail}; watchdog fired: {fired} (else go_safe sent); {} replies in safe state after it (all safe state: {in_safe}), measured torque              against τ_ff + k (q_e − q) − d q̇: worst error {worst:.4} N·m (allowed {:.4}); torques (raw) {:?}",
+            held.len(),
+            lsb + k * drift,
+            held.iter().map(|s| s.torque_raw).collect::<Vec<_>>()
+        );
+        t.command(NodeCommand::ResetFault)?;
+        let _ = t.observe()?;
+    } else if !torque_safe {
+        detail = format!("{detail}; not run with a torque (the torque limit did not take)");
+    }
+    let zero = ParamValue::F32(0.0).to_bits();
+    let back = [
+        t.param(ParamOp::Write, ParamId::SafeStiffness, zero)?,
+        t.param(ParamOp::Write, ParamId::StandstillWindow, zero)?,
+    ];
+    rules.push(
+        "safe-hold",
+        "§6.3, §7",
+        "safe_stiffness and standstill_window written and read back; after the watchdog the safe state holds: its torque is the last command's (0.25 N·m) plus the stiffness and damping terms, τ_ff + k (q_e − q) − d q̇, not damping alone",
+        pass && back.iter().all(|x| x.is_some_and(|x| x.0 == ParamStatus::Ok)),
+        format!("{detail}; both back to 0: {back:?}"),
+    );
+    Ok(())
 }
 
 /// Runs the drive rules against node `node` on `bus` (classic frames, `control_period` set to
@@ -428,6 +542,8 @@ pub fn check_drive<T: Transport>(bus: &mut T, node: NodeId, deadline: Duration) 
     // Pre-operational whatever the stop did (a drive that ignored it is still operational).
     t.command(NodeCommand::Disable)?;
     let _ = t.observe()?;
+
+    safe_hold(&mut t, &mut rules, torque_safe, period)?;
 
     // Drive-local damping (§3.4), in pre-operational: switched on with a small damping_max, then
     // in operational a code within it is taken and one above it refused (counted, the drive stays
