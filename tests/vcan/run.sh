@@ -145,11 +145,11 @@ if "$VENV/bin/python" tests/vcan/dbc_check.py docs/armbus.dbc "$OUT/lockstep/cap
 else echo "PASS: dbc_check rejects a changed signal"; fi
 
 # Conformance on vcan0: the simulated drive passes every rule, the broken one fails exactly its own.
-if grep -q "^8 rules, 8 passed, 0 failed" "$OUT/lockstep/conformance-none.txt" \
-   && grep -q "^8 rules, 8 passed, 0 failed" "$OUT/lockstep/conformance-slow.txt" \
+if grep -q "^9 rules, 9 passed, 0 failed" "$OUT/lockstep/conformance-none.txt" \
+   && grep -q "^9 rules, 9 passed, 0 failed" "$OUT/lockstep/conformance-slow.txt" \
    && grep -q "^FAIL malformed-rejected" "$OUT/lockstep/conformance-accepts-bad-crc.txt" \
    && [ "$(grep -c '^FAIL' "$OUT/lockstep/conformance-accepts-bad-crc.txt")" = 1 ]; then
-  echo "PASS: drive conformance on vcan0 (simulated drive 8/8, slow drive 8/8; accepts-bad-crc fails only malformed-rejected)"
+  echo "PASS: drive conformance on vcan0 (simulated drive 9/9, slow drive 9/9; accepts-bad-crc fails only malformed-rejected)"
 else echo "FAIL: drive conformance on vcan0"; cat "$OUT/lockstep/conformance-"*.txt; fail=1; fi
 
 R=$OUT/realtime
