@@ -1,13 +1,15 @@
 //! The hold of a stop of category 2 (SS2), written once: the torque that keeps the arm where it
 //! stopped, `τ = g(q) + K (q_hold − q) − D q̇`, each joint clamped to the model's torque limit
-//! ([`hold_torque`]), with gains sized from the arm at the pose ([`HoldGains::sized_for`]). Pure:
-//! no state, no profile; the master feeds it the last valid states.
+//! ([`hold_torque`]), with gains sized from the arm at the pose ([`HoldGains::sized_for`]), as the
+//! command a profile encodes ([`hold_command`]), and what the hold gives the affected joint's drive
+//! ([`AffectedHold`], [`AffectedDrive`]). Pure: no state, no profile; the master feeds it the last
+//! valid states.
 
 use nalgebra::{RealField, SVector};
 
 use crate::dynamics::{crba, gravity};
 use crate::kinematics::{forward_kinematics, Data};
-use crate::law::LawError;
+use crate::law::{Command, LawError};
 use crate::linalg::all_finite;
 use crate::model::Model;
 
@@ -28,6 +30,41 @@ pub(crate) struct Latched<S: RealField + Copy, const N: usize> {
     pub(crate) q_hold_rad: SVector<S, N>,
     /// The gains, sized at that pose ([`HoldGains::for_arm`]).
     pub(crate) gains: HoldGains<S, N>,
+    /// What the affected joint's drive was last commanded to do ([`AffectedDrive`]).
+    pub(crate) affected: AffectedDrive,
+}
+
+/// What the affected joint's drive does in the hold, as its profile commands it
+/// (`Profile::hold_affected`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum AffectedDrive {
+    /// Nothing: zero torque (a drive that cannot be reached, or whose reading is nonsense).
+    Nothing,
+    /// Its drive-local damping (zero torque, `−d q̇` in the drive's own loop).
+    Damping,
+    /// Its own position hold at the latched position, with gravity feedforward (a Damiao motor's
+    /// MIT PD on its own sensor: a motor that stopped answering may still listen).
+    PositionHold,
+    /// Its stop (quick stop), then torque off with its holding brake where the joint has one (a
+    /// CiA 402 drive: that node only).
+    StopAndBrake,
+}
+
+/// What the hold gives the affected joint, for its profile to command what its drive can still do.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AffectedHold<S> {
+    /// The joint (0-based).
+    pub joint: usize,
+    /// Its latched position, rad.
+    pub q_hold_rad: S,
+    /// The hold's stiffness at the joint ([`HoldGains`]), N·m/rad.
+    pub stiffness_nm_rad: S,
+    /// The hold's damping at the joint, N·m·s/rad.
+    pub damping_nm_s_rad: S,
+    /// Gravity at the joint (the others where they are, this one at its latched position),
+    /// clamped to its torque limit, N·m: the feedforward.
+    pub gravity_nm: S,
 }
 
 /// Per-joint gains of the hold: a diagonal spring and damper.
@@ -128,6 +165,60 @@ pub fn hold_torque<S: RealField + Copy, const N: usize>(
     } else {
         Err(LawError::NonFiniteOutput)
     }
+}
+
+/// The hold's command at the state `m_q_rad`, `m_qd_rad_s` (the affected joint's taken at its
+/// latched position and at rest: its reading is not trusted), as a law's command for the profile to
+/// encode: `torque_nm` = `u_nm` = [`hold_torque`], the affected joint's zero, the rest zero; with
+/// `damper_in_drives` the damper is left out (the drives run it). With it, what the affected
+/// joint's drive is given ([`AffectedHold`]).
+///
+/// # Errors
+/// As [`hold_torque`].
+pub(crate) fn hold_command<S: RealField + Copy, const N: usize>(
+    model: &Model<S, N>,
+    data: &mut Data<S, N>,
+    latched: &Latched<S, N>,
+    q_rad: &SVector<S, N>,
+    qd_rad_s: &SVector<S, N>,
+    damper_in_drives: bool,
+) -> Result<(Command<S, N>, AffectedHold<S>), LawError> {
+    let (j, l) = (latched.joint, latched);
+    let (mut q, mut qd) = (*q_rad, *qd_rad_s);
+    if let (Some(x), Some(v), Some(h)) = (q.get_mut(j), qd.get_mut(j), l.q_hold_rad.get(j)) {
+        *x = *h;
+        *v = S::zero();
+    }
+    let mut gains = l.gains;
+    if damper_in_drives {
+        gains.damping_nm_s_rad = SVector::zeros();
+    }
+    let mut tau = hold_torque(model, data, &l.q_hold_rad, &q, &qd, &gains)?;
+    let at = |v: &SVector<S, N>| v.get(j).copied().unwrap_or_else(S::zero);
+    let affected = AffectedHold {
+        joint: j,
+        q_hold_rad: at(&l.q_hold_rad),
+        stiffness_nm_rad: at(&l.gains.stiffness_nm_rad),
+        damping_nm_s_rad: at(&l.gains.damping_nm_s_rad),
+        gravity_nm: at(&tau),
+    };
+    if let Some(t) = tau.get_mut(j) {
+        *t = S::zero();
+    }
+    let mut saturated = [false; N];
+    for ((s, t), joint) in saturated.iter_mut().zip(tau.iter()).zip(model.joints.iter()) {
+        *s = t.abs() >= joint.torque_limit_nm;
+    }
+    let command = Command {
+        torque_nm: tau,
+        saturated,
+        u_nm: tau,
+        eta_nm: SVector::zeros(),
+        pose_error: nalgebra::Vector6::zeros(),
+        damping: S::zero(),
+        mass_damping: S::zero(),
+    };
+    Ok((command, affected))
 }
 
 #[cfg(test)]

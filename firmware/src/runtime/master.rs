@@ -4,13 +4,13 @@
 
 use armbus_protocol::fixed::Real;
 use armbus_protocol::RawFrame;
-use nalgebra::RealField;
+use nalgebra::{RealField, SVector};
 
 use crate::bus::CanBus;
-use crate::law::{Command, Controller, Reference};
+use crate::law::{Command, Controller, LawError, Measured, Reference};
 
 use super::check::outside_limits;
-use super::hold::{hold_torque, HoldGains, Latched};
+use super::hold::{hold_command, AffectedDrive, HoldGains, Latched};
 use super::profile::Profile;
 use super::shared::{Core, Sequence};
 use super::vocabulary::{bit, Anomaly, BringUp, Reply, Stage, StopCategory, StopClass, StopPolicy};
@@ -104,22 +104,29 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
         self.stop_as(why, StopClass::of(&anomaly), joint);
     }
 
-    /// The stop for a reason the profile found itself ([`StopClass::DriveFault`]).
+    /// The stop for a reason the profile found itself ([`StopClass::DriveFault`]), of the joint
+    /// the profile says it affects ([`Profile::joint_of`]).
     #[cold]
     #[inline(never)]
     pub(crate) fn safe_stop(&mut self, why: P::Stop) {
-        self.stop_as(why, StopClass::DriveFault, None);
+        let joint = self.profile.joint_of(&why);
+        self.stop_as(why, StopClass::DriveFault, joint);
     }
 
     /// The stop: its category from the policy for `class`. SS2 ([`Stage::Holding`]) when the
-    /// policy says so, the master is operational and the anomaly names `joint`; otherwise (and
-    /// always from the hold) the profile's stop commands (SS1), or a failure if nothing is enabled
-    /// yet. Cold, and kept out of line: the cycle's hot path does not carry the stop's code.
+    /// policy says so, the master is operational and the stop names its `joint`; otherwise the
+    /// profile's stop commands (SS1), or a failure if nothing is enabled yet. In the hold, a stop
+    /// about the affected joint itself (its drive's watchdogs, faults and readings) is no longer
+    /// one: the hold goes on; any other (a second drive, the law, the operator's stop, the
+    /// emergency-stop input) runs SS1. Cold, and kept out of line: the cycle's hot path does not
+    /// carry the stop's code.
     #[cold]
     #[inline(never)]
     fn stop_as(&mut self, why: P::Stop, class: StopClass, joint: Option<u8>) {
-        if matches!(self.core.stage, Stage::Stopping { .. } | Stage::Stopped | Stage::Failed) {
-            return;
+        match self.core.stage {
+            Stage::Stopping { .. } | Stage::Stopped | Stage::Failed => return,
+            Stage::Holding { joint: held } if joint == Some(held) && class != StopClass::Requested => return,
+            _ => {}
         }
         self.stop = Some(why);
         if self.core.stage == Stage::Operational
@@ -153,110 +160,52 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
         let Ok(gains) = HoldGains::for_arm(c.controller.model(), &mut c.data, &q_hold_rad) else {
             return false;
         };
-        c.latched = Some(Latched { joint, q_hold_rad, gains });
+        c.latched = Some(Latched { joint, q_hold_rad, gains, affected: AffectedDrive::Nothing });
         c.stage = Stage::Holding { joint: j };
         c.stop_category = Some(StopCategory::StopThenHold);
         self.command_hold();
         true
     }
 
-    /// A deadline in the hold: the healthy joints' replies (held as in operation; the affected
-    /// joint's is read but not used, its last valid state stays), then the hold's command. Any
-    /// anomaly runs SS1.
-    fn end_holding(&mut self, now_us: u64, affected: usize) {
-        if let Err(why) = self.profile.check_replies_before(&mut self.core, now_us) {
-            self.safe_stop(why);
-            return;
+    /// In the hold: the affected joint and what its drive was last commanded to do.
+    pub fn holding(&self) -> Option<(u8, AffectedDrive)> {
+        match (self.core.stage, self.core.latched) {
+            (Stage::Holding { joint }, Some(l)) => Some((joint, l.affected)),
+            _ => None,
         }
-        let hold = self.core.sequence.hold_cycles;
-        for j in 0..N {
-            let reply = self.profile.joint_reply(&mut self.core, j);
-            if j == affected {
-                continue;
-            }
-            match reply {
-                Reply::State(q, qd) => {
-                    if let (Some(v), Some(h)) = (self.core.last_valid.get_mut(j), self.core.held.get_mut(j)) {
-                        *v = Some((q, qd));
-                        *h = 0;
-                    }
-                }
-                Reply::Missing => {
-                    if !self.hold(j, hold) {
-                        return;
-                    }
-                }
-                Reply::Stop(why) => {
-                    self.safe_stop(why);
-                    return;
-                }
-            }
-        }
-        if let Err(why) = self.profile.check_replies_after(&mut self.core) {
-            self.safe_stop(why);
-            return;
-        }
-        self.command_hold();
     }
 
-    /// The hold's command ([`hold_torque`]) at the last valid states, the affected joint taken at
-    /// its latched position and at rest (its reading is not trusted) and given zero torque; the
-    /// healthy joints' limits checked first. Encoded by the profile as a law's command:
-    /// `torque_nm` = `u_nm` = the hold's torque, the rest zero. Where the profile has drive-local
-    /// damping, the hold's damper runs in the drives' own loops (as the law's does: a damper
-    /// sampled at the bus rate is unstable on the arm's fast modes) and the bus carries gravity and
-    /// the spring; otherwise the damper is in the torque.
+    /// The hold's command ([`hold_command`]) at the last valid states, the healthy joints' limits
+    /// checked first (the affected joint's reading is not trusted: its limits neither); encoded
+    /// by the profile as a law's command, then the affected joint's drive given what it can still
+    /// do ([`Profile::hold_affected`]). Where the profile has drive-local damping, the hold's
+    /// damper runs in the drives' own loops (as the law's does: a damper sampled at the bus rate
+    /// is unstable on the arm's fast modes) and the bus carries gravity and the spring; otherwise
+    /// the damper is in the torque.
     fn command_hold(&mut self) {
         let Some(l) = self.core.latched else {
             return;
         };
-        let mut m = self.core.measured();
-        let model = self.core.controller.model();
-        if let Some(joint) = outside_limits(model, &m, self.profile.at_range_end(), bit(l.joint)) {
-            self.core.counts.limit_violations += 1;
-            self.stop_on(Anomaly::Limit { joint });
+        let m = self.core.measured();
+        if !self.within_limits(&m, bit(l.joint)) {
             return;
         }
-        if let (Some(q), Some(qd), Some(qh)) =
-            (m.q_rad.get_mut(l.joint), m.qd_rad_s.get_mut(l.joint), l.q_hold_rad.get(l.joint))
-        {
-            *q = *qh;
-            *qd = S::zero();
-        }
-        let c = &mut self.core;
         let in_drives = self.profile.damping_fraction().is_some();
-        let mut gains = l.gains;
-        if in_drives {
-            gains.damping_nm_s_rad = nalgebra::SVector::zeros();
-        }
-        let mut tau = match hold_torque(c.controller.model(), &mut c.data, &l.q_hold_rad, &m.q_rad, &m.qd_rad_s, &gains)
-        {
-            Ok(t) => t,
-            Err(e) => {
-                self.core.counts.law_errors += 1;
-                self.stop_on(Anomaly::Law(e));
-                return;
-            }
-        };
-        if let Some(t) = tau.get_mut(l.joint) {
-            *t = S::zero();
-        }
-        let mut saturated = [false; N];
-        for ((s, t), joint) in saturated.iter_mut().zip(tau.iter()).zip(c.controller.model().joints.iter()) {
-            *s = t.abs() >= joint.torque_limit_nm;
-        }
-        let cmd = Command {
-            torque_nm: tau,
-            saturated,
-            u_nm: tau,
-            eta_nm: nalgebra::SVector::zeros(),
-            pose_error: nalgebra::Vector6::zeros(),
-            damping: S::zero(),
-            mass_damping: S::zero(),
-        };
+        let c = &mut self.core;
+        let (cmd, affected) =
+            match hold_command(c.controller.model(), &mut c.data, &l, &m.q_rad, &m.qd_rad_s, in_drives) {
+                Ok(x) => x,
+                Err(e) => {
+                    self.law_error(e);
+                    return;
+                }
+            };
         let local = in_drives.then_some(&l.gains.damping_nm_s_rad);
-        if let Err(why) = self.profile.encode(&mut self.core, &cmd, local, &m) {
-            self.safe_stop(why);
+        if self.encode(&cmd, local, &m) {
+            let what = self.profile.hold_affected(&mut self.core, &affected);
+            if let Some(x) = self.core.latched.as_mut() {
+                x.affected = what;
+            }
         }
     }
 
@@ -345,13 +294,37 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
     /// An operational deadline: every joint's reply (held for at most `hold_cycles` deadlines when
     /// missing), then the law.
     fn end_operational(&mut self, now_us: u64) {
+        if self.read_replies(now_us, None) {
+            self.command();
+        }
+    }
+
+    /// A deadline in the hold: the healthy joints' replies (held as in operation; the affected
+    /// joint's is read but not used, its last valid state stays), then the hold's command.
+    fn end_holding(&mut self, now_us: u64, affected: usize) {
+        if self.read_replies(now_us, Some(affected)) {
+            self.command_hold();
+        }
+    }
+
+    /// Every joint's reply but `skip`'s taken as its last valid state (a missing one held), with
+    /// the profile's checks before and after: `true` when the stage is still what it was (no stop,
+    /// or only one the hold ignores).
+    fn read_replies(&mut self, now_us: u64, skip: Option<usize>) -> bool {
+        let stage = self.core.stage;
         if let Err(why) = self.profile.check_replies_before(&mut self.core, now_us) {
             self.safe_stop(why);
-            return;
+            if self.core.stage != stage {
+                return false;
+            }
         }
         let hold = self.core.sequence.hold_cycles;
         for j in 0..N {
-            match self.profile.joint_reply(&mut self.core, j) {
+            let reply = self.profile.joint_reply(&mut self.core, j);
+            if skip == Some(j) {
+                continue;
+            }
+            match reply {
                 Reply::State(q, qd) => {
                     if let (Some(v), Some(h)) = (self.core.last_valid.get_mut(j), self.core.held.get_mut(j)) {
                         *v = Some((q, qd));
@@ -360,20 +333,19 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
                 }
                 Reply::Missing => {
                     if !self.hold(j, hold) {
-                        return;
+                        return false;
                     }
                 }
-                Reply::Stop(why) => {
-                    self.safe_stop(why);
-                    return;
-                }
+                Reply::Stop(why) => self.safe_stop(why),
+            }
+            if self.core.stage != stage {
+                return false;
             }
         }
         if let Err(why) = self.profile.check_replies_after(&mut self.core) {
             self.safe_stop(why);
-            return;
         }
-        self.command();
+        self.core.stage == stage
     }
 
     /// Joint `j`'s reply is missing: its last valid state stands in for at most `hold` deadlines
@@ -399,9 +371,7 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
     /// The limits, the law at the last valid states, and the profile's encoding of its command.
     fn command(&mut self) {
         let m = self.core.measured();
-        if let Some(joint) = outside_limits(self.core.controller.model(), &m, self.profile.at_range_end(), 0) {
-            self.core.counts.limit_violations += 1;
-            self.stop_on(Anomaly::Limit { joint });
+        if !self.within_limits(&m, 0) {
             return;
         }
         if let Err(why) = self.profile.check_before_law(&mut self.core) {
@@ -413,16 +383,44 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
         let (cmd, local) = match c.controller.step_damped_in(&mut c.data, &mut c.terms, &m, &c.reference, fraction) {
             Ok(x) => x,
             Err(e) => {
-                self.core.counts.law_errors += 1;
-                self.stop_on(Anomaly::Law(e));
+                self.law_error(e);
                 return;
             }
         };
-        if let Err(why) = self.profile.encode(&mut self.core, &cmd, local.as_ref(), &m) {
-            self.safe_stop(why);
-            return;
+        if self.encode(&cmd, local.as_ref(), &m) {
+            self.core.counts.commanded_cycles += 1;
         }
-        self.core.counts.commanded_cycles += 1;
+    }
+
+    /// The joints' limits at `m` (the joints in `skip`, bits, not checked): `false` after the
+    /// stop of the first joint outside.
+    fn within_limits(&mut self, m: &Measured<S, N>, skip: u32) -> bool {
+        match outside_limits(self.core.controller.model(), m, self.profile.at_range_end(), skip) {
+            Some(joint) => {
+                self.core.counts.limit_violations += 1;
+                self.stop_on(Anomaly::Limit { joint });
+                false
+            }
+            None => true,
+        }
+    }
+
+    /// A law error's stop.
+    fn law_error(&mut self, e: LawError) {
+        self.core.counts.law_errors += 1;
+        self.stop_on(Anomaly::Law(e));
+    }
+
+    /// The profile's encoding of `cmd` (and the drives' damping `local`): `false` after the stop
+    /// of a command that cannot be encoded.
+    fn encode(&mut self, cmd: &Command<S, N>, local: Option<&SVector<S, N>>, m: &Measured<S, N>) -> bool {
+        match self.profile.encode(&mut self.core, cmd, local, m) {
+            Ok(()) => true,
+            Err(why) => {
+                self.safe_stop(why);
+                false
+            }
+        }
     }
 
     /// Moves queued frames to the controller, honouring a displaced frame (it goes back to the

@@ -29,7 +29,7 @@ mod shared;
 mod tests;
 mod vocabulary;
 
-pub use hold::{hold_torque, HoldGains, HOLD_DAMPING_RATIO, HOLD_NATURAL_FREQUENCY_RAD_S};
+pub use hold::{hold_torque, AffectedDrive, AffectedHold, HoldGains, HOLD_DAMPING_RATIO, HOLD_NATURAL_FREQUENCY_RAD_S};
 pub use master::BusMaster;
 pub use profile::Profile;
 pub use profiles::native::{Diagnostics, Master, Native, Phase, RuntimeConfig, StopReason};

@@ -11,7 +11,9 @@
 //! master's), [`Profile::check_replies_after`], the limits with [`Profile::at_range_end`],
 //! [`Profile::check_before_law`], the law with [`Profile::damping_fraction`], and
 //! [`Profile::encode`]. A stop: [`Profile::enter_stop`], then [`Sequence::stop_cycles`] deadlines of
-//! [`Profile::send_stop`], then [`Profile::send_final`].
+//! [`Profile::send_stop`], then [`Profile::send_final`]. The hold (SS2, `Stage::Holding`): the
+//! joint a stop affects ([`Profile::joint_of`]), the healthy joints' hold through
+//! [`Profile::encode`], then what the affected drive can still do ([`Profile::hold_affected`]).
 
 use armbus_protocol::fixed::Real;
 use armbus_protocol::RawFrame;
@@ -19,6 +21,7 @@ use nalgebra::{RealField, SVector};
 
 use crate::law::{Command, Measured};
 
+use super::hold::{AffectedDrive, AffectedHold};
 #[cfg(doc)]
 use super::shared::Sequence;
 use super::shared::{Core, Outbox};
@@ -39,6 +42,22 @@ pub trait Profile<S: RealField + Copy + Real, const N: usize>: Sized {
     fn phase_of(&self, stage: Stage) -> Self::Phase;
     /// The profile's stop reason for an anomaly the shared runtime found.
     fn stop_for(&self, anomaly: Anomaly) -> Self::Stop;
+    /// The joint a stop reason of the profile's affects (a lost, faulted or nonsense-reading
+    /// drive's joint), if it names one: the hold's affected joint, and in the hold the reasons
+    /// about that joint that no longer end it (its drive's own watchdogs, faults, readings).
+    fn joint_of(&self, _why: &Self::Stop) -> Option<u8> {
+        None
+    }
+    /// In the hold, after [`Profile::encode`] of the healthy joints' hold (the affected joint's
+    /// torque zero): commands what the affected joint's drive can still do, and says what.
+    /// By default: its drive-local damping where the profile has it, otherwise nothing.
+    fn hold_affected(&mut self, _core: &mut Core<S, N, Self::Queue>, _hold: &AffectedHold<S>) -> AffectedDrive {
+        if self.damping_fraction().is_some() {
+            AffectedDrive::Damping
+        } else {
+            AffectedDrive::Nothing
+        }
+    }
     /// The counters: the profile's own with the shared ones.
     fn diagnostics(&self, core: &Core<S, N, Self::Queue>) -> Self::Diagnostics;
     /// The drives' share of the law's velocity-gain diagonal (drive-local damping), if any.

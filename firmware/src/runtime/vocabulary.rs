@@ -20,8 +20,10 @@ pub enum Stage {
     /// The stop's sequence ran out (`Profile::stop_cycles`) and the final frames went out.
     Stopped,
     /// A stop of category 2 (SS2, [`StopCategory::StopThenHold`]): the healthy joints hold the
-    /// pose latched at the stop, gravity compensated; `joint`'s drive gets zero torque. Until an
-    /// operator's stop (`BusMaster::request_stop`) or a further anomaly, which run SS1.
+    /// pose latched at the stop, gravity compensated; `joint`'s drive gets zero torque from the
+    /// law and what it can still do from its profile (`Profile::hold_affected`). Until an
+    /// operator's stop (`BusMaster::request_stop`: the arm is lowered) or a further anomaly not
+    /// about `joint`, which run SS1.
     Holding {
         /// The affected joint (0-based).
         joint: u8,
@@ -67,7 +69,8 @@ pub enum StopCategory {
     StopThenTorqueOff,
     /// Category 2, SS2: stop, then hold the arm where it stopped with torque on (gravity
     /// compensated) until an operator resets: for a brakeless arm ([`Stage::Holding`]). Run when
-    /// the anomaly names its joint (a missing reply, a limit) in operation; otherwise SS1.
+    /// the stop names its joint (a missing reply, a limit, a drive's fault or watchdog as its
+    /// profile maps it, `Profile::joint_of`) in operation; otherwise SS1.
     StopThenHold,
 }
 

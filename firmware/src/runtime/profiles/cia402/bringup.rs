@@ -196,7 +196,7 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402<S, N> {
     }
 
     pub(super) fn end_enable(&mut self, core: &mut Core<S, N, Queue>, cycles: u16) -> BringUp<Cia402Stop> {
-        if let Some(why) = self.watch() {
+        if let Some(why) = self.watch(None) {
             return BringUp::Stop(why);
         }
         if !self.walk {

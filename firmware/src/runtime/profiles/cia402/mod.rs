@@ -28,6 +28,11 @@
 //! joint outside its limits or a law error stops: quick stop in RPDO1 for `stop_cycles`, then
 //! disable voltage.
 //!
+//! In the hold (SS2, `docs/runtime.md`): the healthy drives take the hold's torque; the affected
+//! drive alone gets quick stop in its RPDO1 (its drive brakes it to rest, then, out of a torque
+//! state, holds its brake where the joint has one), and its heartbeat, EMCY and TPDOs are no longer
+//! watched.
+//!
 //! **The damping path** ([`Cia402Config::damping_path`], `docs/cia402.md` §17): CST has no damping
 //! term, so the drives run cyclic synchronous velocity instead, `τ = K_v (v_target − v) + offset`
 //! in their own fast loop. RPDO1 carries the controlword, the target velocity (the velocity of the
@@ -48,6 +53,7 @@ use nalgebra::{RealField, SVector};
 
 use crate::kinematics::Data as KinData;
 use crate::law::{Command, Controller, LawError, Measured, Reference, Terms};
+use crate::runtime::hold::{AffectedDrive, AffectedHold};
 use crate::runtime::master::BusMaster;
 use crate::runtime::profile::Profile;
 use crate::runtime::shared::{Core, FrameQueue, Sequence};
@@ -477,10 +483,14 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402<S, N> {
         Self::queue(core, 0x080, b.get(..n).unwrap_or(&[]));
     }
 
-    /// EMCY and heartbeats: the reason to stop, if any.
-    fn watch(&self) -> Option<Cia402Stop> {
+    /// EMCY and heartbeats: the reason to stop, if any (not the drive of `skip`: in the hold,
+    /// the affected one).
+    fn watch(&self, skip: Option<usize>) -> Option<Cia402Stop> {
         let limit = (u32::from(self.config.heartbeat_ms) * 3000 / self.config.period_us.max(1)).max(3);
         for (k, s) in self.state.iter().enumerate() {
+            if skip == Some(k) {
+                continue;
+            }
             let node = self.node(k);
             if let Some(code) = s.emcy {
                 return Some(Cia402Stop::Emcy { node, code });
@@ -542,6 +552,26 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Cia402<S, N> 
             Anomaly::GainCheck => Cia402Stop::GainCheck,
             Anomaly::Requested | Anomaly::EmergencyStopInput => Cia402Stop::Requested,
         }
+    }
+
+    fn joint_of(&self, why: &Cia402Stop) -> Option<u8> {
+        match *why {
+            Cia402Stop::MissingTpdo { node }
+            | Cia402Stop::DriveState { node, .. }
+            | Cia402Stop::Emcy { node, .. }
+            | Cia402Stop::MissingHeartbeat { node }
+            | Cia402Stop::Implausible { node } => {
+                (0..N).find(|k| self.node(*k) == node).and_then(|k| u8::try_from(k).ok())
+            }
+            Cia402Stop::Limit { joint } => Some(joint),
+            _ => None,
+        }
+    }
+
+    /// Quick stop for the affected drive alone ([`Profile::send_commands`] in the hold): its
+    /// drive brakes it to rest, then holds its brake.
+    fn hold_affected(&mut self, _core: &mut Core<S, N, Queue>, _hold: &AffectedHold<S>) -> AffectedDrive {
+        AffectedDrive::StopAndBrake
     }
 
     fn diagnostics(&self, core: &Core<S, N, Queue>) -> Cia402Diagnostics {
@@ -664,9 +694,18 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Cia402<S, N> 
         }
     }
 
+    /// The commands; in the hold, quick stop for the affected drive.
     fn send_commands(&mut self, core: &mut Core<S, N, Queue>) {
         self.sync(core);
+        let held = match core.stage {
+            Stage::Holding { joint } => Some(usize::from(joint)),
+            _ => None,
+        };
         for k in 0..N {
+            if held == Some(k) {
+                self.rpdo1(core, k, command::QUICK_STOP, 0, 0);
+                continue;
+            }
             let t = self.commands.get(k).copied().unwrap_or(0);
             let v = self.state.get(k).map_or(0, |s| s.velocity_inc_s);
             self.rpdo1(core, k, 0x000F, t, v);
@@ -684,8 +723,12 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Cia402<S, N> 
         self.sync(core);
     }
 
-    fn check_replies_before(&mut self, _core: &mut Core<S, N, Queue>, now_us: u64) -> Result<(), Cia402Stop> {
-        if let Some(why) = self.watch() {
+    fn check_replies_before(&mut self, core: &mut Core<S, N, Queue>, now_us: u64) -> Result<(), Cia402Stop> {
+        let skip = match core.stage {
+            Stage::Holding { joint } => Some(usize::from(joint)),
+            _ => None,
+        };
+        if let Some(why) = self.watch(skip) {
             return Err(why);
         }
         // The time since the last sample (a period, or more after a late cycle in real time).

@@ -16,6 +16,11 @@
 //! cycle window is taken, a second one is counted as a duplicate. A reply missing beyond
 //! `hold_cycles`, a fault status, a motor no longer enabled, a temperature at the limit, a joint
 //! outside its limits or a law error stops: damping-only commands for `stop_cycles`, then disable.
+//!
+//! In the hold (SS2, `docs/runtime.md`): the healthy motors take the hold's torque with its damper
+//! as their `kd`; the affected motor, which may have stopped answering but still listen, gets an
+//! MIT position hold at its latched position (`kp`, `kd` the hold's, within its ranges) with its
+//! gravity as `τ_ff`; one without a reading (its reply at the end of its range) is disabled.
 
 use armbus_protocol::damiao::feedback::{FeedbackRepr, MotorStatus};
 use armbus_protocol::damiao::message::{DamiaoMessage, Expect, MotorIds};
@@ -29,6 +34,7 @@ use nalgebra::{RealField, SVector};
 
 use crate::law::{Command, Controller, LawError, Measured, Reference};
 use crate::runtime::check::EnableCheck;
+use crate::runtime::hold::{AffectedDrive, AffectedHold};
 use crate::runtime::master::BusMaster;
 use crate::runtime::profile::Profile;
 use crate::runtime::shared::{Core, FrameQueue, Sequence};
@@ -496,11 +502,16 @@ impl<S: RealField + Copy + Real, const N: usize> Damiao<S, N> {
         MitCommandRepr::encode(&scale, &cmd).map_or_else(|_| MitCommandRepr::default(), |x| x.0)
     }
 
-    /// Every motor's command (in a stop, a motor without a reading is disabled instead).
+    /// Every motor's command (in a stop, a motor without a reading is disabled instead; in the
+    /// hold, the affected motor without one).
     fn send(&self, core: &mut Core<S, N, Queue>, stopping: bool) {
+        let held = match core.stage {
+            Stage::Holding { joint } => bit(usize::from(joint)),
+            _ => 0,
+        };
         for k in 0..self.count() {
             let send = self.ids(k).send;
-            if stopping && self.unreadable & bit(k) != 0 {
+            if (stopping || held & bit(k) != 0) && self.unreadable & bit(k) != 0 {
                 self.queue(core, send, &SpecialCommand::Disable.emit());
                 continue;
             }
@@ -536,6 +547,42 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Damiao<S, N> 
             Anomaly::Law(e) => DamiaoStop::Law(e),
             Anomaly::GainCheck => DamiaoStop::GainCheck,
             Anomaly::Requested | Anomaly::EmergencyStopInput => DamiaoStop::Requested,
+        }
+    }
+
+    fn joint_of(&self, why: &DamiaoStop) -> Option<u8> {
+        match *why {
+            DamiaoStop::MissingReply { motor }
+            | DamiaoStop::MotorFault { motor, .. }
+            | DamiaoStop::Temperature { motor } => (usize::from(motor) < N).then_some(motor),
+            DamiaoStop::Limit { joint } => Some(joint),
+            _ => None,
+        }
+    }
+
+    /// The affected motor's own position hold: an MIT command at its latched position with the
+    /// hold's stiffness and damping (within the motor's `kp` and `kd` ranges) and its gravity as
+    /// `τ_ff`; a motor whose reply had no reading is disabled instead ([`Damiao::send`]).
+    fn hold_affected(&mut self, _core: &mut Core<S, N, Queue>, h: &AffectedHold<S>) -> AffectedDrive {
+        let k = h.joint;
+        let Some(scale) = self.scales.get(k) else { return AffectedDrive::Nothing };
+        if self.unreadable & bit(k) != 0 {
+            return AffectedDrive::Nothing;
+        }
+        let clamp = |x: S, max: f64| x.max(S::zero()).min(<S as Real>::from_f64(max));
+        let hold = MitCommand {
+            position_rad: h.q_hold_rad,
+            velocity_rad_s: S::zero(),
+            kp_nm_rad: clamp(h.stiffness_nm_rad, scale.kp.max),
+            kd_nm_s_rad: clamp(h.damping_nm_s_rad, scale.kd.max),
+            torque_nm: h.gravity_nm,
+        };
+        match (MitCommandRepr::encode(scale, &hold), self.commands.get_mut(k)) {
+            (Ok((c, _)), Some(slot)) => {
+                *slot = c;
+                AffectedDrive::PositionHold
+            }
+            _ => AffectedDrive::Nothing,
         }
     }
 

@@ -86,6 +86,16 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Native<S, N> 
         }
     }
 
+    fn joint_of(&self, why: &StopReason) -> Option<u8> {
+        match *why {
+            StopReason::MissingReply { node }
+            | StopReason::DriveFault { node, .. }
+            | StopReason::DriveLimiting { node } => node.checked_sub(1).filter(|j| usize::from(*j) < N),
+            StopReason::Limit { joint } => Some(joint),
+            _ => None,
+        }
+    }
+
     fn diagnostics(&self, core: &Core<S, N, Queue>) -> Diagnostics {
         let c = core.counts;
         Diagnostics {
