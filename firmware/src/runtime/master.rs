@@ -187,6 +187,7 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
             return;
         };
         let m = self.core.measured();
+        // A healthy joint outside its limits ends the hold (SS1); the affected joint's do not.
         if !self.within_limits(&m, bit(l.joint)) {
             return;
         }
@@ -392,7 +393,7 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
         }
     }
 
-    /// The joints' limits at `m` (the joints in `skip`, bits, not checked): `false` after the
+    /// The joints' limits at `m` (not those of the joints in `skip`, bits): `false` after the
     /// stop of the first joint outside.
     fn within_limits(&mut self, m: &Measured<S, N>, skip: u32) -> bool {
         match outside_limits(self.core.controller.model(), m, self.profile.at_range_end(), skip) {

@@ -40,6 +40,8 @@ pub trait HostMaster {
     fn stop_category(&self) -> Option<armbus_firmware::runtime::StopCategory>;
     /// Why it can no longer bring the drives up (it stopped or failed), if so: `phase: reason`.
     fn bring_up_stopped(&self) -> Option<String>;
+    /// In the hold (SS2): the affected joint (0-based) and what its drive was commanded to do.
+    fn holding(&self) -> Option<(u8, armbus_firmware::runtime::AffectedDrive)>;
 
     /// `true`: the frames that arrive before the simulator's `sim-replied` marker are handed over
     /// at the period's start, as the master saw them on the in-process bus (the native master
@@ -153,6 +155,9 @@ macro_rules! impl_host_master {
             fn stop_category(&self) -> Option<armbus_firmware::runtime::StopCategory> {
                 $master::stop_category(self)
             }
+            fn holding(&self) -> Option<(u8, armbus_firmware::runtime::AffectedDrive)> {
+                $master::holding(self)
+            }
             fn bring_up_stopped(&self) -> Option<String> {
                 matches!(self.phase(), $stopped).then(|| format!("{:?}: {:?}", self.phase(), self.stop_reason()))
             }
@@ -162,3 +167,18 @@ macro_rules! impl_host_master {
 }
 
 pub(crate) use impl_host_master;
+
+/// The hold as `summary.json` → `runtime` → `holding` shows it: `null` unless the master holds,
+/// else `{"joint": j (1-based), "affected_drive": what its drive does}`.
+pub fn holding_json(h: Option<(u8, armbus_firmware::runtime::AffectedDrive)>) -> serde_json::Value {
+    use armbus_firmware::runtime::AffectedDrive;
+    h.map_or(serde_json::Value::Null, |(joint, drive)| {
+        let what = match drive {
+            AffectedDrive::Nothing => "nothing",
+            AffectedDrive::Damping => "damping",
+            AffectedDrive::PositionHold => "position hold",
+            AffectedDrive::StopAndBrake => "stop and brake",
+        };
+        serde_json::json!({"joint": u32::from(joint) + 1, "affected_drive": what})
+    })
+}

@@ -149,15 +149,27 @@ impl StopSpec {
 
     /// The master's stop policy (every class not named: SS1, as before `[stop]` existed).
     pub fn policy(&self) -> armbus_firmware::runtime::StopPolicy {
-        use armbus_firmware::runtime::StopCategory;
-        let get = |v: &Option<String>| v.as_deref().and_then(stop_category).unwrap_or(StopCategory::StopThenTorqueOff);
+        self.over(armbus_firmware::runtime::StopPolicy::default())
+    }
+
+    /// The master's stop policy for an arm with holding brakes (`brakes`: every class not named
+    /// SS1, the stop then the brakes) or without (every class not named as
+    /// `StopPolicy::brakeless_arm`: SS2 for a lost, faulted or nonsense-reading drive).
+    pub fn policy_for_arm(&self, brakes: bool) -> armbus_firmware::runtime::StopPolicy {
+        use armbus_firmware::runtime::StopPolicy;
+        self.over(if brakes { StopPolicy::default() } else { StopPolicy::brakeless_arm() })
+    }
+
+    /// The classes named here over `default`.
+    fn over(&self, default: armbus_firmware::runtime::StopPolicy) -> armbus_firmware::runtime::StopPolicy {
+        let get = |v: &Option<String>, d| v.as_deref().and_then(stop_category).unwrap_or(d);
         armbus_firmware::runtime::StopPolicy {
-            missing_reply: get(&self.missing_reply),
-            limit: get(&self.limit),
-            law: get(&self.law),
-            drive_fault: get(&self.drive_fault),
-            requested: get(&self.requested),
-            emergency_stop_input: get(&self.emergency_stop_input),
+            missing_reply: get(&self.missing_reply, default.missing_reply),
+            limit: get(&self.limit, default.limit),
+            law: get(&self.law, default.law),
+            drive_fault: get(&self.drive_fault, default.drive_fault),
+            requested: get(&self.requested, default.requested),
+            emergency_stop_input: get(&self.emergency_stop_input, default.emergency_stop_input),
         }
     }
 }

@@ -245,7 +245,7 @@ pub fn check_scenario<const N: usize>(scenario: &Scenario, chain: &Chain) -> Res
 pub fn rig_for<const N: usize>(scenario: &Scenario, chain: &Chain, law_name: &str) -> Result<Rig<N>, Error> {
     let Setup { layout, controller, reference, config, q0 } = setup::<N>(scenario, chain, law_name)?;
     let mut rig = Rig::with_drives(layout, controller, reference, config, q0, drive_options(scenario))?;
-    rig.master.set_stop_policy(scenario.stop.policy());
+    rig.master.set_stop_policy(scenario.stop.policy_for_arm(false));
     configure_sim(&mut rig.sim, scenario, q0);
     rig.bus = bus_for(scenario, N);
     Ok(rig)

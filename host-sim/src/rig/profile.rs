@@ -30,6 +30,9 @@ pub trait HostProfile<const N: usize> {
     /// The first identifier of the drives' state replies, less one (the bus's stale-frame fault
     /// repeats the reply of drive j on `STALE_ID_BASE + j + 1`).
     const STALE_ID_BASE: u32;
+    /// The simulated joints have holding brakes: the default stop policy is SS1 then the brakes,
+    /// otherwise SS2 for a lost, faulted or nonsense-reading drive ([`crate::formats::scenario::StopSpec::policy_for_arm`]).
+    const BRAKES: bool = false;
 
     /// What the profile refuses of a scenario before anything is built (an arm it has no drives
     /// for); nothing by default.
@@ -79,7 +82,7 @@ pub trait HostProfile<const N: usize> {
         Self::fits(scenario)?;
         let law = scaled_controller::<N>(scenario, chain, law_name, gain_scale)?;
         let mut master = Self::master_over(scenario, law, hold_enabled_pose)?;
-        master.set_stop_policy(scenario.stop.policy());
+        master.set_stop_policy(scenario.stop.policy_for_arm(Self::BRAKES));
         Ok(master)
     }
     /// The simulated drives of a scenario and the arm at its start pose, with its wall, forces,

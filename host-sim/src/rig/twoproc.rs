@@ -320,7 +320,7 @@ pub fn build_master<const N: usize>(
         None => config.period().clock_us(),
     };
     let mut master = Master::new(layout, controller, reference, config)?;
-    master.set_stop_policy(scenario.stop.policy());
+    master.set_stop_policy(scenario.stop.policy_for_arm(false));
     Ok((master, clock_us))
 }
 

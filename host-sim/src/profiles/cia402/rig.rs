@@ -115,6 +115,7 @@ pub fn cia402_runtime_json<const N: usize>(m: &Cia402Master<f64, N>) -> Value {
         "phase": format!("{:?}", m.phase()),
         "stop_reason": m.stop_reason().map(|s| format!("{s:?}")),
         "stop_category": m.stop_category().map(crate::formats::scenario::stop_category_name),
+        "holding": crate::bus::master::holding_json(m.holding()),
         "cycles": d.cycles,
         "commanded_cycles": d.commanded_cycles,
         "missed_cycles": d.missing_tpdos,
@@ -133,6 +134,8 @@ impl<const N: usize> HostProfile<N> for Cia402 {
     type Node = Cia402Node<N>;
     // A stale fault repeats a drive's TPDO2 (position and velocity: CANopen has no counter on it).
     const STALE_ID_BASE: u32 = 0x280;
+    // The simulated joints hold their brakes out of a torque state (`node.rs`).
+    const BRAKES: bool = true;
 
     fn master_over(scenario: &Scenario, law: ScaledLaw<N>, hold_enabled_pose: bool) -> Result<Self::Master, Error> {
         let (controller, reference) = law;

@@ -107,6 +107,7 @@ pub fn damiao_runtime_json<const N: usize>(m: &DamiaoMaster<f64, N>) -> Value {
         "phase": format!("{:?}", m.phase()),
         "stop_reason": m.stop_reason().map(|s| format!("{s:?}")),
         "stop_category": m.stop_category().map(crate::formats::scenario::stop_category_name),
+        "holding": crate::bus::master::holding_json(m.holding()),
         "cycles": d.cycles,
         "commanded_cycles": d.commanded_cycles,
         "missed_cycles": d.missing_replies,

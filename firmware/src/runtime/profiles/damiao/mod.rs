@@ -752,6 +752,11 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Damiao<S, N> 
         }
     }
 
+    /// The motors whose reply had no reading (at an end of the frame's range).
+    fn at_range_end(&self) -> u32 {
+        self.unreadable
+    }
+
     fn encode(
         &mut self,
         _core: &mut Core<S, N, Queue>,
