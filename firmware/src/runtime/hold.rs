@@ -326,6 +326,30 @@ mod tests {
     }
 
     #[test]
+    fn the_hold_command_gives_the_affected_joint_zero_torque_and_its_gravity_as_its_hold() {
+        let (model, q) = at_rest();
+        let mut data = Data::default();
+        let gains = HoldGains::for_arm(&model, &mut data, &q).unwrap();
+        let latched = Latched { joint: 3, q_hold_rad: q, gains, affected: AffectedDrive::Nothing };
+        let mut q_now = q;
+        q_now[3] = 9.0; // the affected joint's reading is not used
+        q_now[1] += 0.01;
+        let mut qd = SVector::zeros();
+        qd[3] = 100.0;
+        let (cmd, a) = hold_command(&model, &mut data, &latched, &q_now, &qd, false).unwrap();
+        let mut at = q;
+        at[1] += 0.01;
+        forward_kinematics(&model, &mut data, &at);
+        let g = gravity(&model, &data);
+        assert_eq!(cmd.torque_nm[3], 0.0);
+        assert_eq!(cmd.torque_nm, cmd.u_nm);
+        assert!((a.gravity_nm - g[3]).abs() < 1e-12, "the others where they are, it at its latched position");
+        assert_eq!((a.joint, a.q_hold_rad), (3, q[3]));
+        assert_eq!((a.stiffness_nm_rad, a.damping_nm_s_rad), (gains.stiffness_nm_rad[3], gains.damping_nm_s_rad[3]));
+        assert!((cmd.torque_nm[1] - (g[1] - gains.stiffness_nm_rad[1] * 0.01)).abs() < 1e-9);
+    }
+
+    #[test]
     fn the_f32_hold_matches_the_f64_one() {
         let (model, q) = at_rest();
         let mut data = Data::default();

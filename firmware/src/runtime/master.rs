@@ -125,7 +125,7 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
     fn stop_as(&mut self, why: P::Stop, class: StopClass, joint: Option<u8>) {
         match self.core.stage {
             Stage::Stopping { .. } | Stage::Stopped | Stage::Failed => return,
-            Stage::Holding { joint: held } if joint == Some(held) && class != StopClass::Requested => return,
+            Stage::Holding { joint: held } if joint == Some(held) => return,
             _ => {}
         }
         self.stop = Some(why);

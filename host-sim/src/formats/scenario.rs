@@ -135,6 +135,19 @@ pub fn stop_category_name(c: armbus_firmware::runtime::StopCategory) -> &'static
 }
 
 impl StopSpec {
+    /// `category` (`"SS1"`, `"SS2"`, `"STO"`) named for every class.
+    pub fn all(category: &str) -> Self {
+        let c = Some(category.to_string());
+        Self {
+            missing_reply: c.clone(),
+            limit: c.clone(),
+            law: c.clone(),
+            drive_fault: c.clone(),
+            requested: c.clone(),
+            emergency_stop_input: c,
+        }
+    }
+
     /// The fields, by their names in `[stop]`.
     fn fields(&self) -> [(&'static str, &Option<String>); 6] {
         [

@@ -406,6 +406,8 @@ pub fn scenario(name: &str, case: &Case) -> Result<Scenario, Error> {
     let mut s = Scenario::load(name)?;
     s.duration_s = RUN_S;
     s.faults = case.faults.clone();
+    // The campaigns' tables are the safe stop's (SS1 for every class), whatever the arm's default.
+    s.stop = crate::formats::scenario::StopSpec::all("SS1");
     if let Some(q) = case.start {
         s.start.q = q.to_vec();
     }

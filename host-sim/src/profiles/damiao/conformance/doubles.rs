@@ -69,8 +69,10 @@ pub struct Quirked<const N: usize> {
 }
 
 impl<const N: usize> Quirked<N> {
-    /// `master` broken as `quirk` says.
-    pub fn new(master: DamiaoMaster<f64, N>, quirk: DamiaoMasterQuirk) -> Self {
+    /// `master` broken as `quirk` says, with the stop policy the checker's rules are written for
+    /// (§16: the safe stop, SS1, for every class, whatever the arm's default).
+    pub fn new(mut master: DamiaoMaster<f64, N>, quirk: DamiaoMasterQuirk) -> Self {
+        master.set_stop_policy(armbus_firmware::runtime::StopPolicy::default());
         Self { master, quirk, last: [None; 8], got: [false; 8] }
     }
 }
