@@ -337,10 +337,12 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
                         return false;
                     }
                 }
-                Reply::Stop(why) => self.safe_stop(why),
-            }
-            if self.core.stage != stage {
-                return false;
+                Reply::Stop(why) => {
+                    self.safe_stop(why);
+                    if self.core.stage != stage {
+                        return false;
+                    }
+                }
             }
         }
         if let Err(why) = self.profile.check_replies_after(&mut self.core) {

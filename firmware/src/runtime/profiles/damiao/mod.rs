@@ -562,7 +562,7 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Damiao<S, N> 
 
     /// The affected motor's own position hold: an MIT command at its latched position with the
     /// hold's stiffness and damping (within the motor's `kp` and `kd` ranges) and its gravity as
-    /// `τ_ff`; a motor whose reply had no reading is disabled instead ([`Damiao::send`]).
+    /// `τ_ff`; a motor whose reply had no reading is disabled instead.
     fn hold_affected(&mut self, _core: &mut Core<S, N, Queue>, h: &AffectedHold<S>) -> AffectedDrive {
         let k = h.joint;
         let Some(scale) = self.scales.get(k) else { return AffectedDrive::Nothing };
