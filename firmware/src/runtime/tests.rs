@@ -24,6 +24,8 @@ struct Toy {
     torque_nm: Option<(SVector<f64, 7>, Option<SVector<f64, 7>>)>,
     stop_frames: u32,
     finals: u32,
+    /// What the bus's own watchdogs say at each deadline (a lost heartbeat, say).
+    watchdog: Option<Anomaly>,
 }
 
 impl Profile<f64, 7> for Toy {
@@ -43,6 +45,15 @@ impl Profile<f64, 7> for Toy {
     }
     fn damping_fraction(&self) -> Option<f64> {
         self.fraction
+    }
+    fn joint_of(&self, why: &Anomaly) -> Option<u8> {
+        match *why {
+            Anomaly::MissingReply { joint } | Anomaly::Limit { joint } => Some(joint),
+            _ => None,
+        }
+    }
+    fn check_replies_before(&mut self, _: &mut Core<f64, 7, Self::Queue>, _: u64) -> Result<(), Anomaly> {
+        self.watchdog.map_or(Ok(()), Err)
     }
     fn handle_frame(&mut self, _: &mut Core<f64, 7, Self::Queue>, _: u64, _: &RawFrame) -> Option<Anomaly> {
         None
@@ -378,6 +389,30 @@ fn in_the_hold_a_further_anomaly_on_a_healthy_joint_runs_ss1() {
     m.emergency_stop_input();
     assert_eq!(m.stop_reason(), Some(Anomaly::EmergencyStopInput));
     assert_eq!(m.stop_category(), Some(StopCategory::StopThenTorqueOff));
+}
+
+#[test]
+fn in_the_hold_the_affected_joints_own_watchdog_no_longer_stops_and_a_second_joints_does() {
+    let mut m = holding_after_joint_2_is_lost();
+    assert_eq!(m.holding(), Some((2, AffectedDrive::Nothing)), "no drive-local damping: nothing");
+    // The lost drive's own watchdog (its heartbeat, as the profile maps it to its joint).
+    m.profile.watchdog = Some(Anomaly::MissingReply { joint: 2 });
+    for t in 4..50 {
+        cycle(&mut m, t * 1000);
+    }
+    assert_eq!(m.stage(), Stage::Holding { joint: 2 }, "the hold lasts");
+    assert_eq!(m.stop_reason(), Some(Anomaly::MissingReply { joint: 2 }));
+    // Another drive's: a second lost joint, SS1.
+    m.profile.watchdog = Some(Anomaly::MissingReply { joint: 5 });
+    cycle(&mut m, 50_000);
+    assert_eq!(m.stage(), Stage::Stopping { cycles: 0 });
+    assert_eq!(m.stop_reason(), Some(Anomaly::MissingReply { joint: 5 }));
+    assert_eq!(m.holding(), None);
+
+    // The operator's stop (lower) ends the hold with SS1.
+    let mut m = holding_after_joint_2_is_lost();
+    m.request_stop();
+    assert_eq!((m.stage(), m.stop_category()), (Stage::Stopping { cycles: 0 }, Some(StopCategory::StopThenTorqueOff)));
 }
 
 #[test]
