@@ -12,7 +12,7 @@ use crate::bus::transport::SocketCanBus;
 use crate::conformance::{
     parse_quirk as quirk, report, Check, CommandMaster, PromptedMaster, SteppedMaster, MAX_DEADLINE_US,
 };
-use crate::formats::scenario::{Scenario, StopSpec};
+use crate::formats::scenario::Scenario;
 use crate::profiles::cia402::conformance as cia402;
 use crate::profiles::damiao::conformance as damiao;
 use crate::profiles::native::conformance::{
@@ -324,9 +324,7 @@ impl Args {
                 }
                 o.damping_max_nm_s_rad = d;
                 if in_process {
-                    let mut s = Scenario::load(&self.scenario)?;
-                    // The checker's rules (§6.5) are the safe stop's (SS1), whatever the arm's default.
-                    s.stop = StopSpec::all("SS1");
+                    let s = Scenario::load(&self.scenario)?;
                     let law = self.law.clone().unwrap_or_else(|| s.control.laws.first().cloned().unwrap_or_default());
                     check_sessions(&mut VirtualMaster::new(s, &law, q.tamper())?, &o)?
                 } else {

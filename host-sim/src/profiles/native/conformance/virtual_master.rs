@@ -119,7 +119,9 @@ impl VirtualMaster {
     ///
     /// # Errors
     /// The scenario's arm cannot be loaded.
-    pub fn new(scenario: Scenario, law: &str, tamper: Option<Arc<dyn MasterTamper>>) -> Result<Self, Error> {
+    pub fn new(mut scenario: Scenario, law: &str, tamper: Option<Arc<dyn MasterTamper>>) -> Result<Self, Error> {
+        // The checker's rules (§6.5) are the safe stop's (SS1), whatever the arm's default.
+        scenario.stop = crate::formats::scenario::StopSpec::all("SS1");
         let chain = crate::runs::scenario_arm(&scenario)?;
         let options = ControlOptions { fd: scenario.bus.kind == "fd", tamper, ..Default::default() };
         Ok(Self { scenario, chain, law: law.into(), options, run: None })
