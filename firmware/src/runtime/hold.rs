@@ -1,11 +1,13 @@
 //! The hold of a stop of category 2 (SS2), written once: the torque that keeps the arm where it
 //! stopped, `τ = g(q) + K (q_hold − q) − D q̇`, each joint clamped to the model's torque limit
-//! ([`hold_torque`]), with gains sized from the arm at the pose ([`HoldGains::sized_for`]), as the
+//! ([`hold_torque`]), with gains sized from the arm at the pose ([`HoldGains::sized_for`]: the
+//! mass matrix itself, `K = ω² M`, `D = 2 ζ ω M`, so every mode of the arm, not only each joint
+//! alone, has the one frequency and damping ratio), as the
 //! command a profile encodes ([`hold_command`]), and what the hold gives the affected joint's drive
 //! ([`AffectedHold`], [`AffectedDrive`]). Pure: no state, no profile; the master feeds it the last
 //! valid states.
 
-use nalgebra::{RealField, SVector};
+use nalgebra::{RealField, SMatrix, SVector};
 
 use crate::dynamics::{crba, gravity};
 use crate::kinematics::{forward_kinematics, Data};
@@ -13,10 +15,12 @@ use crate::law::{Command, LawError};
 use crate::linalg::all_finite;
 use crate::model::Model;
 
-/// The natural frequency [`HoldGains::for_arm`] sizes the hold for, rad/s: stiff enough that the
-/// arm sags little when the gravity model is off, well below the control rate (1 kHz: ω·T = 0.02),
-/// so neither the bus's delay nor the drives' bandwidth matters.
-pub const HOLD_NATURAL_FREQUENCY_RAD_S: f64 = 20.0;
+/// The natural frequency [`HoldGains::for_arm`] sizes the hold for, rad/s: stiff enough that a
+/// 20 N push at the tool of the default arm moves it less than 20 mm (the tool's compliance is
+/// `J M⁻¹ Jᵀ / ω²`: ω = 20 let it move 26 cm), well below the control rate (1 kHz: `2ζω·T` =
+/// 0.1 for the coupled damper; 256 Hz: 0.39), so the bus's one period of delay does not matter.
+/// The drives' safe-state hold is sized for the same frequency (`docs/runtime.md`).
+pub const HOLD_NATURAL_FREQUENCY_RAD_S: f64 = 50.0;
 
 /// The damping ratio [`HoldGains::for_arm`] sizes the hold for: critical, no overshoot.
 pub const HOLD_DAMPING_RATIO: f64 = 1.0;
@@ -62,25 +66,39 @@ pub struct AffectedHold<S> {
     pub stiffness_nm_rad: S,
     /// The hold's damping at the joint, N·m·s/rad.
     pub damping_nm_s_rad: S,
-    /// Gravity at the joint (the others where they are, this one at its latched position),
-    /// clamped to its torque limit, N·m: the feedforward.
-    pub gravity_nm: S,
+    /// The hold's torque at the joint, N·m: its gravity (the others where they are, this one at
+    /// its latched position) and the others' coupled spring and damper through the mass matrix
+    /// ([`hold_torque`]), clamped to its torque limit: the feedforward of its own hold.
+    pub feedforward_nm: S,
 }
 
-/// Per-joint gains of the hold: a diagonal spring and damper.
+/// Gains of the hold: a spring and a damper coupled as the arm's inertia is (`K = ω² M`,
+/// `D = 2 ζ ω M`, [`hold_torque`]), and their diagonals for what a drive runs on its own joint
+/// (its drive-local damping, a Damiao motor's PD).
+///
+/// A diagonal damper `2 ζ ω M_jj` run by the master at the bus rate is unstable on the arm's
+/// fast coupled modes (`M⁻¹` has eigenvalues far above `1/M_jj`: tried on `bus-fd-1khz`, it
+/// drove two joints past their speed limits); the coupled one gives every mode `2 ζ ω`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HoldGains<S: RealField + Copy, const N: usize> {
-    /// Each joint's stiffness, N·m/rad.
+    /// Each joint's stiffness alone (the diagonal of `K`), N·m/rad.
     pub stiffness_nm_rad: SVector<S, N>,
-    /// Each joint's damping, N·m·s/rad.
+    /// Each joint's damping alone (the diagonal of `D`), N·m·s/rad.
     pub damping_nm_s_rad: SVector<S, N>,
+    /// The mass matrix at the hold pose, kg·m².
+    pub mass_kg_m2: SMatrix<S, N, N>,
+    /// ω, rad/s.
+    pub natural_frequency_rad_s: S,
+    /// ζ of the coupled damper (0: no damper in the master's torque, the drives run it).
+    pub damping_ratio: S,
 }
 
 impl<S: RealField + Copy, const N: usize> HoldGains<S, N> {
-    /// Gains sized from the arm at the pose `q_rad`: joint `j` alone, the others held, is a mass
-    /// `M_jj(q)` (the mass matrix's diagonal, kg·m²) on a spring, so `K_j = M_jj ω²` and
-    /// `D_j = 2 ζ ω M_jj` give it the natural frequency `natural_frequency_rad_s` (ω) and the
-    /// damping ratio `damping_ratio` (ζ). `data` is the kinematics' workspace (overwritten).
+    /// Gains sized from the arm at the pose `q_rad`: `K = ω² M(q)`, `D = 2 ζ ω M(q)` give every
+    /// mode of the arm the natural frequency `natural_frequency_rad_s` (ω) and the damping ratio
+    /// `damping_ratio` (ζ); joint `j` alone, the others held, is a mass `M_jj` on the spring
+    /// `K_j = M_jj ω²` with the damper `D_j = 2 ζ ω M_jj` (the diagonals). `data` is the
+    /// kinematics' workspace (overwritten).
     ///
     /// # Errors
     /// [`LawError::NonFiniteInput`] for a non-finite pose, frequency or ratio;
@@ -100,9 +118,14 @@ impl<S: RealField + Copy, const N: usize> HoldGains<S, N> {
         let w = natural_frequency_rad_s;
         let two: S = nalgebra::convert(2.0);
         let diagonal = m.diagonal();
-        let gains =
-            Self { stiffness_nm_rad: diagonal * (w * w), damping_nm_s_rad: diagonal * (two * damping_ratio * w) };
-        if all_finite(&gains.stiffness_nm_rad) && all_finite(&gains.damping_nm_s_rad) {
+        let gains = Self {
+            stiffness_nm_rad: diagonal * (w * w),
+            damping_nm_s_rad: diagonal * (two * damping_ratio * w),
+            mass_kg_m2: m,
+            natural_frequency_rad_s: w,
+            damping_ratio,
+        };
+        if all_finite(&gains.stiffness_nm_rad) && all_finite(&gains.damping_nm_s_rad) && all_finite(&gains.mass_kg_m2) {
             Ok(gains)
         } else {
             Err(LawError::NonFiniteOutput)
@@ -125,8 +148,9 @@ impl<S: RealField + Copy, const N: usize> HoldGains<S, N> {
 }
 
 /// The hold's torque at the state `q_rad`, `qd_rad_s` toward `q_hold_rad`:
-/// `τ = g(q) + K (q_hold − q) − D q̇`, gravity from the model's dynamics at `q`, each joint clamped
-/// to `±torque_limit_nm`. `data` is the kinematics' workspace (overwritten).
+/// `τ = g(q) + M (ω² (q_hold − q) − 2 ζ ω q̇)` with `M`, ω and ζ from `gains` (the mass matrix at
+/// the hold pose), gravity from the model's dynamics at `q`, each joint clamped to
+/// `±torque_limit_nm`. `data` is the kinematics' workspace (overwritten).
 ///
 /// # Errors
 /// [`LawError::NonFiniteInput`] for a non-finite position, speed, hold pose or gain (or a NaN or
@@ -143,15 +167,17 @@ pub fn hold_torque<S: RealField + Copy, const N: usize>(
     if !(all_finite(q_hold_rad)
         && all_finite(q_rad)
         && all_finite(qd_rad_s)
-        && all_finite(&gains.stiffness_nm_rad)
-        && all_finite(&gains.damping_nm_s_rad))
+        && all_finite(&gains.mass_kg_m2)
+        && gains.natural_frequency_rad_s.is_finite()
+        && gains.damping_ratio.is_finite())
     {
         return Err(LawError::NonFiniteInput);
     }
     forward_kinematics(model, data, q_rad);
-    let spring = gains.stiffness_nm_rad.component_mul(&(q_hold_rad - q_rad));
-    let damper = gains.damping_nm_s_rad.component_mul(qd_rad_s);
-    let mut tau = gravity(model, data) + spring - damper;
+    let w = gains.natural_frequency_rad_s;
+    let two: S = nalgebra::convert(2.0);
+    let accel = (q_hold_rad - q_rad) * (w * w) - qd_rad_s * (two * gains.damping_ratio * w);
+    let mut tau = gravity(model, data) + gains.mass_kg_m2 * accel;
     for (t, joint) in tau.iter_mut().zip(model.joints.iter()) {
         let limit = joint.torque_limit_nm;
         if !(limit >= S::zero()) {
@@ -192,6 +218,7 @@ pub(crate) fn hold_command<S: RealField + Copy, const N: usize>(
     let mut gains = l.gains;
     if damper_in_drives {
         gains.damping_nm_s_rad = SVector::zeros();
+        gains.damping_ratio = S::zero();
     }
     let mut tau = hold_torque(model, data, &l.q_hold_rad, &q, &qd, &gains)?;
     let at = |v: &SVector<S, N>| v.get(j).copied().unwrap_or_else(S::zero);
@@ -200,7 +227,7 @@ pub(crate) fn hold_command<S: RealField + Copy, const N: usize>(
         q_hold_rad: at(&l.q_hold_rad),
         stiffness_nm_rad: at(&l.gains.stiffness_nm_rad),
         damping_nm_s_rad: at(&l.gains.damping_nm_s_rad),
-        gravity_nm: at(&tau),
+        feedforward_nm: at(&tau),
     };
     if let Some(t) = tau.get_mut(j) {
         *t = S::zero();
@@ -251,18 +278,23 @@ mod tests {
         forward_kinematics(&model, &mut data, &q);
         let g = gravity(&model, &data);
         let mut q_hold = q;
-        q_hold[3] += 0.01;
+        q_hold[3] += 0.001;
         let mut qd = SVector::zeros();
-        qd[1] = 0.5;
+        qd[1] = 0.05;
         let tau = hold_torque(&model, &mut data, &q_hold, &q, &qd, &gains).unwrap();
-        let expected = g[3] + gains.stiffness_nm_rad[3] * 0.01;
-        assert!((tau[3] - expected).abs() < 1e-12);
-        assert!((tau[1] - (g[1] - gains.damping_nm_s_rad[1] * 0.5)).abs() < 1e-12);
-        assert!((tau[0] - g[0]).abs() < 1e-12);
+        // τ = g + M (ω² Δq − 2ζω q̇), ω = 50, ζ = 1: coupled as the inertia is.
+        let m = gains.mass_kg_m2;
+        for j in 0..7 {
+            let expected = g[j] + 2500.0 * m[(j, 3)] * 0.001 - 100.0 * m[(j, 1)] * 0.05;
+            assert!((tau[j] - expected).abs() < 1e-12, "joint {j}: {} vs {expected}", tau[j]);
+        }
+        // Each joint alone: its own spring and damper, the diagonals.
+        assert!((gains.stiffness_nm_rad[3] - 2500.0 * m[(3, 3)]).abs() < 1e-12);
+        assert!((tau[0] - g[0]).abs() > 1e-6, "joint 0 feels the others' spring and damper through M");
     }
 
     #[test]
-    fn gains_are_sized_from_the_mass_matrix_for_20_rad_s_critically_damped() {
+    fn gains_are_sized_from_the_mass_matrix_for_50_rad_s_critically_damped() {
         let (model, q) = at_rest();
         let mut data = Data::default();
         let gains = HoldGains::for_arm(&model, &mut data, &q).unwrap();
@@ -270,12 +302,12 @@ mod tests {
         let m = crba(&model, &data);
         for j in 0..7 {
             assert!(m[(j, j)] > 0.0);
-            assert!((gains.stiffness_nm_rad[j] - 400.0 * m[(j, j)]).abs() < 1e-9);
-            assert!((gains.damping_nm_s_rad[j] - 40.0 * m[(j, j)]).abs() < 1e-9);
+            assert!((gains.stiffness_nm_rad[j] - 2500.0 * m[(j, j)]).abs() < 1e-9);
+            assert!((gains.damping_nm_s_rad[j] - 100.0 * m[(j, j)]).abs() < 1e-9);
             // ω = √(K/M), ζ = D / (2 √(K M)).
             let w = (gains.stiffness_nm_rad[j] / m[(j, j)]).sqrt();
             let zeta = gains.damping_nm_s_rad[j] / (2.0 * (gains.stiffness_nm_rad[j] * m[(j, j)]).sqrt());
-            assert!((w - 20.0).abs() < 1e-9 && (zeta - 1.0).abs() < 1e-9);
+            assert!((w - 50.0).abs() < 1e-9 && (zeta - 1.0).abs() < 1e-9);
         }
     }
 
@@ -308,10 +340,13 @@ mod tests {
             assert_eq!(hold_torque(&model, &mut data, &q, &x, &zero, &gains), Err(LawError::NonFiniteInput));
             assert_eq!(hold_torque(&model, &mut data, &q, &q, &x, &gains), Err(LawError::NonFiniteInput));
             let mut g = gains;
-            g.stiffness_nm_rad[4] = bad;
+            g.mass_kg_m2[(4, 2)] = bad;
             assert_eq!(hold_torque(&model, &mut data, &q, &q, &zero, &g), Err(LawError::NonFiniteInput));
             let mut g = gains;
-            g.damping_nm_s_rad[4] = bad;
+            g.natural_frequency_rad_s = bad;
+            assert_eq!(hold_torque(&model, &mut data, &q, &q, &zero, &g), Err(LawError::NonFiniteInput));
+            let mut g = gains;
+            g.damping_ratio = bad;
             assert_eq!(hold_torque(&model, &mut data, &q, &q, &zero, &g), Err(LawError::NonFiniteInput));
             assert_eq!(HoldGains::for_arm(&model, &mut data, &x), Err(LawError::NonFiniteInput));
             assert_eq!(HoldGains::sized_for(&model, &mut data, &q, bad, 1.0), Err(LawError::NonFiniteInput));
@@ -333,20 +368,29 @@ mod tests {
         let latched = Latched { joint: 3, q_hold_rad: q, gains, affected: AffectedDrive::Nothing };
         let mut q_now = q;
         q_now[3] = 9.0; // the affected joint's reading is not used
-        q_now[1] += 0.01;
+        q_now[1] += 0.001;
         let mut qd = SVector::zeros();
         qd[3] = 100.0;
         let (cmd, a) = hold_command(&model, &mut data, &latched, &q_now, &qd, false).unwrap();
         let mut at = q;
-        at[1] += 0.01;
+        at[1] += 0.001;
         forward_kinematics(&model, &mut data, &at);
         let g = gravity(&model, &data);
         assert_eq!(cmd.torque_nm[3], 0.0);
         assert_eq!(cmd.torque_nm, cmd.u_nm);
-        assert!((a.gravity_nm - g[3]).abs() < 1e-12, "the others where they are, it at its latched position");
+        // Its gravity (the others where they are, it at its latched position) and the others'
+        // coupled spring.
+        let m = gains.mass_kg_m2;
+        let expected = g[3] - 2500.0 * m[(3, 1)] * 0.001;
+        assert!((a.feedforward_nm - expected).abs() < 1e-9, "{} vs {expected}", a.feedforward_nm);
         assert_eq!((a.joint, a.q_hold_rad), (3, q[3]));
         assert_eq!((a.stiffness_nm_rad, a.damping_nm_s_rad), (gains.stiffness_nm_rad[3], gains.damping_nm_s_rad[3]));
-        assert!((cmd.torque_nm[1] - (g[1] - gains.stiffness_nm_rad[1] * 0.01)).abs() < 1e-9);
+        // The affected joint's reading replaced by its latched position at rest: the others feel
+        // only their own displacement, through M.
+        for j in [0, 1, 2, 4, 5, 6] {
+            let expected = g[j] - 2500.0 * m[(j, 1)] * 0.001;
+            assert!((cmd.torque_nm[j] - expected).abs() < 1e-9, "joint {j}: {} vs {expected}", cmd.torque_nm[j]);
+        }
     }
 
     #[test]

@@ -575,7 +575,7 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Damiao<S, N> 
             velocity_rad_s: S::zero(),
             kp_nm_rad: clamp(h.stiffness_nm_rad, scale.kp.max),
             kd_nm_s_rad: clamp(h.damping_nm_s_rad, scale.kd.max),
-            torque_nm: h.gravity_nm,
+            torque_nm: h.feedforward_nm,
         };
         match (MitCommandRepr::encode(scale, &hold), self.commands.get_mut(k)) {
             (Ok((c, _)), Some(slot)) => {
