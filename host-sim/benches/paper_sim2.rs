@@ -7,6 +7,7 @@
 //! `cargo bench -p armbus-sim --bench paper_sim2`
 
 use armbus_sim::formats::scenario::Scenario;
+use armbus_sim::profiles::LoadScenario as _;
 use armbus_sim::rig::assemble::builtin_chain;
 use armbus_sim::rig::assemble::rig_for;
 use armbus_sim::rig::Rig;

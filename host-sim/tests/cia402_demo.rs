@@ -14,6 +14,7 @@ use armbus_protocol::canopen::cia402::{objects, State};
 use armbus_protocol::canopen::sdo::abort;
 use armbus_sim::formats::scenario::Scenario;
 use armbus_sim::profiles::cia402::rig::{cia402_rig_for, Cia402Rig};
+use armbus_sim::profiles::LoadScenario as _;
 use armbus_sim::rig::assemble::builtin_arm;
 use common::{armbus, check_push_and_return, lockstep_pair, out_dir, scenario_1s, summary, Csv};
 

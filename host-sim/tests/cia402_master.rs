@@ -7,6 +7,7 @@ use armbus_sim::conformance::SteppedMaster;
 use armbus_sim::formats::scenario::Scenario;
 use armbus_sim::profiles::cia402::conformance::{check_cia402_master, Bench, Cia402MasterQuirk, Quirked, CHECK_DRIVES};
 use armbus_sim::profiles::cia402::rig::{cia402_master_holding, rated_mnm};
+use armbus_sim::profiles::LoadScenario as _;
 use armbus_sim::rig::assemble::builtin_arm;
 
 fn failed_on(scenario: &str, q: Cia402MasterQuirk) -> Vec<&'static str> {

@@ -16,6 +16,7 @@ use armbus_protocol::damiao::special::SpecialCommand;
 use armbus_protocol::damiao::{Motor, OPENARM_V10};
 use armbus_protocol::RawFrame;
 use armbus_sim::profiles::damiao::conformance::ServedMotors;
+use armbus_sim::profiles::LoadScenario as _;
 use armbus_sim::rig::assemble::builtin_arm;
 use nalgebra::{SVector, Vector3};
 

@@ -4,6 +4,7 @@
 //! simulated drives' 20 kHz local loops.
 
 use armbus_sim::formats::scenario::Scenario;
+use armbus_sim::profiles::LoadScenario as _;
 use armbus_sim::rig::assemble::{builtin_chain, rig_for};
 use armbus_sim::rig::Rig;
 
@@ -78,7 +79,7 @@ fn paper_sim1_at_1khz_fd_follows_the_ideal_bus() {
 fn without_drive_local_damping_the_paper_gains_diverge_at_1khz() {
     // The same scenario with the drives' loops off: the master's bus loop alone cannot take the
     // wrist's damping, and the run stops (a drive limit, the law, or the plant's divergence).
-    let text = armbus_sim::formats::scenario::built_in_text("paper-sim2-fd-1khz").unwrap();
+    let text = armbus_sim::profiles::built_in_text("paper-sim2-fd-1khz").unwrap();
     let s = Scenario::parse(&text.replace("local_damping = true", "local_damping = false"), None).unwrap();
     let mut rig: Rig<7> = rig_for(&s, &builtin_chain(), "gauss").unwrap();
     let mut failed = false;
@@ -93,7 +94,7 @@ fn without_drive_local_damping_the_paper_gains_diverge_at_1khz() {
 
 /// `paper-sim2-fd-1khz` with its `[drive]` lines replaced.
 fn variant(drive: &str) -> Scenario {
-    let text = armbus_sim::formats::scenario::built_in_text("paper-sim2-fd-1khz").unwrap();
+    let text = armbus_sim::profiles::built_in_text("paper-sim2-fd-1khz").unwrap();
     Scenario::parse(&text.replace("local_damping = true\nlocal_loop_hz = 20000", drive), None).unwrap()
 }
 

@@ -2,7 +2,9 @@
 //! --extra-delay-us`, `docs/control.md`): what a real-time loop adds between a sample and its
 //! command taking effect.
 
-use armbus_sim::formats::scenario::{built_in_text, Scenario};
+use armbus_sim::formats::scenario::Scenario;
+use armbus_sim::profiles::built_in_text;
+use armbus_sim::profiles::LoadScenario as _;
 use armbus_sim::reports::inspect::{gains_report_with, GainOverrides};
 use armbus_sim::rig::assemble::builtin_chain;
 

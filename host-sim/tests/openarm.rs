@@ -3,6 +3,7 @@
 //! ≤ 1e-9 relative in f64; its joint limits from the URDF; the arm as a scenario file names it and
 //! as `armbus dynamics --urdf ... --tip openarm_tool` prints it.
 
+use armbus_sim::profiles::LoadScenario as _;
 use std::process::Command;
 
 use armbus_firmware::dynamics::{coriolis, crba, gravity};
@@ -102,7 +103,7 @@ fn the_urdf_limits_are_the_joints_limits() {
 
 #[test]
 fn a_scenario_file_names_the_arm_and_the_cli_prints_its_dynamics() {
-    let text = armbus_sim::formats::scenario::built_in_text("paper-sim2")
+    let text = armbus_sim::profiles::built_in_text("paper-sim2")
         .unwrap()
         .replace("builtin = \"r2\"\ngravity = [0.0, 0.0, 0.0]", "builtin = \"openarm\"");
     let s = Scenario::parse(&text.replace("1.5707963267948966", "1.2"), None).unwrap();

@@ -8,6 +8,7 @@
 
 mod common;
 
+use armbus_sim::profiles::LoadScenario as _;
 use std::path::Path;
 
 use armbus_protocol::damiao::OPENARM_V10;

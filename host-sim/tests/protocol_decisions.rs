@@ -9,6 +9,7 @@ use armbus_protocol::wire::cycle::CycleRepr;
 use armbus_protocol::wire::param::{ParamOp, ParamRequestRepr};
 use armbus_protocol::{BusKind, Error, Layout, Message, NodeId, RawFrame, Target};
 use armbus_sim::profiles::native::drive::SimDrive;
+use armbus_sim::profiles::LoadScenario as _;
 use armbus_sim::sim::drive::{DriveOptions, JointSense};
 
 fn node(j: u8) -> NodeId {

@@ -2,10 +2,11 @@
 //! (SS1) drops the default arm; the hold (SS2) keeps its tool where it was.
 
 use armbus_sim::formats::scenario::Scenario;
+use armbus_sim::profiles::LoadScenario as _;
 
 /// `paper-sim2-fd-1khz` with gravity, drive 4 silent from 1 s, `[stop] missing_reply = category`.
 fn silent_drive_under_gravity(category: &str) -> Scenario {
-    let text = armbus_sim::formats::scenario::built_in_text("paper-sim2-fd-1khz").expect("built in");
+    let text = armbus_sim::profiles::built_in_text("paper-sim2-fd-1khz").expect("built in");
     let text = text.replace("gravity = [0.0, 0.0, 0.0]", "gravity = [0.0, 0.0, -9.81]");
     let cut = text.find("[[force]]").unwrap_or(text.len());
     let text = format!(
@@ -60,7 +61,7 @@ fn the_hold_keeps_a_brakeless_arm_up_where_the_safe_stop_drops_it() {
 
 #[test]
 fn a_stop_category_that_does_not_exist_or_an_emergency_hold_is_refused() {
-    let base = armbus_sim::formats::scenario::built_in_text("paper-sim2-fd-1khz").unwrap();
+    let base = armbus_sim::profiles::built_in_text("paper-sim2-fd-1khz").unwrap();
     for (stop, field) in [
         ("missing_reply = \"SS3\"", "stop.missing_reply"),
         ("emergency_stop_input = \"SS2\"", "stop.emergency_stop_input"),

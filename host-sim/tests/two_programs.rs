@@ -4,6 +4,7 @@
 
 mod common;
 
+use armbus_sim::profiles::LoadScenario as _;
 use std::path::Path;
 
 use armbus_sim::formats::scenario::Scenario;

@@ -7,6 +7,7 @@
 use armbus_sim::conformance::{report, Check};
 use armbus_sim::formats::scenario::Scenario;
 use armbus_sim::profiles::native::conformance::{check_sessions, MasterCheckOptions, MasterQuirk, VirtualMaster};
+use armbus_sim::profiles::LoadScenario as _;
 
 fn run(quirk: MasterQuirk) -> Vec<Check> {
     run_on("bus-classic-100hz", quirk)

@@ -1,6 +1,7 @@
 //! `armbus conformance`: a drive or a master against `docs/protocol.md`, one PASS/FAIL line per
 //! rule; `--serve` puts the simulated drive on a bus instead.
 
+use crate::profiles::LoadScenario as _;
 use std::process::ExitCode;
 use std::time::Duration;
 

@@ -1,6 +1,7 @@
 //! `armbus demo`: scenarios with the firmware controller, simulated drives and the arm in one
 //! process; writes `<out>/<scenario>/<law>/` and the figures.
 
+use crate::profiles::LoadScenario as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 

@@ -1,5 +1,6 @@
 //! `armbus gains`: is the sampled loop of a scenario's laws, gains and period stable?
 
+use crate::profiles::LoadScenario as _;
 use std::process::ExitCode;
 
 use super::{print_json, scenario_arm};
@@ -73,7 +74,7 @@ impl Args {
         if self.json {
             print_json(&r);
         } else {
-            print!("{}", gains_text(&r));
+            print!("{}", gains_text(&r, &s));
         }
         let stable = r["laws"].as_array().is_some_and(|l| l.iter().all(|x| x["stable"].as_bool() == Some(true)));
         Ok(super::verdict(stable))

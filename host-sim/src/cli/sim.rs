@@ -1,6 +1,7 @@
 //! `armbus sim`: the simulated drives and the arm on a SocketCAN interface, serving
 //! `armbus control` (or another master). Also the preparation both two-program sides share.
 
+use crate::profiles::LoadScenario as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;

@@ -31,8 +31,13 @@ impl Args {
     /// # Errors
     /// The run could not be set up or the arm's dynamics failed.
     pub fn run(self) -> Result<ExitCode, Error> {
-        let r =
-            crate::runs::soak::run_on(self.seconds, self.seed, &self.scenario, self.max_force_n, self.max_impulse_n)?;
+        let r = crate::profiles::native::soak::run_on(
+            self.seconds,
+            self.seed,
+            &self.scenario,
+            self.max_force_n,
+            self.max_impulse_n,
+        )?;
         print_json(&r);
         Ok(super::verdict(r.operational && r.anomalies == 0))
     }

@@ -389,15 +389,22 @@ pub struct BusSpec {
     /// CAN FD data bit rate, bit/s.
     #[serde(default = "default_data")]
     pub data_bps: u32,
-    /// The drives' protocol: one of [`PROFILES`] (default `armbus`, `docs/protocol.md`); what the
-    /// format checks of each is its row of [`PROFILE_RULES`], the rest is the profile's own
-    /// (`docs/profiles.md`).
+    /// The drives' protocol: one of the caller's [`Catalog`] (default `armbus`,
+    /// `docs/protocol.md`); what the format checks of each is its [`ProfileRules`], the rest is the
+    /// profile's own (`docs/profiles.md`).
     #[serde(default = "default_profile")]
     pub profile: String,
     /// On a profile that carries one ([`ProfileRules::gripper`]): one more motor after the joints',
     /// the gripper's, brought up with the others and holding its position with its own PD.
     #[serde(default)]
     pub gripper: bool,
+    /// The rules of `profile`, looked up in the caller's [`Catalog`] when the scenario is loaded.
+    #[serde(skip, default = "unlooked")]
+    rules: &'static ProfileRules,
+}
+
+fn unlooked() -> &'static ProfileRules {
+    &ProfileRules::UNLOOKED
 }
 
 fn default_profile() -> String {
@@ -405,9 +412,8 @@ fn default_profile() -> String {
 }
 
 /// What the scenario format, and the wings below the profiles' registry, know of a drive profile:
-/// its name, its bus budget and the checks of its `[bus]` and `[drive]`. One row per profile in
-/// [`PROFILE_RULES`], the format's one list of the profiles (the registry checks it against its
-/// own, `crate::profiles::Profile::ALL`).
+/// its name, its bus budget and the checks of its `[bus]` and `[drive]`. Each profile's row is in
+/// its folder (`crate::profiles`); the format takes them from its caller, in a [`Catalog`].
 #[derive(Debug, Clone, Copy)]
 pub struct ProfileRules {
     /// The name of `[bus] profile`.
@@ -420,6 +426,25 @@ pub struct ProfileRules {
     pub classic_only: Option<&'static str>,
     /// How the drives damp (the gain check's drive loop, the `[drive]` checks).
     pub drive: DriveRule,
+}
+
+/// Two rows are the same when they name the same profile (a catalog has one row per name).
+impl PartialEq for ProfileRules {
+    fn eq(&self, other: &Self) -> bool {
+        self.name == other.name
+    }
+}
+
+impl ProfileRules {
+    /// The rules of a bus before loading has looked its profile up in the caller's [`Catalog`]
+    /// (a [`BusSpec::default`]): the default profile's name, nothing checked beyond the format's own.
+    pub const UNLOOKED: Self = Self {
+        name: "armbus",
+        budget: armbus_protocol::timing::budget::Profile::Armbus,
+        gripper: false,
+        classic_only: None,
+        drive: DriveRule::Written,
+    };
 }
 
 /// How a profile's drives damp: what the gain check models and which `[drive]` settings apply.
@@ -438,44 +463,44 @@ pub enum DriveRule {
     },
     /// The drives' velocity gain is set at bring-up from the law's diagonal at the start pose
     /// (an UNSIGNED32 in µN·m·s/rad), their loop at [`Scenario::motor_loop_hz`], the exact speed.
-    GainAtBringUp,
+    GainAtBringUp {
+        /// The drives' mode that damps so, as `armbus gains` names it.
+        mode: &'static str,
+    },
 }
 
-/// The smallest `kd` limit of the OpenArm v1.0 arm's motors, N·m·s/rad.
-fn openarm_kd_max() -> f64 {
-    armbus_protocol::damiao::OPENARM_V10.iter().map(|m| m.kind.ranges().kd_max_nm_s_rad).fold(f64::INFINITY, f64::min)
+/// What the scenario format is told of the drive profiles by its caller (the registry,
+/// `crate::profiles::CATALOG`): each profile's [`ProfileRules`], and the built-in scenarios
+/// (`host-sim/scenarios/<name>.toml`, each profile's in its folder), by name and text.
+#[derive(Debug, Clone, Copy)]
+pub struct Catalog {
+    /// The profiles' rules, in the order of the command line's help.
+    pub profiles: &'static [ProfileRules],
+    /// The built-in scenarios: name, TOML text.
+    pub scenarios: &'static [(&'static str, &'static str)],
 }
 
-/// The drive profiles' rules, in the order of [`PROFILES`].
-pub const PROFILE_RULES: [ProfileRules; 3] = [
-    ProfileRules {
-        name: "armbus",
-        budget: armbus_protocol::timing::budget::Profile::Armbus,
-        gripper: false,
-        classic_only: None,
-        drive: DriveRule::Written,
-    },
-    ProfileRules {
-        name: "damiao",
-        budget: armbus_protocol::timing::budget::Profile::Damiao,
-        gripper: true,
-        classic_only: None,
-        drive: DriveRule::MotorKd {
-            kd_max: openarm_kd_max,
-            refusal: "with profile = \"damiao\" the motors' kd is the drive-local damping: leave local_damping out",
-        },
-    },
-    ProfileRules {
-        name: "cia402",
-        budget: armbus_protocol::timing::budget::Profile::Cia402,
-        gripper: false,
-        classic_only: Some("CANopen (CiA 301) runs on classic CAN: kind = \"classic\""),
-        drive: DriveRule::GainAtBringUp,
-    },
-];
+impl Catalog {
+    /// The rules of the profile named `name`.
+    pub fn rules(&self, name: &str) -> Option<&'static ProfileRules> {
+        self.profiles.iter().find(|r| r.name == name)
+    }
 
-/// The drive profiles of `[bus] profile`.
-pub const PROFILES: [&str; 3] = [PROFILE_RULES[0].name, PROFILE_RULES[1].name, PROFILE_RULES[2].name];
+    /// The names of `[bus] profile`.
+    pub fn profile_names(&self) -> Vec<&'static str> {
+        self.profiles.iter().map(|r| r.name).collect()
+    }
+
+    /// The names of the built-in scenarios.
+    pub fn scenario_names(&self) -> Vec<&'static str> {
+        self.scenarios.iter().map(|(n, _)| *n).collect()
+    }
+
+    /// The text of a built-in scenario.
+    pub fn scenario_text(&self, name: &str) -> Option<&'static str> {
+        self.scenarios.iter().find(|(n, _)| *n == name).map(|(_, t)| *t)
+    }
+}
 
 fn default_nominal() -> u32 {
     1_000_000
@@ -493,6 +518,7 @@ impl Default for BusSpec {
             data_bps: default_data(),
             profile: default_profile(),
             gripper: false,
+            rules: unlooked(),
         }
     }
 }
@@ -503,10 +529,10 @@ impl BusSpec {
         self.kind != "ideal"
     }
 
-    /// The rules of the profile this bus names (an unknown name, which loading refuses: the
-    /// default profile's).
+    /// The rules of the profile this bus names, as loading found them in the caller's [`Catalog`]
+    /// ([`ProfileRules::UNLOOKED`] on a bus that was not loaded).
     pub fn rules(&self) -> &'static ProfileRules {
-        PROFILE_RULES.iter().find(|r| r.name == self.profile).unwrap_or(&PROFILE_RULES[0])
+        self.rules
     }
 
     /// The motors on this bus for `joints` joints: one more with a gripper, on a profile that
@@ -548,43 +574,9 @@ pub struct GainCheckSpec {
 use crate::formats::field::err;
 pub use crate::formats::field::{limits, ScenarioError};
 
-/// The built-in scenarios: `host-sim/scenarios/<name>.toml`, included at compile time.
-const BUILT_IN_FILES: [(&str, &str); 14] = [
-    ("paper-sim1", include_str!("../../scenarios/paper-sim1.toml")),
-    ("paper-sim2", include_str!("../../scenarios/paper-sim2.toml")),
-    ("wall-contact", include_str!("../../scenarios/wall-contact.toml")),
-    ("bus-fd-1khz", include_str!("../../scenarios/bus-fd-1khz.toml")),
-    ("bus-classic-500hz", include_str!("../../scenarios/bus-classic-500hz.toml")),
-    ("bus-classic-100hz", include_str!("../../scenarios/bus-classic-100hz.toml")),
-    ("paper-sim1-fd-1khz", include_str!("../../scenarios/paper-sim1-fd-1khz.toml")),
-    ("paper-sim2-fd-1khz", include_str!("../../scenarios/paper-sim2-fd-1khz.toml")),
-    ("paper-sim2-classic-500hz", include_str!("../../scenarios/paper-sim2-classic-500hz.toml")),
-    ("bus-fd-1khz-real-drive", include_str!("../../scenarios/bus-fd-1khz-real-drive.toml")),
-    ("openarm-fd", include_str!("../../scenarios/openarm-fd.toml")),
-    ("openarm-classic", include_str!("../../scenarios/openarm-classic.toml")),
-    ("cia402-classic", include_str!("../../scenarios/cia402-classic.toml")),
-    ("cia402-classic-damped", include_str!("../../scenarios/cia402-classic-damped.toml")),
-];
-
-/// Names of the built-in scenarios.
-pub const BUILT_IN: [&str; 14] = {
-    let mut names = [""; BUILT_IN_FILES.len()];
-    let mut i = 0;
-    while i < names.len() {
-        names[i] = BUILT_IN_FILES[i].0;
-        i += 1;
-    }
-    names
-};
-
-/// The text of a built-in scenario.
-pub fn built_in_text(name: &str) -> Option<&'static str> {
-    BUILT_IN_FILES.iter().find(|(n, _)| *n == name).map(|(_, t)| *t)
-}
-
 impl Scenario {
-    /// Parses TOML text; `base` resolves a relative URDF path.
-    pub fn parse(text: &str, base: Option<&Path>) -> Result<Self, ScenarioError> {
+    /// Parses TOML text, its profile one of `catalog`'s; `base` resolves a relative URDF path.
+    pub fn parse_with(text: &str, base: Option<&Path>, catalog: &Catalog) -> Result<Self, ScenarioError> {
         let mut s: Scenario = toml::from_str(text).map_err(|e| {
             let field = e.span().map(|sp| locate(text, sp.start)).unwrap_or_else(|| "scenario".into());
             err(&field, e.message().to_string())
@@ -594,26 +586,27 @@ impl Scenario {
                 s.arm.urdf = Some(base.join(u));
             }
         }
-        s.validate()?;
+        s.validate(catalog)?;
         Ok(s)
     }
 
-    /// A built-in scenario by name, or a file.
-    pub fn load(name_or_path: &str) -> Result<Self, ScenarioError> {
-        match built_in_text(name_or_path) {
-            Some(text) => Self::parse(text, None),
+    /// A built-in scenario of `catalog` by name, or a file.
+    pub fn load_with(name_or_path: &str, catalog: &Catalog) -> Result<Self, ScenarioError> {
+        match catalog.scenario_text(name_or_path) {
+            Some(text) => Self::parse_with(text, None, catalog),
             None => {
                 let path = name_or_path;
                 let p = Path::new(path);
                 let text = std::fs::read_to_string(p).map_err(|e| {
-                    err(path, format!("cannot read ({e}); built-in scenarios are {}", BUILT_IN.join(", ")))
+                    let names = catalog.scenario_names().join(", ");
+                    err(path, format!("cannot read ({e}); built-in scenarios are {names}"))
                 })?;
-                Self::parse(&text, p.parent())
+                Self::parse_with(&text, p.parent(), catalog)
             }
         }
     }
 
-    fn validate(&self) -> Result<(), ScenarioError> {
+    fn validate(&mut self, catalog: &Catalog) -> Result<(), ScenarioError> {
         use limits::*;
         if !is_identifier(&self.name) {
             return Err(err(
@@ -681,15 +674,15 @@ impl Scenario {
         if !["ideal", "fd", "classic"].contains(&self.bus.kind.as_str()) {
             return Err(err("bus.kind", format!("unknown bus `{}`; known: ideal, fd, classic", self.bus.kind)));
         }
-        if !PROFILES.contains(&self.bus.profile.as_str()) {
+        let Some(rules) = catalog.rules(&self.bus.profile) else {
             return Err(err(
                 "bus.profile",
-                format!("unknown profile `{}`; known: {}", self.bus.profile, PROFILES.join(", ")),
+                format!("unknown profile `{}`; known: {}", self.bus.profile, catalog.profile_names().join(", ")),
             ));
-        }
-        let rules = self.bus.rules();
+        };
+        self.bus.rules = rules;
         if self.bus.gripper && !rules.gripper {
-            let with: Vec<&str> = PROFILE_RULES.iter().filter(|r| r.gripper).map(|r| r.name).collect();
+            let with: Vec<&str> = catalog.profiles.iter().filter(|r| r.gripper).map(|r| r.name).collect();
             return Err(err("bus.gripper", format!("a gripper motor needs profile = \"{}\"", with.join("\" or \""))));
         }
         if let Some(why) = rules.classic_only.filter(|_| self.bus.kind != "classic") {
@@ -993,23 +986,19 @@ mod tests {
 
     const PAPER_SIM2: &str = include_str!("../../scenarios/paper-sim2.toml");
 
-    #[test]
-    fn every_scenario_file_is_built_in_and_loads_under_its_own_name() {
-        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
-        let mut files: Vec<String> = std::fs::read_dir(&dir)
-            .unwrap()
-            .filter_map(|e| e.ok()?.file_name().to_str()?.strip_suffix(".toml").map(String::from))
-            .collect();
-        files.sort();
-        let mut names = BUILT_IN.to_vec();
-        names.sort_unstable();
-        assert_eq!(files, names, "host-sim/scenarios/ and BUILT_IN differ");
-        for name in BUILT_IN {
-            let s = Scenario::load(name).unwrap();
-            assert_eq!(s.name, name);
-            let from_file = Scenario::load(dir.join(format!("{name}.toml")).to_str().unwrap()).unwrap();
-            assert_eq!(from_file.name, name);
-            assert_eq!(from_file.control.period_us, s.control.period_us);
+    /// The format's own catalog for its tests: one profile, checked by the format alone, and the
+    /// papers' two scenarios (the registry's catalog is tested in `crate::profiles`).
+    const CATALOG: Catalog = Catalog {
+        profiles: &[ProfileRules::UNLOOKED],
+        scenarios: &[("paper-sim1", include_str!("../../scenarios/paper-sim1.toml")), ("paper-sim2", PAPER_SIM2)],
+    };
+
+    impl Scenario {
+        fn load(name_or_path: &str) -> Result<Self, ScenarioError> {
+            Self::load_with(name_or_path, &CATALOG)
+        }
+        fn parse(text: &str, base: Option<&Path>) -> Result<Self, ScenarioError> {
+            Self::parse_with(text, base, &CATALOG)
         }
     }
 

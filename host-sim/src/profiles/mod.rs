@@ -1,22 +1,24 @@
 //! The drive profiles, listed in one place: [`Profile`] (the CLI's `--profile` values) and one
 //! folder per profile with what is its own — its fault campaign's cases (`campaign.rs`), its file
-//! formats (`formats.rs`), its conformance rules, served drives and broken doubles
-//! (`conformance/`), its simulated drive or motor and how the simulator's node plays it
+//! formats (`formats.rs`), its rules in the scenario format and its built-in scenarios
+//! (`scenario.rs`), its conformance rules, served drives and broken doubles (`conformance/`), its
+//! simulated drive or motor and how the simulator's node plays it
 //! ([`crate::sim::ticked::TickedDrive`]), its firmware master as the host drives it
-//! ([`crate::bus::master::HostMaster`]) and its rig glue ([`crate::rig::profile::HostProfile`]); what every profile shares is written once elsewhere (e.g.
-//! [`crate::conformance`], [`crate::runs::campaign`]) and generic over the profile.
+//! ([`crate::bus::master::HostMaster`]) and its rig glue ([`crate::rig::profile::HostProfile`]);
+//! what every profile shares is written once elsewhere (e.g. [`crate::conformance`],
+//! [`crate::runs::campaign`]) and generic over the profile.
 //!
 //! In: a profile named on the command line or in a scenario. Out: the profile's parts, through the
-//! dispatch helpers of [`Profile`], so that the wings that use them name no profile. The wings
-//! below (`formats`, `sim`, `bus`, `rig`, `runs`) do not import this module; the scenario format
-//! keeps the names of `[bus] profile` itself ([`crate::formats::scenario::PROFILES`], checked
-//! against [`Profile::ALL`] by a test here).
+//! dispatch helpers of [`Profile`], the [`Registry`] handed down to the wings below, the scenario
+//! format's [`CATALOG`] (every profile's rules and built-in scenarios; [`LoadScenario`] loads over
+//! it) and the fuzz table [`FUZZ`], so that the wings that use them name no profile. The wings
+//! below (`formats`, `sim`, `bus`, `rig`, `runs`) do not import this module.
 
 use armbus_protocol::Layout;
 
 use serde_json::Value;
 
-use crate::formats::scenario::Scenario;
+use crate::formats::scenario::{Catalog, ProfileRules, Scenario, ScenarioError};
 use crate::formats::urdf::Chain;
 use crate::rig::profile::{HostProfile, OnProfile, Profiles};
 use crate::runs::campaign::{self, Case, Outcome};
@@ -54,6 +56,15 @@ impl Profile {
     /// The profile named `name` (`[bus] profile`).
     pub fn from_name(name: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|p| p.name() == name)
+    }
+
+    /// What the scenario format checks of this profile (its folder's `scenario::RULES`).
+    pub const fn rules(self) -> &'static ProfileRules {
+        match self {
+            Self::Armbus => &native::scenario::RULES,
+            Self::Damiao => &damiao::scenario::RULES,
+            Self::Cia402 => &cia402::scenario::RULES,
+        }
     }
 
     /// `run` on this profile: its native path, or its played path with the profile's
@@ -136,12 +147,79 @@ impl Profile {
     }
 }
 
+/// The profiles' rules, in the order of [`Profile::ALL`].
+const RULES: [ProfileRules; 3] = [*Profile::ALL[0].rules(), *Profile::ALL[1].rules(), *Profile::ALL[2].rules()];
+
+/// The built-in scenarios (`host-sim/scenarios/`), each profile's from its folder, in this order.
+const SCENARIOS: [(&str, &str); 14] =
+    concat([&native::scenario::SCENARIOS, &damiao::scenario::SCENARIOS, &cia402::scenario::SCENARIOS]);
+
+/// `parts` one after another (a const array of exactly their length: a wrong length is a build
+/// error).
+const fn concat<const M: usize>(parts: [&[(&'static str, &'static str)]; 3]) -> [(&'static str, &'static str); M] {
+    let mut out = [("", ""); M];
+    let (mut k, mut p) = (0, 0);
+    while p < parts.len() {
+        let mut i = 0;
+        while i < parts[p].len() {
+            out[k] = parts[p][i];
+            k += 1;
+            i += 1;
+        }
+        p += 1;
+    }
+    assert!(k == M, "the built-in scenarios' count");
+    out
+}
+
+/// What the scenario format is told of the profiles: their rules and the built-in scenarios.
+pub const CATALOG: Catalog = Catalog { profiles: &RULES, scenarios: &SCENARIOS };
+
+/// Names of the built-in scenarios.
+pub fn built_in() -> Vec<&'static str> {
+    CATALOG.scenario_names()
+}
+
+/// The text of a built-in scenario.
+pub fn built_in_text(name: &str) -> Option<&'static str> {
+    CATALOG.scenario_text(name)
+}
+
+/// Scenario loading over the registry's [`CATALOG`]: `Scenario::load(name)` and
+/// `Scenario::parse(text, base)` where this trait is in scope (the format's own take the catalog,
+/// [`Scenario::load_with`], [`Scenario::parse_with`]).
+pub trait LoadScenario: Sized {
+    /// A built-in scenario by name, or a file.
+    ///
+    /// # Errors
+    /// The file cannot be read, or the scenario is refused (the field named).
+    fn load(name_or_path: &str) -> Result<Self, ScenarioError>;
+    /// Parses TOML text; `base` resolves a relative URDF path.
+    ///
+    /// # Errors
+    /// The scenario is refused (the field named).
+    fn parse(text: &str, base: Option<&std::path::Path>) -> Result<Self, ScenarioError>;
+}
+
+impl LoadScenario for Scenario {
+    fn load(name_or_path: &str) -> Result<Self, ScenarioError> {
+        Scenario::load_with(name_or_path, &CATALOG)
+    }
+    fn parse(text: &str, base: Option<&std::path::Path>) -> Result<Self, ScenarioError> {
+        Scenario::parse_with(text, base, &CATALOG)
+    }
+}
+
 /// The registry handed down to the lower wings ([`crate::rig::profile::Profiles`]): it runs an
 /// [`OnProfile`] on the profile a scenario names.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Registry;
 
 impl Profiles for Registry {
+    fn catalog(&self) -> &'static Catalog {
+        &CATALOG
+    }
+
     fn on<const N: usize, R: OnProfile<N>>(&self, profile: &str, run: R) -> R::Out {
         Profile::from_name(profile).unwrap_or_default().on(run)
     }
@@ -156,12 +234,15 @@ impl Profiles for Registry {
     }
 }
 
-/// The profiles' parts of `armbus fuzz`: the Damiao decoder and motors, the CANopen decoders.
+/// The profiles' parts of `armbus fuzz`: the Damiao decoder and motors, the CANopen decoders, the
+/// native running system, the catalog of the scenario loader.
 pub const FUZZ: crate::runs::fuzz::ProfileFuzz = crate::runs::fuzz::ProfileFuzz {
     ids: damiao::fuzz::damiao_ids,
     on_id: damiao::fuzz::damiao_input,
     on_frame: cia402::fuzz::canopen_input,
     motors: damiao::fuzz::damiao_motors,
+    system: native::fuzz::system,
+    catalog: &CATALOG,
     keys: crate::runs::fuzz::FuzzKeys {
         id_decoded: damiao::fuzz::DECODED_KEY,
         motor_frames: damiao::fuzz::MOTOR_FRAMES_KEY,
@@ -187,11 +268,34 @@ mod tests {
     #[test]
     fn the_scenario_format_knows_the_same_profiles() {
         let names: Vec<&str> = Profile::ALL.iter().map(|p| p.name()).collect();
-        assert_eq!(names, crate::formats::scenario::PROFILES);
+        assert_eq!(names, CATALOG.profile_names());
         for p in Profile::ALL {
             assert_eq!(Profile::from_name(p.name()), Some(p));
+            assert_eq!(p.rules().name, p.name());
+            assert_eq!(p.rules().budget, p.budget_profile());
             let typed = <Profile as clap::ValueEnum>::to_possible_value(&p).map(|v| v.get_name().to_string());
             assert_eq!(typed.as_deref(), Some(p.name()));
+        }
+    }
+
+    #[test]
+    fn every_scenario_file_is_built_in_and_loads_under_its_own_name() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+        let mut files: Vec<String> = std::fs::read_dir(&dir)
+            .unwrap()
+            .filter_map(|e| e.ok()?.file_name().to_str()?.strip_suffix(".toml").map(String::from))
+            .collect();
+        files.sort();
+        let mut names = built_in();
+        names.sort_unstable();
+        assert_eq!(files, names, "host-sim/scenarios/ and the built-in scenarios differ");
+        for name in built_in() {
+            let s = Scenario::load(name).unwrap();
+            assert_eq!(s.name, name);
+            assert_eq!(s.bus.rules().name, s.bus.profile);
+            let from_file = Scenario::load(dir.join(format!("{name}.toml")).to_str().unwrap()).unwrap();
+            assert_eq!(from_file.name, name);
+            assert_eq!(from_file.control.period_us, s.control.period_us);
         }
     }
 

@@ -170,7 +170,7 @@ pub fn drive_loop(scenario: &Scenario, o: &GainOverrides) -> crate::reports::dis
             fixed_at_start: false,
         };
     }
-    if matches!(rule, DriveRule::GainAtBringUp) {
+    if matches!(rule, DriveRule::GainAtBringUp { .. }) {
         // The damping path: CSV, the drives' velocity gain (0x2000) fixed at bring-up from the
         // law's diagonal at the start pose; their loop at its own rate, the exact speed.
         return crate::reports::discrete::DriveLoop {
@@ -366,8 +366,12 @@ pub fn gains_report_with<const N: usize>(
     }))
 }
 
-/// The gain report as text.
-pub fn gains_text(r: &Value) -> String {
+/// The gain report of `scenario` as text.
+pub fn gains_text(r: &Value, scenario: &Scenario) -> String {
+    let fixed_by = match scenario.bus.rules().drive {
+        DriveRule::GainAtBringUp { mode } => mode,
+        _ => "",
+    };
     let mut out = String::new();
     let period = r["period_s"].as_f64().unwrap_or(0.0);
     let _ = writeln!(
@@ -396,9 +400,9 @@ pub fn gains_text(r: &Value) -> String {
                 f("damping_fraction"),
                 l["max_damping_fraction"].as_f64().unwrap_or(f64::NAN),
                 if l["damping_fixed_at_start"].as_bool() == Some(true) {
-                    "; the drives' velocity gain fixed at bring-up from the start pose (CiA 402 CSV)"
+                    format!("; the drives' velocity gain fixed at bring-up from the start pose ({fixed_by})")
                 } else {
-                    ""
+                    String::new()
                 }
             );
         } else {

@@ -8,7 +8,7 @@ use nalgebra::SVector;
 use serde_json::Value;
 
 use crate::bus::master::HostMaster;
-use crate::formats::scenario::Scenario;
+use crate::formats::scenario::{Catalog, Scenario};
 use crate::formats::urdf::Chain;
 use crate::rig::assemble::{
     check_against_arm, recorder_for, scaled_controller, set_end_stops, wall_of, wrench_fn, ScaledLaw,
@@ -146,6 +146,9 @@ pub trait OnProfile<const N: usize> {
 /// implements it and the command line hands it down, so that a run here picks its path by the
 /// scenario's `[bus] profile` without naming a profile (and without importing the registry).
 pub trait Profiles {
+    /// What the scenario format is told of the profiles (their rules, the built-in scenarios).
+    fn catalog(&self) -> &'static Catalog;
+
     /// `run` on the profile named `profile` (`[bus] profile`; a name the registry does not know
     /// takes armbus' own drives).
     fn on<const N: usize, R: OnProfile<N>>(&self, profile: &str, run: R) -> R::Out;

@@ -146,7 +146,7 @@ fn monitor(
 /// # Errors
 /// An interface that cannot be opened, a side that fails, as text.
 pub fn run_case(profiles: impl Profiles + Copy + Send + 'static, iface: &str, case: Injection) -> Result<Row, Error> {
-    let mut scenario = Scenario::load(SCENARIO)?;
+    let mut scenario = Scenario::load_with(SCENARIO, profiles.catalog())?;
     scenario.duration_s = RUN.as_secs_f64();
     let chain = crate::rig::assemble::builtin_chain();
     let law = "gauss";

@@ -23,7 +23,7 @@ use serde::Serialize;
 use crate::bus::inproc::InProcessBus;
 use crate::bus::master::HostMaster;
 use crate::formats::faults::FaultSpec;
-use crate::formats::scenario::Scenario;
+use crate::formats::scenario::{Catalog, Scenario};
 use crate::rig::played::{profile_rig_for, ProfileRig};
 use crate::rig::profile::{HostProfile, PlayedNode};
 use crate::rig::{Rig, ScenarioRig};
@@ -287,6 +287,8 @@ pub trait PlayedCampaign {
     type Decoder;
     /// The scenario the campaign runs.
     const SCENARIO: &'static str;
+    /// Where that scenario is found (the registry's catalog).
+    const CATALOG: &'static Catalog;
     /// The drives hold the arm once off ([`CampaignRig::HELD_WHEN_OFF`]).
     const HELD_WHEN_OFF: bool;
     /// The cases, in the table's order ([`Campaign::cases`]).
@@ -364,7 +366,7 @@ impl<C: PlayedCampaign> Campaign for C {
         <C as PlayedCampaign>::cases()
     }
     fn rig(&self, case: &Case) -> Result<(PlayedRig<C>, u64), Error> {
-        let s = scenario(C::SCENARIO, case)?;
+        let s = scenario(C::CATALOG, C::SCENARIO, case)?;
         let chain = crate::runs::scenario_arm(&s)?;
         let mut rig = profile_rig_for::<C::Profile, 7>(&s, &chain, "gauss", 1.0)?;
         drop(rig.sim.take_recorder());
@@ -398,12 +400,13 @@ pub struct Measured {
     pub when_off: Option<f64>,
 }
 
-/// The scenario `name` as a case runs it: [`RUN_S`] long, with the case's faults and start.
+/// The scenario `name` of `catalog` as a case runs it: [`RUN_S`] long, with the case's faults and
+/// start.
 ///
 /// # Errors
 /// The scenario's.
-pub fn scenario(name: &str, case: &Case) -> Result<Scenario, Error> {
-    let mut s = Scenario::load(name)?;
+pub fn scenario(catalog: &Catalog, name: &str, case: &Case) -> Result<Scenario, Error> {
+    let mut s = Scenario::load_with(name, catalog)?;
     s.duration_s = RUN_S;
     s.faults = case.faults.clone();
     if let Some(q) = case.start {

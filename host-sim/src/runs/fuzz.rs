@@ -15,6 +15,7 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use armbus_protocol::{e2e, BusKind, Layout, Message, RawFrame};
 use serde::Serialize;
 
+use crate::formats::scenario::Catalog;
 use crate::sim::rand::SplitMix64;
 
 /// What a fuzz run did. Its JSON names the profiles' counts by the keys of the profiles' fuzz
@@ -101,11 +102,10 @@ impl Serialize for FuzzReport {
     }
 }
 
-/// The valid files the loader inputs are mutations of: every built-in scenario and the URDFs in
-/// the repository.
-fn seed_files() -> (Vec<&'static str>, Vec<&'static str>) {
-    let scenarios =
-        crate::formats::scenario::BUILT_IN.iter().filter_map(|n| crate::formats::scenario::built_in_text(n)).collect();
+/// The valid files the loader inputs are mutations of: every built-in scenario of `catalog` and
+/// the URDFs in the repository.
+fn seed_files(catalog: &Catalog) -> (Vec<&'static str>, Vec<&'static str>) {
+    let scenarios = catalog.scenarios.iter().map(|(_, text)| *text).collect();
     let urdfs = vec![
         include_str!("../../../tests/data/r2-arm/r2_arm.urdf"),
         include_str!("../../../tests/data/panda/panda.urdf"),
@@ -172,9 +172,10 @@ pub fn mutate(base: &str, rng: &mut SplitMix64) -> String {
 
 /// `inputs` inputs, seeded, into the scenario loader and the URDF loader: random bytes and
 /// mutations of the valid files. A scenario that loads is checked against the built-in arm, a
-/// URDF that loads is turned into a model: neither may panic.
-pub fn loaders(rep: &mut FuzzReport, rng: &mut SplitMix64, inputs: u64) {
-    let (scenarios, urdfs) = seed_files();
+/// URDF that loads is turned into a model: neither may panic. The scenarios are those of
+/// `catalog`'s profiles.
+pub fn loaders(catalog: &Catalog, rep: &mut FuzzReport, rng: &mut SplitMix64, inputs: u64) {
+    let (scenarios, urdfs) = seed_files(catalog);
     let chain = crate::rig::assemble::builtin_chain();
     for k in 0..inputs {
         let pick = rng.next_u64();
@@ -188,7 +189,7 @@ pub fn loaders(rep: &mut FuzzReport, rng: &mut SplitMix64, inputs: u64) {
         };
         let r = catch_unwind(AssertUnwindSafe(|| {
             if k.is_multiple_of(2) {
-                scenario_input(&text, &chain)
+                scenario_input(catalog, &text, &chain)
             } else {
                 urdf_input(&text)
             }
@@ -201,11 +202,12 @@ pub fn loaders(rep: &mut FuzzReport, rng: &mut SplitMix64, inputs: u64) {
     }
 }
 
-/// One input into the scenario loader, as far as a user's file goes: parsed, then checked
-/// against `chain` (the arm). `true` if it loaded. Refusals are fine; a panic is the bug (the
-/// in-house loop counts it, the cargo-fuzz target `scenario_loader` aborts on it).
-pub fn scenario_input(text: &str, chain: &crate::formats::urdf::Chain) -> bool {
-    match crate::formats::scenario::Scenario::parse(text, None) {
+/// One input into the scenario loader, as far as a user's file goes: parsed (its profile one of
+/// `catalog`'s), then checked against `chain` (the arm). `true` if it loaded. Refusals are fine; a
+/// panic is the bug (the in-house loop counts it, the cargo-fuzz target `scenario_loader` aborts
+/// on it).
+pub fn scenario_input(catalog: &Catalog, text: &str, chain: &crate::formats::urdf::Chain) -> bool {
+    match crate::formats::scenario::Scenario::parse_with(text, None, catalog) {
         Ok(s) => {
             // Its checks against the arm may refuse it; they must not panic.
             let _ = crate::rig::assemble::check_scenario::<7>(&s, chain);
@@ -333,6 +335,12 @@ pub struct ProfileFuzz {
     /// `frames` random frames on the identifiers given into simulated motors: the torques
     /// checked and the bad ones ([`FuzzReport::motor_frames`]).
     pub motors: fn(&mut SplitMix64, &[u16], u64) -> (u64, u64),
+    /// `frames` random frames into a running system of a built-in scenario (named), 20 a
+    /// period on top of its traffic, counted in the report's `system_*`, `torques_checked`,
+    /// `bad_torques` and `panics`.
+    pub system: fn(&mut FuzzReport, &mut SplitMix64, &str, u64),
+    /// The scenario format's catalog: the loaders' profiles and their seed files.
+    pub catalog: &'static Catalog,
     /// The report's keys of these parts.
     pub keys: FuzzKeys,
 }
@@ -389,11 +397,11 @@ pub fn run_all(
     rep.decoder_frames = done;
     motors(&mut rep, &mut rng, table, decoder_frames / 10);
     // Half into the native bus at 1 kHz, half into the same bus with drive-local damping (§3.4).
-    system(&mut rep, &mut rng, "bus-fd-1khz", system_frames / 2);
-    system(&mut rep, &mut rng, "paper-sim2-fd-1khz", system_frames - system_frames / 2);
+    (table.system)(&mut rep, &mut rng, "bus-fd-1khz", system_frames / 2);
+    (table.system)(&mut rep, &mut rng, "paper-sim2-fd-1khz", system_frames - system_frames / 2);
     let hook = std::panic::take_hook();
     std::panic::set_hook(Box::new(|_| {}));
-    loaders(&mut rep, &mut rng, loader_inputs);
+    loaders(table.catalog, &mut rep, &mut rng, loader_inputs);
     std::panic::set_hook(hook);
     rep
 }
@@ -411,71 +419,4 @@ fn motors(rep: &mut FuzzReport, rng: &mut SplitMix64, table: &ProfileFuzz, frame
         Err(_) => rep.panics += 1,
     }
     rep.motor_frames = frames;
-}
-
-fn system(rep: &mut FuzzReport, rng: &mut SplitMix64, scenario: &str, frames: u64) {
-    let Ok(mut s) = crate::formats::scenario::Scenario::load(scenario) else { return };
-    s.duration_s = 1e9;
-    let chain = crate::rig::assemble::builtin_chain();
-    let Ok(st) = crate::rig::assemble::setup::<7>(&s, &chain, "gauss") else { return };
-    let layout = st.layout;
-    let limits: Vec<f64> = st.controller.model().joints.iter().map(|j| j.torque_limit_nm).collect();
-    let make = || {
-        let mut rig: crate::rig::Rig<7> = crate::rig::assemble::rig_for(&s, &chain, "gauss").ok()?;
-        rig.sim.recorder = None;
-        rig.bus.log = Some(Vec::new());
-        Some(rig)
-    };
-    let Some(mut rig) = make() else { return };
-    let per_period = 20u64;
-    let mut stopped_for = 0u64;
-    let mut sent = 0u64;
-    let before = rep.system_frames;
-    while sent < frames {
-        let r = catch_unwind(AssertUnwindSafe(|| {
-            for _ in 0..per_period {
-                let f = random_frame(rng);
-                let now = rig.t_us();
-                rig.master.handle_frame(now, &f);
-                let _ = rig.sim.receive(now, &f, None);
-            }
-            let stepped = rig.step().is_ok();
-            let mut checked = (0u64, 0u64);
-            for (_, f) in rig.bus.log.as_mut().map(std::mem::take).unwrap_or_default() {
-                for (j, tau) in crate::formats::candump::cycle_torques(&layout, &f) {
-                    let lim = limits.get(j).copied().unwrap_or(0.0);
-                    checked.0 += 1;
-                    checked.1 += u64::from(!tau.is_finite() || tau.abs() > lim * 1.0001);
-                }
-            }
-            (stepped, checked)
-        }));
-        sent += per_period;
-        rep.system_periods += 1;
-        match r {
-            Ok((stepped, (c, b))) => {
-                rep.torques_checked += c;
-                rep.bad_torques += b;
-                // A state the garbage cannot bring back (a stop, a diverged arm): start afresh.
-                let stopped = matches!(
-                    rig.master.phase(),
-                    armbus_firmware::runtime::Phase::SafeStop | armbus_firmware::runtime::Phase::Failed
-                );
-                stopped_for = if stopped { stopped_for + 1 } else { 0 };
-                if !stepped || stopped_for > 100 {
-                    stopped_for = 0;
-                    if let Some(r) = make() {
-                        rig = r;
-                    }
-                }
-            }
-            Err(_) => {
-                rep.panics += 1;
-                if let Some(r) = make() {
-                    rig = r;
-                }
-            }
-        }
-    }
-    rep.system_frames = before + sent;
 }

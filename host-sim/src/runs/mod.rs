@@ -1,18 +1,20 @@
-//! The runs that use everything else: the demo, the fault campaigns, fuzz and soak.
+//! The runs that use everything else: the demo, the fault campaigns, bus errors and fuzz.
 //!
 //! * [`demo`]: `armbus demo`: a scenario's laws on the in-process rig, with CSV, log and figures.
 //! * [`campaign`]: `armbus faults`: every fault class in a bus-rate run of a profile, the tables
 //!   of `docs/faults*.md`: the one runner, generic over a profile's [`campaign::Campaign`] (each
 //!   profile's cases are in its folder, `crate::profiles::<name>::campaign`).
 //! * [`buserrors`]: `armbus faults --socketcan`: error frames and bus-off on a real interface.
-//! * [`fuzz`]: `armbus fuzz`: random frames into every decoder and a running system.
-//! * [`soak`]: `armbus soak`: a long run at bus rate under random disturbances.
+//! * [`fuzz`]: `armbus fuzz`: random frames into every decoder and a running system (each
+//!   profile's parts, `crate::profiles::FUZZ`).
+//!
+//! `armbus soak`, a long run of armbus' own drives, is the native profile's
+//! (`crate::profiles::native::soak`).
 
 pub mod buserrors;
 pub mod campaign;
 pub mod demo;
 pub mod fuzz;
-pub mod soak;
 
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;

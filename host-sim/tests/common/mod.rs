@@ -3,6 +3,7 @@
 //! lockstep over an in-process pair, and the push-and-return checks of a seven-drive run.
 #![allow(dead_code)]
 
+use armbus_sim::profiles::LoadScenario as _;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

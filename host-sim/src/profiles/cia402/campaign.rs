@@ -54,6 +54,7 @@ impl PlayedCampaign for Cia402Campaign {
     /// Each drive's rated torque (0x6076), N·m, by node − 1.
     type Decoder = Vec<f64>;
     const SCENARIO: &'static str = SCENARIO;
+    const CATALOG: &'static crate::formats::scenario::Catalog = &crate::profiles::CATALOG;
     // The simulated joints' brakes hold a joint once its drive is off: that is still the stop.
     const HELD_WHEN_OFF: bool = true;
     fn cases() -> Vec<Case> {

@@ -11,6 +11,7 @@
 //! * [`node`]: [`node::Cia402Node`], the drives and the arm on the simulator's side.
 //! * [`master`]: the firmware's `Cia402Master` as the host's loops drive it.
 //! * [`rig`]: a scenario on this profile put together ([`rig::Cia402Rig`]).
+//! * [`scenario`]: its rules in the scenario format and its built-in scenarios.
 
 use crate::Error;
 
@@ -23,6 +24,7 @@ pub mod fuzz;
 pub mod master;
 pub mod node;
 pub mod rig;
+pub mod scenario;
 
 /// The CiA 402 budget holds 1..=15 drives, on classic CAN.
 ///

@@ -61,6 +61,7 @@ impl PlayedCampaign for DamiaoCampaign {
     /// Each motor's MIT scale, by its command identifier.
     type Decoder = Vec<(u16, MitScale)>;
     const SCENARIO: &'static str = SCENARIO;
+    const CATALOG: &'static crate::formats::scenario::Catalog = &crate::profiles::CATALOG;
     // The motors have no brake: once disabled they do not hold the arm (`when_off`).
     const HELD_WHEN_OFF: bool = false;
     fn cases() -> Vec<Case> {

@@ -10,6 +10,7 @@
 //! * [`node`]: [`node::MotorNode`], the motors and the arm on the simulator's side.
 //! * [`master`]: the firmware's `DamiaoMaster` as the host's loops drive it.
 //! * [`rig`]: a scenario on this profile put together ([`rig::DamiaoRig`]).
+//! * [`scenario`]: its rules in the scenario format and its built-in scenarios.
 
 use crate::Error;
 
@@ -21,6 +22,7 @@ pub mod master;
 pub mod motor;
 pub mod node;
 pub mod rig;
+pub mod scenario;
 
 /// A candump log of the OpenArm arm's Damiao bus.
 pub fn decode_log(text: &str) -> (String, usize, usize) {

@@ -120,7 +120,7 @@ impl Campaign for NativeCampaign {
         cases()
     }
     fn rig(&self, case: &Case) -> Result<(CaseRig, u64), Error> {
-        let s = campaign::scenario(SCENARIO, case)?;
+        let s = campaign::scenario(&crate::profiles::CATALOG, SCENARIO, case)?;
         let chain = builtin_chain();
         let mut rig: Rig<7> = rig_for(&s, &chain, "gauss")?;
         let layout = layout_for_kind(7, armbus_protocol::BusKind::Fd { brs: true })?;

@@ -6,6 +6,9 @@
 //! * [`drive`]: a simulated armbus drive ([`drive::SimDrive`]).
 //! * [`node`]: [`node::SimNode`], the drives and the arm on the simulator's side.
 //! * [`master`]: the firmware's native `Master` as the host's loops drive it.
+//! * [`scenario`]: its rules in the scenario format and its built-in scenarios.
+//! * [`soak`]: `armbus soak`, a long run of its drives under random disturbances.
+//! * [`fuzz`]: its running system under `armbus fuzz`.
 
 use armbus_protocol::Layout;
 
@@ -14,8 +17,11 @@ use crate::formats::candump;
 pub mod campaign;
 pub mod conformance;
 pub mod drive;
+pub mod fuzz;
 pub mod master;
 pub mod node;
+pub mod scenario;
+pub mod soak;
 
 /// A candump log of the native bus of `layout`, as text or (`json`) JSON lines.
 pub fn decode_log(layout: &Layout, text: &str, json: bool) -> (String, usize, usize) {

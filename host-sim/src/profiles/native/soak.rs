@@ -123,7 +123,7 @@ pub fn run_on(
         return Err(Error::invalid("--seconds", format!("{simulated_s}: a number of seconds in (0, {max_s}]")));
     }
     let t_wall = std::time::Instant::now();
-    let mut s = crate::formats::scenario::Scenario::load(scenario)?;
+    let mut s = <crate::formats::scenario::Scenario as crate::profiles::LoadScenario>::load(scenario)?;
     s.forces.clear();
     s.duration_s = simulated_s;
     let chain = crate::rig::assemble::builtin_chain();
