@@ -7,10 +7,9 @@
 //! `cargo bench -p armbus-sim --bench paper_sim2`
 
 use armbus_sim::formats::scenario::Scenario;
+use armbus_sim::profiles::native::rig::{rig_for, Rig};
 use armbus_sim::profiles::LoadScenario as _;
 use armbus_sim::rig::assemble::builtin_chain;
-use armbus_sim::rig::assemble::rig_for;
-use armbus_sim::rig::Rig;
 use criterion::{criterion_group, criterion_main, Criterion};
 
 fn run(s: &Scenario, law: &str) -> u64 {

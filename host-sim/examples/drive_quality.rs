@@ -13,10 +13,10 @@ use armbus_firmware::law::{Controller, Gains, Law};
 use armbus_firmware::model::Model;
 use armbus_protocol::BusKind;
 use armbus_sim::formats::scenario::Scenario;
+use armbus_sim::profiles::native::rig::{rig_for, Rig};
 use armbus_sim::profiles::LoadScenario as _;
 use armbus_sim::reports::discrete::{check_at_fixed, DriveLoop};
-use armbus_sim::rig::assemble::{builtin_chain, damped_layout_for_kind, rig_for};
-use armbus_sim::rig::Rig;
+use armbus_sim::rig::assemble::{builtin_chain, damped_layout_for_kind};
 use nalgebra::SVector;
 
 /// The joint configurations of the ideal-bus `paper-sim2` Eq 20 run, every 0.25 s.

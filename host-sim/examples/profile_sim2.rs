@@ -1,10 +1,9 @@
 //! One `paper-sim2` law run as the `paper_sim2` bench times it, for a profiler:
 //! `valgrind --tool=callgrind target/release/examples/profile_sim2 [gauss|min-accel]`.
 use armbus_sim::formats::scenario::Scenario;
+use armbus_sim::profiles::native::rig::{rig_for, Rig};
 use armbus_sim::profiles::LoadScenario as _;
 use armbus_sim::rig::assemble::builtin_chain;
-use armbus_sim::rig::assemble::rig_for;
-use armbus_sim::rig::Rig;
 
 fn main() {
     let law = std::env::args().nth(1).unwrap_or_else(|| "gauss".into());

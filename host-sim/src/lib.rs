@@ -9,15 +9,20 @@
 //! * [`cli`]: one file per subcommand (its arguments and its `run`); `main.rs` only parses and
 //!   dispatches. Reads flags, calls the wings below, prints, returns the exit code.
 //! * [`profiles`]: the registry of the drive profiles ([`profiles::Profile`], the CLI's
-//!   `--profile` values, [`profiles::Registry`]) and one folder per profile with all that is its
-//!   own: its simulated drive or motor and node, its master as the loops drive it, its rig glue,
-//!   its campaign cases, its conformance rules, served drives and broken doubles, its file formats
-//!   and fuzz inputs. Built on the wings below, which name no profile.
-//! * [`runs`]: the demo, the fault campaign runner, fuzz and soak: they assemble rigs and report.
+//!   `--profile` values, [`profiles::Registry`], the scenario format's [`profiles::CATALOG`]) and
+//!   one folder per profile with all that is its own: its simulated drive or motor and node, its
+//!   master as the loops drive it, its rig glue (the native one: [`profiles::native::rig::Rig`]
+//!   and its period order), its campaign cases, its conformance rules, served drives and broken
+//!   doubles, its file formats, its rules in the scenario format and its built-in scenarios, its
+//!   fuzz inputs (and the native soak). Built on the wings below, which name no profile and
+//!   import nothing above them: the registry hands its parts down (a `Catalog`, a `Profiles`, a
+//!   fuzz table).
+//! * [`runs`]: the demo, the fault campaign runner, bus errors and fuzz: they assemble rigs and
+//!   report.
 //! * [`reports`]: budget, DBC, dynamics and gains: computed before anything moves.
-//! * [`rig`]: the whole system: [`rig::assemble`] (scenario → rig), the in-process rigs
-//!   ([`rig::Rig`] and [`rig::played::ProfileRig`] over [`rig::profile::HostProfile`]), and
-//!   `armbus sim` / `armbus control` ([`rig::twoproc`]).
+//! * [`rig`]: the whole system: [`rig::assemble`] (scenario → rig), the in-process rig of every
+//!   profile ([`rig::played::ProfileRig`] over [`rig::profile::HostProfile`], the master's port
+//!   [`rig::MasterPort`]), and `armbus sim` / `armbus control` ([`rig::twoproc`]).
 //! * [`conformance`]: the conformance framework, written once for every profile: the rules and their
 //!   report, the served drives, the virtual clock, the sessions of a master, the broken doubles.
 //! * [`bus`]: how frames travel: the in-process bus, the transports (in-process pair, SocketCAN),
@@ -26,9 +31,9 @@
 //! * [`sim`]: the simulated side: the plant (with the joints' end stops), what every drive shares,
 //!   the simulator's side of a bus ([`sim::node::SimulatedNode`], [`sim::ticked::TickedNode`]),
 //!   the fault injection, the seeded generator.
-//! * [`formats`]: what is read and written: scenario files (and the built-in scenarios), fault
-//!   tables, URDF, candump logs, the lockstep markers, the CSV's fixed-point text, figures. Text in,
-//!   typed values out.
+//! * [`formats`]: what is read and written: scenario files (over the profiles' rules and built-in
+//!   scenarios their caller gives, [`formats::scenario::Catalog`]), fault tables, URDF, candump
+//!   logs, the lockstep markers, the CSV's fixed-point text, figures. Text in, typed values out.
 //! * [`error`]: the crate's one error type, [`Error`].
 //!
 //! The firmware crate (`armbus-firmware`) provides the master and the laws; the protocol crate

@@ -4,9 +4,9 @@
 //! simulated drives' 20 kHz local loops.
 
 use armbus_sim::formats::scenario::Scenario;
+use armbus_sim::profiles::native::rig::{rig_for, Rig};
 use armbus_sim::profiles::LoadScenario as _;
-use armbus_sim::rig::assemble::{builtin_chain, rig_for};
-use armbus_sim::rig::Rig;
+use armbus_sim::rig::assemble::builtin_chain;
 
 /// `(t, z, q3)` at every recorded row, and the master's saturated-damping count.
 fn run(scenario: &str, law: &str) -> (Vec<(f64, f64, f64)>, u64) {

@@ -74,7 +74,8 @@ fn d1_a_drive_starts_at_torque_exponent_minus_8_and_the_master_writes_the_joints
     assert_eq!(fresh.params().get(ParamId::TorqueLsbExp), ParamValue::I32(-8));
     let s = armbus_sim::formats::scenario::Scenario::load("bus-fd-1khz").unwrap();
     let chain = armbus_sim::rig::assemble::builtin_chain();
-    let mut rig: armbus_sim::rig::Rig<7> = armbus_sim::rig::assemble::rig_for(&s, &chain, "gauss").unwrap();
+    let mut rig: armbus_sim::profiles::native::rig::Rig<7> =
+        armbus_sim::profiles::native::rig::rig_for(&s, &chain, "gauss").unwrap();
     while rig.master.phase() != armbus_firmware::runtime::Phase::Operational {
         rig.step().unwrap();
         assert!(rig.t_us() < 2_000_000);

@@ -12,7 +12,8 @@ use armbus_firmware::law::{Controller, Gains, Law, Reference};
 use armbus_firmware::model::Model;
 use armbus_firmware::runtime::{Phase, RuntimeConfig};
 use armbus_protocol::{BusKind, Layout, RawFrame};
-use armbus_sim::rig::{MasterEvent, Rig};
+use armbus_sim::profiles::native::rig::Rig;
+use armbus_sim::rig::MasterEvent;
 use armbus_sim::sim::drive::Latch;
 use nalgebra::{SVector, Vector6};
 

@@ -9,7 +9,7 @@ use armbus_firmware::runtime::{Phase, RuntimeConfig, StopReason};
 use armbus_protocol::node::NodeState;
 use armbus_protocol::{BusKind, Layout};
 use armbus_sim::formats::faults::FaultSpec;
-use armbus_sim::rig::Rig;
+use armbus_sim::profiles::native::rig::Rig;
 use armbus_sim::sim::drive::Latch;
 use armbus_sim::sim::faults::FaultInjector;
 use armbus_sim::sim::plant::Plant;

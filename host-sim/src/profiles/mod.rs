@@ -67,11 +67,11 @@ impl Profile {
         }
     }
 
-    /// `run` on this profile: its native path, or its played path with the profile's
+    /// `run` on this profile: the native path or the played path, with the profile's
     /// [`crate::rig::profile::HostProfile`].
     pub fn on<const N: usize, R: OnProfile<N>>(self, run: R) -> R::Out {
         match self {
-            Self::Armbus => run.native(),
+            Self::Armbus => run.native::<native::rig::Native>(),
             Self::Damiao => run.played::<damiao::rig::Damiao>(),
             Self::Cia402 => run.played::<cia402::rig::Cia402>(),
         }

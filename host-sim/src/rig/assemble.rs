@@ -3,9 +3,10 @@
 //! The arm ([`arm`]: a URDF or the built-in one), the bus layout ([`layout_for_kind`]), the
 //! controller with its law, gains and reference and the master's configuration ([`setup_on`]),
 //! the simulated drives' options ([`drive_options`]), the in-process bus with its faults
-//! ([`bus_for`]) and the simulator's wall, forces and recorder ([`configure_sim`]); [`rig_for`] puts
-//! them together. The demo, the fault campaign, fuzz, soak, the two programs and the conformance
-//! suite all assemble their runs here.
+//! ([`bus_for`]) and the simulator's wall, forces and recorder ([`wall_of`], [`wrench_fn`],
+//! [`recorder_for`]); each profile's rig puts them together ([`crate::rig::played::profile_rig_for`]
+//! over its [`crate::rig::profile::HostProfile`]). The demo, the fault campaign, fuzz, soak, the
+//! two programs and the conformance suite all assemble their runs here.
 
 use armbus_firmware::kinematics::Data;
 use armbus_firmware::law::{Controller, Reference};
@@ -17,8 +18,6 @@ use nalgebra::{SVector, Vector3, Vector6};
 use crate::bus::inproc::{BusMode, InProcessBus};
 use crate::formats::scenario::{law, Scenario};
 use crate::formats::urdf::{self, Chain, UrdfError};
-use crate::profiles::native::node::SimNode;
-use crate::rig::Rig;
 use crate::sim::drive::{DriveOptions, Latch};
 use crate::sim::faults::FaultInjector;
 use crate::sim::node::Recorder;
@@ -150,24 +149,39 @@ pub fn setup_on<const N: usize>(
     check_against_arm(scenario, &model, &q0)?;
     let controller = Controller::new(model, l, gains);
     let reference = Reference::hold(&model, &mut Data::default(), &q0);
-    let config = RuntimeConfig {
+    let config = runtime_config(scenario);
+    let layout = layout_of::<N>(scenario, kind)?;
+    Ok(Setup { layout, controller, reference, config, q0 })
+}
+
+/// The firmware master's configuration of a scenario (its period, command delay and timing, the
+/// gain check, the drives' damping fraction).
+pub fn runtime_config(scenario: &Scenario) -> RuntimeConfig {
+    RuntimeConfig {
         period_us: scenario.control.period_us,
         command_delay_periods: scenario.delay_periods(),
         command_timing: scenario.control.command_timing,
         gain_check: true,
         damping_fraction_permille: (scenario.drive.damping_fraction * 1000.0).round() as u16,
         ..Default::default()
-    };
+    }
+}
+
+/// The bus layout of a scenario for N joints on a bus kind (`None`: the scenario's; the ideal bus
+/// is FD), with drive-local damping if its drives have it.
+///
+/// # Errors
+/// A joint count the layout does not hold.
+pub fn layout_of<const N: usize>(scenario: &Scenario, kind: Option<BusKind>) -> Result<Layout, Error> {
     let kind =
         kind.unwrap_or(if scenario.bus.kind == "classic" { BusKind::Classic } else { BusKind::Fd { brs: true } });
-    let layout = if scenario.drive.local_damping {
+    if scenario.drive.local_damping {
         // τ_ff = τ + d q̇ grows with the speed (d ≈ 100 N·m·s/rad moves it by 100 N·m per rad/s):
         // every joint gets the shoulder's ±128 N·m (docs/control.md).
-        damped_layout_for_kind(N, kind)?
+        damped_layout_for_kind(N, kind)
     } else {
-        layout_for_kind(N, kind)?
-    };
-    Ok(Setup { layout, controller, reference, config, q0 })
+        layout_for_kind(N, kind)
+    }
 }
 
 /// What can only be checked once the arm is known: the start pose within the joint limits, and
@@ -237,20 +251,6 @@ pub fn check_scenario<const N: usize>(scenario: &Scenario, chain: &Chain) -> Res
     check_against_arm(scenario, &model, &scenario.start::<N>()?)
 }
 
-/// A rig ready to run one law of a scenario: master, drives with the scenario's options, arm with
-/// its wall, forces, faults and recorder, on the scenario's in-process bus.
-///
-/// # Errors
-/// Setup failures, as text.
-pub fn rig_for<const N: usize>(scenario: &Scenario, chain: &Chain, law_name: &str) -> Result<Rig<N>, Error> {
-    let Setup { layout, controller, reference, config, q0 } = setup::<N>(scenario, chain, law_name)?;
-    let mut rig = Rig::with_drives(layout, controller, reference, config, q0, drive_options(scenario))?;
-    rig.master.set_stop_policy(scenario.stop.policy());
-    configure_sim(&mut rig.sim, scenario, q0);
-    rig.bus = bus_for(scenario, N);
-    Ok(rig)
-}
-
 /// The drives' options of a scenario: the `[drive]` non-idealities, and the latch of its bus (the
 /// collapsed delay on the ideal bus, replies latched at SYNC on the timed ones).
 pub fn drive_options(s: &Scenario) -> DriveOptions {
@@ -290,16 +290,6 @@ pub const DRIVE_LATENCY_US: u64 = 20;
 
 fn bit_rates(s: &Scenario) -> armbus_protocol::timing::BitRates {
     armbus_protocol::timing::BitRates { nominal_bps: s.bus.nominal_bps, data_bps: s.bus.data_bps }
-}
-
-/// Sets up a scenario's simulator side: wall, end stops, forces, sensor and drive faults, the
-/// recorder.
-pub fn configure_sim<const N: usize>(sim: &mut SimNode<N>, s: &Scenario, q0: SVector<f64, N>) {
-    sim.plant.wall = wall_of(s);
-    set_end_stops(&mut sim.plant, s, &q0);
-    sim.wrench = wrench_fn(s);
-    sim.faults = FaultInjector::new(&s.faults, N);
-    sim.recorder = Some(recorder_for(s, q0));
 }
 
 /// A scenario's `[arm] end_stops` and `end_stop_frequency_rad_s` on a plant at its start pose

@@ -1,25 +1,11 @@
-//! A profile whose bus the simulator plays put together ([`ProfileRig`]): the profile's firmware
-//! master, its simulated drives ([`HostProfile::Node`]) and the arm, on the in-process bus, in
-//! lockstep, as [`super::Rig`] is for armbus' own drives.
-//!
-//! One period of [`ProfileRig::step`] at time t:
-//!
-//! 1. the node's period begins ([`SimulatedNode::poll`]: the drives' time-driven frames, the
-//!    brakes, a row of the recording);
-//! 2. the master reads what is left, starts the cycle (its commands, or a bring-up request) and
-//!    puts its frames on the bus; on the timed bus they and the drives' immediate answers are
-//!    arbitrated and timed, and each drive sees a frame at its end (the arm moved there first); on
-//!    the ideal bus all of it happens at t;
-//! 3. the arm moves to t + T ([`SimulatedNode::advance`]);
-//! 4. at its deadline (t + T − 100 µs timed, t + T ideal) the master reads the replies that have
-//!    arrived and runs the law ([`HostMaster::end_cycle`]); its commands go out at t + T.
-//!
-//! A command thus acts one period after the replies it was computed from, on either bus.
+//! A profile's rig put together ([`ProfileRig`]): the profile's firmware master, its simulated
+//! drives ([`HostProfile::Node`]) and the arm, on the in-process bus, in lockstep: one control
+//! period a step ([`HostProfile::step`]: the period of a profile whose bus the simulator plays, or
+//! the profile's own order), deterministic.
 
-use armbus_firmware::bus::CanBus;
 use serde_json::Value;
 
-use crate::bus::inproc::{deadline_us, InProcessBus};
+use crate::bus::inproc::InProcessBus;
 use crate::bus::master::HostMaster;
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;
@@ -54,37 +40,12 @@ impl<P: HostProfile<N>, const N: usize> ProfileRig<P, N> {
         self.sim.braked()
     }
 
-    fn read(&mut self, t: u64) {
-        self.port.now_us = t;
-        while let Ok(f) = self.port.receive() {
-            self.master.handle_frame(t, &f);
-        }
-    }
-
-    /// One control period (see the module docs).
+    /// One control period ([`HostProfile::step`]).
     ///
     /// # Errors
     /// When the arm's dynamics fail (a singular M, a diverged state).
     pub fn step(&mut self) -> Result<(), PlantError> {
-        let t = self.sim.t_us();
-        let period = self.sim.period_us();
-        self.bus.faults.t0_us = self.sim.t0_us();
-        for (j, f) in self.sim.poll() {
-            self.bus.send(t, Some(j), f);
-        }
-        self.read(t);
-        self.master.start_cycle(t);
-        self.master.flush(&mut self.port);
-        for f in std::mem::take(&mut self.port.sent) {
-            self.bus.send(t, None, f);
-        }
-        let until = if self.bus.timed() { t + period } else { t };
-        self.bus.run(until, &mut self.sim, &mut self.port.inbox);
-        let deadline = deadline_us(&self.bus, t, period);
-        self.sim.advance()?;
-        self.read(deadline);
-        self.master.end_cycle(deadline);
-        Ok(())
+        P::step(&mut self.master, &mut self.sim, &mut self.bus, &mut self.port)
     }
 }
 

@@ -7,15 +7,19 @@
 use nalgebra::SVector;
 use serde_json::Value;
 
+use armbus_firmware::bus::CanBus;
+
+use crate::bus::inproc::{deadline_us, InProcessBus};
 use crate::bus::master::HostMaster;
 use crate::formats::scenario::{Catalog, Scenario};
 use crate::formats::urdf::Chain;
 use crate::rig::assemble::{
     check_against_arm, recorder_for, scaled_controller, set_end_stops, wall_of, wrench_fn, ScaledLaw,
 };
+use crate::rig::inproc::MasterPort;
 use crate::sim::faults::FaultInjector;
 use crate::sim::node::SimulatedNode;
-use crate::sim::plant::Plant;
+use crate::sim::plant::{Plant, PlantError};
 use crate::sim::ticked::{TickedDrive, TickedNode};
 use crate::Error;
 
@@ -101,6 +105,65 @@ pub trait HostProfile<const N: usize> {
     fn drives(node: &Self::Node) -> usize {
         node.drive_count()
     }
+    /// The simulated drives of a scenario as `armbus sim` runs them in real time; by default as
+    /// in lockstep ([`Self::node_for`]).
+    ///
+    /// # Errors
+    /// As [`Self::node_for`].
+    fn node_in_real_time(scenario: &Scenario, chain: &Chain) -> Result<Self::Node, Error> {
+        Self::node_for(scenario, chain)
+    }
+
+    /// One control period of the profile's in-process rig ([`crate::rig::played::ProfileRig`]) at
+    /// the node's time t. By default the period of a profile whose bus the simulator plays:
+    ///
+    /// 1. the node's period begins ([`SimulatedNode::poll`]: the drives' time-driven frames, the
+    ///    brakes, a row of the recording);
+    /// 2. the master reads what is left, starts the cycle (its commands, or a bring-up request)
+    ///    and puts its frames on the bus; on the timed bus they and the drives' immediate answers
+    ///    are arbitrated and timed, and each drive sees a frame at its end (the arm moved there
+    ///    first); on the ideal bus all of it happens at t;
+    /// 3. the arm moves to t + T ([`SimulatedNode::advance`]);
+    /// 4. at its deadline (t + T − 100 µs timed, t + T ideal) the master reads the replies that
+    ///    have arrived and runs the law ([`HostMaster::end_cycle`]); its commands go out at t + T.
+    ///
+    /// A command thus acts one period after the replies it was computed from, on either bus. (The
+    /// native profile has its own order: `crate::profiles::native::rig`.)
+    ///
+    /// # Errors
+    /// When the arm's dynamics fail (a singular M, a diverged state).
+    fn step(
+        master: &mut Self::Master,
+        sim: &mut Self::Node,
+        bus: &mut InProcessBus,
+        port: &mut MasterPort,
+    ) -> Result<(), PlantError> {
+        let read = |master: &mut Self::Master, port: &mut MasterPort, t: u64| {
+            port.now_us = t;
+            while let Ok(f) = port.receive() {
+                master.handle_frame(t, &f);
+            }
+        };
+        let t = sim.t_us();
+        let period = sim.period_us();
+        bus.faults.t0_us = sim.t0_us();
+        for (j, f) in sim.poll() {
+            bus.send(t, Some(j), f);
+        }
+        read(master, port, t);
+        master.start_cycle(t);
+        master.flush(port);
+        for f in std::mem::take(&mut port.sent) {
+            bus.send(t, None, f);
+        }
+        let until = if bus.timed() { t + period } else { t };
+        bus.run(until, sim, &mut port.inbox);
+        let deadline = deadline_us(bus, t, period);
+        sim.advance()?;
+        read(master, port, deadline);
+        master.end_cycle(deadline);
+        Ok(())
+    }
 }
 
 /// What the host needs of a played profile's node beside its steps ([`SimulatedNode`]): its
@@ -136,8 +199,9 @@ impl<D: TickedDrive, const N: usize> PlayedNode<N> for TickedNode<D, N> {
 pub trait OnProfile<const N: usize> {
     /// What the run gives back.
     type Out;
-    /// The run on armbus' own drives.
-    fn native(self) -> Self::Out;
+    /// The run on armbus' own drives, whose profile `P` is (the native path: no gain check at
+    /// the bus rate, the drives on the bus themselves, the firmware `Master`'s own options).
+    fn native<P: HostProfile<N>>(self) -> Self::Out;
     /// The run on a profile whose bus the simulator plays.
     fn played<P: HostProfile<N>>(self) -> Self::Out;
 }

@@ -8,7 +8,6 @@ use serde_json::{json, Value};
 use crate::bus::inproc::InProcessBus;
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;
-use crate::profiles::native::node::SimNode;
 use crate::sim::node::Recorder;
 
 /// The master's counters as JSON (`summary.json` → `runtime`).
@@ -77,15 +76,6 @@ pub fn sim_summary<const N: usize>(
         "injected": bus.map(|b| b.faults.stats),
         "faults": faults,
     })
-}
-
-/// The drives that ended in a fault (`summary.json` → `faults`): `{"node", "fault"}` each.
-pub fn drive_faults<const N: usize>(sim: &SimNode<N>) -> Vec<Value> {
-    sim.drives
-        .iter()
-        .filter(|d| d.fault() != armbus_protocol::node::FaultCode::None)
-        .map(|d| json!({"node": d.node().get(), "fault": d.fault().name()}))
-        .collect()
 }
 
 /// The timing model's load for a scenario's bus (None on the ideal bus).

@@ -23,12 +23,10 @@ use armbus_protocol::RawFrame;
 use crate::bus::transport::{Transport, TransportError, TransportStats};
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;
-use crate::profiles::native::node::SimNode;
-use crate::rig::assemble::{configure_sim, drive_options, setup, setup_on, Setup};
+use crate::rig::assemble::{setup, setup_on, Setup};
 use crate::rig::profile::{HostProfile, OnProfile, Profiles};
-use crate::rig::summary::{drive_faults, runtime_json, sim_summary};
+use crate::rig::summary::{runtime_json, sim_summary};
 use crate::sim::node::SimulatedNode;
-use crate::sim::plant::Plant;
 use crate::Error;
 
 /// Lockstep or real time.
@@ -191,33 +189,33 @@ struct Simulate<'a, T> {
 
 impl<T: Transport, const N: usize> OnProfile<N> for Simulate<'_, T> {
     type Out = Result<Value, Error>;
-    fn native(self) -> Self::Out {
-        simulate_native::<T, N>(self)
+    fn native<P: HostProfile<N>>(self) -> Self::Out {
+        simulate_native::<P, T, N>(self)
     }
     fn played<P: HostProfile<N>>(self) -> Self::Out {
         simulate_played::<P, T, N>(self)
     }
 }
 
-/// [`simulate`] on armbus' own drives.
-fn simulate_native<T: Transport, const N: usize>(run: Simulate<'_, T>) -> Result<Value, Error> {
+/// [`simulate`] on armbus' own drives (profile `P`), which are on the bus themselves
+/// ([`Direct`]); in real time they run as [`HostProfile::node_in_real_time`] says.
+fn simulate_native<P: HostProfile<N>, T: Transport, const N: usize>(run: Simulate<'_, T>) -> Result<Value, Error> {
     let Simulate { bus, scenario, chain, law, out, pace, options } = run;
-    let Setup { controller, config, q0, .. } = setup::<N>(scenario, chain, law)?;
-    let mut opts = drive_options(scenario);
-    if matches!(pace, Pace::Realtime(_)) {
-        opts.latch = crate::sim::drive::Latch::OnSync;
-    }
-    let mut sim = SimNode::new(Plant::new(*controller.model(), q0), opts, config.period().clock_us());
-    configure_sim(&mut sim, scenario, q0);
-    sim.plant.max_step_s = options.max_step_s;
+    // The law and its gains are checked as the controller's side will take them.
+    setup::<N>(scenario, chain, law)?;
+    let mut sim = match pace {
+        Pace::Lockstep => P::node_for(scenario, chain)?,
+        Pace::Realtime(_) => P::node_in_real_time(scenario, chain)?,
+    };
+    sim.plant_mut().max_step_s = options.max_step_s;
     let outcome = match pace {
         Pace::Lockstep => serve_lockstep(bus, &mut sim, &mut Direct, IDLE),
         Pace::Realtime(d) => serve_realtime(bus, &mut sim, d + IDLE, Duration::from_secs(2)),
     }?;
     let dir = run_dir(out, scenario, law)?;
-    let rec = sim.recorder.take().ok_or_else(|| Error::run("no recorder"))?;
+    let rec = sim.take_recorder().ok_or_else(|| Error::run("no recorder"))?;
     std::fs::write(dir.join("trajectory.csv"), &rec.csv).map_err(|e| Error::io("trajectory.csv", e))?;
-    let mut summary = sim_summary(scenario, law, chain, &rec, drive_faults(&sim), None);
+    let mut summary = sim_summary(scenario, law, chain, &rec, P::faults_json(&sim), None);
     if let Some(o) = summary.as_object_mut() {
         o.insert("lockstep".into(), json!(outcome));
         o.insert("transport".into(), json!(bus.stats()));
@@ -363,7 +361,7 @@ struct Control<'a, Pr, T> {
 
 impl<Pr: Profiles, T: Transport, const N: usize> OnProfile<N> for Control<'_, Pr, T> {
     type Out = Result<Value, Error>;
-    fn native(self) -> Self::Out {
+    fn native<P: HostProfile<N>>(self) -> Self::Out {
         control_native::<Pr, T, N>(self)
     }
     fn played<P: HostProfile<N>>(self) -> Self::Out {

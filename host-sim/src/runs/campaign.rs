@@ -26,7 +26,7 @@ use crate::formats::faults::FaultSpec;
 use crate::formats::scenario::{Catalog, Scenario};
 use crate::rig::played::{profile_rig_for, ProfileRig};
 use crate::rig::profile::{HostProfile, PlayedNode};
-use crate::rig::{Rig, ScenarioRig};
+use crate::rig::ScenarioRig;
 use crate::sim::faults::FaultStats;
 use crate::sim::node::SimulatedNode;
 use crate::sim::plant::{Plant, PlantError};
@@ -139,16 +139,6 @@ pub trait RigParts {
     fn master(&self) -> &Self::Master;
     /// The arm.
     fn plant(&self) -> &Plant<7>;
-}
-
-impl RigParts for Rig<7> {
-    type Master = armbus_firmware::runtime::Master<f64, 7>;
-    fn master(&self) -> &Self::Master {
-        &self.master
-    }
-    fn plant(&self) -> &Plant<7> {
-        &self.sim.plant
-    }
 }
 
 impl<P: HostProfile<7>> RigParts for ProfileRig<P, 7> {

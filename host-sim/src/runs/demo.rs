@@ -21,7 +21,6 @@ use serde_json::{json, Value};
 use crate::formats::candump::candump_line;
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;
-use crate::rig::assemble::rig_for;
 use crate::rig::played::profile_rig_for;
 use crate::rig::profile::{HostProfile, OnProfile, Profiles};
 use crate::rig::summary::sim_summary;
@@ -70,9 +69,10 @@ struct DemoRun<'a> {
 impl<const N: usize> OnProfile<N> for DemoRun<'_> {
     type Out = Result<Value, Error>;
 
-    fn native(self) -> Self::Out {
+    fn native<P: HostProfile<N>>(self) -> Self::Out {
         let Self { scenario, chain, law_name, dir, progress } = self;
-        rig_for::<N>(scenario, chain, law_name)
+        // armbus' own drives run each law at its gains as written.
+        profile_rig_for::<P, N>(scenario, chain, law_name, 1.0)
             .and_then(|rig| record::<N, _>(rig, scenario, chain, law_name, dir, progress))
     }
 

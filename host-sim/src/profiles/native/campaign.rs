@@ -6,10 +6,10 @@
 use armbus_firmware::runtime::{Diagnostics, Phase};
 use armbus_protocol::{Layout, RawFrame};
 
+use super::rig::{rig_for, Rig};
 use crate::formats::faults::FaultSpec;
 use crate::rig::assemble::builtin_chain;
-use crate::rig::assemble::{layout_for_kind, rig_for};
-use crate::rig::Rig;
+use crate::rig::assemble::layout_for_kind;
 use crate::runs::campaign::{
     self, bus_cases, count_states, lasting, spec, Campaign, CampaignRig, Case, Measured, Stage, ONSET_S, RUN_S,
 };

@@ -18,7 +18,7 @@ pub fn system(rep: &mut FuzzReport, rng: &mut SplitMix64, scenario: &str, frames
     let layout = st.layout;
     let limits: Vec<f64> = st.controller.model().joints.iter().map(|j| j.torque_limit_nm).collect();
     let make = || {
-        let mut rig: crate::rig::Rig<7> = crate::rig::assemble::rig_for(&s, &chain, "gauss").ok()?;
+        let mut rig: super::rig::Rig<7> = super::rig::rig_for(&s, &chain, "gauss").ok()?;
         rig.sim.recorder = None;
         rig.bus.log = Some(Vec::new());
         Some(rig)

@@ -6,6 +6,7 @@
 //! * [`drive`]: a simulated armbus drive ([`drive::SimDrive`]).
 //! * [`node`]: [`node::SimNode`], the drives and the arm on the simulator's side.
 //! * [`master`]: the firmware's native `Master` as the host's loops drive it.
+//! * [`rig`]: a scenario on this profile put together ([`rig::Rig`], the native period order).
 //! * [`scenario`]: its rules in the scenario format and its built-in scenarios.
 //! * [`soak`]: `armbus soak`, a long run of its drives under random disturbances.
 //! * [`fuzz`]: its running system under `armbus fuzz`.
@@ -20,6 +21,7 @@ pub mod drive;
 pub mod fuzz;
 pub mod master;
 pub mod node;
+pub mod rig;
 pub mod scenario;
 pub mod soak;
 

@@ -127,7 +127,7 @@ pub fn run_on(
     s.forces.clear();
     s.duration_s = simulated_s;
     let chain = crate::rig::assemble::builtin_chain();
-    let mut rig: crate::rig::Rig<7> = crate::rig::assemble::rig_for(&s, &chain, "gauss")?;
+    let mut rig: super::rig::Rig<7> = super::rig::rig_for(&s, &chain, "gauss")?;
     rig.sim.recorder = None;
     let dist = std::sync::Mutex::new(Disturbance {
         rng: SplitMix64::new(seed),
