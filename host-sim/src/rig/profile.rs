@@ -13,11 +13,8 @@ use crate::bus::inproc::{deadline_us, InProcessBus};
 use crate::bus::master::HostMaster;
 use crate::formats::scenario::{Catalog, Scenario};
 use crate::formats::urdf::Chain;
-use crate::rig::assemble::{
-    check_against_arm, recorder_for, scaled_controller, set_end_stops, wall_of, wrench_fn, ScaledLaw,
-};
+use crate::rig::assemble::{check_against_arm, scaled_controller, ScaledLaw};
 use crate::rig::inproc::MasterPort;
-use crate::sim::faults::FaultInjector;
 use crate::sim::node::SimulatedNode;
 use crate::sim::plant::{Plant, PlantError};
 use crate::sim::ticked::{TickedDrive, TickedNode};
@@ -178,20 +175,30 @@ pub trait PlayedNode<const N: usize> {
     fn surround(&mut self, scenario: &Scenario, q0: SVector<f64, N>);
 }
 
+/// Implements [`PlayedNode`] for a node whose fields are `drives`, `plant`, `wrench`, `faults` and
+/// `recorder` (the shared [`TickedNode`], the native profile's node).
+macro_rules! played_node_fields {
+    () => {
+        fn drive_count(&self) -> usize {
+            self.drives.len()
+        }
+        fn plant(&self) -> &$crate::sim::plant::Plant<N> {
+            &self.plant
+        }
+        fn surround(&mut self, scenario: &$crate::formats::scenario::Scenario, q0: nalgebra::SVector<f64, N>) {
+            self.plant.wall = $crate::rig::assemble::wall_of(scenario);
+            $crate::rig::assemble::set_end_stops(&mut self.plant, scenario, &q0);
+            self.wrench = $crate::rig::assemble::wrench_fn(scenario);
+            self.faults = $crate::sim::faults::FaultInjector::new(&scenario.faults, N);
+            self.recorder = Some($crate::rig::assemble::recorder_for(scenario, q0));
+        }
+    };
+}
+
+pub(crate) use played_node_fields;
+
 impl<D: TickedDrive, const N: usize> PlayedNode<N> for TickedNode<D, N> {
-    fn drive_count(&self) -> usize {
-        self.drives.len()
-    }
-    fn plant(&self) -> &Plant<N> {
-        &self.plant
-    }
-    fn surround(&mut self, scenario: &Scenario, q0: SVector<f64, N>) {
-        self.plant.wall = wall_of(scenario);
-        set_end_stops(&mut self.plant, scenario, &q0);
-        self.wrench = wrench_fn(scenario);
-        self.faults = FaultInjector::new(&scenario.faults, N);
-        self.recorder = Some(recorder_for(scenario, q0));
-    }
+    played_node_fields!();
 }
 
 /// A run written once in a lower wing that takes a different path on each drive profile: the

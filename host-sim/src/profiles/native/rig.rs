@@ -32,14 +32,11 @@ use crate::bus::inproc::{BusMode, InProcessBus};
 use crate::bus::COMPUTE_US;
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;
-use crate::rig::assemble::{
-    drive_options, layout_of, recorder_for, runtime_config, set_end_stops, wall_of, wrench_fn, ScaledLaw,
-};
+use crate::rig::assemble::{drive_options, layout_of, runtime_config, ScaledLaw};
 use crate::rig::inproc::{MasterEvent, MasterPort};
 use crate::rig::played::{profile_rig_for, ProfileRig};
 use crate::rig::profile::{HostProfile, PlayedNode};
 use crate::sim::drive::{DriveOptions, Latch};
-use crate::sim::faults::FaultInjector;
 use crate::sim::plant::{Plant, PlantError};
 use crate::Error;
 
@@ -110,19 +107,7 @@ pub fn drive_faults<const N: usize>(sim: &SimNode<N>) -> Vec<Value> {
 }
 
 impl<const N: usize> PlayedNode<N> for SimNode<N> {
-    fn drive_count(&self) -> usize {
-        self.drives.len()
-    }
-    fn plant(&self) -> &Plant<N> {
-        &self.plant
-    }
-    fn surround(&mut self, scenario: &Scenario, q0: SVector<f64, N>) {
-        self.plant.wall = wall_of(scenario);
-        set_end_stops(&mut self.plant, scenario, &q0);
-        self.wrench = wrench_fn(scenario);
-        self.faults = FaultInjector::new(&scenario.faults, N);
-        self.recorder = Some(recorder_for(scenario, q0));
-    }
+    crate::rig::profile::played_node_fields!();
 }
 
 impl<const N: usize> HostProfile<N> for Native {
@@ -164,8 +149,8 @@ impl<const N: usize> HostProfile<N> for Native {
     }
 
     fn step(
-        master: &mut Self::Master,
-        sim: &mut Self::Node,
+        master: &mut Master<f64, N>,
+        sim: &mut SimNode<N>,
         bus: &mut InProcessBus,
         port: &mut MasterPort,
     ) -> Result<(), PlantError> {
