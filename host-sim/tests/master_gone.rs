@@ -8,6 +8,7 @@
 mod common;
 
 use armbus_sim::formats::scenario::Scenario;
+use armbus_sim::profiles::LoadScenario as _;
 use common::{out_dir, summary, Csv};
 
 /// When the master's frames stop, s.
@@ -16,7 +17,7 @@ const GONE_S: f64 = 1.0;
 /// `paper-sim2-fd-1khz` with gravity and without its push, 11.5 s long, the master silent from
 /// [`GONE_S`], with `stop` as its `[stop]` table (empty: none).
 fn master_gone_under_gravity(stop: &str) -> Scenario {
-    let text = armbus_sim::formats::scenario::built_in_text("paper-sim2-fd-1khz").expect("built in");
+    let text = armbus_sim::profiles::built_in_text("paper-sim2-fd-1khz").expect("built in");
     let text = text.replace("gravity = [0.0, 0.0, 0.0]", "gravity = [0.0, 0.0, -9.81]");
     let text = text.replace("duration_s = 5.0", "duration_s = 11.5");
     let cut = text.find("[[force]]").unwrap_or(text.len());
@@ -69,7 +70,7 @@ fn the_hold_is_written_and_read_back_only_when_the_stop_policy_holds() {
     for (stop, holds) in [("[stop]\nmissing_reply = \"SS2\"\n", true), ("", false)] {
         let s = master_gone_under_gravity(stop);
         let chain = armbus_sim::runs::scenario_arm(&s).expect("the arm");
-        let mut r = armbus_sim::rig::assemble::rig_for::<7>(&s, &chain, "gauss").expect("the rig");
+        let mut r = armbus_sim::profiles::native::rig::rig_for::<7>(&s, &chain, "gauss").expect("the rig");
         let (d, hold) = (r.master.safe_damping(), r.master.safe_hold());
         assert_eq!(hold.is_some(), holds, "{stop:?}");
         while r.master.phase() != Phase::Operational {

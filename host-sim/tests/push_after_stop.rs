@@ -5,8 +5,9 @@
 //! Lockstep on the in-process bus, simulated time only.
 
 use armbus_sim::formats::scenario::Scenario;
-use armbus_sim::rig::assemble::rig_for;
-use armbus_sim::rig::{Rig, ScenarioRig};
+use armbus_sim::profiles::native::rig::{rig_for, Rig};
+use armbus_sim::profiles::LoadScenario as _;
+use armbus_sim::rig::ScenarioRig;
 
 /// The fault, and the push's start, s after the first operational cycle.
 const FAULT_S: f64 = 1.0;
@@ -15,7 +16,7 @@ const PUSH_S: f64 = 1.0;
 
 /// The scenario with `[stop] missing_reply = category`.
 fn scenario(category: &str) -> Scenario {
-    let text = armbus_sim::formats::scenario::built_in_text("paper-sim2-fd-1khz").expect("built in");
+    let text = armbus_sim::profiles::built_in_text("paper-sim2-fd-1khz").expect("built in");
     let cut = text.find("[[force]]").unwrap_or(text.len());
     let text = format!(
         "{}[[force]]\nkind = \"impulse\"\nt_s = {FAULT_S}\nduration_s = {PUSH_S}\nwrench = [0.0, 0.0, 20.0, 0.0, 0.0, 0.0]\n\

@@ -5,6 +5,7 @@
 //! speed (of its limit) once the arm is at rest. Lockstep, on the simulator's virtual clock.
 
 use armbus_sim::formats::scenario::Scenario;
+use armbus_sim::profiles::LoadScenario as _;
 
 /// When the fault starts, s.
 const FAULT_S: f64 = 1.0;
@@ -12,7 +13,7 @@ const FAULT_S: f64 = 1.0;
 /// A copy of the built-in scenario `name` with gravity on, no forces, `duration_s` long, drive
 /// `node` with the fault `kind` from [`FAULT_S`], and `stop` as its `[stop]` table's lines.
 fn under_gravity(name: &str, kind: &str, node: u8, stop: &str, duration_s: f64) -> Scenario {
-    let text = armbus_sim::formats::scenario::built_in_text(name).expect("built in");
+    let text = armbus_sim::profiles::built_in_text(name).expect("built in");
     let text = text.replace("gravity = [0.0, 0.0, 0.0]", "gravity = [0.0, 0.0, -9.81]");
     let text = text.replacen("duration_s = 5.0", &format!("duration_s = {duration_s}"), 1);
     let cut = text.find("[[force]]").unwrap_or(text.len());
@@ -221,7 +222,7 @@ fn the_cia402_arm_stops_then_brakes_by_default_and_holds_under_ss2() {
 
 #[test]
 fn a_stop_category_that_does_not_exist_or_an_emergency_hold_is_refused() {
-    let base = armbus_sim::formats::scenario::built_in_text("paper-sim2-fd-1khz").unwrap();
+    let base = armbus_sim::profiles::built_in_text("paper-sim2-fd-1khz").unwrap();
     for (stop, field) in [
         ("missing_reply = \"SS3\"", "stop.missing_reply"),
         ("emergency_stop_input = \"SS2\"", "stop.emergency_stop_input"),

@@ -7,15 +7,16 @@
 use nalgebra::SVector;
 use serde_json::Value;
 
+use armbus_firmware::bus::CanBus;
+
+use crate::bus::inproc::{deadline_us, InProcessBus};
 use crate::bus::master::HostMaster;
-use crate::formats::scenario::Scenario;
+use crate::formats::scenario::{Catalog, Scenario};
 use crate::formats::urdf::Chain;
-use crate::rig::assemble::{
-    check_against_arm, recorder_for, scaled_controller, set_end_stops, wall_of, wrench_fn, ScaledLaw,
-};
-use crate::sim::faults::FaultInjector;
+use crate::rig::assemble::{check_against_arm, scaled_controller, ScaledLaw};
+use crate::rig::inproc::MasterPort;
 use crate::sim::node::SimulatedNode;
-use crate::sim::plant::Plant;
+use crate::sim::plant::{Plant, PlantError};
 use crate::sim::ticked::{TickedDrive, TickedNode};
 use crate::Error;
 
@@ -104,6 +105,65 @@ pub trait HostProfile<const N: usize> {
     fn drives(node: &Self::Node) -> usize {
         node.drive_count()
     }
+    /// The simulated drives of a scenario as `armbus sim` runs them in real time; by default as
+    /// in lockstep ([`Self::node_for`]).
+    ///
+    /// # Errors
+    /// As [`Self::node_for`].
+    fn node_in_real_time(scenario: &Scenario, chain: &Chain) -> Result<Self::Node, Error> {
+        Self::node_for(scenario, chain)
+    }
+
+    /// One control period of the profile's in-process rig ([`crate::rig::played::ProfileRig`]) at
+    /// the node's time t. By default the period of a profile whose bus the simulator plays:
+    ///
+    /// 1. the node's period begins ([`SimulatedNode::poll`]: the drives' time-driven frames, the
+    ///    brakes, a row of the recording);
+    /// 2. the master reads what is left, starts the cycle (its commands, or a bring-up request)
+    ///    and puts its frames on the bus; on the timed bus they and the drives' immediate answers
+    ///    are arbitrated and timed, and each drive sees a frame at its end (the arm moved there
+    ///    first); on the ideal bus all of it happens at t;
+    /// 3. the arm moves to t + T ([`SimulatedNode::advance`]);
+    /// 4. at its deadline (t + T − 100 µs timed, t + T ideal) the master reads the replies that
+    ///    have arrived and runs the law ([`HostMaster::end_cycle`]); its commands go out at t + T.
+    ///
+    /// A command thus acts one period after the replies it was computed from, on either bus. (The
+    /// native profile has its own order: `crate::profiles::native::rig`.)
+    ///
+    /// # Errors
+    /// When the arm's dynamics fail (a singular M, a diverged state).
+    fn step(
+        master: &mut Self::Master,
+        sim: &mut Self::Node,
+        bus: &mut InProcessBus,
+        port: &mut MasterPort,
+    ) -> Result<(), PlantError> {
+        let read = |master: &mut Self::Master, port: &mut MasterPort, t: u64| {
+            port.now_us = t;
+            while let Ok(f) = port.receive() {
+                master.handle_frame(t, &f);
+            }
+        };
+        let t = sim.t_us();
+        let period = sim.period_us();
+        bus.faults.t0_us = sim.t0_us();
+        for (j, f) in sim.poll() {
+            bus.send(t, Some(j), f);
+        }
+        read(master, port, t);
+        master.start_cycle(t);
+        master.flush(port);
+        for f in std::mem::take(&mut port.sent) {
+            bus.send(t, None, f);
+        }
+        let until = if bus.timed() { t + period } else { t };
+        bus.run(until, sim, &mut port.inbox);
+        let deadline = deadline_us(bus, t, period);
+        sim.advance()?;
+        read(master, port, deadline);
+        master.end_cycle(deadline);
+        Ok(())
+    }
 }
 
 /// What the host needs of a played profile's node beside its steps ([`SimulatedNode`]): its
@@ -118,20 +178,30 @@ pub trait PlayedNode<const N: usize> {
     fn surround(&mut self, scenario: &Scenario, q0: SVector<f64, N>);
 }
 
+/// Implements [`PlayedNode`] for a node whose fields are `drives`, `plant`, `wrench`, `faults` and
+/// `recorder` (the shared [`TickedNode`], the native profile's node).
+macro_rules! played_node_fields {
+    () => {
+        fn drive_count(&self) -> usize {
+            self.drives.len()
+        }
+        fn plant(&self) -> &$crate::sim::plant::Plant<N> {
+            &self.plant
+        }
+        fn surround(&mut self, scenario: &$crate::formats::scenario::Scenario, q0: nalgebra::SVector<f64, N>) {
+            self.plant.wall = $crate::rig::assemble::wall_of(scenario);
+            $crate::rig::assemble::set_end_stops(&mut self.plant, scenario, &q0);
+            self.wrench = $crate::rig::assemble::wrench_fn(scenario);
+            self.faults = $crate::sim::faults::FaultInjector::new(&scenario.faults, N);
+            self.recorder = Some($crate::rig::assemble::recorder_for(scenario, q0));
+        }
+    };
+}
+
+pub(crate) use played_node_fields;
+
 impl<D: TickedDrive, const N: usize> PlayedNode<N> for TickedNode<D, N> {
-    fn drive_count(&self) -> usize {
-        self.drives.len()
-    }
-    fn plant(&self) -> &Plant<N> {
-        &self.plant
-    }
-    fn surround(&mut self, scenario: &Scenario, q0: SVector<f64, N>) {
-        self.plant.wall = wall_of(scenario);
-        set_end_stops(&mut self.plant, scenario, &q0);
-        self.wrench = wrench_fn(scenario);
-        self.faults = FaultInjector::new(&scenario.faults, N);
-        self.recorder = Some(recorder_for(scenario, q0));
-    }
+    played_node_fields!();
 }
 
 /// A run written once in a lower wing that takes a different path on each drive profile: the
@@ -139,8 +209,9 @@ impl<D: TickedDrive, const N: usize> PlayedNode<N> for TickedNode<D, N> {
 pub trait OnProfile<const N: usize> {
     /// What the run gives back.
     type Out;
-    /// The run on armbus' own drives.
-    fn native(self) -> Self::Out;
+    /// The run on armbus' own drives, whose profile `P` is (the native path: no gain check at
+    /// the bus rate, the drives on the bus themselves, the firmware `Master`'s own options).
+    fn native<P: HostProfile<N>>(self) -> Self::Out;
     /// The run on a profile whose bus the simulator plays.
     fn played<P: HostProfile<N>>(self) -> Self::Out;
 }
@@ -149,6 +220,9 @@ pub trait OnProfile<const N: usize> {
 /// implements it and the command line hands it down, so that a run here picks its path by the
 /// scenario's `[bus] profile` without naming a profile (and without importing the registry).
 pub trait Profiles {
+    /// What the scenario format is told of the profiles (their rules, the built-in scenarios).
+    fn catalog(&self) -> &'static Catalog;
+
     /// `run` on the profile named `profile` (`[bus] profile`; a name the registry does not know
     /// takes armbus' own drives).
     fn on<const N: usize, R: OnProfile<N>>(&self, profile: &str, run: R) -> R::Out;

@@ -24,10 +24,10 @@ use crate::bus::inproc::InProcessBus;
 use crate::bus::inproc::MasterInbox;
 use crate::bus::master::HostMaster;
 use crate::formats::faults::FaultSpec;
-use crate::formats::scenario::{stop_category_name, Scenario};
+use crate::formats::scenario::{stop_category_name, Catalog, Scenario};
 use crate::rig::played::{profile_rig_for, ProfileRig};
 use crate::rig::profile::{HostProfile, PlayedNode};
-use crate::rig::{Rig, ScenarioRig};
+use crate::rig::ScenarioRig;
 pub use crate::runs::after_stop::speed_fraction;
 pub use crate::runs::after_stop::AfterStop;
 use crate::runs::after_stop::{AfterStopProbe, UnderGravity, AFTER_STOP_S, GRAVITY_M_S2};
@@ -171,19 +171,6 @@ pub trait RigParts {
     /// # Errors
     /// When the arm's dynamics fail.
     fn step_drives_only(&mut self) -> Result<(), PlantError>;
-}
-
-impl RigParts for Rig<7> {
-    type Master = armbus_firmware::runtime::Master<f64, 7>;
-    fn master(&self) -> &Self::Master {
-        &self.master
-    }
-    fn plant(&self) -> &Plant<7> {
-        &self.sim.plant
-    }
-    fn step_drives_only(&mut self) -> Result<(), PlantError> {
-        step_without_master(&mut self.sim, &mut self.bus, &mut self.port.inbox)
-    }
 }
 
 impl<P: HostProfile<7>> RigParts for ProfileRig<P, 7> {
@@ -365,6 +352,8 @@ pub trait PlayedCampaign {
     type Decoder;
     /// The scenario the campaign runs.
     const SCENARIO: &'static str;
+    /// Where that scenario is found (the registry's catalog).
+    const CATALOG: &'static Catalog;
     /// The drives hold the arm once off ([`CampaignRig::HELD_WHEN_OFF`]).
     const HELD_WHEN_OFF: bool;
     /// The cases, in the table's order ([`Campaign::cases`]).
@@ -444,7 +433,7 @@ impl<C: PlayedCampaign> Campaign for C {
         <C as PlayedCampaign>::cases()
     }
     fn rig(&self, case: &Case) -> Result<(PlayedRig<C>, u64), Error> {
-        let s = scenario(C::SCENARIO, case)?;
+        let s = scenario(C::CATALOG, C::SCENARIO, case)?;
         let chain = crate::runs::scenario_arm(&s)?;
         let mut rig = profile_rig_for::<C::Profile, 7>(&s, &chain, "gauss", 1.0)?;
         drop(rig.sim.take_recorder());
@@ -485,12 +474,13 @@ pub struct Measured {
     pub stop_categories: Vec<String>,
 }
 
-/// The scenario `name` as a case runs it: [`RUN_S`] long, with the case's faults and start.
+/// The scenario `name` of `catalog` as a case runs it: [`RUN_S`] long, with the case's faults and
+/// start.
 ///
 /// # Errors
 /// The scenario's.
-pub fn scenario(name: &str, case: &Case) -> Result<Scenario, Error> {
-    let mut s = Scenario::load(name)?;
+pub fn scenario(catalog: &Catalog, name: &str, case: &Case) -> Result<Scenario, Error> {
+    let mut s = Scenario::load_with(name, catalog)?;
     s.duration_s = RUN_S;
     s.faults = case.faults.clone();
     // The campaigns' tables are the safe stop's (SS1 for every class), whatever the arm's default.

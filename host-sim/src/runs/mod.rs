@@ -1,4 +1,4 @@
-//! The runs that use everything else: the demo, the fault campaigns, fuzz and soak.
+//! The runs that use everything else: the demo, the fault campaigns, bus errors and fuzz.
 //!
 //! * [`demo`]: `armbus demo`: a scenario's laws on the in-process rig, with CSV, log and figures.
 //! * [`campaign`]: `armbus faults`: every fault class in a bus-rate run of a profile, the tables
@@ -8,8 +8,11 @@
 //!   the joints after the stop (the second table of `docs/faults*.md`); [`after_stop`]: what
 //!   such a run measures.
 //! * [`buserrors`]: `armbus faults --socketcan`: error frames and bus-off on a real interface.
-//! * [`fuzz`]: `armbus fuzz`: random frames into every decoder and a running system.
-//! * [`soak`]: `armbus soak`: a long run at bus rate under random disturbances.
+//! * [`fuzz`]: `armbus fuzz`: random frames into every decoder and a running system (each
+//!   profile's parts, `crate::profiles::FUZZ`).
+//!
+//! `armbus soak`, a long run of armbus' own drives, is the native profile's
+//! (`crate::profiles::native::soak`).
 
 pub mod after_stop;
 pub mod buserrors;
@@ -17,7 +20,6 @@ pub mod campaign;
 pub mod demo;
 pub mod fuzz;
 pub mod gravity;
-pub mod soak;
 
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;

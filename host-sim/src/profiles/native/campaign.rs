@@ -6,10 +6,10 @@
 use armbus_firmware::runtime::{Diagnostics, Phase};
 use armbus_protocol::{Layout, RawFrame};
 
+use super::rig::{rig_for, Rig};
 use crate::formats::faults::FaultSpec;
 use crate::rig::assemble::builtin_chain;
-use crate::rig::assemble::{layout_for_kind, rig_for};
-use crate::rig::Rig;
+use crate::rig::assemble::layout_for_kind;
 use crate::runs::campaign::{
     self, bus_cases, count_states, lasting, spec, Campaign, CampaignRig, Case, Measured, Stage, ONSET_S, RUN_S,
 };
@@ -121,7 +121,7 @@ impl Campaign for NativeCampaign {
         cases()
     }
     fn rig(&self, case: &Case) -> Result<(CaseRig, u64), Error> {
-        let s = campaign::scenario(SCENARIO, case)?;
+        let s = campaign::scenario(&crate::profiles::CATALOG, SCENARIO, case)?;
         let chain = builtin_chain();
         let mut rig: Rig<7> = rig_for(&s, &chain, "gauss")?;
         let layout = layout_for_kind(7, armbus_protocol::BusKind::Fd { brs: true })?;

@@ -123,11 +123,11 @@ pub fn run_on(
         return Err(Error::invalid("--seconds", format!("{simulated_s}: a number of seconds in (0, {max_s}]")));
     }
     let t_wall = std::time::Instant::now();
-    let mut s = crate::formats::scenario::Scenario::load(scenario)?;
+    let mut s = <crate::formats::scenario::Scenario as crate::profiles::LoadScenario>::load(scenario)?;
     s.forces.clear();
     s.duration_s = simulated_s;
     let chain = crate::rig::assemble::builtin_chain();
-    let mut rig: crate::rig::Rig<7> = crate::rig::assemble::rig_for(&s, &chain, "gauss")?;
+    let mut rig: super::rig::Rig<7> = super::rig::rig_for(&s, &chain, "gauss")?;
     rig.sim.recorder = None;
     let dist = std::sync::Mutex::new(Disturbance {
         rng: SplitMix64::new(seed),
