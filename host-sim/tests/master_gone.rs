@@ -2,7 +2,8 @@
 //! default arm on native drives, every frame of the master lost from t = 1 s (`kind =
 //! "master-silent"`, as when its process dies). The drives' watchdogs fire and their safe states
 //! take over: with the hold the master configured at bring-up (its stop policy holds the arm,
-//! SS2) they keep the tool up; with damping only (no `[stop]`, SS1 everywhere) the arm sinks.
+//! SS2, the default of a brakeless arm) they keep the tool up; with damping only (`[stop]` SS1
+//! everywhere) the arm sinks.
 //! Lockstep on the virtual clock.
 
 mod common;
@@ -11,11 +12,14 @@ use armbus_sim::formats::scenario::Scenario;
 use armbus_sim::profiles::LoadScenario as _;
 use common::{out_dir, summary, Csv};
 
+/// A `[stop]` table of SS1 for every class of stop a drive can cause: the drives damp only.
+const SS1: &str = "[stop]\nmissing_reply = \"SS1\"\nlimit = \"SS1\"\ndrive_fault = \"SS1\"\nlaw = \"SS1\"\n";
+
 /// When the master's frames stop, s.
 const GONE_S: f64 = 1.0;
 
 /// `paper-sim2-fd-1khz` with gravity and without its push, 11.5 s long, the master silent from
-/// [`GONE_S`], with `stop` as its `[stop]` table (empty: none).
+/// [`GONE_S`], with `stop` as its `[stop]` table (empty: none, the arm's default).
 fn master_gone_under_gravity(stop: &str) -> Scenario {
     let text = armbus_sim::profiles::built_in_text("paper-sim2-fd-1khz").expect("built in");
     let text = text.replace("gravity = [0.0, 0.0, 0.0]", "gravity = [0.0, 0.0, -9.81]");
@@ -45,7 +49,8 @@ fn displacement(stop: &str, tag: &str) -> (f64, f64, serde_json::Value) {
 fn with_the_master_gone_the_drives_hold_the_tool_within_10_mm_for_10_s() {
     let hold = "[stop]\nmissing_reply = \"SS2\"\nlimit = \"SS2\"\ndrive_fault = \"SS2\"\n";
     let (hold_1s, hold_10s, hold_summary) = displacement(hold, "ss2");
-    let (damp_1s, damp_10s, _) = displacement("", "ss1");
+    let (damp_1s, damp_10s, _) = displacement(SS1, "ss1");
+    let (default_1s, default_10s, _) = displacement("", "default");
     eprintln!(
         "master silent from {GONE_S} s under gravity: drives' hold {:.3} / {:.3} mm, damping only {:.1} / {:.1} mm, \
          1 s / 10 s after",
@@ -59,6 +64,10 @@ fn with_the_master_gone_the_drives_hold_the_tool_within_10_mm_for_10_s() {
         "the drives' hold keeps the tool within 10 mm: {hold_1s} m, {hold_10s} m"
     );
     assert!(damp_1s > 0.1, "damping alone lets the arm fall: {damp_1s} m");
+    assert!(
+        default_1s < 0.010 && default_10s < 0.010,
+        "a brakeless arm's default policy is SS2, so its drives hold: {default_1s} m, {default_10s} m"
+    );
     // The master saw its drives go quiet (their replies stop with its SYNCs): it stopped too.
     assert!(hold_summary["runtime"]["stop_reason"].is_string(), "{}", hold_summary["runtime"]);
 }
@@ -67,7 +76,7 @@ fn with_the_master_gone_the_drives_hold_the_tool_within_10_mm_for_10_s() {
 fn the_hold_is_written_and_read_back_only_when_the_stop_policy_holds() {
     use armbus_firmware::runtime::Phase;
     use armbus_protocol::params::{ParamId, ParamValue};
-    for (stop, holds) in [("[stop]\nmissing_reply = \"SS2\"\n", true), ("", false)] {
+    for (stop, holds) in [("[stop]\nmissing_reply = \"SS2\"\n", true), ("", true), (SS1, false)] {
         let s = master_gone_under_gravity(stop);
         let chain = armbus_sim::runs::scenario_arm(&s).expect("the arm");
         let mut r = armbus_sim::profiles::native::rig::rig_for::<7>(&s, &chain, "gauss").expect("the rig");

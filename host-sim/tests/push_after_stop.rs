@@ -14,13 +14,14 @@ const FAULT_S: f64 = 1.0;
 /// How long the push lasts, s.
 const PUSH_S: f64 = 1.0;
 
-/// The scenario with `[stop] missing_reply = category`.
+/// The scenario with `[stop]` `category` for every class of stop a drive can cause (SS1
+/// everywhere: the master writes no safe-state hold, the drives' safe state damps only).
 fn scenario(category: &str) -> Scenario {
     let text = armbus_sim::profiles::built_in_text("paper-sim2-fd-1khz").expect("built in");
     let cut = text.find("[[force]]").unwrap_or(text.len());
     let text = format!(
         "{}[[force]]\nkind = \"impulse\"\nt_s = {FAULT_S}\nduration_s = {PUSH_S}\nwrench = [0.0, 0.0, 20.0, 0.0, 0.0, 0.0]\n\
-         [[fault]]\nkind = \"silent\"\nt_s = {FAULT_S}\nnode = 4\n[stop]\nmissing_reply = \"{category}\"\n",
+         [[fault]]\nkind = \"silent\"\nt_s = {FAULT_S}\nnode = 4\n[stop]\nmissing_reply = \"{category}\"\nlimit = \"{category}\"\ndrive_fault = \"{category}\"\nlaw = \"{category}\"\n",
         &text[..cut]
     );
     Scenario::parse(&text, None).expect("the scenario loads")
@@ -68,11 +69,9 @@ fn the_safe_stops_damping_alone_gives_way_to_a_push_that_continues() {
     assert!(moved_m > 0.1, "the safe stop's damping alone gives way: {moved_m} m");
 }
 
-/// Issue 38's goal. Today the hold gives way (263 mm: drive 7 trips its velocity limit in the
-/// hold, which ends in SS1 on its `DriveFault`); run with `-- --include-ignored` once the holds of
-/// issue 38 land.
+/// Issue 38's goal: the hold's stiffness (`K = ω² M`, ω = 60 rad/s) keeps the pushed tool
+/// within 20 mm (13.6 mm measured).
 #[test]
-#[ignore = "issue 38: the hold under a continuing push is not built yet (263 mm today)"]
 fn the_hold_resists_a_push_that_continues_after_the_stop() {
     let (moved_m, category, reason) = pushed("SS2");
     eprintln!("20 N for {PUSH_S} s from the stop, no gravity, SS2: {:.2} mm ({reason:?})", moved_m * 1e3);

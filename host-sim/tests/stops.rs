@@ -83,10 +83,15 @@ fn measure(s: &Scenario, late_s: f64) -> After {
     after
 }
 
-/// `paper-sim2-fd-1khz` with gravity, drive 4 silent, `[stop] missing_reply = category`: the tool's
-/// displacement 1 s and 4 s after, the stop's category and reason.
+/// `paper-sim2-fd-1khz` with gravity, drive 4 silent, `[stop]` with `category` for every class a
+/// drive can cause (with SS1 everywhere the master writes no safe-state hold to the drives: their
+/// safe state damps only, `docs/protocol.md` §6.3): the tool's displacement 1 s and 4 s after, the
+/// stop's category and reason.
 fn sag(category: &str) -> After {
-    measure(&under_gravity("paper-sim2-fd-1khz", "silent", 4, &format!("missing_reply = \"{category}\""), 5.0), 4.0)
+    let stop = format!(
+        "missing_reply = \"{category}\"\nlimit = \"{category}\"\ndrive_fault = \"{category}\"\nlaw = \"{category}\""
+    );
+    measure(&under_gravity("paper-sim2-fd-1khz", "silent", 4, &stop, 5.0), 4.0)
 }
 
 #[test]
@@ -155,18 +160,11 @@ fn native_drives_hold_the_arm_for_every_single_drive_fault() {
     for (kind, a) in every_fault(scenario, &["silent", "stale", "drive-fault", "sensor-nan", "sensor-extreme"], "") {
         assert_eq!(a.category.as_deref(), Some("SS2"), "{kind}: a brakeless arm's default is the hold");
         assert_eq!(a.holding["joint"], 4, "{kind}: the hold names drive 4's joint: {a:?}");
-        if matches!(kind.as_str(), "silent" | "stale") {
-            assert_eq!(a.holding["affected_drive"], "damping");
-            assert_held(scenario, &kind, &a);
-        } else {
-            // The drive found its own fault and is in its fault state: torque off, its local
-            // damping only (`docs/protocol.md`): its joint creeps down under gravity, the others
-            // hold. Measured 0.08 mm at 1 s, 10.9 mm at 10 s: the 5 mm bound needs the drive's own
-            // hold in its safe state.
-            assert!(a.sag_1s_m <= SAG_M, "{kind}: {a:?}");
-            assert!(a.sag_late_m <= 0.012, "{kind}: {a:?}");
-            assert!(a.past_limit_rad <= PAST_LIMIT_RAD && a.speed_at_rest <= SPEED_AT_REST, "{kind}: {a:?}");
-        }
+        // The affected drive is sent `go_safe`: its safe state holds its joint at the position it
+        // latched, with the stiffness the master wrote at bring-up (`docs/protocol.md` §6.3);
+        // after an encoder fault it damps only, and the others' coupled hold keeps the arm.
+        assert_eq!(a.holding["affected_drive"], "position hold", "{kind}: {a:?}");
+        assert_held(scenario, &kind, &a);
     }
 }
 

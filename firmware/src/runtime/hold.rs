@@ -17,10 +17,10 @@ use crate::model::Model;
 
 /// The natural frequency [`HoldGains::for_arm`] sizes the hold for, rad/s: stiff enough that a
 /// 20 N push at the tool of the default arm moves it less than 20 mm (the tool's compliance is
-/// `J M⁻¹ Jᵀ / ω²`: ω = 20 let it move 26 cm), well below the control rate (1 kHz: `2ζω·T` =
-/// 0.1 for the coupled damper; 256 Hz: 0.39), so the bus's one period of delay does not matter.
-/// The drives' safe-state hold is sized for the same frequency (`docs/runtime.md`).
-pub const HOLD_NATURAL_FREQUENCY_RAD_S: f64 = 50.0;
+/// `J M⁻¹ Jᵀ / ω²`: 19.5 mm at ω = 50, `host-sim/tests/push_after_stop.rs`), well below the
+/// control rate (1 kHz: `2ζω·T` = 0.12 for the coupled damper; 256 Hz: 0.47), so the bus's one
+/// period of delay does not matter.
+pub const HOLD_NATURAL_FREQUENCY_RAD_S: f64 = 60.0;
 
 /// The damping ratio [`HoldGains::for_arm`] sizes the hold for: critical, no overshoot.
 pub const HOLD_DAMPING_RATIO: f64 = 1.0;
@@ -48,7 +48,8 @@ pub enum AffectedDrive {
     /// Its drive-local damping (zero torque, `−d q̇` in the drive's own loop).
     Damping,
     /// Its own position hold at the latched position, with gravity feedforward (a Damiao motor's
-    /// MIT PD on its own sensor: a motor that stopped answering may still listen).
+    /// MIT PD on its own sensor: a motor that stopped answering may still listen; a native drive's
+    /// safe state with the `safe_stiffness` written at bring-up, entered by `go_safe`).
     PositionHold,
     /// Its stop (quick stop), then torque off with its holding brake where the joint has one (a
     /// CiA 402 drive: that node only).
@@ -195,9 +196,10 @@ pub fn hold_torque<S: RealField + Copy, const N: usize>(
 
 /// The hold's command at the state `m_q_rad`, `m_qd_rad_s` (the affected joint's taken at its
 /// latched position and at rest: its reading is not trusted), as a law's command for the profile to
-/// encode: `torque_nm` = `u_nm` = [`hold_torque`], the affected joint's zero, the rest zero; with
-/// `damper_in_drives` the damper is left out (the drives run it). With it, what the affected
-/// joint's drive is given ([`AffectedHold`]).
+/// encode: `torque_nm` = `u_nm` = [`hold_torque`] (its coupled damper included: the drives'
+/// diagonal local damping, `2 ζ ω M_jj` each, let a 20 N push at the tool of the default arm
+/// grow into a wrist oscillation past a speed limit), the affected joint's zero, the rest zero.
+/// With it, what the affected joint's drive is given ([`AffectedHold`]).
 ///
 /// # Errors
 /// As [`hold_torque`].
@@ -207,7 +209,6 @@ pub(crate) fn hold_command<S: RealField + Copy, const N: usize>(
     latched: &Latched<S, N>,
     q_rad: &SVector<S, N>,
     qd_rad_s: &SVector<S, N>,
-    damper_in_drives: bool,
 ) -> Result<(Command<S, N>, AffectedHold<S>), LawError> {
     let (j, l) = (latched.joint, latched);
     let (mut q, mut qd) = (*q_rad, *qd_rad_s);
@@ -215,12 +216,7 @@ pub(crate) fn hold_command<S: RealField + Copy, const N: usize>(
         *x = *h;
         *v = S::zero();
     }
-    let mut gains = l.gains;
-    if damper_in_drives {
-        gains.damping_nm_s_rad = SVector::zeros();
-        gains.damping_ratio = S::zero();
-    }
-    let mut tau = hold_torque(model, data, &l.q_hold_rad, &q, &qd, &gains)?;
+    let mut tau = hold_torque(model, data, &l.q_hold_rad, &q, &qd, &l.gains)?;
     let at = |v: &SVector<S, N>| v.get(j).copied().unwrap_or_else(S::zero);
     let affected = AffectedHold {
         joint: j,
@@ -253,6 +249,10 @@ mod tests {
     use super::*;
 
     const Q: [f64; 7] = [0.1, -0.4, 0.2, 1.5, -0.3, 0.6, 0.2];
+    /// ω² of the hold, 1/s².
+    const W2: f64 = HOLD_NATURAL_FREQUENCY_RAD_S * HOLD_NATURAL_FREQUENCY_RAD_S;
+    /// 2ζω of the hold, 1/s.
+    const W2Z: f64 = 2.0 * HOLD_DAMPING_RATIO * HOLD_NATURAL_FREQUENCY_RAD_S;
 
     fn at_rest() -> (Model<f64, 7>, SVector<f64, 7>) {
         (Model::r2(), SVector::from_column_slice(&Q))
@@ -285,16 +285,16 @@ mod tests {
         // τ = g + M (ω² Δq − 2ζω q̇), ω = 50, ζ = 1: coupled as the inertia is.
         let m = gains.mass_kg_m2;
         for j in 0..7 {
-            let expected = g[j] + 2500.0 * m[(j, 3)] * 0.001 - 100.0 * m[(j, 1)] * 0.05;
+            let expected = g[j] + W2 * m[(j, 3)] * 0.001 - W2Z * m[(j, 1)] * 0.05;
             assert!((tau[j] - expected).abs() < 1e-12, "joint {j}: {} vs {expected}", tau[j]);
         }
         // Each joint alone: its own spring and damper, the diagonals.
-        assert!((gains.stiffness_nm_rad[3] - 2500.0 * m[(3, 3)]).abs() < 1e-12);
+        assert!((gains.stiffness_nm_rad[3] - W2 * m[(3, 3)]).abs() < 1e-12);
         assert!((tau[0] - g[0]).abs() > 1e-6, "joint 0 feels the others' spring and damper through M");
     }
 
     #[test]
-    fn gains_are_sized_from_the_mass_matrix_for_50_rad_s_critically_damped() {
+    fn gains_are_sized_from_the_mass_matrix_for_60_rad_s_critically_damped() {
         let (model, q) = at_rest();
         let mut data = Data::default();
         let gains = HoldGains::for_arm(&model, &mut data, &q).unwrap();
@@ -302,12 +302,12 @@ mod tests {
         let m = crba(&model, &data);
         for j in 0..7 {
             assert!(m[(j, j)] > 0.0);
-            assert!((gains.stiffness_nm_rad[j] - 2500.0 * m[(j, j)]).abs() < 1e-9);
-            assert!((gains.damping_nm_s_rad[j] - 100.0 * m[(j, j)]).abs() < 1e-9);
+            assert!((gains.stiffness_nm_rad[j] - W2 * m[(j, j)]).abs() < 1e-9);
+            assert!((gains.damping_nm_s_rad[j] - W2Z * m[(j, j)]).abs() < 1e-9);
             // ω = √(K/M), ζ = D / (2 √(K M)).
             let w = (gains.stiffness_nm_rad[j] / m[(j, j)]).sqrt();
             let zeta = gains.damping_nm_s_rad[j] / (2.0 * (gains.stiffness_nm_rad[j] * m[(j, j)]).sqrt());
-            assert!((w - 50.0).abs() < 1e-9 && (zeta - 1.0).abs() < 1e-9);
+            assert!((w - 60.0).abs() < 1e-9 && (zeta - 1.0).abs() < 1e-9);
         }
     }
 
@@ -371,7 +371,7 @@ mod tests {
         q_now[1] += 0.001;
         let mut qd = SVector::zeros();
         qd[3] = 100.0;
-        let (cmd, a) = hold_command(&model, &mut data, &latched, &q_now, &qd, false).unwrap();
+        let (cmd, a) = hold_command(&model, &mut data, &latched, &q_now, &qd).unwrap();
         let mut at = q;
         at[1] += 0.001;
         forward_kinematics(&model, &mut data, &at);
@@ -381,14 +381,14 @@ mod tests {
         // Its gravity (the others where they are, it at its latched position) and the others'
         // coupled spring.
         let m = gains.mass_kg_m2;
-        let expected = g[3] - 2500.0 * m[(3, 1)] * 0.001;
+        let expected = g[3] - W2 * m[(3, 1)] * 0.001;
         assert!((a.feedforward_nm - expected).abs() < 1e-9, "{} vs {expected}", a.feedforward_nm);
         assert_eq!((a.joint, a.q_hold_rad), (3, q[3]));
         assert_eq!((a.stiffness_nm_rad, a.damping_nm_s_rad), (gains.stiffness_nm_rad[3], gains.damping_nm_s_rad[3]));
         // The affected joint's reading replaced by its latched position at rest: the others feel
         // only their own displacement, through M.
         for j in [0, 1, 2, 4, 5, 6] {
-            let expected = g[j] - 2500.0 * m[(j, 1)] * 0.001;
+            let expected = g[j] - W2 * m[(j, 1)] * 0.001;
             assert!((cmd.torque_nm[j] - expected).abs() < 1e-9, "joint {j}: {} vs {expected}", cmd.torque_nm[j]);
         }
     }

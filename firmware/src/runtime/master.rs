@@ -178,10 +178,10 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
     /// The hold's command ([`hold_command`]) at the last valid states, the healthy joints' limits
     /// checked first (the affected joint's reading is not trusted: its limits neither); encoded
     /// by the profile as a law's command, then the affected joint's drive given what it can still
-    /// do ([`Profile::hold_affected`]). Where the profile has drive-local damping, the hold's
-    /// damper runs in the drives' own loops (as the law's does: a damper sampled at the bus rate
-    /// is unstable on the arm's fast modes) and the bus carries gravity and the spring; otherwise
-    /// the damper is in the torque.
+    /// do ([`Profile::hold_affected`]). The hold's damper is in the torque, coupled as the arm's
+    /// inertia is (`2 ζ ω M q̇`: every mode damped alike, stable at the bus rate, where a diagonal
+    /// damper sampled at the bus rate is not); where the profile has drive-local damping, the
+    /// drives' local damping is zero in the hold.
     fn command_hold(&mut self) {
         let Some(l) = self.core.latched else {
             return;
@@ -191,17 +191,16 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
         if !self.within_limits(&m, bit(l.joint)) {
             return;
         }
-        let in_drives = self.profile.damping_fraction().is_some();
         let c = &mut self.core;
-        let (cmd, affected) =
-            match hold_command(c.controller.model(), &mut c.data, &l, &m.q_rad, &m.qd_rad_s, in_drives) {
-                Ok(x) => x,
-                Err(e) => {
-                    self.law_error(e);
-                    return;
-                }
-            };
-        let local = in_drives.then_some(&l.gains.damping_nm_s_rad);
+        let (cmd, affected) = match hold_command(c.controller.model(), &mut c.data, &l, &m.q_rad, &m.qd_rad_s) {
+            Ok(x) => x,
+            Err(e) => {
+                self.law_error(e);
+                return;
+            }
+        };
+        let none = SVector::zeros();
+        let local = self.profile.damping_fraction().is_some().then_some(&none);
         if self.encode(&cmd, local, &m) {
             let what = self.profile.hold_affected(&mut self.core, &affected);
             if let Some(x) = self.core.latched.as_mut() {

@@ -457,10 +457,10 @@ fn a_hold_whose_first_command_finds_a_healthy_joint_outside_its_limits_runs_ss1_
     assert_eq!(m.stop_category(), Some(StopCategory::StopThenTorqueOff));
 }
 
-/// With drive-local damping the hold's damper runs in the drives (a damper sampled at the bus
-/// rate is unstable on the arm's fast modes): the drives get `D`, the bus gravity and the spring.
+/// With drive-local damping too, the hold's damper is in the bus torque, coupled through the mass
+/// matrix (the drives' diagonal one let the arm oscillate): the drives' local damping is zero.
 #[test]
-fn a_profile_with_drive_local_damping_damps_the_hold_in_the_drives() {
+fn a_profile_with_drive_local_damping_damps_the_hold_in_the_bus_torque() {
     let mut m = toy(50.0, 0.2, false);
     m.profile.fraction = Some(0.5);
     m.set_stop_policy(StopPolicy::brakeless_arm());
@@ -477,12 +477,13 @@ fn a_profile_with_drive_local_damping_damps_the_hold_in_the_drives() {
     let model = Model::<f64, 7>::r2();
     let q_hold = SVector::<f64, 7>::from_column_slice(&Q0);
     let gains = HoldGains::for_arm(&model, &mut Data::default(), &q_hold).unwrap();
-    assert_eq!(local, Some(gains.damping_nm_s_rad), "the hold's damper is in the drives");
-    // The bus torque: gravity and the spring, no damper (the joint moving at 0.3 rad/s gets none).
+    assert_eq!(local, Some(SVector::zeros()), "no damping in the drives in the hold");
+    assert!(gains.damping_nm_s_rad.amax() > 0.0);
+    // The bus torque: gravity, the spring and the coupled damper (joint 2 moves at 0.3 rad/s).
     let mut qd = SVector::<f64, 7>::zeros();
     qd[1] = 0.3;
     let with_damper = expected_hold_nm(&q_hold, &qd);
     let without = expected_hold_nm(&q_hold, &SVector::zeros());
-    assert!((tau - without).amax() < 1e-9, "{tau} vs {without}");
-    assert!((with_damper - without)[1].abs() > 1e-3, "the damper would have acted on joint 2");
+    assert!((tau - with_damper).amax() < 1e-9, "{tau} vs {with_damper}");
+    assert!((with_damper - without)[1].abs() > 1e-3, "the damper acts on joint 2");
 }

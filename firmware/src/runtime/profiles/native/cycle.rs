@@ -11,6 +11,7 @@ use armbus_protocol::{fixed::Real, Message, NodeId, RawFrame, Target};
 use nalgebra::{RealField, SVector};
 
 use crate::law::{Command, LawError, Measured};
+use crate::runtime::hold::{AffectedDrive, AffectedHold};
 use crate::runtime::profile::Profile;
 use crate::runtime::shared::Core;
 use crate::runtime::vocabulary::{bit, Anomaly, BringUp, Reply, Stage};
@@ -94,6 +95,22 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Native<S, N> 
             StopReason::Limit { joint } => Some(joint),
             _ => None,
         }
+    }
+
+    /// Where the master wrote the drives' safe-state hold at bring-up (`safe_stiffness`, §6.3),
+    /// the affected drive is sent `go_safe` (once, as the hold starts): it then holds its own
+    /// joint at the position it latches, with the last torque it took as feedforward, whether or
+    /// not its replies reach the master; otherwise its drive-local damping, or nothing.
+    fn hold_affected(&mut self, core: &mut Core<S, N, Queue>, hold: &AffectedHold<S>) -> AffectedDrive {
+        if !self.writes_safe_hold(core) {
+            return if self.damping_fraction().is_some() { AffectedDrive::Damping } else { AffectedDrive::Nothing };
+        }
+        let sent = core.latched.is_some_and(|l| l.affected == AffectedDrive::PositionHold);
+        let node = u8::try_from(hold.joint + 1).ok().and_then(NodeId::new);
+        if let (false, Some(node)) = (sent, node) {
+            Self::queue(core, &self.layout, &Message::NodeCommand(Target::Node(node), NodeCommand::GoSafe));
+        }
+        AffectedDrive::PositionHold
     }
 
     fn diagnostics(&self, core: &Core<S, N, Queue>) -> Diagnostics {
