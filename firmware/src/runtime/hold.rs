@@ -198,7 +198,9 @@ pub fn hold_torque<S: RealField + Copy, const N: usize>(
 /// latched position and at rest: its reading is not trusted), as a law's command for the profile to
 /// encode: `torque_nm` = `u_nm` = [`hold_torque`] (its coupled damper included: the drives'
 /// diagonal local damping, `2 ζ ω M_jj` each, let a 20 N push at the tool of the default arm
-/// grow into a wrist oscillation past a speed limit), the affected joint's zero, the rest zero.
+/// grow into a wrist oscillation past a speed limit), the affected joint's its feedforward (its
+/// hold's torque at its latched position: a drive that still listens and holds its joint in its
+/// safe state latches it as the torque it holds with), the rest zero.
 /// With it, what the affected joint's drive is given ([`AffectedHold`]).
 ///
 /// # Errors
@@ -216,7 +218,7 @@ pub(crate) fn hold_command<S: RealField + Copy, const N: usize>(
         *x = *h;
         *v = S::zero();
     }
-    let mut tau = hold_torque(model, data, &l.q_hold_rad, &q, &qd, &l.gains)?;
+    let tau = hold_torque(model, data, &l.q_hold_rad, &q, &qd, &l.gains)?;
     let at = |v: &SVector<S, N>| v.get(j).copied().unwrap_or_else(S::zero);
     let affected = AffectedHold {
         joint: j,
@@ -225,9 +227,6 @@ pub(crate) fn hold_command<S: RealField + Copy, const N: usize>(
         damping_nm_s_rad: at(&l.gains.damping_nm_s_rad),
         feedforward_nm: at(&tau),
     };
-    if let Some(t) = tau.get_mut(j) {
-        *t = S::zero();
-    }
     let mut saturated = [false; N];
     for ((s, t), joint) in saturated.iter_mut().zip(tau.iter()).zip(model.joints.iter()) {
         *s = t.abs() >= joint.torque_limit_nm;
@@ -376,7 +375,7 @@ mod tests {
         at[1] += 0.001;
         forward_kinematics(&model, &mut data, &at);
         let g = gravity(&model, &data);
-        assert_eq!(cmd.torque_nm[3], 0.0);
+        assert_eq!(cmd.torque_nm[3], a.feedforward_nm, "the affected joint's feedforward");
         assert_eq!(cmd.torque_nm, cmd.u_nm);
         // Its gravity (the others where they are, it at its latched position) and the others'
         // coupled spring.

@@ -304,8 +304,8 @@ fn holding_after_joint_2_is_lost() -> BusMaster<Toy, f64, 7> {
     m
 }
 
-/// The hold's torque, computed apart from the master: toward `Q0`, joint 2 at `Q0` at rest and
-/// given zero torque.
+/// The hold's torque, computed apart from the master: toward `Q0`, joint 2 (the affected one)
+/// taken at `Q0` at rest.
 fn expected_hold_nm(q: &SVector<f64, 7>, qd: &SVector<f64, 7>) -> SVector<f64, 7> {
     let model = Model::<f64, 7>::r2();
     let mut data = Data::default();
@@ -314,9 +314,7 @@ fn expected_hold_nm(q: &SVector<f64, 7>, qd: &SVector<f64, 7>) -> SVector<f64, 7
     let (mut q, mut qd) = (*q, *qd);
     q[2] = Q0[2];
     qd[2] = 0.0;
-    let mut tau = hold_torque(&model, &mut data, &q_hold, &q, &qd, &gains).unwrap();
-    tau[2] = 0.0;
-    tau
+    hold_torque(&model, &mut data, &q_hold, &q, &qd, &gains).unwrap()
 }
 
 #[test]
@@ -346,7 +344,8 @@ fn under_the_hold_policy_a_lost_joint_makes_the_healthy_joints_hold_until_an_ope
     let (tau, _) = m.profile.torque_nm.unwrap();
     assert!((tau - expected).amax() < 1e-9, "{tau} vs {expected}");
     assert!(tau[3] > g[3] + 0.1 && tau[1] < g[1] - 0.1);
-    assert_eq!(tau[2], 0.0, "the affected joint: zero torque");
+    // The affected joint: the hold's torque at its latched position (its feedforward).
+    assert!((tau[2] - expected[2]).abs() < 1e-9 && tau[2] != 0.0, "the affected joint: its feedforward {}", tau[2]);
 
     m.profile.replies[2] = None;
     for t in 5..1005 {
