@@ -69,11 +69,16 @@ case $part in
     # masters slow-clock and jitters fail it). An emulated CPU stalls for tens of ms now and then,
     # and a master rightly stops when replies are two periods late: a result other than the
     # expected one is run again, up to three times in all (each shown).
+    # The checked master runs the safe stop (SS1) that §6.5's rules judge, as the in-process
+    # checker pins it: a brakeless arm's default policy is the hold (SS2, docs/runtime.md).
+    SS1=$O/bus-classic-100hz-ss1.toml
+    { cat "$(dirname "$0")/../../host-sim/scenarios/bus-classic-100hz.toml"
+      printf '\n[stop]\nmissing_reply = "SS1"\nlimit = "SS1"\ndrive_fault = "SS1"\nlaw = "SS1"\n'; } > "$SS1"
     for q in none no-gain-check; do
       if [ $q = none ]; then want=""; else want="refuses-failing-gains"; fi
       for attempt in 1 2 3; do
         "$B" conformance --bus vcan0 --role master --jitter-us 8000 \
-          --master-cmd "$B control --bus vcan0 --scenario bus-classic-100hz --realtime --duration-s 120 --quirk $q" \
+          --master-cmd "$B control --bus vcan0 --scenario $SS1 --realtime --duration-s 120 --quirk $q" \
           > "$O/conformance-master-$q.txt" 2> "$O/conformance-master-$q.err"
         echo "conformance vs master ($q), attempt $attempt: rc=$? $(tail -1 "$O/conformance-master-$q.txt")"
         failed=$(grep "^FAIL" "$O/conformance-master-$q.txt" | awk '$2 != "cycle-jitter" {print $2}' | tr '\n' ' ' | sed 's/ $//')
