@@ -9,6 +9,8 @@
 //! * [`linalg`]: Cholesky factorisation that reports a matrix that is not positive definite.
 //! * [`pose`]: pose error in exponential coordinates.
 //! * [`law`]: the multi-priority impedance laws (Eq 12, 17, 19, 20 and the presets of Sec III-C).
+//! * [`motion`]: the reference generator: jerk-limited, time-synchronised moves of the tool and the
+//!   posture to targets, re-targetable in any cycle; it fills the law's reference.
 //! * [`stability`]: the discrete-time gain check.
 //! * [`trig`]: `sin` and `cos` of all joint angles at once; `atan2` in the upper half plane.
 //! * [`bus`]: the hardware boundary (CAN / CAN FD controller, clock) as small traits.
@@ -73,6 +75,7 @@ pub mod kinematics;
 pub mod law;
 pub mod linalg;
 pub mod model;
+pub mod motion;
 pub mod period;
 pub mod pose;
 pub mod runtime;
