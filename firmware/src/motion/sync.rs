@@ -89,7 +89,7 @@ mod tests {
         let starts = [State::rest(0.0), State::rest(1.0), State::rest(-1.0)];
         let targets = [AxisTarget::rest(0.2), AxisTarget::rest(2.0), AxisTarget::rest(-1.0)];
         let mut out = [Profile::rest(0.0); 3];
-        let d = plan_synchronised(&starts, &targets, &l, &mut out).unwrap();
+        let d: f64 = plan_synchronised(&starts, &targets, &l, &mut out).unwrap();
         let slowest = plan(starts[1], 2.0, 0.0, &l[1]).unwrap().duration_s();
         assert_eq!(d, slowest);
         for (p, (lim, t)) in out.iter().zip(l.iter().zip(targets.iter())) {
