@@ -75,6 +75,14 @@ if "$ARMBUS" gains --scenario cia402-classic-damped --local-damping off >/dev/nu
   exit 1
 fi
 
+step "the reference generator against Ruckig (docs/motion.md): tools/ruckig/cases.py re-run with the PyPI ruckig equals the committed tests/motion/ruckig_cases.json (the cargo test compared every case)"
+python3 -c 'import ensurepip' 2>/dev/null || { apt-get update -q >/dev/null; apt-get install -y -q --no-install-recommends python3-venv >/dev/null; }
+RKVENV=${ARMBUS_RUCKIG_VENV:-$HOME/.cache/armbus-ruckig}
+[ -x "$RKVENV/bin/python" ] && "$RKVENV/bin/python" -c 'import ruckig; assert ruckig.__version__ == "0.19.4"' 2>/dev/null \
+  || { python3 -m venv "$RKVENV" && "$RKVENV/bin/pip" install -q ruckig==0.19.4; }
+"$RKVENV/bin/python" tools/ruckig/cases.py | cmp - tests/motion/ruckig_cases.json \
+  || { echo "FAIL: tests/motion/ruckig_cases.json is not tools/ruckig/cases.py's output" >&2; exit 1; }
+
 step "fuzz: 10^7 random frames into every decoder and 10^7 into a running master and drives (armbus fuzz); soak: 1 h of simulated time at bus rate under random disturbances (armbus soak), and 1 h of the paper's gains with drive-local damping under impulses up to 40 N"
 # Three single-threaded runs of the one binary, the longest soak beside the other two (2 cores);
 # each one's output is printed whole, in this order, and each one's exit status is judged.

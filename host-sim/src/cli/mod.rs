@@ -22,6 +22,7 @@ pub mod eds;
 pub mod faults;
 pub mod fuzz;
 pub mod gains;
+pub mod motion;
 pub mod sim;
 pub mod soak;
 
@@ -96,6 +97,9 @@ subcommands! {
     Dynamics(dynamics),
     /// Gain check: is the sampled loop of a scenario's laws, gains and period stable?
     Gains(gains),
+    /// Plan one jerk-limited move with the firmware's reference generator: duration and phases;
+    /// `--csv` samples it, `--json` both (docs/motion.md).
+    Motion(motion),
     /// Print the DBC file of the bus (the committed docs/armbus.dbc is its output for the default arm).
     Dbc(dbc),
     /// Print the EDS (CiA 306) of the simulated CiA 402 drive (the committed docs/armbus-cia402.eds
