@@ -4,8 +4,9 @@
 //!
 //! * rest to rest (single axis, synchronised 3 and 7 axes): the duration within 1e-6 relative of
 //!   Ruckig's, and every axis exactly that long;
-//! * from moving states: no sample above a limit (each profile sampled at 20 000 points and at its
-//!   phase boundaries, 1e-9 relative slack) and the duration within 5 % of Ruckig's.
+//! * from moving states (to rest, or arriving with a velocity): no sample above a limit (each
+//!   profile sampled at 20 000 points and at its phase boundaries, 1e-9 relative slack), the end
+//!   at the target, and the duration within 5 % of Ruckig's.
 
 use armbus_firmware::motion::profile::{Limits, Profile, State};
 use armbus_firmware::motion::sync::{plan_synchronised, AxisTarget};
@@ -108,7 +109,9 @@ fn moving_states_stay_within_limits_near_ruckig() {
         worst_rel = worst_rel.max(rel.abs());
         mean += rel.abs() / moving.len() as f64;
         assert!(rel.abs() <= 0.05, "duration {d} vs ruckig {} ({:+.2} %): {:?}", c.ruckig_s, 100.0 * rel, c.axes);
-        for (p, l) in profiles.iter().zip(&limits) {
+        for ((p, l), a) in profiles.iter().zip(&limits).zip(&c.axes) {
+            let end = p.at(p.duration_s());
+            assert!((end.position - a[3]).abs() <= 1e-9 * (1.0 + a[3].abs()) && (end.velocity - a[4]).abs() <= 1e-12);
             let e = worst_excess(p, l);
             worst_excess_seen = worst_excess_seen.max(e);
             assert!(e <= 1e-9, "limit exceeded by {e:e}: {:?}", c.axes);

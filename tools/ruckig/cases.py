@@ -39,7 +39,7 @@ def rest_axis(rng):
     return ax
 
 
-def moving_axis(rng):
+def moving_axis(rng, with_velocity=False):
     while True:
         ax = limits(rng)
         v0 = r6(rng.uniform(-1.0, 1.0) * ax["vmax"])
@@ -49,7 +49,8 @@ def moving_axis(rng):
             break
     p0 = r6(rng.uniform(-1.0, 1.0))
     d = 10 ** rng.uniform(-4.0, 1.0) * rng.choice([-1.0, 1.0])
-    ax.update({"p0": p0, "v0": v0, "a0": a0, "pf": r6(p0 + d), "vf": 0.0})
+    vf = r6(rng.uniform(-0.9, 0.9) * ax["vmax"]) if with_velocity else 0.0
+    ax.update({"p0": p0, "v0": v0, "a0": a0, "pf": r6(p0 + d), "vf": vf})
     return ax
 
 
@@ -80,9 +81,11 @@ def main():
     for dofs, count in ((1, 400), (3, 400), (7, 300)):
         for _ in range(count):
             cases.append(("rest", [rest_axis(rng) for _ in range(dofs)]))
-    # Moving states: 400 single-axis.
+    # Moving states: 400 single-axis to rest, 200 arriving with a velocity (a streamed target's).
     for _ in range(400):
         cases.append(("moving", [moving_axis(rng)]))
+    for _ in range(200):
+        cases.append(("moving", [moving_axis(rng, with_velocity=True)]))
     keys = ("p0", "v0", "a0", "pf", "vf", "vmax", "amax", "jmax")
     lines = []
     for kind, axes in cases:
