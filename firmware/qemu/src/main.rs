@@ -12,6 +12,7 @@ mod cia402;
 mod common;
 mod damiao;
 mod measure;
+mod motion;
 mod replay;
 mod replay_types;
 mod vectors;
@@ -240,6 +241,7 @@ fn main() -> ! {
     ok &= replay(&mut cp.SYST);
     ok &= damiao::damiao(&mut cp.SYST);
     ok &= cia402::cia402(&mut cp.SYST);
+    ok &= motion::motion(&mut cp.SYST);
     let stack = stack_high_water(lo, top);
     hprintln!("stack high-water mark: {} bytes", stack);
     hprintln!("result: {}", if ok { "PASS" } else { "FAIL" });

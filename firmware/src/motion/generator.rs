@@ -261,6 +261,14 @@ impl<S: RealField + Copy> ToolPlan<S> {
         }
     }
 
+    /// Whether `f` holds for any profile of the plan.
+    fn any(&self, f: impl Fn(&Profile<S>) -> bool) -> bool {
+        match self {
+            Self::Path { linear, angular, .. } => f(linear) || f(angular),
+            Self::Axes { linear, rotation } => linear.iter().chain(rotation.iter()).any(f),
+        }
+    }
+
     /// Position, velocity, acceleration, jerk of the position, then of the rotation vector.
     fn at(&self, t: S) -> ([Vector3<S>; 4], [Vector3<S>; 4]) {
         let v4 = |s: Sample<S>, d: &Vector3<S>| [d * s.position, d * s.velocity, d * s.acceleration, d * s.jerk];
@@ -394,33 +402,27 @@ impl<S: RealField + Copy, const N: usize> Generator<S, N> {
         let dt = if period_s.is_finite() { period_s.max(S::zero()) } else { S::zero() };
         self.tool_t_s += dt;
         self.posture_t_s += dt;
-        if self.tool_t_s >= self.tool.duration_s() {
-            let s = self.tool_state();
-            let moving = s.velocity_m_s.iter().chain(s.angular_velocity_rad_s.iter()).any(|v| *v != S::zero());
-            if moving && self.stop_tool().is_ok() {
-                self.auto_stops = self.auto_stops.saturating_add(1);
-            }
+        let ends_moving = |p: &Profile<S>| p.end().velocity != S::zero();
+        if self.tool_t_s >= self.tool.duration_s() && self.tool.any(ends_moving) && self.stop_tool().is_ok() {
+            self.auto_stops = self.auto_stops.saturating_add(1);
         }
-        if self.posture_t_s >= self.joints.iter().fold(S::zero(), |d, p| d.max(p.duration_s())) {
-            let t = self.posture_t_s;
-            if self.joints.iter().any(|p| p.at(t).velocity != S::zero()) && self.stop_posture().is_ok() {
-                self.auto_stops = self.auto_stops.saturating_add(1);
-            }
+        if self.posture_t_s >= self.joints.iter().fold(S::zero(), |d, p| d.max(p.duration_s()))
+            && self.joints.iter().any(ends_moving)
+            && self.stop_posture().is_ok()
+        {
+            self.auto_stops = self.auto_stops.saturating_add(1);
         }
     }
 
     /// The tool's reference now.
     pub fn tool_state(&self) -> ToolState<S> {
         let (p, r) = self.tool.at(self.tool_t_s);
-        let rotation = so3::exp(&r[0]) * self.tool_origin;
-        let (w, wd) = match self.tool {
+        let (e, w, wd) = match self.tool {
             // Along the geodesic ρ̇ ∥ ρ: ω = ρ̇, ω̇ = ρ̈.
-            ToolPlan::Path { .. } => (r[1], r[2]),
-            ToolPlan::Axes { .. } => (
-                so3::left_jacobian_mul(&r[0], &r[1]),
-                so3::left_jacobian_mul(&r[0], &r[2]) + so3::left_jacobian_rate(&r[0], &r[1]),
-            ),
+            ToolPlan::Path { .. } => (so3::exp(&r[0]), r[1], r[2]),
+            ToolPlan::Axes { .. } => so3::exp_with_rates(&r[0], &r[1], &r[2]),
         };
+        let rotation = e * self.tool_origin;
         ToolState {
             position_m: p[0],
             velocity_m_s: p[1],

@@ -8,7 +8,8 @@
 //! at `v_max` in the middle when the push reaches it. The "down" form is its mirror image. Rest to
 //! rest this is the classical seven-phase profile (phases may have zero length).
 //!
-//! The push length `u` is the one unknown: the position reached grows with `u`, so it is found by
+//! Rest to rest the phases are the classical closed form. Otherwise the push length `u` is the
+//! one unknown: the position reached grows with `u`, so it is found by
 //! bracketed root finding (false position with the Illinois step, bounded iterations) between the
 //! shortest push (the fastest change itself) and the push whose peak velocity is `v_max` (beyond
 //! it the cruise's length is solved in closed form). Every phase is then exact closed form.
@@ -334,13 +335,63 @@ fn plan_up<S: RealField + Copy>(v0: S, a0: S, d: S, vf: S, lim: &Limits<S>) -> [
     }
     // The push length in [u_min, u_cruise] that reaches d.
     let f = |u: S| reach(v0, a0, &up_without_cruise(v0, a0, vf, u, lim)).position - d;
-    let u = solve_increasing(f, u_min, u_cruise);
+    // The position to a few units in the last place (the end is set to the target exactly).
+    let tolerance = (d.abs() + no_cruise.abs()) * S::default_epsilon() * nalgebra::convert(8.0);
+    let u = solve_increasing(f, u_min, u_cruise, tolerance);
     up_without_cruise(v0, a0, vf, u, lim)
 }
 
+/// `∛x` for `x ≥ 0` by Newton's iteration from above (monotone, at most 80 steps; no call into
+/// libm, whose `cbrtf` works in `f64`, in software on a single-precision FPU).
+fn cube_root<S: RealField + Copy>(x: S) -> S {
+    if !(x > S::zero()) {
+        return S::zero();
+    }
+    let three: S = nalgebra::convert(3.0);
+    let mut y = x.max(S::one());
+    for _ in 0..80 {
+        let next = y - (y * y * y - x) / (three * y * y);
+        if !(next < y) {
+            break;
+        }
+        y = next;
+    }
+    y
+}
+
+/// Rest to rest over `d ≥ 0`, in closed form: the classical seven phases (jerk `J` for `t_j`,
+/// constant acceleration for `t_a`, `−J` for `t_j`, cruise, then the mirror image).
+fn rest_to_rest<S: RealField + Copy>(d: S, lim: &Limits<S>) -> [Phase<S>; PHASES] {
+    let (v, a, j) = (lim.velocity, lim.acceleration, lim.jerk);
+    let (two, four): (S, S) = (nalgebra::convert(2.0), nalgebra::convert(4.0));
+    let z = S::zero();
+    // Accelerating to v_max and back to zero acceleration: t_j, t_a and the time t_j + t_a + t_j.
+    let (tj_v, ta_v) = if v * j >= a * a { (a / j, v / a - a / j) } else { ((v / j).sqrt(), z) };
+    let t_acc = two * tj_v + ta_v;
+    let (tj, ta, cruise) = if d >= v * t_acc {
+        (tj_v, ta_v, (d - v * t_acc) / v)
+    } else if d <= two * a * a * a / (j * j) {
+        // Neither limit reached: d = 2 J t_j³.
+        (cube_root(d / (two * j)), z, z)
+    } else {
+        // a_max reached, v_max not: d = v_p²/a + v_p a/J.
+        let vp = (-a * a / j + (a * a * a * a / (j * j) + four * d * a).sqrt()) / two;
+        (a / j, (vp / a - a / j).max(z), z)
+    };
+    [
+        Phase::new(j, tj),
+        Phase::new(z, ta),
+        Phase::new(-j, tj),
+        Phase::new(z, cruise),
+        Phase::new(-j, tj),
+        Phase::new(z, ta),
+        Phase::new(j, tj),
+    ]
+}
+
 /// A root of the increasing `f` in `[lo, hi]` (`f(lo) ≤ 0 ≤ f(hi)`, else the nearer end):
-/// false position with the Illinois step, at most [`MAX_ITERATIONS`] steps.
-fn solve_increasing<S: RealField + Copy>(f: impl Fn(S) -> S, mut lo: S, mut hi: S) -> S {
+/// false position with the Illinois step, at most [`MAX_ITERATIONS`] steps, until `|f| ≤ tolerance`.
+fn solve_increasing<S: RealField + Copy>(f: impl Fn(S) -> S, mut lo: S, mut hi: S, tolerance: S) -> S {
     let half: S = nalgebra::convert(0.5);
     let mut f_lo = f(lo);
     if !(f_lo < S::zero()) {
@@ -360,7 +411,7 @@ fn solve_increasing<S: RealField + Copy>(f: impl Fn(S) -> S, mut lo: S, mut hi: 
             }
         }
         let fm = f(m);
-        if fm == S::zero() || !fm.is_finite() {
+        if !(fm.abs() > tolerance) {
             return m;
         }
         if fm < S::zero() {
@@ -425,7 +476,18 @@ pub fn plan<S: RealField + Copy>(
     let end = State { position: target, velocity: target_velocity, acceleration: S::zero() };
     let fastest = fastest_change(v0, a0, target_velocity, limits);
     let reached = reach(v0, a0, &fastest).position;
-    let phases = if d >= reached {
+    let at_rest = v0 == S::zero() && a0 == S::zero() && target_velocity == S::zero();
+    let phases = if at_rest && d == S::zero() {
+        [Phase::empty(); PHASES]
+    } else if at_rest {
+        let mut p = rest_to_rest(d.abs(), limits);
+        if d < S::zero() {
+            for ph in p.iter_mut() {
+                ph.jerk = -ph.jerk;
+            }
+        }
+        p
+    } else if d >= reached {
         plan_up(v0, a0, d, target_velocity, limits)
     } else {
         let mut p = plan_up(-v0, -a0, -d, -target_velocity, limits);
@@ -504,6 +566,29 @@ mod tests {
             let t = rest_to_rest_duration(d, &l);
             assert!((p.duration_s() - t).abs() <= 1e-9 * t, "{d}: {} vs {t}", p.duration_s());
             check(&p, &l, d, 0.0);
+        }
+    }
+
+    #[test]
+    fn cube_root_is_exact_to_rounding() {
+        for x in [0.0, 1e-12, 1e-6, 0.3, 1.0, 8.0, 1e6] {
+            let y: f64 = cube_root(x);
+            assert!((y - x.cbrt()).abs() <= 4.0 * f64::EPSILON * x.cbrt(), "{x}: {y}");
+        }
+        assert!((cube_root(2e-9f32) - 2e-9f32.cbrt()).abs() <= 4.0 * f32::EPSILON * 2e-9f32.cbrt());
+    }
+
+    #[test]
+    fn the_general_path_agrees_with_the_closed_form_at_rest() {
+        let l = lim(1.0, 2.0, 10.0);
+        for d in [1e-4, 0.05, 0.3, 0.5, 3.0] {
+            let general = plan_up(0.0, 0.0, d, 0.0, &l);
+            let closed = rest_to_rest(d, &l);
+            let (tg, tc): (f64, f64) =
+                (general.iter().map(|p| p.duration_s).sum(), closed.iter().map(|p| p.duration_s).sum());
+            assert!((tg - tc).abs() <= 1e-9 * tc, "{d}: {tg} vs {tc}");
+            assert!((reach(0.0, 0.0, &general).position - d).abs() < 1e-12);
+            assert!((reach(0.0, 0.0, &closed).position - d).abs() < 1e-12);
         }
     }
 

@@ -7,16 +7,7 @@
 
 use nalgebra::{Matrix3, RealField, Vector3};
 
-use crate::kinematics::axis_angle;
-
-/// `exp([ρ]×)`: the rotation by `|ρ|` about `ρ`.
-pub fn exp<S: RealField + Copy>(rho: &Vector3<S>) -> Matrix3<S> {
-    let theta = rho.norm();
-    if theta <= S::zero() {
-        return Matrix3::identity();
-    }
-    axis_angle(&(rho / theta), theta)
-}
+use crate::trig::sin_cos_all;
 
 /// Below this `θ²` the coefficients are their series (truncation below the scalar's precision).
 fn series_below<S: RealField + Copy>() -> S {
@@ -27,48 +18,87 @@ fn series_below<S: RealField + Copy>() -> S {
     }
 }
 
-/// `(c₁, c₂)` of the left Jacobian at `θ² = t2`.
-fn coefficients<S: RealField + Copy>(t2: S) -> (S, S) {
-    let c = |x: f64| -> S { nalgebra::convert(x) };
-    if t2 < series_below() {
-        (
-            c(0.5) - t2 * (c(1.0 / 24.0) - t2 * c(1.0 / 720.0)),
-            c(1.0 / 6.0) - t2 * (c(1.0 / 120.0) - t2 * c(1.0 / 5040.0)),
-        )
-    } else {
+/// The coefficients at one `θ`: `a = sin θ/θ`, the left Jacobian's `c₁`, `c₂`, and their rates
+/// `g₁ = c₁'(θ)/θ`, `g₂ = c₂'(θ)/θ` (so `ċ = g (ρ·ρ̇)`). One sine and cosine (the firmware's
+/// own, [`crate::trig`]), no call into libm.
+#[derive(Clone, Copy)]
+struct Coefficients<S> {
+    a: S,
+    c1: S,
+    c2: S,
+    g1: S,
+    g2: S,
+}
+
+impl<S: RealField + Copy> Coefficients<S> {
+    fn at(rho: &Vector3<S>) -> Self {
+        let c = |x: f64| -> S { nalgebra::convert(x) };
+        let t2 = rho.norm_squared();
+        if t2 < series_below() {
+            return Self {
+                a: S::one() - t2 * (c(1.0 / 6.0) - t2 * c(1.0 / 120.0)),
+                c1: c(0.5) - t2 * (c(1.0 / 24.0) - t2 * c(1.0 / 720.0)),
+                c2: c(1.0 / 6.0) - t2 * (c(1.0 / 120.0) - t2 * c(1.0 / 5040.0)),
+                g1: c(-1.0 / 12.0) + t2 * (c(1.0 / 180.0) - t2 * c(1.0 / 6720.0)),
+                g2: c(-1.0 / 60.0) + t2 * (c(1.0 / 1260.0) - t2 * c(1.0 / 60480.0)),
+            };
+        }
         let theta = t2.sqrt();
-        let (s, co) = theta.sin_cos();
-        ((S::one() - co) / t2, (theta - s) / (t2 * theta))
+        let ([s], [co]) = sin_cos_all(&[theta]);
+        let t4 = t2 * t2;
+        let one_c = S::one() - co;
+        Self {
+            a: s / theta,
+            c1: one_c / t2,
+            c2: (theta - s) / (t2 * theta),
+            g1: (theta * s - c(2.0) * one_c) / t4,
+            g2: (theta * one_c - c(3.0) * (theta - s)) / (t4 * theta),
+        }
     }
+
+    /// `exp([ρ]×) = I + a [ρ]× + c₁ [ρ]×²`.
+    fn exp(&self, rho: &Vector3<S>) -> Matrix3<S> {
+        let k = rho.cross_matrix();
+        Matrix3::identity() + k * self.a + k * k * self.c1
+    }
+
+    /// `J(ρ) x`.
+    fn jacobian_mul(&self, rho: &Vector3<S>, x: &Vector3<S>) -> Vector3<S> {
+        let rx = rho.cross(x);
+        x + rx * self.c1 + rho.cross(&rx) * self.c2
+    }
+
+    /// `J̇(ρ) ρ̇`.
+    fn jacobian_rate(&self, rho: &Vector3<S>, rho_dot: &Vector3<S>) -> Vector3<S> {
+        let dot = rho.dot(rho_dot);
+        let rx = rho.cross(rho_dot);
+        rx * (self.g1 * dot) + rho.cross(&rx) * (self.g2 * dot) + rho_dot.cross(&rx) * self.c2
+    }
+}
+
+/// `exp([ρ]×)`: the rotation by `|ρ|` about `ρ`.
+pub fn exp<S: RealField + Copy>(rho: &Vector3<S>) -> Matrix3<S> {
+    Coefficients::at(rho).exp(rho)
+}
+
+/// `R = exp([ρ]×)`, `ω = J(ρ) ρ̇` and `ω̇ = J(ρ) ρ̈ + J̇(ρ) ρ̇` at once (one sine and cosine).
+pub fn exp_with_rates<S: RealField + Copy>(
+    rho: &Vector3<S>,
+    rho_dot: &Vector3<S>,
+    rho_ddot: &Vector3<S>,
+) -> (Matrix3<S>, Vector3<S>, Vector3<S>) {
+    let k = Coefficients::at(rho);
+    (k.exp(rho), k.jacobian_mul(rho, rho_dot), k.jacobian_mul(rho, rho_ddot) + k.jacobian_rate(rho, rho_dot))
 }
 
 /// `J(ρ) x`: the angular velocity of `R = exp([ρ]×) R₀` when `ρ̇ = x`.
 pub fn left_jacobian_mul<S: RealField + Copy>(rho: &Vector3<S>, x: &Vector3<S>) -> Vector3<S> {
-    let (c1, c2) = coefficients(rho.norm_squared());
-    let rx = rho.cross(x);
-    x + rx * c1 + rho.cross(&rx) * c2
+    Coefficients::at(rho).jacobian_mul(rho, x)
 }
 
 /// `J̇(ρ) ρ̇`: the part of `ω̇` that is not `J(ρ) ρ̈`.
 pub fn left_jacobian_rate<S: RealField + Copy>(rho: &Vector3<S>, rho_dot: &Vector3<S>) -> Vector3<S> {
-    let c = |x: f64| -> S { nalgebra::convert(x) };
-    let t2 = rho.norm_squared();
-    let (_, c2) = coefficients(t2);
-    // g₁ = c₁'(θ)/θ, g₂ = c₂'(θ)/θ (θ̇ = ρ·ρ̇/θ).
-    let (g1, g2) = if t2 < series_below() {
-        (
-            c(-1.0 / 12.0) + t2 * (c(1.0 / 180.0) - t2 * c(1.0 / 6720.0)),
-            c(-1.0 / 60.0) + t2 * (c(1.0 / 1260.0) - t2 * c(1.0 / 60480.0)),
-        )
-    } else {
-        let theta = t2.sqrt();
-        let (s, co) = theta.sin_cos();
-        let t4 = t2 * t2;
-        ((theta * s - c(2.0) * (S::one() - co)) / t4, (theta * (S::one() - co) - c(3.0) * (theta - s)) / (t4 * theta))
-    };
-    let dot = rho.dot(rho_dot);
-    let rx = rho.cross(rho_dot);
-    rx * (g1 * dot) + rho.cross(&rx) * (g2 * dot) + rho_dot.cross(&rx) * c2
+    Coefficients::at(rho).jacobian_rate(rho, rho_dot)
 }
 
 /// `J(ρ)⁻¹ ω`: the `ρ̇` that gives the angular velocity `ω` at `ρ` (`|ρ| < 2π`).
@@ -80,7 +110,7 @@ pub fn left_jacobian_inv_mul<S: RealField + Copy>(rho: &Vector3<S>, omega: &Vect
         c(1.0 / 12.0) + t2 * (c(1.0 / 720.0) + t2 * c(1.0 / 30240.0))
     } else {
         let theta = t2.sqrt();
-        let (s, co) = (theta * c(0.5)).sin_cos();
+        let ([s], [co]) = sin_cos_all(&[theta * c(0.5)]);
         S::one() / t2 - co / (s * c(2.0) * theta)
     };
     let rx = rho.cross(omega);
@@ -124,6 +154,10 @@ mod tests {
         let rho = Vector3::new(0.4, -1.2, 2.0);
         let back = crate::pose::rotation_log(&exp(&rho));
         assert!((back - rho).norm() < 1e-12);
+        for r in [Vector3::new(1e-3, 0.0, 2e-3), Vector3::new(0.3, 0.1, -0.2), rho] {
+            let n = r.norm();
+            assert!((exp(&r) - crate::kinematics::axis_angle(&(r / n), n)).norm() < 1e-15);
+        }
         assert_eq!(exp(&Vector3::<f32>::zeros()), Matrix3::identity());
     }
 }
