@@ -1,6 +1,6 @@
 //! The reference generator (`armbus_firmware::motion`) in f32 on the Cortex-M7: the instructions
-//! of the cycle in which a target is planned (from rest: line, geodesic and seven joints; from a
-//! moving state: six coordinates by root finding) and of one cycle's evaluation (`advance` +
+//! of planning a target (from rest: the tool's line and geodesic, the seven joints; from a moving
+//! state: the tool's six coordinates by root finding) and of one cycle's evaluation (`advance` +
 //! `fill`: the tool's pose, twist, acceleration and the seven joints), mean and worst over a move.
 
 use armbus_firmware::kinematics::Data;
@@ -40,7 +40,9 @@ pub fn motion(syst: &mut cortex_m::peripheral::SYST) -> bool {
     let posture = Target::Posture(PostureTarget::at_rest(q));
     let mut ok = true;
     let mut r = Ok(());
-    let plan_rest = ticks_of(syst, || r = g.set_target(&tool).and_then(|()| g.set_target(&posture)));
+    let plan_tool = ticks_of(syst, || r = g.set_target(&tool));
+    ok &= r.is_ok();
+    let plan_posture = ticks_of(syst, || r = g.set_target(&posture));
     ok &= r.is_ok();
     // One cycle's evaluation, over the move: (total, worst, cycles) in ticks.
     let mut stats = (0u32, 0u32, 0u32);
@@ -76,8 +78,9 @@ pub fn motion(syst: &mut cortex_m::peripheral::SYST) -> bool {
     eval(syst, &mut g, &mut reference, &mut stats, 2000);
     let (total, worst, n) = stats;
     hprintln!(
-        "motion: plan from rest (tool line + geodesic, 7 joints) {} instructions; re-plan while moving (6 coordinates) worst {} instructions; evaluation per cycle (advance + fill) mean {} worst {} instructions over {} cycles",
-        plan_rest * INSNS_PER_TICK,
+        "motion: plan from rest: the tool (line + geodesic) {} instructions, the posture (7 joints) {}; re-plan of the tool while moving (6 coordinates) worst {}; evaluation per cycle (advance + fill) mean {} worst {} instructions over {} cycles",
+        plan_tool * INSNS_PER_TICK,
+        plan_posture * INSNS_PER_TICK,
         syst2 * INSNS_PER_TICK,
         total * INSNS_PER_TICK / n.max(1),
         worst * INSNS_PER_TICK,
