@@ -316,6 +316,66 @@ impl<const N: usize> Plant<N> {
         Ok(())
     }
 
+    /// [`Plant::step_held`] with the joints of `locked` held by their brakes: a brake is a
+    /// constraint (its joint's acceleration and speed zero), its torque whatever keeps the joint
+    /// still, so the free joints move with the arm's dynamics restricted to them
+    /// (`M_FF q̈_F = τ_F − h_F`), not as if the braked joints were free and put back after each
+    /// step. Every joint locked: nothing moves.
+    ///
+    /// # Errors
+    /// As [`Plant::step_held`]; [`PlantError::SingularMass`] when the mass matrix cannot be
+    /// inverted.
+    pub fn step_held_locked(
+        &mut self,
+        dt: f64,
+        tau_nm: &SVector<f64, N>,
+        wrench: &impl Fn(f64) -> Vector6<f64>,
+        locked: &[bool; N],
+    ) -> Result<(), PlantError> {
+        let held: Vec<usize> = (0..N).filter(|j| locked[*j]).collect();
+        if held.is_empty() {
+            return self.step_held(dt, tau_nm, wrench);
+        }
+        if held.len() == N {
+            self.qd_rad_s = SVector::zeros();
+            self.t_s += dt;
+            return Ok(());
+        }
+        let (q, mut v) = (self.q_rad, self.qd_rad_s);
+        for j in &held {
+            v[*j] = 0.0;
+        }
+        let (a0, p) = self.stage(&q, &v, tau_nm, &wrench(self.t_s))?;
+        // The brakes' torques Δτ_L with (a0 + M⁻¹ Δτ)_L = 0: (M⁻¹)_LL Δτ_L = −a0_L.
+        let m_inv =
+            armbus_firmware::dynamics::crba(&self.model, &self.data).try_inverse().ok_or(PlantError::SingularMass)?;
+        let n = held.len();
+        let block = nalgebra::DMatrix::from_fn(n, n, |r, c| m_inv[(held[r], held[c])]);
+        let rhs = nalgebra::DVector::from_fn(n, |r, _| -a0[held[r]]);
+        let dtau = block.lu().solve(&rhs).ok_or(PlantError::SingularMass)?;
+        let mut a = a0;
+        for (c, j) in held.iter().enumerate() {
+            a += m_inv.column(*j) * dtau[c];
+        }
+        for j in &held {
+            a[*j] = 0.0;
+        }
+        let q_new = q + v * dt + a * (0.5 * dt * dt);
+        let v_new = v + a * dt;
+        if !(q_new.iter().chain(v_new.iter()).all(|x| x.is_finite())) {
+            return Err(PlantError::NonFinite);
+        }
+        // The brakes do no work (their joints do not move).
+        self.energy.actuator_work_j += p[0] * dt;
+        self.energy.external_work_j += p[1] * dt;
+        self.energy.friction_loss_j += p[2] * dt;
+        self.energy.end_stop_work_j += p[3] * dt;
+        self.q_rad = q_new;
+        self.qd_rad_s = v_new;
+        self.t_s += dt;
+        Ok(())
+    }
+
     /// Number of RK4 sub-steps for a control period.
     pub fn substeps(&self, period_s: f64) -> usize {
         ((period_s / self.max_step_s) - 1e-9).ceil().max(1.0) as usize

@@ -14,7 +14,7 @@
 //! [`crate::bus::inproc`] delivers them at their times), [`TickedNode::advance`] to t + T.
 //! Scenario time 0 is the first period in which every drive is enabled; until then brakes hold the
 //! arm. Once released, a joint whose drive holds its brake ([`TickedDrive::holds_brake`]) is kept
-//! where it is, at rest, after each step of the others.
+//! where it is, at rest: a constraint on the arm, the others moving with its dynamics restricted to them ([`Plant::step_held_locked`]).
 //!
 //! Sensor faults of a scenario apply (the drives report what the faulty sensor gives); drive
 //! faults are armbus' own codes and do not apply to these drives.
@@ -138,15 +138,10 @@ impl<D: TickedDrive, const N: usize> TickedNode<D, N> {
             let dt = (end - now) as f64 * 1e-6;
             if !self.brakes {
                 self.plant.t_s = self.scenario_s(now);
-                let held = self.plant.q_rad;
+                // A joint whose drive holds its brake is held still: a constraint on the arm.
+                let locked: [bool; N] = core::array::from_fn(|j| self.drives.get(j).is_some_and(D::holds_brake));
                 let w = &self.wrench;
-                self.plant.step_held(dt, &tau, &|ts| w(ts))?;
-                for (j, d) in self.drives.iter().enumerate().take(N) {
-                    if d.holds_brake() {
-                        self.plant.q_rad[j] = held[j];
-                        self.plant.qd_rad_s[j] = 0.0;
-                    }
-                }
+                self.plant.step_held_locked(dt, &tau, &|ts| w(ts), &locked)?;
                 let grip = self.drives.get(N).map_or(0.0, D::held_torque_nm);
                 if let Some(r) = self.gripper.as_mut() {
                     r.step(grip, dt);

@@ -144,6 +144,9 @@ impl<const N: usize> HostProfile<N> for Cia402 {
             hold_enabled_pose,
             damping_path: scenario.drive.local_damping,
             damping_fraction_permille: (scenario.drive.damping_fraction.clamp(0.0, 1.0) * 1000.0).round() as u16,
+            // Under gravity the SS1 keeps the load (docs/cia402.md §18); without it there is none to
+            // keep, and the stop is the quick stop of every drive the master checker's rules describe.
+            stop_holds_load: scenario.gravity_m_s2().norm() > 0.0,
             ..Default::default()
         };
         let rated = rated_mnm::<N>(scenario)?;

@@ -53,11 +53,11 @@ use nalgebra::{RealField, SVector};
 
 use crate::kinematics::Data as KinData;
 use crate::law::{Command, Controller, LawError, Measured, Reference, Terms};
-use crate::runtime::hold::{AffectedDrive, AffectedHold};
+use crate::runtime::hold::{hold_command, AffectedDrive, AffectedHold, HoldGains, Latched};
 use crate::runtime::master::BusMaster;
 use crate::runtime::profile::Profile;
 use crate::runtime::shared::{Core, FrameQueue, Sequence};
-use crate::runtime::vocabulary::{Anomaly, BringUp, Reply, Stage};
+use crate::runtime::vocabulary::{bit, Anomaly, BringUp, Reply, Stage};
 
 mod bringup;
 mod steps;
@@ -97,6 +97,13 @@ pub struct Cia402Config {
     pub master_node: u8,
     /// Cycles of quick stop after an anomaly, before disable voltage.
     pub stop_cycles: u16,
+    /// SS1 keeps the load (`docs/cia402.md` §18): for the first half of `stop_cycles` the drives
+    /// still in operation enabled take the hold's torque (gravity from the last valid state and
+    /// the coupled spring and damper toward the pose latched at the stop, as in the hold), the
+    /// affected drive (and any drive out of operation enabled) quick stop; then quick stop for
+    /// all, each drive's own ramp to rest and its brake; then disable voltage. Off: quick stop for
+    /// every drive from the stop on.
+    pub stop_holds_load: bool,
     /// Hold the pose the arm is in when every drive is in operation enabled (the reference becomes
     /// that pose and joint posture), instead of the configured reference: what a real arm needs.
     pub hold_enabled_pose: bool,
@@ -126,6 +133,7 @@ impl Default for Cia402Config {
             heartbeat_ms: 100,
             master_node: 0x7F,
             stop_cycles: 300,
+            stop_holds_load: false,
             hold_enabled_pose: false,
             damping_path: false,
             damping_fraction_permille: 1000,
@@ -360,6 +368,12 @@ pub struct Cia402<S: RealField + Copy + Real, const N: usize> {
     walk: bool,
     /// The profile's own counters (the shared ones are the core's).
     diag: Cia402Diagnostics,
+    /// In an SS1 that keeps the load ([`Cia402Config::stop_holds_load`]): the pose latched at the
+    /// stop, the hold's gains there and the affected joint (N: none).
+    ss1: Option<Latched<S, N>>,
+    /// In that SS1, the drives sent quick stop from its start (bit k: the affected one, any out
+    /// of operation enabled); never enabled again.
+    quick: u32,
 }
 
 /// The CiA 402 master for N drives (one per joint).
@@ -396,6 +410,8 @@ impl<S: RealField + Copy + Real, const N: usize> BusMaster<Cia402<S, N>, S, N> {
             period_s: S::zero(),
             walk: false,
             diag: Cia402Diagnostics::default(),
+            ss1: None,
+            quick: 0,
         };
         // Quick stop for `stop_cycles`, then disable voltage.
         let stop_cycles = Some(config.stop_cycles);
@@ -515,6 +531,79 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402<S, N> {
             s.velocity_inc_s = v;
         }
         Some((<S as Real>::from_i64(i64::from(p)) * r, <S as Real>::from_i64(i64::from(v)) * r))
+    }
+
+    /// Whether drive `k`'s position `p` (increments) is one the joint cannot have reached since
+    /// the last sample (twice its speed limit over the time since, and the hold): not this cycle's.
+    fn implausible(&self, core: &Core<S, N, Queue>, k: usize, p: i32) -> bool {
+        let (Some(Some((q_last, _))), Some(j)) = (core.last_valid.get(k), core.controller.model().joints.get(k)) else {
+            return false;
+        };
+        let held = core.held.get(k).copied().unwrap_or(0);
+        let q = <S as Real>::from_i64(i64::from(p)) * self.rad_per_inc(k);
+        let most = j.velocity_limit_rad_s * self.period_s * <S as Real>::from_i64(2 * (i64::from(held) + 1))
+            + <S as Real>::from_i64(1) / <S as Real>::from_i64(1000);
+        (q - *q_last).abs() > most
+    }
+
+    /// The SS1 that keeps the load, at a stop `why` ([`Cia402Config::stop_holds_load`]): latches
+    /// every joint's last valid position and the hold's gains there, the affected drive quick
+    /// stopped; the first torques at once. Nothing when it is off, before operation (nothing is
+    /// enabled), without a valid state of every joint, or when the gains cannot be sized.
+    #[cold]
+    #[inline(never)]
+    fn enter_ss1(&mut self, core: &mut Core<S, N, Queue>, why: &Cia402Stop) {
+        self.ss1 = None;
+        self.quick = 0;
+        let held = match core.stage {
+            Stage::Holding { joint } => bit(usize::from(joint)),
+            Stage::Operational => 0,
+            _ => return,
+        };
+        if !self.config.stop_holds_load || core.last_valid.iter().any(Option::is_none) {
+            return;
+        }
+        let q_hold_rad = core.measured().q_rad;
+        let Ok(gains) = HoldGains::for_arm(core.controller.model(), &mut core.data, &q_hold_rad) else { return };
+        let joint = self.joint_of(why).map_or(N, usize::from);
+        self.quick = held | if joint < N { bit(joint) } else { 0 };
+        self.ss1 = Some(Latched { joint, q_hold_rad, gains, affected: AffectedDrive::StopAndBrake });
+        self.ss1_torques(core);
+    }
+
+    /// In the SS1 that keeps the load, at the start of a cycle: this cycle's TPDO2s of the drives
+    /// not quick stopped as their joints' last valid states (an implausible or missing one: the
+    /// last stays), a drive out of operation enabled quick stopped from now on, and the hold's
+    /// torques as the next commands. A hold that cannot be computed ends it (quick stop for all).
+    #[cold]
+    #[inline(never)]
+    fn ss1_torques(&mut self, core: &mut Core<S, N, Queue>) {
+        let Some(l) = self.ss1 else { return };
+        for k in 0..N {
+            let s = self.state.get(k).copied().unwrap_or_default();
+            if s.tpdo1.is_some_and(|(sw, _)| State::from_statusword(sw) != Some(State::OperationEnabled)) {
+                self.quick |= bit(k);
+            }
+            if self.quick & bit(k) != 0 {
+                continue;
+            }
+            if let Some((p, _)) = s.tpdo2 {
+                if !self.implausible(core, k, p) {
+                    if let (Some(v), Some(slot)) = (self.take(k), core.last_valid.get_mut(k)) {
+                        *slot = Some(v);
+                    }
+                }
+            }
+        }
+        let m = core.measured();
+        let ok = match hold_command(core.controller.model(), &mut core.data, &l, &m.q_rad, &m.qd_rad_s) {
+            Ok((cmd, _)) => self.encode(core, &cmd, None, &m).is_ok(),
+            Err(_) => false,
+        };
+        if !ok {
+            self.ss1 = None;
+            self.commands = [0; N];
+        }
     }
 
     /// Every drive's TPDO2 as its joint's last valid state.
@@ -666,6 +755,10 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Cia402<S, N> 
 
     fn begin_cycle(&mut self, core: &mut Core<S, N, Queue>, _now_us: u64) -> Result<bool, Cia402Stop> {
         self.diag.cycles += 1;
+        if self.ss1.is_some() && matches!(core.stage, Stage::Stopping { .. }) {
+            // The last cycle's TPDOs, before they are cleared: the SS1's hold.
+            self.ss1_torques(core);
+        }
         for s in &mut self.state {
             s.tpdo1 = None;
             s.tpdo2 = None;
@@ -708,14 +801,26 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Cia402<S, N> 
             }
             let t = self.commands.get(k).copied().unwrap_or(0);
             let v = self.state.get(k).map_or(0, |s| s.velocity_inc_s);
-            self.rpdo1(core, k, 0x000F, t, v);
+            self.rpdo1(core, k, command::ENABLE_OPERATION, t, v);
         }
     }
 
+    /// Quick stop; in the SS1 that keeps the load, its first half the hold's torques to the
+    /// drives not quick stopped.
     fn send_stop(&mut self, core: &mut Core<S, N, Queue>) {
         self.sync(core);
+        let holding = match core.stage {
+            Stage::Stopping { cycles } => self.ss1.is_some() && cycles < self.config.stop_cycles / 2,
+            _ => false,
+        };
         for k in 0..N {
-            self.rpdo1(core, k, command::QUICK_STOP, 0, 0);
+            if holding && self.quick & bit(k) == 0 {
+                let t = self.commands.get(k).copied().unwrap_or(0);
+                let v = self.state.get(k).map_or(0, |s| s.velocity_inc_s);
+                self.rpdo1(core, k, command::ENABLE_OPERATION, t, v);
+            } else {
+                self.rpdo1(core, k, command::QUICK_STOP, 0, 0);
+            }
         }
     }
 
@@ -750,16 +855,8 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Cia402<S, N> 
         if State::from_statusword(sw) != Some(State::OperationEnabled) {
             return Reply::Stop(Cia402Stop::DriveState { node, statusword: sw });
         }
-        // A position the joint cannot have reached since the last sample (twice its speed limit
-        // over the time since, and the hold) is not this cycle's: stop.
-        if let (Some(Some((q_last, _))), Some(j)) = (core.last_valid.get(k), core.controller.model().joints.get(k)) {
-            let held = core.held.get(k).copied().unwrap_or(0);
-            let q = <S as Real>::from_i64(i64::from(p)) * self.rad_per_inc(k);
-            let most = j.velocity_limit_rad_s * self.period_s * <S as Real>::from_i64(2 * (i64::from(held) + 1))
-                + <S as Real>::from_i64(1) / <S as Real>::from_i64(1000);
-            if (q - *q_last).abs() > most {
-                return Reply::Stop(Cia402Stop::Implausible { node });
-            }
+        if self.implausible(core, k, p) {
+            return Reply::Stop(Cia402Stop::Implausible { node });
         }
         match self.take(k) {
             Some((q, qd)) => Reply::State(q, qd),
@@ -790,12 +887,14 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Cia402<S, N> 
         Ok(())
     }
 
-    fn enter_stop(&mut self, _core: &mut Core<S, N, Queue>, _why: &Cia402Stop) -> bool {
+    fn enter_stop(&mut self, core: &mut Core<S, N, Queue>, why: &Cia402Stop) -> bool {
         self.commands = [0; N];
+        self.enter_ss1(core, why);
         true
     }
 
     fn send_final(&mut self, core: &mut Core<S, N, Queue>) {
+        self.ss1 = None;
         for k in 0..N {
             self.rpdo1(core, k, command::DISABLE_VOLTAGE, 0, 0);
         }

@@ -16,7 +16,9 @@
 //!   `τ = (target torque + torque offset) ‰ · rated`; cyclic synchronous velocity (9): `τ = K_v
 //!   (v_target − v) + torque offset` with `K_v` in 0x2000 (the damping path of `docs/cia402.md`),
 //!   both clamped at the max torque 0x6072 and evaluated at the drive's loop rate; quick stop:
-//!   braking `−D v` to rest, then switch on disabled.
+//!   the drive's velocity loop ([`QuickStopLoop`]: a PI on the speed, its integral seeded with the
+//!   torque the joint carried, so it keeps carrying the load) follows a ramp from the speed at the
+//!   stop to rest, then switch on disabled (the joint's brake).
 //! * Heartbeat producer (0x1017), consumer (0x1016.1: a missing heartbeat is EMCY 0x8130 and a
 //!   fault), EMCY on every fault and its reset, error register 0x1001, error code 0x603F.
 
@@ -44,6 +46,27 @@ pub const MAX_READING_RAD: f64 = 1.0e3;
 
 /// The largest speed it takes as a reading, rad/s.
 pub const MAX_READING_RAD_S: f64 = 1.0e4;
+
+/// The drive's velocity loop in a quick stop (`docs/cia402.md` §18), as a servo drive's: a PI on
+/// the speed toward a reference ramped from the speed at the stop to 0 at `decel_rad_s2`,
+/// `τ = K_p (v_ref − v) + I`, `İ = K_i (v_ref − v)`, the integral seeded with the torque the drive
+/// applied at the stop (the load it carried, gravity included), both clamped at the max torque
+/// 0x6072 (the integral too: no wind-up).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QuickStopLoop {
+    /// Proportional gain where the drive's velocity gain 0x2000 is 0, per N·m of rated torque,
+    /// N·m·s/rad per N·m (the gain is this times the rated torque).
+    pub kp_per_rated_nm: f64,
+    /// The integral's corner, 1/s: `K_i = K_p · integral_rad_s`.
+    pub integral_rad_s: f64,
+    /// The ramp's deceleration, rad/s².
+    pub decel_rad_s2: f64,
+}
+
+/// The quick stop's loop of the simulated drives: `K_p` 0.5 N·m·s/rad per N·m rated (5 N·m·s/rad
+/// for 10 N·m, 20 for 40; the old braking `−D v` had the same D), `K_i = 50 K_p` per s, 20 rad/s².
+pub const QUICK_STOP_LOOP: QuickStopLoop =
+    QuickStopLoop { kp_per_rated_nm: 0.5, integral_rad_s: 50.0, decel_rad_s2: 1000.0 };
 
 /// Settings of a simulated drive.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -124,6 +147,8 @@ pub struct Cia402Drive {
     consumer_deadline_us: Option<u64>,
     torque_nm: f64,
     internal_limit: bool,
+    /// The quick stop's velocity reference and integral (torque), while in quick stop active.
+    quick_stop: Option<(f64, f64)>,
     next_tick_us: u64,
     outbox: Vec<RawFrame>,
     stats: Cia402Stats,
@@ -158,6 +183,7 @@ impl Cia402Drive {
             consumer_deadline_us: None,
             torque_nm: 0.0,
             internal_limit: false,
+            quick_stop: None,
             next_tick_us: now_us,
             outbox: Vec::new(),
             stats: Cia402Stats::default(),
@@ -343,15 +369,28 @@ impl Cia402Drive {
                 _ => 0.0,
             },
             State::QuickStopActive => {
-                if v.abs() < STOPPED_RAD_S {
+                let dt = period_us as f64 * 1e-6;
+                let l = QUICK_STOP_LOOP;
+                let kp = if gain > 0.0 { gain } else { l.kp_per_rated_nm * f64::from(rated) * 1e-3 };
+                // Entered now: the ramp from the speed at the stop, the integral the torque carried.
+                let (v_ref, integral) = self.quick_stop.unwrap_or((v, self.torque_nm));
+                let v_ref = v_ref.signum() * (v_ref.abs() - l.decel_rad_s2 * dt).max(0.0);
+                if v_ref == 0.0 && v.abs() < STOPPED_RAD_S {
                     self.state = settle(self.state, true);
+                    self.quick_stop = None;
                     0.0
                 } else {
-                    -gain.max(0.5 * f64::from(rated) * 1e-3) * v
+                    let e = v_ref - v;
+                    let integral = (integral + kp * l.integral_rad_s * e * dt).clamp(-max_nm, max_nm);
+                    self.quick_stop = Some((v_ref, integral));
+                    kp * e + integral
                 }
             }
             _ => 0.0,
         };
+        if self.state != State::QuickStopActive {
+            self.quick_stop = None;
+        }
         let clamped = demand.clamp(-max_nm, max_nm);
         self.internal_limit = clamped != demand;
         self.torque_nm = if clamped.is_finite() { clamped } else { 0.0 };
