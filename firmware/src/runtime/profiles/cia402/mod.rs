@@ -27,6 +27,10 @@
 //! periods, a position that jumps further than the joint's speed limit allows in one period, a
 //! joint outside its limits or a law error stops: quick stop in RPDO1 for `stop_cycles`, then
 //! disable voltage.
+//! With [`Cia402Config::stop_holds_load`] (an arm under gravity) the stop keeps the load: for the
+//! first half of `stop_cycles` the drives still in operation enabled take the hold's torque
+//! (`crate::runtime::hold`, from their TPDO2s toward the pose latched at the stop), the affected
+//! drive quick stop; then quick stop for all (each drive's own stop to rest, then its brake).
 //!
 //! In the hold (SS2, `docs/runtime.md`): the healthy drives take the hold's torque; the affected
 //! drive alone gets quick stop in its RPDO1 (its drive brakes it to rest, then, out of a torque

@@ -64,9 +64,9 @@ pub struct QuickStopLoop {
 }
 
 /// The quick stop's loop of the simulated drives: `K_p` 0.5 N·m·s/rad per N·m rated (5 N·m·s/rad
-/// for 10 N·m, 20 for 40; the old braking `−D v` had the same D), `K_i = 50 K_p` per s, 20 rad/s².
+/// for 10 N·m, 20 for 40; the old braking `−D v` had the same D), `K_i = 50 K_p` per s, 10 000 rad/s² (at the torque limit: a loaded joint at 1 rad/s has its reference at rest after one tick).
 pub const QUICK_STOP_LOOP: QuickStopLoop =
-    QuickStopLoop { kp_per_rated_nm: 0.5, integral_rad_s: 50.0, decel_rad_s2: 1000.0 };
+    QuickStopLoop { kp_per_rated_nm: 0.5, integral_rad_s: 50.0, decel_rad_s2: 10_000.0 };
 
 /// Settings of a simulated drive.
 #[derive(Debug, Clone, Copy, PartialEq)]
