@@ -300,12 +300,25 @@ impl<const N: usize> Plant<N> {
     ) -> Result<(), PlantError> {
         let (q, v) = (self.q_rad, self.qd_rad_s);
         let (a, p) = self.stage(&q, &v, tau_nm, &wrench(self.t_s))?;
+        self.commit_held(dt, &q, &v, &a, &p)
+    }
+
+    /// The end of a held step of `dt` from `q`, `v` at the constant acceleration `a` (`q += v dt +
+    /// a dt²/2`, `v += a dt`), the powers `p` at its start times the step (the torque is held; the
+    /// speed moves little).
+    fn commit_held(
+        &mut self,
+        dt: f64,
+        q: &SVector<f64, N>,
+        v: &SVector<f64, N>,
+        a: &SVector<f64, N>,
+        p: &[f64; 4],
+    ) -> Result<(), PlantError> {
         let q_new = q + v * dt + a * (0.5 * dt * dt);
         let v_new = v + a * dt;
         if !(q_new.iter().chain(v_new.iter()).all(|x| x.is_finite())) {
             return Err(PlantError::NonFinite);
         }
-        // The powers at the start, times the step (the torque is held; the speed moves little).
         self.energy.actuator_work_j += p[0] * dt;
         self.energy.external_work_j += p[1] * dt;
         self.energy.friction_loss_j += p[2] * dt;
@@ -360,20 +373,8 @@ impl<const N: usize> Plant<N> {
         for j in &held {
             a[*j] = 0.0;
         }
-        let q_new = q + v * dt + a * (0.5 * dt * dt);
-        let v_new = v + a * dt;
-        if !(q_new.iter().chain(v_new.iter()).all(|x| x.is_finite())) {
-            return Err(PlantError::NonFinite);
-        }
         // The brakes do no work (their joints do not move).
-        self.energy.actuator_work_j += p[0] * dt;
-        self.energy.external_work_j += p[1] * dt;
-        self.energy.friction_loss_j += p[2] * dt;
-        self.energy.end_stop_work_j += p[3] * dt;
-        self.q_rad = q_new;
-        self.qd_rad_s = v_new;
-        self.t_s += dt;
-        Ok(())
+        self.commit_held(dt, &q, &v, &a, &p)
     }
 
     /// Number of RK4 sub-steps for a control period.
