@@ -21,6 +21,9 @@ pub struct BusMaster<P: Profile<S, N>, S: RealField + Copy + Real, const N: usiz
     pub(crate) core: Core<S, N, P::Queue>,
     pub(crate) profile: P,
     pub(crate) stop: Option<P::Stop>,
+    /// The reference generator, when configured (`motion.rs`).
+    #[cfg(feature = "motion")]
+    pub(crate) motion: Option<super::motion::Motion<S, N>>,
 }
 
 impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, S, N> {
@@ -32,7 +35,13 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
         outbox: P::Queue,
         sequence: Sequence,
     ) -> Self {
-        Self { core: Core::new(controller, reference, outbox, sequence), profile, stop: None }
+        Self {
+            core: Core::new(controller, reference, outbox, sequence),
+            profile,
+            stop: None,
+            #[cfg(feature = "motion")]
+            motion: None,
+        }
     }
 
     /// Where it is.
@@ -381,6 +390,10 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
             return;
         }
         let fraction = self.profile.damping_fraction();
+        #[cfg(feature = "motion")]
+        if let Some(motion) = self.motion.as_mut() {
+            motion.step(&mut self.core.reference);
+        }
         let c = &mut self.core;
         let (cmd, local) = match c.controller.step_damped_in(&mut c.data, &mut c.terms, &m, &c.reference, fraction) {
             Ok(x) => x,

@@ -15,12 +15,17 @@
 //! * [`damiao::DamiaoMaster`]: Damiao motors in MIT mode (`docs/damiao.md` §14).
 //! * [`cia402::Cia402Master`]: CiA 402 servo drives over CANopen (`docs/cia402.md` §11).
 //!
+//! With feature `motion`, `motion.rs`: the reference generator in [`BusMaster`] and the one entry
+//! point of targets, `BusMaster::set_target` (after `master.rs`).
+//!
 //! In: received frames and the platform's clock; out: frames to the CAN controller. Sans I/O: the
 //! platform calls `start_cycle`, `handle_frame`, `end_cycle` and `flush`.
 
 mod check;
 mod hold;
 mod master;
+#[cfg(feature = "motion")]
+mod motion;
 mod profile;
 mod profiles;
 mod safety;
@@ -31,6 +36,8 @@ mod vocabulary;
 
 pub use hold::{hold_torque, AffectedDrive, AffectedHold, HoldGains, HOLD_DAMPING_RATIO, HOLD_NATURAL_FREQUENCY_RAD_S};
 pub use master::BusMaster;
+#[cfg(feature = "motion")]
+pub use motion::{Motion, TargetError};
 pub use profile::Profile;
 pub use profiles::native::{Diagnostics, Master, Native, Phase, RuntimeConfig, StopReason};
 pub use profiles::{cia402, damiao};
