@@ -182,3 +182,54 @@ pub fn holding_json(h: Option<(u8, armbus_firmware::runtime::AffectedDrive)>) ->
         serde_json::json!({"joint": u32::from(joint) + 1, "affected_drive": what})
     })
 }
+
+/// A firmware master's reference generator as the scenario runner drives it (one implementation
+/// for every profile's master, [`armbus_firmware::runtime::BusMaster`]): the generator's
+/// configuration, the one entry point of targets, and what a run reports of them.
+pub trait TargetMaster<const N: usize> {
+    /// [`armbus_firmware::runtime::BusMaster::set_motion`].
+    ///
+    /// # Errors
+    /// A configuration the generator refuses.
+    fn set_motion(
+        &mut self,
+        config: armbus_firmware::motion::generator::Config<f64, N>,
+        period_us: u32,
+    ) -> Result<(), armbus_firmware::motion::generator::Refusal>;
+    /// [`armbus_firmware::runtime::BusMaster::set_target`].
+    ///
+    /// # Errors
+    /// Why the master did not take it.
+    fn set_target(
+        &mut self,
+        target: &armbus_firmware::motion::generator::Target<f64, N>,
+    ) -> Result<(), armbus_firmware::runtime::TargetError>;
+    /// The generator, once a target has come.
+    fn generator(&self) -> Option<&armbus_firmware::motion::generator::Generator<f64, N>>;
+    /// The law's reference as of the last operational cycle.
+    fn law_reference(&self) -> &armbus_firmware::law::Reference<f64, N>;
+}
+
+impl<P: armbus_firmware::runtime::Profile<f64, N>, const N: usize> TargetMaster<N>
+    for armbus_firmware::runtime::BusMaster<P, f64, N>
+{
+    fn set_motion(
+        &mut self,
+        config: armbus_firmware::motion::generator::Config<f64, N>,
+        period_us: u32,
+    ) -> Result<(), armbus_firmware::motion::generator::Refusal> {
+        armbus_firmware::runtime::BusMaster::set_motion(self, config, period_us)
+    }
+    fn set_target(
+        &mut self,
+        target: &armbus_firmware::motion::generator::Target<f64, N>,
+    ) -> Result<(), armbus_firmware::runtime::TargetError> {
+        armbus_firmware::runtime::BusMaster::set_target(self, target)
+    }
+    fn generator(&self) -> Option<&armbus_firmware::motion::generator::Generator<f64, N>> {
+        armbus_firmware::runtime::BusMaster::generator(self)
+    }
+    fn law_reference(&self) -> &armbus_firmware::law::Reference<f64, N> {
+        armbus_firmware::runtime::BusMaster::law_reference(self)
+    }
+}

@@ -90,6 +90,11 @@ pub struct Scenario {
     /// `[stop]`: the stop category per fault class (default SS1 for every class).
     #[serde(default)]
     pub stop: StopSpec,
+    /// `[motion]`: the reference generator's limits and the tool's box ([`crate::formats::motion`]).
+    pub motion: Option<crate::formats::motion::MotionSpec>,
+    /// `[[target]]`: poses and postures sent to the master at their times.
+    #[serde(default, rename = "target")]
+    pub targets: Vec<crate::formats::motion::TargetSpec>,
 }
 
 /// `[stop]`: which stop category (IEC 60204-1 / IEC 61800-5-2) the master runs for each class of
@@ -827,6 +832,7 @@ impl Scenario {
                 ));
             }
         }
+        crate::formats::motion::validate(self.motion.as_ref(), &self.targets, self.duration_s)?;
         for (i, f) in self.faults.iter().enumerate() {
             f.validate().map_err(|e| err(&format!("fault[{i}].{}", e.field), e.reason))?;
         }

@@ -162,7 +162,7 @@ impl Profile {
 const RULES: [ProfileRules; 3] = [*Profile::ALL[0].rules(), *Profile::ALL[1].rules(), *Profile::ALL[2].rules()];
 
 /// The built-in scenarios (`host-sim/scenarios/`), each profile's from its folder, in this order.
-const SCENARIOS: [(&str, &str); 14] =
+const SCENARIOS: [(&str, &str); 15] =
     concat([&native::scenario::SCENARIOS, &damiao::scenario::SCENARIOS, &cia402::scenario::SCENARIOS]);
 
 /// `parts` one after another (a const array of exactly their length: a wrong length is a build

@@ -184,8 +184,9 @@ pub fn layout_of<const N: usize>(scenario: &Scenario, kind: Option<BusKind>) -> 
     }
 }
 
-/// What can only be checked once the arm is known: the start pose within the joint limits, and
-/// every fault's node one of the arm's drives.
+/// What can only be checked once the arm is known: the start pose within the joint limits,
+/// every fault's node one of the arm's drives, `[motion]`'s per-joint limits and the targets'
+/// postures of the arm's joint count.
 ///
 /// # Errors
 /// The field, as a [`crate::formats::scenario::ScenarioError`].
@@ -207,6 +208,12 @@ pub fn check_against_arm<const N: usize>(
             let reason = format!("the arm has {N} drives (nodes 1..={N})");
             return Err(ScenarioError { field: format!("fault[{i}].node"), reason }.into());
         }
+    }
+    if let Some(m) = &scenario.motion {
+        m.config::<N>(model)?;
+    }
+    for (i, t) in scenario.targets.iter().enumerate() {
+        t.target::<N>(i)?;
     }
     Ok(())
 }

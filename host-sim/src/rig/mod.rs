@@ -59,4 +59,8 @@ pub trait ScenarioRig<const N: usize> {
     fn faults_json(&self) -> Vec<Value>;
     /// The master's counters (`summary.json` → `runtime`).
     fn runtime_json(&self) -> Value;
+    /// The master's reference generator and the one entry point of targets.
+    fn targets(&mut self) -> &mut dyn crate::bus::master::TargetMaster<N>;
+    /// The simulated arm now: its joint positions (rad), the tool's position (m) and rotation.
+    fn arm_pose(&self) -> (nalgebra::SVector<f64, N>, nalgebra::Vector3<f64>, nalgebra::Matrix3<f64>);
 }

@@ -101,4 +101,12 @@ impl<P: HostProfile<N>, const N: usize> ScenarioRig<N> for ProfileRig<P, N> {
     fn runtime_json(&self) -> Value {
         P::runtime_json(&self.master)
     }
+    fn targets(&mut self) -> &mut dyn crate::bus::master::TargetMaster<N> {
+        &mut self.master
+    }
+    fn arm_pose(&self) -> (nalgebra::SVector<f64, N>, nalgebra::Vector3<f64>, nalgebra::Matrix3<f64>) {
+        let plant = crate::rig::profile::PlayedNode::plant(&self.sim);
+        let (p, r) = armbus_firmware::kinematics::tool_pose(&plant.model, &plant.q_rad);
+        (plant.q_rad, p, r)
+    }
 }

@@ -24,8 +24,8 @@ use crate::Error;
 /// over a scenario's law, its drives around the arm, its parts of `summary.json`); how a master and
 /// a node are built from a scenario is written once here, in the provided items.
 pub trait HostProfile<const N: usize> {
-    /// The firmware master.
-    type Master: HostMaster;
+    /// The firmware master (with its reference generator's entry point).
+    type Master: HostMaster + crate::bus::master::TargetMaster<N>;
     /// The simulator's node: the drives and the arm.
     type Node: SimulatedNode<N> + PlayedNode<N>;
     /// The first identifier of the drives' state replies, less one (the bus's stale-frame fault

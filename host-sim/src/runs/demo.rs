@@ -152,6 +152,8 @@ fn record<const N: usize, R: ScenarioRig<N>>(
         Ok(())
     };
 
+    let model = chain.model::<N>(scenario.gravity_m_s2())?;
+    let mut targets = crate::runs::targets::TargetRun::<N>::start(scenario, &model, &mut rig)?;
     let cycles = rig.recorder().map(|r| r.cycles()).unwrap_or(0);
     let mut steps = 0u64;
     let mut last_pct = 0;
@@ -167,6 +169,10 @@ fn record<const N: usize, R: ScenarioRig<N>>(
         }
         let t = rig.t0_us().map(|t0| (rig.t_us() - t0) as f64 * 1e-6).unwrap_or(0.0);
         rig.step().map_err(|e| Error::run(format!("the arm's dynamics failed at t = {t:.4} s: {e}")))?;
+        if let (Some(run), Some(t0)) = (targets.as_mut(), rig.t0_us()) {
+            let t_s = rig.t_us().saturating_sub(t0) as f64 * 1e-6;
+            run.after_step(&mut rig, t_s);
+        }
         if bus0_ns.is_none() && !rig.braked() {
             bus0_ns = Some(rig.bus().stats.bus_time_ns);
         }
@@ -194,6 +200,10 @@ fn record<const N: usize, R: ScenarioRig<N>>(
     if let Some(o) = summary.as_object_mut() {
         o.insert("bring_up_cycles".into(), json!(steps - rec.rows));
         o.insert("runtime".into(), rig.runtime_json());
+    }
+    if let Some(run) = targets {
+        let t_s = rig.t0_us().map_or(0.0, |t0| rig.t_us().saturating_sub(t0) as f64 * 1e-6);
+        run.finish(&mut summary, t_s);
     }
     std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary).unwrap_or_default())
         .map_err(|e| Error::io("summary.json", e))?;

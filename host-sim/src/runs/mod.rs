@@ -11,6 +11,10 @@
 //! * [`fuzz`]: `armbus fuzz`: random frames into every decoder and a running system (each
 //!   profile's parts, `crate::profiles::FUZZ`).
 //!
+//! * [`targets`]: a scenario's `[motion]` and `[[target]]` in a run (the demo's): the targets
+//!   sent to the master at their times, and `summary.json`'s `targets`, `tracking` and
+//!   `reference_peaks`.
+//!
 //! `armbus soak`, a long run of armbus' own drives, is the native profile's
 //! (`crate::profiles::native::soak`).
 
@@ -20,6 +24,7 @@ pub mod campaign;
 pub mod demo;
 pub mod fuzz;
 pub mod gravity;
+pub mod targets;
 
 use crate::formats::scenario::Scenario;
 use crate::formats::urdf::Chain;

@@ -14,7 +14,7 @@ pub const RULES: ProfileRules = ProfileRules {
 };
 
 /// The built-in scenarios on armbus' own drives: name, text (included at compile time).
-pub const SCENARIOS: [(&str, &str); 10] = [
+pub const SCENARIOS: [(&str, &str); 11] = [
     ("paper-sim1", include_str!("../../../scenarios/paper-sim1.toml")),
     ("paper-sim2", include_str!("../../../scenarios/paper-sim2.toml")),
     ("wall-contact", include_str!("../../../scenarios/wall-contact.toml")),
@@ -25,4 +25,5 @@ pub const SCENARIOS: [(&str, &str); 10] = [
     ("paper-sim2-fd-1khz", include_str!("../../../scenarios/paper-sim2-fd-1khz.toml")),
     ("paper-sim2-classic-500hz", include_str!("../../../scenarios/paper-sim2-classic-500hz.toml")),
     ("bus-fd-1khz-real-drive", include_str!("../../../scenarios/bus-fd-1khz-real-drive.toml")),
+    ("track-waypoints-fd-1khz", include_str!("../../../scenarios/track-waypoints-fd-1khz.toml")),
 ];
