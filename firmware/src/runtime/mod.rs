@@ -15,8 +15,8 @@
 //! * [`damiao::DamiaoMaster`]: Damiao motors in MIT mode (`docs/damiao.md` §14).
 //! * [`cia402::Cia402Master`]: CiA 402 servo drives over CANopen (`docs/cia402.md` §11).
 //!
-//! With feature `motion`, `motion.rs`: the reference generator in [`BusMaster`] and the one entry
-//! point of targets, `BusMaster::set_target` (after `master.rs`).
+//! With feature `motion`: the reference generator's slot in [`BusMaster`] (`motion.rs`, below
+//! `master.rs`) and the one entry point of targets, `BusMaster::set_target` (`targets.rs`, above).
 //!
 //! In: received frames and the platform's clock; out: frames to the CAN controller. Sans I/O: the
 //! platform calls `start_cycle`, `handle_frame`, `end_cycle` and `flush`.
@@ -30,6 +30,8 @@ mod profile;
 mod profiles;
 mod safety;
 mod shared;
+#[cfg(feature = "motion")]
+mod targets;
 #[cfg(test)]
 mod tests;
 mod vocabulary;
