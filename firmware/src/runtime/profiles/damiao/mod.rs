@@ -34,11 +34,11 @@ use nalgebra::{RealField, SVector};
 
 use crate::law::{Command, Controller, LawError, Measured, Reference};
 use crate::runtime::check::EnableCheck;
-use crate::runtime::hold::{AffectedDrive, AffectedHold};
+use crate::runtime::hold::{AffectedDrive, AffectedHold, HoldGains};
 use crate::runtime::master::BusMaster;
 use crate::runtime::profile::Profile;
 use crate::runtime::shared::{Core, FrameQueue, Sequence};
-use crate::runtime::vocabulary::{bit, Anomaly, BringUp, Reply, Stage};
+use crate::runtime::vocabulary::{bit, Anomaly, BringUp, Reply, Stage, StopCategory, StopClass};
 
 /// Settings of the Damiao master.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -48,8 +48,14 @@ pub struct DamiaoConfig {
     pub period_us: u32,
     /// Cycles a motor's last reply may stand in for a missing one.
     pub hold_cycles: u8,
-    /// The `TIMEOUT` written to every motor, 50 µs units (the motor's watchdog; default 20 ms).
+    /// The `TIMEOUT` written to every motor, 50 µs units (the motor's watchdog; default 20 ms),
+    /// when the stop policy does not hold (SS1 for a missing reply).
     pub timeout_units: u32,
+    /// The `TIMEOUT` written when the stop policy holds (SS2 for a missing reply: a brakeless
+    /// arm), 50 µs units (default 1 200 000 = 60 s): a motor whose master is gone keeps
+    /// executing its last MIT command, which then holds its joint ([`MASTER_GONE_HOLD_RAD_S`]),
+    /// for this long, and then disables itself (status D, torque off: the arm falls).
+    pub hold_timeout_units: u32,
     /// Cycles a bring-up request may wait for its answer.
     pub answer_cycles: u8,
     /// Fraction of the velocity-gain diagonal the motors take into their `kd`, thousandths.
@@ -79,6 +85,7 @@ impl Default for DamiaoConfig {
             period_us: 2000,
             hold_cycles: 1,
             timeout_units: 400,
+            hold_timeout_units: 1_200_000,
             answer_cycles: 5,
             damping_fraction_permille: 1000,
             temperature_limit_c: 80,
@@ -202,6 +209,13 @@ pub struct DamiaoDiagnostics {
 /// Bring-up steps per motor: disable, clear error, read CTRL_MODE, PMAX, VMAX, TMAX, write TIMEOUT.
 pub const CONFIG_STEPS: u8 = 7;
 
+/// The natural frequency the operational commands' position hold is sized for when the stop
+/// policy holds, rad/s: each motor's `kp` is `ω² M_jj` at the pose where the law takes over
+/// (within `KP_MAX`), around the position the command was computed from, so that a motor whose
+/// master is gone (its last command kept until `TIMEOUT`) holds its joint with gravity as its
+/// `τ_ff`. Lower than the master's hold (60 rad/s): the motor's own `kd` (the law's) damps it.
+pub const MASTER_GONE_HOLD_RAD_S: f64 = 30.0;
+
 /// A motor outside the law that holds its position with its own PD (a gripper): brought up,
 /// watched and stopped with the joints' motors, as motor index N.
 #[derive(Debug, Clone, Copy)]
@@ -240,6 +254,14 @@ pub struct Damiao<S: RealField + Copy + Real, const N: usize> {
     /// motor k): no reading. After a stop they are disabled at once, not damped: their own loop
     /// would damp the bad reading.
     unreadable: u32,
+    /// Motors whose last reply would have stopped the master (a fault status, a temperature at
+    /// the limit, a reading outside its joint's limits) and was taken as missing instead: a reply
+    /// has no CRC of its own, so a bit flipped past the CAN CRC stops only when the next reply
+    /// says the same (bit k: motor k).
+    suspect: u32,
+    /// Each motor's `kp` in the operational commands, N·m/rad (zero unless the stop policy
+    /// holds: [`MASTER_GONE_HOLD_RAD_S`]).
+    kp_nm_rad: [S; N],
     /// The profile's own counters (the shared ones are the core's).
     diag: Own,
 }
@@ -282,6 +304,8 @@ impl<S: RealField + Copy + Real, const N: usize> BusMaster<Damiao<S, N>, S, N> {
             commands: [MitCommandRepr::default(); N],
             gripper: None,
             unreadable: 0,
+            suspect: 0,
+            kp_nm_rad: [S::zero(); N],
             diag: Own::default(),
         };
         let sequence = Sequence { hold_cycles: config.hold_cycles, stop_cycles: Some(config.stop_cycles) };
@@ -332,28 +356,60 @@ impl<S: RealField + Copy + Real, const N: usize> Damiao<S, N> {
     }
 
     /// The register request of bring-up step `step` (2..=6).
-    fn config_request(&self, send: u16, step: u8) -> Option<RegisterRequestRepr> {
+    fn config_request(&self, core: &Core<S, N, Queue>, send: u16, step: u8) -> Option<RegisterRequestRepr> {
         Some(match step {
             2 => RegisterRequestRepr::read(send, Rid::ControlMode as u8),
             3 => RegisterRequestRepr::read(send, Rid::PMax as u8),
             4 => RegisterRequestRepr::read(send, Rid::VMax as u8),
             5 => RegisterRequestRepr::read(send, Rid::TMax as u8),
-            6 => RegisterRequestRepr::write(send, Rid::Timeout as u8, RegisterValue::U32(self.config.timeout_units)),
+            6 => RegisterRequestRepr::write(send, Rid::Timeout as u8, RegisterValue::U32(self.timeout_units(core))),
             _ => return None,
         })
     }
 
     /// What bring-up step `step` of motor `k` must read back.
-    fn expected(&self, k: usize, step: u8) -> Option<(u8, RegisterValue)> {
+    fn expected(&self, core: &Core<S, N, Queue>, k: usize, step: u8) -> Option<(u8, RegisterValue)> {
         let r = self.motor(k)?.kind.ranges();
         Some(match step {
             2 => (Rid::ControlMode as u8, RegisterValue::U32(CONTROL_MODE_MIT)),
             3 => (Rid::PMax as u8, RegisterValue::F32(r.p_max_rad as f32)),
             4 => (Rid::VMax as u8, RegisterValue::F32(r.v_max_rad_s as f32)),
             5 => (Rid::TMax as u8, RegisterValue::F32(r.t_max_nm as f32)),
-            6 => (Rid::Timeout as u8, RegisterValue::U32(self.config.timeout_units)),
+            6 => (Rid::Timeout as u8, RegisterValue::U32(self.timeout_units(core))),
             _ => return None,
         })
+    }
+
+    /// Whether the stop policy holds the arm (SS2 for a missing reply).
+    fn holds(core: &Core<S, N, Queue>) -> bool {
+        core.stop_policy.category_for(StopClass::MissingReply) == StopCategory::StopThenHold
+    }
+
+    /// The `TIMEOUT` the motors get: [`DamiaoConfig::hold_timeout_units`] when the policy holds,
+    /// else [`DamiaoConfig::timeout_units`].
+    fn timeout_units(&self, core: &Core<S, N, Queue>) -> u32 {
+        if Self::holds(core) {
+            self.config.hold_timeout_units
+        } else {
+            self.config.timeout_units
+        }
+    }
+
+    /// When the policy holds: each motor's `kp` for the operational commands, sized at the pose
+    /// of the enable replies ([`MASTER_GONE_HOLD_RAD_S`]), within `KP_MAX`; else zero.
+    #[inline(never)]
+    fn size_kp(&mut self, core: &mut Core<S, N, Queue>) {
+        self.kp_nm_rad = [S::zero(); N];
+        if !Self::holds(core) {
+            return;
+        }
+        let q = core.measured().q_rad;
+        let w = <S as Real>::from_f64(MASTER_GONE_HOLD_RAD_S);
+        let c = &mut *core;
+        let Ok(g) = HoldGains::sized_for(c.controller.model(), &mut c.data, &q, w, S::one()) else { return };
+        for ((kp, k), scale) in self.kp_nm_rad.iter_mut().zip(g.stiffness_nm_rad.iter()).zip(self.scales.iter()) {
+            *kp = k.max(S::zero()).min(<S as Real>::from_f64(scale.kp.max));
+        }
     }
 
     fn waited_too_long(&mut self) -> bool {
@@ -371,13 +427,13 @@ impl<S: RealField + Copy + Real, const N: usize> Damiao<S, N> {
         };
         if !done {
             if self.waited_too_long() {
-                let rid = self.expected(k, step).map_or(0xFF, |e| e.0);
+                let rid = self.expected(core, k, step).map_or(0xFF, |e| e.0);
                 return BringUp::Fail(DamiaoStop::NoAnswer { motor, rid });
             }
             return BringUp::Stay;
         }
         self.waited = 0;
-        if let (Some((rid, want)), Some(got)) = (self.expected(k, step), self.answer) {
+        if let (Some((rid, want)), Some(got)) = (self.expected(core, k, step), self.answer) {
             if got != want {
                 return BringUp::Fail(DamiaoStop::Mismatch { motor, rid });
             }
@@ -439,6 +495,7 @@ impl<S: RealField + Copy + Real, const N: usize> Damiao<S, N> {
             BringUp::Stay
         } else {
             self.decode_v_des();
+            self.size_kp(core);
             // The first operational cycle commands what the law gives at the enable replies.
             BringUp::Operational { hold_pose: self.config.hold_enabled_pose, check_replies: false }
         }
@@ -467,10 +524,9 @@ impl<S: RealField + Copy + Real, const N: usize> Damiao<S, N> {
         }
     }
 
-    /// The checks of motor `k`'s operational reply: a fault, the temperature, a reading at the end
-    /// of the frame's range (no reading: the limit check stops).
+    /// The checks of motor `k`'s operational reply: a fault, the temperature.
     #[inline(always)]
-    fn check_reply(&mut self, k: usize, r: &FeedbackRepr) -> Result<(), DamiaoStop> {
+    fn check_reply(&self, k: usize, r: &FeedbackRepr) -> Result<(), DamiaoStop> {
         let motor = u8::try_from(k).unwrap_or(u8::MAX);
         if r.status() != Some(MotorStatus::Enabled) {
             return Err(DamiaoStop::MotorFault { motor, status: r.status_raw });
@@ -478,12 +534,36 @@ impl<S: RealField + Copy + Real, const N: usize> Damiao<S, N> {
         if r.t_mos_c >= self.config.temperature_limit_c || r.t_rotor_c >= self.config.temperature_limit_c {
             return Err(DamiaoStop::Temperature { motor });
         }
-        // A position or velocity at an end of the frame's range (±PMAX, ±VMAX, far outside every
-        // joint's limits) is no reading: the limit check stops.
-        if matches!(r.position, 0 | 0xFFFF) || matches!(r.velocity, 0 | 0xFFF) {
-            self.unreadable |= bit(k);
-        }
         Ok(())
+    }
+
+    /// Whether motor `k`'s suspicion (bit k of `suspect`) confirms an alarm now (`alarm`: this
+    /// reply would stop), and the suspicion for the next reply.
+    fn confirm(&mut self, k: usize, alarm: bool) -> bool {
+        let confirmed = self.suspect & bit(k) != 0;
+        if alarm {
+            self.suspect |= bit(k);
+        } else {
+            self.suspect &= !bit(k);
+        }
+        confirmed
+    }
+
+    /// Whether joint `j`'s reading `(q, q̇)` cannot be its joint's: outside its position or
+    /// velocity limits, or farther from its last valid position than its speed limit allows in
+    /// the periods since (twice, and a millirad for the codes).
+    #[inline(always)]
+    fn implausible(&self, core: &Core<S, N, Queue>, j: usize, q: S, qd: S) -> bool {
+        let Some(joint) = core.controller.model().joints.get(j) else { return true };
+        let (lo, hi) = joint.position_limits_rad;
+        if q < lo || q > hi || qd.abs() > joint.velocity_limit_rad_s {
+            return true;
+        }
+        let Some(Some((last, _))) = core.last_valid.get(j) else { return false };
+        let periods = S::one() + <S as Real>::from_i64(i64::from(core.held.get(j).copied().unwrap_or(0)));
+        let period_s = <S as Real>::from_i64(i64::from(self.config.period_us)) / <S as Real>::from_i64(1_000_000);
+        let two = S::one() + S::one();
+        (q - *last).abs() > two * joint.velocity_limit_rad_s * period_s * periods + <S as Real>::from_f64(1e-3)
     }
 
     /// A damping-only command for motor `k` (kp 0, τ 0, kd = `stop_kd_permille` of its `KD_MAX`).
@@ -502,16 +582,11 @@ impl<S: RealField + Copy + Real, const N: usize> Damiao<S, N> {
         MitCommandRepr::encode(&scale, &cmd).map_or_else(|_| MitCommandRepr::default(), |x| x.0)
     }
 
-    /// Every motor's command (in a stop, a motor without a reading is disabled instead; in the
-    /// hold, the affected motor without one).
+    /// Every motor's command (in a stop, a motor without a reading is disabled instead).
     fn send(&self, core: &mut Core<S, N, Queue>, stopping: bool) {
-        let held = match core.stage {
-            Stage::Holding { joint } => bit(usize::from(joint)),
-            _ => 0,
-        };
         for k in 0..self.count() {
             let send = self.ids(k).send;
-            if (stopping || held & bit(k) != 0) && self.unreadable & bit(k) != 0 {
+            if stopping && self.unreadable & bit(k) != 0 {
                 self.queue(core, send, &SpecialCommand::Disable.emit());
                 continue;
             }
@@ -562,19 +637,22 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Damiao<S, N> 
 
     /// The affected motor's own position hold: an MIT command at its latched position with the
     /// hold's stiffness and damping (within the motor's `kp` and `kd` ranges) and its gravity as
-    /// `τ_ff`; a motor whose reply had no reading is disabled instead.
+    /// `τ_ff`. A motor whose replies had no reading (at the end of the frame's range) gets the
+    /// feedforward alone (`kp` = `kd` = 0): its own loop would act on the bad reading, and
+    /// disabled its joint carries the arm's weight on nothing; the torque its current loop still
+    /// makes is bounded by that feedforward (reported as [`AffectedDrive::PositionHold`], with
+    /// `kp` 0).
     fn hold_affected(&mut self, _core: &mut Core<S, N, Queue>, h: &AffectedHold<S>) -> AffectedDrive {
         let k = h.joint;
         let Some(scale) = self.scales.get(k) else { return AffectedDrive::Nothing };
-        if self.unreadable & bit(k) != 0 {
-            return AffectedDrive::Nothing;
-        }
         let clamp = |x: S, max: f64| x.max(S::zero()).min(<S as Real>::from_f64(max));
+        let readable = self.unreadable & bit(k) == 0;
+        let gain = |x: S, max: f64| if readable { clamp(x, max) } else { S::zero() };
         let hold = MitCommand {
-            position_rad: h.q_hold_rad,
+            position_rad: if readable { h.q_hold_rad } else { S::zero() },
             velocity_rad_s: S::zero(),
-            kp_nm_rad: clamp(h.stiffness_nm_rad, scale.kp.max),
-            kd_nm_s_rad: clamp(h.damping_nm_s_rad, scale.kd.max),
+            kp_nm_rad: gain(h.stiffness_nm_rad, scale.kp.max),
+            kd_nm_s_rad: gain(h.damping_nm_s_rad, scale.kd.max),
             torque_nm: h.feedforward_nm,
         };
         match (MitCommandRepr::encode(scale, &hold), self.commands.get_mut(k)) {
@@ -678,7 +756,7 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Damiao<S, N> 
                     0 => self.queue(core, send, &SpecialCommand::Disable.emit()),
                     1 => self.queue(core, send, &SpecialCommand::ClearError.emit()),
                     _ => {
-                        if let Some(req) = self.config_request(send, step) {
+                        if let Some(req) = self.config_request(core, send, step) {
                             self.queue(core, REQUEST_ID, &req.emit());
                         }
                     }
@@ -716,27 +794,58 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Damiao<S, N> 
         self.send(core, true);
     }
 
+    /// Motor `j`'s reply. One that would stop the master (a fault status, a temperature at the
+    /// limit, a reading outside its joint's limits or farther than its speed allows) is taken as
+    /// missing, its last valid state held, and stops only when the next reply says the same (a
+    /// reply has no CRC of its own: one bit flipped past the CAN CRC is one reply). A reading at
+    /// an end of the frame's range (±PMAX, ±VMAX) is no reading: always missing; two in a row
+    /// mark the motor as without a reading.
     #[inline(always)]
-    fn joint_reply(&mut self, _core: &mut Core<S, N, Queue>, j: usize) -> Reply<S, DamiaoStop> {
+    fn joint_reply(&mut self, core: &mut Core<S, N, Queue>, j: usize) -> Reply<S, DamiaoStop> {
         let Some(r) = self.reply.get(j).copied().flatten() else { return Reply::Missing };
-        if let Err(why) = self.check_reply(j, &r) {
-            return Reply::Stop(why);
+        let checked = self.check_reply(j, &r);
+        let at_end = matches!(r.position, 0 | 0xFFFF) || matches!(r.velocity, 0 | 0xFFF);
+        let state = self.decode(j, &r).filter(|_| !at_end);
+        let alarm = checked.is_err() || state.is_none_or(|(q, qd)| self.implausible(core, j, q, qd));
+        let confirmed = self.confirm(j, alarm);
+        if at_end {
+            if confirmed {
+                self.unreadable |= bit(j);
+            }
+            return Reply::Missing;
         }
-        match self.decode(j, &r) {
-            Some((q, qd)) => Reply::State(q, qd),
-            None => Reply::Missing,
+        if !matches!(core.stage, Stage::Holding { joint } if usize::from(joint) == j) {
+            self.unreadable &= !bit(j);
+        }
+        if alarm && !confirmed {
+            return Reply::Missing;
+        }
+        match (checked, state) {
+            (Err(why), _) => Reply::Stop(why),
+            (Ok(()), Some((q, qd))) => Reply::State(q, qd),
+            (Ok(()), None) => Reply::Missing,
         }
     }
 
     /// The gripper's reply, watched and held like a joint's.
     fn check_replies_after(&mut self, core: &mut Core<S, N, Queue>) -> Result<(), DamiaoStop> {
         let Some(reply) = self.gripper.as_ref().map(|g| g.reply) else { return Ok(()) };
+        // A reply that would stop is taken as missing once, as a joint's is.
+        let reply = match reply.map(|r| self.check_reply(N, &r)) {
+            Some(Err(why)) if self.confirm(N, true) => return Err(why),
+            Some(Err(_)) => None,
+            Some(Ok(())) => {
+                self.confirm(N, false);
+                Some(())
+            }
+            None => None,
+        };
         match reply {
-            Some(r) => {
+            Some(()) => {
                 if let Some(g) = self.gripper.as_mut() {
                     g.held = 0;
                 }
-                self.check_reply(N, &r)
+                Ok(())
             }
             None => {
                 let h = self.gripper.as_mut().map_or(u8::MAX, |g| {
@@ -759,7 +868,7 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Damiao<S, N> 
 
     fn encode(
         &mut self,
-        _core: &mut Core<S, N, Queue>,
+        core: &mut Core<S, N, Queue>,
         c: &Command<S, N>,
         local: Option<&SVector<S, N>>,
         m: &Measured<S, N>,
@@ -789,14 +898,29 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Damiao<S, N> 
             let qd = m.qd_rad_s.get(k).copied().unwrap_or_else(S::zero);
             // The law's torque here is the commanded one (after the joint's saturation).
             let tau_law = c.torque_nm.get(k).copied().unwrap_or_else(S::zero);
-            let tau_ff = tau_law + kd_sent * qd - kd_sent * v_des;
+            // When the policy holds, in operation: a position hold around the position the law
+            // used (kp, p_des = q), compensated at the sample as kd is; what a motor whose master
+            // is gone keeps executing.
+            let kp = self.kp_nm_rad.get(k).copied().filter(|_| core.stage == Stage::Operational).unwrap_or_else(S::zero);
+            let q = m.q_rad.get(k).copied().unwrap_or_else(S::zero);
+            let (p_code, kp_code, spring) = if kp > S::zero() {
+                let (Ok((p_code, _)), Ok((kp_code, _))) = (scale.position.encode(q, "p"), scale.kp.encode(kp, "kp"))
+                else {
+                    return Err(DamiaoStop::Law(LawError::NonFiniteOutput));
+                };
+                let (p_sent, kp_sent): (S, S) = (scale.position.decode(p_code), scale.kp.decode(kp_code));
+                (p_code, kp_code, kp_sent * (p_sent - q))
+            } else {
+                (p_code, 0, S::zero())
+            };
+            let tau_ff = tau_law + kd_sent * qd - kd_sent * v_des - spring;
             // Rounded, not truncated: truncation would add −½ LSB to every joint, a constant
             // torque the weakly stiff null space drifts under.
             let Ok((t_code, sat)) = scale.torque.encode_nearest(tau_ff, "torque") else {
                 return Err(DamiaoStop::Law(LawError::NonFiniteOutput));
             };
             self.diag.saturated_torques += u32::from(sat);
-            *slot = MitCommandRepr { position: p_code, velocity: v_code, kp: 0, kd: kd_code, torque: t_code };
+            *slot = MitCommandRepr { position: p_code, velocity: v_code, kp: kp_code, kd: kd_code, torque: t_code };
         }
         self.commands = next;
         Ok(())
