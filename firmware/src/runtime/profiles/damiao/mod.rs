@@ -259,6 +259,10 @@ pub struct Damiao<S: RealField + Copy + Real, const N: usize> {
     /// has no CRC of its own, so a bit flipped past the CAN CRC stops only when the next reply
     /// says the same (bit k: motor k).
     suspect: u32,
+    /// Motors whose last reply was at an end of the frame's range (bit k: motor k): their next
+    /// command carries no gains (`kp` = `kd` = 0, the law's torque as `τ_ff`), since their own
+    /// loop would act on the bad reading (a `kd` times −1e6 rad/s is `T_MAX`).
+    at_end: u32,
     /// Each motor's `kp` in the operational commands, N·m/rad (zero unless the stop policy
     /// holds: [`MASTER_GONE_HOLD_RAD_S`]).
     kp_nm_rad: [S; N],
@@ -305,6 +309,7 @@ impl<S: RealField + Copy + Real, const N: usize> BusMaster<Damiao<S, N>, S, N> {
             gripper: None,
             unreadable: 0,
             suspect: 0,
+            at_end: 0,
             kp_nm_rad: [S::zero(); N],
             diag: Own::default(),
         };
@@ -809,6 +814,11 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Damiao<S, N> 
         let alarm = checked.is_err() || state.is_none_or(|(q, qd)| self.implausible(core, j, q, qd));
         let confirmed = self.confirm(j, alarm);
         if at_end {
+            self.at_end |= bit(j);
+        } else {
+            self.at_end &= !bit(j);
+        }
+        if at_end {
             if confirmed {
                 self.unreadable |= bit(j);
             }
@@ -878,7 +888,9 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Damiao<S, N> 
         for (k, slot) in next.iter_mut().enumerate() {
             let Some(scale) = self.scales.get(k) else { continue };
             let kd_max = <S as Real>::from_f64(scale.kd.max);
-            let want = d.get(k).copied().unwrap_or_else(S::zero);
+            // No gains for a motor whose last reply had no reading.
+            let blind = self.at_end & bit(k) != 0;
+            let want = d.get(k).copied().filter(|_| !blind).unwrap_or_else(S::zero);
             let kd = if want > kd_max {
                 self.diag.saturated_kd += 1;
                 kd_max
@@ -901,7 +913,12 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Damiao<S, N> 
             // When the policy holds, in operation: a position hold around the position the law
             // used (kp, p_des = q), compensated at the sample as kd is; what a motor whose master
             // is gone keeps executing.
-            let kp = self.kp_nm_rad.get(k).copied().filter(|_| core.stage == Stage::Operational).unwrap_or_else(S::zero);
+            let kp = self
+                .kp_nm_rad
+                .get(k)
+                .copied()
+                .filter(|_| core.stage == Stage::Operational && !blind)
+                .unwrap_or_else(S::zero);
             let q = m.q_rad.get(k).copied().unwrap_or_else(S::zero);
             let (p_code, kp_code, spring) = if kp > S::zero() {
                 let (Ok((p_code, _)), Ok((kp_code, _))) = (scale.position.encode(q, "p"), scale.kp.encode(kp, "kp"))
