@@ -81,6 +81,17 @@ fn run(
     cycles: u64,
     drop: impl Fn(&RawFrame) -> bool,
 ) -> Vec<Vec<RawFrame>> {
+    run_with(m, served, cycles, |f| (!drop(f)).then_some(*f))
+}
+
+/// [`run`], each of the motors' answers passed through `wire` (`None`: lost; a changed frame: a
+/// bit flipped past the CAN CRC).
+fn run_with(
+    m: &mut DamiaoMaster<f64, 7>,
+    served: &mut ServedMotors,
+    cycles: u64,
+    wire_of: impl Fn(&RawFrame) -> Option<RawFrame>,
+) -> Vec<Vec<RawFrame>> {
     let mut sent = Vec::new();
     // Time goes on from the cycles the master has run.
     let first = u64::from(m.diagnostics().cycles);
@@ -92,8 +103,8 @@ fn run(
         for f in &wire.0 {
             let mut out = Vec::new();
             served.receive(f, &mut out);
-            for r in out.iter().filter(|r| !drop(r)) {
-                m.handle_frame(t + 100, r);
+            for r in out.iter().filter_map(&wire_of) {
+                m.handle_frame(t + 100, &r);
             }
         }
         served.advance(t + PERIOD_US);
@@ -248,4 +259,68 @@ fn a_singular_pose_is_refused_before_any_enable() {
     let mut served = served_arm();
     run(&mut m, &mut served, 7 * u64::from(CONFIG_STEPS) + 20, |_| false);
     assert_eq!(m.phase(), DamiaoPhase::Operational, "{:?}", m.stop_reason());
+}
+
+/// A reply has no CRC of its own (`docs/damiao.md` §9): one reply with a bit flipped past the CAN
+/// CRC (motor 3's speed at the end of its range) is taken as missing and ridden through; the same
+/// in two replies in a row is no reading, and stops.
+#[test]
+fn one_corrupted_reply_is_ridden_through_two_in_a_row_stop() {
+    let bring_up = 7 * u64::from(CONFIG_STEPS) + 7;
+    // Bit 7 of byte 3 is the speed's top bit: at rest (code 0x7FF or 0x800) its flip is ±VMAX.
+    let flip = |f: &RawFrame| {
+        let mut p = [0u8; 8];
+        p.copy_from_slice(f.payload());
+        p[3] ^= 0x80;
+        RawFrame::new_standard(f.raw_id() as u16, &p, false, false)
+    };
+    let corrupt_motor_3 = |f: &RawFrame| if f.raw_id() == 0x13 { flip(f) } else { Some(*f) };
+    let mut m = master();
+    let mut served = served_arm();
+    run(&mut m, &mut served, bring_up + 10, |_| false);
+    run_with(&mut m, &mut served, 1, corrupt_motor_3);
+    run(&mut m, &mut served, 20, |_| false);
+    assert_eq!(m.phase(), DamiaoPhase::Operational, "{:?}", m.stop_reason());
+    assert_eq!(m.diagnostics().missing_replies, 1);
+    run_with(&mut m, &mut served, 2, corrupt_motor_3);
+    assert_eq!(m.stop_reason(), Some(DamiaoStop::MissingReply { motor: 2 }));
+}
+
+/// With a policy that holds (SS2, a brakeless arm) the master writes the long `TIMEOUT`
+/// (`hold_timeout_units`, 60 s) and its operational commands carry a position hold around the
+/// measured position (kp > 0, within `KP_MAX`): what a motor whose master is gone keeps executing.
+/// With the default policy (SS1): 20 ms and kp 0.
+#[test]
+fn a_holding_master_leaves_its_motors_a_position_hold_and_a_long_watchdog() {
+    use armbus_firmware::runtime::StopPolicy;
+    let bring_up = 7 * u64::from(CONFIG_STEPS) + 7;
+    for (policy, timeout, holds) in [(None, 400, false), (Some(StopPolicy::brakeless_arm()), 1_200_000, true)] {
+        let mut m = master();
+        if let Some(p) = policy {
+            m.set_stop_policy(p);
+        }
+        let mut served = served_arm();
+        let sent = run(&mut m, &mut served, bring_up + 20, |_| false);
+        let writes: Vec<_> = sent
+            .iter()
+            .flatten()
+            .filter(|f| {
+                f.raw_id() == u32::from(REQUEST_ID) && f.payload()[2] == 0x55 && f.payload()[3] == Rid::Timeout as u8
+            })
+            .map(|f| u32::from_le_bytes([f.payload()[4], f.payload()[5], f.payload()[6], f.payload()[7]]))
+            .collect();
+        assert_eq!(writes, vec![timeout; 7], "{policy:?}");
+        assert_eq!(served.motors_mut()[0].0.register(Rid::Timeout as u8), RegisterValue::U32(timeout));
+        let last: Vec<_> = mit_of(sent.last().unwrap());
+        assert_eq!(last.len(), 7);
+        assert_eq!(m.phase(), DamiaoPhase::Operational);
+        assert!(last.iter().all(|(_, r)| (r.kp > 0) == holds), "{policy:?}: {last:?}");
+        for (id, r) in &last {
+            // p_des is where the joint is (Q0), within a code step of the scale.
+            let scale = MitScale::of(OPENARM_V10[*id as usize - 1].kind);
+            let p: f64 = scale.position.decode(r.position);
+            let want = if holds { Q0[*id as usize - 1] } else { 0.0 };
+            assert!((p - want).abs() < 1e-3, "motor {id}: p_des {p}, {want}");
+        }
+    }
 }

@@ -124,8 +124,9 @@ fn cia402_campaign_meets_what_canopen_allows_and_docs_are_current() {
 /// is what the command produces; every fault the replies show is detected within 1 cycle and ends
 /// with no motor enabled; while the stop damps, the joints stay well below their speed limits
 /// (unless the bus itself is starved, or a motor without its sensor is limp); a repeated reply is
-/// not seen (no counter); delays and duplicates are ridden through; the singular pose is refused
-/// before any motor is enabled.
+/// not seen (no counter); delays, duplicates and single corrupted replies (each taken as missing:
+/// a reply that would stop stops only when the next says the same) are ridden through; the
+/// singular pose is refused before any motor is enabled.
 #[test]
 fn damiao_campaign_meets_what_the_mit_protocol_allows_and_docs_are_current() {
     use armbus_sim::profiles::damiao::campaign as campaign_damiao;
@@ -138,7 +139,11 @@ fn damiao_campaign_meets_what_the_mit_protocol_allows_and_docs_are_current() {
             o.fault, o.detected_after_cycles, o.detected_by, o.master_phase, o.stop_reason, o.max_speed_after_stop
         );
         assert_eq!(o.non_finite_torques, 0);
-        if c.name.starts_with("duplication") || c.name.starts_with("delay") || c.name.starts_with("stale") {
+        if c.name.starts_with("duplication")
+            || c.name.starts_with("delay")
+            || c.name.starts_with("stale")
+            || c.name.starts_with("corruption")
+        {
             assert_eq!(o.master_phase, "Operational", "{}", o.fault);
             continue;
         }
@@ -159,9 +164,15 @@ fn damiao_campaign_meets_what_the_mit_protocol_allows_and_docs_are_current() {
             1.05
         } else {
             // The arm falls onto its joints' end stops while the stop damps (docs/control.md);
-            // the knock of a stop moves the joints next to it (0.42 of a limit for motor 6's
-            // sensor at ±1e6, 0.31 before the stops).
-            0.45
+            // the knock of a stop moves the joints next to it (0.58 of a limit for motor 6's
+            // sensor at ±1e6 since a reading at the range end is confirmed by a second reply and
+            // the limp joint reaches its end stop one period later; 0.42 before, 0.31 before the
+            // stops). Raised from 0.45: the one-reply confirmation that rides through corruption.
+            if c.name.contains("±1e6") {
+                0.6
+            } else {
+                0.45
+            }
         };
         assert!(damped < allowed, "{}: {damped} of a velocity limit while the stop damps", o.fault);
         assert!(o.recovery.contains("falls"), "{}: {}", o.fault, o.recovery);

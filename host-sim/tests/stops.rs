@@ -188,7 +188,8 @@ fn the_openarm_is_held_where_its_motor_still_listens() {
             }
             _ => {
                 // The motor's own sensor is what failed: its loop cannot hold (NaN: no reply and no
-                // torque; ±1e6: disabled), and with no brake its joint falls: the figure only.
+                // torque; ±1e6: its gravity feedforward alone, no gains), and with no brake its joint
+                // falls: the figure only.
                 assert!(a.category.is_some(), "{kind}: found: {a:?}");
             }
         }

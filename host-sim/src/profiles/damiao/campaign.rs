@@ -174,13 +174,18 @@ pub fn write_doc(path: &std::path::Path, table: &str, gravity_table: &str) -> Re
          third of their speed limits in every row the bus still carries); once disabled, nothing holds it and \
          it falls (the simulated arm has no hard stops either, so it falls past its limits). On a real OpenArm \
          the arm must be supported, or the stop left in damping (`stop_cycles`).\n\
-         - **A reply carries no CRC and no counter.** A bit flipped past the CAN CRC is a valid value: seen \
-         only when it throws a joint out of its limits. A repeated reply is a joint at rest: not seen at all \
-         within the run. What armbus does against it and what stays undetectable: docs/damiao.md §9.\n\
-         - **A sensor at the end of the frame's range is no reading** (±1e6 reads as ±PMAX): the master stops \
-         for the limit and disables that motor at once instead of damping it, since the motor's own loop would \
-         act on the bad reading (before this rule that joint reached 13 times its speed limit under the stop). \
-         A NaN reading makes the motor fall silent (no reply) and limp; the limp joint swings freely.\n\
+         - **A reply carries no CRC and no counter.** A reply that would stop (a fault status, a temperature at \
+         the limit, a reading outside its joint's limits, at the frame's range end or farther than the joint's \
+         speed allows) is taken as missing and stops only when the motor's next reply says the same: a bit \
+         flipped past the CAN CRC is one reply, counted as a missing reply and ridden through (it stopped the \
+         arm before: a speed's top bit at rest reads ±VMAX); one that leaves a plausible value is taken as it \
+         is. A repeated reply is a joint at rest: not seen at all within the run. What armbus does against it \
+         and what stays undetectable: docs/damiao.md §9 and §14.\n\
+         - **A sensor at the end of the frame's range is no reading** (±1e6 reads as ±PMAX): taken as missing, \
+         that motor's next command without gains (its own loop would act on the bad reading); two in a row stop \
+         (a missing reply) and the master disables that motor at once instead of damping it (before this rule \
+         that joint reached 13 times its speed limit under the stop). A NaN reading makes the motor fall silent \
+         (no reply) and limp; the limp joint swings freely.\n\
          - **A babbler at the highest priority (0x000) starves the bus**: the stop's commands do not get through \
          either, the motors' own watchdog (TIMEOUT, 20 ms) disables them, and the arm falls.\n\
          - **One lost reply is held, two in a row stop** (`hold_cycles` = 1): with eight motors and two frames \

@@ -497,6 +497,28 @@ mod tests {
         assert_eq!(m.status(), MotorStatus::Disabled);
     }
 
+    /// What a motor does when its master is gone (`docs/damiao.md` §14): its last MIT command goes on
+    /// (here a position hold with a feedforward) until `TIMEOUT`, then communication lost and no
+    /// torque.
+    #[test]
+    fn the_last_command_goes_on_until_the_timeout_then_no_torque() {
+        let mut m = DamiaoMotor::new(OPENARM_V10[4], DamiaoOptions::default(), 0);
+        let mut out = Vec::new();
+        let w = RegisterRequestRepr::write(5, Rid::Timeout as u8, RegisterValue::U32(200));
+        m.receive(0, &frame(0x7FF, &w.emit()), STILL, &mut out);
+        m.receive(0, &frame(5, &SpecialCommand::Enable.emit()), STILL, &mut out);
+        let hold =
+            MitCommand { position_rad: 0.25, velocity_rad_s: 0.0, kp_nm_rad: 20.0, kd_nm_s_rad: 0.5, torque_nm: 1.5 };
+        m.receive(1000, &mit(&m, hold), STILL, &mut out);
+        let moved = JointSense { q_rad: 0.2, qd_rad_s: 0.0 };
+        // 10 ms (200 units) after the last command: still its law (20 × 0.05 + 1.5 ≈ 2.5 N·m).
+        let tau = m.torque(10_900, moved);
+        assert!((tau - 2.5).abs() < 0.05, "{tau}");
+        assert_eq!(m.status(), MotorStatus::Enabled);
+        assert_eq!(m.torque(11_000, moved), 0.0);
+        assert_eq!(m.status(), MotorStatus::CommunicationLost);
+    }
+
     #[test]
     fn overload_over_temperature_and_set_zero() {
         let mut m = DamiaoMotor::new(OPENARM_V10[6], DamiaoOptions::default(), 0);
