@@ -25,17 +25,62 @@ pub const HOLD_NATURAL_FREQUENCY_RAD_S: f64 = 60.0;
 /// The damping ratio [`HoldGains::for_arm`] sizes the hold for: critical, no overshoot.
 pub const HOLD_DAMPING_RATIO: f64 = 1.0;
 
-/// What a master latched when it entered the hold ([`super::Stage::Holding`]).
+/// How far the hold bears further anomalies (`BusMaster::set_hold_limits`): a short gap in a
+/// healthy drive's replies is ridden through, a drive lost for good joins the affected joints,
+/// and the hold ends (SS1, `HoldLoss` in the stop reason) only when it cannot be kept.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct HoldLimits {
+    /// In the hold, deadlines in a row a healthy joint's last valid state may stand in for its
+    /// missing reply (a lost frame, a late one) before its drive counts as lost and joins the
+    /// affected joints (in operation the profile's `hold_cycles` rules). Default 10: 10 ms at
+    /// 1 kHz, short against the hold's own time scale (1/ω = 17 ms), and ten frames lost in a row
+    /// at a 10 % loss rate happen once in 10¹⁰.
+    pub gap_cycles: u8,
+    /// Affected joints the hold carries at most: one more lost, faulted or reading nonsense ends
+    /// it (SS1, `HoldLoss::TooManyAffected`). Default 3 of the default arm's 7: more than that
+    /// lost at once says the bus itself is gone, and each drive's own safe state is the better
+    /// stop.
+    pub max_affected_joints: u8,
+    /// Deadlines in a row a healthy joint's hold torque may stay at its torque limit before the
+    /// hold counts as not carrying the arm (SS1, `HoldLoss::Saturated`); 0: never. Default 200
+    /// (0.2 s at 1 kHz: a push or a settling transient clips for a few periods, a load the joint
+    /// cannot carry for good).
+    pub saturation_cycles: u16,
+}
+
+impl Default for HoldLimits {
+    fn default() -> Self {
+        Self { gap_cycles: 10, max_affected_joints: 3, saturation_cycles: 200 }
+    }
+}
+
+/// What a master latched when it entered the hold ([`super::Stage::Holding`]), and the joints
+/// that joined it since.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Latched<S: RealField + Copy, const N: usize> {
-    /// The affected joint.
+    /// The first affected joint (the hold's cause, [`super::Stage::Holding`]'s).
     pub(crate) joint: usize,
+    /// Every affected joint (bit `j`): the first, and each drive lost, faulted or reading
+    /// nonsense since (`HoldLimits`).
+    pub(crate) affected: u32,
     /// The pose held: every joint's last valid position at the stop, rad.
     pub(crate) q_hold_rad: SVector<S, N>,
-    /// The gains, sized at that pose ([`HoldGains::for_arm`]).
+    /// The gains, sized at that pose ([`HoldGains::for_arm`]), their coupled spring and damper
+    /// those of the healthy joints with the affected ones free ([`HoldGains::without`]).
     pub(crate) gains: HoldGains<S, N>,
-    /// What the affected joint's drive was last commanded to do ([`AffectedDrive`]).
-    pub(crate) affected: AffectedDrive,
+    /// What each affected joint's drive was last commanded to do ([`AffectedDrive`]).
+    pub(crate) drives: [AffectedDrive; N],
+    /// Deadlines in a row each healthy joint's hold torque has been at its torque limit.
+    pub(crate) saturated: [u16; N],
+}
+
+impl<S: RealField + Copy, const N: usize> Latched<S, N> {
+    /// What joint `j`'s drive was last commanded to do in the hold ([`AffectedDrive::Nothing`]
+    /// for a healthy joint or before its first command).
+    pub(crate) fn drive(&self, j: usize) -> AffectedDrive {
+        self.drives.get(j).copied().unwrap_or(AffectedDrive::Nothing)
+    }
 }
 
 /// What the affected joint's drive does in the hold, as its profile commands it
@@ -133,6 +178,46 @@ impl<S: RealField + Copy, const N: usize> HoldGains<S, N> {
         }
     }
 
+    /// The gains of the hold when the joints of `affected` (bit `j`) are not the master's: the
+    /// coupled spring and damper (`mass_kg_m2`) over the inertia the healthy joints feel with
+    /// the affected ones free, the Schur complement `M_hh − M_ha M_aa⁻¹ M_ah` (zero in the
+    /// affected rows and columns); the diagonals stay each joint's own (what an affected drive
+    /// runs on its own joint).
+    ///
+    /// The affected joints are not rigid: their drives hold them on their own (a native drive's
+    /// safe-state hold, a Damiao motor's PD) or not at all, and a mode in which a healthy and an
+    /// affected joint turn against each other (two axes nearly aligned: the default arm's J1 and
+    /// J3) has far less inertia than the healthy joint alone. Sized on `M_hh`, the master's
+    /// damper, sampled at the bus rate with its one period of delay, drove that mode unstable
+    /// (the campaign's stale-counter row: the affected J3 against J1, then the wrist, 48 mm);
+    /// sized on the complement, every mode of the healthy joints has ω and ζ at whatever the
+    /// affected ones do.
+    ///
+    /// # Errors
+    /// [`LawError::MassNotPositiveDefinite`] if a pivot of the elimination is not positive (the mass
+    /// matrix is not positive definite); [`LawError::NonFiniteOutput`] if the result is not finite.
+    pub fn without(&self, affected: u32) -> Result<Self, LawError> {
+        let mut m = self.mass_kg_m2;
+        for a in 0..N {
+            if affected & (1u32 << (a & 31)) == 0 {
+                continue;
+            }
+            let pivot = m.get((a, a)).copied().unwrap_or_else(S::zero);
+            if !(pivot > S::zero()) {
+                return Err(LawError::MassNotPositiveDefinite { pivot: a });
+            }
+            let col = m.column(a).into_owned();
+            let row = m.row(a).into_owned();
+            m -= col * row / pivot;
+            m.column_mut(a).fill(S::zero());
+            m.row_mut(a).fill(S::zero());
+        }
+        if !all_finite(&m) {
+            return Err(LawError::NonFiniteOutput);
+        }
+        Ok(Self { mass_kg_m2: m, ..*self })
+    }
+
     /// [`HoldGains::sized_for`] at [`HOLD_NATURAL_FREQUENCY_RAD_S`] and [`HOLD_DAMPING_RATIO`].
     ///
     /// # Errors
@@ -194,14 +279,15 @@ pub fn hold_torque<S: RealField + Copy, const N: usize>(
     }
 }
 
-/// The hold's command at the state `m_q_rad`, `m_qd_rad_s` (the affected joint's taken at its
-/// latched position and at rest: its reading is not trusted), as a law's command for the profile to
-/// encode: `torque_nm` = `u_nm` = [`hold_torque`] (its coupled damper included: the drives'
-/// diagonal local damping, `2 ζ ω M_jj` each, let a 20 N push at the tool of the default arm
-/// grow into a wrist oscillation past a speed limit), the affected joint's its feedforward (its
-/// hold's torque at its latched position: a drive that still listens and holds its joint in its
-/// safe state latches it as the torque it holds with), the rest zero.
-/// With it, what the affected joint's drive is given ([`AffectedHold`]).
+/// The hold's command at the state `q_rad`, `qd_rad_s` (each affected joint's taken at its
+/// latched position and at rest: its reading is not trusted), as a law's command for the profile
+/// to encode: `torque_nm` = `u_nm` = [`hold_torque`] with the latched gains (their coupled spring
+/// and damper over the healthy joints, the affected ones free: [`HoldGains::without`]; the
+/// drives' diagonal local damping, `2 ζ ω M_jj` each, let a 20 N push at the tool of the default
+/// arm grow into a wrist oscillation past a speed limit), each affected joint's its feedforward
+/// (its hold's torque at its latched position: a drive that still listens and holds its joint in
+/// its safe state latches it as the torque it holds with), the rest zero. What each affected
+/// joint's drive is given: [`affected_hold`].
 ///
 /// # Errors
 /// As [`hold_torque`].
@@ -211,27 +297,21 @@ pub(crate) fn hold_command<S: RealField + Copy, const N: usize>(
     latched: &Latched<S, N>,
     q_rad: &SVector<S, N>,
     qd_rad_s: &SVector<S, N>,
-) -> Result<(Command<S, N>, AffectedHold<S>), LawError> {
-    let (j, l) = (latched.joint, latched);
+) -> Result<Command<S, N>, LawError> {
+    let l = latched;
     let (mut q, mut qd) = (*q_rad, *qd_rad_s);
-    if let (Some(x), Some(v), Some(h)) = (q.get_mut(j), qd.get_mut(j), l.q_hold_rad.get(j)) {
-        *x = *h;
-        *v = S::zero();
+    for (j, ((x, v), h)) in q.iter_mut().zip(qd.iter_mut()).zip(l.q_hold_rad.iter()).enumerate() {
+        if l.affected & (1u32 << (j & 31)) != 0 {
+            *x = *h;
+            *v = S::zero();
+        }
     }
     let tau = hold_torque(model, data, &l.q_hold_rad, &q, &qd, &l.gains)?;
-    let at = |v: &SVector<S, N>| v.get(j).copied().unwrap_or_else(S::zero);
-    let affected = AffectedHold {
-        joint: j,
-        q_hold_rad: at(&l.q_hold_rad),
-        stiffness_nm_rad: at(&l.gains.stiffness_nm_rad),
-        damping_nm_s_rad: at(&l.gains.damping_nm_s_rad),
-        feedforward_nm: at(&tau),
-    };
     let mut saturated = [false; N];
     for ((s, t), joint) in saturated.iter_mut().zip(tau.iter()).zip(model.joints.iter()) {
         *s = t.abs() >= joint.torque_limit_nm;
     }
-    let command = Command {
+    Ok(Command {
         torque_nm: tau,
         saturated,
         u_nm: tau,
@@ -239,8 +319,25 @@ pub(crate) fn hold_command<S: RealField + Copy, const N: usize>(
         pose_error: nalgebra::Vector6::zeros(),
         damping: S::zero(),
         mass_damping: S::zero(),
-    };
-    Ok((command, affected))
+    })
+}
+
+/// What the hold gives affected joint `j` ([`AffectedHold`]) with the hold's torque `tau_nm`
+/// ([`hold_command`]'s): its latched position, its own stiffness and damping (the diagonals),
+/// its feedforward.
+pub(crate) fn affected_hold<S: RealField + Copy, const N: usize>(
+    latched: &Latched<S, N>,
+    j: usize,
+    tau_nm: &SVector<S, N>,
+) -> AffectedHold<S> {
+    let at = |v: &SVector<S, N>| v.get(j).copied().unwrap_or_else(S::zero);
+    AffectedHold {
+        joint: j,
+        q_hold_rad: at(&latched.q_hold_rad),
+        stiffness_nm_rad: at(&latched.gains.stiffness_nm_rad),
+        damping_nm_s_rad: at(&latched.gains.damping_nm_s_rad),
+        feedforward_nm: at(tau_nm),
+    }
 }
 
 #[cfg(test)]
@@ -359,37 +456,79 @@ mod tests {
         );
     }
 
+    /// A latched hold at `q` with the joints of `affected` not the master's.
+    fn latched_at(model: &Model<f64, 7>, q: &SVector<f64, 7>, first: usize, affected: u32) -> Latched<f64, 7> {
+        let gains = HoldGains::for_arm(model, &mut Data::default(), q).unwrap().without(affected).unwrap();
+        Latched {
+            joint: first,
+            affected,
+            q_hold_rad: *q,
+            gains,
+            drives: [AffectedDrive::Nothing; 7],
+            saturated: [0; 7],
+        }
+    }
+
     #[test]
-    fn the_hold_command_gives_the_affected_joint_zero_torque_and_its_gravity_as_its_hold() {
+    fn the_hold_command_gives_the_affected_joint_its_gravity_and_the_others_their_coupled_hold() {
         let (model, q) = at_rest();
         let mut data = Data::default();
-        let gains = HoldGains::for_arm(&model, &mut data, &q).unwrap();
-        let latched = Latched { joint: 3, q_hold_rad: q, gains, affected: AffectedDrive::Nothing };
+        let latched = latched_at(&model, &q, 3, 1 << 3);
+        let m = latched.gains.mass_kg_m2;
         let mut q_now = q;
         q_now[3] = 9.0; // the affected joint's reading is not used
         q_now[1] += 0.001;
         let mut qd = SVector::zeros();
         qd[3] = 100.0;
-        let (cmd, a) = hold_command(&model, &mut data, &latched, &q_now, &qd).unwrap();
+        let cmd = hold_command(&model, &mut data, &latched, &q_now, &qd).unwrap();
+        let a = affected_hold(&latched, 3, &cmd.torque_nm);
         let mut at = q;
         at[1] += 0.001;
         forward_kinematics(&model, &mut data, &at);
         let g = gravity(&model, &data);
         assert_eq!(cmd.torque_nm[3], a.feedforward_nm, "the affected joint's feedforward");
         assert_eq!(cmd.torque_nm, cmd.u_nm);
-        // Its gravity (the others where they are, it at its latched position) and the others'
-        // coupled spring.
-        let m = gains.mass_kg_m2;
-        let expected = g[3] - W2 * m[(3, 1)] * 0.001;
-        assert!((a.feedforward_nm - expected).abs() < 1e-9, "{} vs {expected}", a.feedforward_nm);
+        // The affected joint is free in the healthy joints' spring: its feedforward is its gravity
+        // (the others where they are, it at its latched position).
+        assert!((a.feedforward_nm - g[3]).abs() < 1e-9, "{} vs {}", a.feedforward_nm, g[3]);
         assert_eq!((a.joint, a.q_hold_rad), (3, q[3]));
-        assert_eq!((a.stiffness_nm_rad, a.damping_nm_s_rad), (gains.stiffness_nm_rad[3], gains.damping_nm_s_rad[3]));
-        // The affected joint's reading replaced by its latched position at rest: the others feel
-        // only their own displacement, through M.
+        let full = HoldGains::for_arm(&model, &mut data, &q).unwrap();
+        assert_eq!((a.stiffness_nm_rad, a.damping_nm_s_rad), (full.stiffness_nm_rad[3], full.damping_nm_s_rad[3]));
+        // The others feel only their own displacement, through the complement.
         for j in [0, 1, 2, 4, 5, 6] {
             let expected = g[j] - W2 * m[(j, 1)] * 0.001;
             assert!((cmd.torque_nm[j] - expected).abs() < 1e-9, "joint {j}: {} vs {expected}", cmd.torque_nm[j]);
         }
+    }
+
+    #[test]
+    fn without_the_affected_joints_the_mass_matrix_is_the_healthy_joints_inertia_with_those_free() {
+        let (model, q) = at_rest();
+        let mut data = Data::default();
+        let gains = HoldGains::for_arm(&model, &mut data, &q).unwrap();
+        let affected = (1 << 0) | (1 << 2) | (1 << 5);
+        let s = gains.without(affected).unwrap();
+        // The Schur complement M_hh − M_ha M_aa⁻¹ M_ah is the inverse of (M⁻¹)_hh: the inertia the
+        // healthy joints feel when the affected ones take no torque.
+        let inv = gains.mass_kg_m2.try_inverse().unwrap();
+        let healthy = [1usize, 3, 4, 6];
+        let sub = nalgebra::SMatrix::<f64, 4, 4>::from_fn(|r, c| inv[(healthy[r], healthy[c])]);
+        let want = sub.try_inverse().unwrap();
+        for (r, &hr) in healthy.iter().enumerate() {
+            for (c, &hc) in healthy.iter().enumerate() {
+                assert!((s.mass_kg_m2[(hr, hc)] - want[(r, c)]).abs() < 1e-9, "({hr}, {hc})");
+            }
+        }
+        for a in [0, 2, 5] {
+            assert!(s.mass_kg_m2.row(a).amax() == 0.0 && s.mass_kg_m2.column(a).amax() == 0.0);
+        }
+        // Lighter than the healthy joints alone, and the diagonals stay each joint's own.
+        assert!(s.mass_kg_m2[(1, 1)] < gains.mass_kg_m2[(1, 1)]);
+        assert_eq!((s.stiffness_nm_rad, s.damping_nm_s_rad), (gains.stiffness_nm_rad, gains.damping_nm_s_rad));
+        assert_eq!(gains.without(0).unwrap(), gains);
+        let mut bad = gains;
+        bad.mass_kg_m2[(2, 2)] = -1.0;
+        assert_eq!(bad.without(1 << 2), Err(LawError::MassNotPositiveDefinite { pivot: 2 }));
     }
 
     #[test]

@@ -10,10 +10,10 @@ use crate::bus::CanBus;
 use crate::law::{Command, Controller, LawError, Measured, Reference};
 
 use super::check::outside_limits;
-use super::hold::{hold_command, AffectedDrive, HoldGains, Latched};
+use super::hold::{affected_hold, hold_command, AffectedDrive, HoldGains, HoldLimits, Latched};
 use super::profile::Profile;
 use super::shared::{Core, Sequence};
-use super::vocabulary::{bit, Anomaly, BringUp, Reply, Stage, StopCategory, StopClass, StopPolicy};
+use super::vocabulary::{bit, Anomaly, BringUp, HoldLoss, Reply, Stage, StopCategory, StopClass, StopPolicy};
 
 /// A bus master for N joints on the profile `P`.
 #[derive(Debug)]
@@ -68,6 +68,21 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
         self.core.stop_policy
     }
 
+    /// How far the hold bears further anomalies ([`HoldLimits`]); for the holds that follow.
+    pub fn set_hold_limits(&mut self, limits: HoldLimits) {
+        self.core.hold_limits = limits;
+    }
+
+    /// The hold's limits in force.
+    pub fn hold_limits(&self) -> HoldLimits {
+        self.core.hold_limits
+    }
+
+    /// Why the last hold could not be kept and ended in SS1, if so.
+    pub fn hold_loss(&self) -> Option<HoldLoss> {
+        self.core.hold_loss
+    }
+
     /// The category of the current stop, as it runs (`None` before any stop, and after a
     /// bring-up failure: nothing was enabled).
     pub fn stop_category(&self) -> Option<StopCategory> {
@@ -116,27 +131,50 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
     /// The stop: its category from the policy for `class`. SS2 ([`Stage::Holding`]) when the
     /// policy says so, the master is operational and the stop names its `joint`; otherwise the
     /// profile's stop commands (SS1), or a failure if nothing is enabled yet. In the hold, a stop
-    /// about the affected joint itself (its drive's watchdogs, faults and readings) is no longer
-    /// one: the hold goes on; any other (a second drive, the law, the operator's stop, the
-    /// emergency-stop input) runs SS1. Cold, and kept out of line: the cycle's hot path does not
-    /// carry the stop's code.
+    /// about an affected joint (its drive's watchdogs, faults and readings) is no longer one; one
+    /// about another joint whose class the policy holds makes that joint affected too
+    /// ([`BusMaster::join_hold`]) while the hold can carry it ([`HoldLimits`]); any other (the law,
+    /// the operator's stop, the emergency-stop input, a class the policy does not hold) runs SS1.
+    /// Cold, and kept out of line: the cycle's hot path does not carry the stop's code.
     #[cold]
     #[inline(never)]
     fn stop_as(&mut self, why: P::Stop, class: StopClass, joint: Option<u8>) {
+        let holds = self.core.stop_policy.category_for(class) == StopCategory::StopThenHold;
         match self.core.stage {
             Stage::Stopping { .. } | Stage::Stopped | Stage::Failed => return,
-            Stage::Holding { joint: held } if joint == Some(held) => return,
-            _ => {}
+            Stage::Holding { .. } => {
+                let affected = self.core.affected_joints();
+                match joint {
+                    Some(j) if affected & bit(usize::from(j)) != 0 => return,
+                    Some(j) if holds => match self.join_hold(j) {
+                        Ok(()) => return,
+                        Err(loss) => {
+                            self.core.hold_loss = Some(loss);
+                            let why = self.profile.hold_lost(loss, why);
+                            self.ss1(why);
+                            return;
+                        }
+                    },
+                    _ => {}
+                }
+            }
+            Stage::BringUp | Stage::Operational => {}
         }
         self.stop = Some(why);
-        if self.core.stage == Stage::Operational
-            && self.core.stop_policy.category_for(class) == StopCategory::StopThenHold
-        {
+        if self.core.stage == Stage::Operational && holds {
             // The hold's first command may itself stop (SS1, with its own reason).
             if joint.is_some_and(|j| self.enter_hold(j)) {
                 return;
             }
         }
+        self.ss1(why);
+    }
+
+    /// SS1 for `why`: the profile's stop commands, or a failure if nothing is enabled yet.
+    #[cold]
+    #[inline(never)]
+    fn ss1(&mut self, why: P::Stop) {
+        self.stop = Some(why);
         self.core.latched = None;
         if self.profile.enter_stop(&mut self.core, &why) {
             self.core.stage = Stage::Stopping { cycles: 0 };
@@ -157,56 +195,138 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
         }
         let q_hold_rad = self.core.measured().q_rad;
         let c = &mut self.core;
-        let Ok(gains) = HoldGains::for_arm(c.controller.model(), &mut c.data, &q_hold_rad) else {
+        let Ok(gains) =
+            HoldGains::for_arm(c.controller.model(), &mut c.data, &q_hold_rad).and_then(|g| g.without(bit(joint)))
+        else {
             return false;
         };
-        c.latched = Some(Latched { joint, q_hold_rad, gains, affected: AffectedDrive::Nothing });
+        c.latched = Some(Latched {
+            joint,
+            affected: bit(joint),
+            q_hold_rad,
+            gains,
+            drives: [AffectedDrive::Nothing; N],
+            saturated: [0; N],
+        });
         c.stage = Stage::Holding { joint: j };
         c.stop_category = Some(StopCategory::StopThenHold);
+        c.hold_loss = None;
         self.command_hold();
         true
+    }
+
+    /// In the hold, joint `j` joins the affected joints: the hold's spring and damper are sized
+    /// again over the healthy joints left (the affected ones free, [`HoldGains::without`]), and
+    /// from the next command its drive gets what it can still do. An error when the hold cannot
+    /// carry one more ([`HoldLimits::max_affected_joints`]).
+    #[cold]
+    #[inline(never)]
+    fn join_hold(&mut self, j: u8) -> Result<(), HoldLoss> {
+        let too_many = HoldLoss::TooManyAffected { joint: j };
+        let limit = u32::from(self.core.hold_limits.max_affected_joints);
+        let Some(l) = self.core.latched else { return Err(too_many) };
+        let affected = l.affected | bit(usize::from(j));
+        if usize::from(j) >= N || affected.count_ones() > limit {
+            return Err(too_many);
+        }
+        let c = &mut self.core;
+        let full = HoldGains::for_arm(c.controller.model(), &mut c.data, &l.q_hold_rad);
+        match (full.and_then(|g| g.without(affected)), c.latched.as_mut()) {
+            (Ok(gains), Some(x)) => {
+                x.affected = affected;
+                x.gains = gains;
+                Ok(())
+            }
+            _ => Err(too_many),
+        }
     }
 
     /// In the hold: the affected joint and what its drive was last commanded to do.
     pub fn holding(&self) -> Option<(u8, AffectedDrive)> {
         match (self.core.stage, self.core.latched) {
-            (Stage::Holding { joint }, Some(l)) => Some((joint, l.affected)),
+            (Stage::Holding { joint }, Some(l)) => Some((joint, l.drive(usize::from(joint)))),
             _ => None,
         }
     }
 
+    /// In the hold: every affected joint (bit `j`; 0 outside the hold).
+    pub fn affected_joints(&self) -> u32 {
+        self.core.affected_joints()
+    }
+
+    /// In the hold: what affected joint `j`'s drive was last commanded to do (`None` for a
+    /// healthy joint, or outside the hold).
+    pub fn affected_drive(&self, j: usize) -> Option<AffectedDrive> {
+        (self.core.affected_joints() & bit(j) != 0 && j < N).then(|| self.core.latched.map(|l| l.drive(j))).flatten()
+    }
+
     /// The hold's command ([`hold_command`]) at the last valid states, the healthy joints' limits
-    /// checked first (the affected joint's reading is not trusted: its limits neither); encoded
-    /// by the profile as a law's command, then the affected joint's drive given what it can still
-    /// do ([`Profile::hold_affected`]). The hold's damper is in the torque, coupled as the arm's
-    /// inertia is (`2 ζ ω M q̇`: every mode damped alike, stable at the bus rate, where a diagonal
-    /// damper sampled at the bus rate is not); where the profile has drive-local damping, the
-    /// drives' local damping is zero in the hold.
+    /// checked first (the affected joints' readings are not trusted: their limits neither);
+    /// encoded by the profile as a law's command, then each affected joint's drive given what it
+    /// can still do ([`Profile::hold_affected`]). The hold's damper is in the torque, coupled as
+    /// the healthy joints' inertia is with the affected ones free (`2 ζ ω M q̇`: every mode
+    /// damped alike, stable at the bus rate, where a diagonal damper sampled at the bus rate is
+    /// not); where the profile has drive-local damping, the drives' local damping is zero in the
+    /// hold. A healthy joint whose hold torque stays at its limit too long ends the hold
+    /// ([`HoldLimits::saturation_cycles`]).
     fn command_hold(&mut self) {
         let Some(l) = self.core.latched else {
             return;
         };
         let m = self.core.measured();
-        // A healthy joint outside its limits ends the hold (SS1); the affected joint's do not.
-        if !self.within_limits(&m, bit(l.joint)) {
-            return;
+        // A healthy joint outside its limits joins the affected ones (or ends the hold), and the
+        // others are checked again; the affected joints' limits do not count.
+        let mut l = l;
+        while !self.within_limits(&m, l.affected) {
+            match (self.core.stage, self.core.latched) {
+                (Stage::Holding { .. }, Some(x)) if x.affected != l.affected => l = x,
+                _ => return,
+            }
         }
         let c = &mut self.core;
-        let (cmd, affected) = match hold_command(c.controller.model(), &mut c.data, &l, &m.q_rad, &m.qd_rad_s) {
+        let cmd = match hold_command(c.controller.model(), &mut c.data, &l, &m.q_rad, &m.qd_rad_s) {
             Ok(x) => x,
             Err(e) => {
                 self.law_error(e);
                 return;
             }
         };
+        if let Some(loss) = self.count_saturation(&cmd.saturated) {
+            self.core.hold_loss = Some(loss);
+            let (HoldLoss::Saturated { joint } | HoldLoss::TooManyAffected { joint }) = loss;
+            let why = self.profile.hold_lost(loss, self.profile.stop_for(Anomaly::Limit { joint }));
+            self.ss1(why);
+            return;
+        }
         let none = SVector::zeros();
         let local = self.profile.damping_fraction().is_some().then_some(&none);
         if self.encode(&cmd, local, &m) {
-            let what = self.profile.hold_affected(&mut self.core, &affected);
-            if let Some(x) = self.core.latched.as_mut() {
-                x.affected = what;
+            for j in 0..N {
+                if l.affected & bit(j) == 0 {
+                    continue;
+                }
+                let hold = affected_hold(&l, j, &cmd.torque_nm);
+                let what = self.profile.hold_affected(&mut self.core, &hold);
+                if let Some(d) = self.core.latched.as_mut().and_then(|x| x.drives.get_mut(j)) {
+                    *d = what;
+                }
             }
         }
+    }
+
+    /// Counts each healthy joint's deadlines in a row at its torque limit: the first past
+    /// [`HoldLimits::saturation_cycles`], if any.
+    fn count_saturation(&mut self, saturated: &[bool; N]) -> Option<HoldLoss> {
+        let limit = self.core.hold_limits.saturation_cycles;
+        let l = self.core.latched.as_mut()?;
+        let mut lost = None;
+        for (j, (n, s)) in l.saturated.iter_mut().zip(saturated.iter()).enumerate() {
+            *n = if *s && l.affected & bit(j) == 0 { n.saturating_add(1) } else { 0 };
+            if limit > 0 && *n > limit && lost.is_none() {
+                lost = Some(HoldLoss::Saturated { joint: u8::try_from(j).unwrap_or(u8::MAX) });
+            }
+        }
+        lost
     }
 
     /// Bring-up failed: nothing more is sent.
@@ -276,7 +396,7 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
                 }
             },
             Stage::Operational => self.end_operational(now_us),
-            Stage::Holding { joint } => self.end_holding(now_us, usize::from(joint)),
+            Stage::Holding { .. } => self.end_holding(now_us),
             Stage::Stopping { cycles } => {
                 if let Some(n) = self.core.sequence.stop_cycles {
                     if cycles + 1 >= n {
@@ -294,23 +414,24 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
     /// An operational deadline: every joint's reply (held for at most `hold_cycles` deadlines when
     /// missing), then the law.
     fn end_operational(&mut self, now_us: u64) {
-        if self.read_replies(now_us, None) {
+        if self.read_replies(now_us) {
             self.command();
         }
     }
 
-    /// A deadline in the hold: the healthy joints' replies (held as in operation; the affected
-    /// joint's is read but not used, its last valid state stays), then the hold's command.
-    fn end_holding(&mut self, now_us: u64, affected: usize) {
-        if self.read_replies(now_us, Some(affected)) {
+    /// A deadline in the hold: the healthy joints' replies (a missing one held for at most
+    /// [`HoldLimits::gap_cycles`] deadlines, then its joint affected; the affected joints' are
+    /// read but not used, their last valid states stay), then the hold's command.
+    fn end_holding(&mut self, now_us: u64) {
+        if self.read_replies(now_us) {
             self.command_hold();
         }
     }
 
-    /// Every joint's reply but `skip`'s taken as its last valid state (a missing one held), with
-    /// the profile's checks before and after: `true` when the stage is still what it was (no stop,
-    /// or only one the hold ignores).
-    fn read_replies(&mut self, now_us: u64, skip: Option<usize>) -> bool {
+    /// Every joint's reply but the affected joints' taken as its last valid state (a missing one
+    /// held), with the profile's checks before and after: `true` when the stage is still what it
+    /// was (no stop, or only one the hold bears).
+    fn read_replies(&mut self, now_us: u64) -> bool {
         let stage = self.core.stage;
         if let Err(why) = self.profile.check_replies_before(&mut self.core, now_us) {
             self.safe_stop(why);
@@ -318,10 +439,13 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
                 return false;
             }
         }
-        let hold = self.core.sequence.hold_cycles;
+        let hold = match stage {
+            Stage::Holding { .. } => self.core.hold_limits.gap_cycles,
+            _ => self.core.sequence.hold_cycles,
+        };
         for j in 0..N {
             let reply = self.profile.joint_reply(&mut self.core, j);
-            if skip == Some(j) {
+            if self.core.affected_joints() & bit(j) != 0 {
                 continue;
             }
             match reply {
@@ -332,7 +456,7 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
                     }
                 }
                 Reply::Missing => {
-                    if !self.hold(j, hold) {
+                    if !self.hold(j, hold) && self.core.stage != stage {
                         return false;
                     }
                 }
@@ -351,7 +475,8 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
     }
 
     /// Joint `j`'s reply is missing: its last valid state stands in for at most `hold` deadlines
-    /// in a row, then the master stops (`false`). Out of line: the rare path.
+    /// in a row, then the master stops (`false`; in the hold, the joint joins the affected ones).
+    /// Out of line: the rare path.
     #[cold]
     #[inline(never)]
     fn hold(&mut self, j: usize, hold: u8) -> bool {

@@ -29,11 +29,13 @@ mod shared;
 mod tests;
 mod vocabulary;
 
-pub use hold::{hold_torque, AffectedDrive, AffectedHold, HoldGains, HOLD_DAMPING_RATIO, HOLD_NATURAL_FREQUENCY_RAD_S};
+pub use hold::{
+    hold_torque, AffectedDrive, AffectedHold, HoldGains, HoldLimits, HOLD_DAMPING_RATIO, HOLD_NATURAL_FREQUENCY_RAD_S,
+};
 pub use master::BusMaster;
 pub use profile::Profile;
 pub use profiles::native::{Diagnostics, Master, Native, Phase, RuntimeConfig, StopReason};
 pub use profiles::{cia402, damiao};
 pub use safety::{ActiveLevel, SafetyIo, SafetyState};
 pub use shared::{Core, Counts, FrameQueue, Outbox, Sequence, TxCount};
-pub use vocabulary::{Anomaly, BringUp, Reply, Stage, StopCategory, StopClass, StopPolicy};
+pub use vocabulary::{Anomaly, BringUp, HoldLoss, Reply, Stage, StopCategory, StopClass, StopPolicy};

@@ -25,7 +25,7 @@ use super::hold::{AffectedDrive, AffectedHold};
 #[cfg(doc)]
 use super::shared::Sequence;
 use super::shared::{Core, Outbox};
-use super::vocabulary::{Anomaly, BringUp, Reply, Stage};
+use super::vocabulary::{Anomaly, BringUp, HoldLoss, Reply, Stage};
 
 /// A drive profile's part of a master for N joints.
 pub trait Profile<S: RealField + Copy + Real, const N: usize>: Sized {
@@ -48,8 +48,9 @@ pub trait Profile<S: RealField + Copy + Real, const N: usize>: Sized {
     fn joint_of(&self, _why: &Self::Stop) -> Option<u8> {
         None
     }
-    /// In the hold, after [`Profile::encode`] of the healthy joints' hold (the affected joint's
-    /// torque zero): commands what the affected joint's drive can still do, and says what.
+    /// In the hold, after [`Profile::encode`] of the hold (each affected joint's torque its
+    /// feedforward), for each affected joint (`hold.joint`, every deadline): commands what its
+    /// drive can still do, and says what.
     /// By default: its drive-local damping where the profile has it, otherwise nothing.
     fn hold_affected(&mut self, _core: &mut Core<S, N, Self::Queue>, _hold: &AffectedHold<S>) -> AffectedDrive {
         if self.damping_fraction().is_some() {
@@ -57,6 +58,11 @@ pub trait Profile<S: RealField + Copy + Real, const N: usize>: Sized {
         } else {
             AffectedDrive::Nothing
         }
+    }
+    /// The stop reason of a hold that could not be kept ([`HoldLoss`]), `why` the reason of what
+    /// ended it (the anomaly one joint too many, or the saturated joint's limit). By default `why`.
+    fn hold_lost(&self, _loss: HoldLoss, why: Self::Stop) -> Self::Stop {
+        why
     }
     /// The counters: the profile's own with the shared ones.
     fn diagnostics(&self, core: &Core<S, N, Self::Queue>) -> Self::Diagnostics;

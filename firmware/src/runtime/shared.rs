@@ -13,8 +13,8 @@ use crate::kinematics::Data;
 use crate::law::{Controller, Measured, Reference, Terms};
 
 use super::check::{check_before_enable, measured, EnableCheck, Refusal};
-use super::hold::Latched;
-use super::vocabulary::{Anomaly, Stage, StopCategory, StopPolicy};
+use super::hold::{HoldLimits, Latched};
+use super::vocabulary::{Anomaly, HoldLoss, Stage, StopCategory, StopPolicy};
 
 /// What one flush of the frame queue counted ([`Outbox::flush`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -144,6 +144,10 @@ pub struct Core<S: RealField + Copy + Real, const N: usize, Q> {
     pub(crate) stop_category: Option<StopCategory>,
     /// The hold's latched pose and gains, in [`Stage::Holding`].
     pub(crate) latched: Option<Latched<S, N>>,
+    /// How far the hold bears further anomalies.
+    pub(crate) hold_limits: HoldLimits,
+    /// Why the last hold could not be kept, if it could not.
+    pub(crate) hold_loss: Option<HoldLoss>,
 }
 
 impl<S: RealField + Copy + Real, const N: usize, Q: Outbox> Core<S, N, Q> {
@@ -163,6 +167,18 @@ impl<S: RealField + Copy + Real, const N: usize, Q: Outbox> Core<S, N, Q> {
             stop_policy: StopPolicy::default(),
             stop_category: None,
             latched: None,
+            hold_limits: HoldLimits::default(),
+            hold_loss: None,
+        }
+    }
+
+    /// The joints affected in the hold (bit `j`; 0 outside it): their drives get what they can
+    /// still do (`Profile::hold_affected`), their readings are not the master's.
+    #[inline]
+    pub(crate) fn affected_joints(&self) -> u32 {
+        match self.stage {
+            Stage::Holding { .. } => self.latched.map_or(0, |l| l.affected),
+            _ => 0,
         }
     }
 

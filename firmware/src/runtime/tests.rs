@@ -293,8 +293,17 @@ fn a_bring_up_failure_has_no_stop_category() {
 /// The toy under the brakeless arm's policy, two operational cycles in, then joint 2 silent until
 /// the master holds.
 fn holding_after_joint_2_is_lost() -> BusMaster<Toy, f64, 7> {
+    holding_after_joint_2_is_lost_with(HoldLimits::default())
+}
+
+/// The hold of one joint only, gaps held as in operation: a further anomaly ends it (SS1).
+const ONE_JOINT: HoldLimits = HoldLimits { gap_cycles: 1, max_affected_joints: 1, saturation_cycles: 0 };
+
+/// [`holding_after_joint_2_is_lost`] with the hold's `limits`.
+fn holding_after_joint_2_is_lost_with(limits: HoldLimits) -> BusMaster<Toy, f64, 7> {
     let mut m = toy(50.0, 0.2, false);
     m.set_stop_policy(StopPolicy::brakeless_arm());
+    m.set_hold_limits(limits);
     cycle(&mut m, 0);
     cycle(&mut m, 1000);
     m.profile.replies[2] = None;
@@ -367,8 +376,8 @@ fn under_the_hold_policy_a_lost_joint_makes_the_healthy_joints_hold_until_an_ope
 }
 
 #[test]
-fn in_the_hold_a_further_anomaly_on_a_healthy_joint_runs_ss1() {
-    let mut m = holding_after_joint_2_is_lost();
+fn in_the_hold_of_one_joint_only_a_further_anomaly_on_a_healthy_joint_runs_ss1() {
+    let mut m = holding_after_joint_2_is_lost_with(ONE_JOINT);
     assert_eq!(m.stage(), Stage::Holding { joint: 2 });
     m.profile.replies[4] = None;
     cycle(&mut m, 4000);
@@ -378,10 +387,11 @@ fn in_the_hold_a_further_anomaly_on_a_healthy_joint_runs_ss1() {
     assert_eq!(m.stop_reason(), Some(Anomaly::MissingReply { joint: 4 }));
     assert_eq!(m.stop_category(), Some(StopCategory::StopThenTorqueOff));
 
-    let mut m = holding_after_joint_2_is_lost();
+    let mut m = holding_after_joint_2_is_lost_with(ONE_JOINT);
     m.profile.replies[5] = Some((0.0, 1.0e3));
     cycle(&mut m, 4000);
     assert_eq!(m.stop_reason(), Some(Anomaly::Limit { joint: 5 }));
+    assert_eq!(m.hold_loss(), Some(HoldLoss::TooManyAffected { joint: 5 }));
     assert_eq!(m.stage(), Stage::Stopping { cycles: 0 });
 
     let mut m = holding_after_joint_2_is_lost();
@@ -391,8 +401,8 @@ fn in_the_hold_a_further_anomaly_on_a_healthy_joint_runs_ss1() {
 }
 
 #[test]
-fn in_the_hold_the_affected_joints_own_watchdog_no_longer_stops_and_a_second_joints_does() {
-    let mut m = holding_after_joint_2_is_lost();
+fn in_the_hold_the_affected_joints_own_watchdog_no_longer_stops_and_with_one_joint_only_a_second_joints_does() {
+    let mut m = holding_after_joint_2_is_lost_with(ONE_JOINT);
     assert_eq!(m.holding(), Some((2, AffectedDrive::Nothing)), "no drive-local damping: nothing");
     // The lost drive's own watchdog (its heartbeat, as the profile maps it to its joint).
     m.profile.watchdog = Some(Anomaly::MissingReply { joint: 2 });
@@ -443,9 +453,10 @@ fn the_hold_is_not_entered_in_bring_up_nor_by_a_requested_stop() {
 }
 
 #[test]
-fn a_hold_whose_first_command_finds_a_healthy_joint_outside_its_limits_runs_ss1_with_that_reason() {
+fn a_hold_of_one_joint_whose_first_command_finds_a_healthy_joint_outside_its_limits_runs_ss1_with_that_reason() {
     let mut m = toy(50.0, 0.2, false);
     m.set_stop_policy(StopPolicy::brakeless_arm());
+    m.set_hold_limits(ONE_JOINT);
     cycle(&mut m, 0);
     m.profile.replies[2] = None;
     cycle(&mut m, 1000);
@@ -485,4 +496,94 @@ fn a_profile_with_drive_local_damping_damps_the_hold_in_the_bus_torque() {
     let without = expected_hold_nm(&q_hold, &SVector::zeros());
     assert!((tau - with_damper).amax() < 1e-9, "{tau} vs {with_damper}");
     assert!((with_damper - without)[1].abs() > 1e-3, "the damper acts on joint 2");
+}
+
+#[test]
+fn in_the_hold_a_healthy_joints_short_gap_is_ridden_through_and_a_drive_lost_for_good_joins_it() {
+    let mut m = holding_after_joint_2_is_lost();
+    let gap = HoldLimits::default().gap_cycles;
+    assert_eq!(m.affected_joints(), 1 << 2);
+    // Joint 4's replies go missing: held for `gap_cycles` deadlines, the hold going on.
+    m.profile.replies[4] = None;
+    let held_before = m.diagnostics().held_states;
+    for t in 0..u64::from(gap) {
+        cycle(&mut m, 4000 + t * 1000);
+        assert_eq!((m.stage(), m.affected_joints()), (Stage::Holding { joint: 2 }, 1 << 2), "deadline {t}");
+    }
+    assert_eq!(m.diagnostics().held_states - held_before, u64::from(gap));
+    // One more: lost for good, it joins the hold; the hold goes on over the others.
+    cycle(&mut m, 20_000);
+    assert_eq!(m.stage(), Stage::Holding { joint: 2 });
+    assert_eq!(m.affected_joints(), (1 << 2) | (1 << 4));
+    assert_eq!(m.stop_reason(), Some(Anomaly::MissingReply { joint: 2 }), "the hold's cause");
+    assert_eq!(m.stop_category(), Some(StopCategory::StopThenHold));
+    assert_eq!(m.affected_drive(4), Some(AffectedDrive::Nothing));
+    assert_eq!(m.affected_drive(3), None);
+    // Its replies back, a short gap on joint 6 again: ridden through.
+    m.profile.replies[4] = Some((9.0, 9.0)); // an affected joint's reading is not used
+    m.profile.replies[6] = None;
+    for t in 0..u64::from(gap) {
+        cycle(&mut m, 21_000 + t * 1000);
+    }
+    m.profile.replies[6] = Some((Q0[6], 0.0));
+    for t in 0..100 {
+        cycle(&mut m, 40_000 + t * 1000);
+    }
+    assert_eq!((m.stage(), m.affected_joints()), (Stage::Holding { joint: 2 }, (1 << 2) | (1 << 4)));
+    // The hold's torque: the healthy joints' coupled hold with joints 2 and 4 free, each affected
+    // joint its gravity.
+    let model = Model::<f64, 7>::r2();
+    let mut data = Data::default();
+    let q_hold = SVector::<f64, 7>::from_column_slice(&Q0);
+    let gains = HoldGains::for_arm(&model, &mut data, &q_hold).unwrap();
+    let (tau, _) = m.profile.torque_nm.unwrap();
+    let g = hold_torque(&model, &mut data, &q_hold, &q_hold, &SVector::zeros(), &gains).unwrap();
+    assert!((tau - g).amax() < 1e-9, "at the hold pose: gravity ({tau} vs {g})");
+    assert!(tau.iter().all(|t| t.is_finite()));
+
+    // A further joint outside its limits joins too, up to `max_affected_joints` (3); one more
+    // ends the hold, and says so.
+    m.profile.replies[5] = Some((0.0, 1.0e3));
+    cycle(&mut m, 200_000);
+    assert_eq!((m.stage(), m.affected_joints()), (Stage::Holding { joint: 2 }, (1 << 2) | (1 << 4) | (1 << 5)));
+    m.profile.replies[0] = Some((0.0, 1.0e3));
+    cycle(&mut m, 201_000);
+    assert_eq!(m.stage(), Stage::Stopping { cycles: 0 });
+    assert_eq!(m.hold_loss(), Some(HoldLoss::TooManyAffected { joint: 0 }));
+    assert_eq!(m.stop_reason(), Some(Anomaly::Limit { joint: 0 }), "the toy's reason: the one too many");
+    assert_eq!(m.stop_category(), Some(StopCategory::StopThenTorqueOff));
+    assert_eq!(m.affected_joints(), 0);
+}
+
+#[test]
+fn in_the_hold_a_second_drives_own_watchdog_makes_it_affected_and_the_operator_still_lowers() {
+    let mut m = holding_after_joint_2_is_lost();
+    m.profile.watchdog = Some(Anomaly::MissingReply { joint: 5 });
+    cycle(&mut m, 4000);
+    assert_eq!((m.stage(), m.affected_joints()), (Stage::Holding { joint: 2 }, (1 << 2) | (1 << 5)));
+    for t in 5..50 {
+        cycle(&mut m, t * 1000);
+    }
+    assert_eq!(m.stage(), Stage::Holding { joint: 2 }, "its watchdog no longer stops anything");
+    m.request_stop();
+    assert_eq!((m.stage(), m.stop_category()), (Stage::Stopping { cycles: 0 }, Some(StopCategory::StopThenTorqueOff)));
+    assert_eq!(m.stop_reason(), Some(Anomaly::Requested));
+    assert_eq!(m.hold_loss(), None);
+}
+
+#[test]
+fn a_hold_whose_torque_stays_at_a_limit_too_long_ends_in_ss1_and_says_so() {
+    let mut m = holding_after_joint_2_is_lost_with(HoldLimits { saturation_cycles: 5, ..HoldLimits::default() });
+    // Joint 3 sags far (within its limits): the spring wants more than the torque limits.
+    m.profile.replies[3] = Some((Q0[3] - 0.8, 0.0));
+    for t in 0..5 {
+        cycle(&mut m, 4000 + t * 1000);
+        assert_eq!(m.stage(), Stage::Holding { joint: 2 }, "deadline {t}: a few at the limit are borne");
+    }
+    cycle(&mut m, 9000);
+    assert_eq!(m.stage(), Stage::Stopping { cycles: 0 });
+    // The first joint at its limit (coupled through M: joint 3's sag loads joint 1 too).
+    let Some(HoldLoss::Saturated { joint }) = m.hold_loss() else { panic!("{:?}", m.hold_loss()) };
+    assert_eq!(m.stop_reason(), Some(Anomaly::Limit { joint }));
+    assert_ne!(joint, 2, "not the affected joint");
 }

@@ -20,10 +20,12 @@ pub enum Stage {
     /// The stop's sequence ran out (`Profile::stop_cycles`) and the final frames went out.
     Stopped,
     /// A stop of category 2 (SS2, [`StopCategory::StopThenHold`]): the healthy joints hold the
-    /// pose latched at the stop, gravity compensated; `joint`'s drive gets zero torque from the
-    /// law and what it can still do from its profile (`Profile::hold_affected`). Until an
-    /// operator's stop (`BusMaster::request_stop`: the arm is lowered) or a further anomaly not
-    /// about `joint`, which run SS1.
+    /// pose latched at the stop, gravity compensated; `joint`'s drive (the first affected one)
+    /// and each drive lost, faulted or reading nonsense since (`BusMaster::affected_joints`) get
+    /// their feedforward from the hold and what they can still do from their profile
+    /// (`Profile::hold_affected`); a healthy drive's short gap is ridden through (`HoldLimits`).
+    /// Until an operator's stop (`BusMaster::request_stop`: the arm is lowered), an emergency
+    /// stop, a law error, or a hold that cannot be kept (`HoldLoss`), which run SS1.
     Holding {
         /// The affected joint (0-based).
         joint: u8,
@@ -55,6 +57,24 @@ pub enum Anomaly {
     Requested,
     /// The board's emergency-stop input (or a safety pin's error).
     EmergencyStopInput,
+}
+
+/// Why a hold (SS2, [`Stage::Holding`]) could not be kept and ended in SS1 (`HoldLimits`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum HoldLoss {
+    /// Joint `joint`'s drive was lost, faulted or read nonsense with the most affected joints the
+    /// hold carries already affected.
+    TooManyAffected {
+        /// The joint one too many (0-based).
+        joint: u8,
+    },
+    /// Joint `joint`'s hold torque stayed at its torque limit too long: the hold does not carry
+    /// the arm.
+    Saturated {
+        /// The joint (0-based).
+        joint: u8,
+    },
 }
 
 /// How a master stops, after IEC 60204-1's stop categories and IEC 61800-5-2's safety functions.

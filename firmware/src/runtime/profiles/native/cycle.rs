@@ -14,7 +14,7 @@ use crate::law::{Command, LawError, Measured};
 use crate::runtime::hold::{AffectedDrive, AffectedHold};
 use crate::runtime::profile::Profile;
 use crate::runtime::shared::Core;
-use crate::runtime::vocabulary::{bit, Anomaly, BringUp, Reply, Stage};
+use crate::runtime::vocabulary::{bit, Anomaly, BringUp, HoldLoss, Reply, Stage};
 
 use super::{node, Diagnostics, Native, Phase, Queue, StopReason};
 
@@ -98,19 +98,23 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Native<S, N> 
     }
 
     /// Where the master wrote the drives' safe-state hold at bring-up (`safe_stiffness`, §6.3),
-    /// the affected drive is sent `go_safe` (once, as the hold starts): it then holds its own
+    /// each affected drive is sent `go_safe` (once, as it joins the hold): it then holds its own
     /// joint at the position it latches, with the last torque it took as feedforward, whether or
     /// not its replies reach the master; otherwise its drive-local damping, or nothing.
     fn hold_affected(&mut self, core: &mut Core<S, N, Queue>, hold: &AffectedHold<S>) -> AffectedDrive {
         if !self.writes_safe_hold(core) {
             return if self.damping_fraction().is_some() { AffectedDrive::Damping } else { AffectedDrive::Nothing };
         }
-        let sent = core.latched.is_some_and(|l| l.affected == AffectedDrive::PositionHold);
+        let sent = core.latched.is_some_and(|l| l.drive(hold.joint) == AffectedDrive::PositionHold);
         let node = u8::try_from(hold.joint + 1).ok().and_then(NodeId::new);
         if let (false, Some(node)) = (sent, node) {
             Self::queue(core, &self.layout, &Message::NodeCommand(Target::Node(node), NodeCommand::GoSafe));
         }
         AffectedDrive::PositionHold
+    }
+
+    fn hold_lost(&self, loss: HoldLoss, _why: StopReason) -> StopReason {
+        StopReason::HoldLost(loss)
     }
 
     fn diagnostics(&self, core: &Core<S, N, Queue>) -> Diagnostics {
@@ -243,9 +247,12 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Native<S, N> 
         }
     }
 
-    fn check_replies_after(&mut self, _core: &mut Core<S, N, Queue>) -> Result<(), StopReason> {
+    fn check_replies_after(&mut self, core: &mut Core<S, N, Queue>) -> Result<(), StopReason> {
+        // In the hold the affected drives are in their safe state (or lost): another drive's
+        // state is what counts.
+        let affected = core.affected_joints();
         for (j, s) in self.drive_state.iter().enumerate() {
-            if *s != NodeState::Operational {
+            if *s != NodeState::Operational && affected & bit(j) == 0 {
                 let node = u8::try_from(j + 1).unwrap_or(0);
                 return Err(StopReason::DriveFault { node, code: FaultCode::None });
             }

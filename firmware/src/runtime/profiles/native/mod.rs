@@ -42,7 +42,7 @@ use crate::law::{Command, Controller, LawError, Reference};
 use crate::period::Period;
 use crate::runtime::master::BusMaster;
 use crate::runtime::shared::{Core, FrameQueue, Sequence};
-use crate::runtime::vocabulary::Stage;
+use crate::runtime::vocabulary::{HoldLoss, Stage};
 
 use bringup::ConfigCursor;
 
@@ -187,6 +187,9 @@ pub enum StopReason {
         /// The drive.
         node: u8,
     },
+    /// The hold (SS2) could not be kept: one drive too many lost, or a joint's hold torque at its
+    /// limit too long (`HoldLimits`); SS1 followed.
+    HoldLost(HoldLoss),
     /// [`Master::request_stop`].
     Requested,
     /// [`Master::bus_off`]: the platform's CAN controller went bus-off.
