@@ -66,6 +66,27 @@ impl<S: RealField + Copy + Real, const N: usize> Native<S, N> {
     }
 }
 
+impl<S: RealField + Copy + Real, const N: usize> Native<S, N> {
+    /// A drive that still answers operational after the master sent it `go_safe` (in a stop, or
+    /// affected in the hold) missed it (a lost frame): it is sent `go_safe` again, once per
+    /// cycle. Otherwise it would take the stop's zero torques (or, in the hold, go unheld by its
+    /// own loop), which on a brakeless arm under gravity drops its joint.
+    #[cold]
+    #[inline(never)]
+    fn go_safe_again(&mut self, core: &mut Core<S, N, Queue>, node: NodeId, j: usize) {
+        let commanded = match core.stage {
+            Stage::Stopping { .. } | Stage::Stopped => self.cycling,
+            Stage::Holding { .. } => core.latched.is_some_and(|l| l.drive(j) == AffectedDrive::PositionHold),
+            _ => false,
+        };
+        if commanded && self.resent & bit(j) == 0 {
+            self.resent |= bit(j);
+            self.diag.go_safe_resent += 1;
+            Self::queue(core, &self.layout, &Message::NodeCommand(Target::Node(node), NodeCommand::GoSafe));
+        }
+    }
+}
+
 impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Native<S, N> {
     type Queue = Queue;
     type Phase = Phase;
@@ -174,6 +195,9 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Native<S, N> 
                         self.reply_saturated |= bit(j);
                     }
                 }
+                if st.state == NodeState::Operational {
+                    self.go_safe_again(core, n, j);
+                }
             }
             Message::Fault(n, f) => {
                 self.diag.drive_faults += 1;
@@ -211,6 +235,7 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Native<S, N> 
         self.reply = [None; N];
         self.reply_limited = 0;
         self.reply_saturated = 0;
+        self.resent = 0;
         Ok(true)
     }
 

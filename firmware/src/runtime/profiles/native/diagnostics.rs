@@ -39,4 +39,7 @@ pub struct Diagnostics {
     pub saturated_dampings: u64,
     /// Operational replies with the `limit` bit: the drive clamped its torque (or a field).
     pub limited_replies: u64,
+    /// `go_safe` sent again to a drive that still answered operational after it was sent one
+    /// (a lost frame).
+    pub go_safe_resent: u64,
 }

@@ -216,6 +216,8 @@ pub struct Native<S: RealField + Copy + Real, const N: usize> {
     reply_limited: u32,
     /// Drives whose reply this cycle had a position or velocity at the end of its field.
     reply_saturated: u32,
+    /// Drives sent `go_safe` again this cycle (they still answered operational).
+    resent: u32,
     /// Consecutive operational cycles each drive has reported `limit`.
     limited_cycles: [u32; N],
     drive_state: [NodeState; N],
@@ -272,6 +274,7 @@ impl<S: RealField + Copy + Real, const N: usize> BusMaster<Native<S, N>, S, N> {
             reply: [None; N],
             reply_limited: 0,
             reply_saturated: 0,
+            resent: 0,
             limited_cycles: [0; N],
             drive_state: [NodeState::Boot; N],
             booted: 0,
