@@ -69,6 +69,8 @@ pub(crate) struct Latched<S: RealField + Copy, const N: usize> {
     /// The gains, sized at that pose ([`HoldGains::for_arm`]), their coupled spring and damper
     /// those of the healthy joints with the affected ones free ([`HoldGains::without`]).
     pub(crate) gains: HoldGains<S, N>,
+    /// The mass matrix at the pose held, every joint's (what [`HoldGains::without`] reduces).
+    pub(crate) mass_kg_m2: SMatrix<S, N, N>,
     /// What each affected joint's drive was last commanded to do ([`AffectedDrive`]).
     pub(crate) drives: [AffectedDrive; N],
     /// Deadlines in a row each healthy joint's hold torque has been at its torque limit.
@@ -196,6 +198,7 @@ impl<S: RealField + Copy, const N: usize> HoldGains<S, N> {
     /// # Errors
     /// [`LawError::MassNotPositiveDefinite`] if a pivot of the elimination is not positive (the mass
     /// matrix is not positive definite); [`LawError::NonFiniteOutput`] if the result is not finite.
+    #[inline(never)]
     pub fn without(&self, affected: u32) -> Result<Self, LawError> {
         let mut m = self.mass_kg_m2;
         for a in 0..N {
@@ -458,12 +461,14 @@ mod tests {
 
     /// A latched hold at `q` with the joints of `affected` not the master's.
     fn latched_at(model: &Model<f64, 7>, q: &SVector<f64, 7>, first: usize, affected: u32) -> Latched<f64, 7> {
-        let gains = HoldGains::for_arm(model, &mut Data::default(), q).unwrap().without(affected).unwrap();
+        let full = HoldGains::for_arm(model, &mut Data::default(), q).unwrap();
+        let gains = full.without(affected).unwrap();
         Latched {
             joint: first,
             affected,
             q_hold_rad: *q,
             gains,
+            mass_kg_m2: full.mass_kg_m2,
             drives: [AffectedDrive::Nothing; 7],
             saturated: [0; 7],
         }

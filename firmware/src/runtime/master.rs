@@ -195,9 +195,10 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
         }
         let q_hold_rad = self.core.measured().q_rad;
         let c = &mut self.core;
-        let Ok(gains) =
-            HoldGains::for_arm(c.controller.model(), &mut c.data, &q_hold_rad).and_then(|g| g.without(bit(joint)))
-        else {
+        let Ok(full) = HoldGains::for_arm(c.controller.model(), &mut c.data, &q_hold_rad) else {
+            return false;
+        };
+        let Ok(gains) = full.without(bit(joint)) else {
             return false;
         };
         c.latched = Some(Latched {
@@ -205,6 +206,7 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
             affected: bit(joint),
             q_hold_rad,
             gains,
+            mass_kg_m2: full.mass_kg_m2,
             drives: [AffectedDrive::Nothing; N],
             saturated: [0; N],
         });
@@ -229,9 +231,8 @@ impl<P: Profile<S, N>, S: RealField + Copy + Real, const N: usize> BusMaster<P, 
         if usize::from(j) >= N || affected.count_ones() > limit {
             return Err(too_many);
         }
-        let c = &mut self.core;
-        let full = HoldGains::for_arm(c.controller.model(), &mut c.data, &l.q_hold_rad);
-        match (full.and_then(|g| g.without(affected)), c.latched.as_mut()) {
+        let full = HoldGains { mass_kg_m2: l.mass_kg_m2, ..l.gains };
+        match (full.without(affected), self.core.latched.as_mut()) {
             (Ok(gains), Some(x)) => {
                 x.affected = affected;
                 x.gains = gains;
