@@ -36,7 +36,9 @@ mod targets;
 mod tests;
 mod vocabulary;
 
-pub use hold::{hold_torque, AffectedDrive, AffectedHold, HoldGains, HOLD_DAMPING_RATIO, HOLD_NATURAL_FREQUENCY_RAD_S};
+pub use hold::{
+    hold_torque, AffectedDrive, AffectedHold, HoldGains, HoldLimits, HOLD_DAMPING_RATIO, HOLD_NATURAL_FREQUENCY_RAD_S,
+};
 pub use master::BusMaster;
 #[cfg(feature = "motion")]
 pub use motion::{Motion, TargetError};
@@ -45,4 +47,4 @@ pub use profiles::native::{Diagnostics, Master, Native, Phase, RuntimeConfig, St
 pub use profiles::{cia402, damiao};
 pub use safety::{ActiveLevel, SafetyIo, SafetyState};
 pub use shared::{Core, Counts, FrameQueue, Outbox, Sequence, TxCount};
-pub use vocabulary::{Anomaly, BringUp, Reply, Stage, StopCategory, StopClass, StopPolicy};
+pub use vocabulary::{Anomaly, BringUp, HoldLoss, Reply, Stage, StopCategory, StopClass, StopPolicy};

@@ -14,7 +14,7 @@ use crate::law::{Command, LawError, Measured};
 use crate::runtime::hold::{AffectedDrive, AffectedHold};
 use crate::runtime::profile::Profile;
 use crate::runtime::shared::Core;
-use crate::runtime::vocabulary::{bit, Anomaly, BringUp, Reply, Stage};
+use crate::runtime::vocabulary::{bit, Anomaly, BringUp, HoldLoss, Reply, Stage};
 
 use super::{node, Diagnostics, Native, Phase, Queue, StopReason};
 
@@ -66,6 +66,27 @@ impl<S: RealField + Copy + Real, const N: usize> Native<S, N> {
     }
 }
 
+impl<S: RealField + Copy + Real, const N: usize> Native<S, N> {
+    /// A drive that still answers operational after the master sent it `go_safe` (in a stop, or
+    /// affected in the hold) missed it (a lost frame): it is sent `go_safe` again, once per
+    /// cycle. Otherwise it would take the stop's zero torques (or, in the hold, go unheld by its
+    /// own loop), which on a brakeless arm under gravity drops its joint.
+    #[cold]
+    #[inline(never)]
+    fn go_safe_again(&mut self, core: &mut Core<S, N, Queue>, node: NodeId, j: usize) {
+        let commanded = match core.stage {
+            Stage::Stopping { .. } | Stage::Stopped => self.cycling,
+            Stage::Holding { .. } => core.latched.is_some_and(|l| l.drive(j) == AffectedDrive::PositionHold),
+            _ => false,
+        };
+        if commanded && self.resent & bit(j) == 0 {
+            self.resent |= bit(j);
+            self.diag.go_safe_resent += 1;
+            Self::queue(core, &self.layout, &Message::NodeCommand(Target::Node(node), NodeCommand::GoSafe));
+        }
+    }
+}
+
 impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Native<S, N> {
     type Queue = Queue;
     type Phase = Phase;
@@ -98,19 +119,23 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Native<S, N> 
     }
 
     /// Where the master wrote the drives' safe-state hold at bring-up (`safe_stiffness`, §6.3),
-    /// the affected drive is sent `go_safe` (once, as the hold starts): it then holds its own
+    /// each affected drive is sent `go_safe` (once, as it joins the hold): it then holds its own
     /// joint at the position it latches, with the last torque it took as feedforward, whether or
     /// not its replies reach the master; otherwise its drive-local damping, or nothing.
     fn hold_affected(&mut self, core: &mut Core<S, N, Queue>, hold: &AffectedHold<S>) -> AffectedDrive {
         if !self.writes_safe_hold(core) {
             return if self.damping_fraction().is_some() { AffectedDrive::Damping } else { AffectedDrive::Nothing };
         }
-        let sent = core.latched.is_some_and(|l| l.affected == AffectedDrive::PositionHold);
+        let sent = core.latched.is_some_and(|l| l.drive(hold.joint) == AffectedDrive::PositionHold);
         let node = u8::try_from(hold.joint + 1).ok().and_then(NodeId::new);
         if let (false, Some(node)) = (sent, node) {
             Self::queue(core, &self.layout, &Message::NodeCommand(Target::Node(node), NodeCommand::GoSafe));
         }
         AffectedDrive::PositionHold
+    }
+
+    fn hold_lost(&self, loss: HoldLoss, _why: StopReason) -> StopReason {
+        StopReason::HoldLost(loss)
     }
 
     fn diagnostics(&self, core: &Core<S, N, Queue>) -> Diagnostics {
@@ -170,6 +195,9 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Native<S, N> 
                         self.reply_saturated |= bit(j);
                     }
                 }
+                if st.state == NodeState::Operational {
+                    self.go_safe_again(core, n, j);
+                }
             }
             Message::Fault(n, f) => {
                 self.diag.drive_faults += 1;
@@ -207,6 +235,7 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Native<S, N> 
         self.reply = [None; N];
         self.reply_limited = 0;
         self.reply_saturated = 0;
+        self.resent = 0;
         Ok(true)
     }
 
@@ -243,9 +272,12 @@ impl<S: RealField + Copy + Real, const N: usize> Profile<S, N> for Native<S, N> 
         }
     }
 
-    fn check_replies_after(&mut self, _core: &mut Core<S, N, Queue>) -> Result<(), StopReason> {
+    fn check_replies_after(&mut self, core: &mut Core<S, N, Queue>) -> Result<(), StopReason> {
+        // In the hold the affected drives are in their safe state (or lost): another drive's
+        // state is what counts.
+        let affected = core.affected_joints();
         for (j, s) in self.drive_state.iter().enumerate() {
-            if *s != NodeState::Operational {
+            if *s != NodeState::Operational && affected & bit(j) == 0 {
                 let node = u8::try_from(j + 1).unwrap_or(0);
                 return Err(StopReason::DriveFault { node, code: FaultCode::None });
             }

@@ -42,7 +42,7 @@ use crate::law::{Command, Controller, LawError, Reference};
 use crate::period::Period;
 use crate::runtime::master::BusMaster;
 use crate::runtime::shared::{Core, FrameQueue, Sequence};
-use crate::runtime::vocabulary::Stage;
+use crate::runtime::vocabulary::{HoldLoss, Stage};
 
 use bringup::ConfigCursor;
 
@@ -187,6 +187,9 @@ pub enum StopReason {
         /// The drive.
         node: u8,
     },
+    /// The hold (SS2) could not be kept: one drive too many lost, or a joint's hold torque at its
+    /// limit too long (`HoldLimits`); SS1 followed.
+    HoldLost(HoldLoss),
     /// [`Master::request_stop`].
     Requested,
     /// [`Master::bus_off`]: the platform's CAN controller went bus-off.
@@ -213,6 +216,8 @@ pub struct Native<S: RealField + Copy + Real, const N: usize> {
     reply_limited: u32,
     /// Drives whose reply this cycle had a position or velocity at the end of its field.
     reply_saturated: u32,
+    /// Drives sent `go_safe` again this cycle (they still answered operational).
+    resent: u32,
     /// Consecutive operational cycles each drive has reported `limit`.
     limited_cycles: [u32; N],
     drive_state: [NodeState; N],
@@ -269,6 +274,7 @@ impl<S: RealField + Copy + Real, const N: usize> BusMaster<Native<S, N>, S, N> {
             reply: [None; N],
             reply_limited: 0,
             reply_saturated: 0,
+            resent: 0,
             limited_cycles: [0; N],
             drive_state: [NodeState::Boot; N],
             booted: 0,
