@@ -560,7 +560,7 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402<S, N> {
         self.ss1 = None;
         self.quick = 0;
         let held = match core.stage {
-            Stage::Holding { joint } => bit(usize::from(joint)),
+            Stage::Holding { .. } => core.latched.map_or(0, |l| l.affected),
             Stage::Operational => 0,
             _ => return,
         };
@@ -568,10 +568,21 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402<S, N> {
             return;
         }
         let q_hold_rad = core.measured().q_rad;
-        let Ok(gains) = HoldGains::for_arm(core.controller.model(), &mut core.data, &q_hold_rad) else { return };
+        let Ok(full) = HoldGains::for_arm(core.controller.model(), &mut core.data, &q_hold_rad) else { return };
         let joint = self.joint_of(why).map_or(N, usize::from);
         self.quick = held | if joint < N { bit(joint) } else { 0 };
-        self.ss1 = Some(Latched { joint, q_hold_rad, gains, affected: AffectedDrive::StopAndBrake });
+        // The quick-stopped drives' joints are the hold's affected ones: the others' spring and
+        // damper sized with them free (`HoldGains::without`).
+        let Ok(gains) = full.without(self.quick) else { return };
+        self.ss1 = Some(Latched {
+            joint,
+            affected: self.quick,
+            q_hold_rad,
+            gains,
+            mass_kg_m2: full.mass_kg_m2,
+            drives: [AffectedDrive::StopAndBrake; N],
+            saturated: [0; N],
+        });
         self.ss1_torques(core);
     }
 
@@ -601,7 +612,7 @@ impl<S: RealField + Copy + Real, const N: usize> Cia402<S, N> {
         }
         let m = core.measured();
         let ok = match hold_command(core.controller.model(), &mut core.data, &l, &m.q_rad, &m.qd_rad_s) {
-            Ok((cmd, _)) => self.encode(core, &cmd, None, &m).is_ok(),
+            Ok(cmd) => self.encode(core, &cmd, None, &m).is_ok(),
             Err(_) => false,
         };
         if !ok {
