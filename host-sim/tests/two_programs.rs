@@ -100,9 +100,10 @@ fn real_time_pair_runs_at_the_bus_rate_and_reports_cycle_statistics() {
     if ctl["runtime"]["phase"] != "Operational" {
         // Only the reactions to lateness: a reply or a parameter answer not in time, a drive that
         // did not come up or was not fed in time (its watchdog). Never the law, a limit, the gain
-        // check: those would be real failures.
+        // check: those would be real failures. Since the hold bears further anomalies (issue 38),
+        // late replies from more drives than the hold can leave free end it as too many affected.
         let why = ctl["runtime"]["stop_reason"].as_str().unwrap();
-        let late = ["MissingReply", "EnableTimeout", "ConfigFailed", "BootTimeout"];
+        let late = ["MissingReply", "EnableTimeout", "ConfigFailed", "BootTimeout", "HoldLost(TooManyAffected"];
         assert!(late.iter().any(|r| why.starts_with(r)) || why.contains("Watchdog"), "{ctl}");
     }
     assert!(simr["lockstep"]["periods"].as_u64().unwrap() > 0, "{simr}");
